@@ -1,0 +1,5 @@
+import sys
+
+from asmgrasp.cli import main
+
+sys.exit(main())

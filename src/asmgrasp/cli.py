@@ -1,0 +1,159 @@
+"""The ``asmgrasp`` command: parse, call the library, print. Errors become one line and exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from asmgrasp import __version__
+from asmgrasp.errors import AsmgraspError
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="asmgrasp", description="Robust, precise, task-oriented grasps for assembly.")
+    parser.add_argument("--version", action="version", version=f"asmgrasp {__version__}")
+    stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,demo}")
+
+    parts = stages.add_parser("parts", help="generate and show procedural parts").add_subparsers(dest="cmd", required=True)
+    gen = parts.add_parser("generate", help="generate parts of one family into a directory")
+    gen.add_argument("--family", required=True, help="bracket, gear or shape")
+    gen.add_argument("--count", required=True, type=_int, help="number of parts")
+    gen.add_argument("--seed", required=True, type=_int, help="seed of the part set")
+    gen.add_argument("--start", type=_int, default=0, help="index of the first part (default 0)")
+    gen.add_argument("--out", required=True, help="output directory")
+    gen.add_argument("--config", help="TOML file overriding the family's generation ranges")
+    gen.add_argument("--quiet", action="store_true", help="no progress bar")
+    show = parts.add_parser("show", help="draw a contact sheet of the parts in a directory")
+    show.add_argument("dir", help="directory of part files")
+    show.add_argument("--out", required=True, help="PNG file to write")
+    show.add_argument("--max", type=_int, default=24, help="draw at most this many parts (default 24)")
+
+    fixtures = stages.add_parser("fixtures", help="the assembly fixtures").add_subparsers(dest="cmd", required=True)
+    fgen = fixtures.add_parser("generate", help="write the peg board, the corners and slots for shapes")
+    fgen.add_argument("--out", required=True, help="output directory")
+    fgen.add_argument("--shape", action="append", default=[], help="a shape part file to make slots for (repeatable)")
+    fshow = fixtures.add_parser("show", help="draw the fixtures")
+    fshow.add_argument("--out", required=True, help="PNG file to write")
+    fshow.add_argument("--shape", help="a shape part file whose slots to draw")
+
+    demo = stages.add_parser("demo", help="the main job on its embedded default: parts of every family, pictures")
+    demo.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
+    demo.add_argument("--count", type=_int, default=8, help="parts per family (default 8)")
+    demo.add_argument("--seed", type=_int, default=0, help="seed (default 0)")
+    return parser
+
+
+def _parts_generate(args: argparse.Namespace) -> None:
+    from asmgrasp.parts.batch import family_config, generate_to_dir
+    from asmgrasp.parts.registry import get_family
+
+    get_family(args.family)  # unknown family: fail before reading the config
+    cfg = family_config(args.family, args.config)
+    summary = generate_to_dir(args.family, args.count, args.seed, args.out, start=args.start, config=cfg, progress=not args.quiet)
+    print(summary.line())
+
+
+def _parts_show(args: argparse.Namespace) -> None:
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.batch import load_dir
+    from asmgrasp.parts.render import contact_sheet
+
+    if args.max < 1:
+        raise InputError(f"--max must be at least 1, got {args.max}")
+    parts = load_dir(args.dir)
+    out = contact_sheet(parts[: args.max], Path(args.out))
+    print(f"drew {min(len(parts), args.max)} of {len(parts)} part(s) to {out}")
+
+
+def _load_shapes(files: Sequence[str]) -> list[object]:
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.part import load_part
+
+    shapes = [load_part(f) for f in files]
+    for f, s in zip(files, shapes, strict=True):
+        if s.family != "shape":
+            raise InputError(f"--shape {f!r} is a {s.family}, expected a shape part")
+    return shapes
+
+
+def _fixtures_generate(args: argparse.Namespace) -> None:
+    from asmgrasp.parts import fixtures as fx
+    from asmgrasp.parts.batch import ensure_writable_dir
+
+    shapes = _load_shapes(args.shape)
+    out = ensure_writable_dir(args.out)
+    made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]  # type: ignore[arg-type]
+    for f in made:
+        fx.write_fixture(f, out)
+    print(f"wrote {', '.join(f.name for f in made)} to {out}")
+
+
+def _fixtures_show(args: argparse.Namespace) -> None:
+    from asmgrasp.parts import fixtures as fx
+    from asmgrasp.parts.render import fixtures_sheet
+
+    shapes = _load_shapes([args.shape] if args.shape else [])
+    made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]  # type: ignore[arg-type]
+    print(f"drew {len(made)} fixture(s) to {fixtures_sheet(made, Path(args.out))}")
+
+
+def _demo(args: argparse.Namespace) -> None:
+    from asmgrasp.parts import fixtures as fx
+    from asmgrasp.parts.batch import generate_to_dir, load_dir
+    from asmgrasp.parts.render import contact_sheet, fixtures_sheet
+
+    root = Path(args.out)
+    for family in ("bracket", "gear", "shape"):
+        summary = generate_to_dir(family, args.count, args.seed, root / "parts" / family)
+        print(summary.line())
+        parts = load_dir(summary.out)
+        print(f"  picture: {contact_sheet(parts, root / f'{family}_sheet.png')}")
+        print(_table(parts))
+    shape = load_dir(root / "parts" / "shape")[0]
+    made = [fx.peg_board(), fx.corners(), fx.slots(shape)]
+    print(f"fixtures picture: {fixtures_sheet(made, root / 'fixtures.png')}")
+
+
+def _table(parts: Sequence[object]) -> str:
+    rows = ["  name           size x*y*z (mm)     volume (cm^3)  pieces  resamples"]
+    for p in parts:
+        s = p.size * 1e3  # type: ignore[attr-defined]
+        rows.append(
+            f"  {p.name:<14} {s[0]:5.1f} x{s[1]:5.1f} x{s[2]:5.1f}  {p.volume * 1e6:12.2f}  {len(p.pieces):6d}  {p.resamples:9d}"  # type: ignore[attr-defined]
+        )
+    return "\n".join(rows)
+
+
+_COMMANDS = {
+    ("parts", "generate"): _parts_generate,
+    ("parts", "show"): _parts_show,
+    ("fixtures", "generate"): _fixtures_generate,
+    ("fixtures", "show"): _fixtures_show,
+    ("demo", None): _demo,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        _COMMANDS[(args.stage, getattr(args, "cmd", None))](args)
+    except AsmgraspError as exc:
+        print(f"asmgrasp: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("asmgrasp: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""Helpers for dataclass configs: range checks on construction and overrides from a TOML file.
+
+Configs are frozen dataclasses whose defaults run on a laptop; each checks itself in
+``__post_init__`` with these helpers, so a bad value fails at once with a message naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, TypeVar
+
+from asmgrasp.errors import ConfigError
+
+T = TypeVar("T")
+
+
+def check_range(
+    owner: str, name: str, value: object, lower: float, upper: float, *, integer: bool = False
+) -> tuple[float, float]:
+    """Check that ``value`` is a (min, max) pair with lower <= min <= max <= upper."""
+    kind = "integers" if integer else "numbers"
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise ConfigError(f"{owner}.{name} must be a [min, max] pair of {kind}, got {value!r}")
+    lo, hi = value
+    for v in (lo, hi):
+        ok = isinstance(v, int) if integer else isinstance(v, (int, float))
+        if isinstance(v, bool) or not ok or not math.isfinite(v):
+            raise ConfigError(f"{owner}.{name} must be a [min, max] pair of {kind}, got {value!r}")
+    if not lower <= lo <= hi <= upper:
+        raise ConfigError(
+            f"{owner}.{name} = [{lo}, {hi}] is out of range: expected {lower} <= min <= max <= {upper}"
+        )
+    return float(lo), float(hi)
+
+
+def check_value(owner: str, name: str, value: object, lower: float, upper: float) -> float:
+    """Check that ``value`` is a finite number in [lower, upper]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{owner}.{name} must be a number, got {value!r}")
+    if not lower <= value <= upper:
+        raise ConfigError(f"{owner}.{name} = {value} is out of range: expected {lower} <= value <= {upper}")
+    return float(value)
+
+
+def from_overrides(cls: type[T], overrides: dict[str, Any]) -> T:
+    """Build config ``cls`` from its defaults and ``overrides`` (unknown keys are an error)."""
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ConfigError(f"{cls.__name__} has no option {unknown[0]!r}; expected one of {sorted(names)}")
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    try:
+        return cls(**values)
+    except TypeError as exc:
+        raise ConfigError(f"{cls.__name__}: {exc}") from None
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML config file."""
+    p = Path(path)
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"config file {str(p)!r} does not exist") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {str(p)!r} is not valid TOML: {exc}") from None

@@ -1,0 +1,173 @@
+"""The assembly fixtures: peg board (gears), corners (brackets), slots (shapes).
+
+Each fixture is a static solid made of convex prisms, like a part, with named *targets*: the pose
+(in the fixture frame: z up, the table top at z = 0) that a part's insertion frame must reach for
+the assembly to be complete.
+
+* Peg board (paper section 3.1): 6 vertical pegs of diameter 3, 4, 4.5, 5, 5.5, 6 mm, Peg #1-6; a
+  higher ID leaves less clearance in the gear's 6.3 mm hole. Each peg is a 48-gon *inscribed* in
+  its nominal circle, so the clearance is never less than nominal (as the hole is never narrower).
+* Corners: an inside 90 degree corner formed by two walls; four of them, whose bisectors point
+  at 0, 90, 180 and 270 degrees. A corner's target frame is at its inside vertex on the table,
+  x along the bisector into the open side, which is where the bracket's insertion frame goes.
+* Slots: for one shape, 4 pockets of depth 10 mm whose outline is the shape's footprint grown by
+  half the clearance on each side; Slot #1-4 = total clearance 9, 6, 4, 3 mm (the problem
+  statement's values; the paper's generation section gives 4-10 mm). The clearance is recorded.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+
+from asmgrasp.errors import InputError
+from asmgrasp.parts import geometry2d as g2
+from asmgrasp.parts.part import Part, _rounded, json_bytes, stl_bytes, write_atomic
+from asmgrasp.parts.shape import footprint
+from asmgrasp.parts.solid import Prism, TriMesh, extrude, union_mesh
+from asmgrasp.parts.validate import Slab, check_solid
+from asmgrasp.types import Pose, wrap_angle
+
+#: Peg diameters of Peg #1-6, m (paper section 3.1).
+PEG_DIAMETERS = (0.003, 0.004, 0.0045, 0.005, 0.0055, 0.006)
+#: Total clearance of Slot #1-4, m.
+SLOT_CLEARANCES = (0.009, 0.006, 0.004, 0.003)
+#: Pocket depth, m.
+SLOT_DEPTH = 0.010
+
+
+@dataclass(frozen=True, eq=False)
+class Target:
+    """Where a part's insertion frame goes: ``pose`` in the fixture frame."""
+
+    name: str
+    pose: Pose
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "pose": _rounded(self.pose.to_json()), **_rounded(self.info)}
+
+
+@dataclass(frozen=True, eq=False)
+class Fixture:
+    """A static assembly fixture (see the module docstring)."""
+
+    name: str
+    kind: str
+    params: dict[str, Any]
+    pieces: tuple[Prism, ...]
+    mesh: TriMesh
+    targets: tuple[Target, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "units": "SI: metres, radians",
+            "frame": "fixture frame: z up, table top at z=0",
+            "params": _rounded(self.params),
+            "targets": [t.to_json() for t in self.targets],
+            "pieces": [_rounded(p.vertices().tolist()) for p in self.pieces],
+        }
+
+
+def _build(
+    name: str, kind: str, params: dict[str, Any], pieces: list[Prism], design: list[Slab], targets: list[Target], bodies: int = 1
+) -> Fixture:
+    mesh = union_mesh(pieces)
+    check_solid(pieces, mesh, design, components=bodies)
+    return Fixture(name, kind, params, tuple(pieces), mesh, tuple(targets))
+
+
+def peg_board(spacing: float = 0.08, peg_height: float = 0.030, base_thickness: float = 0.010) -> Fixture:
+    """Six pegs in a row along x, ``spacing`` apart (room for an 70 mm gear on each)."""
+    n = len(PEG_DIAMETERS)
+    length = spacing * n
+    base = g2.quantize(np.array([[-length / 2, -spacing / 2], [length / 2, -spacing / 2], [length / 2, spacing / 2], [-length / 2, spacing / 2]]))
+    pieces = extrude(base, None, 0.0, base_thickness)
+    design = [Slab(shapely.Polygon(base), 0.0, base_thickness)]
+    targets = []
+    for k, d in enumerate(PEG_DIAMETERS):
+        x = (k - (n - 1) / 2) * spacing
+        ring = g2.quantize(g2.regular_polygon(48, d / 2, center=(x, 0.0)))
+        pieces.append(Prism(ring, base_thickness, base_thickness + peg_height))
+        design.append(Slab(shapely.Polygon(ring), base_thickness, base_thickness + peg_height))
+        targets.append(
+            Target(f"peg_{k + 1}", Pose((x, 0.0, base_thickness)), {"id": k + 1, "diameter": d, "top": base_thickness + peg_height})
+        )
+    params = {"spacing": spacing, "peg_height": peg_height, "base_thickness": base_thickness, "peg_diameters": list(PEG_DIAMETERS)}
+    return _build("peg_board", "pegs", params, pieces, design, targets)
+
+
+def corners(spacing: float = 0.30, wall_length: float = 0.12, wall_thickness: float = 0.010, wall_height: float = 0.020) -> Fixture:
+    """Four inside corners, bisectors at 0/90/180/270 degrees, on a square ``spacing`` apart."""
+    pieces: list[Prism] = []
+    design: list[Slab] = []
+    targets = []
+    for k in range(4):
+        yaw = wrap_angle(k * math.pi / 2)
+        origin = np.array([(k % 2 - 0.5) * spacing, (k // 2 - 0.5) * spacing])
+        # In a frame turned by yaw - 45 deg the inside faces run along +X and -Y from the vertex and
+        # the opening is X > 0, Y < 0; wall 1 reaches back over wall 2's end so the two share a face
+        # (the vertex (0, 0) is kept on wall 1 so both hold that face's exact corners).
+        wall1 = np.array([[-wall_thickness, 0.0], [0.0, 0.0], [wall_length, 0.0], [wall_length, wall_thickness], [-wall_thickness, wall_thickness]])
+        wall2 = np.array([[-wall_thickness, -wall_length], [0.0, -wall_length], [0.0, 0.0], [-wall_thickness, 0.0]])
+        c, s = math.cos(yaw + math.pi / 4), math.sin(yaw + math.pi / 4)
+        rot = np.array([[c, -s], [s, c]])
+        for wall in (wall1, wall2):
+            ring = g2.quantize(wall @ rot.T + origin)
+            pieces.append(Prism(ring, 0.0, wall_height))
+            design.append(Slab(shapely.Polygon(ring), 0.0, wall_height))
+        targets.append(Target(f"corner_{k}", Pose.planar(float(origin[0]), float(origin[1]), yaw), {"id": k, "yaw": yaw}))
+    params = {"spacing": spacing, "wall_length": wall_length, "wall_thickness": wall_thickness, "wall_height": wall_height}
+    return _build("corners", "corners", params, pieces, design, targets, bodies=4)
+
+
+def slots(shape: Part, margin: float = 0.015, floor: float = 0.005) -> Fixture:
+    """A block with the 4 pockets of ``shape`` (Slot #1-4), side by side along x."""
+    if shape.family != "shape":
+        raise InputError(f"slots are made for shapes, got a {shape.family!r} part ({shape.name})")
+    fp = footprint(shape)
+    grown = [fp.buffer(c / 2, join_style="mitre", mitre_limit=10.0) for c in SLOT_CLEARANCES]
+    lo = np.min([g.bounds[:2] for g in grown], axis=0)
+    hi = np.max([g.bounds[2:] for g in grown], axis=0)
+    cell = hi - lo + margin
+    n = len(SLOT_CLEARANCES)
+    block_lo = np.array([-n * cell[0] / 2 - margin / 2, -cell[1] / 2 - margin / 2])
+    block_hi = -block_lo
+    block = g2.quantize(np.array([block_lo, [block_hi[0], block_lo[1]], block_hi, [block_lo[0], block_hi[1]]]))
+    holes, targets = [], []
+    for k, (c, g) in enumerate(zip(SLOT_CLEARANCES, grown, strict=True)):
+        offset = g2.quantize(np.array([(k - (n - 1) / 2) * cell[0], 0.0]))
+        ring = g2.quantize(g2.ccw(np.asarray(g.exterior.coords)[:-1]) + offset)
+        holes.append(ring)
+        p = np.asarray(shape.insertion_frame.position)
+        targets.append(
+            Target(f"slot_{k + 1}", Pose((float(offset[0] + p[0]), float(offset[1] + p[1]), floor + float(p[2]))),
+                   {"id": k + 1, "clearance": c, "part_origin": [float(offset[0]), float(offset[1]), floor]})
+        )
+    pieces = extrude(block, None, 0.0, floor) + extrude(block, holes, floor, floor + SLOT_DEPTH)
+    frame = shapely.Polygon(block, [h[::-1] for h in holes])
+    design = [Slab(shapely.Polygon(block), 0.0, floor), Slab(frame, floor, floor + SLOT_DEPTH)]
+    params = {"shape": shape.name, "clearances": list(SLOT_CLEARANCES), "depth": SLOT_DEPTH, "floor": floor, "margin": margin,
+              "note": "clearance = total (both sides); the paper's generation section gives 4-10 mm"}
+    return _build(f"slots_{shape.name}", "slots", params, pieces, design, targets)
+
+
+
+def write_fixture(fixture: Fixture, out_dir: Path) -> Path:
+    """Write ``<name>.stl``, ``<name>.xml`` (a static body) and, last, ``<name>.json``."""
+    from asmgrasp.parts.mjcf import body_mjcf
+
+    out = Path(out_dir)
+    write_atomic(out / f"{fixture.name}.stl", stl_bytes(fixture.mesh, fixture.name))
+    xml = body_mjcf(fixture.name, fixture.pieces, free=False, rgba="0.35 0.45 0.35 1")
+    write_atomic(out / f"{fixture.name}.xml", xml.encode("utf-8"))
+    path = out / f"{fixture.name}.json"
+    write_atomic(path, json_bytes(fixture.to_json()))
+    return path

@@ -1,0 +1,234 @@
+"""The part: the central type of the parts stage, and its files.
+
+A :class:`Part` is a rigid solid made of non-overlapping convex prisms (what the simulator
+collides), with its watertight boundary mesh, its insertion frame and the parameters it was
+generated from. All coordinates are metres in the part frame (see :mod:`asmgrasp.types`): z up,
+bottom face at z = 0, the bounding-box centre (the geometric centre) on the z axis.
+
+Files of part ``i`` of a family (``<family>_<i:05d>``):
+
+* ``.json``: the part (schema :data:`SCHEMA_VERSION`; keys in :meth:`Part.to_json`), written last,
+  so its presence marks a complete part;
+* ``.stl``: the watertight mesh, binary STL, metres;
+* ``.xml``: MJCF of the part as a free body made of its convex pieces.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from asmgrasp.errors import GeometryError, InputError
+from asmgrasp.parts.solid import Prism, TriMesh, bounds, center_of_mass, total_volume
+from asmgrasp.types import Pose
+
+Array = NDArray[np.float64]
+
+SCHEMA_VERSION = 1
+
+#: Nominal density of the MJCF file, kg/m^3: PLA/ABS as the paper's 3D-printed parts. The
+#: simulator draws the actual density per trial from its noise model.
+NOMINAL_DENSITY = 1200.0
+
+#: Decimal places of metre values in JSON (1 nm): files do not depend on last-bit float noise.
+JSON_DECIMALS = 9
+
+
+def part_name(family: str, index: int) -> str:
+    return f"{family}_{index:05d}"
+
+
+@dataclass(frozen=True, eq=False)
+class Part:
+    """A generated (or loaded) part.
+
+    Attributes:
+        family: "bracket", "gear" or "shape".
+        seed, index: with the family, all that determines the part.
+        params: the generator's parameters (SI units), JSON-compatible.
+        pieces: non-overlapping convex prisms whose union is the solid.
+        mesh: watertight boundary mesh of the union.
+        insertion_frame: pose of the insertion frame in the part frame.
+        resamples: how many drafts the generator rejected before this one.
+    """
+
+    family: str
+    seed: int
+    index: int
+    params: dict[str, Any]
+    pieces: tuple[Prism, ...]
+    mesh: TriMesh
+    insertion_frame: Pose
+    resamples: int = 0
+    volume: float = field(init=False)
+    center_of_mass: Array = field(init=False)
+    bbox: tuple[Array, Array] = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "volume", total_volume(self.pieces))
+        object.__setattr__(self, "center_of_mass", center_of_mass(self.pieces))
+        object.__setattr__(self, "bbox", bounds(self.pieces))
+
+    @property
+    def name(self) -> str:
+        return part_name(self.family, self.index)
+
+    @property
+    def geometric_center(self) -> Array:
+        """Centre of the axis-aligned bounding box, metres, part frame."""
+        lo, hi = self.bbox
+        return 0.5 * (lo + hi)
+
+    @property
+    def size(self) -> Array:
+        lo, hi = self.bbox
+        return hi - lo
+
+    def to_json(self) -> dict[str, Any]:
+        lo, hi = self.bbox
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "units": "SI: metres, radians, kg/m^3",
+            "frame": "part frame: z up, bottom face at z=0, bounding-box centre on the z axis",
+            "family": self.family,
+            "seed": self.seed,
+            "index": self.index,
+            "name": self.name,
+            "resamples": self.resamples,
+            "params": _rounded(self.params),
+            "insertion_frame": _rounded(self.insertion_frame.to_json()),
+            "geometric_center": _rounded(self.geometric_center.tolist()),
+            "bbox": {"min": _rounded(lo.tolist()), "max": _rounded(hi.tolist())},
+            "volume": round(self.volume, 15),
+            "center_of_mass": _rounded(self.center_of_mass.tolist()),
+            "nominal_density": NOMINAL_DENSITY,
+            "mesh": f"{self.name}.stl",
+            "mjcf": f"{self.name}.xml",
+            "pieces": [_rounded(p.vertices().tolist()) for p in self.pieces],
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], mesh: TriMesh) -> Part:
+        try:
+            if data.get("schema_version") != SCHEMA_VERSION:
+                raise InputError(
+                    f"part schema_version {data.get('schema_version')!r} is not supported; expected {SCHEMA_VERSION}"
+                )
+            pieces = tuple(Prism.from_vertices(np.asarray(v, dtype=np.float64)) for v in data["pieces"])
+            return cls(
+                family=str(data["family"]),
+                seed=int(data["seed"]),
+                index=int(data["index"]),
+                params=dict(data["params"]),
+                pieces=pieces,
+                mesh=mesh,
+                insertion_frame=Pose.from_json(data["insertion_frame"]),
+                resamples=int(data.get("resamples", 0)),
+            )
+        except (KeyError, TypeError, ValueError, GeometryError) as exc:
+            if isinstance(exc, InputError):
+                raise
+            raise InputError(f"not a valid part file: {exc}") from exc
+
+
+def _rounded(value: Any) -> Any:
+    if isinstance(value, float):
+        r = round(value, JSON_DECIMALS)
+        return 0.0 if r == 0.0 else r  # no "-0.0"
+    if isinstance(value, (list, tuple)):
+        return [_rounded(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, np.floating):
+        return _rounded(float(value))
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+# --- files -------------------------------------------------------------------------------------
+
+
+def stl_bytes(mesh: TriMesh, name: str) -> bytes:
+    """Binary STL (float32, metres) with a fixed header, so equal meshes give equal bytes."""
+    header = f"asmgrasp {name} (metres)".encode("ascii")[:80].ljust(80, b" ")
+    v = mesh.vertices[mesh.faces].astype(np.float32)
+    normals = mesh.face_normals().astype(np.float32)
+    rec = np.zeros(len(mesh.faces), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    rec["n"] = normals
+    rec["v"] = v
+    return header + struct.pack("<I", len(mesh.faces)) + rec.tobytes()
+
+
+def read_stl(path: Path) -> TriMesh:
+    """Read a binary STL written by :func:`stl_bytes`, merging exactly equal vertices."""
+    data = path.read_bytes()
+    if len(data) < 84:
+        raise InputError(f"{path}: not a binary STL (only {len(data)} bytes)")
+    (count,) = struct.unpack("<I", data[80:84])
+    if len(data) != 84 + 50 * count:
+        raise InputError(f"{path}: binary STL says {count} triangles but has {len(data)} bytes")
+    rec = np.frombuffer(data[84:], dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    tri = rec["v"].reshape(-1, 3).astype(np.float64)
+    verts, inverse = np.unique(tri, axis=0, return_inverse=True)
+    return TriMesh(verts, inverse.reshape(-1, 3).astype(np.int64))
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write bytes to ``path`` via a temporary file and a rename: readers never see half a file."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def json_bytes(data: dict[str, Any]) -> bytes:
+    return (json.dumps(data, indent=1, allow_nan=False) + "\n").encode("utf-8")
+
+
+def write_part(part: Part, out_dir: Path) -> Path:
+    """Write the part's .stl, .xml and (last) .json into ``out_dir``; returns the JSON path."""
+    from asmgrasp.parts.mjcf import part_mjcf  # local: mjcf imports this module
+
+    out_dir = Path(out_dir)
+    write_atomic(out_dir / f"{part.name}.stl", stl_bytes(part.mesh, part.name))
+    write_atomic(out_dir / f"{part.name}.xml", part_mjcf(part).encode("utf-8"))
+    path = out_dir / f"{part.name}.json"
+    write_atomic(path, json_bytes(part.to_json()))
+    return path
+
+
+def load_part(path: str | os.PathLike[str]) -> Part:
+    """Load a part from its JSON file (the mesh from the STL beside it)."""
+    p = Path(path)
+    if p.suffix != ".json":
+        raise InputError(f"a part file must be a .json file, got {str(p)!r}")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"part file {str(p)!r} does not exist") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"part file {str(p)!r} is not JSON: {exc}") from None
+    if not isinstance(data, dict) or "pieces" not in data:
+        raise InputError(f"{str(p)!r} is not a part file: expected a JSON object with 'pieces'")
+    mesh_path = p.with_name(str(data.get("mesh", p.with_suffix(".stl").name)))
+    if not mesh_path.is_file():
+        raise InputError(f"part file {str(p)!r}: its mesh {str(mesh_path)!r} is missing")
+    return Part.from_json(data, read_stl(mesh_path))
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    return (math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0))

@@ -1,0 +1,111 @@
+"""Pictures of parts and fixtures for a person to look at (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; never needs a screen
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+
+from asmgrasp.parts.part import Part, write_atomic  # noqa: E402
+from asmgrasp.parts.solid import TriMesh  # noqa: E402
+from asmgrasp.types import Pose  # noqa: E402
+
+_LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+_COLORS = {"bracket": (0.55, 0.65, 0.85), "gear": (0.85, 0.7, 0.45), "shape": (0.6, 0.8, 0.6), "fixture": (0.6, 0.6, 0.6)}
+
+
+def _draw_mesh(ax: object, mesh: TriMesh, color: tuple[float, float, float]) -> None:
+    tris = mesh.vertices[mesh.faces] * 1e3  # mm
+    shade = 0.45 + 0.55 * np.clip(mesh.face_normals() @ _LIGHT, 0.0, 1.0)
+    colors = np.clip(np.outer(shade, color), 0.0, 1.0)
+    ax.add_collection3d(Poly3DCollection(tris, facecolors=colors, edgecolors=(0, 0, 0, 0.15), linewidths=0.2))  # type: ignore[attr-defined]
+
+
+def _draw_frame(ax: object, pose: Pose, length: float) -> None:
+    origin = np.asarray(pose.position) * 1e3
+    rot = pose.rotation_matrix()
+    for axis, color in zip(range(3), ("red", "green", "blue"), strict=True):
+        tip = origin + rot[:, axis] * length * 1e3
+        ax.plot(*zip(origin, tip, strict=True), color=color, linewidth=2.0, zorder=10)  # type: ignore[attr-defined]
+    ax.scatter(*origin, color="black", s=12, zorder=11)  # type: ignore[attr-defined]
+
+
+def _frame_axes(ax: object, lo: np.ndarray, hi: np.ndarray, elev: float, azim: float) -> None:
+    centre, half = (lo + hi) / 2 * 1e3, max(float((hi - lo).max()) / 2 * 1e3, 5.0)
+    ax.set_xlim(centre[0] - half, centre[0] + half)  # type: ignore[attr-defined]
+    ax.set_ylim(centre[1] - half, centre[1] + half)  # type: ignore[attr-defined]
+    ax.set_zlim(centre[2] - half, centre[2] + half)  # type: ignore[attr-defined]
+    ax.set_box_aspect((1, 1, 1))  # type: ignore[attr-defined]
+    ax.set_proj_type("ortho")  # type: ignore[attr-defined]
+    ax.view_init(elev=elev, azim=azim)  # type: ignore[attr-defined]
+    ax.tick_params(labelsize=5, pad=0)  # type: ignore[attr-defined]
+
+
+def _caption(part: Part) -> str:
+    size = part.size * 1e3
+    p = part.params
+    if part.family == "bracket":
+        extra = f"{p['style']}, {'convex' if p['convex'] else 'concave'}, {len(p['plate'])} v, {len(p['walls'])} walls"
+    elif part.family == "gear":
+        extra = f"{len(p['layers'])} layers, " + "/".join(str(layer["vertices"]) for layer in p["layers"]) + " v"
+    else:
+        extra = f"{len(p['cuboids'])} cuboids"
+    return f"{part.name}: {extra}\n{size[0]:.0f}x{size[1]:.0f}x{size[2]:.0f} mm, {len(part.pieces)} pieces"
+
+
+def contact_sheet(parts: Sequence[Part], out: Path, columns: int = 4) -> Path:
+    """A grid with a top and an oblique view of each part; the insertion frame drawn as axes
+    (x red, y green, z blue)."""
+    rows = max(1, math.ceil(len(parts) / columns))
+    fig = plt.figure(figsize=(columns * 4.2, rows * 2.3), dpi=110)
+    for k, part in enumerate(parts):
+        lo, hi = part.bbox
+        color = _COLORS.get(part.family, _COLORS["fixture"])
+        axis_len = 0.4 * float(max(part.size[:2].min(), 0.02))
+        for view, (elev, azim) in enumerate(((90.0, -90.0), (28.0, -55.0))):
+            ax = fig.add_subplot(rows, columns * 2, 2 * k + view + 1, projection="3d")
+            _draw_mesh(ax, part.mesh, color)
+            _draw_frame(ax, part.insertion_frame, axis_len)
+            _frame_axes(ax, lo, hi, elev, azim)
+            if view == 0:
+                ax.set_title(_caption(part), fontsize=6, loc="left")
+    fig.suptitle("asmgrasp parts (mm; insertion frame: x red, y green, z blue)", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def fixtures_sheet(fixtures: Sequence[object], out: Path) -> Path:
+    """An oblique and a top view of each fixture with its target frames."""
+    fig = plt.figure(figsize=(8.4, 3.4 * len(fixtures)), dpi=110)
+    for k, fx in enumerate(fixtures):
+        lo, hi = fx.mesh.vertices.min(axis=0), fx.mesh.vertices.max(axis=0)  # type: ignore[attr-defined]
+        for view, (elev, azim) in enumerate(((90.0, -90.0), (35.0, -60.0))):
+            ax = fig.add_subplot(len(fixtures), 2, 2 * k + view + 1, projection="3d")
+            _draw_mesh(ax, fx.mesh, _COLORS["fixture"])  # type: ignore[attr-defined]
+            for target in fx.targets:  # type: ignore[attr-defined]
+                _draw_frame(ax, target.pose, 0.02)
+            _frame_axes(ax, lo, hi, elev, azim)
+            if view == 0:
+                names = ", ".join(t.name for t in fx.targets)  # type: ignore[attr-defined]
+                ax.set_title(f"{fx.name}: {names}", fontsize=7, loc="left")  # type: ignore[attr-defined]
+    fig.suptitle("asmgrasp fixtures (mm; target frames: x red, y green, z blue)", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def _save(fig: object, out: Path) -> Path:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")  # type: ignore[attr-defined]
+    plt.close(fig)  # type: ignore[arg-type]
+    out = Path(out)
+    write_atomic(out, buf.getvalue())
+    return out
