@@ -127,7 +127,7 @@ class Grasp:
         values = _finite("grasp (gx, gy, gz, gtheta)", [self.gx, self.gy, self.gz, self.gtheta], (4,))
         if not -math.pi / 2.0 <= values[3] < math.pi / 2.0:
             raise InputError(
-                f"grasp gtheta must be in [-pi/2, pi/2), got {values[3]!r}; use Grasp.wrapped()"
+                f"grasp gtheta must be in [-pi/2, pi/2), got {float(values[3])!r}; use Grasp.wrapped()"
             )
 
     @classmethod
@@ -158,7 +158,7 @@ class Displacement:
     def __post_init__(self) -> None:
         values = _finite("displacement (dx, dy, dz, dtheta)", [self.dx, self.dy, self.dz, self.dtheta], (4,))
         if not -math.pi < values[3] <= math.pi:
-            raise InputError(f"displacement dtheta must be in (-pi, pi], got {values[3]!r}")
+            raise InputError(f"displacement dtheta must be in (-pi, pi], got {float(values[3])!r}")
 
     @classmethod
     def zero(cls) -> Displacement:

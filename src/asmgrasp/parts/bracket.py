@@ -40,6 +40,9 @@ from asmgrasp.types import Pose
 STYLES = ("rectilinear", "convex", "concave")
 #: The corner's angle must be this close to 90 degrees (issue 2).
 CORNER_TOL_DEG = 0.1
+#: Walls are convex to within the 10 nm coordinate grid (a shared corner may sit a grid step
+#: inside a straight face); relative cross-product tolerance.
+CONVEX_TOL = 1e-5
 
 
 @dataclass(frozen=True)
@@ -176,33 +179,57 @@ def _intersect(p: np.ndarray, d: np.ndarray, q: np.ndarray, e: np.ndarray) -> np
 
 
 def wall_footprints(poly: np.ndarray, walls: dict[int, float], thickness: float) -> dict[int, np.ndarray]:
-    """Footprint quad of each wall ``{edge index: height}``, counter-clockwise, non-overlapping."""
+    """Footprint quad of each wall ``{edge index: height}``, counter-clockwise, non-overlapping.
+
+    Each corner of a quad is the meeting point of two named lines (an edge's outer line, its
+    inner line at the wall thickness, or a square end), computed once per pair, so two walls that
+    share a corner get bit-identical coordinates.
+    """
     n = len(poly)
     reflex = g2.turn_cross(poly) < 0
     direction = np.roll(poly, -1, axis=0) - poly
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     normal = np.stack([-direction[:, 1], direction[:, 0]], axis=1)  # inward (left of a CCW edge)
+    lines: dict[tuple[str, int], tuple[np.ndarray, np.ndarray]] = {}
+    for k in range(n):
+        lines[("outer", k)] = (poly[k], direction[k])
+        lines[("inner", k)] = (poly[k] + thickness * normal[k], direction[k])
+    meets: dict[tuple[tuple[str, int], tuple[str, int]], np.ndarray] = {}
+
+    def meet(a: tuple[str, int], b: tuple[str, int]) -> np.ndarray:
+        key = (min(a, b), max(a, b))
+        if key not in meets:
+            (p, d), (q, e) = lines[key[0]], lines[key[1]]
+            meets[key] = g2.quantize(_intersect(p, d, q, e))
+        return meets[key]
 
     def owns(i: int, j: int) -> bool:  # does wall i own the corner it shares with wall j?
         return (walls[i], -i) > (walls[j], -j)
 
-    quads = {}
+    ends: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+    owned: dict[tuple[int, int], np.ndarray] = {}  # (owner, which end) -> inner corner of the cut wall
     for i in walls:
-        outer, inner = poly[i], poly[i] + thickness * normal[i]
-        ends = []
-        for vertex, other in ((i, (i - 1) % n), ((i + 1) % n, (i + 1) % n)):
+        ends[i] = []
+        for side, (vertex, other) in enumerate(((i, (i - 1) % n), ((i + 1) % n, (i + 1) % n))):
             if reflex[vertex]:
                 if other in walls:
                     raise ValidationError("two walls meet at a reflex corner")
-                cut_p, cut_d = poly[vertex], normal[i]
+                lines[("square", vertex)] = (poly[vertex], normal[i])
+                cut = ("square", vertex)
             elif other in walls and owns(other, i):
-                cut_p, cut_d = poly[other] + thickness * normal[other], direction[other]
+                cut = ("inner", other)
+                owned[(other, 1 - side)] = meet(("inner", i), cut)
             else:
-                cut_p, cut_d = poly[vertex], direction[other]
-            ends.append((_intersect(outer, direction[i], cut_p, cut_d), _intersect(inner, direction[i], cut_p, cut_d)))
-        (o0, i0), (o1, i1) = ends
-        quad = g2.quantize(np.array([o0, o1, i1, i0]))
-        if not g2.is_convex(quad) or g2.signed_area(quad) <= 0:
+                cut = ("outer", other)
+            ends[i].append((meet(("outer", i), cut), meet(("inner", i), cut)))
+    quads = {}
+    for i in walls:
+        (o0, i0), (o1, i1) = ends[i]
+        # The inner corner of a wall that stops against this one lies on this wall's inner face;
+        # keeping it as a vertex makes the two walls share that face exactly (no 10 nm gap).
+        extra = [owned[(i, side)] for side in (1, 0) if (i, side) in owned]
+        quad = np.array([o0, o1, i1, *extra, i0])
+        if not g2.is_convex(quad, CONVEX_TOL) or g2.signed_area(quad) <= 0:
             raise ValidationError(f"wall on edge {i} degenerates (edge too short for its neighbours)")
         quads[i] = quad
     return quads

@@ -38,14 +38,42 @@ def _draw_frame(ax: object, pose: Pose, length: float) -> None:
 
 
 def _frame_axes(ax: object, lo: np.ndarray, hi: np.ndarray, elev: float, azim: float) -> None:
-    centre, half = (lo + hi) / 2 * 1e3, max(float((hi - lo).max()) / 2 * 1e3, 5.0)
-    ax.set_xlim(centre[0] - half, centre[0] + half)  # type: ignore[attr-defined]
-    ax.set_ylim(centre[1] - half, centre[1] + half)  # type: ignore[attr-defined]
-    ax.set_zlim(centre[2] - half, centre[2] + half)  # type: ignore[attr-defined]
-    ax.set_box_aspect((1, 1, 1))  # type: ignore[attr-defined]
+    """True-scale axes around the box [lo, hi] (m), drawn in mm."""
+    pad = 0.04 * float((hi - lo).max())
+    lo_mm, hi_mm = (lo - pad) * 1e3, (hi + pad) * 1e3
+    ax.set_xlim(lo_mm[0], hi_mm[0])  # type: ignore[attr-defined]
+    ax.set_ylim(lo_mm[1], hi_mm[1])  # type: ignore[attr-defined]
+    ax.set_zlim(lo_mm[2], hi_mm[2])  # type: ignore[attr-defined]
+    ax.set_box_aspect(tuple(hi_mm - lo_mm))  # type: ignore[attr-defined]
     ax.set_proj_type("ortho")  # type: ignore[attr-defined]
     ax.view_init(elev=elev, azim=azim)  # type: ignore[attr-defined]
     ax.tick_params(labelsize=5, pad=0)  # type: ignore[attr-defined]
+
+
+def _draw_top(ax: object, mesh: TriMesh, frames: Sequence[Pose], axis_len: float) -> None:
+    """Top view as a height map: upward faces coloured by height, frames as x (red) / y (green)."""
+    from matplotlib.collections import PolyCollection
+
+    up = mesh.face_normals()[:, 2] > 0.5
+    tris = mesh.vertices[mesh.faces[up]] * 1e3
+    heights = tris[:, :, 2].mean(axis=1)
+    order = np.argsort(heights)
+    coll = PolyCollection(tris[order, :, :2], array=heights[order], cmap="viridis", edgecolors="face", linewidths=0.3)
+    ax.add_collection(coll)  # type: ignore[attr-defined]
+    ax.figure.colorbar(coll, ax=ax, shrink=0.7, pad=0.02).ax.tick_params(labelsize=5)  # type: ignore[attr-defined]
+    for pose in frames:
+        origin = np.asarray(pose.position[:2]) * 1e3
+        rot = pose.rotation_matrix()
+        for axis, color in ((0, "red"), (1, "green")):
+            ax.annotate("", xy=origin + rot[:2, axis] * axis_len * 1e3, xytext=origin,  # type: ignore[attr-defined]
+                        arrowprops={"arrowstyle": "->", "color": color, "lw": 1.5})
+        ax.plot(*origin, "o", color="black", markersize=3)  # type: ignore[attr-defined]
+    lo, hi = mesh.vertices.min(axis=0) * 1e3, mesh.vertices.max(axis=0) * 1e3
+    pad = 0.05 * float((hi - lo)[:2].max())
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)  # type: ignore[attr-defined]
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)  # type: ignore[attr-defined]
+    ax.set_aspect("equal")  # type: ignore[attr-defined]
+    ax.tick_params(labelsize=5)  # type: ignore[attr-defined]
 
 
 def _caption(part: Part) -> str:
@@ -64,18 +92,18 @@ def contact_sheet(parts: Sequence[Part], out: Path, columns: int = 4) -> Path:
     """A grid with a top and an oblique view of each part; the insertion frame drawn as axes
     (x red, y green, z blue)."""
     rows = max(1, math.ceil(len(parts) / columns))
-    fig = plt.figure(figsize=(columns * 4.2, rows * 2.3), dpi=110)
+    fig = plt.figure(figsize=(columns * 4.6, rows * 2.4), dpi=110)
     for k, part in enumerate(parts):
         lo, hi = part.bbox
         color = _COLORS.get(part.family, _COLORS["fixture"])
         axis_len = 0.4 * float(max(part.size[:2].min(), 0.02))
-        for view, (elev, azim) in enumerate(((90.0, -90.0), (28.0, -55.0))):
-            ax = fig.add_subplot(rows, columns * 2, 2 * k + view + 1, projection="3d")
-            _draw_mesh(ax, part.mesh, color)
-            _draw_frame(ax, part.insertion_frame, axis_len)
-            _frame_axes(ax, lo, hi, elev, azim)
-            if view == 0:
-                ax.set_title(_caption(part), fontsize=6, loc="left")
+        top = fig.add_subplot(rows, columns * 2, 2 * k + 1)
+        _draw_top(top, part.mesh, [part.insertion_frame], axis_len)
+        top.set_title(_caption(part), fontsize=6, loc="left")
+        ax = fig.add_subplot(rows, columns * 2, 2 * k + 2, projection="3d")
+        _draw_mesh(ax, part.mesh, color)
+        _draw_frame(ax, part.insertion_frame, axis_len)
+        _frame_axes(ax, lo, hi, 28.0, -55.0)
     fig.suptitle("asmgrasp parts (mm; insertion frame: x red, y green, z blue)", fontsize=9)
     fig.tight_layout()
     return _save(fig, out)
@@ -83,18 +111,21 @@ def contact_sheet(parts: Sequence[Part], out: Path, columns: int = 4) -> Path:
 
 def fixtures_sheet(fixtures: Sequence[object], out: Path) -> Path:
     """An oblique and a top view of each fixture with its target frames."""
-    fig = plt.figure(figsize=(8.4, 3.4 * len(fixtures)), dpi=110)
+    fig = plt.figure(figsize=(11.0, 3.6 * len(fixtures)), dpi=110)
     for k, fx in enumerate(fixtures):
         lo, hi = fx.mesh.vertices.min(axis=0), fx.mesh.vertices.max(axis=0)  # type: ignore[attr-defined]
-        for view, (elev, azim) in enumerate(((90.0, -90.0), (35.0, -60.0))):
-            ax = fig.add_subplot(len(fixtures), 2, 2 * k + view + 1, projection="3d")
-            _draw_mesh(ax, fx.mesh, _COLORS["fixture"])  # type: ignore[attr-defined]
-            for target in fx.targets:  # type: ignore[attr-defined]
-                _draw_frame(ax, target.pose, 0.02)
-            _frame_axes(ax, lo, hi, elev, azim)
-            if view == 0:
-                names = ", ".join(t.name for t in fx.targets)  # type: ignore[attr-defined]
-                ax.set_title(f"{fx.name}: {names}", fontsize=7, loc="left")  # type: ignore[attr-defined]
+        top = fig.add_subplot(len(fixtures), 2, 2 * k + 1)
+        _draw_top(top, fx.mesh, [t.pose for t in fx.targets], 0.02)  # type: ignore[attr-defined]
+        for t in fx.targets:  # type: ignore[attr-defined]
+            label = t.name + (f" ({t.info['diameter'] * 1e3:g} mm)" if "diameter" in t.info else "")
+            label += f" ({t.info['clearance'] * 1e3:g} mm)" if "clearance" in t.info else ""
+            top.text(t.pose.position[0] * 1e3, t.pose.position[1] * 1e3 - 8, label, fontsize=5, ha="center", va="top")
+        top.set_title(f"{fx.name} (top, height in mm)", fontsize=7, loc="left")  # type: ignore[attr-defined]
+        ax = fig.add_subplot(len(fixtures), 2, 2 * k + 2, projection="3d")
+        _draw_mesh(ax, fx.mesh, _COLORS["fixture"])  # type: ignore[attr-defined]
+        for target in fx.targets:  # type: ignore[attr-defined]
+            _draw_frame(ax, target.pose, 0.02)
+        _frame_axes(ax, lo, hi, 35.0, -60.0)
     fig.suptitle("asmgrasp fixtures (mm; target frames: x red, y green, z blue)", fontsize=9)
     fig.tight_layout()
     return _save(fig, out)

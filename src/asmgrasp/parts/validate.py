@@ -26,6 +26,8 @@ from asmgrasp.parts.solid import Prism, TriMesh
 
 #: Relative tolerance of mesh volume against the pieces' volume (the issue's 0.1%).
 VOLUME_TOL = 1e-3
+#: Pieces must be convex to within the 10 nm coordinate grid (relative cross-product tolerance).
+CONVEX_TOL = 1e-5
 #: Relative area tolerance of the exact 2D partition checks (float round-off only).
 AREA_TOL = 1e-7
 
@@ -43,7 +45,7 @@ def check_pieces(pieces: Sequence[Prism]) -> None:
     if not pieces:
         raise ValidationError("part has no pieces")
     for k, p in enumerate(pieces):
-        if not g2.is_convex(p.polygon):
+        if not g2.is_convex(p.polygon, CONVEX_TOL):
             raise ValidationError(f"piece {k} is not a convex counter-clockwise polygon")
         if not p.z1 > p.z0 or p.volume <= 0.0:
             raise ValidationError(f"piece {k} has non-positive volume {p.volume:.3g} m^3")
