@@ -94,7 +94,7 @@ def peg_board(spacing: float = 0.08, peg_height: float = 0.030, base_thickness: 
     targets = []
     for k, d in enumerate(PEG_DIAMETERS):
         x = (k - (n - 1) / 2) * spacing
-        ring = g2.quantize(g2.regular_polygon(48, d / 2, center=(x, 0.0)))
+        ring = g2.quantize(g2.regular_polygon(48, d / 2 - g2.QUANTUM, center=(x, 0.0)))  # grid-safe
         pieces.append(Prism(ring, base_thickness, base_thickness + peg_height))
         design.append(Slab(shapely.Polygon(ring), base_thickness, base_thickness + peg_height))
         targets.append(

@@ -71,7 +71,7 @@ class GearConfig:
 
 def hole_polygon(sides: int) -> np.ndarray:
     """The shaft hole: a regular polygon whose inscribed circle is the 6.3 mm hole (CCW)."""
-    r = HOLE_DIAMETER / 2.0 / math.cos(math.pi / sides)
+    r = HOLE_DIAMETER / 2.0 / math.cos(math.pi / sides) + g2.QUANTUM  # never narrower after snapping
     return g2.regular_polygon(sides, r, phase=math.pi / sides)
 
 

@@ -1,0 +1,116 @@
+"""The console script: outputs, and bad input as one clear line, exit 2, nothing written."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from asmgrasp.cli import main
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "asmgrasp", *args], capture_output=True, text=True, timeout=300)
+
+
+def _assert_clean_error(proc: subprocess.CompletedProcess[str], message: str) -> None:
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert message in lines[0], lines[0]
+
+
+def test_generate_and_show(tmp_path: Path) -> None:
+    out = tmp_path / "parts"
+    proc = run("parts", "generate", "--family", "gear", "--count", "3", "--seed", "1", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "wrote 3 gear part(s) gear_00000..gear_00002" in proc.stdout
+    assert sorted(p.name for p in out.iterdir()) == [f"gear_0000{i}.{ext}" for i in range(3) for ext in ("json", "stl", "xml")]
+    sheet = tmp_path / "sheet.png"
+    proc = run("parts", "show", str(out), "--out", str(sheet))
+    assert proc.returncode == 0, proc.stderr
+    assert sheet.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and sheet.stat().st_size > 10_000
+
+
+def test_fixtures_generate_and_show(tmp_path: Path) -> None:
+    assert main(["parts", "generate", "--family", "shape", "--count", "1", "--seed", "0", "--out", str(tmp_path), "--quiet"]) == 0
+    shape = str(tmp_path / "shape_00000.json")
+    out = tmp_path / "fx"
+    assert main(["fixtures", "generate", "--out", str(out), "--shape", shape]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(f"{n}.{e}" for n in ("peg_board", "corners", "slots_shape_00000") for e in ("json", "stl", "xml"))
+    png = tmp_path / "fx.png"
+    assert main(["fixtures", "show", "--out", str(png), "--shape", shape]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--family", "sprocket", "--count", "2", "--seed", "0"], "unknown family 'sprocket'; expected one of bracket, gear, shape"),
+        (["--family", "gear", "--count", "0", "--seed", "0"], "--count must be at least 1, got 0"),
+        (["--family", "gear", "--count", "2", "--seed", "-3"], "--seed must be a non-negative integer, got -3"),
+        (["--family", "gear", "--count", "2", "--seed", "0", "--start", "99999"], "part indices must stay below 100000"),
+    ],
+)
+def test_bad_arguments(tmp_path: Path, args: list[str], message: str) -> None:
+    out = tmp_path / "out"
+    _assert_clean_error(run("parts", "generate", *args, "--out", str(out)), message)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_unwritable_directory(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    proc = run("parts", "generate", "--family", "shape", "--count", "2", "--seed", "0", "--out", str(blocker / "sub"))
+    _assert_clean_error(proc, f"output directory '{blocker / 'sub'}' is not writable")
+
+
+@pytest.mark.parametrize(
+    ("toml", "message"),
+    [
+        ("wall_height = [0.05, 0.01]\n", "BracketConfig.wall_height = [0.05, 0.01] is out of range: expected 0.002 <= min <= max <= 0.2"),
+        ("[bracket]\nwalls = [0, 3]\n", "BracketConfig.walls = [0, 3] is out of range: expected 1 <= min <= max <= 5"),
+        ("vertices = [4.5, 6]\n", "BracketConfig.vertices must be a [min, max] pair of integers, got (4.5, 6)"),
+        ("wall_colour = 'red'\n", "BracketConfig has no option 'wall_colour'"),
+        ("walls = [1, 5\n", "is not valid TOML"),
+    ],
+)
+def test_bad_config(tmp_path: Path, toml: str, message: str) -> None:
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(toml)
+    out = tmp_path / "out"
+    proc = run("parts", "generate", "--family", "bracket", "--count", "2", "--seed", "0", "--out", str(out), "--config", str(cfg))
+    _assert_clean_error(proc, message)
+    assert not out.exists()
+
+
+def test_infeasible_config_writes_nothing(tmp_path: Path) -> None:
+    cfg = tmp_path / "cfg.toml"
+    # five layers that cannot shrink: every draft is rejected
+    cfg.write_text("layers = [5, 5]\nbase_radius = [0.0081, 0.0082]\nmin_radius = 0.008\n")
+    out = tmp_path / "out"
+    proc = run("parts", "generate", "--family", "gear", "--count", "2", "--seed", "0", "--out", str(out), "--config", str(cfg))
+    _assert_clean_error(proc, "gear 0 (seed 0): no valid draft in 200 attempts")
+    assert [p for p in out.iterdir() if not p.name.startswith(".")] == []
+
+
+def test_config_override_is_used(tmp_path: Path) -> None:
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("[shape]\ncuboids = [1, 1]\n")
+    assert main(["parts", "generate", "--family", "shape", "--count", "3", "--seed", "0", "--out", str(tmp_path / "o"), "--config", str(cfg), "--quiet"]) == 0
+    from asmgrasp.parts import load_part
+
+    assert all(len(load_part(tmp_path / "o" / f"shape_0000{i}.json").pieces) == 1 for i in range(3))
+
+
+def test_show_errors(tmp_path: Path) -> None:
+    _assert_clean_error(run("parts", "show", str(tmp_path / "missing"), "--out", str(tmp_path / "a.png")), "does not exist")
+    (tmp_path / "empty").mkdir()
+    _assert_clean_error(run("parts", "show", str(tmp_path / "empty"), "--out", str(tmp_path / "a.png")), "no part files")
+    assert main(["parts", "generate", "--family", "gear", "--count", "1", "--seed", "0", "--out", str(tmp_path / "g"), "--quiet"]) == 0
+    proc = run("fixtures", "show", "--out", str(tmp_path / "f.png"), "--shape", str(tmp_path / "g" / "gear_00000.json"))
+    _assert_clean_error(proc, "is a gear, expected a shape part")
