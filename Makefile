@@ -1,4 +1,5 @@
 # Two entry points for a fresh machine with only Python: `make demo` and `make test`.
+# constraints.txt pins every dependency, so a part set is byte-identical on any machine.
 # Each creates/updates the virtual environment in .venv and installs what it needs.
 PYTHON ?= python3
 VENV ?= .venv
@@ -6,10 +7,9 @@ BIN := $(VENV)/bin
 
 .PHONY: demo test lint venv clean
 
-$(BIN)/.stamp: pyproject.toml
+$(BIN)/.stamp: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $@
 
 venv: $(BIN)/.stamp

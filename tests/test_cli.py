@@ -50,7 +50,10 @@ def test_fixtures_generate_and_show(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--family", "sprocket", "--count", "2", "--seed", "0"], "unknown family 'sprocket'; expected one of bracket, gear, shape"),
+        (
+            ["--family", "sprocket", "--count", "2", "--seed", "0"],
+            "unknown family 'sprocket'; expected one of bracket, gear, shape",
+        ),
         (["--family", "gear", "--count", "0", "--seed", "0"], "--count must be at least 1, got 0"),
         (["--family", "gear", "--count", "2", "--seed", "-3"], "--seed must be a non-negative integer, got -3"),
         (["--family", "gear", "--count", "2", "--seed", "0", "--start", "99999"], "part indices must stay below 100000"),
@@ -72,7 +75,10 @@ def test_unwritable_directory(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("toml", "message"),
     [
-        ("wall_height = [0.05, 0.01]\n", "BracketConfig.wall_height = [0.05, 0.01] is out of range: expected 0.002 <= min <= max <= 0.2"),
+        (
+            "wall_height = [0.05, 0.01]\n",
+            "BracketConfig.wall_height = [0.05, 0.01] is out of range: expected 0.002 <= min <= max <= 0.2",
+        ),
         ("[bracket]\nwalls = [0, 3]\n", "BracketConfig.walls = [0, 3] is out of range: expected 1 <= min <= max <= 5"),
         ("vertices = [4.5, 6]\n", "BracketConfig.vertices must be a [min, max] pair of integers, got (4.5, 6)"),
         ("wall_colour = 'red'\n", "BracketConfig has no option 'wall_colour'"),
@@ -101,7 +107,26 @@ def test_infeasible_config_writes_nothing(tmp_path: Path) -> None:
 def test_config_override_is_used(tmp_path: Path) -> None:
     cfg = tmp_path / "cfg.toml"
     cfg.write_text("[shape]\ncuboids = [1, 1]\n")
-    assert main(["parts", "generate", "--family", "shape", "--count", "3", "--seed", "0", "--out", str(tmp_path / "o"), "--config", str(cfg), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "parts",
+                "generate",
+                "--family",
+                "shape",
+                "--count",
+                "3",
+                "--seed",
+                "0",
+                "--out",
+                str(tmp_path / "o"),
+                "--config",
+                str(cfg),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     from asmgrasp.parts import load_part
 
     assert all(len(load_part(tmp_path / "o" / f"shape_0000{i}.json").pieces) == 1 for i in range(3))
@@ -111,6 +136,9 @@ def test_show_errors(tmp_path: Path) -> None:
     _assert_clean_error(run("parts", "show", str(tmp_path / "missing"), "--out", str(tmp_path / "a.png")), "does not exist")
     (tmp_path / "empty").mkdir()
     _assert_clean_error(run("parts", "show", str(tmp_path / "empty"), "--out", str(tmp_path / "a.png")), "no part files")
-    assert main(["parts", "generate", "--family", "gear", "--count", "1", "--seed", "0", "--out", str(tmp_path / "g"), "--quiet"]) == 0
+    assert (
+        main(["parts", "generate", "--family", "gear", "--count", "1", "--seed", "0", "--out", str(tmp_path / "g"), "--quiet"])
+        == 0
+    )
     proc = run("fixtures", "show", "--out", str(tmp_path / "f.png"), "--shape", str(tmp_path / "g" / "gear_00000.json"))
     _assert_clean_error(proc, "is a gear, expected a shape part")

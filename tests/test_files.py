@@ -22,7 +22,7 @@ REQUIRED_KEYS = {"family", "seed", "index", "params", "insertion_frame", "geomet
 # deliberate change of a generator updates these, and says so in its commit).
 GOLDEN_JSON_SHA256 = {
     "bracket": "6bfe1dd526ead14571fabb0ed42bc3e86b5aa644c6dbb2e8436d7fbe5ffb04d0",
-    "gear": "c8e978e0d713ea4751c6da4556c27dbb17f3f650a6352c7a0ac9368fdf9a1e4c",
+    "gear": "6552cb540e754ac24f5c766e4e083cfc684f0c78d02c09bad0306c3fabae7eae",
     "shape": "f29636e4ece0dba237e058af3f8288375c10f0a78e9bff0cee178179d0d5b31f",
 }
 
@@ -60,7 +60,7 @@ def test_files_round_trip_and_keys(tmp_path: Path, family: str) -> None:
     part = generate_part(FAMILIES[family], 2, 9)
     path = write_part(part, tmp_path)
     data = json.loads(path.read_text())
-    assert REQUIRED_KEYS <= set(data)
+    assert set(data) >= REQUIRED_KEYS
     assert set(data["insertion_frame"]) == {"position", "quaternion"}
     assert data["family"] == family and data["seed"] == 2 and data["index"] == 9
     assert path.name == f"{family}_00009.json"
@@ -101,7 +101,7 @@ def test_load_part_errors(tmp_path: Path) -> None:
     other.write_text('{"a": 1}')
     with pytest.raises(InputError, match="is not a part file"):
         load_part(other)
-    with pytest.raises(InputError, match="must be a .json file"):
+    with pytest.raises(InputError, match=r"must be a \.json file"):
         load_part(tmp_path / "x.stl")
     part = generate_part(FAMILIES["shape"], 0, 0)
     path = write_part(part, tmp_path)

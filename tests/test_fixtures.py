@@ -35,7 +35,9 @@ def test_peg_board() -> None:
     assert diameters == [0.003, 0.004, 0.0045, 0.005, 0.0055, 0.006]
     assert all(HOLE_DIAMETER - d > 0 for d in diameters)  # higher ID = less clearance
     for target in board.targets:
-        peg = next(p for p in board.pieces if shapely.Polygon(p.polygon).contains(shapely.Point(target.pose.position[:2])) and p.z0 > 0)
+        peg = next(
+            p for p in board.pieces if shapely.Polygon(p.polygon).contains(shapely.Point(target.pose.position[:2])) and p.z0 > 0
+        )
         radius = np.linalg.norm(peg.polygon - np.asarray(target.pose.position[:2]), axis=1)
         # inscribed: never wider than nominal, at most 0.25% narrower across flats
         assert radius.max() <= target.info["diameter"] / 2 + 1e-9
@@ -59,7 +61,11 @@ def test_corners() -> None:
         # behind each inside face (at +-45 degrees from the bisector) is wall
         for d in ((x + y) / math.sqrt(2), (x - y) / math.sqrt(2)):
             normal_out = -x  # away from the opening
-            p = origin + 0.03 * d + 0.002 * (normal_out - np.dot(normal_out, d) * d) / np.linalg.norm(normal_out - np.dot(normal_out, d) * d)
+            p = (
+                origin
+                + 0.03 * d
+                + 0.002 * (normal_out - np.dot(normal_out, d) * d) / np.linalg.norm(normal_out - np.dot(normal_out, d) * d)
+            )
             assert any(w.contains(shapely.Point(p)) for w in walls)
 
 
@@ -81,7 +87,9 @@ def test_slots_follow_the_shape(seed: int, index: int) -> None:
         # the shape placed at its part origin fits with c/2 all round: the pocket is the footprint
         # grown by c/2 (square corners), no material comes closer than c/2, and none is farther
         # than c/2 from the shape along any side (the pocket is not oversized: same area as the grown outline)
-        pocket = shapely.Polygon([h for h in material.interiors if shapely.Polygon(h).contains(placed.representative_point())][0])
+        pocket = shapely.Polygon(
+            next(h for h in material.interiors if shapely.Polygon(h).contains(placed.representative_point()))
+        )
         grown = placed.buffer(c / 2, join_style="mitre", mitre_limit=10)
         assert pocket.symmetric_difference(grown).area < 1e-9
         assert placed.buffer(c / 2 - 1e-6).intersection(material).area < 1e-12

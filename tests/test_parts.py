@@ -129,7 +129,7 @@ def test_gear_constraints(seed: int, index: int) -> None:
         ring = g2.drop_collinear(g2.ccw(np.asarray(outline.exterior.coords)[:-1]), rel_tol=1e-6)
         assert cfg.vertices[0] <= len(ring) <= cfg.vertices[1]
         radii.append(float(np.linalg.norm(ring - axis[:2], axis=1).max()))
-    assert all(a > b for a, b in zip(radii, radii[1:], strict=False))
+    assert all(a > b for a, b in itertools.pairwise(radii))
 
 
 @given(seeds, indices)

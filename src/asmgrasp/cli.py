@@ -9,6 +9,7 @@ from pathlib import Path
 
 from asmgrasp import __version__
 from asmgrasp.errors import AsmgraspError
+from asmgrasp.parts.part import Part
 
 
 def _int(text: str) -> int:
@@ -74,7 +75,7 @@ def _parts_show(args: argparse.Namespace) -> None:
     print(f"drew {min(len(parts), args.max)} of {len(parts)} part(s) to {out}")
 
 
-def _load_shapes(files: Sequence[str]) -> list[object]:
+def _load_shapes(files: Sequence[str]) -> list[Part]:
     from asmgrasp.errors import InputError
     from asmgrasp.parts.part import load_part
 
@@ -91,7 +92,7 @@ def _fixtures_generate(args: argparse.Namespace) -> None:
 
     shapes = _load_shapes(args.shape)
     out = ensure_writable_dir(args.out)
-    made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]  # type: ignore[arg-type]
+    made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]
     for f in made:
         fx.write_fixture(f, out)
     print(f"wrote {', '.join(f.name for f in made)} to {out}")
@@ -102,7 +103,7 @@ def _fixtures_show(args: argparse.Namespace) -> None:
     from asmgrasp.parts.render import fixtures_sheet
 
     shapes = _load_shapes([args.shape] if args.shape else [])
-    made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]  # type: ignore[arg-type]
+    made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]
     print(f"drew {len(made)} fixture(s) to {fixtures_sheet(made, Path(args.out))}")
 
 
@@ -123,12 +124,12 @@ def _demo(args: argparse.Namespace) -> None:
     print(f"fixtures picture: {fixtures_sheet(made, root / 'fixtures.png')}")
 
 
-def _table(parts: Sequence[object]) -> str:
+def _table(parts: Sequence[Part]) -> str:
     rows = ["  name           size x*y*z (mm)     volume (cm^3)  pieces  resamples"]
     for p in parts:
-        s = p.size * 1e3  # type: ignore[attr-defined]
+        s = p.size * 1e3
         rows.append(
-            f"  {p.name:<14} {s[0]:5.1f} x{s[1]:5.1f} x{s[2]:5.1f}  {p.volume * 1e6:12.2f}  {len(p.pieces):6d}  {p.resamples:9d}"  # type: ignore[attr-defined]
+            f"  {p.name:<14} {s[0]:5.1f} x{s[1]:5.1f} x{s[2]:5.1f}  {p.volume * 1e6:12.2f}  {len(p.pieces):6d}  {p.resamples:9d}"
         )
     return "\n".join(rows)
 

@@ -30,9 +30,7 @@ def check_range(
         if isinstance(v, bool) or not ok or not math.isfinite(v):
             raise ConfigError(f"{owner}.{name} must be a [min, max] pair of {kind}, got {value!r}")
     if not lower <= lo <= hi <= upper:
-        raise ConfigError(
-            f"{owner}.{name} = [{lo}, {hi}] is out of range: expected {lower} <= min <= max <= {upper}"
-        )
+        raise ConfigError(f"{owner}.{name} = [{lo}, {hi}] is out of range: expected {lower} <= min <= max <= {upper}")
     return float(lo), float(hi)
 
 

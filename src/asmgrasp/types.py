@@ -126,9 +126,7 @@ class Grasp:
     def __post_init__(self) -> None:
         values = _finite("grasp (gx, gy, gz, gtheta)", [self.gx, self.gy, self.gz, self.gtheta], (4,))
         if not -math.pi / 2.0 <= values[3] < math.pi / 2.0:
-            raise InputError(
-                f"grasp gtheta must be in [-pi/2, pi/2), got {float(values[3])!r}; use Grasp.wrapped()"
-            )
+            raise InputError(f"grasp gtheta must be in [-pi/2, pi/2), got {float(values[3])!r}; use Grasp.wrapped()")
 
     @classmethod
     def wrapped(cls, gx: float, gy: float, gz: float, gtheta: float) -> Grasp:

@@ -28,9 +28,10 @@ class BatchSummary:
     seconds: float
 
     def line(self) -> str:
+        first, last = f"{self.family}_{self.start:05d}", f"{self.family}_{self.start + self.count - 1:05d}"
         return (
-            f"wrote {self.count} {self.family} part(s) {self.family}_{self.start:05d}..{self.family}_{self.start + self.count - 1:05d} "
-            f"to {self.out} in {self.seconds:.1f} s ({self.resamples} invalid draft(s) resampled)"
+            f"wrote {self.count} {self.family} part(s) {first}..{last} to {self.out} in {self.seconds:.1f} s "
+            f"({self.resamples} invalid draft(s) resampled)"
         )
 
 
@@ -80,7 +81,9 @@ def generate_to_dir(
     path = ensure_writable_dir(out)
     t0 = time.perf_counter()
     resamples = 0
-    for index in tqdm(range(start, start + count), desc=f"{family} parts", unit="part", disable=not progress or None, leave=False):
+    for index in tqdm(
+        range(start, start + count), desc=f"{family} parts", unit="part", disable=not progress or None, leave=False
+    ):
         part = generate_part(fam, seed, index, cfg)
         write_part(part, path)
         resamples += part.resamples

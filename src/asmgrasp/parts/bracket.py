@@ -84,8 +84,7 @@ class BracketConfig:
             )
         if self.wall_thickness[1] * 2 >= self.min_wall_edge:
             raise ConfigError(
-                f"{own}.wall_thickness max {self.wall_thickness[1]} m must be under half of "
-                f"min_wall_edge {self.min_wall_edge} m"
+                f"{own}.wall_thickness max {self.wall_thickness[1]} m must be under half of min_wall_edge {self.min_wall_edge} m"
             )
 
 

@@ -84,9 +84,7 @@ def generate_part(family: Family, seed: int, index: int, config: Any | None = No
             return part
         except (ValidationError, GeometryError) as exc:
             last = str(exc)
-    raise GeometryError(
-        f"{family.name} {index} (seed {seed}): no valid draft in {MAX_ATTEMPTS} attempts; last: {last}"
-    )
+    raise GeometryError(f"{family.name} {index} (seed {seed}): no valid draft in {MAX_ATTEMPTS} attempts; last: {last}")
 
 
 def recentre_offset(points: np.ndarray) -> np.ndarray:

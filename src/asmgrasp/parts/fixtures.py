@@ -18,8 +18,8 @@ the assembly to be complete.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -88,7 +88,9 @@ def peg_board(spacing: float = 0.08, peg_height: float = 0.030, base_thickness: 
     """Six pegs in a row along x, ``spacing`` apart (room for an 70 mm gear on each)."""
     n = len(PEG_DIAMETERS)
     length = spacing * n
-    base = g2.quantize(np.array([[-length / 2, -spacing / 2], [length / 2, -spacing / 2], [length / 2, spacing / 2], [-length / 2, spacing / 2]]))
+    base = g2.quantize(
+        np.array([[-length / 2, -spacing / 2], [length / 2, -spacing / 2], [length / 2, spacing / 2], [-length / 2, spacing / 2]])
+    )
     pieces = extrude(base, None, 0.0, base_thickness)
     design = [Slab(shapely.Polygon(base), 0.0, base_thickness)]
     targets = []
@@ -98,13 +100,22 @@ def peg_board(spacing: float = 0.08, peg_height: float = 0.030, base_thickness: 
         pieces.append(Prism(ring, base_thickness, base_thickness + peg_height))
         design.append(Slab(shapely.Polygon(ring), base_thickness, base_thickness + peg_height))
         targets.append(
-            Target(f"peg_{k + 1}", Pose((x, 0.0, base_thickness)), {"id": k + 1, "diameter": d, "top": base_thickness + peg_height})
+            Target(
+                f"peg_{k + 1}", Pose((x, 0.0, base_thickness)), {"id": k + 1, "diameter": d, "top": base_thickness + peg_height}
+            )
         )
-    params = {"spacing": spacing, "peg_height": peg_height, "base_thickness": base_thickness, "peg_diameters": list(PEG_DIAMETERS)}
+    params = {
+        "spacing": spacing,
+        "peg_height": peg_height,
+        "base_thickness": base_thickness,
+        "peg_diameters": list(PEG_DIAMETERS),
+    }
     return _build("peg_board", "pegs", params, pieces, design, targets)
 
 
-def corners(spacing: float = 0.30, wall_length: float = 0.12, wall_thickness: float = 0.010, wall_height: float = 0.020) -> Fixture:
+def corners(
+    spacing: float = 0.30, wall_length: float = 0.12, wall_thickness: float = 0.010, wall_height: float = 0.020
+) -> Fixture:
     """Four inside corners, bisectors at 0/90/180/270 degrees, on a square ``spacing`` apart."""
     pieces: list[Prism] = []
     design: list[Slab] = []
@@ -115,7 +126,15 @@ def corners(spacing: float = 0.30, wall_length: float = 0.12, wall_thickness: fl
         # In a frame turned by yaw - 45 deg the inside faces run along +X and -Y from the vertex and
         # the opening is X > 0, Y < 0; wall 1 reaches back over wall 2's end so the two share a face
         # (the vertex (0, 0) is kept on wall 1 so both hold that face's exact corners).
-        wall1 = np.array([[-wall_thickness, 0.0], [0.0, 0.0], [wall_length, 0.0], [wall_length, wall_thickness], [-wall_thickness, wall_thickness]])
+        wall1 = np.array(
+            [
+                [-wall_thickness, 0.0],
+                [0.0, 0.0],
+                [wall_length, 0.0],
+                [wall_length, wall_thickness],
+                [-wall_thickness, wall_thickness],
+            ]
+        )
         wall2 = np.array([[-wall_thickness, -wall_length], [0.0, -wall_length], [0.0, 0.0], [-wall_thickness, 0.0]])
         c, s = math.cos(yaw + math.pi / 4), math.sin(yaw + math.pi / 4)
         rot = np.array([[c, -s], [s, c]])
@@ -148,16 +167,24 @@ def slots(shape: Part, margin: float = 0.015, floor: float = 0.005) -> Fixture:
         holes.append(ring)
         p = np.asarray(shape.insertion_frame.position)
         targets.append(
-            Target(f"slot_{k + 1}", Pose((float(offset[0] + p[0]), float(offset[1] + p[1]), floor + float(p[2]))),
-                   {"id": k + 1, "clearance": c, "part_origin": [float(offset[0]), float(offset[1]), floor]})
+            Target(
+                f"slot_{k + 1}",
+                Pose((float(offset[0] + p[0]), float(offset[1] + p[1]), floor + float(p[2]))),
+                {"id": k + 1, "clearance": c, "part_origin": [float(offset[0]), float(offset[1]), floor]},
+            )
         )
     pieces = extrude(block, None, 0.0, floor) + extrude(block, holes, floor, floor + SLOT_DEPTH)
     frame = shapely.Polygon(block, [h[::-1] for h in holes])
     design = [Slab(shapely.Polygon(block), 0.0, floor), Slab(frame, floor, floor + SLOT_DEPTH)]
-    params = {"shape": shape.name, "clearances": list(SLOT_CLEARANCES), "depth": SLOT_DEPTH, "floor": floor, "margin": margin,
-              "note": "clearance = total (both sides); the paper's generation section gives 4-10 mm"}
+    params = {
+        "shape": shape.name,
+        "clearances": list(SLOT_CLEARANCES),
+        "depth": SLOT_DEPTH,
+        "floor": floor,
+        "margin": margin,
+        "note": "clearance = total (both sides); the paper's generation section gives 4-10 mm",
+    }
     return _build(f"slots_{shape.name}", "slots", params, pieces, design, targets)
-
 
 
 def write_fixture(fixture: Fixture, out_dir: Path) -> Path:

@@ -47,7 +47,7 @@ class GearConfig:
     toothed_probability: float = 0.5
     tooth_depth: tuple[float, float] = (0.0015, 0.005)
     step: float = 0.0005  # a layer's circumradius is at least this below the inradius under it, m
-    hole_sides: int = 24
+    hole_sides: int = 16  # a 16-gon circumscribing 6.3 mm: corners 0.06 mm out; fewer pieces than 24
     min_ligament: float = 0.002  # material between the hole and the outline, m
 
     def __post_init__(self) -> None:
@@ -64,9 +64,7 @@ class GearConfig:
             raise ConfigError(f"GearConfig.hole_sides must be an integer in [8, 128], got {self.hole_sides!r}")
         check_value(own, "min_ligament", self.min_ligament, 0.0005, 0.05)
         if self.base_radius[1] < self.min_radius:
-            raise ConfigError(
-                f"GearConfig.base_radius max {self.base_radius[1]} m is below min_radius {self.min_radius} m"
-            )
+            raise ConfigError(f"GearConfig.base_radius max {self.base_radius[1]} m is below min_radius {self.min_radius} m")
 
 
 def hole_polygon(sides: int) -> np.ndarray:
@@ -172,8 +170,7 @@ def check_gear(part: Part, cfg: GearConfig) -> None:
         d = g2.distance_to_convex(axis, piece.polygon)
         if d < clear:
             raise ValidationError(
-                f"piece {k} is {d * 1e3:.3f} mm from the hole axis: the hole must clear a "
-                f"{HOLE_CLEAR_DIAMETER * 1e3} mm cylinder"
+                f"piece {k} is {d * 1e3:.3f} mm from the hole axis: the hole must clear a {HOLE_CLEAR_DIAMETER * 1e3} mm cylinder"
             )
     if part.insertion_frame.position[2] != 0.0 or part.insertion_frame.quaternion != (1.0, 0.0, 0.0, 0.0):
         raise ValidationError("gear insertion frame must sit on the hole axis at the bottom face, z up")

@@ -32,18 +32,27 @@ def quantize(values: ArrayLike) -> Array:
     return np.round(np.asarray(values, dtype=np.float64) / QUANTUM) * QUANTUM
 
 
+def _next(a: Array) -> Array:
+    """The array rotated by one: element i is a[i + 1] (cheaper than ``np.roll`` on small rings)."""
+    return np.concatenate((a[1:], a[:1]))
+
+
+def _prev(a: Array) -> Array:
+    return np.concatenate((a[-1:], a[:-1]))
+
+
 def signed_area(poly: ArrayLike) -> float:
     """Signed area (m^2) of a ring: positive when counter-clockwise."""
     p = np.asarray(poly, dtype=np.float64)
     x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return 0.5 * float(np.dot(x, _next(y)) - np.dot(_next(x), y))
 
 
 def centroid(poly: ArrayLike) -> Array:
     """Area centroid of a simple ring."""
     p = np.asarray(poly, dtype=np.float64)
     x, y = p[:, 0], p[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    xn, yn = _next(x), _next(y)
     cross = x * yn - xn * y
     area = 0.5 * cross.sum()
     if area == 0.0:
@@ -63,16 +72,16 @@ def turn_cross(poly: ArrayLike) -> Array:
     Positive at a left turn (a convex vertex of a counter-clockwise ring), negative at a reflex one.
     """
     p = np.asarray(poly, dtype=np.float64)
-    d_in = p - np.roll(p, 1, axis=0)
-    d_out = np.roll(p, -1, axis=0) - p
+    d_in = p - _prev(p)
+    d_out = _next(p) - p
     return d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
 
 
 def interior_angles(poly: ArrayLike) -> Array:
     """Interior angle at each vertex of a counter-clockwise ring, radians in (0, 2 pi)."""
     p = np.asarray(poly, dtype=np.float64)
-    d_in = p - np.roll(p, 1, axis=0)
-    d_out = np.roll(p, -1, axis=0) - p
+    d_in = p - _prev(p)
+    d_out = _next(p) - p
     cross = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
     dot = (d_in * d_out).sum(axis=1)
     turn = np.arctan2(cross, dot)  # exterior turn, (-pi, pi]
@@ -84,8 +93,8 @@ def is_convex(poly: ArrayLike, rel_tol: float = 1e-9) -> bool:
     p = np.asarray(poly, dtype=np.float64)
     if len(p) < 3 or signed_area(p) <= 0:
         return False
-    d_in = p - np.roll(p, 1, axis=0)
-    d_out = np.roll(p, -1, axis=0) - p
+    d_in = p - _prev(p)
+    d_out = _next(p) - p
     scale = np.linalg.norm(d_in, axis=1) * np.linalg.norm(d_out, axis=1)
     cross = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
     if np.any(cross < -rel_tol * scale):
@@ -99,8 +108,8 @@ def drop_collinear(poly: ArrayLike, rel_tol: float = 1e-9) -> Array:
     """Remove vertices whose neighbours make a straight line through them (convex rings)."""
     p = np.asarray(poly, dtype=np.float64)
     while len(p) > 3:
-        d_in = p - np.roll(p, 1, axis=0)
-        d_out = np.roll(p, -1, axis=0) - p
+        d_in = p - _prev(p)
+        d_out = _next(p) - p
         scale = np.linalg.norm(d_in, axis=1) * np.linalg.norm(d_out, axis=1)
         cross = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
         straight = (np.abs(cross) <= rel_tol * scale) & ((d_in * d_out).sum(axis=1) > 0)
@@ -188,7 +197,7 @@ def _merge(p: list[int], q: list[int], a: int, b: int) -> list[int] | None:
     if p_rot[1] != b or q_rot[1] != a:
         return None
     # p: a b ... (back to a); q: b a ... (back to b). Merged: b ...(rest of p)... a ...(rest of q)...
-    return p_rot[1:] + [a] + q_rot[2:]
+    return [*p_rot[1:], a, *q_rot[2:]]
 
 
 def _convex_at(verts: Array, cyc: list[int], at: tuple[int, ...], rel_tol: float = 1e-9) -> bool:
@@ -214,7 +223,7 @@ def point_in_convex(point: ArrayLike, poly: ArrayLike) -> bool:
     """True if the point lies strictly inside the counter-clockwise convex ring."""
     p = np.asarray(poly, dtype=np.float64)
     q = np.asarray(point, dtype=np.float64)
-    edge = np.roll(p, -1, axis=0) - p
+    edge = _next(p) - p
     rel = q - p
     return bool(np.all(edge[:, 0] * rel[:, 1] - edge[:, 1] * rel[:, 0] > 0))
 
@@ -224,4 +233,7 @@ def distance_to_convex(point: ArrayLike, poly: ArrayLike) -> float:
     p = np.asarray(poly, dtype=np.float64)
     if point_in_convex(point, p):
         return 0.0
-    return min(point_segment_distance(point, p[i], p[(i + 1) % len(p)]) for i in range(len(p)))
+    q = np.asarray(point, dtype=np.float64)
+    ab = _next(p) - p
+    t = np.clip(((q - p) * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-300), 0.0, 1.0)
+    return float(np.linalg.norm(q - (p + t[:, None] * ab), axis=1).min())

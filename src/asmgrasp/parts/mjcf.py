@@ -41,7 +41,7 @@ def body_mjcf(
         ET.SubElement(body, "freejoint", name=f"{name}_free")
     for k, piece in enumerate(pieces):
         mesh_name = f"{name}_piece_{k:03d}"
-        ET.SubElement(asset, "mesh", name=mesh_name, vertex=_fmt(piece.vertices().ravel()))
+        ET.SubElement(asset, "mesh", name=mesh_name, vertex=_fmt(piece.vertices().ravel().tolist()))
         ET.SubElement(
             body,
             "geom",

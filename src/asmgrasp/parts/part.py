@@ -196,7 +196,8 @@ def write_atomic(path: Path, data: bytes) -> None:
 
 
 def json_bytes(data: dict[str, Any]) -> bytes:
-    return (json.dumps(data, indent=1, allow_nan=False) + "\n").encode("utf-8")
+    # One line: pretty-printing the piece lists costs more than the geometry.
+    return (json.dumps(data, allow_nan=False) + "\n").encode("utf-8")
 
 
 def write_part(part: Part, out_dir: Path) -> Path:

@@ -22,7 +22,7 @@ from asmgrasp.errors import ValidationError
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.family import Draft, Family, recentre_offset
 from asmgrasp.parts.part import Part
-from asmgrasp.parts.solid import Prism
+from asmgrasp.parts.solid import Prism, center_of_mass
 from asmgrasp.parts.validate import Slab
 from asmgrasp.types import Pose
 
@@ -93,7 +93,14 @@ def draft_shape(rng: np.random.Generator, cfg: ShapeConfig) -> Draft:
             if _relation(box, other_box, cfg) == "bad":
                 raise ValidationError(f"cuboid {k} overlaps or barely touches cuboid {j}")
         boxes.append(box)
-        dims.append({"length": float(size[1 if along_y else 0]), "width": float(size[0 if along_y else 1]), "height": height, "along_y": along_y})
+        dims.append(
+            {
+                "length": float(size[1 if along_y else 0]),
+                "width": float(size[0 if along_y else 1]),
+                "height": height,
+                "along_y": along_y,
+            }
+        )
 
     corners = np.concatenate([_rect(lo, hi) for lo, hi in boxes])
     shift = recentre_offset(corners)
@@ -103,7 +110,7 @@ def draft_shape(rng: np.random.Generator, cfg: ShapeConfig) -> Draft:
         pieces.append(Prism(rect, 0.0, d["height"]))
         design.append(Slab(shapely.Polygon(rect), 0.0, d["height"]))
         cuboids.append({**d, "min": rect[0].tolist(), "max": rect[2].tolist()})
-    com = sum(p.volume * p.centroid for p in pieces) / sum(p.volume for p in pieces)
+    com = center_of_mass(pieces)
     footprint = shapely.unary_union([s.region for s in design])
     params = {"cuboids": cuboids, "footprint": _footprint_ring(footprint)}
     frame = Pose((float(com[0]), float(com[1]), float(com[2])))

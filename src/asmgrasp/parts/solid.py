@@ -8,6 +8,7 @@ mass properties are plain sums; the boundary mesh of their union is built exactl
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -206,7 +207,7 @@ def union_mesh(prisms: Sequence[Prism]) -> TriMesh:
 
 def _slab_regions(prisms: Sequence[Prism], levels: list[float]) -> list[Any]:
     regions: list[Any] = []
-    for za, zb in zip(levels[:-1], levels[1:], strict=True):
+    for za, zb in itertools.pairwise(levels):
         zm = 0.5 * (za + zb)
         region = shapely.unary_union([shapely.Polygon(p.polygon) for p in prisms if p.z0 < zm < p.z1], grid_size=g2.QUANTUM)
         if region.is_empty:
@@ -260,7 +261,8 @@ def _cap_triangles(face: shapely.Polygon) -> list[tuple[tuple[float, float], ...
         k, n = int(ring_of[i]), len(rings[int(ring_of[i])])
         if ring_of[j] != k:
             return []
-        out, cur = [], i
+        out: list[int] = []
+        cur = i
         for _ in range(n):
             cur = int(start[k] + (cur - start[k] + 1) % n)
             if cur == j:

@@ -13,6 +13,7 @@ Family checks (corner angle, hole clearance, ...) live with each family's genera
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -54,7 +55,7 @@ def check_pieces(pieces: Sequence[Prism]) -> None:
 def check_partition(pieces: Sequence[Prism], design: Sequence[Slab]) -> None:
     """Pieces are disjoint and their union equals the design, slab by slab."""
     levels = sorted({p.z0 for p in pieces} | {p.z1 for p in pieces} | {s.z0 for s in design} | {s.z1 for s in design})
-    for za, zb in zip(levels[:-1], levels[1:], strict=True):
+    for za, zb in itertools.pairwise(levels):
         zm = 0.5 * (za + zb)
         polys = [shapely.Polygon(p.polygon) for p in pieces if p.z0 < zm < p.z1]
         wanted = [s.region for s in design if s.z0 < zm < s.z1]
@@ -64,14 +65,12 @@ def check_partition(pieces: Sequence[Prism], design: Sequence[Slab]) -> None:
         summed = float(sum(p.area for p in polys))
         if summed - got.area > AREA_TOL * scale:
             raise ValidationError(
-                f"pieces overlap between z = {za:.4f} and {zb:.4f} m: "
-                f"{summed - got.area:.3g} m^2 counted twice"
+                f"pieces overlap between z = {za:.4f} and {zb:.4f} m: {summed - got.area:.3g} m^2 counted twice"
             )
         diff = got.symmetric_difference(target).area
         if diff > AREA_TOL * scale:
             raise ValidationError(
-                f"pieces differ from the designed cross-section between z = {za:.4f} and {zb:.4f} m "
-                f"by {diff:.3g} m^2"
+                f"pieces differ from the designed cross-section between z = {za:.4f} and {zb:.4f} m by {diff:.3g} m^2"
             )
 
 
@@ -82,9 +81,7 @@ def check_mesh(mesh: TriMesh, pieces_volume: float, components: int = 1) -> None
     if volume <= 0.0:
         raise ValidationError(f"mesh volume {volume:.3g} m^3 is not positive (inward-facing mesh?)")
     if abs(volume - pieces_volume) > VOLUME_TOL * pieces_volume:
-        raise ValidationError(
-            f"mesh volume {volume:.6g} m^3 differs from the pieces' {pieces_volume:.6g} m^3 by more than 0.1%"
-        )
+        raise ValidationError(f"mesh volume {volume:.6g} m^3 differs from the pieces' {pieces_volume:.6g} m^3 by more than 0.1%")
     found = mesh.components()
     if found != components:
         raise ValidationError(f"expected {components} solid body(ies), the mesh has {found} components")
