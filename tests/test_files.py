@@ -22,8 +22,8 @@ REQUIRED_KEYS = {"family", "seed", "index", "params", "insertion_frame", "geomet
 # deliberate change of a generator updates these, and says so in its commit).
 GOLDEN_JSON_SHA256 = {
     "bracket": "6bfe1dd526ead14571fabb0ed42bc3e86b5aa644c6dbb2e8436d7fbe5ffb04d0",
-    "gear": "6552cb540e754ac24f5c766e4e083cfc684f0c78d02c09bad0306c3fabae7eae",
-    "shape": "f29636e4ece0dba237e058af3f8288375c10f0a78e9bff0cee178179d0d5b31f",
+    "gear": "a191ea21a736970b10abf502e2553d366919ed9b1597d90241e126d21715e6d8",
+    "shape": "068b6386a76df9d9d3efff75750024b837d655d3cb316c63c4b05159d21e1cdc",
 }
 
 

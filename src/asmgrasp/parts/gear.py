@@ -67,6 +67,10 @@ class GearConfig:
             raise ConfigError(f"GearConfig.base_radius max {self.base_radius[1]} m is below min_radius {self.min_radius} m")
 
 
+#: Radius kept in reserve per layer still to be stacked, m: a typical inradius loss per layer.
+_LAYER_RESERVE = 0.004
+
+
 def hole_polygon(sides: int) -> np.ndarray:
     """The shaft hole: a regular polygon whose inscribed circle is the 6.3 mm hole (CCW)."""
     r = HOLE_DIAMETER / 2.0 / math.cos(math.pi / sides) + g2.QUANTUM  # never narrower after snapping
@@ -105,14 +109,21 @@ def draft_gear(rng: np.random.Generator, cfg: GearConfig) -> Draft:
     hole = g2.quantize(hole_polygon(cfg.hole_sides))
     hole_r = HOLE_DIAMETER / 2.0
     layers: list[dict[str, Any]] = []
-    radius = float(rng.uniform(*cfg.base_radius))
+    # Leave room for the layers still to come, so that tall stacks are not mostly rejected.
+    reserve = _LAYER_RESERVE
+    radius = float(
+        rng.uniform(
+            max(cfg.base_radius[0], min(cfg.base_radius[1], cfg.min_radius + (n_layers - 1) * reserve)), cfg.base_radius[1]
+        )
+    )
     z = 0.0
     for k in range(n_layers):
         if k > 0:
             upper = layers[-1]["inradius"] - cfg.step
-            if upper < cfg.min_radius:
-                raise ValidationError(f"no room for layer {k}: radius would be under {cfg.min_radius} m")
-            radius = float(rng.uniform(cfg.min_radius, upper))
+            lower = cfg.min_radius + (n_layers - 1 - k) * reserve
+            if upper < lower:
+                raise ValidationError(f"no room for layer {k}: radius would be under {lower} m")
+            radius = float(rng.uniform(lower, upper))
         layer = _draw_layer(rng, cfg, radius)
         layer["outline"] = g2.quantize(layer["outline"])
         layer["radius"] = radius

@@ -68,6 +68,30 @@ def _relation(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]
     return "bad"
 
 
+#: Placements tried for a cuboid before the whole draft is discarded.
+_PLACEMENT_TRIES = 30
+
+
+def _attach(
+    rng: np.random.Generator, boxes: list[tuple[np.ndarray, np.ndarray]], size: np.ndarray, cfg: ShapeConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """A box of ``size`` sharing a face (at least min_contact long) with a random earlier box,
+    and only faces-or-distance with all the others."""
+    for _ in range(_PLACEMENT_TRIES):
+        parent = boxes[int(rng.integers(len(boxes)))]
+        sx, sy = _SIDES[int(rng.integers(4))]
+        axis = 0 if sx else 1
+        other = 1 - axis
+        lo = np.zeros(2)
+        lo[axis] = parent[1][axis] if (sx + sy) > 0 else parent[0][axis] - size[axis]
+        lo[other] = rng.uniform(parent[0][other] - size[other] + cfg.min_contact, parent[1][other] - cfg.min_contact)
+        lo = g2.quantize(lo)
+        box = (lo, g2.quantize(lo + size))
+        if all(_relation(box, b, cfg) != "bad" for b in boxes):
+            return box
+    raise ValidationError(f"no place for cuboid {len(boxes)} after {_PLACEMENT_TRIES} tries")
+
+
 def draft_shape(rng: np.random.Generator, cfg: ShapeConfig) -> Draft:
     count = int(rng.integers(cfg.cuboids[0], cfg.cuboids[1] + 1))
     boxes: list[tuple[np.ndarray, np.ndarray]] = []
@@ -77,21 +101,7 @@ def draft_shape(rng: np.random.Generator, cfg: ShapeConfig) -> Draft:
         height = float(g2.quantize(rng.uniform(*cfg.height)))
         along_y = bool(rng.random() < 0.5) and k > 0
         size = g2.quantize(np.array([width, length] if along_y else [length, width]))
-        if k == 0:
-            lo = g2.quantize(-size / 2)
-        else:
-            parent = boxes[int(rng.integers(len(boxes)))]
-            sx, sy = _SIDES[int(rng.integers(4))]
-            axis = 0 if sx else 1
-            other = 1 - axis
-            lo = np.zeros(2)
-            lo[axis] = parent[1][axis] if (sx + sy) > 0 else parent[0][axis] - size[axis]
-            lo[other] = rng.uniform(parent[0][other] - size[other] + cfg.min_contact, parent[1][other] - cfg.min_contact)
-            lo = g2.quantize(lo)
-        box = (lo, g2.quantize(lo + size))
-        for j, other_box in enumerate(boxes):
-            if _relation(box, other_box, cfg) == "bad":
-                raise ValidationError(f"cuboid {k} overlaps or barely touches cuboid {j}")
+        box = (g2.quantize(-size / 2), g2.quantize(size / 2)) if k == 0 else _attach(rng, boxes, size, cfg)
         boxes.append(box)
         dims.append(
             {
