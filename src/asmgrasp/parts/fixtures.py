@@ -27,7 +27,7 @@ import shapely
 
 from asmgrasp.errors import InputError
 from asmgrasp.parts import geometry2d as g2
-from asmgrasp.parts.part import Part, _rounded, json_bytes, stl_bytes, write_atomic
+from asmgrasp.parts.part import Part, _rounded, json_bytes, rounded_array, stl_bytes, write_atomic
 from asmgrasp.parts.shape import footprint
 from asmgrasp.parts.solid import Prism, TriMesh, extrude, union_mesh
 from asmgrasp.parts.validate import Slab, check_solid
@@ -72,7 +72,7 @@ class Fixture:
             "frame": "fixture frame: z up, table top at z=0",
             "params": _rounded(self.params),
             "targets": [t.to_json() for t in self.targets],
-            "pieces": [_rounded(p.vertices().tolist()) for p in self.pieces],
+            "pieces": [rounded_array(p.vertices()) for p in self.pieces],
         }
 
 

@@ -113,7 +113,7 @@ class Part:
             "nominal_density": NOMINAL_DENSITY,
             "mesh": f"{self.name}.stl",
             "mjcf": f"{self.name}.xml",
-            "pieces": [_rounded(p.vertices().tolist()) for p in self.pieces],
+            "pieces": [rounded_array(p.vertices()) for p in self.pieces],
         }
 
     @classmethod
@@ -138,6 +138,11 @@ class Part:
             if isinstance(exc, InputError):
                 raise
             raise InputError(f"not a valid part file: {exc}") from exc
+
+
+def rounded_array(values: NDArray[np.float64]) -> Any:
+    """Nested lists of ``values`` rounded like :func:`_rounded` (vectorized; no "-0.0")."""
+    return (np.round(values, JSON_DECIMALS) + 0.0).tolist()
 
 
 def _rounded(value: Any) -> Any:

@@ -126,22 +126,17 @@ class TriMesh:
         return bool(np.isin(rkey, key).all())
 
     def components(self) -> int:
-        """Number of edge-connected components of the faces."""
-        parent = np.arange(len(self.vertices))
-
-        def find(i: int) -> int:
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = int(parent[i])
-            return i
-
-        for a, b, c in self.faces:
-            for u, v in ((a, b), (b, c)):
-                ru, rv = find(int(u)), find(int(v))
-                if ru != rv:
-                    parent[ru] = rv
-        used = np.unique(self.faces)
-        return len({find(int(i)) for i in used})
+        """Number of edge-connected components of the faces (label propagation, vectorized)."""
+        labels = np.arange(len(self.vertices))
+        while True:
+            face_min = labels[self.faces].min(axis=1)
+            new = labels.copy()
+            np.minimum.at(new, self.faces, face_min[:, None])
+            new = new[new]  # pointer jumping: shortcut chains of labels
+            if np.array_equal(new, labels):
+                break
+            labels = new
+        return len(np.unique(labels[np.unique(self.faces)]))
 
 
 def union_mesh(prisms: Sequence[Prism]) -> TriMesh:
