@@ -77,8 +77,10 @@ def _draw_top(ax: Axes, mesh: TriMesh, frames: Sequence[Pose], axis_len: float) 
                 arrowprops={"arrowstyle": "->", "color": color, "lw": 1.5},
             )
         ax.plot(*origin, "o", color="black", markersize=3)
-    lo, hi = mesh.vertices.min(axis=0) * 1e3, mesh.vertices.max(axis=0) * 1e3
-    pad = 0.05 * float((hi - lo)[:2].max())
+    tips = [np.asarray(p.position[:2]) * 1e3 + p.rotation_matrix()[:2, a] * axis_len * 1e3 for p in frames for a in (0, 1)]
+    pts = np.concatenate([mesh.vertices[:, :2] * 1e3, np.reshape(tips, (-1, 2))])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = 0.05 * float((hi - lo).max())
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal")
