@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from asmgrasp.config import from_overrides
 from asmgrasp.errors import InputError
 from asmgrasp.parts import FAMILIES, generate_part, load_part, write_part
 from asmgrasp.parts.batch import generate_to_dir
@@ -21,9 +22,9 @@ REQUIRED_KEYS = {"family", "seed", "index", "params", "insertion_frame", "geomet
 # sha256 of the JSON of part 0 of each family under seed 0: pins the generators' behaviour (a
 # deliberate change of a generator updates these, and says so in its commit).
 GOLDEN_JSON_SHA256 = {
-    "bracket": "6bfe1dd526ead14571fabb0ed42bc3e86b5aa644c6dbb2e8436d7fbe5ffb04d0",
-    "gear": "a191ea21a736970b10abf502e2553d366919ed9b1597d90241e126d21715e6d8",
-    "shape": "068b6386a76df9d9d3efff75750024b837d655d3cb316c63c4b05159d21e1cdc",
+    "bracket": "19cbd6b19bab80353640ff751e070af1129d81e77ab789d65bde15088025816d",
+    "gear": "629a3de154171009a3714bd5f61bb73460f71bc4ab024b779c5a0b1d3f62af30",
+    "shape": "6cbbf7ac4b372164f61b264462605dc8e8389a2862ea8009398ddff73b0673ac",
 }
 
 
@@ -110,3 +111,13 @@ def test_load_part_errors(tmp_path: Path) -> None:
     path.write_text(json.dumps(data))
     with pytest.raises(InputError, match="schema_version 99 is not supported"):
         load_part(path)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_recorded_config_reproduces_the_part(family: str) -> None:
+    fam = FAMILIES[family]
+    cfg = from_overrides(fam.config_type, {"walls": [2, 3]} if family == "bracket" else {})
+    part = generate_part(fam, 8, 30, cfg)
+    recorded = part.to_json()
+    again = generate_part(fam, recorded["seed"], recorded["index"], from_overrides(fam.config_type, recorded["config"]))
+    assert json.dumps(again.to_json()) == json.dumps(recorded)

@@ -7,6 +7,7 @@ nothing invalid is ever returned; the number of rejected drafts is kept on the p
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -78,6 +79,7 @@ def generate_part(family: Family, seed: int, index: int, config: Any | None = No
                 mesh=union_mesh(draft.pieces),
                 insertion_frame=draft.insertion_frame,
                 resamples=attempt,
+                config=dataclasses.asdict(cfg),
             )
             check_solid(part.pieces, part.mesh, draft.design)
             family.check(part, cfg)

@@ -59,6 +59,8 @@ class Part:
         mesh: watertight boundary mesh of the union.
         insertion_frame: pose of the insertion frame in the part frame.
         resamples: how many drafts the generator rejected before this one.
+        config: the generator config (ranges) the part was drawn under; with family, seed and
+            index, it reproduces the part.
     """
 
     family: str
@@ -69,6 +71,7 @@ class Part:
     mesh: TriMesh
     insertion_frame: Pose
     resamples: int = 0
+    config: dict[str, Any] = field(default_factory=dict)
     volume: float = field(init=False)
     center_of_mass: Array = field(init=False)
     bbox: tuple[Array, Array] = field(init=False)
@@ -104,6 +107,7 @@ class Part:
             "index": self.index,
             "name": self.name,
             "resamples": self.resamples,
+            "config": _rounded(self.config),
             "params": _rounded(self.params),
             "insertion_frame": _rounded(self.insertion_frame.to_json()),
             "geometric_center": _rounded(self.geometric_center.tolist()),
@@ -133,6 +137,7 @@ class Part:
                 mesh=mesh,
                 insertion_frame=Pose.from_json(data["insertion_frame"]),
                 resamples=int(data.get("resamples", 0)),
+                config=dict(data.get("config", {})),
             )
         except (KeyError, TypeError, ValueError, GeometryError) as exc:
             if isinstance(exc, InputError):
