@@ -6,5 +6,12 @@ from hypothesis import HealthCheck, settings
 
 # Geometry generation takes milliseconds, not microseconds: no per-example deadline.
 settings.register_profile("default", deadline=None, suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile("ci", deadline=None, max_examples=40, suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+settings.load_profile("default")
+
+#: Multiplies every property test's example count: ASMGRASP_SWEEP=25 pytest tests/test_parts.py
+#: is a long sweep for rare geometry failures (CI runs 1).
+SWEEP = int(os.environ.get("ASMGRASP_SWEEP", "1"))
+
+
+def examples(n: int) -> int:
+    return n * SWEEP

@@ -18,6 +18,7 @@ from asmgrasp.parts import FAMILIES, generate_part
 from asmgrasp.parts import fixtures as fx
 from asmgrasp.parts.gear import HOLE_DIAMETER
 from asmgrasp.parts.shape import footprint
+from conftest import examples
 
 
 def _watertight(f: fx.Fixture) -> trimesh.Trimesh:
@@ -70,7 +71,7 @@ def test_corners() -> None:
 
 
 @given(st.integers(0, 2**31 - 1), st.integers(0, 9999))
-@settings(max_examples=25)
+@settings(max_examples=examples(25))
 def test_slots_follow_the_shape(seed: int, index: int) -> None:
     shape = generate_part(FAMILIES["shape"], seed, index)
     slots = fx.slots(shape)
@@ -91,9 +92,10 @@ def test_slots_follow_the_shape(seed: int, index: int) -> None:
             next(h for h in material.interiors if shapely.Polygon(h).contains(placed.representative_point()))
         )
         grown = placed.buffer(c / 2, join_style="mitre", mitre_limit=10)
-        assert pocket.symmetric_difference(grown).area < 1e-9
+        grid = grown.length * 1e-8  # corners are snapped to the 10 nm grid
+        assert pocket.symmetric_difference(grown).area < 2 * grid
         assert placed.buffer(c / 2 - 1e-6).intersection(material).area < 1e-12
-        assert pocket.area == pytest.approx(grown.area, rel=1e-9)
+        assert pocket.area == pytest.approx(grown.area, abs=grid)
         # the target is the shape's insertion frame when seated on the pocket floor
         np.testing.assert_allclose(t.pose.position, origin + np.asarray(shape.insertion_frame.position), atol=1e-9)
 

@@ -21,6 +21,7 @@ from asmgrasp.parts.gear import HOLE_CLEAR_DIAMETER, GearConfig
 from asmgrasp.parts.shape import ShapeConfig
 from asmgrasp.parts.solid import Prism
 from asmgrasp.parts.validate import Slab, check_partition
+from conftest import examples
 
 GRID = g2.QUANTUM
 seeds = st.integers(0, 2**31 - 1)
@@ -56,7 +57,7 @@ def _assert_general(part: Part) -> None:
 
 
 @given(seeds, indices)
-@settings(max_examples=60)
+@settings(max_examples=examples(60))
 def test_bracket_constraints(seed: int, index: int) -> None:
     part = generate_part(FAMILIES["bracket"], seed, index)
     _assert_general(part)
@@ -85,7 +86,7 @@ def test_bracket_constraints(seed: int, index: int) -> None:
         assert footprint.difference(plate).area < footprint.length * GRID  # inside, to the grid
         # a wall stands on an edge of the plate: one of its sides lies on the plate's boundary
         on_edge = footprint.boundary.intersection(plate.boundary.buffer(2 * GRID)).length
-        assert on_edge >= cfg.min_wall_edge - 2 * cfg.wall_thickness[1]
+        assert on_edge >= cfg.min_wall_length - 1e-7
     assert cfg.plate_thickness[0] - 1e-9 <= thickness <= cfg.plate_thickness[1] + 1e-9
     size = part.size
     assert cfg.plate_size[0] - 1e-7 <= size[0] <= cfg.plate_size[1] + 1e-7
@@ -101,7 +102,7 @@ def test_brackets_are_often_convex_and_often_concave() -> None:
 
 
 @given(seeds, indices)
-@settings(max_examples=40)
+@settings(max_examples=examples(40))
 def test_gear_constraints(seed: int, index: int) -> None:
     part = generate_part(FAMILIES["gear"], seed, index)
     _assert_general(part)
@@ -133,7 +134,7 @@ def test_gear_constraints(seed: int, index: int) -> None:
 
 
 @given(seeds, indices)
-@settings(max_examples=60)
+@settings(max_examples=examples(60))
 def test_shape_constraints(seed: int, index: int) -> None:
     part = generate_part(FAMILIES["shape"], seed, index)
     _assert_general(part)

@@ -57,6 +57,7 @@ class BracketConfig:
     wall_thickness: tuple[float, float] = (0.003, 0.006)
     min_edge: float = 0.008  # shortest plate edge, m
     min_wall_edge: float = 0.015  # shortest edge that carries a wall, m
+    min_wall_length: float = 0.010  # shortest wall along its edge, after trimming at corners, m
     min_angle_deg: float = 35.0  # smallest interior angle (and 360 minus the largest)
     style_weights: tuple[float, float, float] = (0.25, 0.40, 0.35)  # rectilinear, convex, concave
 
@@ -70,6 +71,7 @@ class BracketConfig:
         check_range(own, "wall_thickness", self.wall_thickness, 0.0005, 0.02)
         check_value(own, "min_edge", self.min_edge, 0.001, 0.05)
         check_value(own, "min_wall_edge", self.min_wall_edge, self.min_edge, 0.1)
+        check_value(own, "min_wall_length", self.min_wall_length, 0.001, self.min_wall_edge)
         check_value(own, "min_angle_deg", self.min_angle_deg, 1.0, 89.0)
         w = self.style_weights
         if (
@@ -177,7 +179,9 @@ def _intersect(p: np.ndarray, d: np.ndarray, q: np.ndarray, e: np.ndarray) -> np
     return p + s * d
 
 
-def wall_footprints(poly: np.ndarray, walls: dict[int, float], thickness: float) -> dict[int, np.ndarray]:
+def wall_footprints(
+    poly: np.ndarray, walls: dict[int, float], thickness: float, min_length: float = 0.0
+) -> dict[int, np.ndarray]:
     """Footprint quad of each wall ``{edge index: height}``, counter-clockwise, non-overlapping.
 
     Each corner of a quad is the meeting point of two named lines (an edge's outer line, its
@@ -230,6 +234,8 @@ def wall_footprints(poly: np.ndarray, walls: dict[int, float], thickness: float)
         quad = np.array([o0, o1, i1, *extra, i0])
         if not g2.is_convex(quad, CONVEX_TOL) or g2.signed_area(quad) <= 0:
             raise ValidationError(f"wall on edge {i} degenerates (edge too short for its neighbours)")
+        if float(np.linalg.norm(o1 - o0)) < min_length:
+            raise ValidationError(f"wall on edge {i} stands on only {np.linalg.norm(o1 - o0) * 1e3:.2f} mm of its edge")
         quads[i] = quad
     return quads
 
@@ -265,7 +271,7 @@ def draft_bracket(rng: np.random.Generator, cfg: BracketConfig) -> Draft:
 
     shift = recentre_offset(plate)
     plate = g2.quantize(plate + shift)
-    quads = wall_footprints(plate, heights, w)
+    quads = wall_footprints(plate, heights, w, cfg.min_wall_length)
     _check_walls(plate, quads)
 
     pieces = extrude(plate, None, 0.0, t)
