@@ -91,7 +91,8 @@ def test_slots_follow_the_shape(seed: int, index: int) -> None:
         pocket = shapely.Polygon(
             next(h for h in material.interiors if shapely.Polygon(h).contains(placed.representative_point()))
         )
-        grown = placed.buffer(c / 2, join_style="mitre", mitre_limit=10)
+        # (a notch that the growth closes leaves no island: the pocket is the outer outline)
+        grown = shapely.Polygon(placed.buffer(c / 2, join_style="mitre", mitre_limit=10).exterior)
         grid = grown.length * 1e-8  # corners are snapped to the 10 nm grid
         assert pocket.symmetric_difference(grown).area < 2 * grid
         assert placed.buffer(c / 2 - 1e-6).intersection(material).area < 1e-12

@@ -11,7 +11,8 @@ the assembly to be complete.
   at 0, 90, 180 and 270 degrees. A corner's target frame is at its inside vertex on the table,
   x along the bisector into the open side, which is where the bracket's insertion frame goes.
 * Slots: for one shape, 4 pockets of depth 10 mm whose outline is the shape's footprint grown by
-  half the clearance on each side; Slot #1-4 = total clearance 9, 6, 4, 3 mm (the problem
+  half the clearance on each side (its outer outline: a notch of the shape that the growth closes
+  leaves no island post in the pocket); Slot #1-4 = total clearance 9, 6, 4, 3 mm (the problem
   statement's values; the paper's generation section gives 4-10 mm). The clearance is recorded.
 """
 
