@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -83,6 +87,14 @@ def test_unwritable_directory(tmp_path: Path) -> None:
         ("vertices = [4.5, 6]\n", "BracketConfig.vertices must be a [min, max] pair of integers, got (4.5, 6)"),
         ("wall_colour = 'red'\n", "BracketConfig has no option 'wall_colour'"),
         ("walls = [1, 5\n", "is not valid TOML"),
+        ("style_weights = [nan, 1, 1]\n", "BracketConfig.style_weights must be 3 non-negative weights"),
+        ("style_weights = [1e308, 1e308, 1]\n", "BracketConfig.style_weights must be 3 non-negative weights"),
+        ("min_edge = 1" + "0" * 400 + "\n", "BracketConfig.min_edge must be a number"),
+        ("[gear]\nlayers = [1, 1]\n", "has no [bracket] table (it has [gear])"),
+        (
+            "walls = [1, 1]\n[bracket]\nvertices = [4, 6]\n",
+            "mixes top-level options (walls) with family tables; put them under [bracket]",
+        ),
     ],
 )
 def test_bad_config(tmp_path: Path, toml: str, message: str) -> None:
@@ -101,7 +113,88 @@ def test_infeasible_config_writes_nothing(tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = run("parts", "generate", "--family", "gear", "--count", "2", "--seed", "0", "--out", str(out), "--config", str(cfg))
     _assert_clean_error(proc, "gear 0 (seed 0): no valid draft in 200 attempts")
-    assert [p for p in out.iterdir() if not p.name.startswith(".")] == []
+    assert not out.exists()  # created by the run, removed with it
+
+
+def test_failure_midway_keeps_nothing_of_the_batch(tmp_path: Path) -> None:
+    # feasible for some parts only: part 29 of seed 0 finds no valid draft (found by a review)
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("layers = [5, 5]\nbase_radius = [0.015, 0.02055]\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    proc = run("parts", "generate", "--family", "gear", "--count", "40", "--seed", "0", "--out", str(out), "--config", str(cfg))
+    _assert_clean_error(proc, "gear 29 (seed 0): no valid draft in 200 attempts")
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]  # nothing added, nothing lost
+
+
+def test_sigterm_keeps_nothing_of_the_batch(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    args = ["parts", "generate", "--family", "gear", "--count", "5000", "--seed", "0", "--out", str(out), "--quiet"]
+    proc = subprocess.Popen([sys.executable, "-m", "asmgrasp", *args], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not any(out.glob(".asmgrasp-staging-*/*.json")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "terminated; nothing of the unfinished batch was kept" in err
+    assert not out.exists()
+
+
+def test_written_files_follow_the_umask(tmp_path: Path) -> None:
+    assert (
+        main(["parts", "generate", "--family", "shape", "--count", "1", "--seed", "0", "--out", str(tmp_path / "o"), "--quiet"])
+        == 0
+    )
+    mask = os.umask(0)
+    os.umask(mask)
+    for f in (tmp_path / "o").iterdir():
+        assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask, f.name
+
+
+def test_usage_errors_are_one_line() -> None:
+    _assert_clean_error(
+        run("parts", "generate", "--family", "gear", "--count", "abc", "--seed", "0", "--out", "x"),
+        "expected an integer, got 'abc'",
+    )
+    _assert_clean_error(
+        run("parts", "generate", "--family", "gear", "--count", "2", "--seed", "0"), "the following arguments are required: --out"
+    )
+    _assert_clean_error(
+        run("parts", "generate", "--family", "gear", "--count", "2", "--seed", "0", "--out", ""),
+        "--out must name a directory, got ''",
+    )
+
+
+def test_picture_path_errors(tmp_path: Path) -> None:
+    assert (
+        main(["parts", "generate", "--family", "shape", "--count", "1", "--seed", "0", "--out", str(tmp_path / "p"), "--quiet"])
+        == 0
+    )
+    parts = str(tmp_path / "p")
+    _assert_clean_error(run("parts", "show", parts, "--out", str(tmp_path)), "--out must name a file")
+    _assert_clean_error(run("parts", "show", parts, "--out", str(tmp_path / "nodir" / "a.png")), "does not exist")
+    (tmp_path / "afile").write_text("x")
+    _assert_clean_error(run("fixtures", "show", "--out", str(tmp_path / "afile" / "a.png")), "does not exist")
+
+
+def test_config_that_is_a_directory(tmp_path: Path) -> None:
+    proc = run(
+        "parts",
+        "generate",
+        "--family",
+        "shape",
+        "--count",
+        "1",
+        "--seed",
+        "0",
+        "--out",
+        str(tmp_path / "o"),
+        "--config",
+        str(tmp_path),
+    )
+    _assert_clean_error(proc, "cannot be read")
 
 
 def test_config_override_is_used(tmp_path: Path) -> None:

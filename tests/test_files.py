@@ -22,7 +22,7 @@ REQUIRED_KEYS = {"family", "seed", "index", "params", "insertion_frame", "geomet
 # sha256 of the JSON of part 0 of each family under seed 0: pins the generators' behaviour (a
 # deliberate change of a generator updates these, and says so in its commit).
 GOLDEN_JSON_SHA256 = {
-    "bracket": "3cc7e9fae12e79a966c899855b12e07379792c06ec4f7e6d453e38f3d9515e88",
+    "bracket": "09aee792de224ba8832193ac0e24c66bc1daf593e4972abe72ff8bc900ea4319",
     "gear": "629a3de154171009a3714bd5f61bb73460f71bc4ab024b779c5a0b1d3f62af30",
     "shape": "6cbbf7ac4b372164f61b264462605dc8e8389a2862ea8009398ddff73b0673ac",
 }

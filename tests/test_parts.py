@@ -13,11 +13,12 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from asmgrasp.errors import ValidationError
-from asmgrasp.parts import FAMILIES, Part, generate_part
+from asmgrasp.errors import GeometryError, ValidationError
+from asmgrasp.parts import FAMILIES, Family, Part, generate_part
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.bracket import BracketConfig
-from asmgrasp.parts.gear import HOLE_CLEAR_DIAMETER, GearConfig
+from asmgrasp.parts.family import Draft, part_rng
+from asmgrasp.parts.gear import HOLE_CLEAR_DIAMETER, HOLE_DIAMETER, GearConfig
 from asmgrasp.parts.shape import ShapeConfig
 from asmgrasp.parts.solid import Prism
 from asmgrasp.parts.validate import Slab, check_partition
@@ -75,6 +76,11 @@ def test_bracket_constraints(seed: int, index: int) -> None:
     assert abs(math.degrees(g2.interior_angles(ring)[k]) - 90.0) <= 0.1
     x_axis = part.insertion_frame.rotation_matrix()[:2, 0]
     assert plate.contains(shapely.Point(origin[:2] + 0.002 * x_axis))  # bisector points into the plate
+    to_next, to_prev = ring[(k + 1) % len(ring)] - ring[k], ring[k - 1] - ring[k]
+    bisector = to_next / np.linalg.norm(to_next) + to_prev / np.linalg.norm(to_prev)
+    off = math.degrees(math.acos(np.clip(np.dot(bisector / np.linalg.norm(bisector), x_axis), -1, 1)))
+    assert off <= 0.1, f"insertion x axis {off:.3f} deg off the bisector"
+    np.testing.assert_allclose(part.insertion_frame.rotation_matrix()[:, 2], [0, 0, 1], atol=1e-9)
     # 1-5 walls, heights 10-50 mm above the plate, on the plate
     thickness = base[0].z1
     assert all(p.z1 == thickness for p in base)
@@ -116,9 +122,13 @@ def test_gear_constraints(seed: int, index: int) -> None:
     for p in part.pieces:
         assert not any(g2.point_in_convex(c, p.polygon) for c in circle)
         assert g2.distance_to_convex(axis[:2], p.polygon) >= r
-    # and the mesh has no face within the cylinder
-    v = part.mesh.vertices
-    assert np.linalg.norm(v[:, :2] - axis[:2], axis=1).min() >= r
+    # the bore is the nominal 6.3 mm: every face edge of the bore stays outside that circle
+    edges = part.mesh.vertices[part.mesh.faces][:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2, 3)[:, :, :2]
+    ab = edges[:, 1] - edges[:, 0]
+    t = np.clip(((axis[:2] - edges[:, 0]) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-300), 0, 1)
+    closest = np.linalg.norm(edges[:, 0] + t[:, None] * ab - axis[:2], axis=1).min()
+    assert closest >= HOLE_DIAMETER / 2, f"bore only {2 * closest * 1e3:.4f} mm across"
+    assert closest <= HOLE_DIAMETER / 2 / math.cos(math.pi / cfg.hole_sides) + 1e-6  # and not oversized
     # 1-5 stacked layers, each strictly narrower than the one under it, 4-50 vertices each
     levels = sorted({p.z0 for p in part.pieces})
     assert 1 <= len(levels) <= 5
@@ -152,12 +162,36 @@ def test_shape_constraints(seed: int, index: int) -> None:
     np.testing.assert_allclose(part.insertion_frame.position, _trimesh(part).center_mass, atol=1e-6)
 
 
-@pytest.mark.parametrize("family", sorted(FAMILIES))
-def test_resamples_are_counted_and_bounded(family: str) -> None:
-    parts = [generate_part(FAMILIES[family], 3, i) for i in range(40)]
-    total = sum(p.resamples for p in parts)
-    assert total >= 0 and max(p.resamples for p in parts) < 50
-    assert all(p.to_json()["resamples"] == p.resamples for p in parts)
+@pytest.mark.parametrize("rejected", [0, 1, 4])
+def test_rejected_drafts_are_resampled_and_counted(rejected: int) -> None:
+    """A family whose check rejects the first k drafts yields draft k, with resamples = k."""
+    seen: list[int] = []
+
+    def picky(part: Part, cfg: object) -> None:
+        seen.append(1)
+        if len(seen) <= rejected:
+            raise ValidationError("rejected on purpose")
+
+    shape = FAMILIES["shape"]
+    fam = Family("shape", shape.code, shape.config_type, shape.draft, picky)
+    part = generate_part(fam, 3, 7)
+    assert part.resamples == rejected and part.to_json()["resamples"] == rejected
+    direct = shape.draft(part_rng(shape, 3, 7, rejected), ShapeConfig())
+    assert part.params == direct.params
+
+
+def test_generator_gives_up_with_a_clear_error() -> None:
+    def never(part: Part, cfg: object) -> None:
+        raise ValidationError("never good")
+
+    shape = FAMILIES["shape"]
+    with pytest.raises(GeometryError, match=r"shape 2 \(seed 1\): no valid draft in 200 attempts; last: never good"):
+        generate_part(Family("shape", shape.code, shape.config_type, shape.draft, never), 1, 2)
+
+
+def test_shapes_with_min_gap_zero_still_join_cuboids() -> None:
+    cfg = ShapeConfig(min_gap=0.0, cuboids=(3, 3))
+    assert all(len(generate_part(FAMILIES["shape"], 0, i, cfg).pieces) == 3 for i in range(20))
 
 
 def test_partition_check_catches_overlap_and_gaps() -> None:
@@ -169,3 +203,25 @@ def test_partition_check_catches_overlap_and_gaps() -> None:
         check_partition([Prism(sq, 0.0, 0.01), Prism(half, 0.0, 0.01)], design)
     with pytest.raises(ValidationError, match="differ from the designed cross-section"):
         check_partition([Prism(half, 0.0, 0.01)], design)
+
+
+def test_invalid_solids_are_never_returned() -> None:
+    """Drafts whose pieces overlap, or whose mesh cannot close, are resampled by generate_part."""
+    shape = FAMILIES["shape"]
+    calls: list[int] = []
+
+    def faulty(rng: np.random.Generator, cfg: ShapeConfig) -> Draft:
+        draft = shape.draft(rng, cfg)
+        calls.append(1)
+        if len(calls) == 1:  # overlapping pieces: the first piece twice
+            return Draft(draft.params, [*draft.pieces, draft.pieces[0]], draft.design, draft.insertion_frame)
+        if len(calls) == 2:  # a piece the design does not have
+            extra = draft.pieces[0].translated(0.5, 0.0)
+            return Draft(draft.params, [*draft.pieces, extra], draft.design, draft.insertion_frame)
+        return draft
+
+    def no_family_check(part: Part, cfg: object) -> None:  # only the general checks may catch these
+        return None
+
+    part = generate_part(Family("shape", shape.code, shape.config_type, faulty, no_family_check), 0, 0)
+    assert part.resamples == 2 and len(calls) == 3

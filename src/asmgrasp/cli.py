@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from asmgrasp import __version__
 from asmgrasp.errors import AsmgraspError
@@ -19,8 +21,23 @@ def _int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one line (``--help`` still shows the usage)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"asmgrasp: error: {message} (see {self.prog} --help)\n")
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised so that cleanup handlers run like on Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="asmgrasp", description="Robust, precise, task-oriented grasps for assembly.")
+    parser = _Parser(prog="asmgrasp", description="Robust, precise, task-oriented grasps for assembly.")
     parser.add_argument("--version", action="version", version=f"asmgrasp {__version__}")
     stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,demo}")
 
@@ -65,13 +82,14 @@ def _parts_generate(args: argparse.Namespace) -> None:
 
 def _parts_show(args: argparse.Namespace) -> None:
     from asmgrasp.errors import InputError
-    from asmgrasp.parts.batch import load_dir
+    from asmgrasp.parts.batch import check_output_file, load_dir
     from asmgrasp.parts.render import contact_sheet
 
     if args.max < 1:
         raise InputError(f"--max must be at least 1, got {args.max}")
+    out = check_output_file(args.out)
     parts = load_dir(args.dir)
-    out = contact_sheet(parts[: args.max], Path(args.out))
+    out = contact_sheet(parts[: args.max], out)
     print(f"drew {min(len(parts), args.max)} of {len(parts)} part(s) to {out}")
 
 
@@ -100,26 +118,31 @@ def _fixtures_generate(args: argparse.Namespace) -> None:
 
 def _fixtures_show(args: argparse.Namespace) -> None:
     from asmgrasp.parts import fixtures as fx
+    from asmgrasp.parts.batch import check_output_file
     from asmgrasp.parts.render import fixtures_sheet
 
+    out = check_output_file(args.out)
     shapes = _load_shapes([args.shape] if args.shape else [])
     made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]
-    print(f"drew {len(made)} fixture(s) to {fixtures_sheet(made, Path(args.out))}")
+    print(f"drew {len(made)} fixture(s) to {fixtures_sheet(made, out)}")
 
 
 def _demo(args: argparse.Namespace) -> None:
     from asmgrasp.parts import fixtures as fx
-    from asmgrasp.parts.batch import generate_to_dir, load_dir
+    from asmgrasp.parts.batch import generate_to_dir
+    from asmgrasp.parts.part import load_part, part_name
     from asmgrasp.parts.render import contact_sheet, fixtures_sheet
 
     root = Path(args.out)
+    shapes: list[Part] = []
     for family in ("bracket", "gear", "shape"):
         summary = generate_to_dir(family, args.count, args.seed, root / "parts" / family)
         print(summary.line())
-        parts = load_dir(summary.out)
+        parts = [load_part(summary.out / f"{part_name(family, i)}.json") for i in range(args.count)]  # just these
         print(f"  picture: {contact_sheet(parts, root / f'{family}_sheet.png')}")
         print(_table(parts))
-    shape = load_dir(root / "parts" / "shape")[0]
+        shapes = parts if family == "shape" else shapes
+    shape = shapes[0]
     made = [fx.peg_board(), fx.corners(), fx.slots(shape)]
     print(f"fixtures picture: {fixtures_sheet(made, root / 'fixtures.png')}")
 
@@ -145,14 +168,20 @@ _COMMANDS = {
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         _COMMANDS[(args.stage, getattr(args, "cmd", None))](args)
     except AsmgraspError as exc:
         print(f"asmgrasp: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("asmgrasp: interrupted", file=sys.stderr)
+        print("asmgrasp: interrupted; nothing of the unfinished batch was kept", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("asmgrasp: terminated; nothing of the unfinished batch was kept", file=sys.stderr)
+        return 143
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

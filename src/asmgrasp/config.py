@@ -17,6 +17,13 @@ from asmgrasp.errors import ConfigError
 T = TypeVar("T")
 
 
+def _finite(value: float) -> bool:
+    try:
+        return math.isfinite(value) and abs(value) < 1e300
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
 def check_range(
     owner: str, name: str, value: object, lower: float, upper: float, *, integer: bool = False
 ) -> tuple[float, float]:
@@ -27,7 +34,7 @@ def check_range(
     lo, hi = value
     for v in (lo, hi):
         ok = isinstance(v, int) if integer else isinstance(v, (int, float))
-        if isinstance(v, bool) or not ok or not math.isfinite(v):
+        if isinstance(v, bool) or not ok or not _finite(v):
             raise ConfigError(f"{owner}.{name} must be a [min, max] pair of {kind}, got {value!r}")
     if not lower <= lo <= hi <= upper:
         raise ConfigError(f"{owner}.{name} = [{lo}, {hi}] is out of range: expected {lower} <= min <= max <= {upper}")
@@ -36,7 +43,7 @@ def check_range(
 
 def check_value(owner: str, name: str, value: object, lower: float, upper: float) -> float:
     """Check that ``value`` is a finite number in [lower, upper]."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not _finite(value):
         raise ConfigError(f"{owner}.{name} must be a number, got {value!r}")
     if not lower <= value <= upper:
         raise ConfigError(f"{owner}.{name} = {value} is out of range: expected {lower} <= value <= {upper}")
@@ -63,5 +70,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         return tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"config file {str(p)!r} does not exist") from None
+    except OSError as exc:
+        raise ConfigError(f"config file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {str(p)!r} is not valid TOML: {exc}") from None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass
@@ -14,7 +15,7 @@ from tqdm import tqdm
 from asmgrasp.config import from_overrides, load_toml
 from asmgrasp.errors import ConfigError, InputError
 from asmgrasp.parts.family import generate_part
-from asmgrasp.parts.part import Part, load_part, write_part
+from asmgrasp.parts.part import Part, load_part, part_name, write_part
 from asmgrasp.parts.registry import FAMILIES, get_family
 
 
@@ -36,19 +37,34 @@ class BatchSummary:
 
 
 def family_config(family: str, config_path: str | Path | None) -> Any:
-    """The family's config: defaults, overridden by a TOML file (a ``[family]`` table or top-level keys)."""
+    """The family's config: defaults, overridden by a TOML file.
+
+    The file holds either the family's options at top level, or tables named after families
+    (``[gear]``, ...), not both; a file of tables must have one for ``family``.
+    """
     fam = get_family(family)
     if config_path is None:
         return fam.config_type()
+    name = str(config_path)
     data = load_toml(config_path)
-    section = data.get(family, {k: v for k, v in data.items() if k not in FAMILIES})
+    tables = sorted(k for k in data if k in FAMILIES)
+    loose = sorted(k for k in data if k not in FAMILIES)
+    if tables and loose:
+        raise ConfigError(
+            f"config file {name!r} mixes top-level options ({', '.join(loose)}) with family tables; put them under [{family}]"
+        )
+    if tables and family not in tables:
+        raise ConfigError(f"config file {name!r} has no [{family}] table (it has [{'], ['.join(tables)}])")
+    section = data[family] if tables else data
     if not isinstance(section, dict):
-        raise ConfigError(f"config file {str(config_path)!r}: [{family}] must be a table")
+        raise ConfigError(f"config file {name!r}: [{family}] must be a table")
     return from_overrides(fam.config_type, section)
 
 
 def ensure_writable_dir(out: str | Path) -> Path:
     """Create ``out`` if needed and prove it writable, before anything is generated."""
+    if not str(out).strip():
+        raise InputError("--out must name a directory, got ''")
     path = Path(out)
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -74,20 +90,51 @@ def check_counts(count: int, seed: int, start: int) -> None:
 def generate_to_dir(
     family: str, count: int, seed: int, out: str | Path, start: int = 0, config: Any = None, progress: bool = True
 ) -> BatchSummary:
-    """Generate parts ``start .. start + count - 1`` and write them to ``out``."""
+    """Generate parts ``start .. start + count - 1`` and write them to ``out``.
+
+    All or nothing: parts are written to a hidden staging directory inside ``out`` and moved in
+    only when every part of the batch has been generated; on any error (or interruption) the
+    staging directory is removed, ``out`` is left as it was (and removed again if this call
+    created it), and the error propagates.
+    """
     fam = get_family(family)
     check_counts(count, seed, start)
     cfg = config if config is not None else fam.config_type()
+    existed = Path(out).exists()
     path = ensure_writable_dir(out)
+    staging = Path(tempfile.mkdtemp(prefix=".asmgrasp-staging-", dir=path))
     t0 = time.perf_counter()
     resamples = 0
-    for index in tqdm(
-        range(start, start + count), desc=f"{family} parts", unit="part", disable=not progress or None, leave=False
-    ):
-        part = generate_part(fam, seed, index, cfg)
-        write_part(part, path)
-        resamples += part.resamples
+    indices = range(start, start + count)
+    try:
+        for index in tqdm(indices, desc=f"{family} parts", unit="part", disable=not progress or None, leave=False):
+            part = generate_part(fam, seed, index, cfg)
+            write_part(part, staging)
+            resamples += part.resamples
+        for index in indices:  # the JSON last: it marks a complete part
+            name = part_name(family, index)
+            for ext in ("stl", "xml", "json"):
+                os.replace(staging / f"{name}.{ext}", path / f"{name}.{ext}")
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        if not existed:
+            shutil.rmtree(path, ignore_errors=True)
+        raise
+    staging.rmdir()
     return BatchSummary(family, path, start, count, resamples, time.perf_counter() - t0)
+
+
+def check_output_file(out: str | Path) -> Path:
+    """A picture's path: its directory must exist and be writable, and it must not be a directory."""
+    path = Path(out)
+    if not str(out).strip() or path.is_dir():
+        raise InputError(f"--out must name a file, got {str(out)!r}")
+    parent = path.parent
+    if not parent.is_dir():
+        raise InputError(f"--out {str(path)!r}: directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"--out {str(path)!r}: directory {str(parent)!r} is not writable")
+    return path
 
 
 def load_dir(directory: str | Path) -> list[Part]:

@@ -58,7 +58,7 @@ class BracketConfig:
     min_edge: float = 0.008  # shortest plate edge, m
     min_wall_edge: float = 0.015  # shortest edge that carries a wall, m
     min_wall_length: float = 0.010  # shortest wall along its edge, after trimming at corners, m
-    min_angle_deg: float = 35.0  # smallest interior angle (and 360 minus the largest)
+    min_angle: float = 0.6108652  # smallest interior angle (and 2 pi minus the largest), rad (35 deg)
     style_weights: tuple[float, float, float] = (0.25, 0.40, 0.35)  # rectilinear, convex, concave
 
     def __post_init__(self) -> None:
@@ -72,13 +72,13 @@ class BracketConfig:
         check_value(own, "min_edge", self.min_edge, 0.001, 0.05)
         check_value(own, "min_wall_edge", self.min_wall_edge, self.min_edge, 0.1)
         check_value(own, "min_wall_length", self.min_wall_length, 0.001, self.min_wall_edge)
-        check_value(own, "min_angle_deg", self.min_angle_deg, 1.0, 89.0)
+        check_value(own, "min_angle", self.min_angle, 0.02, 1.55)
         w = self.style_weights
         if (
             not isinstance(w, (tuple, list))
             or len(w) != 3
-            or any(isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0 for v in w)
-            or sum(w) <= 0
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 for v in w)
+            or not 0 < sum(w) < math.inf
         ):
             raise ConfigError(
                 f"{own}.style_weights must be 3 non-negative weights (rectilinear, convex, concave) "
@@ -148,6 +148,8 @@ def draw_plate(rng: np.random.Generator, cfg: BracketConfig) -> tuple[str, np.nd
         poly = _convex(rng, n, a, b) if style == "convex" else _concave(rng, n, a, b)
     poly = g2.quantize(poly)
     _check_plate(poly, cfg)
+    if style == "concave" and np.all(g2.turn_cross(poly) > 0):
+        raise ValidationError("concave-style plate came out convex")
     return style, poly
 
 
@@ -160,10 +162,11 @@ def _check_plate(poly: np.ndarray, cfg: BracketConfig) -> None:
     edges = np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1)
     if edges.min() < cfg.min_edge:
         raise ValidationError(f"plate edge {edges.min() * 1e3:.2f} mm shorter than {cfg.min_edge * 1e3:.1f} mm")
-    angles = np.degrees(g2.interior_angles(poly))
-    if angles.min() < cfg.min_angle_deg or angles.max() > 360.0 - cfg.min_angle_deg:
-        raise ValidationError(f"plate interior angles {angles.min():.1f}-{angles.max():.1f} deg out of range")
-    if np.any(np.abs(angles - 180.0) < 3.0):
+    angles = g2.interior_angles(poly)
+    if angles.min() < cfg.min_angle or angles.max() > 2 * math.pi - cfg.min_angle:
+        lo, hi = np.degrees(angles.min()), np.degrees(angles.max())
+        raise ValidationError(f"plate interior angles {lo:.1f}-{hi:.1f} deg out of range")
+    if np.any(np.abs(np.degrees(angles) - 180.0) < 3.0):
         raise ValidationError("plate has a nearly straight vertex (not a genuine vertex)")
 
 
@@ -313,9 +316,13 @@ def check_bracket(part: Part, cfg: BracketConfig) -> None:
     walls = part.params["walls"]
     if not cfg.walls[0] <= len(walls) <= cfg.walls[1]:
         raise ValidationError(f"bracket has {len(walls)} walls, expected {cfg.walls[0]}-{cfg.walls[1]}")
+    plate_edge = shapely.Polygon(plate).boundary.buffer(2 * g2.QUANTUM)
     for wall in walls:
         if not cfg.wall_height[0] <= wall["height"] <= cfg.wall_height[1]:
             raise ValidationError(f"wall height {wall['height'] * 1e3:.2f} mm out of range")
+        standing = shapely.Polygon(wall["footprint"]).boundary.intersection(plate_edge).length
+        if standing < cfg.min_wall_length - 1e-7:
+            raise ValidationError(f"wall on edge {wall['edge']} stands on only {standing * 1e3:.2f} mm of the plate's edge")
 
 
 BRACKET = Family(name="bracket", code=1, config_type=BracketConfig, draft=draft_bracket, check=check_bracket)

@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from asmgrasp.errors import InputError
 from asmgrasp.parts.fixtures import Fixture
 from asmgrasp.parts.part import Part, write_atomic
 from asmgrasp.parts.solid import TriMesh
@@ -149,5 +150,8 @@ def _save(fig: Figure, out: Path) -> Path:
     fig.savefig(buf, format="png")
     plt.close(fig)
     out = Path(out)
-    write_atomic(out, buf.getvalue())
+    try:
+        write_atomic(out, buf.getvalue())
+    except OSError as exc:
+        raise InputError(f"cannot write picture {str(out)!r}: {exc.strerror or exc}") from None
     return out

@@ -60,11 +60,11 @@ def _relation(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]
     gap = np.maximum(blo - ahi, alo - bhi)  # per axis: > 0 separated, < 0 overlapping
     if np.all(gap < 0):
         return "bad"  # interiors overlap
-    if gap.max() >= cfg.min_gap - 1e-12:
-        return "apart"
     axis = int(np.argmax(gap))
     if abs(gap[axis]) < 1e-12 and -gap[1 - axis] >= cfg.min_contact - 1e-12:
-        return "face"
+        return "face"  # tested first: with min_gap = 0 a shared face is still a face
+    if gap.max() >= cfg.min_gap - 1e-12 and gap.max() > 1e-12:
+        return "apart"
     return "bad"
 
 
@@ -84,7 +84,8 @@ def _attach(
         other = 1 - axis
         lo = np.zeros(2)
         lo[axis] = parent[1][axis] if (sx + sy) > 0 else parent[0][axis] - size[axis]
-        lo[other] = rng.uniform(parent[0][other] - size[other] + cfg.min_contact, parent[1][other] - cfg.min_contact)
+        low, high = parent[0][other] - size[other] + cfg.min_contact, parent[1][other] - cfg.min_contact
+        lo[other] = rng.uniform(low, max(low, high))  # equal within round-off when both are 2 min_contact
         lo = g2.quantize(lo)
         box = (lo, g2.quantize(lo + size))
         if all(_relation(box, b, cfg) != "bad" for b in boxes):
