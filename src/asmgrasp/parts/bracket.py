@@ -6,7 +6,8 @@ convex and concave plates both occur often:
 
 * ``rectilinear``: rectangle (4), L (6), staircase or U (8): all corners 90/270 degrees;
 * ``convex``: the corner plus points on a superellipse arc;
-* ``concave``: a convex draft with some arc points pulled towards the corner (reflex vertices).
+* ``concave``: a convex draft with some arc points pulled towards the corner (reflex vertices);
+  a draft that still comes out convex is redrawn, so the style names the shape.
 
 The 90 degree corner is built at the plate's minimum-x, minimum-y vertex with its edges along +x
 and +y, so it is exact. Thicknesses (3-6 mm) are those of thick sheet metal or moulded/printed
