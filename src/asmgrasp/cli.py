@@ -39,7 +39,7 @@ def _on_sigterm(signum: int, frame: object) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="asmgrasp", description="Robust, precise, task-oriented grasps for assembly.")
     parser.add_argument("--version", action="version", version=f"asmgrasp {__version__}")
-    stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,demo}")
+    stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,sim,demo}")
 
     parts = stages.add_parser("parts", help="generate and show procedural parts").add_subparsers(dest="cmd", required=True)
     gen = parts.add_parser("generate", help="generate parts of one family into a directory")
@@ -62,6 +62,18 @@ def build_parser() -> argparse.ArgumentParser:
     fshow = fixtures.add_parser("show", help="draw the fixtures")
     fshow.add_argument("--out", required=True, help="PNG file to write")
     fshow.add_argument("--shape", help="a shape part file whose slots to draw")
+
+    sim = stages.add_parser("sim", help="simulate grasp trials").add_subparsers(dest="cmd", required=True)
+    for name, text in (("grasp", "run one grasp trial"), ("show", "draw pictures of one grasp trial")):
+        cmd = sim.add_parser(name, help=text)
+        cmd.add_argument("--part", required=True, help="a part file (<family>_<i>.json)")
+        cmd.add_argument("--grasp", required=True, help="GX,GY,GZ,GTHETA: m from the geometric centre, rad")
+        cmd.add_argument("--seed", required=True, type=_int, help="trial seed")
+        cmd.add_argument("--noise", default="default", help="noise model (default: default)")
+        if name == "grasp":
+            cmd.add_argument("--json", action="store_true", help="print one JSON object")
+        else:
+            cmd.add_argument("--out", required=True, help="PNG file to write")
 
     demo = stages.add_parser("demo", help="the main job on its embedded default: parts of every family, pictures")
     demo.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
@@ -147,6 +159,60 @@ def _demo(args: argparse.Namespace) -> None:
     print(f"fixtures picture: {fixtures_sheet(made, root / 'fixtures.png')}")
 
 
+def _parse_grasp(text: str) -> object:
+    import math
+
+    from asmgrasp.errors import InputError
+    from asmgrasp.types import Grasp
+
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise InputError(f"--grasp must be 4 finite numbers GX,GY,GZ,GTHETA (m, m, m, rad), got {text!r}")
+    return Grasp.wrapped(*values)
+
+
+def _sim_trial(args: argparse.Namespace) -> tuple[Part, object, object]:
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.part import load_part
+    from asmgrasp.sim.noise import get_noise_model
+    from asmgrasp.sim.trial import GraspSimulator
+
+    grasp = _parse_grasp(args.grasp)
+    noise = get_noise_model(args.noise)
+    if args.seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
+    part = load_part(args.part)
+    return part, GraspSimulator(part).run(grasp, args.seed, noise), noise  # type: ignore[arg-type]
+
+
+def _sim_grasp(args: argparse.Namespace) -> None:
+    import json
+
+    _, result, _ = _sim_trial(args)
+    data = result.to_json()  # type: ignore[attr-defined]
+    if args.json:
+        print(json.dumps(data))
+        return
+    d = data["displacement"]
+    print(
+        f"lifted={data['lifted']} valid={data['valid']} ({data['reason']}); displacement "
+        f"{d[0] * 1e3:.2f}, {d[1] * 1e3:.2f}, {d[2] * 1e3:.2f} mm, {d[3] * 57.29578:.2f} deg; "
+        f"tilt {data['tilt'] * 57.29578:.2f} deg"
+    )
+
+
+def _sim_show(args: argparse.Namespace) -> None:
+    from asmgrasp.parts.batch import check_output_file
+    from asmgrasp.sim.render import trial_picture
+
+    out = check_output_file(args.out)
+    part, result, _ = _sim_trial(args)
+    print(f"drew trial to {trial_picture(part, result, out)}")  # type: ignore[arg-type]
+
+
 def _table(parts: Sequence[Part]) -> str:
     rows = ["  name           size x*y*z (mm)     volume (cm^3)  pieces  resamples"]
     for p in parts:
@@ -162,6 +228,8 @@ _COMMANDS = {
     ("parts", "show"): _parts_show,
     ("fixtures", "generate"): _fixtures_generate,
     ("fixtures", "show"): _fixtures_show,
+    ("sim", "grasp"): _sim_grasp,
+    ("sim", "show"): _sim_show,
     ("demo", None): _demo,
 }
 

@@ -1,0 +1,91 @@
+"""Named noise models: the unknown object properties and robot errors of a trial.
+
+Every draw of a trial comes from its seed through the noise model it names; results record the
+model's name and the values drawn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from asmgrasp.config import check_range, check_value
+from asmgrasp.errors import InputError
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Ranges of the per-trial draws (uniform unless noted; SI units).
+
+    Attributes:
+        name: how results refer to this model.
+        density: part density, kg/m^3: PLA/ABS plastic (~1000) to steel (7850).
+        friction_pad: part-pad sliding friction coefficient (rubber-ish pads on plastic/metal).
+        friction_table: part-table sliding friction coefficient.
+        grasp_xy_std: standard deviation of the executed grasp position, each horizontal axis, m.
+        grasp_z_std: standard deviation of the executed grasp height, m.
+        grasp_yaw_std: standard deviation of the executed grasp yaw, rad.
+        depth_std: standard deviation of the depth image's per-pixel noise, m (0: exact).
+    """
+
+    name: str
+    density: tuple[float, float] = (1000.0, 7850.0)
+    friction_pad: tuple[float, float] = (0.6, 1.0)
+    friction_table: tuple[float, float] = (0.3, 0.6)
+    grasp_xy_std: float = 0.001
+    grasp_z_std: float = 0.001
+    grasp_yaw_std: float = math.radians(1.0)
+    depth_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        own = f"NoiseModel({self.name!r})"
+        check_range(own, "density", self.density, 100.0, 25000.0)
+        check_range(own, "friction_pad", self.friction_pad, 0.05, 3.0)
+        check_range(own, "friction_table", self.friction_table, 0.05, 3.0)
+        for key in ("grasp_xy_std", "grasp_z_std", "depth_std"):
+            check_value(own, key, getattr(self, key), 0.0, 0.02)
+        check_value(own, "grasp_yaw_std", self.grasp_yaw_std, 0.0, 0.5)
+
+    def draw(self, rng: np.random.Generator) -> dict[str, float]:
+        """One trial's values, in a fixed order (so a seed always gives the same draws)."""
+        return {
+            "density": float(rng.uniform(*self.density)),
+            "friction_pad": float(rng.uniform(*self.friction_pad)),
+            "friction_table": float(rng.uniform(*self.friction_table)),
+            "grasp_dx": float(rng.normal(0.0, self.grasp_xy_std)) if self.grasp_xy_std else 0.0,
+            "grasp_dy": float(rng.normal(0.0, self.grasp_xy_std)) if self.grasp_xy_std else 0.0,
+            "grasp_dz": float(rng.normal(0.0, self.grasp_z_std)) if self.grasp_z_std else 0.0,
+            "grasp_dyaw": float(rng.normal(0.0, self.grasp_yaw_std)) if self.grasp_yaw_std else 0.0,
+        }
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+#: The registered models. ``default``: the paper's unknown properties and a robot with about a
+#: millimetre and a degree of execution error. ``exact``: nominal plastic, no errors (tests, oracles).
+NOISE_MODELS: dict[str, NoiseModel] = {
+    m.name: m
+    for m in (
+        NoiseModel("default"),
+        NoiseModel(
+            "exact",
+            density=(1200.0, 1200.0),
+            friction_pad=(0.8, 0.8),
+            friction_table=(0.5, 0.5),
+            grasp_xy_std=0.0,
+            grasp_z_std=0.0,
+            grasp_yaw_std=0.0,
+        ),
+    )
+}
+
+
+def get_noise_model(name: str) -> NoiseModel:
+    try:
+        return NOISE_MODELS[name]
+    except KeyError:
+        raise InputError(f"unknown noise model {name!r}; expected one of {', '.join(NOISE_MODELS)}") from None

@@ -1,0 +1,190 @@
+"""The grasp scene, built in code with ``mujoco.MjSpec``: table, part, floating parallel-jaw gripper.
+
+Gripper, after the Franka Hand (Franka Emika, *Franka Hand* datasheet): 80 mm maximum opening
+(two fingers of 40 mm stroke), 70 N continuous grip force of which we command 10 N per pad (more
+sinks pads into 3 mm walls at a 2 ms step: ../shared/notes), fingers closing at 0.1 m/s each
+(faster than the datasheet's 0.05 m/s, to halve the trial; the notes measured 0.1 m/s to be free of
+penetration spikes), and 20 mm wide, 20 mm tall pads so that a part cannot pivot
+freely between them. Both fingers are driven by one force actuator on a tendon over the two finger
+joints, and an equality keeps them symmetric (a rack-and-pinion hand): driving one finger and
+coupling the other shifts parts sideways (notes). The hand is a floating body on x, y, z slides and
+a yaw hinge, with gravity compensation, held by stiff servos (z by a velocity servo, so descents
+and lifts run at a set speed).
+
+Collision bits: the table meets the gripper and a single convex-hull *proxy* of the part; the
+part's convex pieces meet the gripper only. A gear of tens of pieces otherwise makes ~120 table
+contacts; the proxy gives the same outcomes at 2-3x the speed (notes). The proxy has no mass.
+Geom groups: 0 table, 1 part pieces, 2 gripper, 3 proxy (the depth image sees groups 0 and 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from asmgrasp.parts.part import Part
+
+TABLE, GRIPPER, PIECES, PROXY = 1, 2, 4, 8  # contype bits
+
+#: Gripper geometry (m) and drive; see the module docstring for sources.
+FINGER_STROKE = 0.040
+FINGER_THICKNESS = 0.008
+PAD_WIDTH = 0.020
+PAD_HEIGHT = 0.020
+FINGER_LENGTH = 0.060
+PALM_SIZE = (0.025, 0.105, 0.030)  # half sizes: 50 x 210 x 60 mm
+GRIP_FORCE = 10.0  # N per pad
+FINGER_SPEED = 0.1  # m/s per finger at GRIP_FORCE (damping = force / speed; notes: about 0.1 m/s)
+HAND_MASS = 0.73  # kg, Franka Hand
+
+
+@dataclass(frozen=True)
+class SceneIds:
+    """Indices into the compiled model."""
+
+    part_body: int
+    part_qpos: int  # first of the free joint's 7 qpos
+    part_dof: int
+    hand_qpos: int  # x, y, z, yaw
+    finger_qpos: tuple[int, int]
+    finger_dof: tuple[int, int]
+    act_x: int
+    act_y: int
+    act_z: int
+    act_yaw: int
+    act_grip: int
+    part_geoms: np.ndarray
+    proxy_geom: int
+    finger_geoms: tuple[int, int]
+    gripper_geoms: np.ndarray
+    table_geom: int
+
+
+def _geom_defaults(geom: mujoco.MjsGeom) -> None:
+    geom.solref = [0.004, 1.0]  # stiff: at least twice the 2 ms step (notes)
+    geom.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+    geom.condim = 3
+
+
+def build_scene(part: Part, timestep: float = 0.002, pad_width: float = PAD_WIDTH) -> tuple[mujoco.MjModel, SceneIds]:
+    """Compile the grasp scene for ``part`` (the part frame's origin at the free body's origin)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = f"grasp_{part.name}"
+    opt = spec.option
+    opt.timestep = timestep
+    # Full implicit: with implicitfast 16% of random grasps here ended in a singular-inertia
+    # warning and NaN (measured over 300 trials); implicit had none, at ~10% more per step.
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICIT
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.impratio = 10.0
+
+    world = spec.worldbody
+    table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.02], pos=[0, 0, -0.02])
+    table.contype, table.conaffinity, table.group = TABLE, GRIPPER | PROXY, 0
+    table.friction = [0.1, 0.005, 0.0001]
+    _geom_defaults(table)
+
+    body = world.add_body(name="part", pos=[0, 0, 0])
+    body.add_freejoint(name="part_free")
+    all_vertices = []
+    for k, piece in enumerate(part.pieces):
+        verts = piece.vertices()
+        all_vertices.append(verts)
+        spec.add_mesh(name=f"piece_{k:03d}", uservert=verts.ravel().tolist())
+        g = body.add_geom(name=f"piece_{k:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"piece_{k:03d}")
+        g.density = 1200.0
+        g.contype, g.conaffinity, g.group = PIECES, GRIPPER, 1
+        g.friction = [0.8, 0.005, 0.0001]
+        g.rgba = [0.55, 0.6, 0.75, 1.0]
+        _geom_defaults(g)
+    spec.add_mesh(name="proxy", uservert=np.concatenate(all_vertices).ravel().tolist())
+    proxy = body.add_geom(name="proxy", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="proxy")
+    proxy.density = 0.0
+    proxy.contype, proxy.conaffinity, proxy.group = PROXY, TABLE, 3
+    proxy.friction = [0.5, 0.005, 0.0001]
+    proxy.rgba = [0, 0, 0, 0]
+    _geom_defaults(proxy)
+
+    hand = world.add_body(name="hand", pos=[0, 0, 0.5], gravcomp=1.0)
+    for name, kind, axis in (
+        ("hand_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),
+        ("hand_y", mujoco.mjtJoint.mjJNT_SLIDE, [0, 1, 0]),
+        ("hand_z", mujoco.mjtJoint.mjJNT_SLIDE, [0, 0, 1]),
+        ("hand_yaw", mujoco.mjtJoint.mjJNT_HINGE, [0, 0, 1]),
+    ):
+        j = hand.add_joint(name=name, type=kind, axis=axis)
+        j.armature = 0.01
+    # The hand frame: origin at the grasp point (between the pads' centres), y along the closing axis.
+    palm_z = PAD_HEIGHT / 2 + FINGER_LENGTH - PAD_HEIGHT + PALM_SIZE[2]
+    palm = hand.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(PALM_SIZE), pos=[0, 0, palm_z])
+    palm.mass = HAND_MASS - 0.2
+    palm.contype, palm.conaffinity, palm.group = GRIPPER, TABLE | PIECES, 2
+    palm.friction = [0.1, 0.005, 0.0001]
+    _geom_defaults(palm)
+    finger_geoms = []
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        f = hand.add_body(name=f"finger_{side}", pos=[0, 0, 0], gravcomp=1.0)
+        j = f.add_joint(name=f"finger_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, -sign, 0])
+        j.range = [0.0, FINGER_STROKE]
+        j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        j.damping = [GRIP_FORCE / FINGER_SPEED, 0.0, 0.0]
+        j.armature = 0.01
+        # the finger's inner face at y = sign * STROKE when open; pad centre at the grasp point height
+        centre_z = FINGER_LENGTH / 2 - PAD_HEIGHT / 2
+        g = f.add_geom(
+            name=f"finger_{side}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[pad_width / 2, FINGER_THICKNESS / 2, FINGER_LENGTH / 2],
+            pos=[0, sign * (FINGER_STROKE + FINGER_THICKNESS / 2), centre_z],
+        )
+        g.mass = 0.1
+        g.contype, g.conaffinity, g.group = GRIPPER, TABLE | PIECES, 2
+        g.friction = [0.1, 0.005, 0.0001]
+        g.rgba = [0.3, 0.3, 0.3, 1.0]
+        _geom_defaults(g)
+        finger_geoms.append(g.name)
+    tendon = spec.add_tendon(name="grip")
+    tendon.wrap_joint("finger_left", 1.0)
+    tendon.wrap_joint("finger_right", 1.0)
+    eq = spec.add_equality(name="symmetric", type=mujoco.mjtEq.mjEQ_JOINT, name1="finger_left", name2="finger_right")
+    eq.data[:5] = [0, 1, 0, 0, 0]
+
+    for name, kp in (("hand_x", 2e4), ("hand_y", 2e4), ("hand_yaw", 200.0)):
+        a = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_position(kp=kp, kv=2 * np.sqrt(kp * HAND_MASS))
+    a = spec.add_actuator(name="hand_z", target="hand_z", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    a.set_to_velocity(kv=2e3)
+    grip = spec.add_actuator(name="grip", target="grip", trntype=mujoco.mjtTrn.mjTRN_TENDON)
+    grip.gainprm[0] = 1.0
+    grip.ctrlrange = [-GRIP_FORCE, GRIP_FORCE]
+    grip.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+    model = spec.compile()
+    gid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
+    jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
+    aid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)  # noqa: E731
+    part_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "part")
+    free = jid("part_free")
+    fl, fr = jid("finger_left"), jid("finger_right")
+    ids = SceneIds(
+        part_body=part_body,
+        part_qpos=int(model.jnt_qposadr[free]),
+        part_dof=int(model.jnt_dofadr[free]),
+        hand_qpos=int(model.jnt_qposadr[jid("hand_x")]),
+        finger_qpos=(int(model.jnt_qposadr[fl]), int(model.jnt_qposadr[fr])),
+        finger_dof=(int(model.jnt_dofadr[fl]), int(model.jnt_dofadr[fr])),
+        act_x=aid("hand_x"),
+        act_y=aid("hand_y"),
+        act_z=aid("hand_z"),
+        act_yaw=aid("hand_yaw"),
+        act_grip=aid("grip"),
+        part_geoms=np.array([gid(f"piece_{k:03d}") for k in range(len(part.pieces))]),
+        proxy_geom=gid("proxy"),
+        finger_geoms=(gid("finger_left"), gid("finger_right")),
+        gripper_geoms=np.array([gid("palm"), gid("finger_left"), gid("finger_right")]),
+        table_geom=gid("table"),
+    )
+    return model, ids

@@ -1,0 +1,332 @@
+"""One grasp trial: place, settle, image, descend, close, lift, hold, measure (paper section 3.3.2).
+
+Frames: world z up with the table top at z = 0. The part is placed at a random planar pose; a grasp
+(gx, gy, gz, gtheta) is relative to the part's geometric centre in the part frame, gtheta the yaw of
+the closing axis. The displacement is that of the part's geometric centre relative to the hand,
+from the moment the hand reached the grasp pose to the end of the hold, in world-aligned axes
+(the hand does not turn during a trial), and dtheta the change of the part's yaw relative to the
+hand, wrapped to (-pi, pi]. ``tilt`` is the angle between the part's z axis at those two moments.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from asmgrasp.config import check_value
+from asmgrasp.errors import InputError
+from asmgrasp.parts.part import Part
+from asmgrasp.sim import scene as sc
+from asmgrasp.sim.depth import DepthCamera, DepthConfig
+from asmgrasp.sim.noise import NoiseModel, get_noise_model
+from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Trial settings (SI). Defaults: the settings measured to work (../shared/notes)."""
+
+    timestep: float = 0.002
+    placement_range: float = 0.02  # the part's centre lands within +-this of the table centre, m
+    settle_max: float = 0.3  # s
+    settle_speed: float = 0.002  # m/s: settled below this
+    approach_clearance: float = 0.01  # pads start this far above the part's top, m
+    descent_speed: float = 0.2  # m/s (in free space; contact is checked every 2 steps)
+    close_max: float = 0.6  # s
+    lift_height: float = 0.10  # m
+    lift_speed: float = 0.25  # m/s, cruise
+    lift_accel: float = 5.0  # m/s^2: a robot arm's, not the servo's (an instant 0.25 m/s start is ~100 g)
+    hold: float = 0.2  # s
+    success_height: float = 0.05  # lifted: at least this above the rest height, m
+    table_clearance: float = 0.001  # fingertips stop at least this above the table, m
+    max_penetration: float = 0.003  # deeper contact: the trial is invalid, m
+    chunk: int = 5  # steps between checks
+    pad_width: float = sc.PAD_WIDTH  # m, across the closing axis (Franka Hand pads: about 20 mm)
+    depth: DepthConfig = field(default_factory=DepthConfig)
+
+    def __post_init__(self) -> None:
+        own = "SimConfig"
+        check_value(own, "timestep", self.timestep, 1e-4, 0.01)
+        check_value(own, "lift_height", self.lift_height, 0.01, 0.5)
+        check_value(own, "success_height", self.success_height, 0.001, self.lift_height)
+        check_value(own, "pad_width", self.pad_width, 0.002, 0.06)
+        if not isinstance(self.chunk, int) or not 1 <= self.chunk <= 50:
+            raise InputError(f"SimConfig.chunk must be an integer in [1, 50], got {self.chunk!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class GraspResult:
+    """The outcome of one trial (SI units; see the module docstring for frames)."""
+
+    lifted: bool
+    displacement: Displacement
+    tilt: float
+    valid: bool
+    reason: str
+    depth: NDArray[np.float32]
+    part_pose: Pose  # of the part frame on the table before the grasp (world)
+    grasp_world: tuple[float, float, float, float]  # executed: hand x, y, z (grasp point) and closing-axis yaw
+    seed: int
+    noise_model: str
+    draws: dict[str, float]
+    steps: int
+    timings: dict[str, float]
+    snapshots: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "lifted": self.lifted,
+            "displacement": self.displacement.as_array().tolist(),
+            "tilt": self.tilt,
+            "valid": self.valid,
+            "reason": self.reason,
+            "part_pose": self.part_pose.to_json(),
+            "grasp_world": list(self.grasp_world),
+            "seed": self.seed,
+            "noise_model": self.noise_model,
+            "draws": self.draws,
+            "steps": self.steps,
+            "units": "SI: metres, radians",
+        }
+
+
+def _trapezoid(distance: float, speed: float, accel: float, dt: float) -> list[tuple[float, int]]:
+    """(speed, intervals of dt) segments that cover ``distance``: ramp up, cruise, ramp down."""
+    ramp = max(1, round(speed / accel / dt))
+    ramp_speeds = [speed * (k + 0.5) / ramp for k in range(ramp)]
+    covered = 2 * sum(ramp_speeds) * dt
+    cruise = max(0, round((distance - covered) / (speed * dt)))
+    return [(v, 1) for v in ramp_speeds] + [(speed, cruise)] + [(v, 1) for v in reversed(ramp_speeds)]
+
+
+class _Invalid(Exception):
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class GraspSimulator:
+    """Runs grasp trials on one part; the model is compiled once and reset for every trial."""
+
+    def __init__(self, part: Part, config: SimConfig | None = None) -> None:
+        self.part = part
+        self.config = config or SimConfig()
+        t0 = time.perf_counter()
+        self.model, self.ids = sc.build_scene(part, self.config.timestep, self.config.pad_width)
+        self.data = mujoco.MjData(self.model)
+        self.compile_s = time.perf_counter() - t0
+        self.camera = DepthCamera(self.model, self.config.depth)
+        self._mass = float(self.model.body_mass[self.ids.part_body])
+        self._inertia = self.model.body_inertia[self.ids.part_body].copy()
+        self._centre = np.asarray(part.geometric_center)
+        self._top = float(part.bbox[1][2])
+
+    # --- state helpers -------------------------------------------------------------------------
+
+    def _part_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        q = self.data.qpos[self.ids.part_qpos : self.ids.part_qpos + 7]
+        return q[:3].copy(), q[3:].copy()
+
+    def _centre_world(self) -> NDArray[np.float64]:
+        pos, quat = self._part_pose()
+        return Pose(tuple(pos), tuple(quat)).apply(self._centre)
+
+    def _hand(self) -> NDArray[np.float64]:
+        h = self.ids.hand_qpos
+        x, y, z, yaw = self.data.qpos[h : h + 4]
+        return np.array([x, y, z + 0.5, yaw])
+
+    def _step(self, n: int) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=n)
+        self._steps += n
+        d = self.data
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise _Invalid("nan")
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            raise _Invalid("instability")
+        if d.ncon and float(d.contact.dist[: d.ncon].min()) < -self.config.max_penetration:
+            raise _Invalid("penetration")
+
+    def _touching(self, geoms_a: NDArray[np.int_], geoms_b: NDArray[np.int_]) -> bool:
+        d = self.data
+        if d.ncon == 0:
+            return False
+        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+        return bool(np.any((np.isin(g1, geoms_a) & np.isin(g2, geoms_b)) | (np.isin(g2, geoms_a) & np.isin(g1, geoms_b))))
+
+    # --- a trial --------------------------------------------------------------------------------
+
+    def run(self, grasp: Grasp, seed: int, noise: NoiseModel | str = "default") -> GraspResult:
+        """Run one trial; never raises for a physical failure (it returns an invalid result)."""
+        if not isinstance(grasp, Grasp):
+            raise InputError(f"grasp must be a Grasp, got {type(grasp).__name__}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+        model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
+        rng = np.random.default_rng(np.random.SeedSequence([0x6A5, seed]))
+        draws = model_noise.draw(rng)
+        placement = rng.uniform(-1.0, 1.0, 2) * self.config.placement_range
+        yaw0 = float(rng.uniform(-math.pi, math.pi))
+        depth_seed = int(rng.integers(2**63))
+        self._steps = 0
+        timings: dict[str, float] = {"compile": self.compile_s}
+        t0 = time.perf_counter()
+        self._reset(draws, placement, yaw0)
+        state: dict[str, Any] = {}
+        reason, valid = "ok", True
+        try:
+            self._settle()
+            timings["settle"] = time.perf_counter() - t0
+            t1 = time.perf_counter()
+            pos, quat = self._part_pose()
+            state["pose"] = Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+            state["depth"] = self.camera.render(self.data, self._centre_world()[:2], model_noise.depth_std, depth_seed)
+            timings["render"] = time.perf_counter() - t1
+            t2 = time.perf_counter()
+            self._grasp(grasp, draws, state)
+            timings["grasp"] = time.perf_counter() - t2
+        except _Invalid as exc:
+            reason, valid = exc.reason, False
+        for key in ("settle", "render", "grasp"):
+            timings.setdefault(key, 0.0)
+        if not valid:
+            state.setdefault("lifted", False)
+        pose = state.get("pose", Pose.planar(float(placement[0]), float(placement[1]), yaw0))
+        depth = state.get("depth", np.zeros((self.config.depth.pixels, self.config.depth.pixels), np.float32))
+        return GraspResult(
+            lifted=bool(state.get("lifted", False)) and valid,
+            displacement=state.get("displacement", Displacement.zero()),
+            tilt=float(state.get("tilt", 0.0)),
+            valid=valid,
+            reason=reason,
+            depth=depth,
+            part_pose=pose,
+            grasp_world=tuple(state.get("grasp_world", (0.0, 0.0, 0.0, 0.0))),
+            seed=seed,
+            noise_model=model_noise.name,
+            draws=draws,
+            steps=self._steps,
+            timings=timings,
+            snapshots=state.get("snapshots", {}),
+        )
+
+    def _reset(self, draws: dict[str, float], placement: NDArray[np.float64], yaw: float) -> None:
+        m, d, ids = self.model, self.data, self.ids
+        mujoco.mj_resetData(m, d)
+        scale = draws["density"] / 1200.0
+        m.body_mass[ids.part_body] = self._mass * scale
+        m.body_inertia[ids.part_body] = self._inertia * scale
+        m.geom_friction[ids.part_geoms, 0] = draws["friction_pad"]
+        m.geom_friction[ids.proxy_geom, 0] = draws["friction_table"]
+        # the part frame's origin such that the geometric centre lands at `placement`
+        c = self._centre
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        origin = placement - np.array([cy * c[0] - sy * c[1], sy * c[0] + cy * c[1]])
+        q = ids.part_qpos
+        d.qpos[q : q + 3] = [origin[0], origin[1], 0.0002]
+        d.qpos[q + 3 : q + 7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        h = ids.hand_qpos
+        d.qpos[h : h + 4] = [0.0, 0.0, 0.0, 0.0]  # hand parked 0.5 m up
+        d.ctrl[:] = 0.0
+        d.ctrl[ids.act_grip] = -sc.GRIP_FORCE  # open
+        mujoco.mj_forward(m, d)
+
+    def _snapshot(self) -> dict[str, Any]:
+        pos, quat = self._part_pose()
+        f = self.ids.finger_qpos
+        return {
+            "part": Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))),
+            "hand": self._hand(),
+            "fingers": (float(self.data.qpos[f[0]]), float(self.data.qpos[f[1]])),
+        }
+
+    def _settle(self) -> None:
+        cfg = self.config
+        dof = self.ids.part_dof
+        for _ in range(max(1, int(cfg.settle_max / (cfg.timestep * cfg.chunk)))):
+            self._step(cfg.chunk)
+            if float(np.linalg.norm(self.data.qvel[dof : dof + 3])) < cfg.settle_speed and self._steps >= 20:
+                return
+
+    def _set_hand(self, x: float, y: float, z: float, yaw: float) -> None:
+        d, ids = self.data, self.ids
+        h = ids.hand_qpos
+        d.qpos[h : h + 4] = [x, y, z - 0.5, yaw]
+        d.qvel[self.model.jnt_dofadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "hand_x")] :][:4] = 0.0
+        d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw] = x, y, yaw
+        d.ctrl[ids.act_z] = 0.0
+        mujoco.mj_forward(self.model, d)
+
+    def _grasp(self, grasp: Grasp, draws: dict[str, float], state: dict[str, Any]) -> None:
+        cfg, ids, d = self.config, self.ids, self.data
+        pose: Pose = state["pose"]
+        target = pose.apply(self._centre + np.array([grasp.gx, grasp.gy, grasp.gz]))
+        x = float(target[0] + draws["grasp_dx"])
+        y = float(target[1] + draws["grasp_dy"])
+        z_min = sc.PAD_HEIGHT / 2 + cfg.table_clearance
+        z = max(float(target[2] + draws["grasp_dz"]), z_min)
+        axis_yaw = wrap_angle(pose.yaw + grasp.gtheta + draws["grasp_dyaw"])
+        hand_yaw = axis_yaw - math.pi / 2  # the hand's y axis is the closing axis
+        part_top = float(np.max(pose.apply(np.asarray(self.part.mesh.vertices))[:, 2]))
+        z_start = max(part_top + sc.PAD_HEIGHT / 2 + cfg.approach_clearance, z)
+        self._set_hand(x, y, z_start, hand_yaw)
+
+        # descend at a set speed; stop at the grasp height, or at first contact
+        d.ctrl[ids.act_z] = -cfg.descent_speed
+        step_drop = cfg.descent_speed * cfg.timestep
+        for _ in range(int((z_start - z) / step_drop / cfg.chunk) + 2):
+            remaining = self._hand()[2] - z
+            if remaining <= step_drop * cfg.chunk:
+                self._step(max(1, int(remaining / step_drop)))
+                break
+            self._step(cfg.chunk)
+            if self._touching(ids.gripper_geoms, np.append(ids.part_geoms, ids.table_geom)):
+                break
+        d.ctrl[ids.act_z] = 0.0
+        self._step(cfg.chunk)
+        state["snapshots"] = {"reached": self._snapshot()}
+        hand0 = self._hand()
+        state["grasp_world"] = (float(hand0[0]), float(hand0[1]), float(hand0[2]), float(axis_yaw))
+        centre0 = self._centre_world()
+        _, quat0 = self._part_pose()
+        rel0 = centre0 - hand0[:3]
+        yaw_rel0 = Pose((0, 0, 0), tuple(quat0 / np.linalg.norm(quat0))).yaw - hand0[3]
+        z_axis0 = Pose((0, 0, 0), tuple(quat0 / np.linalg.norm(quat0))).rotation_matrix()[:, 2]
+        rest_z = float(centre0[2])
+
+        # close with the set force until the fingers stop
+        d.ctrl[ids.act_grip] = sc.GRIP_FORCE
+        f = ids.finger_dof
+        still = 0
+        for _ in range(int(cfg.close_max / (cfg.timestep * cfg.chunk))):
+            self._step(cfg.chunk)
+            still = still + 1 if abs(d.qvel[f[0]]) + abs(d.qvel[f[1]]) < 2e-3 else 0
+            if still >= 3:
+                break
+        state["snapshots"]["closed"] = self._snapshot()
+
+        # lift on a trapezoidal speed profile, then hold
+        for speed, steps in _trapezoid(cfg.lift_height, cfg.lift_speed, cfg.lift_accel, cfg.timestep * cfg.chunk):
+            d.ctrl[ids.act_z] = speed
+            self._step(cfg.chunk * steps)
+        d.ctrl[ids.act_z] = 0.0
+        self._step(round(cfg.hold / cfg.timestep))
+
+        state["snapshots"]["held"] = self._snapshot()
+        hand1 = self._hand()
+        centre1 = self._centre_world()
+        _, quat1 = self._part_pose()
+        pose1 = Pose((0, 0, 0), tuple(quat1 / np.linalg.norm(quat1)))
+        rel1 = centre1 - hand1[:3]
+        delta = rel1 - rel0
+        dtheta = wrap_angle((pose1.yaw - hand1[3]) - yaw_rel0)
+        state["displacement"] = Displacement(float(delta[0]), float(delta[1]), float(delta[2]), dtheta)
+        state["tilt"] = float(math.acos(float(np.clip(np.dot(z_axis0, pose1.rotation_matrix()[:, 2]), -1.0, 1.0))))
+        held = all(self._touching(np.array([g]), ids.part_geoms) for g in ids.finger_geoms)
+        state["lifted"] = bool(held and centre1[2] >= rest_z + cfg.success_height)
