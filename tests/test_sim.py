@@ -143,3 +143,19 @@ def test_cli_grasp_json_and_errors(tmp_path: Path) -> None:
     (tmp_path / "x.json").write_text("[]")
     proc = run("--part", str(tmp_path / "x.json"), "--grasp", "0,0,0,0", "--seed", "3")
     assert proc.returncode == 2 and "is not a part file" in proc.stderr
+
+
+def test_a_failing_trial_is_returned_invalid_not_raised() -> None:
+    part = _box(4)
+    r = GraspSimulator(part, SimConfig(max_penetration=1e-7)).run(Grasp(0.0, 0.0, 0.0, -math.pi / 2), 0, "exact")
+    assert not r.valid and r.reason == "penetration" and not r.lifted
+    assert r.to_json()["reason"] == "penetration"
+
+
+def test_show_draws_a_trial(tmp_path: Path) -> None:
+    from asmgrasp.cli import main
+
+    path = write_part(_box(), tmp_path)
+    out = tmp_path / "trial.png"
+    assert main(["sim", "show", "--part", str(path), "--grasp", "0,0,0,-1.57", "--seed", "1", "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20_000

@@ -62,14 +62,20 @@ class SceneIds:
     table_geom: int
 
 
-def _geom_defaults(geom: mujoco.MjsGeom) -> None:
-    geom.solref = [0.004, 1.0]  # stiff: at least twice the 2 ms step (notes)
+def _geom_defaults(geom: mujoco.MjsGeom, solref: float = 0.004) -> None:
+    geom.solref = [solref, 1.0]  # stiff: at least twice the 2 ms step (notes)
     geom.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
     geom.condim = 3
 
 
-def build_scene(part: Part, timestep: float = 0.002, pad_width: float = PAD_WIDTH) -> tuple[mujoco.MjModel, SceneIds]:
-    """Compile the grasp scene for ``part`` (the part frame's origin at the free body's origin)."""
+def build_scene(
+    part: Part, timestep: float = 0.002, pad_width: float = PAD_WIDTH, solref: float = 0.004, proxy: bool = True
+) -> tuple[mujoco.MjModel, SceneIds]:
+    """Compile the grasp scene for ``part`` (the part frame's origin at the free body's origin).
+
+    ``solref`` is the contact time constant (s); ``proxy=False`` collides every piece with the
+    table instead of the hull proxy (for checking that the proxy changes nothing).
+    """
     spec = mujoco.MjSpec()
     spec.modelname = f"grasp_{part.name}"
     opt = spec.option
@@ -85,7 +91,9 @@ def build_scene(part: Part, timestep: float = 0.002, pad_width: float = PAD_WIDT
     table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.02], pos=[0, 0, -0.02])
     table.contype, table.conaffinity, table.group = TABLE, GRIPPER | PROXY, 0
     table.friction = [0.1, 0.005, 0.0001]
-    _geom_defaults(table)
+    if not proxy:
+        table.conaffinity = GRIPPER | PIECES
+    _geom_defaults(table, solref)
 
     body = world.add_body(name="part", pos=[0, 0, 0])
     body.add_freejoint(name="part_free")
@@ -99,14 +107,15 @@ def build_scene(part: Part, timestep: float = 0.002, pad_width: float = PAD_WIDT
         g.contype, g.conaffinity, g.group = PIECES, GRIPPER, 1
         g.friction = [0.8, 0.005, 0.0001]
         g.rgba = [0.55, 0.6, 0.75, 1.0]
-        _geom_defaults(g)
+        _geom_defaults(g, solref)
     spec.add_mesh(name="proxy", uservert=np.concatenate(all_vertices).ravel().tolist())
+    proxy_on = proxy
     proxy = body.add_geom(name="proxy", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="proxy")
     proxy.density = 0.0
-    proxy.contype, proxy.conaffinity, proxy.group = PROXY, TABLE, 3
+    proxy.contype, proxy.conaffinity, proxy.group = (PROXY, TABLE, 3) if proxy_on else (0, 0, 3)
     proxy.friction = [0.5, 0.005, 0.0001]
     proxy.rgba = [0, 0, 0, 0]
-    _geom_defaults(proxy)
+    _geom_defaults(proxy, solref)
 
     hand = world.add_body(name="hand", pos=[0, 0, 0.5], gravcomp=1.0)
     for name, kind, axis in (
@@ -123,7 +132,7 @@ def build_scene(part: Part, timestep: float = 0.002, pad_width: float = PAD_WIDT
     palm.mass = HAND_MASS - 0.2
     palm.contype, palm.conaffinity, palm.group = GRIPPER, TABLE | PIECES, 2
     palm.friction = [0.1, 0.005, 0.0001]
-    _geom_defaults(palm)
+    _geom_defaults(palm, solref)
     finger_geoms = []
     for side, sign in (("left", 1.0), ("right", -1.0)):
         f = hand.add_body(name=f"finger_{side}", pos=[0, 0, 0], gravcomp=1.0)
@@ -144,7 +153,7 @@ def build_scene(part: Part, timestep: float = 0.002, pad_width: float = PAD_WIDT
         g.contype, g.conaffinity, g.group = GRIPPER, TABLE | PIECES, 2
         g.friction = [0.1, 0.005, 0.0001]
         g.rgba = [0.3, 0.3, 0.3, 1.0]
-        _geom_defaults(g)
+        _geom_defaults(g, solref)
         finger_geoms.append(g.name)
     tendon = spec.add_tendon(name="grip")
     tendon.wrap_joint("finger_left", 1.0)

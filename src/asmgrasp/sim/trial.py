@@ -48,6 +48,8 @@ class SimConfig:
     max_penetration: float = 0.003  # deeper contact: the trial is invalid, m
     chunk: int = 5  # steps between checks
     pad_width: float = sc.PAD_WIDTH  # m, across the closing axis (Franka Hand pads: about 20 mm)
+    contact_solref: float = 0.004  # s, contact time constant (MuJoCo's default 0.02 lets pads sink)
+    table_proxy: bool = True  # collide the table with the part's hull, not its pieces
     depth: DepthConfig = field(default_factory=DepthConfig)
 
     def __post_init__(self) -> None:
@@ -56,6 +58,7 @@ class SimConfig:
         check_value(own, "lift_height", self.lift_height, 0.01, 0.5)
         check_value(own, "success_height", self.success_height, 0.001, self.lift_height)
         check_value(own, "pad_width", self.pad_width, 0.002, 0.06)
+        check_value(own, "contact_solref", self.contact_solref, 2 * self.timestep, 0.1)
         if not isinstance(self.chunk, int) or not 1 <= self.chunk <= 50:
             raise InputError(f"SimConfig.chunk must be an integer in [1, 50], got {self.chunk!r}")
 
@@ -77,6 +80,7 @@ class GraspResult:
     draws: dict[str, float]
     steps: int
     timings: dict[str, float]
+    max_penetration: float = 0.0  # deepest contact seen at the checks, m
     snapshots: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
@@ -92,6 +96,7 @@ class GraspResult:
             "noise_model": self.noise_model,
             "draws": self.draws,
             "steps": self.steps,
+            "max_penetration": self.max_penetration,
             "units": "SI: metres, radians",
         }
 
@@ -118,7 +123,9 @@ class GraspSimulator:
         self.part = part
         self.config = config or SimConfig()
         t0 = time.perf_counter()
-        self.model, self.ids = sc.build_scene(part, self.config.timestep, self.config.pad_width)
+        self.model, self.ids = sc.build_scene(
+            part, self.config.timestep, self.config.pad_width, self.config.contact_solref, self.config.table_proxy
+        )
         self.data = mujoco.MjData(self.model)
         self.compile_s = time.perf_counter() - t0
         self.camera = DepthCamera(self.model, self.config.depth)
@@ -150,8 +157,11 @@ class GraspSimulator:
             raise _Invalid("nan")
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
             raise _Invalid("instability")
-        if d.ncon and float(d.contact.dist[: d.ncon].min()) < -self.config.max_penetration:
-            raise _Invalid("penetration")
+        if d.ncon:
+            depth = -float(d.contact.dist[: d.ncon].min())
+            self._penetration = max(self._penetration, depth)
+            if depth > self.config.max_penetration:
+                raise _Invalid("penetration")
 
     def _touching(self, geoms_a: NDArray[np.int_], geoms_b: NDArray[np.int_]) -> bool:
         d = self.data
@@ -175,6 +185,7 @@ class GraspSimulator:
         yaw0 = float(rng.uniform(-math.pi, math.pi))
         depth_seed = int(rng.integers(2**63))
         self._steps = 0
+        self._penetration = 0.0
         timings: dict[str, float] = {"compile": self.compile_s}
         t0 = time.perf_counter()
         self._reset(draws, placement, yaw0)
@@ -213,6 +224,7 @@ class GraspSimulator:
             draws=draws,
             steps=self._steps,
             timings=timings,
+            max_penetration=self._penetration,
             snapshots=state.get("snapshots", {}),
         )
 

@@ -1,0 +1,73 @@
+"""Check the simulator settings of ../shared/notes against a 0.5 ms reference.
+
+For a fixed, seeded set of random grasps on one part of each family, every variant runs the same
+trials as the reference (timestep 0.5 ms); printed per variant: the share of trials with the same
+lift result, the median difference of the displacement (mm, trials lifted in both), the deepest
+contact (mm) and the time per trial. Prints one JSON line last.
+Run: ``.venv/bin/python benchmarks/sim_settings.py [--grasps 50]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import numpy as np
+
+from asmgrasp.parts import FAMILIES, generate_part
+from asmgrasp.sim.trial import GraspResult, GraspSimulator, SimConfig
+from asmgrasp.types import Grasp
+
+VARIANTS = {
+    "ref_0.5ms": SimConfig(timestep=0.0005),
+    "1ms": SimConfig(timestep=0.001),
+    "2ms": SimConfig(),
+    "5ms": SimConfig(timestep=0.005, contact_solref=0.01),
+    "2ms_default_solref": SimConfig(contact_solref=0.02),
+    "2ms_no_proxy": SimConfig(table_proxy=False),
+}
+
+
+def _trials(cfg: SimConfig, grasps: int) -> tuple[list[GraspResult], float]:
+    out, t = [], 0.0
+    for f in ("bracket", "gear", "shape"):
+        part = generate_part(FAMILIES[f], 77, 0)
+        sim = GraspSimulator(part, cfg)
+        rng = np.random.default_rng(5)
+        lo, hi = part.bbox
+        for k in range(grasps):
+            g = rng.uniform(lo, hi) - part.geometric_center
+            t0 = time.perf_counter()
+            out.append(sim.run(Grasp(*g, float(rng.uniform(-math.pi / 2, math.pi / 2))), k, "exact"))
+            t += time.perf_counter() - t0
+    return out, t / len(out)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--grasps", type=int, default=50, help="grasps per family")
+    args = parser.parse_args()
+    runs = {name: _trials(cfg, args.grasps) for name, cfg in VARIANTS.items()}
+    ref, _ = runs["ref_0.5ms"]
+    report = {}
+    for name, (res, ms) in runs.items():
+        same = np.mean([a.lifted == b.lifted for a, b in zip(res, ref, strict=True)])
+        both = [(a, b) for a, b in zip(res, ref, strict=True) if a.lifted and b.lifted]
+        diff = [float(np.linalg.norm(a.displacement.as_array()[:3] - b.displacement.as_array()[:3])) for a, b in both]
+        report[name] = {
+            "same_lift": round(float(same), 3),
+            "displacement_diff_mm_median": round(1e3 * float(np.median(diff)), 3) if diff else None,
+            "displacement_diff_mm_p90": round(1e3 * float(np.percentile(diff, 90)), 3) if diff else None,
+            "max_penetration_mm": round(1e3 * max(r.max_penetration for r in res), 3),
+            "invalid": int(sum(not r.valid for r in res)),
+            "lift_rate": round(float(np.mean([r.lifted for r in res])), 3),
+            "ms_per_trial": round(1e3 * ms, 2),
+        }
+        print(name, report[name], flush=True)
+    print(json.dumps({"grasps": 3 * args.grasps, "variants": report}))
+
+
+if __name__ == "__main__":
+    main()
