@@ -109,13 +109,12 @@ def build_scene(
         g.rgba = [0.55, 0.6, 0.75, 1.0]
         _geom_defaults(g, solref)
     spec.add_mesh(name="proxy", uservert=np.concatenate(all_vertices).ravel().tolist())
-    proxy_on = proxy
-    proxy = body.add_geom(name="proxy", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="proxy")
-    proxy.density = 0.0
-    proxy.contype, proxy.conaffinity, proxy.group = (PROXY, TABLE, 3) if proxy_on else (0, 0, 3)
-    proxy.friction = [0.5, 0.005, 0.0001]
-    proxy.rgba = [0, 0, 0, 0]
-    _geom_defaults(proxy, solref)
+    hull = body.add_geom(name="proxy", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="proxy")
+    hull.density = 0.0
+    hull.contype, hull.conaffinity, hull.group = (PROXY, TABLE, 3) if proxy else (0, 0, 3)
+    hull.friction = [0.5, 0.005, 0.0001]
+    hull.rgba = [0, 0, 0, 0]
+    _geom_defaults(hull, solref)
 
     hand = world.add_body(name="hand", pos=[0, 0, 0.5], gravcomp=1.0)
     for name, kind, axis in (

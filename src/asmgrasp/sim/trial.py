@@ -132,6 +132,8 @@ class GraspSimulator:
         self._mass = float(self.model.body_mass[self.ids.part_body])
         self._inertia = self.model.body_inertia[self.ids.part_body].copy()
         self._centre = np.asarray(part.geometric_center)
+        self._steps = 0
+        self._penetration = 0.0
         self._top = float(part.bbox[1][2])
 
     # --- state helpers -------------------------------------------------------------------------
