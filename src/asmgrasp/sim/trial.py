@@ -324,14 +324,26 @@ class GraspSimulator:
             if still >= 3:
                 break
         state["snapshots"]["closed"] = self._snapshot()
+        grasped = all(self._touching(np.array([g]), ids.part_geoms) for g in ids.finger_geoms)
+        if grasped:
+            self._lift_and_hold()
+        self._measure(state, rel0, yaw_rel0, z_axis0, rest_z)
 
-        # lift on a trapezoidal speed profile, then hold
+    def _lift_and_hold(self) -> None:
+        """Lift on a trapezoidal speed profile, then hold. Skipped when the fingers closed on
+        nothing (a part not held by both fingers cannot be lifted), which ends failed grasps early."""
+        cfg, ids, d = self.config, self.ids, self.data
+
         for speed, steps in _trapezoid(cfg.lift_height, cfg.lift_speed, cfg.lift_accel, cfg.timestep * cfg.chunk):
             d.ctrl[ids.act_z] = speed
             self._step(cfg.chunk * steps)
         d.ctrl[ids.act_z] = 0.0
         self._step(round(cfg.hold / cfg.timestep))
 
+    def _measure(
+        self, state: dict[str, Any], rel0: NDArray[np.float64], yaw_rel0: float, z_axis0: NDArray[np.float64], rest_z: float
+    ) -> None:
+        cfg, ids = self.config, self.ids
         state["snapshots"]["held"] = self._snapshot()
         hand1 = self._hand()
         centre1 = self._centre_world()
