@@ -235,3 +235,11 @@ def test_show_errors(tmp_path: Path) -> None:
     )
     proc = run("fixtures", "show", "--out", str(tmp_path / "f.png"), "--shape", str(tmp_path / "g" / "gear_00000.json"))
     _assert_clean_error(proc, "is a gear, expected a shape part")
+
+
+def test_demo_runs_end_to_end(tmp_path: Path) -> None:
+    proc = run("demo", "--out", str(tmp_path / "d"), "--count", "1")
+    assert proc.returncode == 0, proc.stderr
+    for name in ("bracket_sheet.png", "gear_sheet.png", "shape_sheet.png", "fixtures.png", "trial_gear.png"):
+        assert (tmp_path / "d" / name).stat().st_size > 10_000, name
+    assert proc.stdout.count("grasp trial on") == 3

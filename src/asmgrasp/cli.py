@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             cmd.add_argument("--out", required=True, help="PNG file to write")
 
-    demo = stages.add_parser("demo", help="the main job on its embedded default: parts of every family, pictures")
+    demo = stages.add_parser("demo", help="the main job on its embedded default: parts, fixtures, a grasp trial each, pictures")
     demo.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
     demo.add_argument("--count", type=_int, default=8, help="parts per family (default 8)")
     demo.add_argument("--seed", type=_int, default=0, help="seed (default 0)")
@@ -157,6 +157,28 @@ def _demo(args: argparse.Namespace) -> None:
     shape = shapes[0]
     made = [fx.peg_board(), fx.corners(), fx.slots(shape)]
     print(f"fixtures picture: {fixtures_sheet(made, root / 'fixtures.png')}")
+    _demo_trials(root, args.count)
+
+
+def _demo_trials(root: Path, count: int) -> None:
+    """A grasp trial on each family's first part: centred, closing across its narrower side."""
+    import math
+
+    from asmgrasp.parts.part import load_part, part_name
+    from asmgrasp.sim.render import trial_picture
+    from asmgrasp.sim.trial import GraspSimulator
+    from asmgrasp.types import Grasp
+
+    for family in ("bracket", "gear", "shape"):
+        part = load_part(root / "parts" / family / f"{part_name(family, 0)}.json")
+        theta = 0.0 if part.size[0] <= part.size[1] else -math.pi / 2
+        result = GraspSimulator(part).run(Grasp(0.0, 0.0, 0.0, theta), seed=0)
+        d = result.displacement.as_array()
+        print(
+            f"grasp trial on {part.name}: lifted={result.lifted} valid={result.valid}, displacement "
+            f"{d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, {d[2] * 1e3:.1f} mm, {math.degrees(d[3]):.1f} deg "
+            f"-> {trial_picture(part, result, root / f'trial_{family}.png')}"
+        )
 
 
 def _parse_grasp(text: str) -> object:
