@@ -42,6 +42,9 @@ def test_grasps_in_empty_space_never_lift() -> None:
     for k, (gx, gy) in enumerate([(half[0] + 0.05, 0), (-half[0] - 0.05, 0), (0, half[1] + 0.05), (0.1, 0.1)]):
         r = sim.run(Grasp(gx, gy, 0.0, 0.3 * k - 0.5), k, "default")
         assert r.valid and not r.lifted
+        # the fingers closed on nothing: all the way, and the part did not move
+        assert min(r.snapshots["closed"]["fingers"]) > 0.039
+        assert np.linalg.norm(r.displacement.as_array()[:3]) < 1e-4
 
 
 @pytest.mark.parametrize("offset", [0.004, 0.008])
@@ -159,3 +162,61 @@ def test_show_draws_a_trial(tmp_path: Path) -> None:
     out = tmp_path / "trial.png"
     assert main(["sim", "show", "--part", str(path), "--grasp", "0,0,0,-1.57", "--seed", "1", "--out", str(out)]) == 0
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20_000
+
+
+def test_far_grasp_is_refused() -> None:
+    with pytest.raises(InputError, match="from the part's geometric centre; expected at most 0.5 m"):
+        GraspSimulator(_box()).run(Grasp(0.0, 0.0, 2e10, 0.0), 0)
+    with pytest.raises(InputError, match="noise must be a noise model or its name"):
+        GraspSimulator(_box()).run(Grasp(0.0, 0.0, 0.0, 0.0), 0, 3)  # type: ignore[arg-type]
+
+
+def test_a_diverging_simulation_is_invalid_not_silently_reset() -> None:
+    class Diverging(GraspSimulator):
+        def _settle(self) -> None:
+            super()._settle()
+            self.data.qvel[self.ids.part_dof] = 1e30  # MuJoCo warns and resets the state itself
+
+    r = Diverging(_box()).run(Grasp(0.0, 0.0, 0.0, -math.pi / 2), 0, "exact")
+    assert not r.valid and r.reason == "instability" and not r.lifted
+
+
+def test_pure_pivot_is_tilt_not_yaw() -> None:
+    """A part held far from its centre pivots about the closing axis: that is tilt, not dtheta."""
+    cfg = ShapeConfig(cuboids=(1, 1), length=(0.07, 0.07), width=(0.02, 0.02), height=(0.02, 0.02))
+    part = generate_part(FAMILIES["shape"], 0, 0, cfg)
+    heavy = NoiseModel(
+        "steel",
+        density=(7800.0, 7800.0),
+        friction_pad=(0.4, 0.4),
+        friction_table=(0.5, 0.5),
+        grasp_xy_std=0.0,
+        grasp_z_std=0.0,
+        grasp_yaw_std=0.0,
+    )
+    r = GraspSimulator(part, SimConfig(pad_width=0.006)).run(Grasp(0.03, 0.0, 0.0, -math.pi / 2), 0, heavy)
+    assert r.valid and r.tilt > math.radians(1.0)
+    assert abs(r.displacement.dtheta) < 0.1 * r.tilt
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect (issue 3 open): MuJoCo puts a pad's contacts at the corners of the "
+    "overlap, which resists torsion ~2x more than Coulomb friction over the pad; fix: a grid of pad contacts",
+)
+def test_narrow_pads_let_a_far_held_heavy_part_swing() -> None:
+    # Coulomb: 6 mm x 20 mm pads, 10 N each, mu 0.6 resist ~61 mN m; a 0.22 kg steel bar held
+    # 33 mm from its centre weighs 71 mN m about the closing axis, so it must swing down
+    cfg = ShapeConfig(cuboids=(1, 1), length=(0.07, 0.07), width=(0.02, 0.02), height=(0.02, 0.02))
+    part = generate_part(FAMILIES["shape"], 0, 0, cfg)
+    steel = NoiseModel(
+        "steel",
+        density=(7800.0, 7800.0),
+        friction_pad=(0.6, 0.6),
+        friction_table=(0.5, 0.5),
+        grasp_xy_std=0.0,
+        grasp_z_std=0.0,
+        grasp_yaw_std=0.0,
+    )
+    r = GraspSimulator(part, SimConfig(pad_width=0.006)).run(Grasp(0.033, 0.0, 0.0, -math.pi / 2), 0, steel)
+    assert r.tilt > math.radians(15.0) or not r.lifted

@@ -1,8 +1,9 @@
 """Top-down depth (height) images by ray casting, no OpenGL context.
 
 Rays are cast with ``mj_multiRay`` from one point high above the part through a grid of pixel
-centres on the table plane. From 50 m up the rays are parallel to within 0.1 mrad, so the image is
-orthographic to 0.01 mm over a 0.16 m field. Each pixel holds the height (m) of the first surface
+centres on the table plane. From 50 m up the rays diverge by at most 2.4 mrad over a 0.24 m
+field, so a surface 50 mm above the table is seen at most 0.12 mm off its orthographic position.
+Each pixel holds the height (m) of the first surface
 of the table (group 0) or part (group 1) along its ray; the gripper and the part's collision proxy
 are not seen. Part-centric: the image is centred on the part's geometric centre.
 """
@@ -23,10 +24,11 @@ _HEIGHT = 50.0  # m, the rays' common origin above the table
 
 @dataclass(frozen=True)
 class DepthConfig:
-    """Image size and scale: 64 x 64 pixels of 2.5 mm cover 160 mm, so a grasp-centric patch of
-    40 pixels spans the 80 mm opening plus both fingers (2 x 8 mm) with margin."""
+    """Image size and scale: 96 x 96 pixels of 2.5 mm cover 240 mm, the largest parts with the
+    open fingers of a grasp at their edge; a grasp-centric patch of 40 pixels spans the 80 mm
+    opening plus both fingers (2 x 8 mm) with margin."""
 
-    pixels: int = 64
+    pixels: int = 96
     pixel_size: float = 0.0025  # m
 
     def __post_init__(self) -> None:

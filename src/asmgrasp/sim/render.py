@@ -37,10 +37,15 @@ def _gripper_boxes(hand: np.ndarray, fingers: tuple[float, float], pad_width: fl
     rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     origin = np.array([x, y, z])
     faces = []
+    upper = sc.FINGER_LENGTH - sc.PAD_HEIGHT
     for sign, q in ((1.0, fingers[0]), (-1.0, fingers[1])):
-        local = np.array([0, sign * (sc.FINGER_STROKE - q + sc.FINGER_THICKNESS / 2), sc.FINGER_LENGTH / 2 - sc.PAD_HEIGHT / 2])
-        faces += _box_faces(origin + rot @ local, np.array([pad_width / 2, sc.FINGER_THICKNESS / 2, sc.FINGER_LENGTH / 2]), rot)
-    palm_z = sc.PAD_HEIGHT / 2 + sc.FINGER_LENGTH - sc.PAD_HEIGHT + sc.PALM_SIZE[2]
+        y = sign * (sc.FINGER_STROKE - q + sc.FINGER_THICKNESS / 2)
+        faces += _box_faces(
+            origin + rot @ np.array([0, y, 0]), np.array([pad_width / 2, sc.FINGER_THICKNESS / 2, sc.PAD_HEIGHT / 2]), rot
+        )
+        up = np.array([0, y + sign * sc.FINGER_RECESS, sc.PAD_HEIGHT / 2 + upper / 2])
+        faces += _box_faces(origin + rot @ up, np.array([pad_width / 2, sc.FINGER_THICKNESS / 2, upper / 2]), rot)
+    palm_z = sc.FINGER_LENGTH - sc.PAD_HEIGHT / 2 + sc.PALM_SIZE[2]
     faces += _box_faces(origin + rot @ np.array([0, 0, palm_z]), np.array(sc.PALM_SIZE), rot)
     return faces
 

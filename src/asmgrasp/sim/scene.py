@@ -34,6 +34,7 @@ FINGER_THICKNESS = 0.008
 PAD_WIDTH = 0.020
 PAD_HEIGHT = 0.020
 FINGER_LENGTH = 0.060
+FINGER_RECESS = 0.002  # the finger above the pad stands back this far from the part, m
 PALM_SIZE = (0.025, 0.105, 0.030)  # half sizes: 50 x 210 x 60 mm
 GRIP_FORCE = 10.0  # N per pad
 FINGER_SPEED = 0.1  # m/s per finger at GRIP_FORCE (damping = force / speed; notes: about 0.1 m/s)
@@ -80,9 +81,9 @@ def build_scene(
     spec.modelname = f"grasp_{part.name}"
     opt = spec.option
     opt.timestep = timestep
-    # Full implicit: with implicitfast 16% of random grasps here ended in a singular-inertia
-    # warning and NaN (measured over 300 trials); implicit had none, at ~10% more per step.
-    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICIT
+    # implicitfast (notes). Its NaNs in 15% of trials came from rescaling a part's mass without
+    # mj_setConst (stale contact softness); the trial now recomputes the constants.
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     opt.impratio = 10.0
@@ -128,13 +129,14 @@ def build_scene(
         j = hand.add_joint(name=name, type=kind, axis=axis)
         j.armature = 0.01
     # The hand frame: origin at the grasp point (between the pads' centres), y along the closing axis.
-    palm_z = PAD_HEIGHT / 2 + FINGER_LENGTH - PAD_HEIGHT + PALM_SIZE[2]
+    palm_z = FINGER_LENGTH - PAD_HEIGHT / 2 + PALM_SIZE[2]  # on top of the fingers
     palm = hand.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(PALM_SIZE), pos=[0, 0, palm_z])
     palm.mass = HAND_MASS - 0.2
     palm.contype, palm.conaffinity, palm.group = GRIPPER, TABLE | PIECES, 2
     palm.friction = [0.1, 0.005, 0.0001]
     _geom_defaults(palm, solref)
-    finger_geoms = []
+    finger_geoms: list[str] = []
+    upper_geoms: list[str] = []
     for side, sign in (("left", 1.0), ("right", -1.0)):
         f = hand.add_body(name=f"finger_{side}", pos=[0, 0, 0], gravcomp=1.0)
         j = f.add_joint(name=f"finger_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, -sign, 0])
@@ -142,19 +144,33 @@ def build_scene(
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         j.damping = [GRIP_FORCE / FINGER_SPEED, 0.0, 0.0]
         j.armature = 0.01
-        # the finger's inner face at y = sign * STROKE when open; pad centre at the grasp point height
-        centre_z = FINGER_LENGTH / 2 - PAD_HEIGHT / 2
+        # The pad: the finger's bottom PAD_HEIGHT, its inner face at y = sign * STROKE when open and
+        # its centre at the grasp point's height. Above it the finger is recessed by FINGER_RECESS,
+        # so a tall part touches the pad only (as on the Franka fingertips).
         g = f.add_geom(
             name=f"finger_{side}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[pad_width / 2, FINGER_THICKNESS / 2, FINGER_LENGTH / 2],
-            pos=[0, sign * (FINGER_STROKE + FINGER_THICKNESS / 2), centre_z],
+            size=[pad_width / 2, FINGER_THICKNESS / 2, PAD_HEIGHT / 2],
+            pos=[0, sign * (FINGER_STROKE + FINGER_THICKNESS / 2), 0.0],
         )
-        g.mass = 0.1
+        g.mass = 0.05
         g.contype, g.conaffinity, g.group = GRIPPER, TABLE | PIECES, 2
         g.friction = [0.1, 0.005, 0.0001]
         g.rgba = [0.3, 0.3, 0.3, 1.0]
         _geom_defaults(g, solref)
+        upper = FINGER_LENGTH - PAD_HEIGHT
+        u = f.add_geom(
+            name=f"finger_{side}_upper",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[pad_width / 2, FINGER_THICKNESS / 2, upper / 2],
+            pos=[0, sign * (FINGER_STROKE + FINGER_RECESS + FINGER_THICKNESS / 2), PAD_HEIGHT / 2 + upper / 2],
+        )
+        u.mass = 0.05
+        u.contype, u.conaffinity, u.group = GRIPPER, TABLE | PIECES, 2
+        u.friction = [0.1, 0.005, 0.0001]
+        u.rgba = [0.4, 0.4, 0.4, 1.0]
+        _geom_defaults(u, solref)
+        upper_geoms.append(u.name)
         finger_geoms.append(g.name)
     tendon = spec.add_tendon(name="grip")
     tendon.wrap_joint("finger_left", 1.0)
@@ -194,7 +210,7 @@ def build_scene(
         part_geoms=np.array([gid(f"piece_{k:03d}") for k in range(len(part.pieces))]),
         proxy_geom=gid("proxy"),
         finger_geoms=(gid("finger_left"), gid("finger_right")),
-        gripper_geoms=np.array([gid("palm"), gid("finger_left"), gid("finger_right")]),
+        gripper_geoms=np.array([gid(n) for n in ("palm", "finger_left", "finger_right", *upper_geoms)]),
         table_geom=gid("table"),
     )
     return model, ids

@@ -101,6 +101,10 @@ class GraspResult:
         }
 
 
+#: Grasps farther than this from the part's geometric centre are refused (m).
+MAX_GRASP_OFFSET = 0.5
+
+
 def _trapezoid(distance: float, speed: float, accel: float, dt: float) -> list[tuple[float, int]]:
     """(speed, intervals of dt) segments that cover ``distance``: ramp up, cruise, ramp down."""
     ramp = max(1, round(speed / accel / dt))
@@ -152,12 +156,21 @@ class GraspSimulator:
         return np.array([x, y, z + 0.5, yaw])
 
     def _step(self, n: int) -> None:
-        mujoco.mj_step(self.model, self.data, nstep=n)
-        self._steps += n
+        """Advance ``n`` steps, checking the state every ``chunk`` steps."""
+        chunk = self.config.chunk
+        while n > 0:
+            k = min(n, chunk)
+            mujoco.mj_step(self.model, self.data, nstep=k)
+            self._steps += k
+            n -= k
+            self._check()
+
+    def _check(self) -> None:
         d = self.data
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            raise _Invalid("nan")
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        # On a NaN or huge qpos/qvel/qacc MuJoCo warns and resets the simulation itself (time back
+        # to 0), after which the trial would go on from a fresh state: a clock that does not
+        # show every step taken means such a reset happened.
+        if abs(d.time - self._steps * self.model.opt.timestep) > 0.5 * self.model.opt.timestep:
             raise _Invalid("instability")
         if d.ncon:
             depth = -float(d.contact.dist[: d.ncon].min())
@@ -180,7 +193,15 @@ class GraspSimulator:
             raise InputError(f"grasp must be a Grasp, got {type(grasp).__name__}")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise InputError(f"seed must be a non-negative integer, got {seed!r}")
-        model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
+        offset = float(np.linalg.norm(grasp.as_array()[:3]))
+        if offset > MAX_GRASP_OFFSET:
+            raise InputError(f"grasp is {offset:.3g} m from the part's geometric centre; expected at most {MAX_GRASP_OFFSET} m")
+        if isinstance(noise, str):
+            model_noise = get_noise_model(noise)
+        elif isinstance(noise, NoiseModel):
+            model_noise = noise
+        else:
+            raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
         rng = np.random.default_rng(np.random.SeedSequence([0x6A5, seed]))
         draws = model_noise.draw(rng)
         placement = rng.uniform(-1.0, 1.0, 2) * self.config.placement_range
@@ -238,6 +259,9 @@ class GraspSimulator:
         m.body_inertia[ids.part_body] = self._inertia * scale
         m.geom_friction[ids.part_geoms, 0] = draws["friction_pad"]
         m.geom_friction[ids.proxy_geom, 0] = draws["friction_table"]
+        # Recompute the constants derived from mass (body_invweight0 sets the contacts' softness):
+        # without this a steel part got the plastic part's 6.5x softer contacts, sank and crept.
+        mujoco.mj_setConst(m, d)
         # the part frame's origin such that the geometric centre lands at `placement`
         c = self._centre
         cy, sy = math.cos(yaw), math.sin(yaw)
@@ -310,8 +334,9 @@ class GraspSimulator:
         centre0 = self._centre_world()
         _, quat0 = self._part_pose()
         rel0 = centre0 - hand0[:3]
-        yaw_rel0 = Pose((0, 0, 0), tuple(quat0 / np.linalg.norm(quat0))).yaw - hand0[3]
-        z_axis0 = Pose((0, 0, 0), tuple(quat0 / np.linalg.norm(quat0))).rotation_matrix()[:, 2]
+        state["rot0"] = Pose((0, 0, 0), tuple(quat0 / np.linalg.norm(quat0))).rotation_matrix()
+        state["hand_yaw0"] = float(hand0[3])
+        z_axis0 = state["rot0"][:, 2]
         rest_z = float(centre0[2])
 
         # close with the set force until the fingers stop
@@ -327,7 +352,7 @@ class GraspSimulator:
         grasped = all(self._touching(np.array([g]), ids.part_geoms) for g in ids.finger_geoms)
         if grasped:
             self._lift_and_hold()
-        self._measure(state, rel0, yaw_rel0, z_axis0, rest_z)
+        self._measure(state, rel0, z_axis0, rest_z)
 
     def _lift_and_hold(self) -> None:
         """Lift on a trapezoidal speed profile, then hold. Skipped when the fingers closed on
@@ -340,9 +365,7 @@ class GraspSimulator:
         d.ctrl[ids.act_z] = 0.0
         self._step(round(cfg.hold / cfg.timestep))
 
-    def _measure(
-        self, state: dict[str, Any], rel0: NDArray[np.float64], yaw_rel0: float, z_axis0: NDArray[np.float64], rest_z: float
-    ) -> None:
+    def _measure(self, state: dict[str, Any], rel0: NDArray[np.float64], z_axis0: NDArray[np.float64], rest_z: float) -> None:
         cfg, ids = self.config, self.ids
         state["snapshots"]["held"] = self._snapshot()
         hand1 = self._hand()
@@ -351,7 +374,10 @@ class GraspSimulator:
         pose1 = Pose((0, 0, 0), tuple(quat1 / np.linalg.norm(quat1)))
         rel1 = centre1 - hand1[:3]
         delta = rel1 - rel0
-        dtheta = wrap_angle((pose1.yaw - hand1[3]) - yaw_rel0)
+        # the part's rotation relative to the hand (the hand keeps its yaw): R1 R0^T in world axes,
+        # split into a twist about the vertical (dtheta) and the tilt of the part's z axis
+        turn = pose1.rotation_matrix() @ state["rot0"].T
+        dtheta = wrap_angle(math.atan2(turn[1, 0] - turn[0, 1], turn[0, 0] + turn[1, 1]) - (hand1[3] - state["hand_yaw0"]))
         state["displacement"] = Displacement(float(delta[0]), float(delta[1]), float(delta[2]), dtheta)
         state["tilt"] = float(math.acos(float(np.clip(np.dot(z_axis0, pose1.rotation_matrix()[:, 2]), -1.0, 1.0))))
         held = all(self._touching(np.array([g]), ids.part_geoms) for g in ids.finger_geoms)
