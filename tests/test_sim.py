@@ -165,7 +165,7 @@ def test_show_draws_a_trial(tmp_path: Path) -> None:
 
 
 def test_far_grasp_is_refused() -> None:
-    with pytest.raises(InputError, match="from the part's geometric centre; expected at most 0.5 m"):
+    with pytest.raises(InputError, match=r"from the part's geometric centre; expected at most 0\.5 m"):
         GraspSimulator(_box()).run(Grasp(0.0, 0.0, 2e10, 0.0), 0)
     with pytest.raises(InputError, match="noise must be a noise model or its name"):
         GraspSimulator(_box()).run(Grasp(0.0, 0.0, 0.0, 0.0), 0, 3)  # type: ignore[arg-type]
