@@ -220,3 +220,18 @@ def test_narrow_pads_let_a_far_held_heavy_part_swing() -> None:
     )
     r = GraspSimulator(part, SimConfig(pad_width=0.006)).run(Grasp(0.033, 0.0, 0.0, -math.pi / 2), 0, steel)
     assert r.tilt > math.radians(15.0) or not r.lifted
+
+
+def test_sample_grasps_cover_the_box_and_the_half_turn() -> None:
+    from asmgrasp.sim.trial import sample_grasps
+
+    part = _box()
+    grasps = sample_grasps(part, 2000, np.random.default_rng(0))
+    g = np.array([x.as_array() for x in grasps])
+    half = part.size / 2
+    assert np.all(np.abs(g[:, :3]) <= half + 1e-12)
+    assert np.all(g[:, :3].max(axis=0) > 0.9 * half) and np.all(g[:, :3].min(axis=0) < -0.9 * half)
+    assert g[:, 3].min() >= -math.pi / 2 and g[:, 3].max() < math.pi / 2
+    assert abs(g[:, 3].mean()) < 0.1  # uniform, not antipodal
+    again = sample_grasps(part, 5, np.random.default_rng(0))
+    assert [x.as_array().tolist() for x in again] == g[:5].tolist()

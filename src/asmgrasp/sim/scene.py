@@ -178,9 +178,11 @@ def build_scene(
     eq = spec.add_equality(name="symmetric", type=mujoco.mjtEq.mjEQ_JOINT, name1="finger_left", name2="finger_right")
     eq.data[:5] = [0, 1, 0, 0, 0]
 
-    for name, kp in (("hand_x", 2e4), ("hand_y", 2e4), ("hand_yaw", 200.0)):
+    # critically damped servos: kv = 2 sqrt(kp * inertia), the hand's mass for x, y and for yaw its
+    # moment of inertia about z (a 0.73 kg, 210 mm wide hand: ~0.003 kg m^2) plus the armature
+    for name, kp, inertia in (("hand_x", 2e4, HAND_MASS), ("hand_y", 2e4, HAND_MASS), ("hand_yaw", 200.0, 0.013)):
         a = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        a.set_to_position(kp=kp, kv=2 * np.sqrt(kp * HAND_MASS))
+        a.set_to_position(kp=kp, kv=2 * np.sqrt(kp * inertia))
     a = spec.add_actuator(name="hand_z", target="hand_z", trntype=mujoco.mjtTrn.mjTRN_JOINT)
     a.set_to_velocity(kv=2e3)
     grip = spec.add_actuator(name="grip", target="grip", trntype=mujoco.mjtTrn.mjTRN_TENDON)

@@ -70,6 +70,7 @@ class GraspResult:
     lifted: bool
     displacement: Displacement
     tilt: float
+    tilt_roll_pitch: tuple[float, float]  # the part's relative rotation about world x and y, rad
     valid: bool
     reason: str
     depth: NDArray[np.float32]
@@ -77,6 +78,7 @@ class GraspResult:
     grasp_world: tuple[float, float, float, float]  # executed: hand x, y, z (grasp point) and closing-axis yaw
     seed: int
     noise_model: str
+    noise: dict[str, Any]  # the model's full parameters (a custom model may reuse a name)
     draws: dict[str, float]
     steps: int
     timings: dict[str, float]
@@ -88,12 +90,14 @@ class GraspResult:
             "lifted": self.lifted,
             "displacement": self.displacement.as_array().tolist(),
             "tilt": self.tilt,
+            "tilt_roll_pitch": list(self.tilt_roll_pitch),
             "valid": self.valid,
             "reason": self.reason,
             "part_pose": self.part_pose.to_json(),
             "grasp_world": list(self.grasp_world),
             "seed": self.seed,
             "noise_model": self.noise_model,
+            "noise": self.noise,
             "draws": self.draws,
             "steps": self.steps,
             "max_penetration": self.max_penetration,
@@ -103,6 +107,18 @@ class GraspResult:
 
 #: Grasps farther than this from the part's geometric centre are refused (m).
 MAX_GRASP_OFFSET = 0.5
+
+
+def sample_grasps(part: Part, count: int, rng: np.random.Generator) -> list[Grasp]:
+    """Random grasps as in the paper (section 3.3.2): the centre uniform in the part's bounding box,
+    gtheta uniform in [-pi/2, pi/2) (not antipodal, so displacement estimates stay unbiased)."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise InputError(f"count must be a non-negative integer, got {count!r}")
+    lo, hi = part.bbox
+    u = rng.random((count, 4))  # one row per grasp: the first k grasps do not depend on count
+    centres = lo + u[:, :3] * (hi - lo) - np.asarray(part.geometric_center)
+    thetas = -math.pi / 2 + u[:, 3] * math.pi
+    return [Grasp(float(c[0]), float(c[1]), float(c[2]), float(t)) for c, t in zip(centres, thetas, strict=True)]
 
 
 def _trapezoid(distance: float, speed: float, accel: float, dt: float) -> list[tuple[float, int]]:
@@ -237,6 +253,7 @@ class GraspSimulator:
             lifted=bool(state.get("lifted", False)) and valid,
             displacement=state.get("displacement", Displacement.zero()),
             tilt=float(state.get("tilt", 0.0)),
+            tilt_roll_pitch=tuple(state.get("tilt_roll_pitch", (0.0, 0.0))),
             valid=valid,
             reason=reason,
             depth=depth,
@@ -244,6 +261,7 @@ class GraspSimulator:
             grasp_world=tuple(state.get("grasp_world", (0.0, 0.0, 0.0, 0.0))),
             seed=seed,
             noise_model=model_noise.name,
+            noise=model_noise.to_json(),
             draws=draws,
             steps=self._steps,
             timings=timings,
@@ -380,5 +398,9 @@ class GraspSimulator:
         dtheta = wrap_angle(math.atan2(turn[1, 0] - turn[0, 1], turn[0, 0] + turn[1, 1]) - (hand1[3] - state["hand_yaw0"]))
         state["displacement"] = Displacement(float(delta[0]), float(delta[1]), float(delta[2]), dtheta)
         state["tilt"] = float(math.acos(float(np.clip(np.dot(z_axis0, pose1.rotation_matrix()[:, 2]), -1.0, 1.0))))
+        state["tilt_roll_pitch"] = (
+            float(math.atan2(turn[2, 1], turn[2, 2])),
+            float(math.asin(float(np.clip(-turn[2, 0], -1.0, 1.0)))),
+        )
         held = all(self._touching(np.array([g]), ids.part_geoms) for g in ids.finger_geoms)
         state["lifted"] = bool(held and centre1[2] >= rest_z + cfg.success_height)
