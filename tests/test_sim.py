@@ -24,6 +24,16 @@ def _box(index: int = 0) -> object:
     return generate_part(FAMILIES["shape"], 5, index, ShapeConfig(cuboids=(1, 1)))
 
 
+def _steel_bar() -> object:
+    """A 70 x 20 x 20 mm bar (0.22 kg in steel)."""
+    cfg = ShapeConfig(cuboids=(1, 1), length=(0.07, 0.07), width=(0.02, 0.02), height=(0.02, 0.02))
+    return generate_part(FAMILIES["shape"], 0, 0, cfg)
+
+
+def _steel(friction_pad: float) -> NoiseModel:
+    return NoiseModel.fixed("steel", density=7800.0, friction_pad=friction_pad, friction_table=0.5)
+
+
 def test_centred_grasp_across_a_wall_lifts_without_displacement() -> None:
     part = _box()
     sim = GraspSimulator(part)
@@ -58,18 +68,8 @@ def test_off_centre_grasp_pushes_the_part_by_the_offset(offset: float) -> None:
 
 def test_wide_pads_hold_a_part_far_from_its_centre_of_mass_better() -> None:
     # a long steel cuboid held 20 mm from its centre pivots about the closing axis; 20 mm pads
-    # resist that better than 6 mm pads (measured: 1.0 vs 2.3 degrees after a 0.2 s hold)
-    cfg = ShapeConfig(cuboids=(1, 1), length=(0.07, 0.07), width=(0.02, 0.02), height=(0.02, 0.02))
-    part = generate_part(FAMILIES["shape"], 0, 0, cfg)
-    heavy = NoiseModel(
-        "heavy",
-        density=(7800.0, 7800.0),
-        friction_pad=(0.6, 0.6),
-        friction_table=(0.5, 0.5),
-        grasp_xy_std=0.0,
-        grasp_z_std=0.0,
-        grasp_yaw_std=0.0,
-    )
+    # resist that better than 6 mm pads
+    part, heavy = _steel_bar(), _steel(0.6)
     grasp = Grasp(0.02, 0.0, 0.0, -math.pi / 2)
     tilts = {}
     for width in (0.006, 0.02):
@@ -183,17 +183,7 @@ def test_a_diverging_simulation_is_invalid_not_silently_reset() -> None:
 
 def test_pure_pivot_is_tilt_not_yaw() -> None:
     """A part held far from its centre pivots about the closing axis: that is tilt, not dtheta."""
-    cfg = ShapeConfig(cuboids=(1, 1), length=(0.07, 0.07), width=(0.02, 0.02), height=(0.02, 0.02))
-    part = generate_part(FAMILIES["shape"], 0, 0, cfg)
-    heavy = NoiseModel(
-        "steel",
-        density=(7800.0, 7800.0),
-        friction_pad=(0.4, 0.4),
-        friction_table=(0.5, 0.5),
-        grasp_xy_std=0.0,
-        grasp_z_std=0.0,
-        grasp_yaw_std=0.0,
-    )
+    part, heavy = _steel_bar(), _steel(0.4)
     r = GraspSimulator(part, SimConfig(pad_width=0.006)).run(Grasp(0.03, 0.0, 0.0, -math.pi / 2), 0, heavy)
     assert r.valid and r.tilt > math.radians(1.0)
     assert abs(r.displacement.dtheta) < 0.1 * r.tilt
@@ -207,17 +197,7 @@ def test_pure_pivot_is_tilt_not_yaw() -> None:
 def test_narrow_pads_let_a_far_held_heavy_part_swing() -> None:
     # Coulomb: 6 mm x 20 mm pads, 10 N each, mu 0.6 resist ~61 mN m; a 0.22 kg steel bar held
     # 33 mm from its centre weighs 71 mN m about the closing axis, so it must swing down
-    cfg = ShapeConfig(cuboids=(1, 1), length=(0.07, 0.07), width=(0.02, 0.02), height=(0.02, 0.02))
-    part = generate_part(FAMILIES["shape"], 0, 0, cfg)
-    steel = NoiseModel(
-        "steel",
-        density=(7800.0, 7800.0),
-        friction_pad=(0.6, 0.6),
-        friction_table=(0.5, 0.5),
-        grasp_xy_std=0.0,
-        grasp_z_std=0.0,
-        grasp_yaw_std=0.0,
-    )
+    part, steel = _steel_bar(), _steel(0.6)
     r = GraspSimulator(part, SimConfig(pad_width=0.006)).run(Grasp(0.033, 0.0, 0.0, -math.pi / 2), 0, steel)
     assert r.tilt > math.radians(15.0) or not r.lifted
 

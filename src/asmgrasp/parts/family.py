@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -33,10 +33,6 @@ class Draft:
     pieces: list[Prism]
     design: list[Slab]
     insertion_frame: Pose
-
-
-class FamilyConfig(Protocol):
-    """A family's frozen dataclass config."""
 
 
 @dataclass(frozen=True)

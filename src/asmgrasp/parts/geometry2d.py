@@ -212,13 +212,6 @@ def _convex_at(verts: Array, cyc: list[int], at: tuple[int, ...], rel_tol: float
     return True
 
 
-def point_segment_distance(point: ArrayLike, a: ArrayLike, b: ArrayLike) -> float:
-    p, a_, b_ = (np.asarray(v, dtype=np.float64) for v in (point, a, b))
-    ab = b_ - a_
-    t = float(np.clip(np.dot(p - a_, ab) / max(float(np.dot(ab, ab)), 1e-300), 0.0, 1.0))
-    return float(np.linalg.norm(p - (a_ + t * ab)))
-
-
 def point_in_convex(point: ArrayLike, poly: ArrayLike) -> bool:
     """True if the point lies strictly inside the counter-clockwise convex ring."""
     p = np.asarray(poly, dtype=np.float64)

@@ -16,7 +16,6 @@ Files of part ``i`` of a family (``<family>_<i:05d>``):
 from __future__ import annotations
 
 import json
-import math
 import os
 import struct
 import tempfile
@@ -250,7 +249,3 @@ def load_part(path: str | os.PathLike[str]) -> Part:
     if not mesh_path.is_file():
         raise InputError(f"part file {str(p)!r}: its mesh {str(mesh_path)!r} is missing")
     return Part.from_json(data, read_stl(mesh_path))
-
-
-def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
-    return (math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0))

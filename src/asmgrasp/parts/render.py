@@ -26,7 +26,7 @@ _LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
 _COLORS = {"bracket": (0.55, 0.65, 0.85), "gear": (0.85, 0.7, 0.45), "shape": (0.6, 0.8, 0.6), "fixture": (0.6, 0.6, 0.6)}
 
 
-def _draw_mesh(ax: Axes3D, mesh: TriMesh, color: tuple[float, float, float]) -> None:
+def draw_mesh(ax: Axes3D, mesh: TriMesh, color: tuple[float, float, float]) -> None:
     tris = mesh.vertices[mesh.faces] * 1e3  # mm
     shade = 0.45 + 0.55 * np.clip(mesh.face_normals() @ _LIGHT, 0.0, 1.0)
     colors = np.clip(np.outer(shade, color), 0.0, 1.0)
@@ -113,12 +113,12 @@ def contact_sheet(parts: Sequence[Part], out: Path, columns: int = 4) -> Path:
         _draw_top(top, part.mesh, [part.insertion_frame], axis_len)
         top.set_title(_caption(part), fontsize=6, loc="left")
         ax = fig.add_subplot(rows, columns * 2, 2 * k + 2, projection="3d")
-        _draw_mesh(ax, part.mesh, color)
+        draw_mesh(ax, part.mesh, color)
         _draw_frame(ax, part.insertion_frame, axis_len)
         _frame_axes(ax, lo, hi, 28.0, -55.0)
     fig.suptitle("asmgrasp parts (mm; insertion frame: x red, y green, z blue)", fontsize=9)
     fig.tight_layout()
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def fixtures_sheet(fixtures: Sequence[Fixture], out: Path) -> Path:
@@ -134,16 +134,17 @@ def fixtures_sheet(fixtures: Sequence[Fixture], out: Path) -> Path:
             top.text(t.pose.position[0] * 1e3, t.pose.position[1] * 1e3 - 8, label, fontsize=5, ha="center", va="top")
         top.set_title(f"{fx.name} (top, height in mm)", fontsize=7, loc="left")
         ax = fig.add_subplot(len(fixtures), 2, 2 * k + 2, projection="3d")
-        _draw_mesh(ax, fx.mesh, _COLORS["fixture"])
+        draw_mesh(ax, fx.mesh, _COLORS["fixture"])
         for target in fx.targets:
             _draw_frame(ax, target.pose, 0.02)
         _frame_axes(ax, lo, hi, 35.0, -60.0)
     fig.suptitle("asmgrasp fixtures (mm; target frames: x red, y green, z blue)", fontsize=9)
     fig.tight_layout()
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
-def _save(fig: Figure, out: Path) -> Path:
+def save_figure(fig: Figure, out: Path) -> Path:
+    """Write the figure as PNG atomically; an unwritable path is an InputError."""
     import io
 
     buf = io.BytesIO()

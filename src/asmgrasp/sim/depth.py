@@ -46,7 +46,10 @@ class DepthCamera:
         n, s = config.pixels, config.pixel_size
         coords = (np.arange(n) - (n - 1) / 2) * s
         xs, ys = np.meshgrid(coords, coords[::-1])  # row 0 at +y
-        self._offsets = np.stack([xs.ravel(), ys.ravel()], axis=1)
+        # ray directions from the common origin: fixed, so computed once
+        vec = np.column_stack([xs.ravel(), ys.ravel(), np.full(n * n, -_HEIGHT)])
+        self._vec = vec / np.linalg.norm(vec, axis=1, keepdims=True)
+        self._vec_flat = self._vec.ravel().copy()
         self._groups = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)
         self._geomid = np.zeros(n * n, dtype=np.int32)
         self._dist = np.zeros(n * n, dtype=np.float64)
@@ -57,12 +60,10 @@ class DepthCamera:
         """Heights (m) on the grid centred at ``centre`` (world x, y)."""
         n = self.config.pixels
         origin = np.array([centre[0], centre[1], _HEIGHT])
-        vec = np.column_stack([self._offsets, np.full(n * n, -_HEIGHT)])
-        vec /= np.linalg.norm(vec, axis=1, keepdims=True)
         mujoco.mj_multiRay(
-            self.model, data, origin, vec.ravel(), self._groups, 1, -1, self._geomid, self._dist, None, n * n, 2 * _HEIGHT
+            self.model, data, origin, self._vec_flat, self._groups, 1, -1, self._geomid, self._dist, None, n * n, 2 * _HEIGHT
         )
-        height = np.where(self._dist >= 0, _HEIGHT + self._dist * vec[:, 2], 0.0)
+        height = np.where(self._dist >= 0, _HEIGHT + self._dist * self._vec[:, 2], 0.0)
         if noise_std > 0:
             height = height + np.random.default_rng(seed).normal(0.0, noise_std, height.shape)
         return height.reshape(n, n).astype(np.float32)

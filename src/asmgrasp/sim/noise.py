@@ -49,6 +49,19 @@ class NoiseModel:
             check_value(own, key, getattr(self, key), 0.0, 0.02)
         check_value(own, "grasp_yaw_std", self.grasp_yaw_std, 0.0, 0.5)
 
+    @classmethod
+    def fixed(cls, name: str, density: float, friction_pad: float, friction_table: float) -> NoiseModel:
+        """A model with set properties and no execution or sensor error."""
+        return cls(
+            name,
+            density=(density, density),
+            friction_pad=(friction_pad, friction_pad),
+            friction_table=(friction_table, friction_table),
+            grasp_xy_std=0.0,
+            grasp_z_std=0.0,
+            grasp_yaw_std=0.0,
+        )
+
     def draw(self, rng: np.random.Generator) -> dict[str, float]:
         """One trial's values, in a fixed order (so a seed always gives the same draws)."""
         return {
@@ -71,15 +84,7 @@ NOISE_MODELS: dict[str, NoiseModel] = {
     m.name: m
     for m in (
         NoiseModel("default"),
-        NoiseModel(
-            "exact",
-            density=(1200.0, 1200.0),
-            friction_pad=(0.8, 0.8),
-            friction_table=(0.5, 0.5),
-            grasp_xy_std=0.0,
-            grasp_z_std=0.0,
-            grasp_yaw_std=0.0,
-        ),
+        NoiseModel.fixed("exact", density=1200.0, friction_pad=0.8, friction_table=0.5),
     )
 }
 

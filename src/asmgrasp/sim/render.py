@@ -3,7 +3,6 @@ when the hand reached the grasp pose, when the fingers closed, and at the end of
 
 from __future__ import annotations
 
-import io
 import math
 from pathlib import Path
 from typing import Any
@@ -16,12 +15,11 @@ import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from asmgrasp.errors import InputError
-from asmgrasp.parts.part import Part, write_atomic
+from asmgrasp.parts.part import Part
+from asmgrasp.parts.render import draw_mesh, save_figure
+from asmgrasp.parts.solid import TriMesh
 from asmgrasp.sim import scene as sc
 from asmgrasp.sim.trial import GraspResult
-
-_LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
 
 
 def _box_faces(centre: np.ndarray, half: np.ndarray, rot: np.ndarray) -> list[np.ndarray]:
@@ -51,12 +49,7 @@ def _gripper_boxes(hand: np.ndarray, fingers: tuple[float, float], pad_width: fl
 
 
 def _draw_state(ax: Any, part: Part, snap: dict[str, Any], pad_width: float, title: str) -> None:
-    verts = snap["part"].apply(part.mesh.vertices) * 1e3
-    tris = verts[part.mesh.faces]
-    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    shade = 0.45 + 0.55 * np.clip(n @ _LIGHT, 0, 1)
-    ax.add_collection3d(Poly3DCollection(tris, facecolors=np.outer(shade, (0.55, 0.65, 0.85)), linewidths=0))
+    draw_mesh(ax, TriMesh(snap["part"].apply(part.mesh.vertices), part.mesh.faces), (0.55, 0.65, 0.85))
     boxes = [f * 1e3 for f in _gripper_boxes(snap["hand"], snap["fingers"], pad_width)]
     ax.add_collection3d(Poly3DCollection(boxes, facecolors=(0.3, 0.3, 0.3, 0.35), edgecolors=(0, 0, 0, 0.6), linewidths=0.4))
     centre = np.array([snap["hand"][0], snap["hand"][1], 0.06]) * 1e3
@@ -112,11 +105,4 @@ def trial_picture(
         fontsize=9,
     )
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    try:
-        write_atomic(Path(out), buf.getvalue())
-    except OSError as exc:
-        raise InputError(f"cannot write picture {str(out)!r}: {exc.strerror or exc}") from None
-    return Path(out)
+    return save_figure(fig, Path(out))

@@ -49,6 +49,7 @@ class SceneIds:
     part_qpos: int  # first of the free joint's 7 qpos
     part_dof: int
     hand_qpos: int  # x, y, z, yaw
+    hand_dof: int
     finger_qpos: tuple[int, int]
     finger_dof: tuple[int, int]
     act_x: int
@@ -202,6 +203,7 @@ def build_scene(
         part_qpos=int(model.jnt_qposadr[free]),
         part_dof=int(model.jnt_dofadr[free]),
         hand_qpos=int(model.jnt_qposadr[jid("hand_x")]),
+        hand_dof=int(model.jnt_dofadr[jid("hand_x")]),
         finger_qpos=(int(model.jnt_qposadr[fl]), int(model.jnt_qposadr[fr])),
         finger_dof=(int(model.jnt_dofadr[fl]), int(model.jnt_dofadr[fr])),
         act_x=aid("hand_x"),

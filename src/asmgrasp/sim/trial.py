@@ -314,7 +314,7 @@ class GraspSimulator:
         d, ids = self.data, self.ids
         h = ids.hand_qpos
         d.qpos[h : h + 4] = [x, y, z - 0.5, yaw]
-        d.qvel[self.model.jnt_dofadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "hand_x")] :][:4] = 0.0
+        d.qvel[ids.hand_dof : ids.hand_dof + 4] = 0.0
         d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw] = x, y, yaw
         d.ctrl[ids.act_z] = 0.0
         mujoco.mj_forward(self.model, d)
