@@ -3,7 +3,8 @@
 Runs the mix in one process, then split over two processes, and prints, last, one JSON line with
 ``trials_per_s_per_core`` (one process), ``ms_per_trial`` (compile, settle, render, grasp; compile
 is amortised over the part's trials), ``us_per_step``, ``steps_per_trial``, ``lift_rate``,
-``invalid_rate``, ``trials_per_s_2proc`` and ``scaling`` (2-process over 1-process throughput).
+``invalid_rate``, ``trials_per_s_2proc``, ``scaling`` (2-process over 1-process throughput) and
+``step_share``: the share of MuJoCo's step time in the constraint solver, collision and integration.
 The issue's target is 150 trials/s/core; the prototype in ../shared/notes reached about 100.
 Run: ``.venv/bin/python benchmarks/sim_throughput.py [--parts 4 --grasps 25]``.
 """
@@ -17,9 +18,13 @@ import multiprocessing as mp
 import os
 import time
 
+import mujoco
 import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+_TIMERS = ("STEP", "CONSTRAINT", "POS_COLLISION", "ADVANCE")
 
 
 def _work(job: tuple[str, int, int]) -> dict[str, float]:
@@ -34,6 +39,7 @@ def _work(job: tuple[str, int, int]) -> dict[str, float]:
     rng = np.random.default_rng([7, index, len(family)])
     lo, hi = part.bbox
     totals = {"compile": sim.compile_s, "settle": 0.0, "render": 0.0, "grasp": 0.0, "steps": 0.0, "lifted": 0.0, "invalid": 0.0}
+    totals.update({f"timer_{k}": 0.0 for k in _TIMERS})
     for k in range(grasps):
         g = rng.uniform(lo, hi) - part.geometric_center
         r = sim.run(Grasp(*g, float(rng.uniform(-math.pi / 2, math.pi / 2))), 1000 * index + k)
@@ -42,6 +48,8 @@ def _work(job: tuple[str, int, int]) -> dict[str, float]:
         totals["steps"] += r.steps
         totals["lifted"] += r.lifted
         totals["invalid"] += not r.valid
+        for k in _TIMERS:  # MuJoCo's own profiler, summed over the trial's steps
+            totals[f"timer_{k}"] += sim.data.timer[getattr(mujoco.mjtTimer, f"mjTIMER_{k}")].duration
     totals["busy"] = time.perf_counter() - t0
     return totals
 
@@ -79,6 +87,7 @@ def main() -> None:
         "invalid_rate": round(m["invalid"] / n, 4),
         "trials_per_s_2proc": round(n / wall2, 1),
         "scaling": round(wall1 / wall2, 3),
+        "step_share": {k.lower(): round(m[f"timer_{k}"] / m["timer_STEP"], 3) for k in _TIMERS[1:]},
     }
     print(json.dumps(result))
 

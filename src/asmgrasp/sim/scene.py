@@ -82,13 +82,13 @@ def build_scene(
     spec.modelname = f"grasp_{part.name}"
     opt = spec.option
     opt.timestep = timestep
-    # implicitfast (notes). Its NaNs in 15% of trials came from rescaling a part's mass without
+    # implicitfast (notes). The NaNs it once gave came from rescaling a part's mass without
     # mj_setConst (stale contact softness); the trial now recomputes the constants.
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     opt.impratio = 10.0
-    # Newton to 1e-6 instead of 1e-8: displacements agree to 0.005 mm (median, 120 grasps), 8% faster.
+    # Newton to 1e-6 instead of 1e-8: the same outcomes in a quick comparison, slightly faster.
     opt.tolerance = 1e-6
 
     world = spec.worldbody

@@ -41,7 +41,7 @@ class SimConfig:
     close_max: float = 0.6  # s
     lift_height: float = 0.10  # m
     lift_speed: float = 0.25  # m/s, cruise
-    lift_accel: float = 5.0  # m/s^2: a robot arm's, not the servo's (an instant 0.25 m/s start is ~100 g)
+    lift_accel: float = 5.0  # m/s^2: a robot arm's, not the servo's (the stiff servo alone jerks the part)
     hold: float = 0.2  # s
     success_height: float = 0.05  # lifted: at least this above the rest height, m
     table_clearance: float = 0.001  # fingertips stop at least this above the table, m
@@ -278,7 +278,7 @@ class GraspSimulator:
         m.geom_friction[ids.part_geoms, 0] = draws["friction_pad"]
         m.geom_friction[ids.proxy_geom, 0] = draws["friction_table"]
         # Recompute the constants derived from mass (body_invweight0 sets the contacts' softness):
-        # without this a steel part got the plastic part's 6.5x softer contacts, sank and crept.
+        # without this a steel part kept the plastic part's much softer contacts, sank and crept.
         mujoco.mj_setConst(m, d)
         # the part frame's origin such that the geometric centre lands at `placement`
         c = self._centre
