@@ -10,6 +10,7 @@ are not seen. Part-centric: the image is centred on the part's geometric centre.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -49,21 +50,48 @@ class DepthCamera:
         # ray directions from the common origin: fixed, so computed once
         vec = np.column_stack([xs.ravel(), ys.ravel(), np.full(n * n, -_HEIGHT)])
         self._vec = vec / np.linalg.norm(vec, axis=1, keepdims=True)
-        self._vec_flat = self._vec.ravel().copy()
-        self._groups = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)
+        self._all = np.arange(n * n)
+        self._groups = np.array([0, 1, 0, 0, 0, 0], dtype=np.uint8)  # the part only: a miss sees the table (z = 0)
         self._geomid = np.zeros(n * n, dtype=np.int32)
         self._dist = np.zeros(n * n, dtype=np.float64)
 
     def render(
-        self, data: mujoco.MjData, centre: NDArray[np.float64], noise_std: float = 0.0, seed: int = 0
+        self,
+        data: mujoco.MjData,
+        centre: NDArray[np.float64],
+        noise_std: float = 0.0,
+        seed: int = 0,
+        bounds: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float32]:
-        """Heights (m) on the grid centred at ``centre`` (world x, y)."""
-        n = self.config.pixels
+        """Heights (m) on the grid centred at ``centre`` (world x, y).
+
+        ``bounds`` (xmin, ymin, xmax, ymax, zmax), world, m: the box holding everything above the
+        table; only the pixels that can see into it are cast (with a margin of a pixel plus the
+        rays' divergence), the others see the flat table at height 0."""
+        n, s = self.config.pixels, self.config.pixel_size
         origin = np.array([centre[0], centre[1], _HEIGHT])
-        mujoco.mj_multiRay(
-            self.model, data, origin, self._vec_flat, self._groups, 1, -1, self._geomid, self._dist, None, n * n, 2 * _HEIGHT
-        )
-        height = np.where(self._dist >= 0, _HEIGHT + self._dist * self._vec[:, 2], 0.0)
+        if bounds is None:
+            idx = self._all
+        else:
+            grow = _HEIGHT / (_HEIGHT - min(float(bounds[4]), 0.5 * _HEIGHT))  # a ray's spread above the table
+            margin = s
+            half = (n - 1) / 2
+            lo_x = (grow * (bounds[0] - centre[0]) - margin) / s + half
+            hi_x = (grow * (bounds[2] - centre[0]) + margin) / s + half
+            lo_r = half - (grow * (bounds[3] - centre[1]) + margin) / s  # row 0 at +y
+            hi_r = half - (grow * (bounds[1] - centre[1]) - margin) / s
+            cols = np.arange(max(0, math.floor(lo_x)), min(n, math.ceil(hi_x) + 1))
+            rows = np.arange(max(0, math.floor(lo_r)), min(n, math.ceil(hi_r) + 1))
+            idx = (rows[:, None] * n + cols[None, :]).ravel()
+        height = np.zeros(n * n)
+        k = len(idx)
+        if k:
+            vec = self._vec[idx]
+            mujoco.mj_multiRay(
+                self.model, data, origin, vec.ravel(), self._groups, 1, -1, self._geomid[:k], self._dist[:k], None, k, 2 * _HEIGHT
+            )
+            dist = self._dist[:k]
+            height[idx] = np.where(dist >= 0, _HEIGHT + dist * vec[:, 2], 0.0)
         if noise_std > 0:
             height = height + np.random.default_rng(seed).normal(0.0, noise_std, height.shape)
         return height.reshape(n, n).astype(np.float32)

@@ -39,6 +39,9 @@ PALM_SIZE = (0.025, 0.105, 0.030)  # half sizes: 50 x 210 x 60 mm
 GRIP_FORCE = 10.0  # N per pad
 FINGER_SPEED = 0.1  # m/s per finger at GRIP_FORCE (damping = force / speed; notes: about 0.1 m/s)
 HAND_MASS = 0.73  # kg, Franka Hand
+Z_FORCE = 40.0  # N, the most the arm pushes the hand along z
+#: the palm's underside above the grasp point, m
+PALM_BOTTOM = FINGER_LENGTH - PAD_HEIGHT / 2
 
 
 @dataclass(frozen=True)
@@ -130,7 +133,7 @@ def build_scene(
         j = hand.add_joint(name=name, type=kind, axis=axis)
         j.armature = 0.01
     # The hand frame: origin at the grasp point (between the pads' centres), y along the closing axis.
-    palm_z = FINGER_LENGTH - PAD_HEIGHT / 2 + PALM_SIZE[2]  # on top of the fingers
+    palm_z = PALM_BOTTOM + PALM_SIZE[2]  # on top of the fingers
     palm = hand.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(PALM_SIZE), pos=[0, 0, palm_z])
     palm.mass = HAND_MASS - 0.2
     palm.contype, palm.conaffinity, palm.group = GRIPPER, TABLE | PIECES, 2
@@ -144,6 +147,9 @@ def build_scene(
         j.range = [0.0, FINGER_STROKE]
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         j.damping = [GRIP_FORCE / FINGER_SPEED, 0.0, 0.0]
+        # a stiff end stop (MuJoCo's default limit, 0.02 s, gave 2 mm under the grip force and a slow creep back)
+        j.solref_limit = [solref, 1.0]
+        j.solimp_limit = [0.95, 0.99, 0.001, 0.5, 2.0]
         j.armature = 0.01
         # The pad: the finger's bottom PAD_HEIGHT, its inner face at y = sign * STROKE when open and
         # its centre at the grasp point's height. Above it the finger is recessed by FINGER_RECESS,
@@ -186,6 +192,10 @@ def build_scene(
         a.set_to_position(kp=kp, kv=2 * np.sqrt(kp * inertia))
     a = spec.add_actuator(name="hand_z", target="hand_z", trntype=mujoco.mjtTrn.mjTRN_JOINT)
     a.set_to_velocity(kv=2e3)
+    # a guarded move: the arm pushes at most this hard (Franka's default contact thresholds are
+    # 20-25 N); enough to lift the heaviest part at the lift's acceleration
+    a.forcerange = [-Z_FORCE, Z_FORCE]
+    a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
     grip = spec.add_actuator(name="grip", target="grip", trntype=mujoco.mjtTrn.mjTRN_TENDON)
     grip.gainprm[0] = 1.0
     grip.ctrlrange = [-GRIP_FORCE, GRIP_FORCE]

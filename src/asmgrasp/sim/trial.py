@@ -34,15 +34,18 @@ class SimConfig:
 
     timestep: float = 0.002
     placement_range: float = 0.02  # the part's centre lands within +-this of the table centre, m
+    settle_min: float = 0.02  # s (the part is placed 0.2 mm above the table)
     settle_max: float = 0.3  # s
     settle_speed: float = 0.002  # m/s: settled below this
-    approach_clearance: float = 0.01  # pads start this far above the part's top, m
-    descent_speed: float = 0.2  # m/s (in free space; contact is checked every 2 steps)
+    approach_clearance: float = 0.005  # pads start this far above the part's top, m
+    descent_speed: float = 0.2  # m/s (contact is checked every chunk of steps)
+    preshape: bool = True  # open the fingers only to the part's width under the pads plus a margin
+    preshape_margin: float = 0.005  # m per finger (covers the execution noise; the close starts this far out)
     close_max: float = 0.6  # s
     lift_height: float = 0.10  # m
-    lift_speed: float = 0.25  # m/s, cruise
+    lift_speed: float = 0.5  # m/s, cruise (a Franka arm: up to 1.7 m/s; the accelerations set the loads)
     lift_accel: float = 5.0  # m/s^2: a robot arm's, not the servo's (the stiff servo alone jerks the part)
-    hold: float = 0.2  # s
+    hold: float = 0.1  # s (the held state is steady by then: benchmarks/sim_settings.py compares 0.2 s)
     success_height: float = 0.05  # lifted: at least this above the rest height, m
     table_clearance: float = 0.001  # fingertips stop at least this above the table, m
     max_penetration: float = 0.003  # deeper contact: the trial is invalid, m
@@ -59,6 +62,8 @@ class SimConfig:
         check_value(own, "success_height", self.success_height, 0.001, self.lift_height)
         check_value(own, "pad_width", self.pad_width, 0.002, 0.06)
         check_value(own, "contact_solref", self.contact_solref, 2 * self.timestep, 0.1)
+        check_value(own, "preshape_margin", self.preshape_margin, 0.001, sc.FINGER_STROKE)
+        check_value(own, "lift_speed", self.lift_speed, 0.01, 2.0)
         if not isinstance(self.chunk, int) or not 1 <= self.chunk <= 50:
             raise InputError(f"SimConfig.chunk must be an integer in [1, 50], got {self.chunk!r}")
 
@@ -104,6 +109,16 @@ class GraspResult:
             "units": "SI: metres, radians",
         }
 
+
+#: Part heights within this of a pad's bottom count as under it, and the pads' sweep is this much
+#: wider than the pads (the settled pose's tilt and contact depths are a fraction of this), m.
+_Z_TOLERANCE = 0.001
+
+#: Geom kinds (bits) for contact queries.
+_GEOM_GRIPPER, _GEOM_PART, _GEOM_TABLE, _GEOM_LEFT, _GEOM_RIGHT = 1, 2, 4, 8, 16
+
+#: The deepest a pad sinks into a top it lands on (at the descent speed and the arm's force), m.
+_REST_DEPTH = 0.002
 
 #: Grasps farther than this from the part's geometric centre are refused (m).
 MAX_GRASP_OFFSET = 0.5
@@ -155,6 +170,27 @@ class GraspSimulator:
         self._steps = 0
         self._penetration = 0.0
         self._top = float(part.bbox[1][2])
+        # the pieces' footprint edges (part frame) for the preshape opening
+        starts, ends, tops = [], [], []
+        for piece in part.pieces:
+            starts.append(piece.polygon)
+            ends.append(np.roll(piece.polygon, -1, axis=0))
+            tops.append(np.full(len(piece.polygon), piece.z1))
+        self._edge_a = np.concatenate(starts)
+        self._edge_b = np.concatenate(ends)
+        self._edge_top = np.concatenate(tops)
+        kind = np.zeros(self.model.ngeom, dtype=np.int64)
+        kind[self.ids.gripper_geoms] |= _GEOM_GRIPPER
+        kind[self.ids.part_geoms] |= _GEOM_PART
+        kind[self.ids.table_geom] |= _GEOM_TABLE
+        kind[self.ids.finger_geoms[0]] |= _GEOM_LEFT
+        kind[self.ids.finger_geoms[1]] |= _GEOM_RIGHT
+        self._kind = kind
+        self._piece_top = np.array([p.z1 for p in part.pieces])
+        self._piece_of = {int(g): k for k, g in enumerate(self.ids.part_geoms)}
+        joint = mujoco.mjtObj.mjOBJ_JOINT
+        self._finger_joints = [mujoco.mj_name2id(self.model, joint, n) for n in ("finger_left", "finger_right")]
+        self._vertices = np.asarray(part.mesh.vertices, dtype=np.float64)
 
     # --- state helpers -------------------------------------------------------------------------
 
@@ -194,12 +230,14 @@ class GraspSimulator:
             if depth > self.config.max_penetration:
                 raise _Invalid("penetration")
 
-    def _touching(self, geoms_a: NDArray[np.int_], geoms_b: NDArray[np.int_]) -> bool:
+    def _touching(self, kind_a: int, kind_b: int) -> bool:
+        """Whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of ``_GEOM_*``)."""
         d = self.data
         if d.ncon == 0:
             return False
-        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
-        return bool(np.any((np.isin(g1, geoms_a) & np.isin(g2, geoms_b)) | (np.isin(g2, geoms_a) & np.isin(g1, geoms_b))))
+        k1 = self._kind[d.contact.geom1[: d.ncon]]
+        k2 = self._kind[d.contact.geom2[: d.ncon]]
+        return bool(np.any((((k1 & kind_a) != 0) & ((k2 & kind_b) != 0)) | (((k2 & kind_a) != 0) & ((k1 & kind_b) != 0))))
 
     # --- a trial --------------------------------------------------------------------------------
 
@@ -236,7 +274,9 @@ class GraspSimulator:
             t1 = time.perf_counter()
             pos, quat = self._part_pose()
             state["pose"] = Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
-            state["depth"] = self.camera.render(self.data, self._centre_world()[:2], model_noise.depth_std, depth_seed)
+            world = state["pose"].apply(self._vertices)
+            bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
+            state["depth"] = self.camera.render(self.data, self._centre_world()[:2], model_noise.depth_std, depth_seed, bounds)
             timings["render"] = time.perf_counter() - t1
             t2 = time.perf_counter()
             self._grasp(grasp, draws, state)
@@ -272,6 +312,8 @@ class GraspSimulator:
     def _reset(self, draws: dict[str, float], placement: NDArray[np.float64], yaw: float) -> None:
         m, d, ids = self.model, self.data, self.ids
         mujoco.mj_resetData(m, d)
+        for j in self._finger_joints:
+            m.jnt_range[j, 0] = 0.0  # fully open (a preshape moves this limit)
         scale = draws["density"] / 1200.0
         m.body_mass[ids.part_body] = self._mass * scale
         m.body_inertia[ids.part_body] = self._inertia * scale
@@ -307,8 +349,87 @@ class GraspSimulator:
         dof = self.ids.part_dof
         for _ in range(max(1, int(cfg.settle_max / (cfg.timestep * cfg.chunk)))):
             self._step(cfg.chunk)
-            if float(np.linalg.norm(self.data.qvel[dof : dof + 3])) < cfg.settle_speed and self._steps >= 20:
+            slow = float(np.linalg.norm(self.data.qvel[dof : dof + 3])) < cfg.settle_speed
+            if slow and self._steps * cfg.timestep >= cfg.settle_min:
                 return
+
+    def free_opening(self, pose: Pose, x: float, y: float, pad_bottom: float, axis_yaw: float) -> float:
+        """Half an opening (m) whose pads' path is free of the part: the farthest point of the part's
+        footprint within the pads' sweep (the pad width plus ``_Z_TOLERANCE`` across the closing axis;
+        pieces reaching above ``pad_bottom``) plus the margin, for a grasp at (x, y) with closing
+        axis ``axis_yaw`` on the part at ``pose``. Not clamped to the stroke: larger than the stroke
+        means the pads cannot pass beside the part."""
+        cfg = self.config
+        rot = pose.rotation_matrix()[:2, :2]
+        shift = np.asarray(pose.position[:2]) - np.array([x, y])
+        keep = (self._edge_top + pose.position[2]) > pad_bottom
+        a = self._edge_a[keep] @ rot.T + shift
+        b = self._edge_b[keep] @ rot.T + shift
+        u_dir = np.array([math.cos(axis_yaw), math.sin(axis_yaw)])
+        v_dir = np.array([-u_dir[1], u_dir[0]])
+        ua, va, ub, vb = a @ u_dir, a @ v_dir, b @ u_dir, b @ v_dir
+        band = cfg.pad_width / 2 + _Z_TOLERANCE
+        reach = [np.abs(ua[np.abs(va) <= band])]
+        for line in (band, -band):  # where edges cross the band's sides
+            cross = (va - line) * (vb - line) < 0
+            t = (line - va[cross]) / (vb[cross] - va[cross])
+            reach.append(np.abs(ua[cross] + t * (ub[cross] - ua[cross])))
+        far = max((float(r.max()) for r in reach if r.size), default=0.0)
+        return far + cfg.preshape_margin
+
+    def _descend(self, z: float) -> None:
+        """Descend at a set speed; stop at the grasp height ``z``, or at first contact (checked every
+        step: a guarded move)."""
+        cfg, ids, d = self.config, self.ids, self.data
+        d.ctrl[ids.act_z] = -cfg.descent_speed
+        step_drop = cfg.descent_speed * cfg.timestep
+        for _ in range(int((self._hand()[2] - z) / step_drop) + 2):
+            if self._hand()[2] - z <= step_drop:
+                break
+            self._step(1)
+            if self._touching(_GEOM_GRIPPER, _GEOM_PART | _GEOM_TABLE):
+                break
+        d.ctrl[ids.act_z] = 0.0
+
+    def _close_over_rest(self, axis_yaw: float) -> None:
+        """After a descent that stopped on the part, move the fingers in over what lies below them up
+        to a margin away from the part above them (a fast close in free space). The pads rest on the
+        top of the highest piece they touch that reaches at most ``_REST_DEPTH`` above their bottom
+        (contact depth); pieces above that top (by ``_Z_TOLERANCE``) are in their way. Resting on a
+        top, the pads press on it with almost no force, so sliding over it moves nothing."""
+        d, ids = self.data, self.ids
+        h = self._hand()
+        pose = self._pose_now()
+        bottom = h[2] - sc.PAD_HEIGHT / 2
+        rest = bottom
+        pads = set(ids.finger_geoms)
+        for c in d.contact[: d.ncon] if d.ncon else ():
+            pair = {int(c.geom1), int(c.geom2)}
+            for g in pair - pads if pair & pads else ():
+                k = self._piece_of.get(g)
+                if k is not None:
+                    top = self._piece_top[k] + pose.position[2]
+                    if top <= bottom + _REST_DEPTH:
+                        rest = max(rest, top)
+        half = self.free_opening(pose, h[0], h[1], rest + _Z_TOLERANCE, axis_yaw)
+        f = ids.finger_qpos
+        if half < sc.FINGER_STROKE - max(d.qpos[f[0]], d.qpos[f[1]]):
+            self._open_to(half)
+
+    def _pose_now(self) -> Pose:
+        pos, quat = self._part_pose()
+        return Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+
+    def _open_to(self, half: float) -> None:
+        """Open the fingers to ``half`` the opening: the joints' outer limit moves in, so the opening
+        force holds them there as it holds them at the full stroke."""
+        m, d = self.model, self.data
+        travel = sc.FINGER_STROKE - half
+        for j in self._finger_joints:
+            m.jnt_range[j, 0] = travel
+            d.qpos[m.jnt_qposadr[j]] = travel
+            d.qvel[m.jnt_dofadr[j]] = 0.0
+        mujoco.mj_forward(m, d)
 
     def _set_hand(self, x: float, y: float, z: float, yaw: float) -> None:
         d, ids = self.data, self.ids
@@ -329,21 +450,24 @@ class GraspSimulator:
         z = max(float(target[2] + draws["grasp_dz"]), z_min)
         axis_yaw = wrap_angle(pose.yaw + grasp.gtheta + draws["grasp_dyaw"])
         hand_yaw = axis_yaw - math.pi / 2  # the hand's y axis is the closing axis
-        part_top = float(np.max(pose.apply(np.asarray(self.part.mesh.vertices))[:, 2]))
-        z_start = max(part_top + sc.PAD_HEIGHT / 2 + cfg.approach_clearance, z)
-        self._set_hand(x, y, z_start, hand_yaw)
-
-        # descend at a set speed; stop at the grasp height, or at first contact
-        d.ctrl[ids.act_z] = -cfg.descent_speed
-        step_drop = cfg.descent_speed * cfg.timestep
-        for _ in range(int((z_start - z) / step_drop / cfg.chunk) + 2):
-            remaining = self._hand()[2] - z
-            if remaining <= step_drop * cfg.chunk:
-                self._step(max(1, int(remaining / step_drop)))
-                break
-            self._step(cfg.chunk)
-            if self._touching(ids.gripper_geoms, np.append(ids.part_geoms, ids.table_geom)):
-                break
+        part_top = float(np.max(pose.apply(self._vertices)[:, 2]))
+        # Pre-shape (a robot opens its hand to the part's width before it descends; Franka Hand:
+        # ``move(width)``): if the pads and fingers can pass beside the part, the hand moves to the
+        # grasp pose in free space, touching nothing, so it is placed there and the close starts a
+        # margin away from the part; otherwise the hand opens fully, descends at a set speed from
+        # above the part and stops at first contact, as without a pre-shape.
+        half = self.free_opening(pose, x, y, z - sc.PAD_HEIGHT / 2 - _Z_TOLERANCE, axis_yaw)
+        free = cfg.preshape and half <= sc.FINGER_STROKE and part_top < z + sc.PALM_BOTTOM - cfg.approach_clearance
+        if free:
+            self._set_hand(x, y, z, hand_yaw)
+            self._open_to(half)
+        else:
+            z_start = max(part_top + sc.PAD_HEIGHT / 2 + cfg.approach_clearance, z)
+            self._set_hand(x, y, z_start, hand_yaw)
+            self._open_to(sc.FINGER_STROKE)
+            self._descend(z)
+            if cfg.preshape:
+                self._close_over_rest(axis_yaw)
         d.ctrl[ids.act_z] = 0.0
         self._step(cfg.chunk)
         state["snapshots"] = {"reached": self._snapshot()}
@@ -367,7 +491,7 @@ class GraspSimulator:
             if still >= 3:
                 break
         state["snapshots"]["closed"] = self._snapshot()
-        grasped = all(self._touching(np.array([g]), ids.part_geoms) for g in ids.finger_geoms)
+        grasped = self._touching(_GEOM_LEFT, _GEOM_PART) and self._touching(_GEOM_RIGHT, _GEOM_PART)
         if grasped:
             self._lift_and_hold()
         self._measure(state, rel0, z_axis0, rest_z)
@@ -384,7 +508,7 @@ class GraspSimulator:
         self._step(round(cfg.hold / cfg.timestep))
 
     def _measure(self, state: dict[str, Any], rel0: NDArray[np.float64], z_axis0: NDArray[np.float64], rest_z: float) -> None:
-        cfg, ids = self.config, self.ids
+        cfg = self.config
         state["snapshots"]["held"] = self._snapshot()
         hand1 = self._hand()
         centre1 = self._centre_world()
@@ -402,5 +526,5 @@ class GraspSimulator:
             float(math.atan2(turn[2, 1], turn[2, 2])),
             float(math.asin(float(np.clip(-turn[2, 0], -1.0, 1.0)))),
         )
-        held = all(self._touching(np.array([g]), ids.part_geoms) for g in ids.finger_geoms)
+        held = self._touching(_GEOM_LEFT, _GEOM_PART) and self._touching(_GEOM_RIGHT, _GEOM_PART)
         state["lifted"] = bool(held and centre1[2] >= rest_z + cfg.success_height)
