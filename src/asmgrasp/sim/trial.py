@@ -42,6 +42,8 @@ class SimConfig:
     preshape: bool = True  # open the fingers only to the part's width under the pads plus a margin
     preshape_margin: float = 0.005  # m per finger (covers the execution noise; the close starts this far out)
     close_max: float = 0.6  # s
+    still_checks: int = 2  # the close ends when the fingers moved slower than 2 mm/s at this many checks in a row
+    drop_checks: int = 3  # the lift ends when neither finger touched the part at this many checks in a row
     lift_height: float = 0.10  # m
     lift_speed: float = 0.5  # m/s, cruise (a Franka arm: up to 1.7 m/s; the accelerations set the loads)
     lift_accel: float = 5.0  # m/s^2: a robot arm's, not the servo's (the stiff servo alone jerks the part)
@@ -64,6 +66,10 @@ class SimConfig:
         check_value(own, "contact_solref", self.contact_solref, 2 * self.timestep, 0.1)
         check_value(own, "preshape_margin", self.preshape_margin, 0.001, sc.FINGER_STROKE)
         check_value(own, "lift_speed", self.lift_speed, 0.01, 2.0)
+        for key in ("still_checks", "drop_checks"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100:
+                raise InputError(f"SimConfig.{key} must be an integer in [1, 100], got {value!r}")
         if not isinstance(self.chunk, int) or not 1 <= self.chunk <= 50:
             raise InputError(f"SimConfig.chunk must be an integer in [1, 50], got {self.chunk!r}")
 
@@ -171,21 +177,21 @@ class GraspSimulator:
         self._penetration = 0.0
         self._top = float(part.bbox[1][2])
         # the pieces' footprint edges (part frame) for the preshape opening
-        starts, ends, tops = [], [], []
-        for piece in part.pieces:
+        starts, ends, index = [], [], []
+        for k, piece in enumerate(part.pieces):
             starts.append(piece.polygon)
             ends.append(np.roll(piece.polygon, -1, axis=0))
-            tops.append(np.full(len(piece.polygon), piece.z1))
+            index.append(np.full(len(piece.polygon), k))
         self._edge_a = np.concatenate(starts)
         self._edge_b = np.concatenate(ends)
-        self._edge_top = np.concatenate(tops)
+        self._edge_piece = np.concatenate(index)
         kind = np.zeros(self.model.ngeom, dtype=np.int64)
         kind[self.ids.gripper_geoms] |= _GEOM_GRIPPER
         kind[self.ids.part_geoms] |= _GEOM_PART
         kind[self.ids.table_geom] |= _GEOM_TABLE
         kind[self.ids.finger_geoms[0]] |= _GEOM_LEFT
         kind[self.ids.finger_geoms[1]] |= _GEOM_RIGHT
-        self._kind = kind
+        self._kind = kind.tolist()
         self._piece_top = np.array([p.z1 for p in part.pieces])
         self._piece_of = {int(g): k for k, g in enumerate(self.ids.part_geoms)}
         joint = mujoco.mjtObj.mjOBJ_JOINT
@@ -232,12 +238,16 @@ class GraspSimulator:
 
     def _touching(self, kind_a: int, kind_b: int) -> bool:
         """Whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of ``_GEOM_*``)."""
-        d = self.data
-        if d.ncon == 0:
+        n = self.data.ncon
+        if n == 0:
             return False
-        k1 = self._kind[d.contact.geom1[: d.ncon]]
-        k2 = self._kind[d.contact.geom2[: d.ncon]]
-        return bool(np.any((((k1 & kind_a) != 0) & ((k2 & kind_b) != 0)) | (((k2 & kind_a) != 0) & ((k1 & kind_b) != 0))))
+        kind = self._kind
+        contact = self.data.contact
+        for g1, g2 in zip(contact.geom1[:n].tolist(), contact.geom2[:n].tolist(), strict=True):
+            k1, k2 = kind[g1], kind[g2]
+            if (k1 & kind_a and k2 & kind_b) or (k2 & kind_a and k1 & kind_b):
+                return True
+        return False
 
     # --- a trial --------------------------------------------------------------------------------
 
@@ -353,29 +363,63 @@ class GraspSimulator:
             if slow and self._steps * cfg.timestep >= cfg.settle_min:
                 return
 
+    def _band(
+        self, pose: Pose, x: float, y: float, axis_yaw: float, half_width: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.int_]]:
+        """The part's footprint clipped to the band of ``half_width`` across the closing axis through
+        (x, y): the clipped pieces' vertices as positions along the closing axis (m, from the grasp
+        point) and the index of their piece. Exact for convex pieces: a clipped convex polygon's
+        vertices are its vertices inside the band and its edges' crossings of the band's sides."""
+        rot = pose.rotation_matrix()[:2, :2]
+        shift = np.asarray(pose.position[:2]) - np.array([x, y])
+        a = self._edge_a @ rot.T + shift
+        b = self._edge_b @ rot.T + shift
+        u_dir = np.array([math.cos(axis_yaw), math.sin(axis_yaw)])
+        v_dir = np.array([-u_dir[1], u_dir[0]])
+        ua, va, ub, vb = a @ u_dir, a @ v_dir, b @ u_dir, b @ v_dir
+        inside = np.abs(va) <= half_width
+        us, pieces = [ua[inside]], [self._edge_piece[inside]]
+        for line in (half_width, -half_width):
+            cross = (va - line) * (vb - line) < 0
+            t = (line - va[cross]) / (vb[cross] - va[cross])
+            us.append(ua[cross] + t * (ub[cross] - ua[cross]))
+            pieces.append(self._edge_piece[cross])
+        return np.concatenate(us), np.concatenate(pieces)
+
     def free_opening(self, pose: Pose, x: float, y: float, pad_bottom: float, axis_yaw: float) -> float:
         """Half an opening (m) whose pads' path is free of the part: the farthest point of the part's
         footprint within the pads' sweep (the pad width plus ``_Z_TOLERANCE`` across the closing axis;
         pieces reaching above ``pad_bottom``) plus the margin, for a grasp at (x, y) with closing
         axis ``axis_yaw`` on the part at ``pose``. Not clamped to the stroke: larger than the stroke
         means the pads cannot pass beside the part."""
-        cfg = self.config
-        rot = pose.rotation_matrix()[:2, :2]
-        shift = np.asarray(pose.position[:2]) - np.array([x, y])
-        keep = (self._edge_top + pose.position[2]) > pad_bottom
-        a = self._edge_a[keep] @ rot.T + shift
-        b = self._edge_b[keep] @ rot.T + shift
-        u_dir = np.array([math.cos(axis_yaw), math.sin(axis_yaw)])
-        v_dir = np.array([-u_dir[1], u_dir[0]])
-        ua, va, ub, vb = a @ u_dir, a @ v_dir, b @ u_dir, b @ v_dir
-        band = cfg.pad_width / 2 + _Z_TOLERANCE
-        reach = [np.abs(ua[np.abs(va) <= band])]
-        for line in (band, -band):  # where edges cross the band's sides
-            cross = (va - line) * (vb - line) < 0
-            t = (line - va[cross]) / (vb[cross] - va[cross])
-            reach.append(np.abs(ua[cross] + t * (ub[cross] - ua[cross])))
-        far = max((float(r.max()) for r in reach if r.size), default=0.0)
-        return far + cfg.preshape_margin
+        u, piece = self._band(pose, x, y, axis_yaw, self.config.pad_width / 2 + _Z_TOLERANCE)
+        tall = (self._piece_top[piece] + pose.position[2]) > pad_bottom
+        far = float(np.abs(u[tall]).max()) if np.any(tall) else 0.0
+        return far + self.config.preshape_margin
+
+    def landing(self, pose: Pose, x: float, y: float, axis_yaw: float) -> float:
+        """The highest the pads' bottom can be when the fully open hand, descending at (x, y), first
+        touches the part (m, world; -inf when nothing is below it): the top of the highest piece
+        under a pad or an upper finger, or under the palm less the palm's height above the pads.
+        An upper bound: the descent runs on from a clearance above it to the real contact."""
+        pose_z = pose.position[2]
+        best = -math.inf
+        u, piece = self._band(pose, x, y, axis_yaw, self.config.pad_width / 2 + _Z_TOLERANCE)
+        if u.size:
+            lo = np.full(len(self.part.pieces), np.inf)
+            hi = np.full(len(self.part.pieces), -np.inf)
+            np.minimum.at(lo, piece, u)
+            np.maximum.at(hi, piece, u)
+            inner = sc.FINGER_STROKE - _Z_TOLERANCE
+            outer = sc.FINGER_STROKE + sc.FINGER_RECESS + sc.FINGER_THICKNESS + _Z_TOLERANCE
+            under = ((hi >= inner) & (lo <= outer)) | ((lo <= -inner) & (hi >= -outer))
+            if np.any(under):
+                best = float(self._piece_top[under].max()) + pose_z
+        u, piece = self._band(pose, x, y, axis_yaw, sc.PALM_SIZE[0] + _Z_TOLERANCE)
+        palm = np.unique(piece[np.abs(u) <= sc.PALM_SIZE[1] + _Z_TOLERANCE])
+        if palm.size:
+            best = max(best, float(self._piece_top[palm].max()) + pose_z - (sc.PALM_BOTTOM + sc.PAD_HEIGHT / 2))
+        return best
 
     def _descend(self, z: float) -> None:
         """Descend at a set speed; stop at the grasp height ``z``, or at first contact (checked every
@@ -463,6 +507,8 @@ class GraspSimulator:
             self._open_to(half)
         else:
             z_start = max(part_top + sc.PAD_HEIGHT / 2 + cfg.approach_clearance, z)
+            if cfg.preshape:  # nothing is touched above the landing height: start a clearance above it
+                z_start = min(z_start, max(z, self.landing(pose, x, y, axis_yaw) + sc.PAD_HEIGHT / 2 + cfg.approach_clearance))
             self._set_hand(x, y, z_start, hand_yaw)
             self._open_to(sc.FINGER_STROKE)
             self._descend(z)
@@ -488,7 +534,7 @@ class GraspSimulator:
         for _ in range(int(cfg.close_max / (cfg.timestep * cfg.chunk))):
             self._step(cfg.chunk)
             still = still + 1 if abs(d.qvel[f[0]]) + abs(d.qvel[f[1]]) < 2e-3 else 0
-            if still >= 3:
+            if still >= cfg.still_checks:
                 break
         state["snapshots"]["closed"] = self._snapshot()
         grasped = self._touching(_GEOM_LEFT, _GEOM_PART) and self._touching(_GEOM_RIGHT, _GEOM_PART)
@@ -498,14 +544,22 @@ class GraspSimulator:
 
     def _lift_and_hold(self) -> None:
         """Lift on a trapezoidal speed profile, then hold. Skipped when the fingers closed on
-        nothing (a part not held by both fingers cannot be lifted), which ends failed grasps early."""
+        nothing (a part not held by both fingers cannot be lifted), and ended once neither finger
+        has touched the part for ``drop_checks`` checks (it fell: it cannot be lifted any more, and
+        the displacement of a dropped part is where it was then)."""
         cfg, ids, d = self.config, self.ids, self.data
-
-        for speed, steps in _trapezoid(cfg.lift_height, cfg.lift_speed, cfg.lift_accel, cfg.timestep * cfg.chunk):
+        profile = _trapezoid(cfg.lift_height, cfg.lift_speed, cfg.lift_accel, cfg.timestep * cfg.chunk)
+        profile.append((0.0, max(1, round(cfg.hold / (cfg.timestep * cfg.chunk)))))
+        loose = 0
+        for speed, chunks in profile:
             d.ctrl[ids.act_z] = speed
-            self._step(cfg.chunk * steps)
+            for _ in range(chunks):
+                self._step(cfg.chunk)
+                loose = 0 if self._touching(_GEOM_LEFT | _GEOM_RIGHT, _GEOM_PART) else loose + 1
+                if loose >= cfg.drop_checks:
+                    d.ctrl[ids.act_z] = 0.0
+                    return
         d.ctrl[ids.act_z] = 0.0
-        self._step(round(cfg.hold / cfg.timestep))
 
     def _measure(self, state: dict[str, Any], rel0: NDArray[np.float64], z_axis0: NDArray[np.float64], rest_z: float) -> None:
         cfg = self.config
