@@ -27,6 +27,8 @@ VARIANTS = {
     "5ms": SimConfig(timestep=0.005, contact_solref=0.01),
     "2ms_default_solref": SimConfig(contact_solref=0.02),
     "2ms_no_proxy": SimConfig(table_proxy=False),
+    "2ms_no_preshape": SimConfig(preshape=False),  # descend fully open from above the part
+    "2ms_hold_0.2s": SimConfig(hold=0.2),
 }
 
 

@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asmgrasp.errors import InputError
+from asmgrasp.errors import AsmgraspError, InputError
 from asmgrasp.parts import FAMILIES, generate_part, write_part
 from asmgrasp.parts.shape import ShapeConfig
+from asmgrasp.sim import scene as sc
 from asmgrasp.sim.noise import NOISE_MODELS, NoiseModel, get_noise_model
 from asmgrasp.sim.trial import GraspSimulator, SimConfig
-from asmgrasp.types import Grasp
+from asmgrasp.types import Grasp, Pose
 
 
 def _box(index: int = 0) -> object:
@@ -189,17 +190,90 @@ def test_pure_pivot_is_tilt_not_yaw() -> None:
     assert abs(r.displacement.dtheta) < 0.1 * r.tilt
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (issue 3 open): MuJoCo puts a pad's contacts at the corners of the "
-    "overlap, which resists torsion ~2x more than Coulomb friction over the pad; fix: a grid of pad contacts",
-)
-def test_narrow_pads_let_a_far_held_heavy_part_swing() -> None:
-    # Coulomb: 6 mm x 20 mm pads, 10 N each, mu 0.6 resist ~61 mN m; a 0.22 kg steel bar held
-    # 33 mm from its centre weighs 71 mN m about the closing axis, so it must swing down
-    part, steel = _steel_bar(), _steel(0.6)
-    r = GraspSimulator(part, SimConfig(pad_width=0.006)).run(Grasp(0.033, 0.0, 0.0, -math.pi / 2), 0, steel)
-    assert r.tilt > math.radians(15.0) or not r.lifted
+def _mean_distance(a: float, b: float, n: int = 400) -> float:
+    """Mean distance from the centre of an a x b rectangle (uniform pressure's torsion arm)."""
+    x = ((np.arange(n) + 0.5) / n - 0.5) * a
+    y = ((np.arange(n) + 0.5) / n - 0.5) * b
+    return float(np.hypot(*np.meshgrid(x, y)).mean())
+
+
+@pytest.mark.parametrize("width", [0.006, 0.02])
+def test_pads_resist_torsion_between_coulomb_and_twice_it(width: float) -> None:
+    """The slip torque of a part held at its centre against a torque about the closing axis.
+    Coulomb with uniform pressure over the 20 mm tall contact: 2 pads x mu N x mean distance.
+    MuJoCo puts a face contact's points at the corners of the overlap, which resists up to
+    corner distance / mean distance (1.8-1.9x) more: a known limit of point contacts, pinned here
+    from both sides so that a change either way shows."""
+    part = _steel_bar()  # 20 mm tall: the contact patch is the pad's width x 20 mm
+    light = NoiseModel.fixed("light", density=1000.0, friction_pad=0.6, friction_table=0.5)
+    tau = GraspSimulator(part, SimConfig(pad_width=width)).slip_torque(Grasp(0.0, 0.0, 0.0, -math.pi / 2), 0, light)
+    coulomb = 2 * 0.6 * 10.0 * _mean_distance(width, 0.02)
+    assert tau is not None
+    assert coulomb < tau < 2.0 * coulomb, (tau, coulomb)
+
+
+@pytest.mark.xfail(strict=True, reason="MuJoCo's corner contacts resist torsion ~1.8x Coulomb with uniform pressure")
+def test_pads_resist_torsion_as_coulomb_with_uniform_pressure() -> None:
+    part = _steel_bar()
+    light = NoiseModel.fixed("light", density=1000.0, friction_pad=0.6, friction_table=0.5)
+    tau = GraspSimulator(part, SimConfig(pad_width=0.02)).slip_torque(Grasp(0.0, 0.0, 0.0, -math.pi / 2), 0, light)
+    assert tau is not None and tau < 1.25 * 2 * 0.6 * 10.0 * _mean_distance(0.02, 0.02)
+
+
+def test_preshape_opening_is_the_width_under_the_pads_plus_a_margin() -> None:
+    part = _box()
+    sim = GraspSimulator(part)
+    pose = Pose.planar(0.0, 0.0, 0.0)
+    c, half, margin = np.asarray(part.geometric_center), part.size / 2, sim.config.preshape_margin
+    across = math.pi / 2  # closing axis along the part's y
+    assert sim.free_opening(pose, c[0], c[1], 0.0, across) == pytest.approx(half[1] + margin, abs=1e-9)
+    # 5 mm off-centre along the closing axis: the far side is 5 mm farther
+    assert sim.free_opening(pose, c[0], c[1] + 0.005, 0.0, across) == pytest.approx(half[1] + 0.005 + margin, abs=1e-9)
+    # beside the part (outside the pads' sweep) or above it: nothing in the way
+    assert sim.free_opening(pose, c[0] + half[0] + 0.012, c[1], 0.0, across) == pytest.approx(margin)
+    assert sim.free_opening(pose, c[0], c[1], part.bbox[1][2] + 0.001, across) == pytest.approx(margin)
+    # turned by 90 degrees (its x along the world's y) and grasped along the world's y: along its x
+    turned = Pose.planar(0.0, 0.0, math.pi / 2)
+    cx, cy = turned.apply(c)[:2]
+    assert sim.free_opening(turned, cx, cy, 0.0, math.pi / 2) == pytest.approx(half[0] + margin, abs=1e-9)
+    assert sim.free_opening(turned, cx, cy, 0.0, 0.0) == pytest.approx(half[1] + margin, abs=1e-9)
+
+
+def test_preshape_changes_no_outcome() -> None:
+    """The pre-shaped hand reaches the grasp pose in free space; the outcome is the same as
+    descending fully open (a centred grasp, and an off-centre one that pushes the part)."""
+    part = _box(2)
+    for grasp in (Grasp(0.0, 0.0, 0.0, -math.pi / 2), Grasp(0.0, 0.006, 0.0, -math.pi / 2)):
+        a = GraspSimulator(part).run(grasp, 4, "exact")
+        b = GraspSimulator(part, SimConfig(preshape=False)).run(grasp, 4, "exact")
+        assert a.lifted and b.lifted
+        assert np.abs(a.displacement.as_array() - b.displacement.as_array()).max() < 3e-4
+        assert a.steps < b.steps
+
+
+def test_pads_land_on_a_part_wider_than_the_hand() -> None:
+    cfg = ShapeConfig(cuboids=(1, 1), length=(0.1, 0.1), width=(0.03, 0.03), height=(0.02, 0.02))
+    part = generate_part(FAMILIES["shape"], 0, 0, cfg)
+    sim = GraspSimulator(part)
+    pose = Pose.planar(0.0, 0.0, 0.0)
+    c = np.asarray(part.geometric_center)
+    top = float(part.bbox[1][2])
+    assert sim.landing(pose, c[0], c[1], 0.0) == pytest.approx(top)  # closing along the 100 mm length
+    assert sim.landing(pose, c[0], c[1], math.pi / 2) < 0.0  # across the 30 mm width: beside it (only the palm is above it)
+    r = sim.run(Grasp(0.0, 0.0, 0.0, 0.0), 0, "exact")
+    assert r.valid and not r.lifted
+    pad_bottom = r.snapshots["reached"]["hand"][2] - sc.PAD_HEIGHT / 2
+    assert top - 0.002 < pad_bottom < top + 0.001  # resting on the top (sunk at most 2 mm)
+
+
+def test_a_dropped_part_ends_the_lift_early() -> None:
+    part = _steel_bar()
+    grasp = Grasp(0.0, 0.0, 0.0, -math.pi / 2)
+    held = GraspSimulator(part).run(grasp, 0, _steel(0.8))
+    slippery = NoiseModel.fixed("slippery", density=7800.0, friction_pad=0.06, friction_table=0.5)
+    dropped = GraspSimulator(part).run(grasp, 0, slippery)
+    assert held.lifted and not dropped.lifted and dropped.valid
+    assert dropped.steps < held.steps
 
 
 def test_sample_grasps_cover_the_box_and_the_half_turn() -> None:
@@ -215,3 +289,46 @@ def test_sample_grasps_cover_the_box_and_the_half_turn() -> None:
     assert abs(g[:, 3].mean()) < 0.1  # uniform, not antipodal
     again = sample_grasps(part, 5, np.random.default_rng(0))
     assert [x.as_array().tolist() for x in again] == g[:5].tolist()
+
+
+@pytest.mark.parametrize(
+    ("key", "value"), [("still_checks", 0), ("drop_checks", 1.5), ("lift_speed", 5.0), ("preshape_margin", 0.0)]
+)
+def test_sim_config_refuses_bad_values(key: str, value: float) -> None:
+    with pytest.raises(AsmgraspError, match=key):
+        SimConfig(**{key: value})
+
+
+def _ray_image(sim: GraspSimulator, pose: Pose, centre: np.ndarray) -> np.ndarray:
+    """MuJoCo's ray-cast image of the part placed at ``pose`` (an independent renderer)."""
+    import mujoco
+
+    from asmgrasp.sim.depth import DepthCamera
+
+    q = sim.ids.part_qpos
+    sim.data.qpos[q : q + 3] = pose.position
+    sim.data.qpos[q + 3 : q + 7] = pose.quaternion
+    mujoco.mj_forward(sim.model, sim.data)
+    return DepthCamera(sim.model, sim.config.depth).render(sim.data, centre)
+
+
+@pytest.mark.parametrize("family", ["bracket", "gear", "shape"])
+@pytest.mark.parametrize("tilt", [0.0, 0.3])
+def test_plane_depth_matches_mujoco_rays(family: str, tilt: float) -> None:
+    """The exact orthographic image against MuJoCo's rays from 50 m (which see a surface up to
+    0.12 mm off its orthographic place): equal but for pixels on an edge; flat and tilted."""
+    from asmgrasp.sim.depth import PlaneDepthCamera
+
+    part = generate_part(FAMILIES[family], 21, 1)
+    sim = GraspSimulator(part)
+    axis = np.array([0.6, 0.8, 0.0])
+    quat = (math.cos(tilt / 2), *(math.sin(tilt / 2) * axis), 0.0)[:4]
+    pose = Pose((0.004, -0.003, 0.02 if tilt else 0.0), tuple(float(v) for v in quat))
+    centre = pose.apply(np.asarray(part.geometric_center))[:2]
+    planes = PlaneDepthCamera(part.pieces, sim.config.depth).render(pose, centre)
+    rays = _ray_image(sim, pose, centre)
+    diff = np.abs(planes - rays)
+    seen = (planes > 0) | (rays > 0)
+    assert seen.sum() > 100
+    assert (diff > 0.0005).sum() <= 0.03 * seen.sum(), (int((diff > 0.0005).sum()), int(seen.sum()))
+    assert np.median(diff[seen]) < 1e-5

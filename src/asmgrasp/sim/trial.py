@@ -20,10 +20,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.config import check_value
-from asmgrasp.errors import InputError
+from asmgrasp.errors import ConfigError, InputError
 from asmgrasp.parts.part import Part
 from asmgrasp.sim import scene as sc
-from asmgrasp.sim.depth import DepthCamera, DepthConfig
+from asmgrasp.sim.depth import DepthCamera, DepthConfig, PlaneDepthCamera
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
@@ -69,7 +69,7 @@ class SimConfig:
         for key in ("still_checks", "drop_checks"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100:
-                raise InputError(f"SimConfig.{key} must be an integer in [1, 100], got {value!r}")
+                raise ConfigError(f"SimConfig.{key} must be an integer in [1, 100], got {value!r}")
         if not isinstance(self.chunk, int) or not 1 <= self.chunk <= 50:
             raise InputError(f"SimConfig.chunk must be an integer in [1, 50], got {self.chunk!r}")
 
@@ -169,7 +169,8 @@ class GraspSimulator:
         )
         self.data = mujoco.MjData(self.model)
         self.compile_s = time.perf_counter() - t0
-        self.camera = DepthCamera(self.model, self.config.depth)
+        depth = self.config.depth
+        self.camera = PlaneDepthCamera(part.pieces, depth) if depth.method == "planes" else DepthCamera(self.model, depth)
         self._mass = float(self.model.body_mass[self.ids.part_body])
         self._inertia = self.model.body_inertia[self.ids.part_body].copy()
         self._centre = np.asarray(part.geometric_center)
@@ -249,6 +250,38 @@ class GraspSimulator:
                 return True
         return False
 
+    # --- probes ---------------------------------------------------------------------------------
+
+    def slip_torque(
+        self, grasp: Grasp, seed: int, noise: NoiseModel | str = "exact", max_torque: float = 0.5, ramp_s: float = 5.0
+    ) -> float | None:
+        """The torque (N m) about the closing axis at which a held part starts to turn between the
+        pads: a trial is run, then an external torque about the closing axis through the part's
+        centre of mass grows linearly from 0 to ``max_torque`` over ``ramp_s`` until the part turns
+        faster than 0.5 rad/s. None when the grasp did not lift or nothing slipped. With the part
+        grasped at its centre of mass, this is the pads' torsional friction capacity (Coulomb with
+        uniform pressure: friction x grip force x the mean distance of the contact patch from its
+        centre, per pad)."""
+        result = self.run(grasp, seed, noise)
+        if not result.lifted:
+            return None
+        m, d = self.model, self.data
+        body = self.ids.part_body
+        yaw = float(d.qpos[self.ids.hand_qpos + 3])
+        axis = np.array([-math.sin(yaw), math.cos(yaw), 0.0])  # the hand's y axis: the closing axis
+        steps = max(1, round(ramp_s / m.opt.timestep))
+        try:
+            for k in range(steps):
+                tau = max_torque * (k + 1) / steps
+                d.xfrc_applied[body, 3:] = tau * axis
+                mujoco.mj_step(m, d)
+                self._steps += 1
+                if abs(float(np.dot(d.cvel[body, :3], axis))) > 0.5:
+                    return tau
+            return None
+        finally:
+            d.xfrc_applied[body] = 0.0
+
     # --- a trial --------------------------------------------------------------------------------
 
     def run(self, grasp: Grasp, seed: int, noise: NoiseModel | str = "default") -> GraspResult:
@@ -284,9 +317,13 @@ class GraspSimulator:
             t1 = time.perf_counter()
             pos, quat = self._part_pose()
             state["pose"] = Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
-            world = state["pose"].apply(self._vertices)
-            bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
-            state["depth"] = self.camera.render(self.data, self._centre_world()[:2], model_noise.depth_std, depth_seed, bounds)
+            centre = self._centre_world()[:2]
+            if isinstance(self.camera, PlaneDepthCamera):
+                state["depth"] = self.camera.render(state["pose"], centre, model_noise.depth_std, depth_seed)
+            else:
+                world = state["pose"].apply(self._vertices)
+                bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
+                state["depth"] = self.camera.render(self.data, centre, model_noise.depth_std, depth_seed, bounds)
             timings["render"] = time.perf_counter() - t1
             t2 = time.perf_counter()
             self._grasp(grasp, draws, state)
