@@ -194,7 +194,8 @@ class GraspSimulator:
         kind[self.ids.finger_geoms[1]] |= _GEOM_RIGHT
         self._kind = kind.tolist()
         self._piece_top = np.array([p.z1 for p in part.pieces])
-        self._piece_of = {int(g): k for k, g in enumerate(self.ids.part_geoms)}
+        self._geom_top = np.full(self.model.ngeom, -np.inf)  # a part piece's top (part frame), by geom id
+        self._geom_top[self.ids.part_geoms] = self._piece_top
         joint = mujoco.mjtObj.mjOBJ_JOINT
         self._finger_joints = [mujoco.mj_name2id(self.model, joint, n) for n in ("finger_left", "finger_right")]
         self._vertices = np.asarray(part.mesh.vertices, dtype=np.float64)
@@ -423,14 +424,17 @@ class GraspSimulator:
             pieces.append(self._edge_piece[cross])
         return np.concatenate(us), np.concatenate(pieces)
 
-    def free_opening(self, pose: Pose, x: float, y: float, pad_bottom: float, axis_yaw: float) -> float:
+    def free_opening(
+        self, pose: Pose, x: float, y: float, pad_bottom: float, axis_yaw: float, within: float = math.inf
+    ) -> float:
         """Half an opening (m) whose pads' path is free of the part: the farthest point of the part's
         footprint within the pads' sweep (the pad width plus ``_Z_TOLERANCE`` across the closing axis;
-        pieces reaching above ``pad_bottom``) plus the margin, for a grasp at (x, y) with closing
-        axis ``axis_yaw`` on the part at ``pose``. Not clamped to the stroke: larger than the stroke
-        means the pads cannot pass beside the part."""
+        pieces reaching above ``pad_bottom``; points at most ``within`` from the grasp point along
+        the closing axis, i.e. between pads standing there) plus the margin, for a grasp at (x, y)
+        with closing axis ``axis_yaw`` on the part at ``pose``. Not clamped to the stroke: larger
+        than the stroke means the pads cannot pass beside the part."""
         u, piece = self._band(pose, x, y, axis_yaw, self.config.pad_width / 2 + _Z_TOLERANCE)
-        tall = (self._piece_top[piece] + pose.position[2]) > pad_bottom
+        tall = ((self._piece_top[piece] + pose.position[2]) > pad_bottom) & (np.abs(u) <= within)
         far = float(np.abs(u[tall]).max()) if np.any(tall) else 0.0
         return far + self.config.preshape_margin
 
@@ -483,18 +487,24 @@ class GraspSimulator:
         pose = self._pose_now()
         bottom = h[2] - sc.PAD_HEIGHT / 2
         rest = bottom
-        pads = set(ids.finger_geoms)
-        for c in d.contact[: d.ncon] if d.ncon else ():
-            pair = {int(c.geom1), int(c.geom2)}
-            for g in pair - pads if pair & pads else ():
-                k = self._piece_of.get(g)
-                if k is not None:
-                    top = self._piece_top[k] + pose.position[2]
-                    if top <= bottom + _REST_DEPTH:
-                        rest = max(rest, top)
-        half = self.free_opening(pose, h[0], h[1], rest + _Z_TOLERANCE, axis_yaw)
+        n = d.ncon
+        if n:
+            kind = np.asarray(self._kind)
+            g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+            pads = _GEOM_LEFT | _GEOM_RIGHT
+            touched = np.concatenate([g2[(kind[g1] & pads) != 0], g1[(kind[g2] & pads) != 0]])
+            touched = touched[(kind[touched] & _GEOM_PART) != 0]
+            if touched.size:
+                tops = self._geom_top[touched] + pose.position[2]
+                tops = tops[tops <= bottom + _REST_DEPTH]
+                if tops.size:
+                    rest = max(rest, float(tops.max()))
         f = ids.finger_qpos
-        if half < sc.FINGER_STROKE - max(d.qpos[f[0]], d.qpos[f[1]]):
+        now = sc.FINGER_STROKE - max(d.qpos[f[0]], d.qpos[f[1]])
+        # what stands outside the pads cannot be in their way (a piece reaching from between the
+        # pads to beyond them would be under them: it is what they rest on)
+        half = self.free_opening(pose, h[0], h[1], rest + _Z_TOLERANCE, axis_yaw, within=now + _Z_TOLERANCE)
+        if half < now:
             self._open_to(half)
 
     def _pose_now(self) -> Pose:
