@@ -332,3 +332,30 @@ def test_plane_depth_matches_mujoco_rays(family: str, tilt: float) -> None:
     assert seen.sum() > 100
     assert (diff > 0.0005).sum() <= 0.03 * seen.sum(), (int((diff > 0.0005).sum()), int(seen.sum()))
     assert np.median(diff[seen]) < 1e-5
+
+
+@pytest.mark.parametrize("family", ["bracket", "gear", "shape"])
+def test_random_grasps_never_push_deep_into_the_part(family: str) -> None:
+    """The pre-shape places the hand and moves the fingers without simulating the way there: if it
+    ever misjudged the free space, pads would start inside the part (a deep contact and a flung
+    part). Over random grasps, contacts stay shallow."""
+    from asmgrasp.sim.trial import sample_grasps
+
+    part = generate_part(FAMILIES[family], 77, 0)
+    sim = GraspSimulator(part)
+    for k, grasp in enumerate(sample_grasps(part, 40, np.random.default_rng(5))):
+        r = sim.run(grasp, k, "exact")
+        assert r.valid and r.max_penetration < 0.0015, (k, grasp, r.max_penetration, r.reason)
+
+
+def test_free_opening_counts_a_piece_up_to_where_the_pads_stand() -> None:
+    cfg = ShapeConfig(cuboids=(1, 1), length=(0.1, 0.1), width=(0.03, 0.03), height=(0.02, 0.02))
+    part = generate_part(FAMILIES["shape"], 0, 0, cfg)
+    sim = GraspSimulator(part)
+    pose = Pose.planar(0.0, 0.0, 0.0)
+    c, margin = np.asarray(part.geometric_center), sim.config.preshape_margin
+    # along the 100 mm length from 30 mm off-centre: it reaches 80 mm one way, 20 mm the other
+    x = c[0] + 0.03
+    assert sim.free_opening(pose, x, c[1], 0.0, 0.0) == pytest.approx(0.08 + margin, abs=1e-9)
+    assert sim.free_opening(pose, x, c[1], 0.0, 0.0, within=0.04) == pytest.approx(0.04 + margin, abs=1e-9)
+    assert sim.free_opening(pose, x, c[1], 0.0, 0.0, within=0.01) == pytest.approx(0.01 + margin, abs=1e-9)

@@ -424,9 +424,7 @@ class GraspSimulator:
             pieces.append(self._edge_piece[cross])
         return np.concatenate(us), np.concatenate(pieces)
 
-    def free_opening(
-        self, pose: Pose, x: float, y: float, pad_bottom: float, axis_yaw: float, within: float = math.inf
-    ) -> float:
+    def free_opening(self, pose: Pose, x: float, y: float, pad_bottom: float, axis_yaw: float, within: float = math.inf) -> float:
         """Half an opening (m) whose pads' path is free of the part: the farthest point of the part's
         footprint within the pads' sweep (the pad width plus ``_Z_TOLERANCE`` across the closing axis;
         pieces reaching above ``pad_bottom``; points at most ``within`` from the grasp point along
@@ -434,8 +432,13 @@ class GraspSimulator:
         with closing axis ``axis_yaw`` on the part at ``pose``. Not clamped to the stroke: larger
         than the stroke means the pads cannot pass beside the part."""
         u, piece = self._band(pose, x, y, axis_yaw, self.config.pad_width / 2 + _Z_TOLERANCE)
-        tall = ((self._piece_top[piece] + pose.position[2]) > pad_bottom) & (np.abs(u) <= within)
-        far = float(np.abs(u[tall]).max()) if np.any(tall) else 0.0
+        count = len(self.part.pieces)
+        lo, hi = np.full(count, np.inf), np.full(count, -np.inf)
+        np.minimum.at(lo, piece, u)  # a clipped convex piece spans an interval along the closing axis
+        np.maximum.at(hi, piece, u)
+        lo, hi = np.maximum(lo, -within), np.minimum(hi, within)  # its part between pads at +-within
+        tall = (self._piece_top + pose.position[2] > pad_bottom) & (lo <= hi)
+        far = float(np.maximum(np.abs(lo[tall]), np.abs(hi[tall])).max()) if np.any(tall) else 0.0
         return far + self.config.preshape_margin
 
     def landing(self, pose: Pose, x: float, y: float, axis_yaw: float) -> float:
@@ -501,8 +504,8 @@ class GraspSimulator:
                     rest = max(rest, float(tops.max()))
         f = ids.finger_qpos
         now = sc.FINGER_STROKE - max(d.qpos[f[0]], d.qpos[f[1]])
-        # what stands outside the pads cannot be in their way (a piece reaching from between the
-        # pads to beyond them would be under them: it is what they rest on)
+        # what stands outside the pads cannot be in their way; a piece reaching from between them
+        # to beyond them counts up to where they stand
         half = self.free_opening(pose, h[0], h[1], rest + _Z_TOLERANCE, axis_yaw, within=now + _Z_TOLERANCE)
         if half < now:
             self._open_to(half)
@@ -574,7 +577,10 @@ class GraspSimulator:
         z_axis0 = state["rot0"][:, 2]
         rest_z = float(centre0[2])
 
-        # close with the set force until the fingers stop
+        # close with the set force until the fingers stop; the pre-shape's end stop goes, so a part
+        # that wedges the fingers apart can open them as far as the stroke (the drive is backdrivable)
+        for j in self._finger_joints:
+            self.model.jnt_range[j, 0] = 0.0
         d.ctrl[ids.act_grip] = sc.GRIP_FORCE
         f = ids.finger_dof
         still = 0
