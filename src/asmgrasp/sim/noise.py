@@ -29,6 +29,9 @@ class NoiseModel:
         grasp_z_std: standard deviation of the executed grasp height, m.
         grasp_yaw_std: standard deviation of the executed grasp yaw, rad.
         depth_std: standard deviation of the depth image's per-pixel noise, m (0: exact).
+        place_xy_std, place_z_std, place_yaw_std: the robot's error (std, m and rad) where it
+            places the hand for an insertion, after carrying the part there: the repeatability of
+            an arm like the Franka Panda (+-0.1 mm), so 0.05 mm and 0.05 degrees.
     """
 
     name: str
@@ -39,15 +42,19 @@ class NoiseModel:
     grasp_z_std: float = 0.001
     grasp_yaw_std: float = math.radians(1.0)
     depth_std: float = 0.0
+    place_xy_std: float = 0.00005
+    place_z_std: float = 0.00005
+    place_yaw_std: float = math.radians(0.05)
 
     def __post_init__(self) -> None:
         own = f"NoiseModel({self.name!r})"
         check_range(own, "density", self.density, 100.0, 25000.0)
         check_range(own, "friction_pad", self.friction_pad, 0.05, 3.0)
         check_range(own, "friction_table", self.friction_table, 0.05, 3.0)
-        for key in ("grasp_xy_std", "grasp_z_std", "depth_std"):
+        for key in ("grasp_xy_std", "grasp_z_std", "depth_std", "place_xy_std", "place_z_std"):
             check_value(own, key, getattr(self, key), 0.0, 0.02)
         check_value(own, "grasp_yaw_std", self.grasp_yaw_std, 0.0, 0.5)
+        check_value(own, "place_yaw_std", self.place_yaw_std, 0.0, 0.5)
 
     @classmethod
     def fixed(cls, name: str, density: float, friction_pad: float, friction_table: float) -> NoiseModel:
@@ -60,6 +67,9 @@ class NoiseModel:
             grasp_xy_std=0.0,
             grasp_z_std=0.0,
             grasp_yaw_std=0.0,
+            place_xy_std=0.0,
+            place_z_std=0.0,
+            place_yaw_std=0.0,
         )
 
     def draw(self, rng: np.random.Generator) -> dict[str, float]:
@@ -72,6 +82,15 @@ class NoiseModel:
             "grasp_dy": float(rng.normal(0.0, self.grasp_xy_std)) if self.grasp_xy_std else 0.0,
             "grasp_dz": float(rng.normal(0.0, self.grasp_z_std)) if self.grasp_z_std else 0.0,
             "grasp_dyaw": float(rng.normal(0.0, self.grasp_yaw_std)) if self.grasp_yaw_std else 0.0,
+        }
+
+    def draw_place(self, rng: np.random.Generator) -> dict[str, float]:
+        """One placement's error (an insertion attempt), in a fixed order."""
+        return {
+            "place_dx": float(rng.normal(0.0, self.place_xy_std)) if self.place_xy_std else 0.0,
+            "place_dy": float(rng.normal(0.0, self.place_xy_std)) if self.place_xy_std else 0.0,
+            "place_dz": float(rng.normal(0.0, self.place_z_std)) if self.place_z_std else 0.0,
+            "place_dyaw": float(rng.normal(0.0, self.place_yaw_std)) if self.place_yaw_std else 0.0,
         }
 
     def to_json(self) -> dict[str, Any]:

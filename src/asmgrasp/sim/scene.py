@@ -14,7 +14,9 @@ and lifts run at a set speed).
 Collision bits: the table meets the gripper and a single convex-hull *proxy* of the part; the
 part's convex pieces meet the gripper only. A gear of tens of pieces otherwise makes ~120 table
 contacts; the proxy gives the same outcomes at 2-3x the speed (notes). The proxy has no mass.
-Geom groups: 0 table, 1 part pieces, 2 gripper, 3 proxy (the depth image sees groups 0 and 1).
+Geom groups: 0 table, 1 part pieces, 2 gripper, 3 proxy, 4 fixture (the ray-cast depth image
+sees groups 0 and 1). An assembly fixture, when given, is static, stands on the table at
+``FIXTURE_ORIGIN`` (far from where the part is grasped) and meets the part's pieces and the gripper.
 """
 
 from __future__ import annotations
@@ -24,9 +26,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from asmgrasp.parts.fixtures import Fixture
 from asmgrasp.parts.part import Part
 
-TABLE, GRIPPER, PIECES, PROXY = 1, 2, 4, 8  # contype bits
+TABLE, GRIPPER, PIECES, PROXY, FIXTURE = 1, 2, 4, 8, 16  # contype bits
 
 #: Gripper geometry (m) and drive; see the module docstring for sources.
 FINGER_STROKE = 0.040
@@ -39,6 +42,9 @@ PALM_SIZE = (0.025, 0.105, 0.030)  # half sizes: 50 x 210 x 60 mm
 GRIP_FORCE = 10.0  # N per pad
 FINGER_SPEED = 0.1  # m/s per finger at GRIP_FORCE (damping = force / speed; notes: about 0.1 m/s)
 HAND_MASS = 0.73  # kg, Franka Hand
+XY_FORCE = 40.0  # N, the most the arm pushes the hand sideways
+#: Where an assembly fixture's frame stands (world, m): beside the grasp area, on the same table.
+FIXTURE_ORIGIN = (0.6, 0.0, 0.0)
 Z_FORCE = 40.0  # N, the most the arm pushes the hand along z
 #: the palm's underside above the grasp point, m
 PALM_BOTTOM = FINGER_LENGTH - PAD_HEIGHT / 2
@@ -65,6 +71,7 @@ class SceneIds:
     finger_geoms: tuple[int, int]
     gripper_geoms: np.ndarray
     table_geom: int
+    fixture_geoms: np.ndarray
 
 
 def _geom_defaults(geom: mujoco.MjsGeom, solref: float = 0.004) -> None:
@@ -74,12 +81,18 @@ def _geom_defaults(geom: mujoco.MjsGeom, solref: float = 0.004) -> None:
 
 
 def build_scene(
-    part: Part, timestep: float = 0.002, pad_width: float = PAD_WIDTH, solref: float = 0.004, proxy: bool = True
+    part: Part,
+    timestep: float = 0.002,
+    pad_width: float = PAD_WIDTH,
+    solref: float = 0.004,
+    proxy: bool = True,
+    fixture: Fixture | None = None,
 ) -> tuple[mujoco.MjModel, SceneIds]:
     """Compile the grasp scene for ``part`` (the part frame's origin at the free body's origin).
 
     ``solref`` is the contact time constant (s); ``proxy=False`` collides every piece with the
-    table instead of the hull proxy (for checking that the proxy changes nothing).
+    table instead of the hull proxy (for checking that the proxy changes nothing); ``fixture``
+    adds an assembly fixture at ``FIXTURE_ORIGIN``.
     """
     spec = mujoco.MjSpec()
     spec.modelname = f"grasp_{part.name}"
@@ -95,7 +108,7 @@ def build_scene(
     opt.tolerance = 1e-6
 
     world = spec.worldbody
-    table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.02], pos=[0, 0, -0.02])
+    table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.2, 0.6, 0.02], pos=[0.5, 0, -0.02])
     table.contype, table.conaffinity, table.group = TABLE, GRIPPER | PROXY, 0
     table.friction = [0.1, 0.005, 0.0001]
     if not proxy:
@@ -111,7 +124,7 @@ def build_scene(
         spec.add_mesh(name=f"piece_{k:03d}", uservert=verts.ravel().tolist())
         g = body.add_geom(name=f"piece_{k:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"piece_{k:03d}")
         g.density = 1200.0
-        g.contype, g.conaffinity, g.group = PIECES, GRIPPER, 1
+        g.contype, g.conaffinity, g.group = PIECES, GRIPPER | FIXTURE, 1
         g.friction = [0.8, 0.005, 0.0001]
         g.rgba = [0.55, 0.6, 0.75, 1.0]
         _geom_defaults(g, solref)
@@ -122,6 +135,19 @@ def build_scene(
     hull.friction = [0.5, 0.005, 0.0001]
     hull.rgba = [0, 0, 0, 0]
     _geom_defaults(hull, solref)
+
+    fixture_geoms: list[str] = []
+    if fixture is not None:
+        for k, piece in enumerate(fixture.pieces):
+            spec.add_mesh(name=f"fixture_{k:03d}", uservert=piece.vertices().ravel().tolist())
+            fg = world.add_geom(
+                name=f"fixture_{k:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"fixture_{k:03d}", pos=list(FIXTURE_ORIGIN)
+            )
+            fg.contype, fg.conaffinity, fg.group = FIXTURE, PIECES | GRIPPER, 4
+            fg.friction = [0.5, 0.005, 0.0001]
+            fg.rgba = [0.35, 0.45, 0.35, 1.0]
+            _geom_defaults(fg, solref)
+            fixture_geoms.append(fg.name)
 
     hand = world.add_body(name="hand", pos=[0, 0, 0.5], gravcomp=1.0)
     for name, kind, axis in (
@@ -136,7 +162,7 @@ def build_scene(
     palm_z = PALM_BOTTOM + PALM_SIZE[2]  # on top of the fingers
     palm = hand.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(PALM_SIZE), pos=[0, 0, palm_z])
     palm.mass = HAND_MASS - 0.2
-    palm.contype, palm.conaffinity, palm.group = GRIPPER, TABLE | PIECES, 2
+    palm.contype, palm.conaffinity, palm.group = GRIPPER, TABLE | PIECES | FIXTURE, 2
     palm.friction = [0.1, 0.005, 0.0001]
     _geom_defaults(palm, solref)
     finger_geoms: list[str] = []
@@ -161,7 +187,7 @@ def build_scene(
             pos=[0, sign * (FINGER_STROKE + FINGER_THICKNESS / 2), 0.0],
         )
         g.mass = 0.05
-        g.contype, g.conaffinity, g.group = GRIPPER, TABLE | PIECES, 2
+        g.contype, g.conaffinity, g.group = GRIPPER, TABLE | PIECES | FIXTURE, 2
         g.friction = [0.1, 0.005, 0.0001]
         g.rgba = [0.3, 0.3, 0.3, 1.0]
         _geom_defaults(g, solref)
@@ -173,7 +199,7 @@ def build_scene(
             pos=[0, sign * (FINGER_STROKE + FINGER_RECESS + FINGER_THICKNESS / 2), PAD_HEIGHT / 2 + upper / 2],
         )
         u.mass = 0.05
-        u.contype, u.conaffinity, u.group = GRIPPER, TABLE | PIECES, 2
+        u.contype, u.conaffinity, u.group = GRIPPER, TABLE | PIECES | FIXTURE, 2
         u.friction = [0.1, 0.005, 0.0001]
         u.rgba = [0.4, 0.4, 0.4, 1.0]
         _geom_defaults(u, solref)
@@ -190,6 +216,9 @@ def build_scene(
     for name, kp, inertia in (("hand_x", 2e4, HAND_MASS), ("hand_y", 2e4, HAND_MASS), ("hand_yaw", 200.0, 0.013)):
         a = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         a.set_to_position(kp=kp, kv=2 * np.sqrt(kp * inertia))
+        if name != "hand_yaw":  # the arm pushes sideways at most this hard (an insertion's push)
+            a.forcerange = [-XY_FORCE, XY_FORCE]
+            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
     a = spec.add_actuator(name="hand_z", target="hand_z", trntype=mujoco.mjtTrn.mjTRN_JOINT)
     a.set_to_velocity(kv=2e3)
     # a guarded move: the arm pushes at most this hard (Franka's default contact thresholds are
@@ -226,5 +255,6 @@ def build_scene(
         finger_geoms=(gid("finger_left"), gid("finger_right")),
         gripper_geoms=np.array([gid(n) for n in ("palm", "finger_left", "finger_right", *upper_geoms)]),
         table_geom=gid("table"),
+        fixture_geoms=np.array([gid(n) for n in fixture_geoms], dtype=np.int64),
     )
     return model, ids

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.config import check_value
 from asmgrasp.errors import ConfigError, InputError
+from asmgrasp.parts.fixtures import Fixture
 from asmgrasp.parts.part import Part
 from asmgrasp.sim import scene as sc
 from asmgrasp.sim.depth import DepthCamera, DepthConfig, PlaneDepthCamera
@@ -121,7 +122,7 @@ class GraspResult:
 _Z_TOLERANCE = 0.001
 
 #: Geom kinds (bits) for contact queries.
-_GEOM_GRIPPER, _GEOM_PART, _GEOM_TABLE, _GEOM_LEFT, _GEOM_RIGHT = 1, 2, 4, 8, 16
+_GEOM_GRIPPER, _GEOM_PART, _GEOM_TABLE, _GEOM_LEFT, _GEOM_RIGHT, _GEOM_FIXTURE = 1, 2, 4, 8, 16, 32
 
 #: The deepest a pad sinks into a top it lands on (at the descent speed and the arm's force), m.
 _REST_DEPTH = 0.002
@@ -151,7 +152,9 @@ def _trapezoid(distance: float, speed: float, accel: float, dt: float) -> list[t
     return [(v, 1) for v in ramp_speeds] + [(speed, cruise)] + [(v, 1) for v in reversed(ramp_speeds)]
 
 
-class _Invalid(Exception):
+class InvalidTrial(Exception):
+    """Raised inside a trial when it becomes invalid (caught there: the result says why)."""
+
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
         self.reason = reason
@@ -160,12 +163,13 @@ class _Invalid(Exception):
 class GraspSimulator:
     """Runs grasp trials on one part; the model is compiled once and reset for every trial."""
 
-    def __init__(self, part: Part, config: SimConfig | None = None) -> None:
+    def __init__(self, part: Part, config: SimConfig | None = None, fixture: Fixture | None = None) -> None:
         self.part = part
         self.config = config or SimConfig()
+        self.fixture = fixture
         t0 = time.perf_counter()
         self.model, self.ids = sc.build_scene(
-            part, self.config.timestep, self.config.pad_width, self.config.contact_solref, self.config.table_proxy
+            part, self.config.timestep, self.config.pad_width, self.config.contact_solref, self.config.table_proxy, fixture
         )
         self.data = mujoco.MjData(self.model)
         self.compile_s = time.perf_counter() - t0
@@ -190,6 +194,7 @@ class GraspSimulator:
         kind[self.ids.gripper_geoms] |= _GEOM_GRIPPER
         kind[self.ids.part_geoms] |= _GEOM_PART
         kind[self.ids.table_geom] |= _GEOM_TABLE
+        kind[self.ids.fixture_geoms] |= _GEOM_FIXTURE
         kind[self.ids.finger_geoms[0]] |= _GEOM_LEFT
         kind[self.ids.finger_geoms[1]] |= _GEOM_RIGHT
         self._kind = kind.tolist()
@@ -231,12 +236,12 @@ class GraspSimulator:
         # to 0), after which the trial would go on from a fresh state: a clock that does not
         # show every step taken means such a reset happened.
         if abs(d.time - self._steps * self.model.opt.timestep) > 0.5 * self.model.opt.timestep:
-            raise _Invalid("instability")
+            raise InvalidTrial("instability")
         if d.ncon:
             depth = -float(d.contact.dist[: d.ncon].min())
             self._penetration = max(self._penetration, depth)
             if depth > self.config.max_penetration:
-                raise _Invalid("penetration")
+                raise InvalidTrial("penetration")
 
     def _touching(self, kind_a: int, kind_b: int) -> bool:
         """Whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of ``_GEOM_*``)."""
@@ -329,7 +334,7 @@ class GraspSimulator:
             t2 = time.perf_counter()
             self._grasp(grasp, draws, state)
             timings["grasp"] = time.perf_counter() - t2
-        except _Invalid as exc:
+        except InvalidTrial as exc:
             reason, valid = exc.reason, False
         for key in ("settle", "render", "grasp"):
             timings.setdefault(key, 0.0)

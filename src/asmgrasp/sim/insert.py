@@ -1,0 +1,561 @@
+"""Assembly tasks after a grasp (paper section 3.1): gear onto pegs, bracket into a corner, shape into slots.
+
+An insertion trial runs the grasp trial of :mod:`asmgrasp.sim.trial` (bit for bit the same: the
+fixture stands far from the grasp area), then carries the held part to its fixture and inserts it.
+
+The robot believes the part sits in the hand where it lay before the grasp, relative to the hand
+at the grasp pose (both known: perception and the arm's encoders), moved by an *estimate* of the
+displacement: zero (task-agnostic grasping), the true displacement (an oracle), or a given one
+(later GDN's). It places the hand so that the believed insertion frame meets the target, with
+the arm's placement error of the noise model. Carrying is a rigid move of hand and part together
+(the part keeps its contacts in the hand; horizontal accelerations are not simulated); then
+everything is physical: the part meets the fixture, the fingers meet the fixture's walls.
+
+* Pegs (gears): for Peg #1 (3 mm) to #6 (6 mm) in turn, the believed hole axis is placed over the
+  peg a clearance above its top and lowered with a guarded move (the arm pushes down at most
+  ``insert_force``). Success: the gear's true bottom got ``slide_depth`` below the peg's top; a
+  misaligned gear lands on the peg's top and stops. Best peg = the highest ID such that it and
+  every lower peg succeeded (0: none); the trial stops at the first failure. The state after the
+  grasp is restored for every peg: six pegs do not repeat the grasp.
+* Corner (brackets): of the four corners, the one needing the least turn of the hand; the believed
+  corner of the bracket is placed ``approach`` out along the corner's bisector above the walls,
+  lowered to the table, pushed in along the bisector (the arm pushes at most ``push_force``) to
+  ``push_past`` beyond the vertex, released. Error = distance from the bracket's true insertion
+  frame to the corner's vertex after release and settling.
+* Slots (shapes): Slot #1-4 (clearance 9, 6, 4, 3 mm) in turn: the believed shape is placed over
+  the pocket, lowered until it stops (at the floor, on the rim, or with the fingers on the block),
+  released. Success: it rests flat on the pocket's floor. Best slot as for pegs.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from asmgrasp.config import check_value
+from asmgrasp.errors import InputError
+from asmgrasp.parts.fixtures import PEG_DIAMETERS, Fixture, Target, corners, peg_board, slots
+from asmgrasp.parts.part import Part
+from asmgrasp.sim import scene as sc
+from asmgrasp.sim.noise import NoiseModel, get_noise_model
+from asmgrasp.sim.trial import _GEOM_FIXTURE, _GEOM_GRIPPER, _GEOM_PART, GraspResult, GraspSimulator, InvalidTrial, SimConfig
+from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
+
+#: The task of each family.
+TASKS = {"gear": "pegs", "bracket": "corner", "shape": "slots"}
+
+#: The gear's hole, m (paper section 3.1): precision = hole minus the best peg's diameter.
+HOLE_DIAMETER = 0.0063
+
+#: The radius around the insertion frame of the no-go area (paper section 3.3.2), m.
+NO_GO_RADIUS = 0.02
+
+
+@dataclass(frozen=True)
+class InsertConfig:
+    """Insertion settings (SI)."""
+
+    clearance: float = 0.003  # the part starts this far above what it is lowered onto, m
+    descent_speed: float = 0.05  # m/s
+    insert_force: float = 5.0  # N: the most the arm pushes down while lowering
+    stall_speed: float = 0.002  # m/s: slower than this for ``stall_checks`` checks, a descent has stopped
+    stall_checks: int = 3
+    slide_depth: float = 0.005  # a gear is on a peg when its bottom is this far below the peg's top, m
+    approach: float = 0.015  # a bracket's corner starts this far out along the corner's bisector, m
+    push_speed: float = 0.05  # m/s
+    push_force: float = 10.0  # N: the most the arm pushes sideways into a corner
+    push_past: float = 0.003  # the push aims this far past the corner's vertex, m
+    release: float = 0.15  # s with the fingers opening
+    retreat: float = 0.03  # the hand rises this far after releasing, m
+    settle: float = 0.2  # s after the retreat
+    seat_tolerance: float = 0.001  # a shape within this of the pocket's floor is seated, m
+    seat_tilt: float = math.radians(3.0)  # ... and tilted less than this, rad
+
+    def __post_init__(self) -> None:
+        own = "InsertConfig"
+        check_value(own, "clearance", self.clearance, 0.0005, 0.05)
+        check_value(own, "descent_speed", self.descent_speed, 0.001, 0.5)
+        check_value(own, "insert_force", self.insert_force, 0.1, sc.Z_FORCE)
+        check_value(own, "slide_depth", self.slide_depth, 0.0005, 0.025)
+        check_value(own, "approach", self.approach, 0.002, 0.1)
+        check_value(own, "push_speed", self.push_speed, 0.001, 0.5)
+        check_value(own, "push_force", self.push_force, 0.1, sc.XY_FORCE)
+        check_value(own, "push_past", self.push_past, 0.0, 0.02)
+        check_value(own, "release", self.release, 0.01, 2.0)
+        check_value(own, "retreat", self.retreat, 0.0, 0.2)
+        check_value(own, "settle", self.settle, 0.0, 2.0)
+
+
+def fixture_for(part: Part) -> Fixture:
+    """The fixture of ``part``'s task: the peg board, the four corners, or the part's own slots."""
+    if part.family == "gear":
+        return peg_board()
+    if part.family == "bracket":
+        return corners()
+    if part.family == "shape":
+        return slots(part)
+    raise InputError(f"no assembly task for family {part.family!r}; expected one of {', '.join(TASKS)}")
+
+
+def precision_mm(best_peg: float) -> float:
+    """The paper's precision of a (mean) best peg, mm: the hole's 6.3 mm minus the best peg's
+    diameter, interpolated linearly between pegs (best peg 3.71 -> 1.44 mm; 0, no peg -> 6.3 mm)."""
+    if not 0.0 <= best_peg <= len(PEG_DIAMETERS):
+        raise InputError(f"best peg must be in [0, {len(PEG_DIAMETERS)}], got {best_peg!r}")
+    diameters = (0.0, *PEG_DIAMETERS)
+    k = min(math.floor(best_peg), len(PEG_DIAMETERS) - 1)
+    d = diameters[k] + (best_peg - k) * (diameters[k + 1] - diameters[k])
+    return (HOLE_DIAMETER - d) * 1e3
+
+
+def insertion_masks(
+    part: Part, result: GraspResult, pixel_size: float, radius: float = NO_GO_RADIUS
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The contact and no-go masks of a trial's depth image (paper section 3.3.2, Fig. 5): part
+    pixels at least ``radius`` from the insertion frame (seen from above), and those nearer."""
+    n = result.depth.shape[0]
+    pose = result.part_pose
+    centre = pose.apply(np.asarray(part.geometric_center))[:2]
+    frame = pose.apply(np.asarray(part.insertion_frame.position))[:2]
+    coords = (np.arange(n) - (n - 1) / 2) * pixel_size
+    xs, ys = np.meshgrid(centre[0] + coords, centre[1] - coords)  # row 0 at +y, as the image
+    seen = result.depth > 1e-4
+    near = np.hypot(xs - frame[0], ys - frame[1]) < radius
+    return seen & ~near, seen & near
+
+
+@dataclass(frozen=True, eq=False)
+class Attempt:
+    """One insertion attempt: a peg, a corner or a slot."""
+
+    target: str
+    id: int
+    success: bool
+    error: float  # pegs: how far the gear's bottom stayed above the goal depth (<= 0: on); corner: the
+    # distance from the bracket's insertion frame to the vertex; slots: the shape's height above the floor (m)
+    tilt: float  # the part's tilt at the end, rad
+    place: dict[str, float]  # the placement error drawn
+    steps: int
+    gripper_hit: bool  # the gripper touched the fixture
+    crashed: bool  # the part or gripper would have started inside the fixture: the robot came down from above
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "target": self.target,
+            "id": self.id,
+            "success": self.success,
+            "error": self.error,
+            "tilt": self.tilt,
+            "place": self.place,
+            "steps": self.steps,
+            "gripper_hit": self.gripper_hit,
+            "crashed": self.crashed,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class InsertionResult:
+    """A grasp, then the insertion of the part (SI units)."""
+
+    grasp: GraspResult
+    task: str
+    estimate: Displacement
+    estimate_source: str  # "zero", "true" or "given"
+    attempts: tuple[Attempt, ...]
+    best: int | None  # pegs, slots: the best ID (0: none); None when nothing was inserted
+    error: float | None  # corner: m; None when nothing was inserted
+    valid: bool
+    reason: str
+    steps: int
+    timings: dict[str, float]
+    snapshots: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def lifted(self) -> bool:
+        return self.grasp.lifted
+
+    @property
+    def displacement(self) -> Displacement:
+        return self.grasp.displacement
+
+    @property
+    def inserted(self) -> bool:
+        """Whether the insertion was run (the grasp lifted and every step was valid)."""
+        return bool(self.attempts) and self.valid
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "lifted": self.lifted,
+            "displacement": self.displacement.as_array().tolist(),
+            "task": self.task,
+            "inserted": self.inserted,
+        }
+        if self.task == "pegs":
+            out["best_peg"] = self.best
+            out["precision_mm"] = None if self.best is None else precision_mm(self.best)
+        elif self.task == "slots":
+            out["best_slot"] = self.best
+        else:
+            out["error"] = self.error
+        out.update(
+            {
+                "estimate": self.estimate.as_array().tolist(),
+                "estimate_source": self.estimate_source,
+                "attempts": [a.to_json() for a in self.attempts],
+                "valid": self.valid,
+                "reason": self.reason,
+                "steps": self.steps,
+                "grasp": self.grasp.to_json(),
+                "units": "SI: metres, radians",
+            }
+        )
+        return out
+
+
+class _Stop(Exception):
+    """An insertion step became invalid (instability or a deep contact)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class InsertionSimulator(GraspSimulator):
+    """Grasp trials followed by the part's assembly task, on one part (see the module docstring).
+    The scene holds the part's fixture; the grasp phase is the grasp trial's, bit for bit."""
+
+    def __init__(self, part: Part, config: SimConfig | None = None, insert_config: InsertConfig | None = None) -> None:
+        fixture = fixture_for(part)
+        super().__init__(part, config, fixture)
+        self.task = TASKS[part.family]
+        self.insert_config = insert_config or InsertConfig()
+        origin = np.asarray(sc.FIXTURE_ORIGIN)
+        self.targets: list[tuple[Target, Pose]] = [
+            (t, Pose(tuple(np.asarray(t.pose.position) + origin), t.pose.quaternion)) for t in fixture.targets
+        ]
+        self._frame = np.asarray(part.insertion_frame.position)
+        self._frame_yaw = part.insertion_frame.yaw
+        self._z_range = self.model.actuator_forcerange[self.ids.act_z].copy()
+        self._fixture_top = float(max(p.z1 for p in self.fixture.pieces)) + sc.FIXTURE_ORIGIN[2] if self.fixture else 0.0
+        self._hit = False
+        self._crashed = False
+        self._xy_range = self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]].copy()
+
+    # --- the trial --------------------------------------------------------------------------------
+
+    def insert(
+        self,
+        grasp: Grasp,
+        estimate: str | Displacement,
+        seed: int,
+        noise: NoiseModel | str = "default",
+    ) -> InsertionResult:
+        """Grasp, carry, insert. ``estimate``: "zero", "true" or a :class:`Displacement`. Never
+        raises for physics: an unstable or too deep contact makes the result invalid."""
+        model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
+        if not isinstance(model_noise, NoiseModel):
+            raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
+        if isinstance(estimate, str) and estimate not in ("zero", "true"):
+            raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {estimate!r}")
+        if not isinstance(estimate, (str, Displacement)):
+            raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {type(estimate).__name__}")
+        t0 = time.perf_counter()
+        g = self.run(grasp, seed, model_noise)
+        timings = {"grasp": time.perf_counter() - t0}
+        if estimate == "true":
+            est, source = g.displacement, "true"
+        elif estimate == "zero":
+            est, source = Displacement.zero(), "zero"
+        else:
+            assert isinstance(estimate, Displacement)
+            est, source = estimate, "given"
+        if not g.valid or not g.lifted:
+            reason = g.reason if not g.valid else "not lifted"
+            return InsertionResult(
+                g,
+                self.task,
+                est,
+                source,
+                attempts=(),
+                best=None,
+                error=None,
+                valid=g.valid,
+                reason=reason,
+                steps=g.steps,
+                timings=timings,
+            )
+        rng = np.random.default_rng(np.random.SeedSequence([0x1A5, seed]))
+        state = self._save()
+        attempts: list[Attempt] = []
+        snapshots: dict[str, dict[str, Any]] = {"held": self._snapshot()}
+        reason, valid = "ok", True
+        t1 = time.perf_counter()
+        try:
+            if self.task == "corner":
+                target, world = self._corner(g, est)
+                self._restore(state)
+                attempts.append(self._attempt(target, world, g, est, model_noise.draw_place(rng), snapshots))
+            else:
+                for target, world in self.targets:
+                    self._restore(state)
+                    a = self._attempt(target, world, g, est, model_noise.draw_place(rng), snapshots)
+                    attempts.append(a)
+                    if not a.success:
+                        break
+        except _Stop as exc:
+            reason, valid = exc.reason, False
+        timings["insert"] = time.perf_counter() - t1
+        best: int | None = None
+        error: float | None = None
+        if valid:
+            if self.task == "corner":
+                error = attempts[0].error
+            else:
+                best = 0
+                for a in attempts:
+                    if not a.success:
+                        break
+                    best = a.id
+        return InsertionResult(
+            g,
+            self.task,
+            est,
+            source,
+            attempts=tuple(attempts),
+            best=best,
+            error=error,
+            valid=valid,
+            reason=reason,
+            steps=g.steps + sum(a.steps for a in attempts),
+            timings=timings,
+            snapshots={**g.snapshots, **snapshots},
+        )
+
+    # --- state ------------------------------------------------------------------------------------
+
+    def _save(self) -> tuple[NDArray[np.float64], int, float]:
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return state, self._steps, self._penetration
+
+    def _restore(self, saved: tuple[NDArray[np.float64], int, float]) -> None:
+        state, steps, penetration = saved
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.model.actuator_forcerange[self.ids.act_z] = self._z_range
+        self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]] = self._xy_range
+        mujoco.mj_forward(self.model, self.data)
+        self._steps, self._penetration = steps, penetration
+
+    def _advance(self, n: int) -> None:
+        try:
+            self._step(n)
+        except InvalidTrial as exc:  # instability or a deep contact
+            raise _Stop(exc.reason) from None
+        if self._touching(_GEOM_GRIPPER, _GEOM_FIXTURE):
+            self._hit = True
+
+    # --- where the robot believes the part is ----------------------------------------------------
+
+    def _believed(self, g: GraspResult, est: Displacement) -> tuple[NDArray[np.float64], float]:
+        """The part's believed geometric centre relative to the hand, in the hand's frame at the
+        end of the hold, and its yaw relative to the hand: the initial pose relative to the hand at
+        the grasp pose, moved by the estimate (in world-aligned axes, as displacements are)."""
+        reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
+        centre0 = g.part_pose.apply(np.asarray(self.part.geometric_center))
+        rel = centre0 - np.asarray(reached[:3]) + est.as_array()[:3]
+        psi = float(held[3])
+        c, s = math.cos(-psi), math.sin(-psi)
+        in_hand = np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
+        yaw = g.part_pose.yaw + (float(held[3]) - float(reached[3])) + est.dtheta
+        return in_hand, wrap_angle(yaw - psi)
+
+    def _hand_for(
+        self, g: GraspResult, est: Displacement, part_yaw: float, frame_goal: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], float]:
+        """The hand pose (grasp point, yaw) that puts the believed insertion frame at
+        ``frame_goal`` (world) with the part at yaw ``part_yaw``."""
+        in_hand, rel_yaw = self._believed(g, est)
+        offset = self._frame - np.asarray(self.part.geometric_center)  # insertion frame from the centre
+        c, s = math.cos(part_yaw), math.sin(part_yaw)
+        centre = frame_goal - np.array([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1], offset[2]])
+        psi = wrap_angle(part_yaw - rel_yaw)
+        c, s = math.cos(psi), math.sin(psi)
+        hand = centre - np.array([c * in_hand[0] - s * in_hand[1], s * in_hand[0] + c * in_hand[1], in_hand[2]])
+        return hand, psi
+
+    def _corner(self, g: GraspResult, est: Displacement) -> tuple[Target, Pose]:
+        """The corner whose orientation best matches the part: the least turn of the hand."""
+        _, rel_yaw = self._believed(g, est)
+        psi_now = float(g.snapshots["held"]["hand"][3])
+        turns = [abs(wrap_angle(wrap_angle(w.yaw - self._frame_yaw - rel_yaw) - psi_now)) for _, w in self.targets]
+        return self.targets[int(np.argmin(turns))]
+
+    # --- moving ---------------------------------------------------------------------------------
+
+    def _carry(self, hand: NDArray[np.float64], psi: float) -> None:
+        """Move hand and held part rigidly to the hand pose (grasp point ``hand``, yaw ``psi``). If
+        the part or the gripper would be inside the fixture there (the belief was that wrong), they
+        are put down above the fixture instead and lowered onto it: the crash is simulated."""
+        self._place(hand, psi)
+        if self._touching(_GEOM_PART | _GEOM_GRIPPER, _GEOM_FIXTURE):
+            self._crashed = True
+            pos, quat = self._part_pose()
+            lowest = float(Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))).apply(self._vertices)[:, 2].min())
+            lowest = min(lowest, hand[2] - sc.PAD_HEIGHT / 2)
+            up = self._fixture_top + self.insert_config.clearance - lowest
+            self._place(hand + np.array([0.0, 0.0, up]), psi)
+            self._lower(hand[2])
+        self._advance(self.config.chunk)
+
+    def _place(self, hand: NDArray[np.float64], psi: float) -> None:
+        d, ids = self.data, self.ids
+        h = ids.hand_qpos
+        now = self._hand()
+        turn = wrap_angle(psi - float(now[3]))
+        c, s = math.cos(turn), math.sin(turn)
+        q = ids.part_qpos
+        rel = d.qpos[q : q + 3] - now[:3]
+        d.qpos[q : q + 3] = hand + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, np.array([math.cos(turn / 2), 0.0, 0.0, math.sin(turn / 2)]), d.qpos[q + 3 : q + 7].copy())
+        d.qpos[q + 3 : q + 7] = quat
+        d.qpos[h : h + 4] = [hand[0], hand[1], hand[2] - 0.5, float(now[3]) + turn]
+        d.qvel[:] = 0.0
+        d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw] = hand[0], hand[1], float(now[3]) + turn
+        d.ctrl[ids.act_z] = 0.0
+        mujoco.mj_forward(self.model, d)
+
+    def _lower(self, stop_z: float) -> None:
+        """Lower the hand at the descent speed, pushing down at most the insertion force, until
+        the grasp point reaches ``stop_z`` or the descent stalls."""
+        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
+        self.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, sc.Z_FORCE]  # lift any part, push gently
+        d.ctrl[ids.act_z] = -icfg.descent_speed
+        slow = 0
+        limit = int(1.5 * (self._hand()[2] - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
+        for _ in range(max(limit, 20)):
+            self._advance(cfg.chunk)
+            if self._hand()[2] <= stop_z:
+                break
+            slow = slow + 1 if abs(d.qvel[ids.hand_dof + 2]) < icfg.stall_speed else 0
+            if slow >= icfg.stall_checks:
+                break
+        d.ctrl[ids.act_z] = 0.0
+        self._advance(cfg.chunk)
+
+    def _push(self, direction: NDArray[np.float64], distance: float) -> None:
+        """Move the hand ``distance`` along the horizontal ``direction`` at the push speed, pushing at
+        most the push force (a guarded move), then hold a moment."""
+        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
+        self.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-icfg.push_force, icfg.push_force]] * 2
+        start = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
+        chunks = max(1, round(distance / (icfg.push_speed * cfg.timestep * cfg.chunk)))
+        for k in range(1, chunks + 1):
+            goal = start + direction * distance * k / chunks
+            d.ctrl[ids.act_x], d.ctrl[ids.act_y] = goal
+            self._advance(cfg.chunk)
+        self._advance(round(0.05 / cfg.timestep))
+
+    def _release(self) -> None:
+        """Open the fingers, raise the hand, let the part settle."""
+        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
+        self.model.actuator_forcerange[ids.act_z] = self._z_range
+        d.ctrl[ids.act_grip] = -sc.GRIP_FORCE
+        self._advance(round(icfg.release / cfg.timestep))
+        if icfg.retreat > 0:
+            d.ctrl[ids.act_z] = 0.1
+            self._advance(round(icfg.retreat / 0.1 / cfg.timestep))
+            d.ctrl[ids.act_z] = 0.0
+        self._advance(round(icfg.settle / cfg.timestep))
+
+    # --- one attempt ------------------------------------------------------------------------------
+
+    def _true_frame(self) -> tuple[NDArray[np.float64], float]:
+        """The part's true insertion frame position (world) and the part's tilt."""
+        pos, quat = self._part_pose()
+        pose = Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+        tilt = math.acos(float(np.clip(pose.rotation_matrix()[2, 2], -1.0, 1.0)))
+        return pose.apply(self._frame), tilt
+
+    def _attempt(
+        self,
+        target: Target,
+        world: Pose,
+        g: GraspResult,
+        est: Displacement,
+        place: dict[str, float],
+        snapshots: dict[str, dict[str, Any]],
+    ) -> Attempt:
+        icfg = self.insert_config
+        steps0 = self._steps
+        self._hit = self._crashed = False
+        goal = np.asarray(world.position)
+        lift = np.array([0.0, 0.0, 1.0])
+        noise = np.array([place["place_dx"], place["place_dy"], place["place_dz"]])
+        if self.task == "pegs":
+            top = float(target.info["top"])
+            part_yaw = (
+                g.part_pose.yaw + float(g.snapshots["held"]["hand"][3]) - float(g.snapshots["reached"]["hand"][3]) + est.dtheta
+            )
+            at = np.array([goal[0], goal[1], top])
+            hand, psi = self._hand_for(g, est, part_yaw, at + icfg.clearance * lift)
+            self._carry(hand + noise, psi + place["place_dyaw"])
+            snapshots.setdefault("placed", self._snapshot())
+            self._lower(hand[2] - icfg.clearance - icfg.slide_depth - 0.001)
+            snapshots.setdefault("inserted", self._snapshot())
+            frame, tilt = self._true_frame()
+            depth = top - frame[2]
+            return Attempt(
+                target.name,
+                int(target.info["id"]),
+                depth >= icfg.slide_depth,
+                icfg.slide_depth - depth,
+                tilt,
+                place,
+                self._steps - steps0,
+                self._hit,
+                self._crashed,
+            )
+        if self.task == "slots":
+            floor = goal[2] - self._frame[2]  # the part frame's origin (its bottom) on the pocket's floor
+            top = floor + float(self.fixture.params["depth"]) if self.fixture else floor
+            part_yaw = world.yaw - self._frame_yaw
+            hand, psi = self._hand_for(g, est, part_yaw, goal + (top - floor + icfg.clearance) * lift)
+            self._carry(hand + noise, psi + place["place_dyaw"])
+            snapshots.setdefault("placed", self._snapshot())
+            self._lower(hand[2] - (top - floor + icfg.clearance) - 0.001)
+            snapshots.setdefault("inserted", self._snapshot())
+            self._release()
+            snapshots.setdefault("released", self._snapshot())
+            pos, _ = self._part_pose()
+            _, tilt = self._true_frame()
+            height = float(pos[2]) - floor
+            seated = abs(height) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt
+            return Attempt(
+                target.name, int(target.info["id"]), seated, height, tilt, place, self._steps - steps0, self._hit, self._crashed
+            )
+        # corner
+        assert self.fixture is not None
+        walls = float(self.fixture.params["wall_height"])
+        part_yaw = world.yaw - self._frame_yaw
+        out = np.array([math.cos(world.yaw), math.sin(world.yaw), 0.0])  # the bisector, into the open side
+        hand, psi = self._hand_for(g, est, part_yaw, goal + icfg.approach * out + (walls + icfg.clearance) * lift)
+        self._carry(hand + noise, psi + place["place_dyaw"])
+        snapshots.setdefault("placed", self._snapshot())
+        self._lower(hand[2] - walls - icfg.clearance - 0.001)
+        self._push(-out[:2], icfg.approach + icfg.push_past)
+        snapshots.setdefault("inserted", self._snapshot())
+        self._release()
+        snapshots.setdefault("released", self._snapshot())
+        frame, tilt = self._true_frame()
+        error = float(np.linalg.norm(frame - goal))
+        return Attempt(
+            target.name, int(target.info["id"]), True, error, tilt, place, self._steps - steps0, self._hit, self._crashed
+        )
