@@ -63,17 +63,27 @@ def build_parser() -> argparse.ArgumentParser:
     fshow.add_argument("--out", required=True, help="PNG file to write")
     fshow.add_argument("--shape", help="a shape part file whose slots to draw")
 
-    sim = stages.add_parser("sim", help="simulate grasp trials").add_subparsers(dest="cmd", required=True)
-    for name, text in (("grasp", "run one grasp trial"), ("show", "draw pictures of one grasp trial")):
+    sim = stages.add_parser("sim", help="simulate grasp and insertion trials").add_subparsers(dest="cmd", required=True)
+    for name, text in (
+        ("grasp", "run one grasp trial"),
+        ("insert", "run one grasp, then insert the part into its fixture"),
+        ("show", "draw pictures of one grasp trial (with --estimate: of an insertion)"),
+    ):
         cmd = sim.add_parser(name, help=text)
         cmd.add_argument("--part", required=True, help="a part file (<family>_<i>.json)")
         cmd.add_argument("--grasp", required=True, help="GX,GY,GZ,GTHETA: m from the geometric centre, rad")
         cmd.add_argument("--seed", required=True, type=_int, help="trial seed")
         cmd.add_argument("--noise", default="default", help="noise model (default: default)")
-        if name == "grasp":
-            cmd.add_argument("--json", action="store_true", help="print one JSON object")
-        else:
+        if name != "grasp":
+            cmd.add_argument(
+                "--estimate",
+                required=name == "insert",
+                help="the displacement estimate that corrects the in-hand pose: zero, true, or DX,DY,DZ,DTHETA (m, rad)",
+            )
+        if name == "show":
             cmd.add_argument("--out", required=True, help="PNG file to write")
+        else:
+            cmd.add_argument("--json", action="store_true", help="print one JSON object")
 
     demo = stages.add_parser("demo", help="the main job on its embedded default: parts, fixtures, a grasp trial each, pictures")
     demo.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
@@ -226,11 +236,70 @@ def _sim_grasp(args: argparse.Namespace) -> None:
     )
 
 
+def _parse_estimate(text: str) -> object:
+    import math
+
+    from asmgrasp.errors import InputError
+    from asmgrasp.types import Displacement, wrap_angle
+
+    if text in ("zero", "true"):
+        return text
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise InputError(f"--estimate must be zero, true or 4 finite numbers DX,DY,DZ,DTHETA (m, m, m, rad), got {text!r}")
+    return Displacement(values[0], values[1], values[2], wrap_angle(values[3]))
+
+
+def _sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.part import load_part
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.sim.noise import get_noise_model
+
+    grasp = _parse_grasp(args.grasp)
+    estimate = _parse_estimate(args.estimate)
+    noise = get_noise_model(args.noise)
+    if args.seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
+    part = load_part(args.part)
+    sim = InsertionSimulator(part)
+    return part, sim.insert(grasp, estimate, args.seed, noise), sim.fixture  # type: ignore[arg-type]
+
+
+def _sim_insert(args: argparse.Namespace) -> None:
+    import json
+
+    _, result, _ = _sim_insertion(args)
+    data = result.to_json()  # type: ignore[attr-defined]
+    if args.json:
+        print(json.dumps(data))
+        return
+    d = data["displacement"]
+    if "best_peg" in data:
+        outcome = f"best peg {data['best_peg']} (precision {data['precision_mm']} mm)"
+    elif "best_slot" in data:
+        outcome = f"best slot {data['best_slot']}"
+    else:
+        outcome = "error " + ("-" if data["error"] is None else f"{data['error'] * 1e3:.2f} mm")
+    print(
+        f"lifted={data['lifted']} inserted={data['inserted']} valid={data['valid']} ({data['reason']}); displacement "
+        f"{d[0] * 1e3:.2f}, {d[1] * 1e3:.2f}, {d[2] * 1e3:.2f} mm, {d[3] * 57.29578:.2f} deg; estimate "
+        f"{data['estimate_source']}; {outcome}"
+    )
+
+
 def _sim_show(args: argparse.Namespace) -> None:
     from asmgrasp.parts.batch import check_output_file
-    from asmgrasp.sim.render import trial_picture
+    from asmgrasp.sim.render import insertion_picture, trial_picture
 
     out = check_output_file(args.out)
+    if args.estimate is not None:
+        part, result, fixture = _sim_insertion(args)
+        print(f"drew insertion to {insertion_picture(part, result, fixture, out)}")
+        return
     part, result, _ = _sim_trial(args)
     print(f"drew trial to {trial_picture(part, result, out)}")  # type: ignore[arg-type]
 
@@ -251,6 +320,7 @@ _COMMANDS = {
     ("fixtures", "generate"): _fixtures_generate,
     ("fixtures", "show"): _fixtures_show,
     ("sim", "grasp"): _sim_grasp,
+    ("sim", "insert"): _sim_insert,
     ("sim", "show"): _sim_show,
     ("demo", None): _demo,
 }

@@ -106,3 +106,66 @@ def trial_picture(
     )
     fig.tight_layout()
     return save_figure(fig, Path(out))
+
+
+def _mask_panel(ax: Any, mask: np.ndarray, half: float, title: str, colour: str) -> None:
+    ax.imshow(mask, cmap=matplotlib.colors.ListedColormap(["#f4f4f4", colour]), extent=(-half, half, -half, half), vmin=0, vmax=1)
+    ax.set_title(title, fontsize=8)
+    ax.tick_params(labelsize=6)
+
+
+def insertion_picture(part: Part, result: Any, fixture: Any, out: Path, pixel_size: float = 0.0025) -> Path:
+    """An insertion trial: the depth image with its contact and no-go masks, then the part and
+    gripper over the fixture when placed, at the end of the insertion, and after release."""
+    from asmgrasp.sim.insert import insertion_masks
+
+    grasp: GraspResult = result.grasp
+    fig = plt.figure(figsize=(12, 7.6), dpi=110)
+    n = grasp.depth.shape[0]
+    half = n * pixel_size / 2 * 1e3
+    ax = fig.add_subplot(2, 3, 1)
+    im = ax.imshow(grasp.depth * 1e3, cmap="viridis", extent=(-half, half, -half, half))
+    fig.colorbar(im, ax=ax, shrink=0.8, label="height (mm)")
+    centre = grasp.part_pose.apply(np.asarray(part.geometric_center))[:2]
+    gx, gy, _, yaw = grasp.grasp_world
+    axis = np.array([math.cos(yaw), math.sin(yaw)])
+    mid = (np.array([gx, gy]) - centre) * 1e3
+    ax.plot(*zip(mid - axis * 40, mid + axis * 40, strict=True), color="red", linewidth=1.2)
+    frame = (grasp.part_pose.apply(np.asarray(part.insertion_frame.position))[:2] - centre) * 1e3
+    ax.plot(frame[0], frame[1], marker="x", color="white", markersize=8)
+    ax.set_title("depth image, grasp (red), insertion frame (x)", fontsize=8)
+    ax.tick_params(labelsize=6)
+    contact, nogo = insertion_masks(part, grasp, pixel_size)
+    _mask_panel(fig.add_subplot(2, 3, 2), contact, half, "contact mask (>= 2 cm from the insertion frame)", "#2c7fb8")
+    _mask_panel(fig.add_subplot(2, 3, 3), nogo, half, "no-go mask (< 2 cm)", "#d7301f")
+    origin = np.asarray(sc.FIXTURE_ORIGIN)
+    fixture_mesh = TriMesh(fixture.mesh.vertices + origin, fixture.mesh.faces)
+    snaps = result.snapshots
+    for k, (key, title) in enumerate(
+        (("placed", "placed over the fixture"), ("inserted", "end of the insertion"), ("released", "after release"))
+    ):
+        a3 = fig.add_subplot(2, 3, 4 + k, projection="3d")
+        snap = snaps.get(key) or (snaps.get("inserted") if key == "released" else None)
+        if snap is None:
+            a3.set_title(f"{title}: not reached", fontsize=8)
+            continue
+        draw_mesh(a3, fixture_mesh, (0.45, 0.6, 0.45))
+        _draw_state(a3, part, snap, sc.PAD_WIDTH, title if key in snaps else f"{title} (held: no release)")
+        c = np.array([snap["hand"][0], snap["hand"][1]]) * 1e3
+        a3.set_xlim(c[0] - 70, c[0] + 70)
+        a3.set_ylim(c[1] - 70, c[1] + 70)
+        a3.set_zlim(0, 140)
+    if result.task == "pegs":
+        outcome = f"best peg {result.best}"
+    elif result.task == "slots":
+        outcome = f"best slot {result.best}"
+    else:
+        outcome = "error " + ("-" if result.error is None else f"{result.error * 1e3:.2f} mm")
+    d = result.displacement.as_array()
+    fig.suptitle(
+        f"{part.name}, seed {grasp.seed}: lifted={result.lifted}; displacement {d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, "
+        f"{d[2] * 1e3:.1f} mm, {math.degrees(d[3]):.1f} deg; estimate {result.estimate_source}; {outcome} ({result.reason})",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    return save_figure(fig, Path(out))
