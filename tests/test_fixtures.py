@@ -64,7 +64,7 @@ def test_corners() -> None:
             normal_out = -x  # away from the opening
             p = (
                 origin
-                + 0.03 * d
+                + 0.02 * d
                 + 0.002 * (normal_out - np.dot(normal_out, d) * d) / np.linalg.norm(normal_out - np.dot(normal_out, d) * d)
             )
             assert any(w.contains(shapely.Point(p)) for w in walls)

@@ -8,7 +8,9 @@ the assembly to be complete.
   higher ID leaves less clearance in the gear's 6.3 mm hole. Each peg is a 48-gon *inscribed* in
   its nominal circle, so the clearance is never less than nominal (as the hole is never narrower).
 * Corners: an inside 90 degree corner formed by two walls; four of them, whose bisectors point
-  at 0, 90, 180 and 270 degrees. A corner's target frame is at its inside vertex on the table,
+  at 0, 90, 180 and 270 degrees. The walls are 30 mm long from the vertex (a corner, as in the
+  paper's Fig. 1, not a tray): fingers near the bracket's corner meet them and spoil the
+  insertion, fingers farther along its edges pass beyond their ends. A corner's target frame is at its inside vertex on the table,
   x along the bisector into the open side, which is where the bracket's insertion frame goes.
 * Slots: for one shape, 4 pockets of depth 10 mm whose outline is the shape's footprint grown by
   half the clearance on each side (its outer outline: a notch of the shape that the growth closes
@@ -115,7 +117,7 @@ def peg_board(spacing: float = 0.08, peg_height: float = 0.030, base_thickness: 
 
 
 def corners(
-    spacing: float = 0.30, wall_length: float = 0.12, wall_thickness: float = 0.010, wall_height: float = 0.020
+    spacing: float = 0.30, wall_length: float = 0.030, wall_thickness: float = 0.010, wall_height: float = 0.020
 ) -> Fixture:
     """Four inside corners, bisectors at 0/90/180/270 degrees, on a square ``spacing`` apart."""
     pieces: list[Prism] = []

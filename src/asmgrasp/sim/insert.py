@@ -145,6 +145,11 @@ class Attempt:
     gripper_hit: bool  # the gripper touched the fixture
     crashed: bool  # the part or gripper would have started inside the fixture: the robot came down from above
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "success", bool(self.success))
+        object.__setattr__(self, "error", float(self.error))
+        object.__setattr__(self, "tilt", float(self.tilt))
+
     def to_json(self) -> dict[str, Any]:
         return {
             "target": self.target,
@@ -310,6 +315,9 @@ class InsertionSimulator(GraspSimulator):
                         break
         except _Stop as exc:
             reason, valid = exc.reason, False
+        finally:  # the next grasp trial runs on the model as compiled
+            self.model.actuator_forcerange[self.ids.act_z] = self._z_range
+            self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]] = self._xy_range
         timings["insert"] = time.perf_counter() - t1
         best: int | None = None
         error: float | None = None

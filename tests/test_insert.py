@@ -1,0 +1,197 @@
+"""Insertion trials: physical checks that a wrong simulation or a wrong pose correction would fail."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import subprocess
+import sys
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asmgrasp.errors import InputError
+from asmgrasp.parts import FAMILIES, generate_part, write_part
+from asmgrasp.parts.part import Part, load_part
+from asmgrasp.sim.insert import InsertionResult, InsertionSimulator, insertion_masks, precision_mm
+from asmgrasp.sim.trial import GraspSimulator, sample_grasps
+from asmgrasp.types import Displacement, Grasp
+
+
+@cache
+def _sim(family: str) -> InsertionSimulator:
+    return InsertionSimulator(generate_part(FAMILIES[family], 11, 0))
+
+
+def _far_lifted(family: str, count: int) -> list[tuple[int, Grasp, InsertionResult]]:
+    """The first ``count`` random grasps that lift with little tilt, their centre at least 2 cm from
+    the insertion frame (the paper's contact area), with the true displacement as the estimate."""
+    sim = _sim(family)
+    out = []
+    for k, g in enumerate(sample_grasps(sim.part, 300, np.random.default_rng(0))):
+        r = sim.insert(g, "true", k, "exact")
+        if not r.lifted or r.grasp.tilt > math.radians(2.0):
+            continue
+        c, f = r.grasp.grasp_world, r.grasp.part_pose.apply(np.asarray(sim.part.insertion_frame.position))
+        if math.hypot(c[0] - f[0], c[1] - f[1]) >= 0.02:
+            out.append((k, g, r))
+        if len(out) == count:
+            break
+    assert len(out) == count
+    return out
+
+
+@pytest.mark.parametrize("family", ["gear", "shape", "bracket"])
+def test_true_estimate_inserts_and_zero_estimate_does_not(family: str) -> None:
+    """With the true displacement a grasp far from the insertion frame inserts: Peg #6, Slot #4, a
+    bracket error well under a millimetre. With a zero estimate the same grasps, which displaced the
+    part by millimetres, do clearly worse."""
+    sim = _sim(family)
+    trials = _far_lifted(family, 6)
+    zero = [sim.insert(g, "zero", k, "exact") for k, g, _ in trials]
+    assert all(np.linalg.norm(r.displacement.as_array()[:2]) > 0.002 for _, _, r in trials)
+    if family == "bracket":
+        true_err = [r.error for _, _, r in trials]
+        zero_err = [r.error for r in zero]
+        # fingers 2-4 cm from the corner can still meet its 30 mm walls (the next test); most do not
+        assert sum(e < 0.001 for e in true_err) >= 4 and np.median(true_err) < 0.001, true_err
+        assert np.median(zero_err) > 0.003, zero_err
+    else:
+        top = 6 if family == "gear" else 4
+        assert sum(r.best == top for _, _, r in trials) >= 5, [r.best for _, _, r in trials]
+        assert np.mean([r.best for r in zero]) < top / 2
+
+
+def test_a_grasp_in_the_no_go_area_spoils_the_bracket_insertion() -> None:
+    """Fingers near the bracket's corner meet the corner's walls (paper Fig. 1): a larger error than
+    a grasp far from the corner, both with the true displacement as the estimate."""
+    sim = _sim("bracket")
+    near = sim.insert(Grasp(-0.0331, -0.0396, -0.0085, -1.5189), "true", 0, "exact")
+    assert near.lifted
+    c, f = near.grasp.grasp_world, near.grasp.part_pose.apply(np.asarray(sim.part.insertion_frame.position))
+    assert math.hypot(c[0] - f[0], c[1] - f[1]) < 0.02  # the grasp is in the no-go area
+    assert near.attempts[0].gripper_hit
+    far = _far_lifted("bracket", 2)
+    assert near.error is not None and near.error > 0.005
+    assert all(r.error is not None and r.error < near.error / 5 for _, _, r in far)
+
+
+def test_best_peg_never_improves_with_a_larger_estimate_error() -> None:
+    sim = _sim("gear")
+    trials = [t for t in _far_lifted("gear", 6) if t[2].best == 6][:2]
+    means = []
+    for err in (0.0, 0.0002, 0.0006, 0.002):
+        bests = []
+        for k, g, r in trials:
+            for angle in (0.0, math.pi / 2, math.pi, 3 * math.pi / 2):
+                d = r.displacement.as_array()
+                est = Displacement(d[0] + err * math.cos(angle), d[1] + err * math.sin(angle), d[2], d[3])
+                res = sim.insert(g, est, k, "exact")
+                assert res.best is not None
+                bests.append(res.best)
+        means.append(float(np.mean(bests)))
+    assert all(a >= b for a, b in itertools.pairwise(means)), means
+    assert means[0] == 6 and means[-1] < means[0]
+
+
+def test_the_grasp_is_the_grasp_trial_and_pegs_do_not_repeat_it() -> None:
+    sim = _sim("gear")
+    k, g, r = _far_lifted("gear", 1)[0]
+    plain = GraspSimulator(sim.part).run(g, k, "exact")
+    assert plain.to_json() == r.grasp.to_json()  # bit for bit: the fixture stands far away
+    assert len(r.attempts) == 6
+    assert r.steps == r.grasp.steps + sum(a.steps for a in r.attempts)
+    assert all(a.steps < r.grasp.steps for a in r.attempts)
+
+
+def test_same_seed_same_insertion_bit_for_bit() -> None:
+    sim = _sim("shape")
+    g = sample_grasps(sim.part, 3, np.random.default_rng(5))[2]
+    a = sim.insert(g, "true", 7, "default").to_json()
+    b = InsertionSimulator(sim.part).insert(g, "true", 7, "default").to_json()
+    assert a == b
+    assert a["attempts"] == [] or all(
+        set(x["place"]) == {"place_dx", "place_dy", "place_dz", "place_dyaw"} for x in a["attempts"]
+    )
+
+
+def test_masks_split_the_part_at_two_centimetres() -> None:
+    for family in ("gear", "bracket", "shape"):
+        sim = _sim(family)
+        r = sim.run(Grasp(0.0, 0.0, 0.0, 0.0), 0, "exact")
+        contact, nogo = insertion_masks(sim.part, r, sim.config.depth.pixel_size)
+        seen = r.depth > 1e-4
+        assert not np.any(contact & nogo)
+        assert np.array_equal(contact | nogo, seen)
+        assert nogo.sum() > 0 and (contact.sum() > 0 or family != "bracket")  # a small gear or shape is all no-go
+        n, s = r.depth.shape[0], sim.config.depth.pixel_size
+        centre = r.part_pose.apply(np.asarray(sim.part.geometric_center))[:2]
+        frame = r.part_pose.apply(np.asarray(sim.part.insertion_frame.position))[:2]
+        rows, cols = np.nonzero(nogo)
+        x = centre[0] + (cols - (n - 1) / 2) * s
+        y = centre[1] - (rows - (n - 1) / 2) * s
+        assert np.hypot(x - frame[0], y - frame[1]).max() < 0.02
+        # the no-go area is at most a 2 cm disc (in pixels)
+        assert nogo.sum() <= math.pi * (0.02 / s + 1) ** 2
+
+
+def test_precision_follows_the_paper() -> None:
+    assert precision_mm(3.71) == pytest.approx(1.445, abs=1e-9)  # the paper's example (1.44 mm)
+    assert precision_mm(6) == pytest.approx(0.3)
+    assert precision_mm(1) == pytest.approx(3.3)
+    assert precision_mm(0) == pytest.approx(6.3)
+    with pytest.raises(InputError, match="best peg"):
+        precision_mm(7)
+
+
+def test_bad_estimates_are_refused() -> None:
+    sim = _sim("gear")
+    g = Grasp(0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(InputError, match="estimate"):
+        sim.insert(g, "perfect", 0)
+    with pytest.raises(InputError, match="estimate"):
+        sim.insert(g, (0.0, 0.0, 0.0, 0.0), 0)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="displacement"):
+        Displacement(0.0, float("nan"), 0.0, 0.0)
+
+
+def _part_file(tmp_path: Path, family: str) -> tuple[Path, Part]:
+    """The test part written and read back (its file rounds coordinates to 1 nm: a chaotic
+    simulation then takes another path, so compare with the part as read)."""
+    path = write_part(generate_part(FAMILIES[family], 11, 0), tmp_path)
+    return path, load_part(path)
+
+
+@pytest.mark.parametrize(("family", "key"), [("gear", "best_peg"), ("bracket", "error"), ("shape", "best_slot")])
+def test_cli_insert_prints_the_task_error(tmp_path: Path, family: str, key: str) -> None:
+    path, part = _part_file(tmp_path, family)
+    k, g, _ = _far_lifted(family, 1)[0]
+    r = InsertionSimulator(part).insert(g, "true", k, "exact")
+    grasp = ",".join(repr(float(v)) for v in g.as_array())
+    cmd = [sys.executable, "-m", "asmgrasp", "sim", "insert", "--part", str(path), f"--grasp={grasp}", "--seed", str(k)]
+    out = subprocess.run([*cmd, "--estimate", "true", "--noise", "exact", "--json"], capture_output=True, text=True, check=True)
+    data = json.loads(out.stdout)
+    assert data["lifted"] is True and len(data["displacement"]) == 4
+    assert data[key] == (r.best if key != "error" else r.error)
+    bad = subprocess.run([*cmd, "--estimate", "1,2"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--estimate must be" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_show_draws_an_insertion(tmp_path: Path) -> None:
+    path, _ = _part_file(tmp_path, "shape")
+    k, g, _ = _far_lifted("shape", 1)[0]
+    grasp = ",".join(repr(float(v)) for v in g.as_array())
+    out = tmp_path / "insert.png"
+    subprocess.run(
+        [
+            *(sys.executable, "-m", "asmgrasp", "sim", "show", "--part", str(path), f"--grasp={grasp}", "--seed", str(k)),
+            *("--estimate", "true", "--out", str(out)),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert out.stat().st_size > 20_000
