@@ -44,7 +44,16 @@ from asmgrasp.parts.fixtures import PEG_DIAMETERS, Fixture, Target, corners, peg
 from asmgrasp.parts.part import Part
 from asmgrasp.sim import scene as sc
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
-from asmgrasp.sim.trial import _GEOM_FIXTURE, _GEOM_GRIPPER, _GEOM_PART, GraspResult, GraspSimulator, InvalidTrial, SimConfig
+from asmgrasp.sim.trial import (
+    GEOM_FIXTURE,
+    GEOM_GRIPPER,
+    GEOM_PART,
+    GEOM_TABLE,
+    GraspResult,
+    GraspSimulator,
+    InvalidTrial,
+    SimConfig,
+)
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
 #: The task of each family.
@@ -366,7 +375,7 @@ class InsertionSimulator(GraspSimulator):
             self._step(n)
         except InvalidTrial as exc:  # instability or a deep contact
             raise _Stop(exc.reason) from None
-        if self._touching(_GEOM_GRIPPER, _GEOM_FIXTURE):
+        if self._touching(GEOM_GRIPPER, GEOM_FIXTURE):
             self._hit = True
 
     # --- where the robot believes the part is ----------------------------------------------------
@@ -409,10 +418,10 @@ class InsertionSimulator(GraspSimulator):
 
     def _carry(self, hand: NDArray[np.float64], psi: float) -> None:
         """Move hand and held part rigidly to the hand pose (grasp point ``hand``, yaw ``psi``). If
-        the part or the gripper would be inside the fixture there (the belief was that wrong), they
-        are put down above the fixture instead and lowered onto it: the crash is simulated."""
+        the part or the gripper would be inside the fixture or the table there (the belief was that
+        wrong), they are put down above the fixture instead and lowered: the crash is simulated."""
         self._place(hand, psi)
-        if self._touching(_GEOM_PART | _GEOM_GRIPPER, _GEOM_FIXTURE):
+        if self._touching(GEOM_PART | GEOM_GRIPPER, GEOM_FIXTURE | GEOM_TABLE):
             self._crashed = True
             pos, quat = self._part_pose()
             lowest = float(Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))).apply(self._vertices)[:, 2].min())

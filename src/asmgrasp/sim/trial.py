@@ -122,7 +122,7 @@ class GraspResult:
 _Z_TOLERANCE = 0.001
 
 #: Geom kinds (bits) for contact queries.
-_GEOM_GRIPPER, _GEOM_PART, _GEOM_TABLE, _GEOM_LEFT, _GEOM_RIGHT, _GEOM_FIXTURE = 1, 2, 4, 8, 16, 32
+GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, GEOM_LEFT, GEOM_RIGHT, GEOM_FIXTURE = 1, 2, 4, 8, 16, 32
 
 #: The deepest a pad sinks into a top it lands on (at the descent speed and the arm's force), m.
 _REST_DEPTH = 0.002
@@ -191,12 +191,13 @@ class GraspSimulator:
         self._edge_b = np.concatenate(ends)
         self._edge_piece = np.concatenate(index)
         kind = np.zeros(self.model.ngeom, dtype=np.int64)
-        kind[self.ids.gripper_geoms] |= _GEOM_GRIPPER
-        kind[self.ids.part_geoms] |= _GEOM_PART
-        kind[self.ids.table_geom] |= _GEOM_TABLE
-        kind[self.ids.fixture_geoms] |= _GEOM_FIXTURE
-        kind[self.ids.finger_geoms[0]] |= _GEOM_LEFT
-        kind[self.ids.finger_geoms[1]] |= _GEOM_RIGHT
+        kind[self.ids.gripper_geoms] |= GEOM_GRIPPER
+        kind[self.ids.part_geoms] |= GEOM_PART
+        kind[self.ids.proxy_geom] |= GEOM_PART  # the table meets the part through it
+        kind[self.ids.table_geom] |= GEOM_TABLE
+        kind[self.ids.fixture_geoms] |= GEOM_FIXTURE
+        kind[self.ids.finger_geoms[0]] |= GEOM_LEFT
+        kind[self.ids.finger_geoms[1]] |= GEOM_RIGHT
         self._kind = kind.tolist()
         self._piece_top = np.array([p.z1 for p in part.pieces])
         self._geom_top = np.full(self.model.ngeom, -np.inf)  # a part piece's top (part frame), by geom id
@@ -480,7 +481,7 @@ class GraspSimulator:
             if self._hand()[2] - z <= step_drop:
                 break
             self._step(1)
-            if self._touching(_GEOM_GRIPPER, _GEOM_PART | _GEOM_TABLE):
+            if self._touching(GEOM_GRIPPER, GEOM_PART | GEOM_TABLE):
                 break
         d.ctrl[ids.act_z] = 0.0
 
@@ -499,9 +500,9 @@ class GraspSimulator:
         if n:
             kind = np.asarray(self._kind)
             g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
-            pads = _GEOM_LEFT | _GEOM_RIGHT
+            pads = GEOM_LEFT | GEOM_RIGHT
             touched = np.concatenate([g2[(kind[g1] & pads) != 0], g1[(kind[g2] & pads) != 0]])
-            touched = touched[(kind[touched] & _GEOM_PART) != 0]
+            touched = touched[(kind[touched] & GEOM_PART) != 0]
             if touched.size:
                 tops = self._geom_top[touched] + pose.position[2]
                 tops = tops[tops <= bottom + _REST_DEPTH]
@@ -595,7 +596,7 @@ class GraspSimulator:
             if still >= cfg.still_checks:
                 break
         state["snapshots"]["closed"] = self._snapshot()
-        grasped = self._touching(_GEOM_LEFT, _GEOM_PART) and self._touching(_GEOM_RIGHT, _GEOM_PART)
+        grasped = self._touching(GEOM_LEFT, GEOM_PART) and self._touching(GEOM_RIGHT, GEOM_PART)
         if grasped:
             self._lift_and_hold()
         self._measure(state, rel0, z_axis0, rest_z)
@@ -613,7 +614,7 @@ class GraspSimulator:
             d.ctrl[ids.act_z] = speed
             for _ in range(chunks):
                 self._step(cfg.chunk)
-                loose = 0 if self._touching(_GEOM_LEFT | _GEOM_RIGHT, _GEOM_PART) else loose + 1
+                loose = 0 if self._touching(GEOM_LEFT | GEOM_RIGHT, GEOM_PART) else loose + 1
                 if loose >= cfg.drop_checks:
                     d.ctrl[ids.act_z] = 0.0
                     return
@@ -638,5 +639,5 @@ class GraspSimulator:
             float(math.atan2(turn[2, 1], turn[2, 2])),
             float(math.asin(float(np.clip(-turn[2, 0], -1.0, 1.0)))),
         )
-        held = self._touching(_GEOM_LEFT, _GEOM_PART) and self._touching(_GEOM_RIGHT, _GEOM_PART)
+        held = self._touching(GEOM_LEFT, GEOM_PART) and self._touching(GEOM_RIGHT, GEOM_PART)
         state["lifted"] = bool(held and centre1[2] >= rest_z + cfg.success_height)
