@@ -195,3 +195,20 @@ def test_show_draws_an_insertion(tmp_path: Path) -> None:
         check=True,
     )
     assert out.stat().st_size > 20_000
+
+
+def test_an_estimate_can_come_from_the_grasp_result() -> None:
+    """A model predicts the displacement from the grasp's result (depth image, grasp) between the
+    grasp and the insertion: a function returning the true value gives the oracle's outcome."""
+    sim = _sim("gear")
+    k, g, r = _far_lifted("gear", 1)[0]
+    seen = []
+
+    def predict(grasp_result: object) -> Displacement:
+        seen.append(grasp_result)
+        return grasp_result.displacement  # type: ignore[attr-defined,no-any-return]
+
+    m = sim.insert(g, predict, k, "exact")
+    assert m.estimate_source == "model" and m.best == r.best and len(seen) == 1
+    with pytest.raises(InputError, match="must return a Displacement"):
+        sim.insert(g, lambda _: (0.0, 0.0, 0.0, 0.0), k, "exact")  # type: ignore[arg-type,return-value]

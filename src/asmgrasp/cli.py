@@ -85,7 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             cmd.add_argument("--json", action="store_true", help="print one JSON object")
 
-    demo = stages.add_parser("demo", help="the main job on its embedded default: parts, fixtures, a grasp trial each, pictures")
+    demo = stages.add_parser(
+        "demo", help="the main job on its embedded default: parts, fixtures, a grasp and an insertion trial each, pictures"
+    )
     demo.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
     demo.add_argument("--count", type=_int, default=8, help="parts per family (default 8)")
     demo.add_argument("--seed", type=_int, default=0, help="seed (default 0)")
@@ -188,6 +190,43 @@ def _demo_trials(root: Path, count: int) -> None:
             f"grasp trial on {part.name}: lifted={result.lifted} valid={result.valid}, displacement "
             f"{d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, {d[2] * 1e3:.1f} mm, {math.degrees(d[3]):.1f} deg "
             f"-> {trial_picture(part, result, root / f'trial_{family}.png')}"
+        )
+    _demo_insertions(root)
+
+
+def _demo_insertions(root: Path) -> None:
+    """An insertion per family: the first of the paper's random grasps on part 0 that lifts and
+    leaves the part flat in the hand (a tilt is what the 4-DOF displacement does not describe),
+    its in-hand pose corrected by the true displacement and by none."""
+    import math
+
+    import numpy as np
+
+    from asmgrasp.parts.part import load_part, part_name
+    from asmgrasp.sim.insert import InsertionResult, InsertionSimulator
+    from asmgrasp.sim.render import insertion_picture
+    from asmgrasp.sim.trial import sample_grasps
+
+    for family in ("bracket", "gear", "shape"):
+        part = load_part(root / "parts" / family / f"{part_name(family, 0)}.json")
+        sim = InsertionSimulator(part)
+        for k, grasp in enumerate(sample_grasps(part, 60, np.random.default_rng(0))):
+            true = sim.insert(grasp, "true", k)
+            if true.inserted and true.grasp.tilt < math.radians(2.0):
+                break
+        else:
+            print(f"insertion on {part.name}: none of 60 random grasps lifted it flat")
+            continue
+        zero = sim.insert(grasp, "zero", k)
+
+        def show(r: InsertionResult) -> str:
+            if r.task == "corner":
+                return "error -" if r.error is None else f"error {r.error * 1e3:.2f} mm"
+            return f"best {'peg' if r.task == 'pegs' else 'slot'} {r.best}"
+
+        print(
+            f"insertion on {part.name} (random grasp {k}): true estimate {show(true)}, zero estimate {show(zero)} "
+            f"-> {insertion_picture(part, true, sim.fixture, root / f'insert_{family}.png')}"
         )
 
 

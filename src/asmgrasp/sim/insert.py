@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -180,7 +181,7 @@ class InsertionResult:
     grasp: GraspResult
     task: str
     estimate: Displacement
-    estimate_source: str  # "zero", "true" or "given"
+    estimate_source: str  # "zero", "true", "given" or "model"
     attempts: tuple[Attempt, ...]
     best: int | None  # pegs, slots: the best ID (0: none); None when nothing was inserted
     error: float | None  # corner: m; None when nothing was inserted
@@ -266,18 +267,21 @@ class InsertionSimulator(GraspSimulator):
     def insert(
         self,
         grasp: Grasp,
-        estimate: str | Displacement,
+        estimate: str | Displacement | Callable[[GraspResult], Displacement],
         seed: int,
         noise: NoiseModel | str = "default",
     ) -> InsertionResult:
-        """Grasp, carry, insert. ``estimate``: "zero", "true" or a :class:`Displacement`. Never
-        raises for physics: an unstable or too deep contact makes the result invalid."""
+        """Grasp, carry, insert. ``estimate``: "zero", "true", a :class:`Displacement`, or a
+        function of the grasp's result (its depth image, grasp, ...) that returns one (a model's
+        prediction, made after the grasp and before the insertion). The pictures keep the last
+        attempt (for pegs and slots the one that decided the best ID). Never raises for physics: an
+        unstable or too deep contact makes the result invalid."""
         model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
         if not isinstance(model_noise, NoiseModel):
             raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
         if isinstance(estimate, str) and estimate not in ("zero", "true"):
             raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {estimate!r}")
-        if not isinstance(estimate, (str, Displacement)):
+        if not isinstance(estimate, (str, Displacement)) and not callable(estimate):
             raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {type(estimate).__name__}")
         t0 = time.perf_counter()
         g = self.run(grasp, seed, model_noise)
@@ -286,9 +290,14 @@ class InsertionSimulator(GraspSimulator):
             est, source = g.displacement, "true"
         elif estimate == "zero":
             est, source = Displacement.zero(), "zero"
-        else:
-            assert isinstance(estimate, Displacement)
+        elif isinstance(estimate, Displacement):
             est, source = estimate, "given"
+        else:
+            assert callable(estimate)
+            predicted = estimate(g)
+            if not isinstance(predicted, Displacement):
+                raise InputError(f"an estimate function must return a Displacement, got {type(predicted).__name__}")
+            est, source = predicted, "model"
         if not g.valid or not g.lifted:
             reason = g.reason if not g.valid else "not lifted"
             return InsertionResult(
@@ -524,9 +533,9 @@ class InsertionSimulator(GraspSimulator):
             at = np.array([goal[0], goal[1], top])
             hand, psi = self._hand_for(g, est, part_yaw, at + icfg.clearance * lift)
             self._carry(hand + noise, psi + place["place_dyaw"])
-            snapshots.setdefault("placed", self._snapshot())
+            snapshots["placed"] = self._snapshot()
             self._lower(hand[2] - icfg.clearance - icfg.slide_depth - 0.001)
-            snapshots.setdefault("inserted", self._snapshot())
+            snapshots["inserted"] = self._snapshot()
             frame, tilt = self._true_frame()
             depth = top - frame[2]
             return Attempt(
@@ -546,11 +555,11 @@ class InsertionSimulator(GraspSimulator):
             part_yaw = world.yaw - self._frame_yaw
             hand, psi = self._hand_for(g, est, part_yaw, goal + (top - floor + icfg.clearance) * lift)
             self._carry(hand + noise, psi + place["place_dyaw"])
-            snapshots.setdefault("placed", self._snapshot())
+            snapshots["placed"] = self._snapshot()
             self._lower(hand[2] - (top - floor + icfg.clearance) - 0.001)
-            snapshots.setdefault("inserted", self._snapshot())
+            snapshots["inserted"] = self._snapshot()
             self._release()
-            snapshots.setdefault("released", self._snapshot())
+            snapshots["released"] = self._snapshot()
             pos, _ = self._part_pose()
             _, tilt = self._true_frame()
             height = float(pos[2]) - floor
@@ -565,12 +574,12 @@ class InsertionSimulator(GraspSimulator):
         out = np.array([math.cos(world.yaw), math.sin(world.yaw), 0.0])  # the bisector, into the open side
         hand, psi = self._hand_for(g, est, part_yaw, goal + icfg.approach * out + (walls + icfg.clearance) * lift)
         self._carry(hand + noise, psi + place["place_dyaw"])
-        snapshots.setdefault("placed", self._snapshot())
+        snapshots["placed"] = self._snapshot()
         self._lower(hand[2] - walls - icfg.clearance - 0.001)
         self._push(-out[:2], icfg.approach + icfg.push_past)
-        snapshots.setdefault("inserted", self._snapshot())
+        snapshots["inserted"] = self._snapshot()
         self._release()
-        snapshots.setdefault("released", self._snapshot())
+        snapshots["released"] = self._snapshot()
         frame, tilt = self._true_frame()
         error = float(np.linalg.norm(frame - goal))
         return Attempt(
