@@ -39,7 +39,7 @@ def _on_sigterm(signum: int, frame: object) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="asmgrasp", description="Robust, precise, task-oriented grasps for assembly.")
     parser.add_argument("--version", action="version", version=f"asmgrasp {__version__}")
-    stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,sim,demo}")
+    stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,sim,collect,data,demo}")
 
     parts = stages.add_parser("parts", help="generate and show procedural parts").add_subparsers(dest="cmd", required=True)
     gen = parts.add_parser("generate", help="generate parts of one family into a directory")
@@ -84,6 +84,33 @@ def build_parser() -> argparse.ArgumentParser:
             cmd.add_argument("--out", required=True, help="PNG file to write")
         else:
             cmd.add_argument("--json", action="store_true", help="print one JSON object")
+
+    collect = stages.add_parser("collect", help="collect the grasp or the insertion dataset").add_subparsers(
+        dest="cmd", required=True
+    )
+    for name, text in (
+        ("grasps", "grasp trials (for GQN and GDN)"),
+        ("insertions", "insertion trials of grasps that lift (for IQN)"),
+    ):
+        cmd = collect.add_parser(name, help=text)
+        src = cmd.add_mutually_exclusive_group(required=True)
+        src.add_argument("--parts", help="a directory of part files")
+        src.add_argument("--generate", help="FAMILY:N,...: generate the first N parts of each family under --seed")
+        cmd.add_argument("--trials-per-part", required=True, type=_int, help="records per part")
+        cmd.add_argument("--seed", required=True, type=_int, help="the dataset's seed")
+        cmd.add_argument("--out", required=True, help="the dataset directory (run the same command again to resume)")
+        cmd.add_argument("--workers", type=_int, default=None, help="processes (default: all cores)")
+        cmd.add_argument("--backend", default="local", help="local (processes, default) or ray")
+        cmd.add_argument("--address", help="a Ray cluster's address (default: start a local one)")
+        cmd.add_argument("--noise", default="default", help="noise model (default: default)")
+        cmd.add_argument("--no-progress", action="store_true", help="no progress bar")
+        if name == "insertions":
+            cmd.add_argument("--estimate", default="true", help="zero, true, or a GDN MODEL_DIR (default: true)")
+    data = stages.add_parser("data", help="inspect datasets").add_subparsers(dest="cmd", required=True)
+    stats = data.add_parser("stats", help="summary and plots of a dataset")
+    stats.add_argument("dataset", help="the dataset directory")
+    stats.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    stats.add_argument("--out", help="directory for the plots (default: DATASET.stats beside it)")
 
     demo = stages.add_parser(
         "demo", help="the main job on its embedded default: parts, fixtures, a grasp and an insertion trial each, pictures"
@@ -353,6 +380,47 @@ def _table(parts: Sequence[Part]) -> str:
     return "\n".join(rows)
 
 
+def _collect(args: argparse.Namespace) -> None:
+    from asmgrasp.data.collect import CollectSpec, collect, parse_generate
+
+    spec = CollectSpec(
+        kind=args.cmd,
+        seed=args.seed,
+        trials_per_part=args.trials_per_part,
+        generate=parse_generate(args.generate) if args.generate else (),
+        parts_dir=args.parts,
+        noise=args.noise,
+        estimate=getattr(args, "estimate", "true"),
+    )
+    if args.workers is not None and args.workers < 1:
+        from asmgrasp.errors import InputError
+
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+
+    def warn(message: str) -> None:
+        print(f"warning: {message}", file=sys.stderr)
+
+    summary = collect(spec, Path(args.out), args.workers or 0, args.backend, args.address, not args.no_progress, warn)
+    print(summary.line())
+
+
+def _data_stats(args: argparse.Namespace) -> None:
+    import json
+
+    from asmgrasp.data.stats import plots, summary, text
+    from asmgrasp.data.store import Dataset
+
+    ds = Dataset(args.dataset)
+    s = summary(ds)
+    if args.json:
+        print(json.dumps(s))
+        return
+    print(text(s))
+    out = Path(args.out) if args.out else ds.path.with_name(ds.path.name + ".stats")
+    for p in plots(ds, s, out):
+        print(f"  picture: {p}")
+
+
 _COMMANDS = {
     ("parts", "generate"): _parts_generate,
     ("parts", "show"): _parts_show,
@@ -360,8 +428,17 @@ _COMMANDS = {
     ("fixtures", "show"): _fixtures_show,
     ("sim", "grasp"): _sim_grasp,
     ("sim", "insert"): _sim_insert,
+    ("collect", "grasps"): _collect,
+    ("collect", "insertions"): _collect,
+    ("data", "stats"): _data_stats,
     ("sim", "show"): _sim_show,
     ("demo", None): _demo,
+}
+
+
+_KEPT = {
+    None: "nothing of the unfinished batch was kept",
+    "collect": "the dataset keeps every part finished: run the same command to resume",
 }
 
 
@@ -374,10 +451,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"asmgrasp: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("asmgrasp: interrupted; nothing of the unfinished batch was kept", file=sys.stderr)
+        print(f"asmgrasp: interrupted; {_KEPT.get(args.stage, _KEPT[None])}", file=sys.stderr)
         return 130
     except _Terminated:
-        print("asmgrasp: terminated; nothing of the unfinished batch was kept", file=sys.stderr)
+        print(f"asmgrasp: terminated; {_KEPT.get(args.stage, _KEPT[None])}", file=sys.stderr)
         return 143
     finally:
         signal.signal(signal.SIGTERM, previous)
