@@ -124,20 +124,29 @@ def precision_mm(best_peg: float) -> float:
     return (HOLE_DIAMETER - d) * 1e3
 
 
+def masks(
+    depth: NDArray[np.floating[Any]], frame_xy: NDArray[np.floating[Any]], pixel_size: float, radius: float = NO_GO_RADIUS
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The contact and no-go masks (paper section 3.3.2, Fig. 5) of a part-centric depth image:
+    part pixels at least ``radius`` from the insertion frame seen from above, and those nearer.
+    ``frame_xy``: the insertion frame relative to the image centre (world x, y; m), as datasets
+    store it; the masks are always derived, never stored."""
+    n = depth.shape[0]
+    coords = (np.arange(n) - (n - 1) / 2) * pixel_size
+    xs, ys = np.meshgrid(coords, -coords)  # row 0 at +y, as the image
+    seen = depth > 1e-4
+    near = np.hypot(xs - float(frame_xy[0]), ys - float(frame_xy[1])) < radius
+    return seen & ~near, seen & near
+
+
 def insertion_masks(
     part: Part, result: GraspResult, pixel_size: float, radius: float = NO_GO_RADIUS
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """The contact and no-go masks of a trial's depth image (paper section 3.3.2, Fig. 5): part
-    pixels at least ``radius`` from the insertion frame (seen from above), and those nearer."""
-    n = result.depth.shape[0]
+    """The masks of a grasp trial's depth image (see :func:`masks`)."""
     pose = result.part_pose
     centre = pose.apply(np.asarray(part.geometric_center))[:2]
     frame = pose.apply(np.asarray(part.insertion_frame.position))[:2]
-    coords = (np.arange(n) - (n - 1) / 2) * pixel_size
-    xs, ys = np.meshgrid(centre[0] + coords, centre[1] - coords)  # row 0 at +y, as the image
-    seen = result.depth > 1e-4
-    near = np.hypot(xs - frame[0], ys - frame[1]) < radius
-    return seen & ~near, seen & near
+    return masks(result.depth, frame - centre, pixel_size, radius)
 
 
 @dataclass(frozen=True, eq=False)
