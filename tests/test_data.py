@@ -233,3 +233,25 @@ def test_workers_die_with_a_killed_parent(tmp_path: Path) -> None:
     for pid in children:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
+
+
+def test_a_dataset_is_appendable(tmp_path: Path) -> None:
+    small = CollectSpec("grasps", seed=5, trials_per_part=3, generate=(("bracket", 1), ("gear", 1)))
+    ds = _collect(small, tmp_path / "ds", workers=1)
+    before = _tables(ds)
+    wider = CollectSpec("grasps", seed=5, trials_per_part=3, generate=(("bracket", 2), ("gear", 2)))
+    with pytest.raises(InputError, match="different spec"):
+        collect(wider, ds.path, workers=1, progress=False)
+    summary = collect(wider, ds.path, workers=2, progress=False, append=True)
+    grown = Dataset(ds.path)
+    assert summary.ran == 2 and grown.units == 4 and grown.complete and len(grown) == 12
+    for a, b in zip(before, _tables(grown), strict=True):
+        assert np.array_equal(a, b[: len(a)])  # the old records are untouched
+    names = [u["name"] for u in grown.unit_table()]
+    assert names == ["bracket_00000", "gear_00000", "bracket_00001", "gear_00001"]
+    assert collect(wider, ds.path, workers=1, progress=False, append=True).ran == 0  # the same command: nothing to do
+    with pytest.raises(InputError, match="already holds every part"):
+        collect(small, ds.path, workers=1, progress=False, append=True)
+    other = CollectSpec("grasps", seed=5, trials_per_part=4, generate=(("bracket", 3),))
+    with pytest.raises(InputError, match="more than its parts"):
+        collect(other, ds.path, workers=1, progress=False, append=True)

@@ -104,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
         cmd.add_argument("--address", help="a Ray cluster's address (default: start a local one)")
         cmd.add_argument("--noise", default="default", help="noise model (default: default)")
         cmd.add_argument("--no-progress", action="store_true", help="no progress bar")
+        cmd.add_argument("--append", action="store_true", help="extend an existing dataset by the parts it lacks")
         if name == "insertions":
             cmd.add_argument("--estimate", default="true", help="zero, true, or a GDN MODEL_DIR (default: true)")
     data = stages.add_parser("data", help="inspect datasets").add_subparsers(dest="cmd", required=True)
@@ -400,7 +401,9 @@ def _collect(args: argparse.Namespace) -> None:
     def warn(message: str) -> None:
         print(f"warning: {message}", file=sys.stderr)
 
-    summary = collect(spec, Path(args.out), args.workers or 0, args.backend, args.address, not args.no_progress, warn)
+    summary = collect(
+        spec, Path(args.out), args.workers or 0, args.backend, args.address, not args.no_progress, warn, args.append
+    )
     print(summary.line())
 
 
