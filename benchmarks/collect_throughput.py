@@ -28,9 +28,8 @@ def main() -> None:
     parser.add_argument("--parts", type=int, default=8, help="parts per family")
     parser.add_argument("--trials", type=int, default=35, help="trials per part (the paper: 520,000 / 15,000 parts = 35)")
     args = parser.parse_args()
-    spec = CollectSpec(
-        "grasps", seed=77, trials_per_part=args.trials, generate=(("bracket", args.parts), ("gear", args.parts), ("shape", args.parts))
-    )
+    families = (("bracket", args.parts), ("gear", args.parts), ("shape", args.parts))
+    spec = CollectSpec("grasps", seed=77, trials_per_part=args.trials, generate=families)
     root = Path(tempfile.mkdtemp(prefix="collect_bench_"))
     try:
         rates, digests, sizes = {}, {}, {}

@@ -1,0 +1,1 @@
+"""Stage 4: datasets (schema, store) and their collection."""

@@ -1,0 +1,185 @@
+"""The dataset on disk: creation, lock-free unit writes, completion markers, lazy reading, digest.
+
+See :mod:`asmgrasp.data.schema` for the layout. Many workers write one dataset at once, each only
+the chunk files of its own units; a unit's marker is written after its records, so a unit killed
+half-way is simply written again on resume.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+from numpy.typing import NDArray
+
+from asmgrasp.data import schema
+from asmgrasp.errors import InputError
+from asmgrasp.parts.part import write_atomic
+
+
+def _marker(path: Path, unit: int) -> Path:
+    return path / "done" / f"u{unit:07d}"
+
+
+def create(path: Path, spec: dict[str, Any], units: list[dict[str, Any]], per_unit: int, pixels: int) -> None:
+    """Create an empty dataset at ``path`` (atomically: built beside it, then renamed into place)."""
+    kind = spec["kind"]
+    n = len(units) * per_unit
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        root = zarr.open_group(tmp, mode="w")
+        root.attrs["format"] = schema.FORMAT
+        root.attrs["schema_version"] = schema.SCHEMA_VERSION
+        root.attrs["spec"] = spec
+        root.attrs["per_unit"] = per_unit
+        root.attrs["units"] = len(units)
+        root.attrs["columns"] = {k: list(v) for k, v in schema.columns(kind).items()}
+        widths = schema.table_widths(kind)
+        chunk = max(1, per_unit)
+        root.create_array("depth", shape=(n, pixels, pixels), chunks=(chunk, pixels, pixels), dtype="float32", fill_value=0.0)
+        root.create_array("real", shape=(n, widths["real"]), chunks=(chunk, widths["real"]), dtype="float64", fill_value=0.0)
+        root.create_array("int", shape=(n, widths["int"]), chunks=(chunk, widths["int"]), dtype="int64", fill_value=0)
+        (tmp / "done").mkdir()
+        write_atomic(tmp / "units.json", json.dumps(units, indent=1).encode())
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def extend(path: Path, spec: dict[str, Any], units: list[dict[str, Any]]) -> None:
+    """Grow the dataset to ``units`` (the old ones first, unchanged) and store the wider spec. Not
+    to be run while workers write: the arrays' metadata changes."""
+    root: Any = zarr.open_group(Path(path), mode="r+")
+    per = int(root.attrs["per_unit"])
+    n = len(units) * per
+    for name in ("depth", "real", "int"):
+        arr = root[name]
+        arr.resize((n, *arr.shape[1:]))
+    write_atomic(Path(path) / "units.json", json.dumps(units, indent=1).encode())
+    root.attrs["units"] = len(units)
+    root.attrs["spec"] = spec
+
+
+def write_unit(path: Path, unit: int, depth: NDArray[np.float32], real: NDArray[np.float64], ints: NDArray[np.int64]) -> None:
+    """Write one unit's records into its own chunks, then mark the unit complete."""
+    root: Any = zarr.open_group(Path(path), mode="r+")
+    per = int(root.attrs["per_unit"])
+    if len(depth) != per or len(real) != per or len(ints) != per:
+        raise ValueError(f"a unit holds {per} records, got {len(depth)}, {len(real)}, {len(ints)}")
+    lo, hi = unit * per, (unit + 1) * per
+    root["depth"][lo:hi] = depth
+    root["real"][lo:hi] = real
+    root["int"][lo:hi] = ints
+    write_atomic(_marker(Path(path), unit), b"done\n")
+
+
+def done_units(path: Path) -> set[int]:
+    d = Path(path) / "done"
+    if not d.is_dir():
+        return set()
+    return {int(p.name[1:]) for p in d.iterdir() if p.name.startswith("u") and p.name[1:].isdigit()}
+
+
+class Dataset:
+    """A dataset opened for reading (lazily: nothing is loaded until asked for)."""
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        if not (self.path / "zarr.json").is_file():
+            raise InputError(f"{str(self.path)!r} is not a dataset (no zarr.json); expected a directory made by asmgrasp collect")
+        try:
+            self.root: Any = zarr.open_group(self.path, mode="r")
+            attrs: dict[str, Any] = dict(self.root.attrs)
+        except Exception as exc:  # a damaged group
+            raise InputError(f"cannot open dataset {str(self.path)!r}: {exc}") from None
+        if attrs.get("format") != schema.FORMAT:
+            raise InputError(f"{str(self.path)!r} is not an asmgrasp dataset (format {attrs.get('format')!r})")
+        version = attrs.get("schema_version")
+        if version != schema.SCHEMA_VERSION:
+            raise InputError(
+                f"dataset {str(self.path)!r} has schema version {version!r}; this asmgrasp reads version {schema.SCHEMA_VERSION}"
+            )
+        self.spec: dict[str, Any] = attrs["spec"]
+        self.kind: str = self.spec["kind"]
+        self.per_unit = int(attrs["per_unit"])
+        self.units = int(attrs["units"])
+        self.columns = {k: tuple(v) for k, v in attrs["columns"].items()}
+        if self.columns != {k: v for k, v in schema.columns(self.kind).items()}:
+            raise InputError(f"dataset {str(self.path)!r} has columns this asmgrasp does not know (schema mismatch)")
+        self.depth: Any = self.root["depth"]
+        self.real: Any = self.root["real"]
+        self.int: Any = self.root["int"]
+
+    def __len__(self) -> int:
+        return self.units * self.per_unit
+
+    @property
+    def complete(self) -> bool:
+        return len(done_units(self.path)) == self.units
+
+    def unit_table(self) -> list[dict[str, Any]]:
+        return list(json.loads((self.path / "units.json").read_text()))
+
+    def field(self, name: str, index: Any = slice(None)) -> NDArray[Any]:
+        """One field for the records ``index`` (a slice or an index array)."""
+        if name == "depth":
+            return np.asarray(self.depth[index])
+        try:
+            table, start, width = self.columns[name]
+        except KeyError:
+            raise InputError(f"unknown field {name!r}; expected depth or one of {', '.join(self.columns)}") from None
+        arr = self.real if table == "real" else self.int
+        values = np.asarray(arr[index, start : start + width])
+        return values[..., 0] if width == 1 else values
+
+    def record(self, i: int) -> dict[str, Any]:
+        """Record ``i`` as a dict of its fields."""
+        if not 0 <= i < len(self):
+            raise InputError(f"record {i} is out of range: the dataset has {len(self)}")
+        out = {name: self.field(name, slice(i, i + 1))[0] for name in self.columns}
+        out["depth"] = np.asarray(self.depth[i])
+        return out
+
+    def blocks(
+        self, units_per_block: int = 64
+    ) -> Iterator[tuple[int, NDArray[np.float32], NDArray[np.float64], NDArray[np.int64]]]:
+        """The raw tables in canonical order, a few units at a time: (first record, depth, real, int)."""
+        step = units_per_block * self.per_unit
+        for lo in range(0, len(self), step):
+            hi = min(len(self), lo + step)
+            yield lo, np.asarray(self.depth[lo:hi]), np.asarray(self.real[lo:hi]), np.asarray(self.int[lo:hi])
+
+    def digest(self) -> str:
+        """SHA-256 over every record's content in canonical order (depth, real, int; little-endian),
+        independent of chunking, backend and worker count."""
+        h = hashlib.sha256()
+        for _, depth, real, ints in self.blocks():
+            n = len(depth)
+            rows = np.concatenate(
+                [
+                    depth.astype("<f4").reshape(n, -1).view(np.uint8),
+                    real.astype("<f8").view(np.uint8).reshape(n, -1),
+                    ints.astype("<i8").view(np.uint8).reshape(n, -1),
+                ],
+                axis=1,
+            )
+            h.update(np.ascontiguousarray(rows).tobytes())
+        return h.hexdigest()
+
+    def disk_bytes(self) -> int:
+        return sum(p.stat().st_size for p in self.path.rglob("*") if p.is_file())
+
+
+def open_dataset(path: Path | str) -> Dataset:
+    return Dataset(path)
