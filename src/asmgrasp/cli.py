@@ -39,7 +39,7 @@ def _on_sigterm(signum: int, frame: object) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="asmgrasp", description="Robust, precise, task-oriented grasps for assembly.")
     parser.add_argument("--version", action="version", version=f"asmgrasp {__version__}")
-    stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,sim,collect,data,demo}")
+    stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,sim,collect,data,train,demo}")
 
     parts = stages.add_parser("parts", help="generate and show procedural parts").add_subparsers(dest="cmd", required=True)
     gen = parts.add_parser("generate", help="generate parts of one family into a directory")
@@ -112,6 +112,29 @@ def build_parser() -> argparse.ArgumentParser:
     stats.add_argument("dataset", help="the dataset directory")
     stats.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     stats.add_argument("--out", help="directory for the plots (default: DATASET.stats beside it)")
+
+    train = stages.add_parser("train", help="train GQN, GDN or IQN on a dataset").add_subparsers(dest="cmd", required=True)
+    for name, text in (
+        ("gqn", "lift quality"),
+        ("gdn", "post-grasp displacement"),
+        ("iqn", "insertion quality (one per family)"),
+    ):
+        cmd = train.add_parser(name, help=text)
+        cmd.add_argument("--data", required=True, help="a dataset (grasps for GQN and GDN, insertions for IQN)")
+        cmd.add_argument("--out", required=True, help="the model directory (run the same command again to resume)")
+        cmd.add_argument("--family", help="bracket, gear or shape (IQN: required; GQN/GDN: only that family)")
+        cmd.add_argument("--init", help="a trained GQN's directory to initialise the convolution filters from")
+        cmd.add_argument("--epochs", type=_int, default=30)
+        cmd.add_argument("--batch", type=_int, default=128)
+        cmd.add_argument("--lr", type=float, default=1e-3)
+        cmd.add_argument("--patience", type=_int, default=6, help="epochs without a better validation loss before stopping")
+        cmd.add_argument("--seed", type=_int, default=0)
+        cmd.add_argument("--device", default="cpu", help="cpu, cuda or auto")
+        if name == "iqn":
+            cmd.add_argument("--mode", default="curriculum", help="curriculum (the paper), direct (final threshold) or ordinal")
+        if name == "gdn":
+            cmd.add_argument("--uncertainty", action="store_true", help="also predict a variance (Gaussian NLL)")
+        cmd.add_argument("--no-progress", action="store_true")
 
     demo = stages.add_parser(
         "demo", help="the main job on its embedded default: parts, fixtures, a grasp and an insertion trial each, pictures"
@@ -424,6 +447,25 @@ def _data_stats(args: argparse.Namespace) -> None:
         print(f"  picture: {p}")
 
 
+def _train(args: argparse.Namespace) -> None:
+    import json
+
+    from asmgrasp.models.train import TrainConfig, train
+
+    cfg = TrainConfig(
+        epochs=args.epochs,
+        batch=args.batch,
+        lr=args.lr,
+        patience=args.patience,
+        seed=args.seed,
+        mode=getattr(args, "mode", "curriculum"),
+        uncertainty=getattr(args, "uncertainty", False),
+    )
+    metrics = train(args.cmd, args.data, args.out, args.family, args.init, cfg, args.device, not args.no_progress)
+    keep = {k: v for k, v in metrics.items() if k not in ("history", "calibration", "curve", "per_family", "stages")}
+    print(f"{args.cmd} -> {args.out}: {json.dumps(keep)}")
+
+
 _COMMANDS = {
     ("parts", "generate"): _parts_generate,
     ("parts", "show"): _parts_show,
@@ -434,6 +476,9 @@ _COMMANDS = {
     ("collect", "grasps"): _collect,
     ("collect", "insertions"): _collect,
     ("data", "stats"): _data_stats,
+    ("train", "gqn"): _train,
+    ("train", "gdn"): _train,
+    ("train", "iqn"): _train,
     ("sim", "show"): _sim_show,
     ("demo", None): _demo,
 }

@@ -241,9 +241,11 @@ def _put(row_real: np.ndarray, row_int: np.ndarray, cols: dict[str, tuple[str, i
 
 def _grasp_values(part: Part, r: Any, grasp: Any, seed: int) -> dict[str, Any]:
     pose = r.part_pose
-    centre = pose.apply(np.asarray(part.geometric_center))[:2]
+    centre3 = pose.apply(np.asarray(part.geometric_center))
+    centre = centre3[:2]
     frame = pose.apply(np.asarray(part.insertion_frame.position))[:2]
     return {
+        "centre": centre3,
         "seed": seed,
         "used": 1,
         "lifted": int(r.lifted),

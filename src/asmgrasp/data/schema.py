@@ -65,6 +65,7 @@ GRASP_FIELDS: tuple[Field, ...] = _fields(
         ("tilt_roll_pitch", "real", 2, "the part's relative rotation about world x and y, rad"),
         ("draws", "real", len(DRAWS), "the noise draws, DRAWS"),
         ("frame_xy", "real", 2, "the insertion frame seen from above, relative to the image centre, m (the masks' source)"),
+        ("centre", "real", 3, "the part's geometric centre before the grasp (world, m): x, y are the image centre"),
         ("max_penetration", "real", 1, "deepest contact seen, m"),
     ]
 )

@@ -1,0 +1,1 @@
+"""Stage 5: the networks (GQN, GDN, IQN), their inputs and their training."""

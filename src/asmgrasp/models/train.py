@@ -1,0 +1,559 @@
+"""Training GQN, GDN and IQN on the collected datasets (paper section 3.4).
+
+Examples come from one split of a dataset (training: ``train``, validation every epoch: ``val``,
+final metrics: ``test``, or ``val`` when the test split is empty); patches are extracted once, in
+blocks of parts, and kept. Every random draw (initial weights, batch order) follows from the seed
+and the epoch, so a run resumed from its checkpoint continues exactly. Checkpoints and models are
+safetensors beside JSON; nothing is unpickled. Under ``torchrun`` (WORLD_SIZE > 1) the model is
+wrapped in DistributedDataParallel and each process takes its share of every batch list; only rank
+0 writes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from safetensors.torch import load_file, save_file
+
+from asmgrasp.data import schema
+from asmgrasp.data.store import Dataset
+from asmgrasp.errors import InputError
+from asmgrasp.models import features, patches
+from asmgrasp.models.nets import GraspNet, NetConfig, gdn_outputs
+
+MODEL_FORMAT = "asmgrasp-model"
+MODEL_VERSION = 1
+PIXEL_SIZE = 0.0025  # the datasets' depth images (asmgrasp.sim.depth.DepthConfig)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training settings; the defaults run on a laptop's CPU."""
+
+    epochs: int = 30
+    batch: int = 128
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    patience: int = 6  # epochs without a better validation loss before stopping
+    stage_patience: int = 2  # curriculum: epochs without progress before the next stage
+    seed: int = 0
+    mode: str = "curriculum"  # IQN: curriculum (the paper), direct (the final threshold only), ordinal (all at once)
+    uncertainty: bool = False  # GDN: predict log-variances too (Gaussian NLL)
+
+    def __post_init__(self) -> None:
+        for key, lo in (("epochs", 1), ("batch", 1), ("patience", 1), ("stage_patience", 1)):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+                raise InputError(f"--{key.replace('_', '-')} must be an integer >= {lo}, got {value!r}")
+        if not (isinstance(self.lr, float) and 0 < self.lr < 1):
+            raise InputError(f"--lr must be in (0, 1), got {self.lr!r}")
+        if self.mode not in ("curriculum", "direct", "ordinal"):
+            raise InputError(f"--mode must be curriculum, direct or ordinal, got {self.mode!r}")
+
+
+# --- examples ------------------------------------------------------------------------------------
+
+
+@dataclass
+class Examples:
+    patch: torch.Tensor  # (N, C, 32, 32)
+    vector: torch.Tensor  # (N, 3 or 7)
+    target: torch.Tensor  # GQN (N,) 0/1; GDN (N, 4) grasp frame; IQN (N, K) 0/1
+    yaw: torch.Tensor  # (N,) closing-axis yaw (world)
+    family: torch.Tensor  # (N,)
+
+    def __len__(self) -> int:
+        return len(self.patch)
+
+
+def iqn_labels(family: str, best: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """(N, K) labels epsilon <= sigma_k: brackets error < sigma (m); gears and shapes best >= k (the
+    paper's sigma_g = -1 ... -6 on epsilon = -best; ``<`` would make the last stage impossible)."""
+    from asmgrasp.models.nets import THRESHOLDS
+
+    t = np.asarray(THRESHOLDS[family], dtype=float)
+    if family == "bracket":
+        return (error[:, None] < t[None, :]).astype(np.float32)
+    return (best[:, None] >= t[None, :]).astype(np.float32)
+
+
+def load_examples(ds: Dataset, kind: str, split: str, family: str | None = None) -> Examples:
+    """The examples of ``kind`` (gqn, gdn, iqn) in ``split`` of ``ds``."""
+    code = schema.SPLIT_CODES[split]
+    if kind == "iqn" and ds.kind != "insertions":
+        raise InputError(f"IQN trains on an insertion dataset; {str(ds.path)!r} is a {ds.kind} dataset")
+    if kind in ("gqn", "gdn") and ds.kind != "grasps" and ds.kind != "insertions":
+        raise InputError(f"unknown dataset kind {ds.kind!r}")
+    keep = (ds.field("split") == code) & (ds.field("used") == 1) & (ds.field("valid") == 1)
+    if kind == "gdn":
+        keep &= ds.field("lifted") == 1
+    if family is not None:
+        keep &= ds.field("family") == schema.FAMILY_CODES[family]
+    parts: list[Examples] = []
+    for lo, depth, _, _ in ds.blocks():
+        rows = np.nonzero(keep[lo : lo + len(depth)])[0]
+        if not len(rows):
+            continue
+        idx = lo + rows
+        parts.append(_examples(ds, kind, family, torch.from_numpy(depth[rows]), idx))
+    if not parts:
+        return Examples(
+            torch.zeros(0, 3 if kind == "iqn" else 1, 32, 32),
+            torch.zeros(0, 7 if kind == "iqn" else 3),
+            torch.zeros(0),
+            torch.zeros(0),
+            torch.zeros(0),
+        )
+    return Examples(*(torch.cat([getattr(p, f) for p in parts]) for f in ("patch", "vector", "target", "yaw", "family")))
+
+
+def _examples(ds: Dataset, kind: str, family: str | None, depth: torch.Tensor, idx: np.ndarray) -> Examples:
+    def get(name: str) -> torch.Tensor:
+        return torch.from_numpy(np.asarray(ds.field(name, idx), dtype=np.float64))
+
+    geo = features.geometry(get("part_pose"), get("grasp"), get("centre"))
+    masks = features.mask_images(depth, get("frame_xy").float(), PIXEL_SIZE) if kind == "iqn" else None
+    patch = patches.extract(depth, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE, masks=masks)
+    fam = get("family").long()
+    if kind == "gqn":
+        return Examples(patch, geo["to_centre"].float(), get("lifted").float(), geo["yaw"].float(), fam)
+    if kind == "gdn":
+        target = features.displacement_in_grasp_frame(get("displacement"), geo["yaw"])
+        return Examples(patch, geo["to_centre"].float(), target.float(), geo["yaw"].float(), fam)
+    assert family is not None
+    estimate = features.displacement_in_grasp_frame(get("estimate"), geo["yaw"])
+    labels = iqn_labels(family, ds.field("best", idx), ds.field("error", idx))
+    vector = features.iqn_vector(geo["to_centre"], estimate).float()
+    return Examples(patch, vector, torch.from_numpy(labels), geo["yaw"].float(), fam)
+
+
+# --- losses and metrics -------------------------------------------------------------------------------
+
+
+def loss_of(net: GraspNet, out: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
+    kind = net.config.kind
+    if kind == "gqn":
+        return F.binary_cross_entropy_with_logits(out[:, 0], target)
+    if kind == "gdn":
+        t_true = target[:, :3] * 100.0  # cm
+        angle = target[:, 3]
+        pred = torch.cat([out[:, :3], out[:, 3:5]], dim=1)
+        truth = torch.cat([t_true, torch.sin(angle)[:, None], torch.cos(angle)[:, None]], dim=1)
+        if net.config.uncertainty:
+            logvar = out[:, 5:9].clamp(-8, 8)
+            err = torch.cat([(pred[:, :3] - truth[:, :3]) ** 2, ((pred[:, 3:] - truth[:, 3:]) ** 2).sum(1, keepdim=True)], dim=1)
+            return (0.5 * (err * torch.exp(-logvar) + logvar)).mean()
+        return F.mse_loss(pred, truth)
+    # iqn: weights over the thresholds pick the curriculum stage, the final one, or all
+    per = F.binary_cross_entropy_with_logits(out, target, reduction="none").mean(0)
+    w = weights if weights is not None else torch.ones_like(per)
+    return (per * w).sum() / w.sum()
+
+
+def auc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """ROC-AUC by the rank statistic (ties averaged); NaN with one class only."""
+    labels = labels.astype(bool)
+    pos, neg = labels.sum(), (~labels).sum()
+    if pos == 0 or neg == 0:
+        return float("nan")
+    order = np.argsort(scores, kind="mergesort")
+    ranks = np.empty(len(scores))
+    sorted_scores = scores[order]
+    i = 0
+    while i < len(scores):
+        j = i
+        while j + 1 < len(scores) and sorted_scores[j + 1] == sorted_scores[i]:
+            j += 1
+        ranks[order[i : j + 1]] = (i + j) / 2 + 1
+        i = j + 1
+    return float((ranks[labels].sum() - pos * (pos + 1) / 2) / (pos * neg))
+
+
+def calibration(prob: np.ndarray, labels: np.ndarray, bins: int = 10) -> dict[str, Any]:
+    edges = np.linspace(0, 1, bins + 1)
+    which = np.clip(np.digitize(prob, edges) - 1, 0, bins - 1)
+    rows, ece = [], 0.0
+    for b in range(bins):
+        sel = which == b
+        if sel.any():
+            conf, acc = float(prob[sel].mean()), float(labels[sel].mean())
+            rows.append([float(edges[b]), float(edges[b + 1]), int(sel.sum()), conf, acc])
+            ece += sel.mean() * abs(conf - acc)
+    return {"ece": float(ece), "bins": rows}
+
+
+@torch.no_grad()
+def predict(net: GraspNet, ex: Examples, batch: int = 1024) -> torch.Tensor:
+    net.eval()
+    outs = [net(ex.patch[i : i + batch], ex.vector[i : i + batch]) for i in range(0, len(ex), batch)]
+    return torch.cat(outs) if outs else torch.zeros(0, net.config.outputs)
+
+
+def metrics_of(net: GraspNet, ex: Examples, mode: str = "curriculum") -> dict[str, Any]:
+    """Held-out metrics with the trivial baselines beside them."""
+    out = predict(net, ex)
+    kind = net.config.kind
+    if kind == "gqn":
+        prob = torch.sigmoid(out[:, 0]).numpy()
+        y = ex.target.numpy()
+        prior = float(y.mean()) if len(y) else float("nan")
+        return {
+            "n": len(y),
+            "accuracy": float(((prob > 0.5) == (y > 0.5)).mean()) if len(y) else float("nan"),
+            "prior_accuracy": max(prior, 1 - prior),
+            "auc": auc(prob, y),
+            "calibration": calibration(prob, y),
+        }
+    if kind == "gdn":
+        t, theta, _ = gdn_outputs(out)
+        pred_world = features.displacement_in_world(torch.cat([t, theta[:, None]], 1).double(), ex.yaw.double())
+        true_world = features.displacement_in_world(ex.target.double(), ex.yaw.double())
+        err_t = (pred_world[:, :3] - true_world[:, :3]).norm(dim=1).numpy()
+        err_r = patches.wrap(pred_world[:, 3] - true_world[:, 3]).abs().numpy()
+        zero_t = true_world[:, :3].norm(dim=1).numpy()
+        zero_r = patches.wrap(true_world[:, 3]).abs().numpy()
+        res: dict[str, Any] = {
+            "n": len(err_t),
+            "rmse_mm": float(np.sqrt((err_t**2).mean()) * 1e3),
+            "rmse_deg": float(np.degrees(np.sqrt((err_r**2).mean()))),
+            "zero_rmse_mm": float(np.sqrt((zero_t**2).mean()) * 1e3),
+            "zero_rmse_deg": float(np.degrees(np.sqrt((zero_r**2).mean()))),
+            "per_family": {},
+        }
+        for name, code in schema.FAMILY_CODES.items():
+            sel = (ex.family == code).numpy()
+            if sel.any():
+                res["per_family"][name] = {
+                    "n": int(sel.sum()),
+                    "rmse_mm": float(np.sqrt((err_t[sel] ** 2).mean()) * 1e3),
+                    "rmse_deg": float(np.degrees(np.sqrt((err_r[sel] ** 2).mean()))),
+                    "zero_rmse_mm": float(np.sqrt((zero_t[sel] ** 2).mean()) * 1e3),
+                    "zero_rmse_deg": float(np.degrees(np.sqrt((zero_r[sel] ** 2).mean()))),
+                }
+        return res
+    prob = torch.sigmoid(out).numpy()
+    y = ex.target.numpy()
+    stages = []
+    for k in range(y.shape[1] if y.ndim == 2 else 0):
+        prior = float(y[:, k].mean()) if len(y) else float("nan")
+        stages.append(
+            {
+                "threshold": net.config.thresholds[k],
+                "accuracy": float(((prob[:, k] > 0.5) == (y[:, k] > 0.5)).mean()) if len(y) else float("nan"),
+                "prior_accuracy": max(prior, 1 - prior),
+                "auc": auc(prob[:, k], y[:, k]),
+            }
+        )
+    final = stages[-1] if stages else {"accuracy": float("nan"), "auc": float("nan"), "prior_accuracy": float("nan")}
+    return {
+        "n": len(y),
+        "accuracy": final["accuracy"],
+        "auc": final["auc"],
+        "prior_accuracy": final["prior_accuracy"],
+        "stages": stages,
+    }
+
+
+# --- saving and loading --------------------------------------------------------------------------------
+
+
+def save_model(net: GraspNet, out: Path, extra: dict[str, Any]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().contiguous().clone() for k, v in net.state_dict().items()}
+    save_file(state, str(out / "model.safetensors"))
+    config = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "net": net.config.to_json(), **extra}
+    (out / "config.json").write_text(json.dumps(config, indent=1, default=_json_default))
+
+
+def load_model(path: Path | str) -> GraspNet:
+    """A saved network (``model.safetensors`` + ``config.json``); nothing is unpickled."""
+    path = Path(path)
+    cfg_file, weights = path / "config.json", path / "model.safetensors"
+    if not cfg_file.is_file() or not weights.is_file():
+        raise InputError(f"{str(path)!r} is not a model directory (expected config.json and model.safetensors)")
+    config = json.loads(cfg_file.read_text())
+    if config.get("format") != MODEL_FORMAT or config.get("version") != MODEL_VERSION:
+        got = f"{config.get('format')!r} v{config.get('version')!r}"
+        raise InputError(f"{str(path)!r}: model format {got}; expected {MODEL_FORMAT} v{MODEL_VERSION}")
+    net = GraspNet(NetConfig.from_json(config["net"]))
+    net.load_state_dict(load_file(str(weights)))
+    net.eval()
+    return net
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return str(value)
+
+
+def _save_checkpoint(net: GraspNet, opt: torch.optim.Optimizer, out: Path, state: dict[str, Any]) -> None:
+    tensors = {f"model.{k}": v.detach().contiguous().clone() for k, v in net.state_dict().items()}
+    opt_state = opt.state_dict()
+    for idx, entry in opt_state["state"].items():
+        for key, value in entry.items():
+            tensors[f"opt.{idx}.{key}"] = torch.as_tensor(value).detach().contiguous().clone()
+    tmp = out / "checkpoint.safetensors.tmp"
+    save_file(tensors, str(tmp))
+    os.replace(tmp, out / "checkpoint.safetensors")
+    meta = {**state, "param_groups": opt_state["param_groups"]}
+    tmpj = out / "checkpoint.json.tmp"
+    tmpj.write_text(json.dumps(meta, default=_json_default))
+    os.replace(tmpj, out / "checkpoint.json")
+
+
+def _load_checkpoint(net: GraspNet, opt: torch.optim.Optimizer, out: Path) -> dict[str, Any] | None:
+    if not (out / "checkpoint.json").is_file() or not (out / "checkpoint.safetensors").is_file():
+        return None
+    meta = json.loads((out / "checkpoint.json").read_text())
+    tensors = load_file(str(out / "checkpoint.safetensors"))
+    net.load_state_dict({k[len("model.") :]: v for k, v in tensors.items() if k.startswith("model.")})
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for k, v in tensors.items():
+        if k.startswith("opt."):
+            _, idx, key = k.split(".", 2)
+            state.setdefault(int(idx), {})[key] = v
+    opt.load_state_dict({"state": state, "param_groups": meta.pop("param_groups")})
+    return dict(meta)
+
+
+# --- the loop --------------------------------------------------------------------------------------------
+
+
+def _device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise InputError("--device cuda: no CUDA device is available here; use --device cpu or auto")
+    if name not in ("cpu", "cuda"):
+        raise InputError(f"--device must be cpu, cuda or auto, got {name!r}")
+    return torch.device(name)
+
+
+def _stage_weights(net: GraspNet, cfg: TrainConfig, stage: int) -> torch.Tensor | None:
+    if net.config.kind != "iqn":
+        return None
+    k = net.config.outputs
+    w = torch.zeros(k)
+    if cfg.mode == "ordinal":
+        w[:] = 1.0
+    elif cfg.mode == "direct":
+        w[-1] = 1.0
+    else:
+        w[stage] = 1.0
+    return w
+
+
+def train(
+    kind: str,
+    data: Path | str,
+    out: Path | str,
+    family: str | None = None,
+    init: Path | str | None = None,
+    config: TrainConfig | None = None,
+    device: str = "cpu",
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train one network; returns the metrics written to ``out/metrics.json``."""
+    from tqdm import tqdm
+
+    cfg = config or TrainConfig()
+    out = Path(out)
+    dev = _device(device)
+    world, rank = int(os.environ.get("WORLD_SIZE", "1")), int(os.environ.get("RANK", "0"))
+    if world > 1 and not torch.distributed.is_initialized():
+        torch.distributed.init_process_group("nccl" if dev.type == "cuda" else "gloo")
+    if kind == "iqn" and family is None:
+        raise InputError("train iqn needs --family (one IQN per family)")
+    if family is not None and family not in schema.FAMILY_CODES:
+        raise InputError(f"unknown family {family!r}; expected one of {', '.join(schema.FAMILY_CODES)}")
+    ds = Dataset(data)
+    train_ex = load_examples(ds, kind, "train", family)
+    val_ex = load_examples(ds, kind, "val", family)
+    test_ex = load_examples(ds, kind, "test", family)
+    if len(train_ex) == 0 or len(val_ex) == 0:
+        raise InputError(
+            f"{str(ds.path)!r} has {len(train_ex)} training and {len(val_ex)} validation examples for {kind}; need both"
+        )
+    torch.manual_seed(cfg.seed)
+    net = GraspNet(NetConfig.for_kind(kind, family, cfg.uncertainty))
+    if init is not None:
+        net.init_from(load_model(init))
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    out.mkdir(parents=True, exist_ok=True)
+    run = {
+        "kind": kind,
+        "family": family,
+        "data": str(ds.path),
+        "digest_records": len(ds),
+        "train": asdict(cfg),
+        "init": str(init) if init else None,
+    }
+    state: dict[str, Any] = {
+        "epoch": 0,
+        "stage": 0,
+        "best": math.inf,
+        "since_best": 0,
+        "since_stage": 0,
+        "stage_best": math.inf,
+        "history": [],
+        "run": run,
+    }
+    resumed = _load_checkpoint(net, opt, out)
+    if resumed is not None:
+        if resumed.get("run") != run:
+            raise InputError(f"{str(out)!r} holds a checkpoint of another training run; use a new --out or the same command")
+        state = resumed
+    model: torch.nn.Module = net.to(dev)
+    if world > 1:
+        model = torch.nn.parallel.DistributedDataParallel(net)
+    writer = None
+    if rank == 0:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tb"))
+    last_stage = net.config.outputs - 1 if kind == "iqn" and cfg.mode == "curriculum" else 0
+    n = len(train_ex)
+    bar = tqdm(total=cfg.epochs, initial=state["epoch"], unit="epoch", disable=not progress or rank != 0)
+    while state["epoch"] < cfg.epochs:
+        epoch = state["epoch"]
+        model.train()
+        g = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
+        order = torch.randperm(n, generator=g)
+        weights = _stage_weights(net, cfg, state["stage"])
+        total, count = 0.0, 0
+        batches = [order[i : i + cfg.batch] for i in range(0, n, cfg.batch)][rank::world]
+        for b in batches:
+            p, v, t = train_ex.patch[b].to(dev), train_ex.vector[b].to(dev), train_ex.target[b].to(dev)
+            loss = loss_of(net, model(p, v), t, None if weights is None else weights.to(dev))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(b)
+            count += len(b)
+        net.cpu()
+        val_out = predict(net, val_ex)
+        val_loss = float(loss_of(net, val_out, val_ex.target, weights))
+        final_w = _stage_weights(net, TrainConfig(mode="direct"), 0)
+        row = {"epoch": epoch + 1, "stage": state["stage"], "train_loss": total / max(1, count), "val_loss": val_loss}
+        if kind == "iqn":
+            prob = torch.sigmoid(val_out[:, -1]).numpy()
+            row["val_accuracy_final"] = float(((prob > 0.5) == (val_ex.target[:, -1].numpy() > 0.5)).mean())
+            row["val_loss_final"] = float(loss_of(net, val_out, val_ex.target, final_w))
+        elif kind == "gqn":
+            row["val_accuracy"] = float(((torch.sigmoid(val_out[:, 0]) > 0.5).float() == val_ex.target).float().mean())
+        net.to(dev)
+        state["history"].append(row)
+        state["epoch"] = epoch + 1
+        # the curriculum moves on when the current stage stops improving; early stopping on the last
+        if val_loss < state["stage_best"] - 1e-4:
+            state["stage_best"], state["since_stage"] = val_loss, 0
+        else:
+            state["since_stage"] += 1
+        at_last = state["stage"] >= last_stage
+        if at_last:
+            if val_loss < state["best"] - 1e-4:
+                state["best"], state["since_best"] = val_loss, 0
+                if rank == 0:
+                    save_model(net.cpu(), out / "best", {"run": run})
+                    net.to(dev)
+            else:
+                state["since_best"] += 1
+        elif state["since_stage"] >= cfg.stage_patience:
+            state["stage"] += 1
+            state["stage_best"], state["since_stage"] = math.inf, 0
+        if rank == 0:
+            _save_checkpoint(net, opt, out, state)
+            if writer is not None:
+                for key, value in row.items():
+                    if key != "epoch":
+                        writer.add_scalar(key, value, epoch + 1)
+        bar.update(1)
+        bar.set_postfix(val_loss=f"{val_loss:.4f}", stage=state["stage"], refresh=False)
+        if at_last and state["since_best"] >= cfg.patience:
+            break
+    bar.close()
+    if writer is not None:
+        writer.close()
+    if rank != 0:
+        return {}
+    best = load_model(out / "best") if (out / "best" / "model.safetensors").is_file() else net.cpu()
+    held = test_ex if len(test_ex) else val_ex
+    metrics = metrics_of(best, held, cfg.mode)
+    metrics.update(
+        {
+            "held_out": "test" if len(test_ex) else "val",
+            "epochs": state["epoch"],
+            "curve": [r.get("val_accuracy_final", r.get("val_accuracy", math.nan)) for r in state["history"]],
+            "history": state["history"],
+        }
+    )
+    save_model(best, out, {"run": run, "metrics": metrics})
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1, default=_json_default))
+    with open(out / "metrics.csv", "w", newline="") as fh:
+        keys = sorted({k for r in state["history"] for k in r})
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(state["history"])
+    _plots(best, held, state["history"], metrics, out)
+    return metrics
+
+
+def _plots(net: GraspNet, ex: Examples, history: list[dict[str, Any]], metrics: dict[str, Any], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from asmgrasp.parts.render import save_figure
+
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=110)
+    ep = [r["epoch"] for r in history]
+    ax.plot(ep, [r["train_loss"] for r in history], label="train")
+    ax.plot(ep, [r["val_loss"] for r in history], label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss")
+    ax.legend(fontsize=7)
+    ax.set_title(f"{net.config.kind}{' ' + net.config.family if net.config.family else ''}: learning curves", fontsize=9)
+    save_figure(fig, out / "learning_curves.png")
+    if net.config.kind == "gqn":
+        rows = metrics["calibration"]["bins"]
+        fig, ax = plt.subplots(figsize=(3.6, 3.4), dpi=110)
+        ax.plot([0, 1], [0, 1], color="gray", linestyle="--")
+        ax.plot([r[3] for r in rows], [r[4] for r in rows], marker="o")
+        ax.set_xlabel("predicted P(lift)")
+        ax.set_ylabel("observed lift rate")
+        ax.set_title(f"GQN calibration (ECE {metrics['calibration']['ece']:.3f})", fontsize=9)
+        save_figure(fig, out / "calibration.png")
+    elif net.config.kind == "gdn":
+        raw = predict(net, ex)
+        t, theta, _ = gdn_outputs(raw)
+        pred = features.displacement_in_world(torch.cat([t, theta[:, None]], 1).double(), ex.yaw.double()).numpy()
+        true = features.displacement_in_world(ex.target.double(), ex.yaw.double()).numpy()
+        fig, axes = plt.subplots(1, 4, figsize=(12, 3.0), dpi=110)
+        for j, (ax, label, scale) in enumerate(
+            zip(axes, ("dx (mm)", "dy (mm)", "dz (mm)", "dtheta (deg)"), (1e3, 1e3, 1e3, 180 / math.pi), strict=True)
+        ):
+            ax.scatter(true[:, j] * scale, pred[:, j] * scale, s=3, alpha=0.4)
+            lim = np.percentile(np.abs(true[:, j] * scale), 98) + 1e-9
+            ax.plot([-lim, lim], [-lim, lim], color="gray", linestyle="--")
+            ax.set_xlabel(f"true {label}", fontsize=8)
+            ax.set_ylabel("predicted", fontsize=8)
+        fig.tight_layout()
+        save_figure(fig, out / "predicted_vs_true.png")
+    else:
+        fig, ax = plt.subplots(figsize=(5, 3.2), dpi=110)
+        ax.plot(ep, [r.get("val_accuracy_final", math.nan) for r in history], marker="o")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("validation accuracy, final threshold")
+        ax.set_title("IQN", fontsize=9)
+        save_figure(fig, out / "curve.png")
