@@ -364,13 +364,10 @@ def train(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train one network; returns the metrics written to ``out/metrics.json``."""
-    from tqdm import tqdm
-
     cfg = config or TrainConfig()
     out = Path(out)
     dev = _device(device)
-    world, rank = int(os.environ.get("WORLD_SIZE", "1")), int(os.environ.get("RANK", "0"))
-    if world > 1 and not torch.distributed.is_initialized():
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not torch.distributed.is_initialized():
         torch.distributed.init_process_group("nccl" if dev.type == "cuda" else "gloo")
     if kind == "iqn" and family is None:
         raise InputError("train iqn needs --family (one IQN per family)")
@@ -384,20 +381,45 @@ def train(
         raise InputError(
             f"{str(ds.path)!r} has {len(train_ex)} training and {len(val_ex)} validation examples for {kind}; need both"
         )
+    run = {
+        "kind": kind,
+        "family": family,
+        "data": str(ds.path),
+        "records": len(ds),
+        "train": asdict(cfg),
+        "init": str(init) if init else None,
+    }
+    return fit(kind, family, train_ex, val_ex, test_ex, out, cfg, init, dev, progress, run)
+
+
+def fit(
+    kind: str,
+    family: str | None,
+    train_ex: Examples,
+    val_ex: Examples,
+    test_ex: Examples,
+    out: Path,
+    cfg: TrainConfig,
+    init: Path | str | None = None,
+    dev: torch.device | None = None,
+    progress: bool = False,
+    run: dict[str, Any] | None = None,
+    interrupt_after: int | None = None,
+) -> dict[str, Any]:
+    """The training loop on given examples (``train`` reads them from a dataset). ``interrupt_after``
+    stops the run after that many epochs as a kill would (for tests of resuming)."""
+    from tqdm import tqdm
+
+    dev = dev or torch.device("cpu")
+    world, rank = int(os.environ.get("WORLD_SIZE", "1")), int(os.environ.get("RANK", "0"))
+    run = run or {"kind": kind, "family": family, "train": asdict(cfg), "examples": len(train_ex)}
     torch.manual_seed(cfg.seed)
     net = GraspNet(NetConfig.for_kind(kind, family, cfg.uncertainty))
     if init is not None:
         net.init_from(load_model(init))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    run = {
-        "kind": kind,
-        "family": family,
-        "data": str(ds.path),
-        "digest_records": len(ds),
-        "train": asdict(cfg),
-        "init": str(init) if init else None,
-    }
     state: dict[str, Any] = {
         "epoch": 0,
         "stage": 0,
@@ -481,6 +503,9 @@ def train(
         bar.set_postfix(val_loss=f"{val_loss:.4f}", stage=state["stage"], refresh=False)
         if at_last and state["since_best"] >= cfg.patience:
             break
+        if interrupt_after is not None and state["epoch"] >= interrupt_after:
+            bar.close()
+            raise KeyboardInterrupt
     bar.close()
     if writer is not None:
         writer.close()

@@ -1,0 +1,183 @@
+"""The networks: shapes, patches against a slow reference, the GDN frame convention, save/load,
+learning on a tiny problem, the curriculum, resuming."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from scipy import ndimage
+
+from asmgrasp.errors import InputError
+from asmgrasp.models import features, patches
+from asmgrasp.models.nets import THRESHOLDS, GraspNet, NetConfig, gdn_outputs
+from asmgrasp.models.train import Examples, TrainConfig, fit, load_model, metrics_of, save_model
+
+PIX = 0.0025
+
+
+@pytest.mark.parametrize(
+    ("kind", "family"), [("gqn", None), ("gdn", None), ("iqn", "gear"), ("iqn", "bracket"), ("iqn", "shape")]
+)
+def test_shapes_and_finite_outputs(kind: str, family: str | None) -> None:
+    cfg = NetConfig.for_kind(kind, family)
+    net = GraspNet(cfg)
+    out = net(torch.randn(17, cfg.in_channels, 32, 32), torch.randn(17, cfg.vector))
+    assert out.shape == (17, cfg.outputs) and torch.isfinite(out).all()
+    if kind == "iqn":
+        assert cfg.outputs == len(THRESHOLDS[family or ""])
+
+
+def _reference_patch(image: np.ndarray, x: float, y: float, z: float, yaw: float) -> np.ndarray:
+    """Slow reference: for every patch pixel, its world point, then scipy's bilinear interpolation."""
+    n, p = image.shape[0], patches.PATCH_PIXELS
+    step = patches.PATCH_SPAN / p
+    out = np.zeros((p, p))
+    for r in range(p):
+        for c in range(p):
+            u, v = (c - (p - 1) / 2) * step, -(r - (p - 1) / 2) * step
+            wx = x + u * math.cos(yaw) - v * math.sin(yaw)
+            wy = y + u * math.sin(yaw) + v * math.cos(yaw)
+            col, row = wx / PIX + (n - 1) / 2, (n - 1) / 2 - wy / PIX
+            out[r, c] = ndimage.map_coordinates(image, [[row], [col]], order=1, mode="grid-constant", cval=0.0)[0]
+    return out - z
+
+
+def test_patches_match_a_slow_reference() -> None:
+    rng = np.random.default_rng(0)
+    images = ndimage.gaussian_filter(rng.random((3, 96, 96)), 2.0).astype(np.float32) * 0.05
+    xy = rng.uniform(-0.08, 0.08, (3, 2))
+    z = rng.uniform(0.0, 0.03, 3)
+    yaw = rng.uniform(-math.pi, math.pi, 3)
+    got = patches.extract(torch.from_numpy(images), torch.from_numpy(xy), torch.from_numpy(z), torch.from_numpy(yaw), PIX)
+    for b in range(3):
+        ref = _reference_patch(images[b].astype(np.float64), *xy[b], z[b], yaw[b])
+        assert np.abs(got[b, 0].numpy() - ref).max() < 1e-5
+    # one image, many grasps (the planner's path) gives the same patches as one image per grasp
+    many = patches.extract(torch.from_numpy(images[:1]), torch.from_numpy(xy), torch.from_numpy(z), torch.from_numpy(yaw), PIX)
+    one_each = patches.extract(
+        torch.from_numpy(np.repeat(images[:1], 3, 0)), torch.from_numpy(xy), torch.from_numpy(z), torch.from_numpy(yaw), PIX
+    )
+    assert torch.allclose(many, one_each, atol=1e-6)
+
+
+def test_gdn_convention_rotates_with_the_scene() -> None:
+    """Turn the scene by 90 degrees: the patch is the same, so GDN's grasp-frame output is the same,
+    and its world-frame displacement turns by 90 degrees."""
+    rng = np.random.default_rng(1)
+    image = torch.from_numpy(ndimage.gaussian_filter(rng.random((96, 96)), 2.0).astype(np.float32) * 0.05)
+    turned = torch.rot90(image, 1, dims=(0, 1))  # counter-clockwise, as seen from above
+    x, y, yaw = 0.013, -0.021, 0.4
+    a = patches.extract(image[None], torch.tensor([[x, y]]), torch.tensor([0.01]), torch.tensor([yaw]), PIX)
+    b = patches.extract(turned[None], torch.tensor([[-y, x]]), torch.tensor([0.01]), torch.tensor([yaw + math.pi / 2]), PIX)
+    assert torch.allclose(a, b, atol=1e-6)
+    net = GraspNet(NetConfig.for_kind("gdn"))
+    vec = torch.tensor([[0.01, 0.02, -0.005]])
+    with torch.no_grad():
+        t, th, _ = gdn_outputs(net(a, vec))
+    wa = features.displacement_in_world(torch.cat([t, th[:, None]], 1), torch.tensor([yaw]))
+    wb = features.displacement_in_world(torch.cat([t, th[:, None]], 1), torch.tensor([yaw + math.pi / 2]))
+    assert torch.allclose(wb[:, :2], torch.stack([-wa[:, 1], wa[:, 0]], 1), atol=1e-6)
+    assert torch.allclose(wb[:, 2:], wa[:, 2:])
+    # and the targets' conversion is its exact inverse
+    d = torch.tensor([[0.003, -0.004, 0.001, 0.3]], dtype=torch.float64)
+    back = features.displacement_in_world(features.displacement_in_grasp_frame(d, torch.tensor([0.7])), torch.tensor([0.7]))
+    assert torch.allclose(back, d)
+
+
+def test_save_and_load_round_trip_bit_exact(tmp_path: Path) -> None:
+    torch.manual_seed(3)
+    net = GraspNet(NetConfig.for_kind("iqn", "bracket"))
+    save_model(net, tmp_path / "m", {"note": "test"})
+    again = load_model(tmp_path / "m")
+    assert again.config == net.config
+    for (k1, v1), (k2, v2) in zip(net.state_dict().items(), again.state_dict().items(), strict=True):
+        assert k1 == k2 and torch.equal(v1, v2)
+    x, v = torch.randn(5, 3, 32, 32), torch.randn(5, 7)
+    assert torch.equal(net.eval()(x, v), again(x, v))
+    with pytest.raises(InputError, match="not a model directory"):
+        load_model(tmp_path)
+    assert not any(p.suffix in (".pt", ".pth", ".pkl") for p in (tmp_path / "m").iterdir())
+
+
+def _synthetic(kind: str, n: int, seed: int, family: str = "gear") -> Examples:
+    """A tiny problem a working network learns and a broken one cannot: lift iff the patch holds
+    material between the fingers; displacement a function of the patch and the vector; insertion
+    success an ordinal function of one input."""
+    g = torch.Generator().manual_seed(seed)
+    patch = torch.zeros(n, 3 if kind == "iqn" else 1, 32, 32)
+    height = torch.rand(n, generator=g) * 0.03
+    patch[:, 0, 12:20, 12:20] = height.view(-1, 1, 1)
+    vec = (torch.rand(n, 7 if kind == "iqn" else 3, generator=g) - 0.5) * 0.04
+    fam = torch.zeros(n, dtype=torch.long)
+    yaw = (torch.rand(n, generator=g) - 0.5) * 2 * math.pi
+    if kind == "gqn":
+        target = (height > 0.015).float()
+    elif kind == "gdn":
+        target = torch.stack([height * 0.5, vec[:, 0] * 0.5, -height * 0.2, (vec[:, 1] * 20).clamp(-1, 1)], 1)
+    else:
+        k = len(THRESHOLDS[family])
+        level = (height / 0.03 * (k + 1)).floor()
+        target = (level[:, None] >= torch.arange(1, k + 1)[None, :]).float()
+    return Examples(patch, vec, target, yaw, fam)
+
+
+@pytest.mark.parametrize("kind", ["gqn", "gdn", "iqn"])
+def test_each_network_beats_its_trivial_baseline_on_a_tiny_problem(tmp_path: Path, kind: str) -> None:
+    family = "gear" if kind == "iqn" else None
+    tr, va, te = (_synthetic(kind, n, s) for n, s in ((1200, 0), (300, 1), (300, 2)))
+    cfg = TrainConfig(epochs=12, batch=64, lr=3e-3, patience=4, stage_patience=1, mode="ordinal")
+    m = fit(kind, family, tr, va, te, tmp_path / kind, cfg)
+    if kind == "gdn":
+        assert m["rmse_mm"] < 0.5 * m["zero_rmse_mm"], m
+    else:
+        assert 1 - m["accuracy"] < 0.5 * (1 - m["prior_accuracy"]), m  # at most half the prior's errors
+        assert m["auc"] > 0.9, m
+    assert (tmp_path / kind / "metrics.json").is_file() and (tmp_path / kind / "learning_curves.png").is_file()
+    assert list((tmp_path / kind / "tb").iterdir())  # TensorBoard events
+
+
+def test_curriculum_advances_and_ends_on_the_final_threshold(tmp_path: Path) -> None:
+    tr, va, te = (_synthetic("iqn", n, s) for n, s in ((600, 0), (200, 1), (200, 2)))
+    cfg = TrainConfig(epochs=30, batch=64, lr=3e-3, patience=3, stage_patience=1, mode="curriculum")
+    m = fit("iqn", "gear", tr, va, te, tmp_path / "cur", cfg)
+    stages = [r["stage"] for r in m["history"]]
+    assert stages[0] == 0 and stages[-1] == len(THRESHOLDS["gear"]) - 1
+    assert all(b >= a for a, b in itertools.pairwise(stages))  # never goes back
+    assert len(m["curve"]) == len(m["history"])
+    direct = fit("iqn", "gear", tr, va, te, tmp_path / "dir", TrainConfig(epochs=5, batch=64, mode="direct"))
+    assert {r["stage"] for r in direct["history"]} == {0}
+
+
+def test_a_killed_training_resumes_to_the_same_weights(tmp_path: Path) -> None:
+    tr, va, te = (_synthetic("gqn", n, s) for n, s in ((400, 0), (100, 1), (100, 2)))
+    cfg = TrainConfig(epochs=5, batch=64, patience=10)
+    fit("gqn", None, tr, va, te, tmp_path / "whole", cfg)
+    with pytest.raises(KeyboardInterrupt):
+        fit("gqn", None, tr, va, te, tmp_path / "resumed", cfg, interrupt_after=2)
+    fit("gqn", None, tr, va, te, tmp_path / "resumed", cfg)
+    a, b = load_model(tmp_path / "whole"), load_model(tmp_path / "resumed")
+    for v1, v2 in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
+        assert torch.equal(v1, v2)
+    assert metrics_of(a, te)["accuracy"] == metrics_of(b, te)["accuracy"]
+
+
+def test_train_cli_errors(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "asmgrasp", "train", "iqn", "--data", str(tmp_path), "--out", str(tmp_path / "m")],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "--family" in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run(
+        [sys.executable, "-m", "asmgrasp", "train", "gqn", "--data", str(tmp_path), "--out", str(tmp_path / "m")],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "not a dataset" in r.stderr
