@@ -498,6 +498,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except AsmgraspError as exc:
         print(f"asmgrasp: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (| head): stop quietly
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print(f"asmgrasp: interrupted; {_KEPT.get(args.stage, _KEPT[None])}", file=sys.stderr)
         return 130

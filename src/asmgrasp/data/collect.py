@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -75,10 +76,11 @@ class CollectSpec:
             if isinstance(count, bool) or not isinstance(count, int) or count < 1:
                 raise InputError(f"--generate needs a positive count for {family!r}, got {count!r}")
         if self.kind == "insertions" and self.estimate not in ("zero", "true"):
-            raise InputError(
-                f"--estimate {self.estimate!r}: a GDN model directory is not usable yet (the networks are the next "
-                "stage); expected zero or true"
-            )
+            path = Path(self.estimate)
+            if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
+                raise InputError(
+                    f"--estimate {self.estimate!r}: expected zero, true or a GDN model directory (config.json, model.safetensors)"
+                )
         if len(self.split) != 3 or any(not 0 <= f <= 1 for f in self.split) or abs(sum(self.split) - 1) > 1e-9:
             raise InputError(f"split fractions must be 3 numbers in [0, 1] summing to 1, got {self.split!r}")
 
@@ -162,6 +164,12 @@ def spec_dict(spec: CollectSpec) -> dict[str, Any]:
     out["sim"] = _jsonable(dataclasses.asdict(SimConfig()))
     if spec.kind == "insertions":
         out["insert"] = _jsonable(dataclasses.asdict(InsertConfig()))
+        if spec.estimate not in ("zero", "true"):
+            from asmgrasp.models.predict import load_gdn, model_digest
+
+            load_gdn(spec.estimate)  # a clear error for a model that is not a GDN
+            out["estimate"] = str(Path(spec.estimate).resolve())
+            out["estimate_model_digest"] = model_digest(spec.estimate)
     out["versions"] = {
         "asmgrasp": __version__,
         "mujoco": mujoco.__version__,
@@ -283,13 +291,23 @@ def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, 
 
     sim = InsertionSimulator(part)
     rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], unit, 1]))
+    estimator = None
+    if spec["estimate"] not in ("zero", "true"):
+        from asmgrasp.models.predict import load_gdn, model_digest
+
+        if model_digest(spec["estimate"]) != spec.get("estimate_model_digest"):
+            raise InputError(f"the GDN at {spec['estimate']!r} changed since the collection started (digest mismatch)")
+        estimator = load_gdn(spec["estimate"])
     filled = 0
     for k in range(per_unit * MAX_DRAWS_PER_RECORD):
         if filled == per_unit:
             break
         g = sample_grasps(part, 1, rng)[0]
         seed = trial_seed(spec["seed"], unit, k)
-        r = sim.insert(g, spec["estimate"], seed, noise)
+        if estimator is not None:
+            r = sim.insert(g, functools.partial(_predicted, estimator, part, g), seed, noise)
+        else:
+            r = sim.insert(g, spec["estimate"], seed, noise)
         if not r.inserted:  # as in the paper, only grasps that lift are used
             continue
         success = np.full(schema.MAX_ATTEMPTS, -1)
@@ -325,6 +343,12 @@ def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, 
             {"error": math.nan, "attempt_error": errors, "attempt_success": np.full(schema.MAX_ATTEMPTS, -1)},
         )
     return filled
+
+
+def _predicted(net: Any, part: Part, grasp: Any, result: Any) -> Any:
+    from asmgrasp.models.predict import gdn_estimate
+
+    return gdn_estimate(net, part, result, grasp)
 
 
 # --- the collection -----------------------------------------------------------------------------------
