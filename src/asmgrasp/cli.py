@@ -462,6 +462,8 @@ def _train(args: argparse.Namespace) -> None:
         uncertainty=getattr(args, "uncertainty", False),
     )
     metrics = train(args.cmd, args.data, args.out, args.family, args.init, cfg, args.device, not args.no_progress)
+    if not metrics:  # a DDP process other than rank 0
+        return
     keep = {k: v for k, v in metrics.items() if k not in ("history", "calibration", "curve", "per_family", "stages")}
     print(f"{args.cmd} -> {args.out}: {json.dumps(keep)}")
 

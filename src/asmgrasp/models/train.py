@@ -453,7 +453,8 @@ def fit(
         order = torch.randperm(n, generator=g)
         weights = _stage_weights(net, cfg, state["stage"])
         total, count = 0.0, 0
-        batches = [order[i : i + cfg.batch] for i in range(0, n, cfg.batch)][rank::world]
+        batches = [order[i : i + cfg.batch] for i in range(0, n, cfg.batch)]
+        batches = batches[: max(1, len(batches) // world) * world][rank::world]  # as many on every process
         for b in batches:
             p, v, t = train_ex.patch[b].to(dev), train_ex.vector[b].to(dev), train_ex.target[b].to(dev)
             loss = loss_of(net, model(p, v), t, None if weights is None else weights.to(dev))
