@@ -181,3 +181,19 @@ def test_train_cli_errors(tmp_path: Path) -> None:
         text=True,
     )
     assert r.returncode == 2 and "not a dataset" in r.stderr
+
+
+def test_ddp_under_torchrun_needs_no_code_changes(tmp_path: Path) -> None:
+    """Two CPU processes (gloo) train one GQN; rank 0 alone writes the model and its metrics."""
+    from asmgrasp.data.collect import CollectSpec, collect
+
+    spec = CollectSpec("grasps", seed=3, trials_per_part=4, generate=(("bracket", 10), ("gear", 10), ("shape", 10)))
+    collect(spec, tmp_path / "ds", workers=2, progress=False, warn=lambda m: None)
+    torchrun = Path(sys.executable).with_name("torchrun")
+    cmd = [str(torchrun), "--standalone", "--nproc_per_node", "2", "-m", "asmgrasp", "train", "gqn"]
+    cmd += ["--data", str(tmp_path / "ds"), "--out", str(tmp_path / "m"), "--epochs", "2", "--no-progress"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.count("gqn ->") == 1  # one report: rank 0's
+    net = load_model(tmp_path / "m")
+    assert net.config.kind == "gqn"

@@ -453,8 +453,9 @@ def fit(
         order = torch.randperm(n, generator=g)
         weights = _stage_weights(net, cfg, state["stage"])
         total, count = 0.0, 0
-        batches = [order[i : i + cfg.batch] for i in range(0, n, cfg.batch)]
-        batches = batches[: max(1, len(batches) // world) * world][rank::world]  # as many on every process
+        # every process takes its share of every batch: the same number of steps everywhere, and the
+        # averaged gradients are those of the whole batch
+        batches = [order[i : i + cfg.batch][rank::world] for i in range(0, n, cfg.batch) if min(cfg.batch, n - i) >= world]
         for b in batches:
             p, v, t = train_ex.patch[b].to(dev), train_ex.vector[b].to(dev), train_ex.target[b].to(dev)
             loss = loss_of(net, model(p, v), t, None if weights is None else weights.to(dev))
