@@ -39,7 +39,9 @@ def _on_sigterm(signum: int, frame: object) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="asmgrasp", description="Robust, precise, task-oriented grasps for assembly.")
     parser.add_argument("--version", action="version", version=f"asmgrasp {__version__}")
-    stages = parser.add_subparsers(dest="stage", required=True, metavar="{parts,fixtures,sim,collect,data,train,demo}")
+    stages = parser.add_subparsers(
+        dest="stage", required=True, metavar="{parts,fixtures,sim,collect,data,train,plan,evaluate,demo}"
+    )
 
     parts = stages.add_parser("parts", help="generate and show procedural parts").add_subparsers(dest="cmd", required=True)
     gen = parts.add_parser("generate", help="generate parts of one family into a directory")
@@ -135,6 +137,16 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "gdn":
             cmd.add_argument("--uncertainty", action="store_true", help="also predict a variance (Gaussian NLL)")
         cmd.add_argument("--no-progress", action="store_true")
+
+    plan = stages.add_parser("plan", help="plan a grasp for a part with the cascade GQN -> GDN -> IQN")
+    plan.add_argument("--part", required=True, help="a part file")
+    plan.add_argument("--family", required=True, help="bracket, gear or shape (the task)")
+    plan.add_argument("--models", help="a models directory (default: the shipped models)")
+    plan.add_argument("--seed", type=_int, default=0, help="where the part lies (as trial SEED places it) and the candidates")
+    plan.add_argument("--variant", default="full", help="full (default), gqn_gdn, gqn_only or random")
+    plan.add_argument("--candidates", type=_int, default=1000)
+    plan.add_argument("--json", action="store_true", help="print the plan as one JSON object")
+    plan.add_argument("--out", help="PNG: the plan and the runners-up on the depth image, with the masks")
 
     demo = stages.add_parser(
         "demo", help="the main job on its embedded default: parts, fixtures, a grasp and an insertion trial each, pictures"
@@ -447,6 +459,39 @@ def _data_stats(args: argparse.Namespace) -> None:
         print(f"  picture: {p}")
 
 
+def _plan(args: argparse.Namespace) -> None:
+    import json
+
+    import numpy as np
+
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.batch import check_output_file
+    from asmgrasp.parts.part import load_part
+    from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
+    from asmgrasp.sim.trial import GraspSimulator
+
+    out = check_output_file(args.out) if args.out else None
+    part = load_part(args.part)
+    if args.family != part.family:
+        raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
+    planner = Planner(load_models(args.models), part, PlanConfig(candidates=args.candidates))
+    pose, depth = GraspSimulator(part).observe(args.seed)
+    plan = planner.plan(depth, pose, args.variant, np.random.default_rng(np.random.SeedSequence([args.seed, 7])))
+    if out is not None:
+        from asmgrasp.sim.render import plan_picture
+
+        plan_picture(part, depth, pose, plan, out)
+    if args.json:
+        print(json.dumps({"part": part.name, "family": part.family, "models": planner.models.source, **plan.to_json()}))
+        return
+    g, d = plan.best.grasp, plan.estimate.as_array()
+    print(
+        f"{part.name}: grasp {g.gx * 1e3:.1f}, {g.gy * 1e3:.1f}, {g.gz * 1e3:.1f} mm, {g.gtheta:.3f} rad; Q_G "
+        f"{plan.best.quality:.3f}, Q_I {plan.best.insertion}; predicted displacement {d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, "
+        f"{d[2] * 1e3:.1f} mm, {d[3] * 57.29578:.1f} deg; {plan.timings_ms['total']:.1f} ms" + (f" -> {out}" if out else "")
+    )
+
+
 def _train(args: argparse.Namespace) -> None:
     import json
 
@@ -478,6 +523,7 @@ _COMMANDS = {
     ("collect", "grasps"): _collect,
     ("collect", "insertions"): _collect,
     ("data", "stats"): _data_stats,
+    ("plan", None): _plan,
     ("train", "gqn"): _train,
     ("train", "gdn"): _train,
     ("train", "iqn"): _train,

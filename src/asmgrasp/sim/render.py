@@ -169,3 +169,46 @@ def insertion_picture(part: Part, result: Any, fixture: Any, out: Path, pixel_si
     )
     fig.tight_layout()
     return save_figure(fig, Path(out))
+
+
+def plan_picture(part: Part, depth: np.ndarray, pose: Any, plan: Any, out: Path, pixel_size: float = 0.0025) -> Path:
+    """The chosen grasp (red) and the runners-up (orange) on the depth image, beside the masks."""
+    from asmgrasp.sim.insert import masks
+
+    n = depth.shape[0]
+    half = n * pixel_size / 2 * 1e3
+    centre = pose.apply(np.asarray(part.geometric_center))
+    frame = pose.apply(np.asarray(part.insertion_frame.position))[:2] - centre[:2]
+    contact, nogo = masks(depth, frame, pixel_size)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), dpi=110)
+    im = axes[0].imshow(depth * 1e3, cmap="viridis", extent=(-half, half, -half, half))
+    fig.colorbar(im, ax=axes[0], shrink=0.8, label="height (mm)")
+    overlay = np.zeros((*depth.shape, 4))
+    overlay[contact] = (0.17, 0.5, 0.72, 0.8)
+    overlay[nogo] = (0.84, 0.19, 0.12, 0.8)
+    axes[1].imshow(overlay, extent=(-half, half, -half, half))
+    rot = pose.rotation_matrix()
+    yaw0 = math.atan2(rot[1, 0], rot[0, 0])
+    for ax in axes:
+        for k, s in enumerate((plan.best, *plan.runners_up)):
+            g = s.grasp
+            offset = rot @ np.array([g.gx, g.gy, g.gz])
+            mid = offset[:2] * 1e3
+            yaw = yaw0 + g.gtheta
+            axis = np.array([math.cos(yaw), math.sin(yaw)])
+            colour, width = ("red", 2.0) if k == 0 else ("orange", 1.0)
+            ax.plot(*zip(mid - axis * 40, mid + axis * 40, strict=True), color=colour, linewidth=width)
+        ax.plot(frame[0] * 1e3, frame[1] * 1e3, marker="x", color="white" if ax is axes[0] else "black", markersize=8)
+        ax.set_xlabel("x (mm)", fontsize=7)
+        ax.tick_params(labelsize=6)
+    axes[0].set_title("depth image: the plan (red) and the runners-up (orange)", fontsize=8)
+    axes[1].set_title("contact (blue) and no-go (red) masks; insertion frame x", fontsize=8)
+    q_i = "-" if plan.best.insertion is None else f"{plan.best.insertion:.2f}"
+    d = plan.estimate.as_array()
+    fig.suptitle(
+        f"{part.name}: {plan.variant}; Q_G {plan.best.quality:.2f}, Q_I {q_i}; predicted displacement "
+        f"{d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, {d[2] * 1e3:.1f} mm, {math.degrees(d[3]):.1f} deg",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    return save_figure(fig, Path(out))

@@ -291,6 +291,28 @@ class GraspSimulator:
 
     # --- a trial --------------------------------------------------------------------------------
 
+    def observe(self, seed: int, noise: NoiseModel | str = "default") -> tuple[Pose, NDArray[np.float32]]:
+        """What a planner sees of trial ``seed`` before it chooses a grasp: the part's settled pose
+        and the depth image, exactly those of ``run(any grasp, seed, noise)``."""
+        model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
+        rng = np.random.default_rng(np.random.SeedSequence([0x6A5, seed]))
+        draws = model_noise.draw(rng)
+        placement = rng.uniform(-1.0, 1.0, 2) * self.config.placement_range
+        yaw0 = float(rng.uniform(-math.pi, math.pi))
+        depth_seed = int(rng.integers(2**63))
+        self._steps = 0
+        self._penetration = 0.0
+        self._reset(draws, placement, yaw0)
+        self._settle()
+        pos, quat = self._part_pose()
+        pose = Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+        centre = self._centre_world()[:2]
+        if isinstance(self.camera, PlaneDepthCamera):
+            return pose, self.camera.render(pose, centre, model_noise.depth_std, depth_seed)
+        world = pose.apply(self._vertices)
+        bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
+        return pose, self.camera.render(self.data, centre, model_noise.depth_std, depth_seed, bounds)
+
     def run(self, grasp: Grasp, seed: int, noise: NoiseModel | str = "default") -> GraspResult:
         """Run one trial; never raises for a physical failure (it returns an invalid result)."""
         if not isinstance(grasp, Grasp):

@@ -1,0 +1,242 @@
+"""The cascade planner (paper section 3.2) and its variants.
+
+Candidates are sampled as in training (centre uniform in the part's bounding box, gtheta uniform);
+GQN scores all of them and keeps the ``keep`` best (those with Q_G at least ``min_quality``, at
+least one); GDN predicts each survivor's displacement; IQN scores the survivors for the task at the
+chosen tolerance and the best is executed with its insertion corrected by GDN's prediction.
+
+Variants (the paper's ablations and two references), all from the same candidates:
+``random`` (the first candidate, no correction), ``gqn_only`` (best Q_G, zero displacement),
+``gqn_gdn`` (best Q_G, corrected by GDN), ``full`` (the cascade), and ``oracle`` (simulates the
+first ``oracle_candidates`` candidates with the true displacement and takes the truly best: an upper
+bound; see :mod:`asmgrasp.planner.evaluate`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from asmgrasp.errors import InputError
+from asmgrasp.models import features, patches
+from asmgrasp.models.nets import GraspNet, gdn_outputs
+from asmgrasp.models.train import PIXEL_SIZE, load_model
+from asmgrasp.parts.part import Part
+from asmgrasp.sim.trial import sample_grasps
+from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
+
+VARIANTS = ("random", "gqn_only", "gqn_gdn", "full", "oracle")
+FAMILIES = ("bracket", "gear", "shape")
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Funnel sizes and thresholds (defaults that work)."""
+
+    candidates: int = 1000
+    keep: int = 100  # GQN survivors at most
+    min_quality: float = 0.5  # ... with Q_G at least this (at least one survives)
+    runners_up: int = 5
+    tolerance: int = -1  # IQN threshold index (-1: the family's strictest)
+    oracle_candidates: int = 50
+
+    def __post_init__(self) -> None:
+        for key in ("candidates", "keep", "runners_up", "oracle_candidates"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError(f"PlanConfig.{key} must be a positive integer, got {value!r}")
+        if not 0.0 <= self.min_quality <= 1.0:
+            raise InputError(f"PlanConfig.min_quality must be in [0, 1], got {self.min_quality!r}")
+
+
+@dataclass
+class Models:
+    gqn: GraspNet
+    gdn: GraspNet
+    iqn: dict[str, GraspNet] = field(default_factory=dict)
+    source: str = ""
+
+
+def shipped_models_dir() -> Path:
+    return Path(str(resources.files("asmgrasp") / "shipped_models"))
+
+
+def load_models(path: Path | str | None = None) -> Models:
+    """Models from a directory holding ``gqn/``, ``gdn/`` and ``iqn_<family>/`` (default: the shipped ones)."""
+    root = Path(path) if path is not None else shipped_models_dir()
+    if not (root / "gqn").is_dir() or not (root / "gdn").is_dir():
+        raise InputError(f"{str(root)!r} is not a models directory (expected gqn/, gdn/ and iqn_<family>/)")
+    iqn = {f: load_model(root / f"iqn_{f}") for f in FAMILIES if (root / f"iqn_{f}").is_dir()}
+    return Models(load_model(root / "gqn"), load_model(root / "gdn"), iqn, str(root))
+
+
+@dataclass(frozen=True)
+class Scored:
+    grasp: Grasp
+    quality: float  # Q_G
+    displacement: Displacement | None  # GDN's prediction (world-aligned)
+    insertion: float | None  # Q_I at the tolerance
+    index: int  # in the candidate list
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "grasp": self.grasp.as_array().tolist(),
+            "q_g": self.quality,
+            "displacement": None if self.displacement is None else self.displacement.as_array().tolist(),
+            "q_i": self.insertion,
+            "candidate": self.index,
+        }
+
+
+@dataclass(frozen=True)
+class Plan:
+    variant: str
+    best: Scored
+    runners_up: tuple[Scored, ...]
+    candidates: int
+    survivors: int
+    timings_ms: dict[str, float]
+
+    @property
+    def estimate(self) -> Displacement:
+        """The displacement the insertion is corrected by (zero for variants without GDN)."""
+        if self.variant in ("random", "gqn_only") or self.best.displacement is None:
+            return Displacement.zero()
+        return self.best.displacement
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "variant": self.variant,
+            "grasp": self.best.grasp.as_array().tolist(),
+            "predicted_displacement": self.estimate.as_array().tolist(),
+            "scores": {"q_g": self.best.quality, "q_i": self.best.insertion},
+            "best": self.best.to_json(),
+            "runners_up": [r.to_json() for r in self.runners_up],
+            "candidates": self.candidates,
+            "gqn_survivors": self.survivors,
+            "timings_ms": self.timings_ms,
+            "units": "SI: metres, radians; grasp: gx, gy, gz from the geometric centre (part frame), gtheta",
+        }
+
+
+class Planner:
+    """Plans grasps for one part from its depth image and pose."""
+
+    def __init__(self, models: Models, part: Part, config: PlanConfig | None = None) -> None:
+        self.models = models
+        self.part = part
+        self.config = config or PlanConfig()
+        if part.family not in FAMILIES:
+            raise InputError(f"no task for family {part.family!r}")
+
+    def candidates(self, rng: np.random.Generator, count: int | None = None) -> list[Grasp]:
+        return sample_grasps(self.part, count or self.config.candidates, rng)
+
+    @torch.no_grad()
+    def score(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp], stages: int = 3) -> dict[str, torch.Tensor]:
+        """Q_G for every grasp; with ``stages`` >= 2 GDN's prediction, with 3 Q_I (all grasps)."""
+        geo, image = self._inputs(depth, pose, grasps)
+        patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
+        out = {"q_g": torch.sigmoid(self.models.gqn(patch, geo["to_centre"].float())[:, 0])}
+        if stages >= 2:
+            t, theta, _ = gdn_outputs(self.models.gdn(patch, geo["to_centre"].float()))
+            out["gdn_grasp"] = torch.cat([t, theta[:, None]], 1)
+            out["gdn_world"] = features.displacement_in_world(out["gdn_grasp"].double(), geo["yaw"])
+        if stages >= 3:
+            out["q_i"] = self._iqn(image, pose, geo, out["gdn_grasp"])
+        return out
+
+    def _inputs(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp]) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        n = len(grasps)
+        centre = pose.apply(np.asarray(self.part.geometric_center))
+        geo = features.geometry(
+            torch.from_numpy(np.tile(np.array([*pose.position, *pose.quaternion]), (n, 1))),
+            torch.from_numpy(np.array([g.as_array() for g in grasps])),
+            torch.from_numpy(np.tile(centre, (n, 1))),
+        )
+        return geo, torch.from_numpy(np.asarray(depth, dtype=np.float32)[None])
+
+    def _iqn(self, image: torch.Tensor, pose: Pose, geo: dict[str, torch.Tensor], gdn_grasp: torch.Tensor) -> torch.Tensor:
+        iqn = self.models.iqn.get(self.part.family)
+        if iqn is None:
+            raise InputError(f"the models at {self.models.source!r} have no IQN for {self.part.family}s")
+        centre = pose.apply(np.asarray(self.part.geometric_center))[:2]
+        frame = pose.apply(np.asarray(self.part.insertion_frame.position))[:2]
+        masks = features.mask_images(image, torch.from_numpy((frame - centre)[None]).float(), PIXEL_SIZE)
+        patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE, masks=masks)
+        vector = features.iqn_vector(geo["to_centre"], gdn_grasp.double()).float()
+        return torch.sigmoid(iqn(patch, vector)[:, self.config.tolerance])
+
+    @torch.no_grad()
+    def plan(
+        self,
+        depth: np.ndarray,
+        pose: Pose,
+        variant: str = "full",
+        rng: np.random.Generator | None = None,
+        grasps: list[Grasp] | None = None,
+    ) -> Plan:
+        """Plan with ``variant`` (not ``oracle``: it needs the simulator; see evaluate)."""
+        import time
+
+        if variant not in VARIANTS or variant == "oracle":
+            raise InputError(f"variant must be one of {', '.join(v for v in VARIANTS if v != 'oracle')}, got {variant!r}")
+        cfg = self.config
+        t0 = time.perf_counter()
+        grasps = grasps if grasps is not None else self.candidates(rng if rng is not None else np.random.default_rng(0))
+        timings: dict[str, float] = {}
+        if variant == "random":
+            best = Scored(grasps[0], float("nan"), None, None, 0)
+            return Plan(variant, best, (), len(grasps), len(grasps), {"total": (time.perf_counter() - t0) * 1e3})
+        geo, image = self._inputs(depth, pose, grasps)
+        patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
+        q_g = torch.sigmoid(self.models.gqn(patch, geo["to_centre"].float())[:, 0])
+        timings["gqn"] = (time.perf_counter() - t0) * 1e3
+        if variant in ("gqn_only", "gqn_gdn"):
+            order = torch.argsort(q_g, descending=True)[: cfg.runners_up + 1]
+            keep = order
+        else:
+            good = torch.nonzero(q_g >= cfg.min_quality)[:, 0]
+            keep = (
+                good[torch.argsort(q_g[good], descending=True)][: cfg.keep]
+                if len(good)
+                else torch.argsort(q_g, descending=True)[:1]
+            )
+        t1 = time.perf_counter()
+        gdn_world = None
+        gdn_grasp = None
+        if variant != "gqn_only":
+            t, theta, _ = gdn_outputs(self.models.gdn(patch[keep], geo["to_centre"][keep].float()))
+            gdn_grasp = torch.cat([t, theta[:, None]], 1)
+            gdn_world = features.displacement_in_world(gdn_grasp.double(), geo["yaw"][keep])
+        timings["gdn"] = (time.perf_counter() - t1) * 1e3
+        q_i = None
+        if variant == "full":
+            t2 = time.perf_counter()
+            sub = {k: v[keep] for k, v in geo.items()}
+            assert gdn_grasp is not None
+            q_i = self._iqn(image, pose, sub, gdn_grasp)
+            timings["iqn"] = (time.perf_counter() - t2) * 1e3
+            ranking = torch.argsort(q_i, descending=True)
+        else:
+            ranking = torch.arange(len(keep))  # already by Q_G
+        scored = []
+        for r in ranking[: cfg.runners_up + 1].tolist():
+            i = int(keep[r])
+            disp = None
+            if gdn_world is not None:
+                d = gdn_world[r]
+                disp = Displacement(float(d[0]), float(d[1]), float(d[2]), wrap_angle(float(d[3])))
+            scored.append(Scored(grasps[i], float(q_g[i]), disp, None if q_i is None else float(q_i[r]), i))
+        timings["total"] = (time.perf_counter() - t0) * 1e3
+        return Plan(variant, scored[0], tuple(scored[1:]), len(grasps), len(keep), timings)
+
+
+def config_json(config: PlanConfig) -> str:
+    return json.dumps(asdict(config))
