@@ -148,6 +148,18 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--json", action="store_true", help="print the plan as one JSON object")
     plan.add_argument("--out", help="PNG: the plan and the runners-up on the depth image, with the masks")
 
+    ev = stages.add_parser("evaluate", help="the paper's evaluation on novel parts, every planner variant paired")
+    ev.add_argument("--models", help="a models directory (default: the shipped models)")
+    ev.add_argument("--family", required=True, help="bracket, gear or shape")
+    ev.add_argument("--parts", type=_int, default=500)
+    ev.add_argument("--trials", type=_int, default=200)
+    ev.add_argument("--seed", type=_int, default=0)
+    ev.add_argument("--candidates", type=_int, default=1000)
+    ev.add_argument("--oracle-candidates", type=_int, default=50)
+    ev.add_argument("--out", required=True, help="the report directory")
+    ev.add_argument("--workers", type=_int, default=None)
+    ev.add_argument("--no-progress", action="store_true")
+
     demo = stages.add_parser(
         "demo", help="the main job on its embedded default: parts, fixtures, a grasp and an insertion trial each, pictures"
     )
@@ -492,6 +504,21 @@ def _plan(args: argparse.Namespace) -> None:
     )
 
 
+def _evaluate(args: argparse.Namespace) -> None:
+    from asmgrasp.errors import InputError
+    from asmgrasp.planner.evaluate import EvalConfig, evaluate
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    cfg = EvalConfig(args.family, args.parts, args.trials, args.seed, args.candidates, args.oracle_candidates)
+    m = evaluate(cfg, args.models, Path(args.out), args.workers or 0, not args.no_progress)
+    task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[args.family]
+    for v, r in m["variants"].items():
+        rmse = f"rmse {r['rmse_mm']:.1f} mm {r['rmse_deg']:.1f} deg"
+        print(f"  {v:9s} lift {r['lift_rate']:.3f}  {rmse}  {task} {r[task]:.3f}  (n {r['n']})")
+    print(f"report: {Path(args.out) / 'report.md'}")
+
+
 def _train(args: argparse.Namespace) -> None:
     import json
 
@@ -524,6 +551,7 @@ _COMMANDS = {
     ("collect", "insertions"): _collect,
     ("data", "stats"): _data_stats,
     ("plan", None): _plan,
+    ("evaluate", None): _evaluate,
     ("train", "gqn"): _train,
     ("train", "gdn"): _train,
     ("train", "iqn"): _train,

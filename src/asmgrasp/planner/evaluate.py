@@ -1,0 +1,233 @@
+"""The paper's evaluation (section 4), paired: every planner variant on the same novel parts, poses,
+candidates and noise draws.
+
+Novel parts: part ``i`` of the family under seed ``EVAL_SEED_BASE + S``; training parts come from
+seeds below ``EVAL_SEED_BASE`` (every seed this project's commands accept), so the two sets are
+disjoint whatever S is. Trial ``t`` of part ``i`` uses one trial seed for every variant: the part
+lies at the same pose, the robot's errors are the same draws, and the planners choose from the same
+candidates. The oracle simulates the first ``oracle_candidates`` of those candidates with the true
+displacement and keeps the truly best outcome (lifted first, then the task's measure): an upper
+bound on what any planner could pick from them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from asmgrasp.errors import InputError
+from asmgrasp.planner.cascade import FAMILIES, VARIANTS, PlanConfig, Planner, load_models
+
+EVAL_SEED_BASE = 2**62
+#: The paper's relative improvements of the full cascade over GQN-only (section 4.1).
+PAPER_IMPROVEMENT = {"bracket": -0.21, "gear": -0.375, "shape": -0.357}
+#: Slot clearances (mm) for a shape's precision; no slot: one step beyond the widest.
+SLOT_PRECISION_MM = (12.0, 9.0, 6.0, 4.0, 3.0)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    family: str
+    parts: int = 500
+    trials: int = 200
+    seed: int = 0
+    candidates: int = 1000
+    oracle_candidates: int = 50
+    noise: str = "default"
+    bootstrap: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.family not in FAMILIES:
+            raise InputError(f"unknown family {self.family!r}; expected one of {', '.join(FAMILIES)}")
+        for key in ("parts", "trials", "candidates", "oracle_candidates", "bootstrap"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError(f"--{key.replace('_', '-')} must be a positive integer, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < EVAL_SEED_BASE:
+            raise InputError(f"--seed must be an integer in [0, 2^62), got {self.seed!r}")
+
+
+def trial_seed(cfg: EvalConfig, part: int, trial: int) -> int:
+    return int(
+        np.random.SeedSequence([cfg.seed, 0xE7A1, FAMILIES.index(cfg.family), part, trial]).generate_state(1, np.uint64)[0]
+        >> np.uint64(1)
+    )
+
+
+def _outcome(family: str, r: Any) -> float:
+    """The task's measure, lower is better: bracket error (mm), gear precision (mm), shape precision (mm)."""
+    from asmgrasp.sim.insert import precision_mm
+
+    if not r.inserted:
+        return math.inf
+    if family == "bracket":
+        return float(r.error) * 1e3
+    if family == "gear":
+        return precision_mm(r.best)
+    return SLOT_PRECISION_MM[int(r.best)]
+
+
+def _row(family: str, variant: str, part: int, trial: int, seed: int, grasp: Any, estimate: Any, r: Any) -> dict[str, Any]:
+    pred, true = estimate.as_array(), r.displacement.as_array()
+    return {
+        "variant": variant,
+        "part": part,
+        "trial": trial,
+        "seed": seed,
+        "grasp": grasp.as_array().tolist(),
+        "lifted": bool(r.lifted),
+        "inserted": bool(r.inserted),
+        "err_mm": float(np.linalg.norm(pred[:3] - true[:3]) * 1e3) if r.lifted else None,
+        "err_deg": float(abs(math.degrees(math.remainder(pred[3] - true[3], 2 * math.pi)))) if r.lifted else None,
+        "error_mm": None if r.error is None else float(r.error) * 1e3,
+        "best": r.best,
+        "measure": _outcome(family, r),
+        "near_frame": None,
+        "estimate": pred.tolist(),
+    }
+
+
+def evaluate_part(args: tuple[EvalConfig, str | None, int]) -> list[dict[str, Any]]:
+    """Every trial of eval part ``index``, every variant; rows of outcomes."""
+    import torch
+
+    from asmgrasp.parts import FAMILIES as PART_FAMILIES
+    from asmgrasp.parts import generate_part
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    cfg, models_dir, index = args
+    torch.set_num_threads(1)
+    part = generate_part(PART_FAMILIES[cfg.family], EVAL_SEED_BASE + cfg.seed, index)
+    planner = Planner(load_models(models_dir), part, PlanConfig(candidates=cfg.candidates))
+    sim = InsertionSimulator(part)
+    frame_local = np.asarray(part.insertion_frame.position)
+    rows = []
+    for t in range(cfg.trials):
+        seed = trial_seed(cfg, index, t)
+        pose, depth = sim.observe(seed, cfg.noise)
+        grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
+        frame = pose.apply(frame_local)[:2]
+        for variant in VARIANTS[:-1]:
+            plan = planner.plan(depth, pose, variant, grasps=grasps)
+            g = plan.best.grasp
+            r = sim.insert(g, plan.estimate, seed, cfg.noise)
+            row = _row(cfg.family, variant, index, t, seed, g, plan.estimate, r)
+            where = pose.apply(np.asarray(part.geometric_center) + g.as_array()[:3])[:2]
+            row["near_frame"] = bool(np.hypot(*(where - frame)) < 0.02)
+            rows.append(row)
+        best = None
+        for k, g in enumerate(grasps[: cfg.oracle_candidates]):
+            r = sim.insert(g, "true", seed, cfg.noise)
+            key = (0 if r.lifted else 1, _outcome(cfg.family, r), k)
+            if best is None or key < best[0]:
+                best = (key, g, r)
+        assert best is not None
+        _, g, r = best
+        rows.append(_row(cfg.family, "oracle", index, t, seed, g, r.displacement, r))
+    return rows
+
+
+def _bootstrap(values: np.ndarray, stat: Any, rng: np.random.Generator, count: int) -> list[float]:
+    if not len(values):
+        return [math.nan, math.nan]
+    idx = rng.integers(0, len(values), (count, len(values)))
+    stats = np.array([stat(values[i]) for i in idx])
+    return [float(np.nanpercentile(stats, 2.5)), float(np.nanpercentile(stats, 97.5))]
+
+
+def bootstrap_ci(values: np.ndarray, stat: Any = np.mean, count: int = 1000, seed: int = 0) -> list[float]:
+    """The 95% percentile-bootstrap interval of ``stat`` over ``values``."""
+    return _bootstrap(np.asarray(values, dtype=float), stat, np.random.default_rng(seed), count)
+
+
+def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    rng_seed = cfg.seed
+    out: dict[str, Any] = {"family": cfg.family, "config": asdict(cfg), "variants": {}}
+    task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[cfg.family]
+    for v in VARIANTS:
+        sel = [r for r in rows if r["variant"] == v]
+        lifted = np.array([r["lifted"] for r in sel], float)
+        err_mm = np.array([r["err_mm"] for r in sel if r["err_mm"] is not None], float)
+        err_deg = np.array([r["err_deg"] for r in sel if r["err_deg"] is not None], float)
+        ins = [r for r in sel if r["inserted"]]
+
+        def rms(x: np.ndarray) -> float:
+            return float(np.sqrt(np.mean(x**2))) if len(x) else math.nan
+
+        res: dict[str, Any] = {
+            "n": len(sel),
+            "n_inserted": len(ins),
+            "lift_rate": float(lifted.mean()) if len(sel) else math.nan,
+            "lift_rate_ci": bootstrap_ci(lifted, np.mean, cfg.bootstrap, rng_seed),
+            "rmse_mm": rms(err_mm),
+            "rmse_mm_ci": bootstrap_ci(err_mm, rms, cfg.bootstrap, rng_seed),
+            "rmse_deg": rms(err_deg),
+            "rmse_deg_ci": bootstrap_ci(err_deg, rms, cfg.bootstrap, rng_seed),
+        }
+        if cfg.family == "bracket":
+            e = np.array([r["error_mm"] for r in ins], float)
+            res.update({task: float(e.mean()) if len(e) else math.nan, "error_mm_std": float(e.std()) if len(e) else math.nan})
+            res[f"{task}_ci"] = bootstrap_ci(e, np.mean, cfg.bootstrap, rng_seed)
+        else:
+            from asmgrasp.sim.insert import precision_mm
+
+            b = np.array([r["best"] for r in ins], float)
+            res.update(
+                {
+                    task: float(b.mean()) if len(b) else math.nan,
+                    task.replace("mean", "std"): float(b.std()) if len(b) else math.nan,
+                }
+            )
+            res[f"{task}_ci"] = bootstrap_ci(b, np.mean, cfg.bootstrap, rng_seed)
+            if cfg.family == "gear" and len(b):
+                res["precision_mm"] = precision_mm(float(b.mean()))
+        m = np.array([r["measure"] for r in ins], float)
+        res["measure_mean"] = float(m.mean()) if len(m) else math.nan
+        out["variants"][v] = res
+    full, base, oracle = (out["variants"][k]["measure_mean"] for k in ("full", "gqn_only", "oracle"))
+    out["measure"] = {"bracket": "error (mm)", "gear": "precision (mm)", "shape": "precision: the best slot's clearance (mm)"}[
+        cfg.family
+    ]
+    out["relative_improvement_full_vs_gqn_only"] = (full - base) / base if base and not math.isnan(base) else math.nan
+    out["paper_relative_improvement"] = PAPER_IMPROVEMENT[cfg.family]
+    out["gap_to_oracle"] = full - oracle
+    return out
+
+
+def evaluate(cfg: EvalConfig, models_dir: str | None, out: Path, workers: int = 0, progress: bool = True) -> dict[str, Any]:
+    """Run the evaluation, write ``out/metrics.json``, ``out/trials.jsonl``, ``out/report.md`` and figures."""
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    load_models(models_dir)  # a clear error before any work
+    workers = workers or os.cpu_count() or 1
+    jobs = [(cfg, models_dir, i) for i in range(cfg.parts)]
+    rows: list[dict[str, Any]] = []
+    bar = tqdm(total=len(jobs), unit="part", disable=not progress)
+    if workers == 1:
+        for job in jobs:
+            rows += evaluate_part(job)
+            bar.update(1)
+    else:
+        with mp.get_context("fork").Pool(min(workers, len(jobs))) as pool:
+            for part_rows in pool.imap(evaluate_part, jobs):
+                rows += part_rows
+                bar.update(1)
+    bar.close()
+    metrics = summarise(cfg, rows)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1, default=str))
+    with open(out / "trials.jsonl", "w") as fh:
+        for r in rows:
+            fh.write(json.dumps(r, default=str) + "\n")
+    from asmgrasp.planner.report import write_report
+
+    write_report(out, metrics, rows, models_dir)
+    return metrics

@@ -1,0 +1,156 @@
+"""The evaluation report: report.md, figures in the style of the paper's Figs. 6-7, and a gallery
+of example trials in the style of its Fig. 8."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from asmgrasp.planner.cascade import VARIANTS
+
+COLOURS = {"random": "#999999", "gqn_only": "#fdae61", "gqn_gdn": "#abd9e9", "full": "#2c7bb6", "oracle": "#1a9641"}
+
+
+def _bars(ax: Any, metrics: dict[str, Any], key: str, label: str) -> None:
+    vals = [metrics["variants"][v].get(key, math.nan) for v in VARIANTS]
+    cis = [metrics["variants"][v].get(f"{key}_ci", [math.nan, math.nan]) for v in VARIANTS]
+    err = np.array(
+        [[max(0.0, v - c[0]), max(0.0, c[1] - v)] if not math.isnan(v) else [0, 0] for v, c in zip(vals, cis, strict=True)]
+    ).T
+    ax.bar(
+        range(len(VARIANTS)),
+        [0 if math.isnan(v) else v for v in vals],
+        yerr=np.nan_to_num(err),
+        color=[COLOURS[v] for v in VARIANTS],
+        capsize=3,
+    )
+    ax.set_xticks(range(len(VARIANTS)), VARIANTS, rotation=30, fontsize=7)
+    ax.set_ylabel(label, fontsize=8)
+
+
+def figures(out: Path, metrics: dict[str, Any], models_dir: str | None) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from asmgrasp.parts.render import save_figure
+
+    family = metrics["family"]
+    task = {
+        "bracket": ("error_mm_mean", "bracket error (mm)"),
+        "gear": ("best_peg_mean", "best peg"),
+        "shape": ("best_slot_mean", "best slot"),
+    }[family]
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.3), dpi=110)
+    _bars(axes[0], metrics, "lift_rate", "lift success rate")
+    _bars(axes[1], metrics, "rmse_mm", "displacement RMSE (mm)")
+    _bars(axes[2], metrics, "rmse_deg", "displacement RMSE (deg)")
+    _bars(axes[3], metrics, task[0], task[1])
+    fig.suptitle(f"{family}s: {metrics['variants']['full']['n']} paired trials per variant (95% bootstrap intervals)", fontsize=9)
+    fig.tight_layout()
+    paths = [save_figure(fig, out / "variants.png")]
+    if models_dir is not None:
+        curves = {}
+        for mode, name in (("curriculum", f"iqn_{family}"), ("direct", f"iqn_{family}_direct")):
+            f = Path(models_dir) / name / "metrics.json"
+            if f.is_file():
+                curves[mode] = json.loads(f.read_text()).get("curve", [])
+        if curves:
+            fig, ax = plt.subplots(figsize=(4.8, 3.2), dpi=110)
+            for mode, c in curves.items():
+                ax.plot(range(1, len(c) + 1), c, marker="o", markersize=3, label=mode)
+            ax.set_xlabel("epoch")
+            ax.set_ylabel("validation accuracy, final threshold")
+            ax.set_title(f"IQN ({family}): curriculum and direct", fontsize=9)
+            ax.legend(fontsize=7)
+            paths.append(save_figure(fig, out / "iqn_curves.png"))
+    return paths
+
+
+def gallery(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]]) -> list[tuple[str, Path]]:
+    """Fig. 8's kinds of example: a good grasp, a displacement misprediction, a grasp too close to
+    the insertion frame; each re-simulated from its row for the pictures."""
+    from asmgrasp.parts import FAMILIES, generate_part
+    from asmgrasp.planner.evaluate import EVAL_SEED_BASE
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.sim.render import insertion_picture
+    from asmgrasp.types import Displacement, Grasp, wrap_angle
+
+    cfg = metrics["config"]
+    full = [r for r in rows if r["variant"] == "full" and r["inserted"]]
+    lifted = [r for r in rows if r["variant"] == "full" and r["lifted"] and r["err_mm"] is not None]
+    near = [r for r in rows if r["near_frame"] and r["inserted"] and r["variant"] in ("gqn_only", "gqn_gdn", "random")]
+    picks = []
+    if full:
+        picks.append(("a good grasp (full cascade)", min(full, key=lambda r: r["measure"])))
+    if lifted:
+        picks.append(("a displacement misprediction (full cascade)", max(lifted, key=lambda r: r["err_mm"])))
+    if near:
+        picks.append(("a grasp within 2 cm of the insertion frame", max(near, key=lambda r: r["measure"])))
+    out_paths = []
+    for k, (title, r) in enumerate(picks):
+        part = generate_part(FAMILIES[cfg["family"]], EVAL_SEED_BASE + cfg["seed"], r["part"])
+        sim = InsertionSimulator(part)
+        e = r["estimate"]
+        est = Displacement(e[0], e[1], e[2], wrap_angle(e[3]))
+        res = sim.insert(Grasp.wrapped(*r["grasp"]), est, r["seed"], cfg["noise"])
+        out_paths.append(
+            (
+                f"{title}: {r['variant']}, part {r['part']}, trial {r['trial']}",
+                insertion_picture(part, res, sim.fixture, out / f"example_{k}.png"),
+            )
+        )
+    return out_paths
+
+
+def _fmt(v: Any, ci: Any = None, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    text = f"{v:.{digits}f}"
+    if ci and not any(math.isnan(c) for c in ci):
+        text += f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+    return text
+
+
+def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]], models_dir: str | None) -> Path:
+    family = metrics["family"]
+    task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[family]
+    figs = figures(out, metrics, models_dir)
+    examples = gallery(out, metrics, rows)
+    c = metrics["config"]
+    lines = [
+        f"# Evaluation: {family}s",
+        "",
+        f"{c['parts']} novel parts x {c['trials']} trials, seed {c['seed']}, noise `{c['noise']}`, {c['candidates']} candidates "
+        f"(oracle: the first {c['oracle_candidates']}), models `{models_dir or 'shipped'}`. Every variant saw the same parts, "
+        "poses, candidates and noise draws. Intervals: 95% bootstrap over trials.",
+        "",
+        f"| variant | n | lift rate | RMSE (mm) | RMSE (deg) | {task} | inserted |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for v in VARIANTS:
+        m = metrics["variants"][v]
+        lines.append(
+            f"| {v} | {m['n']} | {_fmt(m['lift_rate'], m['lift_rate_ci'])} | {_fmt(m['rmse_mm'], m['rmse_mm_ci'], 1)} | "
+            f"{_fmt(m['rmse_deg'], m['rmse_deg_ci'], 1)} | {_fmt(m[task], m[task + '_ci'], 2)} | {m['n_inserted']} |"
+        )
+    rel = metrics["relative_improvement_full_vs_gqn_only"]
+    lines += [
+        "",
+        f"Measure for the comparison: {metrics['measure']}, lower is better. Full cascade against GQN-only: "
+        f"{_fmt(100 * rel, None, 1)}% (the paper: {100 * metrics['paper_relative_improvement']:.1f}%). "
+        f"Gap to the oracle: {_fmt(metrics['gap_to_oracle'], None, 2)}.",
+        "",
+    ]
+    lines += [f"![{p.stem}]({p.name})" for p in figs]
+    lines += ["", "## Examples (as in the paper's Fig. 8)", ""]
+    for title, p in examples:
+        lines += [f"{title}", "", f"![{p.stem}]({p.name})", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
