@@ -160,6 +160,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--workers", type=_int, default=None)
     ev.add_argument("--no-progress", action="store_true")
 
+    rep = stages.add_parser("reproduce", help="generate, collect, train, collect, train, evaluate, report: one command")
+    rep.add_argument("--scale", required=True, help="tiny (minutes), small (about an hour) or paper")
+    rep.add_argument("--out", required=True, help="the run directory (run again to resume)")
+    rep.add_argument("--seed", type=_int, default=0)
+    rep.add_argument("--workers", type=_int, default=None)
+    rep.add_argument("--no-progress", action="store_true")
+
     demo = stages.add_parser(
         "demo", help="the main job on its embedded default: parts, fixtures, a grasp and an insertion trial each, pictures"
     )
@@ -519,6 +526,12 @@ def _evaluate(args: argparse.Namespace) -> None:
     print(f"report: {Path(args.out) / 'report.md'}")
 
 
+def _reproduce(args: argparse.Namespace) -> None:
+    from asmgrasp.planner.reproduce import reproduce
+
+    reproduce(args.scale, Path(args.out), args.seed, args.workers or 0, not args.no_progress)
+
+
 def _train(args: argparse.Namespace) -> None:
     import json
 
@@ -552,6 +565,7 @@ _COMMANDS = {
     ("data", "stats"): _data_stats,
     ("plan", None): _plan,
     ("evaluate", None): _evaluate,
+    ("reproduce", None): _reproduce,
     ("train", "gqn"): _train,
     ("train", "gdn"): _train,
     ("train", "iqn"): _train,

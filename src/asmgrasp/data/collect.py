@@ -468,6 +468,14 @@ def _init_worker() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
+def pool_context() -> Any:
+    """Fork (fast) unless PyTorch is loaded here: a forked child of a process that has run torch's
+    thread pool can hang in its first parallel operation, so then workers are spawned."""
+    import multiprocessing as mp
+
+    return mp.get_context("spawn" if "torch" in sys.modules else "fork")
+
+
 def _die_with_parent() -> None:
     """On Linux, have the kernel kill this worker when the parent dies (even by SIGKILL), so that no
     orphan goes on writing a unit that the resumed collection writes too."""
@@ -483,9 +491,7 @@ def _run_local(path: str, todo: list[int], workers: int, address: str | None) ->
         for u in todo:
             yield run_unit(path, u)
         return
-    import multiprocessing as mp
-
-    with mp.get_context("fork").Pool(min(workers, len(todo)), initializer=_init_worker) as pool:
+    with pool_context().Pool(min(workers, len(todo)), initializer=_init_worker) as pool:
         yield from pool.imap_unordered(_run_unit_args, [(path, u) for u in todo], chunksize=1)
 
 

@@ -202,8 +202,6 @@ def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def evaluate(cfg: EvalConfig, models_dir: str | None, out: Path, workers: int = 0, progress: bool = True) -> dict[str, Any]:
     """Run the evaluation, write ``out/metrics.json``, ``out/trials.jsonl``, ``out/report.md`` and figures."""
-    import multiprocessing as mp
-
     from tqdm import tqdm
 
     load_models(models_dir)  # a clear error before any work
@@ -216,7 +214,9 @@ def evaluate(cfg: EvalConfig, models_dir: str | None, out: Path, workers: int = 
             rows += evaluate_part(job)
             bar.update(1)
     else:
-        with mp.get_context("fork").Pool(min(workers, len(jobs))) as pool:
+        from asmgrasp.data.collect import pool_context
+
+        with pool_context().Pool(min(workers, len(jobs))) as pool:
             for part_rows in pool.imap(evaluate_part, jobs):
                 rows += part_rows
                 bar.update(1)

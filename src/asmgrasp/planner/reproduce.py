@@ -1,0 +1,174 @@
+"""One-command reproduction: generate -> collect grasps -> train GQN -> train GDN from GQN -> collect
+insertions corrected by that GDN -> train the IQNs (curriculum and direct) -> evaluate -> report.
+
+Every step is resumable and skipped when done (a dataset is complete, a model directory holds its
+metrics, an evaluation its report), so running the same command again continues a stopped run.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from asmgrasp.errors import InputError
+
+
+@dataclass(frozen=True)
+class Scale:
+    parts: int  # per family, grasp dataset
+    trials: int  # grasp trials per part
+    insertion_parts: int
+    insertions: int  # insertion records per part
+    epochs: int
+    eval_parts: int
+    eval_trials: int
+    candidates: int
+    oracle_candidates: int
+    split: tuple[float, float, float] = (0.8, 0.1, 0.1)
+
+
+SCALES = {
+    # minutes here: what make demo runs
+    "tiny": Scale(16, 20, 16, 4, 4, 2, 2, 200, 8, split=(0.5, 0.25, 0.25)),
+    # about an hour here
+    "small": Scale(150, 35, 150, 10, 30, 30, 5, 1000, 30),
+    # the paper's sizes: 5,000 parts per family, 525,000 grasp trials, ~200,000 insertions, 500 test parts
+    "paper": Scale(5000, 35, 5000, 13, 30, 500, 200, 1000, 50),
+}
+FAMILIES = ("bracket", "gear", "shape")
+
+
+def reproduce(scale: str, out: Path, seed: int = 0, workers: int = 0, progress: bool = True, log: Any = print) -> Path:
+    from asmgrasp.data.collect import CollectSpec, collect
+    from asmgrasp.data.store import Dataset
+    from asmgrasp.models.train import TrainConfig, train
+    from asmgrasp.planner.evaluate import EvalConfig, evaluate
+
+    if scale not in SCALES:
+        raise InputError(f"--scale must be one of {', '.join(SCALES)}, got {scale!r}")
+    s = SCALES[scale]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    models = out / "models"
+    t0 = time.perf_counter()
+
+    def step(name: str, done: bool, run: Any) -> None:
+        if done:
+            log(f"[{time.perf_counter() - t0:7.1f} s] {name}: done already")
+            return
+        log(f"[{time.perf_counter() - t0:7.1f} s] {name} ...")
+        run()
+
+    grasps = CollectSpec("grasps", seed, s.trials, tuple((f, s.parts) for f in FAMILIES), split=s.split)
+    step(
+        "collect grasps", _complete(out / "grasps"), lambda: collect(grasps, out / "grasps", workers, progress=progress, warn=log)
+    )
+    cfg = TrainConfig(epochs=s.epochs, seed=seed)
+    step(
+        "train GQN", _trained(models / "gqn"), lambda: train("gqn", out / "grasps", models / "gqn", config=cfg, progress=progress)
+    )
+    step(
+        "train GDN (from GQN)",
+        _trained(models / "gdn"),
+        lambda: train("gdn", out / "grasps", models / "gdn", init=models / "gqn", config=cfg, progress=progress),
+    )
+    inserts = CollectSpec(
+        "insertions",
+        seed,
+        s.insertions,
+        tuple((f, s.insertion_parts) for f in FAMILIES),
+        split=s.split,
+        estimate=str(models / "gdn"),
+    )
+    step(
+        "collect insertions (corrected by GDN)",
+        _complete(out / "insertions"),
+        lambda: collect(inserts, out / "insertions", workers, progress=progress, warn=log),
+    )
+    for family in FAMILIES:
+        for mode, name in (("curriculum", f"iqn_{family}"), ("direct", f"iqn_{family}_direct")):
+            mcfg = TrainConfig(epochs=s.epochs, seed=seed, mode=mode)
+            step(
+                f"train IQN {family} ({mode})",
+                _trained(models / name),
+                lambda mcfg=mcfg, name=name, family=family: train(
+                    "iqn", out / "insertions", models / name, family, models / "gqn", mcfg, progress=progress
+                ),
+            )
+    results = {}
+    for family in FAMILIES:
+        ecfg = EvalConfig(family, s.eval_parts, s.eval_trials, seed, s.candidates, s.oracle_candidates)
+        target = out / "eval" / family
+        step(
+            f"evaluate {family}s",
+            (target / "report.md").is_file(),
+            lambda ecfg=ecfg, target=target: evaluate(ecfg, str(models), target, workers, progress),
+        )
+        results[family] = json.loads((target / "metrics.json").read_text())
+    report = _summary(out, scale, s, results, Dataset(out / "grasps"), Dataset(out / "insertions"))
+    log(f"[{time.perf_counter() - t0:7.1f} s] report: {report}")
+    return report
+
+
+def _complete(path: Path) -> bool:
+    from asmgrasp.data.store import Dataset
+
+    try:
+        return Dataset(path).complete
+    except InputError:
+        return False
+
+
+def _trained(path: Path) -> bool:
+    return (path / "metrics.json").is_file() and (path / "model.safetensors").is_file()
+
+
+def _summary(out: Path, scale: str, s: Scale, results: dict[str, Any], grasps: Any, inserts: Any) -> Path:
+    models = out / "models"
+    lines = [
+        f"# Reproduction ({scale})",
+        "",
+        f"Scale: {json.dumps(asdict(s))}. Grasp dataset: {len(grasps)} records; insertion dataset: "
+        f"{int(inserts.field('used').sum())} records (corrected by the run's GDN).",
+        "",
+        "## Networks (held-out parts)",
+        "",
+    ]
+    for name in ("gqn", "gdn", *[f"iqn_{f}{m}" for f in FAMILIES for m in ("", "_direct")]):
+        f = models / name / "metrics.json"
+        if f.is_file():
+            m = json.loads(f.read_text())
+            keep = {
+                k: round(v, 4) if isinstance(v, float) else v
+                for k, v in m.items()
+                if k in ("n", "accuracy", "auc", "prior_accuracy", "rmse_mm", "rmse_deg", "zero_rmse_mm", "zero_rmse_deg")
+            }
+            lines.append(f"- `{name}`: {json.dumps(keep)}")
+    lines += ["", "## Planner variants (paired, 95% bootstrap intervals in each family's report)", ""]
+    lines += ["| family | variant | n | lift rate | RMSE mm | RMSE deg | task metric |", "|---|---|---|---|---|---|---|"]
+    for family, m in results.items():
+        task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[family]
+        for v, r in m["variants"].items():
+            cells = [
+                family,
+                v,
+                str(r["n"]),
+                f"{r['lift_rate']:.3f}",
+                f"{r['rmse_mm']:.1f}",
+                f"{r['rmse_deg']:.1f}",
+                f"{task} {r[task]:.3f}",
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "## Full cascade against GQN-only (relative change of the error measure; the paper's beside it)", ""]
+    for family, m in results.items():
+        rel = m["relative_improvement_full_vs_gqn_only"]
+        lines.append(
+            f"- {family}: {100 * rel:+.1f}% ({m['measure']}); the paper {100 * m['paper_relative_improvement']:+.1f}%; "
+            f"gap to the oracle {m['gap_to_oracle']:.2f} -> [report](eval/{family}/report.md)"
+        )
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
