@@ -197,3 +197,11 @@ def test_ddp_under_torchrun_needs_no_code_changes(tmp_path: Path) -> None:
     assert r.stdout.count("gqn ->") == 1  # one report: rank 0's
     net = load_model(tmp_path / "m")
     assert net.config.kind == "gqn"
+
+
+def test_the_curriculum_reaches_the_final_threshold_within_any_budget(tmp_path: Path) -> None:
+    tr, va, te = (_synthetic("iqn", n, s) for n, s in ((300, 0), (100, 1), (100, 2)))
+    cfg = TrainConfig(epochs=8, batch=64, patience=8, stage_patience=100, mode="curriculum")  # never "converges"
+    m = fit("iqn", "gear", tr, va, te, tmp_path / "cur", cfg)
+    assert m["history"][-1]["stage"] == len(THRESHOLDS["gear"]) - 1
+    assert (tmp_path / "cur" / "best" / "model.safetensors").is_file()  # a model of the final stage was kept

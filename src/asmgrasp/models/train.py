@@ -444,6 +444,8 @@ def fit(
 
         writer = SummaryWriter(str(out / "tb"))
     last_stage = net.config.outputs - 1 if kind == "iqn" and cfg.mode == "curriculum" else 0
+    # no stage may take more than its share, so that the final threshold always gets trained
+    stage_budget = max(1, cfg.epochs // (last_stage + 2))
     n = len(train_ex)
     bar = tqdm(total=cfg.epochs, initial=state["epoch"], unit="epoch", disable=not progress or rank != 0)
     while state["epoch"] < cfg.epochs:
@@ -492,9 +494,10 @@ def fit(
                     net.to(dev)
             else:
                 state["since_best"] += 1
-        elif state["since_stage"] >= cfg.stage_patience:
+        elif state["since_stage"] >= cfg.stage_patience or state.get("in_stage", 0) + 1 >= stage_budget:
             state["stage"] += 1
-            state["stage_best"], state["since_stage"] = math.inf, 0
+            state["stage_best"], state["since_stage"], state["in_stage"] = math.inf, 0, -1
+        state["in_stage"] = state.get("in_stage", 0) + 1
         if rank == 0:
             _save_checkpoint(net, opt, out, state)
             if writer is not None:
