@@ -1,0 +1,58 @@
+"""Planning latency of the full cascade at N = 1000 candidates, with the shipped models.
+
+For ``--plans`` plans (parts of all three families, generated under the evaluation seeds, each
+seen as a trial places it): the time from the depth image and pose to the chosen grasp (sampling
+the candidates, patch extraction, GQN on all, GDN and IQN on GQN's survivors), one thread pool of
+this process. Dex-Net 2.0's GQ-CNN planner takes about 0.8 s per grasp; the target here is under
+50 ms. Prints, last, one JSON line with ``p50_ms``, ``p95_ms``, ``mean_ms`` and ``vs_dexnet``
+(p50 over 800 ms). Run: ``.venv/bin/python benchmarks/plan_latency.py [--plans 60]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    from asmgrasp.parts import FAMILIES, generate_part
+    from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
+    from asmgrasp.planner.evaluate import EVAL_SEED_BASE
+    from asmgrasp.sim.trial import GraspSimulator
+
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--plans", type=int, default=60)
+    parser.add_argument("--candidates", type=int, default=1000)
+    args = parser.parse_args()
+    models = load_models()
+    times = []
+    scenes = []
+    for k in range(6):
+        family = ("bracket", "gear", "shape")[k % 3]
+        part = generate_part(FAMILIES[family], EVAL_SEED_BASE + 99, k)
+        pose, depth = GraspSimulator(part).observe(k)
+        scenes.append((Planner(models, part, PlanConfig(candidates=args.candidates)), pose, depth))
+    for planner, pose, depth in scenes:  # warm-up
+        planner.plan(depth, pose, "full", np.random.default_rng(0))
+    for i in range(args.plans):
+        planner, pose, depth = scenes[i % len(scenes)]
+        t0 = time.perf_counter()
+        planner.plan(depth, pose, "full", np.random.default_rng(i))
+        times.append((time.perf_counter() - t0) * 1e3)
+    t = np.array(times)
+    result = {
+        "plans": len(t),
+        "candidates": args.candidates,
+        "p50_ms": round(float(np.percentile(t, 50)), 2),
+        "p95_ms": round(float(np.percentile(t, 95)), 2),
+        "mean_ms": round(float(t.mean()), 2),
+        "vs_dexnet": round(float(np.percentile(t, 50)) / 800.0, 4),
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

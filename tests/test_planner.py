@@ -1,0 +1,129 @@
+"""The cascade planner, its variants, the paired evaluation, the bootstrap, reproduction."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from asmgrasp.parts import FAMILIES, generate_part, write_part
+from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
+from asmgrasp.planner.evaluate import EVAL_SEED_BASE, EvalConfig, bootstrap_ci, evaluate_part
+from asmgrasp.sim.trial import GraspSimulator
+from asmgrasp.types import Grasp
+
+
+def _scene(family: str, index: int = 0, seed: int = 1) -> tuple[Planner, object, np.ndarray, object]:
+    part = generate_part(FAMILIES[family], EVAL_SEED_BASE + 5, index)
+    pose, depth = GraspSimulator(part).observe(seed)
+    return Planner(load_models(), part, PlanConfig(candidates=300, keep=40)), pose, depth, part
+
+
+def test_observe_is_what_the_trial_sees() -> None:
+    part = generate_part(FAMILIES["bracket"], 3, 1)
+    sim = GraspSimulator(part)
+    pose, depth = sim.observe(11)
+    r = sim.run(Grasp(0.0, 0.0, 0.0, 0.3), 11)
+    assert pose.to_json() == r.part_pose.to_json() and np.array_equal(depth, r.depth)
+
+
+def test_the_funnel_feeds_each_stage_only_the_last_ones_survivors() -> None:
+    planner, pose, depth, _ = _scene("gear")
+    seen: dict[str, list[int]] = {"gqn": [], "gdn": [], "iqn": []}
+    models = planner.models
+    for name, net in (("gqn", models.gqn), ("gdn", models.gdn), ("iqn", models.iqn["gear"])):
+        net.register_forward_hook(lambda _m, inputs, _out, name=name: seen[name].append(len(inputs[0])))
+    plan = planner.plan(depth, pose, "full", np.random.default_rng(0))
+    assert seen["gqn"] == [300]
+    assert seen["gdn"] == [plan.survivors] and seen["iqn"] == [plan.survivors]
+    assert 1 <= plan.survivors <= 40
+    scores = planner.score(depth, pose, planner.candidates(np.random.default_rng(0)), stages=1)["q_g"]
+    survivors = {s.index for s in (plan.best, *plan.runners_up)}
+    threshold = torch.sort(scores, descending=True).values[plan.survivors - 1]
+    assert all(scores[i] >= threshold for i in survivors)  # only GQN's best reach IQN
+    assert plan.best.insertion is not None and all(plan.best.insertion >= r.insertion for r in plan.runners_up)
+
+
+def test_variants_differ_only_where_they_should() -> None:
+    planner, pose, depth, _ = _scene("bracket", 1)
+    grasps = planner.candidates(np.random.default_rng(3))
+    plans = {v: planner.plan(depth, pose, v, grasps=grasps) for v in ("random", "gqn_only", "gqn_gdn", "full")}
+    assert plans["random"].best.grasp == grasps[0] and plans["random"].estimate.as_array().tolist() == [0.0] * 4
+    assert plans["gqn_only"].best.grasp == plans["gqn_gdn"].best.grasp  # both take the best Q_G
+    assert plans["gqn_only"].estimate.as_array().tolist() == [0.0] * 4
+    assert plans["gqn_gdn"].estimate.as_array().tolist() != [0.0] * 4  # corrected by GDN
+    assert plans["full"].best.quality >= planner.config.min_quality or plans["full"].survivors == 1
+    q = planner.score(depth, pose, grasps, stages=1)["q_g"]
+    assert plans["gqn_only"].best.index == int(torch.argmax(q))
+
+
+def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
+    cfg = EvalConfig("shape", parts=1, trials=2, seed=4, candidates=60, oracle_candidates=6, bootstrap=50)
+    rows = evaluate_part((cfg, None, 0))
+    for t in range(2):
+        trial = [r for r in rows if r["trial"] == t]
+        assert {r["variant"] for r in trial} == {"random", "gqn_only", "gqn_gdn", "full", "oracle"}
+        assert len({r["seed"] for r in trial}) == 1  # the same pose and noise draws for every variant
+        rnd, orc = next(r for r in trial if r["variant"] == "random"), next(r for r in trial if r["variant"] == "oracle")
+        assert (not orc["lifted"], orc["measure"]) <= (not rnd["lifted"], rnd["measure"])
+    again = evaluate_part((cfg, None, 0))
+    assert json.dumps(rows, default=str) == json.dumps(again, default=str)  # reproducible
+
+
+def test_bootstrap_covers_a_known_mean() -> None:
+    values = np.random.default_rng(0).normal(0.0, 1.0, 400)
+    lo, hi = bootstrap_ci(values, np.mean, 2000, 1)
+    assert lo < 0.0 < hi
+    assert 0.15 < hi - lo < 0.25  # about 2 x 1.96 / sqrt(400)
+
+
+def test_plan_cli(tmp_path: Path) -> None:
+    path = write_part(generate_part(FAMILIES["gear"], 3, 0), tmp_path)
+    cmd = [sys.executable, "-m", "asmgrasp", "plan", "--part", str(path), "--family", "gear"]
+    r = subprocess.run([*cmd, "--json", "--out", str(tmp_path / "plan.png")], capture_output=True, text=True, check=True)
+    plan = json.loads(r.stdout)
+    assert len(plan["grasp"]) == 4 and len(plan["predicted_displacement"]) == 4
+    assert 0.0 <= plan["scores"]["q_g"] <= 1.0 and 0.0 <= plan["scores"]["q_i"] <= 1.0
+    assert len(plan["runners_up"]) == 5 and (tmp_path / "plan.png").stat().st_size > 10_000
+    bad = subprocess.run(
+        [sys.executable, "-m", "asmgrasp", "plan", "--part", str(path), "--family", "bracket"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "does not match" in bad.stderr
+
+
+def test_reproduce_tiny_end_to_end(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "asmgrasp", "reproduce", "--scale", "tiny", "--out", str(tmp_path / "run"), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    run = tmp_path / "run"
+    assert (run / "report.md").is_file()
+    for family in ("bracket", "gear", "shape"):
+        m = json.loads((run / "eval" / family / "metrics.json").read_text())
+        for v, res in m["variants"].items():
+            assert 0.0 <= res["lift_rate"] <= 1.0, (family, v)
+            lo, hi = res["lift_rate_ci"]
+            assert 0.0 <= lo <= res["lift_rate"] <= hi <= 1.0
+        rows = [json.loads(line) for line in (run / "eval" / family / "trials.jsonl").read_text().splitlines()]
+        for key in {(r["part"], r["trial"]) for r in rows}:
+            rnd = next(r for r in rows if (r["part"], r["trial"]) == key and r["variant"] == "random")
+            orc = next(r for r in rows if (r["part"], r["trial"]) == key and r["variant"] == "oracle")
+            assert (not orc["lifted"], float(orc["measure"])) <= (not rnd["lifted"], float(rnd["measure"]))
+        assert (run / "eval" / family / "variants.png").is_file()
+    # run again: every step is done already
+    again = subprocess.run(
+        [sys.executable, "-m", "asmgrasp", "reproduce", "--scale", "tiny", "--out", str(run), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert again.returncode == 0 and again.stdout.count("done already") >= 10
+    assert not math.isnan(json.loads((run / "eval" / "gear" / "metrics.json").read_text())["variants"]["oracle"]["lift_rate"])
