@@ -252,6 +252,10 @@ def _demo(args: argparse.Namespace) -> None:
     made = [fx.peg_board(), fx.corners(), fx.slots(shape)]
     print(f"fixtures picture: {fixtures_sheet(made, root / 'fixtures.png')}")
     _demo_trials(root, args.count)
+    from asmgrasp.planner.reproduce import reproduce
+
+    print("the whole pipeline at its tiny scale (asmgrasp reproduce --scale tiny):")
+    reproduce("tiny", root / "reproduce", args.seed, 0, False)
 
 
 def _demo_trials(root: Path, count: int) -> None:
