@@ -127,3 +127,27 @@ def test_reproduce_tiny_end_to_end(tmp_path: Path) -> None:
     )
     assert again.returncode == 0 and again.stdout.count("done already") >= 10
     assert not math.isnan(json.loads((run / "eval" / "gear" / "metrics.json").read_text())["variants"]["oracle"]["lift_rate"])
+
+
+def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() -> None:
+    from asmgrasp.planner.evaluate import _estimated, _executed
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    part = generate_part(FAMILIES["gear"], EVAL_SEED_BASE + 5, 0)
+    sim = InsertionSimulator(part)
+    pose, depth = sim.observe(3)
+    est, est_depth = _estimated(sim, part, pose, 3)
+    shift = np.hypot(est.position[0] - pose.position[0], est.position[1] - pose.position[1])
+    assert 0 < shift <= 0.005 + 1e-12 and abs(math.remainder(est.yaw - pose.yaw, 2 * math.pi)) <= math.radians(5) + 1e-9
+    assert not np.array_equal(depth, est_depth)
+    g = Grasp(0.01, -0.005, 0.002, 0.4)
+    same = _executed(part, g, pose, pose)
+    assert same == g
+    moved = _executed(part, g, est, pose)  # the same grasp in the world, seen from the true part
+    centre = np.asarray(part.geometric_center)
+    a = est.apply(centre + g.as_array()[:3])
+    b = pose.apply(centre + moved.as_array()[:3])
+    assert np.allclose(a, b, atol=1e-9)
+    cfg = EvalConfig("gear", parts=1, trials=1, seed=2, candidates=40, oracle_candidates=3, bootstrap=20, pose_error=True)
+    rows = evaluate_part((cfg, None, 0))
+    assert {r["variant"] for r in rows} == {"random", "gqn_only", "gqn_gdn", "full", "oracle"}

@@ -157,6 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--candidates", type=_int, default=1000)
     ev.add_argument("--oracle-candidates", type=_int, default=50)
     ev.add_argument("--out", required=True, help="the report directory")
+    ev.add_argument("--pose-error", action="store_true", help="plan on a pose estimate within 5 mm / 5 deg (the paper's robot)")
     ev.add_argument("--workers", type=_int, default=None)
     ev.add_argument("--no-progress", action="store_true")
 
@@ -521,7 +522,9 @@ def _evaluate(args: argparse.Namespace) -> None:
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
-    cfg = EvalConfig(args.family, args.parts, args.trials, args.seed, args.candidates, args.oracle_candidates)
+    cfg = EvalConfig(
+        args.family, args.parts, args.trials, args.seed, args.candidates, args.oracle_candidates, pose_error=args.pose_error
+    )
     m = evaluate(cfg, args.models, Path(args.out), args.workers or 0, not args.no_progress)
     task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[args.family]
     for v, r in m["variants"].items():

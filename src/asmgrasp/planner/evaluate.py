@@ -41,6 +41,7 @@ class EvalConfig:
     oracle_candidates: int = 50
     noise: str = "default"
     bootstrap: int = 1000
+    pose_error: bool = False  # the paper's real-robot pipeline: plan on a pose estimate within 5 mm / 5 deg
 
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:
@@ -113,10 +114,11 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int]) -> list[dict[str, An
         pose, depth = sim.observe(seed, cfg.noise)
         grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
         frame = pose.apply(frame_local)[:2]
+        seen_pose, seen_depth = (pose, depth) if not cfg.pose_error else _estimated(sim, part, pose, seed)
         for variant in VARIANTS[:-1]:
-            plan = planner.plan(depth, pose, variant, grasps=grasps)
-            g = plan.best.grasp
-            r = sim.insert(g, plan.estimate, seed, cfg.noise)
+            plan = planner.plan(seen_depth, seen_pose, variant, grasps=grasps)
+            g = _executed(part, plan.best.grasp, seen_pose, pose)
+            r = sim.insert(g, plan.estimate, seed, cfg.noise, belief=seen_pose if cfg.pose_error else None)
             row = _row(cfg.family, variant, index, t, seed, g, plan.estimate, r)
             where = pose.apply(np.asarray(part.geometric_center) + g.as_array()[:3])[:2]
             row["near_frame"] = bool(np.hypot(*(where - frame)) < 0.02)
@@ -131,6 +133,48 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int]) -> list[dict[str, An
         _, g, r = best
         rows.append(_row(cfg.family, "oracle", index, t, seed, g, r.displacement, r))
     return rows
+
+
+#: The pose estimator of the paper's real-robot pipeline: within this translation (m) and yaw (rad).
+POSE_ERROR = (0.005, np.radians(5.0))
+
+
+def _estimated(sim: Any, part: Any, pose: Any, seed: int) -> tuple[Any, np.ndarray]:
+    """A pose estimate within POSE_ERROR of ``pose`` (drawn from the trial's seed) and the depth
+    image rendered from it, as the paper's robot rendered its image from the estimated pose."""
+    from asmgrasp.sim.depth import PlaneDepthCamera
+    from asmgrasp.types import Pose
+
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x90E5]))
+    r, a = POSE_ERROR[0] * math.sqrt(rng.random()), rng.uniform(0, 2 * math.pi)
+    dyaw = rng.uniform(-POSE_ERROR[1], POSE_ERROR[1])
+    q = np.asarray(pose.quaternion)
+    turn = np.array([math.cos(dyaw / 2), 0.0, 0.0, math.sin(dyaw / 2)])
+    w1, x1, y1, z1 = turn
+    w2, x2, y2, z2 = q
+    quat = (
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    )
+    position = (pose.position[0] + r * math.cos(a), pose.position[1] + r * math.sin(a), pose.position[2])
+    est = Pose(position, (float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])))
+    camera = sim.camera if isinstance(sim.camera, PlaneDepthCamera) else PlaneDepthCamera(part.pieces, sim.config.depth)
+    centre = est.apply(np.asarray(part.geometric_center))[:2]
+    return est, camera.render(est, centre)
+
+
+def _executed(part: Any, grasp: Any, seen: Any, true: Any) -> Any:
+    """The grasp the robot executes on the true part when it planned ``grasp`` on the part at ``seen``."""
+    from asmgrasp.types import Grasp
+
+    if seen is true:
+        return grasp
+    centre = np.asarray(part.geometric_center)
+    world = seen.apply(centre + grasp.as_array()[:3])
+    local = true.rotation_matrix().T @ (world - np.asarray(true.position)) - centre
+    return Grasp.wrapped(float(local[0]), float(local[1]), float(local[2]), seen.yaw + grasp.gtheta - true.yaw)
 
 
 def _bootstrap(values: np.ndarray, stat: Any, rng: np.random.Generator, count: int) -> list[float]:

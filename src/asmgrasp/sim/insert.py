@@ -269,6 +269,7 @@ class InsertionSimulator(GraspSimulator):
         self._fixture_top = float(max(p.z1 for p in self.fixture.pieces)) + sc.FIXTURE_ORIGIN[2] if self.fixture else 0.0
         self._hit = False
         self._crashed = False
+        self._belief: Pose | None = None
         self._xy_range = self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]].copy()
 
     # --- the trial --------------------------------------------------------------------------------
@@ -279,8 +280,10 @@ class InsertionSimulator(GraspSimulator):
         estimate: str | Displacement | Callable[[GraspResult], Displacement],
         seed: int,
         noise: NoiseModel | str = "default",
+        belief: Pose | None = None,
     ) -> InsertionResult:
-        """Grasp, carry, insert. ``estimate``: "zero", "true", a :class:`Displacement`, or a
+        """Grasp, carry, insert. ``belief``: where the robot thinks the part lay before the grasp
+        (a pose estimator's answer; default the truth). ``estimate``: "zero", "true", a :class:`Displacement`, or a
         function of the grasp's result (its depth image, grasp, ...) that returns one (a model's
         prediction, made after the grasp and before the insertion). The pictures keep the last
         attempt (for pegs and slots the one that decided the best ID). Never raises for physics: an
@@ -293,6 +296,7 @@ class InsertionSimulator(GraspSimulator):
         if not isinstance(estimate, (str, Displacement)) and not callable(estimate):
             raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {type(estimate).__name__}")
         t0 = time.perf_counter()
+        self._belief = belief
         g = self.run(grasp, seed, model_noise)
         timings = {"grasp": time.perf_counter() - t0}
         if estimate == "true":
@@ -403,12 +407,13 @@ class InsertionSimulator(GraspSimulator):
         end of the hold, and its yaw relative to the hand: the initial pose relative to the hand at
         the grasp pose, moved by the estimate (in world-aligned axes, as displacements are)."""
         reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
-        centre0 = g.part_pose.apply(np.asarray(self.part.geometric_center))
+        initial = self._belief or g.part_pose
+        centre0 = initial.apply(np.asarray(self.part.geometric_center))
         rel = centre0 - np.asarray(reached[:3]) + est.as_array()[:3]
         psi = float(held[3])
         c, s = math.cos(-psi), math.sin(-psi)
         in_hand = np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
-        yaw = g.part_pose.yaw + (float(held[3]) - float(reached[3])) + est.dtheta
+        yaw = initial.yaw + (float(held[3]) - float(reached[3])) + est.dtheta
         return in_hand, wrap_angle(yaw - psi)
 
     def _hand_for(
@@ -537,7 +542,10 @@ class InsertionSimulator(GraspSimulator):
         if self.task == "pegs":
             top = float(target.info["top"])
             part_yaw = (
-                g.part_pose.yaw + float(g.snapshots["held"]["hand"][3]) - float(g.snapshots["reached"]["hand"][3]) + est.dtheta
+                (self._belief or g.part_pose).yaw
+                + float(g.snapshots["held"]["hand"][3])
+                - float(g.snapshots["reached"]["hand"][3])
+                + est.dtheta
             )
             at = np.array([goal[0], goal[1], top])
             hand, psi = self._hand_for(g, est, part_yaw, at + icfg.clearance * lift)
