@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test lint venv clean
+.PHONY: demo test lint venv clean ship-models
 
 $(BIN)/.stamp: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -28,3 +28,10 @@ test: lint
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache
+
+# Replace the shipped networks by those of a `small` reproduction (README: shipped models).
+ship-models:
+	for m in gqn gdn iqn_bracket iqn_gear iqn_shape; do \
+		mkdir -p src/asmgrasp/shipped_models/$$m && \
+		cp runs/small/models/$$m/model.safetensors runs/small/models/$$m/config.json src/asmgrasp/shipped_models/$$m/; \
+	done
