@@ -151,3 +151,19 @@ def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() ->
     cfg = EvalConfig("gear", parts=1, trials=1, seed=2, candidates=40, oracle_candidates=3, bootstrap=20, pose_error=True)
     rows = evaluate_part((cfg, None, 0))
     assert {r["variant"] for r in rows} == {"random", "gqn_only", "gqn_gdn", "full", "oracle"}
+
+
+def test_onnx_export_matches_pytorch_and_plans_the_same(tmp_path: Path) -> None:
+    from asmgrasp.models.export import export_onnx, load_onnx_models
+    from asmgrasp.planner.cascade import shipped_models_dir
+
+    report = export_onnx(shipped_models_dir(), tmp_path / "onnx", samples=64)
+    assert set(report) == {"gqn", "gdn", "iqn_bracket", "iqn_gear", "iqn_shape"}
+    assert all(r["max_abs_diff"] < 1e-4 * max(1.0, r["output_scale"]) for r in report.values())
+    planner, pose, depth, part = _scene("bracket", 2)
+    onnx = Planner(load_onnx_models(tmp_path / "onnx"), part, planner.config)
+    grasps = planner.candidates(np.random.default_rng(8))
+    a = planner.plan(depth, pose, "full", grasps=grasps)
+    b = onnx.plan(depth, pose, "full", grasps=grasps)
+    assert a.best.index == b.best.index and abs(a.best.quality - b.best.quality) < 1e-4
+    assert np.allclose(a.estimate.as_array(), b.estimate.as_array(), atol=1e-6)

@@ -145,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--seed", type=_int, default=0, help="where the part lies (as trial SEED places it) and the candidates")
     plan.add_argument("--variant", default="full", help="full (default), gqn_gdn, gqn_only or random")
     plan.add_argument("--candidates", type=_int, default=1000)
+    plan.add_argument("--onnx", help="run the networks on ONNX Runtime from this export directory instead")
     plan.add_argument("--json", action="store_true", help="print the plan as one JSON object")
     plan.add_argument("--out", help="PNG: the plan and the runners-up on the depth image, with the masks")
 
@@ -167,6 +168,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--seed", type=_int, default=0)
     rep.add_argument("--workers", type=_int, default=None)
     rep.add_argument("--no-progress", action="store_true")
+
+    exp = stages.add_parser("export", help="export the networks to ONNX and check them against PyTorch")
+    exp.add_argument("--models", help="a models directory (default: the shipped models)")
+    exp.add_argument("--onnx", required=True, help="the output directory")
 
     demo = stages.add_parser(
         "demo", help="the main job on its embedded default: parts, fixtures, a grasp and an insertion trial each, pictures"
@@ -498,7 +503,13 @@ def _plan(args: argparse.Namespace) -> None:
     part = load_part(args.part)
     if args.family != part.family:
         raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
-    planner = Planner(load_models(args.models), part, PlanConfig(candidates=args.candidates))
+    if args.onnx:
+        from asmgrasp.models.export import load_onnx_models
+
+        models = load_onnx_models(args.onnx)
+    else:
+        models = load_models(args.models)
+    planner = Planner(models, part, PlanConfig(candidates=args.candidates))
     pose, depth = GraspSimulator(part).observe(args.seed)
     plan = planner.plan(depth, pose, args.variant, np.random.default_rng(np.random.SeedSequence([args.seed, 7])))
     if out is not None:
@@ -539,6 +550,16 @@ def _reproduce(args: argparse.Namespace) -> None:
     reproduce(args.scale, Path(args.out), args.seed, args.workers or 0, not args.no_progress)
 
 
+def _export(args: argparse.Namespace) -> None:
+    from asmgrasp.models.export import export_onnx
+    from asmgrasp.planner.cascade import shipped_models_dir
+
+    report = export_onnx(args.models or shipped_models_dir(), args.onnx)
+    for name, r in report.items():
+        check = f"onnxruntime vs PyTorch: max |diff| {r['max_abs_diff']:.2e} of {r['output_scale']:.2f}"
+        print(f"  {name:12s} -> {r['file']}  ({check})")
+
+
 def _train(args: argparse.Namespace) -> None:
     import json
 
@@ -573,6 +594,7 @@ _COMMANDS = {
     ("plan", None): _plan,
     ("evaluate", None): _evaluate,
     ("reproduce", None): _reproduce,
+    ("export", None): _export,
     ("train", "gqn"): _train,
     ("train", "gdn"): _train,
     ("train", "iqn"): _train,
