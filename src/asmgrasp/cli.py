@@ -139,7 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
         cmd.add_argument("--no-progress", action="store_true")
 
     plan = stages.add_parser("plan", help="plan a grasp for a part with the cascade GQN -> GDN -> IQN")
-    plan.add_argument("--part", required=True, help="a part file")
+    what = plan.add_mutually_exclusive_group(required=True)
+    what.add_argument("--part", help="a part file")
+    what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
+    plan.add_argument("--insertion-frame", help="with --mesh: X,Y,Z[,YAW] in the mesh's coordinates and units")
+    plan.add_argument("--pose", help="with --mesh: X,Y,YAW where the part lies on the table (m, rad; default 0,0,0)")
+    plan.add_argument("--units", default="m", help="with --mesh: the mesh's units, m or mm (default m)")
     plan.add_argument("--family", required=True, help="bracket, gear or shape (the task)")
     plan.add_argument("--models", help="a models directory (default: the shipped models)")
     plan.add_argument("--seed", type=_int, default=0, help="where the part lies (as trial SEED places it) and the candidates")
@@ -367,6 +372,20 @@ def _sim_grasp(args: argparse.Namespace) -> None:
     )
 
 
+def _floats(flag: str, text: str, counts: tuple[int, ...]) -> tuple[float, ...]:
+    import math
+
+    from asmgrasp.errors import InputError
+
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) not in counts or not all(math.isfinite(v) for v in values):
+        raise InputError(f"{flag} must be {' or '.join(str(c) for c in counts)} finite comma-separated numbers, got {text!r}")
+    return values
+
+
 def _parse_estimate(text: str) -> object:
     import math
 
@@ -500,7 +519,23 @@ def _plan(args: argparse.Namespace) -> None:
     from asmgrasp.sim.trial import GraspSimulator
 
     out = check_output_file(args.out) if args.out else None
-    part = load_part(args.part)
+    pose = depth = None
+    if args.mesh:
+        from asmgrasp.parts.cad import load_mesh_part
+        from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
+        from asmgrasp.types import Pose
+
+        if not args.insertion_frame:
+            raise InputError("--mesh needs --insertion-frame X,Y,Z[,YAW]")
+        part, repairs = load_mesh_part(
+            args.mesh, args.family, _floats("--insertion-frame", args.insertion_frame, (3, 4)), args.units
+        )
+        x, y, yaw = _floats("--pose", args.pose or "0,0,0", (3,))
+        pose = Pose.planar(x, y, yaw)
+        depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
+        print(f"{args.mesh}: " + "; ".join(repairs), file=sys.stderr)
+    else:
+        part = load_part(args.part)
     if args.family != part.family:
         raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
     if args.onnx:
@@ -510,7 +545,8 @@ def _plan(args: argparse.Namespace) -> None:
     else:
         models = load_models(args.models)
     planner = Planner(models, part, PlanConfig(candidates=args.candidates))
-    pose, depth = GraspSimulator(part).observe(args.seed)
+    if pose is None or depth is None:
+        pose, depth = GraspSimulator(part).observe(args.seed)
     plan = planner.plan(depth, pose, args.variant, np.random.default_rng(np.random.SeedSequence([args.seed, 7])))
     if out is not None:
         from asmgrasp.sim.render import plan_picture

@@ -1,0 +1,76 @@
+"""A user's CAD mesh as a part: repairs, refusals, exact slicing of 2.5D parts, planning on it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+import trimesh
+
+from asmgrasp.errors import InputError
+from asmgrasp.parts.cad import load_mesh_part
+from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
+from asmgrasp.types import Pose
+
+
+def _ring(tmp: Path, name: str = "ring.stl") -> Path:
+    """A gear blank in millimetres: 50 mm across, a 6.3 mm bore, 10 mm thick."""
+    mesh = trimesh.creation.annulus(r_min=3.15, r_max=25, height=10, sections=64)
+    mesh.apply_translation([0, 0, 5])
+    mesh.export(tmp / name)
+    return tmp / name
+
+
+def test_a_ring_with_a_bore_becomes_an_exact_part(tmp_path: Path) -> None:
+    part, report = load_mesh_part(_ring(tmp_path), "gear", (0, 0, 0), units="mm")
+    assert np.allclose(part.size, [0.05, 0.05, 0.01], atol=1e-4)
+    ring = trimesh.load(tmp_path / "ring.stl")
+    assert part.volume == pytest.approx(ring.volume * 1e-9, rel=1e-3)
+    assert any("merged" in r for r in report) and any("sliced into 1 layers" in r for r in report)
+    depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(Pose.planar(0, 0, 0), np.zeros(2))
+    n = depth.shape[0]
+    assert depth[n // 2, n // 2] == 0.0  # the bore is seen through
+    assert depth[n // 2, n // 2 + 6] == pytest.approx(0.01, abs=1e-6)  # 15 mm out: the ring's top
+
+
+def test_a_plate_with_a_hole_and_a_stepped_part(tmp_path: Path) -> None:
+    plate = shapely.Polygon([(0, 0), (60, 0), (60, 40), (0, 40)], [[(20, 15), (30, 15), (30, 25), (20, 25)]])
+    trimesh.creation.extrude_polygon(plate, 3).export(tmp_path / "plate.obj")
+    part, _ = load_mesh_part(tmp_path / "plate.obj", "bracket", (0, 0, 0), units="mm")
+    assert part.volume == pytest.approx((60 * 40 - 100) * 3 * 1e-9, rel=1e-6)
+    # millimetres passed as metres: refused with a hint
+    with pytest.raises(InputError, match="try --units mm"):
+        load_mesh_part(tmp_path / "plate.obj", "bracket", (0, 0, 0), units="m")
+
+
+def test_broken_meshes_are_repaired_or_refused(tmp_path: Path) -> None:
+    ring = trimesh.load(_ring(tmp_path))
+    open_mesh = trimesh.Trimesh(ring.vertices, ring.faces[20:], process=False)  # a large hole
+    open_mesh.export(tmp_path / "open.stl")
+    with pytest.raises(InputError, match="not a closed solid"):
+        load_mesh_part(tmp_path / "open.stl", "gear", (0, 0, 0), units="mm")
+    flipped = trimesh.Trimesh(ring.vertices, ring.faces[:, ::-1], process=False)  # every normal inwards
+    flipped.export(tmp_path / "flipped.stl")
+    part, report = load_mesh_part(tmp_path / "flipped.stl", "gear", (0, 0, 0), units="mm")
+    assert part.volume > 0 and any("normals" in r or "winding" in r for r in report)
+    (tmp_path / "junk.stl").write_bytes(b"not a mesh at all")
+    with pytest.raises(InputError):
+        load_mesh_part(tmp_path / "junk.stl", "gear", (0, 0, 0), units="mm")
+    with pytest.raises(InputError, match="unknown family"):
+        load_mesh_part(tmp_path / "ring.stl", "widget", (0, 0, 0), units="mm")
+
+
+def test_plan_on_a_mesh(tmp_path: Path) -> None:
+    ring = _ring(tmp_path)
+    cmd = [sys.executable, "-m", "asmgrasp", "plan", "--mesh", str(ring), "--family", "gear", "--insertion-frame", "0,0,0"]
+    r = subprocess.run([*cmd, "--pose", "0.01,0,0.3", "--units", "mm", "--json"], capture_output=True, text=True, check=True)
+    plan = json.loads(r.stdout)
+    assert len(plan["grasp"]) == 4 and 0 <= plan["scores"]["q_g"] <= 1
+    assert "sliced into" in r.stderr
+    bad = subprocess.run([*cmd, "--pose", "nan,0,0", "--units", "mm"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--pose" in bad.stderr and "Traceback" not in bad.stderr
