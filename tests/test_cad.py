@@ -74,3 +74,41 @@ def test_plan_on_a_mesh(tmp_path: Path) -> None:
     assert "sliced into" in r.stderr
     bad = subprocess.run([*cmd, "--pose", "nan,0,0", "--units", "mm"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--pose" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_fixtures_follow_a_users_part(tmp_path: Path) -> None:
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.types import Grasp
+
+    part, _ = load_mesh_part(_ring(tmp_path), "gear", (0, 0, 0), units="mm")
+    assert part.params["bore"] == pytest.approx(0.0063, abs=0.0001)  # measured (a 64-gon inscribed in 6.3 mm)
+    sim = InsertionSimulator(part)
+    pegs = [t.info["diameter"] for t, _ in sim.targets]
+    assert pegs == pytest.approx([part.params["bore"] - c for c in (0.0033, 0.0023, 0.0018, 0.0013, 0.0008, 0.0003)])
+    r = sim.insert(Grasp(0.0, 0.0, 0.0, 0.0), "true", 0, "exact")  # across the whole 50 mm ring
+    assert r.lifted and r.best == 6
+    wide, _ = load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.008)
+    assert InsertionSimulator(wide).targets[0][0].info["diameter"] == pytest.approx(0.0047)
+    with pytest.raises(InputError, match="not inside a bore"):
+        load_mesh_part(tmp_path / "ring.stl", "gear", (15, 0, 0), units="mm")
+    box = trimesh.creation.box([40, 20, 15])
+    box.apply_translation([0, 0, 7.5])
+    box.export(tmp_path / "box.ply")
+    shape, _ = load_mesh_part(tmp_path / "box.ply", "shape", (0, 0, 7.5), units="mm")
+    assert len(InsertionSimulator(shape).targets) == 4  # Slot #1-4 cut around its outline
+    cmd = [sys.executable, "-m", "asmgrasp", "sim", "insert", "--mesh", str(tmp_path / "ring.stl"), "--family", "gear"]
+    cmd += [
+        "--insertion-frame",
+        "0,0,0",
+        "--units",
+        "mm",
+        "--grasp=0,0,0,0",
+        "--seed",
+        "0",
+        "--estimate",
+        "true",
+        "--noise",
+        "exact",
+    ]
+    out = subprocess.run([*cmd, "--json"], capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout)["best_peg"] == 6

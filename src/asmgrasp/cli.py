@@ -72,7 +72,16 @@ def build_parser() -> argparse.ArgumentParser:
         ("show", "draw pictures of one grasp trial (with --estimate: of an insertion)"),
     ):
         cmd = sim.add_parser(name, help=text)
-        cmd.add_argument("--part", required=True, help="a part file (<family>_<i>.json)")
+        if name == "insert":
+            what = cmd.add_mutually_exclusive_group(required=True)
+            what.add_argument("--part", help="a part file (<family>_<i>.json)")
+            what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
+            cmd.add_argument("--family", help="with --mesh: bracket, gear or shape")
+            cmd.add_argument("--insertion-frame", help="with --mesh: X,Y,Z[,YAW] in the mesh's coordinates and units")
+            cmd.add_argument("--units", default="m", help="with --mesh: m or mm (default m)")
+            cmd.add_argument("--bore", type=float, help="with --mesh, a gear: its bore diameter in mm (default: measured)")
+        else:
+            cmd.add_argument("--part", required=True, help="a part file (<family>_<i>.json)")
         cmd.add_argument("--grasp", required=True, help="GX,GY,GZ,GTHETA: m from the geometric centre, rad")
         cmd.add_argument("--seed", required=True, type=_int, help="trial seed")
         cmd.add_argument("--noise", default="default", help="noise model (default: default)")
@@ -420,7 +429,17 @@ def _sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
     noise = get_noise_model(args.noise)
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
-    part = load_part(args.part)
+    if getattr(args, "mesh", None):
+        from asmgrasp.parts.cad import load_mesh_part
+
+        if not args.family or not args.insertion_frame:
+            raise InputError("--mesh needs --family and --insertion-frame X,Y,Z[,YAW]")
+        bore = None if args.bore is None else args.bore * 1e-3
+        frame = _floats("--insertion-frame", args.insertion_frame, (3, 4))
+        part, repairs = load_mesh_part(args.mesh, args.family, frame, args.units, bore=bore)
+        print(f"{args.mesh}: " + "; ".join(repairs), file=sys.stderr)
+    else:
+        part = load_part(args.part)
     sim = InsertionSimulator(part)
     return part, sim.insert(grasp, estimate, args.seed, noise), sim.fixture  # type: ignore[arg-type]
 

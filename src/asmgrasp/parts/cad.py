@@ -40,9 +40,11 @@ def load_mesh_part(
     insertion_frame: tuple[float, ...],
     units: str = "m",
     max_layer: float = 0.002,
+    bore: float | None = None,
 ) -> tuple[Part, list[str]]:
     """The part made from the mesh at ``path`` and what was repaired. ``insertion_frame``: x, y, z
-    [, yaw] in the mesh file's coordinates and units."""
+    [, yaw] in the mesh file's coordinates and units; ``bore`` (m) a gear's bore diameter (default:
+    measured around the insertion frame)."""
     import trimesh
 
     from asmgrasp.parts.registry import FAMILIES
@@ -96,16 +98,35 @@ def load_mesh_part(
         "repairs": report,
         "volume_error": volume_error,
     }
-    part = Part(
-        family,
-        0,
-        0,
-        params,
-        tuple(pieces),
-        solid,
-        Pose.planar(float(frame_xyz[0]), float(frame_xyz[1]), yaw, float(frame_xyz[2])),
-    )
+    bottom = _section(mesh, (layers[0][0] + layers[0][1]) / 2)
+    if family == "shape":  # the slots follow the shape's outline
+        outline = max(bottom.geoms, key=lambda g: g.area) if hasattr(bottom, "geoms") else bottom
+        params["footprint"] = [list(map(float, c)) for c in np.asarray(outline.exterior.coords)[:-1]]
+    if family == "gear":  # the pegs follow the bore around the insertion frame
+        params["bore"] = _bore(bottom, frame_xyz[:2], bore)
+        report.append(f"bore {params['bore'] * 1e3:.2f} mm ({'given' if bore else 'measured'}): pegs of D - 3.3 ... D - 0.3 mm")
+    frame = Pose.planar(float(frame_xyz[0]), float(frame_xyz[1]), yaw, float(frame_xyz[2]))
+    part = Part(family, 0, 0, params, tuple(pieces), solid, frame)
     return part, report
+
+
+def _bore(bottom: Any, frame_xy: np.ndarray, given: float | None) -> float:
+    """The bore's diameter (m): given, or that of the largest circle around the insertion frame
+    inside the hole that holds it."""
+    if given is not None:
+        if not 0.001 <= given <= 0.1:
+            raise InputError(f"--bore must be 1-100 mm, got {given * 1e3:g} mm")
+        return float(given)
+    point = shapely.Point(float(frame_xy[0]), float(frame_xy[1]))
+    polys = list(bottom.geoms) if hasattr(bottom, "geoms") else [bottom]
+    for poly in polys:
+        for hole in poly.interiors:
+            ring = shapely.Polygon(hole)
+            if ring.contains(point):
+                return 2.0 * float(ring.exterior.distance(point))
+    raise InputError(
+        "the gear's insertion frame is not inside a bore of its bottom layer; put it on the bore's axis or give --bore"
+    )
 
 
 def _open_edges(mesh: Any) -> int:

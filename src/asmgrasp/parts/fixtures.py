@@ -87,9 +87,18 @@ def _build(
     return Fixture(name, kind, params, tuple(pieces), mesh, tuple(targets))
 
 
-def peg_board(spacing: float = 0.08, peg_height: float = 0.030, base_thickness: float = 0.010) -> Fixture:
-    """Six pegs in a row along x, ``spacing`` apart (room for an 70 mm gear on each)."""
-    n = len(PEG_DIAMETERS)
+#: The paper's clearances of Peg #1-6 in the 6.3 mm hole (m): a bore of diameter D gets pegs of D minus these.
+PEG_CLEARANCES = (0.0033, 0.0023, 0.0018, 0.0013, 0.0008, 0.0003)
+
+
+def peg_board(
+    spacing: float = 0.08, peg_height: float = 0.030, base_thickness: float = 0.010, diameters: tuple[float, ...] = PEG_DIAMETERS
+) -> Fixture:
+    """Six pegs in a row along x, ``spacing`` apart (room for an 70 mm gear on each); ``diameters``
+    Peg #1-6 (default the paper's, for its 6.3 mm hole)."""
+    if len(diameters) != len(PEG_DIAMETERS) or not all(0.0005 <= d <= 0.1 for d in diameters):
+        raise InputError(f"peg diameters must be {len(PEG_DIAMETERS)} values of 0.5-100 mm, got {diameters!r}")
+    n = len(diameters)
     length = spacing * n
     base = g2.quantize(
         np.array([[-length / 2, -spacing / 2], [length / 2, -spacing / 2], [length / 2, spacing / 2], [-length / 2, spacing / 2]])
@@ -97,7 +106,7 @@ def peg_board(spacing: float = 0.08, peg_height: float = 0.030, base_thickness: 
     pieces = extrude(base, None, 0.0, base_thickness)
     design = [Slab(shapely.Polygon(base), 0.0, base_thickness)]
     targets = []
-    for k, d in enumerate(PEG_DIAMETERS):
+    for k, d in enumerate(diameters):
         x = (k - (n - 1) / 2) * spacing
         ring = g2.quantize(g2.regular_polygon(48, d / 2 - g2.QUANTUM, center=(x, 0.0)))  # grid-safe
         pieces.append(Prism(ring, base_thickness, base_thickness + peg_height))
@@ -111,7 +120,7 @@ def peg_board(spacing: float = 0.08, peg_height: float = 0.030, base_thickness: 
         "spacing": spacing,
         "peg_height": peg_height,
         "base_thickness": base_thickness,
-        "peg_diameters": list(PEG_DIAMETERS),
+        "peg_diameters": list(diameters),
     }
     return _build("peg_board", "pegs", params, pieces, design, targets)
 

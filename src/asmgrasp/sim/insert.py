@@ -105,6 +105,11 @@ class InsertConfig:
 def fixture_for(part: Part) -> Fixture:
     """The fixture of ``part``'s task: the peg board, the four corners, or the part's own slots."""
     if part.family == "gear":
+        bore = part.params.get("bore")  # a user's gear: the paper's clearances around its own bore
+        if bore is not None:
+            from asmgrasp.parts.fixtures import PEG_CLEARANCES
+
+            return peg_board(diameters=tuple(float(bore) - c for c in PEG_CLEARANCES))
         return peg_board()
     if part.family == "bracket":
         return corners()
