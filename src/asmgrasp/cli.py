@@ -315,7 +315,7 @@ def _demo_insertions(root: Path) -> None:
     import numpy as np
 
     from asmgrasp.parts.part import load_part, part_name
-    from asmgrasp.sim.insert import InsertionResult, InsertionSimulator
+    from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.render import insertion_picture
     from asmgrasp.sim.trial import sample_grasps
 
@@ -330,29 +330,29 @@ def _demo_insertions(root: Path) -> None:
             print(f"insertion on {part.name}: none of 60 random grasps lifted it flat")
             continue
         zero = sim.insert(grasp, "zero", k)
-
-        def show(r: InsertionResult) -> str:
-            if r.task == "corner":
-                return "error -" if r.error is None else f"error {r.error * 1e3:.2f} mm"
-            return f"best {'peg' if r.task == 'pegs' else 'slot'} {r.best}"
-
         print(
-            f"insertion on {part.name} (random grasp {k}): true estimate {show(true)}, zero estimate {show(zero)} "
+            f"insertion on {part.name} (random grasp {k}): true estimate {true.outcome}, zero estimate {zero.outcome} "
             f"-> {insertion_picture(part, true, sim.fixture, root / f'insert_{family}.png')}"
         )
 
 
-def _parse_grasp(text: str) -> object:
+def _numbers(text: str, counts: tuple[int, ...]) -> tuple[float, ...] | None:
+    """Comma-separated finite numbers, as many as one of ``counts``; None if not."""
     import math
 
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        return None
+    return values if len(values) in counts and all(math.isfinite(v) for v in values) else None
+
+
+def _parse_grasp(text: str) -> object:
     from asmgrasp.errors import InputError
     from asmgrasp.types import Grasp
 
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+    values = _numbers(text, (4,))
+    if values is None:
         raise InputError(f"--grasp must be 4 finite numbers GX,GY,GZ,GTHETA (m, m, m, rad), got {text!r}")
     return Grasp.wrapped(*values)
 
@@ -388,32 +388,22 @@ def _sim_grasp(args: argparse.Namespace) -> None:
 
 
 def _floats(flag: str, text: str, counts: tuple[int, ...]) -> tuple[float, ...]:
-    import math
-
     from asmgrasp.errors import InputError
 
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) not in counts or not all(math.isfinite(v) for v in values):
+    values = _numbers(text, counts)
+    if values is None:
         raise InputError(f"{flag} must be {' or '.join(str(c) for c in counts)} finite comma-separated numbers, got {text!r}")
     return values
 
 
 def _parse_estimate(text: str) -> object:
-    import math
-
     from asmgrasp.errors import InputError
     from asmgrasp.types import Displacement, wrap_angle
 
     if text in ("zero", "true"):
         return text
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+    values = _numbers(text, (4,))
+    if values is None:
         raise InputError(f"--estimate must be zero, true or 4 finite numbers DX,DY,DZ,DTHETA (m, m, m, rad), got {text!r}")
     return Displacement(values[0], values[1], values[2], wrap_angle(values[3]))
 
@@ -453,12 +443,9 @@ def _sim_insert(args: argparse.Namespace) -> None:
         print(json.dumps(data))
         return
     d = data["displacement"]
-    if "best_peg" in data:
-        outcome = f"best peg {data['best_peg']} (precision {data['precision_mm']} mm)"
-    elif "best_slot" in data:
-        outcome = f"best slot {data['best_slot']}"
-    else:
-        outcome = "error " + ("-" if data["error"] is None else f"{data['error'] * 1e3:.2f} mm")
+    outcome = result.outcome  # type: ignore[attr-defined]
+    if data.get("precision_mm") is not None:
+        outcome += f" (precision {data['precision_mm']:.2f} mm)"
     print(
         f"lifted={data['lifted']} inserted={data['inserted']} valid={data['valid']} ({data['reason']}); displacement "
         f"{d[0] * 1e3:.2f}, {d[1] * 1e3:.2f}, {d[2] * 1e3:.2f} mm, {d[3] * 57.29578:.2f} deg; estimate "

@@ -214,6 +214,13 @@ class InsertionResult:
         return self.grasp.displacement
 
     @property
+    def outcome(self) -> str:
+        """The task's result in words: best peg, best slot, or the bracket error."""
+        if self.task == "corner":
+            return "error -" if self.error is None else f"error {self.error * 1e3:.2f} mm"
+        return f"best {'peg' if self.task == 'pegs' else 'slot'} {self.best}"
+
+    @property
     def inserted(self) -> bool:
         """Whether the insertion was run (the grasp lifted and every step was valid)."""
         return bool(self.attempts) and self.valid

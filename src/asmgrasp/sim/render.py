@@ -155,12 +155,7 @@ def insertion_picture(part: Part, result: Any, fixture: Any, out: Path, pixel_si
         a3.set_xlim(c[0] - 70, c[0] + 70)
         a3.set_ylim(c[1] - 70, c[1] + 70)
         a3.set_zlim(0, 140)
-    if result.task == "pegs":
-        outcome = f"best peg {result.best}"
-    elif result.task == "slots":
-        outcome = f"best slot {result.best}"
-    else:
-        outcome = "error " + ("-" if result.error is None else f"{result.error * 1e3:.2f} mm")
+    outcome = result.outcome
     d = result.displacement.as_array()
     fig.suptitle(
         f"{part.name}, seed {grasp.seed}: lifted={result.lifted}; displacement {d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, "

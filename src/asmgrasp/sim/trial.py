@@ -152,6 +152,14 @@ def _trapezoid(distance: float, speed: float, accel: float, dt: float) -> list[t
     return [(v, 1) for v in ramp_speeds] + [(speed, cruise)] + [(v, 1) for v in reversed(ramp_speeds)]
 
 
+def _noise_model(noise: NoiseModel | str) -> NoiseModel:
+    if isinstance(noise, str):
+        return get_noise_model(noise)
+    if isinstance(noise, NoiseModel):
+        return noise
+    raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
+
+
 class InvalidTrial(Exception):
     """Raised inside a trial when it becomes invalid (caught there: the result says why)."""
 
@@ -294,24 +302,33 @@ class GraspSimulator:
     def observe(self, seed: int, noise: NoiseModel | str = "default") -> tuple[Pose, NDArray[np.float32]]:
         """What a planner sees of trial ``seed`` before it chooses a grasp: the part's settled pose
         and the depth image, exactly those of ``run(any grasp, seed, noise)``."""
-        model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
+        model_noise = _noise_model(noise)
+        _, depth_seed, _, _ = self._begin(seed, model_noise)
+        self._settle()
+        return self._look(model_noise, depth_seed)
+
+    def _begin(self, seed: int, noise: NoiseModel) -> tuple[dict[str, float], int, NDArray[np.float64], float]:
+        """Draw the trial's unknowns from its seed (always in this order) and place the part:
+        the noise draws, the depth noise's seed, and the placement (x, y; yaw)."""
         rng = np.random.default_rng(np.random.SeedSequence([0x6A5, seed]))
-        draws = model_noise.draw(rng)
+        draws = noise.draw(rng)
         placement = rng.uniform(-1.0, 1.0, 2) * self.config.placement_range
         yaw0 = float(rng.uniform(-math.pi, math.pi))
         depth_seed = int(rng.integers(2**63))
         self._steps = 0
         self._penetration = 0.0
         self._reset(draws, placement, yaw0)
-        self._settle()
-        pos, quat = self._part_pose()
-        pose = Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+        return draws, depth_seed, placement, yaw0
+
+    def _look(self, noise: NoiseModel, depth_seed: int) -> tuple[Pose, NDArray[np.float32]]:
+        """The settled part's pose and the depth image of it."""
+        pose = self._pose_now()
         centre = self._centre_world()[:2]
         if isinstance(self.camera, PlaneDepthCamera):
-            return pose, self.camera.render(pose, centre, model_noise.depth_std, depth_seed)
+            return pose, self.camera.render(pose, centre, noise.depth_std, depth_seed)
         world = pose.apply(self._vertices)
         bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
-        return pose, self.camera.render(self.data, centre, model_noise.depth_std, depth_seed, bounds)
+        return pose, self.camera.render(self.data, centre, noise.depth_std, depth_seed, bounds)
 
     def run(self, grasp: Grasp, seed: int, noise: NoiseModel | str = "default") -> GraspResult:
         """Run one trial; never raises for a physical failure (it returns an invalid result)."""
@@ -322,37 +339,17 @@ class GraspSimulator:
         offset = float(np.linalg.norm(grasp.as_array()[:3]))
         if offset > MAX_GRASP_OFFSET:
             raise InputError(f"grasp is {offset:.3g} m from the part's geometric centre; expected at most {MAX_GRASP_OFFSET} m")
-        if isinstance(noise, str):
-            model_noise = get_noise_model(noise)
-        elif isinstance(noise, NoiseModel):
-            model_noise = noise
-        else:
-            raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
-        rng = np.random.default_rng(np.random.SeedSequence([0x6A5, seed]))
-        draws = model_noise.draw(rng)
-        placement = rng.uniform(-1.0, 1.0, 2) * self.config.placement_range
-        yaw0 = float(rng.uniform(-math.pi, math.pi))
-        depth_seed = int(rng.integers(2**63))
-        self._steps = 0
-        self._penetration = 0.0
+        model_noise = _noise_model(noise)
         timings: dict[str, float] = {"compile": self.compile_s}
         t0 = time.perf_counter()
-        self._reset(draws, placement, yaw0)
+        draws, depth_seed, placement, yaw0 = self._begin(seed, model_noise)
         state: dict[str, Any] = {}
         reason, valid = "ok", True
         try:
             self._settle()
             timings["settle"] = time.perf_counter() - t0
             t1 = time.perf_counter()
-            pos, quat = self._part_pose()
-            state["pose"] = Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
-            centre = self._centre_world()[:2]
-            if isinstance(self.camera, PlaneDepthCamera):
-                state["depth"] = self.camera.render(state["pose"], centre, model_noise.depth_std, depth_seed)
-            else:
-                world = state["pose"].apply(self._vertices)
-                bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
-                state["depth"] = self.camera.render(self.data, centre, model_noise.depth_std, depth_seed, bounds)
+            state["pose"], state["depth"] = self._look(model_noise, depth_seed)
             timings["render"] = time.perf_counter() - t1
             t2 = time.perf_counter()
             self._grasp(grasp, draws, state)
