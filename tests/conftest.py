@@ -5,7 +5,8 @@ import os
 from hypothesis import HealthCheck, settings
 
 # Geometry generation takes milliseconds, not microseconds: no per-example deadline.
-settings.register_profile("default", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: every run (CI included) tries the same examples, so a failure is reproducible
+settings.register_profile("default", deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 settings.load_profile("default")
 
 #: Multiplies every property test's example count: ASMGRASP_SWEEP=25 pytest tests/test_parts.py

@@ -47,8 +47,9 @@ def _assert_general(part: Part) -> None:
     # non-overlapping: pairwise, any two pieces sharing a height range share no area
     for a, b in itertools.combinations(part.pieces, 2):
         if min(a.z1, b.z1) - max(a.z0, b.z0) > 1e-12:
-            inter = shapely.Polygon(a.polygon).intersection(shapely.Polygon(b.polygon)).area
-            assert inter <= 1e-9 * min(a.area, b.area)
+            pa, pb = shapely.Polygon(a.polygon), shapely.Polygon(b.polygon)
+            # coordinates snap to the 10 nm grid: two pieces may overlap by a sliver a grid step wide
+            assert pa.intersection(pb).area <= g2.QUANTUM * min(pa.length, pb.length)
     # frames: bounding-box centre on the z axis, bottom at z = 0, centre of mass from the mesh
     lo, hi = mesh.bounds
     np.testing.assert_allclose((lo + hi)[:2] / 2, 0.0, atol=2e-8)
