@@ -147,6 +147,17 @@ def test_precision_follows_the_paper() -> None:
         precision_mm(7)
 
 
+def test_precision_of_a_users_bore_keeps_the_clearances() -> None:
+    """Pegs of D - 3.3 ... D - 0.3 mm: a best peg scores the same clearance for any bore; no peg
+    scores the bore itself, and a fractional mean interpolates between the bore's own pegs."""
+    for hole in (0.0063, 0.012, 0.025):
+        assert [precision_mm(k, hole) for k in range(1, 7)] == pytest.approx([3.3, 2.3, 1.8, 1.3, 0.8, 0.3])
+        assert precision_mm(0, hole) == pytest.approx(hole * 1e3)
+    assert precision_mm(0.5, 0.012) == pytest.approx((12.0 + 3.3) / 2)
+    with pytest.raises(InputError, match="hole diameter"):
+        precision_mm(3, 0.003)  # smaller than the widest clearance: no peg would exist
+
+
 def test_bad_estimates_are_refused() -> None:
     sim = _sim("gear")
     g = Grasp(0.0, 0.0, 0.0, 0.0)

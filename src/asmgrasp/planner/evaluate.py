@@ -70,7 +70,7 @@ def _outcome(family: str, r: Any) -> float:
     if family == "bracket":
         return float(r.error) * 1e3
     if family == "gear":
-        return precision_mm(r.best)
+        return precision_mm(r.best, r.hole)
     return SLOT_PRECISION_MM[int(r.best)]
 
 

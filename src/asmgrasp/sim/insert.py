@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.config import check_value
 from asmgrasp.errors import InputError
-from asmgrasp.parts.fixtures import PEG_DIAMETERS, Fixture, Target, corners, peg_board, slots
+from asmgrasp.parts.fixtures import Fixture, Target, corners, peg_board, slots
 from asmgrasp.parts.part import Part
 from asmgrasp.sim import scene as sc
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
@@ -118,15 +118,27 @@ def fixture_for(part: Part) -> Fixture:
     raise InputError(f"no assembly task for family {part.family!r}; expected one of {', '.join(TASKS)}")
 
 
-def precision_mm(best_peg: float) -> float:
-    """The paper's precision of a (mean) best peg, mm: the hole's 6.3 mm minus the best peg's
-    diameter, interpolated linearly between pegs (best peg 3.71 -> 1.44 mm; 0, no peg -> 6.3 mm)."""
-    if not 0.0 <= best_peg <= len(PEG_DIAMETERS):
-        raise InputError(f"best peg must be in [0, {len(PEG_DIAMETERS)}], got {best_peg!r}")
-    diameters = (0.0, *PEG_DIAMETERS)
-    k = min(math.floor(best_peg), len(PEG_DIAMETERS) - 1)
+def precision_mm(best_peg: float, hole: float = HOLE_DIAMETER) -> float:
+    """The paper's precision of a (mean) best peg, mm: the hole's diameter (m; default the paper's
+    6.3 mm) minus the best peg's, interpolated linearly between pegs (6.3 mm hole: best peg
+    3.71 -> 1.44 mm; 0, no peg -> 6.3 mm). Pegs keep the paper's clearances around any hole
+    (:data:`~asmgrasp.parts.fixtures.PEG_CLEARANCES`), so a best peg k >= 1 scores the same
+    clearance for every bore; only "no peg" (the hole itself) depends on it."""
+    from asmgrasp.parts.fixtures import PEG_CLEARANCES
+
+    if not 0.0 <= best_peg <= len(PEG_CLEARANCES):
+        raise InputError(f"best peg must be in [0, {len(PEG_CLEARANCES)}], got {best_peg!r}")
+    if not math.isfinite(hole) or not max(PEG_CLEARANCES) < hole <= 0.1:
+        raise InputError(f"hole diameter must be {max(PEG_CLEARANCES) * 1e3:g}-100 mm, got {hole!r} m")
+    diameters = (0.0, *(hole - c for c in PEG_CLEARANCES))
+    k = min(math.floor(best_peg), len(PEG_CLEARANCES) - 1)
     d = diameters[k] + (best_peg - k) * (diameters[k + 1] - diameters[k])
-    return (HOLE_DIAMETER - d) * 1e3
+    return (hole - d) * 1e3
+
+
+def hole_diameter(part: Part) -> float:
+    """The gear's hole the pegs are sized for (m): a user's measured or given bore, else the paper's."""
+    return float(part.params.get("bore", HOLE_DIAMETER))
 
 
 def masks(
@@ -204,6 +216,7 @@ class InsertionResult:
     steps: int
     timings: dict[str, float]
     snapshots: dict[str, dict[str, Any]] = field(default_factory=dict)
+    hole: float = HOLE_DIAMETER  # pegs: the gear's hole (m) the pegs were sized for
 
     @property
     def lifted(self) -> bool:
@@ -234,7 +247,8 @@ class InsertionResult:
         }
         if self.task == "pegs":
             out["best_peg"] = self.best
-            out["precision_mm"] = None if self.best is None else precision_mm(self.best)
+            out["precision_mm"] = None if self.best is None else precision_mm(self.best, self.hole)
+            out["hole_mm"] = self.hole * 1e3
         elif self.task == "slots":
             out["best_slot"] = self.best
         else:
@@ -270,6 +284,7 @@ class InsertionSimulator(GraspSimulator):
         fixture = fixture_for(part)
         super().__init__(part, config, fixture)
         self.task = TASKS[part.family]
+        self.hole = hole_diameter(part)
         self.insert_config = insert_config or InsertConfig()
         origin = np.asarray(sc.FIXTURE_ORIGIN)
         self.targets: list[tuple[Target, Pose]] = [
@@ -337,6 +352,7 @@ class InsertionSimulator(GraspSimulator):
                 reason=reason,
                 steps=g.steps,
                 timings=timings,
+                hole=self.hole,
             )
         rng = np.random.default_rng(np.random.SeedSequence([0x1A5, seed]))
         state = self._save()
@@ -386,6 +402,7 @@ class InsertionSimulator(GraspSimulator):
             steps=g.steps + sum(a.steps for a in attempts),
             timings=timings,
             snapshots={**g.snapshots, **snapshots},
+            hole=self.hole,
         )
 
     # --- state ------------------------------------------------------------------------------------
