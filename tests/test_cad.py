@@ -87,7 +87,8 @@ def test_fixtures_follow_a_users_part(tmp_path: Path) -> None:
     assert pegs == pytest.approx([part.params["bore"] - c for c in (0.0033, 0.0023, 0.0018, 0.0013, 0.0008, 0.0003)])
     r = sim.insert(Grasp(0.0, 0.0, 0.0, 0.0), "true", 0, "exact")  # across the whole 50 mm ring
     assert r.lifted and r.best == 6
-    assert r.to_json()["hole_mm"] == pytest.approx(part.params["bore"] * 1e3) and r.to_json()["precision_mm"] == pytest.approx(0.3)
+    out = r.to_json()
+    assert out["hole_mm"] == pytest.approx(part.params["bore"] * 1e3) and out["precision_mm"] == pytest.approx(0.3)
     wide, _ = load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.008)
     assert InsertionSimulator(wide).targets[0][0].info["diameter"] == pytest.approx(0.0047)
     assert InsertionSimulator(wide).hole == 0.008  # "no peg" scores the user's 8 mm bore, not the paper's 6.3

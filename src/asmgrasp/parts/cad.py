@@ -1,12 +1,22 @@
-"""A user's CAD mesh as a part: load, repair, check, and cut into convex prisms.
+"""A user's CAD mesh as a part: load, repair, check, and decompose into convex pieces.
 
-The simulator, the depth renderer and the planner work on parts made of convex prisms (convex
-polygons extruded between two heights). A mesh lying on its bottom face becomes such a part by
-slicing: the heights of its horizontal faces split it into layers (with layers of at most
-``max_layer`` where faces slope), each layer's cross-section at mid-height is a polygon with holes,
-and that polygon is cut exactly into convex pieces. This is exact for 2.5D parts (extrusions,
-stacked extrusions: gears and nuts with bores, sheet-metal brackets, plates) and an approximation
-by terraces for the rest.
+The simulator, the depth renderer and the planner work on parts made of convex pieces. Two
+decompositions (``decompose``):
+
+* ``slice``: the heights of the mesh's horizontal faces split it into layers (with layers of at
+  most ``max_layer`` where faces slope), each layer's cross-section at mid-height is a polygon with
+  holes, and that polygon is cut exactly into convex prisms. Exact for 2.5D parts (every face
+  horizontal or vertical: extrusions and stacked extrusions such as gears and nuts with bores,
+  flat sheet-metal brackets, plates); terraces elsewhere (a chamfer becomes steps).
+* ``coacd``: CoACD's approximate convex decomposition (Wei et al., SIGGRAPH 2022) into convex
+  hulls, for meshes with sloped or curved faces (chamfers, bends, fillets): their surfaces keep
+  their slope, at the price of hulls that bridge concavities by up to ``concavity`` (CoACD's
+  threshold, relative to the part's size). The result is cached per mesh hash and parameters
+  (``ASMGRASP_CACHE``, default ``~/.cache/asmgrasp``), since it takes seconds.
+* ``auto`` (default): ``slice`` when the mesh is 2.5D (exact); otherwise both, and the one whose
+  top-down height map is closer to the mesh's own wins (both errors are reported). The height map
+  is what the depth image, the pre-shape and the insertion see of a part, so it is the fair
+  measure: a hull that bridges a bore shows up in it as much as a terrace does.
 
 Required of a mesh (README: "Real parts"): a closed surface (watertight after repair), lying with
 its bottom face at its minimum z in the file's frame, 5-300 mm across, in the given ``--units``.
@@ -16,22 +26,31 @@ made consistent, small holes filled.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import itertools
+import json
+import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import shapely
 
-from asmgrasp.errors import InputError
+from asmgrasp.errors import GeometryError, InputError
 from asmgrasp.parts import geometry2d as g2
-from asmgrasp.parts.part import Part
-from asmgrasp.parts.solid import Prism, TriMesh, extrude, union_mesh
+from asmgrasp.parts.part import Part, write_atomic
+from asmgrasp.parts.solid import Hull, Piece, Prism, TriMesh, extrude, union_mesh
 from asmgrasp.types import Pose
 
 UNITS = {"m": 1.0, "mm": 0.001}
 SIZE_RANGE = (0.005, 0.3)  # m
+DECOMPOSE = ("auto", "slice", "coacd")
+#: How much narrower (m) than the mesh's bore a gear's decomposition may leave it (a third of Peg #6's clearance).
+BORE_TOLERANCE = 0.0001
+#: A face is horizontal (vertical) when the vertical part of its unit normal is above (below) this (below 1 - it).
+_LEVEL = 1e-3
 
 
 def load_mesh_part(
@@ -41,10 +60,14 @@ def load_mesh_part(
     units: str = "m",
     max_layer: float = 0.002,
     bore: float | None = None,
+    decompose: str = "auto",
+    concavity: float = 0.05,
+    cache_dir: Path | str | None = None,
 ) -> tuple[Part, list[str]]:
-    """The part made from the mesh at ``path`` and what was repaired. ``insertion_frame``: x, y, z
-    [, yaw] in the mesh file's coordinates and units; ``bore`` (m) a gear's bore diameter (default:
-    measured around the insertion frame)."""
+    """The part made from the mesh at ``path`` and what was repaired and how it was decomposed.
+    ``insertion_frame``: x, y, z [, yaw] in the mesh file's coordinates and units; ``bore`` (m) a
+    gear's bore diameter (default: measured around the insertion frame); ``decompose``, ``concavity``
+    and ``cache_dir``: see the module docstring."""
     import trimesh
 
     from asmgrasp.parts.registry import FAMILIES
@@ -53,6 +76,10 @@ def load_mesh_part(
         raise InputError(f"unknown family {family!r}; expected one of {', '.join(FAMILIES)}")
     if units not in UNITS:
         raise InputError(f"--units must be mm or m, got {units!r}")
+    if decompose not in DECOMPOSE:
+        raise InputError(f"--decompose must be one of {', '.join(DECOMPOSE)}, got {decompose!r}")
+    if not (isinstance(concavity, float | int) and 0.001 <= concavity <= 0.5):
+        raise InputError(f"--concavity must be 0.001-0.5 (CoACD's threshold, relative to the part's size), got {concavity!r}")
     if len(insertion_frame) not in (3, 4) or not all(np.isfinite(insertion_frame)):
         raise InputError(f"--insertion-frame must be X,Y,Z[,YAW] finite numbers, got {insertion_frame!r}")
     p = Path(path)
@@ -80,30 +107,70 @@ def load_mesh_part(
     lo, hi = mesh.bounds
     shift = np.array([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
     mesh.apply_translation(shift)
-    pieces, layers = _slice(mesh, max_layer)
-    if not pieces:
-        raise InputError(f"{str(p)!r}: no cross-section found (is it lying on a face?)")
-    solid = union_mesh(pieces)
     frame_xyz = np.asarray(insertion_frame[:3], dtype=float) * scale + shift
+    levels = _levels(mesh, max_layer)
+    bottom = _section(mesh, (levels[0] + levels[1]) / 2)  # the lowest layer's cross-section
+    hole = _bore(bottom, frame_xyz[:2], bore) if family == "gear" else None
+    level = np.abs(mesh.face_normals[:, 2])
+    terraced = bool(np.all((level > 1 - _LEVEL) | (level < _LEVEL)))  # 2.5D: slicing is exact
+    options: dict[str, tuple[list[Piece], list[tuple[float, float]]]] = {}
+    if decompose in ("auto", "slice"):
+        sliced, layers = _slice(mesh, max_layer)
+        if sliced:
+            options["slice"] = (list(sliced), layers)
+    if decompose == "coacd" or (decompose == "auto" and not terraced):
+        hulls, note = _coacd(mesh, float(concavity), cache_dir)
+        report.append(note)
+        options["coacd"] = (list(hulls), [])
+    if not options:
+        raise InputError(f"{str(p)!r}: no cross-section found (is it lying on a face?)")
+    errors = {name: _height_error(mesh, pieces) for name, (pieces, _) in options.items()}
+    # a gear's decomposition must keep its bore open: Peg #6 has 0.3 mm of clearance
+    narrowed = {}
+    if hole is not None and bore is None:
+        narrowed = {k: hole - clear_bore(v[0], frame_xyz[:2]) > BORE_TOLERANCE for k, v in options.items()}
+    allowed = [k for k in options if not narrowed.get(k, False)] or list(options)
+    chosen = min(allowed, key=lambda k: (errors[k][0], k != "slice"))
+    pieces, layers = options[chosen]
+    for name, (mean, worst) in errors.items():
+        why = " (2.5D: exact)" if name == "slice" and terraced else ""
+        if narrowed.get(name):
+            why += f" (narrows the bore to {clear_bore(options[name][0], frame_xyz[:2]) * 1e3:.2f} mm)"
+        report.append(
+            f"{'chosen' if name == chosen else 'not chosen'}: {name}{why}, {len(options[name][0])} convex pieces, "
+            f"top-down height error {mean * 1e3:.3f} mm mean, {100 * worst:.1f}% of pixels off by > 0.1 mm"
+        )
+    solid = _trimesh(mesh)  # the repaired mesh itself; for slices, the exact union of the prisms where it exists
+    if chosen == "slice":
+        # unless a slab overhangs the one below (an undercut, a bottom chamfer): union_mesh builds terraced solids only
+        with contextlib.suppress(GeometryError):
+            solid = union_mesh([pc for pc in pieces if isinstance(pc, Prism)])
     yaw = float(insertion_frame[3]) if len(insertion_frame) == 4 else 0.0
     volume_error = abs(sum(pc.volume for pc in pieces) - float(mesh.volume)) / max(float(mesh.volume), 1e-12)
-    report.append(
-        f"sliced into {len(layers)} layers, {len(pieces)} convex pieces (volume within {100 * volume_error:.1f}% of the mesh)"
-    )
+    if chosen == "slice":
+        report.append(
+            f"sliced into {len(layers)} layers, {len(pieces)} convex pieces (volume within {100 * volume_error:.1f}% of the mesh)"
+        )
+    else:
+        report.append(f"{len(pieces)} CoACD hulls (volume within {100 * volume_error:.1f}% of the mesh)")
     params: dict[str, Any] = {
         "source": p.name,
         "sha256": hashlib.sha256(data).hexdigest(),
         "units": units,
         "layers": [[round(a, 6), round(b, 6)] for a, b in layers],
+        "decomposition": chosen,
+        "height_error": {k: [round(v[0], 9), round(v[1], 9)] for k, v in errors.items()},
         "repairs": report,
         "volume_error": volume_error,
     }
-    bottom = _section(mesh, (layers[0][0] + layers[0][1]) / 2)
-    if family == "shape":  # the slots follow the shape's outline
-        outline = max(bottom.geoms, key=lambda g: g.area) if hasattr(bottom, "geoms") else bottom
+    if chosen == "coacd":
+        params["concavity"] = float(concavity)
+    if family == "shape":  # the slots follow the shape's outline: its widest extent over all layers
+        shadow = shapely.unary_union([_section(mesh, (a + b) / 2) for a, b in itertools.pairwise(levels)]).buffer(0)
+        outline = max(shadow.geoms, key=lambda g: g.area) if hasattr(shadow, "geoms") else shadow
         params["footprint"] = [list(map(float, c)) for c in np.asarray(outline.exterior.coords)[:-1]]
     if family == "gear":  # the pegs follow the bore around the insertion frame
-        params["bore"] = _bore(bottom, frame_xyz[:2], bore)
+        params["bore"] = hole
         report.append(f"bore {params['bore'] * 1e3:.2f} mm ({'given' if bore else 'measured'}): pegs of D - 3.3 ... D - 0.3 mm")
     frame = Pose.planar(float(frame_xyz[0]), float(frame_xyz[1]), yaw, float(frame_xyz[2]))
     part = Part(family, 0, 0, params, tuple(pieces), solid, frame)
@@ -127,6 +194,117 @@ def _bore(bottom: Any, frame_xy: np.ndarray, given: float | None) -> float:
     raise InputError(
         "the gear's insertion frame is not inside a bore of its bottom layer; put it on the bore's axis or give --bore"
     )
+
+
+def _trimesh(mesh: Any) -> TriMesh:
+    return TriMesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
+
+
+def cache_root(cache_dir: Path | str | None = None) -> Path:
+    """Where decompositions are cached: ``cache_dir``, else ``$ASMGRASP_CACHE``, else ``~/.cache/asmgrasp``."""
+    if cache_dir is not None:
+        return Path(cache_dir)
+    return Path(os.environ.get("ASMGRASP_CACHE") or Path.home() / ".cache" / "asmgrasp")
+
+
+def _coacd(mesh: Any, concavity: float, cache_dir: Path | str | None) -> tuple[list[Hull], str]:
+    """CoACD's hulls of the mesh (part frame), from the cache when the same mesh (bytes of its
+    vertices and faces after repair and placement) was decomposed with the same settings."""
+    import coacd
+
+    settings = {"threshold": concavity, "seed": 0, "version": getattr(coacd, "__version__", "?")}
+    digest = hashlib.sha256()
+    digest.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
+    digest.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
+    digest.update(json.dumps(settings, sort_keys=True).encode())
+    path = cache_root(cache_dir) / "coacd" / f"{digest.hexdigest()}.npz"
+    try:
+        with np.load(path) as npz:
+            return [Hull(npz[k]) for k in sorted(npz.files)], f"CoACD (threshold {concavity:g}): from the cache {path}"
+    except (OSError, ValueError, KeyError):
+        pass  # not cached (or a damaged entry: decomposed again and rewritten)
+    coacd.set_log_level("error")
+    found = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=concavity, seed=0)
+    hulls = []
+    for verts, _faces in found:
+        try:
+            hulls.append(Hull(np.asarray(verts, dtype=np.float64)))
+        except GeometryError:
+            continue  # a sliver with no volume
+    if not hulls:
+        raise InputError("CoACD found no convex piece with a volume in the mesh")
+    buf = io.BytesIO()
+    arrays: dict[str, Any] = {f"h{k:04d}": h.points for k, h in enumerate(hulls)}
+    np.savez(buf, **arrays)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, buf.getvalue())
+        note = f"CoACD (threshold {concavity:g}): {len(hulls)} hulls, cached in {path}"
+    except OSError as exc:
+        note = f"CoACD (threshold {concavity:g}): {len(hulls)} hulls (not cached: {exc})"
+    return hulls, note
+
+
+def mesh_heights(mesh: Any, pixels: int, pixel_size: float, centre: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """The mesh's top-down height map (m; 0 where it is absent) on the same grid as
+    :class:`~asmgrasp.sim.depth.PlaneDepthCamera` centred at ``centre`` (x, y): the highest triangle
+    over each pixel centre (exact, barycentric), vectorised over (triangle, pixel) pairs within
+    each triangle's bounds."""
+    n, s = pixels, pixel_size
+    half = (n - 1) / 2
+    tri = np.asarray(mesh.triangles, dtype=np.float64) - np.array([centre[0], centre[1], 0.0])
+    lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
+    c0 = np.clip(np.ceil(lo[:, 0] / s + half), 0, n).astype(np.int64)
+    c1 = np.clip(np.floor(hi[:, 0] / s + half), -1, n - 1).astype(np.int64)
+    r0 = np.clip(np.ceil(half - hi[:, 1] / s), 0, n).astype(np.int64)
+    r1 = np.clip(np.floor(half - lo[:, 1] / s), -1, n - 1).astype(np.int64)
+    ncol = np.maximum(c1 - c0 + 1, 0)
+    counts = ncol * np.maximum(r1 - r0 + 1, 0)
+    height = np.zeros(n * n)
+    for part in np.array_split(np.arange(len(tri)), max(1, int(counts.sum()) // 2_000_000 + 1)):
+        cnt = counts[part]
+        total = int(cnt.sum())
+        if not total:
+            continue
+        t = np.repeat(part, cnt)
+        local = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        col = c0[t] + local % ncol[t]
+        row = r0[t] + local // ncol[t]
+        x = (col - half) * s
+        y = -(row - half) * s
+        a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+        det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = ((x - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (y - a[:, 1])) / det
+            v = ((b[:, 0] - a[:, 0]) * (y - a[:, 1]) - (x - a[:, 0]) * (b[:, 1] - a[:, 1])) / det
+            inside = (np.abs(det) > 1e-18) & (u >= -1e-12) & (v >= -1e-12) & (u + v <= 1 + 1e-12)
+            z = a[:, 2] + u * (b[:, 2] - a[:, 2]) + v * (c[:, 2] - a[:, 2])
+        np.maximum.at(height, (row * n + col)[inside], z[inside])
+    return height.reshape(n, n)
+
+
+def _height_error(mesh: Any, pieces: list[Piece]) -> tuple[float, float]:
+    """Mean |height| difference (m) between the pieces' and the mesh's top-down height maps, over
+    the pixels either covers, and the share of those pixels that differ by more than 0.1 mm, on a grid of 0.5 mm (coarser above
+    256 mm) whose centres are offset by an odd fraction of a pixel (so that no pixel centre lies
+    exactly on a CAD edge, where the two maps would disagree by a tie)."""
+    from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
+
+    extent = float(np.abs(mesh.bounds[:, :2]).max()) * 2 + 0.002
+    size = max(0.0005, extent / 512)
+    n = int(min(512, max(8, np.ceil(extent / size))))
+    centre = (0.3137 * size, 0.1729 * size)
+    truth = mesh_heights(mesh, n, size, centre)
+    seen = PlaneDepthCamera(pieces, DepthConfig(pixels=n, pixel_size=size)).render(Pose.planar(0, 0, 0), np.array(centre))
+    diff = np.abs(seen.astype(np.float64) - truth)[(truth > 0) | (seen > 0)]
+    return (float(diff.mean()), float((diff > 1e-4).mean())) if len(diff) else (0.0, 0.0)
+
+
+def clear_bore(pieces: list[Piece], axis_xy: np.ndarray) -> float:
+    """The widest vertical peg (m, diameter) on the axis at ``axis_xy`` that no piece meets."""
+    from asmgrasp.parts import geometry2d as geo
+
+    return 2.0 * min(geo.distance_to_convex(axis_xy, pc.polygon) for pc in pieces)
 
 
 def _open_edges(mesh: Any) -> int:

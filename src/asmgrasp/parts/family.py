@@ -77,7 +77,7 @@ def generate_part(family: Family, seed: int, index: int, config: Any | None = No
                 resamples=attempt,
                 config=dataclasses.asdict(cfg),
             )
-            check_solid(part.pieces, part.mesh, draft.design)
+            check_solid(draft.pieces, part.mesh, draft.design)
             family.check(part, cfg)
             return part
         except (ValidationError, GeometryError) as exc:

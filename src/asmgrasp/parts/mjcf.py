@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
 from asmgrasp.parts.part import JSON_DECIMALS, NOMINAL_DENSITY, Part
-from asmgrasp.parts.solid import Prism
+from asmgrasp.parts.solid import Piece
 
 
 def _fmt(values: Sequence[float]) -> str:
@@ -25,7 +25,7 @@ def _fmt(values: Sequence[float]) -> str:
 
 def body_mjcf(
     name: str,
-    pieces: Sequence[Prism],
+    pieces: Sequence[Piece],
     *,
     free: bool,
     density: float = NOMINAL_DENSITY,

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.errors import GeometryError, InputError
-from asmgrasp.parts.solid import Prism, TriMesh, bounds, center_of_mass, total_volume
+from asmgrasp.parts.solid import Piece, TriMesh, bounds, center_of_mass, piece_from_vertices, total_volume
 from asmgrasp.types import Pose
 
 Array = NDArray[np.float64]
@@ -54,7 +54,7 @@ class Part:
         family: "bracket", "gear" or "shape".
         seed, index: with the family, all that determines the part.
         params: the generator's parameters (SI units), JSON-compatible.
-        pieces: non-overlapping convex prisms whose union is the solid.
+        pieces: non-overlapping convex pieces (prisms; CoACD hulls for some user meshes) whose union is the solid.
         mesh: watertight boundary mesh of the union.
         insertion_frame: pose of the insertion frame in the part frame.
         resamples: how many drafts the generator rejected before this one.
@@ -66,7 +66,7 @@ class Part:
     seed: int
     index: int
     params: dict[str, Any]
-    pieces: tuple[Prism, ...]
+    pieces: tuple[Piece, ...]
     mesh: TriMesh
     insertion_frame: Pose
     resamples: int = 0
@@ -126,7 +126,7 @@ class Part:
                 raise InputError(
                     f"part schema_version {data.get('schema_version')!r} is not supported; expected {SCHEMA_VERSION}"
                 )
-            pieces = tuple(Prism.from_vertices(np.asarray(v, dtype=np.float64)) for v in data["pieces"])
+            pieces = tuple(piece_from_vertices(np.asarray(v, dtype=np.float64)) for v in data["pieces"])
             return cls(
                 family=str(data["family"]),
                 seed=int(data["seed"]),

@@ -1,16 +1,20 @@
-"""Solids made of convex prisms: mass properties and the watertight boundary mesh.
+"""Solids made of convex pieces: mass properties and the watertight boundary mesh.
 
-A part is stored as convex pieces; every piece here is a right prism: a convex polygon in the x-y
-plane extruded from ``z0`` to ``z1`` (metres, part frame). Prisms of one part never overlap, so
-mass properties are plain sums; the boundary mesh of their union is built exactly by
-:func:`union_mesh`.
+A part is stored as convex pieces. Generated parts and sliced meshes are made of right prisms
+(:class:`Prism`: a convex polygon in the x-y plane extruded from ``z0`` to ``z1``, metres, part
+frame); a user's mesh decomposed by CoACD is made of general convex polyhedra (:class:`Hull`).
+Both speak the same interface: ``vertices()``, ``halfspaces()``, ``volume``, ``centroid``, and a
+conservative prism around them (``polygon``, the piece's x-y shadow, over [``z0``, ``z1``]), which
+the gripper's pre-shape plans against. Pieces of one part do not overlap (CoACD's hulls by at most
+its concavity), so mass properties are plain sums; the boundary mesh of a union of prisms is built
+exactly by :func:`union_mesh`.
 """
 
 from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -65,6 +69,18 @@ class Prism:
     def translated(self, dx: float, dy: float, dz: float = 0.0) -> Prism:
         return Prism(self.polygon + np.array([dx, dy]), self.z0 + dz, self.z1 + dz)
 
+    def halfspaces(self) -> tuple[Array, Array]:
+        """The faces as half-spaces ``n . p <= d``: normals (m, 3), offsets (m,): the sides, top, bottom."""
+        poly = self.polygon
+        edge = np.roll(poly, -1, axis=0) - poly
+        out = np.column_stack([edge[:, 1], -edge[:, 0]]) / np.linalg.norm(edge, axis=1, keepdims=True)
+        normals = np.zeros((len(poly) + 2, 3))
+        normals[:-2, :2] = out
+        normals[-2] = (0.0, 0.0, 1.0)
+        normals[-1] = (0.0, 0.0, -1.0)
+        offsets = np.concatenate([np.einsum("ij,ij->i", out, poly), [self.z1, -self.z0]])
+        return normals, offsets
+
     @classmethod
     def from_vertices(cls, vertices: Array) -> Prism:
         """Inverse of :meth:`vertices`; raises GeometryError if the points are not such a prism."""
@@ -80,18 +96,115 @@ class Prism:
         return cls(bottom[:, :2], float(bottom[0, 2]), float(top[0, 2]))
 
 
-def total_volume(prisms: Sequence[Prism]) -> float:
+@dataclass(frozen=True, eq=False)
+class Hull:
+    """A convex piece of any shape: the convex hull of ``points`` (n >= 4, 3), metres. Only the
+    hull's corners are kept; faces come from Qhull (coplanar facets merged)."""
+
+    points: Array
+    polygon: Array = field(init=False)  # the x-y shadow, counter-clockwise
+
+    def __post_init__(self) -> None:
+        from scipy.spatial import ConvexHull, QhullError
+
+        pts = np.asarray(self.points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 4 or not np.all(np.isfinite(pts)):
+            raise GeometryError(f"a hull piece needs (n >= 4, 3) finite points, got shape {pts.shape}")
+        try:
+            hull = ConvexHull(pts)
+        except QhullError as exc:
+            raise GeometryError(f"a hull piece must span a volume: {str(exc).splitlines()[0]}") from None
+        corners = pts[np.sort(hull.vertices)]
+        eq = np.round(hull.equations, 9)  # merge the triangles of one face
+        _, first = np.unique(eq, axis=0, return_index=True)
+        planes = hull.equations[np.sort(first)]
+        # volume and centroid: tetrahedra from an interior point to each triangle
+        inner = corners.mean(axis=0)
+        tri = pts[hull.simplices]
+        vol = np.abs(np.einsum("ij,ij->i", tri[:, 0] - inner, np.cross(tri[:, 1] - inner, tri[:, 2] - inner))) / 6.0
+        cent = (vol[:, None] * (tri.sum(axis=1) + inner) / 4.0).sum(axis=0) / vol.sum()
+        shadow = _shadow(corners[:, :2])
+        object.__setattr__(self, "points", corners)
+        object.__setattr__(self, "_normals", planes[:, :3])
+        object.__setattr__(self, "_offsets", -planes[:, 3])
+        object.__setattr__(self, "_volume", float(vol.sum()))
+        object.__setattr__(self, "_centroid", cent)
+        object.__setattr__(self, "polygon", shadow)
+
+    @property
+    def z0(self) -> float:
+        return float(self.points[:, 2].min())
+
+    @property
+    def z1(self) -> float:
+        return float(self.points[:, 2].max())
+
+    @property
+    def volume(self) -> float:
+        return float(self._volume)  # type: ignore[attr-defined]
+
+    @property
+    def centroid(self) -> Array:
+        return np.asarray(self._centroid).copy()  # type: ignore[attr-defined]
+
+    def vertices(self) -> Array:
+        return self.points.copy()
+
+    def halfspaces(self) -> tuple[Array, Array]:
+        return self._normals.copy(), self._offsets.copy()  # type: ignore[attr-defined]
+
+    def translated(self, dx: float, dy: float, dz: float = 0.0) -> Hull:
+        return Hull(self.points + np.array([dx, dy, dz]))
+
+
+def _shadow(xy: Array) -> Array:
+    """The counter-clockwise convex hull of points in the plane (Andrew's monotone chain)."""
+    pts = sorted(set(map(tuple, np.asarray(xy).tolist())))
+    if len(pts) < 3:
+        raise GeometryError("a hull piece's shadow must have an area")
+
+    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        out: list[tuple[float, float]] = []
+        for p in seq:
+            while len(out) >= 2:
+                (ax, ay), (bx, by) = out[-2], out[-1]
+                if (bx - ax) * (p[1] - ay) - (by - ay) * (p[0] - ax) > 0:
+                    break
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    ring = np.array(lower[:-1] + upper[:-1])
+    if len(ring) < 3:
+        raise GeometryError("a hull piece's shadow must have an area")
+    return ring
+
+
+#: A convex piece of a part: a prism, or a general hull (a user's mesh decomposed by CoACD).
+Piece = Prism | Hull
+
+
+def piece_from_vertices(vertices: Array) -> Piece:
+    """The piece stored as ``vertices``: a prism if they are one (bottom ring, then top ring), else their hull."""
+    try:
+        return Prism.from_vertices(vertices)
+    except GeometryError:
+        return Hull(np.asarray(vertices, dtype=np.float64))
+
+
+def total_volume(prisms: Sequence[Piece]) -> float:
     return float(sum(p.volume for p in prisms))
 
 
-def center_of_mass(prisms: Sequence[Prism]) -> Array:
+def center_of_mass(prisms: Sequence[Piece]) -> Array:
     """Centre of mass of the union for uniform density (pieces do not overlap)."""
     vols = np.array([p.volume for p in prisms])
     cents = np.array([p.centroid for p in prisms])
     return (vols[:, None] * cents).sum(axis=0) / vols.sum()
 
 
-def bounds(prisms: Sequence[Prism]) -> tuple[Array, Array]:
+def bounds(prisms: Sequence[Piece]) -> tuple[Array, Array]:
     """Axis-aligned bounding box (lower, upper) corners."""
     pts = np.concatenate([p.vertices() for p in prisms])
     return pts.min(axis=0), pts.max(axis=0)

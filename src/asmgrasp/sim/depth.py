@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.config import check_value
 from asmgrasp.errors import InputError
-from asmgrasp.parts.solid import Prism
+from asmgrasp.parts.solid import Piece, Prism
 from asmgrasp.types import Pose
 
 _HEIGHT = 50.0  # m, the rays' common origin above the table
@@ -118,17 +118,21 @@ class PlaneDepthCamera:
     ``FLAT_TILT`` x its height wide: micrometres). Otherwise every pixel within a piece's bounds is
     tested against all its faces."""
 
-    def __init__(self, pieces: Sequence[Prism], config: DepthConfig) -> None:
+    def __init__(self, pieces: Sequence[Piece], config: DepthConfig) -> None:
         self.config = config
         self._planes = _planes(pieces)
-        edges = max(len(p.polygon) for p in pieces)
-        top = np.zeros((len(pieces), edges + 1, 2))  # closed rings, padded by repeating the first vertex
-        for k, piece in enumerate(pieces):
+        prisms = [p for p in pieces if isinstance(p, Prism)]
+        hulls = [p for p in pieces if not isinstance(p, Prism)]
+        # general hulls (CoACD's) show sloped tops: on the flat path they take the general test
+        self._hull_planes = _planes(hulls) if hulls else None
+        edges = max((len(p.polygon) for p in prisms), default=3)
+        top = np.zeros((len(prisms), edges + 1, 2))  # closed rings, padded by repeating the first vertex
+        for k, piece in enumerate(prisms):
             m = len(piece.polygon)
             top[k, :m] = piece.polygon
             top[k, m:] = piece.polygon[0]
         self._ring = top
-        self._z1 = np.array([p.z1 for p in pieces])
+        self._z1 = np.array([p.z1 for p in prisms])
 
     def render(self, pose: Pose, centre: NDArray[np.float64], noise_std: float = 0.0, seed: int = 0) -> NDArray[np.float32]:
         """Heights (m) on the grid centred at ``centre`` (world x, y) of the part at ``pose``."""
@@ -137,7 +141,10 @@ class PlaneDepthCamera:
         shift = np.asarray(pose.position)
         height = np.zeros(n * n)
         if rot[2, 2] >= math.cos(FLAT_TILT):
-            self._render_flat(height, rot, shift, centre)
+            if len(self._z1):
+                self._render_flat(height, rot, shift, centre)
+            if self._hull_planes is not None:
+                self._render_group(height, rot, shift, centre, *self._hull_planes)
         else:
             self._render_group(height, rot, shift, centre, *self._planes)
         if noise_std > 0:
@@ -232,26 +239,20 @@ class PlaneDepthCamera:
 
 
 def _planes(
-    pieces: Sequence[Prism],
+    pieces: Sequence[Piece],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
     """The pieces' faces as half-spaces n . p <= d (part frame), padded with 0 . p <= 1; their
     vertices and where each piece's vertices start."""
-    faces = max(len(p.polygon) for p in pieces) + 2
+    spaces = [p.halfspaces() for p in pieces]
+    faces = max(len(d) for _, d in spaces)
     normals = np.zeros((len(pieces), faces, 3))
     offsets = np.ones((len(pieces), faces))
-    for k, piece in enumerate(pieces):
-        poly = piece.polygon
-        edge = np.roll(poly, -1, axis=0) - poly
-        out = np.column_stack([edge[:, 1], -edge[:, 0]]) / np.linalg.norm(edge, axis=1, keepdims=True)
-        m = len(poly)
-        normals[k, :m, :2] = out
-        offsets[k, :m] = np.einsum("ij,ij->i", out, poly)
-        normals[k, m] = (0.0, 0.0, 1.0)
-        offsets[k, m] = piece.z1
-        normals[k, m + 1] = (0.0, 0.0, -1.0)
-        offsets[k, m + 1] = -piece.z0
-    vertices = np.concatenate([p.vertices() for p in pieces])
-    starts = np.cumsum([0] + [2 * len(p.polygon) for p in pieces])[:-1].astype(np.intp)
+    for k, (nrm, d) in enumerate(spaces):
+        normals[k, : len(d)] = nrm
+        offsets[k, : len(d)] = d
+    corners = [p.vertices() for p in pieces]
+    vertices = np.concatenate(corners)
+    starts = np.cumsum([0] + [len(v) for v in corners])[:-1].astype(np.intp)
     return normals, offsets, vertices, starts
 
 
