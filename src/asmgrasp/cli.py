@@ -77,9 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
             what.add_argument("--part", help="a part file (<family>_<i>.json)")
             what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
             cmd.add_argument("--family", help="with --mesh: bracket, gear or shape")
-            cmd.add_argument("--insertion-frame", help="with --mesh: X,Y,Z[,YAW] in the mesh's coordinates and units")
-            cmd.add_argument("--units", default="m", help="with --mesh: m or mm (default m)")
-            cmd.add_argument("--bore", type=float, help="with --mesh, a gear: its bore diameter in mm (default: measured)")
+            _mesh_arguments(cmd)
         else:
             cmd.add_argument("--part", required=True, help="a part file (<family>_<i>.json)")
         cmd.add_argument("--grasp", required=True, help="GX,GY,GZ,GTHETA: m from the geometric centre, rad")
@@ -151,9 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     what = plan.add_mutually_exclusive_group(required=True)
     what.add_argument("--part", help="a part file")
     what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
-    plan.add_argument("--insertion-frame", help="with --mesh: X,Y,Z[,YAW] in the mesh's coordinates and units")
+    _mesh_arguments(plan)
     plan.add_argument("--pose", help="with --mesh: X,Y,YAW where the part lies on the table (m, rad; default 0,0,0)")
-    plan.add_argument("--units", default="m", help="with --mesh: the mesh's units, m or mm (default m)")
     plan.add_argument("--family", required=True, help="bracket, gear or shape (the task)")
     plan.add_argument("--models", help="a models directory (default: the shipped models)")
     plan.add_argument("--seed", type=_int, default=0, help="where the part lies (as trial SEED places it) and the candidates")
@@ -387,6 +384,36 @@ def _sim_grasp(args: argparse.Namespace) -> None:
     )
 
 
+def _mesh_arguments(cmd: argparse.ArgumentParser) -> None:
+    """The options of a user's mesh, shared by ``sim insert --mesh`` and ``plan --mesh``."""
+    cmd.add_argument("--insertion-frame", help="with --mesh: X,Y,Z[,YAW] in the mesh's coordinates and units")
+    cmd.add_argument("--units", default="m", help="with --mesh: the mesh's units, m or mm (default m)")
+    cmd.add_argument("--bore", type=float, help="with --mesh, a gear: its bore diameter in mm (default: measured)")
+    cmd.add_argument(
+        "--decompose",
+        default="auto",
+        help="with --mesh: slice (exact for 2.5D parts), coacd (CoACD's convex hulls) or auto (default: slice when "
+        "exact, else the one closer to the mesh seen from above)",
+    )
+    cmd.add_argument("--concavity", type=float, default=0.05, help="with --decompose coacd|auto: CoACD's threshold (0.05)")
+
+
+def _load_mesh(args: argparse.Namespace) -> Part:
+    """The part of ``--mesh``; what was repaired and how it was decomposed goes to stderr."""
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.cad import load_mesh_part
+
+    if not args.insertion_frame:
+        raise InputError("--mesh needs --insertion-frame X,Y,Z[,YAW]")
+    bore = None if args.bore is None else args.bore * 1e-3
+    frame = _floats("--insertion-frame", args.insertion_frame, (3, 4))
+    part, repairs = load_mesh_part(
+        args.mesh, args.family, frame, args.units, bore=bore, decompose=args.decompose, concavity=args.concavity
+    )
+    print(f"{args.mesh}: " + "; ".join(repairs), file=sys.stderr)
+    return part
+
+
 def _floats(flag: str, text: str, counts: tuple[int, ...]) -> tuple[float, ...]:
     from asmgrasp.errors import InputError
 
@@ -420,14 +447,9 @@ def _sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
     if getattr(args, "mesh", None):
-        from asmgrasp.parts.cad import load_mesh_part
-
-        if not args.family or not args.insertion_frame:
+        if not args.family:
             raise InputError("--mesh needs --family and --insertion-frame X,Y,Z[,YAW]")
-        bore = None if args.bore is None else args.bore * 1e-3
-        frame = _floats("--insertion-frame", args.insertion_frame, (3, 4))
-        part, repairs = load_mesh_part(args.mesh, args.family, frame, args.units, bore=bore)
-        print(f"{args.mesh}: " + "; ".join(repairs), file=sys.stderr)
+        part = _load_mesh(args)
     else:
         part = load_part(args.part)
     sim = InsertionSimulator(part)
@@ -533,19 +555,13 @@ def _plan(args: argparse.Namespace) -> None:
     out = check_output_file(args.out) if args.out else None
     pose = depth = None
     if args.mesh:
-        from asmgrasp.parts.cad import load_mesh_part
         from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
         from asmgrasp.types import Pose
 
-        if not args.insertion_frame:
-            raise InputError("--mesh needs --insertion-frame X,Y,Z[,YAW]")
-        part, repairs = load_mesh_part(
-            args.mesh, args.family, _floats("--insertion-frame", args.insertion_frame, (3, 4)), args.units
-        )
+        part = _load_mesh(args)
         x, y, yaw = _floats("--pose", args.pose or "0,0,0", (3,))
         pose = Pose.planar(x, y, yaw)
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
-        print(f"{args.mesh}: " + "; ".join(repairs), file=sys.stderr)
     else:
         part = load_part(args.part)
     if args.family != part.family:

@@ -252,7 +252,7 @@ def mesh_heights(mesh: Any, pixels: int, pixel_size: float, centre: tuple[float,
     each triangle's bounds."""
     n, s = pixels, pixel_size
     half = (n - 1) / 2
-    tri = np.asarray(mesh.triangles, dtype=np.float64) - np.array([centre[0], centre[1], 0.0])
+    tri = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)] - np.array([centre[0], centre[1], 0.0])
     lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
     c0 = np.clip(np.ceil(lo[:, 0] / s + half), 0, n).astype(np.int64)
     c1 = np.clip(np.floor(hi[:, 0] / s + half), -1, n - 1).astype(np.int64)

@@ -4,7 +4,8 @@
   metres per ``units``) and keeps it in memory under its SHA-256 (the id); nothing from a request
   names a file: uploads are written to a temporary file the server names, read, and removed.
 * ``POST /plan`` (JSON: ``mesh_id``, ``family``, ``insertion_frame`` [x, y, z(, yaw)] in the mesh's
-  units, ``pose`` [x, y, yaw] in m and rad, ``units``, ``candidates``): the plan, the predicted
+  units, ``pose`` [x, y, yaw] in m and rad, ``units``, ``candidates``, ``decompose`` auto | slice |
+  coacd, a gear's ``bore_mm``): the plan, the predicted
   displacement, the scores, and the compensated insertion target: the insertion frame's pose in
   the hand's frame once the part has moved as predicted (where a robot must bring the hand so that
   the frame meets its fixture).
@@ -49,6 +50,8 @@ class PlanRequest(BaseModel):
     units: Literal["m", "mm"] = "m"
     candidates: int = Field(default=1000, ge=1, le=5000)
     seed: int = Field(default=0, ge=0, le=2**31)
+    decompose: Literal["auto", "slice", "coacd"] = "auto"
+    bore_mm: float | None = Field(default=None, ge=1.0, le=100.0, allow_inf_nan=False)
 
 
 def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20, max_meshes: int = 256) -> FastAPI:
@@ -103,11 +106,11 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
         from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
         from asmgrasp.types import Pose
 
-        key = (hashlib.sha256(data).hexdigest(), req.family, tuple(req.insertion_frame), req.units)
+        key = (hashlib.sha256(data).hexdigest(), req.family, tuple(req.insertion_frame), req.units, req.decompose, req.bore_mm)
         with lock:
             part = parts.get(key)
         if part is None:
-            part = _part_from(data, suffix, req.family, req.insertion_frame, req.units)
+            part = _part_from(data, suffix, req.family, req.insertion_frame, req.units, req.decompose, req.bore_mm)
             with lock:
                 if len(parts) >= max_meshes:
                     parts.pop(next(iter(parts)))
@@ -149,6 +152,7 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
         pose: str = Form("0,0,0"),
         units: Literal["m", "mm"] = Form("m"),
         candidates: int = Form(1000),
+        decompose: Literal["auto", "slice", "coacd"] = Form("auto"),
     ) -> dict[str, Any]:
         data, suffix = _read(file)
         try:
@@ -158,7 +162,13 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
             raise HTTPException(422, "insertion_frame and pose must be comma-separated numbers") from None
         try:
             req = PlanRequest(
-                mesh_id=_store(data, suffix), family=family, insertion_frame=frame, pose=where, units=units, candidates=candidates
+                mesh_id=_store(data, suffix),
+                family=family,
+                insertion_frame=frame,
+                pose=where,
+                units=units,
+                candidates=candidates,
+                decompose=decompose,
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
@@ -167,14 +177,17 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
     return app
 
 
-def _part_from(data: bytes, suffix: str, family: str, frame: list[float], units: str) -> Any:
+def _part_from(
+    data: bytes, suffix: str, family: str, frame: list[float], units: str, decompose: str = "auto", bore_mm: float | None = None
+) -> Any:
     from asmgrasp.parts.cad import load_mesh_part
 
     fd, name = tempfile.mkstemp(suffix=suffix, prefix="asmgrasp_mesh_")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        part, _ = load_mesh_part(name, family, tuple(frame), units)
+        bore = None if bore_mm is None else bore_mm * 1e-3
+        part, _ = load_mesh_part(name, family, tuple(frame), units, bore=bore, decompose=decompose)
         return part
     finally:
         Path(name).unlink(missing_ok=True)

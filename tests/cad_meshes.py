@@ -1,0 +1,112 @@
+"""Industrial parts as CAD would export them, built by CSG (trimesh on manifold3d), in millimetres.
+
+Public CAD sets cannot be fetched here, so the tests build parts with their properties: a chamfered
+hex nut (sloped faces, a bore), a spur gear with a hub and a bore (2.5D, stacked extrusions), a
+flat sheet-metal bracket with holes and rounded corners (2.5D), and a bent sheet-metal angle with
+a bend radius (curved faces: not 2.5D). Each is written as STL (unindexed triangles, as CAD
+exports do) with its bottom face at z = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+import trimesh
+
+
+def _write(mesh: Any, path: Path) -> Path:
+    mesh.export(path)
+    return path
+
+
+def _extrude(polygon: Any, height: float, z0: float = 0.0) -> Any:
+    solid = trimesh.creation.extrude_polygon(polygon, height)
+    solid.apply_translation([0.0, 0.0, z0])
+    return solid
+
+
+def hex_nut(path: Path, across_flats: float = 19.0, thickness: float = 10.0, bore: float = 13.0) -> Path:
+    """An M12-like nut: a hexagon chamfered at both ends by a 30 degree cone that meets each face
+    in a circle of 0.9 x the width across flats, and a through bore."""
+    r = across_flats / math.sqrt(3.0)  # the hexagon's corner radius
+    nut = trimesh.creation.cylinder(radius=r, height=thickness, sections=6)
+    nut.apply_translation([0.0, 0.0, thickness / 2])
+    face, t30 = 0.45 * across_flats, math.tan(math.radians(30.0))
+    big = 60.0  # the cones' base radius: r(z) = face + |z - face's z| / tan 30
+    for top in (True, False):
+        cone = trimesh.creation.cone(radius=big, height=big * t30, sections=128)  # apex up at z = big * t30
+        if top:
+            cone.apply_translation([0.0, 0.0, thickness + face * t30 - big * t30])
+        else:
+            cone.apply_transform(trimesh.transformations.rotation_matrix(math.pi, [1, 0, 0]))  # apex down at z = -big * t30
+            cone.apply_translation([0.0, 0.0, -face * t30 + big * t30])
+        nut = nut.intersection(cone)
+    hole = trimesh.creation.cylinder(radius=bore / 2, height=3 * thickness, sections=64)
+    hole.apply_translation([0.0, 0.0, thickness / 2])
+    return _write(nut.difference(hole), path)
+
+
+def spur_gear(path: Path, teeth: int = 24, module: float = 2.0, width: float = 8.0, bore: float = 8.0, hub: float = 5.0) -> Path:
+    """A spur gear: an involute-flanked tooth ring (pitch diameter teeth x module), a hub of
+    half the root diameter standing ``hub`` mm above it, and a through bore."""
+    rp, ra, rf = teeth * module / 2, teeth * module / 2 + module, teeth * module / 2 - 1.25 * module
+    rb = rp * math.cos(math.radians(20.0))
+
+    def involute(r: float) -> float:  # the involute's polar angle at radius r (from the base circle)
+        a = math.sqrt(max(r * r - rb * rb, 0.0)) / rb
+        return a - math.atan(a)
+
+    half = math.pi / (2 * teeth) + involute(rp)  # half the tooth's angle at the base circle
+    outline = []
+    for k in range(teeth):
+        c = 2 * math.pi * k / teeth
+        radii = np.linspace(max(rb, rf), ra, 6)
+        flank = [(r, half - involute(r)) for r in radii]
+        for r, a in [(rf, half + 0.25 * math.pi / teeth)] + flank:
+            outline.append((r * math.cos(c - a), r * math.sin(c - a)))
+        for r, a in flank[::-1] + [(rf, half + 0.25 * math.pi / teeth)]:
+            outline.append((r * math.cos(c + a), r * math.sin(c + a)))
+    ring = shapely.Polygon(outline).buffer(0)
+    hole = shapely.Point(0, 0).buffer(bore / 2, 32)
+    gear = _extrude(ring.difference(hole), width)
+    boss = _extrude(shapely.Point(0, 0).buffer(rf / 2, 48).difference(hole), hub, width)
+    return _write(gear.union(boss), path)
+
+
+def flat_bracket(path: Path, legs: tuple[float, float] = (60.0, 45.0), width: float = 20.0, thickness: float = 3.0) -> Path:
+    """A stamped L-shaped sheet-metal bracket lying flat: legs along +x and +y from the corner at
+    the origin, outer corners rounded, a 6.5 mm hole near each end."""
+    lx, ly = legs
+    plate = shapely.box(0, 0, lx, width).union(shapely.box(0, 0, width, ly))
+    plate = plate.buffer(-3.0, join_style="round").buffer(3.0, join_style="round")  # rounded corners (and the inner one)
+    plate = plate.union(shapely.box(0, 0, 6, 6))  # but the 90 degree corner the task uses stays sharp
+    for cx, cy in ((lx - 10, width / 2), (width / 2, ly - 10)):
+        plate = plate.difference(shapely.Point(cx, cy).buffer(3.25, 32))
+    return _write(_extrude(plate, thickness), path)
+
+
+def bent_angle(
+    path: Path, flat: float = 40.0, rise: float = 25.0, width: float = 30.0, thickness: float = 2.0, radius: float = 3.0
+) -> Path:
+    """A bent sheet-metal angle: a flat flange along +x on the table, bent up through 90 degrees
+    about an inner radius ``radius`` into a vertical flange at x = 0, with a hole in the flat one."""
+    r_in, r_out = radius, radius + thickness
+    # the bend: a quarter tube about the y axis, centred at (r_out, y, r_out)
+    tube = trimesh.creation.annulus(r_min=r_in, r_max=r_out, height=width, sections=48)
+    tube.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
+    tube.apply_translation([r_out, width / 2, r_out])
+    quarter = trimesh.creation.box([r_out, width + 2, r_out])
+    quarter.apply_translation([r_out / 2, width / 2, r_out / 2])
+    bend = tube.intersection(quarter)
+    base = trimesh.creation.box([flat - r_out, width, thickness])
+    base.apply_translation([r_out + (flat - r_out) / 2, width / 2, thickness / 2])
+    wall = trimesh.creation.box([thickness, width, rise - r_out])
+    wall.apply_translation([thickness / 2, width / 2, r_out + (rise - r_out) / 2])
+    part = base.union(bend).union(wall)
+    hole = trimesh.creation.cylinder(radius=3.25, height=10, sections=32)
+    hole.apply_translation([flat - 12, width / 2, 0])
+    return _write(part.difference(hole), path)
