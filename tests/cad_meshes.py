@@ -66,9 +66,9 @@ def spur_gear(path: Path, teeth: int = 24, module: float = 2.0, width: float = 8
         c = 2 * math.pi * k / teeth
         radii = np.linspace(max(rb, rf), ra, 6)
         flank = [(r, half - involute(r)) for r in radii]
-        for r, a in [(rf, half + 0.25 * math.pi / teeth)] + flank:
+        for r, a in [(rf, half + 0.25 * math.pi / teeth), *flank]:
             outline.append((r * math.cos(c - a), r * math.sin(c - a)))
-        for r, a in flank[::-1] + [(rf, half + 0.25 * math.pi / teeth)]:
+        for r, a in [*flank[::-1], (rf, half + 0.25 * math.pi / teeth)]:
             outline.append((r * math.cos(c + a), r * math.sin(c + a)))
     ring = shapely.Polygon(outline).buffer(0)
     hole = shapely.Point(0, 0).buffer(bore / 2, 32)

@@ -9,6 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from tests import cad_meshes
 
 from asmgrasp.parts.cad import clear_bore, load_mesh_part, mesh_heights
 from asmgrasp.parts.part import load_part, write_part
@@ -17,7 +18,6 @@ from asmgrasp.sim.depth import DepthCamera, DepthConfig, PlaneDepthCamera
 from asmgrasp.sim.insert import InsertionSimulator
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp, Pose
-from tests import cad_meshes
 
 CORNER = (0.0, 0.0, 0.0, math.pi / 4)  # the brackets' 90 degree corner at the file's origin, bisector yaw
 
