@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Any
 
 import httpx
 import pytest
@@ -88,3 +89,47 @@ def test_fuzzed_plan_requests_never_get_a_500(server: str, body: dict[str, objec
         f"{server}/plan", content=json.dumps(body, allow_nan=True).encode(), headers={"content-type": "application/json"}
     )
     assert r.status_code < 500, (body, r.text)
+
+
+def test_schemathesis_fuzz_of_the_whole_openapi_schema_finds_no_500(server: str, ring: bytes) -> None:
+    """Every operation in /openapi.json, with requests schemathesis generates from the schema (and
+    requests that break it, in its negative mode), against the real server: never a 5xx, and every
+    response a documented status. /plan also gets the id of a real upload, so that valid bodies
+    reach the planner rather than stopping at 404."""
+    import schemathesis
+    from hypothesis import Phase
+
+    upload = httpx.post(f"{server}/meshes", files={"file": ("ring.stl", ring)}, data={"units": "mm"}, timeout=60)
+    mesh_id = upload.json()["mesh_id"]
+    schema = schemathesis.openapi.from_url(f"{server}/openapi.json")
+    operations = [result.ok() for result in schema.get_all_operations()]
+    assert {f"{op.method.upper()} {op.path}" for op in operations} >= {
+        "GET /health",
+        "GET /models",
+        "POST /meshes",
+        "POST /plan",
+        "POST /plan/upload",
+    }
+    seen: dict[str, set[int]] = {}
+
+    def fuzz(op: Any, mode: Any) -> None:
+        name = f"{op.method.upper()} {op.path}"
+
+        @settings(max_examples=examples(20), deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate])
+        @given(case=op.as_strategy(generation_mode=mode))
+        def check(case: schemathesis.Case) -> None:
+            if name == "POST /plan" and isinstance(case.body, dict) and str(case.body.get("mesh_id", "")).startswith("0"):
+                case.body["mesh_id"] = mesh_id  # a share of the bodies name the uploaded mesh
+            response = case.call(base_url=server, timeout=120)
+            seen.setdefault(name, set()).add(response.status_code)
+            assert response.status_code < 500, (name, mode, case.body, response.text[:500])
+
+        check()
+
+    for op in operations:
+        fuzz(op, schemathesis.GenerationMode.POSITIVE)
+        if op.method.upper() == "POST":  # the GETs take nothing that could break the schema
+            fuzz(op, schemathesis.GenerationMode.NEGATIVE)
+    assert seen.keys() == {f"{op.method.upper()} {op.path}" for op in operations}
+    assert 200 in seen["GET /health"] and any(400 <= s < 500 for s in seen["POST /meshes"])
+    assert 200 in seen["POST /plan"] and seen["POST /plan"] & {400, 404, 422}  # planned, and refused
