@@ -104,10 +104,13 @@ def test_a_bent_angle_as_hulls_renders_simulates_and_round_trips(tmp_path: Path)
     back = load_part(write_part(part, tmp_path / "parts"))
     assert [type(p) for p in back.pieces] == [Hull] * len(part.pieces)
     assert back.volume == pytest.approx(part.volume, rel=1e-6)
-    # auto compares both and says so; slices are prisms
+    # auto compares both and says so: the slices are a little closer to the mesh (0.03 against 0.06 mm
+    # mean height error, both far below a pixel), the hulls are 7 pieces against 44: the hulls win
     auto, report = load_mesh_part(tmp_path / "bent.stl", "bracket", CORNER, units="mm")
     assert sum(r.startswith(("chosen:", "not chosen:")) for r in report) == 2
-    assert all(isinstance(p, Prism) for p in auto.pieces) == (auto.params["decomposition"] == "slice")
+    slice_error, hull_error = auto.params["height_error"]["slice"][0], auto.params["height_error"]["coacd"][0]
+    assert slice_error < hull_error < slice_error + 5e-5
+    assert auto.params["decomposition"] == "coacd" and not any(isinstance(p, Prism) for p in auto.pieces)
 
 
 def test_the_decomposition_options_are_checked(tmp_path: Path) -> None:

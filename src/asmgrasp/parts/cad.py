@@ -13,10 +13,13 @@ decompositions (``decompose``):
   their slope, at the price of hulls that bridge concavities by up to ``concavity`` (CoACD's
   threshold, relative to the part's size). The result is cached per mesh hash and parameters
   (``ASMGRASP_CACHE``, default ``~/.cache/asmgrasp``), since it takes seconds.
-* ``auto`` (default): ``slice`` when the mesh is 2.5D (exact); otherwise both, and the one whose
-  top-down height map is closer to the mesh's own wins (both errors are reported). The height map
-  is what the depth image, the pre-shape and the insertion see of a part, so it is the fair
-  measure: a hull that bridges a bore shows up in it as much as a terrace does.
+* ``auto`` (default): ``slice`` when the mesh is 2.5D (exact); otherwise both, measured by the
+  mean difference of their top-down height maps from the mesh's own (both reported): of those
+  within ``AUTO_TOLERANCE`` (0.05 mm) of the closest, the one with fewer pieces (it simulates
+  faster). The height map is what the depth image, the pre-shape and the insertion see of a part,
+  so it is the fair measure: a hull that bridges a bore shows in it as much as a terrace does. A
+  gear's decomposition must also leave its bore open to within ``BORE_TOLERANCE`` (CoACD's hulls
+  bridge the facets of a bore: `benchmarks/cad_parts.py` shows the pegs then stop short).
 
 Required of a mesh (README: "Real parts"): a closed surface (watertight after repair), lying with
 its bottom face at its minimum z in the file's frame, 5-300 mm across, in the given ``--units``.
@@ -47,6 +50,8 @@ from asmgrasp.types import Pose
 UNITS = {"m": 1.0, "mm": 0.001}
 SIZE_RANGE = (0.005, 0.3)  # m
 DECOMPOSE = ("auto", "slice", "coacd")
+#: Mean top-down height error (m) within which auto takes the decomposition with fewer pieces.
+AUTO_TOLERANCE = 5e-5
 #: How much narrower (m) than the mesh's bore a gear's decomposition may leave it (a third of Peg #6's clearance).
 BORE_TOLERANCE = 0.0001
 #: A face is horizontal (vertical) when the vertical part of its unit normal is above (below) this (below 1 - it).
@@ -130,7 +135,10 @@ def load_mesh_part(
     if hole is not None and bore is None:
         narrowed = {k: hole - clear_bore(v[0], frame_xyz[:2]) > BORE_TOLERANCE for k, v in options.items()}
     allowed = [k for k in options if not narrowed.get(k, False)] or list(options)
-    chosen = min(allowed, key=lambda k: (errors[k][0], k != "slice"))
+    # the fewest pieces among those as close to the mesh as the closest (within AUTO_TOLERANCE): the
+    # simulation's cost grows with the pieces, and a few hundredths of a millimetre change no outcome
+    best = min(errors[k][0] for k in allowed)
+    chosen = min((k for k in allowed if errors[k][0] <= best + AUTO_TOLERANCE), key=lambda k: (len(options[k][0]), k != "slice"))
     pieces, layers = options[chosen]
     for name, (mean, worst) in errors.items():
         why = " (2.5D: exact)" if name == "slice" and terraced else ""
