@@ -1,14 +1,15 @@
 """Industrial CAD parts through the whole pipeline: exact slices against CoACD's hulls.
 
-The four parts of ``tests/cad_meshes.py`` (built by CSG as CAD exports them: a chamfered M12-like
-hex nut and a spur gear with a hub, both gears on the peg board; a flat stamped L bracket and a
-bent sheet-metal angle, both brackets in the corner), each decomposed both ways (CoACD uncached,
-threshold 0.05). Per part and decomposition: pieces, decomposition time, top-down height error
-against the mesh, volume error, the clear bore left for the pegs (gears), which one ``auto``
-picks; then the same random grasps (the paper's sampler, seeded) inserted with the true
-displacement: lift rate, and the share reaching Peg #6 (gears) or the median corner error
-(brackets), and the simulation's time per trial. Writes ``--out``/cad_parts.png (the mesh's height
-map and each decomposition's error map) and prints one JSON line last.
+The five parts of ``tests/cad_meshes.py`` (built by CSG as CAD exports them: a chamfered M12-like
+hex nut and a spur gear with a hub, both gears on the peg board; a flat stamped L bracket and a bent
+sheet-metal angle, both brackets in the corner; a peg with a chamfered top in its slots), each
+decomposed both ways (CoACD uncached, threshold 0.05). Per part and decomposition: pieces,
+decomposition time, top-down height error against the mesh, volume error, the clear bore left for
+the pegs (gears), which one ``auto`` picks; then the same random grasps (the paper's sampler,
+seeded) inserted with the true displacement: lift rate, and the share reaching Peg #6 (gears) or
+Slot #4 (the peg), or the median corner error (brackets), and the simulation's time per trial.
+Writes ``--out``/cad_parts.png (the mesh's height map and each decomposition's error map) and prints
+one JSON line last.
 
 Run: ``.venv/bin/python benchmarks/cad_parts.py [--grasps 60] [--out runs/bench/cad_parts]``.
 """
@@ -34,6 +35,7 @@ PARTS = {  # name: (builder, family, insertion frame in the file's mm)
     "spur_gear": ("spur_gear", "gear", (0.0, 0.0, 0.0)),
     "flat_bracket": ("flat_bracket", "bracket", CORNER),
     "bent_angle": ("bent_angle", "bracket", CORNER),
+    "chamfered_peg": ("chamfered_peg", "shape", (0.0, 0.0, 15.0)),
 }
 
 
@@ -83,11 +85,13 @@ def main() -> None:
                 r = sim.insert(g, "true", k, "default")
                 lifted += r.lifted
                 if r.inserted:
-                    outcomes.append(r.best if family == "gear" else 1e3 * float(r.error))
+                    outcomes.append(1e3 * float(r.error) if family == "bracket" else r.best)
             res["sim_ms_per_trial"] = round(1e3 * (time.perf_counter() - t0) / len(grasps), 1)
             res["lift_rate"] = round(lifted / len(grasps), 3)
             res["inserted"] = len(outcomes)
-            if family == "gear":
+            if family == "shape":
+                res["slot4_rate"] = round(float(np.mean([b == 4 for b in outcomes])), 3) if outcomes else None
+            elif family == "gear":
                 res["peg6_rate"] = round(float(np.mean([b == 6 for b in outcomes])), 3) if outcomes else None
                 res["best_peg_mean"] = round(float(np.mean(outcomes)), 2) if outcomes else None
             else:

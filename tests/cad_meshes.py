@@ -1,10 +1,10 @@
 """Industrial parts as CAD would export them, built by CSG (trimesh on manifold3d), in millimetres.
 
 Public CAD sets cannot be fetched here, so the tests build parts with their properties: a chamfered
-hex nut (sloped faces, a bore), a spur gear with a hub and a bore (2.5D, stacked extrusions), a
-flat sheet-metal bracket with holes and rounded corners (2.5D), and a bent sheet-metal angle with
-a bend radius (curved faces: not 2.5D). Each is written as STL (unindexed triangles, as CAD
-exports do) with its bottom face at z = 0.
+hex nut (sloped faces, a bore), a spur gear with a hub and a bore (2.5D, stacked extrusions), a flat
+sheet-metal bracket with holes and rounded corners (2.5D), a bent sheet-metal angle with a bend
+radius (curved faces: not 2.5D), and a peg with a chamfered top (a shape for the slots). Each is
+written as STL (unindexed triangles, as CAD exports do) with its bottom face at z = 0.
 """
 
 from __future__ import annotations
@@ -110,3 +110,14 @@ def bent_angle(
     hole = trimesh.creation.cylinder(radius=3.25, height=10, sections=32)
     hole.apply_translation([flat - 12, width / 2, 0])
     return _write(part.difference(hole), path)
+
+
+def chamfered_peg(path: Path, diameter: float = 20.0, height: float = 30.0, chamfer: float = 1.5) -> Path:
+    """A standing cylindrical peg (a dowel, a locating pin) with a 45 degree chamfer round its top
+    edge: a shape for the slots, not 2.5D."""
+    body = trimesh.creation.cylinder(radius=diameter / 2, height=height, sections=64)
+    body.apply_translation([0.0, 0.0, height / 2])
+    big = 60.0  # a 45 degree cone, apex up, meeting the top face in a circle `chamfer` in from the edge
+    cone = trimesh.creation.cone(radius=big, height=big, sections=128)
+    cone.apply_translation([0.0, 0.0, height + diameter / 2 - chamfer - big])
+    return _write(body.intersection(cone), path)

@@ -1,5 +1,6 @@
 """Industrial parts the generator never made (tests/cad_meshes.py): a chamfered hex nut, a spur gear
-with a hub, a flat and a bent sheet-metal bracket; CoACD's hulls against exact slices."""
+with a hub, a flat and a bent sheet-metal bracket, a chamfered peg; CoACD's hulls against exact
+slices."""
 
 from __future__ import annotations
 
@@ -111,6 +112,16 @@ def test_a_bent_angle_as_hulls_renders_simulates_and_round_trips(tmp_path: Path)
     slice_error, hull_error = auto.params["height_error"]["slice"][0], auto.params["height_error"]["coacd"][0]
     assert slice_error < hull_error < slice_error + 5e-5
     assert auto.params["decomposition"] == "coacd" and not any(isinstance(p, Prism) for p in auto.pieces)
+
+
+def test_a_chamfered_peg_is_one_hull_and_goes_into_slot_4(tmp_path: Path) -> None:
+    """A convex part with a sloped chamfer: CoACD's one hull is exact where slices make terraces."""
+    part, _ = load_mesh_part(cad_meshes.chamfered_peg(tmp_path / "peg.stl"), "shape", (0, 0, 15), units="mm")
+    assert part.params["decomposition"] == "coacd" and len(part.pieces) == 1
+    assert part.params["height_error"]["coacd"][0] < 1e-6 < part.params["height_error"]["slice"][0]
+    assert len(part.params["footprint"]) == 64  # the slots follow its outline: the 64-gon, cleaned of the union's slivers
+    r = InsertionSimulator(part).insert(Grasp(0.0, 0.0, 0.005, 0.0), "true", 1, "default")
+    assert r.lifted and r.best == 4
 
 
 def test_the_decomposition_options_are_checked(tmp_path: Path) -> None:

@@ -93,9 +93,9 @@ def test_fuzzed_plan_requests_never_get_a_500(server: str, body: dict[str, objec
 
 def test_schemathesis_fuzz_of_the_whole_openapi_schema_finds_no_500(server: str, ring: bytes) -> None:
     """Every operation in /openapi.json, with requests schemathesis generates from the schema (and
-    requests that break it, in its negative mode), against the real server: never a 5xx, and every
-    response a documented status. /plan also gets the id of a real upload, so that valid bodies
-    reach the planner rather than stopping at 404."""
+    requests that break it, in its negative mode), against the real server: never a 5xx. Every other
+    /plan body gets the id of a real upload, so that valid bodies reach the planner rather than
+    stopping at 404."""
     import schemathesis
     from hypothesis import Phase
 
@@ -111,6 +111,7 @@ def test_schemathesis_fuzz_of_the_whole_openapi_schema_finds_no_500(server: str,
         "POST /plan/upload",
     }
     seen: dict[str, set[int]] = {}
+    calls: dict[str, int] = {}
 
     def fuzz(op: Any, mode: Any) -> None:
         name = f"{op.method.upper()} {op.path}"
@@ -118,8 +119,9 @@ def test_schemathesis_fuzz_of_the_whole_openapi_schema_finds_no_500(server: str,
         @settings(max_examples=examples(20), deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate])
         @given(case=op.as_strategy(generation_mode=mode))
         def check(case: schemathesis.Case) -> None:
-            if name == "POST /plan" and isinstance(case.body, dict) and str(case.body.get("mesh_id", "")).startswith("0"):
-                case.body["mesh_id"] = mesh_id  # a share of the bodies name the uploaded mesh
+            calls[name] = calls.get(name, 0) + 1
+            if name == "POST /plan" and isinstance(case.body, dict) and calls[name] % 2:
+                case.body["mesh_id"] = mesh_id  # every other body names the uploaded mesh
             response = case.call(base_url=server, timeout=120)
             seen.setdefault(name, set()).add(response.status_code)
             assert response.status_code < 500, (name, mode, case.body, response.text[:500])

@@ -176,6 +176,7 @@ def load_mesh_part(
     if family == "shape":  # the slots follow the shape's outline: its widest extent over all layers
         shadow = shapely.unary_union([_section(mesh, (a + b) / 2) for a, b in itertools.pairwise(levels)]).buffer(0)
         outline = max(shadow.geoms, key=lambda g: g.area) if hasattr(shadow, "geoms") else shadow
+        outline = shapely.Polygon(outline.exterior).simplify(1e-6)  # the union's slivers and collinear points
         params["footprint"] = [list(map(float, c)) for c in np.asarray(outline.exterior.coords)[:-1]]
     if family == "gear":  # the pegs follow the bore around the insertion frame
         params["bore"] = hole
@@ -258,9 +259,16 @@ def mesh_heights(mesh: Any, pixels: int, pixel_size: float, centre: tuple[float,
     :class:`~asmgrasp.sim.depth.PlaneDepthCamera` centred at ``centre`` (x, y): the highest triangle
     over each pixel centre (exact, barycentric), vectorised over (triangle, pixel) pairs within
     each triangle's bounds."""
+    return triangle_heights(np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)], pixels, pixel_size, centre)
+
+
+def triangle_heights(
+    triangles: np.ndarray, pixels: int, pixel_size: float, centre: tuple[float, float] = (0.0, 0.0)
+) -> np.ndarray:
+    """The top-down height map of triangles (k, 3, 3) as :func:`mesh_heights` describes."""
     n, s = pixels, pixel_size
     half = (n - 1) / 2
-    tri = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)] - np.array([centre[0], centre[1], 0.0])
+    tri = np.asarray(triangles, dtype=np.float64) - np.array([centre[0], centre[1], 0.0])
     lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
     c0 = np.clip(np.ceil(lo[:, 0] / s + half), 0, n).astype(np.int64)
     c1 = np.clip(np.floor(hi[:, 0] / s + half), -1, n - 1).astype(np.int64)
@@ -291,20 +299,35 @@ def mesh_heights(mesh: Any, pixels: int, pixel_size: float, centre: tuple[float,
     return height.reshape(n, n)
 
 
+def piece_triangles(pieces: list[Piece]) -> np.ndarray:
+    """Triangles (k, 3, 3) whose highest point over every x, y is the pieces' top: each prism's top
+    face (its sides are vertical) and every face of each hull."""
+    from scipy.spatial import ConvexHull
+
+    out = []
+    for pc in pieces:
+        if isinstance(pc, Prism):
+            top = np.column_stack([pc.polygon, np.full(len(pc.polygon), pc.z1)])
+            fan = np.arange(1, len(top) - 1)
+            out.append(np.stack([np.broadcast_to(top[0], (len(fan), 3)), top[fan], top[fan + 1]], axis=1))
+        else:
+            out.append(pc.points[ConvexHull(pc.points).simplices])
+    return np.concatenate(out)
+
+
 def _height_error(mesh: Any, pieces: list[Piece]) -> tuple[float, float]:
     """Mean |height| difference (m) between the pieces' and the mesh's top-down height maps, over
-    the pixels either covers, and the share of those pixels that differ by more than 0.1 mm, on a grid of 0.5 mm (coarser above
-    256 mm) whose centres are offset by an odd fraction of a pixel (so that no pixel centre lies
-    exactly on a CAD edge, where the two maps would disagree by a tie)."""
-    from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
-
+    the pixels either covers, and the share of those pixels that differ by more than 0.1 mm, on a
+    grid of 0.5 mm (coarser above 256 mm) whose centres are offset by an odd fraction of a pixel
+    (so that no pixel centre lies exactly on a CAD edge, where the two maps would disagree by a
+    tie). Both maps are exact (barycentric over triangles), independent of the depth renderer."""
     extent = float(np.abs(mesh.bounds[:, :2]).max()) * 2 + 0.002
     size = max(0.0005, extent / 512)
     n = int(min(512, max(8, np.ceil(extent / size))))
     centre = (0.3137 * size, 0.1729 * size)
     truth = mesh_heights(mesh, n, size, centre)
-    seen = PlaneDepthCamera(pieces, DepthConfig(pixels=n, pixel_size=size)).render(Pose.planar(0, 0, 0), np.array(centre))
-    diff = np.abs(seen.astype(np.float64) - truth)[(truth > 0) | (seen > 0)]
+    seen = triangle_heights(piece_triangles(pieces), n, size, centre)
+    diff = np.abs(seen - truth)[(truth > 0) | (seen > 0)]
     return (float(diff.mean()), float((diff > 1e-4).mean())) if len(diff) else (0.0, 0.0)
 
 
