@@ -33,8 +33,10 @@ def test_a_chamfered_nut_keeps_its_bore_where_coacd_would_bridge_it(tmp_path: Pa
     facets by ~1 mm, which would stop the nut pegs short that the real nut takes: slices are chosen."""
     path = cad_meshes.hex_nut(tmp_path / "nut.stl")
     part, report = load_mesh_part(path, "gear", (0, 0, 0), units="mm")
-    assert part.params["decomposition"] == "slice"
+    assert part.params["decomposition"] == "slice" and part.name == "nut"  # a user's part keeps its file's name
     assert any(r.startswith("not chosen: coacd (narrows the bore") for r in report), report
+    # layers: the lower chamfer, the straight middle in one piece (vertical faces only), the upper chamfer
+    assert [round(b - a, 4) for a, b in part.params["layers"]] == [0.0014, 0.0072, 0.0014]
     assert part.params["bore"] == pytest.approx(0.013, abs=0.0001)  # a 64-gon inscribed in 13 mm
     assert clear_bore(list(part.pieces), np.zeros(2)) == pytest.approx(part.params["bore"], abs=1e-6)
     sim = InsertionSimulator(part)

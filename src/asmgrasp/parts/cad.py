@@ -35,6 +35,7 @@ import io
 import itertools
 import json
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -68,11 +69,13 @@ def load_mesh_part(
     decompose: str = "auto",
     concavity: float = 0.05,
     cache_dir: Path | str | None = None,
+    name: str | None = None,
 ) -> tuple[Part, list[str]]:
     """The part made from the mesh at ``path`` and what was repaired and how it was decomposed.
     ``insertion_frame``: x, y, z [, yaw] in the mesh file's coordinates and units; ``bore`` (m) a
     gear's bore diameter (default: measured around the insertion frame); ``decompose``, ``concavity``
-    and ``cache_dir``: see the module docstring."""
+    and ``cache_dir``: see the module docstring; ``name`` the part's name (default: the file's stem,
+    letters, digits, ``-`` and ``_`` kept)."""
     import trimesh
 
     from asmgrasp.parts.registry import FAMILIES
@@ -162,6 +165,7 @@ def load_mesh_part(
     else:
         report.append(f"{len(pieces)} CoACD hulls (volume within {100 * volume_error:.1f}% of the mesh)")
     params: dict[str, Any] = {
+        "name": re.sub(r"[^A-Za-z0-9_-]", "_", name if name is not None else p.stem)[:64] or "mesh",
         "source": p.name,
         "sha256": hashlib.sha256(data).hexdigest(),
         "units": units,
@@ -378,16 +382,26 @@ def _repair(mesh: Any) -> list[str]:
 
 
 def _levels(mesh: Any, max_layer: float) -> list[float]:
+    """Layer boundaries: the heights of horizontal faces and the ends of the height ranges that
+    sloped faces cover; those ranges are cut into layers of at most ``max_layer``, the rest
+    (vertical faces only between two levels) stays one layer however tall."""
     normals = mesh.face_normals
     z = mesh.triangles[:, :, 2]
-    flat = np.abs(normals[:, 2]) > 0.999
-    levels = set(np.round(z[flat].mean(axis=1), 6).tolist()) | {0.0, round(float(z.max()), 6)}
-    sloped = (np.abs(normals[:, 2]) > 1e-3) & ~flat
-    out = sorted(levels)
+    flat = np.abs(normals[:, 2]) > 1 - _LEVEL
+    sloped = (np.abs(normals[:, 2]) > _LEVEL) & ~flat
+    spans: list[list[float]] = []  # the union of the sloped faces' height ranges
+    for lo, hi in sorted(zip(z[sloped].min(axis=1).tolist(), z[sloped].max(axis=1).tolist(), strict=True)):
+        if spans and lo <= spans[-1][1] + 1e-9:
+            spans[-1][1] = max(spans[-1][1], hi)
+        else:
+            spans.append([lo, hi])
+    top = round(float(z.max()), 6)
+    marks = {0.0, top} | set(np.round(z[flat].mean(axis=1), 6).tolist()) | {round(v, 6) for span in spans for v in span}
+    out = sorted(v for v in marks if 0.0 <= v <= top)
     result = [out[0]]
     for a, b in itertools.pairwise(out):
-        spans = sloped & (z.max(axis=1) > a + 1e-9) & (z.min(axis=1) < b - 1e-9)
-        steps = max(1, int(np.ceil((b - a) / max_layer))) if spans.any() else 1
+        inside = any(lo - 1e-9 <= a and b <= hi + 1e-9 for lo, hi in spans)
+        steps = max(1, int(np.ceil((b - a) / max_layer - 1e-9))) if inside else 1
         result += [a + (b - a) * k / steps for k in range(1, steps + 1)]
     return [v for i, v in enumerate(result) if i == 0 or v - result[i - 1] > 1e-5]
 

@@ -82,7 +82,8 @@ class Part:
 
     @property
     def name(self) -> str:
-        return part_name(self.family, self.index)
+        """``<family>_<index>`` for a generated part; a user's mesh part carries its own (``params["name"]``)."""
+        return str(self.params.get("name") or part_name(self.family, self.index))
 
     @property
     def geometric_center(self) -> Array:

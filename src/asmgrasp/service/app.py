@@ -187,7 +187,8 @@ def _part_from(
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
         bore = None if bore_mm is None else bore_mm * 1e-3
-        part, _ = load_mesh_part(name, family, tuple(frame), units, bore=bore, decompose=decompose)
+        digest = hashlib.sha256(data).hexdigest()[:12]
+        part, _ = load_mesh_part(name, family, tuple(frame), units, bore=bore, decompose=decompose, name=f"mesh_{digest}")
         return part
     finally:
         Path(name).unlink(missing_ok=True)
