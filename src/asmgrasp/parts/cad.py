@@ -51,6 +51,8 @@ from asmgrasp.types import Pose
 UNITS = {"m": 1.0, "mm": 0.001}
 SIZE_RANGE = (0.005, 0.3)  # m
 DECOMPOSE = ("auto", "slice", "coacd")
+#: (triangle, pixel) pairs per chunk of a height map (each pair holds ~20 float64 temporaries).
+_PAIRS = 200_000
 #: Mean top-down height error (m) within which auto takes the decomposition with fewer pieces.
 AUTO_TOLERANCE = 5e-5
 #: How much narrower (m) than the mesh's bore a gear's decomposition may leave it (a third of Peg #6's clearance).
@@ -132,7 +134,7 @@ def load_mesh_part(
         options["coacd"] = (list(hulls), [])
     if not options:
         raise InputError(f"{str(p)!r}: no cross-section found (is it lying on a face?)")
-    errors = {name: _height_error(mesh, pieces) for name, (pieces, _) in options.items()}
+    errors = {way: _height_error(mesh, pieces) for way, (pieces, _) in options.items()}
     # a gear's decomposition must keep its bore open: Peg #6 has 0.3 mm of clearance
     narrowed = {}
     if hole is not None and bore is None:
@@ -143,12 +145,12 @@ def load_mesh_part(
     best = min(errors[k][0] for k in allowed)
     chosen = min((k for k in allowed if errors[k][0] <= best + AUTO_TOLERANCE), key=lambda k: (len(options[k][0]), k != "slice"))
     pieces, layers = options[chosen]
-    for name, (mean, worst) in errors.items():
-        why = " (2.5D: exact)" if name == "slice" and terraced else ""
-        if narrowed.get(name):
-            why += f" (narrows the bore to {clear_bore(options[name][0], frame_xyz[:2]) * 1e3:.2f} mm)"
+    for way, (mean, worst) in errors.items():
+        why = " (2.5D: exact)" if way == "slice" and terraced else ""
+        if narrowed.get(way):
+            why += f" (narrows the bore to {clear_bore(options[way][0], frame_xyz[:2]) * 1e3:.2f} mm)"
         report.append(
-            f"{'chosen' if name == chosen else 'not chosen'}: {name}{why}, {len(options[name][0])} convex pieces, "
+            f"{'chosen' if way == chosen else 'not chosen'}: {way}{why}, {len(options[way][0])} convex pieces, "
             f"top-down height error {mean * 1e3:.3f} mm mean, {100 * worst:.1f}% of pixels off by > 0.1 mm"
         )
     solid = _trimesh(mesh)  # the repaired mesh itself; for slices, the exact union of the prisms where it exists
@@ -281,7 +283,9 @@ def triangle_heights(
     ncol = np.maximum(c1 - c0 + 1, 0)
     counts = ncol * np.maximum(r1 - r0 + 1, 0)
     height = np.zeros(n * n)
-    for part in np.array_split(np.arange(len(tri)), max(1, int(counts.sum()) // 2_000_000 + 1)):
+    cum = np.cumsum(counts)
+    chunks = np.split(np.arange(len(tri)), np.searchsorted(cum, np.arange(_PAIRS, int(cum[-1]) if len(cum) else 0, _PAIRS)))
+    for part in chunks:  # at most _PAIRS (triangle, pixel) pairs and one triangle's at a time: memory stays small
         cnt = counts[part]
         total = int(cnt.sum())
         if not total:
