@@ -99,7 +99,7 @@ def main() -> None:
             row[mode] = res
             # the error map on a 0.5 mm grid
             cfg = DepthConfig(pixels=160, pixel_size=0.0005)
-            truth = mesh_heights(part.mesh, cfg.pixels, cfg.pixel_size)
+            truth = mesh_heights(_original(path), cfg.pixels, cfg.pixel_size)  # the file's mesh, not the part's
             seen = PlaneDepthCamera(part.pieces, cfg).render(Pose.planar(0, 0, 0), np.zeros(2))
             maps[name]["mesh"] = truth
             maps[name][mode] = seen - truth
@@ -108,6 +108,17 @@ def main() -> None:
     _figure(maps, out / "cad_parts.png")
     print(f"figure: {out / 'cad_parts.png'}")
     print(json.dumps({"grasps": args.grasps, "parts": results}))
+
+
+def _original(path: Path) -> Any:
+    """The mesh file as the loader places it (mm to m, bounding box centred, bottom at z = 0)."""
+    import trimesh
+
+    mesh = trimesh.load(path, force="mesh")
+    mesh.apply_scale(0.001)
+    lo, hi = mesh.bounds
+    mesh.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+    return mesh
 
 
 def _figure(maps: dict[str, dict[str, np.ndarray]], path: Path) -> None:

@@ -88,7 +88,8 @@ def test_a_bent_angle_as_hulls_renders_simulates_and_round_trips(tmp_path: Path)
     )
     flat = PlaneDepthCamera(part.pieces, cfg).render(Pose.planar(0, 0, 0), np.asarray(part.geometric_center)[:2])
     seen = (flat > 0) | (truth > 0)
-    assert np.median(np.abs(flat - truth)[seen]) < 1e-4
+    off = np.abs(flat - truth)[seen]
+    assert seen.sum() > 100 and off.mean() < 5e-5 and (off > 5e-4).mean() < 0.02  # hulls are within CoACD's 0.06 mm
     tilt, axis = 0.3, np.array([0.6, 0.8])
     pose = Pose((0.004, -0.003, 0.02), (math.cos(tilt / 2), *(math.sin(tilt / 2) * axis), 0.0))
     centre = pose.apply(np.asarray(part.geometric_center))[:2]
@@ -124,6 +125,52 @@ def test_a_chamfered_peg_is_one_hull_and_goes_into_slot_4(tmp_path: Path) -> Non
     assert len(part.params["footprint"]) == 64  # the slots follow its outline: the 64-gon, cleaned of the union's slivers
     r = InsertionSimulator(part).insert(Grasp(0.0, 0.0, 0.005, 0.0), "true", 1, "default")
     assert r.lifted and r.best == 4
+
+
+def test_a_damaged_cache_entry_is_decomposed_again(tmp_path: Path) -> None:
+    path = cad_meshes.chamfered_peg(tmp_path / "peg.stl")
+    first, _ = load_mesh_part(path, "shape", (0, 0, 15), units="mm", decompose="coacd")
+    (entry,) = (tmp_path / "cache" / "coacd").glob("*.npz")
+    entry.write_bytes(entry.read_bytes()[:40])  # a truncated zip
+    again, report = load_mesh_part(path, "shape", (0, 0, 15), units="mm", decompose="coacd")
+    assert any("the cached entry was damaged: decomposed again" in r for r in report), report
+    assert [p.points.tolist() for p in again.pieces] == [p.points.tolist() for p in first.pieces]  # CoACD's seed is fixed
+    _, report = load_mesh_part(path, "shape", (0, 0, 15), units="mm", decompose="coacd")
+    assert any("from the cache" in r for r in report)  # and rewritten
+
+
+def test_slices_follow_a_curved_side_whatever_its_size(tmp_path: Path) -> None:
+    """A cylinder lying on its side is sloped from bottom to top: always cut into <= 2 mm layers,
+    also for diameters whose height does not round to a whole micrometre."""
+    import trimesh
+
+    for diameter in (12.0, 12.2469134, 12.2473134):
+        rod = trimesh.creation.cylinder(radius=diameter / 2, height=40.0, sections=48)
+        rod.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [0, 1, 0]))
+        rod.apply_translation([0.0, 0.0, diameter / 2])
+        rod.export(tmp_path / "rod.stl")
+        part, _ = load_mesh_part(tmp_path / "rod.stl", "shape", (0, 0, diameter / 2), units="mm", decompose="slice")
+        layers = part.params["layers"]
+        assert len(layers) == math.ceil(part.size[2] / 0.002 - 1e-9) and max(b - a for a, b in layers) <= 0.002 + 1e-9
+
+
+def test_a_bore_too_narrow_for_the_peg_ladder_and_a_mesh_too_thin_are_refused(tmp_path: Path) -> None:
+    import trimesh
+
+    from asmgrasp.errors import InputError
+
+    ring = trimesh.creation.annulus(r_min=1.5, r_max=20, height=8, sections=48)
+    ring.apply_translation([0, 0, 4])
+    ring.export(tmp_path / "ring.stl")
+    with pytest.raises(InputError, match=r"bore measures 2\.9\d mm; the peg ladder needs 3\.8-100 mm"):
+        load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm")
+    with pytest.raises(InputError, match=r"--bore must be 3\.8-100 mm"):
+        load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.003)
+    foil = trimesh.creation.box([20, 20, 0.004])
+    foil.apply_translation([0, 0, 0.002])
+    foil.export(tmp_path / "foil.stl")
+    with pytest.raises(InputError, match="um thick: no layer to slice"):
+        load_mesh_part(tmp_path / "foil.stl", "shape", (0, 0, 0), units="mm")
 
 
 def test_the_decomposition_options_are_checked(tmp_path: Path) -> None:

@@ -17,7 +17,9 @@ from tests.conftest import examples
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     from asmgrasp.service.launch import start_server
 
-    proc, url = start_server("--max-upload-mb", "1")
+    with pytest.MonkeyPatch.context() as mp:  # the server's CoACD cache: never the user's ~/.cache
+        mp.setenv("ASMGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
+        proc, url = start_server("--max-upload-mb", "1")
     yield url
     proc.terminate()
     proc.wait(timeout=10)

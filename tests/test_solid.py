@@ -79,3 +79,40 @@ def test_center_of_mass_and_prism_round_trip() -> None:
     assert np.array_equal(q.polygon, p.polygon) and (q.z0, q.z1) == (p.z0, p.z1)
     with pytest.raises(GeometryError, match="even number"):
         Prism.from_vertices(np.zeros((5, 3)))
+
+
+@given(st.integers(min_value=0, max_value=10_000))
+def test_a_hull_has_the_volume_centroid_shadow_and_faces_of_its_points(seed: int) -> None:
+    """Against trimesh's convex hull and shapely's: volume, centre of mass, the x-y shadow; every
+    point satisfies every half-space, the corners lie on at least three faces."""
+    import shapely
+
+    from asmgrasp.parts.solid import Hull
+
+    pts = np.random.default_rng(seed).normal(0.0, 0.01, (30, 3))
+    hull = Hull(pts)
+    ref = trimesh.convex.convex_hull(pts)
+    assert hull.volume == pytest.approx(ref.volume, rel=1e-9)
+    assert hull.centroid == pytest.approx(ref.center_mass, abs=1e-12)
+    shadow = shapely.MultiPoint([tuple(p) for p in pts[:, :2]]).convex_hull
+    assert shapely.Polygon(hull.polygon).symmetric_difference(shadow).area < 1e-15
+    normals, offsets = hull.halfspaces()
+    assert np.allclose(np.linalg.norm(normals, axis=1), 1.0)
+    assert np.all(pts @ normals.T <= offsets + 1e-12)
+    on = np.abs(hull.points @ normals.T - offsets) < 1e-12
+    assert np.all(on.sum(axis=1) >= 3)
+    assert (hull.z0, hull.z1) == (pts[:, 2].min(), pts[:, 2].max())
+
+
+def test_a_hull_stored_as_vertices_comes_back_a_hull_even_when_they_look_like_rings() -> None:
+    """A box's corners in index order (bottom four, top four, same x-y) are not a prism's rings
+    (the ring would be a bowtie): they come back as the hull, not a zero-volume prism."""
+    from asmgrasp.parts.solid import Hull, piece_from_vertices
+
+    corners = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]], float)
+    back = piece_from_vertices(Hull(corners).vertices())
+    assert isinstance(back, Hull) and back.volume == pytest.approx(1.0)
+    prism = box(0, 0, 1, 1, 0, 1)
+    assert isinstance(piece_from_vertices(prism.vertices()), Prism)
+    with pytest.raises(GeometryError, match="a hull piece must span a volume"):
+        Hull(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float))  # flat

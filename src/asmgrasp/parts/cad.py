@@ -34,6 +34,7 @@ import hashlib
 import io
 import itertools
 import json
+import math
 import os
 import re
 from pathlib import Path
@@ -55,6 +56,8 @@ DECOMPOSE = ("auto", "slice", "coacd")
 _PAIRS = 200_000
 #: Mean top-down height error (m) within which auto takes the decomposition with fewer pieces.
 AUTO_TOLERANCE = 5e-5
+#: The narrowest bore (m) the paper's peg ladder fits: Peg #1 is D - 3.3 mm, and a peg at least 0.5 mm.
+MIN_BORE = 0.0038
 #: How much narrower (m) than the mesh's bore a gear's decomposition may leave it (a third of Peg #6's clearance).
 BORE_TOLERANCE = 0.0001
 #: A face is horizontal (vertical) when the vertical part of its unit normal is above (below) this (below 1 - it).
@@ -119,6 +122,8 @@ def load_mesh_part(
     mesh.apply_translation(shift)
     frame_xyz = np.asarray(insertion_frame[:3], dtype=float) * scale + shift
     levels = _levels(mesh, max_layer)
+    if len(levels) < 2:
+        raise InputError(f"{str(p)!r} is {float(mesh.extents[2]) * 1e6:.3g} um thick: no layer to slice; expected a solid part")
     bottom = _section(mesh, (levels[0] + levels[1]) / 2)  # the lowest layer's cross-section
     hole = _bore(bottom, frame_xyz[:2], bore) if family == "gear" else None
     level = np.abs(mesh.face_normals[:, 2])
@@ -195,9 +200,10 @@ def load_mesh_part(
 def _bore(bottom: Any, frame_xy: np.ndarray, given: float | None) -> float:
     """The bore's diameter (m): given, or that of the largest circle around the insertion frame
     inside the hole that holds it."""
+    lo, hi = MIN_BORE, 0.1
     if given is not None:
-        if not 0.001 <= given <= 0.1:
-            raise InputError(f"--bore must be 1-100 mm, got {given * 1e3:g} mm")
+        if not (math.isfinite(given) and lo <= given <= hi):
+            raise InputError(f"--bore must be {lo * 1e3:g}-{hi * 1e3:g} mm (Peg #1 is D - 3.3 mm), got {given * 1e3:g} mm")
         return float(given)
     point = shapely.Point(float(frame_xy[0]), float(frame_xy[1]))
     polys = list(bottom.geoms) if hasattr(bottom, "geoms") else [bottom]
@@ -205,7 +211,13 @@ def _bore(bottom: Any, frame_xy: np.ndarray, given: float | None) -> float:
         for hole in poly.interiors:
             ring = shapely.Polygon(hole)
             if ring.contains(point):
-                return 2.0 * float(ring.exterior.distance(point))
+                found = 2.0 * float(ring.exterior.distance(point))
+                if not lo <= found <= hi:
+                    raise InputError(
+                        f"the gear's bore measures {found * 1e3:.2f} mm; the peg ladder needs {lo * 1e3:g}-{hi * 1e3:g} mm "
+                        "(Peg #1 is D - 3.3 mm): give --bore if the insertion frame is not on the bore's axis"
+                    )
+                return found
     raise InputError(
         "the gear's insertion frame is not inside a bore of its bottom layer; put it on the bore's axis or give --bore"
     )
@@ -219,25 +231,43 @@ def cache_root(cache_dir: Path | str | None = None) -> Path:
     """Where decompositions are cached: ``cache_dir``, else ``$ASMGRASP_CACHE``, else ``~/.cache/asmgrasp``."""
     if cache_dir is not None:
         return Path(cache_dir)
-    return Path(os.environ.get("ASMGRASP_CACHE") or Path.home() / ".cache" / "asmgrasp")
+    if os.environ.get("ASMGRASP_CACHE"):
+        return Path(os.environ["ASMGRASP_CACHE"])
+    try:
+        return Path.home() / ".cache" / "asmgrasp"
+    except RuntimeError:  # no home directory (a container user without a passwd entry)
+        import tempfile
+
+        return Path(tempfile.gettempdir()) / "asmgrasp-cache"
 
 
 def _coacd(mesh: Any, concavity: float, cache_dir: Path | str | None) -> tuple[list[Hull], str]:
     """CoACD's hulls of the mesh (part frame), from the cache when the same mesh (bytes of its
     vertices and faces after repair and placement) was decomposed with the same settings."""
+    from importlib.metadata import PackageNotFoundError, version
+
     import coacd
 
-    settings = {"threshold": concavity, "seed": 0, "version": getattr(coacd, "__version__", "?")}
+    try:
+        release = version("coacd")
+    except PackageNotFoundError:
+        release = str(getattr(coacd, "__version__", "unknown"))
+    settings = {"threshold": concavity, "seed": 0, "version": release}
     digest = hashlib.sha256()
     digest.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
     digest.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
     digest.update(json.dumps(settings, sort_keys=True).encode())
     path = cache_root(cache_dir) / "coacd" / f"{digest.hexdigest()}.npz"
-    try:
-        with np.load(path) as npz:
-            return [Hull(npz[k]) for k in sorted(npz.files)], f"CoACD (threshold {concavity:g}): from the cache {path}"
-    except (OSError, ValueError, KeyError):
-        pass  # not cached (or a damaged entry: decomposed again and rewritten)
+    damaged = ""
+    if path.exists():
+        try:
+            with np.load(path) as npz:
+                cached = [Hull(npz[k]) for k in sorted(npz.files)]
+            if cached:
+                return cached, f"CoACD (threshold {concavity:g}): from the cache {path}"
+            damaged = " (the cached entry was empty: decomposed again)"
+        except Exception:  # any damage (a truncated zip, bad arrays): decompose again and rewrite
+            damaged = " (the cached entry was damaged: decomposed again)"
     coacd.set_log_level("error")
     found = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=concavity, seed=0)
     hulls = []
@@ -254,9 +284,9 @@ def _coacd(mesh: Any, concavity: float, cache_dir: Path | str | None) -> tuple[l
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(path, buf.getvalue())
-        note = f"CoACD (threshold {concavity:g}): {len(hulls)} hulls, cached in {path}"
+        note = f"CoACD (threshold {concavity:g}): {len(hulls)} hulls, cached in {path}{damaged}"
     except OSError as exc:
-        note = f"CoACD (threshold {concavity:g}): {len(hulls)} hulls (not cached: {exc})"
+        note = f"CoACD (threshold {concavity:g}): {len(hulls)} hulls (not cached: {exc}){damaged}"
     return hulls, note
 
 
@@ -404,7 +434,7 @@ def _levels(mesh: Any, max_layer: float) -> list[float]:
     out = sorted(v for v in marks if 0.0 <= v <= top)
     result = [out[0]]
     for a, b in itertools.pairwise(out):
-        inside = any(lo - 1e-9 <= a and b <= hi + 1e-9 for lo, hi in spans)
+        inside = any(lo - 1e-6 <= a and b <= hi + 1e-6 for lo, hi in spans)  # the marks are rounded to 1 um
         steps = max(1, int(np.ceil((b - a) / max_layer - 1e-9))) if inside else 1
         result += [a + (b - a) * k / steps for k in range(1, steps + 1)]
     return [v for i, v in enumerate(result) if i == 0 or v - result[i - 1] > 1e-5]

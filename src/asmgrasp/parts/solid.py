@@ -93,6 +93,8 @@ class Prism:
             raise GeometryError("a prism piece's bottom and top rings must each be level")
         if not np.array_equal(bottom[:, :2], top[:, :2]) or top[0, 2] <= bottom[0, 2]:
             raise GeometryError("a prism piece's top ring must lie straight above its bottom ring")
+        if not (g2.signed_area(bottom[:, :2]) > 0.0 and g2.is_convex(bottom[:, :2], 1e-5)):
+            raise GeometryError("a prism piece's ring must be convex and counter-clockwise")
         return cls(bottom[:, :2], float(bottom[0, 2]), float(top[0, 2]))
 
 

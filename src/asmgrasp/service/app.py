@@ -51,7 +51,7 @@ class PlanRequest(BaseModel):
     candidates: int = Field(default=1000, ge=1, le=5000)
     seed: int = Field(default=0, ge=0, le=2**31)
     decompose: Literal["auto", "slice", "coacd"] = "auto"
-    bore_mm: float | None = Field(default=None, ge=1.0, le=100.0, allow_inf_nan=False)
+    bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False)
 
 
 def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20, max_meshes: int = 256) -> FastAPI:
@@ -80,7 +80,9 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
         return JSONResponse(status_code=422, content={"detail": errors})
 
     def _check(data: bytes, suffix: str, units: str) -> None:
-        _part_from(data, suffix, "shape", [0.0, 0.0, 0.0], units)
+        # that it can be a part (closed, sane size) is all an upload is checked for: slicing is quick,
+        # CoACD (seconds) waits for a /plan that asks for it
+        _part_from(data, suffix, "shape", [0.0, 0.0, 0.0], units, decompose="slice")
 
     def _read(file: UploadFile) -> tuple[bytes, str]:
         suffix = Path(file.filename or "").suffix.lower()
@@ -153,6 +155,7 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
         units: Literal["m", "mm"] = Form("m"),
         candidates: int = Form(1000),
         decompose: Literal["auto", "slice", "coacd"] = Form("auto"),
+        bore_mm: float | None = Form(None),
     ) -> dict[str, Any]:
         data, suffix = _read(file)
         try:
@@ -169,6 +172,7 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
                 units=units,
                 candidates=candidates,
                 decompose=decompose,
+                bore_mm=bore_mm,
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
