@@ -83,7 +83,7 @@ def test_killed_at_random_moments_and_resumed_it_equals_an_uninterrupted_run(tmp
     assert _run_cli(whole).wait(timeout=300) == 0
     resumed = tmp_path / "resumed"
     rng = np.random.default_rng(2024)
-    kills = 0
+    midway = 0  # kills of a running job with parts still to do (the last target may be outrun by a fast job)
     # kill (SIGKILL) at random moments: while starting, and after random numbers of finished parts
     for target in (0, 3, 7, 12, 16):
         proc = _run_cli(resumed)
@@ -92,10 +92,11 @@ def test_killed_at_random_moments_and_resumed_it_equals_an_uninterrupted_run(tmp
             time.sleep(0.005)
         time.sleep(float(rng.uniform(0.0, 0.15)))
         if proc.poll() is None:
+            left = _done(resumed) < 21
             proc.send_signal(signal.SIGKILL)
-            kills += 1
+            midway += left
         proc.wait(timeout=60)
-    assert kills >= 4 and _done(resumed) < 21  # it was really killed mid-run
+    assert midway >= 3  # it was really killed mid-run, at least at the start and twice after some parts
     assert _run_cli(resumed).wait(timeout=300) == 0
     a, b = Dataset(whole), Dataset(resumed)
     assert a.complete and b.complete
@@ -223,16 +224,31 @@ def test_masks_derive_from_the_stored_fields(tmp_path: Path) -> None:
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
 
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie waiting for its reaper does not)."""
+    try:
+        os.kill(pid, 0)
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (ProcessLookupError, FileNotFoundError):
+        return False
+
+
 def test_workers_die_with_a_killed_parent(tmp_path: Path) -> None:
-    proc = _run_cli(tmp_path / "ds")
-    time.sleep(1.5)
-    children = [int(p) for p in subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()]
+    proc = _run_cli(tmp_path / "ds", "--trials-per-part", "400")  # long enough to be caught running
+    children: list[int] = []
+    deadline = time.monotonic() + 60
+    while not children and proc.poll() is None and time.monotonic() < deadline:
+        out = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout
+        children = [int(p) for p in out.split()]
+        time.sleep(0.05)
+    assert children and proc.poll() is None, "the job's workers never appeared"
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
-    time.sleep(0.5)
-    for pid in children:
-        with pytest.raises(ProcessLookupError):
-            os.kill(pid, 0)
+    deadline = time.monotonic() + 20
+    while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in children), [pid for pid in children if _alive(pid)]
 
 
 def test_a_dataset_is_appendable(tmp_path: Path) -> None:
