@@ -243,3 +243,25 @@ def test_demo_runs_end_to_end(tmp_path: Path) -> None:
     for name in ("bracket_sheet.png", "gear_sheet.png", "shape_sheet.png", "fixtures.png", "trial_gear.png"):
         assert (tmp_path / "d" / name).stat().st_size > 10_000, name
     assert proc.stdout.count("grasp trial on") == 3
+
+
+def test_a_termination_turned_into_another_error_still_exits_143(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """NumPy turns an exception raised inside its structured-array comparison (as the SIGTERM
+    handler's can be, mid-`np.unique`) into a TypeError; a fresh-clone CI run caught it so."""
+    from asmgrasp import cli
+
+    def numpy_like(args: object) -> None:
+        try:
+            cli._on_sigterm(signal.SIGTERM, None)
+        except BaseException:
+            raise TypeError("Cannot compare structured arrays unless they have a common dtype") from None
+
+    monkeypatch.setitem(cli._COMMANDS, ("parts", "generate"), numpy_like)
+    argv = ["parts", "generate", "--family", "gear", "--count", "1", "--seed", "0", "--out", str(tmp_path / "o")]
+    assert cli.main(argv) == 143
+    assert "terminated; nothing of the unfinished batch was kept" in capsys.readouterr().err
+    monkeypatch.setitem(cli._COMMANDS, ("parts", "generate"), lambda args: (_ for _ in ()).throw(TypeError("a bug")))
+    with pytest.raises(TypeError, match="a bug"):  # without a SIGTERM, a bug stays a bug
+        cli.main(argv)

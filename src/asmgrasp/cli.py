@@ -32,7 +32,13 @@ class _Terminated(BaseException):
     """SIGTERM, raised so that cleanup handlers run like on Ctrl-C."""
 
 
+#: Whether this run got SIGTERM: the exception raised in the handler can reach ``main`` as another
+#: one (NumPy turns an exception raised inside its structured-array comparison into a TypeError).
+_SIGTERM_SEEN: list[bool] = [False]
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
+    _SIGTERM_SEEN[0] = True
     raise _Terminated
 
 
@@ -688,9 +694,15 @@ _KEPT = {
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _SIGTERM_SEEN[0] = False
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        _COMMANDS[(args.stage, getattr(args, "cmd", None))](args)
+        try:
+            _COMMANDS[(args.stage, getattr(args, "cmd", None))](args)
+        except Exception:
+            if _SIGTERM_SEEN[0]:  # the termination, transformed on its way up
+                raise _Terminated from None
+            raise
     except AsmgraspError as exc:
         print(f"asmgrasp: error: {exc}", file=sys.stderr)
         return 2
