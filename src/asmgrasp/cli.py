@@ -300,10 +300,9 @@ def _demo_trials(root: Path, count: int) -> None:
         part = load_part(root / "parts" / family / f"{part_name(family, 0)}.json")
         theta = 0.0 if part.size[0] <= part.size[1] else -math.pi / 2
         result = GraspSimulator(part).run(Grasp(0.0, 0.0, 0.0, theta), seed=0)
-        d = result.displacement.as_array()
         print(
             f"grasp trial on {part.name}: lifted={result.lifted} valid={result.valid}, displacement "
-            f"{d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, {d[2] * 1e3:.1f} mm, {math.degrees(d[3]):.1f} deg "
+            f"{result.displacement.text()} "
             f"-> {trial_picture(part, result, root / f'trial_{family}.png')}"
         )
     _demo_insertions(root)
@@ -382,10 +381,9 @@ def _sim_grasp(args: argparse.Namespace) -> None:
     if args.json:
         print(json.dumps(data))
         return
-    d = data["displacement"]
     print(
         f"lifted={data['lifted']} valid={data['valid']} ({data['reason']}); displacement "
-        f"{d[0] * 1e3:.2f}, {d[1] * 1e3:.2f}, {d[2] * 1e3:.2f} mm, {d[3] * 57.29578:.2f} deg; "
+        f"{result.displacement.text(2)}; "  # type: ignore[attr-defined]
         f"tilt {data['tilt'] * 57.29578:.2f} deg"
     )
 
@@ -470,13 +468,12 @@ def _sim_insert(args: argparse.Namespace) -> None:
     if args.json:
         print(json.dumps(data))
         return
-    d = data["displacement"]
     outcome = result.outcome  # type: ignore[attr-defined]
     if data.get("precision_mm") is not None:
         outcome += f" (precision {data['precision_mm']:.2f} mm)"
     print(
         f"lifted={data['lifted']} inserted={data['inserted']} valid={data['valid']} ({data['reason']}); displacement "
-        f"{d[0] * 1e3:.2f}, {d[1] * 1e3:.2f}, {d[2] * 1e3:.2f} mm, {d[3] * 57.29578:.2f} deg; estimate "
+        f"{result.displacement.text(2)}; estimate "  # type: ignore[attr-defined]
         f"{data['estimate_source']}; {outcome}"
     )
 
@@ -589,11 +586,11 @@ def _plan(args: argparse.Namespace) -> None:
     if args.json:
         print(json.dumps({"part": part.name, "family": part.family, "models": planner.models.source, **plan.to_json()}))
         return
-    g, d = plan.best.grasp, plan.estimate.as_array()
+    g = plan.best.grasp
     print(
         f"{part.name}: grasp {g.gx * 1e3:.1f}, {g.gy * 1e3:.1f}, {g.gz * 1e3:.1f} mm, {g.gtheta:.3f} rad; Q_G "
-        f"{plan.best.quality:.3f}, Q_I {plan.best.insertion}; predicted displacement {d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, "
-        f"{d[2] * 1e3:.1f} mm, {d[3] * 57.29578:.1f} deg; {plan.timings_ms['total']:.1f} ms" + (f" -> {out}" if out else "")
+        f"{plan.best.quality:.3f}, Q_I {plan.best.insertion}; predicted displacement {plan.estimate.text()}; "
+        f"{plan.timings_ms['total']:.1f} ms" + (f" -> {out}" if out else "")
     )
 
 

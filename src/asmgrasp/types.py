@@ -164,3 +164,8 @@ class Displacement:
 
     def as_array(self) -> Array:
         return np.array([self.dx, self.dy, self.dz, self.dtheta])
+
+    def text(self, digits: int = 1) -> str:
+        """For people: ``"dx, dy, dz mm, dtheta deg"`` with ``digits`` decimals."""
+        k = digits
+        return f"{self.dx * 1e3:.{k}f}, {self.dy * 1e3:.{k}f}, {self.dz * 1e3:.{k}f} mm, {math.degrees(self.dtheta):.{k}f} deg"

@@ -130,7 +130,7 @@ def load_mesh_part(
     terraced = bool(np.all((level > 1 - _LEVEL) | (level < _LEVEL)))  # 2.5D: slicing is exact
     options: dict[str, tuple[list[Piece], list[tuple[float, float]]]] = {}
     if decompose in ("auto", "slice"):
-        sliced, layers = _slice(mesh, max_layer)
+        sliced, layers = _slice(mesh, levels)
         if sliced:
             options["slice"] = (list(sliced), layers)
     if decompose == "coacd" or (decompose == "auto" and not terraced):
@@ -143,7 +143,8 @@ def load_mesh_part(
     # a gear's decomposition must keep its bore open: Peg #6 has 0.3 mm of clearance
     narrowed = {}
     if hole is not None and bore is None:
-        narrowed = {k: hole - clear_bore(v[0], frame_xyz[:2]) > BORE_TOLERANCE for k, v in options.items()}
+        clear = {k: clear_bore(v[0], frame_xyz[:2]) for k, v in options.items()}
+        narrowed = {k: hole - clear[k] > BORE_TOLERANCE for k in options}
     allowed = [k for k in options if not narrowed.get(k, False)] or list(options)
     # the fewest pieces among those as close to the mesh as the closest (within AUTO_TOLERANCE): the
     # simulation's cost grows with the pieces, and a few hundredths of a millimetre change no outcome
@@ -153,7 +154,7 @@ def load_mesh_part(
     for way, (mean, worst) in errors.items():
         why = " (2.5D: exact)" if way == "slice" and terraced else ""
         if narrowed.get(way):
-            why += f" (narrows the bore to {clear_bore(options[way][0], frame_xyz[:2]) * 1e3:.2f} mm)"
+            why += f" (narrows the bore to {clear[way] * 1e3:.2f} mm)"
         report.append(
             f"{'chosen' if way == chosen else 'not chosen'}: {way}{why}, {len(options[way][0])} convex pieces, "
             f"top-down height error {mean * 1e3:.3f} mm mean, {100 * worst:.1f}% of pixels off by > 0.1 mm"
@@ -453,8 +454,8 @@ def _section(mesh: Any, z: float) -> Any:
     return region.buffer(0)
 
 
-def _slice(mesh: Any, max_layer: float) -> tuple[list[Prism], list[tuple[float, float]]]:
-    levels = _levels(mesh, max_layer)
+def _slice(mesh: Any, levels: list[float]) -> tuple[list[Prism], list[tuple[float, float]]]:
+    """The prisms of each layer between consecutive ``levels`` (see :func:`_levels`), and the layers."""
     pieces: list[Prism] = []
     layers = []
     for z0, z1 in itertools.pairwise(levels):

@@ -90,7 +90,6 @@ def trial_picture(
     ax.set_xlabel("x (mm)", fontsize=7)
     ax.tick_params(labelsize=6)
     snaps = result.snapshots
-    d = result.displacement.as_array()
     verdict = f"lifted={result.lifted}, valid={result.valid} ({result.reason})"
     for k, (key, title) in enumerate((("reached", "reached grasp pose"), ("closed", "fingers closed"), ("held", "end of hold"))):
         a3 = fig.add_subplot(1, 4, k + 2, projection="3d")
@@ -100,7 +99,7 @@ def trial_picture(
             a3.set_title(f"{title}: not reached", fontsize=8)
     fig.suptitle(
         f"{part.name}, seed {result.seed}, noise '{result.noise_model}': {verdict}; displacement "
-        f"{d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, {d[2] * 1e3:.1f} mm, {math.degrees(d[3]):.1f} deg; "
+        f"{result.displacement.text()}; "
         f"tilt {math.degrees(result.tilt):.1f} deg",
         fontsize=9,
     )
@@ -156,10 +155,9 @@ def insertion_picture(part: Part, result: Any, fixture: Any, out: Path, pixel_si
         a3.set_ylim(c[1] - 70, c[1] + 70)
         a3.set_zlim(0, 140)
     outcome = result.outcome
-    d = result.displacement.as_array()
     fig.suptitle(
-        f"{part.name}, seed {grasp.seed}: lifted={result.lifted}; displacement {d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, "
-        f"{d[2] * 1e3:.1f} mm, {math.degrees(d[3]):.1f} deg; estimate {result.estimate_source}; {outcome} ({result.reason})",
+        f"{part.name}, seed {grasp.seed}: lifted={result.lifted}; displacement {result.displacement.text()}; "
+        f"estimate {result.estimate_source}; {outcome} ({result.reason})",
         fontsize=9,
     )
     fig.tight_layout()
@@ -199,10 +197,8 @@ def plan_picture(part: Part, depth: np.ndarray, pose: Any, plan: Any, out: Path,
     axes[0].set_title("depth image: the plan (red) and the runners-up (orange)", fontsize=8)
     axes[1].set_title("contact (blue) and no-go (red) masks; insertion frame x", fontsize=8)
     q_i = "-" if plan.best.insertion is None else f"{plan.best.insertion:.2f}"
-    d = plan.estimate.as_array()
     fig.suptitle(
-        f"{part.name}: {plan.variant}; Q_G {plan.best.quality:.2f}, Q_I {q_i}; predicted displacement "
-        f"{d[0] * 1e3:.1f}, {d[1] * 1e3:.1f}, {d[2] * 1e3:.1f} mm, {math.degrees(d[3]):.1f} deg",
+        f"{part.name}: {plan.variant}; Q_G {plan.best.quality:.2f}, Q_I {q_i}; predicted displacement {plan.estimate.text()}",
         fontsize=9,
     )
     fig.tight_layout()
