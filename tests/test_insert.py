@@ -223,3 +223,69 @@ def test_an_estimate_can_come_from_the_grasp_result() -> None:
     assert m.estimate_source == "model" and m.best == r.best and len(seen) == 1
     with pytest.raises(InputError, match="must return a Displacement"):
         sim.insert(g, lambda _: (0.0, 0.0, 0.0, 0.0), k, "exact")  # type: ignore[arg-type,return-value]
+
+
+@pytest.mark.parametrize(
+    "family, offset",
+    [
+        ("gear", (0.0, 0.05)),  # beside the peg, on the board
+        ("gear", (0.04, -0.04)),
+        ("shape", (0.0, 0.05)),  # beside the slot, on the block
+        ("shape", (0.0, -0.035)),
+    ],
+)
+def test_a_part_placed_beside_its_target_is_not_inserted(family: str, offset: tuple[float, float]) -> None:
+    """A wrong estimate that puts the part centimetres beside its peg or slot: the gear lands on
+    the board (deeper than any peg's slide depth) and the shape on the block or the table; neither
+    counts as on a peg or in a slot, while the same grasp with the true displacement does."""
+    sim = _sim(family)
+    k, g, true = _far_lifted(family, 1)[0]
+    assert true.best == (6 if family == "gear" else 4)
+    d = true.displacement
+    wrong = Displacement(d.dx + offset[0], d.dy + offset[1], d.dz, d.dtheta)
+    r = sim.insert(g, wrong, k, "exact")
+    assert r.inserted and r.best == 0, (r.best, [a.to_json() for a in r.attempts])
+    a = r.attempts[0]
+    assert not a.success
+    if family == "gear":
+        # the failure is the horizontal check: the gear did get below the peg's top (it lies on the board)
+        assert a.error < 0, a.error
+
+
+def test_a_bracket_on_the_corners_wall_is_not_seated() -> None:
+    """An estimate 15 mm off along the bisector towards the walls makes the bracket land on the
+    corner's walls: its error is that of a bracket resting on a wall and the attempt is not seated,
+    while the true estimate seats it."""
+    sim = _sim("bracket")
+    k, g, true = _far_lifted("bracket", 1)[0]
+    assert true.attempts[0].success and true.error is not None and true.error < 0.002
+    d = true.displacement
+    outcomes = []
+    for dx, dy in ((0.02, 0.02), (-0.02, -0.02), (0.02, -0.02), (-0.02, 0.02)):
+        r = sim.insert(g, Displacement(d.dx + dx, d.dy + dy, d.dz, d.dtheta), k, "exact")
+        outcomes.append((r.attempts[0].success, r.error, r.attempts[0].tilt))
+    # every bracket that did not come to rest flat on the table is reported unseated, and a bracket
+    # reported seated lies flat near the table (its error is horizontal only)
+    for seated, error, tilt in outcomes:
+        assert error is not None
+        if seated:
+            assert tilt <= math.radians(3.0)
+    assert any(not s for s, _, _ in outcomes), outcomes
+
+
+def test_a_shape_in_the_neighbouring_pocket_is_not_in_its_slot() -> None:
+    """An estimate off by exactly the pockets' spacing puts the shape, flat and seated, into the
+    next pocket: that is not *its* slot, so the best slot is 0 (it was 3 before the footprint check)."""
+    sim = _sim("shape")
+    k, g, true = _far_lifted("shape", 1)[0]
+    (_, first), (_, second) = sim.targets[0], sim.targets[1]
+    step = np.asarray(second.position) - np.asarray(first.position)
+    # the estimate is in world axes at the end of the hold; the hand turns before it places the part
+    turn = float(true.snapshots["placed"]["hand"][3]) - float(true.grasp.snapshots["held"]["hand"][3])
+    c, s = math.cos(-turn), math.sin(-turn)
+    off = -np.array([c * step[0] - s * step[1], s * step[0] + c * step[1]])
+    d = true.displacement
+    r = sim.insert(g, Displacement(d.dx + off[0], d.dy + off[1], d.dz, d.dtheta), k, "exact")
+    a = r.attempts[0]
+    assert r.inserted and r.best == 0 and not a.success
+    assert abs(a.error) <= sim.insert_config.seat_tolerance and a.tilt <= sim.insert_config.seat_tilt  # it did sit flat

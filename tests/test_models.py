@@ -205,3 +205,43 @@ def test_the_curriculum_reaches_the_final_threshold_within_any_budget(tmp_path: 
     m = fit("iqn", "gear", tr, va, te, tmp_path / "cur", cfg)
     assert m["history"][-1]["stage"] == len(THRESHOLDS["gear"]) - 1
     assert (tmp_path / "cur" / "best" / "model.safetensors").is_file()  # a model of the final stage was kept
+
+
+def test_the_uncertainty_head_is_calibrated_on_a_synthetic_problem(tmp_path: Path) -> None:
+    """A GDN on a problem whose noise is known: the displacement along the closing axis has a
+    standard deviation of 2 mm for grasps on one side of the centre and 10 mm on the other (the
+    rest 1 mm), the mean a function of the same input. The head must find both spreads (within 30%),
+    cover about 68% / 95% of the errors with 1 / 2 sigma, and rank the noisy grasps above the quiet."""
+    from asmgrasp.models.features import predicted_std
+    from asmgrasp.models.nets import gdn_outputs
+    from asmgrasp.models.train import Examples, TrainConfig, fit, predict
+
+    def make(n: int, seed: int) -> Examples:
+        rng = np.random.default_rng(seed)
+        side = rng.choice([-1.0, 1.0], n)
+        vector = np.stack([0.02 * side, rng.uniform(-0.02, 0.02, n), np.zeros(n)], 1)
+        sx = np.where(side > 0, 0.010, 0.002)
+        target = np.stack(
+            [0.004 * side + rng.normal(0, 1, n) * sx, rng.normal(0, 0.001, n), rng.normal(0, 0.001, n), rng.normal(0, 0.01, n)], 1
+        )
+        return Examples(
+            torch.zeros(n, 1, 32, 32),
+            torch.from_numpy(vector).float(),
+            torch.from_numpy(target).float(),
+            torch.zeros(n),
+            torch.zeros(n, dtype=torch.long),
+        )
+
+    train, val, test = make(4000, 0), make(800, 1), make(2000, 2)
+    m = fit("gdn", None, train, val, test, tmp_path / "gdn", TrainConfig(epochs=25, patience=25, lr=3e-3, uncertainty=True))
+    u = m["uncertainty"]
+    assert 0.60 <= u["coverage_1sigma"][0] <= 0.76 and 0.90 <= u["coverage_2sigma"][0] <= 0.98, u
+    _, _, logvar = gdn_outputs(predict(load_model(tmp_path / "gdn"), test))
+    std = predicted_std(logvar.double())[:, 0].numpy()
+    noisy = test.vector[:, 0].numpy() > 0
+    assert abs(np.median(std[noisy]) / 0.010 - 1) < 0.3 and abs(np.median(std[~noisy]) / 0.002 - 1) < 0.3, (
+        np.median(std[noisy]),
+        np.median(std[~noisy]),
+    )
+    assert u["spearman"] > 0.3 and u["rmse_mm_lowest_std"]["50"] < 0.5 * u["rmse_mm_lowest_std"]["100"]
+    assert (tmp_path / "gdn" / "calibration.png").stat().st_size > 5_000

@@ -7,13 +7,15 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pytest
 import torch
 
 from asmgrasp.parts import FAMILIES, generate_part, write_part
 from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
-from asmgrasp.planner.evaluate import EVAL_SEED_BASE, EvalConfig, bootstrap_ci, evaluate_part
+from asmgrasp.planner.evaluate import EVAL_SEED_BASE, EvalConfig, available_variants, bootstrap_ci, evaluate_part
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
 
@@ -46,7 +48,8 @@ def test_the_funnel_feeds_each_stage_only_the_last_ones_survivors() -> None:
     survivors = {s.index for s in (plan.best, *plan.runners_up)}
     threshold = torch.sort(scores, descending=True).values[plan.survivors - 1]
     assert all(scores[i] >= threshold for i in survivors)  # only GQN's best reach IQN
-    assert plan.best.insertion is not None and all(plan.best.insertion >= r.insertion for r in plan.runners_up)
+    best = plan.best.expected_success
+    assert best is not None and all(best >= r.expected_success for r in plan.runners_up)  # ranked by Q_G x Q_I
 
 
 def test_variants_differ_only_where_they_should() -> None:
@@ -67,7 +70,7 @@ def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
     rows = evaluate_part((cfg, None, 0))
     for t in range(2):
         trial = [r for r in rows if r["trial"] == t]
-        assert {r["variant"] for r in trial} == {"random", "gqn_only", "gqn_gdn", "full", "oracle"}
+        assert {r["variant"] for r in trial} == {*available_variants(load_models()), "oracle_model", "oracle"}
         assert len({r["seed"] for r in trial}) == 1  # the same pose and noise draws for every variant
         rnd, orc = next(r for r in trial if r["variant"] == "random"), next(r for r in trial if r["variant"] == "oracle")
         assert (not orc["lifted"], orc["measure"]) <= (not rnd["lifted"], rnd["measure"])
@@ -150,7 +153,7 @@ def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() ->
     assert np.allclose(a, b, atol=1e-9)
     cfg = EvalConfig("gear", parts=1, trials=1, seed=2, candidates=40, oracle_candidates=3, bootstrap=20, pose_error=True)
     rows = evaluate_part((cfg, None, 0))
-    assert {r["variant"] for r in rows} == {"random", "gqn_only", "gqn_gdn", "full", "oracle"}
+    assert {r["variant"] for r in rows} == {*available_variants(load_models()), "oracle_model", "oracle"}
 
 
 def test_onnx_export_matches_pytorch_and_plans_the_same(tmp_path: Path) -> None:
@@ -167,3 +170,56 @@ def test_onnx_export_matches_pytorch_and_plans_the_same(tmp_path: Path) -> None:
     b = onnx.plan(depth, pose, "full", grasps=grasps)
     assert a.best.index == b.best.index and abs(a.best.quality - b.best.quality) < 1e-4
     assert np.allclose(a.estimate.as_array(), b.estimate.as_array(), atol=1e-6)
+
+
+class _Table(torch.nn.Module):
+    """A stand-in network whose outputs are looked up by the grasp (its vector's first number)."""
+
+    def __init__(self, config: Any, rows: dict[float, list[float]]) -> None:
+        super().__init__()
+        self.config = config
+        self.rows = rows
+
+    def forward(self, patch: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
+        keys = list(self.rows)
+        out = []
+        for x in vector[:, 0].tolist():
+            out.append(self.rows[min(keys, key=lambda k: abs(k - x))])
+        return torch.tensor(out)
+
+
+def test_the_cascade_ranks_by_expected_success_on_a_hand_made_case() -> None:
+    """Three grasps: A lifts surely but inserts badly (Q_G 0.99, Q_I 0.30), B the reverse (0.60,
+    0.90), C both well (0.95, 0.70). Expected success Q_G x Q_I: 0.30, 0.54, 0.67, so the cascade
+    takes C; the paper's ranking by Q_I alone takes B, GQN-only A. GDN is surest about B."""
+    from typing import cast
+
+    from asmgrasp.models.nets import NetConfig
+    from asmgrasp.planner.cascade import Models
+
+    planner, pose, depth, part = _scene("gear")
+    grasps = [Grasp(-0.01, 0.0, 0.0, 0.0), Grasp(0.0, 0.0, 0.0, 0.0), Grasp(0.01, 0.0, 0.0, 0.0)]
+    geo, _ = planner._inputs(depth, pose, grasps)
+    x = geo["to_centre"][:, 0].float().tolist()
+
+    def logit(p: float) -> float:
+        return math.log(p / (1 - p))
+
+    gqn = _Table(NetConfig.for_kind("gqn"), {x[0]: [logit(0.99)], x[1]: [logit(0.60)], x[2]: [logit(0.95)]})
+    # GDN: no displacement, (sin, cos) of zero, log-variances: B surest, then C, then A
+    gdn = _Table(
+        NetConfig.for_kind("gdn", uncertainty=True),
+        {
+            x[0]: [0, 0, 0, 0, 1, 2.0, 2.0, 2.0, -4],
+            x[1]: [0, 0, 0, 0, 1, -2.0, -2.0, -2.0, -4],
+            x[2]: [0, 0, 0, 0, 1, 0, 0, 0, -4],
+        },
+    )
+    iqn_config = NetConfig.for_kind("iqn", "gear", spread=True)
+    iqn = _Table(iqn_config, {x[0]: [logit(0.30)] * 6, x[1]: [logit(0.90)] * 6, x[2]: [logit(0.70)] * 6})
+    models = Models(cast(Any, gqn), cast(Any, gdn), {"gear": cast(Any, iqn)}, "hand-made")
+    p = Planner(models, part, PlanConfig(candidates=3, keep=3, min_quality=0.5))
+    picks = {v: p.plan(depth, pose, v, grasps=grasps).best for v in ("gqn_only", "full_qi", "full", "confident")}
+    assert [picks[v].index for v in ("gqn_only", "full_qi", "full", "confident")] == [0, 1, 2, 1]
+    assert picks["full"].expected_success == pytest.approx(0.95 * 0.70, abs=1e-4)
+    assert picks["confident"].spread is not None and picks["confident"].spread[0] == pytest.approx(math.exp(-1) / 100, rel=1e-4)

@@ -148,7 +148,12 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "iqn":
             cmd.add_argument("--mode", default="curriculum", help="curriculum (the paper), direct (final threshold) or ordinal")
         if name == "gdn":
-            cmd.add_argument("--uncertainty", action="store_true", help="also predict a variance (Gaussian NLL)")
+            cmd.add_argument(
+                "--uncertainty",
+                action=argparse.BooleanOptionalAction,
+                default=True,
+                help="also predict a variance per component (Gaussian NLL; the default; --no-uncertainty: the paper's MSE)",
+            )
         cmd.add_argument("--no-progress", action="store_true")
 
     plan = stages.add_parser("plan", help="plan a grasp for a part with the cascade GQN -> GDN -> IQN")
@@ -160,7 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--family", required=True, help="bracket, gear or shape (the task)")
     plan.add_argument("--models", help="a models directory (default: the shipped models)")
     plan.add_argument("--seed", type=_int, default=0, help="where the part lies (as trial SEED places it) and the candidates")
-    plan.add_argument("--variant", default="full", help="full (default), gqn_gdn, gqn_only or random")
+    plan.add_argument(
+        "--variant", default="full", help="full (default: ranked by Q_G x Q_I), full_qi, confident, gqn_gdn, gqn_only or random"
+    )
     plan.add_argument("--candidates", type=_int, default=1000)
     plan.add_argument("--onnx", help="run the networks on ONNX Runtime from this export directory instead")
     plan.add_argument("--json", action="store_true", help="print the plan as one JSON object")
@@ -651,7 +658,7 @@ def _train(args: argparse.Namespace) -> None:
         patience=args.patience,
         seed=args.seed,
         mode=getattr(args, "mode", "curriculum"),
-        uncertainty=getattr(args, "uncertainty", False),
+        uncertainty=getattr(args, "uncertainty", True),
     )
     metrics = train(args.cmd, args.data, args.out, args.family, args.init, cfg, args.device, not args.no_progress)
     if not metrics:  # a DDP process other than rank 0

@@ -5,11 +5,15 @@ relative to its geometric centre, and the geometric centre in the world (the ima
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 
 from asmgrasp.models import patches
 from asmgrasp.sim.insert import NO_GO_RADIUS
+
+#: Families in the order of their one-hot context (asmgrasp.data.schema.FAMILY_CODES).
+CONTEXT_FAMILIES = ("bracket", "gear", "shape")
 
 
 def rotations(quaternions: torch.Tensor) -> torch.Tensor:
@@ -52,6 +56,56 @@ def mask_images(depth: torch.Tensor, frame_xy: torch.Tensor, pixel_size: float, 
     return torch.stack([seen & ~near, seen & near], dim=1).to(depth.dtype)
 
 
+def part_context(depth: torch.Tensor, geo: dict[str, torch.Tensor], pixel_size: float, family: torch.Tensor) -> torch.Tensor:
+    """(N, 7) what the 100 mm patch does not show: where the whole part's mass is (the
+    height-weighted centroid of the top-down image, the centre of volume of a part without
+    overhangs) seen from each grasp in the grasp frame (m), the part's size (the cube root of its
+    volume, m), and the family one-hot (scaled so that it weighs like 5 cm). ``depth``: (1 or N, H, W)
+    height images (m), the image centre at the part's geometric centre; ``geo``: :func:`geometry`'s
+    answer; ``family``: (N,) codes in :data:`CONTEXT_FAMILIES` order."""
+    h = depth.double().clamp(min=0.0)
+    n = h.shape[-1]
+    coords = (torch.arange(n, dtype=h.dtype, device=h.device) - (n - 1) / 2) * pixel_size
+    xs, ys = coords.view(1, 1, n), -coords.view(1, n, 1)  # row 0 at +y, as the image
+    mass = h.sum((1, 2)).clamp(min=1e-12)
+    centroid = torch.stack([(h * xs).sum((1, 2)) / mass, (h * ys).sum((1, 2)) / mass, (h * h / 2).sum((1, 2)) / mass], 1)
+    size = (mass * pixel_size**2).pow(1.0 / 3.0)[:, None]
+    count = len(geo["yaw"])
+    centroid, size = centroid.expand(count, 3), size.expand(count, 1)
+    rel = centroid - torch.cat([geo["xy"].double(), geo["z"].double()[:, None]], 1)
+    onehot = torch.nn.functional.one_hot(family.long(), len(CONTEXT_FAMILIES)).double() * 0.05
+    return torch.cat([patches.to_grasp_frame(rel, geo["yaw"].double()), size, onehot], 1)
+
+
+def net_vector(
+    config: Any,
+    to_centre: torch.Tensor,
+    context: torch.Tensor | None = None,
+    estimate_grasp_frame: torch.Tensor | None = None,
+    logvar: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """The vector input of a network with ``config`` (a :class:`~asmgrasp.models.nets.NetConfig`):
+    the one place that decides what a network reads. GQN, GDN: ``to_centre`` (3), then the part's
+    context when the network reads it; IQN: :func:`iqn_vector` (7, or 11 with GDN's spread), then the
+    context. Raises ValueError for an input the network needs and was not given."""
+    if config.kind == "iqn":
+        if estimate_grasp_frame is None:
+            raise ValueError("an IQN needs GDN's displacement estimate")
+        if config.spread and logvar is None:
+            raise ValueError("this IQN reads GDN's predicted spread, and the GDN predicts none")
+        parts = [iqn_vector(to_centre, estimate_grasp_frame, logvar if config.spread else None)]
+    else:
+        parts = [to_centre]
+    if config.context:
+        if context is None:
+            raise ValueError(f"this {config.kind.upper()} reads the part's context")
+        parts.append(context)
+    out = torch.cat([p.double() for p in parts], 1)
+    if out.shape[1] != config.vector:
+        raise ValueError(f"{config.kind.upper()} expects a vector of {config.vector}, built {out.shape[1]}")
+    return out.float()
+
+
 def displacement_in_grasp_frame(displacement: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
     """(N, 4) world-aligned displacements -> grasp frame (dtheta is the same in both)."""
     return torch.cat([patches.to_grasp_frame(displacement[:, :3], yaw), displacement[:, 3:4]], dim=1)
@@ -61,10 +115,34 @@ def displacement_in_world(in_grasp: torch.Tensor, yaw: torch.Tensor) -> torch.Te
     return torch.cat([patches.to_world(in_grasp[:, :3], yaw), in_grasp[:, 3:4]], dim=1)
 
 
-def iqn_vector(to_centre: torch.Tensor, estimate_grasp_frame: torch.Tensor) -> torch.Tensor:
-    """IQN's 7-vector: (gx, gy, gz) to the centre and the displacement estimate (grasp frame; dtheta
-    scaled so that a radian weighs like 5 cm)."""
-    return torch.cat([to_centre, estimate_grasp_frame[:, :3], estimate_grasp_frame[:, 3:4] * 0.05], dim=1)
+def iqn_vector(to_centre: torch.Tensor, estimate_grasp_frame: torch.Tensor, logvar: torch.Tensor | None = None) -> torch.Tensor:
+    """IQN's vector: (gx, gy, gz) to the centre and the displacement estimate (grasp frame; dtheta
+    scaled so that a radian weighs like 5 cm): the paper's 7 numbers; with GDN's log-variances
+    (``logvar``: (N, 4), as :func:`asmgrasp.models.nets.gdn_outputs` gives them) 4 more, the
+    predicted standard deviations (x, y, z in m; the angle's scaled like dtheta): 11 numbers."""
+    parts = [to_centre, estimate_grasp_frame[:, :3], estimate_grasp_frame[:, 3:4] * 0.05]
+    if logvar is not None:
+        std = predicted_std(logvar)
+        parts += [std[:, :3], std[:, 3:4] * 0.05]
+    return torch.cat(parts, dim=1)
 
 
-__all__ = ["displacement_in_grasp_frame", "displacement_in_world", "geometry", "iqn_vector", "mask_images", "math"]
+def predicted_std(logvar: torch.Tensor) -> torch.Tensor:
+    """GDN's log-variances (cm^2 for x, y, z; the (sin, cos) pair's for the angle) -> (N, 4) standard
+    deviations: x, y, z in m and dtheta in rad (the pair's spread is the angle's, for small angles)."""
+    clamped = logvar.clamp(-8, 8)
+    std = torch.exp(0.5 * clamped)
+    return torch.cat([std[:, :3] / 100.0, std[:, 3:4]], dim=1)
+
+
+__all__ = [
+    "displacement_in_grasp_frame",
+    "displacement_in_world",
+    "geometry",
+    "iqn_vector",
+    "mask_images",
+    "math",
+    "net_vector",
+    "part_context",
+    "predicted_std",
+]

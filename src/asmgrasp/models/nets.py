@@ -25,6 +25,7 @@ from torch import nn
 HEIGHT_SCALE = 20.0  # patch heights in m times this (5 cm -> 1)
 VECTOR_SCALE = 20.0  # vector inputs in m times this
 DISPLACEMENT_SCALE = 100.0  # GDN's translation outputs are cm
+CONTEXT_SIZE = 7  # features.part_context: the mass centre seen from the grasp (3), the part's size (1), the family (3)
 
 #: IQN's thresholds per family (paper section 3.4): bracket error (m); best peg; best slot.
 THRESHOLDS: dict[str, tuple[float, ...]] = {
@@ -46,18 +47,24 @@ class NetConfig:
     uncertainty: bool = False
     thresholds: tuple[float, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)
+    context: bool = False  # the vector also holds the whole part's context (features.part_context: 7 numbers)
+    spread: bool = False  # IQN: the vector also holds GDN's predicted standard deviations (4 numbers)
 
     @classmethod
-    def for_kind(cls, kind: str, family: str | None = None, uncertainty: bool = False) -> NetConfig:
+    def for_kind(
+        cls, kind: str, family: str | None = None, uncertainty: bool = False, context: bool = False, spread: bool = False
+    ) -> NetConfig:
+        extra = CONTEXT_SIZE if context else 0
         if kind == "gqn":
-            return cls("gqn", 1, 3, 1)
+            return cls("gqn", 1, 3 + extra, 1, context=context)
         if kind == "gdn":
-            return cls("gdn", 1, 3, 9 if uncertainty else 5, uncertainty=uncertainty)
+            return cls("gdn", 1, 3 + extra, 9 if uncertainty else 5, uncertainty=uncertainty, context=context)
         if kind == "iqn":
             if family not in THRESHOLDS:
                 raise ValueError(f"IQN needs a family, one of {', '.join(THRESHOLDS)}; got {family!r}")
             t = THRESHOLDS[family]
-            return cls("iqn", 3, 7, len(t), family=family, thresholds=t)
+            size = 7 + (4 if spread else 0) + extra
+            return cls("iqn", 3, size, len(t), family=family, thresholds=t, context=context, spread=spread)
         raise ValueError(f"unknown network {kind!r}; expected gqn, gdn or iqn")
 
     def to_json(self) -> dict[str, Any]:

@@ -39,7 +39,8 @@ def gdn_estimate(net: GraspNet, part: Part, result: GraspResult, grasp: Grasp) -
     )
     depth = torch.from_numpy(result.depth[None].astype(np.float32))
     patch = patches.extract(depth, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
-    t, theta, _ = gdn_outputs(net(patch, geo["to_centre"].float()))
+    ctx = features.part_context(depth, geo, PIXEL_SIZE, torch.tensor([features.CONTEXT_FAMILIES.index(part.family)]))
+    t, theta, _ = gdn_outputs(net(patch, features.net_vector(net.config, geo["to_centre"], ctx)))
     world = features.displacement_in_world(torch.cat([t, theta[:, None]], 1).double(), geo["yaw"])[0]
     return Displacement(float(world[0]), float(world[1]), float(world[2]), wrap_angle(float(world[3])))
 

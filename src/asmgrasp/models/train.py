@@ -47,7 +47,8 @@ class TrainConfig:
     stage_patience: int = 2  # curriculum: epochs without progress before the next stage
     seed: int = 0
     mode: str = "curriculum"  # IQN: curriculum (the paper), direct (the final threshold only), ordinal (all at once)
-    uncertainty: bool = False  # GDN: predict log-variances too (Gaussian NLL)
+    uncertainty: bool = True  # GDN: predict log-variances too (Gaussian NLL); IQN reads them as an input
+    context: bool = False  # the networks also read the whole part's context (features.part_context)
 
     def __post_init__(self) -> None:
         for key, lo in (("epochs", 1), ("batch", 1), ("patience", 1), ("stage_patience", 1)):
@@ -75,19 +76,25 @@ class Examples:
         return len(self.patch)
 
 
-def iqn_labels(family: str, best: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """(N, K) labels epsilon <= sigma_k: brackets error < sigma (m); gears and shapes best >= k (the
-    paper's sigma_g = -1 ... -6 on epsilon = -best; ``<`` would make the last stage impossible)."""
+def iqn_labels(family: str, best: np.ndarray, error: np.ndarray, seated: np.ndarray | None = None) -> np.ndarray:
+    """(N, K) labels epsilon <= sigma_k: brackets error < sigma (m) and seated flat at the corner
+    (``seated``; not resting on a wall); gears and shapes best >= k (the paper's sigma_g = -1 ... -6
+    on epsilon = -best; ``<`` would make the last stage impossible)."""
     from asmgrasp.models.nets import THRESHOLDS
 
     t = np.asarray(THRESHOLDS[family], dtype=float)
     if family == "bracket":
-        return (error[:, None] < t[None, :]).astype(np.float32)
+        ok = np.ones(len(error), bool) if seated is None else np.asarray(seated, bool)
+        return ((error[:, None] < t[None, :]) & ok[:, None]).astype(np.float32)
     return (best[:, None] >= t[None, :]).astype(np.float32)
 
 
-def load_examples(ds: Dataset, kind: str, split: str, family: str | None = None) -> Examples:
-    """The examples of ``kind`` (gqn, gdn, iqn) in ``split`` of ``ds``."""
+def load_examples(
+    ds: Dataset, kind: str, split: str, family: str | None = None, context: bool = False, parts_below: int | None = None
+) -> Examples:
+    """The examples of ``kind`` (gqn, gdn, iqn) in ``split`` of ``ds``; ``context``: the vectors hold
+    the part's context (:func:`asmgrasp.models.features.part_context`); ``parts_below``: only parts
+    whose index (in their family) is below it (a learning curve's smaller datasets)."""
     code = schema.SPLIT_CODES[split]
     if kind == "iqn" and ds.kind != "insertions":
         raise InputError(f"IQN trains on an insertion dataset; {str(ds.path)!r} is a {ds.kind} dataset")
@@ -98,17 +105,19 @@ def load_examples(ds: Dataset, kind: str, split: str, family: str | None = None)
         keep &= ds.field("lifted") == 1
     if family is not None:
         keep &= ds.field("family") == schema.FAMILY_CODES[family]
+    if parts_below is not None:
+        keep &= ds.field("part_index") < parts_below
     parts: list[Examples] = []
     for lo, depth, _, _ in ds.blocks():
         rows = np.nonzero(keep[lo : lo + len(depth)])[0]
         if not len(rows):
             continue
         idx = lo + rows
-        parts.append(_examples(ds, kind, family, torch.from_numpy(depth[rows]), idx))
+        parts.append(_examples(ds, kind, family, torch.from_numpy(depth[rows]), idx, context))
     if not parts:
         return Examples(
             torch.zeros(0, 3 if kind == "iqn" else 1, 32, 32),
-            torch.zeros(0, 7 if kind == "iqn" else 3),
+            torch.zeros(0, NetConfig.for_kind(kind, family, context=context, spread=_estimate_gdn(ds) is not None).vector),
             torch.zeros(0),
             torch.zeros(0),
             torch.zeros(0),
@@ -116,7 +125,9 @@ def load_examples(ds: Dataset, kind: str, split: str, family: str | None = None)
     return Examples(*(torch.cat([getattr(p, f) for p in parts]) for f in ("patch", "vector", "target", "yaw", "family")))
 
 
-def _examples(ds: Dataset, kind: str, family: str | None, depth: torch.Tensor, idx: np.ndarray) -> Examples:
+def _examples(
+    ds: Dataset, kind: str, family: str | None, depth: torch.Tensor, idx: np.ndarray, context: bool = False
+) -> Examples:
     def get(name: str) -> torch.Tensor:
         return torch.from_numpy(np.asarray(ds.field(name, idx), dtype=np.float64))
 
@@ -124,16 +135,47 @@ def _examples(ds: Dataset, kind: str, family: str | None, depth: torch.Tensor, i
     masks = features.mask_images(depth, get("frame_xy").float(), PIXEL_SIZE) if kind == "iqn" else None
     patch = patches.extract(depth, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE, masks=masks)
     fam = get("family").long()
-    if kind == "gqn":
-        return Examples(patch, geo["to_centre"].float(), get("lifted").float(), geo["yaw"].float(), fam)
-    if kind == "gdn":
+    ctx = features.part_context(depth, geo, PIXEL_SIZE, fam)
+    if kind in ("gqn", "gdn"):
+        vector = features.net_vector(NetConfig.for_kind(kind, context=context), geo["to_centre"], ctx)
+        if kind == "gqn":
+            return Examples(patch, vector, get("lifted").float(), geo["yaw"].float(), fam)
         target = features.displacement_in_grasp_frame(get("displacement"), geo["yaw"])
-        return Examples(patch, geo["to_centre"].float(), target.float(), geo["yaw"].float(), fam)
+        return Examples(patch, vector, target.float(), geo["yaw"].float(), fam)
     assert family is not None
     estimate = features.displacement_in_grasp_frame(get("estimate"), geo["yaw"])
-    labels = iqn_labels(family, ds.field("best", idx), ds.field("error", idx))
-    vector = features.iqn_vector(geo["to_centre"], estimate).float()
+    seated = np.asarray(ds.field("attempt_success", idx))[:, 0] == 1
+    labels = iqn_labels(family, ds.field("best", idx), ds.field("error", idx), seated)
+    gdn = _estimate_gdn(ds)
+    logvar = None
+    if gdn is not None:  # the GDN that corrected these insertions: its predicted spread is an input
+        gdn_vector = features.net_vector(gdn.config, geo["to_centre"], ctx)
+        _, _, logvar = gdn_outputs(predict(gdn, Examples(patch[:, :1], gdn_vector, fam, fam, fam)))
+    config = NetConfig.for_kind("iqn", family, context=context, spread=logvar is not None)
+    vector = features.net_vector(config, geo["to_centre"], ctx, estimate, None if logvar is None else logvar.double())
     return Examples(patch, vector, torch.from_numpy(labels), geo["yaw"].float(), fam)
+
+
+def _estimate_gdn(ds: Dataset) -> GraspNet | None:
+    """The GDN an insertion dataset was corrected by, if it predicts its uncertainty (else None)."""
+    path = ds.spec.get("estimate")
+    if path in (None, "zero", "true"):
+        return None
+    from asmgrasp.models.predict import model_digest
+
+    if not (Path(path) / "model.safetensors").is_file() or model_digest(path) != ds.spec.get("estimate_model_digest"):
+        raise InputError(f"the GDN {path!r} that corrected the insertions of {str(ds.path)!r} is missing or has changed")
+    net = _cached_model(str(path))
+    return net if net.config.uncertainty else None
+
+
+_MODELS: dict[str, GraspNet] = {}
+
+
+def _cached_model(path: str) -> GraspNet:
+    if path not in _MODELS:
+        _MODELS[path] = load_model(path)
+    return _MODELS[path]
 
 
 # --- losses and metrics -------------------------------------------------------------------------------
@@ -191,6 +233,44 @@ def calibration(prob: np.ndarray, labels: np.ndarray, bins: int = 10) -> dict[st
     return {"ece": float(ece), "bins": rows}
 
 
+def _ranks(x: np.ndarray) -> np.ndarray:
+    r = np.empty(len(x))
+    r[np.argsort(x, kind="mergesort")] = np.arange(len(x))
+    return r
+
+
+def uncertainty_calibration(error: np.ndarray, std: np.ndarray, bins: int = 8) -> dict[str, Any]:
+    """How well a predicted spread matches the errors: ``error`` and ``std`` (N, 3) in m (x, y, z).
+    Coverage of the 1- and 2-sigma intervals per component (a Gaussian's: 68% and 95%); the Spearman
+    correlation of the predicted translational std with the actual error; the RMSE (mm) of the 10,
+    25, 50 and 100% of grasps with the lowest predicted std; and ``bins``: per quantile bin of the
+    predicted std, [mean predicted std (mm), observed RMS error (mm), count] (one per component
+    summed: the translation's)."""
+    error, std = np.asarray(error, float), np.asarray(std, float)
+    n = len(error)
+    if n == 0:
+        return {"n": 0}
+    z = np.abs(error) / np.maximum(std, 1e-12)
+    s = np.linalg.norm(std, axis=1)
+    e = np.linalg.norm(error, axis=1)
+    order = np.argsort(s, kind="mergesort")
+    spearman = float(np.corrcoef(_ranks(s), _ranks(e))[0, 1]) if n > 2 else float("nan")
+    rows = []
+    for chunk in np.array_split(order, min(bins, n)):
+        if len(chunk):
+            rows.append([float(s[chunk].mean() * 1e3), float(np.sqrt((e[chunk] ** 2).mean()) * 1e3), len(chunk)])
+    return {
+        "n": n,
+        "coverage_1sigma": [float(x) for x in (z <= 1).mean(0)],
+        "coverage_2sigma": [float(x) for x in (z <= 2).mean(0)],
+        "spearman": spearman,
+        "rmse_mm_lowest_std": {
+            str(q): float(np.sqrt((e[order[: max(1, round(n * q / 100))]] ** 2).mean()) * 1e3) for q in (10, 25, 50, 100)
+        },
+        "bins": rows,
+    }
+
+
 @torch.no_grad()
 def predict(net: GraspNet, ex: Examples, batch: int = 1024) -> torch.Tensor:
     net.eval()
@@ -229,6 +309,12 @@ def metrics_of(net: GraspNet, ex: Examples, mode: str = "curriculum") -> dict[st
             "zero_rmse_deg": float(np.degrees(np.sqrt((zero_r**2).mean()))),
             "per_family": {},
         }
+        _, _, logvar = gdn_outputs(out)
+        std = None if logvar is None else features.predicted_std(logvar.double())
+        if std is not None:
+            truth_grasp = ex.target.double()
+            pred_grasp = torch.cat([t, theta[:, None]], 1).double()
+            res["uncertainty"] = uncertainty_calibration((pred_grasp[:, :3] - truth_grasp[:, :3]).numpy(), std[:, :3].numpy())
         for name, code in schema.FAMILY_CODES.items():
             sel = (ex.family == code).numpy()
             if sel.any():
@@ -239,6 +325,10 @@ def metrics_of(net: GraspNet, ex: Examples, mode: str = "curriculum") -> dict[st
                     "zero_rmse_mm": float(np.sqrt((zero_t[sel] ** 2).mean()) * 1e3),
                     "zero_rmse_deg": float(np.degrees(np.sqrt((zero_r[sel] ** 2).mean()))),
                 }
+                if std is not None:
+                    res["per_family"][name]["uncertainty"] = uncertainty_calibration(
+                        (pred_grasp[sel, :3] - truth_grasp[sel, :3]).numpy(), std[sel, :3].numpy()
+                    )
         return res
     prob = torch.sigmoid(out).numpy()
     y = ex.target.numpy()
@@ -374,9 +464,9 @@ def train(
     if family is not None and family not in schema.FAMILY_CODES:
         raise InputError(f"unknown family {family!r}; expected one of {', '.join(schema.FAMILY_CODES)}")
     ds = Dataset(data)
-    train_ex = load_examples(ds, kind, "train", family)
-    val_ex = load_examples(ds, kind, "val", family)
-    test_ex = load_examples(ds, kind, "test", family)
+    train_ex = load_examples(ds, kind, "train", family, cfg.context)
+    val_ex = load_examples(ds, kind, "val", family, cfg.context)
+    test_ex = load_examples(ds, kind, "test", family, cfg.context)
     if len(train_ex) == 0 or len(val_ex) == 0:
         raise InputError(
             f"{str(ds.path)!r} has {len(train_ex)} training and {len(val_ex)} validation examples for {kind}; need both"
@@ -414,7 +504,15 @@ def fit(
     world, rank = int(os.environ.get("WORLD_SIZE", "1")), int(os.environ.get("RANK", "0"))
     run = run or {"kind": kind, "family": family, "train": asdict(cfg), "examples": len(train_ex)}
     torch.manual_seed(cfg.seed)
-    net = GraspNet(NetConfig.for_kind(kind, family, cfg.uncertainty))
+    # an IQN reads GDN's spread when its examples hold it (the insertions' GDN predicts one)
+    spread = (
+        kind == "iqn" and train_ex.vector.shape[1] == NetConfig.for_kind("iqn", family, context=cfg.context, spread=True).vector
+    )
+    net = GraspNet(NetConfig.for_kind(kind, family, cfg.uncertainty, cfg.context, spread))
+    if net.config.vector != train_ex.vector.shape[1]:
+        raise InputError(
+            f"the examples' vectors have {train_ex.vector.shape[1]} numbers; the {kind.upper()} reads {net.config.vector}"
+        )
     if init is not None:
         net.init_from(load_model(init))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -580,6 +678,8 @@ def _plots(net: GraspNet, ex: Examples, history: list[dict[str, Any]], metrics: 
             ax.set_ylabel("predicted", fontsize=8)
         fig.tight_layout()
         save_figure(fig, out / "predicted_vs_true.png")
+        if "uncertainty" in metrics:
+            calibration_figure(metrics, out / "calibration.png")
     else:
         fig, ax = plt.subplots(figsize=(5, 3.2), dpi=110)
         ax.plot(ep, [r.get("val_accuracy_final", math.nan) for r in history], marker="o")
@@ -587,3 +687,32 @@ def _plots(net: GraspNet, ex: Examples, history: list[dict[str, Any]], metrics: 
         ax.set_ylabel("validation accuracy, final threshold")
         ax.set_title("IQN", fontsize=9)
         save_figure(fig, out / "curve.png")
+
+
+def calibration_figure(metrics: dict[str, Any], path: Path) -> Path:
+    """GDN's predicted spread against the error it makes: per quantile bin of the predicted
+    translational std, the observed RMS error (a calibrated head lies on the diagonal), overall and
+    per family."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from asmgrasp.parts.render import save_figure
+
+    fig, ax = plt.subplots(figsize=(4.4, 3.8), dpi=110)
+    curves = [("all", metrics["uncertainty"])] + [
+        (f, m["uncertainty"]) for f, m in metrics.get("per_family", {}).items() if "uncertainty" in m
+    ]
+    top = 1.0
+    for name, u in curves:
+        rows = np.array(u["bins"])
+        if len(rows):
+            ax.plot(rows[:, 0], rows[:, 1], marker="o", markersize=3, label=f"{name} (Spearman {u['spearman']:.2f})")
+            top = max(top, float(rows[:, :2].max()))
+    ax.plot([0, top], [0, top], color="gray", linestyle="--", linewidth=1)
+    ax.set_xlabel("predicted std of the translation (mm)", fontsize=8)
+    ax.set_ylabel("observed RMS error (mm)", fontsize=8)
+    ax.set_title("GDN uncertainty calibration (held-out parts)", fontsize=9)
+    ax.legend(fontsize=6)
+    return save_figure(fig, path)

@@ -5,11 +5,18 @@ GQN scores all of them and keeps the ``keep`` best (those with Q_G at least ``mi
 least one); GDN predicts each survivor's displacement; IQN scores the survivors for the task at the
 chosen tolerance and the best is executed with its insertion corrected by GDN's prediction.
 
-Variants (the paper's ablations and two references), all from the same candidates:
+The cascade ranks the survivors by their *expected task success*, Q_G x Q_I: the chance that the
+grasp lifts times the chance that, lifted and corrected by GDN's estimate, it inserts at the
+tolerance. IQN sees GDN's predicted spread beside its estimate (when the GDN predicts one), so a
+grasp whose displacement GDN cannot tell (a part pivoting between the pads by an amount its unknown
+density and friction decide) scores low however good its point estimate looks.
+
+Variants (the paper's ablations, two of ours and two references), all from the same candidates:
 ``random`` (the first candidate, no correction), ``gqn_only`` (best Q_G, zero displacement),
-``gqn_gdn`` (best Q_G, corrected by GDN), ``full`` (the cascade), and ``oracle`` (simulates the
-first ``oracle_candidates`` candidates with the true displacement and takes the truly best: an upper
-bound; see :mod:`asmgrasp.planner.evaluate`).
+``gqn_gdn`` (best Q_G, corrected by GDN), ``confident`` (of GQN's survivors the one whose
+displacement GDN is surest of, corrected by GDN), ``full_qi`` (the paper's cascade: ranked by Q_I
+alone), ``full`` (the cascade, ranked by Q_G x Q_I), and in the evaluation ``oracle_model`` and
+``oracle`` (see :mod:`asmgrasp.planner.evaluate`).
 """
 
 from __future__ import annotations
@@ -31,7 +38,10 @@ from asmgrasp.parts.part import Part
 from asmgrasp.sim.trial import sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
-VARIANTS = ("random", "gqn_only", "gqn_gdn", "full", "oracle")
+#: Every variant, in the order of the reports; the last two need the simulator (the evaluation's).
+VARIANTS = ("random", "gqn_only", "gqn_gdn", "confident", "full_qi", "full", "oracle_model", "oracle")
+#: The variants a planner runs without a simulator.
+PLANNED = VARIANTS[:-2]
 FAMILIES = ("bracket", "gear", "shape")
 
 
@@ -83,13 +93,21 @@ class Scored:
     displacement: Displacement | None  # GDN's prediction (world-aligned)
     insertion: float | None  # Q_I at the tolerance
     index: int  # in the candidate list
+    spread: tuple[float, float, float, float] | None = None  # GDN's predicted std: x, y, z (m, grasp frame), dtheta (rad)
+
+    @property
+    def expected_success(self) -> float | None:
+        """Q_G x Q_I: the chance the grasp lifts and then inserts at the tolerance."""
+        return None if self.insertion is None else self.quality * self.insertion
 
     def to_json(self) -> dict[str, Any]:
         return {
             "grasp": self.grasp.as_array().tolist(),
             "q_g": self.quality,
             "displacement": None if self.displacement is None else self.displacement.as_array().tolist(),
+            "displacement_std": None if self.spread is None else list(self.spread),
             "q_i": self.insertion,
+            "expected_success": self.expected_success,
             "candidate": self.index,
         }
 
@@ -115,7 +133,8 @@ class Plan:
             "variant": self.variant,
             "grasp": self.best.grasp.as_array().tolist(),
             "predicted_displacement": self.estimate.as_array().tolist(),
-            "scores": {"q_g": self.best.quality, "q_i": self.best.insertion},
+            "scores": {"q_g": self.best.quality, "q_i": self.best.insertion, "expected_success": self.best.expected_success},
+            "predicted_displacement_std": None if self.best.spread is None else list(self.best.spread),
             "best": self.best.to_json(),
             "runners_up": [r.to_json() for r in self.runners_up],
             "candidates": self.candidates,
@@ -143,13 +162,17 @@ class Planner:
         """Q_G for every grasp; with ``stages`` >= 2 GDN's prediction, with 3 Q_I (all grasps)."""
         geo, image = self._inputs(depth, pose, grasps)
         patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
-        out = {"q_g": torch.sigmoid(self.models.gqn(patch, geo["to_centre"].float())[:, 0])}
+        out = {"q_g": torch.sigmoid(self.models.gqn(patch, self._vector(self.models.gqn, geo))[:, 0])}
+        logvar = None
         if stages >= 2:
-            t, theta, _ = gdn_outputs(self.models.gdn(patch, geo["to_centre"].float()))
+            t, theta, logvar = gdn_outputs(self.models.gdn(patch, self._vector(self.models.gdn, geo)))
             out["gdn_grasp"] = torch.cat([t, theta[:, None]], 1)
             out["gdn_world"] = features.displacement_in_world(out["gdn_grasp"].double(), geo["yaw"])
+            if logvar is not None:
+                out["gdn_std"] = features.predicted_std(logvar.double())
         if stages >= 3:
-            out["q_i"] = self._iqn(image, pose, geo, out["gdn_grasp"])
+            out["q_i"] = self._iqn(image, pose, geo, out["gdn_grasp"], logvar)
+            out["expected_success"] = out["q_g"] * out["q_i"]
         return out
 
     def _inputs(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp]) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
@@ -160,18 +183,39 @@ class Planner:
             torch.from_numpy(np.array([g.as_array() for g in grasps])),
             torch.from_numpy(np.tile(centre, (n, 1))),
         )
-        return geo, torch.from_numpy(np.asarray(depth, dtype=np.float32)[None])
+        image = torch.from_numpy(np.asarray(depth, dtype=np.float32)[None])
+        family = torch.full((n,), features.CONTEXT_FAMILIES.index(self.part.family))
+        geo["context"] = features.part_context(image, geo, PIXEL_SIZE, family)
+        return geo, image
 
-    def _iqn(self, image: torch.Tensor, pose: Pose, geo: dict[str, torch.Tensor], gdn_grasp: torch.Tensor) -> torch.Tensor:
+    @staticmethod
+    def _vector(
+        net: Any, geo: dict[str, torch.Tensor], estimate: torch.Tensor | None = None, logvar: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        return features.net_vector(net.config, geo["to_centre"], geo["context"], estimate, logvar)
+
+    def _iqn(
+        self,
+        image: torch.Tensor,
+        pose: Pose,
+        geo: dict[str, torch.Tensor],
+        gdn_grasp: torch.Tensor,
+        logvar: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         iqn = self.models.iqn.get(self.part.family)
         if iqn is None:
             raise InputError(f"the models at {self.models.source!r} have no IQN for {self.part.family}s")
+        wants_spread = bool(iqn.config.spread)
+        if wants_spread and logvar is None:
+            raise InputError(
+                f"the {self.part.family} IQN at {self.models.source!r} reads GDN's predicted spread, but its GDN predicts none"
+            )
         centre = pose.apply(np.asarray(self.part.geometric_center))[:2]
         frame = pose.apply(np.asarray(self.part.insertion_frame.position))[:2]
         masks = features.mask_images(image, torch.from_numpy((frame - centre)[None]).float(), PIXEL_SIZE)
         patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE, masks=masks)
-        vector = features.iqn_vector(geo["to_centre"], gdn_grasp.double()).float()
-        return torch.sigmoid(iqn(patch, vector)[:, self.config.tolerance])
+        spread = logvar.double() if wants_spread and logvar is not None else None
+        return torch.sigmoid(iqn(patch, self._vector(iqn, geo, gdn_grasp.double(), spread))[:, self.config.tolerance])
 
     @torch.no_grad()
     def plan(
@@ -182,11 +226,11 @@ class Planner:
         rng: np.random.Generator | None = None,
         grasps: list[Grasp] | None = None,
     ) -> Plan:
-        """Plan with ``variant`` (not ``oracle``: it needs the simulator; see evaluate)."""
+        """Plan with ``variant`` (one of :data:`PLANNED`; the oracles need the simulator: see evaluate)."""
         import time
 
-        if variant not in VARIANTS or variant == "oracle":
-            raise InputError(f"variant must be one of {', '.join(v for v in VARIANTS if v != 'oracle')}, got {variant!r}")
+        if variant not in PLANNED:
+            raise InputError(f"variant must be one of {', '.join(PLANNED)}, got {variant!r}")
         cfg = self.config
         t0 = time.perf_counter()
         grasps = grasps if grasps is not None else self.candidates(rng if rng is not None else np.random.default_rng(0))
@@ -196,7 +240,7 @@ class Planner:
             return Plan(variant, best, (), len(grasps), len(grasps), {"total": (time.perf_counter() - t0) * 1e3})
         geo, image = self._inputs(depth, pose, grasps)
         patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
-        q_g = torch.sigmoid(self.models.gqn(patch, geo["to_centre"].float())[:, 0])
+        q_g = torch.sigmoid(self.models.gqn(patch, self._vector(self.models.gqn, geo))[:, 0])
         timings["gqn"] = (time.perf_counter() - t0) * 1e3
         if variant in ("gqn_only", "gqn_gdn"):
             order = torch.argsort(q_g, descending=True)[: cfg.runners_up + 1]
@@ -211,19 +255,27 @@ class Planner:
         t1 = time.perf_counter()
         gdn_world = None
         gdn_grasp = None
+        std = None
+        logvar = None
         if variant != "gqn_only":
-            t, theta, _ = gdn_outputs(self.models.gdn(patch[keep], geo["to_centre"][keep].float()))
+            t, theta, logvar = gdn_outputs(self.models.gdn(patch[keep], self._vector(self.models.gdn, geo)[keep]))
             gdn_grasp = torch.cat([t, theta[:, None]], 1)
             gdn_world = features.displacement_in_world(gdn_grasp.double(), geo["yaw"][keep])
+            std = None if logvar is None else features.predicted_std(logvar.double())
         timings["gdn"] = (time.perf_counter() - t1) * 1e3
         q_i = None
-        if variant == "full":
+        if variant in ("full", "full_qi"):
             t2 = time.perf_counter()
             sub = {k: v[keep] for k, v in geo.items()}
             assert gdn_grasp is not None
-            q_i = self._iqn(image, pose, sub, gdn_grasp)
+            q_i = self._iqn(image, pose, sub, gdn_grasp, logvar)
             timings["iqn"] = (time.perf_counter() - t2) * 1e3
-            ranking = torch.argsort(q_i, descending=True)
+            score = q_i if variant == "full_qi" else q_g[keep] * q_i  # expected task success
+            ranking = torch.argsort(score, descending=True, stable=True)
+        elif variant == "confident":
+            if std is None:
+                raise InputError(f"variant 'confident' needs a GDN that predicts its spread; {self.models.source!r} has none")
+            ranking = torch.argsort(std[:, :3].norm(dim=1), stable=True)  # the surest first; ties by Q_G
         else:
             ranking = torch.arange(len(keep))  # already by Q_G
         scored = []
@@ -233,7 +285,9 @@ class Planner:
             if gdn_world is not None:
                 d = gdn_world[r]
                 disp = Displacement(float(d[0]), float(d[1]), float(d[2]), wrap_angle(float(d[3])))
-            scored.append(Scored(grasps[i], float(q_g[i]), disp, None if q_i is None else float(q_i[r]), i))
+            spread = None if std is None else tuple(float(x) for x in std[r])
+            q = None if q_i is None else float(q_i[r])
+            scored.append(Scored(grasps[i], float(q_g[i]), disp, q, i, spread))  # type: ignore[arg-type]
         timings["total"] = (time.perf_counter() - t0) * 1e3
         return Plan(variant, scored[0], tuple(scored[1:]), len(grasps), len(keep), timings)
 

@@ -5,9 +5,16 @@ Novel parts: part ``i`` of the family under seed ``EVAL_SEED_BASE + S``; trainin
 seeds below ``EVAL_SEED_BASE`` (every seed this project's commands accept), so the two sets are
 disjoint whatever S is. Trial ``t`` of part ``i`` uses one trial seed for every variant: the part
 lies at the same pose, the robot's errors are the same draws, and the planners choose from the same
-candidates. The oracle simulates the first ``oracle_candidates`` of those candidates with the true
-displacement and keeps the truly best outcome (lifted first, then the task's measure): an upper
-bound on what any planner could pick from them.
+candidates. Two oracles choose among the first ``oracle_candidates`` of those candidates:
+
+* ``oracle`` simulates each on the trial's own draw with the true displacement and keeps the truly
+  best outcome (lifted first, then the task's measure): it knows the very draw it executes, which
+  no predictor can, so it is an upper bound that no planner reaches.
+* ``oracle_model`` simulates each under an *independent* draw of the noise (same pose and image;
+  the part's density and friction and the execution error drawn afresh), picks by that outcome,
+  and executes the pick on the trial's own draw with the simulated displacement as its estimate:
+  what a perfect model of the outcome, which cannot know this draw's unknowns, would reach. The
+  honest target for a planner.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from asmgrasp.errors import InputError
-from asmgrasp.planner.cascade import FAMILIES, VARIANTS, PlanConfig, Planner, load_models
+from asmgrasp.planner.cascade import FAMILIES, PLANNED, VARIANTS, PlanConfig, Planner, load_models
 
 EVAL_SEED_BASE = 2**62
 #: The paper's relative improvements of the full cascade over GQN-only (section 4.1).
@@ -94,6 +101,11 @@ def _row(family: str, variant: str, part: int, trial: int, seed: int, grasp: Any
     }
 
 
+def available_variants(models: Any) -> list[str]:
+    """The planner variants these models can run (``confident`` needs a GDN that predicts its spread)."""
+    return [v for v in PLANNED if v != "confident" or models.gdn.config.uncertainty]
+
+
 def evaluate_part(args: tuple[EvalConfig, str | None, int]) -> list[dict[str, Any]]:
     """Every trial of eval part ``index``, every variant; rows of outcomes."""
     import torch
@@ -107,6 +119,7 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int]) -> list[dict[str, An
     part = generate_part(PART_FAMILIES[cfg.family], EVAL_SEED_BASE + cfg.seed, index)
     planner = Planner(load_models(models_dir), part, PlanConfig(candidates=cfg.candidates))
     sim = InsertionSimulator(part)
+    planned = available_variants(planner.models)
     frame_local = np.asarray(part.insertion_frame.position)
     rows = []
     for t in range(cfg.trials):
@@ -115,7 +128,7 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int]) -> list[dict[str, An
         grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
         frame = pose.apply(frame_local)[:2]
         seen_pose, seen_depth = (pose, depth) if not cfg.pose_error else _estimated(sim, part, pose, seed)
-        for variant in VARIANTS[:-1]:
+        for variant in planned:
             plan = planner.plan(seen_depth, seen_pose, variant, grasps=grasps)
             g = _executed(part, plan.best.grasp, seen_pose, pose)
             r = sim.insert(g, plan.estimate, seed, cfg.noise, belief=seen_pose if cfg.pose_error else None)
@@ -123,16 +136,27 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int]) -> list[dict[str, An
             where = pose.apply(np.asarray(part.geometric_center) + g.as_array()[:3])[:2]
             row["near_frame"] = bool(np.hypot(*(where - frame)) < 0.02)
             rows.append(row)
-        best = None
+        best = model_best = None
         for k, g in enumerate(grasps[: cfg.oracle_candidates]):
             r = sim.insert(g, "true", seed, cfg.noise)
             key = (0 if r.lifted else 1, _outcome(cfg.family, r), k)
             if best is None or key < best[0]:
                 best = (key, g, r)
-        assert best is not None
+            m = sim.insert(g, "true", seed, cfg.noise, redraw=ORACLE_MODEL_REDRAW)  # the same grasp, another draw
+            key = (0 if m.lifted else 1, _outcome(cfg.family, m), k)
+            if model_best is None or key < model_best[0]:
+                model_best = (key, g, m)
+        assert best is not None and model_best is not None
+        _, g, r = model_best
+        executed = sim.insert(g, r.displacement, seed, cfg.noise)
+        rows.append(_row(cfg.family, "oracle_model", index, t, seed, g, r.displacement, executed))
         _, g, r = best
         rows.append(_row(cfg.family, "oracle", index, t, seed, g, r.displacement, r))
     return rows
+
+
+#: The redraw index of the independent draw ``oracle_model`` simulates (any fixed number).
+ORACLE_MODEL_REDRAW = 1
 
 
 #: The pose estimator of the paper's real-robot pipeline: within this translation (m) and yaw (rad).
@@ -196,6 +220,8 @@ def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
     task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[cfg.family]
     for v in VARIANTS:
         sel = [r for r in rows if r["variant"] == v]
+        if not sel:
+            continue
         lifted = np.array([r["lifted"] for r in sel], float)
         err_mm = np.array([r["err_mm"] for r in sel if r["err_mm"] is not None], float)
         err_deg = np.array([r["err_deg"] for r in sel if r["err_deg"] is not None], float)
@@ -234,13 +260,42 @@ def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
         m = np.array([r["measure"] for r in ins], float)
         res["measure_mean"] = float(m.mean()) if len(m) else math.nan
         out["variants"][v] = res
-    full, base, oracle = (out["variants"][k]["measure_mean"] for k in ("full", "gqn_only", "oracle"))
+    full, base, oracle, model = (out["variants"][k]["measure_mean"] for k in ("full", "gqn_only", "oracle", "oracle_model"))
     out["measure"] = {"bracket": "error (mm)", "gear": "precision (mm)", "shape": "precision: the best slot's clearance (mm)"}[
         cfg.family
     ]
     out["relative_improvement_full_vs_gqn_only"] = (full - base) / base if base and not math.isnan(base) else math.nan
     out["paper_relative_improvement"] = PAPER_IMPROVEMENT[cfg.family]
+    out["paired_vs_full"] = _paired(cfg, rows)
     out["gap_to_oracle"] = full - oracle
+    out["gap_to_oracle_model"] = full - model
+    out["relative_gap_to_oracle_model"] = (full - model) / model if model and not math.isnan(model) else math.nan
+    out["relative_improvement"] = {
+        v: (out["variants"][v]["measure_mean"] - base) / base if base and not math.isnan(base) else math.nan
+        for v in out["variants"]
+    }
+    return out
+
+
+def _paired(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per variant, the mean paired difference of the measure against ``full`` (variant - full, over
+    the trials where both inserted) with its 95% bootstrap interval."""
+    by = {(r["variant"], r["part"], r["trial"]): r for r in rows}
+    out = {}
+    for v in VARIANTS:
+        if v == "full" or not any(r["variant"] == v for r in rows):
+            continue
+        d = [
+            by[(v, p, t)]["measure"] - r["measure"]
+            for (w, p, t), r in by.items()
+            if w == "full" and (v, p, t) in by and r["inserted"] and by[(v, p, t)]["inserted"]
+        ]
+        x = np.array(d, float)
+        out[v] = {
+            "n": len(x),
+            "mean": float(x.mean()) if len(x) else math.nan,
+            "ci": bootstrap_ci(x, np.mean, cfg.bootstrap, cfg.seed),
+        }
     return out
 
 

@@ -12,23 +12,33 @@ import numpy as np
 
 from asmgrasp.planner.cascade import VARIANTS
 
-COLOURS = {"random": "#999999", "gqn_only": "#fdae61", "gqn_gdn": "#abd9e9", "full": "#2c7bb6", "oracle": "#1a9641"}
+COLOURS = {
+    "random": "#999999",
+    "gqn_only": "#fdae61",
+    "gqn_gdn": "#abd9e9",
+    "confident": "#d7b5d8",
+    "full_qi": "#74add1",
+    "full": "#2c7bb6",
+    "oracle_model": "#a6d96a",
+    "oracle": "#1a9641",
+}
 
 
 def _bars(ax: Any, metrics: dict[str, Any], key: str, label: str) -> None:
-    vals = [metrics["variants"][v].get(key, math.nan) for v in VARIANTS]
-    cis = [metrics["variants"][v].get(f"{key}_ci", [math.nan, math.nan]) for v in VARIANTS]
+    names = [v for v in VARIANTS if v in metrics["variants"]]
+    vals = [metrics["variants"][v].get(key, math.nan) for v in names]
+    cis = [metrics["variants"][v].get(f"{key}_ci", [math.nan, math.nan]) for v in names]
     err = np.array(
         [[max(0.0, v - c[0]), max(0.0, c[1] - v)] if not math.isnan(v) else [0, 0] for v, c in zip(vals, cis, strict=True)]
     ).T
     ax.bar(
-        range(len(VARIANTS)),
+        range(len(names)),
         [0 if math.isnan(v) else v for v in vals],
         yerr=np.nan_to_num(err),
-        color=[COLOURS[v] for v in VARIANTS],
+        color=[COLOURS[v] for v in names],
         capsize=3,
     )
-    ax.set_xticks(range(len(VARIANTS)), VARIANTS, rotation=30, fontsize=7)
+    ax.set_xticks(range(len(names)), names, rotation=30, fontsize=7)
     ax.set_ylabel(label, fontsize=8)
 
 
@@ -133,7 +143,7 @@ def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]],
         f"| variant | n | lift rate | RMSE (mm) | RMSE (deg) | {task} | inserted |",
         "|---|---|---|---|---|---|---|",
     ]
-    for v in VARIANTS:
+    for v in (v for v in VARIANTS if v in metrics["variants"]):
         m = metrics["variants"][v]
         lines.append(
             f"| {v} | {m['n']} | {_fmt(m['lift_rate'], m['lift_rate_ci'])} | {_fmt(m['rmse_mm'], m['rmse_mm_ci'], 1)} | "
@@ -144,9 +154,22 @@ def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]],
         "",
         f"Measure for the comparison: {metrics['measure']}, lower is better. Full cascade against GQN-only: "
         f"{_fmt(100 * rel, None, 1)}% (the paper: {100 * metrics['paper_relative_improvement']:.1f}%). "
-        f"Gap to the oracle: {_fmt(metrics['gap_to_oracle'], None, 2)}.",
+        f"Gap to the oracle: {_fmt(metrics['gap_to_oracle'], None, 2)}; to the honest oracle (`oracle_model`, which "
+        f"cannot know the executed draw): {_fmt(metrics.get('gap_to_oracle_model'), None, 2)} "
+        f"({_fmt(100 * metrics.get('relative_gap_to_oracle_model', math.nan), None, 1)}%).",
         "",
     ]
+    paired = metrics.get("paired_vs_full", {})
+    if paired:
+        lines += [
+            f"Paired differences of the measure against `full` (variant minus full, {metrics['measure']}; trials where both "
+            "inserted; 95% bootstrap):",
+            "",
+            "| variant | pairs | mean difference |",
+            "|---|---|---|",
+        ]
+        lines += [f"| {v} | {d['n']} | {_fmt(d['mean'], d['ci'], 2)} |" for v, d in paired.items()]
+        lines.append("")
     lines += [f"![{p.stem}]({p.name})" for p in figs]
     lines += ["", "## Examples (as in the paper's Fig. 8)", ""]
     for title, p in examples:

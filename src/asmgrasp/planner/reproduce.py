@@ -35,6 +35,8 @@ SCALES = {
     "tiny": Scale(16, 20, 16, 4, 4, 2, 2, 200, 8, split=(0.5, 0.25, 0.25)),
     # about an hour here
     "small": Scale(150, 35, 150, 10, 30, 30, 5, 1000, 30),
+    # about 1.5 hours here (2 cores): 105,000 grasp trials, 30,000 insertions, 300 paired trials per family
+    "medium": Scale(1000, 35, 1000, 10, 30, 100, 3, 1000, 20),
     # the paper's sizes: 5,000 parts per family, 525,000 grasp trials, ~200,000 insertions, 500 test parts
     "paper": Scale(5000, 35, 5000, 13, 30, 500, 200, 1000, 50),
 }
@@ -167,7 +169,9 @@ def _summary(out: Path, scale: str, s: Scale, results: dict[str, Any], grasps: A
         rel = m["relative_improvement_full_vs_gqn_only"]
         lines.append(
             f"- {family}: {100 * rel:+.1f}% ({m['measure']}); the paper {100 * m['paper_relative_improvement']:+.1f}%; "
-            f"gap to the oracle {m['gap_to_oracle']:.2f} -> [report](eval/{family}/report.md)"
+            f"gap to the oracle {m['gap_to_oracle']:.2f}, to the honest oracle (oracle_model) "
+            f"{m.get('gap_to_oracle_model', float('nan')):.2f}; GDN RMSE on the grasps the cascade chose "
+            f"{m['variants']['full']['rmse_mm']:.2f} mm -> [report](eval/{family}/report.md)"
         )
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")

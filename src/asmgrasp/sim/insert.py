@@ -85,7 +85,9 @@ class InsertConfig:
     retreat: float = 0.03  # the hand rises this far after releasing, m
     settle: float = 0.2  # s after the retreat
     seat_tolerance: float = 0.001  # a shape within this of the pocket's floor is seated, m
-    seat_tilt: float = math.radians(3.0)  # ... and tilted less than this, rad
+    seat_tilt: float = math.radians(3.0)  # ... and tilted less than this, rad (brackets: the same, on the table)
+    peg_offset_tolerance: float = 0.001  # a gear's bore axis at most half the clearance plus this from the peg's, m
+    pocket_tolerance: float = 0.001  # a seated shape's footprint inside its pocket grown by this, m
 
     def __post_init__(self) -> None:
         own = "InsertConfig"
@@ -308,13 +310,15 @@ class InsertionSimulator(GraspSimulator):
         seed: int,
         noise: NoiseModel | str = "default",
         belief: Pose | None = None,
+        redraw: int | None = None,
     ) -> InsertionResult:
         """Grasp, carry, insert. ``belief``: where the robot thinks the part lay before the grasp
         (a pose estimator's answer; default the truth). ``estimate``: "zero", "true", a :class:`Displacement`, or a
         function of the grasp's result (its depth image, grasp, ...) that returns one (a model's
         prediction, made after the grasp and before the insertion). The pictures keep the last
         attempt (for pegs and slots the one that decided the best ID). Never raises for physics: an
-        unstable or too deep contact makes the result invalid."""
+        unstable or too deep contact makes the result invalid. ``redraw``: the same pose under a
+        fresh draw of the noise (:meth:`GraspSimulator.run`)."""
         model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
         if not isinstance(model_noise, NoiseModel):
             raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
@@ -324,7 +328,7 @@ class InsertionSimulator(GraspSimulator):
             raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {type(estimate).__name__}")
         t0 = time.perf_counter()
         self._belief = belief
-        g = self.run(grasp, seed, model_noise)
+        g = self.run(grasp, seed, model_noise, redraw)
         timings = {"grasp": time.perf_counter() - t0}
         if estimate == "true":
             est, source = g.displacement, "true"
@@ -354,7 +358,7 @@ class InsertionSimulator(GraspSimulator):
                 timings=timings,
                 hole=self.hole,
             )
-        rng = np.random.default_rng(np.random.SeedSequence([0x1A5, seed]))
+        rng = np.random.default_rng(np.random.SeedSequence([0x1A5, seed] if redraw is None else [0x1A5, seed, redraw]))
         state = self._save()
         attempts: list[Attempt] = []
         snapshots: dict[str, dict[str, Any]] = {"held": self._snapshot()}
@@ -584,10 +588,14 @@ class InsertionSimulator(GraspSimulator):
             snapshots["inserted"] = self._snapshot()
             frame, tilt = self._true_frame()
             depth = top - frame[2]
+            # on *that* peg: deep enough, and the bore around the peg (a gear beside the peg on the
+            # board is deeper still); the bore's axis at its bottom face within the clearance
+            offset = float(np.hypot(frame[0] - goal[0], frame[1] - goal[1]))
+            around = offset <= (self.hole - float(target.info["diameter"])) / 2 + icfg.peg_offset_tolerance
             return Attempt(
                 target.name,
                 int(target.info["id"]),
-                depth >= icfg.slide_depth,
+                depth >= icfg.slide_depth and around,
                 icfg.slide_depth - depth,
                 tilt,
                 place,
@@ -606,10 +614,12 @@ class InsertionSimulator(GraspSimulator):
             snapshots["inserted"] = self._snapshot()
             self._release()
             snapshots["released"] = self._snapshot()
-            pos, _ = self._part_pose()
+            pos, quat = self._part_pose()
             _, tilt = self._true_frame()
             height = float(pos[2]) - floor
-            seated = abs(height) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt
+            # flat on the floor of *that* pocket: its footprint inside the pocket's outline
+            inside = self._in_pocket(target, Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))))
+            seated = abs(height) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt and inside
             return Attempt(
                 target.name, int(target.info["id"]), seated, height, tilt, place, self._steps - steps0, self._hit, self._crashed
             )
@@ -628,6 +638,25 @@ class InsertionSimulator(GraspSimulator):
         snapshots["released"] = self._snapshot()
         frame, tilt = self._true_frame()
         error = float(np.linalg.norm(frame - goal))
+        # seated: flat on the table at the corner, not resting on or leaning against a wall
+        seated = abs(float(frame[2] - goal[2])) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt
         return Attempt(
-            target.name, int(target.info["id"]), True, error, tilt, place, self._steps - steps0, self._hit, self._crashed
+            target.name, int(target.info["id"]), seated, error, tilt, place, self._steps - steps0, self._hit, self._crashed
         )
+
+    def _in_pocket(self, target: Target, pose: Pose) -> bool:
+        """Whether the shape's footprint at ``pose`` (world) lies inside ``target``'s pocket (its
+        outline grown by ``pocket_tolerance`` for contact softness)."""
+        import shapely
+        from shapely import affinity
+
+        from asmgrasp.parts.shape import footprint
+
+        origin = np.asarray(target.info["part_origin"]) + np.asarray(sc.FIXTURE_ORIGIN)
+        half = float(target.info["clearance"]) / 2
+        fp = footprint(self.part)
+        pocket = affinity.translate(fp.buffer(half, join_style="mitre", mitre_limit=10.0), origin[0], origin[1])
+        placed = affinity.translate(
+            affinity.rotate(fp, pose.yaw, origin=(0, 0), use_radians=True), pose.position[0], pose.position[1]
+        )
+        return bool(shapely.buffer(pocket, self.insert_config.pocket_tolerance).contains(placed))

@@ -307,11 +307,17 @@ class GraspSimulator:
         self._settle()
         return self._look(model_noise, depth_seed)
 
-    def _begin(self, seed: int, noise: NoiseModel) -> tuple[dict[str, float], int, NDArray[np.float64], float]:
+    def _begin(
+        self, seed: int, noise: NoiseModel, redraw: int | None = None
+    ) -> tuple[dict[str, float], int, NDArray[np.float64], float]:
         """Draw the trial's unknowns from its seed (always in this order) and place the part:
-        the noise draws, the depth noise's seed, and the placement (x, y; yaw)."""
+        the noise draws, the depth noise's seed, and the placement (x, y; yaw). ``redraw``: the
+        same pose and image, but the noise (the part's properties and the execution error) drawn
+        afresh from (seed, redraw): the same situation under another draw of what is unknown."""
         rng = np.random.default_rng(np.random.SeedSequence([0x6A5, seed]))
         draws = noise.draw(rng)
+        if redraw is not None:
+            draws = noise.draw(np.random.default_rng(np.random.SeedSequence([0x6A6, seed, redraw])))
         placement = rng.uniform(-1.0, 1.0, 2) * self.config.placement_range
         yaw0 = float(rng.uniform(-math.pi, math.pi))
         depth_seed = int(rng.integers(2**63))
@@ -330,8 +336,9 @@ class GraspSimulator:
         bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
         return pose, self.camera.render(self.data, centre, noise.depth_std, depth_seed, bounds)
 
-    def run(self, grasp: Grasp, seed: int, noise: NoiseModel | str = "default") -> GraspResult:
-        """Run one trial; never raises for a physical failure (it returns an invalid result)."""
+    def run(self, grasp: Grasp, seed: int, noise: NoiseModel | str = "default", redraw: int | None = None) -> GraspResult:
+        """Run one trial; never raises for a physical failure (it returns an invalid result).
+        ``redraw``: the trial's pose under a fresh draw of the noise (see :meth:`_begin`)."""
         if not isinstance(grasp, Grasp):
             raise InputError(f"grasp must be a Grasp, got {type(grasp).__name__}")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -342,7 +349,9 @@ class GraspSimulator:
         model_noise = _noise_model(noise)
         timings: dict[str, float] = {"compile": self.compile_s}
         t0 = time.perf_counter()
-        draws, depth_seed, placement, yaw0 = self._begin(seed, model_noise)
+        if redraw is not None and (isinstance(redraw, bool) or not isinstance(redraw, int) or redraw < 0):
+            raise InputError(f"redraw must be a non-negative integer or None, got {redraw!r}")
+        draws, depth_seed, placement, yaw0 = self._begin(seed, model_noise, redraw)
         state: dict[str, Any] = {}
         reason, valid = "ok", True
         try:
