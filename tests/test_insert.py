@@ -235,9 +235,10 @@ def test_an_estimate_can_come_from_the_grasp_result() -> None:
     ],
 )
 def test_a_part_placed_beside_its_target_is_not_inserted(family: str, offset: tuple[float, float]) -> None:
-    """A wrong estimate that puts the part centimetres beside its peg or slot: the gear lands on
-    the board (deeper than any peg's slide depth) and the shape on the block or the table; neither
-    counts as on a peg or in a slot, while the same grasp with the true displacement does."""
+    """A wrong estimate that puts the part centimetres beside its peg or slot: the hand lowers the
+    gear beside the peg to the slide depth (nothing stops it there), and the shape comes to rest on
+    the block or the table; neither counts as on a peg or in a slot, while the same grasp with the
+    true displacement does. (Before the horizontal check the gear scored Peg #6.)"""
     sim = _sim(family)
     k, g, true = _far_lifted(family, 1)[0]
     assert true.best == (6 if family == "gear" else 4)
@@ -248,8 +249,8 @@ def test_a_part_placed_beside_its_target_is_not_inserted(family: str, offset: tu
     a = r.attempts[0]
     assert not a.success
     if family == "gear":
-        # the failure is the horizontal check: the gear did get below the peg's top (it lies on the board)
-        assert a.error < 0, a.error
+        # the failure is the horizontal check: the gear did get the slide depth below the peg's top
+        assert a.error <= 0, a.error
 
 
 def test_a_bracket_on_the_corners_wall_is_not_seated() -> None:

@@ -245,3 +245,45 @@ def test_the_uncertainty_head_is_calibrated_on_a_synthetic_problem(tmp_path: Pat
     )
     assert u["spearman"] > 0.3 and u["rmse_mm_lowest_std"]["50"] < 0.5 * u["rmse_mm_lowest_std"]["100"]
     assert (tmp_path / "gdn" / "calibration.png").stat().st_size > 5_000
+
+
+def test_mirror_is_the_grasp_turned_by_pi_and_the_mirrored_part() -> None:
+    """Reflecting both grasp-frame axes must give exactly what the same grasp at theta + pi gives
+    (patch, vector, target); reflecting one axis what the mirrored image under the mirrored grasp
+    gives."""
+    from asmgrasp.models.train import PIXEL_SIZE
+
+    rng = np.random.default_rng(4)
+    image = torch.from_numpy(ndimage.gaussian_filter(rng.random((1, 96, 96)), 3).astype(np.float32) * 0.03)
+    pose = torch.tensor([[0.01, -0.02, 0.0, math.cos(0.35), 0.0, 0.0, math.sin(0.35)]], dtype=torch.float64)
+    grasp = torch.tensor([[0.012, -0.007, 0.004, 0.3]], dtype=torch.float64)
+    turned = grasp.clone()
+    turned[0, 3] = grasp[0, 3] + math.pi
+    centre = torch.tensor([[0.01, -0.02, 0.015]], dtype=torch.float64)
+    disp = torch.tensor([[0.003, -0.004, 0.001, 0.05]], dtype=torch.float64)
+    out = {}
+    for name, g in (("a", grasp), ("b", turned)):
+        geo = features.geometry(pose, g, centre)
+        geo["xy"], geo["z"] = geo["xy"].float(), geo["z"].float()
+        patch = patches.extract(image, geo["xy"], geo["z"], geo["yaw"].float(), PIXEL_SIZE)
+        ctx = features.part_context(image, geo, PIXEL_SIZE, torch.tensor([1]))
+        config = NetConfig.for_kind("gdn", uncertainty=True, context=True)
+        vector = features.net_vector(config, geo["to_centre"], ctx)
+        target = features.displacement_in_grasp_frame(disp, geo["yaw"]).float()
+        out[name] = (patch, vector, target)
+    minus = torch.tensor([-1])
+    p, v, t = features.mirror(config, *out["a"], minus, minus)
+    assert torch.allclose(p, out["b"][0], atol=1e-5)
+    assert torch.allclose(v, out["b"][1], atol=1e-6) and torch.allclose(t, out["b"][2], atol=1e-6)
+    # one reflection (across the closing axis): the mirrored image (rows flipped: y -> -y) under the
+    # mirrored grasp (the pose and the grasp reflected in y), which turns dtheta around
+    p1, v1, t1 = features.mirror(config, *out["a"], torch.tensor([1]), minus)
+    geo = features.geometry(pose, grasp, centre)
+    flip_y = torch.from_numpy(np.ascontiguousarray(image.numpy()[:, ::-1, :]))
+    xy = geo["xy"].clone()
+    xy[:, 1] = -xy[:, 1]
+    mirrored = patches.extract(flip_y, xy.float(), geo["z"].float(), -geo["yaw"].float(), PIXEL_SIZE)
+    assert torch.allclose(p1, mirrored, atol=1e-5)
+    va = out["a"][1]
+    assert torch.allclose(v1[:, [1, 4]], -va[:, [1, 4]]) and torch.allclose(v1[:, [0, 2, 3, 5]], va[:, [0, 2, 3, 5]])
+    assert torch.allclose(t1[:, [0, 2]], out["a"][2][:, [0, 2]]) and torch.allclose(t1[:, [1, 3]], -out["a"][2][:, [1, 3]])

@@ -359,3 +359,22 @@ def test_free_opening_counts_a_piece_up_to_where_the_pads_stand() -> None:
     assert sim.free_opening(pose, x, c[1], 0.0, 0.0) == pytest.approx(0.08 + margin, abs=1e-9)
     assert sim.free_opening(pose, x, c[1], 0.0, 0.0, within=0.04) == pytest.approx(0.04 + margin, abs=1e-9)
     assert sim.free_opening(pose, x, c[1], 0.0, 0.0, within=0.01) == pytest.approx(0.01 + margin, abs=1e-9)
+
+
+def test_a_redraw_keeps_the_pose_and_image_and_draws_the_unknowns_afresh() -> None:
+    """``redraw``: the same situation (pose, depth image) under another draw of what the robot
+    cannot know (density, friction, execution error), reproducibly; no redraw is the trial itself."""
+    sim = GraspSimulator(generate_part(FAMILIES["gear"], 5, 0))
+    g = Grasp(0.0, 0.0, 0.0, 0.4)
+    base = sim.run(g, 21)
+    again = sim.run(g, 21, redraw=None)
+    r1, r2, r1b = sim.run(g, 21, redraw=1), sim.run(g, 21, redraw=2), sim.run(g, 21, redraw=1)
+    assert base.draws == again.draws and base.displacement == again.displacement
+    for r in (r1, r2):  # the same settled pose (the drop is 0.2 mm: other masses settle alike to 1e-12 m)
+        assert np.allclose(r.part_pose.position, base.part_pose.position, atol=1e-9)
+        assert np.allclose(r.part_pose.quaternion, base.part_pose.quaternion, atol=1e-9)
+        assert np.allclose(r.depth, base.depth, atol=1e-6)
+    assert r1.draws != base.draws and r1.draws != r2.draws and r1.draws == r1b.draws
+    assert r1.displacement == r1b.displacement
+    with pytest.raises(InputError, match="redraw"):
+        sim.run(g, 21, redraw=-1)

@@ -106,6 +106,44 @@ def net_vector(
     return out.float()
 
 
+def symmetry_indices(config: Any) -> tuple[list[int], list[int], list[int]]:
+    """Where a network's vector holds grasp-frame x components, y components and angles (for
+    :func:`mirror`)."""
+    xs, ys, angles = [0], [1], []
+    at = 3
+    if config.kind == "iqn":
+        xs, ys, angles = [0, 3], [1, 4], [6]
+        at = 11 if config.spread else 7
+    if config.context:
+        xs, ys = [*xs, at], [*ys, at + 1]
+    return xs, ys, angles
+
+
+def mirror(
+    config: Any, patch: torch.Tensor, vector: torch.Tensor, target: torch.Tensor, sx: torch.Tensor, sy: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The exact symmetries of a parallel-jaw grasp as free examples: per example, ``sx``, ``sy``
+    (B,) in {1, -1} reflect the grasp frame's x (along the closing axis) and y. Both: the grasp at
+    theta + pi, the same grasp; one: the mirrored part under the mirrored grasp, whose outcome is
+    the mirror image. Patch columns run along x and rows along y (:func:`patches.sampling_grid`, a
+    grid symmetric about the grasp), so a reflection is a flip; grasp-frame vectors change sign
+    along the reflected axis, angles (dtheta) with an odd number of reflections. GDN's targets
+    reflect alike; GQN's and IQN's labels do not change."""
+    patch = torch.where((sx < 0).view(-1, 1, 1, 1), patch.flip(3), patch)
+    patch = torch.where((sy < 0).view(-1, 1, 1, 1), patch.flip(2), patch)
+    xs, ys, angles = symmetry_indices(config)
+    scale = torch.ones_like(vector)
+    scale[:, xs] = sx.view(-1, 1).to(vector.dtype)
+    scale[:, ys] = sy.view(-1, 1).to(vector.dtype)
+    if angles:
+        scale[:, angles] = (sx * sy).view(-1, 1).to(vector.dtype)
+    vector = vector * scale
+    if config.kind == "gdn":
+        t = torch.stack([sx, sy, torch.ones_like(sx), sx * sy], 1).to(target.dtype)
+        target = target * t
+    return patch, vector, target
+
+
 def displacement_in_grasp_frame(displacement: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
     """(N, 4) world-aligned displacements -> grasp frame (dtheta is the same in both)."""
     return torch.cat([patches.to_grasp_frame(displacement[:, :3], yaw), displacement[:, 3:4]], dim=1)
@@ -142,6 +180,7 @@ __all__ = [
     "iqn_vector",
     "mask_images",
     "math",
+    "mirror",
     "net_vector",
     "part_context",
     "predicted_std",

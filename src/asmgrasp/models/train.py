@@ -49,14 +49,19 @@ class TrainConfig:
     mode: str = "curriculum"  # IQN: curriculum (the paper), direct (the final threshold only), ordinal (all at once)
     uncertainty: bool = True  # GDN: predict log-variances too (Gaussian NLL); IQN reads them as an input
     context: bool = False  # the networks also read the whole part's context (features.part_context)
+    symmetry: bool = False  # each training example reflected at random (features.mirror: exact symmetries as free data)
+    lr_decay: float = 1.0  # the learning rate times this after ``lr_patience`` epochs without a better validation loss
+    lr_patience: int = 2
 
     def __post_init__(self) -> None:
-        for key, lo in (("epochs", 1), ("batch", 1), ("patience", 1), ("stage_patience", 1)):
+        for key, lo in (("epochs", 1), ("batch", 1), ("patience", 1), ("stage_patience", 1), ("lr_patience", 1)):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
                 raise InputError(f"--{key.replace('_', '-')} must be an integer >= {lo}, got {value!r}")
         if not (isinstance(self.lr, float) and 0 < self.lr < 1):
             raise InputError(f"--lr must be in (0, 1), got {self.lr!r}")
+        if not (isinstance(self.lr_decay, float) and 0 < self.lr_decay <= 1):
+            raise InputError(f"lr_decay must be in (0, 1], got {self.lr_decay!r}")
         if self.mode not in ("curriculum", "direct", "ordinal"):
             raise InputError(f"--mode must be curriculum, direct or ordinal, got {self.mode!r}")
 
@@ -557,7 +562,11 @@ def fit(
         # averaged gradients are those of the whole batch
         batches = [order[i : i + cfg.batch][rank::world] for i in range(0, n, cfg.batch) if min(cfg.batch, n - i) >= world]
         for b in batches:
-            p, v, t = train_ex.patch[b].to(dev), train_ex.vector[b].to(dev), train_ex.target[b].to(dev)
+            p, v, t = train_ex.patch[b], train_ex.vector[b], train_ex.target[b]
+            if cfg.symmetry:
+                signs = torch.randint(0, 2, (2, len(b)), generator=g) * 2 - 1
+                p, v, t = features.mirror(net.config, p, v, t, signs[0], signs[1])
+            p, v, t = p.to(dev), v.to(dev), t.to(dev)
             loss = loss_of(net, model(p, v), t, None if weights is None else weights.to(dev))
             opt.zero_grad()
             loss.backward()
@@ -578,6 +587,16 @@ def fit(
         net.to(dev)
         state["history"].append(row)
         state["epoch"] = epoch + 1
+        if cfg.lr_decay < 1.0 and state["stage"] >= last_stage:  # a smaller step when validation stops improving
+            if val_loss < state.get("lr_best", math.inf) - 1e-4:
+                state["lr_best"], state["lr_since"] = val_loss, 0
+            else:
+                state["lr_since"] = state.get("lr_since", 0) + 1
+                if state["lr_since"] >= cfg.lr_patience:
+                    for group in opt.param_groups:
+                        group["lr"] *= cfg.lr_decay
+                    state["lr_since"] = 0
+            row["lr"] = opt.param_groups[0]["lr"]
         # the curriculum moves on when the current stage stops improving; early stopping on the last
         if val_loss < state["stage_best"] - 1e-4:
             state["stage_best"], state["since_stage"] = val_loss, 0

@@ -5,9 +5,11 @@ GQN scores all of them and keeps the ``keep`` best (those with Q_G at least ``mi
 least one); GDN predicts each survivor's displacement; IQN scores the survivors for the task at the
 chosen tolerance and the best is executed with its insertion corrected by GDN's prediction.
 
-The cascade ranks the survivors by their *expected task success*, Q_G x Q_I: the chance that the
-grasp lifts times the chance that, lifted and corrected by GDN's estimate, it inserts at the
-tolerance. IQN sees GDN's predicted spread beside its estimate (when the GDN predicts one), so a
+The cascade ranks the survivors by their *expected task success*: Q_G times the mean of Q_I over
+the family's tolerances up to the chosen one (all of them by default), that is the expected
+fraction of those tolerances the insertion meets, a grasp that does not lift meeting none (for
+gears: the expected best peg / 6). Every threshold's answer counts, not only the strictest, whose
+successes are rare in the data. IQN sees GDN's predicted spread beside its estimate (when the GDN predicts one), so a
 grasp whose displacement GDN cannot tell (a part pivoting between the pads by an amount its unknown
 density and friction decide) scores low however good its point estimate looks.
 
@@ -94,11 +96,13 @@ class Scored:
     insertion: float | None  # Q_I at the tolerance
     index: int  # in the candidate list
     spread: tuple[float, float, float, float] | None = None  # GDN's predicted std: x, y, z (m, grasp frame), dtheta (rad)
+    grade: float | None = None  # the mean of Q_I over the tolerances up to the chosen one
 
     @property
     def expected_success(self) -> float | None:
-        """Q_G x Q_I: the chance the grasp lifts and then inserts at the tolerance."""
-        return None if self.insertion is None else self.quality * self.insertion
+        """Q_G x the mean Q_I over the tolerances up to the chosen one: the expected fraction of
+        them the grasp meets (none when it does not lift)."""
+        return None if self.grade is None else self.quality * self.grade
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -107,6 +111,7 @@ class Scored:
             "displacement": None if self.displacement is None else self.displacement.as_array().tolist(),
             "displacement_std": None if self.spread is None else list(self.spread),
             "q_i": self.insertion,
+            "q_i_mean": self.grade,
             "expected_success": self.expected_success,
             "candidate": self.index,
         }
@@ -171,8 +176,9 @@ class Planner:
             if logvar is not None:
                 out["gdn_std"] = features.predicted_std(logvar.double())
         if stages >= 3:
-            out["q_i"] = self._iqn(image, pose, geo, out["gdn_grasp"], logvar)
-            out["expected_success"] = out["q_g"] * out["q_i"]
+            q_all = self._iqn(image, pose, geo, out["gdn_grasp"], logvar)
+            out["q_i"], out["q_i_mean"] = q_all[:, self.config.tolerance], self._grade(q_all)
+            out["expected_success"] = out["q_g"] * out["q_i_mean"]
         return out
 
     def _inputs(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp]) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
@@ -215,7 +221,13 @@ class Planner:
         masks = features.mask_images(image, torch.from_numpy((frame - centre)[None]).float(), PIXEL_SIZE)
         patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE, masks=masks)
         spread = logvar.double() if wants_spread and logvar is not None else None
-        return torch.sigmoid(iqn(patch, self._vector(iqn, geo, gdn_grasp.double(), spread))[:, self.config.tolerance])
+        return torch.sigmoid(iqn(patch, self._vector(iqn, geo, gdn_grasp.double(), spread)))
+
+    def _grade(self, q_all: torch.Tensor) -> torch.Tensor:
+        """The mean Q_I over the tolerances up to the chosen one."""
+        k = q_all.shape[1]
+        last = self.config.tolerance % k
+        return q_all[:, : last + 1].mean(1)
 
     @torch.no_grad()
     def plan(
@@ -263,14 +275,15 @@ class Planner:
             gdn_world = features.displacement_in_world(gdn_grasp.double(), geo["yaw"][keep])
             std = None if logvar is None else features.predicted_std(logvar.double())
         timings["gdn"] = (time.perf_counter() - t1) * 1e3
-        q_i = None
+        q_i = grade = None
         if variant in ("full", "full_qi"):
             t2 = time.perf_counter()
             sub = {k: v[keep] for k, v in geo.items()}
             assert gdn_grasp is not None
-            q_i = self._iqn(image, pose, sub, gdn_grasp, logvar)
+            q_all = self._iqn(image, pose, sub, gdn_grasp, logvar)
+            q_i, grade = q_all[:, cfg.tolerance], self._grade(q_all)
             timings["iqn"] = (time.perf_counter() - t2) * 1e3
-            score = q_i if variant == "full_qi" else q_g[keep] * q_i  # expected task success
+            score = q_i if variant == "full_qi" else q_g[keep] * grade  # expected task success
             ranking = torch.argsort(score, descending=True, stable=True)
         elif variant == "confident":
             if std is None:
@@ -287,7 +300,8 @@ class Planner:
                 disp = Displacement(float(d[0]), float(d[1]), float(d[2]), wrap_angle(float(d[3])))
             spread = None if std is None else tuple(float(x) for x in std[r])
             q = None if q_i is None else float(q_i[r])
-            scored.append(Scored(grasps[i], float(q_g[i]), disp, q, i, spread))  # type: ignore[arg-type]
+            mean = None if grade is None else float(grade[r])
+            scored.append(Scored(grasps[i], float(q_g[i]), disp, q, i, spread, mean))  # type: ignore[arg-type]
         timings["total"] = (time.perf_counter() - t0) * 1e3
         return Plan(variant, scored[0], tuple(scored[1:]), len(grasps), len(keep), timings)
 

@@ -66,7 +66,11 @@ def figures(out: Path, metrics: dict[str, Any], models_dir: str | None) -> list[
     paths = [save_figure(fig, out / "variants.png")]
     if models_dir is not None:
         curves = {}
-        for mode, name in (("curriculum", f"iqn_{family}"), ("direct", f"iqn_{family}_direct")):
+        for mode, name in (
+            ("ordinal (the planner's)", f"iqn_{family}"),
+            ("curriculum", f"iqn_{family}_curriculum"),
+            ("direct", f"iqn_{family}_direct"),
+        ):
             f = Path(models_dir) / name / "metrics.json"
             if f.is_file():
                 curves[mode] = json.loads(f.read_text()).get("curve", [])
@@ -76,7 +80,7 @@ def figures(out: Path, metrics: dict[str, Any], models_dir: str | None) -> list[
                 ax.plot(range(1, len(c) + 1), c, marker="o", markersize=3, label=mode)
             ax.set_xlabel("epoch")
             ax.set_ylabel("validation accuracy, final threshold")
-            ax.set_title(f"IQN ({family}): curriculum and direct", fontsize=9)
+            ax.set_title(f"IQN ({family}): ordinal, curriculum and direct", fontsize=9)
             ax.legend(fontsize=7)
             paths.append(save_figure(fig, out / "iqn_curves.png"))
     return paths

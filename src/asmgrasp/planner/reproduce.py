@@ -1,5 +1,10 @@
 """One-command reproduction: generate -> collect grasps -> train GQN -> train GDN from GQN -> collect
-insertions corrected by that GDN -> train the IQNs (curriculum and direct) -> evaluate -> report.
+insertions corrected by that GDN -> train the IQNs -> evaluate -> report.
+
+The planner's IQN per family (``iqn_<family>``) is trained on every threshold at once (``ordinal``:
+the cascade ranks by the mean over the thresholds, and the strictest thresholds' successes are rare);
+the paper's curriculum (``iqn_<family>_curriculum``) and training on the final threshold alone
+(``iqn_<family>_direct``) are trained beside it for the comparison.
 
 Every step is resumable and skipped when done (a dataset is complete, a model directory holds its
 metrics, an evaluation its report), so running the same command again continues a stopped run.
@@ -91,7 +96,11 @@ def reproduce(scale: str, out: Path, seed: int = 0, workers: int = 0, progress: 
         lambda: collect(inserts, out / "insertions", workers, progress=progress, warn=log),
     )
     for family in FAMILIES:
-        for mode, name in (("curriculum", f"iqn_{family}"), ("direct", f"iqn_{family}_direct")):
+        for mode, name in (
+            ("ordinal", f"iqn_{family}"),
+            ("curriculum", f"iqn_{family}_curriculum"),
+            ("direct", f"iqn_{family}_direct"),
+        ):
             mcfg = TrainConfig(epochs=s.epochs, seed=seed, mode=mode)
             step(
                 f"train IQN {family} ({mode})",
@@ -139,7 +148,7 @@ def _summary(out: Path, scale: str, s: Scale, results: dict[str, Any], grasps: A
         "## Networks (held-out parts)",
         "",
     ]
-    for name in ("gqn", "gdn", *[f"iqn_{f}{m}" for f in FAMILIES for m in ("", "_direct")]):
+    for name in ("gqn", "gdn", *[f"iqn_{f}{m}" for f in FAMILIES for m in ("", "_curriculum", "_direct")]):
         f = models / name / "metrics.json"
         if f.is_file():
             m = json.loads(f.read_text())
@@ -149,6 +158,13 @@ def _summary(out: Path, scale: str, s: Scale, results: dict[str, Any], grasps: A
                 if k in ("n", "accuracy", "auc", "prior_accuracy", "rmse_mm", "rmse_deg", "zero_rmse_mm", "zero_rmse_deg")
             }
             lines.append(f"- `{name}`: {json.dumps(keep)}")
+            for fam, pf in m.get("per_family", {}).items() if name == "gdn" else ():
+                u = pf.get("uncertainty", {})
+                lines.append(
+                    f"  - {fam}: RMSE {pf['rmse_mm']:.2f} mm (zero {pf['zero_rmse_mm']:.2f} mm); the surest 25% "
+                    f"{u.get('rmse_mm_lowest_std', {}).get('25', float('nan')):.2f} mm; Spearman(predicted std, error) "
+                    f"{u.get('spearman', float('nan')):.2f}"
+                )
     lines += ["", "## Planner variants (paired, 95% bootstrap intervals in each family's report)", ""]
     lines += ["| family | variant | n | lift rate | RMSE mm | RMSE deg | task metric |", "|---|---|---|---|---|---|---|"]
     for family, m in results.items():
