@@ -29,9 +29,11 @@ test: lint
 clean:
 	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache
 
-# Replace the shipped networks by those of a `small` reproduction (README: shipped models).
+# Replace the shipped networks by those of a `medium` reproduction (README: shipped models);
+# `make ship-models RUN=runs/small` takes another run's.
+RUN ?= runs/medium
 ship-models:
 	for m in gqn gdn iqn_bracket iqn_gear iqn_shape; do \
 		mkdir -p src/asmgrasp/shipped_models/$$m && \
-		cp runs/small/models/$$m/model.safetensors runs/small/models/$$m/config.json src/asmgrasp/shipped_models/$$m/; \
+		cp $(RUN)/models/$$m/model.safetensors $(RUN)/models/$$m/config.json src/asmgrasp/shipped_models/$$m/; \
 	done

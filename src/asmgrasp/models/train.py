@@ -48,9 +48,9 @@ class TrainConfig:
     seed: int = 0
     mode: str = "curriculum"  # IQN: curriculum (the paper), direct (the final threshold only), ordinal (all at once)
     uncertainty: bool = True  # GDN: predict log-variances too (Gaussian NLL); IQN reads them as an input
-    context: bool = False  # the networks also read the whole part's context (features.part_context)
-    symmetry: bool = False  # each training example reflected at random (features.mirror: exact symmetries as free data)
-    lr_decay: float = 1.0  # the learning rate times this after ``lr_patience`` epochs without a better validation loss
+    context: bool = True  # the networks also read the whole part's context (features.part_context)
+    symmetry: bool = True  # each training example reflected at random (features.mirror: exact symmetries as free data)
+    lr_decay: float = 0.5  # the learning rate times this after ``lr_patience`` epochs without a better validation loss
     lr_patience: int = 2
 
     def __post_init__(self) -> None:
