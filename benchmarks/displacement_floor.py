@@ -77,7 +77,7 @@ def _work(job: tuple[str, int, int, int, int, int]) -> list[dict[str, Any]]:
                 continue
             results = [sim.run(g, trial, noise, redraw=k) for k in range(draws)]
             lifted = [r for r in results if r.valid and r.lifted]
-            d = np.array([r.displacement.as_array() for r in lifted])
+            d = np.array([r.displacement.as_array() for r in lifted]).reshape(-1, 4)
             rows.append(
                 {
                     "family": family,

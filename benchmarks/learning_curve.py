@@ -36,14 +36,18 @@ def _point(args: argparse.Namespace, n: int) -> dict[str, Any]:
     cfg = TrainConfig(epochs=args.epochs, seed=args.seed)
     res: dict[str, Any] = {"parts_per_family": n}
     ex = {
-        s: load_examples(grasps, "gqn", s) if s != "train" else load_examples(grasps, "gqn", s, parts_below=n)
+        s: load_examples(grasps, "gqn", s, context=cfg.context)
+        if s != "train"
+        else load_examples(grasps, "gqn", s, context=cfg.context, parts_below=n)
         for s in ("train", "val", "test")
     }
     res["grasp_records"] = len(ex["train"])
     m = fit("gqn", None, ex["train"], ex["val"], ex["test"], out / "gqn", cfg)
     res["gqn_auc"] = m["auc"]
     ex = {
-        s: load_examples(grasps, "gdn", s) if s != "train" else load_examples(grasps, "gdn", s, parts_below=n)
+        s: load_examples(grasps, "gdn", s, context=cfg.context)
+        if s != "train"
+        else load_examples(grasps, "gdn", s, context=cfg.context, parts_below=n)
         for s in ("train", "val", "test")
     }
     m = fit("gdn", None, ex["train"], ex["val"], ex["test"], out / "gdn", cfg, init=out / "gqn")
@@ -52,7 +56,9 @@ def _point(args: argparse.Namespace, n: int) -> dict[str, Any]:
     res["iqn_auc"] = {}
     for f in FAMILIES:
         ex = {
-            s: load_examples(inserts, "iqn", s, f) if s != "train" else load_examples(inserts, "iqn", s, f, parts_below=n)
+            s: load_examples(inserts, "iqn", s, f, cfg.context)
+            if s != "train"
+            else load_examples(inserts, "iqn", s, f, cfg.context, parts_below=n)
             for s in ("train", "val", "test")
         }
         m = fit(

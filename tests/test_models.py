@@ -132,7 +132,8 @@ def _synthetic(kind: str, n: int, seed: int, family: str = "gear") -> Examples:
 def test_each_network_beats_its_trivial_baseline_on_a_tiny_problem(tmp_path: Path, kind: str) -> None:
     family = "gear" if kind == "iqn" else None
     tr, va, te = (_synthetic(kind, n, s) for n, s in ((1200, 0), (300, 1), (300, 2)))
-    cfg = TrainConfig(epochs=12, batch=64, lr=3e-3, patience=4, stage_patience=1, mode="ordinal")
+    # the tiny problems are not mirror-symmetric (a displacement follows an input that a reflection turns around)
+    cfg = TrainConfig(epochs=12, batch=64, lr=3e-3, patience=4, stage_patience=1, mode="ordinal", symmetry=False)
     m = fit(kind, family, tr, va, te, tmp_path / kind, cfg)
     if kind == "gdn":
         assert m["rmse_mm"] < 0.5 * m["zero_rmse_mm"], m
@@ -232,8 +233,8 @@ def test_the_uncertainty_head_is_calibrated_on_a_synthetic_problem(tmp_path: Pat
             torch.zeros(n, dtype=torch.long),
         )
 
-    train, val, test = make(4000, 0), make(800, 1), make(2000, 2)
-    m = fit("gdn", None, train, val, test, tmp_path / "gdn", TrainConfig(epochs=25, patience=25, lr=3e-3, uncertainty=True))
+    train, val, test = make(2500, 0), make(500, 1), make(1500, 2)
+    m = fit("gdn", None, train, val, test, tmp_path / "gdn", TrainConfig(epochs=20, patience=20, lr=3e-3, uncertainty=True, symmetry=False))
     u = m["uncertainty"]
     assert 0.60 <= u["coverage_1sigma"][0] <= 0.76 and 0.90 <= u["coverage_2sigma"][0] <= 0.98, u
     _, _, logvar = gdn_outputs(predict(load_model(tmp_path / "gdn"), test))

@@ -487,6 +487,17 @@ def train(
     return fit(kind, family, train_ex, val_ex, test_ex, out, cfg, init, dev, progress, run)
 
 
+def _config_for(kind: str, family: str | None, cfg: TrainConfig, width: int) -> NetConfig:
+    """The network for examples whose vectors have ``width`` numbers: with or without the part's
+    context, and (IQN) with or without GDN's spread, as the examples were built."""
+    for context in (cfg.context, not cfg.context):
+        for spread in (True, False) if kind == "iqn" else (False,):
+            config = NetConfig.for_kind(kind, family, cfg.uncertainty, context, spread)
+            if config.vector == width:
+                return config
+    raise InputError(f"examples with vectors of {width} numbers fit no {kind.upper()} input layout")
+
+
 def fit(
     kind: str,
     family: str | None,
@@ -509,15 +520,7 @@ def fit(
     world, rank = int(os.environ.get("WORLD_SIZE", "1")), int(os.environ.get("RANK", "0"))
     run = run or {"kind": kind, "family": family, "train": asdict(cfg), "examples": len(train_ex)}
     torch.manual_seed(cfg.seed)
-    # an IQN reads GDN's spread when its examples hold it (the insertions' GDN predicts one)
-    spread = (
-        kind == "iqn" and train_ex.vector.shape[1] == NetConfig.for_kind("iqn", family, context=cfg.context, spread=True).vector
-    )
-    net = GraspNet(NetConfig.for_kind(kind, family, cfg.uncertainty, cfg.context, spread))
-    if net.config.vector != train_ex.vector.shape[1]:
-        raise InputError(
-            f"the examples' vectors have {train_ex.vector.shape[1]} numbers; the {kind.upper()} reads {net.config.vector}"
-        )
+    net = GraspNet(_config_for(kind, family, cfg, int(train_ex.vector.shape[1])))
     if init is not None:
         net.init_from(load_model(init))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
