@@ -1,13 +1,15 @@
-"""Insertion outcomes with the true displacement and with a zero estimate, per family.
+"""Insertion outcomes with the true displacement, a zero and a wrong estimate, per family.
 
 Random grasps (the paper's sampler) on ``--parts`` parts per family, ``default`` noise; every grasp
-that lifts is inserted twice from the same state: with the true displacement as the estimate (an
-oracle) and with a zero estimate (task-agnostic grasping). Grasps are split by where their centre
-lies: the contact area (at least 2 cm from the insertion frame) or the no-go area, and by the tilt
-the grasp left the part with (which the 4-DOF displacement does not describe). Prints per family
-and estimate the distribution (gears: best peg, with the paper's precision in mm; shapes: best slot;
-brackets: error in mm), writes histograms to ``--out``/insertion_quality.png, and prints one JSON
-line last. Run: ``.venv/bin/python benchmarks/insertion_quality.py [--parts 20 --grasps 40]``.
+that lifts is inserted three times from the same state: with the true displacement as the estimate
+(an oracle), with a zero estimate (task-agnostic grasping), and with the true one 5 cm off (the
+part put down beside its target: never inserted, the success tests' check). Grasps are split by
+where their centre lies: the contact area (at least 2 cm from the insertion frame) or the no-go
+area, and by the tilt the grasp left the part with (which the 4-DOF displacement does not
+describe). Prints per family and estimate the distribution (gears: best peg, with the paper's
+precision in mm; shapes: best slot; brackets: error in mm and the fraction seated flat at the
+corner), writes histograms to ``--out``/insertion_quality.png, and prints one JSON line last.
+Run: ``.venv/bin/python benchmarks/insertion_quality.py [--parts 20 --grasps 40]``.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ def _work(job: tuple[str, int, int]) -> list[dict[str, Any]]:
     from asmgrasp.parts import FAMILIES, generate_part
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.trial import sample_grasps
+    from asmgrasp.types import Displacement
 
     family, index, grasps = job
     part = generate_part(FAMILIES[family], 4242, index)
@@ -40,6 +43,8 @@ def _work(job: tuple[str, int, int]) -> list[dict[str, Any]]:
         if not true.inserted:
             continue
         zero = sim.insert(g, "zero", seed)
+        d = true.displacement  # a wrong estimate: the true one 5 cm off, the part put down beside its target
+        beside = sim.insert(g, Displacement(d.dx, d.dy + 0.05, d.dz, d.dtheta), seed)
         c = true.grasp.grasp_world
         f = true.grasp.part_pose.apply(np.asarray(part.insertion_frame.position))
         rows.append(
@@ -51,6 +56,8 @@ def _work(job: tuple[str, int, int]) -> list[dict[str, Any]]:
                 "true": true.error if family == "bracket" else true.best,
                 "zero": (zero.error if family == "bracket" else zero.best) if zero.valid else None,
                 "hit": any(a.gripper_hit for a in true.attempts),
+                "seated": bool(true.attempts[0].success) if family == "bracket" else None,
+                "beside": (beside.error if family == "bracket" else beside.best) if beside.valid else None,
             }
         )
     return rows
@@ -112,6 +119,10 @@ def main() -> None:
             fam[area] = {"true": _summary(family, [r["true"] for r in sel]), "zero": _summary(family, [r["zero"] for r in sel])}
         hit = [r for r in rows if r["hit"]]
         fam["gripper_hit_fixture"] = round(len(hit) / max(1, len(rows)), 3)
+        off = [r["beside"] for r in rows if r["beside"] is not None]
+        fam["beside_5cm"] = _summary(family, off)  # a wrong estimate: must never count as inserted
+        if family == "bracket":
+            fam["true_seated"] = round(float(np.mean([r["seated"] for r in rows])), 3) if rows else None
         report[family] = fam
         print(family, json.dumps(fam), flush=True)
     _picture(rows_by_family, Path(args.out))
