@@ -76,6 +76,18 @@ def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
         assert (not orc["lifted"], orc["measure"]) <= (not rnd["lifted"], rnd["measure"])
     again = evaluate_part((cfg, None, 0))
     assert json.dumps(rows, default=str) == json.dumps(again, default=str)  # reproducible
+    # the honest oracle's estimate is the displacement of its grasp under an independent draw, not
+    # the executed draw's (which the other oracle uses)
+    from asmgrasp.planner.evaluate import ORACLE_MODEL_REDRAW
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    sim = InsertionSimulator(generate_part(FAMILIES["shape"], EVAL_SEED_BASE + 4, 0))
+    for r in (r for r in rows if r["variant"] == "oracle_model"):
+        g = Grasp(*r["grasp"])
+        other = sim.insert(g, "true", r["seed"], "default", redraw=ORACLE_MODEL_REDRAW)
+        assert np.allclose(r["estimate"], other.displacement.as_array())
+        if r["lifted"]:
+            assert not np.allclose(r["estimate"], sim.insert(g, "true", r["seed"]).displacement.as_array())
 
 
 def test_bootstrap_covers_a_known_mean() -> None:
