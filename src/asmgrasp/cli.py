@@ -593,11 +593,15 @@ def _plan(args: argparse.Namespace) -> None:
     if args.json:
         print(json.dumps({"part": part.name, "family": part.family, "models": planner.models.source, **plan.to_json()}))
         return
-    g = plan.best.grasp
+    g, b = plan.best.grasp, plan.best
+    scores = f"Q_G {b.quality:.3f}"
+    if b.insertion is not None:
+        scores += f", Q_I {b.insertion:.3f}, expected success {b.expected_success:.3f}"
+    spread = "" if b.spread is None else f" (std {1e3 * float(np.linalg.norm(b.spread[:3])):.1f} mm)"
     print(
-        f"{part.name}: grasp {g.gx * 1e3:.1f}, {g.gy * 1e3:.1f}, {g.gz * 1e3:.1f} mm, {g.gtheta:.3f} rad; Q_G "
-        f"{plan.best.quality:.3f}, Q_I {plan.best.insertion}; predicted displacement {plan.estimate.text()}; "
-        f"{plan.timings_ms['total']:.1f} ms" + (f" -> {out}" if out else "")
+        f"{part.name}: grasp {g.gx * 1e3:.1f}, {g.gy * 1e3:.1f}, {g.gz * 1e3:.1f} mm, {g.gtheta:.3f} rad; {scores}; "
+        f"predicted displacement {plan.estimate.text()}{spread}; {plan.timings_ms['total']:.1f} ms"
+        + (f" -> {out}" if out else "")
     )
 
 
