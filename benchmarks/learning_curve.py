@@ -1,6 +1,6 @@
 """Learning curves: does more data pay, and where?
 
-Trains GQN, GDN (from GQN, with its uncertainty head) and the IQNs (direct, on the final threshold)
+Trains GQN, GDN (from GQN, with its uncertainty head) and the IQNs (ordinal, as the planner uses them)
 on growing subsets of one grasp dataset and one insertion dataset: the parts of each family whose
 index is below N, for each N of ``--points``; the validation and test sets are the *full* datasets'
 (the same held-out parts for every point). Reports per point GQN AUC, GDN RMSE (all held-out lifted
@@ -68,7 +68,7 @@ def _point(args: argparse.Namespace, n: int) -> dict[str, Any]:
             ex["val"],
             ex["test"],
             out / f"iqn_{f}",
-            TrainConfig(epochs=args.epochs, seed=args.seed, mode="direct"),
+            TrainConfig(epochs=args.epochs, seed=args.seed, mode="ordinal"),
             init=out / "gqn",
         )
         res["iqn_auc"][f] = m["auc"]
