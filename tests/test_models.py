@@ -234,7 +234,15 @@ def test_the_uncertainty_head_is_calibrated_on_a_synthetic_problem(tmp_path: Pat
         )
 
     train, val, test = make(2500, 0), make(500, 1), make(1500, 2)
-    m = fit("gdn", None, train, val, test, tmp_path / "gdn", TrainConfig(epochs=20, patience=20, lr=3e-3, uncertainty=True, symmetry=False))
+    m = fit(
+        "gdn",
+        None,
+        train,
+        val,
+        test,
+        tmp_path / "gdn",
+        TrainConfig(epochs=20, patience=20, lr=3e-3, uncertainty=True, symmetry=False),
+    )
     u = m["uncertainty"]
     assert 0.60 <= u["coverage_1sigma"][0] <= 0.76 and 0.90 <= u["coverage_2sigma"][0] <= 0.98, u
     _, _, logvar = gdn_outputs(predict(load_model(tmp_path / "gdn"), test))
