@@ -7,7 +7,8 @@ index is below N, for each N of ``--points``; the validation and test sets are t
 grasps and the 25% GDN is surest about, per family), IQN AUC per family, and, with
 ``--eval-parts``, the full cascade's task measure on novel parts (``asmgrasp evaluate``, paired,
 fresh seed ``--eval-seed``). The insertion records were corrected by the datasets' own GDN (trained
-on all of the grasp data), so IQN's curve is that of its own examples only.
+on all of the grasp data), and IQN reads that GDN's spread, so IQN's curve is that of its own
+examples only. Examples are built once and the smaller training sets taken from them.
 
 Writes ``--out``/learning_curve.png and prints one JSON line last (key ``points``). Made from the
 ``medium`` reproduction's datasets:
@@ -27,51 +28,57 @@ from typing import Any
 FAMILIES = ("bracket", "gear", "shape")
 
 
-def _point(args: argparse.Namespace, n: int) -> dict[str, Any]:
-    from asmgrasp.data.store import Dataset
-    from asmgrasp.models.train import TrainConfig, fit, load_examples
+def _subset(ex: Any, mask: Any) -> Any:
+    from asmgrasp.models.train import Examples
 
+    m = __import__("torch").from_numpy(mask)
+    return Examples(ex.patch[m], ex.vector[m], ex.target[m], ex.yaw[m], ex.family[m])
+
+
+def _load(args: argparse.Namespace) -> dict[str, Any]:
+    """Every kind's examples, loaded once: the training split with each record's part index (to
+    take the smaller datasets from), the full validation and test splits."""
+    from asmgrasp.data.store import Dataset
+    from asmgrasp.models.train import TrainConfig, example_rows, load_examples
+
+    context = TrainConfig().context
     grasps, inserts = Dataset(args.grasps), Dataset(args.insertions)
+    out: dict[str, Any] = {}
+    for kind, family, ds in (("gqn", None, grasps), ("gdn", None, grasps), *(("iqn", f, inserts) for f in FAMILIES)):
+        key = kind if family is None else f"iqn_{family}"
+        index = ds.field("part_index", example_rows(ds, kind, "train", family))
+        out[key] = {
+            "train": load_examples(ds, kind, "train", family, context),
+            "index": index,
+            "val": load_examples(ds, kind, "val", family, context),
+            "test": load_examples(ds, kind, "test", family, context),
+        }
+    return out
+
+
+def _point(args: argparse.Namespace, n: int, data: dict[str, Any]) -> dict[str, Any]:
+    from asmgrasp.models.train import TrainConfig, fit
+
     out = args.out / f"n{n}"
     cfg = TrainConfig(epochs=args.epochs, seed=args.seed)
     res: dict[str, Any] = {"parts_per_family": n}
-    ex = {
-        s: load_examples(grasps, "gqn", s, context=cfg.context)
-        if s != "train"
-        else load_examples(grasps, "gqn", s, context=cfg.context, parts_below=n)
-        for s in ("train", "val", "test")
-    }
-    res["grasp_records"] = len(ex["train"])
-    m = fit("gqn", None, ex["train"], ex["val"], ex["test"], out / "gqn", cfg)
+
+    def run(key: str, kind: str, family: str | None, config: Any, init: Any = None) -> dict[str, Any]:
+        d = data[key]
+        train = _subset(d["train"], d["index"] < n)
+        if key == "gqn":
+            res["grasp_records"] = len(train)
+        return fit(kind, family, train, d["val"], d["test"], out / key, config, init=init)
+
+    m = run("gqn", "gqn", None, cfg)
     res["gqn_auc"] = m["auc"]
-    ex = {
-        s: load_examples(grasps, "gdn", s, context=cfg.context)
-        if s != "train"
-        else load_examples(grasps, "gdn", s, context=cfg.context, parts_below=n)
-        for s in ("train", "val", "test")
-    }
-    m = fit("gdn", None, ex["train"], ex["val"], ex["test"], out / "gdn", cfg, init=out / "gqn")
+    m = run("gdn", "gdn", None, cfg, out / "gqn")
     res["gdn_rmse_mm"] = {f: v["rmse_mm"] for f, v in m["per_family"].items()}
     res["gdn_rmse_mm_surest_25"] = {f: v["uncertainty"]["rmse_mm_lowest_std"]["25"] for f, v in m["per_family"].items()}
     res["iqn_auc"] = {}
     for f in FAMILIES:
-        ex = {
-            s: load_examples(inserts, "iqn", s, f, cfg.context)
-            if s != "train"
-            else load_examples(inserts, "iqn", s, f, cfg.context, parts_below=n)
-            for s in ("train", "val", "test")
-        }
-        m = fit(
-            "iqn",
-            f,
-            ex["train"],
-            ex["val"],
-            ex["test"],
-            out / f"iqn_{f}",
-            TrainConfig(epochs=args.epochs, seed=args.seed, mode="ordinal"),
-            init=out / "gqn",
-        )
-        res["iqn_auc"][f] = m["auc"]
+        icfg = TrainConfig(epochs=args.epochs, seed=args.seed, mode="ordinal")
+        res["iqn_auc"][f] = run(f"iqn_{f}", "iqn", f, icfg, out / "gqn")["auc"]
     if args.eval_parts:
         from asmgrasp.planner.evaluate import EvalConfig, evaluate
 
@@ -83,10 +90,9 @@ def _point(args: argparse.Namespace, n: int) -> dict[str, Any]:
                 out / "eval" / f,
                 progress=False,
             )
-            v = e["variants"]["full"]
             res["cascade"][f] = {
-                "measure_mean": v["measure_mean"],
-                "lift_rate": v["lift_rate"],
+                "measure_mean": e["variants"]["full"]["measure_mean"],
+                "lift_rate": e["variants"]["full"]["lift_rate"],
                 "gqn_only": e["variants"]["gqn_only"]["measure_mean"],
             }
     if not args.keep:
@@ -110,9 +116,10 @@ def main() -> None:
     from tqdm import tqdm
 
     points = [int(p) for p in args.points.split(",")]
+    data = _load(args)
     rows = []
     for n in tqdm(points, unit="point"):
-        rows.append(_point(args, n))
+        rows.append(_point(args, n, data))
         print(json.dumps(rows[-1]), flush=True)
     _plot(rows, args.out)
     print(

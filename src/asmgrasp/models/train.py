@@ -94,12 +94,12 @@ def iqn_labels(family: str, best: np.ndarray, error: np.ndarray, seated: np.ndar
     return (best[:, None] >= t[None, :]).astype(np.float32)
 
 
-def load_examples(
-    ds: Dataset, kind: str, split: str, family: str | None = None, context: bool = False, parts_below: int | None = None
-) -> Examples:
-    """The examples of ``kind`` (gqn, gdn, iqn) in ``split`` of ``ds``; ``context``: the vectors hold
-    the part's context (:func:`asmgrasp.models.features.part_context`); ``parts_below``: only parts
-    whose index (in their family) is below it (a learning curve's smaller datasets)."""
+def example_rows(ds: Dataset, kind: str, split: str, family: str | None = None, parts_below: int | None = None) -> np.ndarray:
+    """The record indices of :func:`load_examples`'s examples, in their order."""
+    return np.nonzero(_keep(ds, kind, split, family, parts_below))[0]
+
+
+def _keep(ds: Dataset, kind: str, split: str, family: str | None, parts_below: int | None) -> np.ndarray:
     code = schema.SPLIT_CODES[split]
     if kind == "iqn" and ds.kind != "insertions":
         raise InputError(f"IQN trains on an insertion dataset; {str(ds.path)!r} is a {ds.kind} dataset")
@@ -112,6 +112,16 @@ def load_examples(
         keep &= ds.field("family") == schema.FAMILY_CODES[family]
     if parts_below is not None:
         keep &= ds.field("part_index") < parts_below
+    return keep
+
+
+def load_examples(
+    ds: Dataset, kind: str, split: str, family: str | None = None, context: bool = False, parts_below: int | None = None
+) -> Examples:
+    """The examples of ``kind`` (gqn, gdn, iqn) in ``split`` of ``ds``; ``context``: the vectors hold
+    the part's context (:func:`asmgrasp.models.features.part_context`); ``parts_below``: only parts
+    whose index (in their family) is below it (a learning curve's smaller datasets)."""
+    keep = _keep(ds, kind, split, family, parts_below)
     parts: list[Examples] = []
     for lo, depth, _, _ in ds.blocks():
         rows = np.nonzero(keep[lo : lo + len(depth)])[0]
