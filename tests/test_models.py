@@ -296,3 +296,19 @@ def test_mirror_is_the_grasp_turned_by_pi_and_the_mirrored_part() -> None:
     va = out["a"][1]
     assert torch.allclose(v1[:, [1, 4]], -va[:, [1, 4]]) and torch.allclose(v1[:, [0, 2, 3, 5]], va[:, [0, 2, 3, 5]])
     assert torch.allclose(t1[:, [0, 2]], out["a"][2][:, [0, 2]]) and torch.allclose(t1[:, [1, 3]], -out["a"][2][:, [1, 3]])
+
+
+def test_tiny_weights_load_as_zero_and_change_nothing(tmp_path: Path) -> None:
+    """Denormal-range weights (what weight decay leaves of dead weights) are zero once loaded; the
+    outputs are the same bit for bit."""
+    torch.manual_seed(0)
+    net = GraspNet(NetConfig.for_kind("gqn"))
+    with torch.no_grad():
+        w = net.trunk.fc[1].weight
+        w[:, ::3] = 1e-39  # denormal in float32
+    save_model(net, tmp_path / "m", {})
+    again = load_model(tmp_path / "m")
+    assert int((again.trunk.fc[1].weight == 0).sum()) >= w.numel() // 3
+    x, v = torch.rand(64, 1, 32, 32) * 0.02, torch.randn(64, 3) * 0.02
+    with torch.no_grad():
+        assert torch.equal(net.eval()(x, v), again(x, v))

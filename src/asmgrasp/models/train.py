@@ -390,9 +390,25 @@ def load_model(path: Path | str) -> GraspNet:
         got = f"{config.get('format')!r} v{config.get('version')!r}"
         raise InputError(f"{str(path)!r}: model format {got}; expected {MODEL_FORMAT} v{MODEL_VERSION}")
     net = GraspNet(NetConfig.from_json(config["net"]))
-    net.load_state_dict(load_file(str(weights)))
+    net.load_state_dict(flush_tiny(load_file(str(weights))))
     net.eval()
     return net
+
+
+#: Weights smaller than this are zero when a model loads (see :func:`flush_tiny`).
+TINY_WEIGHT = 1e-30
+
+
+def flush_tiny(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Weights of magnitude below :data:`TINY_WEIGHT` set to zero. Weight decay shrinks the weights
+    that no gradient reaches towards the denormal range, where every multiplication costs a CPU
+    many cycles (the medium run's GQN: a thousand patches took 240 ms instead of 25 ms on two
+    threads); their contribution is far below float32's resolution, so the outputs do not change
+    (tested bit for bit)."""
+    out = {}
+    for k, v in state.items():
+        out[k] = torch.where(v.abs() < TINY_WEIGHT, torch.zeros_like(v), v) if v.is_floating_point() else v
+    return out
 
 
 def _json_default(value: Any) -> Any:
