@@ -29,9 +29,11 @@ FAMILIES = ("bracket", "gear", "shape")
 
 
 def _subset(ex: Any, mask: Any) -> Any:
+    import torch
+
     from asmgrasp.models.train import Examples
 
-    m = __import__("torch").from_numpy(mask)
+    m = torch.from_numpy(mask)
     return Examples(ex.patch[m], ex.vector[m], ex.target[m], ex.yaw[m], ex.family[m])
 
 

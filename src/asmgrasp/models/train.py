@@ -513,6 +513,20 @@ def train(
     return fit(kind, family, train_ex, val_ex, test_ex, out, cfg, init, dev, progress, run)
 
 
+def _decay_on_plateau(opt: torch.optim.Optimizer, state: dict[str, Any], val_loss: float, cfg: TrainConfig) -> float:
+    """Multiply the learning rate by ``cfg.lr_decay`` after ``cfg.lr_patience`` epochs without a
+    better validation loss (kept in the checkpointed ``state``); returns the rate now."""
+    if val_loss < state.get("lr_best", math.inf) - 1e-4:
+        state["lr_best"], state["lr_since"] = val_loss, 0
+    else:
+        state["lr_since"] = state.get("lr_since", 0) + 1
+        if state["lr_since"] >= cfg.lr_patience:
+            for group in opt.param_groups:
+                group["lr"] *= cfg.lr_decay
+            state["lr_since"] = 0
+    return float(opt.param_groups[0]["lr"])
+
+
 def _config_for(kind: str, family: str | None, cfg: TrainConfig, width: int) -> NetConfig:
     """The network for examples whose vectors have ``width`` numbers: with or without the part's
     context, and (IQN) with or without GDN's spread, as the examples were built."""
@@ -616,16 +630,8 @@ def fit(
         net.to(dev)
         state["history"].append(row)
         state["epoch"] = epoch + 1
-        if cfg.lr_decay < 1.0 and state["stage"] >= last_stage:  # a smaller step when validation stops improving
-            if val_loss < state.get("lr_best", math.inf) - 1e-4:
-                state["lr_best"], state["lr_since"] = val_loss, 0
-            else:
-                state["lr_since"] = state.get("lr_since", 0) + 1
-                if state["lr_since"] >= cfg.lr_patience:
-                    for group in opt.param_groups:
-                        group["lr"] *= cfg.lr_decay
-                    state["lr_since"] = 0
-            row["lr"] = opt.param_groups[0]["lr"]
+        if cfg.lr_decay < 1.0 and state["stage"] >= last_stage:
+            row["lr"] = _decay_on_plateau(opt, state, val_loss, cfg)
         # the curriculum moves on when the current stage stops improving; early stopping on the last
         if val_loss < state["stage_best"] - 1e-4:
             state["stage_best"], state["since_stage"] = val_loss, 0

@@ -269,8 +269,9 @@ class Planner:
         gdn_grasp = None
         std = None
         logvar = None
+        survivors = {k: v[keep] for k, v in geo.items()}
         if variant != "gqn_only":
-            t, theta, logvar = gdn_outputs(self.models.gdn(patch[keep], self._vector(self.models.gdn, geo)[keep]))
+            t, theta, logvar = gdn_outputs(self.models.gdn(patch[keep], self._vector(self.models.gdn, survivors)))
             gdn_grasp = torch.cat([t, theta[:, None]], 1)
             gdn_world = features.displacement_in_world(gdn_grasp.double(), geo["yaw"][keep])
             std = None if logvar is None else features.predicted_std(logvar.double())
@@ -278,9 +279,8 @@ class Planner:
         q_i = grade = None
         if variant in ("full", "full_qi"):
             t2 = time.perf_counter()
-            sub = {k: v[keep] for k, v in geo.items()}
             assert gdn_grasp is not None
-            q_all = self._iqn(image, pose, sub, gdn_grasp, logvar)
+            q_all = self._iqn(image, pose, survivors, gdn_grasp, logvar)
             q_i, grade = q_all[:, cfg.tolerance], self._grade(q_all)
             timings["iqn"] = (time.perf_counter() - t2) * 1e3
             score = q_i if variant == "full_qi" else q_g[keep] * grade  # expected task success

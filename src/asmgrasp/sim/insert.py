@@ -66,6 +66,8 @@ HOLE_DIAMETER = 0.0063
 #: The radius around the insertion frame of the no-go area (paper section 3.3.2), m.
 NO_GO_RADIUS = 0.02
 
+UP = np.array([0.0, 0.0, 1.0])
+
 
 @dataclass(frozen=True)
 class InsertConfig:
@@ -270,6 +272,24 @@ class InsertionResult:
         return out
 
 
+def _resolve_estimate(
+    estimate: str | Displacement | Callable[[GraspResult], Displacement], g: GraspResult
+) -> tuple[Displacement, str]:
+    """The displacement the robot corrects by and where it came from ("zero", "true", "given" or
+    "model": a function of the grasp's result)."""
+    if estimate == "true":
+        return g.displacement, "true"
+    if estimate == "zero":
+        return Displacement.zero(), "zero"
+    if isinstance(estimate, Displacement):
+        return estimate, "given"
+    assert callable(estimate)
+    predicted = estimate(g)
+    if not isinstance(predicted, Displacement):
+        raise InputError(f"an estimate function must return a Displacement, got {type(predicted).__name__}")
+    return predicted, "model"
+
+
 class _Stop(Exception):
     """An insertion step became invalid (instability or a deep contact)."""
 
@@ -330,18 +350,7 @@ class InsertionSimulator(GraspSimulator):
         self._belief = belief
         g = self.run(grasp, seed, model_noise, redraw)
         timings = {"grasp": time.perf_counter() - t0}
-        if estimate == "true":
-            est, source = g.displacement, "true"
-        elif estimate == "zero":
-            est, source = Displacement.zero(), "zero"
-        elif isinstance(estimate, Displacement):
-            est, source = estimate, "given"
-        else:
-            assert callable(estimate)
-            predicted = estimate(g)
-            if not isinstance(predicted, Displacement):
-                raise InputError(f"an estimate function must return a Displacement, got {type(predicted).__name__}")
-            est, source = predicted, "model"
+        est, source = _resolve_estimate(estimate, g)
         if not g.valid or not g.lifted:
             reason = g.reason if not g.valid else "not lifted"
             return InsertionResult(
@@ -566,70 +575,100 @@ class InsertionSimulator(GraspSimulator):
         place: dict[str, float],
         snapshots: dict[str, dict[str, Any]],
     ) -> Attempt:
-        icfg = self.insert_config
+        """One attempt at ``target`` (its pose ``world``): carry the part there as the estimate
+        says, with the placement error ``place``, and run the task's motions and success test."""
         steps0 = self._steps
         self._hit = self._crashed = False
-        goal = np.asarray(world.position)
-        lift = np.array([0.0, 0.0, 1.0])
         noise = np.array([place["place_dx"], place["place_dy"], place["place_dz"]])
-        if self.task == "pegs":
-            top = float(target.info["top"])
-            part_yaw = (
-                (self._belief or g.part_pose).yaw
-                + float(g.snapshots["held"]["hand"][3])
-                - float(g.snapshots["reached"]["hand"][3])
-                + est.dtheta
-            )
-            at = np.array([goal[0], goal[1], top])
-            hand, psi = self._hand_for(g, est, part_yaw, at + icfg.clearance * lift)
-            self._carry(hand + noise, psi + place["place_dyaw"])
-            snapshots["placed"] = self._snapshot()
-            self._lower(hand[2] - icfg.clearance - icfg.slide_depth - 0.001)
-            snapshots["inserted"] = self._snapshot()
-            frame, tilt = self._true_frame()
-            depth = top - frame[2]
-            # on *that* peg: deep enough, and the bore around the peg (a gear beside the peg on the
-            # board is deeper still); the bore's axis at its bottom face within the clearance
-            offset = float(np.hypot(frame[0] - goal[0], frame[1] - goal[1]))
-            around = offset <= (self.hole - float(target.info["diameter"])) / 2 + icfg.peg_offset_tolerance
-            return Attempt(
-                target.name,
-                int(target.info["id"]),
-                depth >= icfg.slide_depth and around,
-                icfg.slide_depth - depth,
-                tilt,
-                place,
-                self._steps - steps0,
-                self._hit,
-                self._crashed,
-            )
-        if self.task == "slots":
-            floor = goal[2] - self._frame[2]  # the part frame's origin (its bottom) on the pocket's floor
-            top = floor + float(self.fixture.params["depth"]) if self.fixture else floor
-            part_yaw = world.yaw - self._frame_yaw
-            hand, psi = self._hand_for(g, est, part_yaw, goal + (top - floor + icfg.clearance) * lift)
-            self._carry(hand + noise, psi + place["place_dyaw"])
-            snapshots["placed"] = self._snapshot()
-            self._lower(hand[2] - (top - floor + icfg.clearance) - 0.001)
-            snapshots["inserted"] = self._snapshot()
-            self._release()
-            snapshots["released"] = self._snapshot()
-            pos, quat = self._part_pose()
-            _, tilt = self._true_frame()
-            height = float(pos[2]) - floor
-            # flat on the floor of *that* pocket: its footprint inside the pocket's outline
-            inside = self._in_pocket(target, Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))))
-            seated = abs(height) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt and inside
-            return Attempt(
-                target.name, int(target.info["id"]), seated, height, tilt, place, self._steps - steps0, self._hit, self._crashed
-            )
-        # corner
+        run = {"pegs": self._onto_peg, "slots": self._into_slot, "corner": self._into_corner}[self.task]
+        success, error, tilt = run(target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots)
+        return Attempt(
+            target.name, int(target.info["id"]), success, error, tilt, place, self._steps - steps0, self._hit, self._crashed
+        )
+
+    def _onto_peg(
+        self,
+        target: Target,
+        goal: NDArray[np.float64],
+        goal_yaw: float,
+        g: GraspResult,
+        est: Displacement,
+        noise: NDArray[np.float64],
+        noise_yaw: float,
+        snapshots: dict[str, dict[str, Any]],
+    ) -> tuple[bool, float, float]:
+        """Lower the believed bore over the peg. On *that* peg: its bottom ``slide_depth`` below
+        the peg's top and the bore around the peg (the bore's axis at its bottom face within half
+        the clearance plus a tolerance of the peg's): a gear lowered beside the peg is not on it."""
+        icfg = self.insert_config
+        top = float(target.info["top"])
+        part_yaw = (
+            (self._belief or g.part_pose).yaw
+            + float(g.snapshots["held"]["hand"][3])
+            - float(g.snapshots["reached"]["hand"][3])
+            + est.dtheta
+        )
+        at = np.array([goal[0], goal[1], top])
+        hand, psi = self._hand_for(g, est, part_yaw, at + icfg.clearance * UP)
+        self._carry(hand + noise, psi + noise_yaw)
+        snapshots["placed"] = self._snapshot()
+        self._lower(hand[2] - icfg.clearance - icfg.slide_depth - 0.001)
+        snapshots["inserted"] = self._snapshot()
+        frame, tilt = self._true_frame()
+        depth = top - frame[2]
+        offset = float(np.hypot(frame[0] - goal[0], frame[1] - goal[1]))
+        around = offset <= (self.hole - float(target.info["diameter"])) / 2 + icfg.peg_offset_tolerance
+        return depth >= icfg.slide_depth and around, icfg.slide_depth - depth, tilt
+
+    def _into_slot(
+        self,
+        target: Target,
+        goal: NDArray[np.float64],
+        goal_yaw: float,
+        g: GraspResult,
+        est: Displacement,
+        noise: NDArray[np.float64],
+        noise_yaw: float,
+        snapshots: dict[str, dict[str, Any]],
+    ) -> tuple[bool, float, float]:
+        """Lower the believed shape into the pocket and release it. In: flat on the floor of *that*
+        pocket (its footprint inside the pocket's outline)."""
+        icfg = self.insert_config
+        floor = goal[2] - self._frame[2]  # the part frame's origin (its bottom) on the pocket's floor
+        top = floor + float(self.fixture.params["depth"]) if self.fixture else floor
+        hand, psi = self._hand_for(g, est, goal_yaw - self._frame_yaw, goal + (top - floor + icfg.clearance) * UP)
+        self._carry(hand + noise, psi + noise_yaw)
+        snapshots["placed"] = self._snapshot()
+        self._lower(hand[2] - (top - floor + icfg.clearance) - 0.001)
+        snapshots["inserted"] = self._snapshot()
+        self._release()
+        snapshots["released"] = self._snapshot()
+        pos, quat = self._part_pose()
+        _, tilt = self._true_frame()
+        height = float(pos[2]) - floor
+        inside = self._in_pocket(target, Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))))
+        return abs(height) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt and inside, height, tilt
+
+    def _into_corner(
+        self,
+        target: Target,
+        goal: NDArray[np.float64],
+        goal_yaw: float,
+        g: GraspResult,
+        est: Displacement,
+        noise: NDArray[np.float64],
+        noise_yaw: float,
+        snapshots: dict[str, dict[str, Any]],
+    ) -> tuple[bool, float, float]:
+        """Put the believed corner down out along the bisector, push it in, release. Error: the
+        insertion frame's distance from the vertex; seated: flat on the table at the corner, not
+        resting on or leaning against a wall."""
+        icfg = self.insert_config
         assert self.fixture is not None
         walls = float(self.fixture.params["wall_height"])
-        part_yaw = world.yaw - self._frame_yaw
-        out = np.array([math.cos(world.yaw), math.sin(world.yaw), 0.0])  # the bisector, into the open side
-        hand, psi = self._hand_for(g, est, part_yaw, goal + icfg.approach * out + (walls + icfg.clearance) * lift)
-        self._carry(hand + noise, psi + place["place_dyaw"])
+        out = np.array([math.cos(goal_yaw), math.sin(goal_yaw), 0.0])  # the bisector, into the open side
+        hand, psi = self._hand_for(g, est, goal_yaw - self._frame_yaw, goal + icfg.approach * out + (walls + icfg.clearance) * UP)
+        self._carry(hand + noise, psi + noise_yaw)
         snapshots["placed"] = self._snapshot()
         self._lower(hand[2] - walls - icfg.clearance - 0.001)
         self._push(-out[:2], icfg.approach + icfg.push_past)
@@ -638,11 +677,8 @@ class InsertionSimulator(GraspSimulator):
         snapshots["released"] = self._snapshot()
         frame, tilt = self._true_frame()
         error = float(np.linalg.norm(frame - goal))
-        # seated: flat on the table at the corner, not resting on or leaning against a wall
         seated = abs(float(frame[2] - goal[2])) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt
-        return Attempt(
-            target.name, int(target.info["id"]), seated, error, tilt, place, self._steps - steps0, self._hit, self._crashed
-        )
+        return seated, error, tilt
 
     def _in_pocket(self, target: Target, pose: Pose) -> bool:
         """Whether the shape's footprint at ``pose`` (world) lies inside ``target``'s pocket (its
