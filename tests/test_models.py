@@ -241,7 +241,7 @@ def test_the_uncertainty_head_is_calibrated_on_a_synthetic_problem(tmp_path: Pat
         val,
         test,
         tmp_path / "gdn",
-        TrainConfig(epochs=20, patience=20, lr=3e-3, uncertainty=True, symmetry=False),
+        TrainConfig(epochs=40, patience=40, lr=3e-3, uncertainty=True, symmetry=False),
     )
     u = m["uncertainty"]
     assert 0.60 <= u["coverage_1sigma"][0] <= 0.76 and 0.90 <= u["coverage_2sigma"][0] <= 0.98, u
