@@ -52,7 +52,7 @@ def test_broken_meshes_are_repaired_or_refused(tmp_path: Path) -> None:
     ring = trimesh.load(_ring(tmp_path))
     open_mesh = trimesh.Trimesh(ring.vertices, ring.faces[20:], process=False)  # a large hole
     open_mesh.export(tmp_path / "open.stl")
-    with pytest.raises(InputError, match="not a closed solid"):
+    with pytest.raises(InputError, match=r"needs 4\.\d\d% of its surface made up; expected at most 0\.5%"):
         load_mesh_part(tmp_path / "open.stl", "gear", (0, 0, 0), units="mm")
     flipped = trimesh.Trimesh(ring.vertices, ring.faces[:, ::-1], process=False)  # every normal inwards
     flipped.export(tmp_path / "flipped.stl")

@@ -1,30 +1,40 @@
-"""A user's CAD mesh as a part: load, repair, check, and decompose into convex pieces.
+"""A user's CAD mesh as a part: load, repair, find its frame, and decompose into convex pieces.
 
-The simulator, the depth renderer and the planner work on parts made of convex pieces. Two
-decompositions (``decompose``):
+The simulator, the depth renderer and the planner work on parts made of convex pieces. The steps:
 
-* ``slice``: the heights of the mesh's horizontal faces split it into layers (with layers of at
-  most ``max_layer`` where faces slope), each layer's cross-section at mid-height is a polygon with
-  holes, and that polygon is cut exactly into convex prisms. Exact for 2.5D parts (every face
-  horizontal or vertical: extrusions and stacked extrusions such as gears and nuts with bores,
-  flat sheet-metal brackets, plates); terraces elsewhere (a chamfer becomes steps).
-* ``coacd``: CoACD's approximate convex decomposition (Wei et al., SIGGRAPH 2022) into convex
-  hulls, for meshes with sloped or curved faces (chamfers, bends, fillets): their surfaces keep
-  their slope, at the price of hulls that bridge concavities by up to ``concavity`` (CoACD's
-  threshold, relative to the part's size). The result is cached per mesh hash and parameters
-  (``ASMGRASP_CACHE``, default ``~/.cache/asmgrasp``), since it takes seconds.
-* ``auto`` (default): ``slice`` when the mesh is 2.5D (exact); otherwise both, measured by the
-  mean difference of their top-down height maps from the mesh's own (both reported): of those
-  within ``AUTO_TOLERANCE`` (0.05 mm) of the closest, the one with fewer pieces (it simulates
-  faster). The height map is what the depth image, the pre-shape and the insertion see of a part,
-  so it is the fair measure: a hull that bridges a bore shows in it as much as a terrace does. A
-  gear's decomposition must also leave its bore open to within ``BORE_TOLERANCE`` (CoACD's hulls
-  bridge the facets of a bore: `benchmarks/cad_parts.py` shows the pegs then stop short).
+1. **Repair** (:mod:`asmgrasp.parts.repair`): open seams welded, T-junctions split, small holes
+   filled by MeshFix, shells written twice dropped; refused, with the numbers, when it stays open
+   or closing it changes the volume by more than 1%, and when a vertex is not a finite number.
+2. **Insertion frame**: given (x, y, z[, yaw] in the file's coordinates and units), or ``auto``
+   (:func:`auto_frame`): a gear's bore axis (the through-hole nearest the centre) on its bottom
+   face, a bracket's 90 degree corner on its bottom face with x along the corner's bisector, a
+   shape's centre of mass.
+3. **Decomposition** (``decompose``):
 
-Required of a mesh (README: "Real parts"): a closed surface (watertight after repair), lying with
-its bottom face at its minimum z in the file's frame, 5-300 mm across, in the given ``--units``.
-Repaired and reported: duplicate vertices merged, degenerate and duplicate faces removed, normals
-made consistent, small holes filled.
+   * ``slice`` (:mod:`asmgrasp.parts.sections`): layers at the heights of horizontal faces (and at
+     most ``max_layer`` apart where faces slope), each layer's cross-sections simplified within
+     ``tolerance`` (0.05 mm; holes only grow, so a bore never narrows) and cut exactly into convex
+     cells; prisms where the layer's faces are vertical, lofted hulls where they slope (a chamfer
+     keeps its slope). A 24-tooth gear with a bore is ~130 pieces, a chamfered nut ~100.
+   * ``coacd``: CoACD's approximate convex decomposition (Wei et al., SIGGRAPH 2022), for meshes
+     with curved or sloped faces that slices follow badly. It runs on a copy simplified to at most
+     :data:`COACD_FACES` faces (PyPI ``fast-simplification``; the copy's distance from the mesh is
+     measured and reported, and refused above :data:`COACD_DEVIATION`), in a child process with a
+     time budget (``coacd_budget``) and a progress line.
+   * ``auto`` (default): slices; CoACD as well only when the slices' top-down height map is more
+     than :data:`AUTO_TOLERANCE` (0.05 mm) off the mesh's, or a gear's slices narrow its bore; of
+     the two, the one with fewer pieces among those within :data:`AUTO_TOLERANCE` of the closest
+     (a gear's must leave its bore open to within :data:`BORE_TOLERANCE`). ``auto`` never starts
+     an unbounded CoACD: past its budget the slices are kept and the report says so.
+
+   The height map is what the depth image, the pre-shape and the insertion see of a part, so it is
+   the fair measure: a hull that bridges a bore shows in it as much as a terrace does.
+
+Results are cached per file (its bytes) and settings under ``ASMGRASP_CACHE`` (default
+``~/.cache/asmgrasp``): the second load of a mesh takes milliseconds.
+
+Required of a mesh (README: "Real parts"): a closed surface once repaired, lying with its bottom
+face at its minimum z in the file's frame, 5-300 mm across, in the given ``units``.
 """
 
 from __future__ import annotations
@@ -37,6 +47,11 @@ import json
 import math
 import os
 import re
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,28 +61,92 @@ import shapely
 from asmgrasp.errors import GeometryError, InputError
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.part import Part, write_atomic
-from asmgrasp.parts.solid import Hull, Piece, Prism, TriMesh, extrude, union_mesh
+from asmgrasp.parts.repair import check_finite, repair
+from asmgrasp.parts.sections import (
+    clear_bore,
+    height_error,
+    levels,
+    mesh_heights,
+    piece_triangles,
+    polygons,
+    section,
+    slice_mesh,
+    sloped_faces,
+    triangle_heights,
+)
+from asmgrasp.parts.solid import Hull, Piece, Prism, TriMesh, union_mesh
 from asmgrasp.types import Pose
 
 UNITS = {"m": 1.0, "mm": 0.001}
 SIZE_RANGE = (0.005, 0.3)  # m
 DECOMPOSE = ("auto", "slice", "coacd")
-#: (triangle, pixel) pairs per chunk of a height map (each pair holds ~20 float64 temporaries).
-_PAIRS = 200_000
-#: Mean top-down height error (m) within which auto takes the decomposition with fewer pieces.
+#: Mean top-down height error (m) within which auto takes the decomposition with fewer pieces, and
+#: below which the slices are good enough that auto does not try CoACD.
 AUTO_TOLERANCE = 5e-5
+#: How far (m) the simplified cross-sections may stray from the mesh's (holes only grow).
+SECTION_TOLERANCE = 5e-5
 #: The narrowest bore (m) the paper's peg ladder fits: Peg #1 is D - 3.3 mm, and a peg at least 0.5 mm.
 MIN_BORE = 0.0038
 #: How much narrower (m) than the mesh's bore a gear's decomposition may leave it (a third of Peg #6's clearance).
 BORE_TOLERANCE = 0.0001
-#: A face is horizontal (vertical) when the vertical part of its unit normal is above (below) this (below 1 - it).
-_LEVEL = 1e-3
+#: CoACD runs on a copy of the mesh with at most this many faces.
+COACD_FACES = 4000
+#: The farthest (m) the simplified copy may lie from the mesh (either way), else CoACD is not run.
+COACD_DEVIATION = 2e-4
+#: Seconds CoACD may take before it is stopped.
+COACD_BUDGET = 60.0
+#: The angle (rad) within which a bracket's corner counts as 90 degrees for ``auto``.
+CORNER_TOLERANCE = math.radians(2.0)
+#: Bumped whenever a cached part would come out differently.
+CACHE_FORMAT = 2
+
+
+@dataclass(frozen=True)
+class MeshSettings:
+    """How a mesh becomes a part (see the module docstring). Lengths in metres except
+    ``insertion_frame``, which is in the file's coordinates and ``units``."""
+
+    family: str
+    insertion_frame: tuple[float, ...] | str = "auto"
+    units: str = "m"
+    max_layer: float = 0.002
+    tolerance: float = SECTION_TOLERANCE
+    bore: float | None = None
+    decompose: str = "auto"
+    concavity: float = 0.05
+    coacd_budget: float = COACD_BUDGET
+
+    def __post_init__(self) -> None:
+        from asmgrasp.parts.registry import FAMILIES
+
+        if self.family not in FAMILIES:
+            raise InputError(f"unknown family {self.family!r}; expected one of {', '.join(FAMILIES)}")
+        if self.units not in UNITS:
+            raise InputError(f"--units must be mm or m, got {self.units!r}")
+        if self.decompose not in DECOMPOSE:
+            raise InputError(f"--decompose must be one of {', '.join(DECOMPOSE)}, got {self.decompose!r}")
+        if not (isinstance(self.concavity, float | int) and 0.001 <= self.concavity <= 0.5):
+            raise InputError(
+                f"--concavity must be 0.001-0.5 (CoACD's threshold, relative to the part's size), got {self.concavity!r}"
+            )
+        if not (isinstance(self.tolerance, float | int) and 1e-7 <= self.tolerance <= 5e-4):
+            raise InputError(f"--tolerance must be 0.0001-0.5 mm, got {self.tolerance * 1e3!r} mm")
+        if not (isinstance(self.max_layer, float | int) and 1e-4 <= self.max_layer <= 0.05):
+            raise InputError(f"max_layer must be 0.1-50 mm, got {self.max_layer * 1e3!r} mm")
+        if not (isinstance(self.coacd_budget, float | int) and 0.1 <= self.coacd_budget <= 3600):
+            raise InputError(f"--coacd-budget must be 0.1-3600 s, got {self.coacd_budget!r}")
+        frame = self.insertion_frame
+        if isinstance(frame, str):
+            if frame != "auto":
+                raise InputError(f"--insertion-frame must be auto or X,Y,Z[,YAW], got {frame!r}")
+        elif len(frame) not in (3, 4) or not all(isinstance(v, float | int) and math.isfinite(v) for v in frame):
+            raise InputError(f"--insertion-frame must be auto or X,Y,Z[,YAW] finite numbers, got {frame!r}")
 
 
 def load_mesh_part(
     path: Path | str,
     family: str,
-    insertion_frame: tuple[float, ...],
+    insertion_frame: tuple[float, ...] | str = "auto",
     units: str = "m",
     max_layer: float = 0.002,
     bore: float | None = None,
@@ -75,130 +154,243 @@ def load_mesh_part(
     concavity: float = 0.05,
     cache_dir: Path | str | None = None,
     name: str | None = None,
+    tolerance: float = SECTION_TOLERANCE,
+    coacd_budget: float = COACD_BUDGET,
+    progress: bool = False,
 ) -> tuple[Part, list[str]]:
-    """The part made from the mesh at ``path`` and what was repaired and how it was decomposed.
-    ``insertion_frame``: x, y, z [, yaw] in the mesh file's coordinates and units; ``bore`` (m) a
-    gear's bore diameter (default: measured around the insertion frame); ``decompose``, ``concavity``
-    and ``cache_dir``: see the module docstring; ``name`` the part's name (default: the file's stem,
-    letters, digits, ``-`` and ``_`` kept)."""
-    import trimesh
-
-    from asmgrasp.parts.registry import FAMILIES
-
-    if family not in FAMILIES:
-        raise InputError(f"unknown family {family!r}; expected one of {', '.join(FAMILIES)}")
-    if units not in UNITS:
-        raise InputError(f"--units must be mm or m, got {units!r}")
-    if decompose not in DECOMPOSE:
-        raise InputError(f"--decompose must be one of {', '.join(DECOMPOSE)}, got {decompose!r}")
-    if not (isinstance(concavity, float | int) and 0.001 <= concavity <= 0.5):
-        raise InputError(f"--concavity must be 0.001-0.5 (CoACD's threshold, relative to the part's size), got {concavity!r}")
-    if len(insertion_frame) not in (3, 4) or not all(np.isfinite(insertion_frame)):
-        raise InputError(f"--insertion-frame must be X,Y,Z[,YAW] finite numbers, got {insertion_frame!r}")
+    """The part made from the mesh at ``path`` and what was repaired, where its frame is and how
+    it was decomposed. ``insertion_frame``: ``"auto"`` or x, y, z [, yaw] in the mesh file's
+    coordinates and units; ``bore`` (m) a gear's bore diameter (default: measured around the
+    insertion frame); ``name`` the part's name (default: the file's stem, letters, digits, ``-``
+    and ``_`` kept); ``progress``: a progress line on stderr while CoACD runs; the rest: see
+    :class:`MeshSettings` and the module docstring."""
+    frame_arg = insertion_frame if isinstance(insertion_frame, str) else tuple(float(v) for v in insertion_frame)
+    settings = MeshSettings(family, frame_arg, units, max_layer, tolerance, bore, decompose, concavity, coacd_budget)
     p = Path(path)
     if p.suffix.lower() not in (".stl", ".obj", ".ply"):
         raise InputError(f"a mesh must be .stl, .obj or .ply, got {str(p)!r}")
     try:
         data = p.read_bytes()
-        mesh = trimesh.load(p, force="mesh", process=False)
-    except Exception as exc:  # unreadable file: trimesh raises many kinds
-        raise InputError(f"cannot read mesh {str(p)!r}: {exc}") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise InputError(f"{str(p)!r} holds no triangle mesh")
-    report: list[str] = []
-    scale = UNITS[units]
+    except OSError as exc:
+        raise InputError(f"cannot read mesh {str(p)!r}: {exc.strerror or exc}") from None
+    part_name = re.sub(r"[^A-Za-z0-9_-]", "_", name if name is not None else p.stem)[:64] or "mesh"
+    key = _cache_key(data, p.suffix.lower(), settings, part_name)
+    cached = _cached_part(key, cache_dir)
+    if cached is not None:
+        return cached
+    part, report = _build(data, p, settings, part_name, cache_dir, progress)
+    _store_part(key, part, report, cache_dir)
+    return part, report
+
+
+def _build(
+    data: bytes, p: Path, settings: MeshSettings, part_name: str, cache_dir: Path | str | None, progress: bool
+) -> tuple[Part, list[str]]:
+    mesh = _read(data, p)
+    scale = UNITS[settings.units]
     mesh.apply_scale(scale)
-    report += _repair(mesh)
-    if not mesh.is_watertight:
-        raise InputError(f"{str(p)!r} is not a closed solid even after repair ({_open_edges(mesh)} open edges); export it closed")
+    mesh, fixed = repair(mesh, repr(str(p)))
+    report = fixed.notes or ["nothing to repair"]
     extent = float(mesh.extents.max())
     if not SIZE_RANGE[0] <= extent <= SIZE_RANGE[1]:
-        hint = " (millimetres read as metres? try --units mm)" if extent > SIZE_RANGE[1] and units == "m" else ""
+        hint = " (millimetres read as metres? try --units mm)" if extent > SIZE_RANGE[1] and settings.units == "m" else ""
         raise InputError(
             f"{str(p)!r} is {extent * 1e3:.3g} mm across; expected {SIZE_RANGE[0] * 1e3:g}-{SIZE_RANGE[1] * 1e3:g} mm{hint}"
         )
     lo, hi = mesh.bounds
     shift = np.array([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
     mesh.apply_translation(shift)
-    frame_xyz = np.asarray(insertion_frame[:3], dtype=float) * scale + shift
-    levels = _levels(mesh, max_layer)
-    if len(levels) < 2:
+    boundaries = levels(mesh, settings.max_layer, max(settings.tolerance, 1e-5))
+    if len(boundaries) < 2:
         raise InputError(f"{str(p)!r} is {float(mesh.extents[2]) * 1e6:.3g} um thick: no layer to slice; expected a solid part")
-    bottom = _section(mesh, (levels[0] + levels[1]) / 2)  # the lowest layer's cross-section
-    hole = _bore(bottom, frame_xyz[:2], bore) if family == "gear" else None
-    level = np.abs(mesh.face_normals[:, 2])
-    terraced = bool(np.all((level > 1 - _LEVEL) | (level < _LEVEL)))  # 2.5D: slicing is exact
-    options: dict[str, tuple[list[Piece], list[tuple[float, float]]]] = {}
-    if decompose in ("auto", "slice"):
-        sliced, layers = _slice(mesh, levels)
-        if sliced:
-            options["slice"] = (list(sliced), layers)
-    if decompose == "coacd" or (decompose == "auto" and not terraced):
-        hulls, note = _coacd(mesh, float(concavity), cache_dir)
-        report.append(note)
-        options["coacd"] = (list(hulls), [])
-    if not options:
+    shadow = shapely.union_all([section(mesh, (a + b) / 2) for a, b in itertools.pairwise(boundaries)]).buffer(0)
+    if shadow.is_empty:
         raise InputError(f"{str(p)!r}: no cross-section found (is it lying on a face?)")
-    errors = {way: _height_error(mesh, pieces) for way, (pieces, _) in options.items()}
-    # a gear's decomposition must keep its bore open: Peg #6 has 0.3 mm of clearance
-    narrowed = {}
-    if hole is not None and bore is None:
-        clear = {k: clear_bore(v[0], frame_xyz[:2]) for k, v in options.items()}
-        narrowed = {k: hole - clear[k] > BORE_TOLERANCE for k in options}
-    allowed = [k for k in options if not narrowed.get(k, False)] or list(options)
+    if settings.insertion_frame == "auto":
+        frame_xyz, yaw, how = auto_frame(mesh, settings.family, shadow)
+        given = False
+    else:
+        values = tuple(float(v) for v in settings.insertion_frame)
+        frame_xyz, yaw, how = np.asarray(values[:3]) * scale + shift, (values[3] if len(values) == 4 else 0.0), "given"
+        given = True
+    in_file = (frame_xyz - shift) / scale
+    report.append(
+        f"insertion frame ({how}): {', '.join(f'{v:.6g}' for v in in_file)} {settings.units} in the file, yaw {yaw:.4f} rad"
+    )
+    bottom = section(mesh, (boundaries[0] + boundaries[1]) / 2)  # the lowest layer's cross-section
+    hole = _bore(bottom, frame_xyz[:2], settings.bore, given) if settings.family == "gear" else None
+    pieces, chosen, layers, errors = _decompose(mesh, boundaries, settings, hole, frame_xyz, report, cache_dir, progress)
+    solid = TriMesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
+    if chosen == "slice" and all(isinstance(pc, Prism) for pc in pieces):
+        # unless a slab overhangs the one below (an undercut, a bottom chamfer): union_mesh builds terraced solids only
+        with contextlib.suppress(GeometryError):
+            solid = union_mesh([pc for pc in pieces if isinstance(pc, Prism)])
+    volume_error = abs(sum(pc.volume for pc in pieces) - float(mesh.volume)) / max(float(mesh.volume), 1e-12)
+    if chosen == "slice":
+        report.append(
+            f"sliced into {len(layers)} layers, {len(pieces)} convex pieces (volume within {100 * volume_error:.2f}% of the mesh)"
+        )
+    else:
+        report.append(f"{len(pieces)} CoACD hulls (volume within {100 * volume_error:.2f}% of the mesh)")
+    params: dict[str, Any] = {
+        "name": part_name,
+        "source": p.name,
+        "sha256": hashlib.sha256(data).hexdigest(),
+        "units": settings.units,
+        "layers": [[round(a, 6), round(b, 6)] for a, b in layers],
+        "decomposition": chosen,
+        "tolerance": settings.tolerance,
+        "height_error": {k: [round(v[0], 9), round(v[1], 9)] for k, v in errors.items()},
+        "repair": fixed.to_json(),
+        "repairs": report,
+        "volume_error": volume_error,
+        "insertion_frame_source": "given" if given else "auto",
+    }
+    if chosen == "coacd":
+        params["concavity"] = float(settings.concavity)
+    if settings.family == "shape":  # the slots follow the shape's outline: its widest extent over all layers
+        outline = max(polygons(shadow), key=lambda g: g.area)
+        outline = shapely.Polygon(outline.exterior).simplify(1e-6)  # the union's slivers and collinear points
+        params["footprint"] = [list(map(float, c)) for c in np.asarray(outline.exterior.coords)[:-1]]
+    if hole is not None:  # the pegs follow the bore around the insertion frame
+        params["bore"] = hole
+        kept = clear_bore(list(pieces), frame_xyz[:2])
+        params["clear_bore"] = kept
+        report.append(
+            f"bore {hole * 1e3:.2f} mm ({'given' if settings.bore else 'measured'}; the pieces leave {kept * 1e3:.2f} mm clear): "
+            "pegs of D - 3.3 ... D - 0.3 mm"
+        )
+    frame = Pose.planar(float(frame_xyz[0]), float(frame_xyz[1]), float(yaw), float(frame_xyz[2]))
+    return Part(settings.family, 0, 0, params, tuple(pieces), solid, frame), report
+
+
+def _read(data: bytes, p: Path) -> Any:
+    """The mesh in the file's bytes (trimesh, not processed), refused when it holds no triangles
+    or a coordinate that is not a finite number."""
+    import trimesh
+
+    try:
+        mesh = trimesh.load(io.BytesIO(data), file_type=p.suffix.lower()[1:], force="mesh", process=False)
+    except Exception as exc:  # unreadable file: trimesh raises many kinds
+        raise InputError(f"cannot read mesh {str(p)!r}: {exc}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InputError(f"{str(p)!r} holds no triangle mesh")
+    check_finite(mesh, repr(str(p)))
+    return mesh
+
+
+def _decompose(
+    mesh: Any,
+    boundaries: list[float],
+    settings: MeshSettings,
+    hole: float | None,
+    frame_xyz: np.ndarray,
+    report: list[str],
+    cache_dir: Path | str | None,
+    progress: bool,
+) -> tuple[list[Piece], str, list[tuple[float, float]], dict[str, tuple[float, float]]]:
+    """The chosen decomposition: its pieces, name and layers, and every tried one's height error."""
+    options: dict[str, tuple[list[Piece], list[tuple[float, float]]]] = {}
+    errors: dict[str, tuple[float, float]] = {}
+    narrowed: dict[str, float] = {}
+
+    def measure(way: str) -> None:
+        errors[way] = height_error(mesh, options[way][0])
+        if hole is not None and settings.bore is None:
+            clear = clear_bore(options[way][0], frame_xyz[:2])
+            if hole - clear > BORE_TOLERANCE:
+                narrowed[way] = clear
+
+    if settings.decompose in ("auto", "slice"):
+        sliced, layers, _ = slice_mesh(mesh, boundaries, settings.tolerance)
+        if sliced:
+            options["slice"] = (sliced, layers)
+            measure("slice")
+    want_coacd = settings.decompose == "coacd" or (
+        settings.decompose == "auto" and ("slice" not in options or errors["slice"][0] > AUTO_TOLERANCE or "slice" in narrowed)
+    )
+    if want_coacd:
+        try:
+            hulls, note = _coacd(mesh, settings, cache_dir, progress)
+        except InputError as exc:
+            if settings.decompose == "coacd" or "slice" not in options:
+                raise
+            report.append(f"not chosen: coacd ({exc}; the slices kept)")
+        else:
+            report.append(note)
+            options["coacd"] = (list[Piece](hulls), [])
+            measure("coacd")
+    if not options:
+        raise InputError("no cross-section found (is the mesh lying on a face?)")
+    allowed = [k for k in options if k not in narrowed] or list(options)
     # the fewest pieces among those as close to the mesh as the closest (within AUTO_TOLERANCE): the
     # simulation's cost grows with the pieces, and a few hundredths of a millimetre change no outcome
     best = min(errors[k][0] for k in allowed)
     chosen = min((k for k in allowed if errors[k][0] <= best + AUTO_TOLERANCE), key=lambda k: (len(options[k][0]), k != "slice"))
-    pieces, layers = options[chosen]
+    exact = not sloped_faces(mesh).any()
     for way, (mean, worst) in errors.items():
-        why = " (2.5D: exact)" if way == "slice" and terraced else ""
-        if narrowed.get(way):
-            why += f" (narrows the bore to {clear[way] * 1e3:.2f} mm)"
+        why = " (2.5D: exact but for the simplification)" if way == "slice" and exact else ""
+        if way in narrowed:
+            why += f" (narrows the bore to {narrowed[way] * 1e3:.2f} mm)"
         report.append(
             f"{'chosen' if way == chosen else 'not chosen'}: {way}{why}, {len(options[way][0])} convex pieces, "
             f"top-down height error {mean * 1e3:.3f} mm mean, {100 * worst:.1f}% of pixels off by > 0.1 mm"
         )
-    solid = _trimesh(mesh)  # the repaired mesh itself; for slices, the exact union of the prisms where it exists
-    if chosen == "slice":
-        # unless a slab overhangs the one below (an undercut, a bottom chamfer): union_mesh builds terraced solids only
-        with contextlib.suppress(GeometryError):
-            solid = union_mesh([pc for pc in pieces if isinstance(pc, Prism)])
-    yaw = float(insertion_frame[3]) if len(insertion_frame) == 4 else 0.0
-    volume_error = abs(sum(pc.volume for pc in pieces) - float(mesh.volume)) / max(float(mesh.volume), 1e-12)
-    if chosen == "slice":
-        report.append(
-            f"sliced into {len(layers)} layers, {len(pieces)} convex pieces (volume within {100 * volume_error:.1f}% of the mesh)"
+    pieces, layers = options[chosen]
+    return pieces, chosen, layers, errors
+
+
+# --- the insertion frame ------------------------------------------------------------------------
+
+
+def auto_frame(mesh: Any, family: str, shadow: Any) -> tuple[np.ndarray, float, str]:
+    """The insertion frame (part frame, m; yaw, rad) a family's task uses, found on the placed,
+    repaired mesh, and how: a gear's bore axis (the centre of the largest circle inside the
+    through-hole, a hole of its top-down ``shadow``, nearest the part's centre) on its bottom face;
+    a bracket's 90 degree corner of its shadow's outline (of those within
+    :data:`CORNER_TOLERANCE`, the one whose two sides are longest) on its bottom face, x along the
+    corner's bisector into the part; a shape's centre of mass (uniform density)."""
+    if family == "shape":
+        com = np.asarray(mesh.center_mass, dtype=np.float64)
+        return com, 0.0, "auto: the centre of mass"
+    if family == "gear":
+        found = []
+        for poly in polygons(shadow):
+            for ring in poly.interiors:
+                circle = shapely.maximum_inscribed_circle(shapely.Polygon(ring), 1e-7)
+                centre = np.asarray(circle.coords[0])
+                found.append((float(np.linalg.norm(centre)), -circle.length, centre))
+        if not found:
+            raise InputError(
+                "found no through-hole for the gear's bore (its top-down outline has no hole); give --insertion-frame X,Y,Z"
+            )
+        _, radius, centre = min(found, key=lambda f: (round(f[0], 6), f[1]))
+        return (
+            np.array([centre[0], centre[1], 0.0]),
+            0.0,
+            f"auto: the axis of the through-hole nearest the centre, {-2e3 * radius:.2f} mm wide",
         )
-    else:
-        report.append(f"{len(pieces)} CoACD hulls (volume within {100 * volume_error:.1f}% of the mesh)")
-    params: dict[str, Any] = {
-        "name": re.sub(r"[^A-Za-z0-9_-]", "_", name if name is not None else p.stem)[:64] or "mesh",
-        "source": p.name,
-        "sha256": hashlib.sha256(data).hexdigest(),
-        "units": units,
-        "layers": [[round(a, 6), round(b, 6)] for a, b in layers],
-        "decomposition": chosen,
-        "height_error": {k: [round(v[0], 9), round(v[1], 9)] for k, v in errors.items()},
-        "repairs": report,
-        "volume_error": volume_error,
-    }
-    if chosen == "coacd":
-        params["concavity"] = float(concavity)
-    if family == "shape":  # the slots follow the shape's outline: its widest extent over all layers
-        shadow = shapely.unary_union([_section(mesh, (a + b) / 2) for a, b in itertools.pairwise(levels)]).buffer(0)
-        outline = max(shadow.geoms, key=lambda g: g.area) if hasattr(shadow, "geoms") else shadow
-        outline = shapely.Polygon(outline.exterior).simplify(1e-6)  # the union's slivers and collinear points
-        params["footprint"] = [list(map(float, c)) for c in np.asarray(outline.exterior.coords)[:-1]]
-    if family == "gear":  # the pegs follow the bore around the insertion frame
-        params["bore"] = hole
-        report.append(f"bore {params['bore'] * 1e3:.2f} mm ({'given' if bore else 'measured'}): pegs of D - 3.3 ... D - 0.3 mm")
-    frame = Pose.planar(float(frame_xyz[0]), float(frame_xyz[1]), yaw, float(frame_xyz[2]))
-    part = Part(family, 0, 0, params, tuple(pieces), solid, frame)
-    return part, report
+    outline = max(polygons(shadow), key=lambda g: g.area)
+    ring = g2.ccw(np.asarray(shapely.Polygon(outline.exterior).simplify(1e-5).exterior.coords)[:-1])
+    angles = g2.interior_angles(ring)
+    sides = np.linalg.norm(np.roll(ring, -1, axis=0) - ring, axis=1)  # side k runs from vertex k to k + 1
+    corners = np.flatnonzero(np.abs(angles - math.pi / 2) <= CORNER_TOLERANCE)
+    if not len(corners):
+        raise InputError("found no 90 degree corner on the bracket's outline (seen from above); give --insertion-frame X,Y,Z,YAW")
+    k = int(max(corners, key=lambda c: (round(min(sides[c], sides[c - 1]), 6), sides[c] + sides[c - 1])))
+    into = (ring[(k + 1) % len(ring)] - ring[k]) / sides[k]
+    back = (ring[k - 1] - ring[k]) / sides[k - 1]
+    bisector = into + back
+    yaw = math.atan2(bisector[1], bisector[0])
+    shorter = 1e3 * min(sides[k], sides[k - 1])
+    return (
+        np.array([ring[k][0], ring[k][1], 0.0]),
+        yaw,
+        f"auto: the 90 degree corner with the longest sides ({shorter:.1f} mm and longer; {len(corners)} such corners)",
+    )
 
 
-def _bore(bottom: Any, frame_xy: np.ndarray, given: float | None) -> float:
+def _bore(bottom: Any, frame_xy: np.ndarray, given: float | None, explicit_frame: bool = True) -> float:
     """The bore's diameter (m): given, or that of the largest circle around the insertion frame
     inside the hole that holds it."""
     lo, hi = MIN_BORE, 0.1
@@ -207,8 +399,7 @@ def _bore(bottom: Any, frame_xy: np.ndarray, given: float | None) -> float:
             raise InputError(f"--bore must be {lo * 1e3:g}-{hi * 1e3:g} mm (Peg #1 is D - 3.3 mm), got {given * 1e3:g} mm")
         return float(given)
     point = shapely.Point(float(frame_xy[0]), float(frame_xy[1]))
-    polys = list(bottom.geoms) if hasattr(bottom, "geoms") else [bottom]
-    for poly in polys:
+    for poly in polygons(bottom):
         for hole in poly.interiors:
             ring = shapely.Polygon(hole)
             if ring.contains(point):
@@ -220,44 +411,30 @@ def _bore(bottom: Any, frame_xy: np.ndarray, given: float | None) -> float:
                     )
                 return found
     raise InputError(
-        "the gear's insertion frame is not inside a bore of its bottom layer; put it on the bore's axis or give --bore"
+        "the gear's insertion frame is not inside a bore of its bottom layer; put it on the bore's axis "
+        f"({'or use --insertion-frame auto, ' if explicit_frame else ''}or give --bore)"
     )
 
 
-def _trimesh(mesh: Any) -> TriMesh:
-    return TriMesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
+# --- CoACD, bounded ---------------------------------------------------------------------------
 
 
-def cache_root(cache_dir: Path | str | None = None) -> Path:
-    """Where decompositions are cached: ``cache_dir``, else ``$ASMGRASP_CACHE``, else ``~/.cache/asmgrasp``."""
-    if cache_dir is not None:
-        return Path(cache_dir)
-    if os.environ.get("ASMGRASP_CACHE"):
-        return Path(os.environ["ASMGRASP_CACHE"])
-    try:
-        return Path.home() / ".cache" / "asmgrasp"
-    except RuntimeError:  # no home directory (a container user without a passwd entry)
-        import tempfile
-
-        return Path(tempfile.gettempdir()) / "asmgrasp-cache"
-
-
-def _coacd(mesh: Any, concavity: float, cache_dir: Path | str | None) -> tuple[list[Hull], str]:
-    """CoACD's hulls of the mesh (part frame), from the cache when the same mesh (bytes of its
-    vertices and faces after repair and placement) was decomposed with the same settings."""
+def _coacd(mesh: Any, settings: MeshSettings, cache_dir: Path | str | None, progress: bool) -> tuple[list[Hull], str]:
+    """CoACD's hulls of the mesh (part frame), decomposed from a copy with at most
+    :data:`COACD_FACES` faces in a child process stopped after ``settings.coacd_budget`` seconds;
+    from the cache when the same mesh was decomposed with the same settings."""
     from importlib.metadata import PackageNotFoundError, version
-
-    import coacd
 
     try:
         release = version("coacd")
     except PackageNotFoundError:
-        release = str(getattr(coacd, "__version__", "unknown"))
-    settings = {"threshold": concavity, "seed": 0, "version": release}
+        release = "unknown"
+    concavity = float(settings.concavity)
+    recipe = {"threshold": concavity, "seed": 0, "version": release, "faces": COACD_FACES}
     digest = hashlib.sha256()
     digest.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
     digest.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
-    digest.update(json.dumps(settings, sort_keys=True).encode())
+    digest.update(json.dumps(recipe, sort_keys=True).encode())
     path = cache_root(cache_dir) / "coacd" / f"{digest.hexdigest()}.npz"
     damaged = ""
     if path.exists():
@@ -269,10 +446,10 @@ def _coacd(mesh: Any, concavity: float, cache_dir: Path | str | None) -> tuple[l
             damaged = " (the cached entry was empty: decomposed again)"
         except Exception:  # any damage (a truncated zip, bad arrays): decompose again and rewrite
             damaged = " (the cached entry was damaged: decomposed again)"
-    coacd.set_log_level("error")
-    found = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=concavity, seed=0)
+    copy, simplified = _simplified(mesh)
+    found = _run_coacd(copy, concavity, float(settings.coacd_budget), progress)
     hulls = []
-    for verts, _faces in found:
+    for verts in found:
         try:
             hulls.append(Hull(np.asarray(verts, dtype=np.float64)))
         except GeometryError:
@@ -282,198 +459,190 @@ def _coacd(mesh: Any, concavity: float, cache_dir: Path | str | None) -> tuple[l
     buf = io.BytesIO()
     arrays: dict[str, Any] = {f"h{k:04d}": h.points for k, h in enumerate(hulls)}
     np.savez(buf, **arrays)
+    note = f"CoACD (threshold {concavity:g}) on {simplified}: {len(hulls)} hulls"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(path, buf.getvalue())
-        note = f"CoACD (threshold {concavity:g}): {len(hulls)} hulls, cached in {path}{damaged}"
+        note += f", cached in {path}{damaged}"
     except OSError as exc:
-        note = f"CoACD (threshold {concavity:g}): {len(hulls)} hulls (not cached: {exc}){damaged}"
+        note += f" (not cached: {exc.strerror or exc}){damaged}"
     return hulls, note
 
 
-def mesh_heights(mesh: Any, pixels: int, pixel_size: float, centre: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
-    """The mesh's top-down height map (m; 0 where it is absent) on the same grid as
-    :class:`~asmgrasp.sim.depth.PlaneDepthCamera` centred at ``centre`` (x, y): the highest triangle
-    over each pixel centre (exact, barycentric), vectorised over (triangle, pixel) pairs within
-    each triangle's bounds."""
-    return triangle_heights(np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)], pixels, pixel_size, centre)
-
-
-def triangle_heights(
-    triangles: np.ndarray, pixels: int, pixel_size: float, centre: tuple[float, float] = (0.0, 0.0)
-) -> np.ndarray:
-    """The top-down height map of triangles (k, 3, 3) as :func:`mesh_heights` describes."""
-    n, s = pixels, pixel_size
-    half = (n - 1) / 2
-    tri = np.asarray(triangles, dtype=np.float64) - np.array([centre[0], centre[1], 0.0])
-    lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
-    c0 = np.clip(np.ceil(lo[:, 0] / s + half), 0, n).astype(np.int64)
-    c1 = np.clip(np.floor(hi[:, 0] / s + half), -1, n - 1).astype(np.int64)
-    r0 = np.clip(np.ceil(half - hi[:, 1] / s), 0, n).astype(np.int64)
-    r1 = np.clip(np.floor(half - lo[:, 1] / s), -1, n - 1).astype(np.int64)
-    ncol = np.maximum(c1 - c0 + 1, 0)
-    counts = ncol * np.maximum(r1 - r0 + 1, 0)
-    height = np.zeros(n * n)
-    cum = np.cumsum(counts)
-    chunks = np.split(np.arange(len(tri)), np.searchsorted(cum, np.arange(_PAIRS, int(cum[-1]) if len(cum) else 0, _PAIRS)))
-    for part in chunks:  # at most _PAIRS (triangle, pixel) pairs and one triangle's at a time: memory stays small
-        cnt = counts[part]
-        total = int(cnt.sum())
-        if not total:
-            continue
-        t = np.repeat(part, cnt)
-        local = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        col = c0[t] + local % ncol[t]
-        row = r0[t] + local // ncol[t]
-        x = (col - half) * s
-        y = -(row - half) * s
-        a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
-        det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = ((x - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (y - a[:, 1])) / det
-            v = ((b[:, 0] - a[:, 0]) * (y - a[:, 1]) - (x - a[:, 0]) * (b[:, 1] - a[:, 1])) / det
-            inside = (np.abs(det) > 1e-18) & (u >= -1e-12) & (v >= -1e-12) & (u + v <= 1 + 1e-12)
-            z = a[:, 2] + u * (b[:, 2] - a[:, 2]) + v * (c[:, 2] - a[:, 2])
-        np.maximum.at(height, (row * n + col)[inside], z[inside])
-    return height.reshape(n, n)
-
-
-def piece_triangles(pieces: list[Piece]) -> np.ndarray:
-    """Triangles (k, 3, 3) whose highest point over every x, y is the pieces' top: each prism's top
-    face (its sides are vertical) and every face of each hull."""
-    from scipy.spatial import ConvexHull
-
-    out = []
-    for pc in pieces:
-        if isinstance(pc, Prism):
-            top = np.column_stack([pc.polygon, np.full(len(pc.polygon), pc.z1)])
-            fan = np.arange(1, len(top) - 1)
-            out.append(np.stack([np.broadcast_to(top[0], (len(fan), 3)), top[fan], top[fan + 1]], axis=1))
-        else:
-            out.append(pc.points[ConvexHull(pc.points).simplices])
-    return np.concatenate(out)
-
-
-def _height_error(mesh: Any, pieces: list[Piece]) -> tuple[float, float]:
-    """Mean |height| difference (m) between the pieces' and the mesh's top-down height maps, over
-    the pixels either covers, and the share of those pixels that differ by more than 0.1 mm, on a
-    grid of 0.5 mm (coarser above 256 mm) whose centres are offset by an odd fraction of a pixel
-    (so that no pixel centre lies exactly on a CAD edge, where the two maps would disagree by a
-    tie). Both maps are exact (barycentric over triangles), independent of the depth renderer."""
-    extent = float(np.abs(mesh.bounds[:, :2]).max()) * 2 + 0.002
-    size = max(0.0005, extent / 512)
-    n = int(min(512, max(8, np.ceil(extent / size))))
-    centre = (0.3137 * size, 0.1729 * size)
-    truth = mesh_heights(mesh, n, size, centre)
-    seen = triangle_heights(piece_triangles(pieces), n, size, centre)
-    diff = np.abs(seen - truth)[(truth > 0) | (seen > 0)]
-    return (float(diff.mean()), float((diff > 1e-4).mean())) if len(diff) else (0.0, 0.0)
-
-
-def clear_bore(pieces: list[Piece], axis_xy: np.ndarray) -> float:
-    """The widest vertical peg (m, diameter) on the axis at ``axis_xy`` that no piece meets."""
-    from asmgrasp.parts import geometry2d as geo
-
-    return 2.0 * min(geo.distance_to_convex(axis_xy, pc.polygon) for pc in pieces)
-
-
-def _open_edges(mesh: Any) -> int:
+def _simplified(mesh: Any) -> tuple[Any, str]:
+    """The mesh, or a copy simplified to :data:`COACD_FACES` faces (quadric edge collapse) when it
+    has more; and words for which. Refused when the copy strays more than :data:`COACD_DEVIATION`."""
     import trimesh
 
-    edges = trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)
-    return len(edges)
+    if len(mesh.faces) <= COACD_FACES:
+        return mesh, f"the mesh ({len(mesh.faces)} faces)"
+    import fast_simplification
+
+    points, faces = fast_simplification.simplify(
+        np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64), target_count=COACD_FACES
+    )
+    copy = trimesh.Trimesh(points, faces, process=True)
+    apart = max(surface_distance(mesh.vertices, copy), surface_distance(copy.vertices, mesh))
+    if apart > COACD_DEVIATION:
+        raise InputError(
+            f"simplified to {len(copy.faces)} faces for CoACD, the mesh moves by up to {apart * 1e3:.3f} mm; expected at most "
+            f"{COACD_DEVIATION * 1e3:g} mm"
+        )
+    return copy, f"a copy simplified from {len(mesh.faces)} to {len(copy.faces)} faces (within {apart * 1e3:.3f} mm)"
 
 
-def _repair(mesh: Any) -> list[str]:
-    """Merge vertices, drop degenerate/duplicate faces, fix normals, fill holes; say what changed."""
-    import trimesh
+def surface_distance(points: Any, mesh: Any, neighbours: int = 12, sample: int = 4000) -> float:
+    """The largest distance (m) from ``points`` (up to ``sample`` of them, evenly spaced in their
+    order) to the triangles of ``mesh``: each point against the ``neighbours`` triangles whose
+    centroids are nearest it (exact point-triangle distances; an upper bound where the nearest
+    triangle is not among them)."""
+    from scipy.spatial import cKDTree
 
-    done = []
-    v0, f0 = len(mesh.vertices), len(mesh.faces)
-    mesh.merge_vertices()
-    if len(mesh.vertices) < v0:
-        done.append(f"merged {v0 - len(mesh.vertices)} duplicate vertices")
-    mesh.update_faces(mesh.nondegenerate_faces())
-    mesh.update_faces(mesh.unique_faces())
-    mesh.remove_unreferenced_vertices()
-    if len(mesh.faces) < f0:
-        done.append(f"removed {f0 - len(mesh.faces)} degenerate or duplicate faces")
-    if not mesh.is_watertight:
-        before = _open_edges(mesh)
-        trimesh.repair.fill_holes(mesh)
-        after = _open_edges(mesh)
-        if after < before:
-            done.append(f"filled holes: {before - after} open edges closed")
-    winding = mesh.is_winding_consistent
-    inside_out = mesh.is_watertight and winding and mesh.volume < 0
-    trimesh.repair.fix_normals(mesh)
-    if not winding:
-        done.append("made the faces' winding consistent")
-    if mesh.is_watertight and mesh.volume < 0:
-        mesh.invert()
-    if inside_out:
-        done.append("turned the normals outwards (they pointed in)")
-    return done or ["nothing to repair"]
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) > sample:
+        pts = pts[np.linspace(0, len(pts) - 1, sample).astype(np.int64)]
+    tri = np.asarray(mesh.triangles, dtype=np.float64)
+    k = min(neighbours, len(tri))
+    _, near = cKDTree(tri.mean(axis=1)).query(pts, k=k)
+    near = np.asarray(near).reshape(len(pts), k)
+    best = np.full(len(pts), np.inf)
+    for j in range(k):
+        best = np.minimum(best, _point_triangle(pts, tri[near[:, j]]))
+    return float(best.max()) if len(best) else 0.0
 
 
-def _levels(mesh: Any, max_layer: float) -> list[float]:
-    """Layer boundaries: the heights of horizontal faces and the ends of the height ranges that
-    sloped faces cover; those ranges are cut into layers of at most ``max_layer``, the rest
-    (vertical faces only between two levels) stays one layer however tall."""
-    normals = mesh.face_normals
-    z = mesh.triangles[:, :, 2]
-    flat = np.abs(normals[:, 2]) > 1 - _LEVEL
-    sloped = (np.abs(normals[:, 2]) > _LEVEL) & ~flat
-    spans: list[list[float]] = []  # the union of the sloped faces' height ranges
-    for lo, hi in sorted(zip(z[sloped].min(axis=1).tolist(), z[sloped].max(axis=1).tolist(), strict=True)):
-        if spans and lo <= spans[-1][1] + 1e-9:
-            spans[-1][1] = max(spans[-1][1], hi)
-        else:
-            spans.append([lo, hi])
-    top = round(float(z.max()), 6)
-    marks = {0.0, top} | set(np.round(z[flat].mean(axis=1), 6).tolist()) | {round(v, 6) for span in spans for v in span}
-    out = sorted(v for v in marks if 0.0 <= v <= top)
-    result = [out[0]]
-    for a, b in itertools.pairwise(out):
-        inside = any(lo - 1e-6 <= a and b <= hi + 1e-6 for lo, hi in spans)  # the marks are rounded to 1 um
-        steps = max(1, int(np.ceil((b - a) / max_layer - 1e-9))) if inside else 1
-        result += [a + (b - a) * k / steps for k in range(1, steps + 1)]
-    return [v for i, v in enumerate(result) if i == 0 or v - result[i - 1] > 1e-5]
+def _point_triangle(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Distances from points p (n, 3) to triangles (n, 3, 3), pairwise."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    n = np.cross(b - a, c - a)
+    area2 = np.linalg.norm(n, axis=1)
+    unit = n / np.maximum(area2, 1e-300)[:, None]
+    height = np.einsum("ij,ij->i", p - a, unit)
+    q = p - height[:, None] * unit  # the projection onto the plane
+
+    def inside(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.einsum("ij,ij->i", np.cross(v - u, q - u), unit) >= 0
+
+    face = (area2 > 1e-300) & inside(a, b) & inside(b, c) & inside(c, a)
+
+    def segment(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        d = v - u
+        t = np.clip(np.einsum("ij,ij->i", p - u, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
+        return np.linalg.norm(p - (u + t[:, None] * d), axis=1)
+
+    edges = np.minimum(np.minimum(segment(a, b), segment(b, c)), segment(c, a))
+    return np.where(face, np.abs(height), edges)
 
 
-def _section(mesh: Any, z: float) -> Any:
-    """The cross-section at height ``z`` as shapely polygons with holes (world x, y)."""
-    path = mesh.section(plane_origin=[0, 0, z], plane_normal=[0, 0, 1])
-    if path is None:
-        return shapely.Polygon()
-    flat, _ = path.to_2D(to_2D=np.eye(4))  # keep x and y as they are
-    region: Any = shapely.Polygon()
-    for ring in flat.polygons_closed:  # filled closed loops; even-odd: nested loops alternate solid, hole
-        if ring is not None and not ring.is_empty:
-            region = region.symmetric_difference(ring.buffer(0))
-    return region.buffer(0)
+def _run_coacd(mesh: Any, concavity: float, budget: float, progress: bool) -> list[np.ndarray]:
+    """CoACD's hulls' vertices, computed in a child process that is stopped after ``budget`` seconds."""
+    from tqdm import tqdm
+
+    with tempfile.TemporaryDirectory(prefix="asmgrasp_coacd_") as tmp:
+        src, dst = Path(tmp) / "mesh.npz", Path(tmp) / "hulls.npz"
+        np.savez(src, vertices=np.asarray(mesh.vertices, dtype=np.float64), faces=np.asarray(mesh.faces, dtype=np.int64))
+        cmd = [sys.executable, "-m", "asmgrasp.parts.coacd_worker", str(src), str(dst), repr(concavity)]
+        t0 = time.monotonic()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        bar = tqdm(
+            total=math.ceil(budget),
+            desc=f"CoACD on {len(mesh.faces)} faces",
+            unit="s",
+            bar_format="{desc}: {n}/{total} s of its budget",
+            disable=not progress,
+            file=sys.stderr,
+        )
+        try:
+            while proc.poll() is None:
+                elapsed = time.monotonic() - t0
+                if elapsed > budget:
+                    proc.kill()
+                    proc.wait()
+                    raise InputError(
+                        f"CoACD did not finish within its budget of {budget:g} s on {len(mesh.faces)} faces; "
+                        "expected it to: raise --coacd-budget or use --decompose slice"
+                    )
+                if int(elapsed) > bar.n:  # one redraw a second
+                    bar.update(min(int(elapsed), bar.total) - bar.n)
+                time.sleep(0.1)
+        finally:
+            bar.close()
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        errors = proc.stderr.read().decode(errors="replace").strip() if proc.stderr else ""
+        if proc.returncode != 0 or not dst.exists():
+            last = errors.splitlines()[-1] if errors else f"exit status {proc.returncode}"
+            raise InputError(f"CoACD failed on the mesh: {last}")
+        with np.load(dst) as npz:
+            return [npz[k] for k in sorted(npz.files)]
 
 
-def _slice(mesh: Any, levels: list[float]) -> tuple[list[Prism], list[tuple[float, float]]]:
-    """The prisms of each layer between consecutive ``levels`` (see :func:`_levels`), and the layers."""
-    pieces: list[Prism] = []
-    layers = []
-    for z0, z1 in itertools.pairwise(levels):
-        region = _section(mesh, (z0 + z1) / 2)
-        polys = [region] if region.geom_type == "Polygon" else list(getattr(region, "geoms", []))
-        q0, q1 = float(g2.quantize(np.array(z0))), float(g2.quantize(np.array(z1)))
-        added = False
-        for poly in polys:
-            if poly.is_empty or poly.area < 1e-9:
-                continue
-            poly = shapely.simplify(poly, 1e-6)  # collinear points of tessellated arcs
-            outer = g2.ccw(g2.quantize(np.asarray(poly.exterior.coords)[:-1]))
-            holes = [g2.quantize(np.asarray(h.coords)[:-1])[::-1] for h in poly.interiors]
-            pieces += extrude(outer, holes or None, q0, q1)
-            added = True
-        if added:
-            layers.append((q0, q1))
-    return pieces, layers
+# --- the cache ------------------------------------------------------------------------------------
 
 
-__all__ = ["TriMesh", "load_mesh_part"]
+def cache_root(cache_dir: Path | str | None = None) -> Path:
+    """Where decompositions are cached: ``cache_dir``, else ``$ASMGRASP_CACHE``, else ``~/.cache/asmgrasp``."""
+    if cache_dir is not None:
+        return Path(cache_dir)
+    if os.environ.get("ASMGRASP_CACHE"):
+        return Path(os.environ["ASMGRASP_CACHE"])
+    try:
+        return Path.home() / ".cache" / "asmgrasp"
+    except RuntimeError:  # no home directory (a container user without a passwd entry)
+        return Path(tempfile.gettempdir()) / "asmgrasp-cache"
+
+
+def _cache_key(data: bytes, suffix: str, settings: MeshSettings, name: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        release = version("asmgrasp")
+    except PackageNotFoundError:
+        release = "unknown"
+    digest = hashlib.sha256(data)
+    recipe = {"settings": asdict(settings), "suffix": suffix, "name": name, "format": CACHE_FORMAT, "version": release}
+    digest.update(json.dumps(recipe, sort_keys=True, default=str).encode())
+    return digest.hexdigest()
+
+
+def _cached_part(key: str, cache_dir: Path | str | None) -> tuple[Part, list[str]] | None:
+    path = cache_root(cache_dir) / "parts" / f"{key}.npz"
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path) as npz:
+            data = json.loads(bytes(npz["part"]).decode("utf-8"))
+            report = list(json.loads(bytes(npz["report"]).decode("utf-8")))
+            mesh = TriMesh(np.asarray(npz["vertices"], dtype=np.float64), np.asarray(npz["faces"], dtype=np.int64))
+        part = Part.from_json(data, mesh)
+    except Exception:  # a damaged entry: build the part again (and rewrite it)
+        return None
+    return part, [*report, f"from the cache {path}"]
+
+
+def _store_part(key: str, part: Part, report: list[str], cache_dir: Path | str | None) -> None:
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        part=np.frombuffer(json.dumps(part.to_json()).encode("utf-8"), dtype=np.uint8),
+        report=np.frombuffer(json.dumps(report).encode("utf-8"), dtype=np.uint8),
+        vertices=part.mesh.vertices,
+        faces=part.mesh.faces,
+    )
+    path = cache_root(cache_dir) / "parts" / f"{key}.npz"
+    with contextlib.suppress(OSError):  # a read-only cache only costs time
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, buf.getvalue())
+
+
+__all__ = [
+    "MeshSettings",
+    "TriMesh",
+    "auto_frame",
+    "clear_bore",
+    "load_mesh_part",
+    "mesh_heights",
+    "piece_triangles",
+    "triangle_heights",
+]
