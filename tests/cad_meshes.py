@@ -5,6 +5,10 @@ hex nut (sloped faces, a bore), a spur gear with a hub and a bore (2.5D, stacked
 sheet-metal bracket with holes and rounded corners (2.5D), a bent sheet-metal angle with a bend
 radius (curved faces: not 2.5D), and a peg with a chamfered top (a shape for the slots). Each is
 written as STL (unindexed triangles, as CAD exports do) with its bottom face at z = 0.
+
+For the closed-loop benchmark (``benchmarks/cad_closed_loop.py``) also: a spur gear chamfered at both
+faces (sloped tips; :func:`fine_gear` is one of ~50,000 faces), a plate with a through hole that may
+sit off its centre (a gear for the peg board) and a rectangular peg with a chamfered top (a shape).
 """
 
 from __future__ import annotations
@@ -121,3 +125,102 @@ def chamfered_peg(path: Path, diameter: float = 20.0, height: float = 30.0, cham
     cone = trimesh.creation.cone(radius=big, height=big, sections=128)
     cone.apply_translation([0.0, 0.0, height + diameter / 2 - chamfer - big])
     return _write(body.intersection(cone), path)
+
+
+# --- more industrial parts, for the closed-loop benchmark (benchmarks/cad_closed_loop.py) -------
+
+
+def _gear_outline(teeth: int, module: float, flank_points: int) -> Any:
+    """A spur gear's tooth ring outline (20 degree involute flanks, ``flank_points`` points per
+    flank, root radius 1.25 modules below the pitch circle), as a shapely polygon about the origin."""
+    rp, ra, rf = teeth * module / 2, teeth * module / 2 + module, teeth * module / 2 - 1.25 * module
+    rb = rp * math.cos(math.radians(20.0))
+
+    def involute(r: float) -> float:
+        a = math.sqrt(max(r * r - rb * rb, 0.0)) / rb
+        return a - math.atan(a)
+
+    half = math.pi / (2 * teeth) + involute(rp)
+    outline = []
+    for k in range(teeth):
+        c = 2 * math.pi * k / teeth
+        flank = [(r, half - involute(r)) for r in np.linspace(max(rb, rf), ra, flank_points)]
+        for r, a in [(rf, half + 0.25 * math.pi / teeth), *flank]:
+            outline.append((r * math.cos(c - a), r * math.sin(c - a)))
+        for r, a in [*flank[::-1], (rf, half + 0.25 * math.pi / teeth)]:
+            outline.append((r * math.cos(c + a), r * math.sin(c + a)))
+    return shapely.Polygon(outline).buffer(0)
+
+
+def chamfered_gear(
+    path: Path,
+    teeth: int = 24,
+    module: float = 2.0,
+    width: float = 8.0,
+    bore: float = 8.0,
+    chamfer: float = 0.6,
+    sections: int = 6,
+) -> Path:
+    """A plain spur gear (no hub: a tooth ring of pitch diameter teeth x module with involute
+    flanks) whose teeth are chamfered at 45 degrees at both faces: the ring is intersected with two
+    cones that meet the top and bottom faces in a circle ``chamfer`` mm inside the tip circle, so the
+    tips' faces slope (not 2.5D). A through bore of ``bore`` mm. ``sections`` sets the tessellation:
+    points per involute flank; the bore gets 8 x ``sections`` sides (at least 32) and the cones
+    ``teeth`` x 4 x ``sections`` (at least 128). Insertion frame: on the bore's axis on the bottom face,
+    (0, 0, 0) in the file."""
+    ra = teeth * module / 2 + module
+    ring = _gear_outline(teeth, module, max(2, sections))
+    hole = shapely.Point(0, 0).buffer(bore / 2, max(8, 2 * sections))  # quad_segs per quarter: 8 x sections sides
+    gear = _extrude(ring.difference(hole), width)
+    big = width + ra + 5.0  # the cones' base radius (45 degrees: as tall as wide)
+    n = max(128, teeth * 4 * sections)
+    top = trimesh.creation.cone(radius=big, height=big, sections=n)  # r(z) = apex - z, apex at width + ra - chamfer
+    top.apply_translation([0.0, 0.0, width + ra - chamfer - big])
+    bottom = trimesh.creation.cone(radius=big, height=big, sections=n)
+    bottom.apply_transform(trimesh.transformations.rotation_matrix(math.pi, [1, 0, 0]))  # apex down at -big
+    bottom.apply_translation([0.0, 0.0, big - (ra - chamfer)])  # apex at -(ra - chamfer): r(0) = ra - chamfer
+    return _write(gear.intersection(top).intersection(bottom), path)
+
+
+#: The tessellation of :func:`fine_gear` (points per flank), chosen for ~50,000 faces (49,968).
+FINE_SECTIONS = 75
+
+
+def fine_gear(path: Path) -> Path:
+    """A finely tessellated chamfered spur gear as a CAD export at high resolution: 29 teeth of
+    module 2 (62 mm tip diameter), 10 mm wide, a 12 mm bore, 0.8 mm chamfers; 49,968 faces (about
+    10 s to build). Insertion frame: on the bore's axis on the bottom face, (0, 0, 0) in the file."""
+    return chamfered_gear(path, teeth=29, module=2.0, width=10.0, bore=12.0, chamfer=0.8, sections=FINE_SECTIONS)
+
+
+def plate_with_hole(
+    path: Path,
+    size: tuple[float, float] = (40.0, 30.0),
+    thickness: float = 5.0,
+    hole: float = 10.0,
+    hole_at: tuple[float, float] = (0.0, 0.0),
+) -> Path:
+    """A rectangular plate (a washer plate, a flange) with a round through hole, a gear-family part
+    for the peg board (the hole is its bore; 2.5D). The plate is centred on the origin; the hole's
+    centre is at ``hole_at`` (mm), so it may be off the bounding box's centre. Insertion frame: on the
+    hole's axis on the bottom face, (hole_at[0], hole_at[1], 0) in the file."""
+    sx, sy = size
+    plate = shapely.box(-sx / 2, -sy / 2, sx / 2, sy / 2).difference(shapely.Point(*hole_at).buffer(hole / 2, 16))
+    return _write(_extrude(plate, thickness), path)
+
+
+def rect_peg(path: Path, size: tuple[float, float] = (16.0, 10.0), height: float = 25.0, chamfer: float = 1.0) -> Path:
+    """A rectangular peg (a key, a locating block) standing on its end, its four top edges chamfered
+    at 45 degrees by ``chamfer`` mm (sloped faces: not 2.5D): a shape for the slots. Centred on the
+    origin, bottom at z = 0. Insertion frame: its centre of mass, (0, 0, ~height / 2) in the file
+    (``trimesh.load(path).center_mass``)."""
+    sx, sy = size
+    body = trimesh.creation.box([sx, sy, height])
+    body.apply_translation([0.0, 0.0, height / 2])
+    c = chamfer
+    corners = [(x, y) for x in (-1, 1) for y in (-1, 1)]
+    points = [(x * sx / 2, y * sy / 2, 0.0) for x, y in corners]
+    points += [(x * sx / 2, y * sy / 2, height - c) for x, y in corners]
+    points += [(x * (sx / 2 - c), y * (sy / 2 - c), height) for x, y in corners]
+    cap = trimesh.convex.convex_hull(np.array(points))  # the chamfered box as a hull
+    return _write(body.intersection(cap), path)

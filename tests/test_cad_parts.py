@@ -28,36 +28,41 @@ def _own_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("ASMGRASP_CACHE", str(tmp_path / "cache"))  # never the user's ~/.cache
 
 
-def test_a_chamfered_nut_keeps_its_bore_where_coacd_would_bridge_it(tmp_path: Path) -> None:
-    """Sloped chamfers make the nut not 2.5D, so auto tries CoACD too; its hulls bridge the bore's
-    facets by ~1 mm, which would stop the nut pegs short that the real nut takes: slices are chosen."""
+def test_a_chamfered_nut_is_few_faithful_pieces_that_keep_its_bore(tmp_path: Path) -> None:
+    """Sloped chamfers: lofted hulls in the chamfer layers, prisms between; the 64-gon bore simplified
+    outwards (never narrower); slices close enough that auto never starts CoACD."""
     path = cad_meshes.hex_nut(tmp_path / "nut.stl")
     part, report = load_mesh_part(path, "gear", (0, 0, 0), units="mm")
     assert part.params["decomposition"] == "slice" and part.name == "nut"  # a user's part keeps its file's name
-    assert any(r.startswith("not chosen: coacd (narrows the bore") for r in report), report
+    assert not any("CoACD" in r for r in report), report
+    assert len(part.pieces) <= 150 and part.params["height_error"]["slice"][0] <= 1e-4
+    assert {type(p) for p in part.pieces} == {Prism, Hull}  # hulls where the chamfers slope
     # layers: the lower chamfer, the straight middle in one piece (vertical faces only), the upper chamfer
     assert [round(b - a, 4) for a, b in part.params["layers"]] == [0.0014, 0.0072, 0.0014]
     assert part.params["bore"] == pytest.approx(0.013, abs=0.0001)  # a 64-gon inscribed in 13 mm
-    assert clear_bore(list(part.pieces), np.zeros(2)) == pytest.approx(part.params["bore"], abs=1e-6)
+    clear = clear_bore(list(part.pieces), np.zeros(2))
+    assert part.params["bore"] - 1e-6 <= clear <= part.params["bore"] + 1e-4
     sim = InsertionSimulator(part)
     assert [t.info["diameter"] for t, _ in sim.targets][-1] == pytest.approx(part.params["bore"] - 0.0003)
     slices = [sim.insert(Grasp(0, 0, 0, a), "true", 1, "default").best for a in (0.0, -math.pi / 2)]
     assert slices == [6, 6]
-    # forced, CoACD's hulls really do stop it: the bridge is physics, not just a number
+    # forced, CoACD's hulls bridge the bore's facets and really do stop it: the bridge is physics
     hulls, report = load_mesh_part(path, "gear", (0, 0, 0), units="mm", decompose="coacd")
     assert all(isinstance(p, Hull) for p in hulls.pieces) and len(hulls.pieces) < 30
-    assert any("from the cache" in r for r in report)  # auto already decomposed this mesh with these settings
+    assert any(r.startswith("chosen: coacd (narrows the bore") for r in report)
     assert clear_bore(list(hulls.pieces), np.zeros(2)) < part.params["bore"] - 0.0005
     coacd = [InsertionSimulator(hulls).insert(Grasp(0, 0, 0, a), "true", 1, "default").best for a in (0.0, -math.pi / 2)]
     assert max(coacd) is not None and max(coacd) < 6, coacd
 
 
-def test_a_spur_gear_with_a_hub_is_sliced_exactly_and_reaches_peg_6(tmp_path: Path) -> None:
+def test_a_spur_gear_with_a_hub_is_few_pieces_and_reaches_peg_6(tmp_path: Path) -> None:
     part, report = load_mesh_part(cad_meshes.spur_gear(tmp_path / "gear.stl"), "gear", (0, 0, 0), units="mm")
     assert not any("CoACD" in r for r in report)  # 2.5D: no need to try it
-    assert any(r.startswith("chosen: slice (2.5D: exact)") for r in report)
-    assert part.params["volume_error"] < 1e-6 and part.params["height_error"]["slice"][0] < 1e-7
+    assert any(r.startswith("chosen: slice (2.5D") for r in report)
+    assert len(part.pieces) <= 150 and all(isinstance(p, Prism) for p in part.pieces)  # 313 without the simplification
+    assert part.params["volume_error"] < 0.005 and part.params["height_error"]["slice"][0] < 5e-5
     assert part.params["bore"] == pytest.approx(0.008, abs=0.0001)
+    assert clear_bore(list(part.pieces), np.zeros(2)) >= part.params["bore"] - 1e-6
     assert len(part.params["layers"]) == 2 and part.size[2] == pytest.approx(0.013)  # the ring, then the hub
     depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(Pose.planar(0, 0, 0), np.zeros(2))
     n = depth.shape[0]
@@ -69,7 +74,7 @@ def test_a_spur_gear_with_a_hub_is_sliced_exactly_and_reaches_peg_6(tmp_path: Pa
 def test_a_flat_sheet_metal_bracket_goes_into_the_corner(tmp_path: Path) -> None:
     """Rounded corners and two holes; held by its long leg, away from the fixture's walls."""
     part, _ = load_mesh_part(cad_meshes.flat_bracket(tmp_path / "flat.stl"), "bracket", CORNER, units="mm")
-    assert part.params["decomposition"] == "slice" and part.params["volume_error"] < 1e-6
+    assert part.params["decomposition"] == "slice" and part.params["volume_error"] < 0.005 and len(part.pieces) < 100
     r = InsertionSimulator(part).insert(Grasp(0.015, -0.0125, 0.0, -math.pi / 2), "true", 1, "default")
     assert r.lifted and r.inserted and r.error is not None and r.error < 0.001
 
@@ -108,13 +113,10 @@ def test_a_bent_angle_as_hulls_renders_simulates_and_round_trips(tmp_path: Path)
     back = load_part(write_part(part, tmp_path / "parts"))
     assert [type(p) for p in back.pieces] == [Hull] * len(part.pieces)
     assert back.volume == pytest.approx(part.volume, rel=1e-6)
-    # auto compares both and says so: the slices are a little closer to the mesh (0.03 against 0.06 mm
-    # mean height error, both far below a pixel), the hulls are 7 pieces against 44: the hulls win
+    # auto: the bend's lofted layers are within 0.05 mm of the mesh from above, so CoACD is not tried
     auto, report = load_mesh_part(tmp_path / "bent.stl", "bracket", CORNER, units="mm")
-    assert sum(r.startswith(("chosen:", "not chosen:")) for r in report) == 2
-    slice_error, hull_error = auto.params["height_error"]["slice"][0], auto.params["height_error"]["coacd"][0]
-    assert slice_error < hull_error < slice_error + 5e-5
-    assert auto.params["decomposition"] == "coacd" and not any(isinstance(p, Prism) for p in auto.pieces)
+    assert auto.params["decomposition"] == "slice" and not any("CoACD" in r for r in report)
+    assert auto.params["height_error"]["slice"][0] < 5e-5 and any(isinstance(p, Hull) for p in auto.pieces)
 
 
 def test_a_chamfered_peg_is_one_hull_and_goes_into_slot_4(tmp_path: Path) -> None:
@@ -132,11 +134,15 @@ def test_a_damaged_cache_entry_is_decomposed_again(tmp_path: Path) -> None:
     first, _ = load_mesh_part(path, "shape", (0, 0, 15), units="mm", decompose="coacd")
     (entry,) = (tmp_path / "cache" / "coacd").glob("*.npz")
     entry.write_bytes(entry.read_bytes()[:40])  # a truncated zip
+    for made in (tmp_path / "cache" / "parts").glob("*.npz"):
+        made.unlink()  # the whole part is cached too: without it, the hulls are read again
     again, report = load_mesh_part(path, "shape", (0, 0, 15), units="mm", decompose="coacd")
     assert any("the cached entry was damaged: decomposed again" in r for r in report), report
     assert [p.points.tolist() for p in again.pieces] == [p.points.tolist() for p in first.pieces]  # CoACD's seed is fixed
+    for made in (tmp_path / "cache" / "parts").glob("*.npz"):
+        made.unlink()
     _, report = load_mesh_part(path, "shape", (0, 0, 15), units="mm", decompose="coacd")
-    assert any("from the cache" in r for r in report)  # and rewritten
+    assert any("CoACD" in r and "from the cache" in r for r in report)  # and rewritten
 
 
 def test_slices_follow_a_curved_side_whatever_its_size(tmp_path: Path) -> None:

@@ -67,14 +67,14 @@ def test_variants_differ_only_where_they_should() -> None:
 
 def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
     cfg = EvalConfig("shape", parts=1, trials=2, seed=4, candidates=60, oracle_candidates=6, bootstrap=50)
-    rows = evaluate_part((cfg, None, 0))
+    rows = evaluate_part((cfg, None, 0, None))
     for t in range(2):
         trial = [r for r in rows if r["trial"] == t]
         assert {r["variant"] for r in trial} == {*available_variants(load_models()), "oracle_model", "oracle"}
         assert len({r["seed"] for r in trial}) == 1  # the same pose and noise draws for every variant
         rnd, orc = next(r for r in trial if r["variant"] == "random"), next(r for r in trial if r["variant"] == "oracle")
         assert (not orc["lifted"], orc["measure"]) <= (not rnd["lifted"], rnd["measure"])
-    again = evaluate_part((cfg, None, 0))
+    again = evaluate_part((cfg, None, 0, None))
     assert json.dumps(rows, default=str) == json.dumps(again, default=str)  # reproducible
     # the honest oracle's estimate is the displacement of its grasp under an independent draw, not
     # the executed draw's (which the other oracle uses)
@@ -164,7 +164,7 @@ def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() ->
     b = pose.apply(centre + moved.as_array()[:3])
     assert np.allclose(a, b, atol=1e-9)
     cfg = EvalConfig("gear", parts=1, trials=1, seed=2, candidates=40, oracle_candidates=3, bootstrap=20, pose_error=True)
-    rows = evaluate_part((cfg, None, 0))
+    rows = evaluate_part((cfg, None, 0, None))
     assert {r["variant"] for r in rows} == {*available_variants(load_models()), "oracle_model", "oracle"}
 
 

@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="asmgrasp", description="Robust, precise, task-oriented grasps for assembly.")
     parser.add_argument("--version", action="version", version=f"asmgrasp {__version__}")
     stages = parser.add_subparsers(
-        dest="stage", required=True, metavar="{parts,fixtures,sim,collect,data,train,plan,evaluate,demo}"
+        dest="stage", required=True, metavar="{parts,fixtures,sim,collect,data,train,plan,evaluate,reproduce,export,serve,demo}"
     )
 
     parts = stages.add_parser("parts", help="generate and show procedural parts").add_subparsers(dest="cmd", required=True)
@@ -58,6 +58,14 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--out", required=True, help="output directory")
     gen.add_argument("--config", help="TOML file overriding the family's generation ranges")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
+    imp = parts.add_parser(
+        "import",
+        help="make a part of a CAD mesh once (repaired, framed, decomposed): JSON, STL and MJCF files like generated ones",
+    )
+    imp.add_argument("mesh", help="the CAD mesh (.stl, .obj, .ply) lying on its bottom face")
+    imp.add_argument("--family", required=True, help="bracket, gear or shape (the task it is for)")
+    _mesh_arguments(imp, prefix="")
+    imp.add_argument("--out", required=True, help="the parts directory to write into")
     show = parts.add_parser("show", help="draw a contact sheet of the parts in a directory")
     show.add_argument("dir", help="directory of part files")
     show.add_argument("--out", required=True, help="PNG file to write")
@@ -176,8 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev = stages.add_parser("evaluate", help="the paper's evaluation on novel parts, every planner variant paired")
     ev.add_argument("--models", help="a models directory (default: the shipped models)")
     ev.add_argument("--family", required=True, help="bracket, gear or shape")
-    ev.add_argument("--parts", type=_int, default=500)
-    ev.add_argument("--trials", type=_int, default=200)
+    ev.add_argument("--parts", type=_int, default=500, help="novel parts generated for the evaluation (default 500)")
+    ev.add_argument("--parts-dir", help="evaluate on the parts of --family in this directory instead (e.g. parts import's)")
+    ev.add_argument("--trials", type=_int, default=200, help="placements per part (default 200)")
     ev.add_argument("--seed", type=_int, default=0)
     ev.add_argument("--candidates", type=_int, default=1000)
     ev.add_argument("--oracle-candidates", type=_int, default=50)
@@ -220,6 +229,20 @@ def _parts_generate(args: argparse.Namespace) -> None:
     cfg = family_config(args.family, args.config)
     summary = generate_to_dir(args.family, args.count, args.seed, args.out, start=args.start, config=cfg, progress=not args.quiet)
     print(summary.line())
+
+
+def _parts_import(args: argparse.Namespace) -> None:
+    from asmgrasp.parts.batch import ensure_writable_dir
+    from asmgrasp.parts.part import write_part
+
+    out = ensure_writable_dir(args.out)
+    part = _load_mesh(args, args.mesh)
+    path = write_part(part, out)
+    f = part.insertion_frame
+    print(
+        f"{part.name}: a {part.family} of {len(part.pieces)} convex pieces ({part.params['decomposition']}), insertion frame "
+        f"{', '.join(f'{1e3 * v:.3f}' for v in f.position)} mm, yaw {f.yaw:.4f} rad (part frame) -> {path} (and .stl, .xml)"
+    )
 
 
 def _parts_show(args: argparse.Namespace) -> None:
@@ -395,42 +418,63 @@ def _sim_grasp(args: argparse.Namespace) -> None:
     )
 
 
-def _mesh_arguments(cmd: argparse.ArgumentParser) -> None:
-    """The options of a user's mesh, shared by ``sim insert --mesh`` and ``plan --mesh``."""
-    cmd.add_argument("--insertion-frame", help="with --mesh: X,Y,Z[,YAW] in the mesh's coordinates and units")
-    cmd.add_argument("--units", default="m", help="with --mesh: the mesh's units, m or mm (default m)")
-    cmd.add_argument("--bore", type=float, help="with --mesh, a gear: its bore diameter in mm (default: measured)")
+def _mesh_arguments(cmd: argparse.ArgumentParser, prefix: str = "with --mesh: ") -> None:
+    """The options of a user's mesh, shared by ``sim insert --mesh``, ``plan --mesh`` and ``parts import``."""
+    cmd.add_argument(
+        "--insertion-frame",
+        default="auto",
+        help=f"{prefix}X,Y,Z[,YAW] in the mesh's coordinates and units, or auto (default: a gear's bore axis, a "
+        "bracket's 90 degree corner, a shape's centre of mass; printed)",
+    )
+    cmd.add_argument("--units", default="m", help=f"{prefix}the mesh's units, m or mm (default m)")
+    cmd.add_argument("--bore", type=float, help=f"{prefix}a gear's bore diameter in mm (default: measured)")
     cmd.add_argument(
         "--decompose",
         default="auto",
-        help="with --mesh: slice (exact for 2.5D parts), coacd (CoACD's convex hulls) or auto (default: slice when "
-        "exact, else the one closer to the mesh seen from above)",
+        help=f"{prefix}slice (layers of convex pieces), coacd (CoACD's convex hulls) or auto (default: slices, and "
+        "CoACD too where they are more than 0.05 mm off the mesh seen from above)",
     )
-    cmd.add_argument("--concavity", type=float, default=0.05, help="with --decompose coacd|auto: CoACD's threshold (0.05)")
+    cmd.add_argument("--concavity", type=float, default=0.05, help=f"{prefix}CoACD's threshold (default 0.05)")
+    cmd.add_argument(
+        "--tolerance", type=float, default=0.05, help=f"{prefix}how far (mm) simplified cross-sections may stray (default 0.05)"
+    )
+    cmd.add_argument("--coacd-budget", type=float, default=60.0, help=f"{prefix}seconds CoACD may take (default 60)")
 
 
-def _load_mesh(args: argparse.Namespace) -> Part:
-    """The part of ``--mesh``; what was repaired and how it was decomposed goes to stderr."""
-    from asmgrasp.errors import InputError
+def _load_mesh(args: argparse.Namespace, mesh: str | None = None) -> Part:
+    """The part of ``--mesh``; what was repaired, its frame and how it was decomposed go to stderr."""
     from asmgrasp.parts.cad import load_mesh_part
 
-    if not args.insertion_frame:
-        raise InputError("--mesh needs --insertion-frame X,Y,Z[,YAW]")
+    path = mesh or args.mesh
     bore = None if args.bore is None else args.bore * 1e-3
-    frame = _floats("--insertion-frame", args.insertion_frame, (3, 4))
+    frame: tuple[float, ...] | str = "auto"
+    if args.insertion_frame.strip() != "auto":
+        frame = _floats("--insertion-frame", args.insertion_frame, (3, 4), "or auto")
     part, repairs = load_mesh_part(
-        args.mesh, args.family, frame, args.units, bore=bore, decompose=args.decompose, concavity=args.concavity
+        path,
+        args.family,
+        frame,
+        args.units,
+        bore=bore,
+        decompose=args.decompose,
+        concavity=args.concavity,
+        tolerance=args.tolerance * 1e-3,
+        coacd_budget=args.coacd_budget,
+        progress=True,
     )
-    print(f"{args.mesh}: " + "; ".join(repairs), file=sys.stderr)
+    print(f"{path}: " + "; ".join(repairs), file=sys.stderr)
     return part
 
 
-def _floats(flag: str, text: str, counts: tuple[int, ...]) -> tuple[float, ...]:
+def _floats(flag: str, text: str, counts: tuple[int, ...], alternative: str = "") -> tuple[float, ...]:
     from asmgrasp.errors import InputError
 
     values = _numbers(text, counts)
     if values is None:
-        raise InputError(f"{flag} must be {' or '.join(str(c) for c in counts)} finite comma-separated numbers, got {text!r}")
+        what = f"{' or '.join(str(c) for c in counts)} finite comma-separated numbers" + (
+            f" {alternative}" if alternative else ""
+        )
+        raise InputError(f"{flag} must be {what}, got {text!r}")
     return values
 
 
@@ -459,7 +503,7 @@ def _sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
     if getattr(args, "mesh", None):
         if not args.family:
-            raise InputError("--mesh needs --family and --insertion-frame X,Y,Z[,YAW]")
+            raise InputError("--mesh needs --family (bracket, gear or shape)")
         part = _load_mesh(args)
     else:
         part = load_part(args.part)
@@ -612,7 +656,14 @@ def _evaluate(args: argparse.Namespace) -> None:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     cfg = EvalConfig(
-        args.family, args.parts, args.trials, args.seed, args.candidates, args.oracle_candidates, pose_error=args.pose_error
+        args.family,
+        args.parts,
+        args.trials,
+        args.seed,
+        args.candidates,
+        args.oracle_candidates,
+        pose_error=args.pose_error,
+        parts_dir=args.parts_dir,
     )
     m = evaluate(cfg, args.models, Path(args.out), args.workers or 0, not args.no_progress)
     task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[args.family]
@@ -674,6 +725,7 @@ def _train(args: argparse.Namespace) -> None:
 _COMMANDS = {
     ("parts", "generate"): _parts_generate,
     ("parts", "show"): _parts_show,
+    ("parts", "import"): _parts_import,
     ("fixtures", "generate"): _fixtures_generate,
     ("fixtures", "show"): _fixtures_show,
     ("sim", "grasp"): _sim_grasp,
@@ -700,8 +752,41 @@ _KEPT = {
 }
 
 
+def _value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """Every option string, in every subcommand, that takes a value."""
+    out: set[str] = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                out |= _value_options(sub)
+        elif action.option_strings and action.nargs != 0:
+            out |= set(action.option_strings)
+    return out
+
+
+def _negative_values(argv: list[str], parser: argparse.ArgumentParser) -> list[str]:
+    """``--flag -0.03,0,0.005`` as ``--flag=-0.03,0,0.005``: argparse takes a value that starts with
+    a minus sign for an option unless it is one plain number."""
+    import re
+
+    options = _value_options(parser)
+    out: list[str] = []
+    skip = False
+    for k, token in enumerate(argv):
+        if skip:
+            skip = False
+            continue
+        if token in options and k + 1 < len(argv) and re.match(r"^-\.?\d", argv[k + 1]):
+            out.append(f"{token}={argv[k + 1]}")
+            skip = True
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(_negative_values(list(sys.argv[1:] if argv is None else argv), parser))
     _SIGTERM_SEEN[0] = False
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:

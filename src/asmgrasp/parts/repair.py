@@ -105,7 +105,11 @@ def repair(mesh: Any, source: str) -> tuple[Any, RepairReport]:
     if len(mesh.vertices) < v0:
         rep.notes.append(f"merged {v0 - len(mesh.vertices)} duplicate vertices")
     f0 = len(mesh.faces)
-    mesh.update_faces(mesh.nondegenerate_faces())
+    faces = np.asarray(mesh.faces)
+    distinct = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    mesh.update_faces(distinct)
+    if not mesh.is_watertight:  # slivers of a closed mesh are harmless; of an open one, what MeshFix cannot mend
+        mesh.update_faces(mesh.nondegenerate_faces(height=1e-10))
     mesh.update_faces(mesh.unique_faces())
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) < f0:
@@ -169,7 +173,8 @@ def repair(mesh: Any, source: str) -> tuple[Any, RepairReport]:
         )
     if rep.open_edges_before:
         rep.notes.append(
-            f"closing it changed the volume by {100 * rep.volume_change:.3f}% and made up {100 * rep.area_added:.3f}% of the surface"
+            f"closing it changed the volume by {100 * rep.volume_change:.3f}% "
+            f"and made up {100 * rep.area_added:.3f}% of the surface"
         )
     return mesh, rep
 

@@ -49,6 +49,7 @@ class EvalConfig:
     noise: str = "default"
     bootstrap: int = 1000
     pose_error: bool = False  # the paper's real-robot pipeline: plan on a pose estimate within 5 mm / 5 deg
+    parts_dir: str | None = None  # evaluate on the family's parts in this directory (a user's) instead of generated ones
 
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:
@@ -59,6 +60,19 @@ class EvalConfig:
                 raise InputError(f"--{key.replace('_', '-')} must be a positive integer, got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < EVAL_SEED_BASE:
             raise InputError(f"--seed must be an integer in [0, 2^62), got {self.seed!r}")
+
+
+def part_files(cfg: EvalConfig) -> list[Path]:
+    """The part files of ``cfg.family`` in ``cfg.parts_dir``, sorted by name."""
+    from asmgrasp.parts.part import load_part
+
+    root = Path(cfg.parts_dir or "")
+    if not root.is_dir():
+        raise InputError(f"--parts-dir {str(root)!r} is not a directory")
+    files = [f for f in sorted(root.glob("*.json")) if load_part(f).family == cfg.family]
+    if not files:
+        raise InputError(f"--parts-dir {str(root)!r} holds no {cfg.family} part files (*.json)")
+    return files
 
 
 def trial_seed(cfg: EvalConfig, part: int, trial: int) -> int:
@@ -106,17 +120,18 @@ def available_variants(models: Any) -> list[str]:
     return [v for v in PLANNED if v != "confident" or models.gdn.config.uncertainty]
 
 
-def evaluate_part(args: tuple[EvalConfig, str | None, int]) -> list[dict[str, Any]]:
-    """Every trial of eval part ``index``, every variant; rows of outcomes."""
+def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[dict[str, Any]]:
+    """Every trial of eval part ``index`` (generated, or the part file given), every variant; rows of outcomes."""
     import torch
 
     from asmgrasp.parts import FAMILIES as PART_FAMILIES
     from asmgrasp.parts import generate_part
+    from asmgrasp.parts.part import load_part
     from asmgrasp.sim.insert import InsertionSimulator
 
-    cfg, models_dir, index = args
+    cfg, models_dir, index, source = args
     torch.set_num_threads(1)
-    part = generate_part(PART_FAMILIES[cfg.family], EVAL_SEED_BASE + cfg.seed, index)
+    part = load_part(source) if source else generate_part(PART_FAMILIES[cfg.family], EVAL_SEED_BASE + cfg.seed, index)
     planner = Planner(load_models(models_dir), part, PlanConfig(candidates=cfg.candidates))
     sim = InsertionSimulator(part)
     planned = available_variants(planner.models)
@@ -305,7 +320,12 @@ def evaluate(cfg: EvalConfig, models_dir: str | None, out: Path, workers: int = 
 
     load_models(models_dir)  # a clear error before any work
     workers = workers or os.cpu_count() or 1
-    jobs = [(cfg, models_dir, i) for i in range(cfg.parts)]
+    if cfg.parts_dir:
+        jobs: list[tuple[EvalConfig, str | None, int, str | None]] = [
+            (cfg, models_dir, i, str(f)) for i, f in enumerate(part_files(cfg))
+        ]
+    else:
+        jobs = [(cfg, models_dir, i, None) for i in range(cfg.parts)]
     rows: list[dict[str, Any]] = []
     bar = tqdm(total=len(jobs), unit="part", disable=not progress)
     if workers == 1:

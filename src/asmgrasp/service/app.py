@@ -4,6 +4,7 @@
   metres per ``units``) and keeps it in memory under its SHA-256 (the id); nothing from a request
   names a file: uploads are written to a temporary file the server names, read, and removed.
 * ``POST /plan`` (JSON: ``mesh_id``, ``family``, ``insertion_frame`` [x, y, z(, yaw)] in the mesh's
+  units (left out: found as ``--insertion-frame auto`` finds it; the answer says which frame),
   units, ``pose`` [x, y, yaw] in m and rad, ``units``, ``candidates``, ``decompose`` auto | slice |
   coacd, a gear's ``bore_mm``): the plan, the predicted
   displacement, the scores, and the compensated insertion target: the insertion frame's pose in
@@ -45,7 +46,7 @@ SUFFIXES = (".stl", ".obj", ".ply")
 class PlanRequest(BaseModel):
     mesh_id: str = Field(pattern=r"^[0-9a-f]{64}$")
     family: Literal["bracket", "gear", "shape"]
-    insertion_frame: list[Finite] = Field(min_length=3, max_length=4)
+    insertion_frame: Annotated[list[Finite], Field(min_length=3, max_length=4)] | None = None  # None: found (auto)
     pose: list[Finite] = Field(default=[0.0, 0.0, 0.0], min_length=3, max_length=3)
     units: Literal["m", "mm"] = "m"
     candidates: int = Field(default=1000, ge=1, le=5000)
@@ -108,11 +109,12 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
         from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
         from asmgrasp.types import Pose
 
-        key = (hashlib.sha256(data).hexdigest(), req.family, tuple(req.insertion_frame), req.units, req.decompose, req.bore_mm)
+        frame: tuple[float, ...] | str = "auto" if req.insertion_frame is None else tuple(req.insertion_frame)
+        key = (hashlib.sha256(data).hexdigest(), req.family, frame, req.units, req.decompose, req.bore_mm)
         with lock:
             part = parts.get(key)
         if part is None:
-            part = _part_from(data, suffix, req.family, req.insertion_frame, req.units, req.decompose, req.bore_mm)
+            part = _part_from(data, suffix, req.family, frame, req.units, req.decompose, req.bore_mm)
             with lock:
                 if len(parts) >= max_meshes:
                     parts.pop(next(iter(parts)))
@@ -121,7 +123,17 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
         planner = Planner(models, part, PlanConfig(candidates=req.candidates))
         plan = planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
-        return {**plan.to_json(), "insertion_target": _insertion_target(part, plan, req.pose[2])}
+        chosen = part.insertion_frame
+        return {
+            **plan.to_json(),
+            "insertion_target": _insertion_target(part, plan, req.pose[2]),
+            "insertion_frame": {
+                "position": list(chosen.position),
+                "yaw": chosen.yaw,
+                "source": part.params.get("insertion_frame_source", "given"),
+                "frame": "part frame (m, rad): bottom face at z = 0, bounding-box centre on the z axis",
+            },
+        }
 
     @app.get("/health")
     def health() -> dict[str, Any]:
@@ -150,7 +162,7 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
     def plan_upload(
         file: UploadFile = File(...),  # noqa: B008
         family: Literal["bracket", "gear", "shape"] = Form(...),
-        insertion_frame: str = Form(...),
+        insertion_frame: str = Form("auto"),
         pose: str = Form("0,0,0"),
         units: Literal["m", "mm"] = Form("m"),
         candidates: int = Form(1000),
@@ -159,10 +171,12 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
     ) -> dict[str, Any]:
         data, suffix = _read(file)
         try:
-            frame = [float(v) for v in insertion_frame.split(",")]
+            frame = None if insertion_frame.strip() == "auto" else [float(v) for v in insertion_frame.split(",")]
             where = [float(v) for v in pose.split(",")]
         except ValueError:
-            raise HTTPException(422, "insertion_frame and pose must be comma-separated numbers") from None
+            raise HTTPException(
+                422, "insertion_frame must be auto or comma-separated numbers, pose comma-separated numbers"
+            ) from None
         try:
             req = PlanRequest(
                 mesh_id=_store(data, suffix),
@@ -182,7 +196,13 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
 
 
 def _part_from(
-    data: bytes, suffix: str, family: str, frame: list[float], units: str, decompose: str = "auto", bore_mm: float | None = None
+    data: bytes,
+    suffix: str,
+    family: str,
+    frame: tuple[float, ...] | list[float] | str,
+    units: str,
+    decompose: str = "auto",
+    bore_mm: float | None = None,
 ) -> Any:
     from asmgrasp.parts.cad import load_mesh_part
 
@@ -192,7 +212,8 @@ def _part_from(
             fh.write(data)
         bore = None if bore_mm is None else bore_mm * 1e-3
         digest = hashlib.sha256(data).hexdigest()[:12]
-        part, _ = load_mesh_part(name, family, tuple(frame), units, bore=bore, decompose=decompose, name=f"mesh_{digest}")
+        where = frame if isinstance(frame, str) else tuple(frame)
+        part, _ = load_mesh_part(name, family, where, units, bore=bore, decompose=decompose, name=f"mesh_{digest}")
         return part
     finally:
         Path(name).unlink(missing_ok=True)

@@ -191,11 +191,19 @@ def plan_picture(part: Part, depth: np.ndarray, pose: Any, plan: Any, out: Path,
             axis = np.array([math.cos(yaw), math.sin(yaw)])
             colour, width = ("red", 2.0) if k == 0 else ("orange", 1.0)
             ax.plot(*zip(mid - axis * 40, mid + axis * 40, strict=True), color=colour, linewidth=width)
-        ax.plot(frame[0] * 1e3, frame[1] * 1e3, marker="x", color="white" if ax is axes[0] else "black", markersize=8)
+        mark = "white" if ax is axes[0] else "black"
+        ax.plot(frame[0] * 1e3, frame[1] * 1e3, marker="x", color=mark, markersize=8)
+        heading = yaw0 + part.insertion_frame.yaw  # the frame's x axis, 10 mm long
+        ax.annotate(
+            "",
+            xy=(frame[0] * 1e3 + 10 * math.cos(heading), frame[1] * 1e3 + 10 * math.sin(heading)),
+            xytext=(frame[0] * 1e3, frame[1] * 1e3),
+            arrowprops={"arrowstyle": "->", "color": mark, "linewidth": 1.2},
+        )
         ax.set_xlabel("x (mm)", fontsize=7)
         ax.tick_params(labelsize=6)
     axes[0].set_title("depth image: the plan (red) and the runners-up (orange)", fontsize=8)
-    axes[1].set_title("contact (blue) and no-go (red) masks; insertion frame x", fontsize=8)
+    axes[1].set_title("contact (blue) and no-go (red) masks; insertion frame (x, its x axis)", fontsize=8)
     q_i = "-" if plan.best.insertion is None else f"{plan.best.insertion:.2f}"
     fig.suptitle(
         f"{part.name}: {plan.variant}; Q_G {plan.best.quality:.2f}, Q_I {q_i}; predicted displacement {plan.estimate.text()}",
