@@ -44,6 +44,12 @@ SUFFIXES = (".stl", ".obj", ".ply")
 
 
 class PlanRequest(BaseModel):
+    model_config = {
+        "json_schema_extra": {
+            "examples": [{"mesh_id": "0" * 64, "family": "gear", "units": "mm", "pose": [0.01, 0.0, 0.3]}]  # frame: auto
+        }
+    }
+
     mesh_id: str = Field(pattern=r"^[0-9a-f]{64}$")
     family: Literal["bracket", "gear", "shape"]
     insertion_frame: Annotated[list[Finite], Field(min_length=3, max_length=4)] | None = None  # None: found (auto)
