@@ -3,6 +3,7 @@ imported once and used like generated ones."""
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from pathlib import Path
@@ -18,7 +19,9 @@ from asmgrasp.parts import generate_part
 from asmgrasp.parts.cad import load_mesh_part
 from asmgrasp.parts.part import load_part, stl_bytes
 from asmgrasp.parts.registry import FAMILIES
+from asmgrasp.planner.cascade import Models, Planner, load_models
 from asmgrasp.sim.insert import InsertionSimulator
+from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
 
 CORNER = (0.0, 0.0, 0.0, math.pi / 4)
@@ -61,6 +64,13 @@ def test_broken_exports_are_closed_and_insert_like_the_clean_mesh(tmp_path: Path
         assert part.params["repair"]["open_edges_before"] > 0 and any("closing it changed the volume" in r for r in report)
     r = InsertionSimulator(part).insert(Grasp(0.0, 0.0, 0.0, 0.0), "true", 1, "default")
     assert r.lifted and r.best == 6
+    pose, depth = GraspSimulator(part).observe(2)  # and it plans, as a part like any other
+    assert Planner(_models(), part).plan(depth, pose, "full", np.random.default_rng(2)).best.quality > 0.5
+
+
+@functools.cache
+def _models() -> Models:
+    return load_models()
 
 
 @pytest.mark.parametrize("binary", [True, False])
@@ -177,3 +187,18 @@ def test_parts_import_writes_a_part_that_every_verb_takes(tmp_path: Path, capsys
     assert main([*ev, "--oracle-candidates", "2", "--workers", "1", "--no-progress", "--out", str(tmp_path / "ev")]) == 0
     metrics = json.loads((tmp_path / "ev" / "metrics.json").read_text())
     assert metrics["config"]["parts_dir"] == str(tmp_path / "parts") and metrics["variants"]["full"]["n"] == 1
+
+
+def test_fine_facets_become_few_pieces_without_coacd(tmp_path: Path) -> None:
+    """A chamfered gear tessellated as a high-resolution export (several thousand faces, every
+    flank and the bore in fine facets): sliced into a few hundred pieces (not thousands), within
+    0.05 mm of the mesh from above, the bore left open, CoACD never started; and it plans."""
+    path = cad_meshes.chamfered_gear(tmp_path / "fine.stl", sections=20)
+    faces = len(trimesh.load(path).faces)
+    part, report = load_mesh_part(path, "gear", "auto", units="mm")
+    assert faces > 10_000 and len(part.pieces) < 300, (faces, len(part.pieces))
+    assert not any("CoACD" in r for r in report) and part.params["height_error"]["slice"][0] < 5e-5
+    assert part.params["clear_bore"] >= part.params["bore"] - 1e-6
+    pose, depth = GraspSimulator(part).observe(3)
+    plan = Planner(_models(), part).plan(depth, pose, "full", np.random.default_rng(3))
+    assert plan.best.quality > 0.5 and plan.best.insertion is not None
