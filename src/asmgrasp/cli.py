@@ -386,6 +386,9 @@ def _parse_grasp(text: str) -> object:
     values = _numbers(text, (4,))
     if values is None:
         raise InputError(f"--grasp must be 4 finite numbers GX,GY,GZ,GTHETA (m, m, m, rad), got {text!r}")
+    from asmgrasp import bounds as b
+
+    b.check_vector(values, (b.GRASP_OFFSET,) * 3 + (b.ANGLE,), "--grasp", ("GX", "GY", "GZ", "GTHETA"))
     return Grasp.wrapped(*values)
 
 
@@ -487,6 +490,9 @@ def _parse_estimate(text: str) -> object:
     values = _numbers(text, (4,))
     if values is None:
         raise InputError(f"--estimate must be zero, true or 4 finite numbers DX,DY,DZ,DTHETA (m, m, m, rad), got {text!r}")
+    from asmgrasp import bounds as b
+
+    b.check_vector(values, (b.DISPLACEMENT,) * 3 + (b.ANGLE,), "--estimate", ("DX", "DY", "DZ", "DTHETA"))
     return Displacement(values[0], values[1], values[2], wrap_angle(values[3]))
 
 
@@ -614,6 +620,9 @@ def _plan(args: argparse.Namespace) -> None:
 
         part = _load_mesh(args)
         x, y, yaw = _floats("--pose", args.pose or "0,0,0", (3,))
+        from asmgrasp import bounds
+
+        bounds.check_vector((x, y, yaw), (bounds.TABLE, bounds.TABLE, bounds.ANGLE), "--pose", ("X", "Y", "YAW"))
         pose = Pose.planar(x, y, yaw)
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
     else:
@@ -784,6 +793,16 @@ def _negative_values(argv: list[str], parser: argparse.ArgumentParser) -> list[s
     return out
 
 
+def _check_numbers(args: argparse.Namespace) -> None:
+    """Every numeric option against its range (:data:`asmgrasp.bounds.CLI`), before any work."""
+    from asmgrasp.bounds import CLI
+
+    for dest, bound in CLI.items():
+        value = getattr(args, dest, None)
+        if value is not None:
+            bound.check(value, "--" + dest.replace("_", "-"))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(_negative_values(list(sys.argv[1:] if argv is None else argv), parser))
@@ -791,6 +810,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         try:
+            _check_numbers(args)
             _COMMANDS[(args.stage, getattr(args, "cmd", None))](args)
         except Exception:
             if _SIGTERM_SEEN[0]:  # the termination, transformed on its way up

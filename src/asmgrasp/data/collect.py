@@ -93,6 +93,12 @@ def parse_generate(text: str) -> tuple[tuple[str, int], ...]:
         if not sep or not count.strip().isdigit():
             raise InputError(f"--generate must look like FAMILY:N,FAMILY:N (e.g. bracket:100,gear:100), got {text!r}")
         out.append((family.strip(), int(count)))
+    names = [f for f, _ in out]
+    twice = sorted({f for f in names if names.count(f) > 1})
+    if twice:
+        raise InputError(
+            f"--generate names {', '.join(twice)} more than once ({text!r}); expected each family once, e.g. bracket:2 for two"
+        )
     return tuple(out)
 
 

@@ -122,13 +122,17 @@ class Part:
 
     @classmethod
     def from_json(cls, data: dict[str, Any], mesh: TriMesh) -> Part:
+        from asmgrasp.parts.registry import FAMILIES
+
         try:
+            if data.get("family") not in FAMILIES:
+                raise InputError(f"part family {data.get('family')!r} is not one of {', '.join(FAMILIES)}")
             if data.get("schema_version") != SCHEMA_VERSION:
                 raise InputError(
                     f"part schema_version {data.get('schema_version')!r} is not supported; expected {SCHEMA_VERSION}"
                 )
             pieces = tuple(piece_from_vertices(np.asarray(v, dtype=np.float64)) for v in data["pieces"])
-            return cls(
+            part = cls(
                 family=str(data["family"]),
                 seed=int(data["seed"]),
                 index=int(data["index"]),
@@ -139,10 +143,33 @@ class Part:
                 resamples=int(data.get("resamples", 0)),
                 config=dict(data.get("config", {})),
             )
+            _check_stored(data, part)
+            return part
         except (KeyError, TypeError, ValueError, GeometryError) as exc:
             if isinstance(exc, InputError):
                 raise
             raise InputError(f"not a valid part file: {exc}") from exc
+
+
+#: Densities (kg/m^3) a part file may state: foams to tungsten.
+DENSITY_RANGE = (10.0, 25_000.0)
+
+
+def _check_stored(data: dict[str, Any], part: Part) -> None:
+    """The numbers a part file states about itself must agree with its pieces (a hand-edited or
+    damaged file is refused, not simulated)."""
+    volume = data.get("volume", part.volume)
+    if not isinstance(volume, int | float) or not np.isfinite(volume) or volume <= 0:
+        raise InputError(f"its volume {volume!r} must be a positive number of m^3")
+    if abs(volume - part.volume) > 1e-6 * part.volume + 1e-15:
+        raise InputError(f"its volume {volume!r} m^3 does not match its pieces' {part.volume:.9g} m^3")
+    density = data.get("nominal_density", NOMINAL_DENSITY)
+    lo, hi = DENSITY_RANGE
+    if not isinstance(density, int | float) or not np.isfinite(density) or not lo <= density <= hi:
+        raise InputError(f"its nominal_density {density!r} must be in [{lo:g}, {hi:g}] kg/m^3")
+    frame = np.asarray(part.insertion_frame.position)
+    if not np.all(np.isfinite(frame)) or np.abs(frame).max() > 1.0:
+        raise InputError(f"its insertion frame {frame.tolist()!r} must be finite and within 1 m of the part")
 
 
 def rounded_array(values: NDArray[np.float64]) -> Any:
@@ -246,7 +273,21 @@ def load_part(path: str | os.PathLike[str]) -> Part:
         raise InputError(f"part file {str(p)!r} is not JSON: {exc}") from None
     if not isinstance(data, dict) or "pieces" not in data:
         raise InputError(f"{str(p)!r} is not a part file: expected a JSON object with 'pieces'")
-    mesh_path = p.with_name(str(data.get("mesh", p.with_suffix(".stl").name)))
+    mesh_name = data.get("mesh", p.with_suffix(".stl").name)
+    if not isinstance(mesh_name, str) or not _plain_name(mesh_name) or not mesh_name.lower().endswith(".stl"):
+        raise InputError(
+            f"part file {str(p)!r}: its mesh {mesh_name!r} must be the name of an .stl file beside it (no directories)"
+        )
+    mesh_path = p.with_name(mesh_name)
     if not mesh_path.is_file():
         raise InputError(f"part file {str(p)!r}: its mesh {str(mesh_path)!r} is missing")
-    return Part.from_json(data, read_stl(mesh_path))
+    mesh = read_stl(mesh_path)
+    try:
+        return Part.from_json(data, mesh)
+    except InputError as exc:
+        raise InputError(f"part file {str(p)!r}: {exc}") from None
+
+
+def _plain_name(name: str) -> bool:
+    """A file name with no directory part, no parent reference and nothing a shell or a path could misread."""
+    return bool(name) and name not in (".", "..") and "/" not in name and "\\" not in name and "\x00" not in name
