@@ -58,8 +58,8 @@ def test_fixtures_generate_and_show(tmp_path: Path) -> None:
             ["--family", "sprocket", "--count", "2", "--seed", "0"],
             "unknown family 'sprocket'; expected one of bracket, gear, shape",
         ),
-        (["--family", "gear", "--count", "0", "--seed", "0"], "--count must be at least 1, got 0"),
-        (["--family", "gear", "--count", "2", "--seed", "-3"], "--seed must be a non-negative integer, got -3"),
+        (["--family", "gear", "--count", "0", "--seed", "0"], "--count must be an integer in [1, 100000] parts, got 0"),
+        (["--family", "gear", "--count", "2", "--seed", "-3"], "--seed must be an integer in [0, 2^63 - 1], got -3"),
         (["--family", "gear", "--count", "2", "--seed", "0", "--start", "99999"], "part indices must stay below 100000"),
     ],
 )
@@ -73,7 +73,7 @@ def test_unwritable_directory(tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     proc = run("parts", "generate", "--family", "shape", "--count", "2", "--seed", "0", "--out", str(blocker / "sub"))
-    _assert_clean_error(proc, f"output directory '{blocker / 'sub'}' is not writable")
+    _assert_clean_error(proc, f"--out '{blocker / 'sub'}': '{blocker}' is a file, so nothing can be made under it")
 
 
 @pytest.mark.parametrize(
@@ -173,10 +173,10 @@ def test_picture_path_errors(tmp_path: Path) -> None:
         == 0
     )
     parts = str(tmp_path / "p")
-    _assert_clean_error(run("parts", "show", parts, "--out", str(tmp_path)), "--out must name a file")
+    _assert_clean_error(run("parts", "show", parts, "--out", str(tmp_path)), "is a directory; expected a file name")
     _assert_clean_error(run("parts", "show", parts, "--out", str(tmp_path / "nodir" / "a.png")), "does not exist")
     (tmp_path / "afile").write_text("x")
-    _assert_clean_error(run("fixtures", "show", "--out", str(tmp_path / "afile" / "a.png")), "does not exist")
+    _assert_clean_error(run("fixtures", "show", "--out", str(tmp_path / "afile" / "a.png")), "is a file, not a directory")
 
 
 def test_config_that_is_a_directory(tmp_path: Path) -> None:

@@ -160,7 +160,7 @@ def test_a_corrupt_part_is_reported_and_skipped(tmp_path: Path) -> None:
     [
         (["--generate", "widget:3"], "unknown family 'widget'"),
         (["--generate", "bracket"], "--generate must look like"),
-        (["--generate", "bracket:2", "--workers", "0"], "--workers must be at least 1"),
+        (["--generate", "bracket:2", "--workers", "0"], "--workers must be an integer in [1, 256] processes, got 0"),
         (["--generate", "bracket:2", "--trials-per-part", "0"], "--trials-per-part must be"),
         (["--parts", "/nonexistent/dir"], "is not a directory"),
     ],

@@ -1,7 +1,12 @@
-"""The planning service: a real server on loopback, a real HTTP client, bad input never a 500."""
+"""The planning service: a real server on loopback, a real HTTP client, bad input never a 500; its
+store bounded by bytes (least recently used out first), no server path in a message, and timeouts
+for a request that stops arriving."""
 
 from __future__ import annotations
 
+import socket
+import tempfile
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -20,6 +25,25 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     with pytest.MonkeyPatch.context() as mp:  # the server's CoACD cache: never the user's ~/.cache
         mp.setenv("ASMGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
         proc, url = start_server("--max-upload-mb", "1")
+    yield url
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+#: Every mesh of the store test: the same ring, padded with comments to this many bytes of OBJ.
+PADDED = 100 * 1024
+#: The store test's bound: three padded meshes and a ring's parsed part fit, four meshes do not.
+STORE_MB = 0.37
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """A server with a small store and short timeouts."""
+    from asmgrasp.service.launch import start_server
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ASMGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
+        proc, url = start_server("--max-upload-mb", "1", "--max-store-mb", str(STORE_MB), "--request-timeout-s", "2")
     yield url
     proc.terminate()
     proc.wait(timeout=10)
@@ -75,6 +99,122 @@ def test_bad_input_gets_a_clear_4xx(server: str, ring: bytes) -> None:
     assert r.status_code == 413
     r = httpx.post(f"{server}/meshes", files={"file": ("ring.stl", ring)}, data={"units": "m"})
     assert r.status_code == 400 and "--units mm" in r.json()["detail"]
+
+
+def test_no_message_names_a_server_path(server: str, ring: bytes) -> None:
+    """The loader names the temporary file it read; the service names the upload (its last path
+    component) instead, or "the mesh"."""
+    refused = [
+        httpx.post(f"{server}/meshes", files={"file": ("../../secret/dir/ring.stl", ring)}, data={"units": "m"}),
+        httpx.post(f"{server}/meshes", files={"file": ("C:\\Users\\me\\ring.stl", ring)}, data={"units": "m"}),
+        httpx.post(f"{server}/meshes", files={"file": ("/home/me/x.stl", b"not a mesh")}),
+        httpx.post(f"{server}/meshes", files={"file": ("../etc/passwd", ring)}),
+        httpx.post(f"{server}/plan/upload", files={"file": ("a/b/ring.stl", ring)}, data={"family": "gear", "units": "m"}),
+        httpx.post(f"{server}/plan/upload", files={"file": ("/srv/x.obj", b"v 0 0 0\nf 1 1 1\n")}, data={"family": "gear"}),
+    ]
+    for r in refused:
+        assert r.status_code == 400, r.text
+        detail = r.json()["detail"]
+        for leak in ("/tmp", tempfile.gettempdir(), "asmgrasp_mesh_", "secret", "Users", "/home", "/srv", "etc/"):
+            assert leak not in detail, detail
+    assert "'ring.stl' is" in refused[0].json()["detail"] and "'ring.stl' is" in refused[1].json()["detail"]
+    assert "'x.stl'" in refused[2].json()["detail"] and "'passwd'" in refused[3].json()["detail"]
+
+
+def _padded(k: int, ring: bytes) -> bytes:
+    """The ring as OBJ, padded with comments to :data:`PADDED` bytes; ``k`` makes its id."""
+    mesh = trimesh.load_mesh(trimesh.util.wrap_as_stream(ring), file_type="stl")
+    obj = f"# mesh {k}\n".encode() + trimesh.exchange.obj.export_obj(mesh).encode()
+    pad = PADDED - len(obj)
+    return obj + b"\n".join([b"#" + b"x" * 99] * (pad // 101)) + b"\n" + b"#" * (pad - 101 * (pad // 101) - 2) + b"\n"
+
+
+def test_the_store_is_bounded_by_bytes_least_recently_used_out_first(small: str, ring: bytes) -> None:
+    meshes = [_padded(k, ring) for k in range(5)]
+    assert all(len(m) == PADDED for m in meshes)
+
+    def up(data: bytes) -> str:
+        r = httpx.post(f"{small}/meshes", files={"file": ("ring.obj", data)}, data={"units": "mm"}, timeout=60)
+        assert r.status_code == 200, r.text
+        return str(r.json()["mesh_id"])
+
+    def plan(mesh_id: str) -> httpx.Response:
+        body = {"mesh_id": mesh_id, "family": "gear", "insertion_frame": [0, 0, 0], "units": "mm", "candidates": 50}
+        return httpx.post(f"{small}/plan", json=body, timeout=60)
+
+    a, b, c = (up(m) for m in meshes[:3])
+    assert httpx.get(f"{small}/health").json()["meshes"] == 3
+    assert plan(a).status_code == 200  # a, the oldest upload, used: b is now the least recently used
+    health = httpx.get(f"{small}/health").json()
+    assert (health["meshes"], health["parts"]) == (3, 1) and health["store_bytes"] <= health["max_store_bytes"]
+    d = up(meshes[3])  # four do not fit: b goes
+    gone = plan(b)
+    assert gone.status_code == 404 and "upload it" in gone.json()["detail"] and "again" in gone.json()["detail"]
+    assert plan(a).status_code == 200  # used, so kept
+    up(meshes[4])  # c is the oldest now
+    assert plan(c).status_code == 404 and plan(d).status_code == 200
+    health = httpx.get(f"{small}/health").json()
+    assert health["meshes"] == 3 and health["store_bytes"] <= health["max_store_bytes"] == int(STORE_MB * 2**20)
+    assert up(meshes[1]) == b and plan(b).status_code == 200  # uploaded again, planned again
+    big = httpx.post(f"{small}/meshes", files={"file": ("big.stl", b"x" * (int(STORE_MB * 2**20) + 1))})
+    assert big.status_code == 413 and "store" in big.json()["detail"]
+
+
+def _raw(url: str, request: bytes) -> bytes:
+    """What the server sends back on a raw connection that sends ``request`` and then nothing, until
+    it closes the connection (the read itself gives up after 20 s: the test fails)."""
+    host, port = url.removeprefix("http://").split(":")
+    with socket.create_connection((host, int(port)), timeout=20) as s:
+        s.sendall(request)
+        got = b""
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            chunk = s.recv(4096)  # socket.timeout past 20 s
+            if not chunk:
+                return got
+            got += chunk
+    raise AssertionError(f"the server kept the connection open: {got!r}")
+
+
+def test_a_body_that_stops_arriving_gets_408_and_the_connection_closes(small: str) -> None:
+    for path, kind in (("/plan", "application/json"), ("/meshes", "multipart/form-data; boundary=b")):
+        head = f"POST {path} HTTP/1.1\r\nHost: x\r\nContent-Type: {kind}\r\nContent-Length: 1000\r\n\r\n"
+        got = _raw(small, head.encode() + b"0123456789")
+        assert got.startswith(b"HTTP/1.1 408 "), got
+        assert b"did not arrive in time" in got
+    # headers that stop arriving, or a connection that sends nothing: closed, unanswered
+    assert _raw(small, b"POST /plan HTTP/1.1\r\nHost: x\r\n") == b""
+    assert _raw(small, b"") == b""
+    # and the server still answers
+    assert httpx.get(f"{small}/health").status_code == 200
+
+
+def test_store_unit() -> None:
+    """The store in process: bytes counted, a part with its mesh, never more than the bound."""
+    import numpy as np
+
+    from asmgrasp.service.app import UPLOAD_OVERHEAD, Store, Upload, client_name, nbytes, scrub
+
+    store = Store(3 * (1000 + UPLOAD_OVERHEAD))
+    for k in "abc":
+        store.put_mesh(k, Upload(b"x" * 1000, ".stl", k))
+    assert store.counts() == (3, 0) and store.bytes == store.max_bytes
+    assert store.mesh("a") is not None  # a used: b is the oldest
+    assert store.put_part("c", ("gear",), "part", 10)  # over the bound by 10: b goes
+    assert store.mesh("b") is None and store.counts() == (2, 1) and store.bytes <= store.max_bytes
+    assert store.part("c", ("gear",)) == "part"
+    assert not store.put_part("b", ("gear",), "part", 10)  # its mesh has gone
+    assert not store.put_part("a", ("gear",), "part", store.max_bytes)  # cannot fit beside its mesh
+    store.put_mesh("d", Upload(b"x" * 1000, ".stl", "d"))
+    store.put_mesh("e", Upload(b"x" * 1000, ".stl", "e"))  # a, then c and its part
+    assert store.mesh("c") is None and store.part("c", ("gear",)) is None and store.counts() == (2, 0)
+    assert store.bytes == 2 * (1000 + UPLOAD_OVERHEAD)
+    base = np.zeros((1000, 3))
+    assert nbytes(base[:, :2]) >= base.nbytes and nbytes([base, base[:10]]) < 2 * base.nbytes
+    assert client_name("../../a/b.stl") == "b.stl" and client_name("C:\\x\\y.obj") == "y.obj"
+    assert client_name("") == client_name("dir/") == "the mesh"
+    assert scrub("'/tmp/q.stl' is big; see /home/u/.cache/x", {"/tmp/q.stl": "r.stl"}) == "'r.stl' is big; see <path>"
+    assert scrub("5e+04 mm across; 1/2 m/s; try /meshes") == "5e+04 mm across; 1/2 m/s; try /meshes"
 
 
 values = st.one_of(st.none(), st.booleans(), st.integers(), st.floats(), st.text(max_size=20), st.lists(st.floats(), max_size=5))

@@ -247,7 +247,8 @@ def _parts_import(args: argparse.Namespace) -> None:
 
 def _parts_show(args: argparse.Namespace) -> None:
     from asmgrasp.errors import InputError
-    from asmgrasp.parts.batch import check_output_file, load_dir
+    from asmgrasp.io import check_output_file
+    from asmgrasp.parts.batch import load_dir
     from asmgrasp.parts.render import contact_sheet
 
     if args.max < 1:
@@ -282,8 +283,8 @@ def _fixtures_generate(args: argparse.Namespace) -> None:
 
 
 def _fixtures_show(args: argparse.Namespace) -> None:
+    from asmgrasp.io import check_output_file
     from asmgrasp.parts import fixtures as fx
-    from asmgrasp.parts.batch import check_output_file
     from asmgrasp.parts.render import fixtures_sheet
 
     out = check_output_file(args.out)
@@ -293,12 +294,13 @@ def _fixtures_show(args: argparse.Namespace) -> None:
 
 
 def _demo(args: argparse.Namespace) -> None:
+    from asmgrasp.io import check_output_dir
     from asmgrasp.parts import fixtures as fx
     from asmgrasp.parts.batch import generate_to_dir
     from asmgrasp.parts.part import load_part, part_name
     from asmgrasp.parts.render import contact_sheet, fixtures_sheet
 
-    root = Path(args.out)
+    root = check_output_dir(args.out)
     shapes: list[Part] = []
     for family in ("bracket", "gear", "shape"):
         summary = generate_to_dir(family, args.count, args.seed, root / "parts" / family)
@@ -536,7 +538,7 @@ def _sim_insert(args: argparse.Namespace) -> None:
 
 
 def _sim_show(args: argparse.Namespace) -> None:
-    from asmgrasp.parts.batch import check_output_file
+    from asmgrasp.io import check_output_file
     from asmgrasp.sim.render import insertion_picture, trial_picture
 
     out = check_output_file(args.out)
@@ -560,6 +562,9 @@ def _table(parts: Sequence[Part]) -> str:
 
 def _collect(args: argparse.Namespace) -> None:
     from asmgrasp.data.collect import CollectSpec, collect, parse_generate
+    from asmgrasp.io import check_output_dir
+
+    check_output_dir(args.out)
 
     spec = CollectSpec(
         kind=args.cmd,
@@ -589,14 +594,17 @@ def _data_stats(args: argparse.Namespace) -> None:
 
     from asmgrasp.data.stats import plots, summary, text
     from asmgrasp.data.store import Dataset
+    from asmgrasp.io import check_output_dir
 
     ds = Dataset(args.dataset)
+    out = check_output_dir(args.out) if args.out else ds.path.with_name(ds.path.name + ".stats")
+    if not args.json and not args.out:
+        check_output_dir(out)
     s = summary(ds)
     if args.json:
         print(json.dumps(s))
         return
     print(text(s))
-    out = Path(args.out) if args.out else ds.path.with_name(ds.path.name + ".stats")
     for p in plots(ds, s, out):
         print(f"  picture: {p}")
 
@@ -607,7 +615,7 @@ def _plan(args: argparse.Namespace) -> None:
     import numpy as np
 
     from asmgrasp.errors import InputError
-    from asmgrasp.parts.batch import check_output_file
+    from asmgrasp.io import check_output_file
     from asmgrasp.parts.part import load_part
     from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
     from asmgrasp.sim.trial import GraspSimulator
@@ -674,7 +682,9 @@ def _evaluate(args: argparse.Namespace) -> None:
         pose_error=args.pose_error,
         parts_dir=args.parts_dir,
     )
-    m = evaluate(cfg, args.models, Path(args.out), args.workers or 0, not args.no_progress)
+    from asmgrasp.io import check_output_dir
+
+    m = evaluate(cfg, args.models, check_output_dir(args.out), args.workers or 0, not args.no_progress)
     task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[args.family]
     for v, r in m["variants"].items():
         rmse = f"rmse {r['rmse_mm']:.1f} mm {r['rmse_deg']:.1f} deg"
@@ -683,16 +693,18 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> None:
+    from asmgrasp.io import check_output_dir
     from asmgrasp.planner.reproduce import reproduce
 
-    reproduce(args.scale, Path(args.out), args.seed, args.workers or 0, not args.no_progress)
+    reproduce(args.scale, check_output_dir(args.out), args.seed, args.workers or 0, not args.no_progress)
 
 
 def _export(args: argparse.Namespace) -> None:
+    from asmgrasp.io import check_output_dir
     from asmgrasp.models.export import export_onnx
     from asmgrasp.planner.cascade import shipped_models_dir
 
-    report = export_onnx(args.models or shipped_models_dir(), args.onnx)
+    report = export_onnx(args.models or shipped_models_dir(), check_output_dir(args.onnx, "--onnx"))
     for name, r in report.items():
         check = f"onnxruntime vs PyTorch: max |diff| {r['max_abs_diff']:.2e} of {r['output_scale']:.2f}"
         print(f"  {name:12s} -> {r['file']}  ({check})")
@@ -724,6 +736,9 @@ def _train(args: argparse.Namespace) -> None:
         mode=getattr(args, "mode", "curriculum"),
         uncertainty=getattr(args, "uncertainty", True),
     )
+    from asmgrasp.io import check_output_dir
+
+    check_output_dir(args.out)
     metrics = train(args.cmd, args.data, args.out, args.family, args.init, cfg, args.device, not args.no_progress)
     if not metrics:  # a DDP process other than rank 0
         return
@@ -799,7 +814,7 @@ def _check_numbers(args: argparse.Namespace) -> None:
 
     for dest, bound in CLI.items():
         value = getattr(args, dest, None)
-        if value is not None:
+        if isinstance(value, int | float) and not isinstance(value, bool):  # collect --parts is a directory
             bound.check(value, "--" + dest.replace("_", "-"))
 
 
@@ -822,6 +837,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # the reader went away (| head): stop quietly
         sys.stderr.close()
         return 0
+    except OSError as exc:  # a write that failed mid-run (the disk filled, a directory vanished): one line, not a traceback
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"asmgrasp: error: cannot read or write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"asmgrasp: interrupted; {_KEPT.get(args.stage, _KEPT[None])}", file=sys.stderr)
         return 130

@@ -46,9 +46,6 @@ def gdn_estimate(net: GraspNet, part: Part, result: GraspResult, grasp: Grasp) -
 
 
 def load_gdn(path: Path | str) -> GraspNet:
-    net = load_model(path)
-    if net.config.kind != "gdn":
-        from asmgrasp.errors import InputError
-
-        raise InputError(f"{str(path)!r} holds a {net.config.kind.upper()}, expected a GDN")
-    return net
+    """A GDN's model directory, checked (:func:`asmgrasp.models.train.load_model`): InputError,
+    naming the file, for a damaged one or another network."""
+    return load_model(path, kind="gdn")

@@ -63,14 +63,11 @@ def family_config(family: str, config_path: str | Path | None) -> Any:
 
 def ensure_writable_dir(out: str | Path) -> Path:
     """Create ``out`` if needed and prove it writable, before anything is generated."""
-    if not str(out).strip():
-        raise InputError("--out must name a directory, got ''")
-    path = Path(out)
+    from asmgrasp.io import check_output_dir
+
+    path = check_output_dir(out)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".asmgrasp-probe-", dir=path)
-        os.close(fd)
-        os.unlink(probe)
     except OSError as exc:
         raise InputError(f"output directory {str(path)!r} is not writable: {exc.strerror or exc}") from None
     return path
@@ -125,16 +122,10 @@ def generate_to_dir(
 
 
 def check_output_file(out: str | Path) -> Path:
-    """A picture's path: its directory must exist and be writable, and it must not be a directory."""
-    path = Path(out)
-    if not str(out).strip() or path.is_dir():
-        raise InputError(f"--out must name a file, got {str(out)!r}")
-    parent = path.parent
-    if not parent.is_dir():
-        raise InputError(f"--out {str(path)!r}: directory {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise InputError(f"--out {str(path)!r}: directory {str(parent)!r} is not writable")
-    return path
+    """A picture's path (see :func:`asmgrasp.io.check_output_file`)."""
+    from asmgrasp.io import check_output_file as check
+
+    return check(out)
 
 
 def load_dir(directory: str | Path) -> list[Part]:

@@ -11,22 +11,44 @@
   the hand's frame once the part has moved as predicted (where a robot must bring the hand so that
   the frame meets its fixture).
 * ``POST /plan/upload`` (multipart ``file`` and the same fields as form data): both in one request.
-* ``GET /health``, ``GET /models``; the OpenAPI schema at ``/openapi.json``.
+* ``GET /health`` (with the store's size), ``GET /models``; the OpenAPI schema at ``/openapi.json``.
 
 Models load once, when the app is made; handlers are plain functions, which FastAPI runs in its
 thread pool, and the networks run on a pool of as many threads as cores, so planning never blocks
 the event loop and concurrent requests queue for the CPUs. Bad input gets a 4xx with a message: 400 a
-mesh that cannot be a part, 404 an unknown mesh id, 413 an upload over the limit, 422 a malformed
-request (NaN, an unknown family).
+mesh that cannot be a part, 404 an unknown mesh id (never uploaded, or evicted: upload it again), 408
+a request body that stops arriving, 413 an upload over the limit (or over the store's bound), 422 a
+malformed request (NaN, an unknown family). No message names a file on the server: where the loader
+names the temporary file, the message names the upload as the client called it (its last path
+component), and any other server path reads ``<path>``.
+
+Memory: the uploads and the parts parsed from them (by mesh, family, frame, units, decomposition and
+bore) share one store bounded by bytes (``max_store_bytes``, default 256 MiB), least recently used
+out first; an upload, or a plan that uses a mesh, counts as a use of the mesh (and of the part).
+An upload counts its bytes; a parsed part counts what it holds, measured rather than estimated from
+a count: the ``nbytes`` of every numpy array in it (its pieces' polygons and points, its mesh's
+vertices and faces, ...) plus the Python objects around them (``sys.getsizeof``), walked
+recursively. A mesh that goes takes its parts with it; an upload bigger than the whole store is
+refused (413), and a part that cannot fit beside its mesh is planned with but not kept.
+
+Time: reading a request's body waits at most ``request_timeout_s`` (default 30 s) for each piece of
+it and ``4 * request_timeout_s`` for the whole of it; past that the answer is 408 and the connection
+closes (uvicorn's own HTTP/1.1 implementation waits for a body forever).
 """
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import math
 import os
+import re
+import sys
 import tempfile
 import threading
+import types
+from collections import OrderedDict
+from collections.abc import Awaitable, Callable, MutableMapping
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -41,6 +63,13 @@ from asmgrasp.errors import AsmgraspError
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 SUFFIXES = (".stl", ".obj", ".ply")
+#: What the store counts for an upload beyond its bytes (the entry, its key, its name).
+UPLOAD_OVERHEAD = 512
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
 
 
 class PlanRequest(BaseModel):
@@ -61,21 +90,238 @@ class PlanRequest(BaseModel):
     bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False)
 
 
-def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20, max_meshes: int = 256) -> FastAPI:
+class Upload:
+    """A stored upload: its bytes, its suffix and the name the client gave it (sanitised)."""
+
+    __slots__ = ("data", "name", "suffix")
+
+    def __init__(self, data: bytes, suffix: str, name: str) -> None:
+        self.data, self.suffix, self.name = data, suffix, name
+
+
+class Store:
+    """Uploads (by mesh id) and the parts parsed from them (by ``(mesh id, ...)``) in one store of at
+    most ``max_bytes``, least recently used out first. Thread-safe. Using a part uses its mesh; a mesh
+    that goes takes its parts."""
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self.bytes = 0
+        self._items: OrderedDict[tuple[Any, ...], tuple[Any, int]] = OrderedDict()  # oldest first
+        self._parts: dict[str, set[tuple[Any, ...]]] = {}  # a mesh's parts' keys
+        self._lock = threading.Lock()
+
+    def counts(self) -> tuple[int, int]:
+        """How many uploads and parts it holds."""
+        with self._lock:
+            return len(self._parts), len(self._items) - len(self._parts)
+
+    def mesh(self, mesh_id: str) -> Upload | None:
+        with self._lock:
+            found = self._items.get(("mesh", mesh_id))
+            if found is None:
+                return None
+            self._items.move_to_end(("mesh", mesh_id))
+            return found[0]
+
+    def part(self, mesh_id: str, key: tuple[Any, ...]) -> Any:
+        """The part under ``key`` (None: not here); a hit uses its mesh too."""
+        with self._lock:
+            found = self._items.get(("part", mesh_id, *key))
+            if found is None:
+                return None
+            self._items.move_to_end(("mesh", mesh_id))
+            self._items.move_to_end(("part", mesh_id, *key))
+            return found[0]
+
+    def put_mesh(self, mesh_id: str, upload: Upload) -> None:
+        size = len(upload.data) + UPLOAD_OVERHEAD
+        with self._lock:
+            old = self._items.pop(("mesh", mesh_id), None)
+            if old is not None:
+                self.bytes -= old[1]
+            else:
+                self._parts[mesh_id] = set()
+            self._items[("mesh", mesh_id)] = (upload, size)
+            self.bytes += size
+            self._evict(keep={("mesh", mesh_id)})
+
+    def put_part(self, mesh_id: str, key: tuple[Any, ...], part: Any, size: int) -> bool:
+        """Keep ``part`` (``size`` bytes) beside its mesh, unless the mesh has gone or the two do not
+        fit in the store together; whether it was kept."""
+        full = ("part", mesh_id, *key)
+        with self._lock:
+            mesh = self._items.get(("mesh", mesh_id))
+            if mesh is None or full in self._items or mesh[1] + size > self.max_bytes:
+                return False
+            self._items.move_to_end(("mesh", mesh_id))
+            self._items[full] = (part, size)
+            self._parts[mesh_id].add(full)
+            self.bytes += size
+            self._evict(keep={("mesh", mesh_id), full})
+            return True
+
+    def _evict(self, keep: set[tuple[Any, ...]]) -> None:
+        while self.bytes > self.max_bytes:
+            key = next((k for k in self._items if k not in keep), None)
+            if key is None:
+                return
+            self._drop(key)
+
+    def _drop(self, key: tuple[Any, ...]) -> None:
+        self.bytes -= self._items.pop(key)[1]
+        if key[0] == "mesh":
+            for part in self._parts.pop(key[1]):
+                self.bytes -= self._items.pop(part)[1]
+        else:
+            self._parts[key[1]].discard(key)
+
+
+def nbytes(obj: Any) -> int:
+    """Memory an object holds, walked recursively: numpy arrays by ``nbytes`` (a view by its base's),
+    everything else by ``sys.getsizeof`` (shared objects once; classes, modules and functions not at
+    all)."""
+    seen: set[int] = set()
+    total = 0
+    stack = [obj]
+    while stack:
+        o = stack.pop()
+        if id(o) in seen or isinstance(o, type | types.ModuleType | types.FunctionType | types.MethodType):
+            continue
+        seen.add(id(o))
+        if isinstance(o, np.ndarray):
+            total += sys.getsizeof(o[:0])  # the header
+            root = o
+            while isinstance(root.base, np.ndarray):  # a view holds its whole base
+                root = root.base
+            if root is o or id(root) not in seen:
+                seen.add(id(root))
+                total += root.nbytes
+            continue
+        total += sys.getsizeof(o)
+        if isinstance(o, str | bytes | bytearray | int | float | complex | bool) or o is None:
+            continue
+        if isinstance(o, dict):
+            stack.extend(o.keys())
+            stack.extend(o.values())
+        elif isinstance(o, list | tuple | set | frozenset):
+            stack.extend(o)
+        else:
+            if isinstance(getattr(o, "__dict__", None), dict):
+                stack.append(o.__dict__)
+            for cls in type(o).__mro__:
+                for slot in getattr(cls, "__slots__", ()):
+                    if isinstance(slot, str) and hasattr(o, slot):
+                        stack.append(getattr(o, slot))
+    return total
+
+
+def client_name(filename: str | None) -> str:
+    """The upload's name as the client sent it, for messages: its last path component, printable
+    characters only, at most 100; "the mesh" where that leaves nothing."""
+    base = re.split(r"[/\\]", filename or "")[-1]
+    base = "".join(ch for ch in base if ch.isprintable()).strip()[:100]
+    return base or "the mesh"
+
+
+# an absolute path of two or more components (POSIX or Windows), not inside a word
+_PATH = re.compile(r"(?<![\w.~-])(?:[A-Za-z]:)?(?:[/\\][^\s'\"/\\,;:()\[\]]+){2,}[/\\]?")
+
+
+def scrub(message: str, replace: dict[str, str] | None = None) -> str:
+    """``message`` without server paths: each key of ``replace`` (a path) becomes its value, then
+    any other absolute path ``<path>``."""
+    for path, name in sorted((replace or {}).items(), key=lambda kv: -len(kv[0])):
+        if path:
+            message = message.replace(path, name)
+    return _PATH.sub("<path>", message)
+
+
+class BodyTimeout:
+    """ASGI middleware: each read of a request's body waits at most ``timeout_s`` and the whole body
+    at most ``4 * timeout_s``; past that it answers 408 (``connection: close``, so the server closes
+    the connection) and tells the app the client went away. Reads after the body is complete (an
+    app waiting for a disconnect) are left alone."""
+
+    def __init__(self, app: Callable[[Scope, Receive, Send], Awaitable[None]], timeout_s: float) -> None:
+        self.app, self.timeout_s = app, timeout_s
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + 4 * self.timeout_s
+        state = {"body_done": False, "timed_out": False, "started": False}
+
+        async def timed_receive() -> Message:
+            if state["timed_out"]:
+                return {"type": "http.disconnect"}
+            if state["body_done"]:
+                return await receive()
+            try:
+                message = await asyncio.wait_for(receive(), max(0.0, min(self.timeout_s, deadline - loop.time())))
+            except TimeoutError:
+                state["timed_out"] = True
+                if not state["started"]:
+                    state["started"] = True
+                    body = b'{"detail":"the request body did not arrive in time"}'
+                    await send(
+                        {
+                            "type": "http.response.start",
+                            "status": 408,
+                            "headers": [
+                                (b"content-type", b"application/json"),
+                                (b"content-length", str(len(body)).encode()),
+                                (b"connection", b"close"),
+                            ],
+                        }
+                    )
+                    await send({"type": "http.response.body", "body": body, "more_body": False})
+                return {"type": "http.disconnect"}
+            if message.get("type") != "http.request" or not message.get("more_body", False):
+                state["body_done"] = True
+            return message
+
+        async def tracked_send(message: Message) -> None:
+            if state["timed_out"]:
+                return  # the 408 has gone: what the app answers to the "disconnect" goes nowhere
+            if message.get("type") == "http.response.start":
+                state["started"] = True
+            await send(message)
+
+        try:
+            await self.app(scope, timed_receive, tracked_send)
+        except Exception:
+            if not state["timed_out"]:
+                raise  # an app's failure after a timeout is its reaction to the disconnect
+
+
+def create_app(
+    models_dir: str | None = None,
+    max_upload_bytes: int = 20 * 2**20,
+    max_store_bytes: int = 256 * 2**20,
+    request_timeout_s: float = 30.0,
+) -> FastAPI:
+    """The service. ``max_upload_bytes``: the largest upload (413 over it); ``max_store_bytes``: the
+    bound of the uploads and parsed parts kept between requests (least recently used out first; an
+    upload bigger than it: 413); ``request_timeout_s``: how long a request body may stall (408)."""
     from asmgrasp.planner.cascade import load_models
 
+    if max_store_bytes <= 0 or max_upload_bytes <= 0 or not request_timeout_s > 0:
+        raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")
     models = load_models(models_dir)
-    meshes: dict[str, tuple[bytes, str]] = {}
-    parts: dict[tuple[Any, ...], Any] = {}  # parsed parts, by mesh and what makes the part
-    lock = threading.Lock()
+    store = Store(max_store_bytes)
+    known_paths = {str(models.source): "the server's models"} if models.source else {}
     # the networks run on a few threads of their own (as many as cores): requests queue there, not on
     # the event loop, and only those threads ever hold PyTorch's per-thread memory
     planning = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="plan")
     app = FastAPI(title="asmgrasp planning service", version="1")
+    app.add_middleware(BodyTimeout, timeout_s=request_timeout_s)
 
     @app.exception_handler(AsmgraspError)
     def _bad_input(_request: Any, exc: AsmgraspError) -> JSONResponse:
-        return JSONResponse(status_code=400, content={"detail": str(exc)})
+        return JSONResponse(status_code=400, content={"detail": scrub(str(exc), known_paths)})
 
     @app.exception_handler(RequestValidationError)
     def _malformed(_request: Any, exc: RequestValidationError) -> JSONResponse:
@@ -86,45 +332,51 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
         ]
         return JSONResponse(status_code=422, content={"detail": errors})
 
-    def _check(data: bytes, suffix: str, units: str) -> None:
+    def _parse(upload: Upload, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return _part_from(upload.data, upload.suffix, *args, **kwargs)
+        except _Refused as exc:  # the message names the temporary file: name the upload instead
+            names = {exc.path: upload.name, Path(exc.path).name: upload.name, **known_paths}
+            raise HTTPException(400, scrub(exc.message, names)) from None
+
+    def _check(upload: Upload, units: str) -> None:
         # that it can be a part (closed, sane size) is all an upload is checked for: slicing is quick,
         # CoACD (seconds) waits for a /plan that asks for it
-        _part_from(data, suffix, "shape", [0.0, 0.0, 0.0], units, decompose="slice")
+        _parse(upload, "shape", [0.0, 0.0, 0.0], units, decompose="slice")
 
-    def _read(file: UploadFile) -> tuple[bytes, str]:
-        suffix = Path(file.filename or "").suffix.lower()
+    def _read(file: UploadFile) -> Upload:
+        name = client_name(file.filename)
+        suffix = Path(name).suffix.lower()
         if suffix not in SUFFIXES:
-            raise HTTPException(400, f"a mesh must be .stl, .obj or .ply, got {file.filename!r}")
-        data = file.file.read(max_upload_bytes + 1)
+            raise HTTPException(400, f"a mesh must be .stl, .obj or .ply, got {name!r}")
+        limit = min(max_upload_bytes, max_store_bytes - UPLOAD_OVERHEAD)
+        data = file.file.read(limit + 1)
         if len(data) > max_upload_bytes:
             raise HTTPException(413, f"upload over the limit of {max_upload_bytes} bytes")
+        if len(data) > limit:
+            raise HTTPException(
+                413, f"upload bigger than the whole mesh store ({max_store_bytes} bytes): the server keeps no mesh that large"
+            )
         if not data:
             raise HTTPException(400, "the upload is empty")
-        return data, suffix
+        return Upload(data, suffix, name)
 
-    def _store(data: bytes, suffix: str) -> str:
-        key = hashlib.sha256(data).hexdigest()
-        with lock:
-            if key not in meshes and len(meshes) >= max_meshes:
-                meshes.pop(next(iter(meshes)))  # the oldest goes
-            meshes[key] = (data, suffix)
+    def _store(upload: Upload) -> str:
+        key = hashlib.sha256(upload.data).hexdigest()
+        store.put_mesh(key, upload)
         return key
 
-    def _plan(data: bytes, suffix: str, req: PlanRequest) -> dict[str, Any]:
+    def _plan(upload: Upload, req: PlanRequest) -> dict[str, Any]:
         from asmgrasp.planner.cascade import PlanConfig, Planner
         from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
         from asmgrasp.types import Pose
 
         frame: tuple[float, ...] | str = "auto" if req.insertion_frame is None else tuple(req.insertion_frame)
-        key = (hashlib.sha256(data).hexdigest(), req.family, frame, req.units, req.decompose, req.bore_mm)
-        with lock:
-            part = parts.get(key)
+        key = (req.family, frame, req.units, req.decompose, req.bore_mm)
+        part = store.part(req.mesh_id, key)
         if part is None:
-            part = _part_from(data, suffix, req.family, frame, req.units, req.decompose, req.bore_mm)
-            with lock:
-                if len(parts) >= max_meshes:
-                    parts.pop(next(iter(parts)))
-                parts[key] = part
+            part = _parse(upload, req.family, frame, req.units, req.decompose, req.bore_mm)
+            store.put_part(req.mesh_id, key, part, nbytes(part))
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
         planner = Planner(models, part, PlanConfig(candidates=req.candidates))
@@ -143,7 +395,14 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
 
     @app.get("/health")
     def health() -> dict[str, Any]:
-        return {"status": "ok", "meshes": len(meshes)}
+        meshes, parts = store.counts()
+        return {
+            "status": "ok",
+            "meshes": meshes,
+            "parts": parts,
+            "store_bytes": store.bytes,
+            "max_store_bytes": store.max_bytes,
+        }
 
     @app.get("/models")
     def model_info() -> dict[str, Any]:
@@ -152,17 +411,20 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
 
     @app.post("/meshes")
     def upload(file: UploadFile = File(...), units: Literal["m", "mm"] = Form("m")) -> dict[str, Any]:  # noqa: B008
-        data, suffix = _read(file)
-        _check(data, suffix, units)
-        return {"mesh_id": _store(data, suffix)}
+        found = _read(file)
+        _check(found, units)
+        return {"mesh_id": _store(found)}
 
     @app.post("/plan")
     def plan(req: PlanRequest) -> dict[str, Any]:
-        with lock:
-            found = meshes.get(req.mesh_id)
+        found = store.mesh(req.mesh_id)
         if found is None:
-            raise HTTPException(404, f"no mesh {req.mesh_id!r}: upload it to /meshes first")
-        return _plan(found[0], found[1], req)
+            raise HTTPException(
+                404,
+                f"no mesh {req.mesh_id!r}: upload it to /meshes (again, if it was uploaded before: the server keeps"
+                f" the most recently used meshes, up to {store.max_bytes} bytes)",
+            )
+        return _plan(found, req)
 
     @app.post("/plan/upload")
     def plan_upload(
@@ -175,7 +437,7 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
         decompose: Literal["auto", "slice", "coacd"] = Form("auto"),
         bore_mm: float | None = Form(None),
     ) -> dict[str, Any]:
-        data, suffix = _read(file)
+        found = _read(file)
         try:
             frame = None if insertion_frame.strip() == "auto" else [float(v) for v in insertion_frame.split(",")]
             where = [float(v) for v in pose.split(",")]
@@ -185,7 +447,7 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
             ) from None
         try:
             req = PlanRequest(
-                mesh_id=_store(data, suffix),
+                mesh_id=_store(found),
                 family=family,
                 insertion_frame=frame,
                 pose=where,
@@ -196,9 +458,17 @@ def create_app(models_dir: str | None = None, max_upload_bytes: int = 20 * 2**20
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
-        return _plan(data, suffix, req)
+        return _plan(found, req)
 
     return app
+
+
+class _Refused(Exception):
+    """The loader refused the mesh at ``path`` (a temporary file) with ``message``."""
+
+    def __init__(self, message: str, path: str) -> None:
+        super().__init__(message)
+        self.message, self.path = message, path
 
 
 def _part_from(
@@ -219,7 +489,10 @@ def _part_from(
         bore = None if bore_mm is None else bore_mm * 1e-3
         digest = hashlib.sha256(data).hexdigest()[:12]
         where = frame if isinstance(frame, str) else tuple(frame)
-        part, _ = load_mesh_part(name, family, where, units, bore=bore, decompose=decompose, name=f"mesh_{digest}")
+        try:
+            part, _ = load_mesh_part(name, family, where, units, bore=bore, decompose=decompose, name=f"mesh_{digest}")
+        except AsmgraspError as exc:
+            raise _Refused(str(exc), name) from None
         return part
     finally:
         Path(name).unlink(missing_ok=True)

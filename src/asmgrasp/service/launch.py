@@ -1,32 +1,167 @@
-"""Start ``asmgrasp serve`` on a free loopback port and wait until it answers (tests, benchmarks)."""
+"""Run the planning service, and start it on a free loopback port for tests and benchmarks.
+
+:func:`add_serve_arguments` and :func:`serve` are what ``asmgrasp serve`` parses and runs;
+``python -m asmgrasp.service.launch`` takes the same flags (what :func:`start_server` runs).
+
+Timeouts: the app answers 408 to a body that stalls (``--request-timeout-s``, see
+:mod:`asmgrasp.service.app`); uvicorn closes a keep-alive connection idle for ``--keep-alive-s``;
+and, since uvicorn's h11 server waits forever for a request's headers (a connection that sends
+nothing, or half a request line), the server runs on :func:`header_timeout_protocol`'s h11 protocol,
+which closes a connection whose next request's headers are not in within ``--request-timeout-s``.
+"""
 
 from __future__ import annotations
 
+import argparse
+import asyncio
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.request
+from typing import Any
+
+#: Seconds uvicorn keeps an idle keep-alive connection open between requests.
+KEEP_ALIVE_S = 5
+
+
+def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags of ``asmgrasp serve``."""
+    parser.add_argument("--host", default="127.0.0.1")
+    parser.add_argument("--port", type=int, default=8000)
+    parser.add_argument("--models", help="a models directory (default: the shipped models)")
+    parser.add_argument("--max-upload-mb", type=float, default=20.0, help="the largest upload, MiB (default 20)")
+    parser.add_argument(
+        "--max-store-mb",
+        type=float,
+        default=256.0,
+        help="memory for uploads and parsed parts kept between requests, least recently used out first, MiB (default 256)",
+    )
+    parser.add_argument(
+        "--request-timeout-s",
+        type=float,
+        default=30.0,
+        help="how long a request body may stall before the answer is 408 (default 30; the whole body: 4x this)",
+    )
+    parser.add_argument(
+        "--keep-alive-s",
+        type=int,
+        default=KEEP_ALIVE_S,
+        help=f"how long an idle keep-alive connection stays open (default {KEEP_ALIVE_S})",
+    )
+
+
+def header_timeout_protocol(timeout_s: float) -> type[Any]:
+    """uvicorn's h11 protocol, closing a connection that has not sent a whole request line and headers
+    within ``timeout_s`` of opening or of the previous response (uvicorn itself only times out a
+    connection that sends nothing after a response)."""
+    import h11
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    class HeaderTimeoutH11(H11Protocol):
+        _header_timer: asyncio.TimerHandle | None = None
+
+        def _arm(self) -> None:
+            self._disarm()
+            self._header_timer = asyncio.get_running_loop().call_later(timeout_s, self._headers_late)
+
+        def _disarm(self) -> None:
+            if self._header_timer is not None:
+                self._header_timer.cancel()
+                self._header_timer = None
+
+        def _headers_late(self) -> None:
+            self._header_timer = None
+            if self.conn.their_state is h11.IDLE and not self.transport.is_closing():
+                self.transport.close()  # no request under way: nothing to answer
+
+        def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+            super().connection_made(transport)
+            self._arm()
+
+        def connection_lost(self, exc: Exception | None) -> None:
+            self._disarm()
+            super().connection_lost(exc)
+
+        def handle_events(self) -> None:
+            super().handle_events()
+            if self.conn.their_state is not h11.IDLE:
+                self._disarm()  # the headers are in: the body is the app's to time
+
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            if not self.transport.is_closing() and self.conn.their_state is h11.IDLE:
+                self._arm()
+
+    return HeaderTimeoutH11
+
+
+def serve(args: argparse.Namespace) -> None:
+    """Run the service (uvicorn, blocking) with the flags of :func:`add_serve_arguments`."""
+    import uvicorn
+
+    from asmgrasp.errors import InputError
+    from asmgrasp.service.app import create_app
+
+    if not 0 < args.port < 65536:
+        raise InputError(f"--port must be in 1-65535, got {args.port}")
+    for flag, value in (
+        ("--max-upload-mb", args.max_upload_mb),
+        ("--max-store-mb", args.max_store_mb),
+        ("--request-timeout-s", args.request_timeout_s),
+        ("--keep-alive-s", args.keep_alive_s),
+    ):
+        if not 0 < value < float("inf"):
+            raise InputError(f"{flag} must be positive, got {value}")
+    app = create_app(
+        args.models,
+        max_upload_bytes=int(args.max_upload_mb * 2**20),
+        max_store_bytes=int(args.max_store_mb * 2**20),
+        request_timeout_s=args.request_timeout_s,
+    )
+    uvicorn.run(
+        app,
+        host=args.host,
+        port=args.port,
+        log_level="warning",
+        timeout_keep_alive=args.keep_alive_s,
+        http=header_timeout_protocol(args.request_timeout_s),
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="the planning service (HTTP; OpenAPI at /openapi.json)")
+    add_serve_arguments(parser)
+    serve(parser.parse_args(argv))
 
 
 def start_server(*extra: str, timeout_s: float = 60.0) -> tuple[subprocess.Popen[bytes], str]:
-    """The server process and its base URL, once ``/health`` answers 200."""
+    """The server process (``extra``: flags of ``asmgrasp serve``) and its base URL, once
+    ``/health`` answers 200."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = int(s.getsockname()[1])
-    cmd = [sys.executable, "-m", "asmgrasp", "serve", "--port", str(port), *extra]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            with urllib.request.urlopen(f"{url}/health", timeout=1) as r:
-                if r.status == 200:
-                    return proc, url
-        except OSError:
-            if proc.poll() is not None:
-                break
-            time.sleep(0.1)
-    proc.kill()
-    err = proc.stderr.read().decode() if proc.stderr else ""
+    cmd = [sys.executable, "-m", "asmgrasp.service.launch", "--port", str(port), *extra]
+    with tempfile.TemporaryFile() as log:  # not a pipe: a server that logs much would block on a full one
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                with urllib.request.urlopen(f"{url}/health", timeout=1) as r:
+                    if r.status == 200:
+                        return proc, url
+            except OSError:
+                if proc.poll() is not None:
+                    break
+                time.sleep(0.1)
+        proc.kill()
+        proc.wait(timeout=10)
+        log.seek(0)
+        err = log.read().decode(errors="replace")
     raise RuntimeError(f"the server did not start: {err[-2000:]}")
+
+
+if __name__ == "__main__":
+    main()
