@@ -208,9 +208,9 @@ def models_damages() -> Iterator[Damage]:
         yield Damage(f"{a}-weights-in-{b}", weights, _copy(f"{a}/model.safetensors", weights), also=f"{b}/config.json")
     yield Damage(
         "gqn-gdn-weights-swapped",
-        "gdn/model.safetensors",
+        "gqn/model.safetensors",  # the first of the two the planner loads
         _swap("gqn/model.safetensors", "gdn/model.safetensors"),
-        also="gdn/config.json",
+        also="gqn/config.json",
     )
     yield Damage(
         "gdn-config-in-gqn", "gqn/model.safetensors", _copy("gdn/config.json", "gqn/config.json"), also="gqn/config.json"
@@ -243,14 +243,14 @@ def onnx_damages() -> Iterator[Damage]:
         yield Damage(f"{name}-json-no-net", j, _edit_json(j, lambda x: _set(x, "net", _DROP)))
         yield Damage(f"{name}-json-net-kind", j, _edit_json(j, lambda x: _set(x, "net.kind", 7)))
     # valid ONNX files of other networks: the digest catches them, and without it their signature
-    yield Damage("gqn-gdn-onnx-swapped", "gdn.onnx", _swap("gqn.onnx", "gdn.onnx"))
+    yield Damage("gqn-gdn-onnx-swapped", "gqn.onnx", _swap("gqn.onnx", "gdn.onnx"))
 
     def swapped_no_digest(root: Path) -> None:
         _swap("gqn.onnx", "gdn.onnx")(root)
         for name in ("gqn", "gdn"):
             _edit_json(f"{name}.json", lambda x: _set(x, "onnx_sha256", _DROP))(root)
 
-    yield Damage("gqn-gdn-onnx-swapped-no-digest", "gdn.onnx", swapped_no_digest)
+    yield Damage("gqn-gdn-onnx-swapped-no-digest", "gqn.onnx", swapped_no_digest)
     yield Damage("iqn-gear-shape-onnx-swapped", "iqn_shape.onnx", _copy("iqn_gear.onnx", "iqn_shape.onnx"))
 
 
@@ -349,7 +349,7 @@ def test_plan_models_damaged(
 
 
 _EXPORTED = [d for d in MODELS_DAMAGES if "truncated-half" in d.id or "2^60" in d.id or "header-1-bytes" in d.id]
-_EXPORTED += [d for d in MODELS_DAMAGES if d.id.startswith("iqn_gear-config") or "-in-" in d.id or "deleted" in d.id]
+_EXPORTED += [d for d in MODELS_DAMAGES if d.id.startswith("iqn_gear-config") or "-weights-in-" in d.id or "deleted" in d.id]
 
 
 @pytest.mark.parametrize("damage", _EXPORTED, ids=lambda d: d.id)
@@ -380,8 +380,10 @@ def test_other_commands_with_damaged_models(
     commands = [
         ["evaluate", "--models", str(root), "--family", "gear", "--parts", "1", "--trials", "1", "--out", str(tmp_path / "ev")],
         ["train", "gdn", "--data", str(tmp_path / "no-data"), "--out", str(tmp_path / "tr"), "--init", gdn],
-        ["collect", "insertions", "--generate", "gear:1", "--trials-per-part", "1", "--seed", "0"]
-        + ["--out", str(tmp_path / "ds"), "--estimate", gdn, "--workers", "1", "--no-progress"],
+        [
+            *("collect", "insertions", "--generate", "gear:1", "--trials-per-part", "1", "--seed", "0", "--workers", "1"),
+            *("--out", str(tmp_path / "ds"), "--estimate", gdn, "--no-progress"),
+        ],
     ]
     for argv in commands:
         _fails_cleanly(capsys, argv, root, damage)
@@ -404,7 +406,9 @@ def test_a_changed_byte_in_the_body(capsys: pytest.CaptureFixture[str], tmp_path
     shutil.copytree(pristine, saved)
     for name in NETWORKS:
         config = json.loads((pristine / name / "config.json").read_text())
-        save_model(load_model(pristine / name), saved / name, {k: config[k] for k in config if k not in ("format", "version", "net")})
+        save_model(
+            load_model(pristine / name), saved / name, {k: config[k] for k in config if k not in ("format", "version", "net")}
+        )
         assert len(json.loads((saved / name / "config.json").read_text())[WEIGHTS_DIGEST]) == 64
     assert main(_plan(part_file, models=saved)) == 0
     for seed, name in enumerate(NETWORKS):
@@ -415,18 +419,27 @@ def test_a_changed_byte_in_the_body(capsys: pytest.CaptureFixture[str], tmp_path
         assert "SHA-256" in _fails_cleanly(capsys, _plan(part_file, models=root), root, damage)
 
 
-@pytest.mark.xfail(reason="planner.cascade.load_models does not tell load_model which network each directory must hold")
-def test_a_whole_network_in_another_ones_directory(
+def _whole_gdn_in_gqn(root: Path) -> None:
+    shutil.rmtree(root / "gqn")
+    shutil.copytree(root / "gdn", root / "gqn")
+
+
+def test_export_refuses_a_whole_network_in_another_ones_directory(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, pristine: Path
+) -> None:
+    """gdn/ copied over gqn/ (its config with it): sound files, the wrong network; the export
+    names the network each directory must hold."""
+    pytest.importorskip("onnxruntime")
+    damage = Damage("gdn-in-gqn", "gqn/config.json", _whole_gdn_in_gqn)
+    root = _damaged_copy(pristine, tmp_path, damage)
+    line = _fails_cleanly(capsys, ["export", "--models", str(root), "--onnx", str(tmp_path / "out")], root, damage)
+    assert "holds a GDN, expected a GQN" in line
+
+
+@pytest.mark.xfail(reason="planner.cascade.load_models does not tell load_model which network each directory holds")
+def test_plan_refuses_a_whole_network_in_another_ones_directory(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, part_file: Path, pristine: Path
 ) -> None:
-    """gdn/ copied over gqn/ (its config with it): sound files, the wrong network. The export
-    catches it (it names the network each directory must hold); the planner should too."""
-
-    def apply(root: Path) -> None:
-        shutil.rmtree(root / "gqn")
-        shutil.copytree(root / "gdn", root / "gqn")
-
-    damage = Damage("gdn-in-gqn", "gqn/config.json", apply)
+    damage = Damage("gdn-in-gqn", "gqn/config.json", _whole_gdn_in_gqn)
     root = _damaged_copy(pristine, tmp_path, damage)
-    _fails_cleanly(capsys, ["export", "--models", str(root), "--onnx", str(tmp_path / "out")], root, damage)
     _fails_cleanly(capsys, _plan(part_file, models=root), root, damage)

@@ -125,8 +125,12 @@ def _padded(k: int, ring: bytes) -> bytes:
     """The ring as OBJ, padded with comments to :data:`PADDED` bytes; ``k`` makes its id."""
     mesh = trimesh.load_mesh(trimesh.util.wrap_as_stream(ring), file_type="stl")
     obj = f"# mesh {k}\n".encode() + trimesh.exchange.obj.export_obj(mesh).encode()
-    pad = PADDED - len(obj)
-    return obj + b"\n".join([b"#" + b"x" * 99] * (pad // 101)) + b"\n" + b"#" * (pad - 101 * (pad // 101) - 2) + b"\n"
+    lines, pad = [], PADDED - len(obj)
+    while pad > 0:
+        n = min(pad, 100)
+        lines.append(b"#" * (n - 1) + b"\n")
+        pad -= n
+    return obj + b"".join(lines)
 
 
 def test_the_store_is_bounded_by_bytes_least_recently_used_out_first(small: str, ring: bytes) -> None:
@@ -177,14 +181,35 @@ def _raw(url: str, request: bytes) -> bytes:
 
 
 def test_a_body_that_stops_arriving_gets_408_and_the_connection_closes(small: str) -> None:
-    for path, kind in (("/plan", "application/json"), ("/meshes", "multipart/form-data; boundary=b")):
+    part = b'--b\r\nContent-Disposition: form-data; name="file"; filename="a.stl"\r\n\r\nsolid'
+    for path, kind, body in (
+        ("/plan", "application/json", b'{"mesh_id"'),
+        ("/meshes", "multipart/form-data; boundary=b", part),
+    ):
         head = f"POST {path} HTTP/1.1\r\nHost: x\r\nContent-Type: {kind}\r\nContent-Length: 1000\r\n\r\n"
-        got = _raw(small, head.encode() + b"0123456789")
+        got = _raw(small, head.encode() + body)
         assert got.startswith(b"HTTP/1.1 408 "), got
         assert b"did not arrive in time" in got
     # headers that stop arriving, or a connection that sends nothing: closed, unanswered
     assert _raw(small, b"POST /plan HTTP/1.1\r\nHost: x\r\n") == b""
     assert _raw(small, b"") == b""
+    # an answer that did not wait for the body (a 404), then the body a byte at a time: closed too
+    with socket.create_connection(("127.0.0.1", int(small.rsplit(":", 1)[1])), timeout=20) as s:
+        s.sendall(b"POST /nowhere HTTP/1.1\r\nHost: x\r\nContent-Length: 1000\r\n\r\n")
+        assert s.recv(4096).startswith(b"HTTP/1.1 404 ")
+        closed = False
+        for _ in range(40):  # 1 byte every 0.5 s (20 s at most): the idle timers alone would never fire
+            try:
+                s.sendall(b"x")
+                time.sleep(0.5)
+                closed = s.recv(4096, socket.MSG_DONTWAIT) == b""
+            except BlockingIOError:
+                continue  # nothing to read: still open
+            except OSError:
+                closed = True  # a reset, or a write to the closed connection
+            if closed:
+                break
+        assert closed
     # and the server still answers
     assert httpx.get(f"{small}/health").status_code == 200
 

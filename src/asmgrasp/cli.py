@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     stats.add_argument("dataset", help="the dataset directory")
     stats.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     stats.add_argument("--out", help="directory for the plots (default: DATASET.stats beside it)")
+    stats.add_argument(
+        "--verify", action="store_true", help="check every chunk's bytes against its unit's checksum (reads the dataset)"
+    )
 
     train = stages.add_parser("train", help="train GQN, GDN or IQN on a dataset").add_subparsers(dest="cmd", required=True)
     for name, text in (
@@ -593,10 +596,17 @@ def _data_stats(args: argparse.Namespace) -> None:
     import json
 
     from asmgrasp.data.stats import plots, summary, text
-    from asmgrasp.data.store import Dataset
+    from asmgrasp.data.store import Dataset, done_units
     from asmgrasp.io import check_output_dir
 
     ds = Dataset(args.dataset)
+    damage = ds.damaged(deep=args.verify)
+    if damage:
+        from asmgrasp.errors import InputError
+
+        raise InputError(ds.describe_damage(damage))
+    if args.verify:
+        print(f"verified: every chunk of the {len(done_units(ds.path))} complete unit(s) matches its checksum", file=sys.stderr)
     out = check_output_dir(args.out) if args.out else ds.path.with_name(ds.path.name + ".stats")
     if not args.json and not args.out:
         check_output_dir(out)
@@ -739,6 +749,13 @@ def _train(args: argparse.Namespace) -> None:
     from asmgrasp.io import check_output_dir
 
     check_output_dir(args.out)
+    from asmgrasp.data.store import Dataset
+    from asmgrasp.errors import InputError
+
+    data = Dataset(args.data)
+    damage = data.damaged()
+    if damage:
+        raise InputError(data.describe_damage(damage))
     metrics = train(args.cmd, args.data, args.out, args.family, args.init, cfg, args.device, not args.no_progress)
     if not metrics:  # a DDP process other than rank 0
         return

@@ -443,6 +443,12 @@ def collect(
     if backend not in ("local", "ray"):
         raise InputError(f"--backend must be local or ray, got {backend!r}")
     ds = prepare(spec, out, warn, append)
+    damaged = store.damaged_units(ds.path)
+    if damaged:  # a chunk file lost or cut short since: that unit is collected again
+        table = ds.unit_table()
+        names = ", ".join(f"{u} ({table[u]['name']}: {why})" for u, why in sorted(damaged.items())[:3])
+        warn(f"redoing {len(damaged)} damaged unit(s): {names}{' ...' if len(damaged) > 3 else ''}")
+        store.forget_units(ds.path, damaged)
     todo = sorted(set(range(ds.units)) - store.done_units(ds.path))
     t0 = time.perf_counter()
     records = lifted = 0

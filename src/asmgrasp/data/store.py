@@ -71,8 +71,23 @@ def extend(path: Path, spec: dict[str, Any], units: list[dict[str, Any]]) -> Non
     root.attrs["spec"] = spec
 
 
+#: The arrays of a dataset; unit u's records are chunk u of each.
+ARRAYS = ("depth", "real", "int")
+
+
+def unit_files(root: Any, unit: int) -> dict[str, str]:
+    """The chunk files (relative to the dataset) that hold unit ``unit``'s records."""
+    out = {}
+    for name in ARRAYS:
+        arr = root[name]
+        key = arr.metadata.chunk_key_encoding.encode_chunk_key((unit,) + (0,) * (arr.ndim - 1))
+        out[name] = f"{name}/{key}"
+    return out
+
+
 def write_unit(path: Path, unit: int, depth: NDArray[np.float32], real: NDArray[np.float64], ints: NDArray[np.int64]) -> None:
-    """Write one unit's records into its own chunks, then mark the unit complete."""
+    """Write one unit's records into its own chunks, then mark the unit complete with the size and
+    SHA-256 of each of its chunk files (what :func:`damaged_units` checks)."""
     root: Any = zarr.open_group(Path(path), mode="r+")
     per = int(root.attrs["per_unit"])
     if len(depth) != per or len(real) != per or len(ints) != per:
@@ -81,14 +96,61 @@ def write_unit(path: Path, unit: int, depth: NDArray[np.float32], real: NDArray[
     root["depth"][lo:hi] = depth
     root["real"][lo:hi] = real
     root["int"][lo:hi] = ints
-    write_atomic(_marker(Path(path), unit), b"done\n")
+    files = {}
+    for rel in unit_files(root, unit).values():
+        f = Path(path) / rel
+        data = f.read_bytes() if f.is_file() else None  # an all-zero chunk is not written: it reads as zeros
+        files[rel] = None if data is None else [len(data), hashlib.sha256(data).hexdigest()]
+    marker = {"format": 2, "unit": unit, "records": per, "files": files}
+    write_atomic(_marker(Path(path), unit), (json.dumps(marker) + "\n").encode())
 
 
 def done_units(path: Path) -> set[int]:
+    """The units whose completion marker exists (see :func:`damaged_units` for whether their chunks are intact)."""
     d = Path(path) / "done"
     if not d.is_dir():
         return set()
     return {int(p.name[1:]) for p in d.iterdir() if p.name.startswith("u") and p.name[1:].isdigit()}
+
+
+def damaged_units(path: Path, units: set[int] | None = None, deep: bool = False) -> dict[int, str]:
+    """Complete units whose chunk files are not as their marker recorded them, and what is wrong:
+    a file missing or of another size (always checked: a stat per file), or, with ``deep``, bytes
+    whose SHA-256 differs (reads every chunk). Markers of datasets written before checksums
+    (``done``) cannot be checked and pass."""
+    path = Path(path)
+    out: dict[int, str] = {}
+    for unit in sorted(done_units(path) if units is None else units):
+        try:
+            marker = json.loads(_marker(path, unit).read_bytes())
+        except (OSError, ValueError):
+            continue  # a marker of the first format ("done"): nothing recorded to check
+        if not isinstance(marker, dict) or not isinstance(marker.get("files"), dict):
+            out[unit] = "its completion marker is damaged"
+            continue
+        for rel, want in marker["files"].items():
+            f = path / rel
+            if want is None:
+                if f.exists():
+                    out[unit] = f"{rel} exists but the unit wrote none"
+                continue
+            if not f.is_file():
+                out[unit] = f"{rel} is missing"
+                break
+            size = f.stat().st_size
+            if size != want[0]:
+                out[unit] = f"{rel} is {size} bytes, {want[0]} were written"
+                break
+            if deep and hashlib.sha256(f.read_bytes()).hexdigest() != want[1]:
+                out[unit] = f"{rel} has other bytes than were written (SHA-256 differs)"
+                break
+    return out
+
+
+def forget_units(path: Path, units: set[int] | dict[int, str]) -> None:
+    """Remove the completion markers of ``units``, so that the next collection redoes them."""
+    for unit in units:
+        _marker(Path(path), unit).unlink(missing_ok=True)
 
 
 class Dataset:
@@ -126,7 +188,43 @@ class Dataset:
 
     @property
     def complete(self) -> bool:
-        return len(done_units(self.path)) == self.units
+        """Every unit marked done and none of their chunk files missing or resized."""
+        return len(done_units(self.path)) == self.units and not damaged_units(self.path)
+
+    def damaged(self, deep: bool = False) -> dict[int, str]:
+        """:func:`damaged_units` of this dataset."""
+        return damaged_units(self.path, deep=deep)
+
+    def describe_damage(self, damage: dict[int, str], limit: int = 3) -> str:
+        """One line naming the damaged units, their parts, and how to mend them."""
+        table = self.unit_table()
+        items = []
+        for unit, why in list(sorted(damage.items()))[:limit]:
+            name = table[unit]["name"] if 0 <= unit < len(table) else "?"
+            items.append(f"unit {unit} (part {name}): {why}")
+        more = f" and {len(damage) - limit} more" if len(damage) > limit else ""
+        return (
+            f"dataset {str(self.path)!r} has {len(damage)} damaged unit(s): {'; '.join(items)}{more}; "
+            "run the same asmgrasp collect command again to redo them"
+        )
+
+    def _read(self, arr: Any, index: Any) -> NDArray[Any]:
+        """``arr[index]``; a chunk that cannot be decoded names its unit and part."""
+        try:
+            return np.asarray(arr[index])
+        except Exception as exc:  # a truncated or corrupted chunk: the codec's error, whatever kind
+            rows = np.arange(len(self))[index[0] if isinstance(index, tuple) else index]
+            units = sorted({int(r) // self.per_unit for r in np.atleast_1d(rows)})
+            bad = {}
+            for u in units:
+                try:
+                    np.asarray(arr[u * self.per_unit : (u + 1) * self.per_unit])
+                except Exception as err:
+                    bad[u] = f"its chunk of {arr.basename!r} cannot be read ({type(err).__name__}: {str(err)[:80]})"
+                    break
+            if not bad:
+                raise InputError(f"dataset {str(self.path)!r}: cannot read {arr.basename!r}: {exc}") from None
+            raise InputError(self.describe_damage(bad)) from None
 
     def unit_table(self) -> list[dict[str, Any]]:
         return list(json.loads((self.path / "units.json").read_text()))
@@ -134,13 +232,13 @@ class Dataset:
     def field(self, name: str, index: Any = slice(None)) -> NDArray[Any]:
         """One field for the records ``index`` (a slice or an index array)."""
         if name == "depth":
-            return np.asarray(self.depth[index])
+            return self._read(self.depth, index)
         try:
             table, start, width = self.columns[name]
         except KeyError:
             raise InputError(f"unknown field {name!r}; expected depth or one of {', '.join(self.columns)}") from None
         arr = self.real if table == "real" else self.int
-        values = np.asarray(arr[index, start : start + width])
+        values = self._read(arr, (index, slice(start, start + width)))
         return values[..., 0] if width == 1 else values
 
     def record(self, i: int) -> dict[str, Any]:
@@ -148,7 +246,7 @@ class Dataset:
         if not 0 <= i < len(self):
             raise InputError(f"record {i} is out of range: the dataset has {len(self)}")
         out = {name: self.field(name, slice(i, i + 1))[0] for name in self.columns}
-        out["depth"] = np.asarray(self.depth[i])
+        out["depth"] = self._read(self.depth, i)
         return out
 
     def blocks(
@@ -158,7 +256,8 @@ class Dataset:
         step = units_per_block * self.per_unit
         for lo in range(0, len(self), step):
             hi = min(len(self), lo + step)
-            yield lo, np.asarray(self.depth[lo:hi]), np.asarray(self.real[lo:hi]), np.asarray(self.int[lo:hi])
+            rows = slice(lo, hi)
+            yield lo, self._read(self.depth, rows), self._read(self.real, rows), self._read(self.int, rows)
 
     def digest(self) -> str:
         """SHA-256 over every record's content in canonical order (depth, real, int; little-endian),

@@ -7,7 +7,7 @@ Timeouts: the app answers 408 to a body that stalls (``--request-timeout-s``, se
 :mod:`asmgrasp.service.app`); uvicorn closes a keep-alive connection idle for ``--keep-alive-s``;
 and, since uvicorn's h11 server waits forever for a request's headers (a connection that sends
 nothing, or half a request line), the server runs on :func:`header_timeout_protocol`'s h11 protocol,
-which closes a connection whose next request's headers are not in within ``--request-timeout-s``.
+which closes a connection on which no request has come to be answered within ``--request-timeout-s``.
 """
 
 from __future__ import annotations
@@ -53,9 +53,10 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def header_timeout_protocol(timeout_s: float) -> type[Any]:
-    """uvicorn's h11 protocol, closing a connection that has not sent a whole request line and headers
-    within ``timeout_s`` of opening or of the previous response (uvicorn itself only times out a
-    connection that sends nothing after a response)."""
+    """uvicorn's h11 protocol, closing a connection on which no request awaits an answer for
+    ``timeout_s`` after it opens or after a response: one that sends nothing, half a request line, or
+    (after an answer that did not read it) the rest of a body a byte at a time. uvicorn itself only
+    times out a connection that sends nothing after a response."""
     import h11
     from uvicorn.protocols.http.h11_impl import H11Protocol
 
@@ -71,10 +72,13 @@ def header_timeout_protocol(timeout_s: float) -> type[Any]:
                 self._header_timer.cancel()
                 self._header_timer = None
 
+        def _answering(self) -> bool:
+            return self.conn.our_state in (h11.SEND_RESPONSE, h11.SEND_BODY)  # a request's headers are in
+
         def _headers_late(self) -> None:
             self._header_timer = None
-            if self.conn.their_state is h11.IDLE and not self.transport.is_closing():
-                self.transport.close()  # no request under way: nothing to answer
+            if not self._answering() and not self.transport.is_closing():
+                self.transport.close()  # no request to answer: nothing to say
 
         def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
             super().connection_made(transport)
@@ -86,12 +90,12 @@ def header_timeout_protocol(timeout_s: float) -> type[Any]:
 
         def handle_events(self) -> None:
             super().handle_events()
-            if self.conn.their_state is not h11.IDLE:
+            if self._answering():
                 self._disarm()  # the headers are in: the body is the app's to time
 
         def on_response_complete(self) -> None:
             super().on_response_complete()
-            if not self.transport.is_closing() and self.conn.their_state is h11.IDLE:
+            if not self.transport.is_closing() and not self._answering():
                 self._arm()
 
     return HeaderTimeoutH11
