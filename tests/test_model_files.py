@@ -63,7 +63,14 @@ def _delete(rel: str) -> Callable[[Path], None]:
 
 
 def _copy(src: str, dst: str) -> Callable[[Path], None]:
-    return lambda root: shutil.copyfile(root / src, root / dst)
+    def apply(root: Path) -> None:
+        shutil.copyfile(root / src, root / dst)
+
+    return apply
+
+
+def _nothing(root: Path) -> None:
+    """A damage done by hand in the test."""
 
 
 def _swap(a: str, b: str) -> Callable[[Path], None]:
@@ -106,9 +113,21 @@ def _corrupt_body(seed: int, count: int) -> Callable[[bytes], bytes]:
     return make
 
 
+def _corrupt_anywhere(seed: int, count: int) -> Callable[[bytes], bytes]:
+    def make(data: bytes) -> bytes:
+        rng = random.Random(seed)
+        return _corrupt(data, rng.sample(range(len(data)), count), rng)
+
+    return make
+
+
 def _nan_in_body(data: bytes) -> bytes:
     at = _header_end(data) + 4 * 17
     return data[:at] + struct.pack("<f", float("nan")) + data[at + 4 :]
+
+
+def _constant(data: bytes) -> Callable[[bytes], bytes]:
+    return lambda old: data
 
 
 def _random_bytes(seed: int) -> Callable[[bytes], bytes]:
@@ -168,8 +187,8 @@ def config_damages(net: str) -> Iterator[Damage]:
     yield Damage(f"{net}-config-not-utf8", c, _replace(c, lambda d: b"\xff\xfe" + d))
     yield Damage(f"{net}-config-binary", c, _replace(c, _random_bytes(7)))
     yield Damage(f"{net}-config-nested", c, _replace(c, lambda d: b"[" * 100_000))
-    for i, text in enumerate(("[1, 2]", "null", '"net"', "3.5")):
-        yield Damage(f"{net}-config-not-an-object-{i}", c, _replace(c, lambda d, t=text: t.encode()))
+    for i, text in enumerate((b"[1, 2]", b"null", b'"net"', b"3.5")):
+        yield Damage(f"{net}-config-not-an-object-{i}", c, _replace(c, _constant(text)))
     edits: dict[str, Callable[[dict], object]] = {
         "no-net": lambda x: _set(x, "net", _DROP),
         "net-a-list": lambda x: _set(x, "net", []),
@@ -200,7 +219,7 @@ def models_damages() -> Iterator[Damage]:
     for net in NETWORKS:
         yield from weights_damages(net)
         yield Damage(f"{net}-weights-deleted", f"{net}/model.safetensors", _delete(f"{net}/model.safetensors"))
-    for net in ("gqn", "iqn_gear"):
+    for net in ("gqn", "gdn", "iqn_gear"):
         yield from config_damages(net)
     # weights of one network under another's config: they do not fit it
     for a, b in (("gqn", "gdn"), ("gdn", "gqn"), ("iqn_gear", "iqn_shape"), ("iqn_bracket", "iqn_gear"), ("gqn", "iqn_gear")):
@@ -230,12 +249,7 @@ def onnx_damages() -> Iterator[Damage]:
         yield Damage(f"{name}-onnx-random", o, _replace(o, _random_bytes(3)))
         yield Damage(f"{name}-onnx-text", o, _replace(o, lambda d: b"not an onnx model\n"))
         for seed in range(3):
-            rng = random.Random(seed)
-            yield Damage(
-                f"{name}-onnx-bytes-seed{seed}",
-                o,
-                _replace(o, lambda d, r=rng: _corrupt(d, r.sample(range(len(d)), 3), r)),
-            )
+            yield Damage(f"{name}-onnx-bytes-seed{seed}", o, _replace(o, _corrupt_anywhere(seed, 3)))
         yield Damage(f"{name}-onnx-deleted", o, _delete(o))
         yield Damage(f"{name}-json-deleted", j, _delete(j))
         yield Damage(f"{name}-json-broken", j, _truncate(j, lambda d: len(d) // 2))
@@ -279,6 +293,15 @@ def onnx_export(tmp_path_factory: pytest.TempPathFactory, pristine: Path) -> Pat
     pytest.importorskip("onnxruntime")
     out = tmp_path_factory.mktemp("pristine_onnx") / "onnx"
     assert main(["export", "--models", str(pristine), "--onnx", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A grasp dataset of two trials (``train --init`` opens its dataset before the model)."""
+    out = tmp_path_factory.mktemp("data") / "grasps"
+    argv = ["collect", "grasps", "--generate", "gear:1", "--trials-per-part", "2", "--seed", "0", "--out", str(out)]
+    assert main([*argv, "--workers", "1", "--no-progress"]) == 0
     return out
 
 
@@ -368,18 +391,19 @@ def test_plan_onnx_damaged(
     _fails_cleanly(capsys, _plan(part_file, onnx=root), root, damage)
 
 
-_ELSEWHERE = [d for d in MODELS_DAMAGES if d.id in ("gdn-weights-header-2^60", "gdn-config-truncated-20", "gqn-weights-in-gdn")]
+_ELSEWHERE_IDS = ("gdn-weights-header-2^60", "gdn-weights-truncated-half", "gdn-config-truncated-20", "gdn-config-no-net")
+_ELSEWHERE = [d for d in MODELS_DAMAGES if d.id in _ELSEWHERE_IDS or d.id == "gqn-weights-in-gdn"]
 
 
 @pytest.mark.parametrize("damage", _ELSEWHERE, ids=lambda d: d.id)
 def test_other_commands_with_damaged_models(
-    capsys: pytest.CaptureFixture[str], tmp_path: Path, pristine: Path, damage: Damage
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, pristine: Path, dataset: Path, damage: Damage
 ) -> None:
     root = _damaged_copy(pristine, tmp_path, damage)
     gdn = str(root / "gdn")
     commands = [
         ["evaluate", "--models", str(root), "--family", "gear", "--parts", "1", "--trials", "1", "--out", str(tmp_path / "ev")],
-        ["train", "gdn", "--data", str(tmp_path / "no-data"), "--out", str(tmp_path / "tr"), "--init", gdn],
+        ["train", "gdn", "--data", str(dataset), "--out", str(tmp_path / "tr"), "--init", gdn, "--no-progress"],
         [
             *("collect", "insertions", "--generate", "gear:1", "--trials-per-part", "1", "--seed", "0", "--workers", "1"),
             *("--out", str(tmp_path / "ds"), "--estimate", gdn, "--no-progress"),
@@ -395,7 +419,7 @@ def test_a_changed_byte_in_the_body(capsys: pytest.CaptureFixture[str], tmp_path
     NaN or infinity is caught), and planning either works or fails cleanly. A model saved since
     records the SHA-256 of its weights in config.json, and any changed byte is caught."""
     for seed in range(4):
-        damage = Damage(f"body-seed{seed}", "gqn/model.safetensors", lambda r, s=seed: None)
+        damage = Damage(f"body-seed{seed}", "gqn/model.safetensors", _nothing)
         root = tmp_path / f"shipped{seed}"
         shutil.copytree(pristine, root)
         _replace(damage.file, _corrupt_body(seed, 1 + seed))(root)
@@ -412,7 +436,7 @@ def test_a_changed_byte_in_the_body(capsys: pytest.CaptureFixture[str], tmp_path
         assert len(json.loads((saved / name / "config.json").read_text())[WEIGHTS_DIGEST]) == 64
     assert main(_plan(part_file, models=saved)) == 0
     for seed, name in enumerate(NETWORKS):
-        damage = Damage(f"saved-body-{name}", f"{name}/model.safetensors", lambda r: None)
+        damage = Damage(f"saved-body-{name}", f"{name}/model.safetensors", _nothing)
         root = tmp_path / f"saved-{name}"
         shutil.copytree(saved, root)
         _replace(damage.file, _corrupt_body(seed, 1))(root)

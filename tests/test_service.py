@@ -4,6 +4,7 @@ for a request that stops arriving."""
 
 from __future__ import annotations
 
+import select
 import socket
 import tempfile
 import time
@@ -180,6 +181,32 @@ def _raw(url: str, request: bytes) -> bytes:
     raise AssertionError(f"the server kept the connection open: {got!r}")
 
 
+def _trickle(url: str, request: bytes) -> bytes:
+    """What the server sends back on a raw connection that sends ``request`` and then a space every
+    0.5 s, until it closes the connection (the test fails if it is still open after 20 s)."""
+    host, port = url.removeprefix("http://").split(":")
+    with socket.create_connection((host, int(port)), timeout=20) as s:
+        s.sendall(request)
+        got = b""
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            time.sleep(0.5)
+            if select.select([s], [], [], 0)[0]:  # read what came before writing more
+                try:
+                    chunk = s.recv(4096)
+                except OSError:  # reset
+                    return got
+                if not chunk:
+                    return got
+                got += chunk
+                continue
+            try:
+                s.sendall(b" ")
+            except OSError:
+                return got
+    raise AssertionError(f"the server kept the connection open: {got!r}")
+
+
 def test_a_body_that_stops_arriving_gets_408_and_the_connection_closes(small: str) -> None:
     part = b'--b\r\nContent-Disposition: form-data; name="file"; filename="a.stl"\r\n\r\nsolid'
     for path, kind, body in (
@@ -190,26 +217,17 @@ def test_a_body_that_stops_arriving_gets_408_and_the_connection_closes(small: st
         got = _raw(small, head.encode() + body)
         assert got.startswith(b"HTTP/1.1 408 "), got
         assert b"did not arrive in time" in got
+    # a byte every 0.5 s (each read well within 2 s): 408 (or closed) once the whole body's 4 x 2 s are up
+    got = _trickle(small, f"POST /plan HTTP/1.1\r\nHost: x\r\nContent-Length: 1000\r\n\r\n{{".encode())
+    assert got == b"" or got.startswith(b"HTTP/1.1 408 "), got
+    # an answer that did not read the body (404), then the body a byte at a time; headers a byte at a
+    # time: closed (uvicorn alone keeps both open as long as the bytes come)
+    got = _trickle(small, b"POST /nowhere HTTP/1.1\r\nHost: x\r\nContent-Length: 1000\r\n\r\n")
+    assert got == b"" or got.startswith(b"HTTP/1.1 404 "), got
+    assert _trickle(small, b"POST /nowhere HTTP/1.1\r\n") == b""
     # headers that stop arriving, or a connection that sends nothing: closed, unanswered
     assert _raw(small, b"POST /plan HTTP/1.1\r\nHost: x\r\n") == b""
     assert _raw(small, b"") == b""
-    # an answer that did not wait for the body (a 404), then the body a byte at a time: closed too
-    with socket.create_connection(("127.0.0.1", int(small.rsplit(":", 1)[1])), timeout=20) as s:
-        s.sendall(b"POST /nowhere HTTP/1.1\r\nHost: x\r\nContent-Length: 1000\r\n\r\n")
-        assert s.recv(4096).startswith(b"HTTP/1.1 404 ")
-        closed = False
-        for _ in range(40):  # 1 byte every 0.5 s (20 s at most): the idle timers alone would never fire
-            try:
-                s.sendall(b"x")
-                time.sleep(0.5)
-                closed = s.recv(4096, socket.MSG_DONTWAIT) == b""
-            except BlockingIOError:
-                continue  # nothing to read: still open
-            except OSError:
-                closed = True  # a reset, or a write to the closed connection
-            if closed:
-                break
-        assert closed
     # and the server still answers
     assert httpx.get(f"{small}/health").status_code == 200
 

@@ -179,6 +179,15 @@ class Dataset:
         self.columns = {k: tuple(v) for k, v in attrs["columns"].items()}
         if self.columns != {k: v for k, v in schema.columns(self.kind).items()}:
             raise InputError(f"dataset {str(self.path)!r} has columns this asmgrasp does not know (schema mismatch)")
+        try:
+            table = json.loads((self.path / "units.json").read_bytes())
+            ok = isinstance(table, list) and len(table) == self.units and all(isinstance(u, dict) and "name" in u for u in table)
+        except (OSError, ValueError):
+            ok = False
+        if not ok:
+            raise InputError(
+                f"dataset {str(self.path)!r}: its units.json is missing or damaged; expected its {self.units} units"
+            )
         self.depth: Any = self.root["depth"]
         self.real: Any = self.root["real"]
         self.int: Any = self.root["int"]

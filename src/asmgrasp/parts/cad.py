@@ -51,6 +51,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -270,12 +271,17 @@ def _read(data: bytes, p: Path) -> Any:
     import trimesh
 
     try:
-        mesh = trimesh.load(io.BytesIO(data), file_type=p.suffix.lower()[1:], force="mesh", process=False)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):  # NaNs and overflows are refused below, not warned of
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mesh = trimesh.load(io.BytesIO(data), file_type=p.suffix.lower()[1:], force="mesh", process=False)
+            if isinstance(mesh, trimesh.Trimesh) and len(mesh.faces):
+                check_finite(mesh, repr(str(p)))
+    except InputError:
+        raise
     except Exception as exc:  # unreadable file: trimesh raises many kinds
         raise InputError(f"cannot read mesh {str(p)!r}: {exc}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InputError(f"{str(p)!r} holds no triangle mesh")
-    check_finite(mesh, repr(str(p)))
     return mesh
 
 

@@ -53,10 +53,11 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def header_timeout_protocol(timeout_s: float) -> type[Any]:
-    """uvicorn's h11 protocol, closing a connection on which no request awaits an answer for
-    ``timeout_s`` after it opens or after a response: one that sends nothing, half a request line, or
-    (after an answer that did not read it) the rest of a body a byte at a time. uvicorn itself only
-    times out a connection that sends nothing after a response."""
+    """uvicorn's h11 protocol, closing a connection on which no request awaits an answer
+    ``timeout_s`` after it opened or after the last response: one that sends nothing, half a request
+    line and headers, or (after an answer that did not read it) the rest of a body a byte at a time.
+    uvicorn itself only times out a connection that sends nothing at all after a response
+    (``timeout_keep_alive``): it keeps the others open as long as bytes trickle in."""
     import h11
     from uvicorn.protocols.http.h11_impl import H11Protocol
 
