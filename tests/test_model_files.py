@@ -217,7 +217,10 @@ def config_damages(net: str) -> Iterator[Damage]:
 
 def models_damages() -> Iterator[Damage]:
     for net in NETWORKS:
-        yield from weights_damages(net)
+        every = net in ("gqn", "gdn", "iqn_gear")  # the other two IQNs: a sample (the same code reads them)
+        for damage in weights_damages(net):
+            if every or any(k in damage.id for k in ("truncated-half", "2^60", "header-1-bytes-seed0", "random")):
+                yield damage
         yield Damage(f"{net}-weights-deleted", f"{net}/model.safetensors", _delete(f"{net}/model.safetensors"))
     for net in ("gqn", "gdn", "iqn_gear"):
         yield from config_damages(net)
@@ -232,7 +235,9 @@ def models_damages() -> Iterator[Damage]:
         also="gqn/config.json",
     )
     yield Damage(
-        "gdn-config-in-gqn", "gqn/model.safetensors", _copy("gdn/config.json", "gqn/config.json"), also="gqn/config.json"
+        "gdn-config-in-gqn",
+        "gqn/config.json",
+        _copy("gdn/config.json", "gqn/config.json"),  # named: it holds a GDN
     )
 
 
@@ -358,7 +363,7 @@ def test_the_pristine_copies_plan(capsys: pytest.CaptureFixture[str], part_file:
 
 def test_the_matrix_covers_every_case() -> None:
     ids = [d.id for d in MODELS_DAMAGES + ONNX_DAMAGES]
-    assert len(ids) == len(set(ids)) and len(MODELS_DAMAGES) > 150 and len(ONNX_DAMAGES) > 50
+    assert len(ids) == len(set(ids)) and len(MODELS_DAMAGES) > 180 and len(ONNX_DAMAGES) > 50
     for want in ("header-2^60", "truncated-half", "random", "empty", "deleted", "no-net", "weights-in-gqn", "header-1-bytes"):
         assert any(want in i for i in ids), want
 
@@ -371,8 +376,10 @@ def test_plan_models_damaged(
     _fails_cleanly(capsys, _plan(part_file, models=root), root, damage)
 
 
-_EXPORTED = [d for d in MODELS_DAMAGES if "truncated-half" in d.id or "2^60" in d.id or "header-1-bytes" in d.id]
-_EXPORTED += [d for d in MODELS_DAMAGES if d.id.startswith("iqn_gear-config") or "-weights-in-" in d.id or "deleted" in d.id]
+_EXPORT_CONFIGS = ("truncated-20", "not-utf8", "not-an-object-0", "no-net", "net-width-other", "net-context-flipped", "version")
+_EXPORTED = [d for d in MODELS_DAMAGES if "truncated-half" in d.id or "2^60" in d.id or "header-1-bytes-seed0" in d.id]
+_EXPORTED += [d for d in MODELS_DAMAGES if "-weights-in-" in d.id or "deleted" in d.id]
+_EXPORTED += [d for d in MODELS_DAMAGES if d.id in {f"iqn_gear-config-{k}" for k in _EXPORT_CONFIGS}]
 
 
 @pytest.mark.parametrize("damage", _EXPORTED, ids=lambda d: d.id)
@@ -460,7 +467,26 @@ def test_export_refuses_a_whole_network_in_another_ones_directory(
     assert "holds a GDN, expected a GQN" in line
 
 
-@pytest.mark.xfail(reason="planner.cascade.load_models does not tell load_model which network each directory holds")
+def test_a_changed_byte_in_an_onnx_file_without_its_digest(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, part_file: Path, onnx_export: Path
+) -> None:
+    """An export whose JSON records no SHA-256 (made by hand, or before the digest): a changed
+    byte either leaves a model that runs (another weight) or fails cleanly, when loading or running."""
+    base = tmp_path / "no-digest"
+    shutil.copytree(onnx_export, base)
+    for name in NETWORKS:
+        _edit_json(f"{name}.json", lambda x: _set(x, "onnx_sha256", _DROP))(base)
+    assert main(_plan(part_file, onnx=base)) == 0
+    for seed in range(8):
+        name = ("gqn", "gdn", "iqn_gear")[seed % 3]
+        damage = Damage(f"{name}-onnx-no-digest-seed{seed}", f"{name}.onnx", _nothing)
+        root = tmp_path / f"onnx{seed}"
+        shutil.copytree(base, root)
+        _replace(damage.file, _corrupt_anywhere(seed, 1 + seed % 4))(root)
+        _fails_cleanly(capsys, _plan(part_file, onnx=root), root, damage, status=(0, 2))
+        capsys.readouterr()
+
+
 def test_plan_refuses_a_whole_network_in_another_ones_directory(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, part_file: Path, pristine: Path
 ) -> None:

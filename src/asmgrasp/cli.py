@@ -752,6 +752,12 @@ def _train(args: argparse.Namespace) -> None:
     from asmgrasp.data.store import Dataset
     from asmgrasp.errors import InputError
 
+    if args.cmd == "iqn" and not args.family:
+        raise InputError("train iqn needs --family (bracket, gear or shape): one IQN per family")
+    if args.init:
+        from asmgrasp.models.train import load_model
+
+        load_model(args.init)  # a damaged --init is named before the dataset is read
     data = Dataset(args.data)
     damage = data.damaged()
     if damage:

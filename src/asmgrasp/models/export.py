@@ -85,9 +85,13 @@ class OnnxNet:
 
     config: NetConfig
     session: Any
+    source: str = ""  # the .onnx file
 
     def __call__(self, patch: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
-        out = self.session.run(None, {"patch": patch.float().numpy(), "vector": vector.float().numpy()})[0]
+        try:
+            out = self.session.run(None, {"patch": patch.float().numpy(), "vector": vector.float().numpy()})[0]
+        except Exception as exc:  # a model that loaded (its signature checked) and cannot run is damaged
+            raise InputError(f"{self.source!r}: ONNX Runtime cannot run it: {_one_line(exc)}") from None
         return torch.from_numpy(out)
 
     def register_forward_hook(self, hook: Any) -> None:  # the planner's tests hook into networks
@@ -150,11 +154,6 @@ def _load_onnx(ort: Any, root: Path, name: str) -> OnnxNet:
         data = model_file.read_bytes()
     except OSError as exc:
         raise InputError(f"cannot read {str(model_file)!r}: {_one_line(exc.strerror or exc)}") from None
-    want = config.get(ONNX_DIGEST)
-    if want is not None and want != hashlib.sha256(data).hexdigest():
-        raise InputError(
-            f"{str(model_file)!r} is damaged or changed: its SHA-256 is not the {ONNX_DIGEST} that {str(cfg_file)!r} records"
-        )
     if not data:
         raise InputError(f"{str(model_file)!r} is damaged: an empty file, not an ONNX model")
     try:
@@ -164,8 +163,13 @@ def _load_onnx(ort: Any, root: Path, name: str) -> OnnxNet:
         session = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
     except Exception as exc:  # protobuf, checker and onnxruntime errors alike: the file's fault
         raise InputError(f"{str(model_file)!r} is not a valid ONNX model: {_one_line(exc)}") from None
+    want = config.get(ONNX_DIGEST)  # it parses: this catches a changed byte anywhere
+    if want is not None and want != hashlib.sha256(data).hexdigest():
+        raise InputError(
+            f"{str(model_file)!r} is damaged or changed: its SHA-256 is not the {ONNX_DIGEST} that {str(cfg_file)!r} records"
+        )
     _check_signature(session, cfg, model_file, cfg_file)
-    return OnnxNet(cfg, session)
+    return OnnxNet(cfg, session, str(model_file))
 
 
 def _check_signature(session: Any, cfg: NetConfig, model_file: Path, cfg_file: Path) -> None:

@@ -445,6 +445,14 @@ _NET_INTS = ("in_channels", "vector", "outputs", "width", "hidden")
 _NET_BOOLS = ("uncertainty", "context", "spread")
 
 
+_JSON_TYPES = {list: "list", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
+
+
+def _a(kind: str) -> str:
+    """``gqn`` -> ``a GQN``, ``iqn`` -> ``an IQN``."""
+    return f"{'an' if kind[0] in 'aeiou' else 'a'} {kind.upper()}"
+
+
 def _one_line(text: object, limit: int = 300) -> str:
     """An exception's text on one line (messages are one line), at most ``limit`` characters."""
     line = " ".join(str(text).split())
@@ -475,7 +483,7 @@ def read_json_object(path: Path) -> dict[str, Any]:
     except RecursionError:
         raise InputError(f"{str(path)!r} is not valid JSON: nested too deeply") from None
     if not isinstance(value, dict):
-        raise InputError(f"{str(path)!r} holds a JSON {type(value).__name__}, expected an object")
+        raise InputError(f"{str(path)!r} holds a JSON {_JSON_TYPES.get(type(value), 'value')}, expected an object")
     return value
 
 
@@ -522,7 +530,7 @@ def net_config_from(data: Any, path: Path) -> NetConfig:
         raise bad(f'"net" is not a network configuration: {_one_line(exc)}') from None
     for key in ("in_channels", "vector", "outputs"):
         if getattr(config, key) != getattr(want, key):
-            raise bad(f'"net.{key}" is {getattr(config, key)}, but a {kind} with these settings has {getattr(want, key)}')
+            raise bad(f'"net.{key}" is {getattr(config, key)}, but {_a(kind)} with these settings has {getattr(want, key)}')
     if kind == "iqn" and len(config.thresholds) != config.outputs:
         raise bad(f'"net.thresholds" has {len(config.thresholds)} thresholds for {config.outputs} outputs')
     return config
@@ -546,16 +554,23 @@ def safetensors_header(data: bytes, path: Path, floats: bool = True) -> dict[str
         return InputError(f"{str(path)!r} is damaged: {what}")
 
     if len(data) < 8:
-        raise bad(f"{len(data)} bytes, too short for a safetensors file (an 8-byte header length first)")
+        raise bad(
+            f"{len(data)} byte{'' if len(data) == 1 else 's'}, too short for a safetensors file (an 8-byte header length first)"
+        )
     size = int.from_bytes(data[:8], "little")
     if size > len(data) - 8:
-        raise bad(f"its header claims {size} bytes, but only {len(data) - 8} follow the header length (truncated?)")
+        why = "truncated?" if size <= MAX_SAFETENSORS_HEADER else "not safetensors, or its first bytes are damaged"
+        raise bad(f"its header length claims {size} bytes, but only {len(data) - 8} follow it ({why})")
     if size > MAX_SAFETENSORS_HEADER:
-        raise bad(f"its header claims {size} bytes, more than safetensors allows ({MAX_SAFETENSORS_HEADER})")
+        raise bad(f"its header length claims {size} bytes, more than safetensors allows ({MAX_SAFETENSORS_HEADER})")
     try:
         header = json.loads(data[8 : 8 + size].decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
-        raise bad("its header is not JSON") from None
+    except UnicodeDecodeError as exc:
+        raise bad(f"its header is not JSON (not UTF-8 at byte {8 + exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise bad(f"its header is not JSON ({exc.msg} at byte {8 + exc.pos})") from None
+    except RecursionError:
+        raise bad("its header is not JSON (nested too deeply)") from None
     if not isinstance(header, dict) or not data[8:9] == b"{":
         raise bad("its header is not a JSON object")
     room = len(data) - 8 - size

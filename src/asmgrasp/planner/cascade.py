@@ -84,8 +84,8 @@ def load_models(path: Path | str | None = None) -> Models:
     root = Path(path) if path is not None else shipped_models_dir()
     if not (root / "gqn").is_dir() or not (root / "gdn").is_dir():
         raise InputError(f"{str(root)!r} is not a models directory (expected gqn/, gdn/ and iqn_<family>/)")
-    iqn = {f: load_model(root / f"iqn_{f}") for f in FAMILIES if (root / f"iqn_{f}").is_dir()}
-    return Models(load_model(root / "gqn"), load_model(root / "gdn"), iqn, str(root))
+    iqn = {f: load_model(root / f"iqn_{f}", "iqn", f) for f in FAMILIES if (root / f"iqn_{f}").is_dir()}
+    return Models(load_model(root / "gqn", "gqn"), load_model(root / "gdn", "gdn"), iqn, str(root))
 
 
 @dataclass(frozen=True)
