@@ -185,9 +185,7 @@ class Dataset:
         except (OSError, ValueError):
             ok = False
         if not ok:
-            raise InputError(
-                f"dataset {str(self.path)!r}: its units.json is missing or damaged; expected its {self.units} units"
-            )
+            raise InputError(f"dataset {str(self.path)!r}: its units.json is missing or damaged; expected its {self.units} units")
         self.depth: Any = self.root["depth"]
         self.real: Any = self.root["real"]
         self.int: Any = self.root["int"]
