@@ -5,6 +5,15 @@ concurrent clients post /plan (1,000 candidates) for ``--seconds``; a request is
 answers other than 200. Prints, last, one JSON line with ``requests``, ``lost``, ``p50_ms``,
 ``p95_ms``, ``rss_mb_before`` and ``rss_mb_after`` (the server's resident memory after the upload and
 after the load). Run: ``.venv/bin/python benchmarks/serve_load.py [--clients 20 --seconds 30]``.
+
+``--soak N``: a memory soak instead. Starts the server with ``--max-store-mb`` (default 64), uploads
+N distinct rings (STL, 0.4-1 MB each: N of them far more than the store holds) and plans every
+``--plan-every``-th of them (a parsed part in the store too), and reads the server's resident memory
+(``VmRSS``) after a warm-up upload and plan (``rss_before_mb``), after every 50th upload
+(``rss_every_50_mb``) and after the N (``rss_after_mb``; ``rss_peak_mb``: ``VmHWM``). Prints, last,
+one JSON line with those, ``store_mb`` (the bound), ``store_used_mb`` (what ``/health`` says it
+holds), ``uploads``, ``uploaded_mb`` and ``meshes_kept``. Run:
+``.venv/bin/python benchmarks/serve_load.py --soak 500``.
 """
 
 from __future__ import annotations
@@ -20,11 +29,82 @@ import httpx
 import numpy as np
 
 
-def _rss_mb(pid: int) -> float:
+def _rss_mb(pid: int, field: str = "VmRSS") -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
+        if line.startswith(f"{field}:"):
             return int(line.split()[1]) / 1024
     return float("nan")
+
+
+def _ring_stl(k: int) -> bytes:
+    """A distinct ring, 0.4-1 MB of binary STL: 1,000-2,500 sections, radius 25 mm and a little."""
+    import trimesh
+
+    mesh = trimesh.creation.annulus(r_min=3.15, r_max=25 + 0.01 * (k % 500), height=10, sections=1000 + (k * 37) % 1500)
+    mesh.apply_translation([0, 0, 5])
+    return bytes(mesh.export(file_type="stl"))
+
+
+def soak(uploads: int, store_mb: float, plan_every: int) -> None:
+    import os
+
+    from asmgrasp.service.launch import start_server
+
+    cache = tempfile.TemporaryDirectory()  # the server's part cache: N parts, never the user's ~/.cache
+    os.environ["ASMGRASP_CACHE"] = cache.name
+    proc, url = start_server("--max-store-mb", str(store_mb))
+    t0 = time.perf_counter()
+    lost = 0
+    uploaded = 0
+    try:
+        with httpx.Client(base_url=url, timeout=120) as c:
+
+            def up(k: int, data: bytes) -> str | None:
+                r = c.post("/meshes", files={"file": (f"ring_{k}.stl", data)}, data={"units": "mm"})
+                return str(r.json()["mesh_id"]) if r.status_code == 200 else None
+
+            def plan(mesh_id: str) -> bool:
+                body = {"mesh_id": mesh_id, "family": "gear", "insertion_frame": [0, 0, 0], "units": "mm", "candidates": 100}
+                return c.post("/plan", json=body).status_code == 200
+
+            warm = up(-1, _ring_stl(-1))  # the libraries a parse and a plan load, loaded
+            assert warm is not None and plan(warm)
+            before = _rss_mb(proc.pid)
+            trace: list[float] = []
+            for k in range(uploads):
+                data = _ring_stl(k)
+                mesh_id = up(k, data)
+                uploaded += len(data)
+                if mesh_id is None or (plan_every and k % plan_every == 0 and not plan(mesh_id)):
+                    lost += 1
+                if (k + 1) % 50 == 0:
+                    trace.append(round(_rss_mb(proc.pid), 1))
+            after = _rss_mb(proc.pid)
+            peak = _rss_mb(proc.pid, "VmHWM")
+            health = c.get("/health").json()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        cache.cleanup()
+    print(
+        json.dumps(
+            {
+                "uploads": uploads,
+                "plans": len(range(0, uploads, plan_every)) if plan_every else 0,
+                "lost": lost,
+                "uploaded_mb": round(uploaded / 2**20, 1),
+                "store_mb": store_mb,
+                "store_used_mb": round(health["store_bytes"] / 2**20, 1) if "store_bytes" in health else None,
+                "meshes_kept": health["meshes"],
+                "parts_kept": health.get("parts"),
+                "rss_before_mb": round(before, 1),
+                "rss_after_mb": round(after, 1),
+                "rss_peak_mb": round(peak, 1),
+                "rss_every_50_mb": trace,
+                "seconds": round(time.perf_counter() - t0, 1),
+            }
+        )
+    )
 
 
 def main() -> None:
@@ -33,7 +113,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--clients", type=int, default=20)
     parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument("--soak", type=int, metavar="N", help="a memory soak of N distinct uploads instead")
+    parser.add_argument("--max-store-mb", type=float, default=64.0, help="the soak server's store bound (default 64)")
+    parser.add_argument("--plan-every", type=int, default=10, help="the soak plans every k-th upload (0: none)")
     args = parser.parse_args()
+    if args.soak is not None:
+        soak(args.soak, args.max_store_mb, args.plan_every)
+        return
     from asmgrasp.service.launch import start_server
 
     proc, url = start_server()

@@ -32,9 +32,10 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
 
 
 #: Every mesh of the store test: the same ring, padded with comments to this many bytes of OBJ.
-PADDED = 100 * 1024
-#: The store test's bound: three padded meshes and a ring's parsed part fit, four meshes do not.
-STORE_MB = 0.37
+PADDED = 200 * 1024
+#: The store test's bound: three padded meshes and two of the ring's parsed parts fit (a part up to
+#: 85 kB; the ring's is about 35 kB), four meshes do not.
+STORE_MB = 0.75
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +45,7 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("ASMGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
-        proc, url = start_server("--max-upload-mb", "1", "--max-store-mb", str(STORE_MB), "--request-timeout-s", "2")
+        proc, url = start_server("--max-upload-mb", "1", "--max-store-mb", str(STORE_MB), "--request-timeout-s", "1")
     yield url
     proc.terminate()
     proc.wait(timeout=10)
@@ -183,14 +184,14 @@ def _raw(url: str, request: bytes) -> bytes:
 
 def _trickle(url: str, request: bytes) -> bytes:
     """What the server sends back on a raw connection that sends ``request`` and then a space every
-    0.5 s, until it closes the connection (the test fails if it is still open after 20 s)."""
+    0.3 s, until it closes the connection (the test fails if it is still open after 20 s)."""
     host, port = url.removeprefix("http://").split(":")
     with socket.create_connection((host, int(port)), timeout=20) as s:
         s.sendall(request)
         got = b""
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:
-            time.sleep(0.5)
+            time.sleep(0.3)
             if select.select([s], [], [], 0)[0]:  # read what came before writing more
                 try:
                     chunk = s.recv(4096)
@@ -217,8 +218,8 @@ def test_a_body_that_stops_arriving_gets_408_and_the_connection_closes(small: st
         got = _raw(small, head.encode() + body)
         assert got.startswith(b"HTTP/1.1 408 "), got
         assert b"did not arrive in time" in got
-    # a byte every 0.5 s (each read well within 2 s): 408 (or closed) once the whole body's 4 x 2 s are up
-    got = _trickle(small, f"POST /plan HTTP/1.1\r\nHost: x\r\nContent-Length: 1000\r\n\r\n{{".encode())
+    # a byte every 0.3 s (each read within the 1 s): 408 (or closed) once the whole body's 4 x 1 s are up
+    got = _trickle(small, b"POST /plan HTTP/1.1\r\nHost: x\r\nContent-Length: 1000\r\n\r\n{")
     assert got == b"" or got.startswith(b"HTTP/1.1 408 "), got
     # an answer that did not read the body (404), then the body a byte at a time; headers a byte at a
     # time: closed (uvicorn alone keeps both open as long as the bytes come)
@@ -254,6 +255,7 @@ def test_store_unit() -> None:
     assert store.bytes == 2 * (1000 + UPLOAD_OVERHEAD)
     base = np.zeros((1000, 3))
     assert nbytes(base[:, :2]) >= base.nbytes and nbytes([base, base[:10]]) < 2 * base.nbytes
+    assert 8 <= nbytes(np.array(1.0)) < 200 and nbytes({"a": [np.zeros(10)]}) > 80
     assert client_name("../../a/b.stl") == "b.stl" and client_name("C:\\x\\y.obj") == "y.obj"
     assert client_name("") == client_name("dir/") == "the mesh"
     assert scrub("'/tmp/q.stl' is big; see /home/u/.cache/x", {"/tmp/q.stl": "r.stl"}) == "'r.stl' is big; see <path>"
@@ -305,8 +307,9 @@ def test_schemathesis_fuzz_of_the_whole_openapi_schema_finds_no_500(server: str,
         @given(case=op.as_strategy(generation_mode=mode))
         def check(case: schemathesis.Case) -> None:
             calls[name] = calls.get(name, 0) + 1
-            if name == "POST /plan" and isinstance(case.body, dict) and calls[name] % 2:
-                case.body["mesh_id"] = mesh_id  # every other body names the uploaded mesh
+            placeholder = isinstance(case.body, dict) and case.body.get("mesh_id") == "0" * 64  # the schema's example
+            if name == "POST /plan" and isinstance(case.body, dict) and (calls[name] % 2 or placeholder):
+                case.body["mesh_id"] = mesh_id  # every other body (and the example) names the uploaded mesh
             response = case.call(base_url=server, timeout=120)
             seen.setdefault(name, set()).add(response.status_code)
             assert response.status_code < 500, (name, mode, case.body, response.text[:500])
@@ -319,4 +322,4 @@ def test_schemathesis_fuzz_of_the_whole_openapi_schema_finds_no_500(server: str,
             fuzz(op, schemathesis.GenerationMode.NEGATIVE)
     assert seen.keys() == {f"{op.method.upper()} {op.path}" for op in operations}
     assert 200 in seen["GET /health"] and any(400 <= s < 500 for s in seen["POST /meshes"])
-    assert 200 in seen["POST /plan"] and seen["POST /plan"] & {400, 404, 422}  # planned, and refused
+    assert 200 in seen["POST /plan"] and seen["POST /plan"] & {400, 404, 422}, seen  # planned, and refused

@@ -209,11 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--models", help="a models directory (default: the shipped models)")
     exp.add_argument("--onnx", required=True, help="the output directory")
 
-    srv = stages.add_parser("serve", help="the planning service (HTTP; OpenAPI at /openapi.json)")
-    srv.add_argument("--host", default="127.0.0.1")
-    srv.add_argument("--port", type=_int, default=8000)
-    srv.add_argument("--models", help="a models directory (default: the shipped models)")
-    srv.add_argument("--max-upload-mb", type=float, default=20.0)
+    from asmgrasp.service.launch import add_serve_arguments
+
+    add_serve_arguments(stages.add_parser("serve", help="the planning service (HTTP; OpenAPI at /openapi.json)"))
 
     demo = stages.add_parser(
         "demo", help="the main job on its embedded default: parts, fixtures, a grasp and an insertion trial each, pictures"
@@ -721,15 +719,9 @@ def _export(args: argparse.Namespace) -> None:
 
 
 def _serve(args: argparse.Namespace) -> None:
-    import uvicorn
+    from asmgrasp.service.launch import serve
 
-    from asmgrasp.errors import InputError
-    from asmgrasp.service.app import create_app
-
-    if not 0 < args.port < 65536:
-        raise InputError(f"--port must be in 1-65535, got {args.port}")
-    app = create_app(args.models, int(args.max_upload_mb * 2**20))
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    serve(args)
 
 
 def _train(args: argparse.Namespace) -> None:

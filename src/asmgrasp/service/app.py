@@ -29,7 +29,12 @@ An upload counts its bytes; a parsed part counts what it holds, measured rather 
 a count: the ``nbytes`` of every numpy array in it (its pieces' polygons and points, its mesh's
 vertices and faces, ...) plus the Python objects around them (``sys.getsizeof``), walked
 recursively. A mesh that goes takes its parts with it; an upload bigger than the whole store is
-refused (413), and a part that cannot fit beside its mesh is planned with but not kept.
+refused (413), and a part that cannot fit beside its mesh is planned with but not kept. What the
+store lets go is not all the memory a parse costs: the loader's meshes are cyclic garbage (about ten
+times the upload), which Python collects rarely, and glibc keeps freed pages in its heaps; so
+``create_app`` freezes what is alive once the models are loaded (``gc.freeze``: a full collection
+then takes milliseconds) and every parse ends with a full collection and ``malloc_trim``
+(``benchmarks/serve_load.py --soak``).
 
 Time: reading a request's body waits at most ``request_timeout_s`` (default 30 s) for each piece of
 it and ``4 * request_timeout_s`` for the whole of it; past that the answer is 408 and the connection
@@ -39,6 +44,7 @@ closes (uvicorn's own HTTP/1.1 implementation waits for a body forever).
 from __future__ import annotations
 
 import asyncio
+import gc
 import hashlib
 import math
 import os
@@ -54,14 +60,17 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from fastapi import FastAPI, File, Form, HTTPException, UploadFile
+from fastapi import Body, FastAPI, File, Form, HTTPException, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, field_validator
 
+from asmgrasp import bounds
 from asmgrasp.errors import AsmgraspError
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+OnTable = Annotated[float, Field(allow_inf_nan=False, ge=bounds.TABLE.lo, le=bounds.TABLE.hi)]
+Yaw = Annotated[float, Field(allow_inf_nan=False, ge=bounds.ANGLE.lo, le=bounds.ANGLE.hi)]
 SUFFIXES = (".stl", ".obj", ".ply")
 #: What the store counts for an upload beyond its bytes (the entry, its key, its name).
 UPLOAD_OVERHEAD = 512
@@ -82,12 +91,34 @@ class PlanRequest(BaseModel):
     mesh_id: str = Field(pattern=r"^[0-9a-f]{64}$")
     family: Literal["bracket", "gear", "shape"]
     insertion_frame: Annotated[list[Finite], Field(min_length=3, max_length=4)] | None = None  # None: found (auto)
-    pose: list[Finite] = Field(default=[0.0, 0.0, 0.0], min_length=3, max_length=3)
+    pose: tuple[OnTable, OnTable, Yaw] = Field(
+        default=(0.0, 0.0, 0.0), description="x, y (m) where the part lies on the table, and its yaw (rad)"
+    )
     units: Literal["m", "mm"] = "m"
-    candidates: int = Field(default=1000, ge=1, le=5000)
-    seed: int = Field(default=0, ge=0, le=2**31)
+    candidates: int = Field(default=1000, ge=bounds.CANDIDATES.lo, le=bounds.CANDIDATES.hi)
+    seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi)
+
+    @field_validator("insertion_frame")
+    @classmethod
+    def _near_the_part(cls, frame: list[float] | None) -> list[float] | None:
+        if frame is not None:
+            limit = bounds.Bound(-1000.0, 1000.0)  # in the mesh's units: within a metre (or 1000 mm) of its origin
+            bounds.check_vector(tuple(frame), (limit, limit, limit, bounds.ANGLE), "insertion_frame", ("x", "y", "z", "yaw"))
+        return frame
+
     decompose: Literal["auto", "slice", "coacd"] = "auto"
     bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False)
+
+
+#: ``POST /plan``'s body, with an example for the docs (and the fuzz's explicit phase).
+PlanBody = Annotated[
+    PlanRequest,
+    Body(
+        openapi_examples={
+            "a gear, its frame found": {"value": {"mesh_id": "0" * 64, "family": "gear", "units": "mm", "pose": [0.01, 0.0, 0.3]}}
+        }
+    ),
+]
 
 
 class Upload:
@@ -110,6 +141,7 @@ class Store:
         self._items: OrderedDict[tuple[Any, ...], tuple[Any, int]] = OrderedDict()  # oldest first
         self._parts: dict[str, set[tuple[Any, ...]]] = {}  # a mesh's parts' keys
         self._lock = threading.Lock()
+        self.evicted = 0  # bytes evicted, all told
 
     def counts(self) -> tuple[int, int]:
         """How many uploads and parts it holds."""
@@ -169,12 +201,32 @@ class Store:
             self._drop(key)
 
     def _drop(self, key: tuple[Any, ...]) -> None:
+        before = self.bytes
         self.bytes -= self._items.pop(key)[1]
         if key[0] == "mesh":
             for part in self._parts.pop(key[1]):
                 self.bytes -= self._items.pop(part)[1]
         else:
             self._parts[key[1]].discard(key)
+        self.evicted += before - self.bytes
+
+
+def _libc_trim() -> Callable[[], None]:
+    """glibc's ``malloc_trim(0)``, or nothing (another C library): hands the free pages inside the
+    allocator's heaps (one per thread that allocated) back to the system."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        trim = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return lambda: None
+    trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+
+    def release() -> None:
+        trim(0)
+
+    return release
 
 
 def nbytes(obj: Any) -> int:
@@ -190,7 +242,7 @@ def nbytes(obj: Any) -> int:
             continue
         seen.add(id(o))
         if isinstance(o, np.ndarray):
-            total += sys.getsizeof(o[:0])  # the header
+            total += sys.getsizeof(o) - (o.nbytes if o.flags.owndata else 0)  # the header
             root = o
             while isinstance(root.base, np.ndarray):  # a view holds its whole base
                 root = root.base
@@ -311,7 +363,12 @@ def create_app(
     if max_store_bytes <= 0 or max_upload_bytes <= 0 or not request_timeout_s > 0:
         raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")
     models = load_models(models_dir)
+    # what is alive now (the models, the libraries) lives as long as the process: out of the collector's
+    # sight, the full collection after each parse (below) takes milliseconds rather than a tenth of a second
+    gc.collect()
+    gc.freeze()
     store = Store(max_store_bytes)
+    trim = _libc_trim()
     known_paths = {str(models.source): "the server's models"} if models.source else {}
     # the networks run on a few threads of their own (as many as cores): requests queue there, not on
     # the event loop, and only those threads ever hold PyTorch's per-thread memory
@@ -338,6 +395,8 @@ def create_app(
         except _Refused as exc:  # the message names the temporary file: name the upload instead
             names = {exc.path: upload.name, Path(exc.path).name: upload.name, **known_paths}
             raise HTTPException(400, scrub(exc.message, names)) from None
+        finally:
+            _collect()
 
     def _check(upload: Upload, units: str) -> None:
         # that it can be a part (closed, sane size) is all an upload is checked for: slicing is quick,
@@ -349,17 +408,28 @@ def create_app(
         suffix = Path(name).suffix.lower()
         if suffix not in SUFFIXES:
             raise HTTPException(400, f"a mesh must be .stl, .obj or .ply, got {name!r}")
-        limit = min(max_upload_bytes, max_store_bytes - UPLOAD_OVERHEAD)
+        limit = max(0, min(max_upload_bytes, max_store_bytes - UPLOAD_OVERHEAD))
         data = file.file.read(limit + 1)
         if len(data) > max_upload_bytes:
             raise HTTPException(413, f"upload over the limit of {max_upload_bytes} bytes")
         if len(data) > limit:
             raise HTTPException(
-                413, f"upload bigger than the whole mesh store ({max_store_bytes} bytes): the server keeps no mesh that large"
+                413,
+                f"upload bigger than the server's whole mesh store ({max_store_bytes} bytes, asmgrasp serve"
+                " --max-store-mb): it could not be kept",
             )
         if not data:
             raise HTTPException(400, "the upload is empty")
         return Upload(data, suffix, name)
+
+    def _collect() -> None:
+        # a parse leaves cyclic garbage, the loader's trimesh meshes, holding arrays of about ten
+        # times the upload's size, which only a full collection frees and which Python (the models'
+        # objects long-lived) runs rarely; and what is freed, or evicted from the store, glibc keeps
+        # in its heaps, fragmented among the uploads that stay: collect, and hand it back
+        # (about 30 ms and 1 ms with the shipped models, beside a parse's hundreds)
+        gc.collect()
+        trim()
 
     def _store(upload: Upload) -> str:
         key = hashlib.sha256(upload.data).hexdigest()
@@ -402,6 +472,7 @@ def create_app(
             "parts": parts,
             "store_bytes": store.bytes,
             "max_store_bytes": store.max_bytes,
+            "evicted_bytes": store.evicted,
         }
 
     @app.get("/models")
@@ -416,7 +487,7 @@ def create_app(
         return {"mesh_id": _store(found)}
 
     @app.post("/plan")
-    def plan(req: PlanRequest) -> dict[str, Any]:
+    def plan(req: PlanBody) -> dict[str, Any]:
         found = store.mesh(req.mesh_id)
         if found is None:
             raise HTTPException(
@@ -450,7 +521,7 @@ def create_app(
                 mesh_id=_store(found),
                 family=family,
                 insertion_frame=frame,
-                pose=where,
+                pose=tuple(where),  # type: ignore[arg-type]  # validated: three numbers on the table
                 units=units,
                 candidates=candidates,
                 decompose=decompose,

@@ -138,7 +138,13 @@ def serve(args: argparse.Namespace) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="the planning service (HTTP; OpenAPI at /openapi.json)")
     add_serve_arguments(parser)
-    serve(parser.parse_args(argv))
+    args = parser.parse_args(argv)
+    from asmgrasp.errors import InputError
+
+    try:
+        serve(args)
+    except InputError as exc:
+        parser.error(str(exc))
 
 
 def start_server(*extra: str, timeout_s: float = 60.0) -> tuple[subprocess.Popen[bytes], str]:
