@@ -100,6 +100,18 @@ def repair(mesh: Any, source: str) -> tuple[Any, RepairReport]:
     check_finite(mesh, source)
     rep = RepairReport(faces_before=len(mesh.faces))
     mesh = trimesh.Trimesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces), process=False)
+    mesh = _clean(mesh, rep, source)
+    rep.open_edges_before = open_edges(mesh)
+    rep.volume_before = _signed_volume(mesh)
+    if rep.open_edges_before:
+        mesh = _close(mesh, rep)
+    _orient(mesh, rep)
+    _judge(mesh, rep, source)
+    return mesh, rep
+
+
+def _clean(mesh: Any, rep: RepairReport, source: str) -> Any:
+    """Steps 2 and 3: exact duplicates merged, degenerate and duplicate faces removed, repeated shells dropped."""
     v0 = len(mesh.vertices)
     mesh.merge_vertices()
     if len(mesh.vertices) < v0:
@@ -119,28 +131,40 @@ def repair(mesh: Any, source: str) -> tuple[Any, RepairReport]:
     mesh, rep.shells_dropped = _drop_duplicate_shells(mesh)
     if rep.shells_dropped:
         rep.notes.append(f"dropped {rep.shells_dropped} shells that repeat another")
-    rep.open_edges_before = open_edges(mesh)
-    rep.volume_before = _signed_volume(mesh)
-    if rep.open_edges_before:
-        welded = _weld_open(mesh, WELD)
-        if welded:
-            mesh = welded[0]
-            rep.notes.append(f"welded {welded[1]} vertices of open seams (within {WELD * 1e6:g} um)")
-        if open_edges(mesh):
-            split = _split_t_junctions(mesh, WELD)
-            if split:
-                mesh = split[0]
-                rep.notes.append(f"split {split[1]} faces at T-junctions (a vertex on another face's edge)")
-        if open_edges(mesh):
-            before = open_edges(mesh)
-            trimesh.repair.fill_holes(mesh)
-            if open_edges(mesh) < before:
-                rep.notes.append(f"filled small holes ({before - open_edges(mesh)} open edges)")
-        if open_edges(mesh):
-            before, area = open_edges(mesh), float(mesh.area)
-            mesh = _meshfix(mesh)
-            rep.area_added = max(float(mesh.area) - area, 0.0) / max(float(mesh.area), 1e-300)
-            rep.notes.append(f"filled holes of {before} open edges with MeshFix")
+    return mesh
+
+
+def _close(mesh: Any, rep: RepairReport) -> Any:
+    """Steps 4 and 5, each only while edges are still open: weld seams, split T-junctions, fill
+    small holes exactly, then MeshFix (whose made-up share of the surface is recorded)."""
+    import trimesh
+
+    welded = _weld_open(mesh, WELD)
+    if welded:
+        mesh = welded[0]
+        rep.notes.append(f"welded {welded[1]} vertices of open seams (within {WELD * 1e6:g} um)")
+    if open_edges(mesh):
+        split = _split_t_junctions(mesh, WELD)
+        if split:
+            mesh = split[0]
+            rep.notes.append(f"split {split[1]} faces at T-junctions (a vertex on another face's edge)")
+    if open_edges(mesh):
+        before = open_edges(mesh)
+        trimesh.repair.fill_holes(mesh)
+        if open_edges(mesh) < before:
+            rep.notes.append(f"filled small holes ({before - open_edges(mesh)} open edges)")
+    if open_edges(mesh):
+        before, area = open_edges(mesh), float(mesh.area)
+        mesh = _meshfix(mesh)
+        rep.area_added = max(float(mesh.area) - area, 0.0) / max(float(mesh.area), 1e-300)
+        rep.notes.append(f"filled holes of {before} open edges with MeshFix")
+    return mesh
+
+
+def _orient(mesh: Any, rep: RepairReport) -> None:
+    """Step 6: a consistent winding, normals outwards."""
+    import trimesh
+
     winding = mesh.is_winding_consistent
     inside_out = mesh.is_watertight and winding and mesh.volume < 0
     trimesh.repair.fix_normals(mesh, multibody=True)
@@ -150,6 +174,10 @@ def repair(mesh: Any, source: str) -> tuple[Any, RepairReport]:
         mesh.invert()
     if inside_out:
         rep.notes.append("turned the normals outwards (they pointed in)")
+
+
+def _judge(mesh: Any, rep: RepairReport, source: str) -> None:
+    """Refuse what is still open, or was closed only by making up surface or volume."""
     rep.open_edges_after = open_edges(mesh)
     rep.faces_after = len(mesh.faces)
     if rep.open_edges_after or not mesh.is_watertight:
@@ -176,7 +204,6 @@ def repair(mesh: Any, source: str) -> tuple[Any, RepairReport]:
             f"closing it changed the volume by {100 * rep.volume_change:.3f}% "
             f"and made up {100 * rep.area_added:.3f}% of the surface"
         )
-    return mesh, rep
 
 
 def _signed_volume(mesh: Any) -> float:

@@ -13,14 +13,12 @@ which closes a connection on which no request has come to be answered within ``-
 from __future__ import annotations
 
 import argparse
-import asyncio
-import socket
-import subprocess
 import sys
-import tempfile
-import time
-import urllib.request
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the rest is imported where used: `asmgrasp` builds this parser for every command
+    import asyncio
+    import subprocess
 
 #: Seconds uvicorn keeps an idle keep-alive connection open between requests.
 KEEP_ALIVE_S = 5
@@ -58,6 +56,8 @@ def header_timeout_protocol(timeout_s: float) -> type[Any]:
     line and headers, or (after an answer that did not read it) the rest of a body a byte at a time.
     uvicorn itself only times out a connection that sends nothing at all after a response
     (``timeout_keep_alive``): it keeps the others open as long as bytes trickle in."""
+    import asyncio
+
     import h11
     from uvicorn.protocols.http.h11_impl import H11Protocol
 
@@ -150,6 +150,12 @@ def main(argv: list[str] | None = None) -> None:
 def start_server(*extra: str, timeout_s: float = 60.0) -> tuple[subprocess.Popen[bytes], str]:
     """The server process (``extra``: flags of ``asmgrasp serve``) and its base URL, once
     ``/health`` answers 200."""
+    import socket
+    import subprocess
+    import tempfile
+    import time
+    import urllib.request
+
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = int(s.getsockname()[1])
