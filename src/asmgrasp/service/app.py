@@ -349,6 +349,99 @@ class BodyTimeout:
                 raise  # an app's failure after a timeout is its reaction to the disconnect
 
 
+class _Service:
+    """What the routes share: the models, the store, the planning threads, and the steps of a request."""
+
+    def __init__(self, models: Any, max_upload_bytes: int, max_store_bytes: int) -> None:
+        self.models = models
+        self.max_upload_bytes = max_upload_bytes
+        self.max_store_bytes = max_store_bytes
+        # what is alive now (the models, the libraries) lives as long as the process: out of the collector's
+        # sight, the full collection after each parse (below) takes milliseconds rather than a tenth of a second
+        gc.collect()
+        gc.freeze()
+        self.store = Store(max_store_bytes)
+        self.trim = _libc_trim()
+        self.known_paths = {str(models.source): "the server's models"} if models.source else {}
+        # the networks run on a few threads of their own (as many as cores): requests queue there, not on
+        # the event loop, and only those threads ever hold PyTorch's per-thread memory
+        self.planning = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="plan")
+
+    def parse(self, upload: Upload, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return _part_from(upload.data, upload.suffix, *args, **kwargs)
+        except _Refused as exc:  # the message names the temporary file: name the upload instead
+            names = {exc.path: upload.name, Path(exc.path).name: upload.name, **self.known_paths}
+            raise HTTPException(400, scrub(exc.message, names)) from None
+        finally:
+            self.collect()
+
+    def check(self, upload: Upload, units: str) -> None:
+        # that it can be a part (closed, sane size) is all an upload is checked for: slicing is quick,
+        # CoACD (seconds) waits for a /plan that asks for it
+        self.parse(upload, "shape", [0.0, 0.0, 0.0], units, decompose="slice")
+
+    def read(self, file: UploadFile) -> Upload:
+        name = client_name(file.filename)
+        suffix = Path(name).suffix.lower()
+        if suffix not in SUFFIXES:
+            raise HTTPException(400, f"a mesh must be .stl, .obj or .ply, got {name!r}")
+        limit = max(0, min(self.max_upload_bytes, self.max_store_bytes - UPLOAD_OVERHEAD))
+        data = file.file.read(limit + 1)
+        if len(data) > self.max_upload_bytes:
+            raise HTTPException(413, f"upload over the limit of {self.max_upload_bytes} bytes")
+        if len(data) > limit:
+            raise HTTPException(
+                413,
+                f"upload bigger than the server's whole mesh store ({self.max_store_bytes} bytes, asmgrasp serve"
+                " --max-store-mb): it could not be kept",
+            )
+        if not data:
+            raise HTTPException(400, "the upload is empty")
+        return Upload(data, suffix, name)
+
+    def collect(self) -> None:
+        # a parse leaves cyclic garbage, the loader's trimesh meshes, holding arrays of about ten
+        # times the upload's size, which only a full collection frees and which Python (the models'
+        # objects long-lived) runs rarely; and what is freed, or evicted from the store, glibc keeps
+        # in its heaps, fragmented among the uploads that stay: collect, and hand it back
+        # (about 30 ms and 1 ms with the shipped models, beside a parse's hundreds)
+        gc.collect()
+        self.trim()
+
+    def keep(self, upload: Upload) -> str:
+        key = hashlib.sha256(upload.data).hexdigest()
+        self.store.put_mesh(key, upload)
+        return key
+
+    def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
+        from asmgrasp.planner.cascade import PlanConfig, Planner
+        from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
+        from asmgrasp.types import Pose
+
+        frame: tuple[float, ...] | str = "auto" if req.insertion_frame is None else tuple(req.insertion_frame)
+        key = (req.family, frame, req.units, req.decompose, req.bore_mm)
+        part = self.store.part(req.mesh_id, key)
+        if part is None:
+            part = self.parse(upload, req.family, frame, req.units, req.decompose, req.bore_mm)
+            self.store.put_part(req.mesh_id, key, part, nbytes(part))
+        pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
+        depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
+        planner = Planner(self.models, part, PlanConfig(candidates=req.candidates))
+        plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
+        chosen = part.insertion_frame
+        return {
+            **plan.to_json(),
+            "insertion_target": _insertion_target(part, plan, req.pose[2]),
+            "insertion_frame": {
+                "position": list(chosen.position),
+                "yaw": chosen.yaw,
+                "source": part.params.get("insertion_frame_source", "given"),
+                "frame": "part frame (m, rad): bottom face at z = 0, bounding-box centre on the z axis",
+            },
+        }
+
+
 def create_app(
     models_dir: str | None = None,
     max_upload_bytes: int = 20 * 2**20,
@@ -362,17 +455,8 @@ def create_app(
 
     if max_store_bytes <= 0 or max_upload_bytes <= 0 or not request_timeout_s > 0:
         raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")
-    models = load_models(models_dir)
-    # what is alive now (the models, the libraries) lives as long as the process: out of the collector's
-    # sight, the full collection after each parse (below) takes milliseconds rather than a tenth of a second
-    gc.collect()
-    gc.freeze()
-    store = Store(max_store_bytes)
-    trim = _libc_trim()
-    known_paths = {str(models.source): "the server's models"} if models.source else {}
-    # the networks run on a few threads of their own (as many as cores): requests queue there, not on
-    # the event loop, and only those threads ever hold PyTorch's per-thread memory
-    planning = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="plan")
+    svc = _Service(load_models(models_dir), max_upload_bytes, max_store_bytes)
+    store, models, known_paths = svc.store, svc.models, svc.known_paths
     app = FastAPI(title="asmgrasp planning service", version="1")
     app.add_middleware(BodyTimeout, timeout_s=request_timeout_s)
 
@@ -388,80 +472,6 @@ def create_app(
             for e in exc.errors()
         ]
         return JSONResponse(status_code=422, content={"detail": errors})
-
-    def _parse(upload: Upload, *args: Any, **kwargs: Any) -> Any:
-        try:
-            return _part_from(upload.data, upload.suffix, *args, **kwargs)
-        except _Refused as exc:  # the message names the temporary file: name the upload instead
-            names = {exc.path: upload.name, Path(exc.path).name: upload.name, **known_paths}
-            raise HTTPException(400, scrub(exc.message, names)) from None
-        finally:
-            _collect()
-
-    def _check(upload: Upload, units: str) -> None:
-        # that it can be a part (closed, sane size) is all an upload is checked for: slicing is quick,
-        # CoACD (seconds) waits for a /plan that asks for it
-        _parse(upload, "shape", [0.0, 0.0, 0.0], units, decompose="slice")
-
-    def _read(file: UploadFile) -> Upload:
-        name = client_name(file.filename)
-        suffix = Path(name).suffix.lower()
-        if suffix not in SUFFIXES:
-            raise HTTPException(400, f"a mesh must be .stl, .obj or .ply, got {name!r}")
-        limit = max(0, min(max_upload_bytes, max_store_bytes - UPLOAD_OVERHEAD))
-        data = file.file.read(limit + 1)
-        if len(data) > max_upload_bytes:
-            raise HTTPException(413, f"upload over the limit of {max_upload_bytes} bytes")
-        if len(data) > limit:
-            raise HTTPException(
-                413,
-                f"upload bigger than the server's whole mesh store ({max_store_bytes} bytes, asmgrasp serve"
-                " --max-store-mb): it could not be kept",
-            )
-        if not data:
-            raise HTTPException(400, "the upload is empty")
-        return Upload(data, suffix, name)
-
-    def _collect() -> None:
-        # a parse leaves cyclic garbage, the loader's trimesh meshes, holding arrays of about ten
-        # times the upload's size, which only a full collection frees and which Python (the models'
-        # objects long-lived) runs rarely; and what is freed, or evicted from the store, glibc keeps
-        # in its heaps, fragmented among the uploads that stay: collect, and hand it back
-        # (about 30 ms and 1 ms with the shipped models, beside a parse's hundreds)
-        gc.collect()
-        trim()
-
-    def _store(upload: Upload) -> str:
-        key = hashlib.sha256(upload.data).hexdigest()
-        store.put_mesh(key, upload)
-        return key
-
-    def _plan(upload: Upload, req: PlanRequest) -> dict[str, Any]:
-        from asmgrasp.planner.cascade import PlanConfig, Planner
-        from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
-        from asmgrasp.types import Pose
-
-        frame: tuple[float, ...] | str = "auto" if req.insertion_frame is None else tuple(req.insertion_frame)
-        key = (req.family, frame, req.units, req.decompose, req.bore_mm)
-        part = store.part(req.mesh_id, key)
-        if part is None:
-            part = _parse(upload, req.family, frame, req.units, req.decompose, req.bore_mm)
-            store.put_part(req.mesh_id, key, part, nbytes(part))
-        pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
-        depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
-        planner = Planner(models, part, PlanConfig(candidates=req.candidates))
-        plan = planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
-        chosen = part.insertion_frame
-        return {
-            **plan.to_json(),
-            "insertion_target": _insertion_target(part, plan, req.pose[2]),
-            "insertion_frame": {
-                "position": list(chosen.position),
-                "yaw": chosen.yaw,
-                "source": part.params.get("insertion_frame_source", "given"),
-                "frame": "part frame (m, rad): bottom face at z = 0, bounding-box centre on the z axis",
-            },
-        }
 
     @app.get("/health")
     def health() -> dict[str, Any]:
@@ -482,9 +492,9 @@ def create_app(
 
     @app.post("/meshes")
     def upload(file: UploadFile = File(...), units: Literal["m", "mm"] = Form("m")) -> dict[str, Any]:  # noqa: B008
-        found = _read(file)
-        _check(found, units)
-        return {"mesh_id": _store(found)}
+        found = svc.read(file)
+        svc.check(found, units)
+        return {"mesh_id": svc.keep(found)}
 
     @app.post("/plan")
     def plan(req: PlanBody) -> dict[str, Any]:
@@ -495,7 +505,7 @@ def create_app(
                 f"no mesh {req.mesh_id!r}: upload it to /meshes (again, if it was uploaded before: the server keeps"
                 f" the most recently used meshes, up to {store.max_bytes} bytes)",
             )
-        return _plan(found, req)
+        return svc.plan(found, req)
 
     @app.post("/plan/upload")
     def plan_upload(
@@ -508,7 +518,7 @@ def create_app(
         decompose: Literal["auto", "slice", "coacd"] = Form("auto"),
         bore_mm: float | None = Form(None),
     ) -> dict[str, Any]:
-        found = _read(file)
+        found = svc.read(file)
         try:
             frame = None if insertion_frame.strip() == "auto" else [float(v) for v in insertion_frame.split(",")]
             where = [float(v) for v in pose.split(",")]
@@ -518,7 +528,7 @@ def create_app(
             ) from None
         try:
             req = PlanRequest(
-                mesh_id=_store(found),
+                mesh_id=svc.keep(found),
                 family=family,
                 insertion_frame=frame,
                 pose=tuple(where),  # type: ignore[arg-type]  # validated: three numbers on the table
@@ -529,7 +539,7 @@ def create_app(
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
-        return _plan(found, req)
+        return svc.plan(found, req)
 
     return app
 
