@@ -90,6 +90,56 @@ def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
             assert not np.allclose(r["estimate"], sim.insert(g, "true", r["seed"]).displacement.as_array())
 
 
+def test_the_expected_outcome_oracle_averages_draws_over_gqn_survivors_and_the_floor_is_measured() -> None:
+    from asmgrasp.planner.evaluate import ORACLE_MODEL_REDRAW, _oracle_pool, graded_success
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    cfg = EvalConfig(
+        "gear", parts=1, trials=1, seed=9, candidates=80, oracle_candidates=4, oracle_draws=3, oracle_pool="survivors",
+        floor_draws=2, bootstrap=20,
+    )  # fmt: skip
+    rows = evaluate_part((cfg, None, 0, None))
+    part = generate_part(FAMILIES["gear"], EVAL_SEED_BASE + 9, 0)
+    sim = InsertionSimulator(part)
+    planner = Planner(load_models(), part, PlanConfig(candidates=80))
+    seed = rows[0]["seed"]
+    pose, depth = sim.observe(seed)
+    grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
+    pool = _oracle_pool(cfg, planner, depth, pose, grasps)
+    q = planner.score(depth, pose, grasps, stages=1)["q_g"].numpy()
+    assert [k for k, _ in pool] == [int(i) for i in np.argsort(-q, kind="stable")[:4]]  # GQN's best four
+    pick = next(r for r in rows if r["variant"] == "oracle_model")
+    chosen = [k for k, g in pool if g.as_array().tolist() == pick["grasp"]]
+    assert len(chosen) == 1
+    scores = {}
+    for k, g in pool:  # the pick has the best mean graded success over its three independent draws
+        outs = [sim.insert(g, "true", seed, redraw=ORACLE_MODEL_REDRAW + j) for j in range(3)]
+        scores[k] = np.mean([graded_success("gear", o) for o in outs])
+        if k == chosen[0]:
+            lifted = np.array([o.displacement.as_array() for o in outs if o.lifted])
+            assert np.allclose(pick["estimate"][:3], lifted[:, :3].mean(0))  # corrected by the draws' mean
+    assert scores[chosen[0]] == max(scores.values())
+    measured = [r for r in rows if r["variant"] != "oracle"]
+    assert all(r["floor_var_mm2"] is None for r in measured if not r["lifted"])
+    assert any(r["floor_var_mm2"] is not None for r in measured)
+    assert all(r["floor_var_mm2"] >= 0.0 for r in measured if r["floor_var_mm2"] is not None)
+
+
+def test_graded_success_is_the_fraction_of_thresholds_met() -> None:
+    from types import SimpleNamespace
+
+    from asmgrasp.planner.evaluate import graded_success
+
+    def result(best: int | None, error: float | None, seated: bool = True, inserted: bool = True) -> Any:
+        return SimpleNamespace(inserted=inserted, best=best, error=error, attempts=(SimpleNamespace(success=seated),))
+
+    assert graded_success("gear", result(3, None)) == 0.5
+    assert graded_success("gear", result(6, None, inserted=False)) == 0.0
+    assert graded_success("shape", result(4, None)) == 1.0
+    assert graded_success("bracket", result(None, 0.006)) == 0.5  # 6 mm: within 16.65 and 8.32 mm, not 5.55 or 4.16
+    assert graded_success("bracket", result(None, 0.001, seated=False)) == 0.0  # resting on a wall meets none
+
+
 def test_bootstrap_covers_a_known_mean() -> None:
     values = np.random.default_rng(0).normal(0.0, 1.0, 400)
     lo, hi = bootstrap_ci(values, np.mean, 2000, 1)

@@ -70,6 +70,8 @@ CLI = {
     "seed": SEED,
     "candidates": CANDIDATES,
     "oracle_candidates": CANDIDATES,
+    "oracle_draws": Bound(1, 64, "draws", integer=True),
+    "floor_draws": Bound(0, 64, "draws", integer=True),
     "workers": WORKERS,
     "count": PARTS,
     "start": Bound(0, 100_000, integer=True),

@@ -192,7 +192,26 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--trials", type=_int, default=200, help="placements per part (default 200)")
     ev.add_argument("--seed", type=_int, default=0)
     ev.add_argument("--candidates", type=_int, default=1000)
-    ev.add_argument("--oracle-candidates", type=_int, default=50)
+    ev.add_argument("--oracle-candidates", type=_int, default=50, help="K: the candidates the oracles simulate (default 50)")
+    ev.add_argument(
+        "--oracle-draws",
+        type=_int,
+        default=1,
+        help="independent draws per candidate for oracle_model: M > 1 ranks by the mean graded success over them and "
+        "corrects by their mean displacement, a perfect model of the expected outcome (default 1)",
+    )
+    ev.add_argument(
+        "--oracle-pool",
+        default="candidates",
+        help="where the oracles' K come from: candidates (the first K sampled) or survivors (GQN's first K, "
+        "the pool the cascade ranks; default candidates)",
+    )
+    ev.add_argument(
+        "--floor-draws",
+        type=_int,
+        default=0,
+        help="re-run each chosen grasp under this many more draws: the displacement floor on the chosen grasps (default 0)",
+    )
     ev.add_argument("--out", required=True, help="the report directory")
     ev.add_argument("--pose-error", action="store_true", help="plan on a pose estimate within 5 mm / 5 deg (the paper's robot)")
     ev.add_argument("--workers", type=_int, default=None)
@@ -689,6 +708,9 @@ def _evaluate(args: argparse.Namespace) -> None:
         args.oracle_candidates,
         pose_error=args.pose_error,
         parts_dir=args.parts_dir,
+        oracle_draws=args.oracle_draws,
+        oracle_pool=args.oracle_pool,
+        floor_draws=args.floor_draws,
     )
     from asmgrasp.io import check_output_dir
 
@@ -696,6 +718,8 @@ def _evaluate(args: argparse.Namespace) -> None:
     task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[args.family]
     for v, r in m["variants"].items():
         rmse = f"rmse {r['rmse_mm']:.1f} mm {r['rmse_deg']:.1f} deg"
+        if "floor_rmse_mm" in r:
+            rmse += f" (floor {r['floor_rmse_mm']:.1f} mm)"
         print(f"  {v:9s} lift {r['lift_rate']:.3f}  {rmse}  {task} {r[task]:.3f}  (n {r['n']})")
     print(f"report: {Path(args.out) / 'report.md'}")
 

@@ -14,7 +14,17 @@ candidates. Two oracles choose among the first ``oracle_candidates`` of those ca
   the part's density and friction and the execution error drawn afresh), picks by that outcome,
   and executes the pick on the trial's own draw with the simulated displacement as its estimate:
   what a perfect model of the outcome, which cannot know this draw's unknowns, would reach. The
-  honest target for a planner.
+  honest target for a planner. With ``oracle_draws`` M > 1 it simulates each candidate under M
+  independent draws, ranks by the mean over them of the task's graded success (the fraction of the
+  family's IQN thresholds met, the objective the cascade estimates), ties by the mean measure, and
+  corrects by the mean displacement of the lifted draws: a perfect model of the *expected*
+  outcome. ``oracle_pool = "survivors"`` takes its K candidates from GQN's survivors in Q_G order
+  (the pool the cascade ranks) instead of the first K sampled.
+
+``floor_draws`` F > 0 re-runs each variant's executed grasp under F more independent draws: the
+spread of the displacement over those draws and the executed one is what no predictor of that grasp
+can know, so ``floor_rmse_mm`` beside each variant's ``rmse_mm`` says how far its estimates are from
+the best any model could do on the grasps it chose.
 """
 
 from __future__ import annotations
@@ -32,6 +42,8 @@ from asmgrasp.errors import InputError
 from asmgrasp.planner.cascade import FAMILIES, PLANNED, VARIANTS, PlanConfig, Planner, load_models
 
 EVAL_SEED_BASE = 2**62
+#: Where oracle_model takes its K candidates from.
+ORACLE_POOLS = ("candidates", "survivors")
 #: The paper's relative improvements of the full cascade over GQN-only (section 4.1).
 PAPER_IMPROVEMENT = {"bracket": -0.21, "gear": -0.375, "shape": -0.357}
 #: Slot clearances (mm) for a shape's precision; no slot: one step beyond the widest.
@@ -47,6 +59,9 @@ class EvalConfig:
     candidates: int = 1000
     oracle_candidates: int = 50
     noise: str = "default"
+    oracle_draws: int = 1  # independent draws per candidate oracle_model averages over (1: the issue's one draw)
+    oracle_pool: str = "candidates"  # oracle_model's K: the first K sampled ("candidates") or GQN's first K survivors
+    floor_draws: int = 0  # extra draws of each chosen grasp to measure the displacement floor on it (0: none)
     bootstrap: int = 1000
     pose_error: bool = False  # the paper's real-robot pipeline: plan on a pose estimate within 5 mm / 5 deg
     parts_dir: str | None = None  # evaluate on the family's parts in this directory (a user's) instead of generated ones
@@ -54,10 +69,14 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:
             raise InputError(f"unknown family {self.family!r}; expected one of {', '.join(FAMILIES)}")
-        for key in ("parts", "trials", "candidates", "oracle_candidates", "bootstrap"):
+        for key in ("parts", "trials", "candidates", "oracle_candidates", "bootstrap", "oracle_draws"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InputError(f"--{key.replace('_', '-')} must be a positive integer, got {value!r}")
+        if isinstance(self.floor_draws, bool) or not isinstance(self.floor_draws, int) or not 0 <= self.floor_draws <= 64:
+            raise InputError(f"--floor-draws must be an integer in [0, 64], got {self.floor_draws!r}")
+        if self.oracle_pool not in ORACLE_POOLS:
+            raise InputError(f"--oracle-pool must be one of {', '.join(ORACLE_POOLS)}, got {self.oracle_pool!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < EVAL_SEED_BASE:
             raise InputError(f"--seed must be an integer in [0, 2^62), got {self.seed!r}")
 
@@ -112,6 +131,7 @@ def _row(family: str, variant: str, part: int, trial: int, seed: int, grasp: Any
         "measure": _outcome(family, r),
         "near_frame": None,
         "estimate": pred.tolist(),
+        "displacement": true.tolist(),
     }
 
 
@@ -151,27 +171,111 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
             where = pose.apply(np.asarray(part.geometric_center) + g.as_array()[:3])[:2]
             row["near_frame"] = bool(np.hypot(*(where - frame)) < 0.02)
             rows.append(row)
-        best = model_best = None
-        for k, g in enumerate(grasps[: cfg.oracle_candidates]):
+        if cfg.floor_draws:
+            for row in rows[-len(planned) :]:
+                row["floor_var_mm2"] = _floor_variance(sim, row, seed, cfg)
+        pool = _oracle_pool(cfg, planner, seen_depth, seen_pose, grasps)
+        best = None
+        for k, g in pool:
             r = sim.insert(g, "true", seed, cfg.noise)
             key = (0 if r.lifted else 1, _outcome(cfg.family, r), k)
             if best is None or key < best[0]:
                 best = (key, g, r)
-            m = sim.insert(g, "true", seed, cfg.noise, redraw=ORACLE_MODEL_REDRAW)  # the same grasp, another draw
-            key = (0 if m.lifted else 1, _outcome(cfg.family, m), k)
-            if model_best is None or key < model_best[0]:
-                model_best = (key, g, m)
-        assert best is not None and model_best is not None
-        _, g, r = model_best
-        executed = sim.insert(g, r.displacement, seed, cfg.noise)
-        rows.append(_row(cfg.family, "oracle_model", index, t, seed, g, r.displacement, executed))
+        assert best is not None
+        g, estimate = _oracle_model_pick(cfg, sim, pool, seed)
+        executed = sim.insert(g, estimate, seed, cfg.noise)
+        rows.append(_row(cfg.family, "oracle_model", index, t, seed, g, estimate, executed))
+        if cfg.floor_draws:
+            rows[-1]["floor_var_mm2"] = _floor_variance(sim, rows[-1], seed, cfg)
         _, g, r = best
         rows.append(_row(cfg.family, "oracle", index, t, seed, g, r.displacement, r))
     return rows
 
 
-#: The redraw index of the independent draw ``oracle_model`` simulates (any fixed number).
+#: The redraw index of the independent draw ``oracle_model`` simulates (any fixed number); with
+#: ``oracle_draws`` M it takes M consecutive indices from here.
 ORACLE_MODEL_REDRAW = 1
+#: The first redraw index of the floor's draws (apart from the oracle's).
+FLOOR_REDRAW = 1000
+
+
+def _oracle_pool(cfg: EvalConfig, planner: Any, depth: np.ndarray, pose: Any, grasps: list[Any]) -> list[tuple[int, Any]]:
+    """oracle_model's and oracle's K candidates with their indices: the first K sampled, or GQN's
+    first K survivors (Q_G at least the planner's minimum, best first) as the cascade ranks them."""
+    if cfg.oracle_pool == "candidates":
+        return list(enumerate(grasps[: cfg.oracle_candidates]))
+    q = planner.score(depth, pose, grasps, stages=1)["q_g"].numpy()
+    order = np.argsort(-q, kind="stable")
+    good = [int(i) for i in order if q[i] >= planner.config.min_quality] or [int(order[0])]
+    return [(i, grasps[i]) for i in good[: cfg.oracle_candidates]]
+
+
+def graded_success(family: str, r: Any) -> float:
+    """The fraction of the family's IQN thresholds an insertion met (0 when it did not lift or
+    insert): what the cascade's expected task success estimates."""
+    from asmgrasp.models.nets import THRESHOLDS
+    from asmgrasp.models.train import iqn_labels
+
+    if not r.inserted:
+        return 0.0
+    seated = np.array([bool(r.attempts[0].success)])
+    best = np.array([float(r.best or 0)])
+    error = np.array([math.inf if r.error is None else float(r.error)])
+    labels = iqn_labels(family, best, error, seated)
+    assert labels.shape == (1, len(THRESHOLDS[family]))
+    return float(labels.mean())
+
+
+def _oracle_model_pick(cfg: EvalConfig, sim: Any, pool: list[tuple[int, Any]], seed: int) -> tuple[Any, Any]:
+    """oracle_model's grasp and estimate: the pool's best by its outcome under independent draws."""
+    from asmgrasp.types import Displacement
+
+    best: tuple[Any, Any, Any] | None = None
+    for k, g in pool:
+        outs = [sim.insert(g, "true", seed, cfg.noise, redraw=ORACLE_MODEL_REDRAW + j) for j in range(cfg.oracle_draws)]
+        if cfg.oracle_draws == 1:  # the issue's oracle: one draw, lifted first, then the measure
+            m = outs[0]
+            key: tuple[float, ...] = (0 if m.lifted else 1, _outcome(cfg.family, m), k)
+            estimate = m.displacement
+        else:
+            lifted = [o for o in outs if o.lifted]
+            measures = [_outcome(cfg.family, o) for o in outs if o.inserted]
+            key = (
+                -float(np.mean([graded_success(cfg.family, o) for o in outs])),
+                1.0 - len(lifted) / len(outs),
+                float(np.mean(measures)) if measures else math.inf,
+                k,
+            )
+            if lifted:
+                d = np.array([o.displacement.as_array() for o in lifted])
+                theta = math.atan2(float(np.sin(d[:, 3]).mean()), float(np.cos(d[:, 3]).mean()))
+                mean = d[:, :3].mean(0)
+                estimate = Displacement(float(mean[0]), float(mean[1]), float(mean[2]), theta)
+            else:
+                estimate = outs[0].displacement
+        if best is None or key < best[0]:
+            best = (key, g, estimate)
+    assert best is not None
+    return best[1], best[2]
+
+
+def _floor_variance(sim: Any, row: dict[str, Any], seed: int, cfg: EvalConfig) -> float | None:
+    """The sample variance (mm^2, summed over x, y, z) of the displacement of the row's grasp over
+    the executed draw and ``floor_draws`` independent ones (lifted draws only; None under two)."""
+    from asmgrasp.types import Grasp
+
+    if not row["lifted"]:
+        return None
+    g = Grasp(*row["grasp"])
+    d = [np.asarray(row["displacement"])]
+    for j in range(cfg.floor_draws):
+        r = sim.run(g, seed, cfg.noise, redraw=FLOOR_REDRAW + j)
+        if r.lifted:
+            d.append(r.displacement.as_array())
+    if len(d) < 2:
+        return None
+    x = np.array(d)[:, :3] * 1e3
+    return float(x.var(axis=0, ddof=1).sum())
 
 
 #: The pose estimator of the paper's real-robot pipeline: within this translation (m) and yaw (rad).
@@ -255,6 +359,10 @@ def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
             "rmse_deg": rms(err_deg),
             "rmse_deg_ci": bootstrap_ci(err_deg, rms, cfg.bootstrap, rng_seed),
         }
+        floor = np.array([r["floor_var_mm2"] for r in sel if r.get("floor_var_mm2") is not None], float)
+        if len(floor):
+            res["floor_rmse_mm"] = float(np.sqrt(floor.mean()))  # no model of these grasps could do better
+            res["floor_n"] = len(floor)
         if cfg.family == "bracket":
             e = np.array([r["error_mm"] for r in ins], float)
             res.update({task: float(e.mean()) if len(e) else math.nan, "error_mm_std": float(e.std()) if len(e) else math.nan})

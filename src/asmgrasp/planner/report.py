@@ -131,6 +131,12 @@ def _fmt(v: Any, ci: Any = None, digits: int = 3) -> str:
     return text
 
 
+def _pool_words(c: dict[str, Any]) -> str:
+    pool = "GQN survivors" if c.get("oracle_pool") == "survivors" else "candidates"
+    draws = int(c.get("oracle_draws", 1))
+    return pool + ("" if draws == 1 else f"; oracle_model averages {draws} independent draws")
+
+
 def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]], models_dir: str | None) -> Path:
     family = metrics["family"]
     task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[family]
@@ -141,18 +147,26 @@ def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]],
         f"# Evaluation: {family}s",
         "",
         f"{c['parts']} novel parts x {c['trials']} trials, seed {c['seed']}, noise `{c['noise']}`, {c['candidates']} candidates "
-        f"(oracle: the first {c['oracle_candidates']}), models `{models_dir or 'shipped'}`. Every variant saw the same parts, "
+        f"(oracles: the first {c['oracle_candidates']} {_pool_words(c)}), models `{models_dir or 'shipped'}`. "
+        "Every variant saw the same parts, "
         "poses, candidates and noise draws. Intervals: 95% bootstrap over trials.",
         "",
-        f"| variant | n | lift rate | RMSE (mm) | RMSE (deg) | {task} | inserted |",
-        "|---|---|---|---|---|---|---|",
+        f"| variant | n | lift rate | RMSE (mm) | floor (mm) | RMSE (deg) | {task} | inserted |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for v in (v for v in VARIANTS if v in metrics["variants"]):
         m = metrics["variants"][v]
         lines.append(
             f"| {v} | {m['n']} | {_fmt(m['lift_rate'], m['lift_rate_ci'])} | {_fmt(m['rmse_mm'], m['rmse_mm_ci'], 1)} | "
+            f"{_fmt(m.get('floor_rmse_mm', math.nan), None, 1)} | "
             f"{_fmt(m['rmse_deg'], m['rmse_deg_ci'], 1)} | {_fmt(m[task], m[task + '_ci'], 2)} | {m['n_inserted']} |"
         )
+    if any("floor_rmse_mm" in m for m in metrics["variants"].values()):
+        lines += [
+            "",
+            f"floor: the RMS spread of each chosen grasp's displacement over the executed draw and {c['floor_draws']} "
+            "independent ones, what no model of that grasp could know; RMSE above it is the model's.",
+        ]
     rel = metrics["relative_improvement_full_vs_gqn_only"]
     lines += [
         "",
