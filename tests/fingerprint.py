@@ -1,0 +1,109 @@
+"""The project's behaviour fingerprint: digests of what its commands produce at fixed seeds.
+
+A refactor that changes none of these is behaviour-preserving: the grasp and insertion datasets
+(every array, byte for byte), a trained network's metrics, a plan's JSON (timings aside), a part
+imported from a mesh, and a tiny evaluation's metrics. Everything runs through the ``asmgrasp`` CLI,
+so the fingerprint outlives any reorganisation of the library.
+
+    .venv/bin/python tests/fingerprint.py            # print the fingerprint
+    .venv/bin/python tests/fingerprint.py --write    # record it in tests/fingerprint.json
+
+Record it anew only when a change of behaviour is intended, and say so in the commit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RECORD = Path(__file__).with_name("fingerprint.json")
+#: Keys whose values are wall-clock measurements or paths, not behaviour.
+VOLATILE = {"timings_ms", "seconds", "elapsed_s", "time_s", "models", "source", "out", "path", "data"}
+
+
+def _run(*args: str, cwd: Path) -> str:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "ASMGRASP_CACHE": str(cwd / "cache")}
+    r = subprocess.run([sys.executable, "-m", "asmgrasp", *args], capture_output=True, text=True, cwd=cwd, env=env)
+    if r.returncode != 0:
+        raise RuntimeError(f"asmgrasp {' '.join(args)} exited {r.returncode}: {r.stderr[-2000:]}")
+    return r.stdout
+
+
+def _digest(value: Any) -> str:
+    return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _stable(value: Any) -> Any:
+    """``value`` without its volatile keys (timings, paths)."""
+    if isinstance(value, dict):
+        return {k: _stable(v) for k, v in value.items() if k not in VOLATILE}
+    if isinstance(value, list):
+        return [_stable(v) for v in value]
+    return value
+
+
+def dataset_digest(path: Path) -> dict[str, str]:
+    """sha256 of every array of a Zarr dataset (its values and shape), by name."""
+    import warnings
+
+    import zarr
+
+    group = zarr.open_group(str(path), mode="r")
+    out = {}
+    with warnings.catch_warnings():  # the dataset's own files beside the arrays (units.json, done/)
+        warnings.simplefilter("ignore")
+        names = sorted(group.array_keys())
+    for name in names:
+        a = np.asarray(group[name][...])
+        h = hashlib.sha256(str((a.dtype.str, a.shape)).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+        out[name] = h.hexdigest()[:16]
+    return out
+
+
+def fingerprint(work: Path) -> dict[str, Any]:
+    fp: dict[str, Any] = {}
+    _run("parts", "generate", "--family", "gear", "--count", "1", "--seed", "3", "--out", "parts", cwd=work)
+    grasps = ["--generate", "bracket:2,gear:2,shape:2", "--seed", "5", "--workers", "1", "--no-progress"]
+    _run("collect", "grasps", *grasps, "--trials-per-part", "4", "--out", "grasps", cwd=work)
+    fp["grasp_dataset"] = dataset_digest(work / "grasps")
+    inserts = ["--generate", "bracket:1,gear:1,shape:1", "--seed", "6", "--workers", "1", "--no-progress"]
+    _run("collect", "insertions", *inserts, "--trials-per-part", "3", "--estimate", "true", "--out", "inserts", cwd=work)
+    fp["insertion_dataset"] = dataset_digest(work / "inserts")
+    train = ["--epochs", "2", "--batch", "8", "--seed", "0", "--device", "cpu", "--no-progress"]
+    _run("train", "gqn", "--data", "grasps", "--out", "gqn", *train, cwd=work)
+    fp["gqn_metrics"] = _digest(_stable(json.loads((work / "gqn" / "metrics.json").read_text())))
+    fp["gqn_weights"] = hashlib.sha256((work / "gqn" / "model.safetensors").read_bytes()).hexdigest()[:16]
+    part = next((work / "parts").glob("*.json"))
+    plan = json.loads(_run("plan", "--part", str(part), "--family", "gear", "--seed", "2", "--json", cwd=work))
+    fp["plan"] = _digest(_stable(plan))
+    fp["plan_grasp"] = plan["grasp"]
+    ev = ["--family", "shape", "--parts", "1", "--trials", "1", "--seed", "4", "--candidates", "60"]
+    _run("evaluate", *ev, "--oracle-candidates", "4", "--workers", "1", "--no-progress", "--out", "eval", cwd=work)
+    fp["evaluation_metrics"] = _digest(_stable(json.loads((work / "eval" / "metrics.json").read_text())))
+    return fp
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--write", action="store_true", help=f"record the fingerprint in {RECORD.name}")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        fp = fingerprint(Path(tmp))
+    text = json.dumps(fp, indent=1, sort_keys=True) + "\n"
+    if args.write:
+        RECORD.write_text(text)
+    print(text, end="")
+
+
+if __name__ == "__main__":
+    main()
