@@ -183,7 +183,7 @@ def _plot(result: dict[str, Any], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from asmgrasp.parts.render import save_figure
+    from asmgrasp.io import save_figure
 
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.3), dpi=110)
     for ax, f in zip(axes, FAMILIES, strict=True):

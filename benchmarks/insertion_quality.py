@@ -135,7 +135,7 @@ def _picture(rows_by_family: dict[str, list[dict[str, Any]]], out: Path) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from asmgrasp.parts.render import save_figure
+    from asmgrasp.io import save_figure
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), dpi=110)
     for ax, family in zip(axes, ("gear", "bracket", "shape"), strict=True):

@@ -26,8 +26,8 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     from asmgrasp.data.store import Dataset
+    from asmgrasp.io import save_figure
     from asmgrasp.models.train import TrainConfig, fit, load_examples
-    from asmgrasp.parts.render import save_figure
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--data", required=True, help="an insertion dataset")

@@ -137,7 +137,7 @@ def _plot(rows: list[dict[str, Any]], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from asmgrasp.parts.render import save_figure
+    from asmgrasp.io import save_figure
 
     n = [r["parts_per_family"] for r in rows]
     panels = 4 if "cascade" in rows[0] else 3

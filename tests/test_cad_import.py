@@ -17,7 +17,8 @@ from asmgrasp.cli import main
 from asmgrasp.errors import InputError
 from asmgrasp.parts import generate_part
 from asmgrasp.parts.cad import load_mesh_part
-from asmgrasp.parts.part import load_part, stl_bytes
+from asmgrasp.parts.files import load_part
+from asmgrasp.parts.part import stl_bytes
 from asmgrasp.parts.registry import FAMILIES
 from asmgrasp.planner.cascade import Models, Planner, load_models
 from asmgrasp.sim.insert import InsertionSimulator

@@ -13,7 +13,7 @@ import pytest
 from tests import cad_meshes
 
 from asmgrasp.parts.cad import clear_bore, load_mesh_part, mesh_heights
-from asmgrasp.parts.part import load_part, write_part
+from asmgrasp.parts.files import load_part, write_part
 from asmgrasp.parts.solid import Hull, Prism
 from asmgrasp.sim.depth import DepthCamera, DepthConfig, PlaneDepthCamera
 from asmgrasp.sim.insert import InsertionSimulator

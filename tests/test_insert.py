@@ -15,7 +15,8 @@ import pytest
 
 from asmgrasp.errors import InputError
 from asmgrasp.parts import FAMILIES, generate_part, write_part
-from asmgrasp.parts.part import Part, load_part
+from asmgrasp.parts.files import load_part
+from asmgrasp.parts.part import Part
 from asmgrasp.sim.insert import InsertionResult, InsertionSimulator, insertion_masks, precision_mm
 from asmgrasp.sim.trial import GraspSimulator, sample_grasps
 from asmgrasp.types import Displacement, Grasp

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from asmgrasp.cli import main
-from asmgrasp.models.train import WEIGHTS_DIGEST, load_model, save_model
+from asmgrasp.models.io import WEIGHTS_DIGEST, load_model, save_model
 from asmgrasp.parts import generate_part, get_family, write_part
 from asmgrasp.planner.cascade import shipped_models_dir
 

@@ -16,8 +16,9 @@ from scipy import ndimage
 
 from asmgrasp.errors import InputError
 from asmgrasp.models import features, patches
+from asmgrasp.models.io import load_model, save_model
 from asmgrasp.models.nets import THRESHOLDS, GraspNet, NetConfig, gdn_outputs
-from asmgrasp.models.train import Examples, TrainConfig, fit, load_model, metrics_of, save_model
+from asmgrasp.models.train import Examples, TrainConfig, fit, metrics_of
 
 PIX = 0.0025
 
@@ -260,7 +261,7 @@ def test_mirror_is_the_grasp_turned_by_pi_and_the_mirrored_part() -> None:
     """Reflecting both grasp-frame axes must give exactly what the same grasp at theta + pi gives
     (patch, vector, target); reflecting one axis what the mirrored image under the mirrored grasp
     gives."""
-    from asmgrasp.models.train import PIXEL_SIZE
+    from asmgrasp.models.features import PIXEL_SIZE
 
     rng = np.random.default_rng(4)
     image = torch.from_numpy(ndimage.gaussian_filter(rng.random((1, 96, 96)), 3).astype(np.float32) * 0.03)

@@ -253,7 +253,7 @@ def _parts_generate(args: argparse.Namespace) -> None:
 
 def _parts_import(args: argparse.Namespace) -> None:
     from asmgrasp.parts.batch import ensure_writable_dir
-    from asmgrasp.parts.part import write_part
+    from asmgrasp.parts.files import write_part
 
     out = ensure_writable_dir(args.out)
     part = _load_mesh(args, args.mesh)
@@ -281,7 +281,7 @@ def _parts_show(args: argparse.Namespace) -> None:
 
 def _load_shapes(files: Sequence[str]) -> list[Part]:
     from asmgrasp.errors import InputError
-    from asmgrasp.parts.part import load_part
+    from asmgrasp.parts.files import load_part
 
     shapes = [load_part(f) for f in files]
     for f, s in zip(files, shapes, strict=True):
@@ -317,7 +317,8 @@ def _demo(args: argparse.Namespace) -> None:
     from asmgrasp.io import check_output_dir
     from asmgrasp.parts import fixtures as fx
     from asmgrasp.parts.batch import generate_to_dir
-    from asmgrasp.parts.part import load_part, part_name
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.parts.part import part_name
     from asmgrasp.parts.render import contact_sheet, fixtures_sheet
 
     root = check_output_dir(args.out)
@@ -343,7 +344,8 @@ def _demo_trials(root: Path, count: int) -> None:
     """A grasp trial on each family's first part: centred, closing across its narrower side."""
     import math
 
-    from asmgrasp.parts.part import load_part, part_name
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.parts.part import part_name
     from asmgrasp.sim.render import trial_picture
     from asmgrasp.sim.trial import GraspSimulator
     from asmgrasp.types import Grasp
@@ -368,7 +370,8 @@ def _demo_insertions(root: Path) -> None:
 
     import numpy as np
 
-    from asmgrasp.parts.part import load_part, part_name
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.parts.part import part_name
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.render import insertion_picture
     from asmgrasp.sim.trial import sample_grasps
@@ -416,7 +419,7 @@ def _parse_grasp(text: str) -> object:
 
 def _sim_trial(args: argparse.Namespace) -> tuple[Part, object, object]:
     from asmgrasp.errors import InputError
-    from asmgrasp.parts.part import load_part
+    from asmgrasp.parts.files import load_part
     from asmgrasp.sim.noise import get_noise_model
     from asmgrasp.sim.trial import GraspSimulator
 
@@ -520,7 +523,7 @@ def _parse_estimate(text: str) -> object:
 
 def _sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
     from asmgrasp.errors import InputError
-    from asmgrasp.parts.part import load_part
+    from asmgrasp.parts.files import load_part
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.noise import get_noise_model
 
@@ -643,7 +646,7 @@ def _plan(args: argparse.Namespace) -> None:
 
     from asmgrasp.errors import InputError
     from asmgrasp.io import check_output_file
-    from asmgrasp.parts.part import load_part
+    from asmgrasp.parts.files import load_part
     from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
     from asmgrasp.sim.trial import GraspSimulator
 
@@ -771,7 +774,7 @@ def _train(args: argparse.Namespace) -> None:
     if args.cmd == "iqn" and not args.family:
         raise InputError("train iqn needs --family (bracket, gear or shape): one IQN per family")
     if args.init:
-        from asmgrasp.models.train import load_model
+        from asmgrasp.models.io import load_model
 
         load_model(args.init)  # a damaged --init is named before the dataset is read
     data = Dataset(args.data)

@@ -1,6 +1,8 @@
-"""Output paths checked before work starts: one place for every verb that writes.
+"""Shared plumbing for every stage that writes: atomic writes, pictures, and output paths checked
+before work starts.
 
-A run that can only fail at its end (a read-only file system, a path under a regular file, a
+Files are written whole or not at all (:func:`write_atomic`: a temporary file, then a rename), so
+a reader never sees half a file. A run that can only fail at its end (a read-only file system, a path under a regular file, a
 directory where a file should go) is refused at its start instead, with the path and what is
 wrong, so that minutes of work are never thrown away at the last write.
 """
@@ -10,8 +12,49 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from asmgrasp.errors import InputError
+
+
+def _file_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+#: Mode of written files: what ``open`` would give under the process umask (mkstemp gives 0600).
+FILE_MODE = _file_mode()
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write bytes to ``path`` via a temporary file and a rename: readers never see half a file."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_figure(fig: Any, out: Path) -> Path:
+    """Write a matplotlib figure as PNG atomically and close it; an unwritable path is an InputError."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    out = Path(out)
+    try:
+        write_atomic(out, buf.getvalue())
+    except OSError as exc:
+        raise InputError(f"cannot write picture {str(out)!r}: {exc.strerror or exc}") from None
+    return out
 
 
 def _nearest_existing(path: Path) -> Path:

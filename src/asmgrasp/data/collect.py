@@ -114,7 +114,8 @@ def _split_of(identity: str, fractions: Sequence[float]) -> int:
 
 def plan(spec: CollectSpec, warn: Callable[[str], None] = print) -> list[dict[str, Any]]:
     """The units (parts) of ``spec``; corrupt part files are reported through ``warn`` and skipped."""
-    from asmgrasp.parts.part import load_part, part_name
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.parts.part import part_name
 
     units: list[dict[str, Any]] = []
     if spec.generate:
@@ -205,7 +206,7 @@ def _dataset_meta_cached(path: str, mtime: int, size: int) -> tuple[dict[str, An
 
 def _load_unit_part(spec: dict[str, Any], entry: dict[str, Any]) -> Part:
     from asmgrasp.parts import FAMILIES, generate_part
-    from asmgrasp.parts.part import load_part
+    from asmgrasp.parts.files import load_part
 
     if entry["source"] == "generated":
         return generate_part(FAMILIES[entry["family"]], int(spec["seed"]), int(entry["part_index"]))

@@ -130,7 +130,7 @@ def plots(ds: Dataset, s: dict[str, Any], out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from asmgrasp.parts.render import save_figure
+    from asmgrasp.io import save_figure
 
     out.mkdir(parents=True, exist_ok=True)
     written = []

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.data import schema
 from asmgrasp.errors import InputError
-from asmgrasp.parts.part import write_atomic
+from asmgrasp.io import write_atomic
 
 
 def _marker(path: Path, unit: int) -> Path:

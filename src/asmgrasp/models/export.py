@@ -18,8 +18,8 @@ import numpy as np
 import torch
 
 from asmgrasp.errors import InputError
+from asmgrasp.models.io import load_model
 from asmgrasp.models.nets import GraspNet, NetConfig
-from asmgrasp.models.train import load_model
 
 NAMES = ("gqn", "gdn", "iqn_bracket", "iqn_gear", "iqn_shape")
 OPSET = 17
@@ -100,7 +100,7 @@ class OnnxNet:
 
 def load_onnx_models(path: Path | str) -> Any:
     """The planner's models from an ONNX export directory; every file is checked (the config
-    against :func:`asmgrasp.models.train.net_config_from`, the model parsed, its SHA-256 against
+    against :func:`asmgrasp.models.io.net_config_from`, the model parsed, its SHA-256 against
     the config's, its inputs and outputs against the config's network): a damaged or missing one
     raises InputError naming it."""
     from asmgrasp.planner.cascade import FAMILIES, Models
@@ -137,7 +137,7 @@ def _present(root: Path, name: str) -> bool:
 
 
 def _load_onnx(ort: Any, root: Path, name: str) -> OnnxNet:
-    from asmgrasp.models.train import expect_network, net_config_from, read_json_object
+    from asmgrasp.models.io import expect_network, net_config_from, read_json_object
 
     cfg_file, model_file = root / f"{name}.json", root / f"{name}.onnx"
     for f in (cfg_file, model_file):

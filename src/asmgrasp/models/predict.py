@@ -9,8 +9,9 @@ import numpy as np
 import torch
 
 from asmgrasp.models import features, patches
+from asmgrasp.models.features import PIXEL_SIZE
+from asmgrasp.models.io import load_model
 from asmgrasp.models.nets import GraspNet, gdn_outputs
-from asmgrasp.models.train import PIXEL_SIZE, load_model
 from asmgrasp.parts.part import Part
 from asmgrasp.sim.trial import GraspResult
 from asmgrasp.types import Displacement, Grasp, wrap_angle
@@ -46,6 +47,6 @@ def gdn_estimate(net: GraspNet, part: Part, result: GraspResult, grasp: Grasp) -
 
 
 def load_gdn(path: Path | str) -> GraspNet:
-    """A GDN's model directory, checked (:func:`asmgrasp.models.train.load_model`): InputError,
+    """A GDN's model directory, checked (:func:`asmgrasp.models.io.load_model`): InputError,
     naming the file, for a damaged one or another network."""
     return load_model(path, kind="gdn")

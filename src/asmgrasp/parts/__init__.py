@@ -1,7 +1,8 @@
 """Stage 1: procedural parts (brackets, gears, shapes) and their assembly fixtures."""
 
 from asmgrasp.parts.family import Draft, Family, generate_part
-from asmgrasp.parts.part import Part, load_part, write_part
+from asmgrasp.parts.files import load_part, write_part
+from asmgrasp.parts.part import Part
 from asmgrasp.parts.registry import FAMILIES, get_family
 from asmgrasp.parts.solid import Prism, TriMesh
 

@@ -15,7 +15,8 @@ from tqdm import tqdm
 from asmgrasp.config import from_overrides, load_toml
 from asmgrasp.errors import ConfigError, InputError
 from asmgrasp.parts.family import generate_part
-from asmgrasp.parts.part import Part, load_part, part_name, write_part
+from asmgrasp.parts.files import load_part, write_part
+from asmgrasp.parts.part import Part, part_name
 from asmgrasp.parts.registry import FAMILIES, get_family
 
 

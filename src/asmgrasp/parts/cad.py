@@ -60,8 +60,10 @@ import numpy as np
 import shapely
 
 from asmgrasp.errors import GeometryError, InputError
+from asmgrasp.io import write_atomic
 from asmgrasp.parts import geometry2d as g2
-from asmgrasp.parts.part import Part, write_atomic
+from asmgrasp.parts.files import part_from_json
+from asmgrasp.parts.part import Part
 from asmgrasp.parts.repair import check_finite, repair
 from asmgrasp.parts.sections import (
     clear_bore,
@@ -621,7 +623,7 @@ def _cached_part(key: str, cache_dir: Path | str | None) -> tuple[Part, list[str
             data = json.loads(bytes(npz["part"]).decode("utf-8"))
             report = list(json.loads(bytes(npz["report"]).decode("utf-8")))
             mesh = TriMesh(np.asarray(npz["vertices"], dtype=np.float64), np.asarray(npz["faces"], dtype=np.int64))
-        part = Part.from_json(data, mesh)
+        part = part_from_json(data, mesh)
     except Exception:  # a damaged entry: build the part again (and rewrite it)
         return None
     return part, [*report, f"from the cache {path}"]

@@ -29,8 +29,9 @@ import numpy as np
 import shapely
 
 from asmgrasp.errors import InputError
+from asmgrasp.io import write_atomic
 from asmgrasp.parts import geometry2d as g2
-from asmgrasp.parts.part import Part, _rounded, json_bytes, rounded_array, stl_bytes, write_atomic
+from asmgrasp.parts.part import Part, _rounded, json_bytes, rounded_array, stl_bytes
 from asmgrasp.parts.shape import footprint
 from asmgrasp.parts.solid import Prism, TriMesh, extrude, union_mesh
 from asmgrasp.parts.validate import Slab, check_solid

@@ -16,9 +16,7 @@ Files of part ``i`` of a family (``<family>_<i:05d>``):
 from __future__ import annotations
 
 import json
-import os
 import struct
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,11 +120,7 @@ class Part:
 
     @classmethod
     def from_json(cls, data: dict[str, Any], mesh: TriMesh) -> Part:
-        from asmgrasp.parts.registry import FAMILIES
-
         try:
-            if data.get("family") not in FAMILIES:
-                raise InputError(f"part family {data.get('family')!r} is not one of {', '.join(FAMILIES)}")
             if data.get("schema_version") != SCHEMA_VERSION:
                 raise InputError(
                     f"part schema_version {data.get('schema_version')!r} is not supported; expected {SCHEMA_VERSION}"
@@ -220,74 +214,6 @@ def read_stl(path: Path) -> TriMesh:
     return TriMesh(verts, inverse.reshape(-1, 3).astype(np.int64))
 
 
-def _file_mode() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-#: Mode of written files: what ``open`` would give under the process umask (mkstemp gives 0600).
-FILE_MODE = _file_mode()
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write bytes to ``path`` via a temporary file and a rename: readers never see half a file."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def json_bytes(data: dict[str, Any]) -> bytes:
     # One line: pretty-printing the piece lists costs more than the geometry.
     return (json.dumps(data, allow_nan=False) + "\n").encode("utf-8")
-
-
-def write_part(part: Part, out_dir: Path) -> Path:
-    """Write the part's .stl, .xml and (last) .json into ``out_dir``; returns the JSON path."""
-    from asmgrasp.parts.mjcf import part_mjcf  # local: mjcf imports this module
-
-    out_dir = Path(out_dir)
-    write_atomic(out_dir / f"{part.name}.stl", stl_bytes(part.mesh, part.name))
-    write_atomic(out_dir / f"{part.name}.xml", part_mjcf(part).encode("utf-8"))
-    path = out_dir / f"{part.name}.json"
-    write_atomic(path, json_bytes(part.to_json()))
-    return path
-
-
-def load_part(path: str | os.PathLike[str]) -> Part:
-    """Load a part from its JSON file (the mesh from the STL beside it)."""
-    p = Path(path)
-    if p.suffix != ".json":
-        raise InputError(f"a part file must be a .json file, got {str(p)!r}")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"part file {str(p)!r} does not exist") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"part file {str(p)!r} is not JSON: {exc}") from None
-    if not isinstance(data, dict) or "pieces" not in data:
-        raise InputError(f"{str(p)!r} is not a part file: expected a JSON object with 'pieces'")
-    mesh_name = data.get("mesh", p.with_suffix(".stl").name)
-    if not isinstance(mesh_name, str) or not _plain_name(mesh_name) or not mesh_name.lower().endswith(".stl"):
-        raise InputError(
-            f"part file {str(p)!r}: its mesh {mesh_name!r} must be the name of an .stl file beside it (no directories)"
-        )
-    mesh_path = p.with_name(mesh_name)
-    if not mesh_path.is_file():
-        raise InputError(f"part file {str(p)!r}: its mesh {str(mesh_path)!r} is missing")
-    mesh = read_stl(mesh_path)
-    try:
-        return Part.from_json(data, mesh)
-    except InputError as exc:
-        raise InputError(f"part file {str(p)!r}: {exc}") from None
-
-
-def _plain_name(name: str) -> bool:
-    """A file name with no directory part, no parent reference and nothing a shell or a path could misread."""
-    return bool(name) and name not in (".", "..") and "/" not in name and "\\" not in name and "\x00" not in name

@@ -12,13 +12,12 @@ matplotlib.use("Agg")  # files only; never needs a screen
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from asmgrasp.errors import InputError
+from asmgrasp.io import save_figure
 from asmgrasp.parts.fixtures import Fixture
-from asmgrasp.parts.part import Part, write_atomic
+from asmgrasp.parts.part import Part
 from asmgrasp.parts.solid import TriMesh
 from asmgrasp.types import Pose
 
@@ -141,18 +140,3 @@ def fixtures_sheet(fixtures: Sequence[Fixture], out: Path) -> Path:
     fig.suptitle("asmgrasp fixtures (mm; target frames: x red, y green, z blue)", fontsize=9)
     fig.tight_layout()
     return save_figure(fig, out)
-
-
-def save_figure(fig: Figure, out: Path) -> Path:
-    """Write the figure as PNG atomically; an unwritable path is an InputError."""
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    out = Path(out)
-    try:
-        write_atomic(out, buf.getvalue())
-    except OSError as exc:
-        raise InputError(f"cannot write picture {str(out)!r}: {exc.strerror or exc}") from None
-    return out

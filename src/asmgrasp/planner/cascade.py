@@ -34,8 +34,9 @@ import torch
 
 from asmgrasp.errors import InputError
 from asmgrasp.models import features, patches
+from asmgrasp.models.features import PIXEL_SIZE
+from asmgrasp.models.io import load_model
 from asmgrasp.models.nets import GraspNet, gdn_outputs
-from asmgrasp.models.train import PIXEL_SIZE, load_model
 from asmgrasp.parts.part import Part
 from asmgrasp.sim.trial import sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle

@@ -83,7 +83,7 @@ class EvalConfig:
 
 def part_files(cfg: EvalConfig) -> list[Path]:
     """The part files of ``cfg.family`` in ``cfg.parts_dir``, sorted by name."""
-    from asmgrasp.parts.part import load_part
+    from asmgrasp.parts.files import load_part
 
     root = Path(cfg.parts_dir or "")
     if not root.is_dir():
@@ -146,7 +146,7 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
 
     from asmgrasp.parts import FAMILIES as PART_FAMILIES
     from asmgrasp.parts import generate_part
-    from asmgrasp.parts.part import load_part
+    from asmgrasp.parts.files import load_part
     from asmgrasp.sim.insert import InsertionSimulator
 
     cfg, models_dir, index, source = args

@@ -48,7 +48,7 @@ def figures(out: Path, metrics: dict[str, Any], models_dir: str | None) -> list[
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from asmgrasp.parts.render import save_figure
+    from asmgrasp.io import save_figure
 
     family = metrics["family"]
     task = {

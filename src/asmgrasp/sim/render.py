@@ -15,8 +15,9 @@ import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from asmgrasp.io import save_figure
 from asmgrasp.parts.part import Part
-from asmgrasp.parts.render import draw_mesh, save_figure
+from asmgrasp.parts.render import draw_mesh
 from asmgrasp.parts.solid import TriMesh
 from asmgrasp.sim import scene as sc
 from asmgrasp.sim.trial import GraspResult

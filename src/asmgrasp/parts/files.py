@@ -1,0 +1,70 @@
+"""A part's files: writing its .stl, .xml and .json, and loading it back, checked.
+
+See :mod:`asmgrasp.parts.part` for what each file holds. The JSON is written last, so its
+presence marks a complete part; loading checks the family against the registry and every field
+(:meth:`Part.from_json`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from asmgrasp.errors import InputError
+from asmgrasp.io import write_atomic
+from asmgrasp.parts.mjcf import part_mjcf
+from asmgrasp.parts.part import Part, json_bytes, read_stl, stl_bytes
+from asmgrasp.parts.registry import FAMILIES
+from asmgrasp.parts.solid import TriMesh
+
+
+def part_from_json(data: dict[str, Any], mesh: TriMesh) -> Part:
+    """A part from its JSON object and mesh, its family one of the registry's."""
+    if data.get("family") not in FAMILIES:
+        raise InputError(f"part family {data.get('family')!r} is not one of {', '.join(FAMILIES)}")
+    return Part.from_json(data, mesh)
+
+
+def write_part(part: Part, out_dir: Path) -> Path:
+    """Write the part's .stl, .xml and (last) .json into ``out_dir``; returns the JSON path."""
+    out_dir = Path(out_dir)
+    write_atomic(out_dir / f"{part.name}.stl", stl_bytes(part.mesh, part.name))
+    write_atomic(out_dir / f"{part.name}.xml", part_mjcf(part).encode("utf-8"))
+    path = out_dir / f"{part.name}.json"
+    write_atomic(path, json_bytes(part.to_json()))
+    return path
+
+
+def load_part(path: str | os.PathLike[str]) -> Part:
+    """Load a part from its JSON file (the mesh from the STL beside it)."""
+    p = Path(path)
+    if p.suffix != ".json":
+        raise InputError(f"a part file must be a .json file, got {str(p)!r}")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"part file {str(p)!r} does not exist") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"part file {str(p)!r} is not JSON: {exc}") from None
+    if not isinstance(data, dict) or "pieces" not in data:
+        raise InputError(f"{str(p)!r} is not a part file: expected a JSON object with 'pieces'")
+    mesh_name = data.get("mesh", p.with_suffix(".stl").name)
+    if not isinstance(mesh_name, str) or not _plain_name(mesh_name) or not mesh_name.lower().endswith(".stl"):
+        raise InputError(
+            f"part file {str(p)!r}: its mesh {mesh_name!r} must be the name of an .stl file beside it (no directories)"
+        )
+    mesh_path = p.with_name(mesh_name)
+    if not mesh_path.is_file():
+        raise InputError(f"part file {str(p)!r}: its mesh {str(mesh_path)!r} is missing")
+    mesh = read_stl(mesh_path)
+    try:
+        return part_from_json(data, mesh)
+    except InputError as exc:
+        raise InputError(f"part file {str(p)!r}: {exc}") from None
+
+
+def _plain_name(name: str) -> bool:
+    """A file name with no directory part, no parent reference and nothing a shell or a path could misread."""
+    return bool(name) and name not in (".", "..") and "/" not in name and "\\" not in name and "\x00" not in name
