@@ -456,9 +456,19 @@ def create_app(
     if max_store_bytes <= 0 or max_upload_bytes <= 0 or not request_timeout_s > 0:
         raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")
     svc = _Service(load_models(models_dir), max_upload_bytes, max_store_bytes)
-    store, models, known_paths = svc.store, svc.models, svc.known_paths
     app = FastAPI(title="asmgrasp planning service", version="1")
     app.add_middleware(BodyTimeout, timeout_s=request_timeout_s)
+    _add_error_handlers(app, svc)
+    # the routes in the order the OpenAPI schema lists them
+    _add_status_routes(app, svc)
+    _add_mesh_routes(app, svc)
+    _add_plan_routes(app, svc)
+    return app
+
+
+def _add_error_handlers(app: FastAPI, svc: _Service) -> None:
+    """Bad input as 400 (no server path in the message) and malformed requests as 422."""
+    known_paths = svc.known_paths
 
     @app.exception_handler(AsmgraspError)
     def _bad_input(_request: Any, exc: AsmgraspError) -> JSONResponse:
@@ -472,6 +482,11 @@ def create_app(
             for e in exc.errors()
         ]
         return JSONResponse(status_code=422, content={"detail": errors})
+
+
+def _add_status_routes(app: FastAPI, svc: _Service) -> None:
+    """``GET /health`` (with the store's size) and ``GET /models``."""
+    store, models = svc.store, svc.models
 
     @app.get("/health")
     def health() -> dict[str, Any]:
@@ -490,11 +505,21 @@ def create_app(
         nets = {"gqn": models.gqn, "gdn": models.gdn, **{f"iqn_{k}": v for k, v in models.iqn.items()}}
         return {"source": models.source, "networks": {k: v.config.to_json() for k, v in nets.items()}}
 
+
+def _add_mesh_routes(app: FastAPI, svc: _Service) -> None:
+    """``POST /meshes``: read, check and keep an upload; its id."""
+
     @app.post("/meshes")
     def upload(file: UploadFile = File(...), units: Literal["m", "mm"] = Form("m")) -> dict[str, Any]:  # noqa: B008
         found = svc.read(file)
         svc.check(found, units)
         return {"mesh_id": svc.keep(found)}
+
+
+def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
+    """``POST /plan`` (a kept mesh, by id) and ``POST /plan/upload`` (the mesh and the request's
+    fields as form data, in one request)."""
+    store = svc.store
 
     @app.post("/plan")
     def plan(req: PlanBody) -> dict[str, Any]:
@@ -540,8 +565,6 @@ def create_app(
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
         return svc.plan(found, req)
-
-    return app
 
 
 class _Refused(Exception):

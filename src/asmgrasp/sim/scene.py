@@ -80,6 +80,15 @@ def _geom_defaults(geom: mujoco.MjsGeom, solref: float = 0.004) -> None:
     geom.condim = 3
 
 
+@dataclass(frozen=True)
+class _GeomNames:
+    """The names of the geoms that ``SceneIds`` lists, as the building steps made them."""
+
+    pieces: tuple[str, ...]  # the part's convex pieces, in order
+    fixture: tuple[str, ...]  # the fixture's pieces (none without a fixture)
+    finger_uppers: tuple[str, ...]  # the fingers' recessed upper parts, left then right
+
+
 def build_scene(
     part: Part,
     timestep: float = 0.002,
@@ -94,6 +103,20 @@ def build_scene(
     table instead of the hull proxy (for checking that the proxy changes nothing); ``fixture``
     adds an assembly fixture at ``FIXTURE_ORIGIN``.
     """
+    # the steps in the order the elements enter the spec (the compiled model's order)
+    spec = _new_spec(part, timestep)
+    _add_table(spec, solref, proxy)
+    pieces = _add_part(spec, part, solref, proxy)
+    fixture_geoms = _add_fixture(spec, fixture, solref) if fixture is not None else ()
+    uppers = _add_hand(spec, pad_width, solref)
+    _add_grip_coupling(spec)
+    _add_actuators(spec)
+    model = spec.compile()
+    return model, _scene_ids(model, _GeomNames(pieces, fixture_geoms, uppers))
+
+
+def _new_spec(part: Part, timestep: float) -> mujoco.MjSpec:
+    """An empty spec named after ``part``, with the simulation options."""
     spec = mujoco.MjSpec()
     spec.modelname = f"grasp_{part.name}"
     opt = spec.option
@@ -106,18 +129,26 @@ def build_scene(
     opt.impratio = 10.0
     # Newton to 1e-6 instead of 1e-8: the same outcomes in a quick comparison, slightly faster.
     opt.tolerance = 1e-6
+    return spec
 
-    world = spec.worldbody
-    table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.2, 0.6, 0.02], pos=[0.5, 0, -0.02])
+
+def _add_table(spec: mujoco.MjSpec, solref: float, proxy: bool) -> None:
+    """The table: meets the gripper and the part's proxy (its pieces with ``proxy=False``)."""
+    table = spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.2, 0.6, 0.02], pos=[0.5, 0, -0.02])
     table.contype, table.conaffinity, table.group = TABLE, GRIPPER | PROXY, 0
     table.friction = [0.1, 0.005, 0.0001]
     if not proxy:
         table.conaffinity = GRIPPER | PIECES
     _geom_defaults(table, solref)
 
-    body = world.add_body(name="part", pos=[0, 0, 0])
+
+def _add_part(spec: mujoco.MjSpec, part: Part, solref: float, proxy: bool) -> tuple[str, ...]:
+    """The part's free body: a mesh geom per convex piece, then the massless hull proxy; the
+    pieces' geom names."""
+    body = spec.worldbody.add_body(name="part", pos=[0, 0, 0])
     body.add_freejoint(name="part_free")
     all_vertices = []
+    names: list[str] = []
     for k, piece in enumerate(part.pieces):
         verts = piece.vertices()
         all_vertices.append(verts)
@@ -128,6 +159,7 @@ def build_scene(
         g.friction = [0.8, 0.005, 0.0001]
         g.rgba = [0.55, 0.6, 0.75, 1.0]
         _geom_defaults(g, solref)
+        names.append(f"piece_{k:03d}")
     spec.add_mesh(name="proxy", uservert=np.concatenate(all_vertices).ravel().tolist())
     hull = body.add_geom(name="proxy", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="proxy")
     hull.density = 0.0
@@ -135,21 +167,29 @@ def build_scene(
     hull.friction = [0.5, 0.005, 0.0001]
     hull.rgba = [0, 0, 0, 0]
     _geom_defaults(hull, solref)
+    return tuple(names)
 
-    fixture_geoms: list[str] = []
-    if fixture is not None:
-        for k, piece in enumerate(fixture.pieces):
-            spec.add_mesh(name=f"fixture_{k:03d}", uservert=piece.vertices().ravel().tolist())
-            fg = world.add_geom(
-                name=f"fixture_{k:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"fixture_{k:03d}", pos=list(FIXTURE_ORIGIN)
-            )
-            fg.contype, fg.conaffinity, fg.group = FIXTURE, PIECES | GRIPPER, 4
-            fg.friction = [0.5, 0.005, 0.0001]
-            fg.rgba = [0.35, 0.45, 0.35, 1.0]
-            _geom_defaults(fg, solref)
-            fixture_geoms.append(fg.name)
 
-    hand = world.add_body(name="hand", pos=[0, 0, 0.5], gravcomp=1.0)
+def _add_fixture(spec: mujoco.MjSpec, fixture: Fixture, solref: float) -> tuple[str, ...]:
+    """The fixture's pieces, static geoms of the world at ``FIXTURE_ORIGIN``; their names."""
+    names: list[str] = []
+    for k, piece in enumerate(fixture.pieces):
+        spec.add_mesh(name=f"fixture_{k:03d}", uservert=piece.vertices().ravel().tolist())
+        fg = spec.worldbody.add_geom(
+            name=f"fixture_{k:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"fixture_{k:03d}", pos=list(FIXTURE_ORIGIN)
+        )
+        fg.contype, fg.conaffinity, fg.group = FIXTURE, PIECES | GRIPPER, 4
+        fg.friction = [0.5, 0.005, 0.0001]
+        fg.rgba = [0.35, 0.45, 0.35, 1.0]
+        _geom_defaults(fg, solref)
+        names.append(fg.name)
+    return tuple(names)
+
+
+def _add_hand(spec: mujoco.MjSpec, pad_width: float, solref: float) -> tuple[str, ...]:
+    """The floating hand (x, y, z slides, a yaw hinge), its palm and its two fingers; the names of
+    the fingers' upper geoms."""
+    hand = spec.worldbody.add_body(name="hand", pos=[0, 0, 0.5], gravcomp=1.0)
     for name, kind, axis in (
         ("hand_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),
         ("hand_y", mujoco.mjtJoint.mjJNT_SLIDE, [0, 1, 0]),
@@ -165,52 +205,62 @@ def build_scene(
     palm.contype, palm.conaffinity, palm.group = GRIPPER, TABLE | PIECES | FIXTURE, 2
     palm.friction = [0.1, 0.005, 0.0001]
     _geom_defaults(palm, solref)
-    finger_geoms: list[str] = []
-    upper_geoms: list[str] = []
-    for side, sign in (("left", 1.0), ("right", -1.0)):
-        f = hand.add_body(name=f"finger_{side}", pos=[0, 0, 0], gravcomp=1.0)
-        j = f.add_joint(name=f"finger_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, -sign, 0])
-        j.range = [0.0, FINGER_STROKE]
-        j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        j.damping = [GRIP_FORCE / FINGER_SPEED, 0.0, 0.0]
-        # a stiff end stop (MuJoCo's default limit, 0.02 s, gave 2 mm under the grip force and a slow creep back)
-        j.solref_limit = [solref, 1.0]
-        j.solimp_limit = [0.95, 0.99, 0.001, 0.5, 2.0]
-        j.armature = 0.01
-        # The pad: the finger's bottom PAD_HEIGHT, its inner face at y = sign * STROKE when open and
-        # its centre at the grasp point's height. Above it the finger is recessed by FINGER_RECESS,
-        # so a tall part touches the pad only (as on the Franka fingertips).
-        g = f.add_geom(
-            name=f"finger_{side}",
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[pad_width / 2, FINGER_THICKNESS / 2, PAD_HEIGHT / 2],
-            pos=[0, sign * (FINGER_STROKE + FINGER_THICKNESS / 2), 0.0],
-        )
-        g.mass = 0.05
-        g.contype, g.conaffinity, g.group = GRIPPER, TABLE | PIECES | FIXTURE, 2
-        g.friction = [0.1, 0.005, 0.0001]
-        g.rgba = [0.3, 0.3, 0.3, 1.0]
-        _geom_defaults(g, solref)
-        upper = FINGER_LENGTH - PAD_HEIGHT
-        u = f.add_geom(
-            name=f"finger_{side}_upper",
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[pad_width / 2, FINGER_THICKNESS / 2, upper / 2],
-            pos=[0, sign * (FINGER_STROKE + FINGER_RECESS + FINGER_THICKNESS / 2), PAD_HEIGHT / 2 + upper / 2],
-        )
-        u.mass = 0.05
-        u.contype, u.conaffinity, u.group = GRIPPER, TABLE | PIECES | FIXTURE, 2
-        u.friction = [0.1, 0.005, 0.0001]
-        u.rgba = [0.4, 0.4, 0.4, 1.0]
-        _geom_defaults(u, solref)
-        upper_geoms.append(u.name)
-        finger_geoms.append(g.name)
+    return tuple(_add_finger(hand, side, sign, pad_width, solref) for side, sign in (("left", 1.0), ("right", -1.0)))
+
+
+def _add_finger(hand: mujoco.MjsBody, side: str, sign: float, pad_width: float, solref: float) -> str:
+    """One finger on its slide (closing towards -``sign`` y): the pad, then the recessed upper part;
+    the upper geom's name."""
+    f = hand.add_body(name=f"finger_{side}", pos=[0, 0, 0], gravcomp=1.0)
+    j = f.add_joint(name=f"finger_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, -sign, 0])
+    j.range = [0.0, FINGER_STROKE]
+    j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    j.damping = [GRIP_FORCE / FINGER_SPEED, 0.0, 0.0]
+    # a stiff end stop (MuJoCo's default limit, 0.02 s, gave 2 mm under the grip force and a slow creep back)
+    j.solref_limit = [solref, 1.0]
+    j.solimp_limit = [0.95, 0.99, 0.001, 0.5, 2.0]
+    j.armature = 0.01
+    # The pad: the finger's bottom PAD_HEIGHT, its inner face at y = sign * STROKE when open and
+    # its centre at the grasp point's height. Above it the finger is recessed by FINGER_RECESS,
+    # so a tall part touches the pad only (as on the Franka fingertips).
+    g = f.add_geom(
+        name=f"finger_{side}",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[pad_width / 2, FINGER_THICKNESS / 2, PAD_HEIGHT / 2],
+        pos=[0, sign * (FINGER_STROKE + FINGER_THICKNESS / 2), 0.0],
+    )
+    g.mass = 0.05
+    g.contype, g.conaffinity, g.group = GRIPPER, TABLE | PIECES | FIXTURE, 2
+    g.friction = [0.1, 0.005, 0.0001]
+    g.rgba = [0.3, 0.3, 0.3, 1.0]
+    _geom_defaults(g, solref)
+    upper = FINGER_LENGTH - PAD_HEIGHT
+    u = f.add_geom(
+        name=f"finger_{side}_upper",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[pad_width / 2, FINGER_THICKNESS / 2, upper / 2],
+        pos=[0, sign * (FINGER_STROKE + FINGER_RECESS + FINGER_THICKNESS / 2), PAD_HEIGHT / 2 + upper / 2],
+    )
+    u.mass = 0.05
+    u.contype, u.conaffinity, u.group = GRIPPER, TABLE | PIECES | FIXTURE, 2
+    u.friction = [0.1, 0.005, 0.0001]
+    u.rgba = [0.4, 0.4, 0.4, 1.0]
+    _geom_defaults(u, solref)
+    return u.name
+
+
+def _add_grip_coupling(spec: mujoco.MjSpec) -> None:
+    """The tendon over both finger joints (the grip actuator's) and the equality that keeps them
+    symmetric."""
     tendon = spec.add_tendon(name="grip")
     tendon.wrap_joint("finger_left", 1.0)
     tendon.wrap_joint("finger_right", 1.0)
     eq = spec.add_equality(name="symmetric", type=mujoco.mjtEq.mjEQ_JOINT, name1="finger_left", name2="finger_right")
     eq.data[:5] = [0, 1, 0, 0, 0]
 
+
+def _add_actuators(spec: mujoco.MjSpec) -> None:
+    """The hand's servos (x, y, yaw by position, z by velocity) and the grip's force actuator."""
     # critically damped servos: kv = 2 sqrt(kp * inertia), the hand's mass for x, y and for yaw its
     # moment of inertia about z (a 0.73 kg, 210 mm wide hand: ~0.003 kg m^2) plus the armature
     for name, kp, inertia in (("hand_x", 2e4, HAND_MASS), ("hand_y", 2e4, HAND_MASS), ("hand_yaw", 200.0, 0.013)):
@@ -230,14 +280,16 @@ def build_scene(
     grip.ctrlrange = [-GRIP_FORCE, GRIP_FORCE]
     grip.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
 
-    model = spec.compile()
+
+def _scene_ids(model: mujoco.MjModel, names: _GeomNames) -> SceneIds:
+    """The indices the simulator uses, looked up by name in the compiled model."""
     gid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
     jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
     aid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)  # noqa: E731
     part_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "part")
     free = jid("part_free")
     fl, fr = jid("finger_left"), jid("finger_right")
-    ids = SceneIds(
+    return SceneIds(
         part_body=part_body,
         part_qpos=int(model.jnt_qposadr[free]),
         part_dof=int(model.jnt_dofadr[free]),
@@ -250,11 +302,10 @@ def build_scene(
         act_z=aid("hand_z"),
         act_yaw=aid("hand_yaw"),
         act_grip=aid("grip"),
-        part_geoms=np.array([gid(f"piece_{k:03d}") for k in range(len(part.pieces))]),
+        part_geoms=np.array([gid(n) for n in names.pieces]),
         proxy_geom=gid("proxy"),
         finger_geoms=(gid("finger_left"), gid("finger_right")),
-        gripper_geoms=np.array([gid(n) for n in ("palm", "finger_left", "finger_right", *upper_geoms)]),
+        gripper_geoms=np.array([gid(n) for n in ("palm", "finger_left", "finger_right", *names.finger_uppers)]),
         table_geom=gid("table"),
-        fixture_geoms=np.array([gid(n) for n in fixture_geoms], dtype=np.int64),
+        fixture_geoms=np.array([gid(n) for n in names.fixture], dtype=np.int64),
     )
-    return model, ids
