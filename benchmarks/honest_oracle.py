@@ -23,7 +23,7 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from asmgrasp.planner.evaluate import EvalConfig, evaluate
+from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
 
 FAMILIES = ("bracket", "gear", "shape")
 TASK = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}

@@ -82,7 +82,7 @@ def _point(args: argparse.Namespace, n: int, data: dict[str, Any]) -> dict[str, 
         icfg = TrainConfig(epochs=args.epochs, seed=args.seed, mode="ordinal")
         res["iqn_auc"][f] = run(f"iqn_{f}", "iqn", f, icfg, out / "gqn")["auc"]
     if args.eval_parts:
-        from asmgrasp.planner.evaluate import EvalConfig, evaluate
+        from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
 
         res["cascade"] = {}
         for f in FAMILIES:

@@ -18,9 +18,10 @@ import numpy as np
 
 
 def main() -> None:
+    from asmgrasp.models.io import load_models
     from asmgrasp.parts import FAMILIES, generate_part
-    from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
-    from asmgrasp.planner.evaluate import EVAL_SEED_BASE
+    from asmgrasp.pipeline.evaluate import EVAL_SEED_BASE
+    from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.sim.trial import GraspSimulator
 
     parser = argparse.ArgumentParser(description=__doc__)

@@ -15,12 +15,13 @@ from tests import cad_meshes, damaged_meshes
 
 from asmgrasp.cli import main
 from asmgrasp.errors import InputError
+from asmgrasp.models.io import Models, load_models
 from asmgrasp.parts import generate_part
 from asmgrasp.parts.cad import load_mesh_part
 from asmgrasp.parts.files import load_part
 from asmgrasp.parts.part import stl_bytes
 from asmgrasp.parts.registry import FAMILIES
-from asmgrasp.planner.cascade import Models, Planner, load_models
+from asmgrasp.planner.cascade import Planner
 from asmgrasp.sim.insert import InsertionSimulator
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp

@@ -21,9 +21,8 @@ from pathlib import Path
 import pytest
 
 from asmgrasp.cli import main
-from asmgrasp.models.io import WEIGHTS_DIGEST, load_model, save_model
+from asmgrasp.models.io import WEIGHTS_DIGEST, load_model, save_model, shipped_models_dir
 from asmgrasp.parts import generate_part, get_family, write_part
-from asmgrasp.planner.cascade import shipped_models_dir
 
 NETWORKS = ("gqn", "gdn", "iqn_bracket", "iqn_gear", "iqn_shape")
 WHITESPACE = b" \t\r\n"

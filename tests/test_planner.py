@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 import torch
 
+from asmgrasp.models.io import load_models
 from asmgrasp.parts import FAMILIES, generate_part, write_part
-from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
-from asmgrasp.planner.evaluate import EVAL_SEED_BASE, EvalConfig, available_variants, bootstrap_ci, evaluate_part
+from asmgrasp.pipeline.evaluate import EVAL_SEED_BASE, EvalConfig, available_variants, bootstrap_ci, evaluate_part
+from asmgrasp.planner.cascade import PlanConfig, Planner
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
 
@@ -78,7 +79,7 @@ def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
     assert json.dumps(rows, default=str) == json.dumps(again, default=str)  # reproducible
     # the honest oracle's estimate is the displacement of its grasp under an independent draw, not
     # the executed draw's (which the other oracle uses)
-    from asmgrasp.planner.evaluate import ORACLE_MODEL_REDRAW
+    from asmgrasp.pipeline.evaluate import ORACLE_MODEL_REDRAW
     from asmgrasp.sim.insert import InsertionSimulator
 
     sim = InsertionSimulator(generate_part(FAMILIES["shape"], EVAL_SEED_BASE + 4, 0))
@@ -91,7 +92,7 @@ def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
 
 
 def test_the_expected_outcome_oracle_averages_draws_over_gqn_survivors_and_the_floor_is_measured() -> None:
-    from asmgrasp.planner.evaluate import ORACLE_MODEL_REDRAW, _oracle_pool, graded_success
+    from asmgrasp.pipeline.evaluate import ORACLE_MODEL_REDRAW, _oracle_pool, graded_success
     from asmgrasp.sim.insert import InsertionSimulator
 
     cfg = EvalConfig(
@@ -128,7 +129,7 @@ def test_the_expected_outcome_oracle_averages_draws_over_gqn_survivors_and_the_f
 def test_graded_success_is_the_fraction_of_thresholds_met() -> None:
     from types import SimpleNamespace
 
-    from asmgrasp.planner.evaluate import graded_success
+    from asmgrasp.pipeline.evaluate import graded_success
 
     def result(best: int | None, error: float | None, seated: bool = True, inserted: bool = True) -> Any:
         return SimpleNamespace(inserted=inserted, best=best, error=error, attempts=(SimpleNamespace(success=seated),))
@@ -195,7 +196,7 @@ def test_reproduce_tiny_end_to_end(tmp_path: Path) -> None:
 
 
 def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() -> None:
-    from asmgrasp.planner.evaluate import _estimated, _executed
+    from asmgrasp.pipeline.evaluate import _estimated, _executed
     from asmgrasp.sim.insert import InsertionSimulator
 
     part = generate_part(FAMILIES["gear"], EVAL_SEED_BASE + 5, 0)
@@ -220,7 +221,7 @@ def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() ->
 
 def test_onnx_export_matches_pytorch_and_plans_the_same(tmp_path: Path) -> None:
     from asmgrasp.models.export import export_onnx, load_onnx_models
-    from asmgrasp.planner.cascade import shipped_models_dir
+    from asmgrasp.models.io import shipped_models_dir
 
     report = export_onnx(shipped_models_dir(), tmp_path / "onnx", samples=64)
     assert set(report) == {"gqn", "gdn", "iqn_bracket", "iqn_gear", "iqn_shape"}
@@ -256,8 +257,8 @@ def test_the_cascade_ranks_by_expected_success_on_a_hand_made_case() -> None:
     takes C; the paper's ranking by Q_I alone takes B, GQN-only A. GDN is surest about B."""
     from typing import cast
 
+    from asmgrasp.models.io import Models
     from asmgrasp.models.nets import NetConfig
-    from asmgrasp.planner.cascade import Models
 
     planner, pose, depth, part = _scene("gear")
     grasps = [Grasp(-0.01, 0.0, 0.0, 0.0), Grasp(0.0, 0.0, 0.0, 0.0), Grasp(0.01, 0.0, 0.0, 0.0)]

@@ -334,7 +334,7 @@ def _demo(args: argparse.Namespace) -> None:
     made = [fx.peg_board(), fx.corners(), fx.slots(shape)]
     print(f"fixtures picture: {fixtures_sheet(made, root / 'fixtures.png')}")
     _demo_trials(root, args.count)
-    from asmgrasp.planner.reproduce import reproduce
+    from asmgrasp.pipeline.reproduce import reproduce
 
     print("the whole pipeline at its tiny scale (asmgrasp reproduce --scale tiny):")
     reproduce("tiny", root / "reproduce", args.seed, 0, False)
@@ -606,8 +606,18 @@ def _collect(args: argparse.Namespace) -> None:
     def warn(message: str) -> None:
         print(f"warning: {message}", file=sys.stderr)
 
+    from asmgrasp.pipeline.estimates import estimate_model
+
     summary = collect(
-        spec, Path(args.out), args.workers or 0, args.backend, args.address, not args.no_progress, warn, args.append
+        spec,
+        Path(args.out),
+        args.workers or 0,
+        args.backend,
+        args.address,
+        not args.no_progress,
+        warn,
+        args.append,
+        estimate_model(spec.estimate),
     )
     print(summary.line())
 
@@ -646,8 +656,9 @@ def _plan(args: argparse.Namespace) -> None:
 
     from asmgrasp.errors import InputError
     from asmgrasp.io import check_output_file
+    from asmgrasp.models.io import load_models
     from asmgrasp.parts.files import load_part
-    from asmgrasp.planner.cascade import PlanConfig, Planner, load_models
+    from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.sim.trial import GraspSimulator
 
     out = check_output_file(args.out) if args.out else None
@@ -698,7 +709,7 @@ def _plan(args: argparse.Namespace) -> None:
 
 def _evaluate(args: argparse.Namespace) -> None:
     from asmgrasp.errors import InputError
-    from asmgrasp.planner.evaluate import EvalConfig, evaluate
+    from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
@@ -729,7 +740,7 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 def _reproduce(args: argparse.Namespace) -> None:
     from asmgrasp.io import check_output_dir
-    from asmgrasp.planner.reproduce import reproduce
+    from asmgrasp.pipeline.reproduce import reproduce
 
     reproduce(args.scale, check_output_dir(args.out), args.seed, args.workers or 0, not args.no_progress)
 
@@ -737,7 +748,7 @@ def _reproduce(args: argparse.Namespace) -> None:
 def _export(args: argparse.Namespace) -> None:
     from asmgrasp.io import check_output_dir
     from asmgrasp.models.export import export_onnx
-    from asmgrasp.planner.cascade import shipped_models_dir
+    from asmgrasp.models.io import shipped_models_dir
 
     report = export_onnx(args.models or shipped_models_dir(), check_output_dir(args.onnx, "--onnx"))
     for name, r in report.items():

@@ -16,30 +16,43 @@ dataset made from it.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import hashlib
 import json
 import math
 import os
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from asmgrasp.data import schema, store
 from asmgrasp.errors import InputError
 from asmgrasp.parts.part import Part
+from asmgrasp.pool import init_worker, pool_context
 
 #: Insertion units draw at most this many grasps per record they need (most grasps do not lift).
 MAX_DRAWS_PER_RECORD = 12
+
+
+class EstimateModel(Protocol):
+    """A trained model whose displacement estimate corrects the insertions, as collection needs it:
+    the networks sit above this stage, so the orchestration that collects with one passes it in
+    (:class:`asmgrasp.pipeline.estimates.GdnEstimates`). It must pickle (it travels to the workers)."""
+
+    def digest(self, path: str) -> str:
+        """The identity of the model at ``path`` (a collection resumes only with the same model)."""
+        ...
+
+    def estimator(self, path: str) -> Callable[[Part, Any, Any], Any]:
+        """The model at ``path`` (InputError if it is not one) as ``f(part, grasp, grasp_result) -> Displacement``."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -155,8 +168,9 @@ def plan(spec: CollectSpec, warn: Callable[[str], None] = print) -> list[dict[st
     return units
 
 
-def spec_dict(spec: CollectSpec) -> dict[str, Any]:
-    """The spec as stored: everything the records depend on, versions included."""
+def spec_dict(spec: CollectSpec, model: EstimateModel | None = None) -> dict[str, Any]:
+    """The spec as stored: everything the records depend on, versions included. ``model``: what
+    reads ``spec.estimate`` when it names a model directory."""
     import mujoco
 
     from asmgrasp import __version__
@@ -172,11 +186,10 @@ def spec_dict(spec: CollectSpec) -> dict[str, Any]:
     if spec.kind == "insertions":
         out["insert"] = _jsonable(dataclasses.asdict(InsertConfig()))
         if spec.estimate not in ("zero", "true"):
-            from asmgrasp.models.predict import load_gdn, model_digest
-
-            load_gdn(spec.estimate)  # a clear error for a model that is not a GDN
+            model = _needed(model, spec.estimate)
+            model.estimator(spec.estimate)  # a clear error for a model that is not a GDN
             out["estimate"] = str(Path(spec.estimate).resolve())
-            out["estimate_model_digest"] = model_digest(spec.estimate)
+            out["estimate_model_digest"] = model.digest(spec.estimate)
     out["versions"] = {
         "asmgrasp": __version__,
         "mujoco": mujoco.__version__,
@@ -184,6 +197,15 @@ def spec_dict(spec: CollectSpec) -> dict[str, Any]:
         "schema": schema.SCHEMA_VERSION,
     }
     return dict(_jsonable(out))
+
+
+def _needed(model: EstimateModel | None, estimate: str) -> EstimateModel:
+    if model is None:
+        raise InputError(
+            f"estimate {estimate!r} names a model: collecting with a model's estimate runs through "
+            "asmgrasp.pipeline.estimates (as `asmgrasp collect insertions --estimate MODEL_DIR` does)"
+        )
+    return model
 
 
 def _jsonable(value: Any) -> Any:
@@ -217,8 +239,9 @@ def _load_unit_part(spec: dict[str, Any], entry: dict[str, Any]) -> Part:
     return load_part(path)
 
 
-def run_unit(path: str, unit: int) -> tuple[int, int, int]:
-    """Run unit ``unit`` of the dataset at ``path`` and write it; returns (unit, records, lifted)."""
+def run_unit(path: str, unit: int, model: EstimateModel | None = None) -> tuple[int, int, int]:
+    """Run unit ``unit`` of the dataset at ``path`` and write it; returns (unit, records, lifted).
+    ``model``: what reads the spec's estimate when it names a model directory."""
     from asmgrasp.sim.noise import NoiseModel
 
     spec, units, per_unit, pixels = _dataset_meta(path)
@@ -241,7 +264,7 @@ def run_unit(path: str, unit: int) -> tuple[int, int, int]:
     if spec["kind"] == "grasps":
         filled = _grasp_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base)
     else:
-        filled = _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base)
+        filled = _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base, model)
     lifted = int(ints[:filled, cols["lifted"][1]].sum())
     store.write_unit(Path(path), unit, depth, real, ints)
     return unit, filled, lifted
@@ -292,7 +315,7 @@ def _grasp_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base
     return per_unit
 
 
-def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base) -> int:  # type: ignore[no-untyped-def]
+def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base, model) -> int:  # type: ignore[no-untyped-def]
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.trial import sample_grasps
 
@@ -300,11 +323,10 @@ def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, 
     rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], unit, 1]))
     estimator = None
     if spec["estimate"] not in ("zero", "true"):
-        from asmgrasp.models.predict import load_gdn, model_digest
-
-        if model_digest(spec["estimate"]) != spec.get("estimate_model_digest"):
+        model = _needed(model, spec["estimate"])
+        if model.digest(spec["estimate"]) != spec.get("estimate_model_digest"):
             raise InputError(f"the GDN at {spec['estimate']!r} changed since the collection started (digest mismatch)")
-        estimator = load_gdn(spec["estimate"])
+        estimator = model.estimator(spec["estimate"])
     filled = 0
     for k in range(per_unit * MAX_DRAWS_PER_RECORD):
         if filled == per_unit:
@@ -312,7 +334,7 @@ def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, 
         g = sample_grasps(part, 1, rng)[0]
         seed = trial_seed(spec["seed"], unit, k)
         if estimator is not None:
-            r = sim.insert(g, functools.partial(_predicted, estimator, part, g), seed, noise)
+            r = sim.insert(g, functools.partial(estimator, part, g), seed, noise)
         else:
             r = sim.insert(g, spec["estimate"], seed, noise)
         if not r.inserted:  # as in the paper, only grasps that lift are used
@@ -352,12 +374,6 @@ def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, 
     return filled
 
 
-def _predicted(net: Any, part: Part, grasp: Any, result: Any) -> Any:
-    from asmgrasp.models.predict import gdn_estimate
-
-    return gdn_estimate(net, part, result, grasp)
-
-
 # --- the collection -----------------------------------------------------------------------------------
 
 
@@ -380,13 +396,19 @@ class Summary:
         )
 
 
-def prepare(spec: CollectSpec, out: Path, warn: Callable[[str], None] = print, append: bool = False) -> store.Dataset:
+def prepare(
+    spec: CollectSpec,
+    out: Path,
+    warn: Callable[[str], None] = print,
+    append: bool = False,
+    model: EstimateModel | None = None,
+) -> store.Dataset:
     """Create the dataset for ``spec`` at ``out``, or open it to resume (the same spec only), or
     with ``append`` extend it by the parts of ``spec`` it does not hold yet (everything else equal)."""
     from asmgrasp.sim.depth import DepthConfig
 
     out = Path(out)
-    want = spec_dict(spec)
+    want = spec_dict(spec, model)
     if out.exists():
         if not (out / "zarr.json").is_file():
             raise InputError(f"--out {str(out)!r} exists and is not a dataset; expected a new path or a dataset to resume")
@@ -435,15 +457,17 @@ def collect(
     progress: bool = True,
     warn: Callable[[str], None] = print,
     append: bool = False,
+    model: EstimateModel | None = None,
 ) -> Summary:
     """Collect (or resume) the dataset of ``spec`` at ``out`` with ``workers`` processes (0: all
-    cores); with ``append``, extend an existing dataset by the parts of ``spec`` it lacks."""
+    cores); with ``append``, extend an existing dataset by the parts of ``spec`` it lacks;
+    ``model``: what reads ``spec.estimate`` when it names a model directory (see :class:`EstimateModel`)."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise InputError(f"--workers must be a positive integer, got {workers!r}")
     workers = workers or os.cpu_count() or 1
     if backend not in ("local", "ray"):
         raise InputError(f"--backend must be local or ray, got {backend!r}")
-    ds = prepare(spec, out, warn, append)
+    ds = prepare(spec, out, warn, append, model)
     damaged = store.damaged_units(ds.path)
     if damaged:  # a chunk file lost or cut short since: that unit is collected again
         table = ds.unit_table()
@@ -456,7 +480,7 @@ def collect(
     bar = _bar(len(todo), ds.units - len(todo), progress)
     runner = _run_ray if backend == "ray" else _run_local
     try:
-        for _, n, nl in runner(str(ds.path), todo, workers, address):
+        for _, n, nl in runner(str(ds.path), todo, workers, address, model):
             records += n
             lifted += nl
             bar.update(1)
@@ -474,45 +498,20 @@ def _bar(total: int, initial: int, enabled: bool) -> Any:
     )
 
 
-def _init_worker() -> None:
-    _die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the command line's handler: the pool stops workers so
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-
-def pool_context() -> Any:
-    """Fork (fast) unless PyTorch is loaded here: a forked child of a process that has run torch's
-    thread pool can hang in its first parallel operation, so then workers are spawned."""
-    import multiprocessing as mp
-
-    return mp.get_context("spawn" if "torch" in sys.modules else "fork")
-
-
-def _die_with_parent() -> None:
-    """On Linux, have the kernel kill this worker when the parent dies (even by SIGKILL), so that no
-    orphan goes on writing a unit that the resumed collection writes too."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-
-
-def _run_local(path: str, todo: list[int], workers: int, address: str | None) -> Any:
+def _run_local(path: str, todo: list[int], workers: int, address: str | None, model: EstimateModel | None) -> Any:
     if workers == 1 or len(todo) <= 1:
         for u in todo:
-            yield run_unit(path, u)
+            yield run_unit(path, u, model)
         return
-    with pool_context().Pool(min(workers, len(todo)), initializer=_init_worker) as pool:
-        yield from pool.imap_unordered(_run_unit_args, [(path, u) for u in todo], chunksize=1)
+    with pool_context().Pool(min(workers, len(todo)), initializer=init_worker) as pool:
+        yield from pool.imap_unordered(_run_unit_args, [(path, u, model) for u in todo], chunksize=1)
 
 
-def _run_unit_args(args: tuple[str, int]) -> tuple[int, int, int]:
+def _run_unit_args(args: tuple[str, int, EstimateModel | None]) -> tuple[int, int, int]:
     return run_unit(*args)
 
 
-def _run_ray(path: str, todo: list[int], workers: int, address: str | None) -> Any:
+def _run_ray(path: str, todo: list[int], workers: int, address: str | None, model: EstimateModel | None) -> Any:
     try:
         import ray
     except ImportError:
@@ -525,8 +524,8 @@ def _run_ray(path: str, todo: list[int], workers: int, address: str | None) -> A
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started = True
     try:
-        remote = ray.remote(num_cpus=1, max_retries=2)(run_unit)
-        pending = [remote.remote(path, u) for u in todo]
+        remote = ray.remote(num_cpus=1, max_retries=2)(_run_unit_args)
+        pending = [remote.remote((path, u, model)) for u in todo]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:

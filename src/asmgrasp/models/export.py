@@ -103,7 +103,7 @@ def load_onnx_models(path: Path | str) -> Any:
     against :func:`asmgrasp.models.io.net_config_from`, the model parsed, its SHA-256 against
     the config's, its inputs and outputs against the config's network): a damaged or missing one
     raises InputError naming it."""
-    from asmgrasp.planner.cascade import FAMILIES, Models
+    from asmgrasp.models.io import FAMILIES, Models
 
     ort = _ort()
     root = Path(path)

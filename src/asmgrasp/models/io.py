@@ -8,6 +8,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +22,8 @@ from asmgrasp.models.nets import GraspNet, NetConfig
 
 MODEL_FORMAT = "asmgrasp-model"
 MODEL_VERSION = 1
+#: The families a models directory holds an IQN for (one task each).
+FAMILIES = ("bracket", "gear", "shape")
 
 
 # --- saving and loading --------------------------------------------------------------------------------
@@ -332,3 +336,27 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
     return str(value)
+
+
+# --- a models directory ---------------------------------------------------------------------------
+
+
+@dataclass
+class Models:
+    gqn: GraspNet
+    gdn: GraspNet
+    iqn: dict[str, GraspNet] = field(default_factory=dict)
+    source: str = ""
+
+
+def shipped_models_dir() -> Path:
+    return Path(str(resources.files("asmgrasp") / "shipped_models"))
+
+
+def load_models(path: Path | str | None = None) -> Models:
+    """Models from a directory holding ``gqn/``, ``gdn/`` and ``iqn_<family>/`` (default: the shipped ones)."""
+    root = Path(path) if path is not None else shipped_models_dir()
+    if not (root / "gqn").is_dir() or not (root / "gdn").is_dir():
+        raise InputError(f"{str(root)!r} is not a models directory (expected gqn/, gdn/ and iqn_<family>/)")
+    iqn = {f: load_model(root / f"iqn_{f}", "iqn", f) for f in FAMILIES if (root / f"iqn_{f}").is_dir()}
+    return Models(load_model(root / "gqn", "gqn"), load_model(root / "gdn", "gdn"), iqn, str(root))

@@ -1,1 +1,1 @@
-"""Stage 6: the cascade planner (GQN -> GDN -> IQN), its variants, and the evaluation."""
+"""Stage 6: the cascade planner (GQN -> GDN -> IQN) and its variants."""

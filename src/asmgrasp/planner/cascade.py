@@ -18,15 +18,13 @@ Variants (the paper's ablations, two of ours and two references), all from the s
 ``gqn_gdn`` (best Q_G, corrected by GDN), ``confident`` (of GQN's survivors the one whose
 displacement GDN is surest of, corrected by GDN), ``full_qi`` (the paper's cascade: ranked by Q_I
 alone), ``full`` (the cascade, ranked by Q_G x Q_I), and in the evaluation ``oracle_model`` and
-``oracle`` (see :mod:`asmgrasp.planner.evaluate`).
+``oracle`` (see :mod:`asmgrasp.pipeline.evaluate`).
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
-from importlib import resources
-from pathlib import Path
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -35,8 +33,8 @@ import torch
 from asmgrasp.errors import InputError
 from asmgrasp.models import features, patches
 from asmgrasp.models.features import PIXEL_SIZE
-from asmgrasp.models.io import load_model
-from asmgrasp.models.nets import GraspNet, gdn_outputs
+from asmgrasp.models.io import FAMILIES, Models
+from asmgrasp.models.nets import gdn_outputs
 from asmgrasp.parts.part import Part
 from asmgrasp.sim.trial import sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
@@ -45,7 +43,6 @@ from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 VARIANTS = ("random", "gqn_only", "gqn_gdn", "confident", "full_qi", "full", "oracle_model", "oracle")
 #: The variants a planner runs without a simulator.
 PLANNED = VARIANTS[:-2]
-FAMILIES = ("bracket", "gear", "shape")
 
 
 @dataclass(frozen=True)
@@ -66,27 +63,6 @@ class PlanConfig:
                 raise InputError(f"PlanConfig.{key} must be a positive integer, got {value!r}")
         if not 0.0 <= self.min_quality <= 1.0:
             raise InputError(f"PlanConfig.min_quality must be in [0, 1], got {self.min_quality!r}")
-
-
-@dataclass
-class Models:
-    gqn: GraspNet
-    gdn: GraspNet
-    iqn: dict[str, GraspNet] = field(default_factory=dict)
-    source: str = ""
-
-
-def shipped_models_dir() -> Path:
-    return Path(str(resources.files("asmgrasp") / "shipped_models"))
-
-
-def load_models(path: Path | str | None = None) -> Models:
-    """Models from a directory holding ``gqn/``, ``gdn/`` and ``iqn_<family>/`` (default: the shipped ones)."""
-    root = Path(path) if path is not None else shipped_models_dir()
-    if not (root / "gqn").is_dir() or not (root / "gdn").is_dir():
-        raise InputError(f"{str(root)!r} is not a models directory (expected gqn/, gdn/ and iqn_<family>/)")
-    iqn = {f: load_model(root / f"iqn_{f}", "iqn", f) for f in FAMILIES if (root / f"iqn_{f}").is_dir()}
-    return Models(load_model(root / "gqn", "gqn"), load_model(root / "gdn", "gdn"), iqn, str(root))
 
 
 @dataclass(frozen=True)

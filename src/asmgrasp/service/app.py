@@ -451,7 +451,7 @@ def create_app(
     """The service. ``max_upload_bytes``: the largest upload (413 over it); ``max_store_bytes``: the
     bound of the uploads and parsed parts kept between requests (least recently used out first; an
     upload bigger than it: 413); ``request_timeout_s``: how long a request body may stall (408)."""
-    from asmgrasp.planner.cascade import load_models
+    from asmgrasp.models.io import load_models
 
     if max_store_bytes <= 0 or max_upload_bytes <= 0 or not request_timeout_s > 0:
         raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")

@@ -52,7 +52,8 @@ def reproduce(scale: str, out: Path, seed: int = 0, workers: int = 0, progress: 
     from asmgrasp.data.collect import CollectSpec, collect
     from asmgrasp.data.store import Dataset
     from asmgrasp.models.train import TrainConfig, train
-    from asmgrasp.planner.evaluate import EvalConfig, evaluate
+    from asmgrasp.pipeline.estimates import GdnEstimates
+    from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
 
     if scale not in SCALES:
         raise InputError(f"--scale must be one of {', '.join(SCALES)}, got {scale!r}")
@@ -93,7 +94,7 @@ def reproduce(scale: str, out: Path, seed: int = 0, workers: int = 0, progress: 
     step(
         "collect insertions (corrected by GDN)",
         _complete(out / "insertions"),
-        lambda: collect(inserts, out / "insertions", workers, progress=progress, warn=log),
+        lambda: collect(inserts, out / "insertions", workers, progress=progress, warn=log, model=GdnEstimates()),
     )
     for family in FAMILIES:
         for mode, name in (

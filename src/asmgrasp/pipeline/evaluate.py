@@ -39,9 +39,10 @@ from typing import Any
 import numpy as np
 
 from asmgrasp.errors import InputError
-from asmgrasp.planner.cascade import FAMILIES, PLANNED, VARIANTS, PlanConfig, Planner, load_models
+from asmgrasp.models.io import FAMILIES, load_models
+from asmgrasp.parts.registry import EVAL_SEED_BASE
+from asmgrasp.planner.cascade import PLANNED, VARIANTS, PlanConfig, Planner
 
-EVAL_SEED_BASE = 2**62
 #: Where oracle_model takes its K candidates from.
 ORACLE_POOLS = ("candidates", "survivors")
 #: The paper's relative improvements of the full cascade over GQN-only (section 4.1).
@@ -441,7 +442,7 @@ def evaluate(cfg: EvalConfig, models_dir: str | None, out: Path, workers: int = 
             rows += evaluate_part(job)
             bar.update(1)
     else:
-        from asmgrasp.data.collect import pool_context
+        from asmgrasp.pool import pool_context
 
         with pool_context().Pool(min(workers, len(jobs))) as pool:
             for part_rows in pool.imap(evaluate_part, jobs):
@@ -454,7 +455,7 @@ def evaluate(cfg: EvalConfig, models_dir: str | None, out: Path, workers: int = 
     with open(out / "trials.jsonl", "w") as fh:
         for r in rows:
             fh.write(json.dumps(r, default=str) + "\n")
-    from asmgrasp.planner.report import write_report
+    from asmgrasp.pipeline.report import write_report
 
     write_report(out, metrics, rows, models_dir)
     return metrics

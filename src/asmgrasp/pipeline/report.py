@@ -90,7 +90,7 @@ def gallery(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]]) -> l
     """Fig. 8's kinds of example: a good grasp, a displacement misprediction, a grasp too close to
     the insertion frame; each re-simulated from its row for the pictures."""
     from asmgrasp.parts import FAMILIES, generate_part
-    from asmgrasp.planner.evaluate import EVAL_SEED_BASE
+    from asmgrasp.parts.registry import EVAL_SEED_BASE
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.render import insertion_picture
     from asmgrasp.types import Displacement, Grasp, wrap_angle
