@@ -64,7 +64,7 @@ def _work(job: tuple[str, int, int]) -> list[dict[str, Any]]:
 
 
 def _summary(family: str, values: list[float]) -> dict[str, Any]:
-    from asmgrasp.sim.insert import precision_mm
+    from asmgrasp.tasks.pegs import precision_mm
 
     v = np.asarray(values, dtype=float)
     if not len(v):

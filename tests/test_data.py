@@ -213,7 +213,8 @@ def test_stats_prints_json_and_draws_plots(tmp_path: Path) -> None:
 
 def test_masks_derive_from_the_stored_fields(tmp_path: Path) -> None:
     """One source of truth: the masks from a record's depth and frame_xy equal the simulator's."""
-    from asmgrasp.sim.insert import insertion_masks, masks
+    from asmgrasp.sim.insert import insertion_masks
+    from asmgrasp.tasks import masks
 
     ds = _collect(SMALL, tmp_path / "ds", workers=1)
     rec = ds.record(6)  # a gear

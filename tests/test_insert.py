@@ -17,8 +17,9 @@ from asmgrasp.errors import InputError
 from asmgrasp.parts import FAMILIES, generate_part, write_part
 from asmgrasp.parts.files import load_part
 from asmgrasp.parts.part import Part
-from asmgrasp.sim.insert import InsertionResult, InsertionSimulator, insertion_masks, precision_mm
+from asmgrasp.sim.insert import InsertionResult, InsertionSimulator, insertion_masks
 from asmgrasp.sim.trial import GraspSimulator, sample_grasps
+from asmgrasp.tasks.pegs import precision_mm
 from asmgrasp.types import Displacement, Grasp
 
 

@@ -10,7 +10,7 @@ from typing import Any
 import torch
 
 from asmgrasp.models import patches
-from asmgrasp.sim.insert import NO_GO_RADIUS
+from asmgrasp.tasks import NO_GO_RADIUS
 
 PIXEL_SIZE = 0.0025  # the datasets' depth images (asmgrasp.sim.depth.DepthConfig), m per pixel
 

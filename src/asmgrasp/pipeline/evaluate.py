@@ -104,7 +104,7 @@ def trial_seed(cfg: EvalConfig, part: int, trial: int) -> int:
 
 def _outcome(family: str, r: Any) -> float:
     """The task's measure, lower is better: bracket error (mm), gear precision (mm), shape precision (mm)."""
-    from asmgrasp.sim.insert import precision_mm
+    from asmgrasp.tasks.pegs import precision_mm
 
     if not r.inserted:
         return math.inf
@@ -369,7 +369,7 @@ def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
             res.update({task: float(e.mean()) if len(e) else math.nan, "error_mm_std": float(e.std()) if len(e) else math.nan})
             res[f"{task}_ci"] = bootstrap_ci(e, np.mean, cfg.bootstrap, rng_seed)
         else:
-            from asmgrasp.sim.insert import precision_mm
+            from asmgrasp.tasks.pegs import precision_mm
 
             b = np.array([r["best"] for r in ins], float)
             res.update(

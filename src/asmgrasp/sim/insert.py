@@ -11,20 +11,8 @@ the arm's placement error of the noise model. Carrying is a rigid move of hand a
 (the part keeps its contacts in the hand; horizontal accelerations are not simulated); then
 everything is physical: the part meets the fixture, the fingers meet the fixture's walls.
 
-* Pegs (gears): for Peg #1 (3 mm) to #6 (6 mm) in turn, the believed hole axis is placed over the
-  peg a clearance above its top and lowered with a guarded move (the arm pushes down at most
-  ``insert_force``). Success: the gear's true bottom got ``slide_depth`` below the peg's top; a
-  misaligned gear lands on the peg's top and stops. Best peg = the highest ID such that it and
-  every lower peg succeeded (0: none); the trial stops at the first failure. The state after the
-  grasp is restored for every peg: six pegs do not repeat the grasp.
-* Corner (brackets): of the four corners, the one needing the least turn of the hand; the believed
-  corner of the bracket is placed ``approach`` out along the corner's bisector above the walls,
-  lowered to the table, pushed in along the bisector (the arm pushes at most ``push_force``) to
-  ``push_past`` beyond the vertex, released. Error = distance from the bracket's true insertion
-  frame to the corner's vertex after release and settling.
-* Slots (shapes): Slot #1-4 (clearance 9, 6, 4, 3 mm) in turn: the believed shape is placed over
-  the pocket, lowered until it stops (at the floor, on the rim, or with the fingers on the block),
-  released. Success: it rests flat on the pocket's floor. Best slot as for pegs.
+What each task does and how it succeeds is its own file's (:mod:`asmgrasp.tasks`): the simulator
+holds the part's task and runs the task's attempt with its motions (carry, lower, push, release).
 """
 
 from __future__ import annotations
@@ -41,7 +29,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.config import check_value
 from asmgrasp.errors import InputError
-from asmgrasp.parts.fixtures import Fixture, Target, corners, peg_board, slots
+from asmgrasp.parts.fixtures import Fixture, Target
 from asmgrasp.parts.part import Part
 from asmgrasp.sim import scene as sc
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
@@ -55,18 +43,9 @@ from asmgrasp.sim.trial import (
     InvalidTrial,
     SimConfig,
 )
+from asmgrasp.tasks import NO_GO_RADIUS, Task, get_task, masks, task_for
+from asmgrasp.tasks.pegs import HOLE_DIAMETER, hole_diameter
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
-
-#: The task of each family.
-TASKS = {"gear": "pegs", "bracket": "corner", "shape": "slots"}
-
-#: The gear's hole, m (paper section 3.1): precision = hole minus the best peg's diameter.
-HOLE_DIAMETER = 0.0063
-
-#: The radius around the insertion frame of the no-go area (paper section 3.3.2), m.
-NO_GO_RADIUS = 0.02
-
-UP = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -107,57 +86,8 @@ class InsertConfig:
 
 
 def fixture_for(part: Part) -> Fixture:
-    """The fixture of ``part``'s task: the peg board, the four corners, or the part's own slots."""
-    if part.family == "gear":
-        bore = part.params.get("bore")  # a user's gear: the paper's clearances around its own bore
-        if bore is not None:
-            from asmgrasp.parts.fixtures import PEG_CLEARANCES
-
-            return peg_board(diameters=tuple(float(bore) - c for c in PEG_CLEARANCES))
-        return peg_board()
-    if part.family == "bracket":
-        return corners()
-    if part.family == "shape":
-        return slots(part)
-    raise InputError(f"no assembly task for family {part.family!r}; expected one of {', '.join(TASKS)}")
-
-
-def precision_mm(best_peg: float, hole: float = HOLE_DIAMETER) -> float:
-    """The paper's precision of a (mean) best peg, mm: the hole's diameter (m; default the paper's
-    6.3 mm) minus the best peg's, interpolated linearly between pegs (6.3 mm hole: best peg
-    3.71 -> 1.44 mm; 0, no peg -> 6.3 mm). Pegs keep the paper's clearances around any hole
-    (:data:`~asmgrasp.parts.fixtures.PEG_CLEARANCES`), so a best peg k >= 1 scores the same
-    clearance for every bore; only "no peg" (the hole itself) depends on it."""
-    from asmgrasp.parts.fixtures import PEG_CLEARANCES
-
-    if not 0.0 <= best_peg <= len(PEG_CLEARANCES):
-        raise InputError(f"best peg must be in [0, {len(PEG_CLEARANCES)}], got {best_peg!r}")
-    if not math.isfinite(hole) or not max(PEG_CLEARANCES) < hole <= 0.1:
-        raise InputError(f"hole diameter must be {max(PEG_CLEARANCES) * 1e3:g}-100 mm, got {hole!r} m")
-    diameters = (0.0, *(hole - c for c in PEG_CLEARANCES))
-    k = min(math.floor(best_peg), len(PEG_CLEARANCES) - 1)
-    d = diameters[k] + (best_peg - k) * (diameters[k + 1] - diameters[k])
-    return (hole - d) * 1e3
-
-
-def hole_diameter(part: Part) -> float:
-    """The gear's hole the pegs are sized for (m): a user's measured or given bore, else the paper's."""
-    return float(part.params.get("bore", HOLE_DIAMETER))
-
-
-def masks(
-    depth: NDArray[np.floating[Any]], frame_xy: NDArray[np.floating[Any]], pixel_size: float, radius: float = NO_GO_RADIUS
-) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """The contact and no-go masks (paper section 3.3.2, Fig. 5) of a part-centric depth image:
-    part pixels at least ``radius`` from the insertion frame seen from above, and those nearer.
-    ``frame_xy``: the insertion frame relative to the image centre (world x, y; m), as datasets
-    store it; the masks are always derived, never stored."""
-    n = depth.shape[0]
-    coords = (np.arange(n) - (n - 1) / 2) * pixel_size
-    xs, ys = np.meshgrid(coords, -coords)  # row 0 at +y, as the image
-    seen = depth > 1e-4
-    near = np.hypot(xs - float(frame_xy[0]), ys - float(frame_xy[1])) < radius
-    return seen & ~near, seen & near
+    """The fixture of ``part``'s task (:mod:`asmgrasp.tasks`)."""
+    return task_for(part.family).fixture(part)
 
 
 def insertion_masks(
@@ -233,9 +163,7 @@ class InsertionResult:
     @property
     def outcome(self) -> str:
         """The task's result in words: best peg, best slot, or the bracket error."""
-        if self.task == "corner":
-            return "error -" if self.error is None else f"error {self.error * 1e3:.2f} mm"
-        return f"best {'peg' if self.task == 'pegs' else 'slot'} {self.best}"
+        return get_task(self.task).describe(self)
 
     @property
     def inserted(self) -> bool:
@@ -249,14 +177,7 @@ class InsertionResult:
             "task": self.task,
             "inserted": self.inserted,
         }
-        if self.task == "pegs":
-            out["best_peg"] = self.best
-            out["precision_mm"] = None if self.best is None else precision_mm(self.best, self.hole)
-            out["hole_mm"] = self.hole * 1e3
-        elif self.task == "slots":
-            out["best_slot"] = self.best
-        else:
-            out["error"] = self.error
+        out.update(get_task(self.task).result_json(self))
         out.update(
             {
                 "estimate": self.estimate.as_array().tolist(),
@@ -303,17 +224,19 @@ class InsertionSimulator(GraspSimulator):
     The scene holds the part's fixture; the grasp phase is the grasp trial's, bit for bit."""
 
     def __init__(self, part: Part, config: SimConfig | None = None, insert_config: InsertConfig | None = None) -> None:
-        fixture = fixture_for(part)
+        self.task_def: Task = task_for(part.family)
+        fixture = self.task_def.fixture(part)
         super().__init__(part, config, fixture)
-        self.task = TASKS[part.family]
+        self.task = self.task_def.name
         self.hole = hole_diameter(part)
         self.insert_config = insert_config or InsertConfig()
         origin = np.asarray(sc.FIXTURE_ORIGIN)
         self.targets: list[tuple[Target, Pose]] = [
             (t, Pose(tuple(np.asarray(t.pose.position) + origin), t.pose.quaternion)) for t in fixture.targets
         ]
-        self._frame = np.asarray(part.insertion_frame.position)
-        self._frame_yaw = part.insertion_frame.yaw
+        self.frame = np.asarray(part.insertion_frame.position)
+        self.frame_yaw = part.insertion_frame.yaw
+        self.fixture_origin = origin
         self._z_range = self.model.actuator_forcerange[self.ids.act_z].copy()
         self._fixture_top = float(max(p.z1 for p in self.fixture.pieces)) + sc.FIXTURE_ORIGIN[2] if self.fixture else 0.0
         self._hit = False
@@ -374,34 +297,19 @@ class InsertionSimulator(GraspSimulator):
         reason, valid = "ok", True
         t1 = time.perf_counter()
         try:
-            if self.task == "corner":
-                target, world = self._corner(g, est)
+            for target, world in self.task_def.targets(self, self.targets, g, est):
                 self._restore(state)
-                attempts.append(self._attempt(target, world, g, est, model_noise.draw_place(rng), snapshots))
-            else:
-                for target, world in self.targets:
-                    self._restore(state)
-                    a = self._attempt(target, world, g, est, model_noise.draw_place(rng), snapshots)
-                    attempts.append(a)
-                    if not a.success:
-                        break
+                a = self._attempt(target, world, g, est, model_noise.draw_place(rng), snapshots)
+                attempts.append(a)
+                if not a.success:
+                    break
         except _Stop as exc:
             reason, valid = exc.reason, False
         finally:  # the next grasp trial runs on the model as compiled
             self.model.actuator_forcerange[self.ids.act_z] = self._z_range
             self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]] = self._xy_range
         timings["insert"] = time.perf_counter() - t1
-        best: int | None = None
-        error: float | None = None
-        if valid:
-            if self.task == "corner":
-                error = attempts[0].error
-            else:
-                best = 0
-                for a in attempts:
-                    if not a.success:
-                        break
-                    best = a.id
+        best, error = self.task_def.outcome(attempts) if valid else (None, None)
         return InsertionResult(
             g,
             self.task,
@@ -458,13 +366,26 @@ class InsertionSimulator(GraspSimulator):
         yaw = initial.yaw + (float(held[3]) - float(reached[3])) + est.dtheta
         return in_hand, wrap_angle(yaw - psi)
 
-    def _hand_for(
+    def believed_part_yaw(self, g: GraspResult, est: Displacement) -> float:
+        """The part's yaw the robot believes after the grasp: its initial yaw turned with the hand, plus the estimate's."""
+        reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
+        return (self._belief or g.part_pose).yaw + float(held[3]) - float(reached[3]) + est.dtheta
+
+    def believed_relative_yaw(self, g: GraspResult, est: Displacement) -> float:
+        """The believed yaw of the part relative to the hand at the end of the hold."""
+        return self._believed(g, est)[1]
+
+    def hand_yaw(self, g: GraspResult) -> float:
+        """The hand's yaw at the end of the grasp's hold."""
+        return float(g.snapshots["held"]["hand"][3])
+
+    def hand_for(
         self, g: GraspResult, est: Displacement, part_yaw: float, frame_goal: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], float]:
         """The hand pose (grasp point, yaw) that puts the believed insertion frame at
         ``frame_goal`` (world) with the part at yaw ``part_yaw``."""
         in_hand, rel_yaw = self._believed(g, est)
-        offset = self._frame - np.asarray(self.part.geometric_center)  # insertion frame from the centre
+        offset = self.frame - np.asarray(self.part.geometric_center)  # insertion frame from the centre
         c, s = math.cos(part_yaw), math.sin(part_yaw)
         centre = frame_goal - np.array([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1], offset[2]])
         psi = wrap_angle(part_yaw - rel_yaw)
@@ -472,16 +393,9 @@ class InsertionSimulator(GraspSimulator):
         hand = centre - np.array([c * in_hand[0] - s * in_hand[1], s * in_hand[0] + c * in_hand[1], in_hand[2]])
         return hand, psi
 
-    def _corner(self, g: GraspResult, est: Displacement) -> tuple[Target, Pose]:
-        """The corner whose orientation best matches the part: the least turn of the hand."""
-        _, rel_yaw = self._believed(g, est)
-        psi_now = float(g.snapshots["held"]["hand"][3])
-        turns = [abs(wrap_angle(wrap_angle(w.yaw - self._frame_yaw - rel_yaw) - psi_now)) for _, w in self.targets]
-        return self.targets[int(np.argmin(turns))]
-
     # --- moving ---------------------------------------------------------------------------------
 
-    def _carry(self, hand: NDArray[np.float64], psi: float) -> None:
+    def carry(self, hand: NDArray[np.float64], psi: float) -> None:
         """Move hand and held part rigidly to the hand pose (grasp point ``hand``, yaw ``psi``). If
         the part or the gripper would be inside the fixture or the table there (the belief was that
         wrong), they are put down above the fixture instead and lowered: the crash is simulated."""
@@ -493,7 +407,7 @@ class InsertionSimulator(GraspSimulator):
             lowest = min(lowest, hand[2] - sc.PAD_HEIGHT / 2)
             up = self._fixture_top + self.insert_config.clearance - lowest
             self._place(hand + np.array([0.0, 0.0, up]), psi)
-            self._lower(hand[2])
+            self.lower(hand[2])
         self._advance(self.config.chunk)
 
     def _place(self, hand: NDArray[np.float64], psi: float) -> None:
@@ -514,7 +428,7 @@ class InsertionSimulator(GraspSimulator):
         d.ctrl[ids.act_z] = 0.0
         mujoco.mj_forward(self.model, d)
 
-    def _lower(self, stop_z: float) -> None:
+    def lower(self, stop_z: float) -> None:
         """Lower the hand at the descent speed, pushing down at most the insertion force, until
         the grasp point reaches ``stop_z`` or the descent stalls."""
         cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
@@ -532,7 +446,7 @@ class InsertionSimulator(GraspSimulator):
         d.ctrl[ids.act_z] = 0.0
         self._advance(cfg.chunk)
 
-    def _push(self, direction: NDArray[np.float64], distance: float) -> None:
+    def push(self, direction: NDArray[np.float64], distance: float) -> None:
         """Move the hand ``distance`` along the horizontal ``direction`` at the push speed, pushing at
         most the push force (a guarded move), then hold a moment."""
         cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
@@ -545,7 +459,7 @@ class InsertionSimulator(GraspSimulator):
             self._advance(cfg.chunk)
         self._advance(round(0.05 / cfg.timestep))
 
-    def _release(self) -> None:
+    def release(self) -> None:
         """Open the fingers, raise the hand, let the part settle."""
         cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
         self.model.actuator_forcerange[ids.act_z] = self._z_range
@@ -559,12 +473,20 @@ class InsertionSimulator(GraspSimulator):
 
     # --- one attempt ------------------------------------------------------------------------------
 
-    def _true_frame(self) -> tuple[NDArray[np.float64], float]:
+    def true_frame(self) -> tuple[NDArray[np.float64], float]:
         """The part's true insertion frame position (world) and the part's tilt."""
-        pos, quat = self._part_pose()
-        pose = Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+        pose = self.part_pose()
         tilt = math.acos(float(np.clip(pose.rotation_matrix()[2, 2], -1.0, 1.0)))
-        return pose.apply(self._frame), tilt
+        return pose.apply(self.frame), tilt
+
+    def part_pose(self) -> Pose:
+        """The part's true pose (world)."""
+        pos, quat = self._part_pose()
+        return Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+
+    def snapshot(self) -> dict[str, Any]:
+        """The scene's state for the pictures."""
+        return self._snapshot()
 
     def _attempt(
         self,
@@ -580,119 +502,9 @@ class InsertionSimulator(GraspSimulator):
         steps0 = self._steps
         self._hit = self._crashed = False
         noise = np.array([place["place_dx"], place["place_dy"], place["place_dz"]])
-        run = {"pegs": self._onto_peg, "slots": self._into_slot, "corner": self._into_corner}[self.task]
-        success, error, tilt = run(target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots)
+        success, error, tilt = self.task_def.attempt(
+            self, target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots
+        )
         return Attempt(
             target.name, int(target.info["id"]), success, error, tilt, place, self._steps - steps0, self._hit, self._crashed
         )
-
-    def _onto_peg(
-        self,
-        target: Target,
-        goal: NDArray[np.float64],
-        goal_yaw: float,
-        g: GraspResult,
-        est: Displacement,
-        noise: NDArray[np.float64],
-        noise_yaw: float,
-        snapshots: dict[str, dict[str, Any]],
-    ) -> tuple[bool, float, float]:
-        """Lower the believed bore over the peg. On *that* peg: its bottom ``slide_depth`` below
-        the peg's top and the bore around the peg (the bore's axis at its bottom face within half
-        the clearance plus a tolerance of the peg's): a gear lowered beside the peg is not on it."""
-        icfg = self.insert_config
-        top = float(target.info["top"])
-        part_yaw = (
-            (self._belief or g.part_pose).yaw
-            + float(g.snapshots["held"]["hand"][3])
-            - float(g.snapshots["reached"]["hand"][3])
-            + est.dtheta
-        )
-        at = np.array([goal[0], goal[1], top])
-        hand, psi = self._hand_for(g, est, part_yaw, at + icfg.clearance * UP)
-        self._carry(hand + noise, psi + noise_yaw)
-        snapshots["placed"] = self._snapshot()
-        self._lower(hand[2] - icfg.clearance - icfg.slide_depth - 0.001)
-        snapshots["inserted"] = self._snapshot()
-        frame, tilt = self._true_frame()
-        depth = top - frame[2]
-        offset = float(np.hypot(frame[0] - goal[0], frame[1] - goal[1]))
-        around = offset <= (self.hole - float(target.info["diameter"])) / 2 + icfg.peg_offset_tolerance
-        return depth >= icfg.slide_depth and around, icfg.slide_depth - depth, tilt
-
-    def _into_slot(
-        self,
-        target: Target,
-        goal: NDArray[np.float64],
-        goal_yaw: float,
-        g: GraspResult,
-        est: Displacement,
-        noise: NDArray[np.float64],
-        noise_yaw: float,
-        snapshots: dict[str, dict[str, Any]],
-    ) -> tuple[bool, float, float]:
-        """Lower the believed shape into the pocket and release it. In: flat on the floor of *that*
-        pocket (its footprint inside the pocket's outline)."""
-        icfg = self.insert_config
-        floor = goal[2] - self._frame[2]  # the part frame's origin (its bottom) on the pocket's floor
-        top = floor + float(self.fixture.params["depth"]) if self.fixture else floor
-        hand, psi = self._hand_for(g, est, goal_yaw - self._frame_yaw, goal + (top - floor + icfg.clearance) * UP)
-        self._carry(hand + noise, psi + noise_yaw)
-        snapshots["placed"] = self._snapshot()
-        self._lower(hand[2] - (top - floor + icfg.clearance) - 0.001)
-        snapshots["inserted"] = self._snapshot()
-        self._release()
-        snapshots["released"] = self._snapshot()
-        pos, quat = self._part_pose()
-        _, tilt = self._true_frame()
-        height = float(pos[2]) - floor
-        inside = self._in_pocket(target, Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))))
-        return abs(height) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt and inside, height, tilt
-
-    def _into_corner(
-        self,
-        target: Target,
-        goal: NDArray[np.float64],
-        goal_yaw: float,
-        g: GraspResult,
-        est: Displacement,
-        noise: NDArray[np.float64],
-        noise_yaw: float,
-        snapshots: dict[str, dict[str, Any]],
-    ) -> tuple[bool, float, float]:
-        """Put the believed corner down out along the bisector, push it in, release. Error: the
-        insertion frame's distance from the vertex; seated: flat on the table at the corner, not
-        resting on or leaning against a wall."""
-        icfg = self.insert_config
-        assert self.fixture is not None
-        walls = float(self.fixture.params["wall_height"])
-        out = np.array([math.cos(goal_yaw), math.sin(goal_yaw), 0.0])  # the bisector, into the open side
-        hand, psi = self._hand_for(g, est, goal_yaw - self._frame_yaw, goal + icfg.approach * out + (walls + icfg.clearance) * UP)
-        self._carry(hand + noise, psi + noise_yaw)
-        snapshots["placed"] = self._snapshot()
-        self._lower(hand[2] - walls - icfg.clearance - 0.001)
-        self._push(-out[:2], icfg.approach + icfg.push_past)
-        snapshots["inserted"] = self._snapshot()
-        self._release()
-        snapshots["released"] = self._snapshot()
-        frame, tilt = self._true_frame()
-        error = float(np.linalg.norm(frame - goal))
-        seated = abs(float(frame[2] - goal[2])) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt
-        return seated, error, tilt
-
-    def _in_pocket(self, target: Target, pose: Pose) -> bool:
-        """Whether the shape's footprint at ``pose`` (world) lies inside ``target``'s pocket (its
-        outline grown by ``pocket_tolerance`` for contact softness)."""
-        import shapely
-        from shapely import affinity
-
-        from asmgrasp.parts.shape import footprint
-
-        origin = np.asarray(target.info["part_origin"]) + np.asarray(sc.FIXTURE_ORIGIN)
-        half = float(target.info["clearance"]) / 2
-        fp = footprint(self.part)
-        pocket = affinity.translate(fp.buffer(half, join_style="mitre", mitre_limit=10.0), origin[0], origin[1])
-        placed = affinity.translate(
-            affinity.rotate(fp, pose.yaw, origin=(0, 0), use_radians=True), pose.position[0], pose.position[1]
-        )
-        return bool(shapely.buffer(pocket, self.insert_config.pocket_tolerance).contains(placed))

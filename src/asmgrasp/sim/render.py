@@ -167,7 +167,7 @@ def insertion_picture(part: Part, result: Any, fixture: Any, out: Path, pixel_si
 
 def plan_picture(part: Part, depth: np.ndarray, pose: Any, plan: Any, out: Path, pixel_size: float = 0.0025) -> Path:
     """The chosen grasp (red) and the runners-up (orange) on the depth image, beside the masks."""
-    from asmgrasp.sim.insert import masks
+    from asmgrasp.tasks import masks
 
     n = depth.shape[0]
     half = n * pixel_size / 2 * 1e3

@@ -1,0 +1,18 @@
+"""Assembly tasks: what each family is assembled into, how, and how the result is measured."""
+
+from asmgrasp.tasks.base import NO_GO_RADIUS, Metric, Motions, Task, masks
+from asmgrasp.tasks.registry import TASKS, families, get_task, register, task_for, unregister
+
+__all__ = [
+    "NO_GO_RADIUS",
+    "TASKS",
+    "Metric",
+    "Motions",
+    "Task",
+    "families",
+    "get_task",
+    "masks",
+    "register",
+    "task_for",
+    "unregister",
+]

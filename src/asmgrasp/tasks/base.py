@@ -1,0 +1,208 @@
+"""What an assembly task is: its fixture, its motions and success test, its outcome and metric, its
+IQN thresholds and labels.
+
+A :class:`Task` is one of the paper's three (section 3.1; one file each beside this one) or a new
+one: a subclass and a line in :mod:`asmgrasp.tasks.registry`. Tasks sit between the parts and the
+simulator: the insertion simulator holds its part's task and runs the task's :meth:`Task.attempt`
+with its own motions (:class:`Motions`: carry, lower, push, release, look), the evaluation, the
+reports, the datasets' statistics, the CLI and the service read names and metrics from it, and the
+networks their thresholds and labels.
+
+Units: metres and radians inside; a metric's ``measure`` (the paired comparison's error measure,
+lower is better) in millimetres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from asmgrasp.parts.fixtures import Fixture, Target
+from asmgrasp.parts.part import Part
+from asmgrasp.types import Displacement, Pose
+
+#: The radius around the insertion frame of the no-go area (paper section 3.3.2), m.
+NO_GO_RADIUS = 0.02
+
+
+class Motions(Protocol):
+    """What a task's attempt may do with the simulated robot and the held part (the insertion
+    simulator's motions; world frame, SI)."""
+
+    part: Part
+    fixture: Fixture | None
+    insert_config: Any  # asmgrasp.sim.insert.InsertConfig: the motions' speeds, forces and tolerances
+    frame: NDArray[np.float64]  # the part's insertion frame (part frame)
+    frame_yaw: float  # the insertion frame's yaw (part frame)
+    fixture_origin: NDArray[np.float64]  # where the fixture stands (world)
+
+    def believed_part_yaw(self, g: Any, est: Displacement) -> float:
+        """The part's yaw the robot believes after the grasp (its initial yaw turned with the hand, plus the estimate's)."""
+        ...
+
+    def believed_relative_yaw(self, g: Any, est: Displacement) -> float:
+        """The believed yaw of the part relative to the hand."""
+        ...
+
+    def hand_for(
+        self, g: Any, est: Displacement, part_yaw: float, frame_goal: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], float]:
+        """The hand pose (grasp point, yaw) that puts the believed insertion frame at ``frame_goal``."""
+        ...
+
+    def carry(self, hand: NDArray[np.float64], psi: float) -> None:
+        """Move hand and part rigidly there (a crash into the fixture is simulated)."""
+        ...
+
+    def lower(self, stop_z: float) -> None:
+        """A guarded descent of the hand to ``stop_z`` or until it stalls."""
+        ...
+
+    def push(self, direction: NDArray[np.float64], distance: float) -> None:
+        """A guarded horizontal move of the hand."""
+        ...
+
+    def release(self) -> None:
+        """Open the fingers, raise the hand, let the part settle."""
+        ...
+
+    def snapshot(self) -> dict[str, Any]:
+        """The scene's state for the pictures."""
+        ...
+
+    def true_frame(self) -> tuple[NDArray[np.float64], float]:
+        """The part's true insertion frame (world) and its tilt (rad)."""
+        ...
+
+    def part_pose(self) -> Pose:
+        """The part's true pose (world)."""
+        ...
+
+    def hand_yaw(self, g: Any) -> float:
+        """The hand's yaw at the end of the grasp's hold."""
+        ...
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A task's result as the evaluation reports it.
+
+    Attributes:
+        label: in words ("best peg").
+        key: the summary's key of its mean over inserted trials (``best_peg_mean``; its interval
+            ``<key>_ci``, its spread with ``mean`` replaced by ``std``).
+        field: the per-trial value behind it in the evaluation's rows (``best`` or ``error_mm``).
+        measure: what the paired comparison measures, lower is better, mm ("precision (mm)").
+        top: the largest value of an ordinal result (6 pegs, 4 slots); 0 for a continuous one.
+    """
+
+    label: str
+    key: str
+    field: str
+    measure: str
+    top: int = 0
+
+
+class Task:
+    """An assembly task (see the module docstring). Subclasses set the class attributes and
+    implement :meth:`fixture` and :meth:`attempt`; an ordinal task (targets in turn, the best ID
+    reached) needs nothing else, a task with one chosen target overrides :meth:`targets` and
+    :meth:`outcome`."""
+
+    name: ClassVar[str]  # the task's name ("pegs")
+    family: ClassVar[str]  # the part family it assembles ("gear")
+    thresholds: ClassVar[tuple[float, ...]]  # IQN's (paper section 3.4): best ID >= k, or error < sigma (m)
+    metric: ClassVar[Metric]
+    paper_improvement: ClassVar[float] = math.nan  # the paper's full cascade vs GQN-only (section 4.1)
+    target_word: ClassVar[str] = "target"  # one attempt's target in words ("peg")
+
+    def fixture(self, part: Part) -> Fixture:
+        """The fixture the part is assembled into."""
+        raise NotImplementedError
+
+    def attempt(
+        self,
+        sim: Motions,
+        target: Target,
+        goal: NDArray[np.float64],
+        goal_yaw: float,
+        g: Any,
+        est: Displacement,
+        noise: NDArray[np.float64],
+        noise_yaw: float,
+        snapshots: dict[str, dict[str, Any]],
+    ) -> tuple[bool, float, float]:
+        """One attempt at ``target`` (world position ``goal``, yaw ``goal_yaw``) after grasp ``g``
+        with the estimate ``est`` and the placement error (``noise`` m, ``noise_yaw`` rad):
+        (success, error, tilt). ``snapshots`` collects the pictures' states."""
+        raise NotImplementedError
+
+    def targets(self, sim: Motions, targets: list[tuple[Target, Pose]], g: Any, est: Displacement) -> list[tuple[Target, Pose]]:
+        """The targets to attempt, in order (an ordinal task: all of them; a trial stops at the first failure)."""
+        return targets
+
+    @property
+    def ordinal(self) -> bool:
+        return bool(self.metric.top)
+
+    def outcome(self, attempts: list[Any]) -> tuple[int | None, float | None]:
+        """(best ID, error m) of a valid trial's attempts: the highest ID such that it and every
+        lower one succeeded (0: none), no error; a one-target task overrides this."""
+        best = 0
+        for a in attempts:
+            if not a.success:
+                break
+            best = a.id
+        return best, None
+
+    def measure(self, result: Any) -> float:
+        """The paired comparison's error measure of an insertion result, mm, lower is better (inf:
+        not inserted)."""
+        raise NotImplementedError
+
+    def labels(self, best: NDArray[Any], error: NDArray[Any], seated: NDArray[Any] | None = None) -> NDArray[np.float32]:
+        """(N, K) IQN labels epsilon <= sigma_k: best >= k (the paper's sigma = -1 ... -K on
+        epsilon = -best; ``<`` would make the last stage impossible)."""
+        t = np.asarray(self.thresholds, dtype=float)
+        return (np.asarray(best)[:, None] >= t[None, :]).astype(np.float32)
+
+    def graded(self, result: Any) -> float:
+        """The fraction of the thresholds an insertion met (0 when it did not insert): what the
+        cascade's expected task success estimates."""
+        if not result.inserted:
+            return 0.0
+        seated = np.array([bool(result.attempts[0].success)])
+        best = np.array([float(result.best or 0)])
+        error = np.array([math.inf if result.error is None else float(result.error)])
+        return float(self.labels(best, error, seated).mean())
+
+    def describe(self, result: Any) -> str:
+        """The result in words: ``best peg 4``, ``error 1.20 mm``."""
+        return f"best {self.target_word} {result.best}"
+
+    def result_json(self, result: Any) -> dict[str, Any]:
+        """The task's own keys of a result's JSON."""
+        return {f"best_{self.target_word}": result.best}
+
+    def summary_extra(self, values: NDArray[np.float64]) -> dict[str, float]:
+        """Keys the evaluation adds beside the metric's mean over inserted trials."""
+        return {}
+
+
+def masks(
+    depth: NDArray[np.floating[Any]], frame_xy: NDArray[np.floating[Any]], pixel_size: float, radius: float = NO_GO_RADIUS
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The contact and no-go masks (paper section 3.3.2, Fig. 5) of a part-centric depth image:
+    part pixels at least ``radius`` from the insertion frame seen from above, and those nearer.
+    ``frame_xy``: the insertion frame relative to the image centre (world x, y; m), as datasets
+    store it; the masks are always derived, never stored."""
+    n = depth.shape[0]
+    coords = (np.arange(n) - (n - 1) / 2) * pixel_size
+    xs, ys = np.meshgrid(coords, -coords)  # row 0 at +y, as the image
+    seen = depth > 1e-4
+    near = np.hypot(xs - float(frame_xy[0]), ys - float(frame_xy[1])) < radius
+    return seen & ~near, seen & near
