@@ -729,7 +729,9 @@ def _evaluate(args: argparse.Namespace) -> None:
     from asmgrasp.io import check_output_dir
 
     m = evaluate(cfg, args.models, check_output_dir(args.out), args.workers or 0, not args.no_progress)
-    task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[args.family]
+    from asmgrasp.tasks import task_for
+
+    task = task_for(args.family).metric.key
     for v, r in m["variants"].items():
         rmse = f"rmse {r['rmse_mm']:.1f} mm {r['rmse_deg']:.1f} deg"
         if "floor_rmse_mm" in r:

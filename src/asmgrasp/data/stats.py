@@ -10,6 +10,7 @@ import numpy as np
 
 from asmgrasp.data import schema
 from asmgrasp.data.store import Dataset, done_units
+from asmgrasp.tasks import task_for
 
 FAMILIES = {v: k for k, v in schema.FAMILY_CODES.items()}
 SPLITS = {v: k for k, v in schema.SPLIT_CODES.items()}
@@ -74,11 +75,11 @@ def summary(ds: Dataset) -> dict[str, Any]:
             "tilt_deg": _pct(data["tilt"][sel][lifted], 180 / math.pi),
         }
         if ds.kind == "insertions":
-            if name == "bracket":
+            top = task_for(name).metric.top
+            if not top:  # a continuous result: the error
                 fam["error_mm"] = _pct(data["error"][sel], 1e3)
             else:
                 best = data["best"][sel]
-                top = 6 if name == "gear" else 4
                 fam["best"] = {
                     "mean": round(float(best.mean()), 4),
                     "histogram": [int(np.sum(best == k)) for k in range(top + 1)],
@@ -112,8 +113,9 @@ def text(s: dict[str, Any]) -> str:
             f"displacement (mm, deg) {disp}"
         )
         if "best" in f:
-            what = "peg" if name == "gear" else "slot"
-            lines.append(f"           best {what}: mean {f['best']['mean']:.2f}, histogram {f['best']['histogram']}")
+            lines.append(
+                f"           {task_for(name).metric.label}: mean {f['best']['mean']:.2f}, histogram {f['best']['histogram']}"
+            )
         if f.get("error_mm"):
             e = f["error_mm"]
             lines.append(f"           error (mm): median {e['p50']:.2f}, mean {e['mean']:.2f}, p95 {e['p95']:.2f}")
@@ -161,16 +163,18 @@ def plots(ds: Dataset, s: dict[str, Any], out: Path) -> list[Path]:
 
     if ds.kind == "insertions":
         best, error = ds.field("best"), ds.field("error")
-        fig, axes = plt.subplots(1, 3, figsize=(12, 3.0), dpi=110)
-        for ax, n in zip(axes, ("gear", "bracket", "shape"), strict=True):
+        shown = ("gear", "bracket", "shape")  # the panels' order
+        fig, axes = plt.subplots(1, len(shown), figsize=(4 * len(shown), 3.0), dpi=110)
+        for ax, n in zip(axes, shown, strict=True):
             sel = used & (family == schema.FAMILY_CODES[n])
-            if n == "bracket":
+            metric = task_for(n).metric
+            if not metric.top:
                 ax.hist(np.clip(error[sel] * 1e3, 0, 60), bins=30, color="#e6550d")
-                ax.set_xlabel("bracket error (mm, 60 = 60 or more)", fontsize=8)
+                ax.set_xlabel(f"{metric.label.replace(' (mm)', '')} (mm, 60 = 60 or more)", fontsize=8)
             else:
-                top = 6 if n == "gear" else 4
+                top = metric.top
                 ax.bar(range(top + 1), [int(np.sum(best[sel] == k)) for k in range(top + 1)], color="#31a354")
-                ax.set_xlabel("best peg" if n == "gear" else "best slot", fontsize=8)
+                ax.set_xlabel(metric.label, fontsize=8)
             ax.set_title(f"{n}: {int(sel.sum())} records", fontsize=9)
         fig.tight_layout()
         written.append(save_figure(fig, out / "errors.png"))

@@ -19,11 +19,12 @@ from safetensors.torch import save_file
 
 from asmgrasp.errors import InputError
 from asmgrasp.models.nets import GraspNet, NetConfig
+from asmgrasp.tasks import families
 
 MODEL_FORMAT = "asmgrasp-model"
 MODEL_VERSION = 1
-#: The families a models directory holds an IQN for (one task each).
-FAMILIES = ("bracket", "gear", "shape")
+#: The families a models directory holds an IQN for (one per task).
+FAMILIES = families()
 
 
 # --- saving and loading --------------------------------------------------------------------------------

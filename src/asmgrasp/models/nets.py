@@ -22,17 +22,15 @@ from typing import Any
 import torch
 from torch import nn
 
+from asmgrasp.tasks import TASKS
+
 HEIGHT_SCALE = 20.0  # patch heights in m times this (5 cm -> 1)
 VECTOR_SCALE = 20.0  # vector inputs in m times this
 DISPLACEMENT_SCALE = 100.0  # GDN's translation outputs are cm
 CONTEXT_SIZE = 7  # features.part_context: the mass centre seen from the grasp (3), the part's size (1), the family (3)
 
 #: IQN's thresholds per family (paper section 3.4): bracket error (m); best peg; best slot.
-THRESHOLDS: dict[str, tuple[float, ...]] = {
-    "bracket": (0.01665, 0.00832, 0.00555, 0.00416),
-    "gear": (1, 2, 3, 4, 5, 6),
-    "shape": (1, 2, 3, 4),
-}
+THRESHOLDS: dict[str, tuple[float, ...]] = {t.family: t.thresholds for t in TASKS.values()}
 
 
 @dataclass(frozen=True)

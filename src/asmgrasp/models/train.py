@@ -80,16 +80,12 @@ class Examples:
 
 
 def iqn_labels(family: str, best: np.ndarray, error: np.ndarray, seated: np.ndarray | None = None) -> np.ndarray:
-    """(N, K) labels epsilon <= sigma_k: brackets error < sigma (m) and seated flat at the corner
-    (``seated``; not resting on a wall); gears and shapes best >= k (the paper's sigma_g = -1 ... -6
-    on epsilon = -best; ``<`` would make the last stage impossible)."""
-    from asmgrasp.models.nets import THRESHOLDS
+    """(N, K) labels epsilon <= sigma_k of the family's task (:meth:`asmgrasp.tasks.Task.labels`):
+    brackets error < sigma (m) and seated flat at the corner (``seated``; not resting on a wall);
+    gears and shapes best >= k."""
+    from asmgrasp.tasks import task_for
 
-    t = np.asarray(THRESHOLDS[family], dtype=float)
-    if family == "bracket":
-        ok = np.ones(len(error), bool) if seated is None else np.asarray(seated, bool)
-        return ((error[:, None] < t[None, :]) & ok[:, None]).astype(np.float32)
-    return (best[:, None] >= t[None, :]).astype(np.float32)
+    return task_for(family).labels(best, error, seated)
 
 
 def example_rows(ds: Dataset, kind: str, split: str, family: str | None = None, parts_below: int | None = None) -> np.ndarray:

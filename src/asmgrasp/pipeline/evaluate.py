@@ -42,13 +42,10 @@ from asmgrasp.errors import InputError
 from asmgrasp.models.io import FAMILIES, load_models
 from asmgrasp.parts.registry import EVAL_SEED_BASE
 from asmgrasp.planner.cascade import PLANNED, VARIANTS, PlanConfig, Planner
+from asmgrasp.tasks import task_for
 
 #: Where oracle_model takes its K candidates from.
 ORACLE_POOLS = ("candidates", "survivors")
-#: The paper's relative improvements of the full cascade over GQN-only (section 4.1).
-PAPER_IMPROVEMENT = {"bracket": -0.21, "gear": -0.375, "shape": -0.357}
-#: Slot clearances (mm) for a shape's precision; no slot: one step beyond the widest.
-SLOT_PRECISION_MM = (12.0, 9.0, 6.0, 4.0, 3.0)
 
 
 @dataclass(frozen=True)
@@ -103,16 +100,8 @@ def trial_seed(cfg: EvalConfig, part: int, trial: int) -> int:
 
 
 def _outcome(family: str, r: Any) -> float:
-    """The task's measure, lower is better: bracket error (mm), gear precision (mm), shape precision (mm)."""
-    from asmgrasp.tasks.pegs import precision_mm
-
-    if not r.inserted:
-        return math.inf
-    if family == "bracket":
-        return float(r.error) * 1e3
-    if family == "gear":
-        return precision_mm(r.best, r.hole)
-    return SLOT_PRECISION_MM[int(r.best)]
+    """The task's measure, lower is better (mm; inf: not inserted): :meth:`asmgrasp.tasks.Task.measure`."""
+    return task_for(family).measure(r)
 
 
 def _row(family: str, variant: str, part: int, trial: int, seed: int, grasp: Any, estimate: Any, r: Any) -> dict[str, Any]:
@@ -213,18 +202,8 @@ def _oracle_pool(cfg: EvalConfig, planner: Any, depth: np.ndarray, pose: Any, gr
 
 def graded_success(family: str, r: Any) -> float:
     """The fraction of the family's IQN thresholds an insertion met (0 when it did not lift or
-    insert): what the cascade's expected task success estimates."""
-    from asmgrasp.models.nets import THRESHOLDS
-    from asmgrasp.models.train import iqn_labels
-
-    if not r.inserted:
-        return 0.0
-    seated = np.array([bool(r.attempts[0].success)])
-    best = np.array([float(r.best or 0)])
-    error = np.array([math.inf if r.error is None else float(r.error)])
-    labels = iqn_labels(family, best, error, seated)
-    assert labels.shape == (1, len(THRESHOLDS[family]))
-    return float(labels.mean())
+    insert): what the cascade's expected task success estimates (:meth:`asmgrasp.tasks.Task.graded`)."""
+    return task_for(family).graded(r)
 
 
 def _oracle_model_pick(cfg: EvalConfig, sim: Any, pool: list[tuple[int, Any]], seed: int) -> tuple[Any, Any]:
@@ -337,7 +316,8 @@ def bootstrap_ci(values: np.ndarray, stat: Any = np.mean, count: int = 1000, see
 def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
     rng_seed = cfg.seed
     out: dict[str, Any] = {"family": cfg.family, "config": asdict(cfg), "variants": {}}
-    task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[cfg.family]
+    metric = task_for(cfg.family).metric
+    task = metric.key
     for v in VARIANTS:
         sel = [r for r in rows if r["variant"] == v]
         if not sel:
@@ -364,32 +344,22 @@ def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
         if len(floor):
             res["floor_rmse_mm"] = float(np.sqrt(floor.mean()))  # no model of these grasps could do better
             res["floor_n"] = len(floor)
-        if cfg.family == "bracket":
-            e = np.array([r["error_mm"] for r in ins], float)
-            res.update({task: float(e.mean()) if len(e) else math.nan, "error_mm_std": float(e.std()) if len(e) else math.nan})
-            res[f"{task}_ci"] = bootstrap_ci(e, np.mean, cfg.bootstrap, rng_seed)
-        else:
-            from asmgrasp.tasks.pegs import precision_mm
-
-            b = np.array([r["best"] for r in ins], float)
-            res.update(
-                {
-                    task: float(b.mean()) if len(b) else math.nan,
-                    task.replace("mean", "std"): float(b.std()) if len(b) else math.nan,
-                }
-            )
-            res[f"{task}_ci"] = bootstrap_ci(b, np.mean, cfg.bootstrap, rng_seed)
-            if cfg.family == "gear" and len(b):
-                res["precision_mm"] = precision_mm(float(b.mean()))
+        b = np.array([r[metric.field] for r in ins], float)
+        res.update(
+            {
+                task: float(b.mean()) if len(b) else math.nan,
+                task.replace("mean", "std"): float(b.std()) if len(b) else math.nan,
+            }
+        )
+        res[f"{task}_ci"] = bootstrap_ci(b, np.mean, cfg.bootstrap, rng_seed)
+        res.update(task_for(cfg.family).summary_extra(b))
         m = np.array([r["measure"] for r in ins], float)
         res["measure_mean"] = float(m.mean()) if len(m) else math.nan
         out["variants"][v] = res
     full, base, oracle, model = (out["variants"][k]["measure_mean"] for k in ("full", "gqn_only", "oracle", "oracle_model"))
-    out["measure"] = {"bracket": "error (mm)", "gear": "precision (mm)", "shape": "precision: the best slot's clearance (mm)"}[
-        cfg.family
-    ]
+    out["measure"] = metric.measure
     out["relative_improvement_full_vs_gqn_only"] = (full - base) / base if base and not math.isnan(base) else math.nan
-    out["paper_relative_improvement"] = PAPER_IMPROVEMENT[cfg.family]
+    out["paper_relative_improvement"] = task_for(cfg.family).paper_improvement
     out["paired_vs_full"] = _paired(cfg, rows)
     out["gap_to_oracle"] = full - oracle
     out["gap_to_oracle_model"] = full - model

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from asmgrasp.planner.cascade import VARIANTS
+from asmgrasp.tasks import task_for
 
 COLOURS = {
     "random": "#999999",
@@ -51,11 +52,8 @@ def figures(out: Path, metrics: dict[str, Any], models_dir: str | None) -> list[
     from asmgrasp.io import save_figure
 
     family = metrics["family"]
-    task = {
-        "bracket": ("error_mm_mean", "bracket error (mm)"),
-        "gear": ("best_peg_mean", "best peg"),
-        "shape": ("best_slot_mean", "best slot"),
-    }[family]
+    metric = task_for(family).metric
+    task = (metric.key, metric.label)
     fig, axes = plt.subplots(1, 4, figsize=(14, 3.3), dpi=110)
     _bars(axes[0], metrics, "lift_rate", "lift success rate")
     _bars(axes[1], metrics, "rmse_mm", "displacement RMSE (mm)")
@@ -139,7 +137,7 @@ def _pool_words(c: dict[str, Any]) -> str:
 
 def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]], models_dir: str | None) -> Path:
     family = metrics["family"]
-    task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[family]
+    task = task_for(family).metric.key
     figs = figures(out, metrics, models_dir)
     examples = gallery(out, metrics, rows)
     c = metrics["config"]

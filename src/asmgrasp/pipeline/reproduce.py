@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from asmgrasp.errors import InputError
+from asmgrasp.tasks import families, task_for
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,7 @@ SCALES = {
     # the paper's sizes: 5,000 parts per family, 525,000 grasp trials, ~200,000 insertions, 500 test parts
     "paper": Scale(5000, 35, 5000, 13, 30, 500, 200, 1000, 50),
 }
-FAMILIES = ("bracket", "gear", "shape")
+FAMILIES = families()
 
 
 def reproduce(scale: str, out: Path, seed: int = 0, workers: int = 0, progress: bool = True, log: Any = print) -> Path:
@@ -169,7 +170,7 @@ def _summary(out: Path, scale: str, s: Scale, results: dict[str, Any], grasps: A
     lines += ["", "## Planner variants (paired, 95% bootstrap intervals in each family's report)", ""]
     lines += ["| family | variant | n | lift rate | RMSE mm | RMSE deg | task metric |", "|---|---|---|---|---|---|---|"]
     for family, m in results.items():
-        task = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}[family]
+        task = task_for(family).metric.key
         for v, r in m["variants"].items():
             cells = [
                 family,

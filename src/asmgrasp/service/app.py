@@ -57,7 +57,7 @@ from collections import OrderedDict
 from collections.abc import Awaitable, Callable, MutableMapping
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 from fastapi import Body, FastAPI, File, Form, HTTPException, UploadFile
@@ -67,6 +67,7 @@ from pydantic import BaseModel, Field, field_validator
 
 from asmgrasp import bounds
 from asmgrasp.errors import AsmgraspError
+from asmgrasp.tasks import families
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 OnTable = Annotated[float, Field(allow_inf_nan=False, ge=bounds.TABLE.lo, le=bounds.TABLE.hi)]
@@ -80,6 +81,11 @@ Message = MutableMapping[str, Any]
 Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 
+if TYPE_CHECKING:
+    FamilyName = str
+else:
+    FamilyName = Literal[families()]  # the families with an assembly task (tasks.registry): an enum in the schema
+
 
 class PlanRequest(BaseModel):
     model_config = {
@@ -89,7 +95,7 @@ class PlanRequest(BaseModel):
     }
 
     mesh_id: str = Field(pattern=r"^[0-9a-f]{64}$")
-    family: Literal["bracket", "gear", "shape"]
+    family: FamilyName
     insertion_frame: Annotated[list[Finite], Field(min_length=3, max_length=4)] | None = None  # None: found (auto)
     pose: tuple[OnTable, OnTable, Yaw] = Field(
         default=(0.0, 0.0, 0.0), description="x, y (m) where the part lies on the table, and its yaw (rad)"
@@ -535,7 +541,7 @@ def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
     @app.post("/plan/upload")
     def plan_upload(
         file: UploadFile = File(...),  # noqa: B008
-        family: Literal["bracket", "gear", "shape"] = Form(...),
+        family: FamilyName = Form(...),  # noqa: B008
         insertion_frame: str = Form("auto"),
         pose: str = Form("0,0,0"),
         units: Literal["m", "mm"] = Form("m"),
