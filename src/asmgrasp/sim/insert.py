@@ -211,6 +211,29 @@ def _resolve_estimate(
     return predicted, "model"
 
 
+def _check_insert_arguments(estimate: object, noise: object) -> NoiseModel:
+    """The noise model :meth:`InsertionSimulator.insert` runs with; an :class:`InputError` for a
+    noise or an estimate it cannot use."""
+    model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
+    if not isinstance(model_noise, NoiseModel):
+        raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
+    if isinstance(estimate, str) and estimate not in ("zero", "true"):
+        raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {estimate!r}")
+    if not isinstance(estimate, (str, Displacement)) and not callable(estimate):
+        raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {type(estimate).__name__}")
+    return model_noise
+
+
+@dataclass(eq=False)
+class _Attempts:
+    """What an insertion's attempts came to (:meth:`InsertionSimulator._attempts`)."""
+
+    attempts: list[Attempt] = field(default_factory=list)  # in the order run
+    snapshots: dict[str, dict[str, Any]] = field(default_factory=dict)  # "held", then the task's pictures
+    reason: str = "ok"  # an invalid step's reason ("instability", "penetration")
+    valid: bool = True  # no step became invalid
+
+
 class _Stop(Exception):
     """An insertion step became invalid (instability or a deep contact)."""
 
@@ -262,92 +285,106 @@ class InsertionSimulator(GraspSimulator):
         attempt (for pegs and slots the one that decided the best ID). Never raises for physics: an
         unstable or too deep contact makes the result invalid. ``redraw``: the same pose under a
         fresh draw of the noise (:meth:`GraspSimulator.run`)."""
-        model_noise = get_noise_model(noise) if isinstance(noise, str) else noise
-        if not isinstance(model_noise, NoiseModel):
-            raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
-        if isinstance(estimate, str) and estimate not in ("zero", "true"):
-            raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {estimate!r}")
-        if not isinstance(estimate, (str, Displacement)) and not callable(estimate):
-            raise InputError(f"estimate must be 'zero', 'true' or a Displacement, got {type(estimate).__name__}")
+        model_noise = _check_insert_arguments(estimate, noise)
         t0 = time.perf_counter()
         self._belief = belief
         g = self.run(grasp, seed, model_noise, redraw)
         timings = {"grasp": time.perf_counter() - t0}
         est, source = _resolve_estimate(estimate, g)
         if not g.valid or not g.lifted:
-            reason = g.reason if not g.valid else "not lifted"
-            return InsertionResult(
-                g,
-                self.task,
-                est,
-                source,
-                attempts=(),
-                best=None,
-                error=None,
-                valid=g.valid,
-                reason=reason,
-                steps=g.steps,
-                timings=timings,
-                hole=self.hole,
-            )
+            return self._not_inserted(g, est, source, timings)
         rng = np.random.default_rng(np.random.SeedSequence([0x1A5, seed] if redraw is None else [0x1A5, seed, redraw]))
-        state = self._save()
-        attempts: list[Attempt] = []
-        snapshots: dict[str, dict[str, Any]] = {"held": self._snapshot()}
-        reason, valid = "ok", True
-        t1 = time.perf_counter()
-        try:
-            for target, world in self.task_def.targets(self, self.targets, g, est):
-                self._restore(state)
-                a = self._attempt(target, world, g, est, model_noise.draw_place(rng), snapshots)
-                attempts.append(a)
-                if not a.success:
-                    break
-        except _Stop as exc:
-            reason, valid = exc.reason, False
-        finally:  # the next grasp trial runs on the model as compiled
-            self.model.actuator_forcerange[self.ids.act_z] = self._z_range
-            self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]] = self._xy_range
-        timings["insert"] = time.perf_counter() - t1
-        best, error = self.task_def.outcome(attempts) if valid else (None, None)
+        run = self._attempts(g, est, model_noise, rng, timings)
+        return self._inserted(g, est, source, run, timings)
+
+    def _not_inserted(self, g: GraspResult, est: Displacement, source: str, timings: dict[str, float]) -> InsertionResult:
+        """The result of a grasp that was invalid or did not lift: nothing inserted, no pictures."""
         return InsertionResult(
             g,
             self.task,
             est,
             source,
-            attempts=tuple(attempts),
+            attempts=(),
+            best=None,
+            error=None,
+            valid=g.valid,
+            reason=g.reason if not g.valid else "not lifted",
+            steps=g.steps,
+            timings=timings,
+            hole=self.hole,
+        )
+
+    def _attempts(
+        self, g: GraspResult, est: Displacement, noise: NoiseModel, rng: np.random.Generator, timings: dict[str, float]
+    ) -> _Attempts:
+        """The task's attempts, each from the held state with its own placement error drawn from
+        ``rng``, up to the first that fails or an invalid step; their time is ``timings["insert"]``."""
+        state = self._save()
+        run = _Attempts(snapshots={"held": self.snapshot()})
+        t1 = time.perf_counter()
+        try:
+            for target, world in self.task_def.targets(self, self.targets, g, est):
+                self._restore(state)
+                a = self._attempt(target, world, g, est, noise.draw_place(rng), run.snapshots)
+                run.attempts.append(a)
+                if not a.success:
+                    break
+        except _Stop as exc:
+            run.reason, run.valid = exc.reason, False
+        finally:  # the next grasp trial runs on the model as compiled
+            self._restore_force_ranges()
+        timings["insert"] = time.perf_counter() - t1
+        return run
+
+    def _inserted(
+        self, g: GraspResult, est: Displacement, source: str, run: _Attempts, timings: dict[str, float]
+    ) -> InsertionResult:
+        """The result of the attempts: the task's outcome when every step was valid."""
+        best, error = self.task_def.outcome(run.attempts) if run.valid else (None, None)
+        return InsertionResult(
+            g,
+            self.task,
+            est,
+            source,
+            attempts=tuple(run.attempts),
             best=best,
             error=error,
-            valid=valid,
-            reason=reason,
-            steps=g.steps + sum(a.steps for a in attempts),
+            valid=run.valid,
+            reason=run.reason,
+            steps=g.steps + sum(a.steps for a in run.attempts),
             timings=timings,
-            snapshots={**g.snapshots, **snapshots},
+            snapshots={**g.snapshots, **run.snapshots},
             hole=self.hole,
         )
 
     # --- state ------------------------------------------------------------------------------------
 
     def _save(self) -> tuple[NDArray[np.float64], int, float]:
+        """The simulation's state and the trial's counters (:meth:`GraspSimulator.step_counts`)."""
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         state = np.empty(mujoco.mj_stateSize(self.model, spec))
         mujoco.mj_getState(self.model, self.data, state, spec)
-        return state, self._steps, self._penetration
+        steps, penetration = self.step_counts()
+        return state, steps, penetration
 
     def _restore(self, saved: tuple[NDArray[np.float64], int, float]) -> None:
         state, steps, penetration = saved
         mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self._restore_force_ranges()
+        mujoco.mj_forward(self.model, self.data)
+        self.restore_counts(steps, penetration)
+
+    def _restore_force_ranges(self) -> None:
+        """The arm's force limits as compiled (lower and push change them)."""
         self.model.actuator_forcerange[self.ids.act_z] = self._z_range
         self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]] = self._xy_range
-        mujoco.mj_forward(self.model, self.data)
-        self._steps, self._penetration = steps, penetration
 
     def _advance(self, n: int) -> None:
         try:
-            self._step(n)
+            self.step(n)
         except InvalidTrial as exc:  # instability or a deep contact
             raise _Stop(exc.reason) from None
-        if self._touching(GEOM_GRIPPER, GEOM_FIXTURE):
+        if self.touching(GEOM_GRIPPER, GEOM_FIXTURE):
             self._hit = True
 
     # --- where the robot believes the part is ----------------------------------------------------
@@ -400,10 +437,9 @@ class InsertionSimulator(GraspSimulator):
         the part or the gripper would be inside the fixture or the table there (the belief was that
         wrong), they are put down above the fixture instead and lowered: the crash is simulated."""
         self._place(hand, psi)
-        if self._touching(GEOM_PART | GEOM_GRIPPER, GEOM_FIXTURE | GEOM_TABLE):
+        if self.touching(GEOM_PART | GEOM_GRIPPER, GEOM_FIXTURE | GEOM_TABLE):
             self._crashed = True
-            pos, quat = self._part_pose()
-            lowest = float(Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))).apply(self._vertices)[:, 2].min())
+            lowest = float(self.world_vertices(self.part_pose_now())[:, 2].min())
             lowest = min(lowest, hand[2] - sc.PAD_HEIGHT / 2)
             up = self._fixture_top + self.insert_config.clearance - lowest
             self._place(hand + np.array([0.0, 0.0, up]), psi)
@@ -413,7 +449,7 @@ class InsertionSimulator(GraspSimulator):
     def _place(self, hand: NDArray[np.float64], psi: float) -> None:
         d, ids = self.data, self.ids
         h = ids.hand_qpos
-        now = self._hand()
+        now = self.hand_pose()
         turn = wrap_angle(psi - float(now[3]))
         c, s = math.cos(turn), math.sin(turn)
         q = ids.part_qpos
@@ -435,10 +471,10 @@ class InsertionSimulator(GraspSimulator):
         self.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, sc.Z_FORCE]  # lift any part, push gently
         d.ctrl[ids.act_z] = -icfg.descent_speed
         slow = 0
-        limit = int(1.5 * (self._hand()[2] - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
+        limit = int(1.5 * (self.hand_pose()[2] - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
         for _ in range(max(limit, 20)):
             self._advance(cfg.chunk)
-            if self._hand()[2] <= stop_z:
+            if self.hand_pose()[2] <= stop_z:
                 break
             slow = slow + 1 if abs(d.qvel[ids.hand_dof + 2]) < icfg.stall_speed else 0
             if slow >= icfg.stall_checks:
@@ -481,12 +517,7 @@ class InsertionSimulator(GraspSimulator):
 
     def part_pose(self) -> Pose:
         """The part's true pose (world)."""
-        pos, quat = self._part_pose()
-        return Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
-
-    def snapshot(self) -> dict[str, Any]:
-        """The scene's state for the pictures."""
-        return self._snapshot()
+        return self.part_pose_now()
 
     def _attempt(
         self,
@@ -499,12 +530,11 @@ class InsertionSimulator(GraspSimulator):
     ) -> Attempt:
         """One attempt at ``target`` (its pose ``world``): carry the part there as the estimate
         says, with the placement error ``place``, and run the task's motions and success test."""
-        steps0 = self._steps
+        steps0, _ = self.step_counts()
         self._hit = self._crashed = False
         noise = np.array([place["place_dx"], place["place_dy"], place["place_dz"]])
         success, error, tilt = self.task_def.attempt(
             self, target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots
         )
-        return Attempt(
-            target.name, int(target.info["id"]), success, error, tilt, place, self._steps - steps0, self._hit, self._crashed
-        )
+        steps = self.step_counts()[0] - steps0
+        return Attempt(target.name, int(target.info["id"]), success, error, tilt, place, steps, self._hit, self._crashed)

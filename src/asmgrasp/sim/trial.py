@@ -168,6 +168,25 @@ class InvalidTrial(Exception):
         self.reason = reason
 
 
+@dataclass(eq=False)
+class _TrialState:
+    """What a trial's steps have found so far: :meth:`GraspSimulator.run` fills it step by step (the
+    look, then the grasp: reached, closed, measured). A field a trial that became invalid did not
+    reach keeps its default: None where the result's default depends on the trial (the placement,
+    the image size), otherwise the result's. SI units; frames as in the module docstring."""
+
+    pose: Pose | None = None  # the settled part frame's pose (world), from the look
+    depth: NDArray[np.float32] | None = None  # the depth image of it, m
+    snapshots: dict[str, dict[str, Any]] = field(default_factory=dict)  # "reached", "closed", "held"
+    grasp_world: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # executed: hand x, y, z (m), closing-axis yaw (rad)
+    rot0: NDArray[np.float64] | None = None  # the part's rotation matrix (world) at the grasp pose
+    hand_yaw0: float | None = None  # the hand's yaw at the grasp pose, rad
+    displacement: Displacement = field(default_factory=Displacement.zero)  # grasp pose to end of hold, m and rad
+    tilt: float = 0.0  # of the part's z axis over the same span, rad
+    tilt_roll_pitch: tuple[float, float] = (0.0, 0.0)  # the part's relative rotation about world x and y, rad
+    lifted: bool = False  # held by both fingers at least ``success_height`` above its rest height
+
+
 class GraspSimulator:
     """Runs grasp trials on one part; the model is compiled once and reset for every trial."""
 
@@ -214,6 +233,73 @@ class GraspSimulator:
         self._finger_joints = [mujoco.mj_name2id(self.model, joint, n) for n in ("finger_left", "finger_right")]
         self._vertices = np.asarray(part.mesh.vertices, dtype=np.float64)
 
+    # --- for subclasses -------------------------------------------------------------------------
+    # What a subclass (asmgrasp.sim.insert.InsertionSimulator) may use besides the public attributes
+    # (part, config, fixture, model, data, ids, camera): moving the simulation on with its checks,
+    # the trial's counters, contact queries and the hand's and part's state. Everything with an
+    # underscore is this class's own.
+
+    def step(self, n: int) -> None:
+        """For subclasses: advance ``n`` steps, checking the state every ``chunk`` steps (counted in
+        :meth:`step_counts`; raises :class:`InvalidTrial` on an instability or a too deep contact)."""
+        chunk = self.config.chunk
+        while n > 0:
+            k = min(n, chunk)
+            mujoco.mj_step(self.model, self.data, nstep=k)
+            self._steps += k
+            n -= k
+            self._check()
+
+    def step_counts(self) -> tuple[int, float]:
+        """For subclasses: the steps taken since the trial began and the deepest contact seen at
+        the checks (m)."""
+        return self._steps, self._penetration
+
+    def restore_counts(self, steps: int, penetration: float) -> None:
+        """For subclasses: set the counters back to what :meth:`step_counts` said, together with a
+        restored simulation state (the instability check compares the step count with the clock)."""
+        self._steps, self._penetration = steps, penetration
+
+    def touching(self, kind_a: int, kind_b: int) -> bool:
+        """For subclasses: whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of
+        the ``GEOM_*`` kinds)."""
+        n = self.data.ncon
+        if n == 0:
+            return False
+        kind = self._kind
+        contact = self.data.contact
+        for g1, g2 in zip(contact.geom1[:n].tolist(), contact.geom2[:n].tolist(), strict=True):
+            k1, k2 = kind[g1], kind[g2]
+            if (k1 & kind_a and k2 & kind_b) or (k2 & kind_a and k1 & kind_b):
+                return True
+        return False
+
+    def hand_pose(self) -> NDArray[np.float64]:
+        """For subclasses: the hand now: x, y, z of the grasp point (m, world) and its yaw (rad)."""
+        h = self.ids.hand_qpos
+        x, y, z, yaw = self.data.qpos[h : h + 4]
+        return np.array([x, y, z + 0.5, yaw])
+
+    def part_pose_now(self) -> Pose:
+        """For subclasses: the part frame's pose now (world; the quaternion normalised)."""
+        pos, quat = self._part_pose()
+        return Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+
+    def world_vertices(self, pose: Pose) -> NDArray[np.float64]:
+        """For subclasses: the part's mesh vertices (m, world) with the part frame at ``pose``."""
+        return pose.apply(self._vertices)
+
+    def snapshot(self) -> dict[str, Any]:
+        """For subclasses: the scene's state for the pictures: the part's pose, the hand
+        (:meth:`hand_pose`) and the fingers' joint positions (m)."""
+        pos, quat = self._part_pose()
+        f = self.ids.finger_qpos
+        return {
+            "part": Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))),
+            "hand": self.hand_pose(),
+            "fingers": (float(self.data.qpos[f[0]]), float(self.data.qpos[f[1]])),
+        }
+
     # --- state helpers -------------------------------------------------------------------------
 
     def _part_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -223,21 +309,6 @@ class GraspSimulator:
     def _centre_world(self) -> NDArray[np.float64]:
         pos, quat = self._part_pose()
         return Pose(tuple(pos), tuple(quat)).apply(self._centre)
-
-    def _hand(self) -> NDArray[np.float64]:
-        h = self.ids.hand_qpos
-        x, y, z, yaw = self.data.qpos[h : h + 4]
-        return np.array([x, y, z + 0.5, yaw])
-
-    def _step(self, n: int) -> None:
-        """Advance ``n`` steps, checking the state every ``chunk`` steps."""
-        chunk = self.config.chunk
-        while n > 0:
-            k = min(n, chunk)
-            mujoco.mj_step(self.model, self.data, nstep=k)
-            self._steps += k
-            n -= k
-            self._check()
 
     def _check(self) -> None:
         d = self.data
@@ -251,19 +322,6 @@ class GraspSimulator:
             self._penetration = max(self._penetration, depth)
             if depth > self.config.max_penetration:
                 raise InvalidTrial("penetration")
-
-    def _touching(self, kind_a: int, kind_b: int) -> bool:
-        """Whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of ``_GEOM_*``)."""
-        n = self.data.ncon
-        if n == 0:
-            return False
-        kind = self._kind
-        contact = self.data.contact
-        for g1, g2 in zip(contact.geom1[:n].tolist(), contact.geom2[:n].tolist(), strict=True):
-            k1, k2 = kind[g1], kind[g2]
-            if (k1 & kind_a and k2 & kind_b) or (k2 & kind_a and k1 & kind_b):
-                return True
-        return False
 
     # --- probes ---------------------------------------------------------------------------------
 
@@ -328,11 +386,11 @@ class GraspSimulator:
 
     def _look(self, noise: NoiseModel, depth_seed: int) -> tuple[Pose, NDArray[np.float32]]:
         """The settled part's pose and the depth image of it."""
-        pose = self._pose_now()
+        pose = self.part_pose_now()
         centre = self._centre_world()[:2]
         if isinstance(self.camera, PlaneDepthCamera):
             return pose, self.camera.render(pose, centre, noise.depth_std, depth_seed)
-        world = pose.apply(self._vertices)
+        world = self.world_vertices(pose)
         bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
         return pose, self.camera.render(self.data, centre, noise.depth_std, depth_seed, bounds)
 
@@ -352,13 +410,13 @@ class GraspSimulator:
         if redraw is not None and (isinstance(redraw, bool) or not isinstance(redraw, int) or redraw < 0):
             raise InputError(f"redraw must be a non-negative integer or None, got {redraw!r}")
         draws, depth_seed, placement, yaw0 = self._begin(seed, model_noise, redraw)
-        state: dict[str, Any] = {}
+        state = _TrialState()
         reason, valid = "ok", True
         try:
             self._settle()
             timings["settle"] = time.perf_counter() - t0
             t1 = time.perf_counter()
-            state["pose"], state["depth"] = self._look(model_noise, depth_seed)
+            state.pose, state.depth = self._look(model_noise, depth_seed)
             timings["render"] = time.perf_counter() - t1
             t2 = time.perf_counter()
             self._grasp(grasp, draws, state)
@@ -367,20 +425,19 @@ class GraspSimulator:
             reason, valid = exc.reason, False
         for key in ("settle", "render", "grasp"):
             timings.setdefault(key, 0.0)
-        if not valid:
-            state.setdefault("lifted", False)
-        pose = state.get("pose", Pose.planar(float(placement[0]), float(placement[1]), yaw0))
-        depth = state.get("depth", np.zeros((self.config.depth.pixels, self.config.depth.pixels), np.float32))
+        pose = state.pose if state.pose is not None else Pose.planar(float(placement[0]), float(placement[1]), yaw0)
+        pixels = self.config.depth.pixels
+        depth = state.depth if state.depth is not None else np.zeros((pixels, pixels), np.float32)
         return GraspResult(
-            lifted=bool(state.get("lifted", False)) and valid,
-            displacement=state.get("displacement", Displacement.zero()),
-            tilt=float(state.get("tilt", 0.0)),
-            tilt_roll_pitch=tuple(state.get("tilt_roll_pitch", (0.0, 0.0))),
+            lifted=state.lifted and valid,
+            displacement=state.displacement,
+            tilt=state.tilt,
+            tilt_roll_pitch=state.tilt_roll_pitch,
             valid=valid,
             reason=reason,
             depth=depth,
             part_pose=pose,
-            grasp_world=tuple(state.get("grasp_world", (0.0, 0.0, 0.0, 0.0))),
+            grasp_world=state.grasp_world,
             seed=seed,
             noise_model=model_noise.name,
             noise=model_noise.to_json(),
@@ -388,7 +445,7 @@ class GraspSimulator:
             steps=self._steps,
             timings=timings,
             max_penetration=self._penetration,
-            snapshots=state.get("snapshots", {}),
+            snapshots=state.snapshots,
         )
 
     def _reset(self, draws: dict[str, float], placement: NDArray[np.float64], yaw: float) -> None:
@@ -417,20 +474,11 @@ class GraspSimulator:
         d.ctrl[ids.act_grip] = -sc.GRIP_FORCE  # open
         mujoco.mj_forward(m, d)
 
-    def _snapshot(self) -> dict[str, Any]:
-        pos, quat = self._part_pose()
-        f = self.ids.finger_qpos
-        return {
-            "part": Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))),
-            "hand": self._hand(),
-            "fingers": (float(self.data.qpos[f[0]]), float(self.data.qpos[f[1]])),
-        }
-
     def _settle(self) -> None:
         cfg = self.config
         dof = self.ids.part_dof
         for _ in range(max(1, int(cfg.settle_max / (cfg.timestep * cfg.chunk)))):
-            self._step(cfg.chunk)
+            self.step(cfg.chunk)
             slow = float(np.linalg.norm(self.data.qvel[dof : dof + 3])) < cfg.settle_speed
             if slow and self._steps * cfg.timestep >= cfg.settle_min:
                 return
@@ -505,11 +553,11 @@ class GraspSimulator:
         cfg, ids, d = self.config, self.ids, self.data
         d.ctrl[ids.act_z] = -cfg.descent_speed
         step_drop = cfg.descent_speed * cfg.timestep
-        for _ in range(int((self._hand()[2] - z) / step_drop) + 2):
-            if self._hand()[2] - z <= step_drop:
+        for _ in range(int((self.hand_pose()[2] - z) / step_drop) + 2):
+            if self.hand_pose()[2] - z <= step_drop:
                 break
-            self._step(1)
-            if self._touching(GEOM_GRIPPER, GEOM_PART | GEOM_TABLE):
+            self.step(1)
+            if self.touching(GEOM_GRIPPER, GEOM_PART | GEOM_TABLE):
                 break
         d.ctrl[ids.act_z] = 0.0
 
@@ -520,8 +568,8 @@ class GraspSimulator:
         (contact depth); pieces above that top (by ``_Z_TOLERANCE``) are in their way. Resting on a
         top, the pads press on it with almost no force, so sliding over it moves nothing."""
         d, ids = self.data, self.ids
-        h = self._hand()
-        pose = self._pose_now()
+        h = self.hand_pose()
+        pose = self.part_pose_now()
         bottom = h[2] - sc.PAD_HEIGHT / 2
         rest = bottom
         n = d.ncon
@@ -544,10 +592,6 @@ class GraspSimulator:
         if half < now:
             self._open_to(half)
 
-    def _pose_now(self) -> Pose:
-        pos, quat = self._part_pose()
-        return Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
-
     def _open_to(self, half: float) -> None:
         """Open the fingers to ``half`` the opening: the joints' outer limit moves in, so the opening
         force holds them there as it holds them at the full stroke."""
@@ -568,9 +612,10 @@ class GraspSimulator:
         d.ctrl[ids.act_z] = 0.0
         mujoco.mj_forward(self.model, d)
 
-    def _grasp(self, grasp: Grasp, draws: dict[str, float], state: dict[str, Any]) -> None:
+    def _grasp(self, grasp: Grasp, draws: dict[str, float], state: _TrialState) -> None:
         cfg, ids, d = self.config, self.ids, self.data
-        pose: Pose = state["pose"]
+        pose = state.pose
+        assert pose is not None  # the look came first
         target = pose.apply(self._centre + np.array([grasp.gx, grasp.gy, grasp.gz]))
         x = float(target[0] + draws["grasp_dx"])
         y = float(target[1] + draws["grasp_dy"])
@@ -578,7 +623,7 @@ class GraspSimulator:
         z = max(float(target[2] + draws["grasp_dz"]), z_min)
         axis_yaw = wrap_angle(pose.yaw + grasp.gtheta + draws["grasp_dyaw"])
         hand_yaw = axis_yaw - math.pi / 2  # the hand's y axis is the closing axis
-        part_top = float(np.max(pose.apply(self._vertices)[:, 2]))
+        part_top = float(np.max(self.world_vertices(pose)[:, 2]))
         # Pre-shape (a robot opens its hand to the part's width before it descends; Franka Hand:
         # ``move(width)``): if the pads and fingers can pass beside the part, the hand moves to the
         # grasp pose in free space, touching nothing, so it is placed there and the close starts a
@@ -599,16 +644,16 @@ class GraspSimulator:
             if cfg.preshape:
                 self._close_over_rest(axis_yaw)
         d.ctrl[ids.act_z] = 0.0
-        self._step(cfg.chunk)
-        state["snapshots"] = {"reached": self._snapshot()}
-        hand0 = self._hand()
-        state["grasp_world"] = (float(hand0[0]), float(hand0[1]), float(hand0[2]), float(axis_yaw))
+        self.step(cfg.chunk)
+        state.snapshots = {"reached": self.snapshot()}
+        hand0 = self.hand_pose()
+        state.grasp_world = (float(hand0[0]), float(hand0[1]), float(hand0[2]), float(axis_yaw))
         centre0 = self._centre_world()
         _, quat0 = self._part_pose()
         rel0 = centre0 - hand0[:3]
-        state["rot0"] = Pose((0, 0, 0), tuple(quat0 / np.linalg.norm(quat0))).rotation_matrix()
-        state["hand_yaw0"] = float(hand0[3])
-        z_axis0 = state["rot0"][:, 2]
+        state.rot0 = Pose((0, 0, 0), tuple(quat0 / np.linalg.norm(quat0))).rotation_matrix()
+        state.hand_yaw0 = float(hand0[3])
+        z_axis0 = state.rot0[:, 2]
         rest_z = float(centre0[2])
 
         # close with the set force until the fingers stop; the pre-shape's end stop goes, so a part
@@ -619,12 +664,12 @@ class GraspSimulator:
         f = ids.finger_dof
         still = 0
         for _ in range(int(cfg.close_max / (cfg.timestep * cfg.chunk))):
-            self._step(cfg.chunk)
+            self.step(cfg.chunk)
             still = still + 1 if abs(d.qvel[f[0]]) + abs(d.qvel[f[1]]) < 2e-3 else 0
             if still >= cfg.still_checks:
                 break
-        state["snapshots"]["closed"] = self._snapshot()
-        grasped = self._touching(GEOM_LEFT, GEOM_PART) and self._touching(GEOM_RIGHT, GEOM_PART)
+        state.snapshots["closed"] = self.snapshot()
+        grasped = self.touching(GEOM_LEFT, GEOM_PART) and self.touching(GEOM_RIGHT, GEOM_PART)
         if grasped:
             self._lift_and_hold()
         self._measure(state, rel0, z_axis0, rest_z)
@@ -641,17 +686,18 @@ class GraspSimulator:
         for speed, chunks in profile:
             d.ctrl[ids.act_z] = speed
             for _ in range(chunks):
-                self._step(cfg.chunk)
-                loose = 0 if self._touching(GEOM_LEFT | GEOM_RIGHT, GEOM_PART) else loose + 1
+                self.step(cfg.chunk)
+                loose = 0 if self.touching(GEOM_LEFT | GEOM_RIGHT, GEOM_PART) else loose + 1
                 if loose >= cfg.drop_checks:
                     d.ctrl[ids.act_z] = 0.0
                     return
         d.ctrl[ids.act_z] = 0.0
 
-    def _measure(self, state: dict[str, Any], rel0: NDArray[np.float64], z_axis0: NDArray[np.float64], rest_z: float) -> None:
+    def _measure(self, state: _TrialState, rel0: NDArray[np.float64], z_axis0: NDArray[np.float64], rest_z: float) -> None:
         cfg = self.config
-        state["snapshots"]["held"] = self._snapshot()
-        hand1 = self._hand()
+        assert state.rot0 is not None and state.hand_yaw0 is not None  # set at the grasp pose
+        state.snapshots["held"] = self.snapshot()
+        hand1 = self.hand_pose()
         centre1 = self._centre_world()
         _, quat1 = self._part_pose()
         pose1 = Pose((0, 0, 0), tuple(quat1 / np.linalg.norm(quat1)))
@@ -659,13 +705,13 @@ class GraspSimulator:
         delta = rel1 - rel0
         # the part's rotation relative to the hand (the hand keeps its yaw): R1 R0^T in world axes,
         # split into a twist about the vertical (dtheta) and the tilt of the part's z axis
-        turn = pose1.rotation_matrix() @ state["rot0"].T
-        dtheta = wrap_angle(math.atan2(turn[1, 0] - turn[0, 1], turn[0, 0] + turn[1, 1]) - (hand1[3] - state["hand_yaw0"]))
-        state["displacement"] = Displacement(float(delta[0]), float(delta[1]), float(delta[2]), dtheta)
-        state["tilt"] = float(math.acos(float(np.clip(np.dot(z_axis0, pose1.rotation_matrix()[:, 2]), -1.0, 1.0))))
-        state["tilt_roll_pitch"] = (
+        turn = pose1.rotation_matrix() @ state.rot0.T
+        dtheta = wrap_angle(math.atan2(turn[1, 0] - turn[0, 1], turn[0, 0] + turn[1, 1]) - (hand1[3] - state.hand_yaw0))
+        state.displacement = Displacement(float(delta[0]), float(delta[1]), float(delta[2]), dtheta)
+        state.tilt = float(math.acos(float(np.clip(np.dot(z_axis0, pose1.rotation_matrix()[:, 2]), -1.0, 1.0))))
+        state.tilt_roll_pitch = (
             float(math.atan2(turn[2, 1], turn[2, 2])),
             float(math.asin(float(np.clip(-turn[2, 0], -1.0, 1.0)))),
         )
-        held = self._touching(GEOM_LEFT, GEOM_PART) and self._touching(GEOM_RIGHT, GEOM_PART)
-        state["lifted"] = bool(held and centre1[2] >= rest_z + cfg.success_height)
+        held = self.touching(GEOM_LEFT, GEOM_PART) and self.touching(GEOM_RIGHT, GEOM_PART)
+        state.lifted = bool(held and centre1[2] >= rest_z + cfg.success_height)
