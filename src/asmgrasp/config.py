@@ -74,3 +74,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"config file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {str(p)!r} is not valid TOML: {exc}") from None
+
+
+def setting(default: Any = dataclasses.MISSING, help: str = "") -> Any:
+    """A config dataclass field with its help text: what the command line shows for the option
+    made from it (:func:`asmgrasp.cli.base.setting_arguments`), so the default and the help are
+    written once, beside the setting."""
+    return dataclasses.field(default=default, metadata={"help": help})

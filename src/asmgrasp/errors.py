@@ -29,3 +29,12 @@ class ValidationError(GeometryError):
 
     Generators catch this and resample; it reaches a user only for parts loaded from disk.
     """
+
+
+class SettingError(InputError):
+    """A setting of a config dataclass is out of range: the message names the setting
+    (``EvalConfig.parts must be ...``); the command line names the flag it came from instead."""
+
+    def __init__(self, owner: str, setting: str, text: str) -> None:
+        super().__init__(f"{owner}.{setting} {text}")
+        self.owner, self.setting, self.text = owner, setting, text

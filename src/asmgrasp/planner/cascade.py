@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from asmgrasp.config import setting
 from asmgrasp.errors import InputError
 from asmgrasp.models import features, patches
 from asmgrasp.models.features import PIXEL_SIZE
@@ -49,7 +50,7 @@ PLANNED = VARIANTS[:-2]
 class PlanConfig:
     """Funnel sizes and thresholds (defaults that work)."""
 
-    candidates: int = 1000
+    candidates: int = setting(1000, "grasp candidates sampled (centre in the bounding box, gtheta uniform)")
     keep: int = 100  # GQN survivors at most
     min_quality: float = 0.5  # ... with Q_G at least this (at least one survives)
     runners_up: int = 5

@@ -1,0 +1,87 @@
+"""``asmgrasp evaluate``, ``reproduce`` and ``export``: measuring the planner, the whole pipeline, ONNX."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from asmgrasp.cli.base import command, integer, setting_arguments, settings_from
+from asmgrasp.pipeline.evaluate import EvalConfig
+
+#: The settings of :class:`EvalConfig` that ``asmgrasp evaluate`` takes as options.
+EVAL_SETTINGS = (
+    "family",
+    "parts",
+    "parts_dir",
+    "trials",
+    "seed",
+    "candidates",
+    "oracle_candidates",
+    "oracle_draws",
+    "oracle_pool",
+    "floor_draws",
+    "pose_error",
+)
+
+
+def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--models", help="a models directory (default: the shipped models)")
+    setting_arguments(p, EvalConfig, EVAL_SETTINGS, required=("family",))
+    p.add_argument("--out", required=True, help="the report directory")
+    p.add_argument("--workers", type=integer, default=None, help="processes (default: all cores)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scale", required=True, help="tiny (minutes), small (about an hour), medium (about 1.5 h) or paper")
+    p.add_argument("--out", required=True, help="the run directory (run again to resume)")
+    p.add_argument("--seed", type=integer, default=0, help="the run's seed (default 0)")
+    p.add_argument("--workers", type=integer, default=None, help="processes (default: all cores)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _export_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--models", help="a models directory (default: the shipped models)")
+    p.add_argument("--onnx", required=True, help="the output directory")
+
+
+@command("evaluate", None, "the paper's evaluation on novel parts, every planner variant paired", _evaluate_arguments)
+def evaluate_variants(args: argparse.Namespace) -> None:
+    from asmgrasp.errors import InputError
+    from asmgrasp.pipeline.evaluate import evaluate
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    cfg = EvalConfig(**settings_from(args, EvalConfig, EVAL_SETTINGS))
+    from asmgrasp.io import check_output_dir
+
+    m = evaluate(cfg, args.models, check_output_dir(args.out), args.workers or 0, not args.no_progress)
+    from asmgrasp.tasks import task_for
+
+    task = task_for(args.family).metric.key
+    for v, r in m["variants"].items():
+        rmse = f"rmse {r['rmse_mm']:.1f} mm {r['rmse_deg']:.1f} deg"
+        if "floor_rmse_mm" in r:
+            rmse += f" (floor {r['floor_rmse_mm']:.1f} mm)"
+        print(f"  {v:9s} lift {r['lift_rate']:.3f}  {rmse}  {task} {r[task]:.3f}  (n {r['n']})")
+    print(f"report: {Path(args.out) / 'report.md'}")
+
+
+@command("reproduce", None, "generate, collect, train, collect, train, evaluate, report: one command", _reproduce_arguments)
+def reproduce_run(args: argparse.Namespace) -> None:
+    from asmgrasp.io import check_output_dir
+    from asmgrasp.pipeline.reproduce import reproduce
+
+    reproduce(args.scale, check_output_dir(args.out), args.seed, args.workers or 0, not args.no_progress)
+
+
+@command("export", None, "export the networks to ONNX and check them against PyTorch", _export_arguments)
+def export(args: argparse.Namespace) -> None:
+    from asmgrasp.io import check_output_dir
+    from asmgrasp.models.export import export_onnx
+    from asmgrasp.models.io import shipped_models_dir
+
+    report = export_onnx(args.models or shipped_models_dir(), check_output_dir(args.onnx, "--onnx"))
+    for name, r in report.items():
+        check = f"onnxruntime vs PyTorch: max |diff| {r['max_abs_diff']:.2e} of {r['output_scale']:.2f}"
+        print(f"  {name:12s} -> {r['file']}  ({check})")

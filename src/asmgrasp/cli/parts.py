@@ -1,0 +1,129 @@
+"""``asmgrasp parts ...`` and ``asmgrasp fixtures ...``: procedural parts, users' meshes, fixtures."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+from asmgrasp.cli.base import command, integer, stage
+from asmgrasp.cli.inputs import load_mesh, mesh_arguments
+from asmgrasp.parts.part import Part
+
+
+def _generate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--family", required=True, help="bracket, gear or shape")
+    p.add_argument("--count", required=True, type=integer, help="number of parts")
+    p.add_argument("--seed", required=True, type=integer, help="seed of the part set")
+    p.add_argument("--start", type=integer, default=0, help="index of the first part (default 0)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--config", help="TOML file overriding the family's generation ranges")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _import_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("mesh", help="the CAD mesh (.stl, .obj, .ply) lying on its bottom face")
+    p.add_argument("--family", required=True, help="bracket, gear or shape (the task it is for)")
+    mesh_arguments(p, prefix="")
+    p.add_argument("--out", required=True, help="the parts directory to write into")
+
+
+def _show_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("dir", help="directory of part files")
+    p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument("--max", type=integer, default=24, help="draw at most this many parts (default 24)")
+
+
+def _fixtures_generate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--shape", action="append", default=[], help="a shape part file to make slots for (repeatable)")
+
+
+def _fixtures_show_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument("--shape", help="a shape part file whose slots to draw")
+
+
+stage("parts", "generate and show procedural parts")
+stage("fixtures", "the assembly fixtures")
+
+
+@command("parts", "generate", "generate parts of one family into a directory", _generate_arguments)
+def parts_generate(args: argparse.Namespace) -> None:
+    from asmgrasp.parts.batch import family_config, generate_to_dir
+    from asmgrasp.parts.registry import get_family
+
+    get_family(args.family)  # unknown family: fail before reading the config
+    cfg = family_config(args.family, args.config)
+    summary = generate_to_dir(args.family, args.count, args.seed, args.out, start=args.start, config=cfg, progress=not args.quiet)
+    print(summary.line())
+
+
+@command(
+    "parts",
+    "import",
+    "make a part of a CAD mesh once (repaired, framed, decomposed): JSON, STL and MJCF files like generated ones",
+    _import_arguments,
+)
+def parts_import(args: argparse.Namespace) -> None:
+    from asmgrasp.parts.batch import ensure_writable_dir
+    from asmgrasp.parts.files import write_part
+
+    out = ensure_writable_dir(args.out)
+    part = load_mesh(args, args.mesh)
+    path = write_part(part, out)
+    f = part.insertion_frame
+    print(
+        f"{part.name}: a {part.family} of {len(part.pieces)} convex pieces ({part.params['decomposition']}), insertion frame "
+        f"{', '.join(f'{1e3 * v:.3f}' for v in f.position)} mm, yaw {f.yaw:.4f} rad (part frame) -> {path} (and .stl, .xml)"
+    )
+
+
+@command("parts", "show", "draw a contact sheet of the parts in a directory", _show_arguments)
+def parts_show(args: argparse.Namespace) -> None:
+    from asmgrasp.errors import InputError
+    from asmgrasp.io import check_output_file
+    from asmgrasp.parts.batch import load_dir
+    from asmgrasp.parts.render import contact_sheet
+
+    if args.max < 1:
+        raise InputError(f"--max must be at least 1, got {args.max}")
+    out = check_output_file(args.out)
+    parts = load_dir(args.dir)
+    out = contact_sheet(parts[: args.max], out)
+    print(f"drew {min(len(parts), args.max)} of {len(parts)} part(s) to {out}")
+
+
+def load_shapes(files: Sequence[str]) -> list[Part]:
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.files import load_part
+
+    shapes = [load_part(f) for f in files]
+    for f, s in zip(files, shapes, strict=True):
+        if s.family != "shape":
+            raise InputError(f"--shape {f!r} is a {s.family}, expected a shape part")
+    return shapes
+
+
+@command("fixtures", "generate", "write the peg board, the corners and slots for shapes", _fixtures_generate_arguments)
+def fixtures_generate(args: argparse.Namespace) -> None:
+    from asmgrasp.parts import fixtures as fx
+    from asmgrasp.parts.batch import ensure_writable_dir
+
+    shapes = load_shapes(args.shape)
+    out = ensure_writable_dir(args.out)
+    made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]
+    for f in made:
+        fx.write_fixture(f, out)
+    print(f"wrote {', '.join(f.name for f in made)} to {out}")
+
+
+@command("fixtures", "show", "draw the fixtures", _fixtures_show_arguments)
+def fixtures_show(args: argparse.Namespace) -> None:
+    from asmgrasp.io import check_output_file
+    from asmgrasp.parts import fixtures as fx
+    from asmgrasp.parts.render import fixtures_sheet
+
+    out = check_output_file(args.out)
+    shapes = load_shapes([args.shape] if args.shape else [])
+    made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]
+    print(f"drew {len(made)} fixture(s) to {fixtures_sheet(made, out)}")

@@ -1,0 +1,86 @@
+"""``asmgrasp plan``: a grasp for a part (generated or a user's mesh) from the cascade."""
+
+from __future__ import annotations
+
+import argparse
+
+from asmgrasp.cli.base import command, integer, setting_arguments
+from asmgrasp.cli.inputs import floats, load_mesh, mesh_arguments
+from asmgrasp.planner.cascade import PlanConfig
+
+
+def _plan_arguments(p: argparse.ArgumentParser) -> None:
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--part", help="a part file")
+    what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
+    mesh_arguments(p)
+    p.add_argument("--pose", help="with --mesh: X,Y,YAW where the part lies on the table (m, rad; default 0,0,0)")
+    p.add_argument("--family", required=True, help="bracket, gear or shape (the task)")
+    p.add_argument("--models", help="a models directory (default: the shipped models)")
+    p.add_argument("--seed", type=integer, default=0, help="where the part lies (as trial SEED places it) and the candidates")
+    p.add_argument(
+        "--variant", default="full", help="full (default: ranked by Q_G x Q_I), full_qi, confident, gqn_gdn, gqn_only or random"
+    )
+    setting_arguments(p, PlanConfig, ("candidates",))
+    p.add_argument("--onnx", help="run the networks on ONNX Runtime from this export directory instead")
+    p.add_argument("--json", action="store_true", help="print the plan as one JSON object")
+    p.add_argument("--out", help="PNG: the plan and the runners-up on the depth image, with the masks")
+
+
+@command("plan", None, "plan a grasp for a part with the cascade GQN -> GDN -> IQN", _plan_arguments)
+def plan(args: argparse.Namespace) -> None:
+    import json
+
+    import numpy as np
+
+    from asmgrasp.errors import InputError
+    from asmgrasp.io import check_output_file
+    from asmgrasp.models.io import load_models
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.planner.cascade import Planner
+    from asmgrasp.sim.trial import GraspSimulator
+
+    out = check_output_file(args.out) if args.out else None
+    pose = depth = None
+    if args.mesh:
+        from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
+        from asmgrasp.types import Pose
+
+        part = load_mesh(args)
+        x, y, yaw = floats("--pose", args.pose or "0,0,0", (3,))
+        from asmgrasp import bounds
+
+        bounds.check_vector((x, y, yaw), (bounds.TABLE, bounds.TABLE, bounds.ANGLE), "--pose", ("X", "Y", "YAW"))
+        pose = Pose.planar(x, y, yaw)
+        depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
+    else:
+        part = load_part(args.part)
+    if args.family != part.family:
+        raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
+    if args.onnx:
+        from asmgrasp.models.export import load_onnx_models
+
+        models = load_onnx_models(args.onnx)
+    else:
+        models = load_models(args.models)
+    planner = Planner(models, part, PlanConfig(candidates=args.candidates))
+    if pose is None or depth is None:
+        pose, depth = GraspSimulator(part).observe(args.seed)
+    plan = planner.plan(depth, pose, args.variant, np.random.default_rng(np.random.SeedSequence([args.seed, 7])))
+    if out is not None:
+        from asmgrasp.sim.render import plan_picture
+
+        plan_picture(part, depth, pose, plan, out)
+    if args.json:
+        print(json.dumps({"part": part.name, "family": part.family, "models": planner.models.source, **plan.to_json()}))
+        return
+    g, b = plan.best.grasp, plan.best
+    scores = f"Q_G {b.quality:.3f}"
+    if b.insertion is not None:
+        scores += f", Q_I {b.insertion:.3f}, expected success {b.expected_success:.3f}"
+    spread = "" if b.spread is None else f" (std {1e3 * float(np.linalg.norm(b.spread[:3])):.1f} mm)"
+    print(
+        f"{part.name}: grasp {g.gx * 1e3:.1f}, {g.gy * 1e3:.1f}, {g.gz * 1e3:.1f} mm, {g.gtheta:.3f} rad; {scores}; "
+        f"predicted displacement {plan.estimate.text()}{spread}; {plan.timings_ms['total']:.1f} ms"
+        + (f" -> {out}" if out else "")
+    )

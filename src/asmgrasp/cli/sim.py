@@ -1,0 +1,128 @@
+"""``asmgrasp sim ...``: one grasp trial, one insertion, their pictures."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+
+from asmgrasp.cli.base import command, integer, stage
+from asmgrasp.cli.inputs import load_mesh, mesh_arguments, parse_estimate, parse_grasp
+from asmgrasp.parts.part import Part
+
+
+def _trial_arguments(p: argparse.ArgumentParser, name: str) -> None:
+    if name == "insert":
+        what = p.add_mutually_exclusive_group(required=True)
+        what.add_argument("--part", help="a part file (<family>_<i>.json)")
+        what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
+        p.add_argument("--family", help="with --mesh: bracket, gear or shape")
+        mesh_arguments(p)
+    else:
+        p.add_argument("--part", required=True, help="a part file (<family>_<i>.json)")
+    p.add_argument("--grasp", required=True, help="GX,GY,GZ,GTHETA: m from the geometric centre, rad")
+    p.add_argument("--seed", required=True, type=integer, help="trial seed")
+    p.add_argument("--noise", default="default", help="noise model (default: default)")
+    if name != "grasp":
+        p.add_argument(
+            "--estimate",
+            required=name == "insert",
+            help="the displacement estimate that corrects the in-hand pose: zero, true, or DX,DY,DZ,DTHETA (m, rad)",
+        )
+    if name == "show":
+        p.add_argument("--out", required=True, help="PNG file to write")
+    else:
+        p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+stage("sim", "simulate grasp and insertion trials")
+
+
+def sim_trial(args: argparse.Namespace) -> tuple[Part, object, object]:
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.sim.noise import get_noise_model
+    from asmgrasp.sim.trial import GraspSimulator
+
+    grasp = parse_grasp(args.grasp)
+    noise = get_noise_model(args.noise)
+    if args.seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
+    part = load_part(args.part)
+    return part, GraspSimulator(part).run(grasp, args.seed, noise), noise  # type: ignore[arg-type]
+
+
+@command("sim", "grasp", "run one grasp trial", functools.partial(_trial_arguments, name="grasp"))
+def sim_grasp(args: argparse.Namespace) -> None:
+    import json
+
+    _, result, _ = sim_trial(args)
+    data = result.to_json()  # type: ignore[attr-defined]
+    if args.json:
+        print(json.dumps(data))
+        return
+    print(
+        f"lifted={data['lifted']} valid={data['valid']} ({data['reason']}); displacement "
+        f"{result.displacement.text(2)}; "  # type: ignore[attr-defined]
+        f"tilt {data['tilt'] * 57.29578:.2f} deg"
+    )
+
+
+def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.sim.noise import get_noise_model
+
+    grasp = parse_grasp(args.grasp)
+    estimate = parse_estimate(args.estimate)
+    noise = get_noise_model(args.noise)
+    if args.seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
+    if getattr(args, "mesh", None):
+        if not args.family:
+            raise InputError("--mesh needs --family (bracket, gear or shape)")
+        part = load_mesh(args)
+    else:
+        part = load_part(args.part)
+    sim = InsertionSimulator(part)
+    return part, sim.insert(grasp, estimate, args.seed, noise), sim.fixture  # type: ignore[arg-type]
+
+
+@command(
+    "sim", "insert", "run one grasp, then insert the part into its fixture", functools.partial(_trial_arguments, name="insert")
+)
+def sim_insert(args: argparse.Namespace) -> None:
+    import json
+
+    _, result, _ = sim_insertion(args)
+    data = result.to_json()  # type: ignore[attr-defined]
+    if args.json:
+        print(json.dumps(data))
+        return
+    outcome = result.outcome  # type: ignore[attr-defined]
+    if data.get("precision_mm") is not None:
+        outcome += f" (precision {data['precision_mm']:.2f} mm)"
+    print(
+        f"lifted={data['lifted']} inserted={data['inserted']} valid={data['valid']} ({data['reason']}); displacement "
+        f"{result.displacement.text(2)}; estimate "  # type: ignore[attr-defined]
+        f"{data['estimate_source']}; {outcome}"
+    )
+
+
+@command(
+    "sim",
+    "show",
+    "draw pictures of one grasp trial (with --estimate: of an insertion)",
+    functools.partial(_trial_arguments, name="show"),
+)
+def sim_show(args: argparse.Namespace) -> None:
+    from asmgrasp.io import check_output_file
+    from asmgrasp.sim.render import insertion_picture, trial_picture
+
+    out = check_output_file(args.out)
+    if args.estimate is not None:
+        part, result, fixture = sim_insertion(args)
+        print(f"drew insertion to {insertion_picture(part, result, fixture, out)}")
+        return
+    part, result, _ = sim_trial(args)
+    print(f"drew trial to {trial_picture(part, result, out)}")  # type: ignore[arg-type]

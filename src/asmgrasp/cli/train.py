@@ -1,0 +1,74 @@
+"""``asmgrasp train gqn|gdn|iqn``: the networks."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+
+from asmgrasp.cli.base import command, integer, stage
+
+
+def _train_arguments(p: argparse.ArgumentParser, name: str) -> None:
+    p.add_argument("--data", required=True, help="a dataset (grasps for GQN and GDN, insertions for IQN)")
+    p.add_argument("--out", required=True, help="the model directory (run the same command again to resume)")
+    p.add_argument("--family", help="bracket, gear or shape (IQN: required; GQN/GDN: only that family)")
+    p.add_argument("--init", help="a trained GQN's directory to initialise the convolution filters from")
+    p.add_argument("--epochs", type=integer, default=30)
+    p.add_argument("--batch", type=integer, default=128)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--patience", type=integer, default=6, help="epochs without a better validation loss before stopping")
+    p.add_argument("--seed", type=integer, default=0)
+    p.add_argument("--device", default="cpu", help="cpu, cuda or auto")
+    if name == "iqn":
+        p.add_argument("--mode", default="curriculum", help="curriculum (the paper), direct (final threshold) or ordinal")
+    if name == "gdn":
+        p.add_argument(
+            "--uncertainty",
+            action=argparse.BooleanOptionalAction,
+            default=True,
+            help="also predict a variance per component (Gaussian NLL; the default; --no-uncertainty: the paper's MSE)",
+        )
+    p.add_argument("--no-progress", action="store_true")
+
+
+stage("train", "train GQN, GDN or IQN on a dataset")
+
+
+@command("train", "iqn", "insertion quality (one per family)", functools.partial(_train_arguments, name="iqn"))
+@command("train", "gdn", "post-grasp displacement", functools.partial(_train_arguments, name="gdn"))
+@command("train", "gqn", "lift quality", functools.partial(_train_arguments, name="gqn"))
+def train_network(args: argparse.Namespace) -> None:
+    import json
+
+    from asmgrasp.models.train import TrainConfig, train
+
+    cfg = TrainConfig(
+        epochs=args.epochs,
+        batch=args.batch,
+        lr=args.lr,
+        patience=args.patience,
+        seed=args.seed,
+        mode=getattr(args, "mode", "curriculum"),
+        uncertainty=getattr(args, "uncertainty", True),
+    )
+    from asmgrasp.io import check_output_dir
+
+    check_output_dir(args.out)
+    from asmgrasp.data.store import Dataset
+    from asmgrasp.errors import InputError
+
+    if args.cmd == "iqn" and not args.family:
+        raise InputError("train iqn needs --family (bracket, gear or shape): one IQN per family")
+    if args.init:
+        from asmgrasp.models.io import load_model
+
+        load_model(args.init)  # a damaged --init is named before the dataset is read
+    data = Dataset(args.data)
+    damage = data.damaged()
+    if damage:
+        raise InputError(data.describe_damage(damage))
+    metrics = train(args.cmd, args.data, args.out, args.family, args.init, cfg, args.device, not args.no_progress)
+    if not metrics:  # a DDP process other than rank 0
+        return
+    keep = {k: v for k, v in metrics.items() if k not in ("history", "calibration", "curve", "per_family", "stages")}
+    print(f"{args.cmd} -> {args.out}: {json.dumps(keep)}")
