@@ -1,0 +1,175 @@
+"""The house rules, checked on the source: imports run one way through the stages (no cycle between
+files or stage folders, no stage importing a later one), no function longer than a screen, and
+the command line built from its registry."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "src" / "asmgrasp"
+#: The stages in pipeline order; a module may import its own stage, earlier ones and the foundation.
+STAGES = ("parts", "tasks", "sim", "data", "models", "planner", "pipeline", "service", "cli")
+#: The foundation every stage uses (errors, central types, configs, bounds, files, pools).
+FOUNDATION = ("__init__", "errors", "types", "config", "bounds", "io", "pool", "__main__")
+MAX_LINES = 80
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for f in sorted(ROOT.rglob("*.py")):
+        parts = f.relative_to(ROOT.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out[name] = f
+    return out
+
+
+def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """The asmgrasp modules ``name`` imports, at module level or inside functions."""
+    out = set()
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    for node in ast.walk(ast.parse(path.read_text())):
+        targets: list[str] = []
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*up, base] if base else up)
+            targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names]
+        for t in targets:
+            while t not in modules and "." in t:
+                t = t.rsplit(".", 1)[0]
+            if t in modules and t != name and t.startswith("asmgrasp"):
+                out.add(t)
+    return out
+
+
+def _graph() -> dict[str, set[str]]:
+    modules = _modules()
+    return {m: _imports(m, f, modules) for m, f in modules.items()}
+
+
+def _stage(module: str) -> str:
+    parts = module.split(".")
+    return "__init__" if len(parts) == 1 else parts[1]
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components of more than one node (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycle_between_files() -> None:
+    assert _cycles(_graph()) == []
+
+
+def test_imports_run_one_way_through_the_stages() -> None:
+    graph = _graph()
+    known = set(STAGES) | set(FOUNDATION)
+    assert {_stage(m) for m in graph} <= known, f"a stage folder not in STAGES: {sorted({_stage(m) for m in graph} - known)}"
+    wrong = []
+    for m, deps in graph.items():
+        a = _stage(m)
+        for d in deps:
+            b = _stage(d)
+            if b in FOUNDATION:
+                continue
+            if a in FOUNDATION and a != "__main__":
+                wrong.append(f"{m} (foundation) imports the stage module {d}")
+            elif a in STAGES and STAGES.index(b) > STAGES.index(a):
+                wrong.append(f"{m} ({a}) imports {d} ({b}), a later stage")
+    assert wrong == []
+    stage_graph = {s: {_stage(d) for m, ds in graph.items() if _stage(m) == s for d in ds} - {s} for s in STAGES}
+    assert _cycles({s: {d for d in ds if d in STAGES} for s, ds in stage_graph.items()}) == []
+
+
+def test_the_house_rules_catch_a_cycle_and_an_upward_import() -> None:
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c"]]
+    assert _stage("asmgrasp.sim.insert") == "sim" and _stage("asmgrasp.io") == "io"
+
+
+def test_no_function_is_longer_than_a_screen() -> None:
+    long = []
+    for f in sorted(ROOT.rglob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = (node.end_lineno or node.lineno) - node.lineno + 1
+                if n > MAX_LINES:
+                    long.append(f"{f.relative_to(ROOT)}:{node.lineno} {node.name} ({n} lines)")
+    assert long == []
+
+
+def test_help_lists_every_registered_command() -> None:
+    from asmgrasp.cli.base import COMMANDS, ORDER
+
+    r = subprocess.run([sys.executable, "-m", "asmgrasp", "--help"], capture_output=True, text=True, check=True)
+    for stage in ORDER:
+        assert f"    {stage} " in r.stdout, f"asmgrasp --help does not list {stage}"
+    assert "{" + ",".join(ORDER) + "}" in r.stdout
+    assert {"parts", "sim", "collect", "train", "plan", "evaluate", "reproduce", "export", "serve", "demo"} <= set(ORDER)
+    from asmgrasp.cli import build_parser
+
+    parser = build_parser()
+    stages = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for stage, name in COMMANDS:
+        if name:
+            group = stages.choices[stage]
+            subs = next(a for a in group._actions if isinstance(a, argparse._SubParsersAction))
+            assert name in subs.choices, f"asmgrasp {stage} lacks {name}"
+            assert name in group.format_help()
+
+
+@pytest.mark.parametrize("config", ["EvalConfig", "PlanConfig"])
+def test_options_made_from_settings_carry_the_settings_default_and_help(config: str) -> None:
+    import dataclasses
+
+    from asmgrasp.cli.base import setting_arguments
+    from asmgrasp.pipeline.evaluate import EvalConfig
+    from asmgrasp.planner.cascade import PlanConfig
+
+    cls = {"EvalConfig": EvalConfig, "PlanConfig": PlanConfig}[config]
+    names = [f.name for f in dataclasses.fields(cls) if f.metadata.get("help")]
+    assert names
+    p = argparse.ArgumentParser()
+    setting_arguments(p, cls, names)
+    defaults = vars(p.parse_args([]))
+    for f in dataclasses.fields(cls):
+        if f.name in names and f.default is not dataclasses.MISSING:
+            assert defaults[f.name] == f.default, f.name
