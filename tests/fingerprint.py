@@ -1,8 +1,9 @@
 """The project's behaviour fingerprint: digests of what its commands produce at fixed seeds.
 
 A refactor that changes none of these is behaviour-preserving: the grasp and insertion datasets
-(every array, byte for byte), a trained network's metrics, a plan's JSON (timings aside), a part
-imported from a mesh, and a tiny evaluation's metrics. Everything runs through the ``asmgrasp`` CLI,
+(every array, byte for byte; one corrected by a trained GDN's estimate), trained networks' metrics
+and weights (GQN, GDN, an IQN reading the GDN's spread), a plan's JSON (timings aside) and a tiny
+evaluation's metrics. Everything runs through the ``asmgrasp`` CLI,
 so the fingerprint outlives any reorganisation of the library.
 
     .venv/bin/python tests/fingerprint.py            # print the fingerprint
@@ -83,6 +84,14 @@ def fingerprint(work: Path) -> dict[str, Any]:
     _run("train", "gqn", "--data", "grasps", "--out", "gqn", *train, cwd=work)
     fp["gqn_metrics"] = _digest(_stable(json.loads((work / "gqn" / "metrics.json").read_text())))
     fp["gqn_weights"] = hashlib.sha256((work / "gqn" / "model.safetensors").read_bytes()).hexdigest()[:16]
+    _run("train", "gdn", "--data", "grasps", "--init", "gqn", "--out", "gdn", *train, cwd=work)
+    fp["gdn_weights"] = hashlib.sha256((work / "gdn" / "model.safetensors").read_bytes()).hexdigest()[:16]
+    corrected = ["--generate", "gear:4", "--seed", "6", "--workers", "1", "--no-progress", "--trials-per-part", "3"]
+    _run("collect", "insertions", *corrected, "--estimate", "gdn", "--out", "corrected", cwd=work)
+    fp["corrected_insertion_dataset"] = dataset_digest(work / "corrected")
+    _run("train", "iqn", "--data", "corrected", "--family", "gear", "--out", "iqn", *train, cwd=work)
+    fp["iqn_metrics"] = _digest(_stable(json.loads((work / "iqn" / "metrics.json").read_text())))
+    fp["iqn_weights"] = hashlib.sha256((work / "iqn" / "model.safetensors").read_bytes()).hexdigest()[:16]
     part = next((work / "parts").glob("*.json"))
     plan = json.loads(_run("plan", "--part", str(part), "--family", "gear", "--seed", "2", "--json", cwd=work))
     fp["plan"] = _digest(_stable(plan))
