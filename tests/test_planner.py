@@ -262,8 +262,7 @@ def test_the_cascade_ranks_by_expected_success_on_a_hand_made_case() -> None:
 
     planner, pose, depth, part = _scene("gear")
     grasps = [Grasp(-0.01, 0.0, 0.0, 0.0), Grasp(0.0, 0.0, 0.0, 0.0), Grasp(0.01, 0.0, 0.0, 0.0)]
-    geo, _ = planner._inputs(depth, pose, grasps)
-    x = geo["to_centre"][:, 0].float().tolist()
+    x = planner.batch(depth, pose, grasps).geo["to_centre"][:, 0].float().tolist()
 
     def logit(p: float) -> float:
         return math.log(p / (1 - p))

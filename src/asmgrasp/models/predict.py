@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from asmgrasp.models import features, patches
-from asmgrasp.models.features import PIXEL_SIZE
+from asmgrasp.models import features
+from asmgrasp.models.batch import GraspBatch, gdn_displacement
 from asmgrasp.models.io import load_model
-from asmgrasp.models.nets import GraspNet, gdn_outputs
+from asmgrasp.models.nets import GraspNet
 from asmgrasp.parts.part import Part
 from asmgrasp.sim.trial import GraspResult
 from asmgrasp.types import Displacement, Grasp, wrap_angle
@@ -33,16 +33,14 @@ def gdn_estimate(net: GraspNet, part: Part, result: GraspResult, grasp: Grasp) -
         raise ValueError(f"expected a GDN, got {net.config.kind}")
     pose = result.part_pose
     centre = pose.apply(np.asarray(part.geometric_center))
-    geo = features.geometry(
+    batch = GraspBatch.build(
+        torch.from_numpy(result.depth[None].astype(np.float32)),
         torch.from_numpy(np.array([[*pose.position, *pose.quaternion]], dtype=np.float64)),
         torch.from_numpy(grasp.as_array()[None].astype(np.float64)),
         torch.from_numpy(np.asarray(centre, dtype=np.float64)[None]),
+        torch.tensor([features.CONTEXT_FAMILIES.index(part.family)]),
     )
-    depth = torch.from_numpy(result.depth[None].astype(np.float32))
-    patch = patches.extract(depth, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
-    ctx = features.part_context(depth, geo, PIXEL_SIZE, torch.tensor([features.CONTEXT_FAMILIES.index(part.family)]))
-    t, theta, _ = gdn_outputs(net(patch, features.net_vector(net.config, geo["to_centre"], ctx)))
-    world = features.displacement_in_world(torch.cat([t, theta[:, None]], 1).double(), geo["yaw"])[0]
+    world = gdn_displacement(net, batch)[1][0]
     return Displacement(float(world[0]), float(world[1]), float(world[2]), wrap_angle(float(world[3])))
 
 

@@ -32,10 +32,9 @@ import torch
 
 from asmgrasp.config import setting
 from asmgrasp.errors import InputError
-from asmgrasp.models import features, patches
-from asmgrasp.models.features import PIXEL_SIZE
+from asmgrasp.models import features
+from asmgrasp.models.batch import GraspBatch, gdn_displacement, gqn_quality, iqn_quality
 from asmgrasp.models.io import FAMILIES, Models
-from asmgrasp.models.nets import gdn_outputs
 from asmgrasp.parts.part import Part
 from asmgrasp.sim.trial import sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
@@ -143,49 +142,32 @@ class Planner:
     @torch.no_grad()
     def score(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp], stages: int = 3) -> dict[str, torch.Tensor]:
         """Q_G for every grasp; with ``stages`` >= 2 GDN's prediction, with 3 Q_I (all grasps)."""
-        geo, image = self._inputs(depth, pose, grasps)
-        patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
-        out = {"q_g": torch.sigmoid(self.models.gqn(patch, self._vector(self.models.gqn, geo))[:, 0])}
+        batch = self.batch(depth, pose, grasps)
+        out = {"q_g": gqn_quality(self.models.gqn, batch)}
         logvar = None
         if stages >= 2:
-            t, theta, logvar = gdn_outputs(self.models.gdn(patch, self._vector(self.models.gdn, geo)))
-            out["gdn_grasp"] = torch.cat([t, theta[:, None]], 1)
-            out["gdn_world"] = features.displacement_in_world(out["gdn_grasp"].double(), geo["yaw"])
+            out["gdn_grasp"], out["gdn_world"], logvar = gdn_displacement(self.models.gdn, batch)
             if logvar is not None:
                 out["gdn_std"] = features.predicted_std(logvar.double())
         if stages >= 3:
-            q_all = self._iqn(image, pose, geo, out["gdn_grasp"], logvar)
+            q_all = self._iqn(batch, pose, out["gdn_grasp"], logvar)
             out["q_i"], out["q_i_mean"] = q_all[:, self.config.tolerance], self._grade(q_all)
             out["expected_success"] = out["q_g"] * out["q_i_mean"]
         return out
 
-    def _inputs(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp]) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    def batch(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp]) -> GraspBatch:
+        """The candidates' inputs on the part's depth image (lying at ``pose``), built once."""
         n = len(grasps)
         centre = pose.apply(np.asarray(self.part.geometric_center))
-        geo = features.geometry(
+        return GraspBatch.build(
+            torch.from_numpy(np.asarray(depth, dtype=np.float32)[None]),
             torch.from_numpy(np.tile(np.array([*pose.position, *pose.quaternion]), (n, 1))),
             torch.from_numpy(np.array([g.as_array() for g in grasps])),
             torch.from_numpy(np.tile(centre, (n, 1))),
+            torch.full((n,), features.CONTEXT_FAMILIES.index(self.part.family)),
         )
-        image = torch.from_numpy(np.asarray(depth, dtype=np.float32)[None])
-        family = torch.full((n,), features.CONTEXT_FAMILIES.index(self.part.family))
-        geo["context"] = features.part_context(image, geo, PIXEL_SIZE, family)
-        return geo, image
 
-    @staticmethod
-    def _vector(
-        net: Any, geo: dict[str, torch.Tensor], estimate: torch.Tensor | None = None, logvar: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        return features.net_vector(net.config, geo["to_centre"], geo["context"], estimate, logvar)
-
-    def _iqn(
-        self,
-        image: torch.Tensor,
-        pose: Pose,
-        geo: dict[str, torch.Tensor],
-        gdn_grasp: torch.Tensor,
-        logvar: torch.Tensor | None = None,
-    ) -> torch.Tensor:
+    def _iqn(self, batch: GraspBatch, pose: Pose, gdn_grasp: torch.Tensor, logvar: torch.Tensor | None = None) -> torch.Tensor:
         iqn = self.models.iqn.get(self.part.family)
         if iqn is None:
             raise InputError(f"the models at {self.models.source!r} have no IQN for {self.part.family}s")
@@ -196,10 +178,7 @@ class Planner:
             )
         centre = pose.apply(np.asarray(self.part.geometric_center))[:2]
         frame = pose.apply(np.asarray(self.part.insertion_frame.position))[:2]
-        masks = features.mask_images(image, torch.from_numpy((frame - centre)[None]).float(), PIXEL_SIZE)
-        patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE, masks=masks)
-        spread = logvar.double() if wants_spread and logvar is not None else None
-        return torch.sigmoid(iqn(patch, self._vector(iqn, geo, gdn_grasp.double(), spread)))
+        return iqn_quality(iqn, batch, torch.from_numpy((frame - centre)[None]), gdn_grasp, logvar)
 
     def _grade(self, q_all: torch.Tensor) -> torch.Tensor:
         """The mean Q_I over the tolerances up to the chosen one."""
@@ -228,9 +207,8 @@ class Planner:
         if variant == "random":
             best = Scored(grasps[0], float("nan"), None, None, 0)
             return Plan(variant, best, (), len(grasps), len(grasps), {"total": (time.perf_counter() - t0) * 1e3})
-        geo, image = self._inputs(depth, pose, grasps)
-        patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
-        q_g = torch.sigmoid(self.models.gqn(patch, self._vector(self.models.gqn, geo))[:, 0])
+        batch = self.batch(depth, pose, grasps)
+        q_g = gqn_quality(self.models.gqn, batch)
         timings["gqn"] = (time.perf_counter() - t0) * 1e3
         if variant in ("gqn_only", "gqn_gdn"):
             order = torch.argsort(q_g, descending=True)[: cfg.runners_up + 1]
@@ -247,18 +225,16 @@ class Planner:
         gdn_grasp = None
         std = None
         logvar = None
-        survivors = {k: v[keep] for k, v in geo.items()}
+        survivors = batch.select(keep)
         if variant != "gqn_only":
-            t, theta, logvar = gdn_outputs(self.models.gdn(patch[keep], self._vector(self.models.gdn, survivors)))
-            gdn_grasp = torch.cat([t, theta[:, None]], 1)
-            gdn_world = features.displacement_in_world(gdn_grasp.double(), geo["yaw"][keep])
+            gdn_grasp, gdn_world, logvar = gdn_displacement(self.models.gdn, survivors)
             std = None if logvar is None else features.predicted_std(logvar.double())
         timings["gdn"] = (time.perf_counter() - t1) * 1e3
         q_i = grade = None
         if variant in ("full", "full_qi"):
             t2 = time.perf_counter()
             assert gdn_grasp is not None
-            q_all = self._iqn(image, pose, survivors, gdn_grasp, logvar)
+            q_all = self._iqn(survivors, pose, gdn_grasp, logvar)
             q_i, grade = q_all[:, cfg.tolerance], self._grade(q_all)
             timings["iqn"] = (time.perf_counter() - t2) * 1e3
             score = q_i if variant == "full_qi" else q_g[keep] * grade  # expected task success
