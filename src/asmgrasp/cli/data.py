@@ -7,24 +7,24 @@ import functools
 import sys
 from pathlib import Path
 
-from asmgrasp.cli.base import command, integer, stage
+from asmgrasp.cli.base import command, integer, setting_arguments, stage
+from asmgrasp.data.collect import CollectSpec
 
 
 def _collect_arguments(p: argparse.ArgumentParser, name: str) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--parts", help="a directory of part files")
     src.add_argument("--generate", help="FAMILY:N,...: generate the first N parts of each family under --seed")
-    p.add_argument("--trials-per-part", required=True, type=integer, help="records per part")
-    p.add_argument("--seed", required=True, type=integer, help="the dataset's seed")
+    setting_arguments(p, CollectSpec, ("trials_per_part", "seed"), required=("trials_per_part", "seed"))
     p.add_argument("--out", required=True, help="the dataset directory (run the same command again to resume)")
     p.add_argument("--workers", type=integer, default=None, help="processes (default: all cores)")
     p.add_argument("--backend", default="local", help="local (processes, default) or ray")
     p.add_argument("--address", help="a Ray cluster's address (default: start a local one)")
-    p.add_argument("--noise", default="default", help="noise model (default: default)")
+    setting_arguments(p, CollectSpec, ("noise",))
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--append", action="store_true", help="extend an existing dataset by the parts it lacks")
     if name == "insertions":
-        p.add_argument("--estimate", default="true", help="zero, true, or a GDN MODEL_DIR (default: true)")
+        setting_arguments(p, CollectSpec, ("estimate",))
 
 
 def _stats_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,7 +48,7 @@ stage("data", "inspect datasets")
 )
 @command("collect", "grasps", "grasp trials (for GQN and GDN)", functools.partial(_collect_arguments, name="grasps"))
 def collect_dataset(args: argparse.Namespace) -> None:
-    from asmgrasp.data.collect import CollectSpec, collect, parse_generate
+    from asmgrasp.data.collect import collect, parse_generate
     from asmgrasp.io import check_output_dir
 
     check_output_dir(args.out)

@@ -32,8 +32,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from asmgrasp.config import setting
 from asmgrasp.data import schema, store
-from asmgrasp.errors import InputError
+from asmgrasp.errors import InputError, SettingError
 from asmgrasp.parts.part import Part
 from asmgrasp.pool import init_worker, pool_context
 
@@ -59,13 +60,13 @@ class EstimateModel(Protocol):
 class CollectSpec:
     """What to collect. ``parts_dir`` or ``generate`` (family, count) pairs names the parts."""
 
-    kind: str
-    seed: int
-    trials_per_part: int
+    kind: str  # grasps or insertions
+    seed: int = setting(help="the dataset's seed")
+    trials_per_part: int = setting(help="records per part")
     generate: tuple[tuple[str, int], ...] = ()
     parts_dir: str | None = None
-    noise: str = "default"
-    estimate: str = "true"
+    noise: str = setting("default", "noise model")
+    estimate: str = setting("true", "zero, true, or a GDN MODEL_DIR: what corrects the insertions")
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
 
     def __post_init__(self) -> None:
@@ -73,14 +74,18 @@ class CollectSpec:
 
         if self.kind not in schema.KINDS:
             raise InputError(f"unknown dataset kind {self.kind!r}; expected one of {', '.join(schema.KINDS)}")
+
+        def bad(key: str, text: str) -> SettingError:
+            return SettingError("CollectSpec", key, text)
+
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
+            raise bad("seed", f"must be a non-negative integer, got {self.seed!r}")
         if (
             isinstance(self.trials_per_part, bool)
             or not isinstance(self.trials_per_part, int)
             or not 1 <= self.trials_per_part <= 10000
         ):
-            raise InputError(f"--trials-per-part must be an integer in [1, 10000], got {self.trials_per_part!r}")
+            raise bad("trials_per_part", f"must be an integer in [1, 10000], got {self.trials_per_part!r}")
         if (self.parts_dir is None) == (not self.generate):
             raise InputError("give exactly one of --parts DIR and --generate FAMILY:N,...")
         for family, count in self.generate:
@@ -91,8 +96,9 @@ class CollectSpec:
         if self.kind == "insertions" and self.estimate not in ("zero", "true"):
             path = Path(self.estimate)
             if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
-                raise InputError(
-                    f"--estimate {self.estimate!r}: expected zero, true or a GDN model directory (config.json, model.safetensors)"
+                raise bad(
+                    "estimate",
+                    f"{self.estimate!r}: expected zero, true or a GDN model directory (config.json, model.safetensors)",
                 )
         if len(self.split) != 3 or any(not 0 <= f <= 1 for f in self.split) or abs(sum(self.split) - 1) > 1e-9:
             raise InputError(f"split fractions must be 3 numbers in [0, 1] summing to 1, got {self.split!r}")
