@@ -15,7 +15,7 @@ import csv
 import json
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -292,53 +292,67 @@ def metrics_of(net: GraspNet, ex: Examples, mode: str = "curriculum") -> dict[st
     out = predict(net, ex)
     kind = net.config.kind
     if kind == "gqn":
-        prob = torch.sigmoid(out[:, 0]).numpy()
-        y = ex.target.numpy()
-        prior = float(y.mean()) if len(y) else float("nan")
-        return {
-            "n": len(y),
-            "accuracy": float(((prob > 0.5) == (y > 0.5)).mean()) if len(y) else float("nan"),
-            "prior_accuracy": max(prior, 1 - prior),
-            "auc": auc(prob, y),
-            "calibration": calibration(prob, y),
-        }
+        return _gqn_metrics(out, ex)
     if kind == "gdn":
-        t, theta, _ = gdn_outputs(out)
-        pred_world = features.displacement_in_world(torch.cat([t, theta[:, None]], 1).double(), ex.yaw.double())
-        true_world = features.displacement_in_world(ex.target.double(), ex.yaw.double())
-        err_t = (pred_world[:, :3] - true_world[:, :3]).norm(dim=1).numpy()
-        err_r = patches.wrap(pred_world[:, 3] - true_world[:, 3]).abs().numpy()
-        zero_t = true_world[:, :3].norm(dim=1).numpy()
-        zero_r = patches.wrap(true_world[:, 3]).abs().numpy()
-        res: dict[str, Any] = {
-            "n": len(err_t),
-            "rmse_mm": float(np.sqrt((err_t**2).mean()) * 1e3),
-            "rmse_deg": float(np.degrees(np.sqrt((err_r**2).mean()))),
-            "zero_rmse_mm": float(np.sqrt((zero_t**2).mean()) * 1e3),
-            "zero_rmse_deg": float(np.degrees(np.sqrt((zero_r**2).mean()))),
-            "per_family": {},
-        }
-        _, _, logvar = gdn_outputs(out)
-        std = None if logvar is None else features.predicted_std(logvar.double())
-        if std is not None:
-            truth_grasp = ex.target.double()
-            pred_grasp = torch.cat([t, theta[:, None]], 1).double()
-            res["uncertainty"] = uncertainty_calibration((pred_grasp[:, :3] - truth_grasp[:, :3]).numpy(), std[:, :3].numpy())
-        for name, code in schema.FAMILY_CODES.items():
-            sel = (ex.family == code).numpy()
-            if sel.any():
-                res["per_family"][name] = {
-                    "n": int(sel.sum()),
-                    "rmse_mm": float(np.sqrt((err_t[sel] ** 2).mean()) * 1e3),
-                    "rmse_deg": float(np.degrees(np.sqrt((err_r[sel] ** 2).mean()))),
-                    "zero_rmse_mm": float(np.sqrt((zero_t[sel] ** 2).mean()) * 1e3),
-                    "zero_rmse_deg": float(np.degrees(np.sqrt((zero_r[sel] ** 2).mean()))),
-                }
-                if std is not None:
-                    res["per_family"][name]["uncertainty"] = uncertainty_calibration(
-                        (pred_grasp[sel, :3] - truth_grasp[sel, :3]).numpy(), std[sel, :3].numpy()
-                    )
-        return res
+        return _gdn_metrics(out, ex)
+    return _iqn_metrics(net, out, ex)
+
+
+def _gqn_metrics(out: torch.Tensor, ex: Examples) -> dict[str, Any]:
+    """GQN: accuracy beside always guessing the commoner outcome, ROC-AUC, calibration."""
+    prob = torch.sigmoid(out[:, 0]).numpy()
+    y = ex.target.numpy()
+    prior = float(y.mean()) if len(y) else float("nan")
+    return {
+        "n": len(y),
+        "accuracy": float(((prob > 0.5) == (y > 0.5)).mean()) if len(y) else float("nan"),
+        "prior_accuracy": max(prior, 1 - prior),
+        "auc": auc(prob, y),
+        "calibration": calibration(prob, y),
+    }
+
+
+def _gdn_metrics(out: torch.Tensor, ex: Examples) -> dict[str, Any]:
+    """GDN: RMS errors in the world frame beside predicting no displacement, overall and per family;
+    with log-variances, how well the predicted spread matches the errors (grasp frame)."""
+    t, theta, logvar = gdn_outputs(out)
+    pred_grasp = torch.cat([t, theta[:, None]], 1).double()
+    truth_grasp = ex.target.double()
+    pred_world = features.displacement_in_world(pred_grasp, ex.yaw.double())
+    true_world = features.displacement_in_world(truth_grasp, ex.yaw.double())
+    err_t = (pred_world[:, :3] - true_world[:, :3]).norm(dim=1).numpy()
+    err_r = patches.wrap(pred_world[:, 3] - true_world[:, 3]).abs().numpy()
+    zero_t = true_world[:, :3].norm(dim=1).numpy()
+    zero_r = patches.wrap(true_world[:, 3]).abs().numpy()
+    res: dict[str, Any] = {**_rms_errors(err_t, err_r, zero_t, zero_r), "per_family": {}}
+    std = None if logvar is None else features.predicted_std(logvar.double())
+    if std is not None:
+        res["uncertainty"] = uncertainty_calibration((pred_grasp[:, :3] - truth_grasp[:, :3]).numpy(), std[:, :3].numpy())
+    for name, code in schema.FAMILY_CODES.items():
+        sel = (ex.family == code).numpy()
+        if sel.any():
+            res["per_family"][name] = _rms_errors(err_t[sel], err_r[sel], zero_t[sel], zero_r[sel])
+            if std is not None:
+                res["per_family"][name]["uncertainty"] = uncertainty_calibration(
+                    (pred_grasp[sel, :3] - truth_grasp[sel, :3]).numpy(), std[sel, :3].numpy()
+                )
+    return res
+
+
+def _rms_errors(err_t: np.ndarray, err_r: np.ndarray, zero_t: np.ndarray, zero_r: np.ndarray) -> dict[str, Any]:
+    """RMS of the translation (m in, mm out) and rotation (rad in, deg out) errors, GDN's and zero's."""
+    return {
+        "n": len(err_t),
+        "rmse_mm": float(np.sqrt((err_t**2).mean()) * 1e3),
+        "rmse_deg": float(np.degrees(np.sqrt((err_r**2).mean()))),
+        "zero_rmse_mm": float(np.sqrt((zero_t**2).mean()) * 1e3),
+        "zero_rmse_deg": float(np.degrees(np.sqrt((zero_r**2).mean()))),
+    }
+
+
+def _iqn_metrics(net: GraspNet, out: torch.Tensor, ex: Examples) -> dict[str, Any]:
+    """IQN: per threshold, accuracy beside the prior's and ROC-AUC; the headline numbers are the
+    final threshold's."""
     prob = torch.sigmoid(out).numpy()
     y = ex.target.numpy()
     stages = []
@@ -362,7 +376,63 @@ def metrics_of(net: GraspNet, ex: Examples, mode: str = "curriculum") -> dict[st
     }
 
 
-def _save_checkpoint(net: GraspNet, opt: torch.optim.Optimizer, out: Path, state: dict[str, Any]) -> None:
+# --- checkpoints -----------------------------------------------------------------------------------------
+
+
+@dataclass
+class _LoopState:
+    """Where a run stands after its last finished epoch: what the checkpoint keeps, so that a resumed
+    run continues exactly. On disk it is the JSON object of :meth:`to_dict` (the checkpoint's format
+    predates the class: its keys are unchanged, and ``lr_best``/``lr_since`` appear only once set)."""
+
+    run: dict[str, Any]  # the run's description; a checkpoint resumes only the same run
+    epoch: int = 0  # epochs finished
+    stage: int = 0  # IQN curriculum: the threshold being trained (0 without a curriculum)
+    best: float = math.inf  # best validation loss at the last stage (the kept ``best`` model's)
+    since_best: int = 0  # epochs at the last stage without a better one (early stopping)
+    since_stage: int = 0  # epochs of this stage without a better stage_best
+    stage_best: float = math.inf  # best validation loss of this stage
+    history: list[dict[str, Any]] = field(default_factory=list)  # one row per epoch
+    lr_best: float | None = None  # plateau decay: best validation loss (None until one improves on inf)
+    lr_since: int | None = None  # plateau decay: epochs without a better one (None before its first epoch)
+    in_stage: int = 0  # epochs finished in this stage
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "epoch": self.epoch,
+            "stage": self.stage,
+            "best": self.best,
+            "since_best": self.since_best,
+            "since_stage": self.since_stage,
+            "stage_best": self.stage_best,
+            "history": self.history,
+            "run": self.run,
+        }
+        if self.lr_best is not None:
+            out["lr_best"] = self.lr_best
+        if self.lr_since is not None:
+            out["lr_since"] = self.lr_since
+        out["in_stage"] = self.in_stage
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> _LoopState:
+        return cls(
+            run=d["run"],
+            epoch=d["epoch"],
+            stage=d["stage"],
+            best=d["best"],
+            since_best=d["since_best"],
+            since_stage=d["since_stage"],
+            stage_best=d["stage_best"],
+            history=d["history"],
+            lr_best=d.get("lr_best"),
+            lr_since=d.get("lr_since"),
+            in_stage=d.get("in_stage", 0),
+        )
+
+
+def _save_checkpoint(net: GraspNet, opt: torch.optim.Optimizer, out: Path, state: _LoopState) -> None:
     tensors = {f"model.{k}": v.detach().contiguous().clone() for k, v in net.state_dict().items()}
     opt_state = opt.state_dict()
     for idx, entry in opt_state["state"].items():
@@ -371,7 +441,7 @@ def _save_checkpoint(net: GraspNet, opt: torch.optim.Optimizer, out: Path, state
     tmp = out / "checkpoint.safetensors.tmp"
     save_file(tensors, str(tmp))
     os.replace(tmp, out / "checkpoint.safetensors")
-    meta = {**state, "param_groups": opt_state["param_groups"]}
+    meta = {**state.to_dict(), "param_groups": opt_state["param_groups"]}
     tmpj = out / "checkpoint.json.tmp"
     tmpj.write_text(json.dumps(meta, default=_json_default))
     os.replace(tmpj, out / "checkpoint.json")
@@ -413,14 +483,23 @@ def _device(name: str) -> torch.device:
 def _stage_weights(net: GraspNet, cfg: TrainConfig, stage: int) -> torch.Tensor | None:
     if net.config.kind != "iqn":
         return None
-    k = net.config.outputs
-    w = torch.zeros(k)
+    if cfg.mode == "direct":
+        return _final_weights(net)
+    w = torch.zeros(net.config.outputs)
     if cfg.mode == "ordinal":
         w[:] = 1.0
-    elif cfg.mode == "direct":
-        w[-1] = 1.0
     else:
         w[stage] = 1.0
+    return w
+
+
+def _final_weights(net: GraspNet) -> torch.Tensor | None:
+    """IQN's loss weights on the final threshold alone (its validation loss there, whatever the
+    mode); None for the other networks."""
+    if net.config.kind != "iqn":
+        return None
+    w = torch.zeros(net.config.outputs)
+    w[-1] = 1.0
     return w
 
 
@@ -465,17 +544,17 @@ def train(
     return fit(kind, family, train_ex, val_ex, test_ex, out, cfg, init, dev, progress, run)
 
 
-def _decay_on_plateau(opt: torch.optim.Optimizer, state: dict[str, Any], val_loss: float, cfg: TrainConfig) -> float:
+def _decay_on_plateau(opt: torch.optim.Optimizer, state: _LoopState, val_loss: float, cfg: TrainConfig) -> float:
     """Multiply the learning rate by ``cfg.lr_decay`` after ``cfg.lr_patience`` epochs without a
     better validation loss (kept in the checkpointed ``state``); returns the rate now."""
-    if val_loss < state.get("lr_best", math.inf) - 1e-4:
-        state["lr_best"], state["lr_since"] = val_loss, 0
+    if val_loss < (math.inf if state.lr_best is None else state.lr_best) - 1e-4:
+        state.lr_best, state.lr_since = val_loss, 0
     else:
-        state["lr_since"] = state.get("lr_since", 0) + 1
-        if state["lr_since"] >= cfg.lr_patience:
+        state.lr_since = (state.lr_since or 0) + 1
+        if state.lr_since >= cfg.lr_patience:
             for group in opt.param_groups:
                 group["lr"] *= cfg.lr_decay
-            state["lr_since"] = 0
+            state.lr_since = 0
     return float(opt.param_groups[0]["lr"])
 
 
@@ -488,6 +567,23 @@ def _config_for(kind: str, family: str | None, cfg: TrainConfig, width: int) -> 
             if config.vector == width:
                 return config
     raise InputError(f"examples with vectors of {width} numbers fit no {kind.upper()} input layout")
+
+
+@dataclass(frozen=True)
+class _Loop:
+    """What every epoch of one run shares (the parts that change are in :class:`_LoopState`)."""
+
+    net: GraspNet
+    model: torch.nn.Module  # ``net``, or ``net`` in DistributedDataParallel
+    opt: torch.optim.Optimizer
+    cfg: TrainConfig
+    dev: torch.device
+    out: Path
+    run: dict[str, Any]
+    rank: int
+    world: int
+    last_stage: int  # the curriculum's final stage (0 without one)
+    stage_budget: int  # epochs at most in a stage before the last
 
 
 def fit(
@@ -506,139 +602,179 @@ def fit(
 ) -> dict[str, Any]:
     """The training loop on given examples (``train`` reads them from a dataset). ``interrupt_after``
     stops the run after that many epochs as a kill would (for tests of resuming)."""
-    from tqdm import tqdm
-
     dev = dev or torch.device("cpu")
     world, rank = int(os.environ.get("WORLD_SIZE", "1")), int(os.environ.get("RANK", "0"))
     run = run or {"kind": kind, "family": family, "train": asdict(cfg), "examples": len(train_ex)}
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(cfg.seed)  # the initial weights
     net = GraspNet(_config_for(kind, family, cfg, int(train_ex.vector.shape[1])))
     if init is not None:
         net.init_from(load_model(init))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    state: dict[str, Any] = {
-        "epoch": 0,
-        "stage": 0,
-        "best": math.inf,
-        "since_best": 0,
-        "since_stage": 0,
-        "stage_best": math.inf,
-        "history": [],
-        "run": run,
-    }
-    resumed = _load_checkpoint(net, opt, out)
-    if resumed is not None:
-        if resumed.get("run") != run:
-            raise InputError(f"{str(out)!r} holds a checkpoint of another training run; use a new --out or the same command")
-        state = resumed
+    state = _start_or_resume(net, opt, out, run)
     model: torch.nn.Module = net.to(dev)
     if world > 1:
         model = torch.nn.parallel.DistributedDataParallel(net)
-    writer = None
-    if rank == 0:
-        from torch.utils.tensorboard import SummaryWriter
-
-        writer = SummaryWriter(str(out / "tb"))
     last_stage = net.config.outputs - 1 if kind == "iqn" and cfg.mode == "curriculum" else 0
     # no stage may take more than its share, so that the final threshold always gets trained
     stage_budget = max(1, cfg.epochs // (last_stage + 2))
-    n = len(train_ex)
-    bar = tqdm(total=cfg.epochs, initial=state["epoch"], unit="epoch", disable=not progress or rank != 0)
-    while state["epoch"] < cfg.epochs:
-        epoch = state["epoch"]
-        model.train()
-        g = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
-        order = torch.randperm(n, generator=g)
-        weights = _stage_weights(net, cfg, state["stage"])
-        total, count = 0.0, 0
-        # every process takes its share of every batch: the same number of steps everywhere, and the
-        # averaged gradients are those of the whole batch
-        batches = [order[i : i + cfg.batch][rank::world] for i in range(0, n, cfg.batch) if min(cfg.batch, n - i) >= world]
-        for b in batches:
-            p, v, t = train_ex.patch[b], train_ex.vector[b], train_ex.target[b]
-            if cfg.symmetry:
-                signs = torch.randint(0, 2, (2, len(b)), generator=g) * 2 - 1
-                p, v, t = features.mirror(net.config, p, v, t, signs[0], signs[1])
-            p, v, t = p.to(dev), v.to(dev), t.to(dev)
-            loss = loss_of(net, model(p, v), t, None if weights is None else weights.to(dev))
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(b)
-            count += len(b)
-        net.cpu()
-        val_out = predict(net, val_ex)
-        val_loss = float(loss_of(net, val_out, val_ex.target, weights))
-        final_w = _stage_weights(net, TrainConfig(mode="direct"), 0)
-        row = {"epoch": epoch + 1, "stage": state["stage"], "train_loss": total / max(1, count), "val_loss": val_loss}
-        if kind == "iqn":
-            prob = torch.sigmoid(val_out[:, -1]).numpy()
-            row["val_accuracy_final"] = float(((prob > 0.5) == (val_ex.target[:, -1].numpy() > 0.5)).mean())
-            row["val_loss_final"] = float(loss_of(net, val_out, val_ex.target, final_w))
-        elif kind == "gqn":
-            row["val_accuracy"] = float(((torch.sigmoid(val_out[:, 0]) > 0.5).float() == val_ex.target).float().mean())
-        net.to(dev)
-        state["history"].append(row)
-        state["epoch"] = epoch + 1
-        if cfg.lr_decay < 1.0 and state["stage"] >= last_stage:
-            row["lr"] = _decay_on_plateau(opt, state, val_loss, cfg)
-        # the curriculum moves on when the current stage stops improving; early stopping on the last
-        if val_loss < state["stage_best"] - 1e-4:
-            state["stage_best"], state["since_stage"] = val_loss, 0
-        else:
-            state["since_stage"] += 1
-        at_last = state["stage"] >= last_stage
-        if at_last:
-            if val_loss < state["best"] - 1e-4:
-                state["best"], state["since_best"] = val_loss, 0
-                if rank == 0:
-                    save_model(net.cpu(), out / "best", {"run": run})
-                    net.to(dev)
-            else:
-                state["since_best"] += 1
-        elif state["since_stage"] >= cfg.stage_patience or state.get("in_stage", 0) + 1 >= stage_budget:
-            state["stage"] += 1
-            state["stage_best"], state["since_stage"], state["in_stage"] = math.inf, 0, -1
-        state["in_stage"] = state.get("in_stage", 0) + 1
-        if rank == 0:
-            _save_checkpoint(net, opt, out, state)
+    loop = _Loop(net, model, opt, cfg, dev, out, run, rank, world, last_stage, stage_budget)
+    _epochs(loop, state, train_ex, val_ex, progress, interrupt_after)
+    if rank != 0:
+        return {}
+    return _finish(loop, state, test_ex, val_ex)
+
+
+def _start_or_resume(net: GraspNet, opt: torch.optim.Optimizer, out: Path, run: dict[str, Any]) -> _LoopState:
+    """A fresh state, or the checkpoint's in ``out`` (loading ``net`` and ``opt`` too) if it is one of
+    this ``run``."""
+    resumed = _load_checkpoint(net, opt, out)
+    if resumed is None:
+        return _LoopState(run)
+    if resumed.get("run") != run:
+        raise InputError(f"{str(out)!r} holds a checkpoint of another training run; use a new --out or the same command")
+    return _LoopState.from_dict(resumed)
+
+
+def _epochs(
+    loop: _Loop, state: _LoopState, train_ex: Examples, val_ex: Examples, progress: bool, interrupt_after: int | None
+) -> None:
+    """Epochs until ``cfg.epochs`` or early stopping, each checkpointed (rank 0) and logged to
+    TensorBoard; ``interrupt_after``: a KeyboardInterrupt after that many, as a kill would."""
+    from tqdm import tqdm
+
+    writer = None
+    if loop.rank == 0:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(loop.out / "tb"))
+    bar = tqdm(total=loop.cfg.epochs, initial=state.epoch, unit="epoch", disable=not progress or loop.rank != 0)
+    while state.epoch < loop.cfg.epochs:
+        epoch = state.epoch
+        weights = _stage_weights(loop.net, loop.cfg, state.stage)
+        train_loss = _train_epoch(loop, train_ex, epoch, weights)
+        row = _validate(loop, val_ex, weights, epoch, state.stage, train_loss)
+        at_last = _advance(loop, state, row)
+        if loop.rank == 0:
+            _save_checkpoint(loop.net, loop.opt, loop.out, state)
             if writer is not None:
                 for key, value in row.items():
                     if key != "epoch":
                         writer.add_scalar(key, value, epoch + 1)
         bar.update(1)
-        bar.set_postfix(val_loss=f"{val_loss:.4f}", stage=state["stage"], refresh=False)
-        if at_last and state["since_best"] >= cfg.patience:
+        bar.set_postfix(val_loss=f"{row['val_loss']:.4f}", stage=state.stage, refresh=False)
+        if at_last and state.since_best >= loop.cfg.patience:
             break
-        if interrupt_after is not None and state["epoch"] >= interrupt_after:
+        if interrupt_after is not None and state.epoch >= interrupt_after:
             bar.close()
             raise KeyboardInterrupt
     bar.close()
     if writer is not None:
         writer.close()
-    if rank != 0:
-        return {}
-    best = load_model(out / "best") if (out / "best" / "model.safetensors").is_file() else net.cpu()
+
+
+def _train_epoch(loop: _Loop, ex: Examples, epoch: int, weights: torch.Tensor | None) -> float:
+    """One pass over the training examples in the epoch's order (each reflected at random with
+    ``cfg.symmetry``); returns the mean training loss per example."""
+    cfg, n = loop.cfg, len(ex)
+    loop.model.train()
+    g = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
+    order = torch.randperm(n, generator=g)
+    total, count = 0.0, 0
+    # every process takes its share of every batch: the same number of steps everywhere, and the
+    # averaged gradients are those of the whole batch
+    batches = [
+        order[i : i + cfg.batch][loop.rank :: loop.world] for i in range(0, n, cfg.batch) if min(cfg.batch, n - i) >= loop.world
+    ]
+    for b in batches:
+        p, v, t = ex.patch[b], ex.vector[b], ex.target[b]
+        if cfg.symmetry:
+            signs = torch.randint(0, 2, (2, len(b)), generator=g) * 2 - 1
+            p, v, t = features.mirror(loop.net.config, p, v, t, signs[0], signs[1])
+        p, v, t = p.to(loop.dev), v.to(loop.dev), t.to(loop.dev)
+        loss = loss_of(loop.net, loop.model(p, v), t, None if weights is None else weights.to(loop.dev))
+        loop.opt.zero_grad()
+        loss.backward()
+        loop.opt.step()
+        total += float(loss.detach()) * len(b)
+        count += len(b)
+    return total / max(1, count)
+
+
+def _validate(
+    loop: _Loop, ex: Examples, weights: torch.Tensor | None, epoch: int, stage: int, train_loss: float
+) -> dict[str, Any]:
+    """The epoch's row of the history: the losses, and the validation accuracy (IQN: the final
+    threshold's, and its loss)."""
+    net = loop.net
+    net.cpu()
+    val_out = predict(net, ex)
+    val_loss = float(loss_of(net, val_out, ex.target, weights))
+    row = {"epoch": epoch + 1, "stage": stage, "train_loss": train_loss, "val_loss": val_loss}
+    if net.config.kind == "iqn":
+        prob = torch.sigmoid(val_out[:, -1]).numpy()
+        row["val_accuracy_final"] = float(((prob > 0.5) == (ex.target[:, -1].numpy() > 0.5)).mean())
+        row["val_loss_final"] = float(loss_of(net, val_out, ex.target, _final_weights(net)))
+    elif net.config.kind == "gqn":
+        row["val_accuracy"] = float(((torch.sigmoid(val_out[:, 0]) > 0.5).float() == ex.target).float().mean())
+    net.to(loop.dev)
+    return row
+
+
+def _advance(loop: _Loop, state: _LoopState, row: dict[str, Any]) -> bool:
+    """Book the epoch's ``row`` into ``state``: the learning rate's decay, the curriculum's next stage
+    when this one stops improving (or has had its budget), at the last stage the best model (rank 0
+    keeps it in ``best``) and early stopping's count. Returns whether the epoch was at the last stage."""
+    val_loss = row["val_loss"]
+    state.history.append(row)
+    state.epoch += 1
+    if loop.cfg.lr_decay < 1.0 and state.stage >= loop.last_stage:
+        row["lr"] = _decay_on_plateau(loop.opt, state, val_loss, loop.cfg)
+    # the curriculum moves on when the current stage stops improving; early stopping on the last
+    if val_loss < state.stage_best - 1e-4:
+        state.stage_best, state.since_stage = val_loss, 0
+    else:
+        state.since_stage += 1
+    at_last = state.stage >= loop.last_stage
+    if at_last:
+        if val_loss < state.best - 1e-4:
+            state.best, state.since_best = val_loss, 0
+            if loop.rank == 0:
+                save_model(loop.net.cpu(), loop.out / "best", {"run": loop.run})
+                loop.net.to(loop.dev)
+        else:
+            state.since_best += 1
+    elif state.since_stage >= loop.cfg.stage_patience or state.in_stage + 1 >= loop.stage_budget:
+        state.stage += 1
+        state.stage_best, state.since_stage, state.in_stage = math.inf, 0, -1
+    state.in_stage += 1
+    return at_last
+
+
+def _finish(loop: _Loop, state: _LoopState, test_ex: Examples, val_ex: Examples) -> dict[str, Any]:
+    """Rank 0 after the last epoch: the best model's held-out metrics (test, or val when the test
+    split is empty), written beside it with the history (JSON, CSV) and the plots."""
+    out = loop.out
+    best = load_model(out / "best") if (out / "best" / "model.safetensors").is_file() else loop.net.cpu()
     held = test_ex if len(test_ex) else val_ex
-    metrics = metrics_of(best, held, cfg.mode)
+    metrics = metrics_of(best, held, loop.cfg.mode)
     metrics.update(
         {
             "held_out": "test" if len(test_ex) else "val",
-            "epochs": state["epoch"],
-            "curve": [r.get("val_accuracy_final", r.get("val_accuracy", math.nan)) for r in state["history"]],
-            "history": state["history"],
+            "epochs": state.epoch,
+            "curve": [row.get("val_accuracy_final", row.get("val_accuracy", math.nan)) for row in state.history],
+            "history": state.history,
         }
     )
-    save_model(best, out, {"run": run, "metrics": metrics})
+    save_model(best, out, {"run": loop.run, "metrics": metrics})
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1, default=_json_default))
     with open(out / "metrics.csv", "w", newline="") as fh:
-        keys = sorted({k for r in state["history"] for k in r})
+        keys = sorted({k for row in state.history for k in row})
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
-        w.writerows(state["history"])
-    _plots(best, held, state["history"], metrics, out)
+        w.writerows(state.history)
+    _plots(best, held, state.history, metrics, out)
     return metrics
 
 
