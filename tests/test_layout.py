@@ -136,6 +136,14 @@ def test_no_function_is_longer_than_a_screen() -> None:
     assert long == []
 
 
+def test_the_command_line_starts_without_the_heavy_libraries() -> None:
+    """Building the parser (every command does) imports the settings, not torch, MuJoCo or Zarr."""
+    code = "import sys, asmgrasp.cli as c; c.build_parser(); "
+    code += "print(sorted(m for m in ('torch', 'mujoco', 'zarr') if m in sys.modules))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "[]"
+
+
 def test_help_lists_every_registered_command() -> None:
     from asmgrasp.cli.base import COMMANDS, ORDER
 
@@ -156,15 +164,17 @@ def test_help_lists_every_registered_command() -> None:
             assert name in group.format_help()
 
 
-@pytest.mark.parametrize("config", ["EvalConfig", "PlanConfig"])
+@pytest.mark.parametrize("config", ["EvalConfig", "PlanConfig", "TrainConfig", "CollectSpec"])
 def test_options_made_from_settings_carry_the_settings_default_and_help(config: str) -> None:
     import dataclasses
 
     from asmgrasp.cli.base import setting_arguments
-    from asmgrasp.pipeline.evaluate import EvalConfig
-    from asmgrasp.planner.cascade import PlanConfig
+    from asmgrasp.data.spec import CollectSpec
+    from asmgrasp.models.config import TrainConfig
+    from asmgrasp.pipeline.config import EvalConfig
+    from asmgrasp.planner.config import PlanConfig
 
-    cls = {"EvalConfig": EvalConfig, "PlanConfig": PlanConfig}[config]
+    cls = {"EvalConfig": EvalConfig, "PlanConfig": PlanConfig, "TrainConfig": TrainConfig, "CollectSpec": CollectSpec}[config]
     names = [f.name for f in dataclasses.fields(cls) if f.metadata.get("help")]
     assert names
     p = argparse.ArgumentParser()

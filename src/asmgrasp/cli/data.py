@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from asmgrasp.cli.base import command, integer, setting_arguments, stage
-from asmgrasp.data.collect import CollectSpec
+from asmgrasp.data.spec import CollectSpec
 
 
 def _collect_arguments(p: argparse.ArgumentParser, name: str) -> None:
@@ -48,7 +48,8 @@ stage("data", "inspect datasets")
 )
 @command("collect", "grasps", "grasp trials (for GQN and GDN)", functools.partial(_collect_arguments, name="grasps"))
 def collect_dataset(args: argparse.Namespace) -> None:
-    from asmgrasp.data.collect import collect, parse_generate
+    from asmgrasp.data.collect import collect
+    from asmgrasp.data.spec import parse_generate
     from asmgrasp.io import check_output_dir
 
     check_output_dir(args.out)

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from asmgrasp.cli.base import command, integer, setting_arguments, settings_from
-from asmgrasp.pipeline.evaluate import EvalConfig
+from asmgrasp.pipeline.config import EvalConfig
 
 #: The settings of :class:`EvalConfig` that ``asmgrasp evaluate`` takes as options.
 EVAL_SETTINGS = (

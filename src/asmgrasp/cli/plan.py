@@ -6,7 +6,7 @@ import argparse
 
 from asmgrasp.cli.base import command, integer, setting_arguments
 from asmgrasp.cli.inputs import floats, load_mesh, mesh_arguments
-from asmgrasp.planner.cascade import PlanConfig
+from asmgrasp.planner.config import PlanConfig
 
 
 def _plan_arguments(p: argparse.ArgumentParser) -> None:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import functools
 
-from asmgrasp.cli.base import command, integer, stage
+from asmgrasp.cli.base import command, setting_arguments, settings_from, stage
+from asmgrasp.models.config import TrainConfig
 
 
 def _train_arguments(p: argparse.ArgumentParser, name: str) -> None:
@@ -13,22 +14,15 @@ def _train_arguments(p: argparse.ArgumentParser, name: str) -> None:
     p.add_argument("--out", required=True, help="the model directory (run the same command again to resume)")
     p.add_argument("--family", help="bracket, gear or shape (IQN: required; GQN/GDN: only that family)")
     p.add_argument("--init", help="a trained GQN's directory to initialise the convolution filters from")
-    p.add_argument("--epochs", type=integer, default=30)
-    p.add_argument("--batch", type=integer, default=128)
-    p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--patience", type=integer, default=6, help="epochs without a better validation loss before stopping")
-    p.add_argument("--seed", type=integer, default=0)
+    setting_arguments(p, TrainConfig, _settings(name))
     p.add_argument("--device", default="cpu", help="cpu, cuda or auto")
-    if name == "iqn":
-        p.add_argument("--mode", default="curriculum", help="curriculum (the paper), direct (final threshold) or ordinal")
-    if name == "gdn":
-        p.add_argument(
-            "--uncertainty",
-            action=argparse.BooleanOptionalAction,
-            default=True,
-            help="also predict a variance per component (Gaussian NLL; the default; --no-uncertainty: the paper's MSE)",
-        )
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _settings(name: str) -> tuple[str, ...]:
+    """The settings of :class:`TrainConfig` that ``asmgrasp train NAME`` takes as options."""
+    own = {"iqn": ("mode",), "gdn": ("uncertainty",)}.get(name, ())
+    return ("epochs", "batch", "lr", "patience", "seed", *own)
 
 
 stage("train", "train GQN, GDN or IQN on a dataset")
@@ -40,17 +34,9 @@ stage("train", "train GQN, GDN or IQN on a dataset")
 def train_network(args: argparse.Namespace) -> None:
     import json
 
-    from asmgrasp.models.train import TrainConfig, train
+    from asmgrasp.models.train import train
 
-    cfg = TrainConfig(
-        epochs=args.epochs,
-        batch=args.batch,
-        lr=args.lr,
-        patience=args.patience,
-        seed=args.seed,
-        mode=getattr(args, "mode", "curriculum"),
-        uncertainty=getattr(args, "uncertainty", True),
-    )
+    cfg = TrainConfig(**settings_from(args, TrainConfig, _settings(args.cmd)))
     from asmgrasp.io import check_output_dir
 
     check_output_dir(args.out)

@@ -28,41 +28,10 @@ from asmgrasp.data import schema
 from asmgrasp.data.store import Dataset
 from asmgrasp.errors import InputError
 from asmgrasp.models import features, patches
+from asmgrasp.models.config import TrainConfig
 from asmgrasp.models.features import PIXEL_SIZE
 from asmgrasp.models.io import _json_default, _one_line, load_model, read_json_object, read_safetensors, save_model
 from asmgrasp.models.nets import GraspNet, NetConfig, gdn_outputs
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Training settings; the defaults run on a laptop's CPU."""
-
-    epochs: int = 30
-    batch: int = 128
-    lr: float = 1e-3
-    weight_decay: float = 1e-5
-    patience: int = 6  # epochs without a better validation loss before stopping
-    stage_patience: int = 2  # curriculum: epochs without progress before the next stage
-    seed: int = 0
-    mode: str = "curriculum"  # IQN: curriculum (the paper), direct (the final threshold only), ordinal (all at once)
-    uncertainty: bool = True  # GDN: predict log-variances too (Gaussian NLL); IQN reads them as an input
-    context: bool = True  # the networks also read the whole part's context (features.part_context)
-    symmetry: bool = True  # each training example reflected at random (features.mirror: exact symmetries as free data)
-    lr_decay: float = 0.5  # the learning rate times this after ``lr_patience`` epochs without a better validation loss
-    lr_patience: int = 2
-
-    def __post_init__(self) -> None:
-        for key, lo in (("epochs", 1), ("batch", 1), ("patience", 1), ("stage_patience", 1), ("lr_patience", 1)):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-                raise InputError(f"--{key.replace('_', '-')} must be an integer >= {lo}, got {value!r}")
-        if not (isinstance(self.lr, float) and 0 < self.lr < 1):
-            raise InputError(f"--lr must be in (0, 1), got {self.lr!r}")
-        if not (isinstance(self.lr_decay, float) and 0 < self.lr_decay <= 1):
-            raise InputError(f"lr_decay must be in (0, 1], got {self.lr_decay!r}")
-        if self.mode not in ("curriculum", "direct", "ordinal"):
-            raise InputError(f"--mode must be curriculum, direct or ordinal, got {self.mode!r}")
-
 
 # --- examples ------------------------------------------------------------------------------------
 

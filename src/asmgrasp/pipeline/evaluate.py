@@ -32,67 +32,18 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from asmgrasp.config import setting
-from asmgrasp.errors import InputError, SettingError
+from asmgrasp.errors import InputError
 from asmgrasp.models.io import FAMILIES, load_models
 from asmgrasp.parts.registry import EVAL_SEED_BASE
+from asmgrasp.pipeline.config import EvalConfig
 from asmgrasp.planner.cascade import PLANNED, VARIANTS, PlanConfig, Planner
 from asmgrasp.tasks import task_for
-
-#: Where oracle_model takes its K candidates from.
-ORACLE_POOLS = ("candidates", "survivors")
-
-
-@dataclass(frozen=True)
-class EvalConfig:
-    """The paired evaluation's settings (defaults: the paper's 500 parts x 200 trials)."""
-
-    family: str = setting(help="bracket, gear or shape")
-    parts: int = setting(500, "novel parts generated for the evaluation")
-    trials: int = setting(200, "placements per part")
-    seed: int = setting(0, "the evaluation's seed: novel part i of seed EVAL_SEED_BASE + SEED, and every trial's draws")
-    candidates: int = setting(1000, "grasp candidates per trial, the same for every variant")
-    oracle_candidates: int = setting(50, "K: the candidates the oracles simulate")
-    noise: str = setting("default", "noise model")
-    bootstrap: int = setting(1000, "bootstrap resamples for the 95% intervals")
-    pose_error: bool = setting(False, "plan on a pose estimate within 5 mm / 5 deg (the paper's real-robot pipeline)")
-    parts_dir: str | None = setting(None, "evaluate on the parts of --family in this directory instead (e.g. parts import's)")
-    oracle_draws: int = setting(
-        1,
-        "independent draws per candidate for oracle_model: M > 1 ranks by the mean graded success over them and corrects "
-        "by their mean displacement, a perfect model of the expected outcome (1: the issue's one draw)",
-    )
-    oracle_pool: str = setting(
-        "candidates",
-        "where the oracles' K come from: candidates (the first K sampled) or survivors (GQN's first K, "
-        "the pool the cascade ranks)",
-    )
-    floor_draws: int = setting(
-        0, "re-run each chosen grasp under this many more draws: the displacement floor on the chosen grasps (0: none)"
-    )
-
-    def __post_init__(self) -> None:
-        def bad(key: str, text: str) -> SettingError:
-            return SettingError("EvalConfig", key, text)
-
-        if self.family not in FAMILIES:
-            raise bad("family", f"must be one of {', '.join(FAMILIES)}, got {self.family!r}")
-        for key in ("parts", "trials", "candidates", "oracle_candidates", "bootstrap", "oracle_draws"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise bad(key, f"must be a positive integer, got {value!r}")
-        if isinstance(self.floor_draws, bool) or not isinstance(self.floor_draws, int) or not 0 <= self.floor_draws <= 64:
-            raise bad("floor_draws", f"must be an integer in [0, 64], got {self.floor_draws!r}")
-        if self.oracle_pool not in ORACLE_POOLS:
-            raise bad("oracle_pool", f"must be one of {', '.join(ORACLE_POOLS)}, got {self.oracle_pool!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < EVAL_SEED_BASE:
-            raise bad("seed", f"must be an integer in [0, 2^62), got {self.seed!r}")
 
 
 def part_files(cfg: EvalConfig) -> list[Path]:

@@ -30,12 +30,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from asmgrasp.config import setting
 from asmgrasp.errors import InputError
 from asmgrasp.models import features
 from asmgrasp.models.batch import GraspBatch, gdn_displacement, gqn_quality, iqn_quality
 from asmgrasp.models.io import FAMILIES, Models
 from asmgrasp.parts.part import Part
+from asmgrasp.planner.config import PlanConfig
 from asmgrasp.sim.trial import sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
@@ -43,26 +43,6 @@ from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 VARIANTS = ("random", "gqn_only", "gqn_gdn", "confident", "full_qi", "full", "oracle_model", "oracle")
 #: The variants a planner runs without a simulator.
 PLANNED = VARIANTS[:-2]
-
-
-@dataclass(frozen=True)
-class PlanConfig:
-    """Funnel sizes and thresholds (defaults that work)."""
-
-    candidates: int = setting(1000, "grasp candidates sampled (centre in the bounding box, gtheta uniform)")
-    keep: int = 100  # GQN survivors at most
-    min_quality: float = 0.5  # ... with Q_G at least this (at least one survives)
-    runners_up: int = 5
-    tolerance: int = -1  # IQN threshold index (-1: the family's strictest)
-    oracle_candidates: int = 50
-
-    def __post_init__(self) -> None:
-        for key in ("candidates", "keep", "runners_up", "oracle_candidates"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise InputError(f"PlanConfig.{key} must be a positive integer, got {value!r}")
-        if not 0.0 <= self.min_quality <= 1.0:
-            raise InputError(f"PlanConfig.min_quality must be in [0, 1], got {self.min_quality!r}")
 
 
 @dataclass(frozen=True)
