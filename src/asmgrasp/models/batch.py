@@ -34,7 +34,8 @@ class GraspBatch:
         geo: :func:`asmgrasp.models.features.geometry` of the grasps (xy, z, yaw in the image,
             ``to_centre``: the grasp seen from the part's centre), float64.
         context: (N, CONTEXT_SIZE) the part's context (:func:`asmgrasp.models.features.part_context`).
-        patch: (N, 1, 32, 32) heights relative to each grasp.
+        patch: (N, 1, 32, 32) heights relative to each grasp; (N, 3, 32, 32) with the contact and
+            no-go masks when built with the insertion frame (IQN's examples).
         index: (N,) the image of each grasp, or None when there is one per grasp.
     """
 
@@ -46,13 +47,21 @@ class GraspBatch:
 
     @classmethod
     def build(
-        cls, image: torch.Tensor, part_pose: torch.Tensor, grasps: torch.Tensor, centre: torch.Tensor, family: torch.Tensor
+        cls,
+        image: torch.Tensor,
+        part_pose: torch.Tensor,
+        grasps: torch.Tensor,
+        centre: torch.Tensor,
+        family: torch.Tensor,
+        frame_xy: torch.Tensor | None = None,
     ) -> GraspBatch:
         """``image`` (1 or N, H, W) float32; ``part_pose`` (N, 7) position and quaternion (w, x, y,
         z); ``grasps`` (N, 4) part frame; ``centre`` (N, 3) the part's geometric centre in the
-        world; ``family`` (N,) codes of :data:`asmgrasp.models.features.CONTEXT_FAMILIES`."""
+        world; ``family`` (N,) codes of :data:`asmgrasp.models.features.CONTEXT_FAMILIES`;
+        ``frame_xy`` (N, 2): the insertion frame from each image's centre, for patches with masks."""
         geo = features.geometry(part_pose, grasps, centre)
-        patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE)
+        masks = None if frame_xy is None else features.mask_images(image, frame_xy.float(), PIXEL_SIZE)
+        patch = patches.extract(image, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE, masks=masks)
         return cls(image, geo, features.part_context(image, geo, PIXEL_SIZE, family), patch)
 
     def __len__(self) -> int:
@@ -81,13 +90,13 @@ class GraspBatch:
 
 def gqn_quality(net: GraspNet, batch: GraspBatch) -> torch.Tensor:
     """Q_G (N,): the probability that each grasp lifts the part."""
-    return torch.sigmoid(net(batch.patch, batch.vector(net.config))[:, 0])
+    return torch.sigmoid(net(batch.patch[:, :1], batch.vector(net.config))[:, 0])
 
 
 def gdn_displacement(net: GraspNet, batch: GraspBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
     """GDN's displacement (N, 4) in the grasp frame, the same in world-aligned axes (float64), and
     its log-variances (N, 4) where the GDN predicts its spread (else None)."""
-    t, theta, logvar = gdn_outputs(net(batch.patch, batch.vector(net.config)))
+    t, theta, logvar = gdn_outputs(net(batch.patch[:, :1], batch.vector(net.config)))
     grasp_frame = torch.cat([t, theta[:, None]], 1)
     return grasp_frame, features.displacement_in_world(grasp_frame.double(), batch.geo["yaw"]), logvar
 

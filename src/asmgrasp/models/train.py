@@ -28,8 +28,8 @@ from asmgrasp.data import schema
 from asmgrasp.data.store import Dataset
 from asmgrasp.errors import InputError
 from asmgrasp.models import features, patches
+from asmgrasp.models.batch import GraspBatch
 from asmgrasp.models.config import TrainConfig
-from asmgrasp.models.features import PIXEL_SIZE
 from asmgrasp.models.io import _json_default, _one_line, load_model, read_json_object, read_safetensors, save_model
 from asmgrasp.models.nets import GraspNet, NetConfig, gdn_outputs
 
@@ -109,29 +109,27 @@ def _examples(
     def get(name: str) -> torch.Tensor:
         return torch.from_numpy(np.asarray(ds.field(name, idx), dtype=np.float64))
 
-    geo = features.geometry(get("part_pose"), get("grasp"), get("centre"))
-    masks = features.mask_images(depth, get("frame_xy").float(), PIXEL_SIZE) if kind == "iqn" else None
-    patch = patches.extract(depth, geo["xy"].float(), geo["z"].float(), geo["yaw"].float(), PIXEL_SIZE, masks=masks)
     fam = get("family").long()
-    ctx = features.part_context(depth, geo, PIXEL_SIZE, fam)
+    frame_xy = get("frame_xy") if kind == "iqn" else None
+    batch = GraspBatch.build(depth, get("part_pose"), get("grasp"), get("centre"), fam, frame_xy)
+    patch, yaw = batch.patch, batch.geo["yaw"]
     if kind in ("gqn", "gdn"):
-        vector = features.net_vector(NetConfig.for_kind(kind, context=context), geo["to_centre"], ctx)
+        vector = batch.vector(NetConfig.for_kind(kind, context=context))
         if kind == "gqn":
-            return Examples(patch, vector, get("lifted").float(), geo["yaw"].float(), fam)
-        target = features.displacement_in_grasp_frame(get("displacement"), geo["yaw"])
-        return Examples(patch, vector, target.float(), geo["yaw"].float(), fam)
+            return Examples(patch, vector, get("lifted").float(), yaw.float(), fam)
+        target = features.displacement_in_grasp_frame(get("displacement"), yaw)
+        return Examples(patch, vector, target.float(), yaw.float(), fam)
     assert family is not None
-    estimate = features.displacement_in_grasp_frame(get("estimate"), geo["yaw"])
+    estimate = features.displacement_in_grasp_frame(get("estimate"), yaw)
     seated = np.asarray(ds.field("attempt_success", idx))[:, 0] == 1
     labels = iqn_labels(family, ds.field("best", idx), ds.field("error", idx), seated)
     gdn = _estimate_gdn(ds)
     logvar = None
     if gdn is not None:  # the GDN that corrected these insertions: its predicted spread is an input
-        gdn_vector = features.net_vector(gdn.config, geo["to_centre"], ctx)
-        _, _, logvar = gdn_outputs(predict(gdn, Examples(patch[:, :1], gdn_vector, fam, fam, fam)))
+        _, _, logvar = gdn_outputs(predict(gdn, Examples(patch[:, :1], batch.vector(gdn.config), fam, fam, fam)))
     config = NetConfig.for_kind("iqn", family, context=context, spread=logvar is not None)
-    vector = features.net_vector(config, geo["to_centre"], ctx, estimate, None if logvar is None else logvar.double())
-    return Examples(patch, vector, torch.from_numpy(labels), geo["yaw"].float(), fam)
+    vector = batch.vector(config, estimate, None if logvar is None else logvar.double())
+    return Examples(patch, vector, torch.from_numpy(labels), yaw.float(), fam)
 
 
 def _estimate_gdn(ds: Dataset) -> GraspNet | None:
