@@ -7,7 +7,7 @@ import functools
 import sys
 from pathlib import Path
 
-from asmgrasp.cli.base import command, integer, setting_arguments, stage
+from asmgrasp.cli.base import FLAGS, command, integer, setting_arguments, stage
 from asmgrasp.data.spec import CollectSpec
 
 
@@ -37,6 +37,8 @@ def _stats_arguments(p: argparse.ArgumentParser) -> None:
 
 
 stage("collect", "collect the grasp or the insertion dataset")
+FLAGS[("CollectSpec", "parts_dir")] = "--parts"  # the settings behind the two ways to name the parts
+FLAGS[("CollectSpec", "generate")] = "--generate"
 stage("data", "inspect datasets")
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from asmgrasp.data import schema, store
 from asmgrasp.data.spec import CollectSpec
-from asmgrasp.errors import InputError
+from asmgrasp.errors import InputError, SettingError
 from asmgrasp.parts.part import Part
 from asmgrasp.pool import init_worker, pool_context
 
@@ -80,10 +80,10 @@ def plan(spec: CollectSpec, warn: Callable[[str], None] = print) -> list[dict[st
     else:
         root = Path(spec.parts_dir or "")
         if not root.is_dir():
-            raise InputError(f"--parts {str(root)!r} is not a directory")
+            raise SettingError("CollectSpec", "parts_dir", f"{str(root)!r} is not a directory")
         files = sorted(root.glob("*.json"))
         if not files:
-            raise InputError(f"--parts {str(root)!r} holds no part files (*.json)")
+            raise SettingError("CollectSpec", "parts_dir", f"{str(root)!r} holds no part files (*.json)")
         for i, f in enumerate(files):
             try:
                 part = load_part(f)
@@ -101,7 +101,7 @@ def plan(spec: CollectSpec, warn: Callable[[str], None] = print) -> list[dict[st
                 }
             )
         if not units:
-            raise InputError(f"--parts {str(root)!r}: no readable part files")
+            raise SettingError("CollectSpec", "parts_dir", f"{str(root)!r}: no readable part files")
     for u, entry in enumerate(units):
         identity = f"{entry['family']}/{entry['name']}/{entry['digest'] or spec.seed}"
         entry["unit"] = u

@@ -46,7 +46,7 @@ class CollectSpec:
             if family not in FAMILIES:
                 raise InputError(f"unknown family {family!r} in --generate; expected one of {', '.join(FAMILIES)}")
             if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-                raise InputError(f"--generate needs a positive count for {family!r}, got {count!r}")
+                raise SettingError("CollectSpec", "generate", f"needs a positive count for {family!r}, got {count!r}")
         if self.kind == "insertions" and self.estimate not in ("zero", "true"):
             path = Path(self.estimate)
             if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from asmgrasp.config import setting
 from asmgrasp.errors import SettingError
+from asmgrasp.planner.config import PlanConfig
 
 #: Where oracle_model takes its K candidates from.
 ORACLE_POOLS = ("candidates", "survivors")
@@ -19,7 +20,7 @@ class EvalConfig:
     parts: int = setting(500, "novel parts generated for the evaluation")
     trials: int = setting(200, "placements per part")
     seed: int = setting(0, "the evaluation's seed: novel part i of seed EVAL_SEED_BASE + SEED, and every trial's draws")
-    candidates: int = setting(1000, "grasp candidates per trial, the same for every variant")
+    candidates: int = setting(PlanConfig().candidates, "grasp candidates per trial, the same for every variant")
     oracle_candidates: int = setting(50, "K: the candidates the oracles simulate")
     noise: str = setting("default", "noise model")
     bootstrap: int = setting(1000, "bootstrap resamples for the 95% intervals")

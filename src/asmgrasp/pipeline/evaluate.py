@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from asmgrasp.errors import InputError
+from asmgrasp.errors import SettingError
 from asmgrasp.models.io import FAMILIES, load_models
 from asmgrasp.parts.registry import EVAL_SEED_BASE
 from asmgrasp.pipeline.config import EvalConfig
@@ -52,10 +52,10 @@ def part_files(cfg: EvalConfig) -> list[Path]:
 
     root = Path(cfg.parts_dir or "")
     if not root.is_dir():
-        raise InputError(f"--parts-dir {str(root)!r} is not a directory")
+        raise SettingError("EvalConfig", "parts_dir", f"{str(root)!r} is not a directory")
     files = [f for f in sorted(root.glob("*.json")) if load_part(f).family == cfg.family]
     if not files:
-        raise InputError(f"--parts-dir {str(root)!r} holds no {cfg.family} part files (*.json)")
+        raise SettingError("EvalConfig", "parts_dir", f"{str(root)!r} holds no {cfg.family} part files (*.json)")
     return files
 
 
