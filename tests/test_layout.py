@@ -183,3 +183,20 @@ def test_options_made_from_settings_carry_the_settings_default_and_help(config: 
     for f in dataclasses.fields(cls):
         if f.name in names and f.default is not dataclasses.MISSING:
             assert defaults[f.name] == f.default, f.name
+
+
+def test_every_option_has_help() -> None:
+    from asmgrasp.cli import build_parser
+
+    missing = []
+
+    def walk(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()) -> None:
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for name, sub in a.choices.items():
+                    walk(sub, (*path, name))
+            elif not a.help and a.dest != "help":
+                missing.append(f"asmgrasp {' '.join(path)} {'/'.join(a.option_strings) or a.dest}")
+
+    walk(build_parser())
+    assert missing == []

@@ -26,8 +26,8 @@ KEEP_ALIVE_S = 5
 
 def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``asmgrasp serve``."""
-    parser.add_argument("--host", default="127.0.0.1")
-    parser.add_argument("--port", type=int, default=8000)
+    parser.add_argument("--host", default="127.0.0.1", help="the address to listen on (default 127.0.0.1: this machine only)")
+    parser.add_argument("--port", type=int, default=8000, help="the TCP port (default 8000)")
     parser.add_argument("--models", help="a models directory (default: the shipped models)")
     parser.add_argument("--max-upload-mb", type=float, default=20.0, help="the largest upload, MiB (default 20)")
     parser.add_argument(
