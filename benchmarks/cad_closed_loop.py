@@ -100,8 +100,8 @@ def main() -> None:
     from tests import cad_meshes
     from tqdm import tqdm
 
+    from asmgrasp.cad import load_mesh_part
     from asmgrasp.models.io import load_models
-    from asmgrasp.parts.cad import load_mesh_part
     from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.types import Displacement, wrap_angle

@@ -42,7 +42,7 @@ PARTS = {  # name: (builder, family, insertion frame in the file's mm)
 def main() -> None:
     from tests import cad_meshes
 
-    from asmgrasp.parts.cad import clear_bore, load_mesh_part, mesh_heights
+    from asmgrasp.cad import clear_bore, load_mesh_part, mesh_heights
     from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.trial import sample_grasps

@@ -36,8 +36,8 @@ def main() -> None:
 
     from tests import cad_meshes
 
+    from asmgrasp.cad import load_mesh_part
     from asmgrasp.models.io import load_models
-    from asmgrasp.parts.cad import load_mesh_part
     from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
     from asmgrasp.types import Pose

@@ -12,8 +12,8 @@ import pytest
 import shapely
 import trimesh
 
+from asmgrasp.cad import load_mesh_part
 from asmgrasp.errors import InputError
-from asmgrasp.parts.cad import load_mesh_part
 from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
 from asmgrasp.types import Pose
 

@@ -13,11 +13,11 @@ import pytest
 import trimesh
 from tests import cad_meshes, damaged_meshes
 
+from asmgrasp.cad import load_mesh_part
 from asmgrasp.cli import main
 from asmgrasp.errors import InputError
 from asmgrasp.models.io import Models, load_models
 from asmgrasp.parts import generate_part
-from asmgrasp.parts.cad import load_mesh_part
 from asmgrasp.parts.files import load_part
 from asmgrasp.parts.part import stl_bytes
 from asmgrasp.parts.registry import FAMILIES

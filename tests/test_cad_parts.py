@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from tests import cad_meshes
 
-from asmgrasp.parts.cad import clear_bore, load_mesh_part, mesh_heights
+from asmgrasp.cad import clear_bore, load_mesh_part, mesh_heights
 from asmgrasp.parts.files import load_part, write_part
 from asmgrasp.parts.solid import Hull, Prism
 from asmgrasp.sim.depth import DepthCamera, DepthConfig, PlaneDepthCamera

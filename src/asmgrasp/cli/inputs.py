@@ -84,7 +84,7 @@ def mesh_arguments(cmd: argparse.ArgumentParser, prefix: str = "with --mesh: ") 
 
 def load_mesh(args: argparse.Namespace, mesh: str | None = None) -> Part:
     """The part of ``--mesh``; what was repaired, its frame and how it was decomposed go to stderr."""
-    from asmgrasp.parts.cad import load_mesh_part
+    from asmgrasp.cad import load_mesh_part
 
     path = mesh or args.mesh
     bore = None if args.bore is None else args.bore * 1e-3

@@ -590,7 +590,7 @@ def _part_from(
     decompose: str = "auto",
     bore_mm: float | None = None,
 ) -> Any:
-    from asmgrasp.parts.cad import load_mesh_part
+    from asmgrasp.cad import load_mesh_part
 
     fd, name = tempfile.mkstemp(suffix=suffix, prefix="asmgrasp_mesh_")
     try:

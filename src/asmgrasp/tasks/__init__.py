@@ -1,6 +1,6 @@
 """Assembly tasks: what each family is assembled into, how, and how the result is measured."""
 
-from asmgrasp.tasks.base import NO_GO_RADIUS, Metric, Motions, Task, masks
+from asmgrasp.tasks.base import NO_GO_RADIUS, Metric, Motions, PartNeeds, Task, masks
 from asmgrasp.tasks.registry import TASKS, families, get_task, register, task_for, unregister
 
 __all__ = [
@@ -8,6 +8,7 @@ __all__ = [
     "TASKS",
     "Metric",
     "Motions",
+    "PartNeeds",
     "Task",
     "families",
     "get_task",

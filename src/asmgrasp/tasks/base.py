@@ -88,6 +88,24 @@ class Motions(Protocol):
 
 
 @dataclass(frozen=True)
+class PartNeeds:
+    """What a task needs of a user's CAD part (:mod:`asmgrasp.cad`).
+
+    Attributes:
+        frame: where ``--insertion-frame auto`` puts the insertion frame: "bore" (the axis of the
+            through-hole nearest the centre, on the bottom face), "corner" (the 90 degree corner of
+            the outline seen from above with the longest sides, x along its bisector) or "mass"
+            (the centre of mass).
+        bore: the bore's diameter is measured (the fixture is sized around it) and kept clear.
+        outline: the outline seen from above is kept (the fixture's pockets follow it).
+    """
+
+    frame: str
+    bore: bool = False
+    outline: bool = False
+
+
+@dataclass(frozen=True)
 class Metric:
     """A task's result as the evaluation reports it.
 
@@ -119,6 +137,7 @@ class Task:
     metric: ClassVar[Metric]
     paper_improvement: ClassVar[float] = math.nan  # the paper's full cascade vs GQN-only (section 4.1)
     target_word: ClassVar[str] = "target"  # one attempt's target in words ("peg")
+    part_needs: ClassVar[PartNeeds] = PartNeeds("mass")  # what it needs of a user's CAD part
 
     def fixture(self, part: Part) -> Fixture:
         """The fixture the part is assembled into."""

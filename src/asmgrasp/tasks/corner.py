@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.parts.fixtures import Fixture, Target, corners
 from asmgrasp.parts.part import Part
-from asmgrasp.tasks.base import Metric, Motions, Task
+from asmgrasp.tasks.base import Metric, Motions, PartNeeds, Task
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -31,6 +31,7 @@ class Corner(Task):
     metric = Metric("bracket error (mm)", "error_mm_mean", "error_mm", "error (mm)")
     paper_improvement = -0.21
     target_word = "corner"
+    part_needs = PartNeeds("corner")
 
     def fixture(self, part: Part) -> Fixture:
         return corners()

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from asmgrasp.errors import InputError
 from asmgrasp.parts.fixtures import PEG_CLEARANCES, Fixture, Target, peg_board
 from asmgrasp.parts.part import Part
-from asmgrasp.tasks.base import Metric, Motions, Task
+from asmgrasp.tasks.base import Metric, Motions, PartNeeds, Task
 from asmgrasp.types import Displacement
 
 #: The gear's hole, m (paper section 3.1): precision = hole minus the best peg's diameter.
@@ -55,6 +55,7 @@ class Pegs(Task):
     metric = Metric("best peg", "best_peg_mean", "best", "precision (mm)", top=len(PEG_CLEARANCES))
     paper_improvement = -0.375
     target_word = "peg"
+    part_needs = PartNeeds("bore", bore=True)
 
     def fixture(self, part: Part) -> Fixture:
         bore = part.params.get("bore")  # a user's gear: the paper's clearances around its own bore

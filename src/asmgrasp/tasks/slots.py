@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.parts.fixtures import Fixture, Target, slots
 from asmgrasp.parts.part import Part
-from asmgrasp.tasks.base import Metric, Motions, Task
+from asmgrasp.tasks.base import Metric, Motions, PartNeeds, Task
 from asmgrasp.types import Displacement, Pose
 
 #: Slot clearances (mm) for a shape's precision, by best slot; no slot: one step beyond the widest.
@@ -30,6 +30,7 @@ class Slots(Task):
     metric = Metric("best slot", "best_slot_mean", "best", "precision: the best slot's clearance (mm)", top=4)
     paper_improvement = -0.357
     target_word = "slot"
+    part_needs = PartNeeds("mass", outline=True)
 
     def fixture(self, part: Part) -> Fixture:
         return slots(part)

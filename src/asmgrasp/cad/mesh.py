@@ -78,6 +78,7 @@ from asmgrasp.parts.sections import (
     triangle_heights,
 )
 from asmgrasp.parts.solid import Hull, Piece, Prism, TriMesh, union_mesh
+from asmgrasp.tasks import task_for
 from asmgrasp.types import Pose
 
 UNITS = {"m": 1.0, "mm": 0.001}
@@ -124,6 +125,7 @@ class MeshSettings:
 
         if self.family not in FAMILIES:
             raise InputError(f"unknown family {self.family!r}; expected one of {', '.join(FAMILIES)}")
+        task_for(self.family)  # a family with an assembly task
         if self.units not in UNITS:
             raise InputError(f"--units must be mm or m, got {self.units!r}")
         if self.decompose not in DECOMPOSE:
@@ -189,6 +191,7 @@ def load_mesh_part(
 def _build(
     data: bytes, p: Path, settings: MeshSettings, part_name: str, cache_dir: Path | str | None, progress: bool
 ) -> tuple[Part, list[str]]:
+    needs = task_for(settings.family).part_needs  # what the part's task needs of it
     mesh = _read(data, p)
     scale = UNITS[settings.units]
     mesh.apply_scale(scale)
@@ -210,7 +213,7 @@ def _build(
     if shadow.is_empty:
         raise InputError(f"{str(p)!r}: no cross-section found (is it lying on a face?)")
     if settings.insertion_frame == "auto":
-        frame_xyz, yaw, how = auto_frame(mesh, settings.family, shadow)
+        frame_xyz, yaw, how = auto_frame(mesh, needs.frame, shadow)
         given = False
     else:
         values = tuple(float(v) for v in settings.insertion_frame)
@@ -221,7 +224,7 @@ def _build(
         f"insertion frame ({how}): {', '.join(f'{v:.6g}' for v in in_file)} {settings.units} in the file, yaw {yaw:.4f} rad"
     )
     bottom = section(mesh, (boundaries[0] + boundaries[1]) / 2)  # the lowest layer's cross-section
-    hole = _bore(bottom, frame_xyz[:2], settings.bore, given) if settings.family == "gear" else None
+    hole = _bore(bottom, frame_xyz[:2], settings.bore, given) if needs.bore else None
     pieces, chosen, layers, errors = _decompose(mesh, boundaries, settings, hole, frame_xyz, report, cache_dir, progress)
     solid = TriMesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
     if chosen == "slice" and all(isinstance(pc, Prism) for pc in pieces):
@@ -251,7 +254,7 @@ def _build(
     }
     if chosen == "coacd":
         params["concavity"] = float(settings.concavity)
-    if settings.family == "shape":  # the slots follow the shape's outline: its widest extent over all layers
+    if needs.outline:  # the slots follow the shape's outline: its widest extent over all layers
         outline = max(polygons(shadow), key=lambda g: g.area)
         outline = shapely.Polygon(outline.exterior).simplify(1e-6)  # the union's slivers and collinear points
         params["footprint"] = [list(map(float, c)) for c in np.asarray(outline.exterior.coords)[:-1]]
@@ -351,17 +354,18 @@ def _decompose(
 # --- the insertion frame ------------------------------------------------------------------------
 
 
-def auto_frame(mesh: Any, family: str, shadow: Any) -> tuple[np.ndarray, float, str]:
-    """The insertion frame (part frame, m; yaw, rad) a family's task uses, found on the placed,
-    repaired mesh, and how: a gear's bore axis (the centre of the largest circle inside the
-    through-hole, a hole of its top-down ``shadow``, nearest the part's centre) on its bottom face;
-    a bracket's 90 degree corner of its shadow's outline (of those within
-    :data:`CORNER_TOLERANCE`, the one whose two sides are longest) on its bottom face, x along the
-    corner's bisector into the part; a shape's centre of mass (uniform density)."""
-    if family == "shape":
+def auto_frame(mesh: Any, rule: str, shadow: Any) -> tuple[np.ndarray, float, str]:
+    """The insertion frame (part frame, m; yaw, rad) a task uses (``rule``: its
+    :attr:`~asmgrasp.tasks.PartNeeds.frame`), found on the placed, repaired mesh, and how:
+    "bore", a gear's bore axis (the centre of the largest circle inside the through-hole, a hole of
+    its top-down ``shadow``, nearest the part's centre) on its bottom face; "corner", a bracket's
+    90 degree corner of its shadow's outline (of those within :data:`CORNER_TOLERANCE`, the one
+    whose two sides are longest) on its bottom face, x along the corner's bisector into the part;
+    "mass", a shape's centre of mass (uniform density)."""
+    if rule == "mass":
         com = np.asarray(mesh.center_mass, dtype=np.float64)
         return com, 0.0, "auto: the centre of mass"
-    if family == "gear":
+    if rule == "bore":
         found = []
         for poly in polygons(shadow):
             for ring in poly.interiors:
