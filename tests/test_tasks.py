@@ -18,7 +18,7 @@ from asmgrasp.parts.part import Part
 from asmgrasp.pipeline.evaluate import EvalConfig, graded_success, summarise
 from asmgrasp.sim.insert import InsertionSimulator
 from asmgrasp.sim.trial import sample_grasps
-from asmgrasp.tasks import TASKS, Metric, Motions, Task, register, task_for, unregister
+from asmgrasp.tasks import TASKS, Approach, Metric, Motions, Task, register, task_for, unregister
 from asmgrasp.types import Displacement
 
 
@@ -75,14 +75,14 @@ class Beside(Task):
     def targets(self, sim: Motions, targets: list[tuple[Target, Any]], g: Any, est: Displacement) -> list[tuple[Target, Any]]:
         return targets[:1]
 
-    def attempt(self, sim, target, goal, goal_yaw, g, est, noise, noise_yaw, snapshots):  # type: ignore[no-untyped-def]
+    def attempt(self, sim: Motions, a: Approach) -> tuple[bool, float, float]:
         icfg = sim.insert_config
-        spot = goal + 0.04 * np.array([math.cos(goal_yaw), math.sin(goal_yaw), 0.0])
-        hand, psi = sim.hand_for(g, est, goal_yaw - sim.frame_yaw, spot + np.array([0.0, 0.0, icfg.clearance]))
-        sim.carry(hand + noise, psi + noise_yaw)
+        spot = a.goal + 0.04 * np.array([math.cos(a.goal_yaw), math.sin(a.goal_yaw), 0.0])
+        hand, psi = sim.hand_for(a.g, a.est, a.goal_yaw - sim.frame_yaw, spot + np.array([0.0, 0.0, icfg.clearance]))
+        sim.carry(hand + a.noise, psi + a.noise_yaw)
         sim.lower(hand[2] - icfg.clearance - 0.001)
         sim.release()
-        snapshots["released"] = sim.snapshot()
+        a.snapshots["released"] = sim.snapshot()
         frame, tilt = sim.true_frame()
         error = float(np.hypot(*(frame[:2] - spot[:2])))
         return tilt < 0.1, error, tilt

@@ -43,7 +43,7 @@ from asmgrasp.sim.trial import (
     InvalidTrial,
     SimConfig,
 )
-from asmgrasp.tasks import NO_GO_RADIUS, Task, get_task, masks, task_for
+from asmgrasp.tasks import NO_GO_RADIUS, Approach, Task, get_task, masks, task_for
 from asmgrasp.tasks.pegs import HOLE_DIAMETER, hole_diameter
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
@@ -533,8 +533,7 @@ class InsertionSimulator(GraspSimulator):
         steps0, _ = self.step_counts()
         self._hit = self._crashed = False
         noise = np.array([place["place_dx"], place["place_dy"], place["place_dz"]])
-        success, error, tilt = self.task_def.attempt(
-            self, target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots
-        )
+        approach = Approach(target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots)
+        success, error, tilt = self.task_def.attempt(self, approach)
         steps = self.step_counts()[0] - steps0
         return Attempt(target.name, int(target.info["id"]), success, error, tilt, place, steps, self._hit, self._crashed)

@@ -88,6 +88,28 @@ class Motions(Protocol):
 
 
 @dataclass(frozen=True)
+class Approach:
+    """One attempt's situation (world frame, SI).
+
+    Attributes:
+        target: the fixture's target; ``goal`` (3,) its position and ``goal_yaw`` its yaw.
+        g: the grasp trial's result (the hand's and the part's poses before and after the lift).
+        est: the displacement estimate the robot corrects by.
+        noise: (3,) the arm's placement error, m; ``noise_yaw`` its yaw error, rad.
+        snapshots: the pictures' states, filled by the attempt ("placed", "inserted", "released").
+    """
+
+    target: Target
+    goal: NDArray[np.float64]
+    goal_yaw: float
+    g: Any
+    est: Displacement
+    noise: NDArray[np.float64]
+    noise_yaw: float
+    snapshots: dict[str, dict[str, Any]]
+
+
+@dataclass(frozen=True)
 class PartNeeds:
     """What a task needs of a user's CAD part (:mod:`asmgrasp.cad`).
 
@@ -143,21 +165,9 @@ class Task:
         """The fixture the part is assembled into."""
         raise NotImplementedError
 
-    def attempt(
-        self,
-        sim: Motions,
-        target: Target,
-        goal: NDArray[np.float64],
-        goal_yaw: float,
-        g: Any,
-        est: Displacement,
-        noise: NDArray[np.float64],
-        noise_yaw: float,
-        snapshots: dict[str, dict[str, Any]],
-    ) -> tuple[bool, float, float]:
-        """One attempt at ``target`` (world position ``goal``, yaw ``goal_yaw``) after grasp ``g``
-        with the estimate ``est`` and the placement error (``noise`` m, ``noise_yaw`` rad):
-        (success, error, tilt). ``snapshots`` collects the pictures' states."""
+    def attempt(self, sim: Motions, a: Approach) -> tuple[bool, float, float]:
+        """One attempt (:class:`Approach`: the target, the grasp, the estimate, the placement
+        error) with the simulator's motions: (success, error, tilt)."""
         raise NotImplementedError
 
     def targets(self, sim: Motions, targets: list[tuple[Target, Pose]], g: Any, est: Displacement) -> list[tuple[Target, Pose]]:

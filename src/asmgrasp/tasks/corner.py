@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.parts.fixtures import Fixture, Target, corners
 from asmgrasp.parts.part import Part
-from asmgrasp.tasks.base import Metric, Motions, PartNeeds, Task
+from asmgrasp.tasks.base import Approach, Metric, Motions, PartNeeds, Task
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -43,33 +43,24 @@ class Corner(Task):
         turns = [abs(wrap_angle(wrap_angle(w.yaw - sim.frame_yaw - rel_yaw) - psi_now)) for _, w in targets]
         return [targets[int(np.argmin(turns))]]
 
-    def attempt(
-        self,
-        sim: Motions,
-        target: Target,
-        goal: NDArray[np.float64],
-        goal_yaw: float,
-        g: Any,
-        est: Displacement,
-        noise: NDArray[np.float64],
-        noise_yaw: float,
-        snapshots: dict[str, dict[str, Any]],
-    ) -> tuple[bool, float, float]:
+    def attempt(self, sim: Motions, a: Approach) -> tuple[bool, float, float]:
         icfg = sim.insert_config
         assert sim.fixture is not None
         walls = float(sim.fixture.params["wall_height"])
-        out = np.array([math.cos(goal_yaw), math.sin(goal_yaw), 0.0])  # the bisector, into the open side
-        hand, psi = sim.hand_for(g, est, goal_yaw - sim.frame_yaw, goal + icfg.approach * out + (walls + icfg.clearance) * UP)
-        sim.carry(hand + noise, psi + noise_yaw)
-        snapshots["placed"] = sim.snapshot()
+        out = np.array([math.cos(a.goal_yaw), math.sin(a.goal_yaw), 0.0])  # the bisector, into the open side
+        hand, psi = sim.hand_for(
+            a.g, a.est, a.goal_yaw - sim.frame_yaw, a.goal + icfg.approach * out + (walls + icfg.clearance) * UP
+        )
+        sim.carry(hand + a.noise, psi + a.noise_yaw)
+        a.snapshots["placed"] = sim.snapshot()
         sim.lower(hand[2] - walls - icfg.clearance - 0.001)
         sim.push(-out[:2], icfg.approach + icfg.push_past)
-        snapshots["inserted"] = sim.snapshot()
+        a.snapshots["inserted"] = sim.snapshot()
         sim.release()
-        snapshots["released"] = sim.snapshot()
+        a.snapshots["released"] = sim.snapshot()
         frame, tilt = sim.true_frame()
-        error = float(np.linalg.norm(frame - goal))
-        seated = abs(float(frame[2] - goal[2])) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt
+        error = float(np.linalg.norm(frame - a.goal))
+        seated = abs(float(frame[2] - a.goal[2])) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt
         return seated, error, tilt
 
     def outcome(self, attempts: list[Any]) -> tuple[int | None, float | None]:

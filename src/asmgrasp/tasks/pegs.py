@@ -17,10 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.errors import InputError
-from asmgrasp.parts.fixtures import PEG_CLEARANCES, Fixture, Target, peg_board
+from asmgrasp.parts.fixtures import PEG_CLEARANCES, Fixture, peg_board
 from asmgrasp.parts.part import Part
-from asmgrasp.tasks.base import Metric, Motions, PartNeeds, Task
-from asmgrasp.types import Displacement
+from asmgrasp.tasks.base import Approach, Metric, Motions, PartNeeds, Task
 
 #: The gear's hole, m (paper section 3.1): precision = hole minus the best peg's diameter.
 HOLE_DIAMETER = 0.0063
@@ -63,31 +62,20 @@ class Pegs(Task):
             return peg_board(diameters=tuple(float(bore) - c for c in PEG_CLEARANCES))
         return peg_board()
 
-    def attempt(
-        self,
-        sim: Motions,
-        target: Target,
-        goal: NDArray[np.float64],
-        goal_yaw: float,
-        g: Any,
-        est: Displacement,
-        noise: NDArray[np.float64],
-        noise_yaw: float,
-        snapshots: dict[str, dict[str, Any]],
-    ) -> tuple[bool, float, float]:
+    def attempt(self, sim: Motions, a: Approach) -> tuple[bool, float, float]:
         icfg = sim.insert_config
-        top = float(target.info["top"])
-        part_yaw = sim.believed_part_yaw(g, est)
-        at = np.array([goal[0], goal[1], top])
-        hand, psi = sim.hand_for(g, est, part_yaw, at + icfg.clearance * UP)
-        sim.carry(hand + noise, psi + noise_yaw)
-        snapshots["placed"] = sim.snapshot()
+        top = float(a.target.info["top"])
+        part_yaw = sim.believed_part_yaw(a.g, a.est)
+        at = np.array([a.goal[0], a.goal[1], top])
+        hand, psi = sim.hand_for(a.g, a.est, part_yaw, at + icfg.clearance * UP)
+        sim.carry(hand + a.noise, psi + a.noise_yaw)
+        a.snapshots["placed"] = sim.snapshot()
         sim.lower(hand[2] - icfg.clearance - icfg.slide_depth - 0.001)
-        snapshots["inserted"] = sim.snapshot()
+        a.snapshots["inserted"] = sim.snapshot()
         frame, tilt = sim.true_frame()
         depth = top - frame[2]
-        offset = float(np.hypot(frame[0] - goal[0], frame[1] - goal[1]))
-        around = offset <= (hole_diameter(sim.part) - float(target.info["diameter"])) / 2 + icfg.peg_offset_tolerance
+        offset = float(np.hypot(frame[0] - a.goal[0], frame[1] - a.goal[1]))
+        around = offset <= (hole_diameter(sim.part) - float(a.target.info["diameter"])) / 2 + icfg.peg_offset_tolerance
         return depth >= icfg.slide_depth and around, icfg.slide_depth - depth, tilt
 
     def measure(self, result: Any) -> float:

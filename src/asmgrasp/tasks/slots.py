@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 
 from asmgrasp.parts.fixtures import Fixture, Target, slots
 from asmgrasp.parts.part import Part
-from asmgrasp.tasks.base import Metric, Motions, PartNeeds, Task
-from asmgrasp.types import Displacement, Pose
+from asmgrasp.tasks.base import Approach, Metric, Motions, PartNeeds, Task
+from asmgrasp.types import Pose
 
 #: Slot clearances (mm) for a shape's precision, by best slot; no slot: one step beyond the widest.
 SLOT_PRECISION_MM = (12.0, 9.0, 6.0, 4.0, 3.0)
@@ -35,32 +35,21 @@ class Slots(Task):
     def fixture(self, part: Part) -> Fixture:
         return slots(part)
 
-    def attempt(
-        self,
-        sim: Motions,
-        target: Target,
-        goal: NDArray[np.float64],
-        goal_yaw: float,
-        g: Any,
-        est: Displacement,
-        noise: NDArray[np.float64],
-        noise_yaw: float,
-        snapshots: dict[str, dict[str, Any]],
-    ) -> tuple[bool, float, float]:
+    def attempt(self, sim: Motions, a: Approach) -> tuple[bool, float, float]:
         icfg = sim.insert_config
-        floor = goal[2] - sim.frame[2]  # the part frame's origin (its bottom) on the pocket's floor
+        floor = a.goal[2] - sim.frame[2]  # the part frame's origin (its bottom) on the pocket's floor
         top = floor + float(sim.fixture.params["depth"]) if sim.fixture else floor
-        hand, psi = sim.hand_for(g, est, goal_yaw - sim.frame_yaw, goal + (top - floor + icfg.clearance) * UP)
-        sim.carry(hand + noise, psi + noise_yaw)
-        snapshots["placed"] = sim.snapshot()
+        hand, psi = sim.hand_for(a.g, a.est, a.goal_yaw - sim.frame_yaw, a.goal + (top - floor + icfg.clearance) * UP)
+        sim.carry(hand + a.noise, psi + a.noise_yaw)
+        a.snapshots["placed"] = sim.snapshot()
         sim.lower(hand[2] - (top - floor + icfg.clearance) - 0.001)
-        snapshots["inserted"] = sim.snapshot()
+        a.snapshots["inserted"] = sim.snapshot()
         sim.release()
-        snapshots["released"] = sim.snapshot()
+        a.snapshots["released"] = sim.snapshot()
         pose = sim.part_pose()
         _, tilt = sim.true_frame()
         height = float(pose.position[2]) - floor
-        inside = in_pocket(sim.part, target, pose, icfg.pocket_tolerance, sim.fixture_origin)
+        inside = in_pocket(sim.part, a.target, pose, icfg.pocket_tolerance, sim.fixture_origin)
         return abs(height) <= icfg.seat_tolerance and tilt <= icfg.seat_tilt and inside, height, tilt
 
     def measure(self, result: Any) -> float:
