@@ -235,15 +235,23 @@ def test_the_uncertainty_head_is_calibrated_on_a_synthetic_problem(tmp_path: Pat
         )
 
     train, val, test = make(2500, 0), make(500, 1), make(1500, 2)
-    m = fit(
-        "gdn",
-        None,
-        train,
-        val,
-        test,
-        tmp_path / "gdn",
-        TrainConfig(epochs=40, patience=40, lr=3e-3, uncertainty=True, symmetry=False),
-    )
+    # one thread, whatever the tests before set (the sums, hence the run, depend on the thread
+    # count), and a constant learning rate: decayed on plateau, the quiet group's spread stalled at
+    # 1.8x its truth with one thread
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        m = fit(
+            "gdn",
+            None,
+            train,
+            val,
+            test,
+            tmp_path / "gdn",
+            TrainConfig(epochs=40, patience=40, lr=3e-3, uncertainty=True, symmetry=False, lr_decay=1.0),
+        )
+    finally:
+        torch.set_num_threads(threads)
     u = m["uncertainty"]
     assert 0.60 <= u["coverage_1sigma"][0] <= 0.76 and 0.90 <= u["coverage_2sigma"][0] <= 0.98, u
     _, _, logvar = gdn_outputs(predict(load_model(tmp_path / "gdn"), test))
