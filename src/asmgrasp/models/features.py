@@ -48,7 +48,7 @@ def geometry(part_pose: torch.Tensor, grasp: torch.Tensor, centre: torch.Tensor)
 
 
 def mask_images(depth: torch.Tensor, frame_xy: torch.Tensor, pixel_size: float, radius: float = NO_GO_RADIUS) -> torch.Tensor:
-    """(N, 2, H, W) float contact and no-go masks (``asmgrasp.sim.insert.masks``, batched)."""
+    """(N, 2, H, W) float contact and no-go masks (``asmgrasp.tasks.masks``, batched)."""
     n = depth.shape[-1]
     coords = (torch.arange(n, dtype=depth.dtype, device=depth.device) - (n - 1) / 2) * pixel_size
     xs = coords.view(1, 1, n)
