@@ -109,6 +109,7 @@ def test_the_expected_outcome_oracle_averages_draws_over_gqn_survivors_and_the_f
     pool = _oracle_pool(cfg, planner, depth, pose, grasps)
     q = planner.score(depth, pose, grasps, stages=1)["q_g"].numpy()
     assert [k for k, _ in pool] == [int(i) for i in np.argsort(-q, kind="stable")[:4]]  # GQN's best four
+    assert [k for k, _ in pool] == planner.survivors(torch.from_numpy(q))[:4].tolist()  # the cascade's pool
     pick = next(r for r in rows if r["variant"] == "oracle_model")
     chosen = [k for k, g in pool if g.as_array().tolist() == pick["grasp"]]
     assert len(chosen) == 1

@@ -158,13 +158,11 @@ FLOOR_REDRAW = 1000
 
 def _oracle_pool(cfg: EvalConfig, planner: Any, depth: np.ndarray, pose: Any, grasps: list[Any]) -> list[tuple[int, Any]]:
     """oracle_model's and oracle's K candidates with their indices: the first K sampled, or GQN's
-    first K survivors (Q_G at least the planner's minimum, best first) as the cascade ranks them."""
+    first K survivors (:meth:`Planner.survivors`: the pool the cascade ranks, best Q_G first)."""
     if cfg.oracle_pool == "candidates":
         return list(enumerate(grasps[: cfg.oracle_candidates]))
-    q = planner.score(depth, pose, grasps, stages=1)["q_g"].numpy()
-    order = np.argsort(-q, kind="stable")
-    good = [int(i) for i in order if q[i] >= planner.config.min_quality] or [int(order[0])]
-    return [(i, grasps[i]) for i in good[: cfg.oracle_candidates]]
+    keep = planner.survivors(planner.score(depth, pose, grasps, stages=1)["q_g"])
+    return [(int(i), grasps[int(i)]) for i in keep[: cfg.oracle_candidates]]
 
 
 def graded_success(family: str, r: Any) -> float:

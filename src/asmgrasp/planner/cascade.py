@@ -147,6 +147,14 @@ class Planner:
             torch.full((n,), features.CONTEXT_FAMILIES.index(self.part.family)),
         )
 
+    def survivors(self, q_g: torch.Tensor) -> torch.Tensor:
+        """The candidates the cascade ranks, best Q_G first: at most ``keep`` with Q_G at least
+        ``min_quality`` (the best one if none has it)."""
+        good = torch.nonzero(q_g >= self.config.min_quality)[:, 0]
+        if not len(good):
+            return torch.argsort(q_g, descending=True)[:1]
+        return good[torch.argsort(q_g[good], descending=True)][: self.config.keep]
+
     def _iqn(self, batch: GraspBatch, pose: Pose, gdn_grasp: torch.Tensor, logvar: torch.Tensor | None = None) -> torch.Tensor:
         iqn = self.models.iqn.get(self.part.family)
         if iqn is None:
@@ -194,12 +202,7 @@ class Planner:
             order = torch.argsort(q_g, descending=True)[: cfg.runners_up + 1]
             keep = order
         else:
-            good = torch.nonzero(q_g >= cfg.min_quality)[:, 0]
-            keep = (
-                good[torch.argsort(q_g[good], descending=True)][: cfg.keep]
-                if len(good)
-                else torch.argsort(q_g, descending=True)[:1]
-            )
+            keep = self.survivors(q_g)
         t1 = time.perf_counter()
         gdn_world = None
         gdn_grasp = None
