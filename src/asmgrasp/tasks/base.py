@@ -174,10 +174,6 @@ class Task:
         """The targets to attempt, in order (an ordinal task: all of them; a trial stops at the first failure)."""
         return targets
 
-    @property
-    def ordinal(self) -> bool:
-        return bool(self.metric.top)
-
     def outcome(self, attempts: list[Any]) -> tuple[int | None, float | None]:
         """(best ID, error m) of a valid trial's attempts: the highest ID such that it and every
         lower one succeeded (0: none), no error; a one-target task overrides this."""
