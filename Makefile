@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test lint venv clean ship-models
+.PHONY: demo test lint venv browser clean ship-models
 
 $(BIN)/.stamp: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -23,7 +23,23 @@ lint: $(BIN)/.stamp
 	$(BIN)/ruff format --check src tests benchmarks
 	$(BIN)/mypy
 
-test: lint
+# The page's browser test (tests/test_page.py) drives Debian's chromium through chromium-driver:
+# installed here when missing (as root, with apt-get). Never fails the make: without them the
+# test skips and names what is missing.
+BROWSER_PACKAGES := chromium chromium-driver
+browser:
+	@if [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ]; then :; \
+	elif ! command -v apt-get >/dev/null 2>&1; then \
+		echo "make browser: no apt-get to install $(BROWSER_PACKAGES); tests/test_page.py will skip"; \
+	else \
+		echo "make browser: installing $(BROWSER_PACKAGES) (apt-get)"; \
+		export DEBIAN_FRONTEND=noninteractive; \
+		apt-get install -y -q $(BROWSER_PACKAGES) >/dev/null 2>&1 \
+		|| { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q $(BROWSER_PACKAGES) >/dev/null 2>&1; } \
+		|| echo "make browser: apt-get could not install $(BROWSER_PACKAGES); tests/test_page.py will skip"; \
+	fi
+
+test: lint browser
 	$(BIN)/python -m pytest -q -m "not benchmark"
 
 clean:
