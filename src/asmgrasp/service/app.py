@@ -12,6 +12,13 @@
   the frame meets its fixture).
 * ``POST /plan/upload`` (multipart ``file`` and the same fields as form data): both in one request.
 * ``GET /health`` (with the store's size), ``GET /models``; the OpenAPI schema at ``/openapi.json``.
+* The page for people (``GET /``; its files, shipped in the package, under ``/static``: see
+  :mod:`asmgrasp.service.view`) and what it asks besides: ``GET /families``; ``POST
+  /meshes/generated`` (``family``, ``index``, ``seed``: a generated part's mesh kept as an upload, in
+  metres); ``POST /plan/view`` (``/plan``'s body and answer, with ``scene``: the 3D view's part mesh,
+  poses, grasps, gripper and frames, ``picture``: the PNG ``plan --out`` draws as a ``data:`` URL,
+  and ``part``); ``POST /simulate`` (the part's fields, ``pose``, ``grasp``, ``estimate``, ``seed``:
+  the insertion trial ``sim insert`` runs, its outcome and the measured displacement).
 
 Models load once, when the app is made; handlers are plain functions, which FastAPI runs in its
 thread pool, and the networks run on a pool of as many threads as cores, so planning never blocks
@@ -52,6 +59,7 @@ import re
 import sys
 import tempfile
 import threading
+import time
 import types
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable, MutableMapping
@@ -73,6 +81,8 @@ Finite = Annotated[float, Field(allow_inf_nan=False)]
 OnTable = Annotated[float, Field(allow_inf_nan=False, ge=bounds.TABLE.lo, le=bounds.TABLE.hi)]
 Yaw = Annotated[float, Field(allow_inf_nan=False, ge=bounds.ANGLE.lo, le=bounds.ANGLE.hi)]
 SUFFIXES = (".stl", ".obj", ".ply")
+#: The page's files (``GET /`` and ``/static``), shipped in the package.
+STATIC = Path(__file__).with_name("static")
 #: What the store counts for an upload beyond its bytes (the entry, its key, its name).
 UPLOAD_OVERHEAD = 512
 
@@ -87,12 +97,9 @@ else:
     FamilyName = Literal[families()]  # the families with an assembly task (tasks.registry): an enum in the schema
 
 
-class PlanRequest(BaseModel):
-    model_config = {
-        "json_schema_extra": {
-            "examples": [{"mesh_id": "0" * 64, "family": "gear", "units": "mm", "pose": [0.01, 0.0, 0.3]}]  # frame: auto
-        }
-    }
+class PartRequest(BaseModel):
+    """What names a part (an upload and how to read it) and where it lies: what a plan and a
+    simulation share."""
 
     mesh_id: str = Field(pattern=r"^[0-9a-f]{64}$")
     family: FamilyName
@@ -101,8 +108,6 @@ class PlanRequest(BaseModel):
         default=(0.0, 0.0, 0.0), description="x, y (m) where the part lies on the table, and its yaw (rad)"
     )
     units: Literal["m", "mm"] = "m"
-    candidates: int = Field(default=1000, ge=bounds.CANDIDATES.lo, le=bounds.CANDIDATES.hi)
-    seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi)
 
     @field_validator("insertion_frame")
     @classmethod
@@ -114,6 +119,45 @@ class PlanRequest(BaseModel):
 
     decompose: Literal["auto", "slice", "coacd"] = "auto"
     bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False)
+
+    def part_key(self) -> tuple[Any, ...]:
+        """The store's key of the part parsed from the mesh (with the mesh's id)."""
+        frame: tuple[float, ...] | str = "auto" if self.insertion_frame is None else tuple(self.insertion_frame)
+        return (self.family, frame, self.units, self.decompose, self.bore_mm)
+
+
+class PlanRequest(PartRequest):
+    model_config = {
+        "json_schema_extra": {
+            "examples": [{"mesh_id": "0" * 64, "family": "gear", "units": "mm", "pose": [0.01, 0.0, 0.3]}]  # frame: auto
+        }
+    }
+
+    candidates: int = Field(default=1000, ge=bounds.CANDIDATES.lo, le=bounds.CANDIDATES.hi)
+    seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi)
+
+
+Offset = Annotated[float, Field(allow_inf_nan=False, ge=bounds.GRASP_OFFSET.lo, le=bounds.GRASP_OFFSET.hi)]
+Moved = Annotated[float, Field(allow_inf_nan=False, ge=bounds.DISPLACEMENT.lo, le=bounds.DISPLACEMENT.hi)]
+
+
+class SimulateRequest(PartRequest):
+    """A simulated insertion (``asmgrasp sim insert``) of ``grasp`` on the part, corrected by
+    ``estimate``: a plan's request and what it answered (``grasp``, ``predicted_displacement``)."""
+
+    grasp: tuple[Offset, Offset, Offset, Annotated[float, Field(allow_inf_nan=False, ge=-math.pi / 2, lt=math.pi / 2)]] = Field(
+        description="gx, gy, gz (m, from the geometric centre, part frame), gtheta (rad, [-pi/2, pi/2))"
+    )
+    estimate: tuple[Moved, Moved, Moved, Annotated[float, Field(allow_inf_nan=False, gt=-math.pi, le=math.pi)]] = Field(
+        description="the displacement the robot corrects by: dx, dy, dz (m, world-aligned for the part at pose), dtheta (rad)"
+    )
+    seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi, description="the trial's seed (placement, noise)")
+
+
+class GeneratedRequest(BaseModel):
+    family: FamilyName
+    index: int = Field(default=0, ge=0, le=100_000)
+    seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi)
 
 
 #: ``POST /plan``'s body, with an example for the docs (and the fuzz's explicit phase).
@@ -415,37 +459,81 @@ class _Service:
         gc.collect()
         self.trim()
 
+    def mesh(self, mesh_id: str) -> Upload:
+        """The kept upload ``mesh_id``; a 404 asking for it again where it is not kept."""
+        found = self.store.mesh(mesh_id)
+        if found is None:
+            raise HTTPException(
+                404,
+                f"no mesh {mesh_id!r}: upload it to /meshes (again, if it was uploaded before: the server keeps"
+                f" the most recently used meshes, up to {self.store.max_bytes} bytes)",
+            )
+        return found
+
     def keep(self, upload: Upload) -> str:
         key = hashlib.sha256(upload.data).hexdigest()
         self.store.put_mesh(key, upload)
         return key
 
-    def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
+    def part(self, upload: Upload, req: PartRequest) -> Any:
+        """The part ``req`` names, parsed from ``upload`` (or kept from an earlier request)."""
+        key = req.part_key()
+        part = self.store.part(req.mesh_id, key)
+        if part is None:
+            part = self.parse(upload, *key)
+            self.store.put_part(req.mesh_id, key, part, nbytes(part))
+        return part
+
+    def planned(self, upload: Upload, req: PlanRequest) -> tuple[Any, np.ndarray, Any, Any]:
+        """The part, its depth image, its pose and the plan."""
         from asmgrasp.planner.cascade import PlanConfig, Planner
         from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
         from asmgrasp.types import Pose
 
-        frame: tuple[float, ...] | str = "auto" if req.insertion_frame is None else tuple(req.insertion_frame)
-        key = (req.family, frame, req.units, req.decompose, req.bore_mm)
-        part = self.store.part(req.mesh_id, key)
-        if part is None:
-            part = self.parse(upload, req.family, frame, req.units, req.decompose, req.bore_mm)
-            self.store.put_part(req.mesh_id, key, part, nbytes(part))
+        part = self.part(upload, req)
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
         planner = Planner(self.models, part, PlanConfig(candidates=req.candidates))
         plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
-        chosen = part.insertion_frame
-        return {
-            **plan.to_json(),
-            "insertion_target": _insertion_target(part, plan, req.pose[2]),
-            "insertion_frame": {
-                "position": list(chosen.position),
-                "yaw": chosen.yaw,
-                "source": part.params.get("insertion_frame_source", "given"),
-                "frame": "part frame (m, rad): bottom face at z = 0, bounding-box centre on the z axis",
-            },
-        }
+        return part, depth, pose, plan
+
+    def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
+        part, _, _, plan = self.planned(upload, req)
+        return _answer(part, plan, req)
+
+    def view(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
+        """The plan (``plan``'s answer) with what the page draws: the scene and the picture."""
+        from asmgrasp.service import view
+
+        part, depth, pose, plan = self.planned(upload, req)
+        t0 = time.perf_counter()
+        drawn = {"scene": view.scene(part, pose, plan), "picture": view.picture(part, depth, pose, plan)}
+        answer = _answer(part, plan, req)
+        answer["timings_ms"] = {**answer["timings_ms"], "view": (time.perf_counter() - t0) * 1e3}
+        return {**answer, **drawn, "part": {"name": part.name, "family": part.family, "size": part.size.tolist()}}
+
+    def simulate(self, upload: Upload, req: SimulateRequest) -> dict[str, Any]:
+        from asmgrasp.service import view
+        from asmgrasp.types import Displacement, Grasp
+
+        part = self.part(upload, req)
+        grasp, estimate = Grasp(*req.grasp), Displacement(*req.estimate)
+        return self.planning.submit(view.simulate, part, grasp, estimate, req.pose[2], req.seed).result()
+
+
+def _answer(part: Any, plan: Any, req: PlanRequest) -> dict[str, Any]:
+    """``POST /plan``'s answer: the plan, the compensated insertion target and the insertion frame."""
+    chosen = part.insertion_frame
+    return {
+        **plan.to_json(),
+        "insertion_target": _insertion_target(part, plan, req.pose[2]),
+        "insertion_frame": {
+            "position": list(chosen.position),
+            "yaw": chosen.yaw,
+            "source": part.params.get("insertion_frame_source", "given"),
+            "frame": "part frame (m, rad): bottom face at z = 0, bounding-box centre on the z axis",
+        },
+    }
 
 
 def create_app(
@@ -469,6 +557,7 @@ def create_app(
     _add_status_routes(app, svc)
     _add_mesh_routes(app, svc)
     _add_plan_routes(app, svc)
+    _add_page_routes(app, svc)
     return app
 
 
@@ -525,18 +614,10 @@ def _add_mesh_routes(app: FastAPI, svc: _Service) -> None:
 def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
     """``POST /plan`` (a kept mesh, by id) and ``POST /plan/upload`` (the mesh and the request's
     fields as form data, in one request)."""
-    store = svc.store
 
     @app.post("/plan")
     def plan(req: PlanBody) -> dict[str, Any]:
-        found = store.mesh(req.mesh_id)
-        if found is None:
-            raise HTTPException(
-                404,
-                f"no mesh {req.mesh_id!r}: upload it to /meshes (again, if it was uploaded before: the server keeps"
-                f" the most recently used meshes, up to {store.max_bytes} bytes)",
-            )
-        return svc.plan(found, req)
+        return svc.plan(svc.mesh(req.mesh_id), req)
 
     @app.post("/plan/upload")
     def plan_upload(
@@ -571,6 +652,42 @@ def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
         return svc.plan(found, req)
+
+
+def _add_page_routes(app: FastAPI, svc: _Service) -> None:
+    """The page (``GET /`` and its files under ``/static``: not in the schema) and what it asks
+    besides: ``GET /families``, ``POST /meshes/generated`` (a generated part's mesh, kept as an
+    upload), ``POST /plan/view`` (a plan with its scene and picture) and ``POST /simulate``."""
+    from fastapi.responses import FileResponse
+    from fastapi.staticfiles import StaticFiles
+
+    @app.get("/", include_in_schema=False)
+    def page() -> FileResponse:
+        return FileResponse(STATIC / "index.html")
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+
+    @app.get("/families")
+    def family_names() -> dict[str, Any]:
+        from asmgrasp.parts import FAMILIES as GENERATED
+
+        return {"families": list(families()), "generated": [f for f in families() if f in GENERATED]}
+
+    @app.post("/meshes/generated")
+    def generated(req: GeneratedRequest) -> dict[str, Any]:
+        from asmgrasp.service import view
+
+        data, name, frame = view.generated_mesh(req.family, req.index, req.seed)
+        mesh_id = svc.keep(Upload(data, ".stl", f"{name}.stl"))  # valid by construction: not checked again
+        return {"mesh_id": mesh_id, "name": name, "units": "m", "insertion_frame": frame}
+
+    @app.post("/plan/view")
+    def plan_view(req: PlanBody) -> dict[str, Any]:
+        return svc.view(svc.mesh(req.mesh_id), req)
+
+    @app.post("/simulate")
+    def simulate(req: SimulateRequest) -> dict[str, Any]:
+        return svc.simulate(svc.mesh(req.mesh_id), req)
 
 
 class _Refused(Exception):

@@ -1,0 +1,473 @@
+// The page: a part (a mesh from disk or a generated one) -> POST /plan/view -> the 3D view, the
+// depth picture and the numbers; POST /simulate -> the trial's outcome beside the prediction.
+// Every number shown carries the JSON value it shows (data-key: its path in the answer,
+// data-value: the value), so that a reader (the browser test) can compare it with the API's.
+// Bad input: the API's message (its "detail") next to the field it names.
+
+import * as THREE from "three";
+import { OrbitControls } from "/static/vendor/three/OrbitControls.js";
+
+const $ = (id) => document.getElementById(id);
+const MM = 1e3;
+const DEG = 180 / Math.PI;
+const state = { mesh: null, request: null, plan: null, view: null };
+
+// --- talking to the API ---------------------------------------------------------------------
+
+async function call(path, options) {
+  let response;
+  try {
+    response = await fetch(path, options);
+  } catch (exc) {
+    return { ok: false, status: 0, detail: `the server did not answer (${exc.message})` };
+  }
+  let data = null;
+  try {
+    data = await response.json();
+  } catch {
+    data = null;
+  }
+  if (response.ok) return { ok: true, status: response.status, data };
+  const detail = data && data.detail !== undefined ? data.detail : `HTTP ${response.status} ${response.statusText}`;
+  return { ok: false, status: response.status, detail };
+}
+
+const postJson = (path, body) =>
+  call(path, { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
+
+// --- errors next to their fields -----------------------------------------------------------
+
+function clearErrors() {
+  for (const el of document.querySelectorAll(".error")) el.textContent = "";
+  for (const el of document.querySelectorAll(".field.bad")) el.classList.remove("bad");
+}
+
+function showError(field, message) {
+  const el = $(`error-${field}`) || $("error-plan");
+  el.textContent = el.textContent ? `${el.textContent} ${message}` : message;
+  const box = el.closest(".field");
+  if (box) box.classList.add("bad");
+}
+
+// A 422's detail is a list of {loc: ["body", field, ...], msg}; any other a message, shown where
+// `fallback` (a function of the message) says.
+function showApiError(result, fallback) {
+  if (Array.isArray(result.detail)) {
+    for (const e of result.detail) {
+      const loc = e.loc || [];
+      const field = loc[0] === "body" && loc.length > 1 ? String(loc[1]) : "plan";
+      showError(field, e.msg);
+    }
+  } else {
+    showError(fallback(String(result.detail)), String(result.detail));
+  }
+  document.body.dataset.state = "error";
+}
+
+// Where a plan's 400 belongs: the frame, the bore, or else the part (the mesh cannot be that part).
+function planField(message) {
+  if (/insertion.frame/i.test(message)) return "insertion_frame";
+  if (/\bbore\b/i.test(message)) return "bore_mm";
+  if (/^no mesh /.test(message)) return "file";
+  return source() === "generated" ? "generated" : "file";
+}
+
+// --- the form ------------------------------------------------------------------------------
+
+const source = () => document.querySelector("input[name=source]:checked").value;
+
+// A number, or the text as typed: the API names what is wrong with it.
+function value(id) {
+  const text = $(id).value.trim();
+  return text !== "" && Number.isFinite(Number(text)) ? Number(text) : text;
+}
+
+function units() {
+  return source() === "generated" ? "m" : $("units").value;
+}
+
+function planBody(meshId) {
+  const body = {
+    mesh_id: meshId,
+    family: $("family").value,
+    units: units(),
+    pose: [value("pose-x"), value("pose-y"), value("pose-yaw")],
+    candidates: value("candidates"),
+    seed: value("seed"),
+    decompose: $("decompose").value,
+  };
+  if (!$("frame-auto").checked) {
+    body.insertion_frame = ["frame-x", "frame-y", "frame-z", "frame-yaw"].map(value);
+  }
+  if ($("bore").value.trim() !== "") body.bore_mm = value("bore");
+  return body;
+}
+
+// The mesh's id: uploaded (once per file and units) or generated; null after an error shown.
+async function meshId() {
+  if (source() === "generated") {
+    const body = { family: $("family").value, index: value("part-index"), seed: value("part-seed") };
+    const r = await postJson("/meshes/generated", body);
+    if (!r.ok) {
+      showApiError(r, () => "generated");
+      return null;
+    }
+    return r.data.mesh_id;
+  }
+  const file = $("file").files[0];
+  if (!file) {
+    showError("file", "choose a mesh file (.stl, .obj or .ply)");
+    document.body.dataset.state = "error";
+    return null;
+  }
+  const key = `${file.name}|${file.size}|${file.lastModified}|${units()}`;
+  if (state.mesh && state.mesh.key === key) return state.mesh.id;
+  const form = new FormData();
+  form.append("file", file, file.name);
+  form.append("units", units());
+  const r = await call("/meshes", { method: "POST", body: form });
+  if (!r.ok) {
+    showApiError(r, () => "file");
+    return null;
+  }
+  state.mesh = { key, id: r.data.mesh_id };
+  return r.data.mesh_id;
+}
+
+async function plan(event) {
+  event.preventDefault();
+  clearErrors();
+  busy(true, "planning...");
+  try {
+    let id = await meshId();
+    if (id === null) return;
+    let body = planBody(id);
+    const t0 = performance.now();
+    let r = await postJson("/plan/view", body);
+    if (!r.ok && r.status === 404 && source() === "upload") {
+      state.mesh = null; // the server let it go: upload it again, once
+      id = await meshId();
+      if (id === null) return;
+      body = planBody(id);
+      r = await postJson("/plan/view", body);
+    }
+    if (!r.ok) {
+      showApiError(r, planField);
+      return;
+    }
+    state.request = body;
+    state.plan = r.data;
+    state.plan.round_trip_ms = performance.now() - t0;
+    showPlan(state.plan, body);
+    document.body.dataset.state = "planned";
+  } finally {
+    busy(false);
+  }
+}
+
+async function simulate() {
+  clearErrors();
+  busy(true, "simulating...");
+  try {
+    const p = state.plan;
+    const body = { ...state.request, grasp: p.grasp, estimate: p.predicted_displacement };
+    delete body.candidates;
+    const r = await postJson("/simulate", body);
+    if (!r.ok) {
+      showApiError(r, () => "simulate");
+      return;
+    }
+    showTable($("sim-numbers"), simRows(r.data), r.data, { plan: p });
+    document.body.dataset.state = "simulated";
+  } finally {
+    busy(false);
+  }
+}
+
+function busy(on, text = "") {
+  $("plan").disabled = on;
+  $("simulate").disabled = on || !state.plan;
+  $("status").textContent = text;
+  if (on) document.body.dataset.state = "busy";
+}
+
+// --- the numbers ---------------------------------------------------------------------------
+
+// A row: its label and cells [path in the answer, scale ("mm", "deg" or none), digits]; a cell's
+// path may be a function of the answer (a value that depends on the task).
+const PLAN_ROWS = [
+  ["Q_G: the grasp lifts", [["scores.q_g", null, 3]]],
+  ["Q_I: the insertion succeeds (at the tolerance)", [["scores.q_i", null, 3]]],
+  ["expected task success (Q_G &times; mean Q_I)", [["scores.expected_success", null, 3]]],
+  ["predicted displacement: dx, dy, dz (mm), d&theta; (deg)", vector("predicted_displacement")],
+  ["its std: x, y, z (mm, grasp frame), d&theta; (deg)", vector("predicted_displacement_std")],
+  ["compensated insertion target: x, y, z (mm, hand frame), yaw (deg)", [
+    ["insertion_target.position.0", "mm", 2], ["insertion_target.position.1", "mm", 2],
+    ["insertion_target.position.2", "mm", 2], ["insertion_target.yaw", "deg", 2]]],
+  ["insertion frame: x, y, z (mm, part frame), yaw (deg)", [
+    ["insertion_frame.position.0", "mm", 2], ["insertion_frame.position.1", "mm", 2],
+    ["insertion_frame.position.2", "mm", 2], ["insertion_frame.yaw", "deg", 2], ["insertion_frame.source"]]],
+  ["grasp: gx, gy, gz (mm, from the centre), g&theta; (deg)", vector("grasp")],
+  ["candidates, GQN's survivors", [["candidates", null, 0], ["gqn_survivors", null, 0]]],
+  ["time: GQN, GDN, IQN, plan (ms)", [
+    ["timings_ms.gqn", null, 1], ["timings_ms.gdn", null, 1], ["timings_ms.iqn", null, 1], ["timings_ms.total", null, 1]]],
+  ["time: drawing, round trip (ms)", [["timings_ms.view", null, 1], ["round_trip_ms", null, 0]]],
+];
+
+function vector(key) {
+  return [[`${key}.0`, "mm", 2], [`${key}.1`, "mm", 2], [`${key}.2`, "mm", 2], [`${key}.3`, "deg", 2]];
+}
+
+// The task's own keys of a simulation's answer (asmgrasp.tasks: result_json), with their labels.
+const TASK_KEYS = [
+  ["best_peg", "best peg (0: none)", null, 0],
+  ["best_slot", "best slot (0: none)", null, 0],
+  ["precision_mm", "precision (mm: the bore less the best peg)", null, 2],
+  ["error", "error (mm)", "mm", 2],
+];
+
+// Rows of two cells: the prediction (the plan's: source "plan") and what the trial measured.
+function simRows(result) {
+  const rows = [
+    ["lifted: Q_G predicted | the trial", [["scores.q_g", null, 3, "plan"], ["lifted"]]],
+    ["inserted: expected success predicted | the trial's outcome", [
+      ["scores.expected_success", null, 3, "plan"], ["outcome"]]],
+  ];
+  for (const [key, label, scale, digits] of TASK_KEYS) {
+    if (key in result) rows.push([label, [[key, scale, digits]]]);
+  }
+  rows.push(
+    ["displacement predicted: dx, dy, dz (mm), d&theta; (deg)", vector("estimate_in_plan_axes")],
+    ["displacement measured (in the plan's axes)", vector("measured_displacement")],
+    ["task, valid, reason", [["task"], ["valid"], ["reason"]]],
+    ["time: build, trial (ms)", [["timings_ms.build", null, 0], ["timings_ms.trial", null, 0]]],
+  );
+  return rows;
+}
+
+function lookup(data, path) {
+  return path.split(".").reduce((v, k) => (v === null || v === undefined ? v : v[k]), data);
+}
+
+function text(v, scale, digits) {
+  if (v === null || v === undefined) return "\u2013";
+  if (typeof v !== "number") return String(v);
+  const scaled = scale === "mm" ? v * MM : scale === "deg" ? v * DEG : v;
+  return digits === undefined ? String(scaled) : scaled.toFixed(digits);
+}
+
+// `data`: the answer the table shows; `sources`: others a cell may name (its fourth element).
+function showTable(table, rows, data, sources = {}) {
+  const body = table.tBodies[0];
+  body.replaceChildren();
+  for (const [label, cells] of rows) {
+    const tr = body.insertRow();
+    const th = document.createElement("th");
+    th.innerHTML = label;
+    tr.append(th);
+    const td = tr.insertCell();
+    for (const [path, scale, digits, from] of cells) {
+      const v = lookup(from ? sources[from] : data, path);
+      const span = document.createElement("span");
+      span.className = from ? `value ${from}` : "value";
+      span.dataset.key = path;
+      if (from) span.dataset.source = from;
+      span.dataset.value = JSON.stringify(v === undefined ? null : v);
+      if (scale) span.dataset.scale = scale;
+      span.textContent = text(v, scale, digits);
+      td.append(span);
+    }
+  }
+}
+
+function showPlan(p, body) {
+  $("results").hidden = false;
+  $("results").dataset.meshId = body.mesh_id;
+  showTable($("plan-numbers"), PLAN_ROWS, p);
+  $("request-json").textContent = JSON.stringify(body, null, 1);
+  $("picture").src = p.picture;
+  $("sim-numbers").tBodies[0].replaceChildren();
+  try {
+    drawScene(p.scene, p.part.size);
+  } catch (exc) {
+    $("error-view").textContent = `the 3D view could not be drawn: ${exc.message}`;
+  }
+}
+
+// --- the 3D view -----------------------------------------------------------------------------
+
+const COLOURS = { part: 0x6f8fb8, ghost: 0xf39c34, fingers: 0x3a3a3a, runner: 0xe07b00, table: 0xe9e6df };
+
+function decode(b64, Type) {
+  const bytes = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));
+  return new Type(bytes.buffer);
+}
+
+function viewer() {
+  if (state.view) return state.view;
+  const canvas = $("view3d");
+  // preserveDrawingBuffer: the drawn picture stays readable (toDataURL) after it is shown
+  const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+  renderer.setPixelRatio(1);
+  const camera = new THREE.PerspectiveCamera(40, canvas.width / canvas.height, 0.002, 10);
+  camera.up.set(0, 0, 1);
+  const controls = new OrbitControls(camera, canvas);
+  const view = { renderer, camera, controls, scene: null, canvas };
+  const render = () => view.scene && renderer.render(view.scene, camera);
+  controls.addEventListener("change", render);
+  view.render = render;
+  new ResizeObserver(() => resize(view)).observe(canvas);
+  state.view = view;
+  return view;
+}
+
+function resize(view) {
+  const w = view.canvas.clientWidth;
+  const h = view.canvas.clientHeight;
+  if (!w || !h) return;
+  view.renderer.setSize(w, h, false);
+  view.camera.aspect = w / h;
+  view.camera.updateProjectionMatrix();
+  view.render();
+}
+
+function fixed(object, matrix) {
+  object.matrixAutoUpdate = false;
+  object.matrix.set(...matrix);
+  object.matrixWorldNeedsUpdate = true;
+  return object;
+}
+
+function partGeometry(mesh) {
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute("position", new THREE.BufferAttribute(decode(mesh.vertices, Float32Array), 3));
+  geometry.setIndex(new THREE.BufferAttribute(decode(mesh.faces, Uint32Array), 1));
+  const flat = geometry.toNonIndexed(); // CAD faces: flat shading, no smoothing across edges
+  flat.computeVertexNormals();
+  return flat;
+}
+
+function box(size, position, material) {
+  const mesh = new THREE.Mesh(new THREE.BoxGeometry(...size), material);
+  mesh.position.set(...position);
+  return mesh;
+}
+
+// A hand at a grasp: local x along the closing axis, the pads' inner faces at +-half_opening.
+function hand(grasp, g, material, palm) {
+  const group = new THREE.Group();
+  const h = grasp.half_opening;
+  const upper = g.finger_length - g.pad_height;
+  for (const sign of [1, -1]) {
+    const x = sign * (h + g.finger_thickness / 2);
+    group.add(box([g.finger_thickness, g.pad_width, g.pad_height], [x, 0, 0], material));
+    const xu = sign * (h + g.finger_recess + g.finger_thickness / 2);
+    group.add(box([g.finger_thickness, g.pad_width, upper], [xu, 0, g.pad_height / 2 + upper / 2], material));
+  }
+  if (palm) {
+    // the palm as its edges: solid, it would hide the part (210 mm along the closing axis)
+    const [hx, hy, hz] = g.palm_half_size; // hand frame: y along the closing axis
+    const edges = new THREE.EdgesGeometry(new THREE.BoxGeometry(2 * hy, 2 * hx, 2 * hz));
+    const outline = new THREE.LineSegments(edges, palm);
+    outline.position.set(0, 0, g.finger_length - g.pad_height / 2 + hz);
+    group.add(outline);
+  }
+  group.position.set(...grasp.position);
+  group.rotation.z = grasp.yaw;
+  return group;
+}
+
+// A runner-up: a line across its opening and two thin pads.
+function marker(grasp, g, material) {
+  const group = new THREE.Group();
+  const h = Math.max(grasp.half_opening, 0.002);
+  const line = new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(-h, 0, 0), new THREE.Vector3(h, 0, 0)]);
+  group.add(new THREE.Line(line, new THREE.LineBasicMaterial({ color: COLOURS.runner })));
+  for (const sign of [1, -1]) group.add(box([0.0015, g.pad_width / 3, g.pad_height / 2], [sign * (h + 0.00075), 0, 0], material));
+  group.position.set(...grasp.position);
+  group.rotation.z = grasp.yaw;
+  return group;
+}
+
+function axes(frame, length, opacity) {
+  const group = new THREE.Group();
+  const dirs = [[1, 0, 0, 0xd62728], [0, 1, 0, 0x2ca02c], [0, 0, 1, 0x1f77b4]];
+  for (const [x, y, z, colour] of dirs) {
+    const arrow = new THREE.ArrowHelper(new THREE.Vector3(x, y, z), new THREE.Vector3(), length, colour, 0.25 * length, 0.12 * length);
+    arrow.line.material.transparent = arrow.cone.material.transparent = opacity < 1;
+    arrow.line.material.opacity = arrow.cone.material.opacity = opacity;
+    arrow.cone.material.depthTest = arrow.line.material.depthTest = false; // seen through the part
+    arrow.renderOrder = 10;
+    group.add(arrow);
+  }
+  group.position.set(...frame.position);
+  group.rotation.z = frame.yaw;
+  return group;
+}
+
+function drawScene(s, size) {
+  const view = viewer();
+  const scene = new THREE.Scene();
+  scene.background = new THREE.Color(0xf7f7f5);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8a8a, 2.2));
+  const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+  sun.position.set(0.3, -0.4, 0.8);
+  scene.add(sun);
+  const [cx, cy] = s.centre;
+  const table = new THREE.Mesh(new THREE.PlaneGeometry(0.6, 0.6), new THREE.MeshLambertMaterial({ color: COLOURS.table }));
+  table.position.set(cx, cy, -0.0002);
+  scene.add(table);
+  const grid = new THREE.GridHelper(0.6, 60, 0xb5b0a5, 0xd3cfc6); // 1 cm squares
+  grid.rotation.x = Math.PI / 2;
+  grid.position.set(cx, cy, 0);
+  scene.add(grid);
+
+  const geometry = partGeometry(s.mesh);
+  scene.add(fixed(new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: COLOURS.part, roughness: 0.6 })), s.part));
+  const ghostMaterial = new THREE.MeshStandardMaterial({ color: COLOURS.ghost, transparent: true, opacity: 0.4, depthWrite: false });
+  scene.add(fixed(new THREE.Mesh(geometry, ghostMaterial), s.ghost));
+
+  const g = s.gripper;
+  const fingers = new THREE.MeshStandardMaterial({ color: COLOURS.fingers, roughness: 0.5 });
+  const palm = new THREE.LineBasicMaterial({ color: COLOURS.fingers, transparent: true, opacity: 0.35 });
+  const runner = new THREE.MeshBasicMaterial({ color: COLOURS.runner, transparent: true, opacity: 0.7 });
+  const [chosen, ...others] = s.grasps;
+  scene.add(hand(chosen, g, fingers, palm));
+  for (const r of others) scene.add(marker(r, g, runner));
+  const lifted = { ...chosen, position: [chosen.position[0], chosen.position[1], chosen.position[2] + s.lift] };
+  const ghostFingers = new THREE.MeshStandardMaterial({ color: COLOURS.fingers, transparent: true, opacity: 0.3, depthWrite: false });
+  scene.add(hand(lifted, g, ghostFingers, null));
+  scene.add(axes(s.insertion_frame, 0.025, 1));
+  scene.add(axes(s.ghost_insertion_frame, 0.02, 0.6));
+
+  const target = new THREE.Vector3(cx, cy, s.centre[2] + s.lift / 2);
+  const distance = 2.4 * Math.max(...size, s.lift) + 0.1; // the part on the table and in the hand above it
+  view.camera.position.set(cx + 0.55 * distance, cy - 0.75 * distance, target.z + 0.45 * distance);
+  view.controls.target.copy(target);
+  view.controls.update();
+  view.scene = scene;
+  resize(view);
+  view.render();
+}
+
+// --- start ---------------------------------------------------------------------------------
+
+function frameFields() {
+  for (const id of ["frame-x", "frame-y", "frame-z", "frame-yaw"]) $(id).disabled = $("frame-auto").checked;
+}
+
+async function start() {
+  const r = await call("/families");
+  const names = r.ok ? r.data.families : ["bracket", "gear", "shape"];
+  $("family").replaceChildren(...names.map((n) => new Option(n, n, n === "gear", n === "gear")));
+  $("frame-auto").addEventListener("change", frameFields);
+  $("file").addEventListener("change", () => {
+    document.querySelector("input[name=source][value=upload]").checked = true;
+  });
+  $("plan-form").addEventListener("submit", plan);
+  $("simulate").addEventListener("click", simulate);
+  frameFields();
+  document.body.dataset.state = "ready";
+}
+
+start();

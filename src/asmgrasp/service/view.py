@@ -1,0 +1,212 @@
+"""What the page (``static/``) shows beside a plan: the scene of its 3D view, the depth picture the
+CLI's ``plan --out`` draws, a simulated insertion of a grasp, and generated parts' meshes.
+
+Frames and units: metres and radians. The scene is in the world frame: z up, the table top at
+z = 0, the part lying at the plan's ``pose``. Matrices are 4 x 4, row-major, flattened (16 numbers).
+
+The ghost (where the part sits in the hand after the lift, as the GDN predicts): a displacement is
+the change of the part's geometric centre relative to the hand from reaching the grasp pose to the
+end of the lift, in world-aligned axes, and dtheta its turn about the vertical (``asmgrasp.types``,
+``asmgrasp.sim.trial``); the hand rises by the trial's lift height (``SimConfig.lift_height``)
+without turning. So the centre goes from c0 to c0 + (dx, dy, dz) + (0, 0, lift) and the part turns
+by dtheta about the vertical through it: ghost = T(c0 + d + lift) Rz(dtheta) T(-c0) x on-table pose.
+
+Fingers are drawn closed on the part: each pad's inner face at the farthest point of the part's
+footprint within the pads' sweep (the pad's width across the closing axis, pieces reaching into the
+pad's height, within the stroke), where the symmetric fingers stop at the first contact; meeting
+no part, the pads close at the grasp point.
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from asmgrasp.parts.part import Part
+from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
+
+#: matplotlib's pyplot is not thread-safe, and requests draw on FastAPI's threads: one picture at a time.
+_PYPLOT = threading.Lock()
+
+
+def _b64(array: np.ndarray, dtype: str) -> str:
+    return base64.b64encode(np.ascontiguousarray(array, dtype=dtype).tobytes()).decode("ascii")
+
+
+def _matrix(rot: np.ndarray, pos: np.ndarray) -> list[float]:
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = rot, pos
+    return [float(v) for v in m.ravel()]
+
+
+def _rz(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _turned(d: Displacement, angle: float) -> Displacement:
+    """``d`` with its translation turned by ``angle`` about the vertical (the same displacement of a
+    part lying turned by ``angle``)."""
+    x, y, z = _rz(angle) @ np.array([d.dx, d.dy, d.dz])
+    return Displacement(float(x), float(y), float(z), d.dtheta)
+
+
+def closed_half_opening(part: Part, pose: Pose, where: np.ndarray, axis_yaw: float) -> float:
+    """Half the opening (m) at which the pads of a grasp at ``where`` (world grasp point) with its
+    closing axis at ``axis_yaw`` first touch the part lying at ``pose``: the farthest point along
+    the closing axis of the pieces' footprints clipped to the pads' sweep (a clipped convex
+    polygon's vertices are its vertices inside the band and its edges' crossings of the band's
+    sides), among the pieces reaching into the pads' height, within the stroke; 0 when none."""
+    from asmgrasp.sim import scene as sc
+
+    rot = pose.rotation_matrix()[:2, :2]
+    u_dir = np.array([math.cos(axis_yaw), math.sin(axis_yaw)])
+    v_dir = np.array([-u_dir[1], u_dir[0]])
+    half, lo_z, hi_z = sc.PAD_WIDTH / 2, where[2] - sc.PAD_HEIGHT / 2, where[2] + sc.PAD_HEIGHT / 2
+    far = 0.0
+    for piece in part.pieces:
+        if piece.z1 + pose.position[2] <= lo_z or piece.z0 + pose.position[2] >= hi_z:
+            continue
+        a = piece.polygon @ rot.T + np.asarray(pose.position[:2]) - where[:2]
+        b = np.roll(a, -1, axis=0)
+        ua, va, ub, vb = a @ u_dir, a @ v_dir, b @ u_dir, b @ v_dir
+        us = [ua[np.abs(va) <= half]]
+        for line in (half, -half):
+            cross = (va - line) * (vb - line) < 0
+            us.append(ua[cross] + (line - va[cross]) / (vb[cross] - va[cross]) * (ub[cross] - ua[cross]))
+        u = np.concatenate(us)
+        if u.size:
+            lo, hi = max(float(u.min()), -sc.FINGER_STROKE), min(float(u.max()), sc.FINGER_STROKE)
+            if lo <= hi:
+                far = max(far, abs(lo), abs(hi))
+    return far
+
+
+def _grasp_marker(part: Part, pose: Pose, scored: Any, chosen: bool) -> dict[str, Any]:
+    """One grasp in the world: its grasp point (as the trial places it: the pads' centres at least
+    the table clearance above the table), closing-axis yaw and the pads' half opening."""
+    from asmgrasp.sim import scene as sc
+    from asmgrasp.sim.trial import SimConfig
+
+    g = scored.grasp
+    where = pose.apply(np.asarray(part.geometric_center) + np.array([g.gx, g.gy, g.gz]))
+    where[2] = max(float(where[2]), sc.PAD_HEIGHT / 2 + SimConfig().table_clearance)
+    axis_yaw = wrap_angle(pose.yaw + g.gtheta)
+    return {
+        "position": where.tolist(),
+        "yaw": axis_yaw,
+        "half_opening": closed_half_opening(part, pose, where, axis_yaw),
+        "chosen": chosen,
+        "q_g": scored.quality,
+        "expected_success": scored.expected_success,
+    }
+
+
+def _gripper() -> dict[str, Any]:
+    from asmgrasp.sim import scene as sc
+
+    return {
+        "stroke": sc.FINGER_STROKE,
+        "finger_thickness": sc.FINGER_THICKNESS,
+        "pad_width": sc.PAD_WIDTH,
+        "pad_height": sc.PAD_HEIGHT,
+        "finger_length": sc.FINGER_LENGTH,
+        "finger_recess": sc.FINGER_RECESS,
+        "palm_half_size": list(sc.PALM_SIZE),
+        "frame": "hand: origin at the grasp point (between the pads' centres), the pads on the closing axis, z up",
+    }
+
+
+def scene(part: Part, pose: Pose, plan: Any) -> dict[str, Any]:
+    """The 3D view's scene of ``plan`` on ``part`` lying at ``pose`` (see the module docstring)."""
+    from asmgrasp.sim.trial import SimConfig
+
+    lift = SimConfig().lift_height
+    rot = pose.rotation_matrix()
+    centre = pose.apply(np.asarray(part.geometric_center))
+    d = plan.estimate
+    turn = _rz(d.dtheta)
+    ghost_rot = turn @ rot
+    ghost_centre = centre + np.array([d.dx, d.dy, d.dz + lift])
+    ghost_pos = ghost_centre + turn @ (np.asarray(pose.position) - centre)
+    frame = part.insertion_frame
+    mesh = part.mesh
+    return {
+        "mesh": {
+            "vertices": _b64(mesh.vertices, "<f4"),
+            "faces": _b64(mesh.faces, "<u4"),
+            "counts": [len(mesh.vertices), len(mesh.faces)],
+            "encoding": "base64 little-endian: vertices float32 x, y, z (part frame, m); faces uint32 triples",
+        },
+        "part": _matrix(rot, np.asarray(pose.position)),
+        "ghost": _matrix(ghost_rot, ghost_pos),
+        "lift": lift,
+        "centre": centre.tolist(),
+        "grasps": [_grasp_marker(part, pose, s, k == 0) for k, s in enumerate((plan.best, *plan.runners_up))],
+        "gripper": _gripper(),
+        "insertion_frame": {"position": pose.apply(np.asarray(frame.position)).tolist(), "yaw": pose.yaw + frame.yaw},
+        "ghost_insertion_frame": {
+            "position": (ghost_rot @ np.asarray(frame.position) + ghost_pos).tolist(),
+            "yaw": pose.yaw + frame.yaw + d.dtheta,
+        },
+        "frame": "world (m, rad): z up, the table top at z = 0; matrices 4 x 4 row-major, part frame to world",
+    }
+
+
+def picture(part: Part, depth: np.ndarray, pose: Pose, plan: Any) -> str:
+    """The PNG ``asmgrasp plan --out`` draws (the depth image with the plan and the runners-up,
+    beside the contact and no-go masks), as a ``data:`` URL."""
+    from asmgrasp.sim.render import plan_picture
+
+    with _PYPLOT, tempfile.TemporaryDirectory(prefix="asmgrasp_picture_") as tmp:
+        out = plan_picture(part, depth, pose, plan, Path(tmp) / "plan.png")
+        data = out.read_bytes()
+    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+
+
+def simulate(part: Part, grasp: Grasp, estimate: Displacement, planned_yaw: float, seed: int) -> dict[str, Any]:
+    """The insertion trial ``seed`` of ``grasp`` (``asmgrasp sim insert``'s), corrected by ``estimate``.
+
+    The trial places the part as its seed draws (its own yaw), not at the plan's pose; the grasp is
+    in the part's frame, and the estimate (world-aligned for the part at ``planned_yaw``) is turned
+    with the part to the trial's yaw. The answer: the trial's JSON (``sim insert --json``), its
+    outcome in words, and the measured displacement turned back to the plan's axes, beside the
+    estimate, so that the two compare."""
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    t0 = time.perf_counter()
+    sim = InsertionSimulator(part)
+    built = time.perf_counter()
+
+    def corrected(g: Any) -> Displacement:  # the estimate for the part as the trial placed it
+        return _turned(estimate, g.part_pose.yaw - planned_yaw)
+
+    result = sim.insert(grasp, corrected, seed)
+    done = time.perf_counter()
+    turn = result.grasp.part_pose.yaw - planned_yaw
+    return {
+        **result.to_json(),
+        "outcome": result.outcome,
+        "measured_displacement": _turned(result.displacement, -turn).as_array().tolist(),
+        "estimate_in_plan_axes": estimate.as_array().tolist(),
+        "trial_part_yaw": result.grasp.part_pose.yaw,
+        "timings_ms": {"build": (built - t0) * 1e3, "trial": (done - built) * 1e3, "total": (done - t0) * 1e3},
+    }
+
+
+def generated_mesh(family: str, index: int, seed: int) -> tuple[bytes, str, list[float]]:
+    """Generated part ``index`` of ``family`` under ``seed`` as an STL upload (metres): its bytes,
+    its name and its insertion frame (x, y, z, yaw: what ``auto`` finds on its mesh)."""
+    from asmgrasp.parts import generate_part, get_family
+    from asmgrasp.parts.part import stl_bytes
+
+    part = generate_part(get_family(family), seed, index)
+    frame = part.insertion_frame
+    return stl_bytes(part.mesh, part.name), part.name, [*frame.position, frame.yaw]

@@ -1,0 +1,192 @@
+"""The page at ``/`` in a real browser: headless Chromium (Debian's ``chromium`` and
+``chromium-driver``, which ``make browser`` installs) driven by selenium against a real server on
+loopback. A mesh from disk -> Plan -> Simulate: every number shown is the JSON API's for the same
+request, the 3D view drew something, and bad input shows the API's message beside its field. The
+run leaves a screenshot of the page in docs/page.png (the README shows it).
+
+Skipped, naming what is missing, only where there is no browser or driver to drive."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import io
+import json
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+from tests.cad_meshes import spur_gear
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMEDRIVER = Path("/usr/bin/chromedriver")
+SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "page.png"
+#: Few candidates: the test is about the page, not the plan.
+CANDIDATES = "200"
+WAIT_S = 180  # for a plan or a trial on a busy machine; never asserted on
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    from asmgrasp.service.launch import start_server
+
+    with pytest.MonkeyPatch.context() as mp:  # the server's CoACD cache: never the user's ~/.cache
+        mp.setenv("ASMGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
+        proc, url = start_server()
+    yield url
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.exists()]
+    if missing:
+        pytest.skip(
+            f"no browser for the page's test: {' and '.join(missing)} missing"
+            " (make browser installs Debian's chromium and chromium-driver)"
+        )
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium missing (pip install -e '.[dev]')")
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = str(CHROMIUM)
+    # root in a container: no sandbox; WebGL on the CPU (SwiftShader), which headless Chromium only
+    # offers when asked
+    for flag in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1500,1300"):
+        options.add_argument(flag)
+    options.add_argument("--use-angle=swiftshader")
+    options.add_argument("--enable-unsafe-swiftshader")
+    driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
+    yield driver
+    driver.quit()
+
+
+@pytest.fixture(scope="module")
+def gear(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return spur_gear(tmp_path_factory.mktemp("mesh") / "spur_gear.stl")  # millimetres, its bore about the origin
+
+
+def _open(driver: Any, url: str) -> None:
+    driver.get(f"{url}/")
+    _wait(driver, {"ready"})
+
+
+def _wait(driver: Any, states: set[str]) -> str:
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    WebDriverWait(driver, WAIT_S).until(lambda d: d.find_element("tag name", "body").get_attribute("data-state") in states)
+    return str(driver.find_element("tag name", "body").get_attribute("data-state"))
+
+
+def _type(driver: Any, element_id: str, text: str) -> None:
+    field = driver.find_element("id", element_id)
+    field.clear()
+    field.send_keys(text)
+
+
+def _plan(driver: Any, mesh: Path) -> str:
+    driver.find_element("id", "file").send_keys(str(mesh))
+    driver.find_element("css selector", "#plan-form details summary").click()  # candidates are under "more settings"
+    _type(driver, "candidates", CANDIDATES)
+    driver.find_element("id", "plan").click()
+    return _wait(driver, {"planned", "error"})
+
+
+def _lookup(data: Any, path: str) -> Any:
+    for key in path.split("."):
+        data = data[int(key)] if isinstance(data, list) else data[key]
+    return data
+
+
+def _check_shown(driver: Any, table: str, answers: dict[str, Any]) -> int:
+    """Every value in ``table`` against the answer it names (``data-source``, default ``self``): the
+    value it carries equal to the answer's, its text that value as printed; how many it checked."""
+    checked = 0
+    for span in driver.find_elements("css selector", f"#{table} .value"):
+        key = span.get_attribute("data-key")
+        if key.startswith("timings_ms") or key == "round_trip_ms":
+            continue  # another request's clock
+        expected = _lookup(answers[span.get_attribute("data-source") or "self"], key)
+        assert json.loads(span.get_attribute("data-value")) == expected, key
+        text = span.text
+        if expected is None:
+            assert text == "\u2013", key
+        elif isinstance(expected, bool):
+            assert text == str(expected).lower(), key
+        elif isinstance(expected, int | float):
+            scale = {"mm": 1e3, "deg": 180 / math.pi}.get(span.get_attribute("data-scale") or "", 1.0)
+            digits = len(text.split(".")[1]) if "." in text else 0
+            assert abs(float(text) - expected * scale) <= 0.5 * 10**-digits + 1e-9, (key, text, expected)
+        else:
+            assert text == str(expected), key
+        checked += 1
+    return checked
+
+
+def _canvas_pixels(driver: Any) -> np.ndarray:
+    from PIL import Image
+
+    url = driver.execute_script("return document.getElementById('view3d').toDataURL('image/png')")
+    assert url.startswith("data:image/png;base64,")
+    image = Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))).convert("RGB")
+    return np.asarray(image, dtype=np.float64)
+
+
+def test_a_mesh_from_disk_planned_and_simulated_shows_the_apis_numbers(server: str, browser: Any, gear: Path) -> None:
+    _open(browser, server)
+    assert _plan(browser, gear) == "planned", [e.text for e in browser.find_elements("css selector", ".error") if e.text]
+    request = json.loads(browser.find_element("id", "request-json").get_attribute("textContent"))
+    assert request["mesh_id"] == hashlib.sha256(gear.read_bytes()).hexdigest()
+    assert request["candidates"] == int(CANDIDATES) and request["units"] == "mm" and "insertion_frame" not in request  # auto
+    plan = httpx.post(f"{server}/plan", json=request, timeout=WAIT_S)
+    assert plan.status_code == 200, plan.text
+    assert _check_shown(browser, "plan-numbers", {"self": plan.json()}) >= 20
+
+    pixels = _canvas_pixels(browser)  # the 3D view drew the scene: far from one colour
+    background = np.array([0xF7, 0xF7, 0xF5], dtype=np.float64)
+    assert pixels.shape[0] > 100 and pixels.std(axis=(0, 1)).max() > 20
+    assert np.mean(np.abs(pixels - background).max(axis=2) > 40) > 0.05
+    assert browser.execute_script("return document.getElementById('picture').naturalWidth") > 500  # the depth PNG
+
+    browser.find_element("id", "simulate").click()
+    assert _wait(browser, {"simulated", "error"}) == "simulated", browser.find_element("id", "error-simulate").text
+    body = {k: v for k, v in request.items() if k != "candidates"}
+    body.update(grasp=plan.json()["grasp"], estimate=plan.json()["predicted_displacement"])
+    trial = httpx.post(f"{server}/simulate", json=body, timeout=WAIT_S)
+    assert trial.status_code == 200, trial.text
+    assert _check_shown(browser, "sim-numbers", {"self": trial.json(), "plan": plan.json()}) >= 10
+
+    browser.execute_script("window.scrollTo(0, 0)")
+    height = browser.execute_script("return document.documentElement.scrollHeight")
+    browser.set_window_size(1500, height + 140)  # the whole page (the window's frame takes about 140 px)
+    SCREENSHOT.write_bytes(browser.get_screenshot_as_png())
+    browser.set_window_size(1500, 1300)
+
+
+def test_bad_input_shows_the_apis_message_beside_the_field(server: str, browser: Any, gear: Path, tmp_path: Path) -> None:
+    junk = tmp_path / "notes.stl"
+    junk.write_bytes(b"not a mesh")
+    _open(browser, server)
+    assert _plan(browser, junk) == "error"
+    refused = httpx.post(f"{server}/meshes", files={"file": ("notes.stl", junk.read_bytes())}, data={"units": "mm"})
+    assert refused.status_code == 400
+    assert browser.find_element("id", "error-file").text == refused.json()["detail"]
+    assert browser.find_element("id", "plan").is_displayed()  # the form stays, not a blank page
+
+    _open(browser, server)
+    browser.find_element("id", "frame-auto").click()  # the frame's fields, one of them far off the part
+    _type(browser, "frame-x", "5000")
+    assert _plan(browser, gear) == "error"
+    mesh_id = hashlib.sha256(gear.read_bytes()).hexdigest()
+    body = {"mesh_id": mesh_id, "family": "gear", "units": "mm", "insertion_frame": [5000, 0, 0, 0], "candidates": 200}
+    refused = httpx.post(f"{server}/plan/view", json=body)
+    assert refused.status_code == 422
+    (error,) = refused.json()["detail"]
+    assert error["loc"] == ["body", "insertion_frame"] and "insertion_frame x" in error["msg"]
+    assert browser.find_element("id", "error-insertion_frame").text == error["msg"]
+    assert browser.find_element("id", "error-file").text == ""
