@@ -168,6 +168,22 @@ def test_a_mesh_from_disk_planned_and_simulated_shows_the_apis_numbers(server: s
     browser.set_window_size(1500, 1300)
 
 
+def test_a_generated_part_plans_without_a_file(server: str, browser: Any) -> None:
+    _open(browser, server)
+    browser.find_element("css selector", "input[name=source][value=generated]").click()
+    browser.find_element("css selector", "#family option[value=bracket]").click()
+    browser.find_element("css selector", "#plan-form details summary").click()
+    _type(browser, "candidates", CANDIDATES)
+    browser.find_element("id", "plan").click()
+    assert _wait(browser, {"planned", "error"}) == "planned"
+    request = json.loads(browser.find_element("id", "request-json").get_attribute("textContent"))
+    assert request["family"] == "bracket" and request["units"] == "m"
+    generated = httpx.post(f"{server}/meshes/generated", json={"family": "bracket", "index": 0, "seed": 0})
+    assert generated.json()["mesh_id"] == request["mesh_id"]  # the same part's mesh, kept as an upload
+    plan = httpx.post(f"{server}/plan", json=request, timeout=WAIT_S)
+    assert plan.status_code == 200 and _check_shown(browser, "plan-numbers", {"self": plan.json()}) >= 20
+
+
 def test_bad_input_shows_the_apis_message_beside_the_field(server: str, browser: Any, gear: Path, tmp_path: Path) -> None:
     junk = tmp_path / "notes.stl"
     junk.write_bytes(b"not a mesh")
