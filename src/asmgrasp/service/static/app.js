@@ -47,16 +47,19 @@ function showError(field, message) {
   el.textContent = el.textContent ? `${el.textContent} ${message}` : message;
   const box = el.closest(".field");
   if (box) box.classList.add("bad");
+  const folded = el.closest("details");
+  if (folded) folded.open = true; // a setting under "more settings": in sight
 }
 
-// A 422's detail is a list of {loc: ["body", field, ...], msg}; any other a message, shown where
-// `fallback` (a function of the message) says.
-function showApiError(result, fallback) {
+// A 422's detail is a list of {loc: ["body", field, ...], msg}, shown beside the field (`fields`
+// renames a request's field to the page's); any other a message, shown where `fallback` (a
+// function of the message) says.
+function showApiError(result, fallback, fields = {}) {
   if (Array.isArray(result.detail)) {
     for (const e of result.detail) {
       const loc = e.loc || [];
       const field = loc[0] === "body" && loc.length > 1 ? String(loc[1]) : "plan";
-      showError(field, e.msg);
+      showError(fields[field] || field, e.msg);
     }
   } else {
     showError(fallback(String(result.detail)), String(result.detail));
@@ -109,7 +112,7 @@ async function meshId() {
     const body = { family: $("family").value, index: value("part-index"), seed: value("part-seed") };
     const r = await postJson("/meshes/generated", body);
     if (!r.ok) {
-      showApiError(r, () => "generated");
+      showApiError(r, () => "generated", { index: "generated", seed: "generated" });
       return null;
     }
     return r.data.mesh_id;
@@ -174,7 +177,7 @@ async function simulate() {
     delete body.candidates;
     const r = await postJson("/simulate", body);
     if (!r.ok) {
-      showApiError(r, () => "simulate");
+      showApiError(r, () => "simulate", { grasp: "simulate", estimate: "simulate", seed: "simulate", mesh_id: "simulate" });
       return;
     }
     showTable($("sim-numbers"), simRows(r.data), r.data, { plan: p });
