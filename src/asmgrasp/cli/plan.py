@@ -22,6 +22,16 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
         "--variant", default="full", help="full (default: ranked by Q_G x Q_I), full_qi, confident, gqn_gdn, gqn_only or random"
     )
     setting_arguments(p, PlanConfig, ("candidates",))
+    p.add_argument(
+        "--verify",
+        type=integer,
+        default=0,
+        metavar="K",
+        help="check the full cascade's best K grasps in simulation (the part where it lies, under --verify-draws "
+        "draws of its unknown density, friction and execution error) and take the one that inserts best "
+        "(variant verified; 0: no check, the default)",
+    )
+    p.add_argument("--verify-draws", type=integer, default=4, metavar="M", help="draws per checked grasp (default 4)")
     p.add_argument("--onnx", help="run the networks on ONNX Runtime from this export directory instead")
     p.add_argument("--json", action="store_true", help="print the plan as one JSON object")
     p.add_argument("--out", help="PNG: the plan and the runners-up on the depth image, with the masks")
@@ -63,10 +73,20 @@ def plan(args: argparse.Namespace) -> None:
         models = load_onnx_models(args.onnx)
     else:
         models = load_models(args.models)
-    planner = Planner(models, part, PlanConfig(candidates=args.candidates))
+    if args.verify and args.variant != "full":
+        raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
+    if not 0 <= args.verify <= 64 or not 1 <= args.verify_draws <= 64:
+        raise InputError(f"--verify must be in [0, 64] and --verify-draws in [1, 64], got {args.verify} and {args.verify_draws}")
+    planner = Planner(models, part, PlanConfig(candidates=args.candidates, runners_up=max(5, args.verify - 1)))
+    placed = pose
     if pose is None or depth is None:
         pose, depth = GraspSimulator(part).observe(args.seed)
     plan = planner.plan(depth, pose, args.variant, np.random.default_rng(np.random.SeedSequence([args.seed, 7])))
+    if args.verify:
+        from asmgrasp.planner.verify import verified_plan
+        from asmgrasp.sim.insert import InsertionSimulator
+
+        plan = verified_plan(plan, InsertionSimulator(part), args.seed, args.verify, args.verify_draws, at=placed)
     if out is not None:
         from asmgrasp.sim.render import plan_picture
 
@@ -75,6 +95,13 @@ def plan(args: argparse.Namespace) -> None:
         print(json.dumps({"part": part.name, "family": part.family, "models": planner.models.source, **plan.to_json()}))
         return
     g, b = plan.best.grasp, plan.best
+    if plan.verification is not None:
+        best = plan.verification["outcomes"][0]
+        print(
+            f"verified: {plan.verification['checked']} grasps x {plan.verification['draws']} draws; took the cascade's "
+            f"#{plan.verification['cascade_rank'] + 1} (graded success {best['graded_success']:.2f}, lifted "
+            f"{best['lift_rate']:.0%} of the draws)"
+        )
     scores = f"Q_G {b.quality:.3f}"
     if b.insertion is not None:
         scores += f", Q_I {b.insertion:.3f}, expected success {b.expected_success:.3f}"

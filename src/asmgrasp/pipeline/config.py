@@ -36,6 +36,12 @@ class EvalConfig:
         "where the oracles' K come from: candidates (the first K sampled) or survivors (GQN's first K, "
         "the pool the cascade ranks)",
     )
+    verify: int = setting(
+        0,
+        "also evaluate the variant verified: the cascade's best VERIFY grasps checked in simulation under "
+        "--verify-draws independent draws each, the best by its mean graded success executed (0: not evaluated)",
+    )
+    verify_draws: int = setting(4, "independent draws of the unknowns per grasp the variant verified checks")
     floor_draws: int = setting(
         0, "re-run each chosen grasp under this many more draws: the displacement floor on the chosen grasps (0: none)"
     )
@@ -53,6 +59,10 @@ class EvalConfig:
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise bad(key, f"must be a positive integer, got {value!r}")
+        for key in ("verify", "verify_draws"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or not (0 if key == "verify" else 1) <= value <= 64:
+                raise bad(key, f"must be an integer in [{0 if key == 'verify' else 1}, 64], got {value!r}")
         if isinstance(self.floor_draws, bool) or not isinstance(self.floor_draws, int) or not 0 <= self.floor_draws <= 64:
             raise bad("floor_draws", f"must be an integer in [0, 64], got {self.floor_draws!r}")
         if self.oracle_pool not in ORACLE_POOLS:

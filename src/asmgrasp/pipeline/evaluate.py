@@ -43,6 +43,7 @@ from asmgrasp.models.io import FAMILIES, load_models
 from asmgrasp.parts.registry import EVAL_SEED_BASE
 from asmgrasp.pipeline.config import EvalConfig
 from asmgrasp.planner.cascade import PLANNED, VARIANTS, PlanConfig, Planner
+from asmgrasp.planner.verify import verified_plan
 from asmgrasp.tasks import task_for
 
 
@@ -109,7 +110,7 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
     cfg, models_dir, index, source = args
     torch.set_num_threads(1)
     part = load_part(source) if source else generate_part(PART_FAMILIES[cfg.family], EVAL_SEED_BASE + cfg.seed, index)
-    planner = Planner(load_models(models_dir), part, PlanConfig(candidates=cfg.candidates))
+    planner = Planner(load_models(models_dir), part, PlanConfig(candidates=cfg.candidates, runners_up=max(5, cfg.verify - 1)))
     sim = InsertionSimulator(part)
     planned = available_variants(planner.models)
     frame_local = np.asarray(part.insertion_frame.position)
@@ -120,8 +121,11 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
         grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
         frame = pose.apply(frame_local)[:2]
         seen_pose, seen_depth = (pose, depth) if not cfg.pose_error else _estimated(sim, part, pose, seed)
-        for variant in planned:
-            plan = planner.plan(seen_depth, seen_pose, variant, grasps=grasps)
+        plans = {v: planner.plan(seen_depth, seen_pose, v, grasps=grasps) for v in planned}
+        if cfg.verify:  # the part checked where the robot believes it lies
+            at = seen_pose if cfg.pose_error else None
+            plans["verified"] = verified_plan(plans["full"], sim, seed, cfg.verify, cfg.verify_draws, cfg.noise, at)
+        for variant, plan in plans.items():
             g = _executed(part, plan.best.grasp, seen_pose, pose)
             r = sim.insert(g, plan.estimate, seed, cfg.noise, belief=seen_pose if cfg.pose_error else None)
             row = _row(cfg.family, variant, index, t, seed, g, plan.estimate, r)
@@ -129,7 +133,7 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
             row["near_frame"] = bool(np.hypot(*(where - frame)) < 0.02)
             rows.append(row)
         if cfg.floor_draws:
-            for row in rows[-len(planned) :]:
+            for row in rows[-len(plans) :]:
                 row["floor_var_mm2"] = _floor_variance(sim, row, seed, cfg)
         pool = _oracle_pool(cfg, planner, seen_depth, seen_pose, grasps)
         best = None
@@ -173,33 +177,17 @@ def graded_success(family: str, r: Any) -> float:
 
 def _oracle_model_pick(cfg: EvalConfig, sim: Any, pool: list[tuple[int, Any]], seed: int) -> tuple[Any, Any]:
     """oracle_model's grasp and estimate: the pool's best by its outcome under independent draws."""
-    from asmgrasp.types import Displacement
+    from asmgrasp.planner.verify import verify
 
+    if cfg.oracle_draws > 1:  # a perfect model of the expected outcome (the verification's choice)
+        v = verify(sim, [g for _, g in pool], seed, cfg.noise, cfg.oracle_draws, ORACLE_MODEL_REDRAW, [k for k, _ in pool])
+        return v.grasp, v.estimate
     best: tuple[Any, Any, Any] | None = None
-    for k, g in pool:
-        outs = [sim.insert(g, "true", seed, cfg.noise, redraw=ORACLE_MODEL_REDRAW + j) for j in range(cfg.oracle_draws)]
-        if cfg.oracle_draws == 1:  # the issue's oracle: one draw, lifted first, then the measure
-            m = outs[0]
-            key: tuple[float, ...] = (0 if m.lifted else 1, _outcome(cfg.family, m), k)
-            estimate = m.displacement
-        else:
-            lifted = [o for o in outs if o.lifted]
-            measures = [_outcome(cfg.family, o) for o in outs if o.inserted]
-            key = (
-                -float(np.mean([graded_success(cfg.family, o) for o in outs])),
-                1.0 - len(lifted) / len(outs),
-                float(np.mean(measures)) if measures else math.inf,
-                k,
-            )
-            if lifted:
-                d = np.array([o.displacement.as_array() for o in lifted])
-                theta = math.atan2(float(np.sin(d[:, 3]).mean()), float(np.cos(d[:, 3]).mean()))
-                mean = d[:, :3].mean(0)
-                estimate = Displacement(float(mean[0]), float(mean[1]), float(mean[2]), theta)
-            else:
-                estimate = outs[0].displacement
+    for k, g in pool:  # the issue's oracle: one draw, lifted first, then the measure
+        m = sim.insert(g, "true", seed, cfg.noise, redraw=ORACLE_MODEL_REDRAW)
+        key = (0 if m.lifted else 1, _outcome(cfg.family, m), k)
         if best is None or key < best[0]:
-            best = (key, g, estimate)
+            best = (key, g, m.displacement)
     assert best is not None
     return best[1], best[2]
 

@@ -39,10 +39,11 @@ from asmgrasp.planner.config import PlanConfig
 from asmgrasp.sim.trial import sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
-#: Every variant, in the order of the reports; the last two need the simulator (the evaluation's).
-VARIANTS = ("random", "gqn_only", "gqn_gdn", "confident", "full_qi", "full", "oracle_model", "oracle")
+#: Every variant, in the order of the reports; the last three need the simulator: ``verified`` (the
+#: cascade's best checked in simulation, :mod:`asmgrasp.planner.verify`) and the evaluation's oracles.
+VARIANTS = ("random", "gqn_only", "gqn_gdn", "confident", "full_qi", "full", "verified", "oracle_model", "oracle")
 #: The variants a planner runs without a simulator.
-PLANNED = VARIANTS[:-2]
+PLANNED = VARIANTS[:-3]
 
 
 @dataclass(frozen=True)
@@ -82,10 +83,15 @@ class Plan:
     candidates: int
     survivors: int
     timings_ms: dict[str, float]
+    corrected: Displacement | None = None  # verified: the mean displacement of the simulated draws
+    verification: dict[str, Any] | None = None  # verified: what was simulated (Verified.to_json)
 
     @property
     def estimate(self) -> Displacement:
-        """The displacement the insertion is corrected by (zero for variants without GDN)."""
+        """The displacement the insertion is corrected by (zero for variants without GDN; for
+        ``verified`` the simulated draws' mean)."""
+        if self.corrected is not None:
+            return self.corrected
         if self.variant in ("random", "gqn_only") or self.best.displacement is None:
             return Displacement.zero()
         return self.best.displacement
@@ -102,6 +108,7 @@ class Plan:
             "candidates": self.candidates,
             "gqn_survivors": self.survivors,
             "timings_ms": self.timings_ms,
+            **({"verification": self.verification} if self.verification is not None else {}),
             "units": "SI: metres, radians; grasp: gx, gy, gz from the geometric centre (part frame), gtheta",
         }
 
@@ -183,7 +190,8 @@ class Planner:
         rng: np.random.Generator | None = None,
         grasps: list[Grasp] | None = None,
     ) -> Plan:
-        """Plan with ``variant`` (one of :data:`PLANNED`; the oracles need the simulator: see evaluate)."""
+        """Plan with ``variant`` (one of :data:`PLANNED`; ``verified`` needs the simulator:
+        :func:`asmgrasp.planner.verify.verified_plan`; the oracles: see evaluate)."""
         import time
 
         if variant not in PLANNED:

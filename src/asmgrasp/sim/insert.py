@@ -277,6 +277,7 @@ class InsertionSimulator(GraspSimulator):
         noise: NoiseModel | str = "default",
         belief: Pose | None = None,
         redraw: int | None = None,
+        at: Pose | None = None,
     ) -> InsertionResult:
         """Grasp, carry, insert. ``belief``: where the robot thinks the part lay before the grasp
         (a pose estimator's answer; default the truth). ``estimate``: "zero", "true", a :class:`Displacement`, or a
@@ -284,11 +285,11 @@ class InsertionSimulator(GraspSimulator):
         prediction, made after the grasp and before the insertion). The pictures keep the last
         attempt (for pegs and slots the one that decided the best ID). Never raises for physics: an
         unstable or too deep contact makes the result invalid. ``redraw``: the same pose under a
-        fresh draw of the noise (:meth:`GraspSimulator.run`)."""
+        fresh draw of the noise; ``at``: the part placed at this planar pose (:meth:`GraspSimulator.run`)."""
         model_noise = _check_insert_arguments(estimate, noise)
         t0 = time.perf_counter()
         self._belief = belief
-        g = self.run(grasp, seed, model_noise, redraw)
+        g = self.run(grasp, seed, model_noise, redraw, at)
         timings = {"grasp": time.perf_counter() - t0}
         est, source = _resolve_estimate(estimate, g)
         if not g.valid or not g.lifted:

@@ -357,21 +357,23 @@ class GraspSimulator:
 
     # --- a trial --------------------------------------------------------------------------------
 
-    def observe(self, seed: int, noise: NoiseModel | str = "default") -> tuple[Pose, NDArray[np.float32]]:
+    def observe(self, seed: int, noise: NoiseModel | str = "default", at: Pose | None = None) -> tuple[Pose, NDArray[np.float32]]:
         """What a planner sees of trial ``seed`` before it chooses a grasp: the part's settled pose
-        and the depth image, exactly those of ``run(any grasp, seed, noise)``."""
+        and the depth image, exactly those of ``run(any grasp, seed, noise, at=at)``."""
         model_noise = _noise_model(noise)
-        _, depth_seed, _, _ = self._begin(seed, model_noise)
+        _, depth_seed, _, _ = self._begin(seed, model_noise, at=at)
         self._settle()
         return self._look(model_noise, depth_seed)
 
     def _begin(
-        self, seed: int, noise: NoiseModel, redraw: int | None = None
+        self, seed: int, noise: NoiseModel, redraw: int | None = None, at: Pose | None = None
     ) -> tuple[dict[str, float], int, NDArray[np.float64], float]:
         """Draw the trial's unknowns from its seed (always in this order) and place the part:
         the noise draws, the depth noise's seed, and the placement (x, y; yaw). ``redraw``: the
         same pose and image, but the noise (the part's properties and the execution error) drawn
-        afresh from (seed, redraw): the same situation under another draw of what is unknown."""
+        afresh from (seed, redraw): the same situation under another draw of what is unknown.
+        ``at``: the part dropped where this planar pose puts it (its x, y and yaw; it settles from
+        there) instead of where the seed places it; every other draw is the seed's."""
         rng = np.random.default_rng(np.random.SeedSequence([0x6A5, seed]))
         draws = noise.draw(rng)
         if redraw is not None:
@@ -379,6 +381,8 @@ class GraspSimulator:
         placement = rng.uniform(-1.0, 1.0, 2) * self.config.placement_range
         yaw0 = float(rng.uniform(-math.pi, math.pi))
         depth_seed = int(rng.integers(2**63))
+        if at is not None:
+            placement, yaw0 = np.asarray(at.apply(np.asarray(self._centre)))[:2], at.yaw
         self._steps = 0
         self._penetration = 0.0
         self._reset(draws, placement, yaw0)
@@ -394,9 +398,17 @@ class GraspSimulator:
         bounds = np.concatenate([world[:, :2].min(axis=0), world[:, :2].max(axis=0), world[:, 2].max(keepdims=True)])
         return pose, self.camera.render(self.data, centre, noise.depth_std, depth_seed, bounds)
 
-    def run(self, grasp: Grasp, seed: int, noise: NoiseModel | str = "default", redraw: int | None = None) -> GraspResult:
+    def run(
+        self,
+        grasp: Grasp,
+        seed: int,
+        noise: NoiseModel | str = "default",
+        redraw: int | None = None,
+        at: Pose | None = None,
+    ) -> GraspResult:
         """Run one trial; never raises for a physical failure (it returns an invalid result).
-        ``redraw``: the trial's pose under a fresh draw of the noise (see :meth:`_begin`)."""
+        ``redraw``: the trial's pose under a fresh draw of the noise; ``at``: the part placed at
+        this planar pose instead of the seed's (see :meth:`_begin`)."""
         if not isinstance(grasp, Grasp):
             raise InputError(f"grasp must be a Grasp, got {type(grasp).__name__}")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -409,7 +421,7 @@ class GraspSimulator:
         t0 = time.perf_counter()
         if redraw is not None and (isinstance(redraw, bool) or not isinstance(redraw, int) or redraw < 0):
             raise InputError(f"redraw must be a non-negative integer or None, got {redraw!r}")
-        draws, depth_seed, placement, yaw0 = self._begin(seed, model_noise, redraw)
+        draws, depth_seed, placement, yaw0 = self._begin(seed, model_noise, redraw, at)
         state = _TrialState()
         reason, valid = "ok", True
         try:

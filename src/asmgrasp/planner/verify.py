@@ -1,0 +1,151 @@
+"""Checking the cascade's best grasps in simulation before one is executed.
+
+The cascade's networks cannot know the part's density and friction or the robot's execution error,
+and for most grasps those decide how the part pivots between the pads (docs/results.md: the
+displacement floor). What a planner *can* know is the distribution of those unknowns and the part
+itself (its CAD model, where it lies). :func:`verify` simulates each of the cascade's ``k`` best
+grasps under ``draws`` independent draws of the unknowns (the part where it lies, the same image),
+takes the grasp with the best mean graded success (the fraction of the task's IQN thresholds its
+insertions met: what the cascade's expected success estimates), ties broken by the lift rate, then
+the mean measure, then the cascade's order, and corrects its insertion by the mean displacement of
+its lifted draws. It never sees the draw that will be executed: what it knows is what a robot that
+has the part's model knows. :func:`expected_outcome` is the per-grasp part, shared with the
+evaluation's ``oracle_model`` (which applies it to GQN's survivors, the cascade's whole pool).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from asmgrasp.errors import InputError
+from asmgrasp.tasks import task_for
+from asmgrasp.types import Displacement, Grasp, Pose
+
+if TYPE_CHECKING:
+    from asmgrasp.planner.cascade import Plan
+
+#: The first redraw index of a verification's draws (the evaluation's oracle and floor use others).
+VERIFY_REDRAW = 2000
+
+
+@dataclass(frozen=True)
+class ExpectedOutcome:
+    """A grasp's outcome over independent draws of the unknowns."""
+
+    graded: float  # the mean fraction of the task's thresholds met (0 for a draw that did not insert)
+    lift_rate: float
+    measure: float  # the task's measure (mm, lower is better) over the inserted draws; inf: none
+    displacement: Displacement  # the mean over the lifted draws (the first draw's when none lifted)
+    draws: int
+
+    def key(self, order: int) -> tuple[float, ...]:
+        """Sort key, best first: graded success, lift rate, measure, then ``order``."""
+        return (-self.graded, -self.lift_rate, self.measure, float(order))
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "graded_success": self.graded,
+            "lift_rate": self.lift_rate,
+            "measure": None if math.isinf(self.measure) else self.measure,
+            "displacement": self.displacement.as_array().tolist(),
+            "draws": self.draws,
+        }
+
+
+def mean_displacement(values: list[Displacement]) -> Displacement:
+    """The mean of displacements (the angle's circular mean)."""
+    d = np.array([v.as_array() for v in values])
+    theta = math.atan2(float(np.sin(d[:, 3]).mean()), float(np.cos(d[:, 3]).mean()))
+    m = d[:, :3].mean(0)
+    return Displacement(float(m[0]), float(m[1]), float(m[2]), theta)
+
+
+def expected_outcome(
+    sim: Any, grasp: Grasp, seed: int, noise: Any, draws: int, first_redraw: int, at: Pose | None = None
+) -> ExpectedOutcome:
+    """``grasp``'s insertion (with the true displacement of each draw as its estimate) under
+    ``draws`` independent draws (redraws ``first_redraw`` ...) of trial ``seed``'s unknowns, the
+    part where the seed places it or at the planar pose ``at``."""
+    task = task_for(sim.part.family)
+    outs = [sim.insert(grasp, "true", seed, noise, redraw=first_redraw + j, at=at) for j in range(draws)]
+    lifted = [o.displacement for o in outs if o.lifted]
+    measures = [task.measure(o) for o in outs if o.inserted]
+    return ExpectedOutcome(
+        graded=float(np.mean([task.graded(o) for o in outs])),
+        lift_rate=len(lifted) / len(outs),
+        measure=float(np.mean(measures)) if measures else math.inf,
+        displacement=mean_displacement(lifted) if lifted else outs[0].displacement,
+        draws=draws,
+    )
+
+
+@dataclass(frozen=True)
+class Verified:
+    """The verification's choice: the position of the grasp in the list it was given, the grasp,
+    the displacement its insertion is corrected by, and every grasp's expected outcome."""
+
+    choice: int
+    grasp: Grasp
+    estimate: Displacement
+    outcomes: tuple[ExpectedOutcome, ...]
+
+
+def verify(
+    sim: Any,
+    grasps: list[Grasp],
+    seed: int,
+    noise: Any = "default",
+    draws: int = 4,
+    first_redraw: int = VERIFY_REDRAW,
+    order: list[int] | None = None,
+    at: Pose | None = None,
+) -> Verified:
+    """The best of ``grasps`` by its expected outcome (see the module); ties go to the lowest
+    ``order`` (default: the position in ``grasps``, the cascade's order)."""
+    if not grasps:
+        raise ValueError("verify needs at least one grasp")
+    rank = list(range(len(grasps))) if order is None else order
+    outcomes = tuple(expected_outcome(sim, g, seed, noise, draws, first_redraw, at) for g in grasps)
+    best = min(range(len(grasps)), key=lambda i: outcomes[i].key(rank[i]))
+    return Verified(best, grasps[best], outcomes[best].displacement, outcomes)
+
+
+def verified_plan(
+    plan: Plan, sim: Any, seed: int, k: int = 8, draws: int = 4, noise: Any = "default", at: Pose | None = None
+) -> Plan:
+    """The ``verified`` variant: ``plan`` (the ``full`` cascade's, with at least ``k - 1``
+    runners-up for ``k`` grasps to be checked) with its best ``k`` grasps checked in ``sim`` under
+    ``draws`` draws each (trial ``seed``'s placement, or the planar pose ``at`` where the part lies):
+    the best by expected outcome, corrected by its draws' mean displacement; the other checked
+    grasps follow it as runners-up, best first."""
+    for name, value in (("k", k), ("draws", draws)):
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 64:
+            raise InputError(f"verify {name} must be an integer in [1, 64], got {value!r}")
+    if plan.variant != "full":
+        raise InputError(f"verify checks the full cascade's plan, got a {plan.variant!r} plan")
+    t0 = time.perf_counter()
+    ranked = [plan.best, *plan.runners_up][:k]
+    v = verify(sim, [s.grasp for s in ranked], seed, noise, draws, at=at)
+    order = sorted(range(len(ranked)), key=lambda i: v.outcomes[i].key(i))
+    timings = {**plan.timings_ms, "verify": (time.perf_counter() - t0) * 1e3}
+    timings["total"] = plan.timings_ms.get("total", 0.0) + timings["verify"]
+    checked = {
+        "checked": len(ranked),
+        "draws": draws,
+        "cascade_rank": v.choice,
+        "outcomes": [{"cascade_rank": i, **v.outcomes[i].to_json()} for i in order],
+    }
+    return replace(
+        plan,
+        variant="verified",
+        best=ranked[v.choice],
+        runners_up=tuple(ranked[i] for i in order[1:]),
+        timings_ms=timings,
+        corrected=v.estimate,
+        verification=checked,
+    )

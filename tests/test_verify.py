@@ -1,0 +1,136 @@
+"""The verified variant: the cascade's best grasps checked in simulation before one is executed."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from asmgrasp.errors import InputError
+from asmgrasp.models.io import load_models
+from asmgrasp.parts import FAMILIES, generate_part, write_part
+from asmgrasp.pipeline.evaluate import EVAL_SEED_BASE, EvalConfig, evaluate_part, trial_seed
+from asmgrasp.planner.cascade import PlanConfig, Planner
+from asmgrasp.planner.verify import VERIFY_REDRAW, verified_plan, verify
+from asmgrasp.sim.insert import InsertionSimulator
+from asmgrasp.sim.trial import GraspSimulator
+from asmgrasp.types import Displacement, Grasp, Pose
+
+
+class _Scripted:
+    """A stand-in simulator: grasp i's insertion under redraw r is ``outcomes[i][r - first]``;
+    it records every call's redraw."""
+
+    def __init__(self, outcomes: dict[float, list[tuple[bool, int | None, float]]], first: int = VERIFY_REDRAW) -> None:
+        self.part = SimpleNamespace(family="gear")
+        self.outcomes, self.first, self.redraws = outcomes, first, []  # type: ignore[var-annotated]
+
+    def insert(self, grasp: Grasp, estimate: Any, seed: int, noise: Any = "default", redraw: Any = None, at: Any = None) -> Any:
+        self.redraws.append(redraw)
+        lifted, best, dx = self.outcomes[grasp.gx][redraw - self.first]
+        return SimpleNamespace(
+            lifted=lifted,
+            inserted=best is not None,
+            best=best,
+            error=None,
+            hole=0.0063,
+            attempts=(SimpleNamespace(success=bool(best)),),
+            displacement=Displacement(dx, 0.0, 0.0, 0.0),
+        )
+
+
+def test_verify_takes_the_best_expected_outcome_and_corrects_by_its_draws_mean() -> None:
+    """Three grasps, three draws each. A: best peg 6 once, then nothing lifted twice (graded 1/3);
+    B and C: best peg 3 every time (0.5), so B wins the tie by the cascade's order. B's estimate
+    is the mean of its draws' displacements. C with a 6 in its first draw beats B."""
+    a, b, c = Grasp(0.001, 0, 0, 0), Grasp(0.002, 0, 0, 0), Grasp(0.003, 0, 0, 0)
+    sim = _Scripted(
+        {
+            0.001: [(True, 6, 0.0), (False, None, 0.0), (False, None, 0.0)],
+            0.002: [(True, 3, 0.001), (True, 3, 0.002), (True, 3, 0.006)],
+            0.003: [(True, 3, 0.0), (True, 3, 0.0), (True, 3, 0.0)],
+        }
+    )
+    v = verify(sim, [a, b, c], seed=5, draws=3)
+    assert v.choice == 1 and v.grasp == b
+    assert [o.graded for o in v.outcomes] == pytest.approx([1 / 3, 0.5, 0.5])
+    assert v.estimate.dx == pytest.approx(0.003)
+    assert all(r >= VERIFY_REDRAW for r in sim.redraws)  # never the executed draw (redraw None)
+    v = verify(sim, [a, c, b], seed=5, draws=3)
+    assert v.grasp == c  # ties go to the cascade's order
+    sim.outcomes[0.003][0] = (True, 6, 0.0)
+    assert verify(sim, [a, b, c], seed=5, draws=3).grasp == c  # 6, 3, 3 beats 3, 3, 3
+
+
+def test_a_part_dropped_at_a_given_pose_settles_there() -> None:
+    part = generate_part(FAMILIES["bracket"], 3, 1)
+    sim = GraspSimulator(part)
+    at = Pose.planar(0.012, -0.02, 0.7)
+    pose, _ = sim.observe(11, at=at)
+    centre = pose.apply(np.asarray(part.geometric_center))
+    want = at.apply(np.asarray(part.geometric_center))
+    assert np.hypot(*(centre[:2] - want[:2])) < 0.002
+    assert abs(math.remainder(pose.yaw - 0.7, 2 * math.pi)) < 0.02
+    seeded, _ = sim.observe(11)
+    assert np.hypot(*(np.asarray(seeded.position[:2]) - np.asarray(pose.position[:2]))) > 0.005  # not the seed's place
+
+
+def test_verified_plan_checks_the_cascades_best_and_reports_what_it_simulated() -> None:
+    part = generate_part(FAMILIES["gear"], EVAL_SEED_BASE + 5, 0)
+    sim = InsertionSimulator(part)
+    planner = Planner(load_models(), part, PlanConfig(candidates=120, runners_up=3))
+    pose, depth = sim.observe(2)
+    full = planner.plan(depth, pose, "full", np.random.default_rng(0))
+    plan = verified_plan(full, sim, 2, k=3, draws=2)
+    ranked = [full.best, *full.runners_up][:3]
+    info = plan.verification
+    assert plan.variant == "verified" and info is not None and info["checked"] == 3 and info["draws"] == 2
+    assert plan.best == ranked[info["cascade_rank"]]
+    assert {s.index for s in (plan.best, *plan.runners_up)} == {s.index for s in ranked}
+    keys = [(-o["graded_success"], -o["lift_rate"], math.inf if o["measure"] is None else o["measure"]) for o in info["outcomes"]]
+    assert keys == sorted(keys)  # best first
+    assert plan.estimate.as_array().tolist() == pytest.approx(info["outcomes"][0]["displacement"])
+    assert json.loads(json.dumps(plan.to_json()))["verification"]["cascade_rank"] == info["cascade_rank"]
+    with pytest.raises(InputError, match="full cascade"):
+        verified_plan(planner.plan(depth, pose, "gqn_only", np.random.default_rng(0)), sim, 2)
+    with pytest.raises(InputError, match="k must be an integer in"):
+        verified_plan(full, sim, 2, k=0)
+
+
+def test_the_evaluation_runs_verified_on_the_same_trials() -> None:
+    cfg = EvalConfig("shape", parts=1, trials=1, seed=3, candidates=60, oracle_candidates=2, verify=2, verify_draws=2)
+    rows = evaluate_part((cfg, None, 0, None))
+    by = {r["variant"]: r for r in rows}
+    assert "verified" in by and by["verified"]["seed"] == by["full"]["seed"] == trial_seed(cfg, 0, 0)
+    part = generate_part(FAMILIES["shape"], EVAL_SEED_BASE + 3, 0)
+    sim = InsertionSimulator(part)
+    planner = Planner(load_models(), part, PlanConfig(candidates=60, runners_up=5))
+    seed = by["full"]["seed"]
+    pose, depth = sim.observe(seed)
+    grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
+    want = verified_plan(planner.plan(depth, pose, "full", grasps=grasps), sim, seed, 2, 2)
+    assert by["verified"]["grasp"] == want.best.grasp.as_array().tolist()
+    assert by["verified"]["estimate"] == pytest.approx(want.estimate.as_array().tolist())
+    with pytest.raises(InputError, match=r"EvalConfig\.verify must be an integer in"):
+        EvalConfig("shape", verify=-1)
+
+
+def test_plan_cli_verify(tmp_path: Path) -> None:
+    part = generate_part(FAMILIES["gear"], EVAL_SEED_BASE + 5, 1)
+    path = write_part(part, tmp_path)
+    base = [sys.executable, "-m", "asmgrasp", "plan", "--part", str(path), "--family", "gear", "--candidates", "80"]
+    out = subprocess.run([*base, "--verify", "2", "--verify-draws", "1", "--json"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    plan = json.loads(out.stdout)
+    assert plan["variant"] == "verified" and plan["verification"]["checked"] == 2
+    bad = subprocess.run([*base, "--verify", "2", "--variant", "gqn_only"], capture_output=True, text=True)
+    assert bad.returncode != 0 and "--verify checks the full cascade's plan" in bad.stderr
+    bad = subprocess.run([*base, "--verify", "99"], capture_output=True, text=True)
+    assert bad.returncode != 0 and "--verify must be in [0, 64]" in bad.stderr and "Traceback" not in bad.stderr
