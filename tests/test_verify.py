@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -104,7 +105,7 @@ def test_verified_plan_checks_the_cascades_best_and_reports_what_it_simulated() 
         verified_plan(full, sim, 2, k=0)
 
 
-def test_the_evaluation_runs_verified_on_the_same_trials() -> None:
+def test_the_evaluation_runs_verified_on_the_same_trials_with_or_without_the_oracles() -> None:
     cfg = EvalConfig("shape", parts=1, trials=1, seed=3, candidates=60, oracle_candidates=2, verify=2, verify_draws=2)
     rows = evaluate_part((cfg, None, 0, None))
     by = {r["variant"]: r for r in rows}
@@ -118,6 +119,8 @@ def test_the_evaluation_runs_verified_on_the_same_trials() -> None:
     want = verified_plan(planner.plan(depth, pose, "full", grasps=grasps), sim, seed, 2, 2)
     assert by["verified"]["grasp"] == want.best.grasp.as_array().tolist()
     assert by["verified"]["estimate"] == pytest.approx(want.estimate.as_array().tolist())
+    bare = evaluate_part((replace(cfg, oracles=False), None, 0, None))  # the same trials without the oracles
+    assert bare == [r for r in rows if not r["variant"].startswith("oracle")] and len(bare) < len(rows)
     with pytest.raises(InputError, match=r"EvalConfig\.verify must be an integer in"):
         EvalConfig("shape", verify=-1)
 

@@ -20,6 +20,9 @@ EVAL_SETTINGS = (
     "oracle_draws",
     "oracle_pool",
     "floor_draws",
+    "verify",
+    "verify_draws",
+    "oracles",
     "pose_error",
 )
 

@@ -42,6 +42,11 @@ class EvalConfig:
         "--verify-draws independent draws each, the best by its mean graded success executed (0: not evaluated)",
     )
     verify_draws: int = setting(4, "independent draws of the unknowns per grasp the variant verified checks")
+    oracles: bool = setting(
+        True,
+        "simulate the oracles (oracle, oracle_model: the evaluation's costliest part); --no-oracles leaves them out "
+        "(the planned variants' trials are the same either way)",
+    )
     floor_draws: int = setting(
         0, "re-run each chosen grasp under this many more draws: the displacement floor on the chosen grasps (0: none)"
     )

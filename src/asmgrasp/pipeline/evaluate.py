@@ -135,21 +135,31 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
         if cfg.floor_draws:
             for row in rows[-len(plans) :]:
                 row["floor_var_mm2"] = _floor_variance(sim, row, seed, cfg)
-        pool = _oracle_pool(cfg, planner, seen_depth, seen_pose, grasps)
-        best = None
-        for k, g in pool:
-            r = sim.insert(g, "true", seed, cfg.noise)
-            key = (0 if r.lifted else 1, _outcome(cfg.family, r), k)
-            if best is None or key < best[0]:
-                best = (key, g, r)
-        assert best is not None
-        g, estimate = _oracle_model_pick(cfg, sim, pool, seed)
-        executed = sim.insert(g, estimate, seed, cfg.noise)
-        rows.append(_row(cfg.family, "oracle_model", index, t, seed, g, estimate, executed))
-        if cfg.floor_draws:
-            rows[-1]["floor_var_mm2"] = _floor_variance(sim, rows[-1], seed, cfg)
-        _, g, r = best
-        rows.append(_row(cfg.family, "oracle", index, t, seed, g, r.displacement, r))
+        if cfg.oracles:
+            rows.extend(_oracle_rows(cfg, planner, sim, index, t, seed, (seen_pose, seen_depth), grasps))
+    return rows
+
+
+def _oracle_rows(
+    cfg: EvalConfig, planner: Any, sim: Any, index: int, t: int, seed: int, seen: tuple[Any, Any], grasps: list[Any]
+) -> list[dict[str, Any]]:
+    """Trial ``t``'s rows of oracle_model and oracle."""
+    rows = []
+    pool = _oracle_pool(cfg, planner, seen[1], seen[0], grasps)
+    best = None
+    for k, g in pool:
+        r = sim.insert(g, "true", seed, cfg.noise)
+        key = (0 if r.lifted else 1, _outcome(cfg.family, r), k)
+        if best is None or key < best[0]:
+            best = (key, g, r)
+    assert best is not None
+    g, estimate = _oracle_model_pick(cfg, sim, pool, seed)
+    executed = sim.insert(g, estimate, seed, cfg.noise)
+    rows.append(_row(cfg.family, "oracle_model", index, t, seed, g, estimate, executed))
+    if cfg.floor_draws:
+        rows[-1]["floor_var_mm2"] = _floor_variance(sim, rows[-1], seed, cfg)
+    _, g, r = best
+    rows.append(_row(cfg.family, "oracle", index, t, seed, g, r.displacement, r))
     return rows
 
 
@@ -309,7 +319,9 @@ def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
         m = np.array([r["measure"] for r in ins], float)
         res["measure_mean"] = float(m.mean()) if len(m) else math.nan
         out["variants"][v] = res
-    full, base, oracle, model = (out["variants"][k]["measure_mean"] for k in ("full", "gqn_only", "oracle", "oracle_model"))
+    full, base, oracle, model = (
+        out["variants"].get(k, {}).get("measure_mean", math.nan) for k in ("full", "gqn_only", "oracle", "oracle_model")
+    )
     out["measure"] = metric.measure
     out["relative_improvement_full_vs_gqn_only"] = (full - base) / base if base and not math.isnan(base) else math.nan
     out["paper_relative_improvement"] = task_for(cfg.family).paper_improvement

@@ -20,6 +20,7 @@ COLOURS = {
     "confident": "#d7b5d8",
     "full_qi": "#74add1",
     "full": "#2c7bb6",
+    "verified": "#253494",
     "oracle_model": "#a6d96a",
     "oracle": "#1a9641",
 }
@@ -145,7 +146,13 @@ def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]],
         f"# Evaluation: {family}s",
         "",
         f"{c['parts']} novel parts x {c['trials']} trials, seed {c['seed']}, noise `{c['noise']}`, {c['candidates']} candidates "
-        f"(oracles: the first {c['oracle_candidates']} {_pool_words(c)}), models `{models_dir or 'shipped'}`. "
+        + (f"(oracles: the first {c['oracle_candidates']} {_pool_words(c)})" if c.get("oracles", True) else "(no oracles)")
+        + (
+            f"; verified: the cascade's best {c['verify']} checked under {c['verify_draws']} simulated draws each"
+            if c.get("verify")
+            else ""
+        )
+        + f", models `{models_dir or 'shipped'}`. "
         "Every variant saw the same parts, "
         "poses, candidates and noise draws. Intervals: 95% bootstrap over trials.",
         "",
