@@ -155,7 +155,7 @@ def test_a_mesh_from_disk_planned_and_simulated_shows_the_apis_numbers(server: s
 
     browser.find_element("id", "simulate").click()
     assert _wait(browser, {"simulated", "error"}) == "simulated", browser.find_element("id", "error-simulate").text
-    body = {k: v for k, v in request.items() if k != "candidates"}
+    body = {k: v for k, v in request.items() if k not in ("candidates", "verify")}
     body.update(grasp=plan.json()["grasp"], estimate=plan.json()["predicted_displacement"])
     trial = httpx.post(f"{server}/simulate", json=body, timeout=WAIT_S)
     assert trial.status_code == 200, trial.text
@@ -174,14 +174,16 @@ def test_a_generated_part_plans_without_a_file(server: str, browser: Any) -> Non
     browser.find_element("css selector", "#family option[value=bracket]").click()
     browser.find_element("css selector", "#plan-form details summary").click()
     _type(browser, "candidates", CANDIDATES)
+    _type(browser, "verify", "2")  # its best two checked in simulation
     browser.find_element("id", "plan").click()
     assert _wait(browser, {"planned", "error"}) == "planned"
     request = json.loads(browser.find_element("id", "request-json").get_attribute("textContent"))
-    assert request["family"] == "bracket" and request["units"] == "m"
+    assert request["family"] == "bracket" and request["units"] == "m" and request["verify"] == 2
     generated = httpx.post(f"{server}/meshes/generated", json={"family": "bracket", "index": 0, "seed": 0})
     assert generated.json()["mesh_id"] == request["mesh_id"]  # the same part's mesh, kept as an upload
     plan = httpx.post(f"{server}/plan", json=request, timeout=WAIT_S)
-    assert plan.status_code == 200 and _check_shown(browser, "plan-numbers", {"self": plan.json()}) >= 20
+    assert plan.status_code == 200 and plan.json()["variant"] == "verified" and plan.json()["verification"]["checked"] == 2
+    assert _check_shown(browser, "plan-numbers", {"self": plan.json()}) >= 25  # the verification's rows too
 
 
 def test_bad_input_shows_the_apis_message_beside_the_field(server: str, browser: Any, gear: Path, tmp_path: Path) -> None:

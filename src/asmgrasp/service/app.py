@@ -135,6 +135,14 @@ class PlanRequest(PartRequest):
 
     candidates: int = Field(default=1000, ge=bounds.CANDIDATES.lo, le=bounds.CANDIDATES.hi)
     seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi)
+    verify: int = Field(
+        default=0,
+        ge=0,
+        le=16,
+        description="check the cascade's best VERIFY grasps in simulation (the part where it lies, under verify_draws "
+        "draws of its unknown density, friction and execution error) and take the one that inserts best (0: no check)",
+    )
+    verify_draws: int = Field(default=4, ge=1, le=16, description="draws per checked grasp")
 
 
 Offset = Annotated[float, Field(allow_inf_nan=False, ge=bounds.GRASP_OFFSET.lo, le=bounds.GRASP_OFFSET.hi)]
@@ -493,8 +501,10 @@ class _Service:
         part = self.part(upload, req)
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
-        planner = Planner(self.models, part, PlanConfig(candidates=req.candidates))
+        planner = Planner(self.models, part, PlanConfig(candidates=req.candidates, runners_up=max(5, req.verify - 1)))
         plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
+        if req.verify:
+            plan = self.planning.submit(_verified, part, plan, req, pose).result()
         return part, depth, pose, plan
 
     def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
@@ -518,7 +528,15 @@ class _Service:
 
         part = self.part(upload, req)
         grasp, estimate = Grasp(*req.grasp), Displacement(*req.estimate)
-        return self.planning.submit(view.simulate, part, grasp, estimate, req.pose[2], req.seed).result()
+        return self.planning.submit(view.simulate, part, grasp, estimate, req.pose, req.seed).result()
+
+
+def _verified(part: Any, plan: Any, req: PlanRequest, pose: Any) -> Any:
+    """The plan with its best ``req.verify`` grasps checked in simulation, the part at ``pose``."""
+    from asmgrasp.planner.verify import verified_plan
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    return verified_plan(plan, InsertionSimulator(part), req.seed, req.verify, req.verify_draws, at=pose)
 
 
 def _answer(part: Any, plan: Any, req: PlanRequest) -> dict[str, Any]:
@@ -629,6 +647,8 @@ def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
         candidates: int = Form(1000),
         decompose: Literal["auto", "slice", "coacd"] = Form("auto"),
         bore_mm: float | None = Form(None),
+        verify: int = Form(0),
+        verify_draws: int = Form(4),
     ) -> dict[str, Any]:
         found = svc.read(file)
         try:
@@ -648,6 +668,8 @@ def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
                 candidates=candidates,
                 decompose=decompose,
                 bore_mm=bore_mm,
+                verify=verify,
+                verify_draws=verify_draws,
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None

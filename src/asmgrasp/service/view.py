@@ -171,16 +171,18 @@ def picture(part: Part, depth: np.ndarray, pose: Pose, plan: Any) -> str:
     return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
 
 
-def simulate(part: Part, grasp: Grasp, estimate: Displacement, planned_yaw: float, seed: int) -> dict[str, Any]:
+def simulate(part: Part, grasp: Grasp, estimate: Displacement, planned: tuple[float, float, float], seed: int) -> dict[str, Any]:
     """The insertion trial ``seed`` of ``grasp`` (``asmgrasp sim insert``'s), corrected by ``estimate``.
 
-    The trial places the part as its seed draws (its own yaw), not at the plan's pose; the grasp is
-    in the part's frame, and the estimate (world-aligned for the part at ``planned_yaw``) is turned
-    with the part to the trial's yaw. The answer: the trial's JSON (``sim insert --json``), its
-    outcome in words, and the measured displacement turned back to the plan's axes, beside the
-    estimate, so that the two compare."""
+    The part is dropped where the plan has it (``planned``: x, y, yaw) and settles; the seed draws
+    the rest (its density and friction, the execution and placement errors). The grasp is in the
+    part's frame, and the estimate (world-aligned for the part at the planned yaw) is turned with
+    the part by the little it turned while settling. The answer: the trial's JSON (``sim insert
+    --json``), its outcome in words, and the measured displacement turned back to the plan's axes,
+    beside the estimate, so that the two compare."""
     from asmgrasp.sim.insert import InsertionSimulator
 
+    planned_yaw = planned[2]
     t0 = time.perf_counter()
     sim = InsertionSimulator(part)
     built = time.perf_counter()
@@ -188,7 +190,7 @@ def simulate(part: Part, grasp: Grasp, estimate: Displacement, planned_yaw: floa
     def corrected(g: Any) -> Displacement:  # the estimate for the part as the trial placed it
         return _turned(estimate, g.part_pose.yaw - planned_yaw)
 
-    result = sim.insert(grasp, corrected, seed)
+    result = sim.insert(grasp, corrected, seed, at=Pose.planar(*planned))
     done = time.perf_counter()
     turn = result.grasp.part_pose.yaw - planned_yaw
     return {

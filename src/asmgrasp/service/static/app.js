@@ -97,6 +97,7 @@ function planBody(meshId) {
     pose: [value("pose-x"), value("pose-y"), value("pose-yaw")],
     candidates: value("candidates"),
     seed: value("seed"),
+    verify: value("verify"),
     decompose: $("decompose").value,
   };
   if (!$("frame-auto").checked) {
@@ -175,6 +176,7 @@ async function simulate() {
     const p = state.plan;
     const body = { ...state.request, grasp: p.grasp, estimate: p.predicted_displacement };
     delete body.candidates;
+    delete body.verify;
     const r = await postJson("/simulate", body);
     if (!r.ok) {
       showApiError(r, () => "simulate", { grasp: "simulate", estimate: "simulate", seed: "simulate", mesh_id: "simulate" });
@@ -215,6 +217,14 @@ const PLAN_ROWS = [
   ["time: GQN, GDN, IQN, plan (ms)", [
     ["timings_ms.gqn", null, 1], ["timings_ms.gdn", null, 1], ["timings_ms.iqn", null, 1], ["timings_ms.total", null, 1]]],
   ["time: drawing, round trip (ms)", [["timings_ms.view", null, 1], ["round_trip_ms", null, 0]]],
+];
+
+// A verified plan's rows: what the simulation checked and what it found for the grasp it took.
+const VERIFIED_ROWS = [
+  ["checked in simulation: grasps, draws each, the cascade's rank taken (0: its best)", [
+    ["verification.checked", null, 0], ["verification.draws", null, 0], ["verification.cascade_rank", null, 0]]],
+  ["in those draws: graded success, lift rate", [
+    ["verification.outcomes.0.graded_success", null, 2], ["verification.outcomes.0.lift_rate", null, 2]]],
 ];
 
 function vector(key) {
@@ -286,7 +296,7 @@ function showTable(table, rows, data, sources = {}) {
 function showPlan(p, body) {
   $("results").hidden = false;
   $("results").dataset.meshId = body.mesh_id;
-  showTable($("plan-numbers"), PLAN_ROWS, p);
+  showTable($("plan-numbers"), p.verification ? [...PLAN_ROWS, ...VERIFIED_ROWS] : PLAN_ROWS, p);
   $("request-json").textContent = JSON.stringify(body, null, 1);
   $("picture").src = p.picture;
   $("sim-numbers").tBodies[0].replaceChildren();
