@@ -8,7 +8,7 @@ survivors x 4 draws, and the oracle that knows the draw); it checks that the pla
 shares with that run came out identical (the same trials), so the oracles belong to them. Writes
 ``--out``/<family>/ (metrics.json, report.md, figures) and prints one JSON line last.
 
-    .venv/bin/python benchmarks/verified_eval.py --parts 100 --trials 3 --verify 8 --verify-draws 4
+    .venv/bin/python benchmarks/verified_eval.py --parts 100 --trials 3 --verify 4 --verify-draws 4
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def main() -> None:
     ap.add_argument("--parts", type=int, default=10, help="novel parts per family (default 10)")
     ap.add_argument("--trials", type=int, default=2, help="placements per part (default 2)")
     ap.add_argument("--seed", type=int, default=1216, help="the evaluation seed (default 1216: no choice was tuned on it)")
-    ap.add_argument("--verify", type=int, default=8, help="K: the cascade's best grasps checked (default 8)")
+    ap.add_argument("--verify", type=int, default=4, help="K: the cascade's best grasps checked (default 4)")
     ap.add_argument("--verify-draws", type=int, default=4, help="M: draws per checked grasp (default 4)")
     ap.add_argument("--floor-draws", type=int, default=4, help="extra draws of each chosen grasp (default 4)")
     ap.add_argument("--oracles-from", default="docs/results/honest_oracle.json", help="honest_oracle.py's summary")
