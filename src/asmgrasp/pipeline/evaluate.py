@@ -21,6 +21,11 @@ candidates. Two oracles choose among the first ``oracle_candidates`` of those ca
   outcome. ``oracle_pool = "survivors"`` takes its K candidates from GQN's survivors in Q_G order
   (the pool the cascade ranks) instead of the first K sampled.
 
+``verify`` K > 0 adds the variant ``verified`` (:mod:`asmgrasp.planner.verify`): the full
+cascade's K best checked in simulation under ``verify_draws`` independent draws (redraws from
+``VERIFY_REDRAW``, apart from the oracles' and the floor's), the best expected outcome executed on
+the trial's own draw. ``oracles = False`` leaves the two oracles out (the other rows are the same).
+
 ``floor_draws`` F > 0 re-runs each variant's executed grasp under F more independent draws: the
 spread of the displacement over those draws and the executed one is what no predictor of that grasp
 can know, so ``floor_rmse_mm`` beside each variant's ``rmse_mm`` says how far its estimates are from

@@ -17,8 +17,9 @@ Variants (the paper's ablations, two of ours and two references), all from the s
 ``random`` (the first candidate, no correction), ``gqn_only`` (best Q_G, zero displacement),
 ``gqn_gdn`` (best Q_G, corrected by GDN), ``confident`` (of GQN's survivors the one whose
 displacement GDN is surest of, corrected by GDN), ``full_qi`` (the paper's cascade: ranked by Q_I
-alone), ``full`` (the cascade, ranked by Q_G x Q_I), and in the evaluation ``oracle_model`` and
-``oracle`` (see :mod:`asmgrasp.pipeline.evaluate`).
+alone), ``full`` (the cascade, ranked by Q_G x Q_I), ``verified`` (``full``'s best few checked in
+simulation: :mod:`asmgrasp.planner.verify`), and in the evaluation ``oracle_model`` and ``oracle``
+(see :mod:`asmgrasp.pipeline.evaluate`).
 """
 
 from __future__ import annotations
