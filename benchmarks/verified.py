@@ -15,47 +15,29 @@ estimate's RMSE, and the simulations per trial.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
-import time
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
+from paired_rules import main, rmse, rule_stats, trials
+
+PARTS = 4
 KS = (2, 4, 8, 16)
 MS = (1, 2, 4)
 RULES = ("full", *(f"k{k}m{m}" for k in KS for m in MS), "k8m4_gdn")
 
 
 def run_part(args: tuple[str, int, int, int, str | None]) -> list[dict[str, Any]]:
-    import torch
-
-    from asmgrasp.models.io import load_models
-    from asmgrasp.parts import FAMILIES as PART_FAMILIES
-    from asmgrasp.parts import generate_part
-    from asmgrasp.parts.registry import EVAL_SEED_BASE
-    from asmgrasp.pipeline.config import EvalConfig
-    from asmgrasp.pipeline.evaluate import trial_seed
-    from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.planner.verify import VERIFY_REDRAW, ExpectedOutcome, mean_displacement
-    from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.tasks import task_for
 
-    family, seed, index, trials, models_dir = args
-    torch.set_num_threads(1)
-    cfg = EvalConfig(family, 1, trials, seed)
+    family, index = args[0], args[2]
     task = task_for(family)
-    part = generate_part(PART_FAMILIES[family], EVAL_SEED_BASE + seed, index)
-    planner = Planner(load_models(models_dir), part, PlanConfig(runners_up=max(KS) - 1))
-    sim = InsertionSimulator(part)
     rows = []
-    for t in range(trials):
-        ts = trial_seed(cfg, index, t)
-        pose, depth = sim.observe(ts)
-        grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([ts, 0xCA4D])))
+    for t, ts, planner, sim, pose, depth, grasps in trials(args, runners_up=max(KS) - 1):
         plan = planner.plan(depth, pose, "full", grasps=grasps)
         ranked = [plan.best, *plan.runners_up]
         sims = [[sim.insert(s.grasp, "true", ts, redraw=VERIFY_REDRAW + j) for j in range(max(MS))] for s in ranked]
@@ -98,68 +80,23 @@ def run_part(args: tuple[str, int, int, int, str | None]) -> list[dict[str, Any]
     return rows
 
 
-def ci(x: np.ndarray, seed: int = 0, n: int = 2000) -> list[float]:
-    if not len(x):
-        return [float("nan")] * 2
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, len(x), (n, len(x)))].mean(1)
-    return [round(float(np.percentile(means, 2.5)), 4), round(float(np.percentile(means, 97.5)), 4)]
-
-
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     by = {(r["rule"], r["part"], r["trial"]): r for r in rows}
     keys = sorted({(r["part"], r["trial"]) for r in rows})
     out = {}
     for rule in RULES:
         sel = [by[(rule, *k)] for k in keys]
-        vals = np.array([r["value"] for r in sel if r["inserted"]], float)
-        g = np.array([r["graded"] for r in sel], float)
-        g_full = np.array([by[("full", *k)]["graded"] for k in keys], float)
-        errs = np.array([r["err_mm"] for r in sel if r["err_mm"] is not None], float)
         k, m = (8, 4) if rule == "k8m4_gdn" else (0, 0)
         if rule.startswith("k") and rule != "k8m4_gdn":
             k, m = (int(x) for x in rule[1:].split("m"))
         out[rule] = {
-            "metric": round(float(vals.mean()), 3) if len(vals) else None,
-            "metric_ci": ci(vals),
-            "inserted": round(float(np.mean([r["inserted"] for r in sel])), 3),
-            "lifted": round(float(np.mean([r["lifted"] for r in sel])), 3),
-            "graded": round(float(g.mean()), 4),
-            "graded_vs_full": round(float((g - g_full).mean()), 4),
-            "graded_vs_full_ci": ci(g - g_full),
-            "rmse_mm": round(float(np.sqrt(np.mean(errs**2))), 2) if len(errs) else None,
+            **rule_stats(by, keys, rule),
+            "rmse_mm": rmse([r["err_mm"] for r in sel]),
             "mean_rank": round(float(np.mean([r["rank"] for r in sel])), 2),
             "simulations": k * m,
         }
     return out
 
 
-def main() -> None:
-    from asmgrasp.pool import init_worker, pool_context
-
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--parts", type=int, default=4)
-    ap.add_argument("--trials", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=4242, help="dev seed (default 4242; the README's evaluation uses others)")
-    ap.add_argument("--families", default="bracket,gear,shape")
-    ap.add_argument("--models", default=None)
-    ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args()
-    summary: dict[str, Any] = {"config": vars(args)}
-    for family in args.families.split(","):
-        t0 = time.perf_counter()
-        jobs = [(family, args.seed, i, args.trials, args.models) for i in range(args.parts)]
-        rows: list[dict[str, Any]] = []
-        with pool_context().Pool(args.workers, initializer=init_worker) as pool:
-            for i, part_rows in enumerate(pool.imap_unordered(run_part, jobs)):
-                rows.extend(part_rows)
-                print(f"\r{family}: {i + 1}/{len(jobs)} parts", end="", flush=True)
-        print()
-        summary[family] = {"seconds": round(time.perf_counter() - t0, 1), "trials": len(rows) // len(RULES), **summarise(rows)}
-        for rule in RULES:
-            print(family, rule, summary[family][rule], flush=True)
-    print(json.dumps(summary))
-
-
 if __name__ == "__main__":
-    main()
+    main(__doc__, RULES, run_part, summarise, PARTS)

@@ -1,0 +1,109 @@
+"""What benchmarks/ranking.py and benchmarks/verified.py share: ranking rules compared paired on
+the same trials (one row per rule, part and trial), their statistics and the run over families."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+
+
+def ci(x: np.ndarray, seed: int = 0, n: int = 2000) -> list[float]:
+    """The 95% bootstrap interval of the mean of ``x``."""
+    if not len(x):
+        return [float("nan")] * 2
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, len(x), (n, len(x)))].mean(1)
+    return [round(float(np.percentile(means, 2.5)), 4), round(float(np.percentile(means, 97.5)), 4)]
+
+
+def rule_stats(by: dict[tuple[Any, ...], dict[str, Any]], keys: list[tuple[int, int]], rule: str) -> dict[str, Any]:
+    """A rule's task metric over inserted trials, its insertion and lift rates, its mean graded
+    success and the paired difference of that to ``full``."""
+    sel = [by[(rule, *k)] for k in keys]
+    vals = np.array([r["value"] for r in sel if r["inserted"]], float)
+    g = np.array([r["graded"] for r in sel], float)
+    g_full = np.array([by[("full", *k)]["graded"] for k in keys], float)
+    return {
+        "metric": round(float(vals.mean()), 3) if len(vals) else None,
+        "metric_ci": ci(vals),
+        "inserted": round(float(np.mean([r["inserted"] for r in sel])), 3),
+        "lifted": round(float(np.mean([r["lifted"] for r in sel])), 3),
+        "graded": round(float(g.mean()), 4),
+        "graded_vs_full": round(float((g - g_full).mean()), 4),
+        "graded_vs_full_ci": ci(g - g_full),
+    }
+
+
+def rmse(values: list[float | None]) -> float | None:
+    x = np.array([v for v in values if v is not None], float)
+    return round(float(np.sqrt(np.mean(x**2))), 2) if len(x) else None
+
+
+def main(
+    doc: str,
+    rules: tuple[str, ...],
+    run_part: Callable[[tuple[str, int, int, int, str | None]], list[dict[str, Any]]],
+    summarise: Callable[[list[dict[str, Any]]], dict[str, Any]],
+    parts: int,
+) -> None:
+    """The command line: for every family, ``run_part`` over its novel parts in a process pool,
+    then ``summarise``; one JSON line last."""
+    from asmgrasp.pool import init_worker, pool_context
+
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--parts", type=int, default=parts)
+    ap.add_argument("--trials", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=4242, help="dev seed (default 4242; the README's evaluation uses others)")
+    ap.add_argument("--families", default="bracket,gear,shape")
+    ap.add_argument("--models", default=None)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    summary: dict[str, Any] = {"config": vars(args)}
+    for family in args.families.split(","):
+        t0 = time.perf_counter()
+        jobs = [(family, args.seed, i, args.trials, args.models) for i in range(args.parts)]
+        rows: list[dict[str, Any]] = []
+        with pool_context().Pool(args.workers, initializer=init_worker) as pool:
+            for i, part_rows in enumerate(pool.imap_unordered(run_part, jobs)):
+                rows.extend(part_rows)
+                print(f"\r{family}: {i + 1}/{len(jobs)} parts", end="", flush=True)
+        print()
+        summary[family] = {"seconds": round(time.perf_counter() - t0, 1), "trials": len(rows) // len(rules), **summarise(rows)}
+        for rule in rules:
+            print(family, rule, summary[family][rule], flush=True)
+    print(json.dumps(summary))
+
+
+def trials(
+    args: tuple[str, int, int, int, str | None], runners_up: int = 5
+) -> Iterator[tuple[int, int, Any, Any, Any, Any, list[Any]]]:
+    """Eval part ``index`` of (family, seed, index, trials, models) as ``evaluate`` draws it, trial
+    by trial: (t, the trial's seed, the planner, the simulator, the pose, the depth image, the
+    candidates)."""
+    import torch
+
+    from asmgrasp.models.io import load_models
+    from asmgrasp.parts import FAMILIES as PART_FAMILIES
+    from asmgrasp.parts import generate_part
+    from asmgrasp.parts.registry import EVAL_SEED_BASE
+    from asmgrasp.pipeline.config import EvalConfig
+    from asmgrasp.pipeline.evaluate import trial_seed
+    from asmgrasp.planner.cascade import PlanConfig, Planner
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    family, seed, index, count, models_dir = args
+    torch.set_num_threads(1)
+    cfg = EvalConfig(family, 1, count, seed)
+    part = generate_part(PART_FAMILIES[family], EVAL_SEED_BASE + seed, index)
+    planner = Planner(load_models(models_dir), part, PlanConfig(runners_up=runners_up))
+    sim = InsertionSimulator(part)
+    for t in range(count):
+        ts = trial_seed(cfg, index, t)
+        pose, depth = sim.observe(ts)
+        grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([ts, 0xCA4D])))
+        yield t, ts, planner, sim, pose, depth, grasps
