@@ -2,7 +2,7 @@
 
 Every trial (the pose, image and candidates ``evaluate`` draws): the cascade ranks GQN's survivors by
 expected success; its best 16 are each simulated under 4 independent draws of the unknowns (density,
-friction, execution error; never the trial's own draw); for every K in {2, 4, 8, 16} and M in
+friction, execution error; never the trial's own draw); for every K in {1, 2, 4, 8, 16} and M in
 {1, 2, 4} the verification (:func:`asmgrasp.planner.verify.verify`'s rule on the first K grasps and
 the first M draws) picks a grasp, corrected by the mean displacement of its lifted draws, and the
 pick is inserted on the trial's own draw. ``k8m4_gdn`` is K = 8, M = 4's pick corrected by GDN's
@@ -25,7 +25,7 @@ import numpy as np
 from paired_rules import main, rmse, rule_stats, trials
 
 PARTS = 4
-KS = (2, 4, 8, 16)
+KS = (1, 2, 4, 8, 16)
 MS = (1, 2, 4)
 RULES = ("full", *(f"k{k}m{m}" for k in KS for m in MS), "k8m4_gdn")
 
