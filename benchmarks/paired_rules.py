@@ -21,6 +21,11 @@ def ci(x: np.ndarray, seed: int = 0, n: int = 2000) -> list[float]:
     return [round(float(np.percentile(means, 2.5)), 4), round(float(np.percentile(means, 97.5)), 4)]
 
 
+def paired(rows: list[dict[str, Any]]) -> tuple[dict[tuple[Any, ...], dict[str, Any]], list[tuple[int, int]]]:
+    """The rows by (rule, part, trial), and the (part, trial) keys in order."""
+    return {(r["rule"], r["part"], r["trial"]): r for r in rows}, sorted({(r["part"], r["trial"]) for r in rows})
+
+
 def rule_stats(by: dict[tuple[Any, ...], dict[str, Any]], keys: list[tuple[int, int]], rule: str) -> dict[str, Any]:
     """A rule's task metric over inserted trials, its insertion and lift rates, its mean graded
     success and the paired difference of that to ``full``."""

@@ -27,7 +27,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from paired_rules import ci, main, rmse, rule_stats, trials
+from paired_rules import ci, main, paired, rmse, rule_stats, trials
 
 PARTS = 6
 RULES = ("full", "pen1", "pen2", "pen4", "pen8", "sure10", "sure25", "sure50", "confident")
@@ -83,8 +83,7 @@ def run_part(args: tuple[str, int, int, int, str | None]) -> list[dict[str, Any]
 
 
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    by = {(r["rule"], r["part"], r["trial"]): r for r in rows}
-    keys = sorted({(r["part"], r["trial"]) for r in rows})
+    by, keys = paired(rows)
     out = {}
     for rule in RULES:
         sel = [by[(rule, *k)] for k in keys]

@@ -22,7 +22,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from paired_rules import main, rmse, rule_stats, trials
+from paired_rules import main, paired, rmse, rule_stats, trials
 
 PARTS = 4
 KS = (1, 2, 4, 8, 16)
@@ -81,8 +81,7 @@ def run_part(args: tuple[str, int, int, int, str | None]) -> list[dict[str, Any]
 
 
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    by = {(r["rule"], r["part"], r["trial"]): r for r in rows}
-    keys = sorted({(r["part"], r["trial"]) for r in rows})
+    by, keys = paired(rows)
     out = {}
     for rule in RULES:
         sel = [by[(rule, *k)] for k in keys]

@@ -101,6 +101,8 @@ def test_verified_plan_checks_the_cascades_best_and_reports_what_it_simulated() 
     assert json.loads(json.dumps(plan.to_json()))["verification"]["cascade_rank"] == info["cascade_rank"]
     with pytest.raises(InputError, match="full cascade"):
         verified_plan(planner.plan(depth, pose, "gqn_only", np.random.default_rng(0)), sim, 2)
+    with pytest.raises(InputError, match="needs a plan with 4 runners-up"):
+        verified_plan(full, sim, 2, k=5)  # the plan ranks four
     with pytest.raises(InputError, match="k must be an integer in"):
         verified_plan(full, sim, 2, k=0)
 

@@ -77,13 +77,14 @@ def plan(args: argparse.Namespace) -> None:
         raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
     if not 0 <= args.verify <= 64 or not 1 <= args.verify_draws <= 64:
         raise InputError(f"--verify must be in [0, 64] and --verify-draws in [1, 64], got {args.verify} and {args.verify_draws}")
-    planner = Planner(models, part, PlanConfig(candidates=args.candidates, runners_up=max(5, args.verify - 1)))
+    from asmgrasp.planner.verify import runners_up_for, verified_plan
+
+    planner = Planner(models, part, PlanConfig(candidates=args.candidates, runners_up=runners_up_for(args.verify)))
     placed = pose
     if pose is None or depth is None:
         pose, depth = GraspSimulator(part).observe(args.seed)
     plan = planner.plan(depth, pose, args.variant, np.random.default_rng(np.random.SeedSequence([args.seed, 7])))
     if args.verify:
-        from asmgrasp.planner.verify import verified_plan
         from asmgrasp.sim.insert import InsertionSimulator
 
         plan = verified_plan(plan, InsertionSimulator(part), args.seed, args.verify, args.verify_draws, at=placed)

@@ -48,7 +48,7 @@ from asmgrasp.models.io import FAMILIES, load_models
 from asmgrasp.parts.registry import EVAL_SEED_BASE
 from asmgrasp.pipeline.config import EvalConfig
 from asmgrasp.planner.cascade import PLANNED, VARIANTS, PlanConfig, Planner
-from asmgrasp.planner.verify import verified_plan
+from asmgrasp.planner.verify import runners_up_for, verified_plan, verify
 from asmgrasp.tasks import task_for
 
 
@@ -115,7 +115,7 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
     cfg, models_dir, index, source = args
     torch.set_num_threads(1)
     part = load_part(source) if source else generate_part(PART_FAMILIES[cfg.family], EVAL_SEED_BASE + cfg.seed, index)
-    planner = Planner(load_models(models_dir), part, PlanConfig(candidates=cfg.candidates, runners_up=max(5, cfg.verify - 1)))
+    planner = Planner(load_models(models_dir), part, PlanConfig(candidates=cfg.candidates, runners_up=runners_up_for(cfg.verify)))
     sim = InsertionSimulator(part)
     planned = available_variants(planner.models)
     frame_local = np.asarray(part.insertion_frame.position)
@@ -192,8 +192,6 @@ def graded_success(family: str, r: Any) -> float:
 
 def _oracle_model_pick(cfg: EvalConfig, sim: Any, pool: list[tuple[int, Any]], seed: int) -> tuple[Any, Any]:
     """oracle_model's grasp and estimate: the pool's best by its outcome under independent draws."""
-    from asmgrasp.planner.verify import verify
-
     if cfg.oracle_draws > 1:  # a perfect model of the expected outcome (the verification's choice)
         v = verify(sim, [g for _, g in pool], seed, cfg.noise, cfg.oracle_draws, ORACLE_MODEL_REDRAW, [k for k, _ in pool])
         return v.grasp, v.estimate

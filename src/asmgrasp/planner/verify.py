@@ -115,6 +115,12 @@ def verify(
     return Verified(best, grasps[best], outcomes[best].displacement, outcomes)
 
 
+def runners_up_for(k: int, least: int = 5) -> int:
+    """The ``PlanConfig.runners_up`` a plan needs for :func:`verified_plan` to check its best ``k``
+    (at least ``least``, the default)."""
+    return max(least, k - 1)
+
+
 def verified_plan(
     plan: Plan, sim: Any, seed: int, k: int = 8, draws: int = 4, noise: Any = "default", at: Pose | None = None
 ) -> Plan:
@@ -128,8 +134,13 @@ def verified_plan(
             raise InputError(f"verify {name} must be an integer in [1, 64], got {value!r}")
     if plan.variant != "full":
         raise InputError(f"verify checks the full cascade's plan, got a {plan.variant!r} plan")
-    t0 = time.perf_counter()
     ranked = [plan.best, *plan.runners_up][:k]
+    if len(ranked) < min(k, plan.survivors):
+        raise InputError(
+            f"verify k = {k} needs a plan with {k - 1} runners-up (PlanConfig(runners_up=runners_up_for({k}))), "
+            f"this one has {len(plan.runners_up)}"
+        )
+    t0 = time.perf_counter()
     v = verify(sim, [s.grasp for s in ranked], seed, noise, draws, at=at)
     order = sorted(range(len(ranked)), key=lambda i: v.outcomes[i].key(i))
     timings = {**plan.timings_ms, "verify": (time.perf_counter() - t0) * 1e3}

@@ -495,13 +495,14 @@ class _Service:
     def planned(self, upload: Upload, req: PlanRequest) -> tuple[Any, np.ndarray, Any, Any]:
         """The part, its depth image, its pose and the plan."""
         from asmgrasp.planner.cascade import PlanConfig, Planner
+        from asmgrasp.planner.verify import runners_up_for
         from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
         from asmgrasp.types import Pose
 
         part = self.part(upload, req)
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
-        planner = Planner(self.models, part, PlanConfig(candidates=req.candidates, runners_up=max(5, req.verify - 1)))
+        planner = Planner(self.models, part, PlanConfig(candidates=req.candidates, runners_up=runners_up_for(req.verify)))
         plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
         if req.verify:
             plan = self.planning.submit(_verified, part, plan, req, pose).result()
@@ -750,18 +751,15 @@ def _part_from(
 def _insertion_target(part: Any, plan: Any, part_yaw: float) -> dict[str, Any]:
     """The insertion frame in the hand's frame (origin at the grasp point, x along the closing axis,
     z up) once the part has moved by the predicted displacement: position (m) and yaw (rad)."""
-
-    def rz(a: float, v: np.ndarray) -> np.ndarray:
-        c, s = math.cos(a), math.sin(a)
-        return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+    from asmgrasp.service.view import turn_z
 
     g, d = plan.best.grasp, plan.estimate
-    to_frame = rz(part_yaw, np.asarray(part.insertion_frame.position) - np.asarray(part.geometric_center))
-    to_grasp = rz(part_yaw, g.as_array()[:3])
-    moved = d.as_array()[:3] + rz(d.dtheta, to_frame) - to_grasp  # world-aligned, from the grasp point
+    to_frame = turn_z(part_yaw) @ (np.asarray(part.insertion_frame.position) - np.asarray(part.geometric_center))
+    to_grasp = turn_z(part_yaw) @ g.as_array()[:3]
+    moved = d.as_array()[:3] + turn_z(d.dtheta) @ to_frame - to_grasp  # world-aligned, from the grasp point
     hand_yaw = part_yaw + g.gtheta
     return {
-        "position": rz(-hand_yaw, moved).tolist(),
+        "position": (turn_z(-hand_yaw) @ moved).tolist(),
         "yaw": float(math.remainder(part_yaw + part.insertion_frame.yaw + d.dtheta - hand_yaw, 2 * math.pi)),
         "frame": "hand: origin at the grasp point, x along the closing axis, z up; m, rad",
     }

@@ -46,7 +46,8 @@ def _matrix(rot: np.ndarray, pos: np.ndarray) -> list[float]:
     return [float(v) for v in m.ravel()]
 
 
-def _rz(angle: float) -> np.ndarray:
+def turn_z(angle: float) -> np.ndarray:
+    """The rotation by ``angle`` (rad) about the vertical, 3 x 3."""
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -54,7 +55,7 @@ def _rz(angle: float) -> np.ndarray:
 def _turned(d: Displacement, angle: float) -> Displacement:
     """``d`` with its translation turned by ``angle`` about the vertical (the same displacement of a
     part lying turned by ``angle``)."""
-    x, y, z = _rz(angle) @ np.array([d.dx, d.dy, d.dz])
+    x, y, z = turn_z(angle) @ np.array([d.dx, d.dy, d.dz])
     return Displacement(float(x), float(y), float(z), d.dtheta)
 
 
@@ -132,7 +133,7 @@ def scene(part: Part, pose: Pose, plan: Any) -> dict[str, Any]:
     rot = pose.rotation_matrix()
     centre = pose.apply(np.asarray(part.geometric_center))
     d = plan.estimate
-    turn = _rz(d.dtheta)
+    turn = turn_z(d.dtheta)
     ghost_rot = turn @ rot
     ghost_centre = centre + np.array([d.dx, d.dy, d.dz + lift])
     ghost_pos = ghost_centre + turn @ (np.asarray(pose.position) - centre)
