@@ -309,3 +309,292 @@ def test_a_damaged_dataset_is_redone_by_the_same_command(good: Path, tmp_path: P
     assert main(["data", "stats", str(w / "ds"), "--json"]) in (0, 2)  # the cheap check sees sizes only
     code, lines = _run(["data", "stats", str(w / "ds"), "--verify"], capsys)
     _assert_refused(code, lines, "SHA-256 differs")
+
+
+# --- pictures are written only over pictures ------------------------------------------------------
+
+PICTURE_WRITERS = {
+    "plan --out": "plan --part {w}/parts/gear_00000.json --family gear --candidates 20 --out {out}",
+    "sim show": "sim show --part {w}/parts/gear_00000.json --grasp 0,0,0,0 --seed 1 --out {out}",
+    "parts show": "parts show {w}/parts --out {out}",
+    "fixtures show": "fixtures show --out {out}",
+}
+
+
+def _fifo(w: Path) -> Path:
+    import os
+
+    os.mkfifo(w / "pipe.png")
+    return w / "pipe.png"
+
+
+def _symlink(w: Path) -> Path:
+    (w / "link.png").symlink_to(w / "parts" / "gear_00000.json")
+    return w / "link.png"
+
+
+def _disguised(w: Path) -> Path:
+    shutil.copy(w / "parts" / "gear_00000.json", w / "part.png")
+    return w / "part.png"
+
+
+#: What a hostile --out points at, and the words the refusal must use.
+PICTURE_TARGETS: dict[str, tuple[Callable[[Path], Path], str]] = {
+    "a-part-file": (lambda w: w / "parts" / "gear_00000.json", "must be a .png"),
+    "a-mesh": (lambda w: w / "ring.stl", "must be a .png"),
+    "a-part-named-png": (_disguised, "is not a PNG picture"),
+    "a-symlink-to-a-part": (_symlink, "symbolic link"),
+    "a-fifo": (_fifo, "not a regular file"),
+    "a-dataset": (lambda w: w / "ds", "is a directory"),
+    "a-new-name-not-png": (lambda w: w / "plan.jpg", "must be a .png"),
+}
+
+
+@pytest.mark.parametrize("target", sorted(PICTURE_TARGETS))
+@pytest.mark.parametrize("verb", sorted(PICTURE_WRITERS))
+def test_a_picture_is_never_written_over_what_is_not_a_picture(
+    good: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], verb: str, target: str
+) -> None:
+    w = tmp_path / "w"
+    shutil.copytree(good, w)
+    make, words = PICTURE_TARGETS[target]
+    out = make(w)
+    before = _snapshot(w)
+    kinds = {str(p): (p.is_symlink(), p.is_file(), p.is_dir()) for p in w.rglob("*")}
+    code, lines = _run(PICTURE_WRITERS[verb].format(w=w, out=out).split(), capsys)
+    _assert_refused(code, lines, words)
+    assert str(out) in lines[0] or out.name in lines[0]
+    assert _snapshot(w) == before
+    assert {str(p): (p.is_symlink(), p.is_file(), p.is_dir()) for p in w.rglob("*")} == kinds  # the link and pipe too
+
+
+def test_a_picture_replaces_a_picture_and_a_device_is_never_touched(
+    good: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import os
+    import stat
+
+    from asmgrasp.io import PNG_MAGIC
+
+    out = tmp_path / "fx.png"
+    assert main(["fixtures", "show", "--out", str(out)]) == 0
+    first = out.read_bytes()
+    assert first.startswith(PNG_MAGIC)
+    out.write_bytes(PNG_MAGIC + b"an older picture")
+    assert main(["fixtures", "show", "--out", str(out)]) == 0  # a picture is replaced, as a user expects
+    assert out.read_bytes() == first
+    try:  # a character device of our own (the null device's numbers), never the system's /dev/null
+        os.mknod(tmp_path / "dev.png", 0o600 | stat.S_IFCHR, os.makedev(1, 3))
+    except (PermissionError, OSError):
+        pytest.skip("cannot make a device node here (not root)")
+    code, lines = _run(["fixtures", "show", "--out", str(tmp_path / "dev.png")], capsys)
+    _assert_refused(code, lines, "not a regular file")
+    assert stat.S_ISCHR(os.lstat(tmp_path / "dev.png").st_mode)
+
+
+# --- output directories are recognised by a marker --------------------------------------------------
+
+DIR_WRITERS = {k: v for k, v in WRITERS.items() if "{out}/" not in v}
+
+
+def _users_folder(w: Path) -> Path:
+    folder = w / "mine"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("a user's notes\n")
+    shutil.copy(w / "ring.stl", folder / "ring.stl")
+    return folder
+
+
+@pytest.mark.parametrize("target", ["a-users-folder", "a-parts-dir"])
+@pytest.mark.parametrize("verb", sorted(DIR_WRITERS))
+def test_a_directory_that_is_not_the_verbs_own_is_refused_untouched(
+    good: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], verb: str, target: str
+) -> None:
+    if target == "a-parts-dir" and verb in ("parts generate", "parts import", "fixtures generate"):
+        pytest.skip("a parts directory is where these write")
+    w = tmp_path / "w"
+    shutil.copytree(good, w)
+    out = _users_folder(w) if target == "a-users-folder" else w / "parts"
+    before = _snapshot(w)
+    listing = sorted(p.name for p in out.iterdir())
+    code, lines = _run(WRITERS[verb].format(w=w, out=out).split(), capsys)
+    _assert_refused(code, lines, str(out))
+    assert _snapshot(w) == before and sorted(p.name for p in out.iterdir()) == listing  # no marker, nothing added
+
+
+def test_a_claimed_directory_is_written_again_and_another_kind_is_refused(tmp_path: Path) -> None:
+    from asmgrasp.errors import InputError
+    from asmgrasp.io import MARKER, claim_output_dir
+
+    out = claim_output_dir(tmp_path / "run", "report")
+    (out / "metrics.json").write_text("{}")
+    assert claim_output_dir(out, "report") == out and (out / MARKER).is_file()  # a rerun
+    with pytest.raises(InputError, match="is an evaluation report, not a reproduction run"):
+        claim_output_dir(out, "run")
+    legacy = tmp_path / "legacy"  # written before markers: recognised by what it holds
+    legacy.mkdir()
+    for name in ("metrics.json", "trials.jsonl", "report.md", "variants.png"):
+        (legacy / name).write_text("x")
+    assert claim_output_dir(legacy, "report") == legacy
+    (out / MARKER).write_text("not json")
+    with pytest.raises(InputError, match=r"marker \.asmgrasp is damaged"):
+        claim_output_dir(out, "report")
+
+
+def test_parts_import_never_overwrites_its_own_mesh_or_another_part(
+    good: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    w = tmp_path / "w"
+    shutil.copytree(good, w)
+    folder = w / "cad"
+    folder.mkdir()
+    shutil.copy(w / "ring.stl", folder / "ring.stl")
+    before = _snapshot(w)
+    code, lines = _run(
+        ["parts", "import", str(folder / "ring.stl"), "--family", "gear", "--units", "mm", "--out", str(folder)], capsys
+    )
+    _assert_refused(code, lines, str(folder))
+    assert _snapshot(w) == before
+    args = ["parts", "import", str(w / "ring.stl"), "--family", "gear", "--units", "mm", "--out", str(w / "parts")]
+    assert main([*args, "--name", "gear_00000"]) == 2  # a generated part of that name: not replaced
+    assert "already a part made from another mesh" in capsys.readouterr().err
+    assert _snapshot(w) == before
+    assert main(args) == 0 and main(args) == 0  # the same mesh again replaces its own part
+    assert main([*args, "--name", "gear_00000", "--force"]) == 0
+    assert _snapshot(w)["parts/gear_00000.json"] != before["parts/gear_00000.json"]
+
+
+# --- meshes the reader refuses, in every reader ------------------------------------------------------
+
+
+def _ply(faces: str, vertices: int = 4) -> bytes:
+    head = (
+        f"ply\nformat ascii 1.0\nelement vertex {vertices}\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element face {len(faces.strip().splitlines())}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    return (head + "0 0 0\n20 0 0\n0 20 0\n0 0 20\n" + faces).encode()
+
+
+def _stl(mesh: trimesh.Trimesh) -> bytes:
+    return bytes(trimesh.exchange.stl.export_stl(mesh))
+
+
+def _two_boxes(gap: float) -> bytes:
+    a = trimesh.creation.box([20.0, 20.0, 10.0])
+    b = a.copy()
+    b.apply_translation([20.0 + gap, 5.0, 0.0])
+    both = trimesh.util.concatenate([a, b])
+    both.apply_translation([0, 0, 5.0])
+    return _stl(both)
+
+
+BAD_MESHES: dict[str, tuple[str, bytes, str]] = {  # file name, bytes, what the one line must say
+    "ply-index-999": ("bad.ply", _ply("3 0 1 2\n3 0 1 999\n3 0 2 3\n3 1 2 3\n"), "refer to vertices it does not have"),
+    "ply-index-negative": ("bad.ply", _ply("3 0 1 2\n3 0 -5 2\n3 0 2 3\n3 1 2 3\n"), "refer to vertices it does not have"),
+    "stl-binary-garbage": ("bad.stl", bytes(np.random.default_rng(5).integers(0, 256, 5000, dtype=np.uint8)), "bad.stl"),
+    "obj-binary-garbage": ("bad.obj", bytes(np.random.default_rng(6).integers(0, 256, 5000, dtype=np.uint8)), "bad.obj"),
+    "self-intersecting": ("bad.stl", _two_boxes(-10.0), "intersects itself"),
+    "two-bodies": ("bad.stl", _two_boxes(30.0), "holds 2 separate bodies"),
+}
+
+MESH_READERS = [
+    "plan --mesh {m} --family gear --units mm --candidates 20",
+    "sim insert --mesh {m} --family gear --units mm --grasp 0,0,0,0 --seed 1 --estimate true",
+    "parts import {m} --family gear --units mm --out {w}/imported",
+]
+
+
+@pytest.mark.parametrize("verb", MESH_READERS, ids=[v.split(" {")[0].split(" --")[0] for v in MESH_READERS])
+@pytest.mark.parametrize("case", sorted(BAD_MESHES))
+def test_a_bad_mesh_is_refused_in_one_line_by_every_reader(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str, verb: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import warnings
+
+    monkeypatch.setenv("ASMGRASP_CACHE", str(tmp_path / "cache"))
+    name, data, words = BAD_MESHES[case]
+    mesh = tmp_path / name
+    mesh.write_bytes(data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning reaches the user before the one line
+        code, lines = _run(verb.format(m=mesh, w=tmp_path).split(), capsys)
+    _assert_refused(code, lines, words)
+    assert name in lines[0]
+    assert mesh.read_bytes() == data and not (tmp_path / "imported" / "bad.json").exists()
+
+
+def test_two_bodies_import_with_body_largest_and_a_closed_bore_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("ASMGRASP_CACHE", str(tmp_path / "cache"))
+    small = trimesh.creation.box([10.0, 10.0, 10.0])
+    small.apply_translation([60.0, 0, 5.0])
+    ring = trimesh.creation.annulus(r_min=4.0, r_max=20.0, height=8.0, sections=48)
+    ring.apply_translation([0, 0, 4.0])
+    (tmp_path / "two.stl").write_bytes(_stl(trimesh.util.concatenate([ring, small])))
+    args = ["parts", "import", str(tmp_path / "two.stl"), "--family", "gear", "--units", "mm", "--out", str(tmp_path / "p")]
+    code, lines = _run(args, capsys)
+    _assert_refused(code, lines, "holds 2 separate bodies (1: 40.0 x 40.0 x 8.0 mm")
+    assert main([*args, "--body", "largest"]) == 0
+    out = capsys.readouterr()
+    assert "kept body 1 of 2 (40.0 x 40.0 x 8.0 mm)" in out.err and "bore 7.98 mm" in out.err
+    (tmp_path / "ring.stl").write_bytes(_stl(ring))
+    bad = ["parts", "import", str(tmp_path / "ring.stl"), "--family", "gear", "--units", "mm", "--out", str(tmp_path / "q")]
+    code, lines = _run([*bad, "--insertion-frame", "12,0,0", "--bore", "8"], capsys)  # the frame in the wall
+    _assert_refused(code, lines, "leave 0.00 mm of its 8.00 mm bore clear")
+
+
+def test_a_pipe_named_like_a_mesh_is_refused_not_read(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    os.mkfifo(tmp_path / "pipe.stl")
+    cmd = [sys.executable, "-m", "asmgrasp", "parts", "import", str(tmp_path / "pipe.stl"), "--family", "gear"]
+    run = subprocess.run([*cmd, "--out", str(tmp_path / "p")], capture_output=True, text=True, timeout=120)
+    lines = [line for line in run.stderr.splitlines() if line.strip()]
+    _assert_refused(run.returncode, lines, "is not a regular file")
+
+
+# --- values that would be taken silently -------------------------------------------------------------
+
+VALUE_CASES = {  # arguments ({w}: the workspace), what the one line must say
+    "frame-huge": ("parts import {w}/ring.stl --family gear --units mm --insertion-frame 0,0,0,1e30 --out {w}/p", "YAW"),
+    "frame-far": ("parts import {w}/ring.stl --family gear --units mm --insertion-frame 5000,0,0 --out {w}/p", "X must be"),
+    "pose-with-part": ("plan --part {w}/parts/gear_00000.json --family gear --pose 0.1,0,0", "--pose is for --mesh"),
+    "frame-with-part": (
+        "plan --part {w}/parts/gear_00000.json --family gear --insertion-frame 0,0,0",
+        "--insertion-frame is for",
+    ),
+    "units-with-part": (
+        "sim insert --part {w}/parts/gear_00000.json --grasp 0,0,0,0 --seed 1 --estimate true --units mm",
+        "--units is for --mesh",
+    ),
+    "sim-family-mismatch": (
+        "sim insert --part {w}/parts/gear_00000.json --family bracket --grasp 0,0,0,0 --seed 1 --estimate true",
+        "does not match the part",
+    ),
+    "grasp-under-the-table": ("sim grasp --part {w}/parts/gear_00000.json --grasp 0,0,-0.3,0 --seed 1", "inside the table"),
+    "insert-under-the-table": (
+        "sim insert --part {w}/parts/gear_00000.json --grasp 0,0,-0.05,0 --seed 1 --estimate true",
+        "inside the table",
+    ),
+    "pose-before-import": ("plan --mesh {w}/ring.stl --family gear --units mm --pose 9,0,0", "--pose X"),
+    "verify-over-range": ("plan --part {w}/parts/gear_00000.json --family gear --verify 65", "--verify must be"),
+    "max-faces": ("parts import {w}/ring.stl --family gear --units mm --max-faces 10 --out {w}/p", "--max-faces"),
+    "body-word": ("parts import {w}/ring.stl --family gear --units mm --body smallest --out {w}/p", "--body must be"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(VALUE_CASES))
+def test_a_value_that_would_be_ignored_or_clamped_is_refused(
+    good: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("ASMGRASP_CACHE", str(tmp_path / "cache"))
+    w = tmp_path / "w"
+    shutil.copytree(good, w)
+    before = _snapshot(w)
+    args, words = VALUE_CASES[case]
+    code, lines = _run(args.format(w=w).split(), capsys)
+    _assert_refused(code, lines, words)
+    assert _snapshot(w) == before and not (w / "p").exists()

@@ -61,6 +61,16 @@ ANGLE = Bound(-4 * math.pi, 4 * math.pi, "rad")
 TABLE = Bound(-0.5, 0.5, "m")
 #: A displacement estimate's translation, per axis (m): a part moves in the hand by centimetres.
 DISPLACEMENT = Bound(-0.1, 0.1, "m")
+#: An insertion frame given in a mesh file's coordinates, per axis (m; in the file's units once
+#: scaled): within a part's largest size (300 mm) of the file's origin.
+FRAME = Bound(-0.3, 0.3, "m")
+#: How many of the cascade's best grasps a verified plan checks in simulation, and the draws per grasp.
+VERIFY = Bound(0, 64, "grasps", integer=True)
+VERIFY_DRAWS = Bound(1, 64, "draws", integer=True)
+#: The service's budget per request (16 x 16 insertions take about a minute of one core): a request
+#: beyond it is refused (use the command line for more).
+SERVICE_VERIFY = Bound(0, 16, "grasps", integer=True)
+SERVICE_VERIFY_DRAWS = Bound(1, 16, "draws", integer=True)
 #: Megabytes: upload sizes, the service's store.
 MEGABYTES = Bound(0.001, 65_536, "MB")
 PORT = Bound(1, 65_535, integer=True)
@@ -86,7 +96,15 @@ CLI = {
     "port": PORT,
     "max_upload_mb": MEGABYTES,
     "max_store_mb": MEGABYTES,
+    "verify": VERIFY,
+    "verify_draws": VERIFY_DRAWS,
+    "max_faces": Bound(4, 50_000_000, "triangles", integer=True),
 }
+
+
+def frame_bound(scale: float) -> Bound:
+    """:data:`FRAME` in a mesh file's units (``scale``: metres per unit)."""
+    return Bound(FRAME.lo / scale, FRAME.hi / scale, {1.0: "m", 0.001: "mm"}.get(scale, ""))
 
 
 def check_vector(values: tuple[float, ...], bounds: tuple[Bound, ...], name: str, parts: tuple[str, ...]) -> None:

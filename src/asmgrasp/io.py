@@ -105,3 +105,143 @@ def check_output_file(out: str | os.PathLike[str], flag: str = "--out") -> Path:
         raise InputError(f"{flag} {str(path)!r}: {str(path.parent)!r} is a file, not a directory")
     _probe_writable(parent, flag, path)
     return path
+
+
+# --- pictures: written only over pictures ---------------------------------------------------------
+
+#: The first bytes of every PNG file.
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def check_picture_file(out: str | os.PathLike[str], flag: str = "--out") -> Path:
+    """``out`` as a picture this run may write: a ``.png`` name, and either a new file or a regular
+    file that already is a PNG picture (by its first bytes). Never a part's JSON, a mesh, a
+    dataset, a link, a device or a pipe: those are refused with what they are."""
+    path = check_output_file(out, flag)
+    if path.suffix.lower() != ".png":
+        raise InputError(f"{flag} {str(path)!r} must be a .png file name (a picture is written there)")
+    if path.is_symlink():
+        raise InputError(f"{flag} {str(path)!r} is a symbolic link; refusing to replace it (give a new .png file name)")
+    if path.exists():
+        if not path.is_file():
+            raise InputError(f"{flag} {str(path)!r} is not a regular file (a device, pipe or socket); refusing to write over it")
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(len(PNG_MAGIC))
+        except OSError as exc:
+            raise InputError(f"{flag} {str(path)!r} cannot be read to check it is a picture: {exc.strerror or exc}") from None
+        if head != PNG_MAGIC:
+            raise InputError(
+                f"{flag} {str(path)!r} exists and is not a PNG picture; refusing to overwrite it (give a new .png file name)"
+            )
+    return path
+
+
+# --- output directories: recognised by a marker ---------------------------------------------------
+
+#: The file asmgrasp writes into every directory it claims for a verb's output, naming the
+#: directory's kind; a directory is written into only when it is new, empty, or of that kind.
+MARKER = ".asmgrasp"
+
+#: Per kind, the entries (glob patterns) a directory of that kind holds, and one of them it must
+#: hold: how a directory written before markers existed is recognised (it holds nothing else).
+KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "run": (("grasps", "insertions", "models", "eval", "report.md"), ("grasps", "models", "report.md")),
+    "demo": (
+        ("parts", "reproduce", "fixtures.png", "*_sheet.png", "trial_*.png", "insert_*.png"),
+        ("parts", "reproduce", "fixtures.png"),
+    ),
+    "parts": (("*.json", "*.stl", "*.xml"), ("*.json",)),
+    "fixtures": (("*.json", "*.stl", "*.xml"), ("*.json",)),
+    "dataset": (("*",), ("zarr.json",)),
+    "models": (("*",), ("checkpoint.json", "config.json", "best", "metrics.json")),
+    "report": (("metrics.json", "trials.jsonl", "report.md", "*.png"), ("metrics.json", "trials.jsonl", "report.md")),
+    "stats": (("*.png",), ("*.png",)),
+    "onnx": (("*.onnx", "*.json"), ("*.onnx", "*.json")),
+}
+
+#: What each kind is called in a message.
+_KIND_WORDS = {
+    "run": "a reproduction run",
+    "demo": "a demo run",
+    "parts": "a parts directory",
+    "fixtures": "a fixtures directory",
+    "dataset": "a dataset",
+    "models": "a model directory",
+    "report": "an evaluation report",
+    "stats": "a dataset's plots",
+    "onnx": "an ONNX export",
+}
+
+
+def _marker_kind(path: Path) -> str | None:
+    """The kind the directory's marker names; None without a marker; ``"?"`` for a damaged one."""
+    import json
+
+    marker = path / MARKER
+    if not marker.exists():
+        return None
+    try:
+        kind = json.loads(marker.read_bytes()).get("kind")
+    except (OSError, ValueError, AttributeError):
+        return "?"
+    return kind if isinstance(kind, str) and kind in KINDS else "?"
+
+
+def _recognised(kind: str, path: Path, names: list[str]) -> bool:
+    """Whether a directory without a marker holds only what ``kind`` writes (and one thing it must)."""
+    from fnmatch import fnmatchcase
+
+    allowed, required = KINDS[kind]
+    if not all(any(fnmatchcase(n, pat) for pat in allowed) for n in names):
+        return False
+    if not any(any(fnmatchcase(n, pat) for pat in required) for n in names):
+        return False
+    if kind in ("parts", "fixtures"):  # every mesh and model has its part file beside it
+        stems = {n[:-5] for n in names if n.endswith(".json")}
+        return all(n.rsplit(".", 1)[0] in stems for n in names)
+    return True
+
+
+def claim_output_dir(out: str | os.PathLike[str], kind: str, flag: str = "--out", create: bool = True) -> Path:
+    """``out`` as the output directory of ``kind`` (:data:`KINDS`), created and marked (with
+    ``create`` false: only checked, so that a run that may still refuse its input creates nothing).
+
+    A new or empty directory is claimed; one that holds the marker of ``kind``, or (written before
+    markers existed) only entries that ``kind`` writes, is written into again (a resume, a rerun);
+    anything else (a directory of parts given as a run, a user's folder of meshes) is refused with
+    what it holds, before any work, and nothing in it is touched."""
+    import json
+
+    from asmgrasp import __version__
+
+    if kind not in KINDS:
+        raise ValueError(f"unknown output kind {kind!r}")
+    path = check_output_dir(out, flag)
+    if path.is_dir():
+        try:
+            names = sorted(e.name for e in path.iterdir() if not e.name.startswith((MARKER, ".asmgrasp-")))
+        except OSError as exc:
+            raise InputError(f"{flag} {str(path)!r} cannot be listed: {exc.strerror or exc}") from None
+        found = _marker_kind(path)
+        if found == "?":
+            raise InputError(f"{flag} {str(path)!r}: its marker {MARKER} is damaged; give a new or empty directory")
+        if found is not None and found != kind:
+            raise InputError(
+                f"{flag} {str(path)!r} is {_KIND_WORDS[found]}, not {_KIND_WORDS[kind]}; give a new or empty directory"
+            )
+        if found is None and names and not _recognised(kind, path, names):
+            shown = ", ".join(repr(n) for n in names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+            raise InputError(
+                f"{flag} {str(path)!r} is not empty and is not {_KIND_WORDS[kind]} (it holds {shown}); "
+                "give a new or empty directory"
+            )
+    if not create:
+        return path
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if not (path / MARKER).exists():
+            write_atomic(path / MARKER, (json.dumps({"kind": kind, "written_by": f"asmgrasp {__version__}"}) + "\n").encode())
+    except OSError as exc:
+        raise InputError(f"{flag} {str(path)!r} cannot be created or written: {exc.strerror or exc}") from None
+    return path

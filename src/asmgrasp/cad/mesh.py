@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-from asmgrasp.errors import GeometryError, InputError
+from asmgrasp.errors import AsmgraspError, GeometryError, InputError
 from asmgrasp.io import write_atomic
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.files import part_from_json
@@ -91,8 +91,13 @@ AUTO_TOLERANCE = 5e-5
 SECTION_TOLERANCE = 5e-5
 #: The narrowest bore (m) the paper's peg ladder fits: Peg #1 is D - 3.3 mm, and a peg at least 0.5 mm.
 MIN_BORE = 0.0038
+#: Peg #6's diametral clearance (m): the decomposition must leave at least D minus this clear.
+PEG6_CLEARANCE = 0.0003
 #: How much narrower (m) than the mesh's bore a gear's decomposition may leave it (a third of Peg #6's clearance).
 BORE_TOLERANCE = 0.0001
+#: The most triangles a mesh may have (a finer mesh is simplified in the CAD tool first): 2 million
+#: take over a minute and 2 GB to import.
+MAX_FACES = 1_000_000
 #: CoACD runs on a copy of the mesh with at most this many faces.
 COACD_FACES = 4000
 #: The farthest (m) the simplified copy may lie from the mesh (either way), else CoACD is not run.
@@ -102,7 +107,7 @@ COACD_BUDGET = 60.0
 #: The angle (rad) within which a bracket's corner counts as 90 degrees for ``auto``.
 CORNER_TOLERANCE = math.radians(2.0)
 #: Bumped whenever a cached part would come out differently.
-CACHE_FORMAT = 2
+CACHE_FORMAT = 3
 
 
 @dataclass(frozen=True)
@@ -119,6 +124,8 @@ class MeshSettings:
     decompose: str = "auto"
     concavity: float = 0.05
     coacd_budget: float = COACD_BUDGET
+    max_faces: int = MAX_FACES
+    body: str | int | None = None
 
     def __post_init__(self) -> None:
         from asmgrasp.parts.registry import FAMILIES
@@ -140,12 +147,26 @@ class MeshSettings:
             raise InputError(f"max_layer must be 0.1-50 mm, got {self.max_layer * 1e3!r} mm")
         if not (isinstance(self.coacd_budget, float | int) and 0.1 <= self.coacd_budget <= 3600):
             raise InputError(f"--coacd-budget must be 0.1-3600 s, got {self.coacd_budget!r}")
+        if isinstance(self.max_faces, bool) or not (isinstance(self.max_faces, int) and 4 <= self.max_faces <= 50_000_000):
+            raise InputError(f"--max-faces must be an integer in [4, 50000000], got {self.max_faces!r}")
+        body = self.body
+        if not (
+            body is None or body == "largest" or (isinstance(body, int) and not isinstance(body, bool) and 1 <= body <= 1000)
+        ):
+            raise InputError(f"--body must be largest or a body's number 1-1000 (largest first), got {body!r}")
         frame = self.insertion_frame
         if isinstance(frame, str):
             if frame != "auto":
                 raise InputError(f"--insertion-frame must be auto or X,Y,Z[,YAW], got {frame!r}")
         elif len(frame) not in (3, 4) or not all(isinstance(v, float | int) and math.isfinite(v) for v in frame):
             raise InputError(f"--insertion-frame must be auto or X,Y,Z[,YAW] finite numbers, got {frame!r}")
+        else:
+            from asmgrasp import bounds
+
+            limit = bounds.frame_bound(UNITS[self.units])
+            bounds.check_vector(tuple(frame[:3]), (limit,) * 3, "--insertion-frame", ("X", "Y", "Z"))
+            if len(frame) == 4:
+                bounds.ANGLE.check(frame[3], "--insertion-frame YAW")
 
 
 def load_mesh_part(
@@ -162,40 +183,80 @@ def load_mesh_part(
     tolerance: float = SECTION_TOLERANCE,
     coacd_budget: float = COACD_BUDGET,
     progress: bool = False,
+    max_faces: int = MAX_FACES,
+    body: str | int | None = None,
 ) -> tuple[Part, list[str]]:
     """The part made from the mesh at ``path`` and what was repaired, where its frame is and how
     it was decomposed. ``insertion_frame``: ``"auto"`` or x, y, z [, yaw] in the mesh file's
     coordinates and units; ``bore`` (m) a gear's bore diameter (default: measured around the
     insertion frame); ``name`` the part's name (default: the file's stem, letters, digits, ``-``
     and ``_`` kept); ``progress``: a progress line on stderr while CoACD runs; the rest: see
-    :class:`MeshSettings` and the module docstring."""
-    frame_arg = insertion_frame if isinstance(insertion_frame, str) else tuple(float(v) for v in insertion_frame)
-    settings = MeshSettings(family, frame_arg, units, max_layer, tolerance, bore, decompose, concavity, coacd_budget)
+    :class:`MeshSettings` and the module docstring. ``max_faces``: a finer mesh is refused;
+    ``body``: which of several separate bodies the part is (``"largest"`` or its number, largest
+    first; default: a file of several bodies is refused)."""
+    frame_arg = insertion_frame if isinstance(insertion_frame, str) else tuple(v for v in insertion_frame)
+    settings = MeshSettings(
+        family, frame_arg, units, max_layer, tolerance, bore, decompose, concavity, coacd_budget, max_faces, body
+    )
     p = Path(path)
     if p.suffix.lower() not in (".stl", ".obj", ".ply"):
         raise InputError(f"a mesh must be .stl, .obj or .ply, got {str(p)!r}")
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read mesh {str(p)!r}: {exc.strerror or exc}") from None
+    data = read_mesh_bytes(p)
     part_name = re.sub(r"[^A-Za-z0-9_-]", "_", name if name is not None else p.stem)[:64] or "mesh"
     key = _cache_key(data, p.suffix.lower(), settings, part_name)
     cached = _cached_part(key, cache_dir)
     if cached is not None:
         return cached
-    part, report = _build(data, p, settings, part_name, cache_dir, progress)
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):  # what a warning would say is checked and refused
+            warnings.simplefilter("ignore")
+            part, report = _build(data, p, settings, part_name, cache_dir, progress)
+    except AsmgraspError:
+        raise
+    except (ArithmeticError, LookupError, ValueError, TypeError, AttributeError, AssertionError, np.linalg.LinAlgError) as exc:
+        # the one boundary of the mesh libraries (trimesh, shapely, scipy): what they choke on is the file's
+        raise InputError(f"cannot make a part of mesh {str(p)!r}: {type(exc).__name__}: {_one_line(exc)}") from None
     _store_part(key, part, report, cache_dir)
     return part, report
+
+
+#: The largest mesh file read (bytes): 2 million triangles of binary STL are 100 MB.
+MAX_MESH_BYTES = 200 * 2**20
+
+
+def read_mesh_bytes(p: Path, limit: int = MAX_MESH_BYTES) -> bytes:
+    """The bytes of the mesh file ``p``: a regular file (never a pipe or a device, which could
+    block or never end) of at most ``limit`` bytes."""
+    import stat
+
+    try:
+        st = p.stat()
+    except OSError as exc:
+        raise InputError(f"cannot read mesh {str(p)!r}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"mesh {str(p)!r} is not a regular file (a directory, pipe or device); expected a mesh file")
+    if st.st_size > limit:
+        raise InputError(f"mesh {str(p)!r} is {st.st_size / 2**20:.0f} MB; expected at most {limit / 2**20:.0f} MB")
+    try:
+        with open(p, "rb") as fh:
+            return fh.read(limit + 1)
+    except OSError as exc:
+        raise InputError(f"cannot read mesh {str(p)!r}: {exc.strerror or exc}") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text[:200] + ("..." if len(text) > 200 else "")
 
 
 def _build(
     data: bytes, p: Path, settings: MeshSettings, part_name: str, cache_dir: Path | str | None, progress: bool
 ) -> tuple[Part, list[str]]:
     needs = task_for(settings.family).part_needs  # what the part's task needs of it
-    mesh = _read(data, p)
+    mesh = _read(data, p, settings.max_faces)
     scale = UNITS[settings.units]
     mesh.apply_scale(scale)
-    mesh, fixed = repair(mesh, repr(str(p)))
+    mesh, fixed = repair(mesh, repr(str(p)), settings.body)
     report = fixed.notes or ["nothing to repair"]
     extent = float(mesh.extents.max())
     if not SIZE_RANGE[0] <= extent <= SIZE_RANGE[1]:
@@ -262,6 +323,12 @@ def _build(
         params["bore"] = hole
         kept = clear_bore(list(pieces), frame_xyz[:2])
         params["clear_bore"] = kept
+        if kept < hole - PEG6_CLEARANCE:
+            raise InputError(
+                f"{str(p)!r}: the gear's collision pieces leave {kept * 1e3:.2f} mm of its {hole * 1e3:.2f} mm bore clear around "
+                f"the insertion frame, narrower than Peg #6 ({(hole - PEG6_CLEARANCE) * 1e3:.2f} mm), which the real bore takes; "
+                "expected the bore open: check --insertion-frame and --bore, or try --decompose slice"
+            )
         report.append(
             f"bore {hole * 1e3:.2f} mm ({'given' if settings.bore else 'measured'}; the pieces leave {kept * 1e3:.2f} mm clear): "
             "pegs of D - 3.3 ... D - 0.3 mm"
@@ -270,7 +337,7 @@ def _build(
     return Part(settings.family, 0, 0, params, tuple(pieces), solid, frame), report
 
 
-def _read(data: bytes, p: Path) -> Any:
+def _read(data: bytes, p: Path, max_faces: int) -> Any:
     """The mesh in the file's bytes (trimesh, not processed), refused when it holds no triangles
     or a coordinate that is not a finite number."""
     import trimesh
@@ -287,7 +354,27 @@ def _read(data: bytes, p: Path) -> Any:
         raise InputError(f"cannot read mesh {str(p)!r}: {exc}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InputError(f"{str(p)!r} holds no triangle mesh")
+    check_faces(mesh, repr(str(p)), max_faces)
     return mesh
+
+
+def check_faces(mesh: Any, source: str, max_faces: int) -> None:
+    """Refuse faces that are not triangles of the file's own vertices, and more than ``max_faces`` of them."""
+    faces = np.asarray(mesh.faces)
+    nv = len(mesh.vertices)
+    if len(faces) > max_faces:
+        raise InputError(
+            f"{source} has {len(faces):,} triangles; expected at most {max_faces:,} (--max-faces): simplify it in the CAD tool"
+        )
+    if faces.ndim != 2 or faces.shape[1] != 3 or not np.issubdtype(faces.dtype, np.integer):
+        raise InputError(f"{source}: its faces are not triangles of vertex indices (shape {faces.shape}, {faces.dtype})")
+    bad = np.flatnonzero((faces < 0).any(axis=1) | (faces >= nv).any(axis=1))
+    if len(bad):
+        k = int(bad[0])
+        raise InputError(
+            f"{source}: {len(bad)} of {len(faces)} faces refer to vertices it does not have (face {k}: {faces[k].tolist()}; "
+            f"the file has {nv} vertices, 0-{nv - 1})"
+        )
 
 
 def _decompose(

@@ -58,7 +58,7 @@ def collect_dataset(args: argparse.Namespace) -> None:
     from asmgrasp.data.spec import parse_generate
     from asmgrasp.io import check_output_dir
 
-    check_output_dir(args.out)
+    check_output_dir(args.out)  # collect refuses a directory that is not a dataset of its own
 
     spec = CollectSpec(
         kind=args.cmd,
@@ -100,7 +100,7 @@ def data_stats(args: argparse.Namespace) -> None:
 
     from asmgrasp.data.stats import plots, summary, text
     from asmgrasp.data.store import Dataset, done_units
-    from asmgrasp.io import check_output_dir
+    from asmgrasp.io import check_output_dir, claim_output_dir
 
     ds = Dataset(args.dataset)
     damage = ds.damaged(deep=args.verify)
@@ -111,8 +111,8 @@ def data_stats(args: argparse.Namespace) -> None:
     if args.verify:
         print(f"verified: every chunk of the {len(done_units(ds.path))} complete unit(s) matches its checksum", file=sys.stderr)
     out = check_output_dir(args.out) if args.out else ds.path.with_name(ds.path.name + ".stats")
-    if not args.json and not args.out:
-        check_output_dir(out)
+    if not args.json:
+        claim_output_dir(out, "stats")
     s = summary(ds)
     if args.json:
         print(json.dumps(s))

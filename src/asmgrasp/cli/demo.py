@@ -23,14 +23,14 @@ def _demo_arguments(p: argparse.ArgumentParser) -> None:
     _demo_arguments,
 )
 def demo(args: argparse.Namespace) -> None:
-    from asmgrasp.io import check_output_dir
+    from asmgrasp.io import claim_output_dir
     from asmgrasp.parts import fixtures as fx
     from asmgrasp.parts.batch import generate_to_dir
     from asmgrasp.parts.files import load_part
     from asmgrasp.parts.part import part_name
     from asmgrasp.parts.render import contact_sheet, fixtures_sheet
 
-    root = check_output_dir(args.out)
+    root = claim_output_dir(args.out, "demo")
     shapes: list[Part] = []
     for family in ("bracket", "gear", "shape"):
         summary = generate_to_dir(family, args.count, args.seed, root / "parts" / family)

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
+from asmgrasp.cli.base import integer
+from asmgrasp.errors import InputError
 from asmgrasp.parts.part import Part
 
 
@@ -59,27 +62,61 @@ def parse_estimate(text: str) -> object:
     return Displacement(values[0], values[1], values[2], wrap_angle(values[3]))
 
 
+#: The options of a user's mesh and their defaults (None on the parser, so that one given with a
+#: part file, where it would be ignored, is refused).
+MESH_DEFAULTS: dict[str, object] = {
+    "insertion_frame": "auto",
+    "units": "m",
+    "bore": None,
+    "decompose": "auto",
+    "concavity": 0.05,
+    "tolerance": 0.05,
+    "coacd_budget": 60.0,
+    "max_faces": 1_000_000,
+    "body": None,
+}
+
+
 def mesh_arguments(cmd: argparse.ArgumentParser, prefix: str = "with --mesh: ") -> None:
     """The options of a user's mesh, shared by ``sim insert --mesh``, ``plan --mesh`` and ``parts import``."""
     cmd.add_argument(
         "--insertion-frame",
-        default="auto",
         help=f"{prefix}X,Y,Z[,YAW] in the mesh's coordinates and units, or auto (default: a gear's bore axis, a "
         "bracket's 90 degree corner, a shape's centre of mass; printed)",
     )
-    cmd.add_argument("--units", default="m", help=f"{prefix}the mesh's units, m or mm (default m)")
+    cmd.add_argument("--units", help=f"{prefix}the mesh's units, m or mm (default m)")
     cmd.add_argument("--bore", type=float, help=f"{prefix}a gear's bore diameter in mm (default: measured)")
     cmd.add_argument(
         "--decompose",
-        default="auto",
         help=f"{prefix}slice (layers of convex pieces), coacd (CoACD's convex hulls) or auto (default: slices, and "
         "CoACD too where they are more than 0.05 mm off the mesh seen from above)",
     )
-    cmd.add_argument("--concavity", type=float, default=0.05, help=f"{prefix}CoACD's threshold (default 0.05)")
+    cmd.add_argument("--concavity", type=float, help=f"{prefix}CoACD's threshold (default 0.05)")
+    cmd.add_argument("--tolerance", type=float, help=f"{prefix}how far (mm) simplified cross-sections may stray (default 0.05)")
+    cmd.add_argument("--coacd-budget", type=float, help=f"{prefix}seconds CoACD may take (default 60)")
+    cmd.add_argument("--max-faces", type=integer, help=f"{prefix}refuse a mesh of more triangles (default 1000000)")
     cmd.add_argument(
-        "--tolerance", type=float, default=0.05, help=f"{prefix}how far (mm) simplified cross-sections may stray (default 0.05)"
+        "--body", help=f"{prefix}which of several separate bodies is the part: largest or N, largest first (default: refuse)"
     )
-    cmd.add_argument("--coacd-budget", type=float, default=60.0, help=f"{prefix}seconds CoACD may take (default 60)")
+
+
+def refuse_mesh_options(args: argparse.Namespace, given: str = "--part") -> None:
+    """Refuse the mesh options (and ``--pose``) when the part comes from a part file, which has
+    its own frame and pieces: they would be ignored."""
+    from asmgrasp.errors import InputError
+
+    for dest in (*MESH_DEFAULTS, "pose"):
+        if getattr(args, dest, None) is not None:
+            flag = "--" + dest.replace("_", "-")
+            raise InputError(
+                f"{flag} is for --mesh; a part file ({given}) has its own frame and pieces, so {flag} would be ignored"
+            )
+
+
+def mesh_option(args: argparse.Namespace, dest: str) -> Any:
+    """The mesh option ``dest`` as given, else its default (:data:`MESH_DEFAULTS`)."""
+    value = getattr(args, dest, None)
+    return MESH_DEFAULTS[dest] if value is None else value
 
 
 def load_mesh(args: argparse.Namespace, mesh: str | None = None) -> Part:
@@ -89,19 +126,29 @@ def load_mesh(args: argparse.Namespace, mesh: str | None = None) -> Part:
     path = mesh or args.mesh
     bore = None if args.bore is None else args.bore * 1e-3
     frame: tuple[float, ...] | str = "auto"
-    if args.insertion_frame.strip() != "auto":
-        frame = floats("--insertion-frame", args.insertion_frame, (3, 4), "or auto")
+    text = str(mesh_option(args, "insertion_frame"))
+    if text.strip() != "auto":
+        frame = floats("--insertion-frame", text, (3, 4), "or auto")
+    body = args.body
+    if body is not None and body != "largest":
+        try:
+            body = int(body)
+        except ValueError:
+            raise InputError(f"--body must be largest or a body's number (1 = the largest), got {body!r}") from None
     part, repairs = load_mesh_part(
         path,
         args.family,
         frame,
-        args.units,
+        mesh_option(args, "units"),
         bore=bore,
-        decompose=args.decompose,
-        concavity=args.concavity,
-        tolerance=args.tolerance * 1e-3,
-        coacd_budget=args.coacd_budget,
+        decompose=mesh_option(args, "decompose"),
+        concavity=mesh_option(args, "concavity"),
+        tolerance=mesh_option(args, "tolerance") * 1e-3,
+        coacd_budget=mesh_option(args, "coacd_budget"),
+        name=getattr(args, "name", None),
         progress=True,
+        max_faces=mesh_option(args, "max_faces"),
+        body=body,
     )
     print(f"{path}: " + "; ".join(repairs), file=sys.stderr)
     return part

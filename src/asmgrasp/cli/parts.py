@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from pathlib import Path
 
 from asmgrasp.cli.base import command, integer, stage
 from asmgrasp.cli.inputs import load_mesh, mesh_arguments
@@ -25,6 +26,8 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--family", required=True, help="bracket, gear or shape (the task it is for)")
     mesh_arguments(p, prefix="")
     p.add_argument("--out", required=True, help="the parts directory to write into")
+    p.add_argument("--name", help="the part's name (default: the mesh file's stem)")
+    p.add_argument("--force", action="store_true", help="replace a part of the same name made from another mesh")
 
 
 def _show_arguments(p: argparse.ArgumentParser) -> None:
@@ -65,12 +68,14 @@ def parts_generate(args: argparse.Namespace) -> None:
     _import_arguments,
 )
 def parts_import(args: argparse.Namespace) -> None:
+    from asmgrasp.io import claim_output_dir
     from asmgrasp.parts.batch import ensure_writable_dir
-    from asmgrasp.parts.files import write_part
+    from asmgrasp.parts.files import check_part_target, write_part
 
-    out = ensure_writable_dir(args.out)
+    claim_output_dir(args.out, "parts", create=False)  # refused before the import; created only after it
     part = load_mesh(args, args.mesh)
-    path = write_part(part, out)
+    check_part_target(part, Path(args.out), args.mesh, args.force)
+    path = write_part(part, ensure_writable_dir(args.out))
     f = part.insertion_frame
     print(
         f"{part.name}: a {part.family} of {len(part.pieces)} convex pieces ({part.params['decomposition']}), insertion frame "
@@ -81,13 +86,13 @@ def parts_import(args: argparse.Namespace) -> None:
 @command("parts", "show", "draw a contact sheet of the parts in a directory", _show_arguments)
 def parts_show(args: argparse.Namespace) -> None:
     from asmgrasp.errors import InputError
-    from asmgrasp.io import check_output_file
+    from asmgrasp.io import check_picture_file
     from asmgrasp.parts.batch import load_dir
     from asmgrasp.parts.render import contact_sheet
 
     if args.max < 1:
         raise InputError(f"--max must be at least 1, got {args.max}")
-    out = check_output_file(args.out)
+    out = check_picture_file(args.out)
     parts = load_dir(args.dir)
     out = contact_sheet(parts[: args.max], out)
     print(f"drew {min(len(parts), args.max)} of {len(parts)} part(s) to {out}")
@@ -110,7 +115,7 @@ def fixtures_generate(args: argparse.Namespace) -> None:
     from asmgrasp.parts.batch import ensure_writable_dir
 
     shapes = load_shapes(args.shape)
-    out = ensure_writable_dir(args.out)
+    out = ensure_writable_dir(args.out, "fixtures")
     made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]
     for f in made:
         fx.write_fixture(f, out)
@@ -119,11 +124,11 @@ def fixtures_generate(args: argparse.Namespace) -> None:
 
 @command("fixtures", "show", "draw the fixtures", _fixtures_show_arguments)
 def fixtures_show(args: argparse.Namespace) -> None:
-    from asmgrasp.io import check_output_file
+    from asmgrasp.io import check_picture_file
     from asmgrasp.parts import fixtures as fx
     from asmgrasp.parts.render import fixtures_sheet
 
-    out = check_output_file(args.out)
+    out = check_picture_file(args.out)
     shapes = load_shapes([args.shape] if args.shape else [])
     made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]
     print(f"drew {len(made)} fixture(s) to {fixtures_sheet(made, out)}")

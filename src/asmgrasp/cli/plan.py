@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from asmgrasp.cli.base import command, integer, setting_arguments
-from asmgrasp.cli.inputs import cell_arguments, cell_of, floats, load_mesh, mesh_arguments
+from asmgrasp.cli.inputs import cell_arguments, cell_of, floats, load_mesh, mesh_arguments, refuse_mesh_options
 from asmgrasp.planner.config import PlanConfig
 
 
@@ -56,26 +56,34 @@ def plan(args: argparse.Namespace) -> None:
     import numpy as np
 
     from asmgrasp.errors import InputError
-    from asmgrasp.io import check_output_file
+    from asmgrasp.io import check_picture_file
     from asmgrasp.models.io import load_models
     from asmgrasp.parts.files import load_part
+    from asmgrasp.parts.registry import FAMILIES
     from asmgrasp.planner.cascade import Planner
     from asmgrasp.sim.trial import GraspSimulator
 
-    out = check_output_file(args.out) if args.out else None
+    out = check_picture_file(args.out) if args.out else None
+    if args.family not in FAMILIES:
+        raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {args.family!r}")
+    if args.verify and args.variant != "full":
+        raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
+    from asmgrasp import bounds
+
+    bounds.VERIFY.check(args.verify, "--verify")
+    bounds.VERIFY_DRAWS.check(args.verify_draws, "--verify-draws")
     pose = depth = None
     if args.mesh:
         from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
         from asmgrasp.types import Pose
 
-        part = load_mesh(args)
         x, y, yaw = floats("--pose", args.pose or "0,0,0", (3,))
-        from asmgrasp import bounds
-
         bounds.check_vector((x, y, yaw), (bounds.TABLE, bounds.TABLE, bounds.ANGLE), "--pose", ("X", "Y", "YAW"))
+        part = load_mesh(args)
         pose = Pose.planar(x, y, yaw)
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
     else:
+        refuse_mesh_options(args)
         part = load_part(args.part)
     if args.family != part.family:
         raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
@@ -85,10 +93,6 @@ def plan(args: argparse.Namespace) -> None:
         models = load_onnx_models(args.onnx)
     else:
         models = load_models(args.models, cell_of(args))  # type: ignore[arg-type]
-    if args.verify and args.variant != "full":
-        raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
-    if not 0 <= args.verify <= 64 or not 1 <= args.verify_draws <= 64:
-        raise InputError(f"--verify must be in [0, 64] and --verify-draws in [1, 64], got {args.verify} and {args.verify_draws}")
     from asmgrasp.planner.verify import runners_up_for, verified_plan
 
     cell = cell_of(args)

@@ -6,7 +6,15 @@ import argparse
 import functools
 
 from asmgrasp.cli.base import command, integer, stage
-from asmgrasp.cli.inputs import cell_arguments, cell_of, load_mesh, mesh_arguments, parse_estimate, parse_grasp
+from asmgrasp.cli.inputs import (
+    cell_arguments,
+    cell_of,
+    load_mesh,
+    mesh_arguments,
+    parse_estimate,
+    parse_grasp,
+    refuse_mesh_options,
+)
 from asmgrasp.parts.part import Part
 
 
@@ -15,7 +23,7 @@ def _trial_arguments(p: argparse.ArgumentParser, name: str) -> None:
         what = p.add_mutually_exclusive_group(required=True)
         what.add_argument("--part", help="a part file (<family>_<i>.json)")
         what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
-        p.add_argument("--family", help="with --mesh: bracket, gear or shape")
+        p.add_argument("--family", help="bracket, gear or shape (with --mesh: the task; with --part: checked against it)")
         mesh_arguments(p)
     else:
         p.add_argument("--part", required=True, help="a part file (<family>_<i>.json)")
@@ -83,11 +91,18 @@ def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
     if getattr(args, "mesh", None):
+        from asmgrasp.parts.registry import FAMILIES
+
         if not args.family:
             raise InputError("--mesh needs --family (bracket, gear or shape)")
+        if args.family not in FAMILIES:
+            raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {args.family!r}")
         part = load_mesh(args)
     else:
+        refuse_mesh_options(args)
         part = load_part(args.part)
+        if getattr(args, "family", None) is not None and args.family != part.family:
+            raise InputError(f"--family {args.family!r} does not match the part {str(args.part)!r}, a {part.family}")
     sim = InsertionSimulator(part, cell=cell)  # type: ignore[arg-type]
     return part, sim.insert(grasp, estimate, args.seed, noise), sim  # type: ignore[arg-type]
 
@@ -120,10 +135,10 @@ def sim_insert(args: argparse.Namespace) -> None:
     functools.partial(_trial_arguments, name="show"),
 )
 def sim_show(args: argparse.Namespace) -> None:
-    from asmgrasp.io import check_output_file
+    from asmgrasp.io import check_picture_file
     from asmgrasp.sim.render import insertion_picture, trial_picture
 
-    out = check_output_file(args.out)
+    out = check_picture_file(args.out)
     if args.estimate is not None:
         part, result, sim = sim_insertion(args)
         drawn = insertion_picture(part, result, sim.fixture, out, sim.gripper)  # type: ignore[attr-defined]

@@ -40,9 +40,9 @@ def train_network(args: argparse.Namespace) -> None:
     from asmgrasp.models.train import train
 
     cfg = TrainConfig(**settings_from(args, TrainConfig, _settings(args.cmd)))
-    from asmgrasp.io import check_output_dir
+    from asmgrasp.io import claim_output_dir
 
-    check_output_dir(args.out)
+    claim_output_dir(args.out, "models")
     from asmgrasp.data.store import Dataset
     from asmgrasp.errors import InputError
 

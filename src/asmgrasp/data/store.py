@@ -172,11 +172,18 @@ class Dataset:
             raise InputError(
                 f"dataset {str(self.path)!r} has schema version {version!r}; this asmgrasp reads version {schema.SCHEMA_VERSION}"
             )
-        self.spec: dict[str, Any] = attrs["spec"]
-        self.kind: str = self.spec["kind"]
-        self.per_unit = int(attrs["per_unit"])
-        self.units = int(attrs["units"])
-        self.columns = {k: tuple(v) for k, v in attrs["columns"].items()}
+        try:
+            self.spec: dict[str, Any] = dict(attrs["spec"])
+            self.kind: str = str(self.spec["kind"])
+            self.per_unit = int(attrs["per_unit"])
+            self.units = int(attrs["units"])
+            self.columns = {str(k): tuple(v) for k, v in dict(attrs["columns"]).items()}
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise InputError(
+                f"dataset {str(self.path)!r}: its zarr.json lacks or garbles {exc}; expected a dataset of asmgrasp collect"
+            ) from None
+        if self.kind not in ("grasps", "insertions") or self.per_unit < 1 or self.units < 0:
+            raise InputError(f"dataset {str(self.path)!r}: its zarr.json describes no dataset (kind {self.kind!r})")
         if self.columns != {k: v for k, v in schema.columns(self.kind).items()}:
             raise InputError(f"dataset {str(self.path)!r} has columns this asmgrasp does not know (schema mismatch)")
         try:
@@ -186,9 +193,17 @@ class Dataset:
             ok = False
         if not ok:
             raise InputError(f"dataset {str(self.path)!r}: its units.json is missing or damaged; expected its {self.units} units")
-        self.depth: Any = self.root["depth"]
-        self.real: Any = self.root["real"]
-        self.int: Any = self.root["int"]
+        arrays = {}
+        for name in ("depth", "real", "int"):
+            try:
+                arrays[name] = self.root[name]
+            except Exception:  # zarr raises KeyError for a deleted array, others for a damaged one
+                raise InputError(
+                    f"dataset {str(self.path)!r}: its array {name!r} is missing or damaged; collect it again into a new directory"
+                ) from None
+        self.depth: Any = arrays["depth"]
+        self.real: Any = arrays["real"]
+        self.int: Any = arrays["int"]
 
     def __len__(self) -> int:
         return self.units * self.per_unit

@@ -62,16 +62,12 @@ def family_config(family: str, config_path: str | Path | None) -> Any:
     return from_overrides(fam.config_type, section)
 
 
-def ensure_writable_dir(out: str | Path) -> Path:
-    """Create ``out`` if needed and prove it writable, before anything is generated."""
-    from asmgrasp.io import check_output_dir
+def ensure_writable_dir(out: str | Path, kind: str = "parts") -> Path:
+    """Create ``out`` if needed as a directory of ``kind`` (:func:`asmgrasp.io.claim_output_dir`:
+    new, empty, or one of that kind already) before anything is generated."""
+    from asmgrasp.io import claim_output_dir
 
-    path = check_output_dir(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"output directory {str(path)!r} is not writable: {exc.strerror or exc}") from None
-    return path
+    return claim_output_dir(out, kind)
 
 
 def check_counts(count: int, seed: int, start: int) -> None:
@@ -120,13 +116,6 @@ def generate_to_dir(
         raise
     staging.rmdir()
     return BatchSummary(family, path, start, count, resamples, time.perf_counter() - t0)
-
-
-def check_output_file(out: str | Path) -> Path:
-    """A picture's path (see :func:`asmgrasp.io.check_output_file`)."""
-    from asmgrasp.io import check_output_file as check
-
-    return check(out)
 
 
 def load_dir(directory: str | Path) -> list[Part]:

@@ -27,6 +27,30 @@ def part_from_json(data: dict[str, Any], mesh: TriMesh) -> Part:
     return Part.from_json(data, mesh)
 
 
+def check_part_target(part: Part, out_dir: Path, source: str | os.PathLike[str] | None = None, force: bool = False) -> None:
+    """Refuse to write ``part`` into ``out_dir`` over the mesh it was made from, over anything of
+    its names that is not a file, or (without ``force``) over a part of the same name made from
+    another mesh; a part made again from the same mesh file is replaced."""
+    out_dir = Path(out_dir)
+    targets = [out_dir / f"{part.name}.{ext}" for ext in ("stl", "xml", "json")]
+    for t in targets:
+        if t.is_symlink() or (t.exists() and not t.is_file()):
+            raise InputError(f"{str(t)!r} is not a regular file; refusing to write part {part.name!r} over it")
+        if source is not None and t.exists() and os.path.samefile(t, source):
+            raise InputError(f"{str(t)!r} is the mesh being imported; give another --out or --name")
+    existing = out_dir / f"{part.name}.json"
+    if existing.exists() and not force:
+        try:
+            old = json.loads(existing.read_bytes())
+            same = isinstance(old, dict) and old.get("params", {}).get("sha256") == part.params.get("sha256")
+        except (OSError, ValueError, AttributeError):
+            same = False
+        if not same:
+            raise InputError(
+                f"{str(existing)!r} is already a part made from another mesh; give --name to keep both or --force to replace it"
+            )
+
+
 def write_part(part: Part, out_dir: Path) -> Path:
     """Write the part's .stl, .xml and (last) .json into ``out_dir``; returns the JSON path."""
     out_dir = Path(out_dir)

@@ -92,9 +92,11 @@ def open_edges(mesh: Any) -> int:
     return len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
 
 
-def repair(mesh: Any, source: str) -> tuple[Any, RepairReport]:
+def repair(mesh: Any, source: str, body: str | int | None = None) -> tuple[Any, RepairReport]:
     """The closed, outward-facing mesh made from ``mesh`` (a trimesh.Trimesh in metres) and what
-    was done; raises :class:`InputError` naming ``source`` when it cannot be closed honestly."""
+    was done; raises :class:`InputError` naming ``source`` when it cannot be closed honestly, when
+    it holds several separate bodies (unless ``body`` picks one: ``"largest"`` or its number,
+    largest first) or when its surface crosses itself."""
     import trimesh
 
     check_finite(mesh, source)
@@ -107,7 +109,85 @@ def repair(mesh: Any, source: str) -> tuple[Any, RepairReport]:
         mesh = _close(mesh, rep)
     _orient(mesh, rep)
     _judge(mesh, rep, source)
+    mesh = one_body(mesh, source, body, rep)
+    check_no_self_intersection(mesh, source)
     return mesh, rep
+
+
+def one_body(mesh: Any, source: str, body: str | int | None, rep: RepairReport) -> Any:
+    """The mesh's one solid body (its shells: the outer surface and the voids inside it).
+
+    A shell inside another (a void, or a body in a void) belongs to the shell that holds it. With
+    several outer shells, ``body`` picks one (``"largest"``, or its number ordered by volume,
+    largest first); without it the mesh is refused, naming each body's size and volume."""
+    import trimesh
+
+    shells = mesh.split(only_watertight=False)
+    if len(shells) <= 1:
+        return mesh
+    order = sorted(range(len(shells)), key=lambda k: -abs(float(shells[k].volume)))
+    shells = [shells[k] for k in order]
+    outer: list[int] = []  # indices of shells inside no other
+    owner: dict[int, int] = {}
+    for k, shell in enumerate(shells):
+        probe = np.asarray(shell.vertices[0], dtype=np.float64)
+        holders = [j for j in range(k) if abs(winding_number(shells[j], probe)) > 0.5]
+        if holders:
+            owner[k] = holders[-1]  # the smallest shell that holds it
+        else:
+            outer.append(k)
+    if len(outer) == 1:
+        return mesh
+    sizes = "; ".join(
+        f"{k + 1}: {' x '.join(f'{1e3 * e:.1f}' for e in shells[j].extents)} mm, {1e9 * abs(float(shells[j].volume)):.4g} mm^3"
+        for k, j in enumerate(outer[:4])
+    )
+    more = f"; and {len(outer) - 4} more" if len(outer) > 4 else ""
+    if body is None:
+        raise InputError(
+            f"{source} holds {len(outer)} separate bodies ({sizes}{more}); expected one part: give --body largest or --body N"
+        )
+    pick = 0 if body == "largest" else int(body) - 1
+    if not 0 <= pick < len(outer):
+        raise InputError(f"--body {body}: {source} holds {len(outer)} separate bodies ({sizes}{more})")
+
+    def root(k: int) -> int:
+        while k in owner:
+            k = owner[k]
+        return k
+
+    kept = [s for k, s in enumerate(shells) if root(k) == outer[pick]]
+    rep.notes.append(
+        f"kept body {pick + 1} of {len(outer)} ({' x '.join(f'{1e3 * e:.1f}' for e in shells[outer[pick]].extents)} mm)"
+    )
+    return trimesh.util.concatenate(kept) if len(kept) > 1 else kept[0]
+
+
+def winding_number(mesh: Any, point: np.ndarray) -> float:
+    """The generalised winding number of a closed mesh about ``point`` (its triangles' solid
+    angles over 4 pi; Jacobson et al. 2013): +-1 inside, 0 outside."""
+    tri = np.asarray(mesh.triangles, dtype=np.float64) - point
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
+    num = np.einsum("ij,ij->i", a, np.cross(b, c))
+    den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la + np.einsum("ij,ij->i", c, a) * lb
+    return float(2.0 * np.arctan2(num, den).sum() / (4.0 * np.pi))
+
+
+def check_no_self_intersection(mesh: Any, source: str) -> None:
+    """Refuse a surface whose triangles cross each other (MeshFix's exact test; triangles that
+    only share an edge or a vertex do not count): its inside is not defined, nor its volume."""
+    import pymeshfix
+
+    with _silent():
+        fix = pymeshfix.PyTMesh()
+        fix.load_array(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32))
+        crossing = fix.select_intersecting_triangles(justproper=True)
+    if len(crossing):
+        raise InputError(
+            f"{source} intersects itself: {len(crossing)} of {len(mesh.faces)} triangles cross others; "
+            "expected one closed solid whose surface does not cross itself: union the bodies in the CAD tool"
+        )
 
 
 def _clean(mesh: Any, rep: RepairReport, source: str) -> Any:

@@ -85,9 +85,9 @@ from asmgrasp.cell import Cell, cell_from_dict, get_cell, presets
 from asmgrasp.errors import AsmgraspError, ConfigError
 from asmgrasp.tasks import families
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-OnTable = Annotated[float, Field(allow_inf_nan=False, ge=bounds.TABLE.lo, le=bounds.TABLE.hi)]
-Yaw = Annotated[float, Field(allow_inf_nan=False, ge=bounds.ANGLE.lo, le=bounds.ANGLE.hi)]
+Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
+OnTable = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.TABLE.lo, le=bounds.TABLE.hi)]
+Yaw = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.ANGLE.lo, le=bounds.ANGLE.hi)]
 SUFFIXES = (".stl", ".obj", ".ply")
 #: The page's files (``GET /`` and ``/static``), shipped in the package.
 STATIC = Path(__file__).with_name("static")
@@ -131,16 +131,8 @@ class PartRequest(BaseModel):
     )
     units: Literal["m", "mm"] = "m"
 
-    @field_validator("insertion_frame")
-    @classmethod
-    def _near_the_part(cls, frame: list[float] | None) -> list[float] | None:
-        if frame is not None:
-            limit = bounds.Bound(-1000.0, 1000.0)  # in the mesh's units: within a metre (or 1000 mm) of its origin
-            bounds.check_vector(tuple(frame), (limit, limit, limit, bounds.ANGLE), "insertion_frame", ("x", "y", "z", "yaw"))
-        return frame
-
     decompose: Literal["auto", "slice", "coacd"] = "auto"
-    bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False)
+    bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False, strict=True)
     cell: PresetName | None = Field(
         default=None, description="a preset robot cell (GET /cells); neither this nor cell_toml: the server's default cell"
     )
@@ -156,6 +148,15 @@ class PartRequest(BaseModel):
         if text is not None and len(text.encode()) > MAX_CELL_TOML:
             raise ValueError(f"cell_toml is {len(text.encode())} bytes; a cell file is at most {MAX_CELL_TOML} (16 KiB)")
         return text
+
+    @model_validator(mode="after")
+    def _near_the_part(self) -> PartRequest:
+        if self.insertion_frame is not None:  # in the mesh's units
+            limit = bounds.frame_bound(1.0 if self.units == "m" else 0.001)
+            bounds.check_vector(
+                tuple(self.insertion_frame), (limit, limit, limit, bounds.ANGLE), "insertion_frame", ("x", "y", "z", "yaw")
+            )
+        return self
 
     @model_validator(mode="after")
     def _one_cell(self) -> PartRequest:
@@ -177,44 +178,56 @@ class PlanRequest(PartRequest):
         }
     }
 
-    candidates: int = Field(default=1000, ge=bounds.CANDIDATES.lo, le=bounds.CANDIDATES.hi)
-    seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi)
+    candidates: int = Field(default=1000, strict=True, ge=bounds.CANDIDATES.lo, le=bounds.CANDIDATES.hi)
+    seed: int = Field(default=0, strict=True, ge=bounds.SEED.lo, le=bounds.SEED.hi)
     verify: int = Field(
         default=0,
-        ge=0,
-        le=16,
+        strict=True,
+        ge=bounds.SERVICE_VERIFY.lo,
+        le=bounds.SERVICE_VERIFY.hi,
         description="check the cascade's best VERIFY grasps in simulation (the part where it lies, under verify_draws "
         "draws of its unknown density, friction and execution error) and take the one that inserts best (0: no check)",
     )
-    verify_draws: int = Field(default=4, ge=1, le=16, description="draws per checked grasp")
+    verify_draws: int = Field(
+        default=4,
+        strict=True,
+        ge=bounds.SERVICE_VERIFY_DRAWS.lo,
+        le=bounds.SERVICE_VERIFY_DRAWS.hi,
+        description="draws per checked grasp",
+    )
     allow_other_gripper: bool = Field(
         default=False,
+        strict=True,
         description="plan with networks trained for another gripper geometry than the cell's (without it: a 400 "
         "naming both grippers; with it the plan's cell names the networks' cell too)",
     )
 
 
-Offset = Annotated[float, Field(allow_inf_nan=False, ge=bounds.GRASP_OFFSET.lo, le=bounds.GRASP_OFFSET.hi)]
-Moved = Annotated[float, Field(allow_inf_nan=False, ge=bounds.DISPLACEMENT.lo, le=bounds.DISPLACEMENT.hi)]
+Offset = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.GRASP_OFFSET.lo, le=bounds.GRASP_OFFSET.hi)]
+Moved = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.DISPLACEMENT.lo, le=bounds.DISPLACEMENT.hi)]
 
 
 class SimulateRequest(PartRequest):
     """A simulated insertion (``asmgrasp sim insert``) of ``grasp`` on the part, corrected by
     ``estimate``: a plan's request and what it answered (``grasp``, ``predicted_displacement``)."""
 
-    grasp: tuple[Offset, Offset, Offset, Annotated[float, Field(allow_inf_nan=False, ge=-math.pi / 2, lt=math.pi / 2)]] = Field(
-        description="gx, gy, gz (m, from the geometric centre, part frame), gtheta (rad, [-pi/2, pi/2))"
+    grasp: tuple[
+        Offset, Offset, Offset, Annotated[float, Field(allow_inf_nan=False, strict=True, ge=-math.pi / 2, lt=math.pi / 2)]
+    ] = Field(description="gx, gy, gz (m, from the geometric centre, part frame), gtheta (rad, [-pi/2, pi/2))")
+    estimate: tuple[Moved, Moved, Moved, Annotated[float, Field(allow_inf_nan=False, strict=True, gt=-math.pi, le=math.pi)]] = (
+        Field(
+            description="the displacement the robot corrects by: dx, dy, dz (m, world-aligned for the part at pose), dtheta (rad)"
+        )
     )
-    estimate: tuple[Moved, Moved, Moved, Annotated[float, Field(allow_inf_nan=False, gt=-math.pi, le=math.pi)]] = Field(
-        description="the displacement the robot corrects by: dx, dy, dz (m, world-aligned for the part at pose), dtheta (rad)"
+    seed: int = Field(
+        default=0, strict=True, ge=bounds.SEED.lo, le=bounds.SEED.hi, description="the trial's seed (placement, noise)"
     )
-    seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi, description="the trial's seed (placement, noise)")
 
 
 class GeneratedRequest(BaseModel):
     family: FamilyName
-    index: int = Field(default=0, ge=0, le=100_000)
-    seed: int = Field(default=0, ge=bounds.SEED.lo, le=bounds.SEED.hi)
+    index: int = Field(default=0, strict=True, ge=0, le=100_000)
+    seed: int = Field(default=0, strict=True, ge=bounds.SEED.lo, le=bounds.SEED.hi)
 
 
 #: ``POST /plan``'s body, with an example for the docs (and the fuzz's explicit phase).
@@ -456,6 +469,80 @@ class BodyTimeout:
                 raise  # an app's failure after a timeout is its reaction to the disconnect
 
 
+#: The largest JSON (or other non-multipart) request body, bytes: a plan's request with a 16 KiB cell file is 20 KiB.
+MAX_JSON_BYTES = 1 * 2**20
+#: What a multipart upload may carry beyond the file itself (its boundaries and form fields), bytes.
+MULTIPART_SLACK = 64 * 2**10
+
+
+class BodyLimit:
+    """ASGI middleware: a request body over its limit is answered 413 before the app reads it
+    whole: at once when its ``content-length`` says so, else as soon as what has arrived passes the
+    limit (``connection: close``; the app is told the client went away). JSON bodies may be
+    ``json_bytes``, multipart uploads ``upload_bytes`` plus :data:`MULTIPART_SLACK`."""
+
+    def __init__(self, app: Callable[[Scope, Receive, Send], Awaitable[None]], json_bytes: int, upload_bytes: int) -> None:
+        self.app, self.json_bytes, self.upload_bytes = app, json_bytes, upload_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = {k.lower(): v for k, v in scope.get("headers", [])}
+        multipart = headers.get(b"content-type", b"").lower().startswith(b"multipart/")
+        limit = self.upload_bytes + MULTIPART_SLACK if multipart else self.json_bytes
+        what = "an upload" if multipart else "a JSON body"
+        state = {"seen": 0, "refused": False, "started": False}
+
+        async def refuse() -> None:
+            state["refused"] = True
+            if state["started"]:
+                return
+            state["started"] = True
+            body = f'{{"detail":"{what} is limited to {limit} bytes; this request is larger"}}'.encode()
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": 413,
+                    "headers": [
+                        (b"content-type", b"application/json"),
+                        (b"content-length", str(len(body)).encode()),
+                        (b"connection", b"close"),
+                    ],
+                }
+            )
+            await send({"type": "http.response.body", "body": body, "more_body": False})
+
+        length = headers.get(b"content-length")
+        if length is not None and length.strip().isdigit() and int(length) > limit:
+            await refuse()
+            return
+
+        async def counted_receive() -> Message:
+            if state["refused"]:
+                return {"type": "http.disconnect"}
+            message = await receive()
+            if message.get("type") == "http.request":
+                state["seen"] += len(message.get("body", b""))
+                if state["seen"] > limit:
+                    await refuse()
+                    return {"type": "http.disconnect"}
+            return message
+
+        async def tracked_send(message: Message) -> None:
+            if state["refused"]:
+                return
+            if message.get("type") == "http.response.start":
+                state["started"] = True
+            await send(message)
+
+        try:
+            await self.app(scope, counted_receive, tracked_send)
+        except Exception:
+            if not state["refused"]:
+                raise
+
+
 class _Service:
     """What the routes share: the models, the default cell, the store, the planning threads, and the
     steps of a request."""
@@ -680,6 +767,7 @@ def create_app(
     svc = _Service(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default)
     app = FastAPI(title="asmgrasp planning service", version="1")
     app.add_middleware(BodyTimeout, timeout_s=request_timeout_s)
+    app.add_middleware(BodyLimit, json_bytes=MAX_JSON_BYTES, upload_bytes=max_upload_bytes)  # outermost: checked first
     _add_error_handlers(app, svc)
     # the routes in the order the OpenAPI schema lists them
     _add_status_routes(app, svc)
@@ -733,7 +821,20 @@ def _add_status_routes(app: FastAPI, svc: _Service) -> None:
     @app.get("/models")
     def model_info() -> dict[str, Any]:
         nets = {"gqn": models.gqn, "gdn": models.gdn, **{f"iqn_{k}": v for k, v in models.iqn.items()}}
-        return {"source": models.source, "networks": {k: v.config.to_json() for k, v in nets.items()}}
+        return {"source": _models_name(models.source), "networks": {k: v.config.to_json() for k, v in nets.items()}}
+
+
+def _models_name(source: str) -> str:
+    """What ``/models`` says of where the networks came from: never the server's path."""
+    from asmgrasp.models.io import shipped_models_dir
+
+    if not source:
+        return ""
+    root = shipped_models_dir()
+    where = Path(source)
+    if where == root or root in where.parents:
+        return "shipped" + ("" if where == root else f" ({where.name})")
+    return "the server's models directory"
 
 
 def _add_mesh_routes(app: FastAPI, svc: _Service) -> None:

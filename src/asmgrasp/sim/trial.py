@@ -140,6 +140,22 @@ def sample_grasps(part: Part, count: int, rng: np.random.Generator) -> list[Gras
     return [Grasp(float(c[0]), float(c[1]), float(c[2]), float(t)) for c, t in zip(centres, thetas, strict=True)]
 
 
+#: How far (m) below the part's bottom a grasp's centre may be asked for: the table is there.
+BELOW_BOTTOM = 0.001
+
+
+def check_reachable(part: Part, grasp: Grasp) -> None:
+    """Refuse a grasp whose centre is below the part's bottom, inside the table: no hand goes there
+    (the fingertips stop above the table, so it would be a different grasp, reported as this one).
+    A grasp above or beside the part is reachable: it closes on nothing and lifts nothing."""
+    bottom = float(part.bbox[0][2]) - float(part.geometric_center[2])
+    if grasp.gz < bottom - BELOW_BOTTOM:
+        raise InputError(
+            f"grasp GZ {grasp.gz:.4g} m is {1e3 * (bottom - grasp.gz):.1f} mm below the part's bottom, inside the table; "
+            f"expected GZ >= {bottom:.4g} m (the part's bottom, from its geometric centre)"
+        )
+
+
 def _trapezoid(distance: float, speed: float, accel: float, dt: float) -> list[tuple[float, int]]:
     """(speed, intervals of dt) segments that cover ``distance``: ramp up, cruise, ramp down."""
     ramp = max(1, round(speed / accel / dt))
@@ -428,6 +444,7 @@ class GraspSimulator:
         offset = float(np.linalg.norm(grasp.as_array()[:3]))
         if offset > MAX_GRASP_OFFSET:
             raise InputError(f"grasp is {offset:.3g} m from the part's geometric centre; expected at most {MAX_GRASP_OFFSET} m")
+        check_reachable(self.part, grasp)
         model_noise = _noise_model(noise, self.cell)
         timings: dict[str, float] = {"compile": self.compile_s}
         t0 = time.perf_counter()
