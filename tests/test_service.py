@@ -468,3 +468,47 @@ def test_serve_refuses_an_unknown_cell_before_loading_anything(capsys: pytest.Ca
     assert exited.value.code == 2
     err = capsys.readouterr().err
     assert "unknown cell 'ur5_hand'" in err and "robotiq_2f85" in err
+
+
+def test_hostile_bodies_meshes_and_values_get_a_4xx_never_a_500(server: str, ring: bytes) -> None:
+    """A JSON body over the bound (by its length, and without one, as it arrives), a mesh whose
+    faces index vertices it lacks, values a lax parser would coerce, a grasp under the table, and
+    /models: 4xx answers that name the value, and no server path."""
+    from asmgrasp.service.app import MAX_JSON_BYTES
+
+    big = b'{"mesh_id": "' + b"a" * (MAX_JSON_BYTES + 10) + b'", "family": "gear"}'
+    r = httpx.post(f"{server}/plan", content=big, headers={"content-type": "application/json"}, timeout=60)
+    assert r.status_code == 413 and f"limited to {MAX_JSON_BYTES} bytes" in r.json()["detail"]
+
+    def chunks() -> Iterator[bytes]:  # no content-length: refused once what arrived passes the bound
+        yield b'{"mesh_id": "'
+        for _ in range(MAX_JSON_BYTES // 65536 + 2):
+            yield b"a" * 65536
+
+    r = httpx.post(f"{server}/plan", content=chunks(), headers={"content-type": "application/json"}, timeout=60)
+    assert r.status_code == 413
+    assert httpx.get(f"{server}/health").status_code == 200  # and the server is still there
+    ply = (
+        b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nelement face 2\n"
+        b"property list uchar int vertex_indices\nend_header\n0 0 0\n20 0 0\n0 20 0\n0 0 20\n3 0 1 999\n3 0 -5 2\n"
+    )
+    for route, data in (("/meshes", {"units": "mm"}), ("/plan/upload", {"family": "gear", "units": "mm"})):
+        r = httpx.post(f"{server}{route}", files={"file": ("bad.ply", ply)}, data=data, timeout=60)
+        assert r.status_code == 400, (route, r.text)
+        assert "'bad.ply'" in r.json()["detail"] and "refer to vertices it does not have" in r.json()["detail"]
+    mesh_id = httpx.post(f"{server}/meshes", files={"file": ("ring.stl", ring)}, data={"units": "mm"}, timeout=60).json()[
+        "mesh_id"
+    ]
+    good = {"mesh_id": mesh_id, "family": "gear", "units": "mm"}
+    for field, value in (("candidates", True), ("candidates", "50"), ("seed", 1.5), ("allow_other_gripper", "yes")):
+        r = httpx.post(f"{server}/plan", json={**good, field: value}, timeout=60)
+        assert r.status_code == 422 and field in str(r.json()["detail"]), (field, value, r.text)
+    r = httpx.post(f"{server}/plan", json={**good, "insertion_frame": [0, 0, 0, 1e30]}, timeout=60)
+    assert r.status_code == 422 and "yaw" in r.text
+    r = httpx.post(f"{server}/plan", json={**good, "insertion_frame": [500, 0, 0]}, timeout=60)  # 500 mm: off any part
+    assert r.status_code == 422 and "insertion_frame x" in r.text
+    trial = {**good, "grasp": [0, 0, -0.3, 0], "estimate": [0, 0, 0, 0]}
+    r = httpx.post(f"{server}/simulate", json=trial, timeout=60)
+    assert r.status_code == 400 and "inside the table" in r.json()["detail"]
+    info = httpx.get(f"{server}/models").json()
+    assert info["source"] == "shipped" and "/" not in info["source"]

@@ -337,10 +337,36 @@ def _build(
     return Part(settings.family, 0, 0, params, tuple(pieces), solid, frame), report
 
 
+def face_count_hint(data: bytes, suffix: str) -> int:
+    """How many faces the file's bytes say it holds, read without parsing the mesh (a binary STL's
+    count, a PLY header's, OBJ ``f`` lines, ASCII STL facets); 0 when it does not say."""
+    import struct
+
+    if suffix == ".stl" and len(data) >= 84:
+        (count,) = struct.unpack_from("<I", data, 80)
+        if len(data) == 84 + 50 * count:
+            return int(count)
+        return data.count(b"facet normal") if data[:5].lower() == b"solid" else 0
+    if suffix == ".ply":
+        head = data[: data.find(b"end_header")] if b"end_header" in data[:65536] else b""
+        found = re.search(rb"element\s+face\s+(\d+)", head)
+        return int(found.group(1)) if found else 0
+    if suffix == ".obj":
+        return data.count(b"\nf ") + int(data.startswith(b"f "))
+    return 0
+
+
 def _read(data: bytes, p: Path, max_faces: int) -> Any:
     """The mesh in the file's bytes (trimesh, not processed), refused when it holds no triangles
-    or a coordinate that is not a finite number."""
+    or a coordinate that is not a finite number, or more faces than ``max_faces`` (counted before
+    it is parsed where the file says how many)."""
     import trimesh
+
+    hint = face_count_hint(data, p.suffix.lower())
+    if hint > max_faces:
+        raise InputError(
+            f"{str(p)!r} has {hint:,} faces; expected at most {max_faces:,} (--max-faces): simplify it in the CAD tool"
+        )
 
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):  # NaNs and overflows are refused below, not warned of

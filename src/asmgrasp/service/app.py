@@ -469,6 +469,9 @@ class BodyTimeout:
                 raise  # an app's failure after a timeout is its reaction to the disconnect
 
 
+#: The most triangles an uploaded mesh may have (``serve --max-faces``): a mesh of 300,000 imports in
+#: about ten seconds of one core; one of 2 million took 81 s and 2.3 GB.
+MAX_FACES = 300_000
 #: The largest JSON (or other non-multipart) request body, bytes: a plan's request with a 16 KiB cell file is 20 KiB.
 MAX_JSON_BYTES = 1 * 2**20
 #: What a multipart upload may carry beyond the file itself (its boundaries and form fields), bytes.
@@ -547,8 +550,9 @@ class _Service:
     """What the routes share: the models, the default cell, the store, the planning threads, and the
     steps of a request."""
 
-    def __init__(self, models: Any, max_upload_bytes: int, max_store_bytes: int, cell: Cell) -> None:
+    def __init__(self, models: Any, max_upload_bytes: int, max_store_bytes: int, cell: Cell, max_faces: int = MAX_FACES) -> None:
         self.models = models
+        self.max_faces = max_faces
         self.cell = cell
         self.max_upload_bytes = max_upload_bytes
         self.max_store_bytes = max_store_bytes
@@ -565,7 +569,7 @@ class _Service:
 
     def parse(self, upload: Upload, *args: Any, **kwargs: Any) -> Any:
         try:
-            return _part_from(upload.data, upload.suffix, *args, **kwargs)
+            return _part_from(upload.data, upload.suffix, *args, max_faces=self.max_faces, **kwargs)
         except _Refused as exc:  # the message names the temporary file: name the upload instead
             names = {exc.path: upload.name, Path(exc.path).name: upload.name, **self.known_paths}
             raise HTTPException(400, scrub(exc.message, names)) from None
@@ -754,17 +758,19 @@ def create_app(
     max_store_bytes: int = 256 * 2**20,
     request_timeout_s: float = 30.0,
     cell: Cell | str | None = None,
+    max_faces: int = MAX_FACES,
 ) -> FastAPI:
     """The service. ``max_upload_bytes``: the largest upload (413 over it); ``max_store_bytes``: the
     bound of the uploads and parsed parts kept between requests (least recently used out first; an
     upload bigger than it: 413); ``request_timeout_s``: how long a request body may stall (408);
-    ``cell``: the cell of a request that names none (a preset, a TOML file, or None: franka_hand)."""
+    ``cell``: the cell of a request that names none (a preset, a TOML file, or None: franka_hand);
+    ``max_faces``: an uploaded mesh of more triangles is refused (400, with the count)."""
     from asmgrasp.models.io import load_models
 
     if max_store_bytes <= 0 or max_upload_bytes <= 0 or not request_timeout_s > 0:
         raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")
     default = get_cell(cell)  # before the models load: a bad cell is refused at once
-    svc = _Service(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default)
+    svc = _Service(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default, max_faces)
     app = FastAPI(title="asmgrasp planning service", version="1")
     app.add_middleware(BodyTimeout, timeout_s=request_timeout_s)
     app.add_middleware(BodyLimit, json_bytes=MAX_JSON_BYTES, upload_bytes=max_upload_bytes)  # outermost: checked first
@@ -952,6 +958,7 @@ def _part_from(
     units: str,
     decompose: str = "auto",
     bore_mm: float | None = None,
+    max_faces: int = MAX_FACES,
 ) -> Any:
     from asmgrasp.cad import load_mesh_part
 
@@ -963,7 +970,9 @@ def _part_from(
         digest = hashlib.sha256(data).hexdigest()[:12]
         where = frame if isinstance(frame, str) else tuple(frame)
         try:
-            part, _ = load_mesh_part(name, family, where, units, bore=bore, decompose=decompose, name=f"mesh_{digest}")
+            part, _ = load_mesh_part(
+                name, family, where, units, bore=bore, decompose=decompose, name=f"mesh_{digest}", max_faces=max_faces
+            )
         except AsmgraspError as exc:
             raise _Refused(str(exc), name) from None
         return part

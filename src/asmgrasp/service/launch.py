@@ -43,6 +43,12 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
         help="how long a request body may stall before the answer is 408 (default 30; the whole body: 4x this)",
     )
     parser.add_argument(
+        "--max-faces",
+        type=int,
+        default=300_000,
+        help="refuse an uploaded mesh of more triangles (default 300000: about ten seconds to import)",
+    )
+    parser.add_argument(
         "--keep-alive-s",
         type=int,
         default=KEEP_ALIVE_S,
@@ -128,6 +134,8 @@ def serve(args: argparse.Namespace) -> None:
     ):
         if not 0 < value < float("inf"):
             raise InputError(f"{flag} must be positive, got {value}")
+    if not 4 <= args.max_faces <= 50_000_000:
+        raise InputError(f"--max-faces must be in [4, 50000000] triangles, got {args.max_faces}")
     cell = get_cell(args.cell)  # a bad --cell: refused before the models load
     app = create_app(
         args.models,
@@ -135,6 +143,7 @@ def serve(args: argparse.Namespace) -> None:
         max_store_bytes=int(args.max_store_mb * 2**20),
         request_timeout_s=args.request_timeout_s,
         cell=cell,
+        max_faces=args.max_faces,
     )
     uvicorn.run(
         app,
