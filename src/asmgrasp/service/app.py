@@ -958,6 +958,7 @@ def _part_from(
     units: str,
     decompose: str = "auto",
     bore_mm: float | None = None,
+    *,
     max_faces: int = MAX_FACES,
 ) -> Any:
     from asmgrasp.cad import load_mesh_part
