@@ -263,5 +263,10 @@ def test_a_termination_turned_into_another_error_still_exits_143(
     assert cli.main(argv) == 143
     assert "terminated; nothing of the unfinished batch was kept" in capsys.readouterr().err
     monkeypatch.setitem(cli._COMMANDS, ("parts", "generate"), lambda args: (_ for _ in ()).throw(TypeError("a bug")))
-    with pytest.raises(TypeError, match="a bug"):  # without a SIGTERM, a bug stays a bug
+    assert cli.main(argv) == 1  # without a SIGTERM, a bug stays a bug: one line that says so, not the input's fault
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["asmgrasp: internal error: TypeError: a bug (a bug in asmgrasp: please report it with the command; "
+                   "ASMGRASP_TRACEBACK=1 shows where)"]  # fmt: skip
+    monkeypatch.setenv("ASMGRASP_TRACEBACK", "1")
+    with pytest.raises(TypeError, match="a bug"):  # and its traceback on request
         cli.main(argv)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -127,6 +128,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _Terminated:
         print(f"asmgrasp: terminated; {_KEPT.get(args.stage, _KEPT[None])}", file=sys.stderr)
         return 143
+    except Exception as exc:  # a bug, not the input's fault: one line that says so (the traceback on request)
+        if os.environ.get("ASMGRASP_TRACEBACK"):
+            raise
+        text = " ".join(str(exc).split())[:300]
+        print(
+            f"asmgrasp: internal error: {type(exc).__name__}: {text} (a bug in asmgrasp: please report it with the "
+            "command; ASMGRASP_TRACEBACK=1 shows where)",
+            file=sys.stderr,
+        )
+        return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
     return 0
