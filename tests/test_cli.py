@@ -237,12 +237,46 @@ def test_show_errors(tmp_path: Path) -> None:
     _assert_clean_error(proc, "is a gear, expected a shape part")
 
 
-def test_demo_runs_end_to_end(tmp_path: Path) -> None:
-    proc = run("demo", "--out", str(tmp_path / "d"), "--count", "1")
-    assert proc.returncode == 0, proc.stderr
+def test_demo_runs_end_to_end_and_its_tiny_reproduction_resumes(tmp_path: Path) -> None:
+    """The demo, and in it the whole pipeline at its tiny scale (``reproduce --scale tiny``, seed 0):
+    its reports, paired trials and figures; run again, every step is done already. (One run of the
+    tiny reproduction serves both: it is the suite's longest step.)"""
+    import json
+    import math
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "asmgrasp", "demo", "--out", str(tmp_path / "d"), "--count", "1"],
+        capture_output=True,
+        text=True,
+        timeout=1200,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("bracket_sheet.png", "gear_sheet.png", "shape_sheet.png", "fixtures.png", "trial_gear.png"):
         assert (tmp_path / "d" / name).stat().st_size > 10_000, name
     assert proc.stdout.count("grasp trial on") == 3
+    run_dir = tmp_path / "d" / "reproduce"
+    assert (run_dir / "report.md").is_file()
+    for family in ("bracket", "gear", "shape"):
+        m = json.loads((run_dir / "eval" / family / "metrics.json").read_text())
+        for v, res in m["variants"].items():
+            assert 0.0 <= res["lift_rate"] <= 1.0, (family, v)
+            lo, hi = res["lift_rate_ci"]
+            assert 0.0 <= lo <= res["lift_rate"] <= hi <= 1.0
+        rows = [json.loads(line) for line in (run_dir / "eval" / family / "trials.jsonl").read_text().splitlines()]
+        for key in {(r["part"], r["trial"]) for r in rows}:
+            rnd = next(r for r in rows if (r["part"], r["trial"]) == key and r["variant"] == "random")
+            orc = next(r for r in rows if (r["part"], r["trial"]) == key and r["variant"] == "oracle")
+            assert (not orc["lifted"], float(orc["measure"])) <= (not rnd["lifted"], float(rnd["measure"]))
+        assert (run_dir / "eval" / family / "variants.png").is_file()
+    again = subprocess.run(  # the command line's reproduce takes the demo's run (it holds only what a run holds)
+        [sys.executable, "-m", "asmgrasp", "reproduce", "--scale", "tiny", "--out", str(run_dir), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert again.returncode == 0 and again.stdout.count("done already") >= 10, again.stderr[-2000:]
+    gear = json.loads((run_dir / "eval" / "gear" / "metrics.json").read_text())
+    assert not math.isnan(gear["variants"]["oracle"]["lift_rate"])
 
 
 def test_a_termination_turned_into_another_error_still_exits_143(

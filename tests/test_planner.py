@@ -164,39 +164,6 @@ def test_plan_cli(tmp_path: Path) -> None:
     assert bad.returncode == 2 and "does not match" in bad.stderr
 
 
-def test_reproduce_tiny_end_to_end(tmp_path: Path) -> None:
-    r = subprocess.run(
-        [sys.executable, "-m", "asmgrasp", "reproduce", "--scale", "tiny", "--out", str(tmp_path / "run"), "--no-progress"],
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert r.returncode == 0, r.stderr[-3000:]
-    run = tmp_path / "run"
-    assert (run / "report.md").is_file()
-    for family in ("bracket", "gear", "shape"):
-        m = json.loads((run / "eval" / family / "metrics.json").read_text())
-        for v, res in m["variants"].items():
-            assert 0.0 <= res["lift_rate"] <= 1.0, (family, v)
-            lo, hi = res["lift_rate_ci"]
-            assert 0.0 <= lo <= res["lift_rate"] <= hi <= 1.0
-        rows = [json.loads(line) for line in (run / "eval" / family / "trials.jsonl").read_text().splitlines()]
-        for key in {(r["part"], r["trial"]) for r in rows}:
-            rnd = next(r for r in rows if (r["part"], r["trial"]) == key and r["variant"] == "random")
-            orc = next(r for r in rows if (r["part"], r["trial"]) == key and r["variant"] == "oracle")
-            assert (not orc["lifted"], float(orc["measure"])) <= (not rnd["lifted"], float(rnd["measure"]))
-        assert (run / "eval" / family / "variants.png").is_file()
-    # run again: every step is done already
-    again = subprocess.run(
-        [sys.executable, "-m", "asmgrasp", "reproduce", "--scale", "tiny", "--out", str(run), "--no-progress"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert again.returncode == 0 and again.stdout.count("done already") >= 10
-    assert not math.isnan(json.loads((run / "eval" / "gear" / "metrics.json").read_text())["variants"]["oracle"]["lift_rate"])
-
-
 def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() -> None:
     from asmgrasp.cell import get_cell
     from asmgrasp.pipeline.evaluate import _estimated, _executed
