@@ -40,7 +40,10 @@ def wrap_half_turn(angle: float) -> float:
 
 
 def _finite(name: str, values: ArrayLike, shape: tuple[int, ...]) -> Array:
-    arr = np.asarray(values, dtype=np.float64)
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{name} must be {shape[0]} finite numbers, got {str(values)[:80]}") from None
     if arr.shape != shape:
         raise InputError(f"{name} must have shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -63,7 +66,8 @@ class Pose:
     def __post_init__(self) -> None:
         pos = _finite("pose position", self.position, (3,))
         quat = _finite("pose quaternion", self.quaternion, (4,))
-        norm = float(np.linalg.norm(quat))
+        with np.errstate(all="ignore"):  # a huge component: refused below, not warned of
+            norm = float(np.linalg.norm(quat))
         if abs(norm - 1.0) > 1e-6:
             raise InputError(f"pose quaternion must have unit norm, got norm {norm:.6g}")
         object.__setattr__(self, "position", tuple(float(v) for v in pos))

@@ -44,6 +44,7 @@ import hashlib
 import io
 import itertools
 import json
+import logging
 import math
 import os
 import re
@@ -80,6 +81,23 @@ from asmgrasp.parts.sections import (
 from asmgrasp.parts.solid import Hull, Piece, Prism, TriMesh, union_mesh
 from asmgrasp.tasks import task_for
 from asmgrasp.types import Pose
+
+# trimesh logs what it could not parse (with a traceback) and carries on; what it gives back is
+# checked here, so its log stays out of a user's terminal (no handler: Python's last resort would print it)
+logging.getLogger("trimesh").addHandler(logging.NullHandler())
+
+
+@contextlib.contextmanager
+def _trimesh_quiet() -> Any:
+    """trimesh's own log muted meanwhile: what it read is checked and refused here, in one line."""
+    logger = logging.getLogger("trimesh")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
 
 UNITS = {"m": 1.0, "mm": 0.001}
 SIZE_RANGE = (0.005, 0.3)  # m
@@ -208,11 +226,13 @@ def load_mesh_part(
     if cached is not None:
         return cached
     try:
-        with warnings.catch_warnings(), np.errstate(all="ignore"):  # what a warning would say is checked and refused
+        with warnings.catch_warnings(), np.errstate(all="ignore"), _trimesh_quiet():  # what it would say: checked, refused
             warnings.simplefilter("ignore")
             part, report = _build(data, p, settings, part_name, cache_dir, progress)
-    except AsmgraspError:
-        raise
+    except AsmgraspError as exc:
+        if str(p) in str(exc) or p.name in str(exc):
+            raise
+        raise InputError(f"{str(p)!r}: {exc}") from None  # every refusal names the file
     except (ArithmeticError, LookupError, ValueError, TypeError, AttributeError, AssertionError, np.linalg.LinAlgError) as exc:
         # the one boundary of the mesh libraries (trimesh, shapely, scipy): what they choke on is the file's
         raise InputError(f"cannot make a part of mesh {str(p)!r}: {type(exc).__name__}: {_one_line(exc)}") from None
@@ -369,7 +389,7 @@ def _read(data: bytes, p: Path, max_faces: int) -> Any:
         )
 
     try:
-        with warnings.catch_warnings(), np.errstate(all="ignore"):  # NaNs and overflows are refused below, not warned of
+        with warnings.catch_warnings(), np.errstate(all="ignore"), _trimesh_quiet():  # NaNs, overflows: refused below
             warnings.simplefilter("ignore", RuntimeWarning)
             mesh = trimesh.load(io.BytesIO(data), file_type=p.suffix.lower()[1:], force="mesh", process=False)
             if isinstance(mesh, trimesh.Trimesh) and len(mesh.faces):

@@ -12,6 +12,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from asmgrasp.errors import InputError
 from asmgrasp.io import write_atomic
 from asmgrasp.parts.mjcf import part_mjcf
@@ -22,8 +24,9 @@ from asmgrasp.parts.solid import TriMesh
 
 def part_from_json(data: dict[str, Any], mesh: TriMesh) -> Part:
     """A part from its JSON object and mesh, its family one of the registry's."""
-    if data.get("family") not in FAMILIES:
-        raise InputError(f"part family {data.get('family')!r} is not one of {', '.join(FAMILIES)}")
+    family = data.get("family")
+    if not isinstance(family, str) or family not in FAMILIES:
+        raise InputError(f"part family {family!r} is not one of {', '.join(FAMILIES)}")
     return Part.from_json(data, mesh)
 
 
@@ -66,12 +69,14 @@ def load_part(path: str | os.PathLike[str]) -> Part:
     p = Path(path)
     if p.suffix != ".json":
         raise InputError(f"a part file must be a .json file, got {str(p)!r}")
+    if p.exists() and not p.is_file():
+        raise InputError(f"part file {str(p)!r} is not a regular file (a directory, pipe or device)")
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(f"part file {str(p)!r} does not exist") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"part file {str(p)!r} is not JSON: {exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise InputError(f"part file {str(p)!r} is not JSON: {str(exc)[:200]}") from None
     if not isinstance(data, dict) or "pieces" not in data:
         raise InputError(f"{str(p)!r} is not a part file: expected a JSON object with 'pieces'")
     mesh_name = data.get("mesh", p.with_suffix(".stl").name)
@@ -84,7 +89,8 @@ def load_part(path: str | os.PathLike[str]) -> Part:
         raise InputError(f"part file {str(p)!r}: its mesh {str(mesh_path)!r} is missing")
     mesh = read_stl(mesh_path)
     try:
-        return part_from_json(data, mesh)
+        with np.errstate(all="ignore"):  # overflows and NaNs are refused below, not warned of
+            return part_from_json(data, mesh)
     except InputError as exc:
         raise InputError(f"part file {str(p)!r}: {exc}") from None
 

@@ -139,10 +139,10 @@ class Part:
             )
             _check_stored(data, part)
             return part
-        except (KeyError, TypeError, ValueError, GeometryError) as exc:
+        except (KeyError, TypeError, ValueError, ArithmeticError, GeometryError) as exc:
             if isinstance(exc, InputError):
                 raise
-            raise InputError(f"not a valid part file: {exc}") from exc
+            raise InputError(f"not a valid part file: {type(exc).__name__}: {str(exc)[:200]}") from None
 
 
 #: Densities (kg/m^3) a part file may state: foams to tungsten.
@@ -152,6 +152,8 @@ DENSITY_RANGE = (10.0, 25_000.0)
 def _check_stored(data: dict[str, Any], part: Part) -> None:
     """The numbers a part file states about itself must agree with its pieces (a hand-edited or
     damaged file is refused, not simulated)."""
+    if not np.isfinite(part.volume) or part.volume <= 0:
+        raise InputError(f"its pieces' volume {part.volume!r} m^3 is not a positive number (a piece's coordinates overflow)")
     volume = data.get("volume", part.volume)
     if not isinstance(volume, int | float) or not np.isfinite(volume) or volume <= 0:
         raise InputError(f"its volume {volume!r} must be a positive number of m^3")
