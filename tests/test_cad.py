@@ -89,9 +89,11 @@ def test_fixtures_follow_a_users_part(tmp_path: Path) -> None:
     assert r.lifted and r.best == 6
     out = r.to_json()
     assert out["hole_mm"] == pytest.approx(part.params["bore"] * 1e3) and out["precision_mm"] == pytest.approx(0.3)
-    wide, _ = load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.008)
-    assert InsertionSimulator(wide).targets[0][0].info["diameter"] == pytest.approx(0.0047)
-    assert InsertionSimulator(wide).hole == 0.008  # "no peg" scores the user's 8 mm bore, not the paper's 6.3
+    wide, _ = load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.0064)
+    assert InsertionSimulator(wide).targets[0][0].info["diameter"] == pytest.approx(0.0031)
+    assert InsertionSimulator(wide).hole == 0.0064  # "no peg" scores the user's 6.4 mm bore, not the paper's 6.3
+    with pytest.raises(InputError, match=r"leave 6\.30 mm of its 8\.00 mm bore clear .* narrower than Peg #6 \(7\.70 mm\)"):
+        load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.008)  # the mesh's bore is 6.3 mm
     with pytest.raises(InputError, match="not inside a bore"):
         load_mesh_part(tmp_path / "ring.stl", "gear", (15, 0, 0), units="mm")
     box = trimesh.creation.box([40, 20, 15])

@@ -413,7 +413,11 @@ def load_cell_file(path: str | Path) -> Cell:
     """A cell from a TOML file (refused in one line naming the file and what is wrong)."""
     import tomllib
 
+    from asmgrasp.io import check_regular_file
+
     p = Path(path)
+    if p.exists():
+        check_regular_file(p, "cell file")
     try:
         if p.stat().st_size > MAX_CELL_FILE:
             raise InputError(f"cell file {str(p)!r} is larger than {MAX_CELL_FILE // 1024} KiB; a cell is a few hundred bytes")

@@ -65,8 +65,12 @@ def from_overrides(cls: type[T], overrides: dict[str, Any]) -> T:
 
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML config file."""
-    p = Path(path)
+    from asmgrasp.io import check_regular_file
+
+    p = check_regular_file(path, "config file")
     try:
+        if p.is_file() and p.stat().st_size > 1 << 20:
+            raise ConfigError(f"config file {str(p)!r} is over 1 MiB; a config is a few lines of TOML")
         return tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"config file {str(p)!r} does not exist") from None

@@ -17,6 +17,26 @@ from typing import Any
 from asmgrasp.errors import InputError
 
 
+def check_regular_file(path: str | os.PathLike[str], what: str) -> Path:
+    """``path`` if it is missing or a regular file (a link to one included); a directory, pipe,
+    socket or device is refused naming ``what`` it should have been: a pipe would block a read
+    forever, a device never end it. (A missing file is left to the reader, which says so.)"""
+    import stat
+
+    p = Path(path)
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        return p
+    except OSError as exc:
+        raise InputError(f"{what} {str(p)!r} cannot be read: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(mode):
+        raise InputError(f"{what} {str(p)!r} is a directory; expected a file")
+    if not stat.S_ISREG(mode):
+        raise InputError(f"{what} {str(p)!r} is not a regular file (a pipe, socket or device); expected a file")
+    return p
+
+
 def _file_mode() -> int:
     mask = os.umask(0)
     os.umask(mask)

@@ -220,24 +220,34 @@ def load_mesh_part(
     if p.suffix.lower() not in (".stl", ".obj", ".ply"):
         raise InputError(f"a mesh must be .stl, .obj or .ply, got {str(p)!r}")
     data = read_mesh_bytes(p)
-    part_name = re.sub(r"[^A-Za-z0-9_-]", "_", name if name is not None else p.stem)[:64] or "mesh"
+    if name is not None and not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}", name):
+        raise InputError(f"--name must be 1-64 letters, digits, - and _ (starting with a letter or digit), got {name!r}")
+    part_name = name or re.sub(r"[^A-Za-z0-9_-]", "_", p.stem)[:64] or "mesh"
     key = _cache_key(data, p.suffix.lower(), settings, part_name)
     cached = _cached_part(key, cache_dir)
     if cached is not None:
         return cached
+    part, report = _build_guarded(data, p, settings, part_name, cache_dir, progress)
+    _store_part(key, part, report, cache_dir)
+    return part, report
+
+
+def _build_guarded(
+    data: bytes, p: Path, settings: MeshSettings, part_name: str, cache_dir: Path | str | None, progress: bool
+) -> tuple[Part, list[str]]:
+    """:func:`_build` at the one boundary of the mesh libraries (trimesh, shapely, scipy): no
+    warning or log of theirs reaches the user, what they choke on is refused as the file's, and
+    every refusal names the file."""
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"), _trimesh_quiet():  # what it would say: checked, refused
             warnings.simplefilter("ignore")
-            part, report = _build(data, p, settings, part_name, cache_dir, progress)
+            return _build(data, p, settings, part_name, cache_dir, progress)
     except AsmgraspError as exc:
         if str(p) in str(exc) or p.name in str(exc):
             raise
-        raise InputError(f"{str(p)!r}: {exc}") from None  # every refusal names the file
+        raise InputError(f"{str(p)!r}: {exc}") from None
     except (ArithmeticError, LookupError, ValueError, TypeError, AttributeError, AssertionError, np.linalg.LinAlgError) as exc:
-        # the one boundary of the mesh libraries (trimesh, shapely, scipy): what they choke on is the file's
         raise InputError(f"cannot make a part of mesh {str(p)!r}: {type(exc).__name__}: {_one_line(exc)}") from None
-    _store_part(key, part, report, cache_dir)
-    return part, report
 
 
 #: The largest mesh file read (bytes): 2 million triangles of binary STL are 100 MB.
@@ -340,19 +350,7 @@ def _build(
         outline = shapely.Polygon(outline.exterior).simplify(1e-6)  # the union's slivers and collinear points
         params["footprint"] = [list(map(float, c)) for c in np.asarray(outline.exterior.coords)[:-1]]
     if hole is not None:  # the pegs follow the bore around the insertion frame
-        params["bore"] = hole
-        kept = clear_bore(list(pieces), frame_xyz[:2])
-        params["clear_bore"] = kept
-        if kept < hole - PEG6_CLEARANCE:
-            raise InputError(
-                f"{str(p)!r}: the gear's collision pieces leave {kept * 1e3:.2f} mm of its {hole * 1e3:.2f} mm bore clear around "
-                f"the insertion frame, narrower than Peg #6 ({(hole - PEG6_CLEARANCE) * 1e3:.2f} mm), which the real bore takes; "
-                "expected the bore open: check --insertion-frame and --bore, or try --decompose slice"
-            )
-        report.append(
-            f"bore {hole * 1e3:.2f} mm ({'given' if settings.bore else 'measured'}; the pieces leave {kept * 1e3:.2f} mm clear): "
-            "pegs of D - 3.3 ... D - 0.3 mm"
-        )
+        params["bore"], params["clear_bore"] = hole, _open_bore(pieces, frame_xyz, hole, p, settings, report)
     frame = Pose.planar(float(frame_xyz[0]), float(frame_xyz[1]), float(yaw), float(frame_xyz[2]))
     return Part(settings.family, 0, 0, params, tuple(pieces), solid, frame), report
 
@@ -374,6 +372,23 @@ def face_count_hint(data: bytes, suffix: str) -> int:
     if suffix == ".obj":
         return data.count(b"\nf ") + int(data.startswith(b"f "))
     return 0
+
+
+def _open_bore(pieces: Any, frame_xyz: np.ndarray, hole: float, p: Path, settings: MeshSettings, report: list[str]) -> float:
+    """The diameter (m) the pieces leave clear around the insertion frame, refused when narrower
+    than Peg #6 (which the real bore takes)."""
+    kept = clear_bore(list(pieces), frame_xyz[:2])
+    if kept < hole - PEG6_CLEARANCE:
+        raise InputError(
+            f"{str(p)!r}: the gear's collision pieces leave {kept * 1e3:.2f} mm of its {hole * 1e3:.2f} mm bore clear around "
+            f"the insertion frame, narrower than Peg #6 ({(hole - PEG6_CLEARANCE) * 1e3:.2f} mm), which the real bore takes; "
+            "expected the bore open: check --insertion-frame and --bore, or try --decompose slice"
+        )
+    report.append(
+        f"bore {hole * 1e3:.2f} mm ({'given' if settings.bore else 'measured'}; the pieces leave {kept * 1e3:.2f} mm clear): "
+        "pegs of D - 3.3 ... D - 0.3 mm"
+    )
+    return kept
 
 
 def _read(data: bytes, p: Path, max_faces: int) -> Any:

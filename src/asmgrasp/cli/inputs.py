@@ -124,12 +124,12 @@ def load_mesh(args: argparse.Namespace, mesh: str | None = None) -> Part:
     from asmgrasp.cad import load_mesh_part
 
     path = mesh or args.mesh
-    bore = None if args.bore is None else args.bore * 1e-3
+    bore = None if getattr(args, "bore", None) is None else args.bore * 1e-3
     frame: tuple[float, ...] | str = "auto"
     text = str(mesh_option(args, "insertion_frame"))
     if text.strip() != "auto":
         frame = floats("--insertion-frame", text, (3, 4), "or auto")
-    body = args.body
+    body = getattr(args, "body", None)
     if body is not None and body != "largest":
         try:
             body = int(body)

@@ -49,6 +49,20 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", help="PNG: the plan and the runners-up on the depth image, with the masks")
 
 
+def _check_plan_options(args: argparse.Namespace) -> None:
+    """What can be refused before any work: the family, and --verify with its variant and range."""
+    from asmgrasp import bounds
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.registry import FAMILIES
+
+    if args.family not in FAMILIES:
+        raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {args.family!r}")
+    if args.verify and args.variant != "full":
+        raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
+    bounds.VERIFY.check(args.verify, "--verify")
+    bounds.VERIFY_DRAWS.check(args.verify_draws, "--verify-draws")
+
+
 @command("plan", None, "plan a grasp for a part with the cascade GQN -> GDN -> IQN", _plan_arguments)
 def plan(args: argparse.Namespace) -> None:
     import json
@@ -59,19 +73,13 @@ def plan(args: argparse.Namespace) -> None:
     from asmgrasp.io import check_picture_file
     from asmgrasp.models.io import load_models
     from asmgrasp.parts.files import load_part
-    from asmgrasp.parts.registry import FAMILIES
     from asmgrasp.planner.cascade import Planner
     from asmgrasp.sim.trial import GraspSimulator
 
     out = check_picture_file(args.out) if args.out else None
-    if args.family not in FAMILIES:
-        raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {args.family!r}")
-    if args.verify and args.variant != "full":
-        raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
+    _check_plan_options(args)
     from asmgrasp import bounds
 
-    bounds.VERIFY.check(args.verify, "--verify")
-    bounds.VERIFY_DRAWS.check(args.verify_draws, "--verify-draws")
     pose = depth = None
     if args.mesh:
         from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera

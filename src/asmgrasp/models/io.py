@@ -131,6 +131,9 @@ def _one_line(text: object, limit: int = 300) -> str:
 
 
 def _read_bytes(path: Path, limit: int | None = None) -> bytes:
+    from asmgrasp.io import check_regular_file
+
+    check_regular_file(path, "model file")
     try:
         if limit is not None and path.stat().st_size > limit:
             raise InputError(f"{str(path)!r} is {path.stat().st_size} bytes, more than a model file's {limit}")

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from asmgrasp.errors import InputError
-from asmgrasp.io import write_atomic
+from asmgrasp.io import check_regular_file, write_atomic
 from asmgrasp.parts.mjcf import part_mjcf
 from asmgrasp.parts.part import Part, json_bytes, read_stl, stl_bytes
 from asmgrasp.parts.registry import FAMILIES
@@ -69,8 +69,7 @@ def load_part(path: str | os.PathLike[str]) -> Part:
     p = Path(path)
     if p.suffix != ".json":
         raise InputError(f"a part file must be a .json file, got {str(p)!r}")
-    if p.exists() and not p.is_file():
-        raise InputError(f"part file {str(p)!r} is not a regular file (a directory, pipe or device)")
+    check_regular_file(p, "part file")
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:

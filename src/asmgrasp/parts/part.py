@@ -204,7 +204,9 @@ def stl_bytes(mesh: TriMesh, name: str) -> bytes:
 
 def read_stl(path: Path) -> TriMesh:
     """Read a binary STL written by :func:`stl_bytes`, merging exactly equal vertices."""
-    data = path.read_bytes()
+    from asmgrasp.io import check_regular_file
+
+    data = check_regular_file(path, "part mesh").read_bytes()
     if len(data) < 84:
         raise InputError(f"{path}: not a binary STL (only {len(data)} bytes)")
     (count,) = struct.unpack("<I", data[80:84])
