@@ -65,7 +65,7 @@ from asmgrasp.io import write_atomic
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.files import part_from_json
 from asmgrasp.parts.part import Part
-from asmgrasp.parts.repair import check_finite, repair
+from asmgrasp.parts.repair import MAX_CROSSING_VOLUME, check_finite, repair
 from asmgrasp.parts.sections import (
     clear_bore,
     height_error,
@@ -300,7 +300,10 @@ def _build(
     boundaries = levels(mesh, settings.max_layer, max(settings.tolerance, 1e-5))
     if len(boundaries) < 2:
         raise InputError(f"{str(p)!r} is {float(mesh.extents[2]) * 1e6:.3g} um thick: no layer to slice; expected a solid part")
-    shadow = shapely.union_all([section(mesh, (a + b) / 2) for a, b in itertools.pairwise(boundaries)]).buffer(0)
+    sections = [(section(mesh, (a + b) / 2), b - a) for a, b in itertools.pairwise(boundaries)]
+    shadow = shapely.union_all([g for g, _ in sections]).buffer(0)
+    if fixed.crossing:
+        _check_crossing(p, mesh, fixed.crossing, sum(float(g.area) * h for g, h in sections), report)
     if shadow.is_empty:
         raise InputError(f"{str(p)!r}: no cross-section found (is it lying on a face?)")
     if settings.insertion_frame == "auto":
@@ -372,6 +375,20 @@ def face_count_hint(data: bytes, suffix: str) -> int:
     if suffix == ".obj":
         return data.count(b"\nf ") + int(data.startswith(b"f "))
     return 0
+
+
+def _check_crossing(p: Path, mesh: Any, crossing: int, enclosed: float, report: list[str]) -> None:
+    """Refuse a surface that crosses itself when what its cross-sections enclose (``enclosed``,
+    m^3: the union) differs from its signed volume by more than :data:`MAX_CROSSING_VOLUME`
+    (overlapping bodies count their overlap twice); else note the slivers."""
+    differs = abs(enclosed - float(mesh.volume)) / max(float(mesh.volume), 1e-12)
+    if differs > MAX_CROSSING_VOLUME:
+        raise InputError(
+            f"{str(p)!r} intersects itself: {crossing} of {len(mesh.faces)} triangles cross others, and the solid its "
+            f"cross-sections enclose differs from its volume by {100 * differs:.1f}%; expected one closed solid whose "
+            "surface does not cross itself: union the bodies in the CAD tool"
+        )
+    report.append(f"{crossing} sliver triangles cross others (float rounding: the volume agrees within {100 * differs:.2f}%)")
 
 
 def _open_bore(pieces: Any, frame_xyz: np.ndarray, hole: float, p: Path, settings: MeshSettings, report: list[str]) -> float:

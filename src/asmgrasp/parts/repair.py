@@ -39,6 +39,11 @@ from asmgrasp.errors import InputError
 WELD = 1e-5
 #: The largest relative volume change a repair may make before the mesh is refused (a fraction).
 MAX_VOLUME_CHANGE = 0.01
+#: A surface whose triangles cross others is refused when the solid its cross-sections enclose
+#: differs from its signed volume by more than this (a fraction): overlapping bodies count their
+#: overlap twice (two boxes half overlapping: 13%); the slivers of a fine export that cross by float
+#: rounding change nothing.
+MAX_CROSSING_VOLUME = 0.01
 #: The largest share of the surface that filled holes may make up (beyond it, the fill is a guess).
 MAX_AREA_ADDED = 0.005
 
@@ -55,6 +60,7 @@ class RepairReport:
     volume_after: float = 0.0
     shells_dropped: int = 0
     area_added: float = 0.0  # the share of the surface MeshFix's fill makes up (a hole of 3 or 4 edges is filled exactly)
+    crossing: int = 0  # triangles that cross others (a surface that intersects itself)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -71,6 +77,7 @@ class RepairReport:
             "volume_change": round(self.volume_change, 9),
             "shells_dropped": self.shells_dropped,
             "area_added": round(self.area_added, 9),
+            "crossing": self.crossing,
             "notes": list(self.notes),
         }
 
@@ -96,7 +103,7 @@ def repair(mesh: Any, source: str, body: str | int | None = None) -> tuple[Any, 
     """The closed, outward-facing mesh made from ``mesh`` (a trimesh.Trimesh in metres) and what
     was done; raises :class:`InputError` naming ``source`` when it cannot be closed honestly, when
     it holds several separate bodies (unless ``body`` picks one: ``"largest"`` or its number,
-    largest first) or when its surface crosses itself."""
+    largest first); counts the triangles that cross others (``crossing``)."""
     import trimesh
 
     check_finite(mesh, source)
@@ -110,7 +117,7 @@ def repair(mesh: Any, source: str, body: str | int | None = None) -> tuple[Any, 
     _orient(mesh, rep)
     _judge(mesh, rep, source)
     mesh = one_body(mesh, source, body, rep)
-    check_no_self_intersection(mesh, source)
+    rep.crossing = self_intersections(mesh)
     return mesh, rep
 
 
@@ -174,20 +181,17 @@ def winding_number(mesh: Any, point: np.ndarray) -> float:
     return float(2.0 * np.arctan2(num, den).sum() / (4.0 * np.pi))
 
 
-def check_no_self_intersection(mesh: Any, source: str) -> None:
-    """Refuse a surface whose triangles cross each other (MeshFix's exact test; triangles that
-    only share an edge or a vertex do not count): its inside is not defined, nor its volume."""
+def self_intersections(mesh: Any) -> int:
+    """How many of the surface's triangles cross others (MeshFix's exact test; triangles that only
+    share an edge or a vertex do not count). A few slivers of a fine export cross by float rounding;
+    bodies that overlap cross along a whole curve, and their signed volume counts the overlap twice
+    (the caller weighs the count against that: :data:`MAX_CROSSING_VOLUME`)."""
     import pymeshfix
 
     with _silent():
         fix = pymeshfix.PyTMesh()
         fix.load_array(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32))
-        crossing = fix.select_intersecting_triangles(justproper=True)
-    if len(crossing):
-        raise InputError(
-            f"{source} intersects itself: {len(crossing)} of {len(mesh.faces)} triangles cross others; "
-            "expected one closed solid whose surface does not cross itself: union the bodies in the CAD tool"
-        )
+        return len(fix.select_intersecting_triangles(justproper=True))
 
 
 def _clean(mesh: Any, rep: RepairReport, source: str) -> Any:
