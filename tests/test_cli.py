@@ -32,7 +32,8 @@ def test_generate_and_show(tmp_path: Path) -> None:
     proc = run("parts", "generate", "--family", "gear", "--count", "3", "--seed", "1", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     assert "wrote 3 gear part(s) gear_00000..gear_00002" in proc.stdout
-    assert sorted(p.name for p in out.iterdir()) == [f"gear_0000{i}.{ext}" for i in range(3) for ext in ("json", "stl", "xml")]
+    names = [f"gear_0000{i}.{ext}" for i in range(3) for ext in ("json", "stl", "xml")]
+    assert sorted(p.name for p in out.iterdir()) == [".asmgrasp", *names]  # and the marker naming the directory's kind
     sheet = tmp_path / "sheet.png"
     proc = run("parts", "show", str(out), "--out", str(sheet))
     assert proc.returncode == 0, proc.stderr
@@ -45,7 +46,8 @@ def test_fixtures_generate_and_show(tmp_path: Path) -> None:
     out = tmp_path / "fx"
     assert main(["fixtures", "generate", "--out", str(out), "--shape", shape]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(f"{n}.{e}" for n in ("peg_board", "corners", "slots_shape_00000") for e in ("json", "stl", "xml"))
+    want = sorted(f"{n}.{e}" for n in ("peg_board", "corners", "slots_shape_00000") for e in ("json", "stl", "xml"))
+    assert names == [".asmgrasp", *want]  # and the marker naming the directory's kind
     png = tmp_path / "fx.png"
     assert main(["fixtures", "show", "--out", str(png), "--shape", shape]) == 0
     assert png.read_bytes()[:4] == b"\x89PNG"
@@ -121,11 +123,18 @@ def test_failure_midway_keeps_nothing_of_the_batch(tmp_path: Path) -> None:
     cfg = tmp_path / "cfg.toml"
     cfg.write_text("layers = [5, 5]\nbase_radius = [0.015, 0.02055]\n")
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "keep.txt").write_text("mine")
+    first = run("parts", "generate", "--family", "gear", "--count", "1", "--seed", "7", "--start", "90", "--out", str(out))
+    assert first.returncode == 0, first.stderr
+    before = sorted(p.name for p in out.iterdir())  # a parts directory already: part 90 of another set
     proc = run("parts", "generate", "--family", "gear", "--count", "40", "--seed", "0", "--out", str(out), "--config", str(cfg))
     _assert_clean_error(proc, "gear 29 (seed 0): no valid draft in 200 attempts")
-    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]  # nothing added, nothing lost
+    assert sorted(p.name for p in out.iterdir()) == before  # nothing added, nothing lost
+    mine = tmp_path / "mine"  # a folder of the user's (no marker, a file no part has): not a parts directory
+    mine.mkdir()
+    (mine / "keep.txt").write_text("mine")
+    proc = run("parts", "generate", "--family", "gear", "--count", "1", "--seed", "0", "--out", str(mine))
+    _assert_clean_error(proc, "is not a parts directory (it holds 'keep.txt')")
+    assert sorted(p.name for p in mine.iterdir()) == ["keep.txt"]
 
 
 def test_sigterm_keeps_nothing_of_the_batch(tmp_path: Path) -> None:

@@ -426,7 +426,7 @@ def test_a_claimed_directory_is_written_again_and_another_kind_is_refused(tmp_pa
     from asmgrasp.errors import InputError
     from asmgrasp.io import MARKER, claim_output_dir
 
-    out = claim_output_dir(tmp_path / "run", "report")
+    out = claim_output_dir(tmp_path / "run", "report", create=True)
     (out / "metrics.json").write_text("{}")
     assert claim_output_dir(out, "report") == out and (out / MARKER).is_file()  # a rerun
     with pytest.raises(InputError, match="is an evaluation report, not a reproduction run"):

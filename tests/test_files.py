@@ -29,7 +29,8 @@ GOLDEN_JSON_SHA256 = {
 
 
 def _digests(directory: Path) -> dict[str, str]:
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(directory.iterdir())}
+    # the part files (the directory's marker, .asmgrasp, names its kind: the same in both)
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(directory.iterdir()) if p.name != ".asmgrasp"}
 
 
 @pytest.mark.parametrize("family", sorted(FAMILIES))

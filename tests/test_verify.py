@@ -138,4 +138,4 @@ def test_plan_cli_verify(tmp_path: Path) -> None:
     bad = subprocess.run([*base, "--verify", "2", "--variant", "gqn_only"], capture_output=True, text=True)
     assert bad.returncode != 0 and "--verify checks the full cascade's plan" in bad.stderr
     bad = subprocess.run([*base, "--verify", "99"], capture_output=True, text=True)
-    assert bad.returncode != 0 and "--verify must be in [0, 64]" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode != 0 and "--verify must be an integer in [0, 64]" in bad.stderr and "Traceback" not in bad.stderr

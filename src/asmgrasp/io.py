@@ -223,18 +223,29 @@ def _recognised(kind: str, path: Path, names: list[str]) -> bool:
     return True
 
 
-def claim_output_dir(out: str | os.PathLike[str], kind: str, flag: str = "--out", create: bool = True) -> Path:
-    """``out`` as the output directory of ``kind`` (:data:`KINDS`), created and marked (with
-    ``create`` false: only checked, so that a run that may still refuse its input creates nothing).
+def mark_output_dir(path: Path, kind: str) -> None:
+    """Write the marker of ``kind`` into ``path`` (a directory a verb has just written), unless there."""
+    import json
+
+    from asmgrasp import __version__
+
+    if (path / MARKER).exists():
+        return
+    try:
+        write_atomic(path / MARKER, (json.dumps({"kind": kind, "written_by": f"asmgrasp {__version__}"}) + "\n").encode())
+    except OSError as exc:
+        raise InputError(f"cannot write {str(path / MARKER)!r}: {exc.strerror or exc}") from None
+
+
+def claim_output_dir(out: str | os.PathLike[str], kind: str, flag: str = "--out", create: bool = False) -> Path:
+    """``out`` as the output directory of ``kind`` (:data:`KINDS`); with ``create``, created and
+    marked now (without: only checked, so that a run that may still refuse its input creates
+    nothing; the verb marks it once it has written it: :func:`mark_output_dir`).
 
     A new or empty directory is claimed; one that holds the marker of ``kind``, or (written before
     markers existed) only entries that ``kind`` writes, is written into again (a resume, a rerun);
     anything else (a directory of parts given as a run, a user's folder of meshes) is refused with
     what it holds, before any work, and nothing in it is touched."""
-    import json
-
-    from asmgrasp import __version__
-
     if kind not in KINDS:
         raise ValueError(f"unknown output kind {kind!r}")
     path = check_output_dir(out, flag)
@@ -260,8 +271,7 @@ def claim_output_dir(out: str | os.PathLike[str], kind: str, flag: str = "--out"
         return path
     try:
         path.mkdir(parents=True, exist_ok=True)
-        if not (path / MARKER).exists():
-            write_atomic(path / MARKER, (json.dumps({"kind": kind, "written_by": f"asmgrasp {__version__}"}) + "\n").encode())
     except OSError as exc:
-        raise InputError(f"{flag} {str(path)!r} cannot be created or written: {exc.strerror or exc}") from None
+        raise InputError(f"{flag} {str(path)!r} cannot be created: {exc.strerror or exc}") from None
+    mark_output_dir(path, kind)
     return path

@@ -100,7 +100,7 @@ def data_stats(args: argparse.Namespace) -> None:
 
     from asmgrasp.data.stats import plots, summary, text
     from asmgrasp.data.store import Dataset, done_units
-    from asmgrasp.io import check_output_dir, claim_output_dir
+    from asmgrasp.io import check_output_dir, claim_output_dir, mark_output_dir
 
     ds = Dataset(args.dataset)
     damage = ds.damaged(deep=args.verify)
@@ -120,3 +120,4 @@ def data_stats(args: argparse.Namespace) -> None:
     print(text(s))
     for p in plots(ds, s, out):
         print(f"  picture: {p}")
+    mark_output_dir(out, "stats")

@@ -23,7 +23,7 @@ def _demo_arguments(p: argparse.ArgumentParser) -> None:
     _demo_arguments,
 )
 def demo(args: argparse.Namespace) -> None:
-    from asmgrasp.io import claim_output_dir
+    from asmgrasp.io import claim_output_dir, mark_output_dir
     from asmgrasp.parts import fixtures as fx
     from asmgrasp.parts.batch import generate_to_dir
     from asmgrasp.parts.files import load_part
@@ -47,6 +47,8 @@ def demo(args: argparse.Namespace) -> None:
 
     print("the whole pipeline at its tiny scale (asmgrasp reproduce --scale tiny):")
     reproduce("tiny", root / "reproduce", args.seed, 0, False)
+    mark_output_dir(root / "reproduce", "run")
+    mark_output_dir(root, "demo")
 
 
 def _demo_trials(root: Path, count: int) -> None:

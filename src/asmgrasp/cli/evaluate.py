@@ -66,9 +66,11 @@ def evaluate_variants(args: argparse.Namespace) -> None:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     cfg = EvalConfig(**settings_from(args, EvalConfig, EVAL_SETTINGS))
-    from asmgrasp.io import claim_output_dir
+    from asmgrasp.io import claim_output_dir, mark_output_dir
 
-    m = evaluate(cfg, args.models, claim_output_dir(args.out, "report"), args.workers or 0, not args.no_progress)
+    out = claim_output_dir(args.out, "report")
+    m = evaluate(cfg, args.models, out, args.workers or 0, not args.no_progress)
+    mark_output_dir(out, "report")
     from asmgrasp.tasks import task_for
 
     task = task_for(args.family).metric.key
@@ -82,20 +84,22 @@ def evaluate_variants(args: argparse.Namespace) -> None:
 
 @command("reproduce", None, "generate, collect, train, collect, train, evaluate, report: one command", _reproduce_arguments)
 def reproduce_run(args: argparse.Namespace) -> None:
-    from asmgrasp.io import claim_output_dir
+    from asmgrasp.io import claim_output_dir, mark_output_dir
     from asmgrasp.pipeline.reproduce import reproduce
 
     if args.cell is not None:
         from asmgrasp.cell import get_cell
 
         get_cell(args.cell)  # a bad cell is named before any work
-    reproduce(args.scale, claim_output_dir(args.out, "run"), args.seed, args.workers or 0, not args.no_progress, cell=args.cell)
+    out = claim_output_dir(args.out, "run")
+    reproduce(args.scale, out, args.seed, args.workers or 0, not args.no_progress, cell=args.cell)
+    mark_output_dir(out, "run")
 
 
 @command("export", None, "export the networks to ONNX and check them against PyTorch", _export_arguments)
 def export(args: argparse.Namespace) -> None:
     from asmgrasp.cli.inputs import cell_of
-    from asmgrasp.io import claim_output_dir
+    from asmgrasp.io import claim_output_dir, mark_output_dir
     from asmgrasp.models.export import export_onnx
     from asmgrasp.models.io import load_models, shipped_models_dir
     from asmgrasp.planner.cascade import cell_record
@@ -104,7 +108,9 @@ def export(args: argparse.Namespace) -> None:
     models = args.models or shipped_models_dir(cell)  # type: ignore[arg-type]
     if args.cell is not None:
         cell_record(load_models(models), cell)  # type: ignore[arg-type]  # another gripper's networks: refused
-    report = export_onnx(models, claim_output_dir(args.onnx, "onnx", "--onnx"))
+    out = claim_output_dir(args.onnx, "onnx", "--onnx")
+    report = export_onnx(models, out)
+    mark_output_dir(out, "onnx")
     for name, r in report.items():
         check = f"onnxruntime vs PyTorch: max |diff| {r['max_abs_diff']:.2e} of {r['output_scale']:.2f}"
         print(f"  {name:12s} -> {r['file']}  ({check})")

@@ -68,14 +68,16 @@ def parts_generate(args: argparse.Namespace) -> None:
     _import_arguments,
 )
 def parts_import(args: argparse.Namespace) -> None:
-    from asmgrasp.io import claim_output_dir
+    from asmgrasp.io import claim_output_dir, mark_output_dir
     from asmgrasp.parts.batch import ensure_writable_dir
     from asmgrasp.parts.files import check_part_target, write_part
 
-    claim_output_dir(args.out, "parts", create=False)  # refused before the import; created only after it
+    claim_output_dir(args.out, "parts")  # refused before the import; created only after it
     part = load_mesh(args, args.mesh)
     check_part_target(part, Path(args.out), args.mesh, args.force)
-    path = write_part(part, ensure_writable_dir(args.out))
+    out = ensure_writable_dir(args.out)
+    path = write_part(part, out)
+    mark_output_dir(out, "parts")
     f = part.insertion_frame
     print(
         f"{part.name}: a {part.family} of {len(part.pieces)} convex pieces ({part.params['decomposition']}), insertion frame "
@@ -119,6 +121,9 @@ def fixtures_generate(args: argparse.Namespace) -> None:
     made = [fx.peg_board(), fx.corners()] + [fx.slots(s) for s in shapes]
     for f in made:
         fx.write_fixture(f, out)
+    from asmgrasp.io import mark_output_dir
+
+    mark_output_dir(out, "fixtures")
     print(f"wrote {', '.join(f.name for f in made)} to {out}")
 
 

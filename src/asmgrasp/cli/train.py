@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+from pathlib import Path
 
 from asmgrasp.cli.base import command, setting_arguments, settings_from, stage
 from asmgrasp.models.config import TrainConfig
@@ -40,7 +41,7 @@ def train_network(args: argparse.Namespace) -> None:
     from asmgrasp.models.train import train
 
     cfg = TrainConfig(**settings_from(args, TrainConfig, _settings(args.cmd)))
-    from asmgrasp.io import claim_output_dir
+    from asmgrasp.io import claim_output_dir, mark_output_dir
 
     claim_output_dir(args.out, "models")
     from asmgrasp.data.store import Dataset
@@ -69,5 +70,6 @@ def train_network(args: argparse.Namespace) -> None:
     metrics = train(args.cmd, args.data, args.out, args.family, args.init, cfg, args.device, not args.no_progress)
     if not metrics:  # a DDP process other than rank 0
         return
+    mark_output_dir(Path(args.out), "models")
     keep = {k: v for k, v in metrics.items() if k not in ("history", "calibration", "curve", "per_family", "stages")}
     print(f"{args.cmd} -> {args.out}: {json.dumps(keep)}")

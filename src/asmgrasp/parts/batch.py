@@ -64,10 +64,16 @@ def family_config(family: str, config_path: str | Path | None) -> Any:
 
 def ensure_writable_dir(out: str | Path, kind: str = "parts") -> Path:
     """Create ``out`` if needed as a directory of ``kind`` (:func:`asmgrasp.io.claim_output_dir`:
-    new, empty, or one of that kind already) before anything is generated."""
+    new, empty, or one of that kind already) before anything is generated; the caller marks it
+    (:func:`asmgrasp.io.mark_output_dir`) once it has written it."""
     from asmgrasp.io import claim_output_dir
 
-    return claim_output_dir(out, kind)
+    path = claim_output_dir(out, kind)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"output directory {str(path)!r} is not writable: {exc.strerror or exc}") from None
+    return path
 
 
 def check_counts(count: int, seed: int, start: int) -> None:
@@ -115,6 +121,9 @@ def generate_to_dir(
             shutil.rmtree(path, ignore_errors=True)
         raise
     staging.rmdir()
+    from asmgrasp.io import mark_output_dir
+
+    mark_output_dir(path, "parts")
     return BatchSummary(family, path, start, count, resamples, time.perf_counter() - t0)
 
 

@@ -78,7 +78,7 @@ import numpy as np
 from fastapi import Body, FastAPI, File, Form, HTTPException, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import AfterValidator, BaseModel, Field, WithJsonSchema, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, WithJsonSchema, field_validator, model_validator
 
 from asmgrasp import bounds
 from asmgrasp.cell import Cell, cell_from_dict, get_cell, presets
@@ -125,11 +125,19 @@ class PartRequest(BaseModel):
 
     mesh_id: str = Field(pattern=r"^[0-9a-f]{64}$")
     family: FamilyName
+    units: Literal["m", "mm"] = "m"  # before the frame, which is in these units
     insertion_frame: Annotated[list[Finite], Field(min_length=3, max_length=4)] | None = None  # None: found (auto)
     pose: tuple[OnTable, OnTable, Yaw] = Field(
         default=(0.0, 0.0, 0.0), description="x, y (m) where the part lies on the table, and its yaw (rad)"
     )
-    units: Literal["m", "mm"] = "m"
+
+    @field_validator("insertion_frame")
+    @classmethod
+    def _near_the_part(cls, frame: list[float] | None, info: ValidationInfo) -> list[float] | None:
+        if frame is not None:  # in the mesh's units
+            limit = bounds.frame_bound(1.0 if info.data.get("units", "m") == "m" else 0.001)
+            bounds.check_vector(tuple(frame), (limit, limit, limit, bounds.ANGLE), "insertion_frame", ("x", "y", "z", "yaw"))
+        return frame
 
     decompose: Literal["auto", "slice", "coacd"] = "auto"
     bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False, strict=True)
@@ -148,15 +156,6 @@ class PartRequest(BaseModel):
         if text is not None and len(text.encode()) > MAX_CELL_TOML:
             raise ValueError(f"cell_toml is {len(text.encode())} bytes; a cell file is at most {MAX_CELL_TOML} (16 KiB)")
         return text
-
-    @model_validator(mode="after")
-    def _near_the_part(self) -> PartRequest:
-        if self.insertion_frame is not None:  # in the mesh's units
-            limit = bounds.frame_bound(1.0 if self.units == "m" else 0.001)
-            bounds.check_vector(
-                tuple(self.insertion_frame), (limit, limit, limit, bounds.ANGLE), "insertion_frame", ("x", "y", "z", "yaw")
-            )
-        return self
 
     @model_validator(mode="after")
     def _one_cell(self) -> PartRequest:
