@@ -92,8 +92,10 @@ def test_fixtures_follow_a_users_part(tmp_path: Path) -> None:
     wide, _ = load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.0064)
     assert InsertionSimulator(wide).targets[0][0].info["diameter"] == pytest.approx(0.0031)
     assert InsertionSimulator(wide).hole == 0.0064  # "no peg" scores the user's 6.4 mm bore, not the paper's 6.3
-    with pytest.raises(InputError, match=r"leave 6\.30 mm of its 8\.00 mm bore clear .* narrower than Peg #6 \(7\.70 mm\)"):
-        load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.008)  # the mesh's bore is 6.3 mm
+    _, said = load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.008)  # the mesh's is 6.3 mm
+    assert any("clear, narrower than Peg #6 (7.70 mm)" in r for r in said)
+    with pytest.raises(InputError, match=r"leave 6\.30 mm of its 10\.00 mm bore clear .* narrower than Peg #1"):
+        load_mesh_part(tmp_path / "ring.stl", "gear", (0, 0, 0), units="mm", bore=0.010)
     with pytest.raises(InputError, match="not inside a bore"):
         load_mesh_part(tmp_path / "ring.stl", "gear", (15, 0, 0), units="mm")
     box = trimesh.creation.box([40, 20, 15])

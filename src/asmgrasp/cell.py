@@ -434,6 +434,8 @@ def load_cell_file(path: str | Path) -> Cell:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"cell file {str(p)!r} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(f"cell file {str(p)!r} is nested too deeply; a cell file is four flat tables") from None
     try:
         return cell_from_dict(data, str(p))
     except ConfigError as exc:

@@ -109,8 +109,10 @@ AUTO_TOLERANCE = 5e-5
 SECTION_TOLERANCE = 5e-5
 #: The narrowest bore (m) the paper's peg ladder fits: Peg #1 is D - 3.3 mm, and a peg at least 0.5 mm.
 MIN_BORE = 0.0038
-#: Peg #6's diametral clearance (m): the decomposition must leave at least D minus this clear.
+#: Peg #6's and Peg #1's diametral clearances (m): the decomposition must leave D - 3.3 mm clear
+#: (else no peg fits) and should leave D - 0.3 mm.
 PEG6_CLEARANCE = 0.0003
+PEG1_CLEARANCE = 0.0033
 #: How much narrower (m) than the mesh's bore a gear's decomposition may leave it (a third of Peg #6's clearance).
 BORE_TOLERANCE = 0.0001
 #: The most triangles a mesh may have (a finer mesh is simplified in the CAD tool first): 2 million
@@ -151,6 +153,8 @@ class MeshSettings:
         if self.family not in FAMILIES:
             raise InputError(f"unknown family {self.family!r}; expected one of {', '.join(FAMILIES)}")
         task_for(self.family)  # a family with an assembly task
+        if self.bore is not None and not task_for(self.family).part_needs.bore:
+            raise InputError(f"--bore is for a part whose task has a bore (a gear); a {self.family}'s task has none")
         if self.units not in UNITS:
             raise InputError(f"--units must be mm or m, got {self.units!r}")
         if self.decompose not in DECOMPOSE:
@@ -220,9 +224,7 @@ def load_mesh_part(
     if p.suffix.lower() not in (".stl", ".obj", ".ply"):
         raise InputError(f"a mesh must be .stl, .obj or .ply, got {str(p)!r}")
     data = read_mesh_bytes(p)
-    if name is not None and not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}", name):
-        raise InputError(f"--name must be 1-64 letters, digits, - and _ (starting with a letter or digit), got {name!r}")
-    part_name = name or re.sub(r"[^A-Za-z0-9_-]", "_", p.stem)[:64] or "mesh"
+    part_name = part_name_of(p, name)
     key = _cache_key(data, p.suffix.lower(), settings, part_name)
     cached = _cached_part(key, cache_dir)
     if cached is not None:
@@ -248,6 +250,14 @@ def _build_guarded(
         raise InputError(f"{str(p)!r}: {exc}") from None
     except (ArithmeticError, LookupError, ValueError, TypeError, AttributeError, AssertionError, np.linalg.LinAlgError) as exc:
         raise InputError(f"cannot make a part of mesh {str(p)!r}: {type(exc).__name__}: {_one_line(exc)}") from None
+
+
+def part_name_of(path: Path | str, name: str | None) -> str:
+    """A part's name: ``name`` (1-64 letters, digits, ``-`` and ``_``), or the mesh file's stem with
+    anything else replaced by ``_``."""
+    if name is not None and not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}", name):
+        raise InputError(f"--name must be 1-64 letters, digits, - and _ (starting with a letter or digit), got {name!r}")
+    return name or re.sub(r"[^A-Za-z0-9_-]", "_", Path(path).stem)[:64] or "mesh"
 
 
 #: The largest mesh file read (bytes): 2 million triangles of binary STL are 100 MB.
@@ -393,13 +403,19 @@ def _check_crossing(p: Path, mesh: Any, crossing: int, enclosed: float, report: 
 
 def _open_bore(pieces: Any, frame_xyz: np.ndarray, hole: float, p: Path, settings: MeshSettings, report: list[str]) -> float:
     """The diameter (m) the pieces leave clear around the insertion frame, refused when narrower
-    than Peg #6 (which the real bore takes)."""
+    than Peg #1 (D - 3.3 mm: no peg of the ladder would fit), noted when narrower than Peg #6 (the
+    pieces then stop pegs the real bore takes: CoACD's hulls bridging a bore's facets do)."""
     kept = clear_bore(list(pieces), frame_xyz[:2])
-    if kept < hole - PEG6_CLEARANCE:
+    if kept < hole - PEG1_CLEARANCE:
         raise InputError(
             f"{str(p)!r}: the gear's collision pieces leave {kept * 1e3:.2f} mm of its {hole * 1e3:.2f} mm bore clear around "
-            f"the insertion frame, narrower than Peg #6 ({(hole - PEG6_CLEARANCE) * 1e3:.2f} mm), which the real bore takes; "
+            f"the insertion frame, narrower than Peg #1 ({(hole - PEG1_CLEARANCE) * 1e3:.2f} mm): no peg would fit; "
             "expected the bore open: check --insertion-frame and --bore, or try --decompose slice"
+        )
+    if kept < hole - PEG6_CLEARANCE:
+        report.append(
+            f"warning: the pieces leave the bore {kept * 1e3:.2f} mm clear, narrower than Peg #6 "
+            f"({(hole - PEG6_CLEARANCE) * 1e3:.2f} mm): the simulation stops pegs the real bore takes"
         )
     report.append(
         f"bore {hole * 1e3:.2f} mm ({'given' if settings.bore else 'measured'}; the pieces leave {kept * 1e3:.2f} mm clear): "
@@ -415,6 +431,7 @@ def _read(data: bytes, p: Path, max_faces: int) -> Any:
     import trimesh
 
     hint = face_count_hint(data, p.suffix.lower())
+    check_encoding(data, p)
     if hint > max_faces:
         raise InputError(
             f"{str(p)!r} has {hint:,} faces; expected at most {max_faces:,} (--max-faces): simplify it in the CAD tool"
@@ -433,7 +450,25 @@ def _read(data: bytes, p: Path, max_faces: int) -> Any:
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InputError(f"{str(p)!r} holds no triangle mesh")
     check_faces(mesh, repr(str(p)), max_faces)
+    if p.suffix.lower() == ".ply" and hint and len(mesh.faces) < hint:
+        raise InputError(f"{str(p)!r}: its header says {hint} faces but it holds {len(mesh.faces)}: the file is cut short")
     return mesh
+
+
+def check_encoding(data: bytes, p: Path) -> None:
+    """What trimesh reads past: a PLY of another format version than 1.0, an OBJ face that names
+    vertex 0 (OBJ counts from 1; negative counts back from the last)."""
+    suffix = p.suffix.lower()
+    if suffix == ".ply" and data[:3] == b"ply":
+        head = data[: min(len(data), 65536)].split(b"end_header")[0]
+        found = re.search(rb"^format\s+(\S+)\s+(\S+)", head, re.M)
+        if found and found.group(2) != b"1.0":
+            raise InputError(f"{str(p)!r} is a PLY of format version {found.group(2).decode(errors='replace')!r}; expected 1.0")
+    if suffix == ".obj":
+        for line in data.splitlines():
+            if line[:2] == b"f " and any(t.split(b"/")[0] == b"0" for t in line.split()[1:]):
+                face = line[:60].decode(errors="replace")
+                raise InputError(f"{str(p)!r}: a face names vertex 0 ({face!r}); OBJ counts vertices from 1")
 
 
 def check_faces(mesh: Any, source: str, max_faces: int) -> None:

@@ -70,10 +70,12 @@ def collect_dataset(args: argparse.Namespace) -> None:
         estimate=getattr(args, "estimate", "true"),
         cell=cell_of(args),  # type: ignore[arg-type]
     )
-    if args.workers is not None and args.workers < 1:
-        from asmgrasp.errors import InputError
+    from asmgrasp.errors import InputError
 
+    if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
+    if args.address is not None and args.backend != "ray":
+        raise InputError(f"--address {args.address!r} is a Ray cluster's; it needs --backend ray (got --backend {args.backend})")
 
     def warn(message: str) -> None:
         print(f"warning: {message}", file=sys.stderr)
@@ -110,7 +112,7 @@ def data_stats(args: argparse.Namespace) -> None:
         raise InputError(ds.describe_damage(damage))
     if args.verify:
         print(f"verified: every chunk of the {len(done_units(ds.path))} complete unit(s) matches its checksum", file=sys.stderr)
-    out = check_output_dir(args.out) if args.out else ds.path.with_name(ds.path.name + ".stats")
+    out = check_output_dir(args.out) if args.out is not None else ds.path.with_name(ds.path.name + ".stats")
     if not args.json:
         claim_output_dir(out, "stats")
     s = summary(ds)

@@ -119,6 +119,13 @@ def mesh_option(args: argparse.Namespace, dest: str) -> Any:
     return MESH_DEFAULTS[dest] if value is None else value
 
 
+def mesh_part_name(mesh: str, name: str | None) -> str:
+    """The name a part imported from ``mesh`` gets (``--name`` checked, or the file's stem)."""
+    from asmgrasp.cad.mesh import part_name_of
+
+    return part_name_of(mesh, name)
+
+
 def load_mesh(args: argparse.Namespace, mesh: str | None = None) -> Part:
     """The part of ``--mesh``; what was repaired, its frame and how it was decomposed go to stderr."""
     from asmgrasp.cad import load_mesh_part

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from asmgrasp.cli.base import command, integer, stage
-from asmgrasp.cli.inputs import load_mesh, mesh_arguments
+from asmgrasp.cli.inputs import load_mesh, mesh_arguments, mesh_part_name
 from asmgrasp.parts.part import Part
 
 
@@ -19,6 +19,7 @@ def _generate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--config", help="TOML file overriding the family's generation ranges")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="replace parts of the same names made with another seed or config")
 
 
 def _import_arguments(p: argparse.ArgumentParser) -> None:
@@ -28,6 +29,14 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="the parts directory to write into")
     p.add_argument("--name", help="the part's name (default: the mesh file's stem)")
     p.add_argument("--force", action="store_true", help="replace a part of the same name made from another mesh")
+
+
+def _sha256(path: str) -> str:
+    import hashlib
+
+    from asmgrasp.cad.mesh import read_mesh_bytes
+
+    return hashlib.sha256(read_mesh_bytes(Path(path))).hexdigest()
 
 
 def _show_arguments(p: argparse.ArgumentParser) -> None:
@@ -57,7 +66,9 @@ def parts_generate(args: argparse.Namespace) -> None:
 
     get_family(args.family)  # unknown family: fail before reading the config
     cfg = family_config(args.family, args.config)
-    summary = generate_to_dir(args.family, args.count, args.seed, args.out, start=args.start, config=cfg, progress=not args.quiet)
+    summary = generate_to_dir(
+        args.family, args.count, args.seed, args.out, start=args.start, config=cfg, progress=not args.quiet, force=args.force
+    )
     print(summary.line())
 
 
@@ -73,8 +84,8 @@ def parts_import(args: argparse.Namespace) -> None:
     from asmgrasp.parts.files import check_part_target, write_part
 
     claim_output_dir(args.out, "parts")  # refused before the import; created only after it
+    check_part_target(mesh_part_name(args.mesh, args.name), _sha256(args.mesh), Path(args.out), args.mesh, args.force)
     part = load_mesh(args, args.mesh)
-    check_part_target(part, Path(args.out), args.mesh, args.force)
     out = ensure_writable_dir(args.out)
     path = write_part(part, out)
     mark_output_dir(out, "parts")

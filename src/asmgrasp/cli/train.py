@@ -52,8 +52,13 @@ def train_network(args: argparse.Namespace) -> None:
     if args.init:
         from asmgrasp.models.io import load_model
 
-        load_model(args.init)  # a damaged --init is named before the dataset is read
+        init = load_model(args.init)  # a damaged --init is named before the dataset is read
+        if init.config.kind != "gqn":
+            raise InputError(f"--init {str(args.init)!r} is a {init.config.kind.upper()}; expected a trained GQN's directory")
     data = Dataset(args.data)
+    want_kind = "insertions" if args.cmd == "iqn" else "grasps"
+    if data.kind != want_kind:
+        raise InputError(f"--data {str(args.data)!r} is a dataset of {data.kind}; {args.cmd.upper()} trains on {want_kind}")
     damage = data.damaged()
     if damage:
         raise InputError(data.describe_damage(damage))

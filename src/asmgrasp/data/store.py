@@ -122,9 +122,16 @@ def damaged_units(path: Path, units: set[int] | None = None, deep: bool = False)
     out: dict[int, str] = {}
     for unit in sorted(done_units(path) if units is None else units):
         try:
-            marker = json.loads(_marker(path, unit).read_bytes())
-        except (OSError, ValueError):
+            raw = _marker(path, unit).read_bytes()
+        except OSError:
+            out[unit] = "its completion marker cannot be read"
+            continue
+        if raw.strip() == b"done":
             continue  # a marker of the first format ("done"): nothing recorded to check
+        try:
+            marker = json.loads(raw)
+        except (ValueError, RecursionError):
+            marker = None
         if not isinstance(marker, dict) or not isinstance(marker.get("files"), dict):
             out[unit] = "its completion marker is damaged"
             continue
@@ -188,8 +195,9 @@ class Dataset:
             raise InputError(f"dataset {str(self.path)!r} has columns this asmgrasp does not know (schema mismatch)")
         try:
             table = json.loads((self.path / "units.json").read_bytes())
-            ok = isinstance(table, list) and len(table) == self.units and all(isinstance(u, dict) and "name" in u for u in table)
-        except (OSError, ValueError):
+            ok = isinstance(table, list) and len(table) == self.units
+            ok = ok and all(isinstance(u, dict) and isinstance(u.get("name"), str) for u in table)
+        except (OSError, ValueError, RecursionError):
             ok = False
         if not ok:
             raise InputError(f"dataset {str(self.path)!r}: its units.json is missing or damaged; expected its {self.units} units")
@@ -214,8 +222,11 @@ class Dataset:
         return len(done_units(self.path)) == self.units and not damaged_units(self.path)
 
     def damaged(self, deep: bool = False) -> dict[int, str]:
-        """:func:`damaged_units` of this dataset."""
-        return damaged_units(self.path, deep=deep)
+        """:func:`damaged_units` of this dataset, and completion markers of units it does not have."""
+        out = damaged_units(self.path, {u for u in done_units(self.path) if u < self.units}, deep=deep)
+        for unit in sorted(u for u in done_units(self.path) if u >= self.units):
+            out[unit] = f"a completion marker of unit {unit}, which the dataset (of {self.units} units) does not have"
+        return out
 
     def describe_damage(self, damage: dict[int, str], limit: int = 3) -> str:
         """One line naming the damaged units, their parts, and how to mend them."""

@@ -88,7 +88,14 @@ def check_counts(count: int, seed: int, start: int) -> None:
 
 
 def generate_to_dir(
-    family: str, count: int, seed: int, out: str | Path, start: int = 0, config: Any = None, progress: bool = True
+    family: str,
+    count: int,
+    seed: int,
+    out: str | Path,
+    start: int = 0,
+    config: Any = None,
+    progress: bool = True,
+    force: bool = False,
 ) -> BatchSummary:
     """Generate parts ``start .. start + count - 1`` and write them to ``out``.
 
@@ -111,6 +118,7 @@ def generate_to_dir(
             part = generate_part(fam, seed, index, cfg)
             write_part(part, staging)
             resamples += part.resamples
+        _refuse_replacing(path, staging, family, indices, force)
         for index in indices:  # the JSON last: it marks a complete part
             name = part_name(family, index)
             for ext in ("stl", "xml", "json"):
@@ -125,6 +133,25 @@ def generate_to_dir(
 
     mark_output_dir(path, "parts")
     return BatchSummary(family, path, start, count, resamples, time.perf_counter() - t0)
+
+
+def _refuse_replacing(path: Path, staging: Path, family: str, indices: range, force: bool) -> None:
+    """Refuse (unless ``force``) to replace parts in ``path`` that differ from the batch's of the
+    same names (another seed or config): a rerun of the same batch replaces nothing new."""
+    if force:
+        return
+    other = [
+        part_name(family, i)
+        for i in indices
+        if (path / f"{part_name(family, i)}.json").exists()
+        and (path / f"{part_name(family, i)}.json").read_bytes() != (staging / f"{part_name(family, i)}.json").read_bytes()
+    ]
+    if other:
+        shown = ", ".join(other[:3]) + (f" and {len(other) - 3} more" if len(other) > 3 else "")
+        raise InputError(
+            f"{str(path)!r} already holds other parts of the same names ({shown}: another seed or config); "
+            "give another --out, another --start, or --force to replace them"
+        )
 
 
 def load_dir(directory: str | Path) -> list[Part]:

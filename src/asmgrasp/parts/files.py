@@ -30,23 +30,26 @@ def part_from_json(data: dict[str, Any], mesh: TriMesh) -> Part:
     return Part.from_json(data, mesh)
 
 
-def check_part_target(part: Part, out_dir: Path, source: str | os.PathLike[str] | None = None, force: bool = False) -> None:
-    """Refuse to write ``part`` into ``out_dir`` over the mesh it was made from, over anything of
-    its names that is not a file, or (without ``force``) over a part of the same name made from
-    another mesh; a part made again from the same mesh file is replaced."""
+def check_part_target(
+    name: str, sha256: str, out_dir: Path, source: str | os.PathLike[str] | None = None, force: bool = False
+) -> None:
+    """Refuse to write the part ``name`` (made from a mesh of digest ``sha256``) into ``out_dir``
+    over the mesh it is made from, over anything of its names that is not a file, or (without
+    ``force``) over a part of the same name made from another mesh; a part made again from the same
+    mesh file is replaced."""
     out_dir = Path(out_dir)
-    targets = [out_dir / f"{part.name}.{ext}" for ext in ("stl", "xml", "json")]
+    targets = [out_dir / f"{name}.{ext}" for ext in ("stl", "xml", "json")]
     for t in targets:
         if t.is_symlink() or (t.exists() and not t.is_file()):
-            raise InputError(f"{str(t)!r} is not a regular file; refusing to write part {part.name!r} over it")
+            raise InputError(f"{str(t)!r} is not a regular file; refusing to write part {name!r} over it")
         if source is not None and t.exists() and os.path.samefile(t, source):
             raise InputError(f"{str(t)!r} is the mesh being imported; give another --out or --name")
-    existing = out_dir / f"{part.name}.json"
+    existing = out_dir / f"{name}.json"
     if existing.exists() and not force:
         try:
             old = json.loads(existing.read_bytes())
-            same = isinstance(old, dict) and old.get("params", {}).get("sha256") == part.params.get("sha256")
-        except (OSError, ValueError, AttributeError):
+            same = isinstance(old, dict) and old.get("params", {}).get("sha256") == sha256
+        except (OSError, ValueError, AttributeError, RecursionError):
             same = False
         if not same:
             raise InputError(
@@ -83,6 +86,9 @@ def load_part(path: str | os.PathLike[str]) -> Part:
         raise InputError(
             f"part file {str(p)!r}: its mesh {mesh_name!r} must be the name of an .stl file beside it (no directories)"
         )
+    mjcf = data.get("mjcf", p.with_suffix(".xml").name)
+    if not isinstance(mjcf, str) or not _plain_name(mjcf) or not mjcf.lower().endswith(".xml"):
+        raise InputError(f"part file {str(p)!r}: its mjcf {mjcf!r} must be the name of an .xml file beside it (no directories)")
     mesh_path = p.with_name(mesh_name)
     if not mesh_path.is_file():
         raise InputError(f"part file {str(p)!r}: its mesh {str(mesh_path)!r} is missing")

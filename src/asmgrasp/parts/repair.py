@@ -131,6 +131,7 @@ def one_body(mesh: Any, source: str, body: str | int | None, rep: RepairReport) 
 
     shells = mesh.split(only_watertight=False)
     if len(shells) <= 1:
+        _one_of_one(body, source)
         return mesh
     order = sorted(range(len(shells)), key=lambda k: -abs(float(shells[k].volume)))
     shells = [shells[k] for k in order]
@@ -144,6 +145,7 @@ def one_body(mesh: Any, source: str, body: str | int | None, rep: RepairReport) 
         else:
             outer.append(k)
     if len(outer) == 1:
+        _one_of_one(body, source)
         return mesh
     sizes = "; ".join(
         f"{k + 1}: {' x '.join(f'{1e3 * e:.1f}' for e in shells[j].extents)} mm, {1e9 * abs(float(shells[j].volume)):.4g} mm^3"
@@ -168,6 +170,11 @@ def one_body(mesh: Any, source: str, body: str | int | None, rep: RepairReport) 
         f"kept body {pick + 1} of {len(outer)} ({' x '.join(f'{1e3 * e:.1f}' for e in shells[outer[pick]].extents)} mm)"
     )
     return trimesh.util.concatenate(kept) if len(kept) > 1 else kept[0]
+
+
+def _one_of_one(body: str | int | None, source: str) -> None:
+    if body not in (None, "largest", 1):
+        raise InputError(f"--body {body}: {source} holds one body (give --body 1, largest, or none)")
 
 
 def winding_number(mesh: Any, point: np.ndarray) -> float:

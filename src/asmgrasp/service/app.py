@@ -705,6 +705,8 @@ def cell_from_toml(text: str) -> Cell:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise HTTPException(400, f"cell_toml is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise HTTPException(400, "cell_toml is nested too deeply; a cell file is four flat tables") from None
     try:
         return cell_from_dict(data)
     except ConfigError as exc:

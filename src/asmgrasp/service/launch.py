@@ -116,6 +116,20 @@ def header_timeout_protocol(timeout_s: float) -> type[Any]:
     return HeaderTimeoutH11
 
 
+def _check_host(host: str) -> None:
+    """Refuse a ``--host`` this machine cannot listen on (not an address or a name it resolves)."""
+    import socket
+
+    from asmgrasp.errors import InputError
+
+    if not host or host != host.strip() or "/" in host or any(c.isspace() for c in host):
+        raise InputError(f"--host must be an address or a host name (e.g. 127.0.0.1), got {host!r}")
+    try:
+        socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as exc:
+        raise InputError(f"--host {host!r} is not an address this machine resolves: {exc}") from None
+
+
 def serve(args: argparse.Namespace) -> None:
     """Run the service (uvicorn, blocking) with the flags of :func:`add_serve_arguments`."""
     import uvicorn
@@ -134,6 +148,7 @@ def serve(args: argparse.Namespace) -> None:
     ):
         if not 0 < value < float("inf"):
             raise InputError(f"{flag} must be positive, got {value}")
+    _check_host(args.host)
     if not 4 <= args.max_faces <= 50_000_000:
         raise InputError(f"--max-faces must be in [4, 50000000] triangles, got {args.max_faces}")
     cell = get_cell(args.cell)  # a bad --cell: refused before the models load
