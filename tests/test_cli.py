@@ -203,7 +203,7 @@ def test_config_that_is_a_directory(tmp_path: Path) -> None:
         "--config",
         str(tmp_path),
     )
-    _assert_clean_error(proc, "cannot be read")
+    _assert_clean_error(proc, "is a directory; expected a file")
 
 
 def test_config_override_is_used(tmp_path: Path) -> None:
