@@ -312,8 +312,7 @@ def _build(
         raise InputError(f"{str(p)!r} is {float(mesh.extents[2]) * 1e6:.3g} um thick: no layer to slice; expected a solid part")
     sections = [(section(mesh, (a + b) / 2), b - a) for a, b in itertools.pairwise(boundaries)]
     shadow = shapely.union_all([g for g, _ in sections]).buffer(0)
-    if fixed.crossing:
-        _check_crossing(p, mesh, fixed.crossing, sum(float(g.area) * h for g, h in sections), report)
+    _check_crossing(p, mesh, _enclosed(mesh, boundaries, [g for g, _ in sections]))
     if shadow.is_empty:
         raise InputError(f"{str(p)!r}: no cross-section found (is it lying on a face?)")
     if settings.insertion_frame == "auto":
@@ -387,18 +386,28 @@ def face_count_hint(data: bytes, suffix: str) -> int:
     return 0
 
 
-def _check_crossing(p: Path, mesh: Any, crossing: int, enclosed: float, report: list[str]) -> None:
-    """Refuse a surface that crosses itself when what its cross-sections enclose (``enclosed``,
-    m^3: the union) differs from its signed volume by more than :data:`MAX_CROSSING_VOLUME`
-    (overlapping bodies count their overlap twice); else note the slivers."""
+def _enclosed(mesh: Any, boundaries: list[float], middles: list[Any]) -> float:
+    """The volume (m^3) the mesh's cross-sections enclose (their union, layer by layer): Simpson's
+    rule over each layer (exact where a section's area is quadratic in height: prisms, cones,
+    spheres), its ends taken a hair inside the layer."""
+    total = 0.0
+    for (a, b), mid in zip(itertools.pairwise(boundaries), middles, strict=True):
+        eps = 1e-4 * (b - a)
+        ends = float(section(mesh, a + eps).area) + float(section(mesh, b - eps).area)
+        total += (b - a) * (ends + 4.0 * float(mid.area)) / 6.0
+    return total
+
+
+def _check_crossing(p: Path, mesh: Any, enclosed: float) -> None:
+    """Refuse a surface that crosses itself: what its cross-sections enclose (``enclosed``, m^3)
+    differs from the volume it bounds by more than :data:`MAX_CROSSING_VOLUME`."""
     differs = abs(enclosed - float(mesh.volume)) / max(float(mesh.volume), 1e-12)
     if differs > MAX_CROSSING_VOLUME:
         raise InputError(
-            f"{str(p)!r} intersects itself: {crossing} of {len(mesh.faces)} triangles cross others, and the solid its "
-            f"cross-sections enclose differs from its volume by {100 * differs:.1f}%; expected one closed solid whose "
-            "surface does not cross itself: union the bodies in the CAD tool"
+            f"{str(p)!r} intersects itself: the solid its cross-sections enclose ({1e9 * enclosed:.5g} mm^3) differs from "
+            f"the volume its surface bounds ({1e9 * float(mesh.volume):.5g} mm^3) by {100 * differs:.1f}%; expected one "
+            "closed solid whose surface does not cross itself: union the overlapping bodies in the CAD tool"
         )
-    report.append(f"{crossing} sliver triangles cross others (float rounding: the volume agrees within {100 * differs:.2f}%)")
 
 
 def _open_bore(pieces: Any, frame_xyz: np.ndarray, hole: float, p: Path, settings: MeshSettings, report: list[str]) -> float:

@@ -110,12 +110,20 @@ def data_stats(args: argparse.Namespace) -> None:
         from asmgrasp.errors import InputError
 
         raise InputError(ds.describe_damage(damage))
-    if args.verify:
-        print(f"verified: every chunk of the {len(done_units(ds.path))} complete unit(s) matches its checksum", file=sys.stderr)
     out = check_output_dir(args.out) if args.out is not None else ds.path.with_name(ds.path.name + ".stats")
     if not args.json:
         claim_output_dir(out, "stats")
-    s = summary(ds)
+    try:
+        s = summary(ds)
+    except (IndexError, ValueError, KeyError, TypeError) as exc:  # values no collection writes (bytes changed in place)
+        from asmgrasp.errors import InputError
+
+        raise InputError(
+            f"dataset {str(ds.path)!r} holds values no collection writes ({type(exc).__name__}: {str(exc)[:120]}); "
+            "check it with data stats --verify, or collect it again"
+        ) from None
+    if args.verify:
+        print(f"verified: every chunk of the {len(done_units(ds.path))} complete unit(s) matches its checksum", file=sys.stderr)
     if args.json:
         print(json.dumps(s))
         return

@@ -85,11 +85,12 @@ def plan(spec: CollectSpec, warn: Callable[[str], None] = print) -> list[dict[st
         files = sorted(root.glob("*.json"))
         if not files:
             raise SettingError("CollectSpec", "parts_dir", f"{str(root)!r} holds no part files (*.json)")
+        skipped: list[str] = []
         for i, f in enumerate(files):
             try:
                 part = load_part(f)
             except Exception as exc:  # InputError, GeometryError, ...: report and skip
-                warn(f"skipping {f.name}: {exc}")
+                skipped.append(f"skipping {f.name}: {exc}")
                 continue
             data = f.read_bytes()
             units.append(
@@ -101,8 +102,11 @@ def plan(spec: CollectSpec, warn: Callable[[str], None] = print) -> list[dict[st
                     "digest": hashlib.sha256(data).hexdigest(),
                 }
             )
-        if not units:
-            raise SettingError("CollectSpec", "parts_dir", f"{str(root)!r}: no readable part files")
+        if not units:  # one line: what the first file was
+            first = f" ({skipped[0].removeprefix('skipping ')})" if skipped else ""
+            raise SettingError("CollectSpec", "parts_dir", f"{str(root)!r}: no readable part files{first}")
+        for line in skipped:  # warned only when something is collected
+            warn(line)
     for u, entry in enumerate(units):
         identity = f"{entry['family']}/{entry['name']}/{entry['digest'] or spec.seed}"
         entry["unit"] = u
@@ -456,6 +460,21 @@ def _run_unit_args(args: tuple[str, int, EstimateModel | None]) -> tuple[int, in
     return run_unit(*args)
 
 
+def _check_reachable(address: str) -> None:
+    """Refuse a Ray cluster address that does not answer within 5 s (``ray.init`` would retry forever)."""
+    import socket
+
+    if address == "auto":
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        raise InputError(f"--address must be HOST:PORT (a Ray cluster's), or auto; got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except (OSError, ValueError, OverflowError) as exc:
+        raise InputError(f"--address {address!r}: no Ray cluster answers there ({exc})") from None
+
+
 def _run_ray(path: str, todo: list[int], workers: int, address: str | None, model: EstimateModel | None) -> Any:
     try:
         import ray
@@ -464,6 +483,7 @@ def _run_ray(path: str, todo: list[int], workers: int, address: str | None, mode
     started = False
     if not ray.is_initialized():
         if address:
+            _check_reachable(address)
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)

@@ -67,6 +67,9 @@ def parse_generate(text: str) -> tuple[tuple[str, int], ...]:
         family, sep, count = item.strip().partition(":")
         if not sep or not count.strip().isdigit():
             raise InputError(f"--generate must look like FAMILY:N,FAMILY:N (e.g. bracket:100,gear:100), got {text!r}")
+        from asmgrasp import bounds
+
+        bounds.PARTS.check(int(count), f"--generate {family.strip()}'s count")
         out.append((family.strip(), int(count)))
     names = [f for f, _ in out]
     twice = sorted({f for f in names if names.count(f) > 1})

@@ -39,10 +39,11 @@ from asmgrasp.errors import InputError
 WELD = 1e-5
 #: The largest relative volume change a repair may make before the mesh is refused (a fraction).
 MAX_VOLUME_CHANGE = 0.01
-#: A surface whose triangles cross others is refused when the solid its cross-sections enclose
-#: differs from its signed volume by more than this (a fraction): overlapping bodies count their
-#: overlap twice (two boxes half overlapping: 13%); the slivers of a fine export that cross by float
-#: rounding change nothing.
+#: A surface is refused as crossing itself when the solid its cross-sections enclose differs from
+#: the volume it bounds (its signed volume) by more than this (a fraction): overlapping bodies count
+#: their overlap twice (two boxes half overlapping: 37.5%), a surface turned inside out where it
+#: crosses counts a part negative; a fine export's slivers that cross by float rounding change
+#: nothing. (MeshFix's exact triangle test took a minute on a ring of 200 sections: not used.)
 MAX_CROSSING_VOLUME = 0.01
 #: The largest share of the surface that filled holes may make up (beyond it, the fill is a guess).
 MAX_AREA_ADDED = 0.005
@@ -60,7 +61,6 @@ class RepairReport:
     volume_after: float = 0.0
     shells_dropped: int = 0
     area_added: float = 0.0  # the share of the surface MeshFix's fill makes up (a hole of 3 or 4 edges is filled exactly)
-    crossing: int = 0  # triangles that cross others (a surface that intersects itself)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -77,7 +77,6 @@ class RepairReport:
             "volume_change": round(self.volume_change, 9),
             "shells_dropped": self.shells_dropped,
             "area_added": round(self.area_added, 9),
-            "crossing": self.crossing,
             "notes": list(self.notes),
         }
 
@@ -103,7 +102,8 @@ def repair(mesh: Any, source: str, body: str | int | None = None) -> tuple[Any, 
     """The closed, outward-facing mesh made from ``mesh`` (a trimesh.Trimesh in metres) and what
     was done; raises :class:`InputError` naming ``source`` when it cannot be closed honestly, when
     it holds several separate bodies (unless ``body`` picks one: ``"largest"`` or its number,
-    largest first); counts the triangles that cross others (``crossing``)."""
+    largest first). (A surface that crosses itself is refused by the caller, which slices it:
+    :data:`MAX_CROSSING_VOLUME`.)"""
     import trimesh
 
     check_finite(mesh, source)
@@ -117,7 +117,6 @@ def repair(mesh: Any, source: str, body: str | int | None = None) -> tuple[Any, 
     _orient(mesh, rep)
     _judge(mesh, rep, source)
     mesh = one_body(mesh, source, body, rep)
-    rep.crossing = self_intersections(mesh)
     return mesh, rep
 
 
@@ -186,19 +185,6 @@ def winding_number(mesh: Any, point: np.ndarray) -> float:
     num = np.einsum("ij,ij->i", a, np.cross(b, c))
     den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la + np.einsum("ij,ij->i", c, a) * lb
     return float(2.0 * np.arctan2(num, den).sum() / (4.0 * np.pi))
-
-
-def self_intersections(mesh: Any) -> int:
-    """How many of the surface's triangles cross others (MeshFix's exact test; triangles that only
-    share an edge or a vertex do not count). A few slivers of a fine export cross by float rounding;
-    bodies that overlap cross along a whole curve, and their signed volume counts the overlap twice
-    (the caller weighs the count against that: :data:`MAX_CROSSING_VOLUME`)."""
-    import pymeshfix
-
-    with _silent():
-        fix = pymeshfix.PyTMesh()
-        fix.load_array(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32))
-        return len(fix.select_intersecting_triangles(justproper=True))
 
 
 def _clean(mesh: Any, rep: RepairReport, source: str) -> Any:
