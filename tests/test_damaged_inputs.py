@@ -495,6 +495,9 @@ BAD_MESHES: dict[str, tuple[str, bytes, str]] = {  # file name, bytes, what the 
     "obj-binary-garbage": ("bad.obj", bytes(np.random.default_rng(6).integers(0, 256, 5000, dtype=np.uint8)), "bad.obj"),
     "self-intersecting": ("bad.stl", _two_boxes(-10.0), "intersects itself"),
     "two-bodies": ("bad.stl", _two_boxes(30.0), "holds 2 separate bodies"),
+    "obj-vertex-zero": ("bad.obj", b"v 0 0 0\nv 20 0 0\nv 0 20 0\nv 0 0 20\nf 0 1 2\nf 0 1 3\nf 0 2 3\nf 1 2 3\n", "vertex 0"),
+    "ply-version-2": ("bad.ply", _ply("3 0 1 2\n3 0 1 3\n3 0 2 3\n3 1 2 3\n").replace(b"ascii 1.0", b"ascii 2.0"), "version"),
+    "ply-cut-short": ("bad.ply", _ply("3 0 2 1\n3 0 1 3\n3 0 3 2\n").replace(b"element face 3", b"element face 40"), "cut short"),
 }
 
 MESH_READERS = [
@@ -583,6 +586,18 @@ VALUE_CASES = {  # arguments ({w}: the workspace), what the one line must say
     "verify-over-range": ("plan --part {w}/parts/gear_00000.json --family gear --verify 65", "--verify must be"),
     "max-faces": ("parts import {w}/ring.stl --family gear --units mm --max-faces 10 --out {w}/p", "--max-faces"),
     "body-word": ("parts import {w}/ring.stl --family gear --units mm --body smallest --out {w}/p", "--body must be"),
+    "body-of-one": ("parts import {w}/ring.stl --family gear --units mm --body 3 --out {w}/p", "holds one body"),
+    "bore-on-a-shape": ("parts import {w}/ring.stl --family shape --units mm --bore 8 --out {w}/p", "--bore is for"),
+    "name-dotdot": ("parts import {w}/ring.stl --family gear --units mm --name .. --out {w}/p", "--name must be"),
+    "generate-huge": (
+        "collect grasps --generate gear:99999999999 --trials-per-part 1 --seed 0 --workers 1 --out {w}/p",
+        "--generate gear's count",
+    ),
+    "address-without-ray": (
+        "collect grasps --generate gear:1 --trials-per-part 1 --seed 0 --workers 1 --address 127.0.0.1:1 --out {w}/p",
+        "needs --backend ray",
+    ),
+    "train-init-not-a-model": ("train gdn --data {w}/ds --init {w}/ds --out {w}/p --epochs 1", "is not a model directory"),
 }
 
 

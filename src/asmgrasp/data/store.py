@@ -160,6 +160,40 @@ def forget_units(path: Path, units: set[int] | dict[int, str]) -> None:
         _marker(Path(path), unit).unlink(missing_ok=True)
 
 
+def _check_units(path: Path, table: list[dict[str, Any]]) -> None:
+    """Each unit of units.json: its number, a known family, a part index and a split (0 train, 1 val, 2 test)."""
+    from asmgrasp.parts.registry import FAMILIES
+
+    for k, u in enumerate(table):
+        bad = (
+            (u.get("unit", k) != k and "unit")
+            or (u.get("family") not in FAMILIES and "family")
+            or (not (isinstance(u.get("part_index", 0), int) and 0 <= u.get("part_index", 0) < 10**6) and "part_index")
+            or (u.get("split", 0) not in (0, 1, 2) and "split")
+        )
+        if bad:
+            raise InputError(
+                f"dataset {str(path)!r}: unit {k} of its units.json has {bad} {u.get(bad)!r}; expected what collect writes "
+                "(unit = its position, a known family, part_index >= 0, split 0/1/2)"
+            )
+
+
+def _check_spec(path: Path, spec: dict[str, Any]) -> None:
+    """The collection's spec in zarr.json: a seed, trials per part and the split fractions as collect writes them."""
+    import math
+
+    seed, trials, split = spec.get("seed"), spec.get("trials_per_part"), spec.get("split")
+    ok = isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0
+    ok = ok and isinstance(trials, int) and not isinstance(trials, bool) and trials >= 1
+    ok = ok and isinstance(split, list) and len(split) == 3
+    ok = ok and all(isinstance(v, int | float) and math.isfinite(v) and 0 <= v <= 1 for v in split)  # type: ignore[union-attr]
+    if not ok:
+        raise InputError(
+            f"dataset {str(path)!r}: its zarr.json spec has seed {seed!r}, trials_per_part {trials!r}, split {split!r}; "
+            "expected a seed >= 0, trials >= 1 and three fractions in [0, 1]"
+        )
+
+
 class Dataset:
     """A dataset opened for reading (lazily: nothing is loaded until asked for)."""
 
@@ -201,7 +235,9 @@ class Dataset:
             ok = False
         if not ok:
             raise InputError(f"dataset {str(self.path)!r}: its units.json is missing or damaged; expected its {self.units} units")
-        arrays = {}
+        _check_units(self.path, table)
+        _check_spec(self.path, self.spec)
+        arrays: dict[str, Any] = {}
         for name in ("depth", "real", "int"):
             try:
                 arrays[name] = self.root[name]
@@ -209,6 +245,14 @@ class Dataset:
                 raise InputError(
                     f"dataset {str(self.path)!r}: its array {name!r} is missing or damaged; collect it again into a new directory"
                 ) from None
+        rows = self.units * self.per_unit
+        for name, arr in arrays.items():
+            square = len(arr.shape) == 3 and arr.shape[1] == arr.shape[2]
+            if len(arr.shape) < 2 or arr.shape[0] != rows or (name == "depth" and not square):
+                raise InputError(
+                    f"dataset {str(self.path)!r}: its array {name!r} has shape {tuple(arr.shape)}; expected {rows} records "
+                    f"({self.units} units of {self.per_unit})" + (", each a square image" if name == "depth" else "")
+                )
         self.depth: Any = arrays["depth"]
         self.real: Any = arrays["real"]
         self.int: Any = arrays["int"]

@@ -163,6 +163,21 @@ def _check_stored(data: dict[str, Any], part: Part) -> None:
     lo, hi = DENSITY_RANGE
     if not isinstance(density, int | float) or not np.isfinite(density) or not lo <= density <= hi:
         raise InputError(f"its nominal_density {density!r} must be in [{lo:g}, {hi:g}] kg/m^3")
+    box_lo, box_hi = part.bbox
+    box = data.get("bbox", {"min": box_lo.tolist(), "max": box_hi.tolist()})
+    stated: list[tuple[str, Any, NDArray[np.float64]]] = [
+        ("geometric_center", data.get("geometric_center", part.geometric_center.tolist()), np.asarray(part.geometric_center)),
+        ("bbox min", box.get("min") if isinstance(box, dict) else None, np.asarray(box_lo)),
+        ("bbox max", box.get("max") if isinstance(box, dict) else None, np.asarray(box_hi)),
+    ]
+    for key, value, want in stated:
+        try:
+            got = np.asarray(value, dtype=np.float64)
+            agrees = got.shape == want.shape and bool(np.allclose(got, want, rtol=0.0, atol=1e-6))
+        except (TypeError, ValueError, OverflowError):
+            agrees = False
+        if not agrees:
+            raise InputError(f"its {key} {str(value)[:80]} does not match its pieces' {np.round(want, 6).tolist()} (m)")
     frame = np.asarray(part.insertion_frame.position)
     if not np.all(np.isfinite(frame)) or np.abs(frame).max() > 1.0:
         raise InputError(f"its insertion frame {frame.tolist()!r} must be finite and within 1 m of the part")
