@@ -127,7 +127,7 @@ COACD_BUDGET = 60.0
 #: The angle (rad) within which a bracket's corner counts as 90 degrees for ``auto``.
 CORNER_TOLERANCE = math.radians(2.0)
 #: Bumped whenever a cached part would come out differently.
-CACHE_FORMAT = 3
+CACHE_FORMAT = 4
 
 
 @dataclass(frozen=True)

@@ -247,7 +247,11 @@ class Dataset:
                 ) from None
         rows = self.units * self.per_unit
         for name, arr in arrays.items():
-            square = len(arr.shape) == 3 and arr.shape[1] == arr.shape[2]
+            try:
+                pixels = self.spec["sim"]["depth"]["pixels"]
+            except (KeyError, TypeError):
+                pixels = None
+            square = len(arr.shape) == 3 and arr.shape[1] == arr.shape[2] and (pixels is None or arr.shape[1] == pixels)
             if len(arr.shape) < 2 or arr.shape[0] != rows or (name == "depth" and not square):
                 raise InputError(
                     f"dataset {str(self.path)!r}: its array {name!r} has shape {tuple(arr.shape)}; expected {rows} records "
