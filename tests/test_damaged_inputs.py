@@ -159,6 +159,7 @@ READ_DAMAGES: dict[str, Callable[[Path], None]] = {
     "dataset-chunk-deleted": _chunk_damage("real", "delete"),
     "dataset-chunk-truncated": _chunk_damage("depth", "truncate"),
     "dataset-no-zarr-json": _delete("ds/zarr.json"),
+    "dataset-depth-array-deleted": _delete("ds/depth"),
     "dataset-units-json-garbage": _replace("ds/units.json", b"[{"),
 }
 
