@@ -242,7 +242,8 @@ def structured_mesh(draw: st.DrawFn, damaged: bool = True) -> Case:
     v = RING_VERTICES.copy()
     f = RING_FACES.copy()
     n_v = len(v)
-    style = draw(st.sampled_from(["repr", "short", "exp", "zero_based"]))  # zero_based: OBJ indices from 0, not 1
+    # zero_based: OBJ indices from 0, not 1 (a damage: OBJ has no vertex 0, and the reader refuses it)
+    style = draw(st.sampled_from(["repr", "short", "exp", "zero_based"] if damaged else ["repr", "short", "exp"]))
     if style != "repr":
         how.append(f"numbers {style}")
     if not damaged:
