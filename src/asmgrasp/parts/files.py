@@ -27,20 +27,7 @@ def part_from_json(data: dict[str, Any], mesh: TriMesh) -> Part:
     family = data.get("family")
     if not isinstance(family, str) or family not in FAMILIES:
         raise InputError(f"part family {family!r} is not one of {', '.join(FAMILIES)}")
-    from asmgrasp.tasks import task_for
-
-    params = data.get("params")
-    if task_for(family).part_needs.outline and not (isinstance(params, dict) and _polygon(params.get("footprint"))):
-        raise InputError(f"a {family} part needs params.footprint (its outline: 3 or more [x, y] points), which this has not")
     return Part.from_json(data, mesh)
-
-
-def _polygon(points: Any) -> bool:
-    return (
-        isinstance(points, list)
-        and len(points) >= 3
-        and all(isinstance(q, list) and len(q) == 2 and all(isinstance(v, int | float) for v in q) for q in points)
-    )
 
 
 def check_part_target(

@@ -18,7 +18,7 @@ import numpy as np
 import shapely
 
 from asmgrasp.config import check_range, check_value
-from asmgrasp.errors import ValidationError
+from asmgrasp.errors import InputError, ValidationError
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.family import Draft, Family, recentre_offset
 from asmgrasp.parts.part import Part
@@ -137,8 +137,16 @@ def _footprint_ring(footprint: Any) -> list[list[float]]:
 
 
 def footprint(part: Part) -> shapely.Polygon:
-    """The shape's footprint on the table (union of the cuboids' rectangles), m."""
-    return shapely.Polygon(part.params["footprint"])
+    """The shape's footprint on the table (union of the cuboids' rectangles), m; a part file
+    without one (a hand-edited family) is refused."""
+    points = part.params.get("footprint")
+    if not (
+        isinstance(points, list)
+        and len(points) >= 3
+        and all(isinstance(q, list) and len(q) == 2 and all(isinstance(v, int | float) for v in q) for q in points)
+    ):
+        raise InputError(f"shape part {part.name!r} has no params.footprint (its outline: 3 or more [x, y] points)")
+    return shapely.Polygon(points)
 
 
 def check_shape(part: Part, cfg: ShapeConfig) -> None:
