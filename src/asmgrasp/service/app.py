@@ -408,6 +408,17 @@ def scrub(message: str, replace: dict[str, str] | None = None) -> str:
     return _PATH.sub("<path>", message)
 
 
+async def _answer_and_close(send: Send, status: int, detail: str) -> None:
+    """A JSON answer ``{"detail": ...}`` with ``connection: close`` (the server then closes the
+    connection), sent by a middleware before the app has answered."""
+    import json
+
+    body = json.dumps({"detail": detail}, separators=(",", ":")).encode()
+    headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()), (b"connection", b"close")]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": body, "more_body": False})
+
+
 class BodyTimeout:
     """ASGI middleware: each read of a request's body waits at most ``timeout_s`` and the whole body
     at most ``4 * timeout_s``; past that it answers 408 (``connection: close``, so the server closes
@@ -436,19 +447,7 @@ class BodyTimeout:
                 state["timed_out"] = True
                 if not state["started"]:
                     state["started"] = True
-                    body = b'{"detail":"the request body did not arrive in time"}'
-                    await send(
-                        {
-                            "type": "http.response.start",
-                            "status": 408,
-                            "headers": [
-                                (b"content-type", b"application/json"),
-                                (b"content-length", str(len(body)).encode()),
-                                (b"connection", b"close"),
-                            ],
-                        }
-                    )
-                    await send({"type": "http.response.body", "body": body, "more_body": False})
+                    await _answer_and_close(send, 408, "the request body did not arrive in time")
                 return {"type": "http.disconnect"}
             if message.get("type") != "http.request" or not message.get("more_body", False):
                 state["body_done"] = True
@@ -501,19 +500,7 @@ class BodyLimit:
             if state["started"]:
                 return
             state["started"] = True
-            body = f'{{"detail":"{what} is limited to {limit} bytes; this request is larger"}}'.encode()
-            await send(
-                {
-                    "type": "http.response.start",
-                    "status": 413,
-                    "headers": [
-                        (b"content-type", b"application/json"),
-                        (b"content-length", str(len(body)).encode()),
-                        (b"connection", b"close"),
-                    ],
-                }
-            )
-            await send({"type": "http.response.body", "body": body, "more_body": False})
+            await _answer_and_close(send, 413, f"{what} is limited to {limit} bytes; this request is larger")
 
         length = headers.get(b"content-length")
         if length is not None and length.strip().isdigit() and int(length) > limit:
