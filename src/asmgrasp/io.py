@@ -178,6 +178,7 @@ KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "report": (("metrics.json", "trials.jsonl", "report.md", "*.png"), ("metrics.json", "trials.jsonl", "report.md")),
     "stats": (("*.png",), ("*.png",)),
     "onnx": (("*.onnx", "*.json"), ("*.onnx", "*.json")),
+    "task": (("task.json", "*.json", "*.stl", "*.xml", "frames.png", "adapted"), ("task.json",)),
 }
 
 #: What each kind is called in a message.
@@ -191,6 +192,7 @@ _KIND_WORDS = {
     "report": "an evaluation report",
     "stats": "a dataset's plots",
     "onnx": "an ONNX export",
+    "task": "a task directory",
 }
 
 

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-from asmgrasp.errors import InputError
+from asmgrasp.errors import GeometryError, InputError
 from asmgrasp.io import write_atomic
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.part import Part, _rounded, json_bytes, rounded_array, stl_bytes
@@ -215,3 +215,21 @@ def write_fixture(fixture: Fixture, out_dir: Path) -> Path:
     path = out / f"{fixture.name}.json"
     write_atomic(path, json_bytes(fixture.to_json()))
     return path
+
+
+def fixture_from_json(data: dict[str, Any], targets: tuple[Target, ...], mesh: TriMesh | None = None) -> Fixture:
+    """A fixture from its JSON object (:meth:`Fixture.to_json`: its pieces' vertices) with
+    ``targets``; its mesh is ``mesh`` or the union of its pieces' corners (a user's fixture
+    imported from a mesh keeps its mesh in its own STL)."""
+    from asmgrasp.parts.solid import piece_from_vertices
+
+    try:
+        pieces = tuple(piece_from_vertices(np.asarray(v, dtype=np.float64)) for v in data["pieces"])
+        name, kind, params = str(data["name"]), str(data["kind"]), dict(data.get("params", {}))
+    except (KeyError, TypeError, ValueError, GeometryError) as exc:
+        raise InputError(f"a fixture file is damaged: {type(exc).__name__} {exc}") from None
+    if not pieces:
+        raise InputError(f"fixture {name!r} has no pieces")
+    return Fixture(
+        name, kind, params, pieces, mesh if mesh is not None else union_mesh([p for p in pieces if isinstance(p, Prism)]), targets
+    )

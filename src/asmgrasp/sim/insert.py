@@ -151,6 +151,10 @@ class InsertionResult:
     timings: dict[str, float]
     snapshots: dict[str, dict[str, Any]] = field(default_factory=dict)
     hole: float = HOLE_DIAMETER  # pegs: the gear's hole (m) the pegs were sized for
+    task_def: Task | None = None  # the task when it is not a registered one (a user's assembly)
+
+    def _task(self) -> Task:
+        return self.task_def if self.task_def is not None else get_task(self.task)
 
     @property
     def lifted(self) -> bool:
@@ -163,7 +167,7 @@ class InsertionResult:
     @property
     def outcome(self) -> str:
         """The task's result in words: best peg, best slot, or the bracket error."""
-        return get_task(self.task).describe(self)
+        return self._task().describe(self)
 
     @property
     def inserted(self) -> bool:
@@ -177,7 +181,7 @@ class InsertionResult:
             "task": self.task,
             "inserted": self.inserted,
         }
-        out.update(get_task(self.task).result_json(self))
+        out.update(self._task().result_json(self))
         out.update(
             {
                 "estimate": self.estimate.as_array().tolist(),
@@ -252,8 +256,13 @@ class InsertionSimulator(GraspSimulator):
         config: SimConfig | None = None,
         insert_config: InsertConfig | None = None,
         cell: Cell | str | None = None,
+        task: Task | None = None,
     ) -> None:
-        self.task_def: Task = task_for(part.family)
+        self.task_def: Task = task if task is not None else task_for(part.family)
+        if self.task_def.family != part.family:
+            raise InputError(
+                f"task {self.task_def.name!r} assembles {self.task_def.family}s; part {part.name!r} is a {part.family}"
+            )
         fixture = self.task_def.fixture(part)
         super().__init__(part, config, fixture, cell)
         self.task = self.task_def.name
@@ -279,6 +288,7 @@ class InsertionSimulator(GraspSimulator):
         self._fixture_top = float(max(p.z1 for p in self.fixture.pieces)) + FIXTURE_ORIGIN[2] if self.fixture else 0.0
         self._hit = False
         self._crashed = False
+        self._contact: NDArray[np.float64] | None = None  # the insertion frame at the part's first touch of the fixture
         self._belief: Pose | None = None
         self._xy_range = self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]].copy()
 
@@ -328,6 +338,7 @@ class InsertionSimulator(GraspSimulator):
             steps=g.steps,
             timings=timings,
             hole=self.hole,
+            task_def=self._own_task(),
         )
 
     def _attempts(
@@ -371,7 +382,14 @@ class InsertionSimulator(GraspSimulator):
             timings=timings,
             snapshots={**g.snapshots, **run.snapshots},
             hole=self.hole,
+            task_def=self._own_task(),
         )
+
+    def _own_task(self) -> Task | None:
+        """The task when it is not the registered one of its name (a user's assembly), for the result."""
+        from asmgrasp.tasks import TASKS
+
+        return None if TASKS.get(self.task) is self.task_def else self.task_def
 
     # --- state ------------------------------------------------------------------------------------
 
@@ -402,6 +420,12 @@ class InsertionSimulator(GraspSimulator):
             raise _Stop(exc.reason) from None
         if self.touching(GEOM_GRIPPER, GEOM_FIXTURE):
             self._hit = True
+        if self._contact is None and self.touching(GEOM_PART, GEOM_FIXTURE):
+            self._contact = self.true_frame()[0]
+
+    def first_contact(self) -> NDArray[np.float64] | None:
+        """The part's true insertion frame (world) when it first touched the fixture in this attempt (None: it did not)."""
+        return self._contact
 
     # --- where the robot believes the part is ----------------------------------------------------
 
@@ -548,6 +572,7 @@ class InsertionSimulator(GraspSimulator):
         says, with the placement error ``place``, and run the task's motions and success test."""
         steps0, _ = self.step_counts()
         self._hit = self._crashed = False
+        self._contact = None
         noise = np.array([place["place_dx"], place["place_dy"], place["place_dz"]])
         approach = Approach(target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots)
         success, error, tilt = self.task_def.attempt(self, approach)

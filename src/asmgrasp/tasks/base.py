@@ -86,6 +86,10 @@ class Motions(Protocol):
         """The hand's yaw at the end of the grasp's hold."""
         ...
 
+    def first_contact(self) -> NDArray[np.float64] | None:
+        """The part's true insertion frame (world) at its first touch of the fixture in this attempt."""
+        ...
+
 
 @dataclass(frozen=True)
 class Approach:

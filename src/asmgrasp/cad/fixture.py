@@ -1,0 +1,245 @@
+"""A user's fixture mesh and part made into an assembly task (``asmgrasp tasks import``).
+
+The fixture mesh is read, repaired, checked and decomposed as a part's (:func:`asmgrasp.cad.mesh.load_mesh_part`:
+one solid, convex pieces by slicing or CoACD), placed with its bounding box centred and its bottom
+on the table (the *fixture frame*; it stands static at the cell's fixture origin). The mating
+frame is where the part's insertion frame goes when the part is seated:
+
+* ``--frame auto``: the feature nearest the fixture's centre that the part fits (a hole, a shaft or
+  pins, a pocket between walls: :mod:`asmgrasp.tasks.seat`) and the part's seat in it, the pose of
+  largest clearance with the part's bottom on the feature's floor;
+* ``--frame X,Y,Z[,YAW]`` in the fixture file's coordinates and units: the mating frame given (the
+  part seated with its insertion frame there; its clearance measured against the nearest feature).
+
+Refused in one line with the numbers: a fixture with no feature, and a part that overlaps the
+fixture wherever it sits (negative clearance). The task directory holds ``task.json`` (the seat,
+the success test, IQN's thresholds, the report), the fixture's ``fixture.{json,stl,xml}``, a copy of
+the part's files (``part.{json,stl,xml}``), and ``frames.png``, the seat drawn.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from asmgrasp.cad.mesh import UNITS, load_mesh_part
+from asmgrasp.errors import InputError
+from asmgrasp.parts.fixtures import Fixture, write_fixture
+from asmgrasp.parts.part import Part, json_bytes
+from asmgrasp.tasks import seat as seats
+from asmgrasp.tasks.assembly import FORMAT, AssemblyTask, Success, seat_target, thresholds_for
+
+
+@dataclass(frozen=True)
+class FixtureSettings:
+    """How a fixture mesh becomes a task (lengths in the file's ``units`` where they are the file's).
+
+    Attributes:
+        frame: "auto" or (x, y, z[, yaw]) of the mating frame in the fixture file.
+        depth: how far (m) the part's bottom goes below the feature's entrance to be seated (default the feature's depth).
+        name: the task's name (default: the fixture file's stem).
+    """
+
+    frame: str | tuple[float, ...] = "auto"
+    units: str = "m"
+    depth: float | None = None
+    name: str | None = None
+    success: Success = Success()
+    decompose: str = "auto"
+    max_faces: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.units not in UNITS:
+            raise InputError(f"--units must be mm or m, got {self.units!r}")
+        if isinstance(self.frame, str):
+            if self.frame != "auto":
+                raise InputError(f"--frame must be auto or X,Y,Z[,YAW], got {self.frame!r}")
+        elif len(self.frame) not in (3, 4) or not all(math.isfinite(v) for v in self.frame):
+            raise InputError(f"--frame must be auto or X,Y,Z[,YAW] finite numbers, got {self.frame!r}")
+        if self.depth is not None and not (isinstance(self.depth, float | int) and 0.0005 <= self.depth <= 0.2):
+            raise InputError(f"--depth must be 0.5-200 mm, got {self.depth!r} m")
+
+
+def task_name(path: Path, name: str | None) -> str:
+    stem = name if name is not None else re.sub(r"[^A-Za-z0-9_-]+", "_", path.stem).strip("_") or "task"
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}", stem):
+        raise InputError(f"--name must be 1-64 letters, digits, - or _, got {stem!r}")
+    return stem
+
+
+def _trimesh(part: Part) -> Any:
+    import trimesh
+
+    return trimesh.Trimesh(part.mesh.vertices, part.mesh.faces, process=False)
+
+
+def _given_seat(part: Part, frame: tuple[float, ...], stack: list[seats.Layer], part_stack: list[seats.Layer]) -> seats.Seat:
+    """The seat that puts the part's insertion frame at ``frame`` (fixture frame, m; yaw rad)."""
+    yaw = (frame[3] if len(frame) == 4 else part.insertion_frame.yaw) - part.insertion_frame.yaw
+    p = np.asarray(part.insertion_frame.position)
+    c, s = math.cos(yaw), math.sin(yaw)
+    x, y, z = frame[0] - (c * p[0] - s * p[1]), frame[1] - (s * p[0] + c * p[1]), frame[2] - p[2]
+    found = seats.features(stack)
+    if not found:
+        raise InputError("the fixture has no hole, shaft, pins or pocket to measure the given frame's clearance against")
+    near = min(found, key=lambda f: math.hypot(f.centre[0] - frame[0], f.centre[1] - frame[1]))
+    feature = seats.Feature(near.kind, near.centre, near.yaw, near.top, z, near.region, near.width, near.round)
+    pairs = seats.pairs(part_stack, stack, feature)
+    gap = seats.clearance_at((x, y, yaw), pairs, feature) if pairs else math.inf
+    return seats.Seat(feature, (x, y, z, yaw % (2 * math.pi)), gap, gap)
+
+
+def _auto_seat(source: str, stack: list[seats.Layer], part_stack: list[seats.Layer], depth: float | None) -> seats.Seat:
+    """The seat in the feature nearest the centre that the part fits; refused with the numbers if none."""
+    found = seats.features(stack)
+    if not found:
+        raise InputError(
+            f"found no mating feature in {source!r} (no hole open at the top, no shaft or pins, no pocket between walls); "
+            "give --frame X,Y,Z[,YAW]"
+        )
+    tried = []
+    for f in found[:6]:
+        if depth is not None:
+            f = seats.Feature(f.kind, f.centre, f.yaw, f.top, f.top - depth, f.region, f.width, f.round)
+        s = seats.seat(part_stack, stack, f)
+        if s.clearance >= 0:
+            return s
+        tried.append((f, s))
+    f, s = tried[0]
+    over = seats.overlap_depth(part_stack, stack, s)
+    raise InputError(
+        f"the part cannot fit {source!r}: in {f.describe()} it overlaps the fixture by {over * 1e3:.2f} mm at best "
+        f"(clearance {-over * 1e3:.2f} mm; {len(tried)} feature(s) tried)"
+    )
+
+
+def import_task(
+    fixture_path: str | Path, part: Part, settings: FixtureSettings, part_source: str = ""
+) -> tuple[AssemblyTask, dict[str, Any], list[str]]:
+    """The task of ``part`` in the fixture mesh at ``fixture_path``, its ``task.json`` object and
+    the report (what was repaired, the feature, the mating frame, the clearance)."""
+    p = Path(fixture_path)
+    name = task_name(p, settings.name)
+    extra = {} if settings.max_faces is None else {"max_faces": settings.max_faces}
+    fx_part, report = load_mesh_part(
+        p, "shape", insertion_frame=(0.0, 0.0, 0.0), units=settings.units, decompose=settings.decompose, name="fixture", **extra
+    )
+    scale = UNITS[settings.units]
+    shift = np.asarray(fx_part.insertion_frame.position)  # the file's origin in the fixture frame
+    stack, part_stack = seats.layers(_trimesh(fx_part)), seats.layers(_trimesh(part))
+    if isinstance(settings.frame, str):
+        s = _auto_seat(str(p), stack, part_stack, settings.depth)
+        how = "auto"
+    else:
+        v = tuple(float(x) for x in settings.frame)
+        given = (*(np.asarray(v[:3]) * scale + shift), *v[3:])
+        s = _given_seat(part, given, stack, part_stack)
+        how = "given"
+        if s.clearance < 0:
+            over = seats.overlap_depth(part_stack, stack, s)
+            raise InputError(f"the part cannot sit at the given --frame: it overlaps the fixture there by {over * 1e3:.2f} mm")
+    frame = s.place(part.insertion_frame.position)
+    yaw = (s.pose[3] + part.insertion_frame.yaw) % (2 * math.pi)
+    travel = s.feature.top - s.pose[2]
+    in_file = (frame - shift) / scale
+    report += [
+        f"feature ({how}): {s.feature.describe()} (fixture frame)",
+        f"mating frame: {', '.join(f'{v:.6g}' for v in in_file)} {settings.units} in the fixture file, yaw {yaw:.4f} rad "
+        f"(fixture frame: {', '.join(f'{1e3 * v:.3f}' for v in frame)} mm)",
+        f"seated: the part's bottom {travel * 1e3:.2f} mm below the entrance; clearance {s.clearance * 1e3:.3f} mm per side, "
+        f"capture {s.capture * 1e3:.3f} mm (with the chamfers)",
+    ]
+    thresholds = thresholds_for(s.capture)
+    report.append("IQN thresholds (lateral error): " + ", ".join(f"{1e3 * t:.2f}" for t in thresholds) + " mm")
+    seat_json = {
+        "frame": [*(float(v) for v in frame), float(yaw)],
+        "frame_in_file": [*(float(v) for v in in_file), float(yaw)],
+        "part_pose": list(s.pose),
+        "depth": float(travel),
+        "clearance": float(s.clearance),
+        "capture": float(s.capture),
+        "how": how,
+    }
+    spec = {
+        "format": FORMAT,
+        "kind": "assembly",
+        "name": name,
+        "family": part.family,
+        "units": "SI: metres, radians",
+        "frame": "fixture frame: the fixture's bounding box centred, its bottom on the table (z = 0)",
+        "part": {"name": part.name, "sha256": str(part.params.get("sha256", part.name)), "source": part_source},
+        "fixture": {
+            "source": p.name,
+            "sha256": fx_part.params["sha256"],
+            "units": settings.units,
+            "origin_in_frame": shift.tolist(),
+        },
+        "feature": seats.feature_json(s.feature),
+        "seat": seat_json,
+        "success": settings.success.to_json(),
+        "thresholds": list(thresholds),
+        "report": report,
+    }
+    fixture = Fixture(
+        "fixture", "assembly", {"task": name, "source": p.name}, fx_part.pieces, fx_part.mesh, (seat_target(seat_json),)
+    )  # type: ignore[arg-type]
+    return AssemblyTask(spec, fixture, spec["part"]["sha256"]), spec, report
+
+
+def write_task(task: AssemblyTask, spec: dict[str, Any], part: Part, out: Path) -> Path:
+    """Write the task directory (``task.json`` last: its presence marks a complete task)."""
+    from asmgrasp.io import write_atomic
+    from asmgrasp.parts.files import write_part
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_fixture(task.fixture(part), out)
+    write_part(part, out)
+    draw_seat(task, part, out / "frames.png")
+    path = out / "task.json"
+    write_atomic(path, json_bytes(spec))
+    return path
+
+
+def draw_seat(task: AssemblyTask, part: Part, out: Path) -> Path:
+    """The fixture and the seated part from above and in section through the mating frame, the frame drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from asmgrasp.io import save_figure
+
+    fx = task.fixture(part)
+    s = task.spec["seat"]
+    x, y, z, yaw = s["part_pose"]
+    c, si = math.cos(yaw), math.sin(yaw)
+    pv = np.asarray(part.mesh.vertices)
+    placed = np.column_stack([x + c * pv[:, 0] - si * pv[:, 1], y + si * pv[:, 0] + c * pv[:, 1], z + pv[:, 2]])
+    fv = np.asarray(fx.mesh.vertices)
+    m = np.asarray(s["frame"])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
+    for ax, (i, j), title in ((axes[0], (0, 1), "from above"), (axes[1], (0, 2), "from the side (x-z)")):
+        for verts, faces, colour in ((fv, fx.mesh.faces, "0.55"), (placed, part.mesh.faces, "tab:orange")):
+            tri = verts[np.asarray(faces)]
+            ax.add_collection(
+                matplotlib.collections.PolyCollection(1e3 * tri[:, :, [i, j]], facecolor=colour, edgecolor="none", alpha=0.35)
+            )
+        ax.plot(1e3 * m[i], 1e3 * m[j], "r+", ms=14, mew=2)
+        if j == 1:
+            ax.arrow(1e3 * m[0], 1e3 * m[1], 8 * math.cos(m[3]), 8 * math.sin(m[3]), color="r", width=0.3)
+        ax.autoscale_view()
+        ax.set_aspect("equal")
+        ax.set_title(title)
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)" if j == 1 else "z (mm)")
+    fig.suptitle(
+        f"task {task.name}: {task.spec['feature']['description']}\n"
+        f"mating frame (red) at {', '.join(f'{1e3 * v:.2f}' for v in m[:3])} mm, clearance {1e3 * s['clearance']:.3f} mm",
+        fontsize=9,
+    )
+    return save_figure(fig, out)
