@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +49,7 @@ class FixtureSettings:
     units: str = "m"
     depth: float | None = None
     name: str | None = None
-    success: Success = Success()
+    success: Success = field(default_factory=Success)
     decompose: str = "auto"
     max_faces: int | None = None
 

@@ -176,3 +176,25 @@ def cell_of(args: argparse.Namespace, flag: str = "cell") -> object:
     from asmgrasp.cell import get_cell
 
     return get_cell(getattr(args, flag, None))
+
+
+def task_argument(cmd: argparse.ArgumentParser) -> None:
+    cmd.add_argument(
+        "--task",
+        help="a task directory (asmgrasp tasks import): the user's own fixture instead of the family's (default: its part)",
+    )
+
+
+def task_of(args: argparse.Namespace) -> Any:
+    """The :class:`~asmgrasp.tasks.assembly.AssemblyTask` of ``--task`` (None without it)."""
+    if getattr(args, "task", None) is None:
+        return None
+    from asmgrasp.tasks.assembly import load_task
+
+    return load_task(args.task)
+
+
+def task_part(directory: str) -> Part:
+    from asmgrasp.tasks.assembly import task_part as part_of
+
+    return part_of(directory)

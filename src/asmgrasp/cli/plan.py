@@ -5,17 +5,28 @@ from __future__ import annotations
 import argparse
 
 from asmgrasp.cli.base import command, integer, setting_arguments
-from asmgrasp.cli.inputs import cell_arguments, cell_of, floats, load_mesh, mesh_arguments, refuse_mesh_options
+from asmgrasp.cli.inputs import (
+    cell_arguments,
+    cell_of,
+    floats,
+    load_mesh,
+    mesh_arguments,
+    refuse_mesh_options,
+    task_argument,
+    task_of,
+    task_part,
+)
 from asmgrasp.planner.config import PlanConfig
 
 
 def _plan_arguments(p: argparse.ArgumentParser) -> None:
-    what = p.add_mutually_exclusive_group(required=True)
+    what = p.add_mutually_exclusive_group()
     what.add_argument("--part", help="a part file")
     what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
     mesh_arguments(p)
+    task_argument(p)
     p.add_argument("--pose", help="with --mesh: X,Y,YAW where the part lies on the table (m, rad; default 0,0,0)")
-    p.add_argument("--family", required=True, help="bracket, gear or shape (the task)")
+    p.add_argument("--family", help="bracket, gear or shape (the task; default with --task: the task's)")
     p.add_argument("--models", help="a models directory (default: the shipped models)")
     p.add_argument("--seed", type=integer, default=0, help="where the part lies (as trial SEED places it) and the candidates")
     p.add_argument(
@@ -55,7 +66,11 @@ def _check_plan_options(args: argparse.Namespace) -> None:
     from asmgrasp.errors import InputError
     from asmgrasp.parts.registry import FAMILIES
 
-    if args.family not in FAMILIES:
+    if not args.part and not args.mesh and not args.task:
+        raise InputError("plan needs --part (a part file), --mesh (a CAD mesh) or --task (a task directory and its part)")
+    if args.family is None and not args.task:
+        raise InputError("plan needs --family (bracket, gear or shape) unless --task gives it")
+    if args.family is not None and args.family not in FAMILIES:
         raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {args.family!r}")
     if args.verify and args.variant != "full":
         raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
@@ -90,9 +105,16 @@ def plan(args: argparse.Namespace) -> None:
         part = load_mesh(args)
         pose = Pose.planar(x, y, yaw)
         depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
-    else:
+    elif args.part:
         refuse_mesh_options(args)
         part = load_part(args.part)
+    else:
+        refuse_mesh_options(args, "--task")
+        part = task_part(args.task)
+    task = task_of(args)
+    args.family = args.family or part.family
+    if task is not None and task.family != part.family:
+        raise InputError(f"--task {args.task!r} assembles {task.family}s; the part is a {part.family}")
     if args.family != part.family:
         raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
     if args.onnx:
@@ -113,14 +135,15 @@ def plan(args: argparse.Namespace) -> None:
     if args.verify:
         from asmgrasp.sim.insert import InsertionSimulator
 
-        sim = InsertionSimulator(part, cell=cell)  # type: ignore[arg-type]
+        sim = InsertionSimulator(part, cell=cell, task=task)  # type: ignore[arg-type]
         plan = verified_plan(plan, sim, args.seed, args.verify, args.verify_draws, at=placed, robust=args.verify_robust)
     if out is not None:
         from asmgrasp.sim.render import plan_picture
 
         plan_picture(part, depth, pose, plan, out, planner.cell.gripper)
     if args.json:
-        print(json.dumps({"part": part.name, "family": part.family, "models": planner.models.source, **plan.to_json()}))
+        extra = {} if task is None else {"task": task.name}
+        print(json.dumps({"part": part.name, "family": part.family, **extra, "models": planner.models.source, **plan.to_json()}))
         return
     g, b = plan.best.grasp, plan.best
     if plan.verification is not None:

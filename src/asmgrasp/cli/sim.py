@@ -14,15 +14,19 @@ from asmgrasp.cli.inputs import (
     parse_estimate,
     parse_grasp,
     refuse_mesh_options,
+    task_argument,
+    task_of,
+    task_part,
 )
 from asmgrasp.parts.part import Part
 
 
 def _trial_arguments(p: argparse.ArgumentParser, name: str) -> None:
-    if name == "insert":
-        what = p.add_mutually_exclusive_group(required=True)
+    if name in ("insert", "show"):
+        what = p.add_mutually_exclusive_group()
         what.add_argument("--part", help="a part file (<family>_<i>.json)")
         what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
+        task_argument(p)
         p.add_argument("--family", help="bracket, gear or shape (with --mesh: the task; with --part: checked against it)")
         mesh_arguments(p)
     else:
@@ -57,6 +61,8 @@ def sim_trial(args: argparse.Namespace) -> tuple[Part, object, object]:
     noise = get_noise_model(args.noise, cell)  # type: ignore[arg-type]
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
+    if not getattr(args, "part", None):
+        raise InputError("a grasp trial needs --part (a part file); --mesh and --task go with --estimate (an insertion)")
     part = load_part(args.part)
     sim = GraspSimulator(part, cell=cell)  # type: ignore[arg-type]
     return part, sim.run(grasp, args.seed, noise), sim  # type: ignore[arg-type]
@@ -90,7 +96,13 @@ def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
     noise = get_noise_model(args.noise, cell)  # type: ignore[arg-type]
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
-    if getattr(args, "mesh", None):
+    task = task_of(args)
+    if not args.part and not getattr(args, "mesh", None) and task is None:
+        raise InputError("an insertion needs --part (a part file), --mesh (a CAD mesh) or --task (a task directory)")
+    if task is not None and not args.part and not getattr(args, "mesh", None):
+        refuse_mesh_options(args, "--task")
+        part = task_part(args.task)
+    elif getattr(args, "mesh", None):
         from asmgrasp.parts.registry import FAMILIES
 
         if not args.family:
@@ -103,7 +115,7 @@ def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
         part = load_part(args.part)
         if getattr(args, "family", None) is not None and args.family != part.family:
             raise InputError(f"--family {args.family!r} does not match the part {str(args.part)!r}, a {part.family}")
-    sim = InsertionSimulator(part, cell=cell)  # type: ignore[arg-type]
+    sim = InsertionSimulator(part, cell=cell, task=task)  # type: ignore[arg-type]
     return part, sim.insert(grasp, estimate, args.seed, noise), sim  # type: ignore[arg-type]
 
 

@@ -115,7 +115,7 @@ def expected_outcome(
     part where the seed places it or at the planar pose ``at``; ``robust``: see :data:`ROBUST`."""
     if robust not in ROBUST:
         raise InputError(f"verify robust must be one of {', '.join(ROBUST)}, got {robust!r}")
-    task = task_for(sim.part.family)
+    task = getattr(sim, "task_def", None) or task_for(sim.part.family)  # a user's assembly: its own
     if robust == "widened":
         noise = widened(get_noise_model(noise, sim.cell) if isinstance(noise, str) else noise)
     outs = [sim.insert(grasp, "true", seed, noise, redraw=first_redraw + j, at=at) for j in range(draws)]
