@@ -33,7 +33,13 @@ EVAL_SETTINGS = (
 
 def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--models", help="a models directory (default: the shipped models)")
-    setting_arguments(p, EvalConfig, EVAL_SETTINGS, required=("family",))
+    setting_arguments(p, EvalConfig, EVAL_SETTINGS)
+    p.add_argument(
+        "--task",
+        help="a task directory (asmgrasp tasks import): the closed loop on the user's own fixture, random vs random "
+        "corrected by GDN vs by the true displacement vs planned (and verified with --verify K), paired; its part, or "
+        "--parts-dir's of its family",
+    )
     p.add_argument("--out", required=True, help="the report directory")
     p.add_argument("--workers", type=integer, default=None, help="processes (default: all cores)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -65,6 +71,10 @@ def evaluate_variants(args: argparse.Namespace) -> None:
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
+    if args.task is not None:
+        return _evaluate_task(args)
+    if args.family is None:
+        raise InputError("evaluate needs --family (bracket, gear or shape) or --task (a task directory)")
     cfg = EvalConfig(**settings_from(args, EvalConfig, EVAL_SETTINGS))
     from asmgrasp.io import claim_output_dir, mark_output_dir
 
@@ -80,6 +90,37 @@ def evaluate_variants(args: argparse.Namespace) -> None:
             rmse += f" (floor {r['floor_rmse_mm']:.1f} mm)"
         print(f"  {v:9s} lift {r['lift_rate']:.3f}  {rmse}  {task} {r[task]:.3f}  (n {r['n']})")
     print(f"report: {Path(args.out) / 'report.md'}")
+
+
+def _evaluate_task(args: argparse.Namespace) -> None:
+    import os
+
+    from asmgrasp.errors import InputError
+    from asmgrasp.io import claim_output_dir, mark_output_dir
+    from asmgrasp.pipeline.task_eval import TaskEvalConfig, evaluate_task
+    from asmgrasp.tasks.assembly import load_task
+
+    task = load_task(args.task)
+    if args.family is not None and args.family != task.family:
+        raise InputError(f"--family {args.family!r} does not match --task {args.task!r}, which assembles {task.family}s")
+    cfg = TaskEvalConfig(args.trials, args.seed, args.candidates, args.verify, args.verify_draws)
+    out = claim_output_dir(args.out, "report")
+    out.mkdir(parents=True, exist_ok=True)
+    m = evaluate_task(args.task, args.parts_dir, args.models, cfg, out, args.workers or os.cpu_count() or 1, not args.no_progress)
+    mark_output_dir(out, "report")
+    print(f"task {m['task']}: {m['parts']} part(s) x {cfg.trials} trials, clearance {m['clearance_mm']:.3f} mm")
+    for v, r in m["variants"].items():
+        lo, hi = r["seated_rate_ci"]
+        print(
+            f"  {v:12s} seated {r['seated_rate']:.2f} [{lo:.2f}, {hi:.2f}]  lateral error {r['lateral_mm_mean']:.2f} mm  "
+            f"minus random: seated {r['seated_minus_random']:+.2f} {_interval(r['seated_minus_random_ci'])}, "
+            f"lateral {r['lateral_minus_random_mm']:+.2f} mm {_interval(r['lateral_minus_random_ci'])}"
+        )
+    print(f"report: {out / 'metrics.json'}")
+
+
+def _interval(ci: list[float]) -> str:
+    return f"[{ci[0]:+.2f}, {ci[1]:+.2f}]"
 
 
 @command("reproduce", None, "generate, collect, train, collect, train, evaluate, report: one command", _reproduce_arguments)

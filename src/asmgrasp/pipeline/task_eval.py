@@ -1,0 +1,219 @@
+"""The closed-loop evaluation on a user's assembly (``asmgrasp evaluate --task TASK_DIR``).
+
+Every trial places the part where its seed says, samples the planner's candidates once and runs,
+paired on that trial's draws (the same part pose, density, friction and execution error):
+
+* ``random``: a random candidate, no correction (task-agnostic grasping);
+* ``random_gdn``: the same grasp corrected by GDN's predicted displacement;
+* ``random_true``: the same grasp corrected by its true displacement (a perfect GDN);
+* ``full``: the cascade's plan (GQN -> GDN -> IQN), corrected by GDN;
+* ``verified``: the cascade's best ``verify`` grasps checked in this fixture's simulation
+  (``verify_draws`` draws each) and the best taken (:func:`asmgrasp.planner.verify.verified_plan`).
+
+Per variant: the seated rate and the lateral error at first contact (mm), with 95% bootstrap
+intervals; paired differences against ``random``. Parts: the task's own, or every part of the
+task's family in ``parts_dir`` (each fitted to the fixture).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from asmgrasp.errors import InputError
+
+VARIANTS = ("random", "random_gdn", "random_true", "full", "verified")
+
+
+@dataclass(frozen=True)
+class TaskEvalConfig:
+    """A task evaluation's settings (defaults run in minutes on a laptop)."""
+
+    trials: int = 40  # per part
+    seed: int = 0
+    candidates: int = 1000
+    verify: int = 4  # 0: no verified variant
+    verify_draws: int = 4
+    noise: str = "default"
+    adapted: bool = True  # plan with the task's adapted IQN where ``asmgrasp adapt`` wrote one
+
+    def __post_init__(self) -> None:
+        from asmgrasp import bounds
+
+        for key, value, lo, hi in (("trials", self.trials, 1, 100_000), ("candidates", self.candidates, 1, 100_000)):
+            if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+                raise InputError(f"--{key} must be an integer in [{lo}, {hi}], got {value!r}")
+        if self.verify:
+            bounds.VERIFY.check(self.verify, "--verify")
+        bounds.VERIFY_DRAWS.check(self.verify_draws, "--verify-draws")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
+
+
+def trial_seed(cfg: TaskEvalConfig, part: int, trial: int) -> int:
+    return int(np.random.SeedSequence([cfg.seed, 0x7A5C, part, trial]).generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def planner_for(task: Any, part: Any, models_dir: str | None, candidates: int, runners_up: int, adapted: bool = True) -> Any:
+    """The cascade for ``part`` with the shipped (or given) networks, and the task's adapted IQN when it has one."""
+    from asmgrasp.models.io import load_models
+    from asmgrasp.planner.cascade import Planner
+    from asmgrasp.planner.config import PlanConfig
+
+    models = load_models(models_dir)
+    if adapted and task.directory is not None and (task.directory / "adapted").is_dir():
+        from asmgrasp.pipeline.adapt import adapted_models
+
+        models = adapted_models(models, task)
+    return Planner(models, part, PlanConfig(candidates=candidates, runners_up=runners_up))
+
+
+def _row(variant: str, part: int, trial: int, seed: int, r: Any) -> dict[str, Any]:
+    return {
+        "variant": variant,
+        "part": part,
+        "trial": trial,
+        "seed": seed,
+        "lifted": bool(r.lifted),
+        "inserted": bool(r.inserted),
+        "seated": bool(r.inserted and r.best),
+        "lateral_mm": None if r.error is None else float(r.error) * 1e3,
+        "err_mm": float(np.linalg.norm((r.estimate.as_array() - r.displacement.as_array())[:3]) * 1e3) if r.lifted else None,
+    }
+
+
+def evaluate_part(args: tuple[TaskEvalConfig, str, str | None, str | None, int, int, int]) -> list[dict[str, Any]]:
+    """Trials ``first`` to ``last`` (exclusive) of one part, every variant (a worker's job)."""
+    import torch
+
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.planner.verify import runners_up_for, verified_plan
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.tasks.assembly import load_task, task_part
+    from asmgrasp.types import Displacement
+
+    cfg, task_dir, part_file, models_dir, index, first, last = args
+    torch.set_num_threads(1)
+    task = load_task(task_dir)
+    part = load_part(part_file) if part_file else task_part(task_dir)
+    planner = planner_for(task, part, models_dir, cfg.candidates, runners_up_for(cfg.verify), cfg.adapted)
+    sim = InsertionSimulator(part, task=task)
+    rows = []
+    for t in range(first, last):
+        seed = trial_seed(cfg, index, t)
+        pose, depth = sim.observe(seed, cfg.noise)
+        grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
+        pick = grasps[int(np.random.default_rng(np.random.SeedSequence([seed, 0x4A4D])).integers(len(grasps)))]
+        d = planner.score(depth, pose, [pick], stages=2)["gdn_world"][0]
+        gdn = Displacement(float(d[0]), float(d[1]), float(d[2]), float(d[3]))
+        runs: dict[str, tuple[Any, Any]] = {"random": (pick, "zero"), "random_gdn": (pick, gdn), "random_true": (pick, "true")}
+        full = planner.plan(depth, pose, "full", grasps=grasps)
+        runs["full"] = (full.best.grasp, full.estimate)
+        if cfg.verify:
+            v = verified_plan(full, sim, seed, cfg.verify, cfg.verify_draws, cfg.noise)
+            runs["verified"] = (v.best.grasp, v.estimate)
+        for variant, (g, est) in runs.items():
+            rows.append(_row(variant, index, t, seed, sim.insert(g, est, seed, cfg.noise)))
+    return rows
+
+
+def _ci(values: np.ndarray, seed: int) -> list[float]:
+    from asmgrasp.pipeline.evaluate import bootstrap_ci
+
+    return bootstrap_ci(values, seed=seed) if len(values) else [math.nan, math.nan]
+
+
+def summarize(rows: list[dict[str, Any]], cfg: TaskEvalConfig) -> dict[str, Any]:
+    """Per variant: seated rate and lateral error with intervals; paired differences against ``random``."""
+    by: dict[str, dict[tuple[int, int], dict[str, Any]]] = {}
+    for r in rows:
+        by.setdefault(r["variant"], {})[(r["part"], r["trial"])] = r
+    keys = sorted(by["random"])
+    out: dict[str, Any] = {}
+    for v, got in by.items():
+        seated = np.array([got[k]["seated"] for k in keys], float)
+        lateral = np.array([got[k]["lateral_mm"] for k in keys if got[k]["lateral_mm"] is not None], float)
+        base = np.array([by["random"][k]["seated"] for k in keys], float)
+        both = [k for k in keys if got[k]["lateral_mm"] is not None and by["random"][k]["lateral_mm"] is not None]
+        diff = np.array([got[k]["lateral_mm"] - by["random"][k]["lateral_mm"] for k in both], float)
+        out[v] = {
+            "trials": len(keys),
+            "lift_rate": float(np.mean([got[k]["lifted"] for k in keys])),
+            "seated_rate": float(seated.mean()),
+            "seated_rate_ci": _ci(seated, cfg.seed),
+            "lateral_mm_mean": float(lateral.mean()) if len(lateral) else math.nan,
+            "lateral_mm_ci": _ci(lateral, cfg.seed),
+            "seated_minus_random": float((seated - base).mean()),
+            "seated_minus_random_ci": _ci(seated - base, cfg.seed),
+            "lateral_minus_random_mm": float(diff.mean()) if len(diff) else math.nan,
+            "lateral_minus_random_ci": _ci(diff, cfg.seed),
+        }
+    return out
+
+
+def evaluate_task(
+    task_dir: str | Path,
+    parts_dir: str | Path | None,
+    models_dir: str | None,
+    cfg: TaskEvalConfig,
+    out: Path | None = None,
+    workers: int = 1,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The evaluation of the task in ``task_dir`` (see the module docstring); writes ``metrics.json``
+    and ``trials.jsonl`` into ``out`` when given. Returns the metrics."""
+    from tqdm import tqdm
+
+    from asmgrasp.io import write_atomic
+    from asmgrasp.tasks.assembly import load_task
+
+    task = load_task(task_dir)
+    files: list[str | None] = [None]
+    if parts_dir is not None:
+        from asmgrasp.parts.files import load_part
+
+        root = Path(parts_dir)
+        if not root.is_dir():
+            raise InputError(f"--parts-dir {str(root)!r} is not a directory")
+        files = [str(f) for f in sorted(root.glob("*.json")) if load_part(f).family == task.family]
+        if not files:
+            raise InputError(f"--parts-dir {str(root)!r} holds no {task.family} part files (*.json)")
+    chunk = max(1, min(10, math.ceil(cfg.trials / max(workers, 1))))
+    jobs = [
+        (cfg, str(task_dir), f, models_dir, i, t, min(t + chunk, cfg.trials))
+        for i, f in enumerate(files)
+        for t in range(0, cfg.trials, chunk)
+    ]
+    rows: list[dict[str, Any]] = []
+    bar = tqdm(total=len(files) * cfg.trials, unit="trial", disable=not progress)
+    if workers > 1 and len(jobs) > 1:
+        from asmgrasp.pool import init_worker, pool_context
+
+        with pool_context().Pool(min(workers, len(jobs)), initializer=init_worker) as pool:
+            for job, got in zip(jobs, pool.imap(evaluate_part, jobs), strict=True):
+                rows += got
+                bar.update(job[6] - job[5])
+    else:
+        for job in jobs:
+            rows += evaluate_part(job)
+            bar.update(job[6] - job[5])
+    bar.close()
+    metrics = {
+        "task": task.name,
+        "family": task.family,
+        "parts": len(files),
+        "config": asdict(cfg),
+        "clearance_mm": task.clearance * 1e3,
+        "thresholds_mm": [t * 1e3 for t in task.thresholds],
+        "variants": summarize(rows, cfg),
+        "units": "lateral error: mm at the part's first contact with the fixture",
+    }
+    if out is not None:
+        write_atomic(out / "trials.jsonl", "".join(json.dumps(r) + "\n" for r in rows).encode())
+        write_atomic(out / "metrics.json", json.dumps(metrics, indent=2).encode())
+    return metrics
