@@ -1,0 +1,118 @@
+"""The closed loop on users' own assemblies: six test assemblies imported from their meshes.
+
+Each assembly of ``tests/task_meshes.py`` (a round peg into a hole of 0.1 and of 0.5 mm diametral
+clearance, a plate over two dowel pins, a key into its slot, a ring onto a shaft, a bracket into a
+three-wall jig) is imported as the user would (``parts import`` of the part, ``tasks import`` of the
+fixture with ``--frame auto``), then:
+
+* the automatic mating frame against the construction's truth (mm, degrees; a round fit's yaw is free);
+* a verified plan (``--verify 4``) timed on one core (the planner's own total);
+* ``evaluate --task``'s paired closed loop, ``--trials`` per assembly: random, random corrected by GDN,
+  by the true displacement, the cascade's plan and the verified plan.
+
+Run: ``python benchmarks/task_closed_loop.py --trials 40 --workers 2`` (about 15 minutes on 2 cores).
+Prints a table, writes ``docs/results/task_closed_loop.json`` with ``--write``, and one JSON line last.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # tests.task_meshes
+
+
+def frame_error(a: object, part: object, seat: dict) -> tuple[float, float]:
+    """The automatic mating frame's distance (mm) and yaw (deg) from the truth."""
+    x, y, z, yaw = a.seated  # type: ignore[attr-defined]
+    p = np.asarray(part.insertion_frame.position) * 1e3  # type: ignore[attr-defined]
+    c, s = math.cos(yaw), math.sin(yaw)
+    truth = np.array([x + c * p[0] - s * p[1], y + s * p[0] + c * p[1], z + p[2]])
+    got = np.asarray(seat["frame_in_file"][:3])
+    period = math.pi if a.name in ("dowel_pins", "key_slot") else 2 * math.pi  # type: ignore[attr-defined]
+    dyaw = abs(math.degrees(math.remainder(seat["frame_in_file"][3] - yaw - part.insertion_frame.yaw, period)))  # type: ignore[attr-defined]
+    return float(np.linalg.norm(got - truth)), (math.nan if a.symmetric else dyaw)  # type: ignore[attr-defined]
+
+
+def plan_time(task_dir: Path) -> float:
+    """The planner's total (ms) of a verified plan (K = 4) on one core, the median of three seeds."""
+    times = []
+    for seed in range(3):
+        out = subprocess.run(
+            ["taskset", "-c", "0", sys.executable, "-m", "asmgrasp", "plan", "--task", str(task_dir), "--verify", "4",
+             "--seed", str(seed), "--json"],
+            capture_output=True, text=True, check=True,
+        )  # fmt: skip
+        times.append(json.loads(out.stdout)["timings_ms"]["total"])
+    return float(np.median(times))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=2525)
+    ap.add_argument("--only", nargs="*", help="assemblies to run (default all)")
+    ap.add_argument("--write", action="store_true", help="write docs/results/task_closed_loop.json")
+    args = ap.parse_args()
+
+    from asmgrasp.cad.fixture import FixtureSettings, import_task, write_task
+    from asmgrasp.cad.mesh import load_mesh_part
+    from asmgrasp.parts.files import write_part
+    from asmgrasp.pipeline.task_eval import TaskEvalConfig, evaluate_task
+    from tests.task_meshes import ASSEMBLIES
+
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        for name, build in ASSEMBLIES.items():
+            if args.only and name not in args.only:
+                continue
+            a = build(work)
+            part, _ = load_mesh_part(a.part, a.family, units="mm", name=name.replace(".", "_"))
+            write_part(part, work)
+            t0 = time.perf_counter()
+            task, spec, _ = import_task(a.fixture, part, FixtureSettings(units="mm", name=name.replace(".", "_")))
+            import_s = time.perf_counter() - t0
+            task_dir = work / f"task_{name}"
+            write_task(task, spec, part, task_dir)
+            dist, dyaw = frame_error(a, part, spec["seat"])
+            ms = plan_time(task_dir)
+            cfg = TaskEvalConfig(trials=args.trials, seed=args.seed, verify=4, verify_draws=4)
+            m = evaluate_task(task_dir, None, None, cfg, None, args.workers, progress=False)
+            results[name] = {
+                "family": a.family,
+                "frame_error_mm": dist,
+                "frame_error_deg": dyaw,
+                "clearance_mm": spec["seat"]["clearance"] * 1e3,
+                "capture_mm": spec["seat"]["capture"] * 1e3,
+                "import_s": import_s,
+                "verified_plan_ms_one_core": ms,
+                "fixture_pieces": len(task.fixture(part).pieces),
+                "variants": m["variants"],
+            }
+            v = m["variants"]
+            print(
+                f"{name:12s} frame {dist:.4f} mm {dyaw:.3f} deg; plan {ms:.0f} ms; seated "
+                + "  ".join(f"{k} {v[k]['seated_rate']:.2f}" for k in v)
+                + f"; full-random {v['full']['seated_minus_random']:+.2f} {v['full']['seated_minus_random_ci']}",
+                flush=True,
+            )
+    summary = {"benchmark": "task_closed_loop", "trials": args.trials, "seed": args.seed, "assemblies": results}
+    if args.write:
+        out = ROOT / "docs" / "results" / "task_closed_loop.json"
+        out.write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
