@@ -65,11 +65,12 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="write docs/results/task_closed_loop.json")
     args = ap.parse_args()
 
+    from tests.task_meshes import ASSEMBLIES
+
     from asmgrasp.cad.fixture import FixtureSettings, import_task, write_task
     from asmgrasp.cad.mesh import load_mesh_part
     from asmgrasp.parts.files import write_part
     from asmgrasp.pipeline.task_eval import TaskEvalConfig, evaluate_task
-    from tests.task_meshes import ASSEMBLIES
 
     results = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -125,9 +125,16 @@ def import_task(
     the report (what was repaired, the feature, the mating frame, the clearance)."""
     p = Path(fixture_path)
     name = task_name(p, settings.name)
-    extra = {} if settings.max_faces is None else {"max_faces": settings.max_faces}
+    from asmgrasp.cad.mesh import MAX_FACES
+
     fx_part, report = load_mesh_part(
-        p, "shape", insertion_frame=(0.0, 0.0, 0.0), units=settings.units, decompose=settings.decompose, name="fixture", **extra
+        p,
+        "shape",
+        insertion_frame=(0.0, 0.0, 0.0),
+        units=settings.units,
+        decompose=settings.decompose,
+        name="fixture",
+        max_faces=MAX_FACES if settings.max_faces is None else settings.max_faces,
     )
     scale = UNITS[settings.units]
     shift = np.asarray(fx_part.insertion_frame.position)  # the file's origin in the fixture frame
@@ -187,8 +194,8 @@ def import_task(
     }
     fixture = Fixture(
         "fixture", "assembly", {"task": name, "source": p.name}, fx_part.pieces, fx_part.mesh, (seat_target(seat_json),)
-    )  # type: ignore[arg-type]
-    return AssemblyTask(spec, fixture, spec["part"]["sha256"]), spec, report
+    )
+    return AssemblyTask(spec, fixture, str(part.params.get("sha256", part.name))), spec, report
 
 
 def write_task(task: AssemblyTask, spec: dict[str, Any], part: Part, out: Path) -> Path:
@@ -226,9 +233,8 @@ def draw_seat(task: AssemblyTask, part: Part, out: Path) -> Path:
     for ax, (i, j), title in ((axes[0], (0, 1), "from above"), (axes[1], (0, 2), "from the side (x-z)")):
         for verts, faces, colour in ((fv, fx.mesh.faces, "0.55"), (placed, part.mesh.faces, "tab:orange")):
             tri = verts[np.asarray(faces)]
-            ax.add_collection(
-                matplotlib.collections.PolyCollection(1e3 * tri[:, :, [i, j]], facecolor=colour, edgecolor="none", alpha=0.35)
-            )
+            flat = list(1e3 * tri[:, :, [i, j]])
+            ax.add_collection(matplotlib.collections.PolyCollection(flat, facecolor=colour, edgecolor="none", alpha=0.35))
         ax.plot(1e3 * m[i], 1e3 * m[j], "r+", ms=14, mew=2)
         if j == 1:
             ax.arrow(1e3 * m[0], 1e3 * m[1], 8 * math.cos(m[3]), 8 * math.sin(m[3]), color="r", width=0.3)

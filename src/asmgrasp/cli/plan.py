@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from asmgrasp.cli.base import command, integer, setting_arguments
 from asmgrasp.cli.inputs import (
@@ -78,22 +79,13 @@ def _check_plan_options(args: argparse.Namespace) -> None:
     bounds.VERIFY_DRAWS.check(args.verify_draws, "--verify-draws")
 
 
-@command("plan", None, "plan a grasp for a part with the cascade GQN -> GDN -> IQN", _plan_arguments)
-def plan(args: argparse.Namespace) -> None:
-    import json
-
+def _part_and_task(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
+    """The part (of --part, --mesh or --task), where --mesh's lies and its depth image (else None), and the task."""
     import numpy as np
 
-    from asmgrasp.errors import InputError
-    from asmgrasp.io import check_picture_file
-    from asmgrasp.models.io import load_models
-    from asmgrasp.parts.files import load_part
-    from asmgrasp.planner.cascade import Planner
-    from asmgrasp.sim.trial import GraspSimulator
-
-    out = check_picture_file(args.out) if args.out else None
-    _check_plan_options(args)
     from asmgrasp import bounds
+    from asmgrasp.errors import InputError
+    from asmgrasp.parts.files import load_part
 
     pose = depth = None
     if args.mesh:
@@ -117,12 +109,33 @@ def plan(args: argparse.Namespace) -> None:
         raise InputError(f"--task {args.task!r} assembles {task.family}s; the part is a {part.family}")
     if args.family != part.family:
         raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
+    return part, pose, depth, task
+
+
+@command("plan", None, "plan a grasp for a part with the cascade GQN -> GDN -> IQN", _plan_arguments)
+def plan(args: argparse.Namespace) -> None:
+    import json
+
+    import numpy as np
+
+    from asmgrasp.io import check_picture_file
+    from asmgrasp.models.io import load_models
+    from asmgrasp.planner.cascade import Planner
+    from asmgrasp.sim.trial import GraspSimulator
+
+    out = check_picture_file(args.out) if args.out else None
+    _check_plan_options(args)
+    part, pose, depth, task = _part_and_task(args)
     if args.onnx:
         from asmgrasp.models.export import load_onnx_models
 
         models = load_onnx_models(args.onnx)
     else:
         models = load_models(args.models, cell_of(args))  # type: ignore[arg-type]
+    if task is not None and task.directory is not None and (task.directory / "adapted").is_dir():
+        from asmgrasp.pipeline.adapt import adapted_models
+
+        models = adapted_models(models, task)  # the task's own IQN (asmgrasp adapt)
     from asmgrasp.planner.verify import runners_up_for, verified_plan
 
     cell = cell_of(args)

@@ -84,3 +84,31 @@ def tasks_import(args: argparse.Namespace) -> None:
         f"{', '.join(f'{1e3 * v:.3f}' for v in s['frame'][:3])} mm (fixture frame), clearance {1e3 * s['clearance']:.3f} mm "
         f"-> {path} (and frames.png)"
     )
+
+
+def _adapt_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--task", required=True, help="the task directory (asmgrasp tasks import); its adapted IQN goes into adapted/")
+    p.add_argument(
+        "--trials", type=integer, required=True, help="insertions of random lifted grasps, corrected by GDN, to collect"
+    )
+    p.add_argument("--seed", type=integer, default=0, help="the collection's seed (default 0)")
+    p.add_argument(
+        "--epochs", type=integer, default=60, help="training epochs (default 60; the best on held-out examples is kept)"
+    )
+    p.add_argument("--models", help="the models to adapt from (default: the shipped ones)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+@command("adapt", None, "adapt the planner to a task: collect insertions in its fixture, train its IQN", _adapt_arguments)
+def adapt_task(args: argparse.Namespace) -> None:
+    from asmgrasp.pipeline.adapt import AdaptConfig, adapt
+    from asmgrasp.tasks.assembly import load_task
+
+    cfg = AdaptConfig(trials=args.trials, seed=args.seed, epochs=args.epochs)
+    task = load_task(args.task)  # a bad directory is refused before any work
+    r = adapt(args.task, cfg, args.models, not args.quiet)
+    print(
+        f"adapted task {task.name}: {r['insertions']} insertions of {r['trials']} trials (seated {r['seated_rate']:.2f}, lateral "
+        f"error {r['lateral_mm_mean']:.2f} mm); IQN from {r['from']}: held-out loss {r['held_loss_initial']:.3f} -> "
+        f"{r['held_loss']:.3f} (epoch {r['best_epoch']}) -> {args.task}/adapted"
+    )

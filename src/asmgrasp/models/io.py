@@ -202,7 +202,9 @@ def net_config_from(data: Any, path: Path) -> NetConfig:
         want = NetConfig.for_kind(kind, family, config.uncertainty, config.context, config.spread)
     except (TypeError, ValueError) as exc:
         raise bad(f'"net" is not a network configuration: {_one_line(exc)}') from None
-    for key in ("in_channels", "vector", "outputs"):
+    # an IQN adapted to a user's assembly (asmgrasp adapt) has that task's thresholds, as many outputs
+    keys = ("in_channels", "vector") if kind == "iqn" else ("in_channels", "vector", "outputs")
+    for key in keys:
         if getattr(config, key) != getattr(want, key):
             raise bad(f'"net.{key}" is {getattr(config, key)}, but {_a(kind)} with these settings has {getattr(want, key)}')
     if kind == "iqn" and len(config.thresholds) != config.outputs:

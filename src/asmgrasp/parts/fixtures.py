@@ -33,7 +33,7 @@ from asmgrasp.io import write_atomic
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.part import Part, _rounded, json_bytes, rounded_array, stl_bytes
 from asmgrasp.parts.shape import footprint
-from asmgrasp.parts.solid import Prism, TriMesh, extrude, union_mesh
+from asmgrasp.parts.solid import Piece, Prism, TriMesh, extrude, union_mesh
 from asmgrasp.parts.validate import Slab, check_solid
 from asmgrasp.types import Pose, wrap_angle
 
@@ -68,7 +68,7 @@ class Fixture:
     name: str
     kind: str
     params: dict[str, Any]
-    pieces: tuple[Prism, ...]
+    pieces: tuple[Piece, ...]  # prisms; a user's fixture mesh (asmgrasp tasks import) also hulls
     mesh: TriMesh
     targets: tuple[Target, ...]
 

@@ -367,7 +367,7 @@ def seat(part: list[Layer], fixture: list[Layer], feature: Feature) -> Seat:
     free = 2 if feature.round else 3  # a round feature fixes no yaw: the part keeps its own
 
     def cost(v: np.ndarray) -> float:
-        return -clearance_at(tuple(_full(v, free) * scale), shared, feature, OPEN_SIDE)  # type: ignore[arg-type]
+        return -clearance_at(tuple(_full(v, free) * scale), shared, feature, OPEN_SIDE)
 
     found = []
     starts = _starts(part, feature)
@@ -380,7 +380,7 @@ def seat(part: list[Layer], fixture: list[Layer], feature: Feature) -> Seat:
             opts = {"initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-10, "maxiter": 800}
             v = minimize(cost, v, method="Nelder-Mead", options=opts).x
         pose = _full(v, free) * scale
-        gap = clearance_at(tuple(pose), shared, feature)  # type: ignore[arg-type]
+        gap = clearance_at(tuple(pose), shared, feature)
         turn = abs(math.remainder(float(pose[2]), 2 * math.pi))
         found.append(((round(gap / 1e-6), -cost(v), -turn), gap, pose))  # the widest fit; of equal ones the part turned least
     best = max(found, key=lambda f: f[0])[1:]

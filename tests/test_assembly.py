@@ -1,0 +1,241 @@
+"""Users' own assemblies: a fixture mesh and a part made into a task, its mating frame found, its
+success judged in simulation (seated, and not when the part goes down in the wrong place), its
+task directory checked when damaged, and the verbs that take ``--task``."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from tests.task_meshes import ASSEMBLIES, Assembly
+
+from asmgrasp.cad.fixture import FixtureSettings, import_task, write_task
+from asmgrasp.cad.mesh import load_mesh_part
+from asmgrasp.cli import main
+from asmgrasp.errors import InputError
+from asmgrasp.models.io import load_models
+from asmgrasp.parts import generate_part
+from asmgrasp.parts.files import write_part
+from asmgrasp.parts.registry import FAMILIES
+from asmgrasp.planner.cascade import Planner
+from asmgrasp.sim.insert import InsertionSimulator
+from asmgrasp.tasks.assembly import load_task, seat_target, task_part
+
+#: The issue's tolerance on the automatic mating frame.
+FRAME_MM, FRAME_DEG = 0.2, 1.0
+
+
+@pytest.fixture(autouse=True)
+def _own_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ASMGRASP_CACHE", str(tmp_path / "cache"))
+
+
+def _imported(a: Assembly, out: Path, **settings: object) -> tuple[object, dict, object, Path]:
+    """The part and its task as ``parts import`` and ``tasks import`` make them (sliced: CoACD's minutes
+    are another test's), the task directory written."""
+    part, _ = load_mesh_part(a.part, a.family, units="mm", name=a.name.replace(".", "_"), decompose="slice")
+    settings = {"units": "mm", "decompose": "slice", **settings}
+    task, spec, _ = import_task(a.fixture, part, FixtureSettings(**settings))  # type: ignore[arg-type]
+    write_part(part, out)
+    task_dir = out / "task"
+    write_task(task, spec, part, task_dir)
+    return part, spec, task, task_dir
+
+
+def _truth(a: Assembly, part: object) -> tuple[np.ndarray, float]:
+    x, y, z, yaw = a.seated
+    f = part.insertion_frame  # type: ignore[attr-defined]
+    p = np.asarray(f.position) * 1e3
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([x + c * p[0] - s * p[1], y + s * p[0] + c * p[1], z + p[2]]), yaw + f.yaw
+
+
+_IMPORTED: dict[str, tuple[Assembly, object, dict, object, Path]] = {}
+
+
+def _assembly(name: str, tmp_path_factory: pytest.TempPathFactory) -> tuple[Assembly, object, dict, object, Path]:
+    """Each assembly imported once for the tests of this module."""
+    if name not in _IMPORTED:
+        out = tmp_path_factory.mktemp(name.replace(".", "_"))
+        a = ASSEMBLIES[name](out)
+        _IMPORTED[name] = (a, *_imported(a, out))
+    return _IMPORTED[name]
+
+
+@pytest.mark.parametrize("name", sorted(ASSEMBLIES))
+def test_the_automatic_mating_frame_is_the_true_seat(tmp_path_factory: pytest.TempPathFactory, name: str) -> None:
+    a, part, spec, _, task_dir = _assembly(name, tmp_path_factory)
+    truth, yaw = _truth(a, part)
+    got = spec["seat"]["frame_in_file"]
+    assert np.linalg.norm(np.asarray(got[:3]) - truth) <= FRAME_MM
+    if not a.symmetric:  # a round fit leaves the yaw free; a key or a pin pair turned half round is the same fit
+        period = math.pi if name in ("dowel_pins", "key_slot") else 2 * math.pi
+        assert abs(math.degrees(math.remainder(got[3] - yaw, period))) <= FRAME_DEG
+    assert spec["seat"]["clearance"] * 1e3 == pytest.approx(a.clearance, abs=0.01)  # the designed gap, per side
+    assert spec["seat"]["capture"] >= spec["seat"]["clearance"]
+    assert (task_dir / "frames.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    loaded = load_task(task_dir)  # what was written reads back as the same task
+    assert loaded.name == spec["name"] and loaded.family == a.family and loaded.thresholds == tuple(spec["thresholds"])
+    assert task_part(task_dir).params["sha256"] == part.params["sha256"]  # type: ignore[attr-defined]
+
+
+def _plan_and_insert(part: object, task: object, estimate: str = "true") -> object:
+    """The cascade's best grasp on the part where seed 5 places it, inserted with ``estimate``."""
+    sim = InsertionSimulator(part, task=task)  # type: ignore[arg-type]
+    pose, depth = sim.observe(5)
+    plan = Planner(load_models(), part).plan(depth, pose, "full", np.random.default_rng(5))  # type: ignore[arg-type]
+    return sim.insert(plan.best.grasp, estimate, 5)
+
+
+def _moved(task: object, dx: float) -> object:
+    """The task with its mating frame moved ``dx`` m along x: the part sent down beside its seat."""
+    fixture = task._fixture  # type: ignore[attr-defined]
+    t = fixture.targets[0]
+    p = np.asarray(t.pose.position) + np.array([dx, 0.0, 0.0])
+    seat = {"frame": [*p.tolist(), t.pose.yaw], "depth": t.info["depth"], "clearance": t.info["clearance"]}
+    moved = type(task).__new__(type(task))
+    moved.__dict__.update(task.__dict__)  # type: ignore[attr-defined]
+    moved._fixture = replace(fixture, targets=(seat_target(seat),))
+    return moved
+
+
+@pytest.mark.parametrize("name", sorted(ASSEMBLIES))
+def test_a_part_seats_where_it_belongs_and_not_beside_it(tmp_path_factory: pytest.TempPathFactory, name: str) -> None:
+    """With its true displacement corrected, the planned grasp seats the part; the same insertion
+    aimed 4 mm beside the seat (beyond every assembly's capture) leaves it on the fixture, not seated
+    (the lateral error is measured from where it was aimed, so it is small there too)."""
+    _, part, spec, task, _ = _assembly(name, tmp_path_factory)
+    right = _plan_and_insert(part, task)
+    assert right.lifted and right.inserted  # type: ignore[attr-defined]
+    data = right.to_json()  # type: ignore[attr-defined]
+    assert data["seated"] is True and data["lateral_error_mm"] < spec["seat"]["capture"] * 1e3
+    wrong = _plan_and_insert(part, _moved(task, 0.004)).to_json()  # type: ignore[attr-defined]
+    assert wrong["inserted"] and wrong["seated"] is False
+
+
+def test_a_fixture_without_a_feature_and_a_part_that_cannot_fit_are_refused_with_numbers(tmp_path: Path) -> None:
+    a = ASSEMBLIES["peg_0.5"](tmp_path)
+    part, _ = load_mesh_part(a.part, a.family, units="mm")
+    plain = trimesh.creation.box([40.0, 40.0, 20.0])
+    plain.apply_translation([0, 0, 10])
+    plain.export(tmp_path / "plain.stl")
+    with pytest.raises(InputError, match=r"found no mating feature in .*plain\.stl.*give --frame"):
+        import_task(tmp_path / "plain.stl", part, FixtureSettings(units="mm"))
+    block = trimesh.creation.box([40.0, 40.0, 20.0])
+    block.apply_translation([0, 0, 10])
+    hole = trimesh.creation.cylinder(radius=4.75, height=30.0, sections=96)  # 9.5 mm for a 10 mm peg
+    hole.apply_translation([0, 0, 20])
+    block.difference(hole).export(tmp_path / "narrow.stl")
+    with pytest.raises(InputError, match=r"cannot fit .* overlaps the fixture by 0\.2[45] mm .*clearance -0\.2[45] mm"):
+        import_task(tmp_path / "narrow.stl", part, FixtureSettings(units="mm"))
+
+
+def test_a_given_frame_seats_the_part_there_and_a_wrong_one_is_refused(tmp_path: Path) -> None:
+    a = ASSEMBLIES["key_slot"](tmp_path)
+    part, _ = load_mesh_part(a.part, a.family, units="mm")
+    truth, yaw = _truth(a, part)
+    _, spec, _ = import_task(a.fixture, part, FixtureSettings(frame=(*truth.tolist(), yaw), units="mm"))
+    assert spec["seat"]["how"] == "given"
+    assert np.allclose(spec["seat"]["frame_in_file"][:3], truth, atol=1e-6)
+    assert spec["seat"]["clearance"] * 1e3 == pytest.approx(0.2, abs=0.01)
+    with pytest.raises(InputError, match="overlaps the fixture there by"):
+        import_task(a.fixture, part, FixtureSettings(frame=(truth[0] + 2.0, truth[1], truth[2], yaw), units="mm"))
+
+
+def _task_dir(tmp_path: Path) -> Path:
+    a = ASSEMBLIES["peg_0.5"](tmp_path)
+    assert main(["parts", "import", str(a.part), "--family", "shape", "--units", "mm", "--out", str(tmp_path / "parts")]) == 0
+    part_file = str(next((tmp_path / "parts").glob("*.json")))
+    assert main(["tasks", "import", str(a.fixture), "--units", "mm", "--part", part_file, "--out", str(tmp_path / "t")]) == 0
+    return tmp_path / "t"
+
+
+DAMAGES = {
+    "task.json deleted": lambda d: (d / "task.json").unlink(),
+    "task.json garbled": lambda d: (d / "task.json").write_bytes(b"{\x00 not json"),
+    "task.json a list": lambda d: (d / "task.json").write_text("[1, 2]"),
+    "seat frame NaN": lambda d: (d / "task.json").write_text(
+        json.dumps({**json.loads((d / "task.json").read_text()), "seat": {"frame": [float("nan")] * 4, "depth": 0.01}})
+    ),
+    "other format": lambda d: (d / "task.json").write_text(
+        json.dumps({**json.loads((d / "task.json").read_text()), "format": 9})
+    ),
+    "fixture.json garbled": lambda d: (d / "fixture.json").write_text('{"pieces": [[1, 2]], "name": "f", "kind": "a"}'),
+    "fixture.stl truncated": lambda d: (d / "fixture.stl").write_bytes((d / "fixture.stl").read_bytes()[:200]),
+    "part file deleted": lambda d: next(d.glob("peg*.json")).unlink(),
+}
+
+
+def test_the_verbs_take_a_task_and_a_damaged_task_directory_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    d = _task_dir(tmp_path)
+    capsys.readouterr()
+    assert main(["sim", "insert", "--task", str(d), "--grasp", "0,0,0.005,0", "--seed", "1", "--estimate", "true", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["task"] == "peg_0_5_fixture" and isinstance(result["seated"], bool) and result["lateral_error_mm"] >= 0
+    assert main(["plan", "--task", str(d), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["task"] == "peg_0_5_fixture"
+    # a part of another family is refused against the task, naming both
+    (tmp_path / "gears").mkdir()
+    gear = write_part(generate_part(FAMILIES["gear"], 0, 0), tmp_path / "gears")
+    code = main(
+        ["sim", "insert", "--task", str(d), "--part", str(gear), "--grasp", "0,0,0,0", "--seed", "1", "--estimate", "zero"]
+    )
+    assert code == 2 and "assembles shapes" in capsys.readouterr().err
+    for damage, apply in DAMAGES.items():
+        broken = tmp_path / damage.replace(" ", "_")
+        broken.mkdir()
+        for f in d.iterdir():
+            (broken / f.name).write_bytes(f.read_bytes())
+        apply(broken)
+        capsys.readouterr()
+        code = main(["plan", "--task", str(broken)])
+        err = capsys.readouterr().err
+        assert code == 2, damage
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, (damage, err)
+    assert main(["plan", "--task", str(tmp_path / "nothing_here")]) == 2
+
+
+def test_a_task_directory_is_not_written_over_a_users_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a = ASSEMBLIES["key_slot"](tmp_path)
+    assert main(["parts", "import", str(a.part), "--family", "shape", "--units", "mm", "--out", str(tmp_path / "parts")]) == 0
+    # the parts directory is not a task directory: refused before any work, nothing written into it
+    before = sorted(p.name for p in (tmp_path / "parts").iterdir())
+    code = main(["tasks", "import", str(a.fixture), "--units", "mm", "--part", str(next((tmp_path / "parts").glob("*.json"))),
+                 "--out", str(tmp_path / "parts")])  # fmt: skip
+    assert code == 2 and "task" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "parts").iterdir()) == before
+
+
+def test_the_task_evaluation_pairs_its_variants(tmp_path: Path) -> None:
+    """Two trials: every variant runs on the same trials; the true displacement seats the part."""
+    from asmgrasp.pipeline.task_eval import TaskEvalConfig, evaluate_task
+
+    d = _task_dir(tmp_path)
+    m = evaluate_task(d, None, None, TaskEvalConfig(trials=2, verify=2, verify_draws=2), tmp_path, workers=1, progress=False)
+    v = m["variants"]
+    assert set(v) == {"random", "random_gdn", "random_true", "full", "verified"}
+    assert all(r["trials"] == 2 for r in v.values())
+    assert v["random_true"]["lateral_mm_mean"] < v["random"]["lateral_mm_mean"]
+    rows = [json.loads(x) for x in (tmp_path / "trials.jsonl").read_text().splitlines()]
+    assert len(rows) == 10 and {r["seed"] for r in rows if r["trial"] == 0} == {rows[0]["seed"]}
+
+
+def test_another_part_is_fitted_to_the_tasks_fixture(tmp_path: Path) -> None:
+    """evaluate --parts-dir: a variant of the part (a peg 0.2 mm thinner) gets its own seat and clearance."""
+    a = ASSEMBLIES["peg_0.5"](tmp_path)
+    _, spec, _, task_dir = _imported(a, tmp_path)
+    thin = trimesh.creation.cylinder(radius=4.9, height=30.0, sections=128)
+    thin.apply_translation([0, 0, 15])
+    thin.export(tmp_path / "thin.stl")
+    other, _ = load_mesh_part(tmp_path / "thin.stl", "shape", units="mm")
+    task = load_task(task_dir)
+    seat = task.fixture(other).targets[0]
+    assert seat.info["clearance"] * 1e3 == pytest.approx(0.35, abs=0.01)
+    assert np.allclose(np.asarray(seat.pose.position)[:2], np.asarray(spec["seat"]["frame"][:2]), atol=2e-5)
