@@ -17,7 +17,8 @@ part that went down beside the hole is not in it).
 
 IQN's thresholds are the fit's capture (its clearance plus what the chamfers guide in) times
 4, 2, 1 and 1/2, at least :data:`MIN_THRESHOLD`; a label is met when the lateral error is below
-the threshold and the part seated.
+the threshold and, for a threshold within the capture, the part seated (a looser one grades how
+near it arrived).
 
 Units: metres and radians inside; the measure in millimetres.
 """
@@ -105,6 +106,7 @@ class AssemblyTask(Task):
         self.spec = spec
         self.success = Success(**spec["success"])
         self.clearance = float(spec["seat"]["clearance"])
+        self.capture = float(spec["seat"].get("capture", self.clearance))
         self._fixture = fixture
         self._part_sha256 = part_sha256
         self.directory = directory
@@ -152,10 +154,13 @@ class AssemblyTask(Task):
         return float(result.error) * 1e3 if result.inserted else math.inf
 
     def labels(self, best: NDArray[Any], error: NDArray[Any], seated: NDArray[Any] | None = None) -> NDArray[np.float32]:
-        """(N, K) labels: lateral error < sigma_k (m) and seated."""
+        """(N, K) labels: lateral error < sigma_k (m), and seated where sigma_k is within the fit's
+        capture (a looser threshold grades how near the part arrived, seated or not)."""
         t = np.asarray(self.thresholds, dtype=float)
         ok = np.asarray(best, dtype=float) >= 1 if seated is None else np.asarray(seated, bool)
-        return ((np.asarray(error, dtype=float)[:, None] < t[None, :]) & ok[:, None]).astype(np.float32)
+        need = t <= self.capture + 1e-12
+        near = np.asarray(error, dtype=float)[:, None] < t[None, :]
+        return (near & (ok[:, None] | ~need[None, :])).astype(np.float32)
 
     def describe(self, result: Any) -> str:
         if result.error is None:
