@@ -127,7 +127,7 @@ def main() -> None:
         work = Path(tmp)
         gears = [generate_part(FAMILIES["gear"], 7_000_000 + args.seed, i) for i in range(args.parts)]
         peg = peg_fixture(work / "peg6.stl")
-        held = Success(depth_tolerance=0.001, release=False)
+        held = Success(depth_tolerance=1e-5, release=False)  # at least 5 mm down the peg, held: the built-in's test
 
         def peg_task(part: object) -> object:
             return import_task(peg, part, FixtureSettings(depth=0.005, success=held, name="peg6"))[0]  # type: ignore[arg-type]

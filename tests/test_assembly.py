@@ -194,11 +194,18 @@ def test_the_verbs_take_a_task_and_a_damaged_task_directory_is_refused_in_one_li
         for f in d.iterdir():
             (broken / f.name).write_bytes(f.read_bytes())
         apply(broken)
-        capsys.readouterr()
-        code = main(["plan", "--task", str(broken)])
-        err = capsys.readouterr().err
-        assert code == 2, damage
-        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, (damage, err)
+        for verb in (
+            ["plan", "--task", str(broken)],
+            ["sim", "insert", "--task", str(broken), "--grasp", "0,0,0.005,0", "--seed", "1", "--estimate", "true"],
+            ["evaluate", "--task", str(broken), "--trials", "1", "--no-progress", "--out", str(tmp_path / "ev")],
+            ["adapt", "--task", str(broken), "--trials", "10", "--quiet"],
+        ):
+            capsys.readouterr()
+            code = main(verb)
+            err = capsys.readouterr().err
+            assert code == 2, (damage, verb)
+            assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, (damage, verb, err)
+            assert not (tmp_path / "ev").exists()
     assert main(["plan", "--task", str(tmp_path / "nothing_here")]) == 2
 
 

@@ -505,6 +505,7 @@ MESH_READERS = [
     "plan --mesh {m} --family gear --units mm --candidates 20",
     "sim insert --mesh {m} --family gear --units mm --grasp 0,0,0,0 --seed 1 --estimate true",
     "parts import {m} --family gear --units mm --out {w}/imported",
+    "tasks import {m} --units mm --part {w}/parts/shape_00000.json --out {w}/task",  # the fixture's mesh
 ]
 
 
@@ -519,12 +520,20 @@ def test_a_bad_mesh_is_refused_in_one_line_by_every_reader(
     name, data, words = BAD_MESHES[case]
     mesh = tmp_path / name
     mesh.write_bytes(data)
+    if "tasks import" in verb:  # a good part for the bad fixture
+        from asmgrasp.parts import generate_part
+        from asmgrasp.parts.files import write_part
+        from asmgrasp.parts.registry import FAMILIES
+
+        (tmp_path / "parts").mkdir()
+        write_part(generate_part(FAMILIES["shape"], 0, 0), tmp_path / "parts")
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no warning reaches the user before the one line
         code, lines = _run(verb.format(m=mesh, w=tmp_path).split(), capsys)
     _assert_refused(code, lines, words)
     assert name in lines[0]
     assert mesh.read_bytes() == data and not (tmp_path / "imported" / "bad.json").exists()
+    assert not (tmp_path / "task").exists()
 
 
 def test_two_bodies_import_with_body_largest_and_a_closed_bore_is_refused(

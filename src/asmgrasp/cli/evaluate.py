@@ -98,14 +98,14 @@ def _evaluate_task(args: argparse.Namespace) -> None:
     from asmgrasp.errors import InputError
     from asmgrasp.io import claim_output_dir, mark_output_dir
     from asmgrasp.pipeline.task_eval import TaskEvalConfig, evaluate_task
-    from asmgrasp.tasks.assembly import load_task
+    from asmgrasp.tasks.assembly import load_task, task_part
 
     task = load_task(args.task)
+    task_part(args.task)  # a task without its part is refused before any work
     if args.family is not None and args.family != task.family:
         raise InputError(f"--family {args.family!r} does not match --task {args.task!r}, which assembles {task.family}s")
     cfg = TaskEvalConfig(args.trials, args.seed, args.candidates, args.verify, args.verify_draws)
     out = claim_output_dir(args.out, "report")
-    out.mkdir(parents=True, exist_ok=True)
     m = evaluate_task(args.task, args.parts_dir, args.models, cfg, out, args.workers or os.cpu_count() or 1, not args.no_progress)
     mark_output_dir(out, "report")
     print(f"task {m['task']}: {m['parts']} part(s) x {cfg.trials} trials, clearance {m['clearance_mm']:.3f} mm")

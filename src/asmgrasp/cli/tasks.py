@@ -31,7 +31,7 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
         "--depth-tolerance",
         type=float,
         default=1.0,
-        help="seated: the insertion frame within this (mm) of its seat's height (default 1)",
+        help="seated: the insertion frame at most this (mm) above its seat's height (default 1)",
     )
     p.add_argument(
         "--axis-tolerance", type=float, default=3.0, help="seated: the part's axis within this (degrees) of vertical (default 3)"

@@ -214,6 +214,7 @@ def evaluate_task(
         "units": "lateral error: mm at the part's first contact with the fixture",
     }
     if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
         write_atomic(out / "trials.jsonl", "".join(json.dumps(r) + "\n" for r in rows).encode())
         write_atomic(out / "metrics.json", json.dumps(metrics, indent=2).encode())
     return metrics

@@ -10,8 +10,9 @@ feature's entrance), lowered with a guarded move (the arm pushes down at most ``
 to the seat's depth or until it stalls, and (unless the task holds it) released and left to
 settle. The *lateral error* is the horizontal distance of the part's true insertion frame from
 the mating frame at its first contact with the fixture (at the end of the descent if it touched
-nothing): how precisely the robot arrived, the graded measure. *Seated*: the insertion frame
-within ``depth_tolerance`` of the mating frame's height, the part's axis within
+nothing): how precisely the robot arrived, the graded measure. *Seated*: the insertion frame down
+to within ``depth_tolerance`` of the mating frame's height (or deeper, where the feature goes on
+below a ``--depth`` shorter than it: a gear 5 mm down a 30 mm peg), the part's axis within
 ``axis_tolerance`` of vertical and laterally within the clearance plus ``lateral_tolerance`` (a
 part that went down beside the hole is not in it).
 
@@ -56,7 +57,7 @@ class Success:
     """How a user's assembly succeeds (m, rad).
 
     Attributes:
-        depth_tolerance: the insertion frame within this of the mating frame's height.
+        depth_tolerance: the insertion frame at most this above the mating frame's height.
         axis_tolerance: the part's axis within this of vertical.
         lateral_tolerance: the insertion frame within the clearance plus this of the mating axis.
         release: open the fingers and let the part settle before it is judged (else it is judged held).
@@ -141,7 +142,7 @@ class AssemblyTask(Task):
         lateral = float(np.hypot(at[0] - a.goal[0], at[1] - a.goal[1]))
         end = float(np.hypot(frame[0] - a.goal[0], frame[1] - a.goal[1]))
         seated = (
-            abs(float(frame[2] - a.goal[2])) <= ok.depth_tolerance
+            float(frame[2] - a.goal[2]) <= ok.depth_tolerance  # at the seat, or deeper where the feature goes on (a shaft)
             and tilt <= ok.axis_tolerance
             and end <= max(self.clearance, 0.0) + ok.lateral_tolerance
         )
