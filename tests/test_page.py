@@ -257,3 +257,56 @@ def test_a_robotiq_cell_is_refused_then_allowed_planned_and_drawn(server: str, b
     assert _wait(browser, {"planned", "error"}) == "error"
     refused = httpx.post(f"{server}/plan", json={"mesh_id": mesh_id, "family": "gear", "cell_toml": bad.read_text()})
     assert refused.status_code == 400 and browser.find_element("id", "error-cell").text == refused.json()["detail"]
+
+
+def _click(driver: Any, element_id: str) -> None:
+    """Click a button where it is in view (a long page: the plan button may sit below the window)."""
+    element = driver.find_element("id", element_id)
+    driver.execute_script("arguments[0].scrollIntoView({block: 'center'})", element)
+    element.click()
+
+
+def test_a_fixture_beside_the_part_is_drawn_seated_and_the_simulation_inserts_into_it(
+    server: str, browser: Any, tmp_path: Path
+) -> None:
+    """A ring and the shaft it goes onto (tests/task_meshes.py): the page makes the task (POST /tasks),
+    draws the ring seated on the shaft with the mating frame, and the simulation answers about that fixture."""
+    from tests.task_meshes import ASSEMBLIES
+
+    a = ASSEMBLIES["ring_shaft"](tmp_path)
+    _open(browser, server)
+    browser.find_element("id", "fixture-file").send_keys(str(a.fixture))
+    browser.find_element("css selector", "#plan-form details summary").click()
+    from selenium.webdriver.support.ui import Select
+
+    Select(browser.find_element("id", "decompose")).select_by_visible_text("slice")
+    _type(browser, "candidates", CANDIDATES)
+    browser.find_element("id", "file").send_keys(str(a.part))
+    _click(browser, "plan")
+    state = _wait(browser, {"planned", "error"})
+    assert state == "planned", [e.text for e in browser.find_elements("css selector", ".error") if e.text]
+    assert browser.find_element("id", "assembly").is_displayed()
+    shown = json.loads(browser.find_element("id", "view-task").get_attribute("data-task"))
+    assert shown["clearance_mm"] == pytest.approx(0.1, abs=0.01)
+    request = json.loads(browser.find_element("id", "request-json").get_attribute("textContent"))
+    assert request["task_id"] == shown["task_id"]
+    assert "bosses" in browser.find_element("id", "task-summary").text
+    url = browser.execute_script("return document.getElementById('view-task').toDataURL('image/png')")
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))).convert("RGB"), dtype=np.float64)
+    assert pixels.std(axis=(0, 1)).max() > 20  # the fixture and the seated part were drawn
+    _click(browser, "simulate")
+    assert _wait(browser, {"simulated", "error"}) == "simulated", browser.find_element("id", "error-simulate").text
+    labels = [r.text for r in browser.find_elements("css selector", "#sim-numbers th")]
+    assert any("seated in your fixture" in t for t in labels) and any("lateral error" in t for t in labels), labels
+    # a block with nothing to mate with: the API's line beside the fixture field
+    import trimesh
+
+    block = trimesh.creation.box([40.0, 40.0, 20.0])
+    block.apply_translation([0, 0, 10])
+    block.export(tmp_path / "block.stl")
+    browser.find_element("id", "fixture-file").send_keys(str(tmp_path / "block.stl"))
+    _click(browser, "plan")
+    assert _wait(browser, {"planned", "error"}) == "error"
+    assert "found no mating feature" in browser.find_element("id", "error-fixture").text

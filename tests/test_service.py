@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import httpx
+import numpy as np
 import pytest
 import trimesh
 from hypothesis import HealthCheck, given, settings
@@ -512,3 +513,42 @@ def test_hostile_bodies_meshes_and_values_get_a_4xx_never_a_500(server: str, rin
     assert r.status_code == 400 and "inside the table" in r.json()["detail"]
     info = httpx.get(f"{server}/models").json()
     assert info["source"] == "shipped" and "/" not in info["source"]
+
+
+def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
+    server: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """POST /tasks: the ring of a shaft assembly onto its shaft; the plan verified in that fixture and
+    the simulated insertion answer about it (seated, the lateral error); bad fixtures are a 4xx."""
+    from tests.task_meshes import ASSEMBLIES
+
+    a = ASSEMBLIES["ring_shaft"](tmp_path_factory.mktemp("ring_shaft"))
+    r = httpx.post(f"{server}/meshes", files={"file": ("ring.stl", a.part.read_bytes())}, data={"units": "mm"}, timeout=60)
+    mesh_id = r.json()["mesh_id"]
+    part = {"mesh_id": mesh_id, "family": "gear", "units": "mm", "decompose": "slice"}
+    form = {**part, "fixture_units": "mm"}
+    r = httpx.post(f"{server}/tasks", files={"file": ("shaft.stl", a.fixture.read_bytes())}, data=form, timeout=120)
+    assert r.status_code == 200, r.text
+    task = r.json()
+    assert task["clearance_mm"] == pytest.approx(0.1, abs=0.01) and "bosses" in task["feature"]
+    assert np.allclose(task["mating_frame"]["in_file"][:2], a.seated[:2], atol=0.2)  # the ring's bore axis on the shaft's
+    assert len(task["fixture_mesh"]["faces"]) % 3 == 0 and len(task["seated_part_mesh"]["vertices"]) % 3 == 0
+    plan = httpx.post(f"{server}/plan", json={**part, "task_id": task["task_id"], "verify": 2, "verify_draws": 2}, timeout=120)
+    assert plan.status_code == 200, plan.text
+    assert plan.json()["verification"]["checked"] == 2
+    trial = {**part, "task_id": task["task_id"], "grasp": plan.json()["grasp"], "estimate": plan.json()["predicted_displacement"]}
+    sim = httpx.post(f"{server}/simulate", json=trial, timeout=120)
+    assert sim.status_code == 200, sim.text
+    assert sim.json()["task"] == "fixture" and isinstance(sim.json()["seated"], bool) and "lateral error" in sim.json()["outcome"]
+    # a fixture that is a plain block has nothing to mate with; a task id not kept is a 404; a part of another family a 400
+    block = trimesh.creation.box([40.0, 40.0, 20.0])
+    block.apply_translation([0, 0, 10])
+    path = tmp_path_factory.mktemp("block") / "block.stl"
+    block.export(path)
+    r = httpx.post(f"{server}/tasks", files={"file": ("block.stl", path.read_bytes())}, data=form, timeout=60)
+    assert r.status_code == 400 and "found no mating feature in 'block.stl'" in r.json()["detail"], r.text
+    assert "/tmp" not in r.json()["detail"]
+    r = httpx.post(f"{server}/simulate", json={**trial, "task_id": "f" * 64}, timeout=60)
+    assert r.status_code == 404 and "POST /tasks" in r.json()["detail"]
+    r = httpx.post(f"{server}/simulate", json={**trial, "family": "shape"}, timeout=60)
+    assert r.status_code == 400 and "assembles gears" in r.json()["detail"], r.text

@@ -83,6 +83,7 @@ from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, WithJsonS
 from asmgrasp import bounds
 from asmgrasp.cell import Cell, cell_from_dict, get_cell, presets
 from asmgrasp.errors import AsmgraspError, ConfigError
+from asmgrasp.service.tasks import TaskStore
 from asmgrasp.tasks import families
 
 Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
@@ -141,6 +142,12 @@ class PartRequest(BaseModel):
 
     decompose: Literal["auto", "slice", "coacd"] = "auto"
     bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False, strict=True)
+    task_id: str | None = Field(
+        default=None,
+        pattern=r"^[0-9a-f]{64}$",
+        description="a user's assembly (POST /tasks: their fixture mesh and this part): verification and simulation "
+        "insert into it instead of the family's fixture",
+    )
     cell: PresetName | None = Field(
         default=None, description="a preset robot cell (GET /cells); neither this nor cell_toml: the server's default cell"
     )
@@ -547,6 +554,7 @@ class _Service:
         gc.collect()
         gc.freeze()
         self.store = Store(max_store_bytes)
+        self.tasks = TaskStore()
         self.trim = _libc_trim()
         self.known_paths = {str(models.source): "the server's models"} if models.source else {}
         # the networks run on a few threads of their own (as many as cores): requests queue there, not on
@@ -620,6 +628,19 @@ class _Service:
             self.store.put_part(req.mesh_id, key, part, nbytes(part))
         return part
 
+    def task_of(self, req: PartRequest, part: Any) -> Any:
+        """The user's assembly ``req.task_id`` names (None: the family's task); a 404 where it is not kept."""
+        if req.task_id is None:
+            return None
+        task = self.tasks.get(req.task_id)
+        if task is None:
+            raise HTTPException(
+                404, f"no task {req.task_id!r}: make it with POST /tasks (again: the server keeps the latest tasks)"
+            )
+        if task.family != part.family:
+            raise HTTPException(400, f"task {req.task_id!r} assembles {task.family}s; the part is a {part.family}")
+        return task
+
     def cell_of(self, req: PartRequest) -> Cell:
         """The cell ``req`` names: a preset, a TOML cell file's text, or (neither) the server's default."""
         if req.cell is not None:
@@ -655,7 +676,8 @@ class _Service:
         planner = self.planner(part, req, cell)
         plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
         if req.verify:
-            plan = self.planning.submit(_verified, part, plan, req, pose, cell).result()
+            task = self.task_of(req, part)
+            plan = self.planning.submit(_verified, part, plan, req, pose, cell, task).result()
         return part, depth, pose, plan, cell
 
     def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
@@ -680,7 +702,25 @@ class _Service:
         cell = self.cell_of(req)
         part = self.part(upload, req)
         grasp, estimate = Grasp(*req.grasp), Displacement(*req.estimate)
-        return self.planning.submit(view.simulate, part, grasp, estimate, req.pose, req.seed, cell).result()
+        task = self.task_of(req, part)
+        return self.planning.submit(view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task).result()
+
+    def make_task(self, fixture: Upload, req: PartRequest, frame: str, fixture_units: str, hold: bool) -> dict[str, Any]:
+        """``POST /tasks``: the task of the part ``req`` names in the ``fixture`` mesh, kept; what the page draws."""
+        from asmgrasp.service import tasks
+
+        part = self.part(self.mesh(req.mesh_id), req)
+        key = tasks.task_id(fixture.data, req.part_key(), req.mesh_id, (frame, fixture_units, hold))
+        try:
+            task, spec = tasks.import_upload(fixture.data, fixture.suffix, part, fixture_units, frame, hold, self.max_faces)
+        except AsmgraspError as exc:  # the message names the temporary file: name the upload instead
+            names = {**self.known_paths}
+            text = re.sub(r"'?/[^ ']*asmgrasp_fixture_[^ ']*'?", repr(fixture.name), str(exc))
+            raise HTTPException(400, scrub(text, names)) from None
+        finally:
+            self.collect()
+        self.tasks.put(key, task)
+        return tasks.answer(key, task, spec, part)
 
 
 def cell_from_toml(text: str) -> Cell:
@@ -717,12 +757,14 @@ def cell_list(default: Cell) -> dict[str, Any]:
     return {"cells": listed, "default": default.name}
 
 
-def _verified(part: Any, plan: Any, req: PlanRequest, pose: Any, cell: Cell) -> Any:
-    """The plan with its best ``req.verify`` grasps checked in simulation in ``cell``, the part at ``pose``."""
+def _verified(part: Any, plan: Any, req: PlanRequest, pose: Any, cell: Cell, task: Any = None) -> Any:
+    """The plan with its best ``req.verify`` grasps checked in simulation in ``cell``, the part at
+    ``pose``, inserted into its family's fixture or the user's assembly ``task``."""
     from asmgrasp.planner.verify import verified_plan
     from asmgrasp.sim.insert import InsertionSimulator
 
-    return verified_plan(plan, InsertionSimulator(part, cell=cell), req.seed, req.verify, req.verify_draws, at=pose)
+    sim = InsertionSimulator(part, cell=cell, task=task)
+    return verified_plan(plan, sim, req.seed, req.verify, req.verify_draws, at=pose)
 
 
 def _answer(part: Any, plan: Any, req: PlanRequest) -> dict[str, Any]:
@@ -928,6 +970,28 @@ def _add_page_routes(app: FastAPI, svc: _Service) -> None:
     @app.post("/simulate")
     def simulate(req: SimulateRequest) -> dict[str, Any]:
         return svc.simulate(svc.mesh(req.mesh_id), req)
+
+    @app.post("/tasks")
+    def make_task(
+        file: UploadFile = File(...),  # noqa: B008
+        mesh_id: str = Form(...),
+        family: FamilyName = Form(...),  # noqa: B008
+        units: Literal["m", "mm"] = Form("m"),
+        insertion_frame: str = Form("auto"),
+        decompose: Literal["auto", "slice", "coacd"] = Form("auto"),
+        fixture_units: Literal["m", "mm"] = Form("m"),
+        frame: str = Form("auto"),
+        hold: bool = Form(False),
+    ) -> dict[str, Any]:
+        """A user's assembly: the fixture mesh uploaded here, the part a kept mesh (``mesh_id``, read as
+        ``/plan`` reads it); its ``task_id`` goes into ``/plan``, ``/plan/view`` and ``/simulate``."""
+        fixture = svc.read(file)
+        try:
+            part_frame = None if insertion_frame.strip() == "auto" else [float(v) for v in insertion_frame.split(",")]
+            req = PartRequest(mesh_id=mesh_id, family=family, units=units, insertion_frame=part_frame, decompose=decompose)
+        except ValueError as exc:
+            raise HTTPException(422, str(exc)) from None
+        return svc.make_task(fixture, req, frame, fixture_units, hold)
 
 
 class _Refused(Exception):

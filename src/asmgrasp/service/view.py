@@ -175,7 +175,13 @@ def picture(part: Part, depth: np.ndarray, pose: Pose, plan: Any, cell: Cell | N
 
 
 def simulate(
-    part: Part, grasp: Grasp, estimate: Displacement, planned: tuple[float, float, float], seed: int, cell: Cell | None = None
+    part: Part,
+    grasp: Grasp,
+    estimate: Displacement,
+    planned: tuple[float, float, float],
+    seed: int,
+    cell: Cell | None = None,
+    task: Any = None,
 ) -> dict[str, Any]:
     """The insertion trial ``seed`` of ``grasp`` (``asmgrasp sim insert``'s), corrected by ``estimate``.
 
@@ -184,13 +190,14 @@ def simulate(
     part's frame, and the estimate (world-aligned for the part at the planned yaw) is turned with
     the part by the little it turned while settling. The answer: the trial's JSON (``sim insert
     --json``), its outcome in words, and the measured displacement turned back to the plan's axes,
-    beside the estimate, so that the two compare; and the cell (``cell``, default the default cell) it ran in."""
+    beside the estimate, so that the two compare; and the cell (``cell``, default the default cell) it ran in.
+    ``task``: a user's assembly to insert into (default: the family's fixture)."""
     from asmgrasp.sim.insert import InsertionSimulator
 
     planned_yaw = planned[2]
     t0 = time.perf_counter()
     cell = cell or default_cell()
-    sim = InsertionSimulator(part, cell=cell)
+    sim = InsertionSimulator(part, cell=cell, task=task)
     built = time.perf_counter()
 
     def corrected(g: Any) -> Displacement:  # the estimate for the part as the trial placed it

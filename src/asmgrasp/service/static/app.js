@@ -11,7 +11,7 @@ import { OrbitControls } from "/static/vendor/three/OrbitControls.js";
 const $ = (id) => document.getElementById(id);
 const MM = 1e3;
 const DEG = 180 / Math.PI;
-const state = { mesh: null, request: null, plan: null, view: null, cells: [] };
+const state = { mesh: null, request: null, plan: null, view: null, cells: [], task: null, taskView: null };
 
 // --- talking to the API ---------------------------------------------------------------------
 
@@ -161,6 +161,38 @@ async function meshId() {
   return r.data.mesh_id;
 }
 
+// The user's assembly of the fixture file (POST /tasks, once per fixture, part and settings): its
+// answer, null without a fixture file, false after an error shown.
+async function assembly(meshId) {
+  const file = $("fixture-file").files[0];
+  if (!file) {
+    state.task = null;
+    return null;
+  }
+  const fields = {
+    mesh_id: meshId,
+    family: $("family").value,
+    units: units(),
+    decompose: $("decompose").value,
+    insertion_frame: $("frame-auto").checked ? "auto" : ["frame-x", "frame-y", "frame-z", "frame-yaw"].map(value).join(","),
+    fixture_units: $("fixture-units").value,
+    frame: $("fixture-frame").value.trim() || "auto",
+    hold: $("fixture-hold").checked ? "true" : "false",
+  };
+  const key = `${file.name}|${file.size}|${file.lastModified}|${JSON.stringify(fields)}`;
+  if (state.task && state.task.key === key) return state.task;
+  const form = new FormData();
+  form.append("file", file, file.name);
+  for (const [k, v] of Object.entries(fields)) form.append(k, v);
+  const r = await call("/tasks", { method: "POST", body: form });
+  if (!r.ok) {
+    showApiError(r, () => "fixture", { frame: "fixture", fixture_units: "fixture" });
+    return false;
+  }
+  state.task = { ...r.data, key };
+  return state.task;
+}
+
 async function plan(event) {
   event.preventDefault();
   clearErrors();
@@ -170,14 +202,17 @@ async function plan(event) {
     if (cell === null) return;
     let id = await meshId();
     if (id === null) return;
-    let body = planBody(id, cell);
+    const task = await assembly(id);
+    if (task === false) return;
+    const withTask = (b) => (task ? { ...b, task_id: task.task_id } : b);
+    let body = withTask(planBody(id, cell));
     const t0 = performance.now();
     let r = await postJson("/plan/view", body);
     if (!r.ok && r.status === 404 && source() === "upload") {
       state.mesh = null; // the server let it go: upload it again, once
       id = await meshId();
       if (id === null) return;
-      body = planBody(id, cell);
+      body = withTask(planBody(id, cell));
       r = await postJson("/plan/view", body);
     }
     if (!r.ok) {
@@ -188,6 +223,8 @@ async function plan(event) {
     state.plan = r.data;
     state.plan.round_trip_ms = performance.now() - t0;
     showPlan(state.plan, body);
+    $("assembly").hidden = !task;
+    if (task) drawAssembly(task);
     document.body.dataset.state = "planned";
   } finally {
     busy(false);
@@ -268,6 +305,8 @@ const TASK_KEYS = [
   ["best_slot", "best slot (0: none)", null, 0],
   ["precision_mm", "precision (mm: the bore less the best peg)", null, 2],
   ["error", "error (mm)", "mm", 2],
+  ["seated", "seated in your fixture", null, 0],
+  ["lateral_error_mm", "lateral error at first contact (mm)", null, 2],
 ];
 
 // Rows of two cells: the prediction (the plan's: source "plan") and what the trial measured.
@@ -562,6 +601,62 @@ function drawScene(s, size) {
   view.render();
 }
 
+// --- your assembly ------------------------------------------------------------------------
+
+function plainGeometry(mesh) {
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute("position", new THREE.BufferAttribute(new Float32Array(mesh.vertices), 3));
+  geometry.setIndex(new THREE.BufferAttribute(new Uint32Array(mesh.faces), 1));
+  const flat = geometry.toNonIndexed();
+  flat.computeVertexNormals();
+  return flat;
+}
+
+function drawAssembly(task) {
+  const canvas = $("view-task");
+  if (!state.taskView) {
+    const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+    renderer.setPixelRatio(1);
+    const camera = new THREE.PerspectiveCamera(40, canvas.width / canvas.height, 0.002, 10);
+    camera.up.set(0, 0, 1);
+    const controls = new OrbitControls(camera, canvas);
+    const view = { renderer, camera, controls, scene: null, canvas };
+    view.render = () => view.scene && renderer.render(view.scene, camera);
+    controls.addEventListener("change", view.render);
+    new ResizeObserver(() => resize(view)).observe(canvas);
+    state.taskView = view;
+  }
+  const view = state.taskView;
+  const scene = new THREE.Scene();
+  scene.background = new THREE.Color(0xf7f7f5);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8a8a, 2.2));
+  const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+  sun.position.set(0.3, -0.4, 0.8);
+  scene.add(sun);
+  const fixture = new THREE.MeshStandardMaterial({ color: 0x8c8f84, roughness: 0.7, transparent: true, opacity: 0.55 });
+  scene.add(new THREE.Mesh(plainGeometry(task.fixture_mesh), fixture));
+  const part = new THREE.MeshStandardMaterial({ color: COLOURS.part, roughness: 0.6 });
+  scene.add(new THREE.Mesh(plainGeometry(task.seated_part_mesh), part));
+  const m = task.mating_frame;
+  scene.add(axes({ position: m.position, yaw: m.yaw }, 0.02, 1));
+  const box = new THREE.Box3().setFromObject(scene);
+  const size = box.getSize(new THREE.Vector3());
+  const centre = box.getCenter(new THREE.Vector3());
+  const d = 1.8 * Math.max(size.x, size.y, size.z) + 0.05;
+  view.camera.position.set(centre.x + 0.55 * d, centre.y - 0.75 * d, centre.z + 0.6 * d);
+  view.controls.target.copy(centre);
+  view.controls.update();
+  view.scene = scene;
+  resize(view);
+  view.render();
+  const p = m.in_file.slice(0, 3).map((v) => v.toFixed(3)).join(", ");
+  $("task-summary").textContent =
+    `${task.feature}; mating frame ${p} (the fixture file's units), yaw ${m.yaw.toFixed(3)} rad; ` +
+    `clearance ${task.clearance_mm.toFixed(3)} mm per side, capture ${task.capture_mm.toFixed(2)} mm; ` +
+    `${task.fixture_pieces} convex pieces`;
+  canvas.dataset.task = JSON.stringify({ task_id: task.task_id, clearance_mm: task.clearance_mm });
+}
+
 // --- start ---------------------------------------------------------------------------------
 
 function frameFields() {
@@ -573,6 +668,9 @@ async function start() {
   const names = r.ok ? r.data.families : ["bracket", "gear", "shape"];
   $("family").replaceChildren(...names.map((n) => new Option(n, n, n === "gear", n === "gear")));
   $("frame-auto").addEventListener("change", frameFields);
+  $("fixture-file").addEventListener("change", () => {
+    state.task = null;
+  });
   $("file").addEventListener("change", () => {
     document.querySelector("input[name=source][value=upload]").checked = true;
   });
