@@ -248,4 +248,5 @@ def draw_seat(task: AssemblyTask, part: Part, out: Path) -> Path:
         f"mating frame (red) at {', '.join(f'{1e3 * v:.2f}' for v in m[:3])} mm, clearance {1e3 * s['clearance']:.3f} mm",
         fontsize=9,
     )
+    fig.tight_layout(rect=(0, 0, 1, 0.88))
     return save_figure(fig, out)
