@@ -269,17 +269,18 @@ def _click(driver: Any, element_id: str) -> None:
 def test_a_fixture_beside_the_part_is_drawn_seated_and_the_simulation_inserts_into_it(
     server: str, browser: Any, tmp_path: Path
 ) -> None:
-    """A ring and the shaft it goes onto (tests/task_meshes.py): the page makes the task (POST /tasks),
-    draws the ring seated on the shaft with the mating frame, and the simulation answers about that fixture."""
+    """A key and the slot it goes into (tests/task_meshes.py): the page makes the task (POST /tasks),
+    draws the key seated in its slot with the mating frame, and the simulation answers about that fixture."""
     from tests.task_meshes import ASSEMBLIES
 
-    a = ASSEMBLIES["ring_shaft"](tmp_path)
+    a = ASSEMBLIES["key_slot"](tmp_path)
     _open(browser, server)
     browser.find_element("id", "fixture-file").send_keys(str(a.fixture))
     browser.find_element("css selector", "#plan-form details summary").click()
     from selenium.webdriver.support.ui import Select
 
     Select(browser.find_element("id", "decompose")).select_by_visible_text("slice")
+    browser.find_element("css selector", "#family option[value=shape]").click()  # a key: a shape into its slot
     _type(browser, "candidates", CANDIDATES)
     browser.find_element("id", "file").send_keys(str(a.part))
     _click(browser, "plan")
@@ -287,10 +288,10 @@ def test_a_fixture_beside_the_part_is_drawn_seated_and_the_simulation_inserts_in
     assert state == "planned", [e.text for e in browser.find_elements("css selector", ".error") if e.text]
     assert browser.find_element("id", "assembly").is_displayed()
     shown = json.loads(browser.find_element("id", "view-task").get_attribute("data-task"))
-    assert shown["clearance_mm"] == pytest.approx(0.1, abs=0.01)
+    assert shown["clearance_mm"] == pytest.approx(0.2, abs=0.01)
     request = json.loads(browser.find_element("id", "request-json").get_attribute("textContent"))
     assert request["task_id"] == shown["task_id"]
-    assert "bosses" in browser.find_element("id", "task-summary").text
+    assert "a hole" in browser.find_element("id", "task-summary").text
     url = browser.execute_script("return document.getElementById('view-task').toDataURL('image/png')")
     from PIL import Image
 

@@ -518,20 +518,20 @@ def test_hostile_bodies_meshes_and_values_get_a_4xx_never_a_500(server: str, rin
 def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
     server: str, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
-    """POST /tasks: the ring of a shaft assembly onto its shaft; the plan verified in that fixture and
+    """POST /tasks: a key into its slot; the plan verified in that fixture and
     the simulated insertion answer about it (seated, the lateral error); bad fixtures are a 4xx."""
     from tests.task_meshes import ASSEMBLIES
 
-    a = ASSEMBLIES["ring_shaft"](tmp_path_factory.mktemp("ring_shaft"))
-    r = httpx.post(f"{server}/meshes", files={"file": ("ring.stl", a.part.read_bytes())}, data={"units": "mm"}, timeout=60)
+    a = ASSEMBLIES["key_slot"](tmp_path_factory.mktemp("key_slot"))
+    r = httpx.post(f"{server}/meshes", files={"file": ("key.stl", a.part.read_bytes())}, data={"units": "mm"}, timeout=60)
     mesh_id = r.json()["mesh_id"]
-    part = {"mesh_id": mesh_id, "family": "gear", "units": "mm", "decompose": "slice"}
+    part = {"mesh_id": mesh_id, "family": "shape", "units": "mm", "decompose": "slice"}
     form = {**part, "fixture_units": "mm"}
-    r = httpx.post(f"{server}/tasks", files={"file": ("shaft.stl", a.fixture.read_bytes())}, data=form, timeout=120)
+    r = httpx.post(f"{server}/tasks", files={"file": ("slot.stl", a.fixture.read_bytes())}, data=form, timeout=120)
     assert r.status_code == 200, r.text
     task = r.json()
-    assert task["clearance_mm"] == pytest.approx(0.1, abs=0.01) and "bosses" in task["feature"]
-    assert np.allclose(task["mating_frame"]["in_file"][:2], a.seated[:2], atol=0.2)  # the ring's bore axis on the shaft's
+    assert task["clearance_mm"] == pytest.approx(0.2, abs=0.01) and "a hole" in task["feature"]
+    assert np.allclose(task["mating_frame"]["in_file"][:2], a.seated[:2], atol=0.2)  # the key's seat in its slot
     assert len(task["fixture_mesh"]["faces"]) % 3 == 0 and len(task["seated_part_mesh"]["vertices"]) % 3 == 0
     plan = httpx.post(f"{server}/plan", json={**part, "task_id": task["task_id"], "verify": 2, "verify_draws": 2}, timeout=120)
     assert plan.status_code == 200, plan.text
@@ -550,5 +550,5 @@ def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
     assert "/tmp" not in r.json()["detail"]
     r = httpx.post(f"{server}/simulate", json={**trial, "task_id": "f" * 64}, timeout=60)
     assert r.status_code == 404 and "POST /tasks" in r.json()["detail"]
-    r = httpx.post(f"{server}/simulate", json={**trial, "family": "shape"}, timeout=60)
-    assert r.status_code == 400 and "assembles gears" in r.json()["detail"], r.text
+    r = httpx.post(f"{server}/simulate", json={**trial, "family": "bracket"}, timeout=60)
+    assert r.status_code == 400 and "assembles shapes" in r.json()["detail"], r.text
