@@ -8,7 +8,8 @@ variant: part pose, candidates and draws) the cascade plans with the shipped IQN
 each adapted one; the largest budget's plan is also verified (K = 4, M = 4) and the shipped one's.
 
 Run: ``python benchmarks/adapt_curve.py`` (about 15 minutes on one core). Writes
-``docs/results/adapt_curve.json`` and ``docs/adapt_curve.png`` with ``--write``; one JSON line last.
+``docs/results/adapt_curve.json`` and ``docs/adapt_curve.png`` with ``--write`` (``--replot``: the
+picture again from that JSON); one JSON line last.
 """
 
 from __future__ import annotations
@@ -27,6 +28,11 @@ sys.path.insert(0, str(ROOT))  # tests.task_meshes
 
 
 def main() -> None:
+    if "--replot" in sys.argv:  # the picture again from the JSON written
+        summary = json.loads((ROOT / "docs" / "results" / "adapt_curve.json").read_text())
+        budgets = sorted(int(k) for k in summary["training"])
+        plot(summary, budgets, ROOT / "docs" / "adapt_curve.png")
+        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--assembly", default="peg_0.5")
     ap.add_argument("--budgets", type=int, nargs="+", default=[25, 50, 100, 200, 400])
@@ -128,7 +134,9 @@ def plot(summary: dict, budgets: list[int], out: Path) -> None:
     top = f"verified_adapted_{max(budgets)}"
     ax.plot([max(budgets)], [v[top]["seated_rate"]], "s", color="tab:red", label=f"verified, adapted on {max(budgets)}")
     ax.set_xscale("log")
-    ax.set_xlabel("insertions adapt trained on (log)")
+    ax.set_xticks(budgets, [str(n) for n in budgets])
+    ax.minorticks_off()
+    ax.set_xlabel("insertions adapt trained on (log scale)")
     ax.set_ylabel(f"seated rate, {summary['eval_trials']} held-out trials")
     ax.set_title(f"asmgrasp adapt on {summary['assembly']}")
     ax.legend(fontsize=8)
