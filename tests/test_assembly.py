@@ -246,3 +246,18 @@ def test_another_part_is_fitted_to_the_tasks_fixture(tmp_path: Path) -> None:
     seat = task.fixture(other).targets[0]
     assert seat.info["clearance"] * 1e3 == pytest.approx(0.35, abs=0.01)
     assert np.allclose(np.asarray(seat.pose.position)[:2], np.asarray(spec["seat"]["frame"][:2]), atol=2e-5)
+
+
+def test_a_corner_of_two_walls_is_refused_a_jig_is_not(tmp_path: Path) -> None:
+    """Two walls meeting in a corner hold a part on two adjacent sides only: a part is pushed into a
+    corner (the built-in corner task), not lowered in, so there is no seat to find."""
+    import shapely
+
+    a = ASSEMBLIES["bracket_jig"](tmp_path)
+    part, _ = load_mesh_part(a.part, "bracket", units="mm", decompose="slice")
+    walls = trimesh.creation.extrude_polygon(shapely.box(-25, -25, 25, -20).union(shapely.box(-25, -25, -20, 25)), 15.0)
+    base = trimesh.creation.box([70.0, 70.0, 5.0])
+    base.apply_translation([0, 0, 2.5])
+    base.union(walls).export(tmp_path / "corner.stl")
+    with pytest.raises(InputError, match=r"holds the part on 2 side\(s\), none opposite another: a corner"):
+        import_task(tmp_path / "corner.stl", part, FixtureSettings(units="mm", decompose="slice"))

@@ -108,6 +108,8 @@ def _auto_seat(source: str, stack: list[seats.Layer], part_stack: list[seats.Lay
             f = seats.Feature(f.kind, f.centre, f.yaw, f.top, f.top - depth, f.region, f.width, f.round)
         s = seats.seat(part_stack, stack, f)
         if s.clearance >= 0:
+            if f.kind == "pocket":
+                _check_walled(source, part_stack, stack, s)
             return s
         tried.append((f, s))
     f, s = tried[0]
@@ -116,6 +118,19 @@ def _auto_seat(source: str, stack: list[seats.Layer], part_stack: list[seats.Lay
         f"the part cannot fit {source!r}: in {f.describe()} it overlaps the fixture by {over * 1e3:.2f} mm at best "
         f"(clearance {-over * 1e3:.2f} mm; {len(tried)} feature(s) tried)"
     )
+
+
+def _check_walled(source: str, part_stack: list[seats.Layer], stack: list[seats.Layer], s: seats.Seat) -> None:
+    """A pocket must hold the part between walls on opposite sides: two walls meeting in a corner
+    leave it free away from them (a part is pushed into a corner, the corner task's motion)."""
+    px, nx, py, ny = seats.held(part_stack, stack, s)
+    if not ((px and nx) or (py and ny)):
+        sides = sum((px, nx, py, ny))
+        raise InputError(
+            f"{source!r}: {s.feature.describe()} holds the part on {sides} side(s), none opposite another: a corner "
+            "between walls, where a part is pushed in, not lowered in; asmgrasp imports holes, shafts or pins, and "
+            "pockets walled on opposite sides (a jig); give --frame to lower it into a place you choose"
+        )
 
 
 def import_task(

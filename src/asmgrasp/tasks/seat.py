@@ -431,3 +431,18 @@ def feature_from_json(data: dict[str, Any], stack: list[Layer]) -> Feature:
     if not same:
         raise InputError(f"the fixture's mesh has no {kind} at {top * 1e3:.2f} mm as the task records")
     return min(same, key=lambda f: float(np.hypot(f.centre[0] - centre[0], f.centre[1] - centre[1])))
+
+
+def held(part: list[Layer], fixture: list[Layer], s: Seat) -> tuple[bool, bool, bool, bool]:
+    """Whether the fixture's material stops the seated part moved its clearance and half a
+    millimetre more along +x, -x, +y and -y of the feature's axes: a hole or a jig holds it on two
+    opposite sides at least, a corner of two walls on two adjacent ones only."""
+    shared = pairs(part, fixture, s.feature)
+    x, y, _, yaw = s.pose
+    step = max(s.clearance, 0.0) + 5e-4
+    out = []
+    for turn in (0.0, math.pi, math.pi / 2, -math.pi / 2):
+        a = s.feature.yaw + turn
+        moved = (x + step * math.cos(a), y + step * math.sin(a), yaw)
+        out.append(min(_gap(_placed(p, *moved), f) for p, f, _ in shared) < 0)
+    return out[0], out[1], out[2], out[3]
