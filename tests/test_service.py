@@ -550,5 +550,7 @@ def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
     assert "/tmp" not in r.json()["detail"]
     r = httpx.post(f"{server}/simulate", json={**trial, "task_id": "f" * 64}, timeout=60)
     assert r.status_code == 404 and "POST /tasks" in r.json()["detail"]
+    r = httpx.post(f"{server}/simulate", json={**trial, "insertion_frame": [1.0, 0.0, 0.0]}, timeout=60)  # another seat
+    assert r.status_code == 400 and "made for another part or insertion frame" in r.json()["detail"], r.text
     r = httpx.post(f"{server}/simulate", json={**trial, "family": "bracket"}, timeout=60)
     assert r.status_code == 400 and "assembles shapes" in r.json()["detail"], r.text

@@ -32,7 +32,7 @@ from asmgrasp.errors import InputError
 from asmgrasp.parts.fixtures import Fixture, write_fixture
 from asmgrasp.parts.part import Part, json_bytes
 from asmgrasp.tasks import seat as seats
-from asmgrasp.tasks.assembly import FORMAT, AssemblyTask, Success, seat_target, thresholds_for
+from asmgrasp.tasks.assembly import FORMAT, AssemblyTask, Success, part_key, seat_target, thresholds_for
 
 
 @dataclass(frozen=True)
@@ -194,7 +194,12 @@ def import_task(
         "family": part.family,
         "units": "SI: metres, radians",
         "frame": "fixture frame: the fixture's bounding box centred, its bottom on the table (z = 0)",
-        "part": {"name": part.name, "sha256": str(part.params.get("sha256", part.name)), "source": part_source},
+        "part": {
+            "name": part.name,
+            "sha256": str(part.params.get("sha256", part.name)),
+            "key": part_key(part),
+            "source": part_source,
+        },
         "fixture": {
             "source": p.name,
             "sha256": fx_part.params["sha256"],
@@ -210,7 +215,7 @@ def import_task(
     fixture = Fixture(
         "fixture", "assembly", {"task": name, "source": p.name}, fx_part.pieces, fx_part.mesh, (seat_target(seat_json),)
     )
-    return AssemblyTask(spec, fixture, str(part.params.get("sha256", part.name))), spec, report
+    return AssemblyTask(spec, fixture, part_key(part)), spec, report
 
 
 def write_task(task: AssemblyTask, spec: dict[str, Any], part: Part, out: Path) -> Path:

@@ -639,6 +639,10 @@ class _Service:
             )
         if task.family != part.family:
             raise HTTPException(400, f"task {req.task_id!r} assembles {task.family}s; the part is a {part.family}")
+        if not task.made_for(part):  # its seat is that part's: the same mesh, read with the same insertion frame
+            raise HTTPException(
+                400, f"task {req.task_id!r} was made for another part or insertion frame: POST /tasks with this request's part"
+            )
         return task
 
     def cell_of(self, req: PartRequest) -> Cell:

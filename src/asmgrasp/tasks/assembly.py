@@ -88,6 +88,13 @@ class Success:
         }
 
 
+def part_key(part: Part) -> str:
+    """What a seat belongs to: the part's mesh (its digest) and its insertion frame (the frame that goes to the mating frame)."""
+    f = part.insertion_frame
+    frame = ",".join(f"{v:.7f}" for v in (*f.position, f.yaw))
+    return f"{part.params.get('sha256', part.name)}|{frame}"
+
+
 def thresholds_for(capture: float) -> tuple[float, ...]:
     """IQN's thresholds (m) of a fit whose capture is ``capture`` (m)."""
     return tuple(max(MIN_THRESHOLD, k * capture) for k in THRESHOLD_STEPS)
@@ -99,7 +106,7 @@ class AssemblyTask(Task):
     metric = Metric("lateral error (mm)", "error_mm_mean", "error_mm", "lateral error at first contact (mm)")
     target_word = "seat"
 
-    def __init__(self, spec: dict[str, Any], fixture: Fixture, part_sha256: str, directory: Path | None = None) -> None:
+    def __init__(self, spec: dict[str, Any], fixture: Fixture, part: str, directory: Path | None = None) -> None:
         # a task's name, family and thresholds are class attributes of the built-in ones; here they are the directory's
         setattr(self, "name", str(spec["name"]))  # noqa: B010
         setattr(self, "family", str(spec["family"]))  # noqa: B010
@@ -109,15 +116,19 @@ class AssemblyTask(Task):
         self.clearance = float(spec["seat"]["clearance"])
         self.capture = float(spec["seat"].get("capture", self.clearance))
         self._fixture = fixture
-        self._part_sha256 = part_sha256
+        self._part = part  # part_key() of the part the task was made for
         self.directory = directory
         self._refits: dict[str, Fixture] = {}
+
+    def made_for(self, part: Part) -> bool:
+        """Whether ``part`` is the one the task was made for (the same mesh and insertion frame)."""
+        return part_key(part) == self._part
 
     def fixture(self, part: Part) -> Fixture:
         """The fixture with the seat of ``part``: the task's own part's as imported; another part
         (a variant of it, ``evaluate --parts-dir``) is fitted to the fixture anew."""
-        key = str(part.params.get("sha256", part.name))
-        if key == self._part_sha256 or self.directory is None:
+        key = part_key(part)
+        if key == self._part or self.directory is None:  # a task in memory (the service's) holds only its own part's seat
             return self._fixture
         if key not in self._refits:
             self._refits[key] = refit(self, part)
@@ -204,6 +215,7 @@ def load_task(directory: str | Path) -> AssemblyTask:
     """The task in ``directory`` (written by ``asmgrasp tasks import``), checked."""
     from asmgrasp.parts.fixtures import fixture_from_json
     from asmgrasp.parts.part import read_stl
+    from asmgrasp.parts.registry import FAMILIES
 
     d = Path(directory)
     if not d.is_dir():
@@ -215,8 +227,8 @@ def load_task(directory: str | Path) -> AssemblyTask:
         seat = spec["seat"]
         frame = [float(v) for v in seat["frame"]]
         checks = [len(frame) == 4, float(seat["depth"]) >= 0, len(spec["thresholds"]) >= 1, isinstance(spec["name"], str)]
-        checks += [all(math.isfinite(v) for v in frame), spec["family"] in ("bracket", "gear", "shape")]
-        sha = str(spec["part"]["sha256"])
+        checks += [all(math.isfinite(v) for v in frame), spec["family"] in FAMILIES]
+        sha = str(spec["part"]["key"])
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{str(d / 'task.json')!r} is damaged: {type(exc).__name__} {exc}") from None
     if not all(checks):
