@@ -8,8 +8,8 @@ A *feature* is where a part goes (:func:`features`), nearest the fixture's centr
 
 * ``hole``: a hole of a cross-section (a round or prismatic hole, a slot, a socket), open at the
   top; the part rests on its floor (a through hole: on the table);
-* ``pins``: one or more convex bosses standing on the fixture (a shaft, dowel pins); the part rests
-  on what they stand on;
+* ``pins``: one or more convex bosses standing on the fixture, alike in height and width (a
+  shaft, dowel pins); the part rests on what they stand on;
 * ``pocket``: the open side of a wall that is not convex (a jig's three walls, a U); the part
   rests on the walls' floor.
 
@@ -46,6 +46,8 @@ MIN_FEATURE = 0.001
 CONVEX = 0.85
 #: Heights (m) within which two bosses stand alike (a pattern of pins).
 SAME_HEIGHT = 1e-4
+#: Widths (m) within which two bosses are alike: a board of pegs of different sizes is one feature per peg.
+SAME_WIDTH = 1e-4
 
 
 @dataclass(frozen=True)
@@ -205,11 +207,12 @@ def _bosses(stack: list[Layer]) -> tuple[list[Feature], list[Feature]]:
                         yaw, roundish = _axis(pocket)
                         c = pocket.centroid
                         pockets.append(Feature("pocket", (c.x, c.y), yaw, layer.z1, floor, pocket, _width(pocket), roundish))
-    groups: dict[tuple[int, int], list[Any]] = {}
+    groups: dict[tuple[int, int, int], list[Any]] = {}
     for floor, top, poly in pins:
-        groups.setdefault((round(floor / SAME_HEIGHT), round(top / SAME_HEIGHT)), []).append(poly)
+        key = (round(floor / SAME_HEIGHT), round(top / SAME_HEIGHT), round(_width(poly) / SAME_WIDTH))
+        groups.setdefault(key, []).append(poly)  # a pattern: bosses alike in height and width (dowel pins)
     out = []
-    for (floor_q, top_q), polys in groups.items():
+    for (floor_q, top_q, _), polys in groups.items():
         region = shapely.union_all(polys)
         cs = np.array([[p.centroid.x, p.centroid.y] for p in polys])
         centre = cs.mean(axis=0)
