@@ -81,7 +81,9 @@ def test_the_automatic_mating_frame_is_the_true_seat(tmp_path_factory: pytest.Te
     assert (task_dir / "frames.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     loaded = load_task(task_dir)  # what was written reads back as the same task
     assert loaded.name == spec["name"] and loaded.family == a.family and loaded.thresholds == tuple(spec["thresholds"])
-    assert task_part(task_dir).params["sha256"] == part.params["sha256"]  # type: ignore[attr-defined]
+    own = task_part(task_dir)
+    assert own.params["sha256"] == part.params["sha256"]  # type: ignore[attr-defined]
+    assert loaded.made_for(own) and loaded.fixture(own) is loaded._fixture  # its part as written: the seat as imported, no refit
 
 
 def _plan_and_insert(part: object, task: object, estimate: str = "true") -> object:

@@ -88,11 +88,24 @@ class Success:
         }
 
 
-def part_key(part: Part) -> str:
-    """What a seat belongs to: the part's mesh (its digest) and its insertion frame (the frame that goes to the mating frame)."""
+def part_key(part: Part) -> list[Any]:
+    """What a seat belongs to: the part's mesh (its digest) and its insertion frame (the point that
+    goes to the mating frame): [digest, x, y, z, yaw] (m, rad)."""
     f = part.insertion_frame
-    frame = ",".join(f"{v:.7f}" for v in (*f.position, f.yaw))
-    return f"{part.params.get('sha256', part.name)}|{frame}"
+    return [str(part.params.get("sha256", part.name)), *(float(v) for v in f.position), float(f.yaw)]
+
+
+#: Within this (m, rad) two insertion frames are the same (a part file rounds to 10 nm).
+SAME_FRAME = 1e-6
+
+
+def same_part(a: list[Any], b: list[Any]) -> bool:
+    """Whether two :func:`part_key` values name the same part and insertion frame."""
+    return (
+        a[0] == b[0]
+        and len(a) == len(b)
+        and bool(np.allclose(np.asarray(a[1:], float), np.asarray(b[1:], float), atol=SAME_FRAME))
+    )
 
 
 def thresholds_for(capture: float) -> tuple[float, ...]:
@@ -106,7 +119,7 @@ class AssemblyTask(Task):
     metric = Metric("lateral error (mm)", "error_mm_mean", "error_mm", "lateral error at first contact (mm)")
     target_word = "seat"
 
-    def __init__(self, spec: dict[str, Any], fixture: Fixture, part: str, directory: Path | None = None) -> None:
+    def __init__(self, spec: dict[str, Any], fixture: Fixture, part: list[Any], directory: Path | None = None) -> None:
         # a task's name, family and thresholds are class attributes of the built-in ones; here they are the directory's
         setattr(self, "name", str(spec["name"]))  # noqa: B010
         setattr(self, "family", str(spec["family"]))  # noqa: B010
@@ -122,14 +135,14 @@ class AssemblyTask(Task):
 
     def made_for(self, part: Part) -> bool:
         """Whether ``part`` is the one the task was made for (the same mesh and insertion frame)."""
-        return part_key(part) == self._part
+        return same_part(part_key(part), self._part)
 
     def fixture(self, part: Part) -> Fixture:
         """The fixture with the seat of ``part``: the task's own part's as imported; another part
         (a variant of it, ``evaluate --parts-dir``) is fitted to the fixture anew."""
-        key = part_key(part)
-        if key == self._part or self.directory is None:  # a task in memory (the service's) holds only its own part's seat
+        if self.made_for(part) or self.directory is None:  # a task in memory (the service's) holds only its own part's seat
             return self._fixture
+        key = repr(part_key(part))
         if key not in self._refits:
             self._refits[key] = refit(self, part)
         return self._refits[key]
@@ -228,8 +241,8 @@ def load_task(directory: str | Path) -> AssemblyTask:
         frame = [float(v) for v in seat["frame"]]
         checks = [len(frame) == 4, float(seat["depth"]) >= 0, len(spec["thresholds"]) >= 1, isinstance(spec["name"], str)]
         checks += [all(math.isfinite(v) for v in frame), spec["family"] in FAMILIES]
-        sha = str(spec["part"]["key"])
-    except (KeyError, TypeError, ValueError) as exc:
+        sha = [str(spec["part"]["key"][0]), *(float(v) for v in spec["part"]["key"][1:])]
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise InputError(f"{str(d / 'task.json')!r} is damaged: {type(exc).__name__} {exc}") from None
     if not all(checks):
         raise InputError(f"{str(d / 'task.json')!r} is damaged: its seat, family, name or thresholds are not what a task holds")
