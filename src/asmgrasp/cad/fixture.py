@@ -133,6 +133,11 @@ def _check_walled(source: str, part_stack: list[seats.Layer], stack: list[seats.
         )
 
 
+def _part_record(part: Part, source: str) -> dict[str, Any]:
+    """What a task directory records of its part: its name, mesh digest, key (:func:`part_key`) and source file."""
+    return {"name": part.name, "sha256": str(part.params.get("sha256", part.name)), "key": part_key(part), "source": source}
+
+
 def import_task(
     fixture_path: str | Path, part: Part, settings: FixtureSettings, part_source: str = ""
 ) -> tuple[AssemblyTask, dict[str, Any], list[str]]:
@@ -194,12 +199,7 @@ def import_task(
         "family": part.family,
         "units": "SI: metres, radians",
         "frame": "fixture frame: the fixture's bounding box centred, its bottom on the table (z = 0)",
-        "part": {
-            "name": part.name,
-            "sha256": str(part.params.get("sha256", part.name)),
-            "key": part_key(part),
-            "source": part_source,
-        },
+        "part": _part_record(part, part_source),
         "fixture": {
             "source": p.name,
             "sha256": fx_part.params["sha256"],
