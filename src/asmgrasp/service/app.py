@@ -694,7 +694,8 @@ class _Service:
 
         part, depth, pose, plan, cell = self.planned(upload, req)
         t0 = time.perf_counter()
-        drawn = {"scene": view.scene(part, pose, plan, cell), "picture": view.picture(part, depth, pose, plan, cell)}
+        shown, legend = view.picture(part, depth, pose, plan, cell)
+        drawn = {"scene": view.scene(part, pose, plan, cell), "picture": shown, "picture_legend": legend}
         answer = _answer(part, plan, req)
         answer["timings_ms"] = {**answer["timings_ms"], "view": (time.perf_counter() - t0) * 1e3}
         return {**answer, **drawn, "part": {"name": part.name, "family": part.family, "size": part.size.tolist()}}

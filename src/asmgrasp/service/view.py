@@ -21,10 +21,7 @@ from __future__ import annotations
 
 import base64
 import math
-import tempfile
-import threading
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,9 +29,6 @@ import numpy as np
 from asmgrasp.cell import Cell, Gripper, default_cell
 from asmgrasp.parts.part import Part
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
-
-#: matplotlib's pyplot is not thread-safe, and requests draw on FastAPI's threads: one picture at a time.
-_PYPLOT = threading.Lock()
 
 
 def _b64(array: np.ndarray, dtype: str) -> str:
@@ -163,15 +157,14 @@ def scene(part: Part, pose: Pose, plan: Any, cell: Cell | None = None) -> dict[s
     }
 
 
-def picture(part: Part, depth: np.ndarray, pose: Pose, plan: Any, cell: Cell | None = None) -> str:
-    """The PNG ``asmgrasp plan --out`` draws (the depth image with the plan and the runners-up,
-    beside the contact and no-go masks), as a ``data:`` URL."""
-    from asmgrasp.sim.render import plan_picture
+def picture(part: Part, depth: np.ndarray, pose: Pose, plan: Any, cell: Cell | None = None) -> tuple[str, dict[str, Any]]:
+    """What ``asmgrasp plan --out`` draws (the depth image with the plan and the runners-up, beside
+    the contact and no-go masks) as a PNG ``data:`` URL, drawn in pixels (:mod:`asmgrasp.service.picture`:
+    milliseconds, where the figure took most of a second), and its legend."""
+    from asmgrasp.service.picture import picture as drawn
+    from asmgrasp.sim.depth import DepthConfig
 
-    with _PYPLOT, tempfile.TemporaryDirectory(prefix="asmgrasp_picture_") as tmp:
-        out = plan_picture(part, depth, pose, plan, Path(tmp) / "plan.png", (cell or default_cell()).gripper)
-        data = out.read_bytes()
-    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+    return drawn(part, depth, pose, plan, (cell or default_cell()).gripper.stroke, DepthConfig().pixel_size)
 
 
 def simulate(

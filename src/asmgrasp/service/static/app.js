@@ -372,6 +372,10 @@ function showPlan(p, body) {
   showCell($("plan-cell"), p.cell, p.scene.gripper);
   $("request-json").textContent = JSON.stringify(body, null, 1);
   $("picture").src = p.picture;
+  const legend = p.picture_legend;
+  $("picture-legend").textContent =
+    `Left: ${legend.left}; heights ${legend.depth_mm[0]} to ${legend.depth_mm[1]} mm. Right: ${legend.right}. ` +
+    `Both span ${legend.extent_mm[0]} to ${legend.extent_mm[1]} mm (${legend.frame}).`;
   $("sim-numbers").tBodies[0].replaceChildren();
   try {
     drawScene(p.scene, p.part.size);
