@@ -107,6 +107,70 @@ def soak(uploads: int, store_mb: float, plan_every: int) -> None:
     )
 
 
+def _calibration_parts(work: Path) -> list[tuple[str, object]]:
+    """Generated parts of every family (two each) and two imported CAD parts (a hex nut and a spur
+    gear, ``tests/cad_meshes.py``): a range of piece counts."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.cad_meshes
+    from tests import cad_meshes
+
+    from asmgrasp.cad import load_mesh_part
+    from asmgrasp.parts import FAMILIES, generate_part
+
+    parts: list[tuple[str, object]] = [(f"{f}_{i}", generate_part(FAMILIES[f], 0, i)) for f in FAMILIES for i in range(2)]
+    for name, family in (("hex_nut", "gear"), ("spur_gear", "gear")):
+        path = getattr(cad_meshes, name)(work / f"{name}.stl")
+        parts.append((name, load_mesh_part(path, family, "auto", "mm", cache_dir=work)[0]))
+    return parts
+
+
+def calibrate(draws: int) -> None:
+    """What the service's cost model (``asmgrasp/service/budget.py``) rests on, one thread, in CPU
+    seconds of that thread (``time.thread_time``: what a request costs a core, whatever else the
+    machine runs): a plan's time at 1,000 / 5,000 / 20,000 candidates (median of three, a generated
+    gear), and per part its pieces and the time of one insertion trial (``verified_plan`` of its
+    best 2 grasps x ``draws`` draws, divided by their number), each with the least-squares line
+    through them."""
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    from asmgrasp.models.io import load_models
+    from asmgrasp.planner.cascade import PlanConfig, Planner
+    from asmgrasp.planner.verify import runners_up_for, verified_plan
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    torch.set_num_threads(1)
+    models = load_models()
+    with tempfile.TemporaryDirectory() as tmp:
+        parts = _calibration_parts(Path(tmp))
+    plans: dict[int, float] = {}
+    trials: dict[str, dict[str, float]] = {}
+    for name, part in parts:
+        sim = InsertionSimulator(part)
+        pose, depth = sim.observe(0)
+        for n in (1000, 5000, 20000) if name == "gear_0" else (1000,):
+            planner = Planner(models, part, PlanConfig(candidates=n, runners_up=runners_up_for(2)))
+            times = []
+            for k in range(3):
+                t0 = time.thread_time()
+                plan = planner.plan(depth, pose, "full", np.random.default_rng(k))
+                times.append(time.thread_time() - t0)
+            if name == "gear_0":
+                plans[n] = float(np.median(times))
+        t0 = time.thread_time()
+        verified_plan(plan, sim, 0, 2, draws)
+        trials[name] = {"pieces": len(part.pieces), "trial_s": round((time.thread_time() - t0) / (2 * draws), 4)}  # type: ignore[attr-defined]
+        print(name, trials[name], flush=True)
+    slope, base = np.polyfit(list(plans), list(plans.values()), 1)
+    t_slope, t_base = np.polyfit([t["pieces"] for t in trials.values()], [t["trial_s"] for t in trials.values()], 1)
+    fit = {"plan_base_s": round(float(base), 4), "plan_per_candidate_s": float(f"{slope:.3g}")}
+    fit |= {"trial_base_s": round(float(t_base), 4), "trial_per_piece_s": float(f"{t_slope:.3g}")}
+    print(json.dumps({"plan_s": {str(k): round(v, 4) for k, v in plans.items()}, "trials": trials, "fit": fit}))
+
+
 def main() -> None:
     import trimesh
 
@@ -116,7 +180,12 @@ def main() -> None:
     parser.add_argument("--soak", type=int, metavar="N", help="a memory soak of N distinct uploads instead")
     parser.add_argument("--max-store-mb", type=float, default=64.0, help="the soak server's store bound (default 64)")
     parser.add_argument("--plan-every", type=int, default=10, help="the soak plans every k-th upload (0: none)")
+    parser.add_argument("--calibrate", action="store_true", help="measure what the service's cost model rests on instead")
+    parser.add_argument("--draws", type=int, default=4, help="the calibration's draws per grasp (default 4)")
     args = parser.parse_args()
+    if args.calibrate:
+        calibrate(args.draws)
+        return
     if args.soak is not None:
         soak(args.soak, args.max_store_mb, args.plan_every)
         return

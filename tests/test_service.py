@@ -554,3 +554,192 @@ def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
     assert r.status_code == 400 and "made for another part or insertion frame" in r.json()["detail"], r.text
     r = httpx.post(f"{server}/simulate", json={**trial, "family": "bracket"}, timeout=60)
     assert r.status_code == 400 and "assembles shapes" in r.json()["detail"], r.text
+
+
+class _Clock:
+    """A test's clock: seconds that move only when told."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_a_full_queue_refuses_at_once_with_retry_after() -> None:
+    """One computing, none waiting: a second request is refused (Busy: 503) without waiting, its
+    Retry-After the first one's predicted remaining time; once it is done the queue takes work again."""
+    from asmgrasp.service.queue import Busy, WorkQueue
+
+    clock = _Clock()
+    queue = WorkQueue(1, 0, 30.0, clock=clock)
+    with queue.slot(5.0, "the first plan"):
+        clock.now = 2.0  # 3 s of the first left
+        with pytest.raises(Busy) as refused, queue.slot(0.1, "the plan"):
+            pass
+        assert refused.value.retry_after_s == 3
+        assert refused.value.message == (
+            "the server is busy (1 computing and 0 waiting: all it holds, asmgrasp serve --max-in-flight and"
+            " --max-waiting); retry after 3 s"
+        )
+        assert queue.status()["in_flight"] == 1 and queue.status()["refused"] == 1
+    with queue.slot(0.1, "the plan"):
+        assert queue.status()["in_flight"] == 1
+    assert queue.status() | {"slowdown": None} == {
+        "in_flight": 0,
+        "waiting": 0,
+        "max_in_flight": 1,
+        "max_waiting": 0,
+        "budget_s": 30.0,
+        "slowdown": None,
+        "served": 2,
+        "refused": 1,
+    }
+
+
+def test_a_request_the_load_would_make_late_is_refused_and_one_that_fits_waits_its_turn() -> None:
+    """One computing (8 s of work), one place to wait, a budget of 10 s: a request of 3 s would end
+    at 11 s (refused, Retry-After 1); one of 2 s waits and runs once the first is done; a third finds
+    the waiting place taken."""
+    import threading
+
+    from asmgrasp.service.queue import Busy, WorkQueue
+
+    queue = WorkQueue(1, 1, 10.0, clock=_Clock())
+    ran = threading.Event()
+
+    def waiter() -> None:
+        with queue.slot(2.0, "the second plan"):
+            ran.set()
+
+    with queue.slot(8.0, "the first plan"):
+        with pytest.raises(Busy) as late, queue.slot(3.0, "the plan"):
+            pass
+        assert late.value.retry_after_s == 1 and "would be answered in about 11.0 s, past its budget of 10 s" in str(late.value)
+        second = threading.Thread(target=waiter)
+        second.start()
+        while queue.status()["waiting"] < 1:  # until the second waits (no time asserted)
+            threading.Event().wait(0.01)
+        with pytest.raises(Busy) as full, queue.slot(0.1, "the plan"):
+            pass
+        assert full.value.retry_after_s == 8 and "1 computing and 1 waiting" in str(full.value)
+        assert not ran.is_set()
+    second.join()
+    assert ran.is_set() and queue.status()["served"] == 2
+
+
+def test_the_queue_refuses_bad_sizes_naming_them() -> None:
+    from asmgrasp.errors import InputError
+    from asmgrasp.service.queue import WorkQueue
+
+    with pytest.raises(InputError, match=r"^max_in_flight must be an integer in \[1, 256\] requests, got 0$"):
+        WorkQueue(0, 1, 10.0)
+    with pytest.raises(InputError, match=r"^budget_s must be a number in \[0.1, 3600\] s, got -1.0$"):
+        WorkQueue(1, 1, -1.0)
+
+
+def test_a_cost_over_the_budget_names_the_estimate_and_what_fits() -> None:
+    from asmgrasp.service import budget
+
+    cost = budget.plan_cost(20000, 16, 16, 10, 0.25)
+    assert cost.field == "verify" and cost.seconds == pytest.approx(
+        budget.REQUEST_BASE_S + budget.networks_s(20000) + budget.build_s(10) + 256 * 0.25
+    )
+    with pytest.raises(budget.OverBudget) as over:
+        cost.within(30.0)
+    assert over.value.status_code == 422
+    (error,) = over.value.detail
+    assert error["loc"] == ["body", "verify"] and error["type"] == "over_budget"
+    trials = int((30.0 - budget.REQUEST_BASE_S - budget.networks_s(20000) - budget.build_s(10)) / 0.25)
+    assert error["msg"] == (
+        "verify 16 x verify_draws 16 = 256 insertion trials of this part (about 0.25 s each: 10 pieces) and 20000"
+        f" candidates (about 1.9 s) come to about {cost.seconds:.1f} s of computing; the server's budget is 30 s a"
+        f" request (asmgrasp serve --budget-s): at most {trials} trials (verify x verify_draws) with 20000 candidates"
+    )
+    assert budget.plan_cost(1000, 0, 4, 10, 0.25).within(30.0) < 1.0
+    with pytest.raises(budget.OverBudget) as plain:
+        budget.plan_cost(20000, 0, 4, 10, 0.25).within(1.0)
+    assert plain.value.detail[0]["loc"] == ["body", "candidates"]
+    assert plain.value.detail[0]["msg"].endswith(f"at most {budget.most_candidates(1.0 - budget.REQUEST_BASE_S)} candidates")
+
+
+class _Tiny:
+    """The app served in this process (uvicorn on a thread, a real HTTP client), with its queue."""
+
+    def __init__(self, url: str, queue: Any) -> None:
+        self.url, self.queue = url, queue
+
+    def get(self, path: str) -> httpx.Response:
+        return httpx.get(f"{self.url}{path}", timeout=120)
+
+    def post(self, path: str, **kwargs: Any) -> httpx.Response:
+        return httpx.post(f"{self.url}{path}", timeout=120, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Iterator[_Tiny]:
+    """A server with a queue of one slot, no waiting and a budget of 5 s, in this process: a test
+    holds the queue's slot (``app.state.queue``) as a blocked worker would."""
+    import threading
+
+    import uvicorn
+
+    from asmgrasp.service.app import create_app
+    from asmgrasp.service.queue import WorkQueue
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ASMGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
+        app = create_app(queue=WorkQueue(1, 0, 5.0))
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = int(s.getsockname()[1])
+        server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+        thread = threading.Thread(target=server.run, daemon=True)
+        thread.start()
+        while not server.started and thread.is_alive():
+            time.sleep(0.05)
+        yield _Tiny(f"http://127.0.0.1:{port}", app.state.queue)
+        server.should_exit = True
+        thread.join(timeout=30)
+
+
+def test_a_full_queue_answers_503_with_retry_after_while_health_and_the_page_answer(tiny: _Tiny, ring: bytes) -> None:
+    r = tiny.post("/meshes", files={"file": ("ring.stl", ring)}, data={"units": "mm"})
+    assert r.status_code == 200, r.text
+    body = _ring_body(r.json()["mesh_id"])
+    with tiny.queue.slot(4.0, "a blocked worker"):
+        busy = tiny.post("/plan", json=body)
+        assert busy.status_code == 503 and busy.headers["retry-after"].isdigit() and int(busy.headers["retry-after"]) >= 1
+        assert busy.json()["detail"].startswith("the server is busy (1 computing and 0 waiting")
+        assert tiny.post("/plan/view", json=body).status_code == 503
+        assert tiny.post("/meshes/generated", json={"family": "gear"}).status_code == 503
+        health = tiny.get("/health")
+        assert health.status_code == 200 and health.json()["queue"]["in_flight"] == 1
+        for cheap in ("/cells", "/models", "/families", "/", "/static/app.js"):
+            assert tiny.get(cheap).status_code == 200, cheap
+    assert tiny.post("/plan", json=body).status_code == 200
+
+
+def test_a_plan_over_the_budget_gets_a_422_naming_it_beside_its_field(tiny: _Tiny, ring: bytes) -> None:
+    mesh_id = tiny.post("/meshes", files={"file": ("ring.stl", ring)}, data={"units": "mm"}).json()["mesh_id"]
+    r = tiny.post("/plan", json=_ring_body(mesh_id, candidates=20000, verify=16, verify_draws=16))
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body", "verify"] and error["type"] == "over_budget"
+    assert error["msg"].startswith("verify 16 x verify_draws 16 = 256 insertion trials of this part")
+    assert "the server's budget is 5 s a request (asmgrasp serve --budget-s): at most" in error["msg"]
+    assert tiny.post("/plan/view", json=_ring_body(mesh_id, candidates=20000, verify=16, verify_draws=16)).status_code == 422
+    assert tiny.get("/health").json()["queue"]["in_flight"] == 0  # refused before it took a slot
+
+
+def test_serve_refuses_bad_queue_sizes_naming_the_flag(capsys: pytest.CaptureFixture[str]) -> None:
+    from asmgrasp.service.launch import main
+
+    for flags, said in (
+        (["--max-in-flight", "0"], "--max-in-flight must be an integer in [1, 256] requests, got 0"),
+        (["--max-waiting", "-1"], "--max-waiting must be an integer in [0, 4096] requests, got -1"),
+        (["--budget-s", "0"], "--budget-s must be a number in [0.1, 3600] s, got 0.0"),
+    ):
+        with pytest.raises(SystemExit) as exited:
+            main(flags)
+        assert exited.value.code == 2 and said in capsys.readouterr().err

@@ -71,6 +71,12 @@ VERIFY_DRAWS = Bound(1, 64, "draws", integer=True)
 #: beyond it is refused (use the command line for more).
 SERVICE_VERIFY = Bound(0, 16, "grasps", integer=True)
 SERVICE_VERIFY_DRAWS = Bound(1, 16, "draws", integer=True)
+#: The service's work queue (asmgrasp.service.queue): requests computing at once, requests waiting
+#: for a slot (beyond both: 503), and the budget of one request, wall-clock seconds from its
+#: admission (an estimate over it: 422). A slot is a thread: 256 is past any machine this serves on.
+SERVICE_IN_FLIGHT = Bound(1, 256, "requests", integer=True)
+SERVICE_WAITING = Bound(0, 4096, "requests", integer=True)
+SERVICE_BUDGET = Bound(0.1, 3600, "s")
 #: Megabytes: upload sizes, the service's store.
 MEGABYTES = Bound(0.001, 65_536, "MB")
 PORT = Bound(1, 65_535, integer=True)
@@ -99,6 +105,9 @@ CLI = {
     "verify": VERIFY,
     "verify_draws": VERIFY_DRAWS,
     "max_faces": Bound(4, 50_000_000, "triangles", integer=True),
+    "max_in_flight": SERVICE_IN_FLIGHT,
+    "max_waiting": SERVICE_WAITING,
+    "budget_s": SERVICE_BUDGET,
 }
 
 

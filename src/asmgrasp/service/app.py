@@ -83,6 +83,8 @@ from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, WithJsonS
 from asmgrasp import bounds
 from asmgrasp.cell import Cell, cell_from_dict, get_cell, presets
 from asmgrasp.errors import AsmgraspError, ConfigError
+from asmgrasp.service import budget
+from asmgrasp.service.queue import Busy, WorkQueue
 from asmgrasp.service.tasks import TaskStore
 from asmgrasp.tasks import families
 
@@ -477,6 +479,10 @@ class BodyTimeout:
 #: The most triangles an uploaded mesh may have (``serve --max-faces``): a mesh of 300,000 imports in
 #: about ten seconds of one core; one of 2 million took 81 s and 2.3 GB.
 MAX_FACES = 300_000
+#: The budget of one request, wall-clock seconds (``serve --budget-s``): the largest request the
+#: fields allow, a verified plan of 16 x 16 on 20,000 candidates, of a generated part fits (about
+#: 67 s estimated: asmgrasp.service.budget).
+DEFAULT_BUDGET_S = 120.0
 #: The largest JSON (or other non-multipart) request body, bytes: a plan's request with a 16 KiB cell file is 20 KiB.
 MAX_JSON_BYTES = 1 * 2**20
 #: What a multipart upload may carry beyond the file itself (its boundaries and form fields), bytes.
@@ -543,8 +549,11 @@ class _Service:
     """What the routes share: the models, the default cell, the store, the planning threads, and the
     steps of a request."""
 
-    def __init__(self, models: Any, max_upload_bytes: int, max_store_bytes: int, cell: Cell, max_faces: int = MAX_FACES) -> None:
+    def __init__(
+        self, models: Any, max_upload_bytes: int, max_store_bytes: int, cell: Cell, max_faces: int, queue: WorkQueue
+    ) -> None:
         self.models = models
+        self.queue, self.costs = queue, budget.TrialCosts()  # every computing step takes a slot of the queue
         self.max_faces = max_faces
         self.cell = cell
         self.max_upload_bytes = max_upload_bytes
@@ -562,13 +571,14 @@ class _Service:
         self.planning = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="plan")
 
     def parse(self, upload: Upload, *args: Any, **kwargs: Any) -> Any:
-        try:
-            return _part_from(upload.data, upload.suffix, *args, max_faces=self.max_faces, **kwargs)
-        except _Refused as exc:  # the message names the temporary file: name the upload instead
-            names = {exc.path: upload.name, Path(exc.path).name: upload.name, **self.known_paths}
-            raise HTTPException(400, scrub(exc.message, names)) from None
-        finally:
-            self.collect()
+        with self.queue.slot(budget.parse_s(len(upload.data)), "reading the mesh"):
+            try:
+                return _part_from(upload.data, upload.suffix, *args, max_faces=self.max_faces, **kwargs)
+            except _Refused as exc:  # the message names the temporary file: name the upload instead
+                names = {exc.path: upload.name, Path(exc.path).name: upload.name, **self.known_paths}
+                raise HTTPException(400, scrub(exc.message, names)) from None
+            finally:
+                self.collect()
 
     def check(self, upload: Upload, units: str) -> None:
         # that it can be a part (closed, sane size) is all an upload is checked for: slicing is quick,
@@ -675,13 +685,21 @@ class _Service:
 
         cell = self.cell_of(req)
         part = self.part(upload, req)
+        key = (req.mesh_id, *req.part_key(), req.task_id)  # the trial's cost: the part's, in its fixture
+        trial_s = self.costs.trial_s(key, len(part.pieces))
+        cost = budget.plan_cost(req.candidates, req.verify, req.verify_draws, len(part.pieces), trial_s)
+        seconds = cost.within(self.queue.budget_s)  # over it: 422, before anything is built
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
-        depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
         planner = self.planner(part, req, cell)
-        plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
-        if req.verify:
-            task = self.task_of(req, part)
-            plan = self.planning.submit(_verified, part, plan, req, pose, cell, task).result()
+        task = self.task_of(req, part) if req.verify else None
+        with self.queue.slot(seconds, "the plan"):
+            centre = pose.apply(np.asarray(part.geometric_center))[:2]
+            depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, centre)
+            plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
+            if req.verify:
+                plan, cpu_s = self.planning.submit(budget.cpu_timed, _verified, part, plan, req, pose, cell, task).result()
+                checked = plan.verification or {}
+                self.costs.observe(key, cpu_s, int(checked.get("checked", 0)) * int(checked.get("draws", 0)))
         return part, depth, pose, plan, cell
 
     def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
@@ -708,7 +726,13 @@ class _Service:
         part = self.part(upload, req)
         grasp, estimate = Grasp(*req.grasp), Displacement(*req.estimate)
         task = self.task_of(req, part)
-        return self.planning.submit(view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task).result()
+        key = (req.mesh_id, *req.part_key(), req.task_id)
+        cost = budget.simulate_cost(len(part.pieces), self.costs.trial_s(key, len(part.pieces)))
+        with self.queue.slot(cost.within(self.queue.budget_s), "the simulation"):
+            run = (view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task)
+            answer, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
+        self.costs.observe(key, cpu_s, 1)  # the build too: a trial's cost is what a trial asks
+        return dict(answer)
 
     def make_task(self, fixture: Upload, req: PartRequest, frame: str, fixture_units: str, hold: bool) -> dict[str, Any]:
         """``POST /tasks``: the task of the part ``req`` names in the ``fixture`` mesh, kept; what the page draws."""
@@ -717,7 +741,8 @@ class _Service:
         part = self.part(self.mesh(req.mesh_id), req)
         key = tasks.task_id(fixture.data, req.part_key(), req.mesh_id, (frame, fixture_units, hold))
         try:
-            task, spec = tasks.import_upload(fixture.data, fixture.suffix, part, fixture_units, frame, hold, self.max_faces)
+            with self.queue.slot(budget.parse_s(len(fixture.data)), "reading the fixture"):
+                task, spec = tasks.import_upload(fixture.data, fixture.suffix, part, fixture_units, frame, hold, self.max_faces)
         except AsmgraspError as exc:  # the message names the temporary file: name the upload instead
             names = {**self.known_paths}
             text = re.sub(r"'?/[^ ']*asmgrasp_fixture_[^ ']*'?", repr(fixture.name), str(exc))
@@ -794,19 +819,24 @@ def create_app(
     request_timeout_s: float = 30.0,
     cell: Cell | str | None = None,
     max_faces: int = MAX_FACES,
+    queue: WorkQueue | None = None,
 ) -> FastAPI:
     """The service. ``max_upload_bytes``: the largest upload (413 over it); ``max_store_bytes``: the
     bound of the uploads and parsed parts kept between requests (least recently used out first; an
     upload bigger than it: 413); ``request_timeout_s``: how long a request body may stall (408);
     ``cell``: the cell of a request that names none (a preset, a TOML file, or None: franka_hand);
-    ``max_faces``: an uploaded mesh of more triangles is refused (400, with the count)."""
+    ``max_faces``: an uploaded mesh of more triangles is refused (400, with the count); ``queue``: the
+    work queue and the budget (default: as many computing as cores, as many waiting, 120 s; it is
+    ``app.state.queue``)."""
     from asmgrasp.models.io import load_models
 
     if max_store_bytes <= 0 or max_upload_bytes <= 0 or not request_timeout_s > 0:
         raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")
     default = get_cell(cell)  # before the models load: a bad cell is refused at once
-    svc = _Service(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default, max_faces)
+    queue = queue or WorkQueue(os.cpu_count() or 1, os.cpu_count() or 1, DEFAULT_BUDGET_S)
+    svc = _Service(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default, max_faces, queue)
     app = FastAPI(title="asmgrasp planning service", version="1")
+    app.state.queue = queue
     app.add_middleware(BodyTimeout, timeout_s=request_timeout_s)
     app.add_middleware(BodyLimit, json_bytes=MAX_JSON_BYTES, upload_bytes=max_upload_bytes)  # outermost: checked first
     _add_error_handlers(app, svc)
@@ -821,6 +851,10 @@ def create_app(
 def _add_error_handlers(app: FastAPI, svc: _Service) -> None:
     """Bad input as 400 (no server path in the message) and malformed requests as 422."""
     known_paths = svc.known_paths
+
+    @app.exception_handler(Busy)
+    def _busy(_request: Any, exc: Busy) -> JSONResponse:
+        return JSONResponse(status_code=503, content={"detail": exc.message}, headers={"Retry-After": str(exc.retry_after_s)})
 
     @app.exception_handler(AsmgraspError)
     def _bad_input(_request: Any, exc: AsmgraspError) -> JSONResponse:
@@ -841,8 +875,9 @@ def _add_status_routes(app: FastAPI, svc: _Service) -> None:
     and ``GET /cells``."""
     store, models = svc.store, svc.models
 
+    # async: on the event loop, never behind the queue or the thread pool (the same for /cells, /models, /families)
     @app.get("/health")
-    def health() -> dict[str, Any]:
+    async def health() -> dict[str, Any]:
         meshes, parts = store.counts()
         return {
             "status": "ok",
@@ -853,14 +888,15 @@ def _add_status_routes(app: FastAPI, svc: _Service) -> None:
             "evicted_bytes": store.evicted,
             "cell": svc.cell.summary(),
             "models_cell": models.cell.summary(),
+            "queue": svc.queue.status(),
         }
 
     @app.get("/cells")
-    def cells() -> dict[str, Any]:
+    async def cells() -> dict[str, Any]:
         return cell_list(svc.cell)
 
     @app.get("/models")
-    def model_info() -> dict[str, Any]:
+    async def model_info() -> dict[str, Any]:
         nets = {"gqn": models.gqn, "gdn": models.gdn, **{f"iqn_{k}": v for k, v in models.iqn.items()}}
         return {"source": _models_name(models.source), "networks": {k: v.config.to_json() for k, v in nets.items()}}
 
@@ -955,7 +991,7 @@ def _add_page_routes(app: FastAPI, svc: _Service) -> None:
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     @app.get("/families")
-    def family_names() -> dict[str, Any]:
+    async def family_names() -> dict[str, Any]:
         from asmgrasp.parts import FAMILIES as GENERATED
 
         return {"families": list(families()), "generated": [f for f in families() if f in GENERATED]}
@@ -964,7 +1000,8 @@ def _add_page_routes(app: FastAPI, svc: _Service) -> None:
     def generated(req: GeneratedRequest) -> dict[str, Any]:
         from asmgrasp.service import view
 
-        data, name, frame = view.generated_mesh(req.family, req.index, req.seed)
+        with svc.queue.slot(budget.GENERATE_S, "the generated part"):
+            data, name, frame = view.generated_mesh(req.family, req.index, req.seed)
         mesh_id = svc.keep(Upload(data, ".stl", f"{name}.stl"))  # valid by construction: not checked again
         return {"mesh_id": mesh_id, "name": name, "units": "m", "insertion_frame": frame}
 

@@ -55,6 +55,25 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"how long an idle keep-alive connection stays open (default {KEEP_ALIVE_S})",
     )
 
+    parser.add_argument(
+        "--max-in-flight",
+        type=int,
+        default=None,
+        help="requests computing at once (default: the number of cores); beyond them and --max-waiting: 503",
+    )
+    parser.add_argument(
+        "--max-waiting",
+        type=int,
+        default=None,
+        help="requests waiting for one of those (default: as many as --max-in-flight); beyond: 503 with Retry-After",
+    )
+    parser.add_argument(
+        "--budget-s",
+        type=float,
+        default=None,
+        help="the most one request may take, wall-clock seconds (default 120): a request estimated to cost more is "
+        "refused (422), one that the load would make later is refused for now (503 with Retry-After)",
+    )
     parser.add_argument(  # as asmgrasp.cli.inputs.cell_arguments (the service does not import the command line)
         "--cell",
         default=None,
@@ -132,11 +151,15 @@ def _check_host(host: str) -> None:
 
 def serve(args: argparse.Namespace) -> None:
     """Run the service (uvicorn, blocking) with the flags of :func:`add_serve_arguments`."""
+    import os
+
     import uvicorn
 
+    from asmgrasp import bounds
     from asmgrasp.cell import get_cell
     from asmgrasp.errors import InputError
-    from asmgrasp.service.app import create_app
+    from asmgrasp.service.app import DEFAULT_BUDGET_S, create_app
+    from asmgrasp.service.queue import WorkQueue
 
     if not 0 < args.port < 65536:
         raise InputError(f"--port must be in 1-65535, got {args.port}")
@@ -151,7 +174,17 @@ def serve(args: argparse.Namespace) -> None:
     _check_host(args.host)
     if not 4 <= args.max_faces <= 50_000_000:
         raise InputError(f"--max-faces must be in [4, 50000000] triangles, got {args.max_faces}")
+    for flag, value, bound in (
+        ("--max-in-flight", args.max_in_flight, bounds.SERVICE_IN_FLIGHT),
+        ("--max-waiting", args.max_waiting, bounds.SERVICE_WAITING),
+        ("--budget-s", args.budget_s, bounds.SERVICE_BUDGET),
+    ):
+        if value is not None:
+            bound.check(value, flag)
     cell = get_cell(args.cell)  # a bad --cell: refused before the models load
+    in_flight = (os.cpu_count() or 1) if args.max_in_flight is None else args.max_in_flight
+    waiting = in_flight if args.max_waiting is None else args.max_waiting
+    queue = WorkQueue(in_flight, waiting, DEFAULT_BUDGET_S if args.budget_s is None else args.budget_s)  # checks them
     app = create_app(
         args.models,
         max_upload_bytes=int(args.max_upload_mb * 2**20),
@@ -159,6 +192,7 @@ def serve(args: argparse.Namespace) -> None:
         request_timeout_s=args.request_timeout_s,
         cell=cell,
         max_faces=args.max_faces,
+        queue=queue,
     )
     uvicorn.run(
         app,

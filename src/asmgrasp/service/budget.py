@@ -1,0 +1,196 @@
+"""What a request costs the service, and the budget it must fit.
+
+A request's cost is estimated in seconds of one core (CPU time of the thread that computes it),
+before it computes:
+
+* ``/plan`` and ``/plan/view``: the networks on ``candidates`` grasps (:data:`NETWORKS_S`,
+  interpolated), and with ``verify`` K, ``verify_draws`` M the simulator's build
+  (:data:`BUILD_BASE_S` + :data:`BUILD_PER_PIECE_S` per piece) and K x M insertion trials of the part;
+* ``/simulate``: the build and one insertion trial.
+
+A part's trial costs what this service measured it to cost (the CPU time of the thread that ran its
+last verification or simulated trial, per trial: :class:`TrialCosts`); a part not yet simulated
+here, :data:`TRIAL_BASE_S` + :data:`TRIAL_PER_PIECE_S` per convex piece. Piece count alone predicts
+a trial poorly (below: a shape of 5 pieces costs twice a gear of 107; what costs is the contacts and
+how long the insertion runs, not the pieces), so the prior sits at the upper edge of what was
+measured and the part's own measurement replaces it after its first simulation.
+
+Calibration: ``.venv/bin/python benchmarks/serve_load.py --calibrate`` (one thread, CPU seconds of
+that thread; 2026-12-18, the project's 2-core machine, busy with other work, shipped models):
+
+* a plan of a generated gear: 0.116 / 0.396 / 1.94 s at 1,000 / 5,000 / 20,000 candidates;
+* one insertion trial (its best 2 grasps x 4 draws): generated brackets of 4 and 2 pieces 0.156 and
+  0.170 s, gears of 107 and 55 pieces 0.134 and 0.178 s, shapes of 5 and 2 pieces 0.276 and 0.112 s;
+  imported CAD parts (``tests/cad_meshes.py``), a hex nut of 33 pieces 0.214 s and a spur gear of
+  112 pieces 0.131 s. The least-squares line has no slope in the pieces (-0.4 ms a piece): the
+  prior is the largest trial measured, 0.25 s, plus 0.5 ms a piece for the imported parts of a
+  thousand pieces (issue 26 measured those 3 to 4 times a generated gear).
+
+These are several times the trial times ``benchmarks/verify_latency.py`` measured on an idle machine
+(44 ms an insertion): the estimates are high rather than low, and what the machine does now is
+the queue's ``slowdown`` (:mod:`asmgrasp.service.queue`).
+
+A request whose estimate exceeds the budget (``asmgrasp serve --budget-s``) is refused with 422 and
+a message naming the estimate, how it adds up and what fits (:class:`OverBudget`; the field it names
+is where the page shows it); one that fits the budget but not the current load is the queue's to
+refuse with 503 (:mod:`asmgrasp.service.queue`).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from fastapi import HTTPException
+
+#: The networks' CPU seconds at a number of candidates (linear between, through 0 below the
+#: first): measured by ``benchmarks/serve_load.py --calibrate`` (a generated gear, the median of three).
+NETWORKS_S = ((0, 0.0), (1000, 0.116), (5000, 0.396), (20000, 1.94))
+#: The depth image and the request's own work around the plan (s).
+REQUEST_BASE_S = 0.05
+#: A part's insertion trial before this service has measured it: base + per convex piece (s).
+TRIAL_BASE_S = 0.25
+TRIAL_PER_PIECE_S = 0.0005
+#: Building a part's insertion simulator (its MuJoCo model): base + per piece (s); a generated gear
+#: of 107 pieces took 0.2 s.
+BUILD_BASE_S = 0.05
+BUILD_PER_PIECE_S = 0.0015
+#: Reading an upload into a part, per MiB of the file (s): 300,000 triangles (15 MB of binary STL)
+#: import in about ten seconds (``asmgrasp.service.app.MAX_FACES``).
+PARSE_S_PER_MB = 0.7
+#: A generated part's mesh (``POST /meshes/generated``), s.
+GENERATE_S = 0.5
+#: The parts whose measured trial cost is kept (least recently used out first).
+MEASURED_PARTS = 4096
+
+
+@dataclass(frozen=True)
+class Cost:
+    """A request's estimated cost (``seconds`` of one core), the request field that drives it and how
+    it adds up (``parts``, words), with what fits a budget (``fits``: a function of the budget, words)."""
+
+    seconds: float
+    field: str
+    parts: str
+    fits: Callable[[float], str]
+
+    def within(self, budget_s: float) -> float:
+        """``seconds``, or :class:`OverBudget` where they exceed ``budget_s``."""
+        if self.seconds > budget_s:
+            raise OverBudget(self, budget_s)
+        return self.seconds
+
+
+class OverBudget(HTTPException):
+    """A request that costs more than the budget, whatever the load: 422 with a validation-style
+    detail (``loc`` names the field, ``msg`` the estimate and what fits)."""
+
+    def __init__(self, cost: Cost, budget_s: float) -> None:
+        msg = (
+            f"{cost.parts} come to about {cost.seconds:.1f} s of computing; the server's budget is"
+            f" {budget_s:g} s a request (asmgrasp serve --budget-s): {cost.fits(budget_s)}"
+        )
+        super().__init__(422, [{"loc": ["body", cost.field], "msg": msg, "type": "over_budget"}])
+
+
+def networks_s(candidates: int) -> float:
+    """The networks' CPU seconds on ``candidates`` grasps (:data:`NETWORKS_S`, linear beyond its end)."""
+    xs, ys = zip(*NETWORKS_S, strict=True)
+    if candidates <= xs[-1]:
+        return float(np.interp(candidates, xs, ys))
+    return ys[-1] + (candidates - xs[-1]) * (ys[-1] - ys[-2]) / (xs[-1] - xs[-2])
+
+
+def most_candidates(seconds: float) -> int:
+    """The most candidates whose networks fit in ``seconds`` (0: none)."""
+    xs, ys = zip(*NETWORKS_S, strict=True)
+    return max(0, int(np.interp(seconds, ys, xs)) if seconds <= ys[-1] else int(xs[-1]))
+
+
+def build_s(pieces: int) -> float:
+    return BUILD_BASE_S + BUILD_PER_PIECE_S * pieces
+
+
+def prior_trial_s(pieces: int) -> float:
+    """A part's insertion trial before it is measured (s of one core)."""
+    return TRIAL_BASE_S + TRIAL_PER_PIECE_S * pieces
+
+
+def plan_cost(candidates: int, verify: int, draws: int, pieces: int, trial_s: float) -> Cost:
+    """``/plan``'s (and ``/plan/view``'s) cost on a part of ``pieces`` whose trial costs ``trial_s``."""
+    nets = networks_s(candidates)
+    if not verify:
+        return Cost(
+            REQUEST_BASE_S + nets,
+            "candidates",
+            f"{candidates} candidates (about {nets:.1f} s)",
+            lambda budget: f"at most {most_candidates(budget - REQUEST_BASE_S)} candidates",
+        )
+    sim = build_s(pieces) + verify * draws * trial_s
+    words = (
+        f"verify {verify} x verify_draws {draws} = {verify * draws} insertion trials of this part (about"
+        f" {trial_s:.2f} s each: {pieces} pieces) and {candidates} candidates (about {nets:.1f} s)"
+    )
+
+    def fits(budget: float) -> str:
+        trials = math.floor((budget - REQUEST_BASE_S - nets - build_s(pieces)) / trial_s)
+        if trials >= 1:
+            return f"at most {trials} trials (verify x verify_draws) with {candidates} candidates"
+        return f"verification does not fit with {candidates} candidates; ask for fewer, or verify on the command line"
+
+    return Cost(REQUEST_BASE_S + nets + sim, "verify", words, fits)
+
+
+def simulate_cost(pieces: int, trial_s: float) -> Cost:
+    """``/simulate``'s cost: the build and one trial."""
+    return Cost(
+        REQUEST_BASE_S + build_s(pieces) + trial_s,
+        "grasp",
+        f"one insertion trial of this part (about {trial_s:.2f} s: {pieces} pieces) and its simulator's build",
+        lambda _budget: "run it on the command line (asmgrasp sim insert)",
+    )
+
+
+def parse_s(nbytes: int) -> float:
+    """Reading an upload of ``nbytes`` into a part (s)."""
+    return REQUEST_BASE_S + PARSE_S_PER_MB * nbytes / 2**20
+
+
+class TrialCosts:
+    """A part's measured insertion trial (CPU seconds of one core), by the part's key; thread-safe,
+    at most :data:`MEASURED_PARTS` parts, least recently used out first."""
+
+    def __init__(self) -> None:
+        self._seconds: OrderedDict[tuple[Any, ...], float] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def trial_s(self, key: tuple[Any, ...], pieces: int) -> float:
+        """The part's measured trial, or the prior for ``pieces``."""
+        with self._lock:
+            found = self._seconds.get(key)
+            if found is not None:
+                self._seconds.move_to_end(key)
+                return found
+        return prior_trial_s(pieces)
+
+    def observe(self, key: tuple[Any, ...], cpu_s: float, trials: int) -> None:
+        """``trials`` trials of the part took ``cpu_s`` of one thread."""
+        if trials >= 1 and cpu_s > 0:
+            with self._lock:
+                self._seconds[key] = cpu_s / trials
+                self._seconds.move_to_end(key)
+                while len(self._seconds) > MEASURED_PARTS:
+                    self._seconds.popitem(last=False)
+
+
+def cpu_timed(fn: Callable[..., Any], *args: Any) -> tuple[Any, float]:
+    """``fn(*args)`` and the CPU seconds the calling thread spent on it (run on the pool's thread)."""
+    t0 = time.thread_time()
+    result = fn(*args)
+    return result, time.thread_time() - t0
