@@ -41,7 +41,8 @@ def test_the_funnel_feeds_each_stage_only_the_last_ones_survivors() -> None:
     seen: dict[str, list[int]] = {"gqn": [], "gdn": [], "iqn": []}
     models = planner.models
     for name, net in (("gqn", models.gqn), ("gdn", models.gdn), ("iqn", models.iqn["gear"])):
-        net.register_forward_hook(lambda _m, inputs, _out, name=name: seen[name].append(len(inputs[0])))
+        run = net.inference  # the planner runs them on ONNX Runtime (asmgrasp.models.runtime)
+        net.inference = lambda p, v, run=run, name=name: (seen[name].append(len(p)), run(p, v))[1]
     plan = planner.plan(depth, pose, "full", np.random.default_rng(0))
     assert seen["gqn"] == [300]
     assert seen["gdn"] == [plan.survivors] and seen["iqn"] == [plan.survivors]
@@ -203,6 +204,33 @@ def test_onnx_export_matches_pytorch_and_plans_the_same(tmp_path: Path) -> None:
     b = onnx.plan(depth, pose, "full", grasps=grasps)
     assert a.best.index == b.best.index and abs(a.best.quality - b.best.quality) < 1e-4
     assert np.allclose(a.estimate.as_array(), b.estimate.as_array(), atol=1e-6)
+
+
+def test_the_planner_runs_the_networks_on_onnx_runtime_and_plans_as_pytorch(tmp_path: Path) -> None:
+    from asmgrasp.models.runtime import Session, compile_for_inference
+
+    planner, pose, depth, part = _scene("gear", 1)
+    assert all(isinstance(n.inference, Session) for n in (planner.models.gqn, planner.models.gdn, *planner.models.iqn.values()))
+    eager = load_models()
+    for net in (eager.gqn, eager.gdn, *eager.iqn.values()):
+        net.inference = None
+    reference = Planner(eager, part, planner.config)
+    for seed in range(4):
+        grasps = planner.candidates(np.random.default_rng(seed))
+        a, b = planner.plan(depth, pose, "full", grasps=grasps), reference.plan(depth, pose, "full", grasps=grasps)
+        assert a.best.index == b.best.index and [r.index for r in a.runners_up] == [r.index for r in b.runners_up]
+        assert abs(a.best.quality - b.best.quality) < 1e-5
+        assert np.allclose(a.estimate.as_array(), b.estimate.as_array(), atol=1e-7)
+    # the export is cached by the weights' digest; a damaged cache entry is exported again
+    net = compile_for_inference(load_models().gqn, cache=tmp_path)
+    patch, vector = torch.zeros(3, 1, 32, 32), torch.zeros(3, net.config.vector)
+    with torch.no_grad():
+        first = net.inference(patch, vector)
+        (entry,) = tmp_path.glob("*.onnx")
+        entry.write_bytes(entry.read_bytes()[:1000])
+        again = compile_for_inference(load_models().gqn, cache=tmp_path).inference(patch, vector)
+        assert torch.equal(first, again) and torch.allclose(first, net(patch, vector), atol=1e-5)
+    assert entry.stat().st_size > 100_000  # rewritten whole
 
 
 class _Table(torch.nn.Module):

@@ -85,7 +85,7 @@ def _demo_insertions(root: Path) -> None:
     from asmgrasp.parts.part import part_name
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.render import insertion_picture
-    from asmgrasp.sim.trial import sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
 
     for family in ("bracket", "gear", "shape"):
         part = load_part(root / "parts" / family / f"{part_name(family, 0)}.json")

@@ -250,7 +250,8 @@ def _grasp_values(part: Part, r: Any, grasp: Any, seed: int) -> dict[str, Any]:
 
 
 def _grasp_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base) -> int:  # type: ignore[no-untyped-def]
-    from asmgrasp.sim.trial import GraspSimulator, sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
+    from asmgrasp.sim.trial import GraspSimulator
 
     sim = GraspSimulator(part, cell=cell_from_record(spec.get("cell")))
     grasps = sample_grasps(part, per_unit, np.random.default_rng(np.random.SeedSequence([spec["seed"], unit, 1])))
@@ -264,7 +265,7 @@ def _grasp_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base
 
 def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, base, model) -> int:  # type: ignore[no-untyped-def]
     from asmgrasp.sim.insert import InsertionSimulator
-    from asmgrasp.sim.trial import sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
 
     sim = InsertionSimulator(part, cell=cell_from_record(spec.get("cell")))
     rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], unit, 1]))

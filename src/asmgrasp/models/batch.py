@@ -22,6 +22,7 @@ import torch
 from asmgrasp.models import features, patches
 from asmgrasp.models.features import PIXEL_SIZE
 from asmgrasp.models.nets import GraspNet, NetConfig, gdn_outputs
+from asmgrasp.models.runtime import forward
 
 
 @dataclass(frozen=True)
@@ -107,13 +108,13 @@ class GraspBatch:
 
 def gqn_quality(net: GraspNet, batch: GraspBatch) -> torch.Tensor:
     """Q_G (N,): the probability that each grasp lifts the part."""
-    return torch.sigmoid(net(batch.patch[:, :1], batch.vector(net.config))[:, 0])
+    return torch.sigmoid(forward(net, batch.patch[:, :1], batch.vector(net.config))[:, 0])
 
 
 def gdn_displacement(net: GraspNet, batch: GraspBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
     """GDN's displacement (N, 4) in the grasp frame, the same in world-aligned axes (float64), and
     its log-variances (N, 4) where the GDN predicts its spread (else None)."""
-    t, theta, logvar = gdn_outputs(net(batch.patch[:, :1], batch.vector(net.config)))
+    t, theta, logvar = gdn_outputs(forward(net, batch.patch[:, :1], batch.vector(net.config)))
     grasp_frame = torch.cat([t, theta[:, None]], 1)
     return grasp_frame, features.displacement_in_world(grasp_frame.double(), batch.geo["yaw"]), logvar
 
@@ -124,4 +125,4 @@ def iqn_quality(
     """Q_I (N, K): the probability that each grasp, corrected by GDN's ``estimate`` (grasp frame),
     meets each of the task's K thresholds."""
     spread = logvar.double() if net.config.spread and logvar is not None else None
-    return torch.sigmoid(net(batch.masked_patch(frame_xy), batch.vector(net.config, estimate.double(), spread)))
+    return torch.sigmoid(forward(net, batch.masked_patch(frame_xy), batch.vector(net.config, estimate.double(), spread)))

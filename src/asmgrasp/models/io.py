@@ -395,11 +395,16 @@ def shipped_models_dir(cell: Cell | None = None) -> Path:
 def load_models(path: Path | str | None = None, cell: Cell | None = None) -> Models:
     """Models from a directory holding ``gqn/``, ``gdn/`` and ``iqn_<family>/`` (default: the shipped
     ones, those for ``cell``'s gripper where there are any: :func:`shipped_models_dir`)."""
+    from asmgrasp.models.runtime import compile_for_inference, keep_freed_memory
+
+    keep_freed_memory()  # a planner's process: its passes reuse the buffers of the last
     root = Path(path) if path is not None else shipped_models_dir(cell)
     if not (root / "gqn").is_dir() or not (root / "gdn").is_dir():
         raise InputError(f"{str(root)!r} is not a models directory (expected gqn/, gdn/ and iqn_<family>/)")
     iqn = {f: load_model(root / f"iqn_{f}", "iqn", f) for f in FAMILIES if (root / f"iqn_{f}").is_dir()}
     models = Models(load_model(root / "gqn", "gqn"), load_model(root / "gdn", "gdn"), iqn, str(root))
+    for net in (models.gqn, models.gdn, *iqn.values()):
+        compile_for_inference(net)  # planning runs them on ONNX Runtime (built on first use)
     gqn = models.gqn.cell.gripper
     for name, net in (("gdn", models.gdn), *((f"iqn_{f}", n) for f, n in iqn.items())):
         if net.cell.gripper.digest() != gqn.digest():

@@ -106,6 +106,8 @@ class GraspNet(nn.Module):
         #: the cell the network was trained for (its gripper sets the patches' span); models saved
         #: before cells existed were trained for the default cell
         self.cell = cell or default_cell()
+        #: a faster runner of the frozen network for inference (:func:`asmgrasp.models.runtime.compile_for_inference`)
+        self.inference: Any = None
         self.trunk = Trunk(config.in_channels, config.width, config.hidden)
         self.head = nn.Sequential(
             nn.Linear(config.hidden + config.vector, config.hidden),

@@ -37,10 +37,16 @@ def sampling_grid(
     u = coords.view(1, 1, pixels)  # along the closing axis: patch columns
     v = -coords.view(1, pixels, 1)  # across it: patch rows, row 0 on the left of the axis (+v)
     c, s = torch.cos(yaw).view(-1, 1, 1), torch.sin(yaw).view(-1, 1, 1)
-    x = xy[:, 0].view(-1, 1, 1) + u * c - v * s
-    y = xy[:, 1].view(-1, 1, 1) + u * s + v * c
     half = image_pixels * pixel_size / 2
-    return torch.stack([x / half, -y / half], dim=-1)
+    # written in place into the grid (a thousand patches' grid is 8 MB): the same operations in the
+    # same order as x / half and -y / half of x = x0 + u c - v s, y = y0 + u s + v c
+    grid = torch.empty((len(xy), pixels, pixels, 2), dtype=xy.dtype, device=xy.device)
+    gx, gy = grid[..., 0], grid[..., 1]
+    torch.sub(xy[:, 0].view(-1, 1, 1) + u * c, v * s, out=gx)
+    torch.add(xy[:, 1].view(-1, 1, 1) + u * s, v * c, out=gy)
+    gx.div_(half)
+    gy.neg_().div_(half)
+    return grid
 
 
 def extract(
@@ -73,7 +79,8 @@ def extract(
         if index is not None:
             src = src[index]
         out = F.grid_sample(src, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-    return torch.cat([out[:, :1] - z.to(images.dtype).view(-1, 1, 1, 1), out[:, 1:]], dim=1)
+    heights = out[:, :1] - z.to(images.dtype).view(-1, 1, 1, 1)
+    return heights if out.shape[1] == 1 else torch.cat([heights, out[:, 1:]], dim=1)
 
 
 def to_grasp_frame(vectors: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:

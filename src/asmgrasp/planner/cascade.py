@@ -38,7 +38,7 @@ from asmgrasp.models.batch import GraspBatch, gdn_displacement, gqn_quality, iqn
 from asmgrasp.models.io import FAMILIES, Models
 from asmgrasp.parts.part import Part
 from asmgrasp.planner.config import PlanConfig
-from asmgrasp.sim.trial import sample_grasps
+from asmgrasp.sim.sampling import grasp_rows, sample_grasp_array, sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
 #: Every variant, in the order of the reports; the last three need the simulator: ``verified`` (the
@@ -187,14 +187,16 @@ class Planner:
             out["expected_success"] = out["q_g"] * out["q_i_mean"]
         return out
 
-    def batch(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp]) -> GraspBatch:
-        """The candidates' inputs on the part's depth image (lying at ``pose``), built once."""
-        n = len(grasps)
+    def batch(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp] | np.ndarray) -> GraspBatch:
+        """The candidates' inputs on the part's depth image (lying at ``pose``), built once;
+        ``grasps`` as :class:`Grasp`\\ s or (N, 4) rows of gx, gy, gz, gtheta."""
+        rows = grasp_rows(grasps)
+        n = len(rows)
         centre = pose.apply(np.asarray(self.part.geometric_center))
         return GraspBatch.build(
             torch.from_numpy(np.asarray(depth, dtype=np.float32)[None]),
             torch.from_numpy(np.tile(np.array([*pose.position, *pose.quaternion]), (n, 1))),
-            torch.from_numpy(np.array([g.as_array() for g in grasps])),
+            torch.from_numpy(rows),
             torch.from_numpy(np.tile(centre, (n, 1))),
             torch.full((n,), features.CONTEXT_FAMILIES.index(self.part.family)),
             span=self.models.patch_span,
@@ -234,24 +236,28 @@ class Planner:
         pose: Pose,
         variant: str = "full",
         rng: np.random.Generator | None = None,
-        grasps: list[Grasp] | None = None,
+        grasps: list[Grasp] | np.ndarray | None = None,
     ) -> Plan:
         """Plan with ``variant`` (one of :data:`PLANNED`; ``verified`` needs the simulator:
-        :func:`asmgrasp.planner.verify.verified_plan`; the oracles: see evaluate)."""
+        :func:`asmgrasp.planner.verify.verified_plan`; the oracles: see evaluate). The candidates
+        are ``grasps`` (:class:`Grasp`\\ s or (N, 4) rows), else drawn from ``rng``."""
         import time
 
         if variant not in PLANNED:
             raise InputError(f"variant must be one of {', '.join(PLANNED)}, got {variant!r}")
         cfg = self.config
         t0 = time.perf_counter()
-        grasps = grasps if grasps is not None else self.candidates(rng if rng is not None else np.random.default_rng(0))
+        if grasps is None:
+            rows = sample_grasp_array(self.part, cfg.candidates, rng if rng is not None else np.random.default_rng(0))
+        else:
+            rows = grasp_rows(grasps)
         timings: dict[str, float] = {}
         if variant == "random":
-            best = Scored(grasps[0], float("nan"), None, None, 0)
+            best = Scored(_grasp(rows[0]), float("nan"), None, None, 0)
             return Plan(
-                variant, best, (), len(grasps), len(grasps), {"total": (time.perf_counter() - t0) * 1e3}, cell=self._cell_record
+                variant, best, (), len(rows), len(rows), {"total": (time.perf_counter() - t0) * 1e3}, cell=self._cell_record
             )
-        batch = self.batch(depth, pose, grasps)
+        batch = self.batch(depth, pose, rows)
         q_g = gqn_quality(self.models.gqn, batch)
         timings["gqn"] = (time.perf_counter() - t0) * 1e3
         if variant in ("gqn_only", "gqn_gdn"):
@@ -294,9 +300,13 @@ class Planner:
             spread = None if std is None else tuple(float(x) for x in std[r])
             q = None if q_i is None else float(q_i[r])
             mean = None if grade is None else float(grade[r])
-            scored.append(Scored(grasps[i], float(q_g[i]), disp, q, i, spread, mean))  # type: ignore[arg-type]
+            scored.append(Scored(_grasp(rows[i]), float(q_g[i]), disp, q, i, spread, mean))  # type: ignore[arg-type]
         timings["total"] = (time.perf_counter() - t0) * 1e3
-        return Plan(variant, scored[0], tuple(scored[1:]), len(grasps), len(keep), timings, cell=self._cell_record)
+        return Plan(variant, scored[0], tuple(scored[1:]), len(rows), len(keep), timings, cell=self._cell_record)
+
+
+def _grasp(row: np.ndarray) -> Grasp:
+    return Grasp(float(row[0]), float(row[1]), float(row[2]), float(row[3]))
 
 
 def config_json(config: PlanConfig) -> str:

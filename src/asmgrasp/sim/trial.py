@@ -26,6 +26,7 @@ from asmgrasp.parts.fixtures import Fixture
 from asmgrasp.parts.part import Part
 from asmgrasp.sim.depth import DepthCamera, DepthConfig, PlaneDepthCamera
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
+from asmgrasp.sim.sampling import sample_grasps as sample_grasps  # where it was
 from asmgrasp.sim.scene import build_scene
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
@@ -126,18 +127,6 @@ _REST_DEPTH = 0.002
 
 #: Grasps farther than this from the part's geometric centre are refused (m).
 MAX_GRASP_OFFSET = 0.5
-
-
-def sample_grasps(part: Part, count: int, rng: np.random.Generator) -> list[Grasp]:
-    """Random grasps as in the paper (section 3.3.2): the centre uniform in the part's bounding box,
-    gtheta uniform in [-pi/2, pi/2) (not antipodal, so displacement estimates stay unbiased)."""
-    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
-        raise InputError(f"count must be a non-negative integer, got {count!r}")
-    lo, hi = part.bbox
-    u = rng.random((count, 4))  # one row per grasp: the first k grasps do not depend on count
-    centres = lo + u[:, :3] * (hi - lo) - np.asarray(part.geometric_center)
-    thetas = -math.pi / 2 + u[:, 3] * math.pi
-    return [Grasp(float(c[0]), float(c[1]), float(c[2]), float(t)) for c, t in zip(centres, thetas, strict=True)]
 
 
 #: How far (m) below the part's bottom a grasp's centre may be asked for: the table is there.
