@@ -152,6 +152,9 @@ def test_a_mesh_from_disk_planned_and_simulated_shows_the_apis_numbers(server: s
     assert pixels.shape[0] > 100 and pixels.std(axis=(0, 1)).max() > 20
     assert np.mean(np.abs(pixels - background).max(axis=2) > 40) > 0.05
     assert browser.execute_script("return document.getElementById('picture').naturalWidth") > 500  # the depth PNG
+    view = httpx.post(f"{server}/plan/view", json=request, timeout=WAIT_S).json()
+    low, high = view["picture_legend"]["depth_mm"]  # what the picture's colours span, written under it
+    assert f"heights {low:g} to {high:g} mm" in browser.find_element("id", "picture-legend").text
 
     browser.find_element("id", "simulate").click()
     assert _wait(browser, {"simulated", "error"}) == "simulated", browser.find_element("id", "error-simulate").text

@@ -588,6 +588,7 @@ def test_a_full_queue_refuses_at_once_with_retry_after() -> None:
     assert queue.status() | {"slowdown": None} == {
         "in_flight": 0,
         "waiting": 0,
+        "heavy": 0,
         "max_in_flight": 1,
         "max_waiting": 0,
         "budget_s": 30.0,
@@ -626,6 +627,25 @@ def test_a_request_the_load_would_make_late_is_refused_and_one_that_fits_waits_i
         assert not ran.is_set()
     second.join()
     assert ran.is_set() and queue.status()["served"] == 2
+
+
+def test_long_requests_leave_a_slot_for_short_ones() -> None:
+    """Two slots, a budget of 80 s (heavy: over 10 s): one heavy request computing, a second is
+    refused (Retry-After: when the first ends) while a short one still gets the other slot."""
+    from asmgrasp.service.queue import Busy, WorkQueue
+
+    queue = WorkQueue(2, 2, 80.0, clock=_Clock())
+    with queue.slot(20.0, "the first verification"):
+        with pytest.raises(Busy) as refused, queue.slot(20.0, "the verification"):
+            pass
+        assert refused.value.retry_after_s == 20
+        assert refused.value.message == (
+            "the server is busy (1 computing and 0 waiting): 1 requests of more than 10 s are computing or waiting,"
+            " the most it takes at once (a slot stays for shorter ones); the verification would take about 20.0 s;"
+            " retry after 20 s"
+        )
+        with queue.slot(1.0, "the plan"):
+            assert queue.status()["in_flight"] == 2 and queue.status()["heavy"] == 1
 
 
 def test_the_queue_refuses_bad_sizes_naming_them() -> None:

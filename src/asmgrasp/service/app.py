@@ -84,7 +84,7 @@ from asmgrasp import bounds
 from asmgrasp.cell import Cell, cell_from_dict, get_cell, presets
 from asmgrasp.errors import AsmgraspError, ConfigError
 from asmgrasp.service import budget
-from asmgrasp.service.queue import Busy, WorkQueue
+from asmgrasp.service.queue import Busy, ShedWhenFull, WorkQueue
 from asmgrasp.service.tasks import TaskStore
 from asmgrasp.tasks import families
 
@@ -479,6 +479,8 @@ class BodyTimeout:
 #: The most triangles an uploaded mesh may have (``serve --max-faces``): a mesh of 300,000 imports in
 #: about ten seconds of one core; one of 2 million took 81 s and 2.3 GB.
 MAX_FACES = 300_000
+#: The routes that compute, each in a slot of the work queue (the others never wait behind it).
+COMPUTING_ROUTES = ("/plan", "/plan/upload", "/plan/view", "/simulate", "/meshes", "/meshes/generated", "/tasks")
 #: The budget of one request, wall-clock seconds (``serve --budget-s``): the largest request the
 #: fields allow, a verified plan of 16 x 16 on 20,000 candidates, of a generated part fits (about
 #: 67 s estimated: asmgrasp.service.budget).
@@ -690,9 +692,9 @@ class _Service:
         cost = budget.plan_cost(req.candidates, req.verify, req.verify_draws, len(part.pieces), trial_s)
         seconds = cost.within(self.queue.budget_s)  # over it: 422, before anything is built
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
-        planner = self.planner(part, req, cell)
-        task = self.task_of(req, part) if req.verify else None
         with self.queue.slot(seconds, "the plan"):
+            planner = self.planner(part, req, cell)
+            task = self.task_of(req, part) if req.verify else None
             centre = pose.apply(np.asarray(part.geometric_center))[:2]
             depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, centre)
             plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
@@ -837,6 +839,7 @@ def create_app(
     svc = _Service(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default, max_faces, queue)
     app = FastAPI(title="asmgrasp planning service", version="1")
     app.state.queue = queue
+    app.add_middleware(ShedWhenFull, queue=queue, paths=COMPUTING_ROUTES)  # innermost: inside the body's bounds
     app.add_middleware(BodyTimeout, timeout_s=request_timeout_s)
     app.add_middleware(BodyLimit, json_bytes=MAX_JSON_BYTES, upload_bytes=max_upload_bytes)  # outermost: checked first
     _add_error_handlers(app, svc)

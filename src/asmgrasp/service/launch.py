@@ -182,6 +182,9 @@ def serve(args: argparse.Namespace) -> None:
         if value is not None:
             bound.check(value, flag)
     cell = get_cell(args.cell)  # a bad --cell: refused before the models load
+    # the event loop (which answers /health and refuses a flood) waits for the GIL behind the threads
+    # that compute: hand it over every millisecond rather than every 5 (benchmarks/serve_load.py --flood)
+    sys.setswitchinterval(0.001)
     in_flight = (os.cpu_count() or 1) if args.max_in_flight is None else args.max_in_flight
     waiting = in_flight if args.max_waiting is None else args.max_waiting
     queue = WorkQueue(in_flight, waiting, DEFAULT_BUDGET_S if args.budget_s is None else args.budget_s)  # checks them

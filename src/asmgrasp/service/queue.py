@@ -9,6 +9,9 @@ generated part, a user's assembly) takes a slot for its computing with its estim
 503) without waiting when
 
 * every place is taken: ``max_in_flight`` computing and ``max_waiting`` waiting; or
+* it is heavy (predicted to take more than :data:`HEAVY_SHARE` of the budget) and all slots but
+  one (where there are two or more) are held or awaited by heavy requests already: short requests
+  always have a slot of their own, and never wait behind a queue of long ones; or
 * it would not be answered within the budget (``budget_s``, wall clock, from its admission):
   its predicted start (the work ahead of it laid on the slots as they free, first come first
   served) plus its own cost passes the budget. An idle queue admits any request (its own cost
@@ -17,8 +20,8 @@ generated part, a user's assembly) takes a slot for its computing with its estim
 A request that waits past the point where it could still finish within its budget (the work ahead
 took longer than predicted) leaves with a 503 too, so that a waiting request is answered within its
 budget either way. ``Retry-After`` (whole seconds, at least 1) is the predicted time until what
-refused it has passed: a waiting place frees (the first waiting request starts), or enough of the
-work ahead is done for the request to fit in its budget.
+refused it has passed: a waiting place frees (the first waiting request starts), the first heavy
+request ends, or enough of the work ahead is done for the request to fit in its budget.
 
 Predictions scale each estimate by ``slowdown``: how much longer than estimated the recent
 requests took (their wall time over their estimate, a moving average, within [0.25, 8]): a machine
@@ -29,6 +32,7 @@ busier or slower than the calibration's makes the wait longer, honestly. Cheap r
 from __future__ import annotations
 
 import heapq
+import json
 import math
 import threading
 import time
@@ -39,6 +43,10 @@ from typing import Any
 
 from asmgrasp import bounds
 
+#: A job predicted to take more than this share of the budget is heavy: heavy jobs hold at most all
+#: slots but one (where there are two or more), so that a flood of long verifications never makes
+#: a short plan wait for one of them.
+HEAVY_SHARE = 0.125
 #: How much of a job's own ratio of wall time to estimate moves ``slowdown``.
 SLOWDOWN_WEIGHT = 0.2
 #: Jobs estimated shorter than this (s) leave ``slowdown`` alone: their wall time is mostly overhead.
@@ -62,10 +70,10 @@ def whole_seconds(seconds: float) -> int:
 
 
 class _Job:
-    __slots__ = ("admitted", "cost_s", "started")
+    __slots__ = ("admitted", "cost_s", "heavy", "started")
 
-    def __init__(self, cost_s: float, admitted: float) -> None:
-        self.cost_s, self.admitted = cost_s, admitted
+    def __init__(self, cost_s: float, admitted: float, heavy: bool) -> None:
+        self.cost_s, self.admitted, self.heavy = cost_s, admitted, heavy
         self.started: float | None = None
 
 
@@ -80,6 +88,7 @@ class WorkQueue:
         bounds.SERVICE_WAITING.check(max_waiting, "max_waiting")
         bounds.SERVICE_BUDGET.check(budget_s, "budget_s")
         self.max_in_flight, self.max_waiting, self.budget_s = max_in_flight, max_waiting, float(budget_s)
+        self.heavy_slots = max(1, max_in_flight - 1)
         self.clock = clock
         self.slowdown = 1.0
         self.refused = 0
@@ -94,6 +103,7 @@ class WorkQueue:
             return {
                 "in_flight": len(self._running),
                 "waiting": len(self._waiting),
+                "heavy": sum(j.heavy for j in (*self._running, *self._waiting)),
                 "max_in_flight": self.max_in_flight,
                 "max_waiting": self.max_waiting,
                 "budget_s": self.budget_s,
@@ -128,20 +138,51 @@ class WorkQueue:
             heapq.heappush(free, start + job.cost_s * self.slowdown)
         return free, starts
 
+    def _ends(self, now: float, starts: list[float]) -> dict[_Job, float]:
+        """When each job in the queue is predicted to end (s from now), given the waiting ones' starts."""
+        ends = {j: max(0.1 * j.cost_s, j.cost_s - (now - (j.started or 0.0))) * self.slowdown for j in self._running}
+        ends.update({j: start + j.cost_s * self.slowdown for j, start in zip(self._waiting, starts, strict=True)})
+        return ends
+
     def _refuse(self, message: str, retry_after_s: float) -> Busy:
         self.refused += 1
         return Busy(message, retry_after_s)
+
+    def full(self) -> Busy | None:
+        """Where every place is taken, the refusal to answer at once (what a request is checked for
+        first, before its body is read: :class:`ShedWhenFull`); else None."""
+        with self._cond:
+            return self._full(*self._schedule(self.clock()))
+
+    def _full(self, free: list[float], starts: list[float]) -> Busy | None:
+        if len(self._running) < self.max_in_flight or len(self._waiting) < self.max_waiting:
+            return None
+        wait = starts[0] if starts else free[0]  # until a waiting place frees (or, with none, a slot)
+        return self._refuse(
+            f"the server is busy ({len(self._running)} computing and {len(self._waiting)} waiting: all it holds,"
+            f" asmgrasp serve --max-in-flight and --max-waiting); retry after {whole_seconds(wait)} s",
+            wait,
+        )
 
     def _admit(self, cost_s: float, what: str) -> _Job:
         with self._cond:
             now = self.clock()
             free, starts = self._schedule(now)
             busy = f"{len(self._running)} computing and {len(self._waiting)} waiting"
-            if len(self._running) >= self.max_in_flight and len(self._waiting) >= self.max_waiting:
+            full = self._full(free, starts)
+            if full is not None:
+                raise full
+            heavy = cost_s * self.slowdown > HEAVY_SHARE * self.budget_s
+            held = [j for j in (*self._running, *self._waiting) if j.heavy]
+            if heavy and self.max_in_flight > 1 and len(held) >= self.heavy_slots:
+                ends = self._ends(now, starts)
+                first = min(ends[j] for j in held)
                 raise self._refuse(
-                    f"the server is busy ({busy}: all it holds, asmgrasp serve --max-in-flight and --max-waiting);"
-                    f" retry after {whole_seconds(starts[0] if starts else free[0])} s",
-                    starts[0] if starts else free[0],
+                    f"the server is busy ({busy}): {len(held)} requests of more than"
+                    f" {HEAVY_SHARE * self.budget_s:g} s are computing or waiting, the most it takes at once (a slot"
+                    f" stays for shorter ones); {what} would take about {cost_s * self.slowdown:.1f} s; retry after"
+                    f" {whole_seconds(first)} s",
+                    first,
                 )
             finish = free[0] + cost_s * self.slowdown
             if (self._running or self._waiting) and finish > self.budget_s:
@@ -151,7 +192,7 @@ class WorkQueue:
                     f" budget of {self.budget_s:g} s; retry after {whole_seconds(late)} s",
                     late,
                 )
-            job = _Job(cost_s, now)
+            job = _Job(cost_s, now, heavy)
             self._waiting.append(job)
             return job
 
@@ -188,3 +229,36 @@ class WorkQueue:
                     mixed = (1 - SLOWDOWN_WEIGHT) * self.slowdown + SLOWDOWN_WEIGHT * ratio
                     self.slowdown = min(SLOWDOWN[1], max(SLOWDOWN[0], mixed))
             self._cond.notify_all()
+
+
+class ShedWhenFull:
+    """ASGI middleware: a ``POST`` to one of ``paths`` (the routes that compute) while every place of
+    ``queue`` is taken is answered 503 with ``Retry-After`` at once, on the event loop: no thread
+    taken, nothing parsed or validated (what a flood's refusals would otherwise cost the cheap
+    routes). A JSON body is read and dropped (the connection stays open); an upload's is not read
+    (``connection: close``)."""
+
+    def __init__(self, app: Callable[..., Any], queue: WorkQueue, paths: tuple[str, ...]) -> None:
+        self.app, self.queue, self.paths = app, queue, frozenset(paths)
+
+    async def __call__(self, scope: dict[str, Any], receive: Callable[..., Any], send: Callable[..., Any]) -> None:
+        busy = None
+        if scope["type"] == "http" and scope.get("method") == "POST" and scope.get("path") in self.paths:
+            busy = self.queue.full()
+        if busy is None:
+            await self.app(scope, receive, send)
+            return
+        headers = {k.lower(): v for k, v in scope.get("headers", [])}
+        close = not headers.get(b"content-type", b"").lower().startswith(b"application/json")
+        while not close:  # the JSON body (at most the service's 1 MiB: BodyLimit, outside this)
+            message = await receive()
+            close = message.get("type") != "http.request"
+            if not message.get("more_body", False):
+                break
+        body = json.dumps({"detail": busy.message}, separators=(",", ":")).encode()
+        out = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+        out.append((b"retry-after", str(busy.retry_after_s).encode()))
+        if close:
+            out.append((b"connection", b"close"))
+        await send({"type": "http.response.start", "status": 503, "headers": out})
+        await send({"type": "http.response.body", "body": body, "more_body": False})
