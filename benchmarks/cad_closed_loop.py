@@ -27,11 +27,16 @@ brackets the mean corner error (mm) over the insertions that ran, beside the lif
 ran. Each with a 95% confidence interval (Student's t on the placements; with few placements they
 are wide), and the paired difference planned - random (zero estimate) per placement.
 
+``--compare-layers``: each part also loaded with every layer sliced apart (``merge_layers=False``,
+the decomposition before layers were merged) and run on the same seeds; a second table gives both
+and the paired difference merged - layers per arm (per placement: gears and shapes as above,
+brackets over the placements where both inserted).
+
 Prints one row per part as it finishes, then a markdown table (also written to ``--out``/table.md),
 and one JSON line last. Progress on stderr.
 
 Run: ``.venv/bin/python benchmarks/cad_closed_loop.py [--placements 20] [--seed 0] [--candidates 1000]
-[--parts hex_nut,spur_gear] [--out runs/bench/cad_closed_loop]``.
+[--parts hex_nut,spur_gear] [--compare-layers] [--out runs/bench/cad_closed_loop]``.
 """
 
 from __future__ import annotations
@@ -102,15 +107,13 @@ def main() -> None:
 
     from asmgrasp.cad import load_mesh_part
     from asmgrasp.models.io import load_models
-    from asmgrasp.planner.cascade import PlanConfig, Planner
-    from asmgrasp.sim.insert import InsertionSimulator
-    from asmgrasp.types import Displacement, wrap_angle
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--placements", type=int, default=20, help="seeded placements per part")
     ap.add_argument("--seed", type=int, default=0, help="trial seeds are 10000 * seed + k")
     ap.add_argument("--candidates", type=int, default=1000, help="the planner's candidates per plan")
     ap.add_argument("--parts", default="", help=f"comma list to restrict to (of {', '.join(PARTS)})")
+    ap.add_argument("--compare-layers", action="store_true", help="also every layer sliced apart, paired on the same seeds")
     ap.add_argument("--out", default="runs/bench/cad_closed_loop")
     args = ap.parse_args()
     if args.placements < 1:
@@ -126,7 +129,8 @@ def main() -> None:
     models = load_models()
     t_start = time.perf_counter()
     results: dict[str, Any] = {}
-    bar = tqdm(total=len(names) * args.placements, desc="placements", unit="placement", file=sys.stderr)
+    ways = (True, False) if args.compare_layers else (True,)  # merge_layers: the default, then every layer apart
+    bar = tqdm(total=len(names) * args.placements * len(ways), desc="placements", unit="placement", file=sys.stderr)
     for name in names:
         builder, kwargs, family, frame = PARTS[name]
         t_part = time.perf_counter()
@@ -138,61 +142,25 @@ def main() -> None:
             frame = tuple(float(c) for c in mesh.center_mass)
         bar.set_description(f"{name}: loading")
         try:
-            part, _ = load_mesh_part(path, family, frame, units="mm", cache_dir=work / "cache")
+            loaded = [load_mesh_part(path, family, frame, units="mm", cache_dir=work / "cache", merge_layers=m)[0] for m in ways]
         except Exception as exc:  # report the loader's refusal, go on with the others
             results[name] = {"family": family, "refused": f"{type(exc).__name__}: {exc}"}
             tqdm.write(f"{name:18s} refused: {type(exc).__name__}: {exc}", file=sys.stdout)
-            bar.update(args.placements)
+            bar.update(args.placements * len(ways))
             continue
         load_s = time.perf_counter() - t_part
-        sim = InsertionSimulator(part)
-        planner = Planner(models, part, PlanConfig(candidates=args.candidates))
-        arms: dict[str, list[Any]] = {a: [] for a in ARMS}
-        plan_ms = []
-        bar.set_description(name)
-        for s in seeds:
-            pose, depth = sim.observe(s)
-            grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([s, 7])))
-            plan = planner.plan(depth, pose, "full", grasps=grasps)
-            plan_ms.append(plan.timings_ms["total"])
-            d = planner.score(depth, pose, grasps[:1], stages=2)["gdn_world"][0]
-            gdn = Displacement(float(d[0]), float(d[1]), float(d[2]), wrap_angle(float(d[3])))
-            arms["planned"].append(sim.insert(plan.best.grasp, plan.estimate, s, "default"))
-            arms["random"].append(sim.insert(grasps[0], "zero", s, "default"))
-            arms["random_gdn"].append(sim.insert(grasps[0], gdn, s, "default"))
-            arms["bound"].append(sim.insert(plan.best.grasp, "true", s, "default"))
-            bar.update(1)
-        row: dict[str, Any] = {
-            "family": family,
-            "builder": builder,
-            "kwargs": kwargs,
-            "insertion_frame_mm": [round(c, 4) for c in frame],
-            "decomposition": part.params["decomposition"],
-            "pieces": len(part.pieces),
-            "load_s": round(load_s, 2),
-            "plan_ms_mean": round(float(np.mean(plan_ms)), 1),
-            "metric": METRIC[family],
-        }
-        if family == "gear":
-            row["bore_mm"] = round(1e3 * part.params["bore"], 3)
-        per: dict[str, list[float]] = {}
-        for arm, rs in arms.items():
-            lifted = [bool(r.lifted) for r in rs]
-            ran = [bool(r.inserted) for r in rs]
-            if family == "bracket":
-                vals = [1e3 * float(r.error) for r in rs if r.inserted and r.error is not None]
-            else:  # not lifted, not inserted or invalid: 0
-                vals = [float(r.best) if r.inserted and r.best is not None else 0.0 for r in rs]
-                per[arm] = vals
-            row[arm] = {
-                **_ci(vals),
-                "lift_rate": round(float(np.mean(lifted)), 3),
-                "inserted": int(sum(ran)),
-                "values": [round(v, 4) for v in vals],
-            }
-        if family != "bracket":
-            diff = [p - r for p, r in zip(per["planned"], per["random"], strict=True)]
-            row["planned_minus_random"] = _ci(diff)
+        runs = []
+        for part in loaded:
+            bar.set_description(name if part is loaded[0] else f"{name} (layers)")
+            arms, plan_ms = _run_arms(part, models, seeds, args.candidates, bar)
+            row = _row(part, family, arms, plan_ms)
+            row.update({"builder": builder, "kwargs": kwargs, "insertion_frame_mm": [round(c, 4) for c in frame]})
+            runs.append((row, arms))
+        row, arms = runs[0]
+        row["load_s"] = round(load_s, 2)
+        if args.compare_layers:
+            row["layers"] = runs[1][0]
+            row["merged_minus_layers"] = {a: _ci(_paired(family, arms[a], runs[1][1][a])) for a in ARMS}
         row["seconds"] = round(time.perf_counter() - t_part, 1)
         results[name] = row
         line = "  ".join(f"{a} {_text(row[a])}" for a in ARMS)
@@ -206,6 +174,8 @@ def main() -> None:
     shutil.rmtree(work, ignore_errors=True)  # the meshes and CoACD's cache
     total_s = time.perf_counter() - t_start
     table = _table(results, args)
+    if args.compare_layers:
+        table += "\n\n" + _compare_table(results, args)
     print()
     print(table)
     (out / "table.md").write_text(table + "\n")
@@ -222,6 +192,92 @@ def main() -> None:
             }
         )
     )
+
+
+def _run_arms(part: Any, models: Any, seeds: list[int], candidates: int, bar: Any) -> tuple[dict[str, list[Any]], list[float]]:
+    """The four arms' insertions on ``part`` for each seed (the module docstring), and the plans' ms."""
+    from asmgrasp.planner.cascade import PlanConfig, Planner
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.types import Displacement, wrap_angle
+
+    sim = InsertionSimulator(part)
+    planner = Planner(models, part, PlanConfig(candidates=candidates))
+    arms: dict[str, list[Any]] = {a: [] for a in ARMS}
+    plan_ms = []
+    for s in seeds:
+        pose, depth = sim.observe(s)
+        grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([s, 7])))
+        plan = planner.plan(depth, pose, "full", grasps=grasps)
+        plan_ms.append(plan.timings_ms["total"])
+        d = planner.score(depth, pose, grasps[:1], stages=2)["gdn_world"][0]
+        gdn = Displacement(float(d[0]), float(d[1]), float(d[2]), wrap_angle(float(d[3])))
+        arms["planned"].append(sim.insert(plan.best.grasp, plan.estimate, s, "default"))
+        arms["random"].append(sim.insert(grasps[0], "zero", s, "default"))
+        arms["random_gdn"].append(sim.insert(grasps[0], gdn, s, "default"))
+        arms["bound"].append(sim.insert(plan.best.grasp, "true", s, "default"))
+        bar.update(1)
+    return arms, plan_ms
+
+
+def _value(family: str, r: Any) -> float | None:
+    """A trial's metric: brackets the corner error (mm; None where nothing was inserted), else the
+    best peg or slot (0 where nothing was inserted)."""
+    if family == "bracket":
+        return 1e3 * float(r.error) if r.inserted and r.error is not None else None
+    return float(r.best) if r.inserted and r.best is not None else 0.0
+
+
+def _paired(family: str, merged: list[Any], layers: list[Any]) -> list[float]:
+    """Per placement, merged - layers of the metric, where both have one."""
+    pairs = [(_value(family, a), _value(family, b)) for a, b in zip(merged, layers, strict=True)]
+    return [a - b for a, b in pairs if a is not None and b is not None]
+
+
+def _row(part: Any, family: str, arms: dict[str, list[Any]], plan_ms: list[float]) -> dict[str, Any]:
+    """A part's row: its decomposition, and per arm the metric's interval, lift rate and insertions."""
+    row: dict[str, Any] = {
+        "family": family,
+        "decomposition": part.params["decomposition"],
+        "pieces": len(part.pieces),
+        "plan_ms_mean": round(float(np.mean(plan_ms)), 1),
+        "metric": METRIC[family],
+    }
+    if family == "gear":
+        row["bore_mm"] = round(1e3 * part.params["bore"], 3)
+    per: dict[str, list[float]] = {}
+    for arm, rs in arms.items():
+        vals = [v for v in (_value(family, r) for r in rs) if v is not None]
+        per[arm] = vals
+        row[arm] = {
+            **_ci(vals),
+            "lift_rate": round(float(np.mean([bool(r.lifted) for r in rs])), 3),
+            "inserted": int(sum(bool(r.inserted) for r in rs)),
+            "values": [round(v, 4) for v in vals],
+        }
+    if family != "bracket":
+        row["planned_minus_random"] = _ci([p - r for p, r in zip(per["planned"], per["random"], strict=True)])
+    return row
+
+
+def _compare_table(results: dict[str, Any], args: argparse.Namespace) -> str:
+    """Each part merged against every layer sliced apart, per arm: both means and the paired difference."""
+    head = ["part", "pieces: layers / merged", "metric", *(f"{ARM_TITLES[a]}: layers / merged (merged - layers)" for a in ARMS)]
+    lines = [
+        f"Merged layers against every layer sliced apart: the same {args.placements} placements (seed {args.seed}); "
+        "paired difference merged - layers, mean ± 95% CI (t).",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for name, r in results.items():
+        if "refused" in r:
+            continue
+        cells = [
+            f"{_text(r['layers'][a])} / {_text(r[a])} ({_text(r['merged_minus_layers'][a])})".replace(" ± ", "±") for a in ARMS
+        ]
+        pieces = f"{r['layers']['pieces']} / {r['pieces']}"
+        lines.append(f"| {name} | {pieces} | {r['metric']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def _table(results: dict[str, Any], args: argparse.Namespace) -> str:

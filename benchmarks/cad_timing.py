@@ -11,9 +11,21 @@ Parts (``tests/cad_meshes.py``): the chamfered hex nut, the 24-tooth spur gear w
   and the planner's p50 / p90 over ``--plans`` plans (1000 candidates; the depth image rendered
   once), beside a generated gear's (seed 5, index 0), all with torch's default threads.
 
+And the simulation's cost per trial (``--grasps`` seeded random grasps, each a grasp trial and an
+insertion onto the pegs with the true displacement, ``InsertionSimulator.insert``) on the nut, the
+spur gear, the chamfered gear (``chamfered_gear``, 24 teeth) and the fine gear, each decomposed
+both ways: ``layers``, every layer sliced apart (``merge_layers=False``, the decomposition before
+layers were merged), and ``merged``, the default; the same grasps and trial seeds for both, run
+alternately so that the machine's load falls on both alike; beside a generated gear (seed 5, #0)
+in the same run. Per decomposition: pieces, ms per grasp trial (``timings["grasp"]``: settle,
+depth image, grasp, lift) and per insertion (``timings["insert"]``, over the grasps that lifted),
+microseconds per simulation step of each, lift rate and mean best peg (0 where nothing was
+inserted); paired, merged against layers: the share of grasps with the same lift and the same best
+peg, and the mean best-peg difference. ``--sim-only`` skips the plan timings.
+
 Prints one JSON line last.
 
-Run: ``.venv/bin/python benchmarks/cad_timing.py [--plans 30]``.
+Run: ``.venv/bin/python benchmarks/cad_timing.py [--plans 30] [--grasps 20] [--sim-only]``.
 """
 
 from __future__ import annotations
@@ -25,8 +37,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from asmgrasp.parts.part import Part
+from asmgrasp.parts.solid import Hull
+from asmgrasp.sim.insert import InsertionResult
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.cad_meshes
 
@@ -44,7 +61,13 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plans", type=int, default=30)
+    ap.add_argument("--grasps", type=int, default=20, help="seeded random grasps per part for the simulation's cost")
+    ap.add_argument("--sim-only", action="store_true", help="only the simulation's cost (no plan timings)")
     args = ap.parse_args()
+    if args.sim_only:
+        sim = sim_costs(args.grasps)
+        print(json.dumps({"grasps": args.grasps, "sim": sim}))
+        return
     work = Path(tempfile.mkdtemp(prefix="asmgrasp_cadtime_"))
     models = load_models()
     out: dict[str, dict[str, object]] = {}
@@ -96,7 +119,89 @@ def main() -> None:
         }
         out[name] = row
         print(f"{name:10s} {json.dumps(row)}", flush=True)
-    print(json.dumps({"plans": args.plans, "parts": out}))
+    sim = sim_costs(args.grasps)
+    print(json.dumps({"plans": args.plans, "parts": out, "grasps": args.grasps, "sim": sim}))
+
+
+#: The parts whose simulation cost is measured: name: builder in tests/cad_meshes.py.
+SIM_PARTS = {"hex_nut": "hex_nut", "spur_gear": "spur_gear", "chamfered_gear": "chamfered_gear", "fine_gear": "fine_gear"}
+
+
+def sim_costs(grasps: int) -> dict[str, dict[str, Any]]:
+    """The simulation's cost and outcomes per trial on a generated gear and on each of
+    :data:`SIM_PARTS` sliced layer by layer and merged (the module docstring)."""
+    from tests import cad_meshes
+
+    from asmgrasp.cad import load_mesh_part
+    from asmgrasp.parts import generate_part
+    from asmgrasp.parts.registry import FAMILIES
+
+    work = Path(tempfile.mkdtemp(prefix="asmgrasp_cadsim_"))
+    generated = generate_part(FAMILIES["gear"], 5, 0)
+    gen = _summary(generated, _trials([generated], grasps)[0])
+    out: dict[str, dict[str, Any]] = {"generated_gear": gen}
+    print(f"sim generated_gear {json.dumps(gen)}", flush=True)
+    for name, builder in SIM_PARTS.items():
+        path = getattr(cad_meshes, builder)(work / f"{name}.stl")
+        parts = [
+            load_mesh_part(path, "gear", "auto", units="mm", cache_dir=work / f"cache_{merge}", merge_layers=merge)[0]
+            for merge in (False, True)
+        ]
+        runs = _trials(parts, grasps)
+        layers, merged = (_summary(p, rs) for p, rs in zip(parts, runs, strict=True))
+        best = [_best(m) - _best(a) for a, m in zip(*runs, strict=True)]
+        row = {
+            "layers": layers,
+            "merged": merged,
+            "paired": {
+                "same_lift": round(float(np.mean([a.lifted == m.lifted for a, m in zip(*runs, strict=True)])), 3),
+                "same_best_peg": round(float(np.mean([d == 0 for d in best])), 3),
+                "best_peg_diff_mean": round(float(np.mean(best)), 3),
+            },
+            "grasp_ms_vs_generated": round(merged["grasp_ms"] / gen["grasp_ms"], 2),
+            "grasp_us_per_step_vs_generated": round(merged["grasp_us_per_step"] / gen["grasp_us_per_step"], 2),
+        }
+        out[name] = row
+        print(f"sim {name:14s} {json.dumps(row)}", flush=True)
+    return out
+
+
+def _trials(parts: list[Part], grasps: int) -> list[list[InsertionResult]]:
+    """Each part's insertions of the same seeded grasps (sampled on the first part), trial seed k
+    for the k-th, the parts run alternately."""
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.sim.sampling import sample_grasps
+
+    sims = [InsertionSimulator(p) for p in parts]
+    chosen = sample_grasps(parts[0], grasps, np.random.default_rng([7, 1]))
+    runs: list[list[InsertionResult]] = [[] for _ in parts]
+    for k, g in enumerate(chosen):
+        for sim, rs in zip(sims, runs, strict=True):
+            rs.append(sim.insert(g, "true", k, "default"))
+    return runs
+
+
+def _best(r: InsertionResult) -> int:
+    return int(r.best) if r.inserted and r.best is not None else 0
+
+
+def _summary(part: Part, rs: list[InsertionResult]) -> dict[str, Any]:
+    """Pieces, ms and us per step of the grasp trials and of the insertions, and the outcomes."""
+    inserted = [r for r in rs if "insert" in r.timings]
+    grasp_s = sum(r.timings["grasp"] for r in rs)
+    insert_s = sum(r.timings["insert"] for r in inserted)
+    insert_steps = sum(a.steps for r in inserted for a in r.attempts)
+    return {
+        "pieces": len(part.pieces),
+        "hulls": sum(isinstance(p, Hull) for p in part.pieces),
+        "grasp_ms": round(1e3 * grasp_s / len(rs), 1),
+        "grasp_us_per_step": round(1e6 * grasp_s / max(1, sum(r.grasp.steps for r in rs)), 1),
+        "insert_ms": round(1e3 * insert_s / len(inserted), 1) if inserted else None,
+        "insert_us_per_step": round(1e6 * insert_s / insert_steps, 1) if insert_steps else None,
+        "attempts_per_insertion": round(sum(len(r.attempts) for r in inserted) / len(inserted), 2) if inserted else None,
+        "lift_rate": round(float(np.mean([r.lifted for r in rs])), 3),
+        "best_peg_mean": round(float(np.mean([_best(r) for r in rs])), 2),
+    }
 
 
 if __name__ == "__main__":

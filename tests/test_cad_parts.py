@@ -29,14 +29,18 @@ def _own_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_a_chamfered_nut_is_few_faithful_pieces_that_keep_its_bore(tmp_path: Path) -> None:
-    """Sloped chamfers: lofted hulls in the chamfer layers, prisms between; the 64-gon bore simplified
-    outwards (never narrower); slices close enough that auto never starts CoACD."""
+    """Sloped chamfers: lofted hulls in the chamfer layers, each sector's column from the bottom
+    chamfer to the top one merged into one hull (it is convex); the 64-gon bore simplified outwards
+    (never narrower); slices close enough that auto never starts CoACD."""
     path = cad_meshes.hex_nut(tmp_path / "nut.stl")
     part, report = load_mesh_part(path, "gear", (0, 0, 0), units="mm")
     assert part.params["decomposition"] == "slice" and part.name == "nut"  # a user's part keeps its file's name
     assert not any("CoACD" in r for r in report), report
-    assert len(part.pieces) <= 150 and part.params["height_error"]["slice"][0] <= 1e-4
-    assert {type(p) for p in part.pieces} == {Prism, Hull}  # hulls where the chamfers slope
+    assert len(part.pieces) <= 40 and part.params["height_error"]["slice"][0] <= 1e-4
+    assert all(isinstance(p, Hull) for p in part.pieces)  # one hull per column: chamfer, straight middle, chamfer
+    layered, _ = load_mesh_part(path, "gear", (0, 0, 0), units="mm", merge_layers=False)
+    assert {type(p) for p in layered.pieces} == {Prism, Hull} and len(layered.pieces) >= 2.9 * len(part.pieces)
+    assert sum(p.volume for p in part.pieces) == pytest.approx(sum(p.volume for p in layered.pieces), rel=2e-3)
     # layers: the lower chamfer, the straight middle in one piece (vertical faces only), the upper chamfer
     assert [round(b - a, 4) for a, b in part.params["layers"]] == [0.0014, 0.0072, 0.0014]
     assert part.params["bore"] == pytest.approx(0.013, abs=0.0001)  # a 64-gon inscribed in 13 mm
@@ -187,3 +191,47 @@ def test_the_decomposition_options_are_checked(tmp_path: Path) -> None:
         load_mesh_part(path, "bracket", CORNER, units="mm", decompose="vhacd")
     with pytest.raises(InputError, match="--concavity"):
         load_mesh_part(path, "bracket", CORNER, units="mm", decompose="coacd", concavity=0.0)
+
+
+def _loft(bottom: np.ndarray, top: np.ndarray, z0: float, z1: float) -> Hull:
+    return Hull(
+        np.concatenate([np.column_stack([bottom, np.full(len(bottom), z0)]), np.column_stack([top, np.full(len(top), z1)])])
+    )
+
+
+def test_a_column_merges_where_its_hull_is_its_union_and_not_across_a_waist_or_a_gap() -> None:
+    """merge_column: a chamfered column (convex) becomes one hull of the same volume; a waist
+    deeper than the tolerance, or a layer missing between two pieces, keeps them apart."""
+    from asmgrasp.parts.sections import hull_excess, merge_column
+
+    square = np.array([[0.0, 0.0], [0.01, 0.0], [0.01, 0.01], [0.0, 0.01]])
+    inset = square * 0.9 + 0.0005  # 0.5 mm in on every side
+    chamfered = [_loft(inset, square, 0.0, 0.0005), Prism(square, 0.0005, 0.0095), _loft(square, inset, 0.0095, 0.01)]
+    (one,) = merge_column(chamfered, 5e-5)
+    assert isinstance(one, Hull) and one.volume == pytest.approx(sum(p.volume for p in chamfered), rel=1e-9)
+    assert hull_excess(one, chamfered) < 1e-9
+    waist = [_loft(square, inset, 0.0, 0.002), _loft(inset, square, 0.002, 0.004)]  # an hourglass, 0.5 mm in
+    assert len(merge_column(waist, 5e-5)) == 2
+    shallow = square * 0.996 + 0.00002  # a waist of 20 um: within the tolerance
+    assert len(merge_column([_loft(square, shallow, 0.0, 0.002), _loft(shallow, square, 0.002, 0.004)], 5e-5)) == 1
+    apart = [Prism(square, 0.0, 0.002), Prism(square, 0.003, 0.005)]  # nothing in the cell over 2-3 mm
+    assert len(merge_column(apart, 5e-5)) == 2
+    stacked = merge_column([Prism(square, 0.0, 0.002), Prism(square, 0.002, 0.005)], 5e-5)
+    assert len(stacked) == 1 and isinstance(stacked[0], Prism) and (stacked[0].z0, stacked[0].z1) == (0.0, 0.005)
+
+
+def test_a_chamfered_gear_is_one_hull_per_tooth_column_with_its_bore_kept(tmp_path: Path) -> None:
+    """The 24-tooth gear chamfered at both faces: three layers (chamfer, straight, chamfer) whose
+    shadows agree, so each cell is one hull up the whole width: a third of the pieces of slicing
+    every layer apart, the same bore left clear, the same top-down height error."""
+    path = cad_meshes.chamfered_gear(tmp_path / "chamfered.stl")
+    part, _ = load_mesh_part(path, "gear", (0, 0, 0), units="mm")
+    layered, _ = load_mesh_part(path, "gear", (0, 0, 0), units="mm", merge_layers=False)
+    assert part.params["decomposition"] == layered.params["decomposition"] == "slice"
+    assert len(part.params["layers"]) == 3 and len(part.pieces) <= 90 and 3 * len(part.pieces) <= len(layered.pieces)
+    assert part.params["clear_bore"] == pytest.approx(layered.params["clear_bore"], abs=1e-7)
+    assert part.params["clear_bore"] >= part.params["bore"] - 1e-6
+    error, before = part.params["height_error"]["slice"][0], layered.params["height_error"]["slice"][0]
+    assert error <= before + 5e-6
+    assert part.params["volume_error"] <= layered.params["volume_error"] + 1e-3
+    assert all(p.z0 == 0.0 and p.z1 == pytest.approx(0.008) for p in part.pieces)  # each up the whole width

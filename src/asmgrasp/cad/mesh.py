@@ -15,7 +15,10 @@ The simulator, the depth renderer and the planner work on parts made of convex p
      most ``max_layer`` apart where faces slope), each layer's cross-sections simplified within
      ``tolerance`` (0.05 mm; holes only grow, so a bore never narrows) and cut exactly into convex
      cells; prisms where the layer's faces are vertical, lofted hulls where they slope (a chamfer
-     keeps its slope). A 24-tooth gear with a bore is ~130 pieces, a chamfered nut ~100.
+     keeps its slope); consecutive layers whose outlines agree within ``tolerance`` share one cut
+     into cells, and each cell's pieces up them become one hull where that strays no more than
+     ``tolerance`` (a chamfered tooth is one hull, not three). A 24-tooth gear with a bore and a hub
+     is ~110 pieces, the same gear chamfered at both faces ~80, a chamfered nut ~35.
    * ``coacd``: CoACD's approximate convex decomposition (Wei et al., SIGGRAPH 2022), for meshes
      with curved or sloped faces that slices follow badly. It runs on a copy simplified to at most
      :data:`COACD_FACES` faces (PyPI ``fast-simplification``; the copy's distance from the mesh is
@@ -127,7 +130,7 @@ COACD_BUDGET = 60.0
 #: The angle (rad) within which a bracket's corner counts as 90 degrees for ``auto``.
 CORNER_TOLERANCE = math.radians(2.0)
 #: Bumped whenever a cached part would come out differently.
-CACHE_FORMAT = 4
+CACHE_FORMAT = 5  # 5: slices merged up stacks of layers (MeshSettings.merge_layers)
 
 
 @dataclass(frozen=True)
@@ -146,6 +149,7 @@ class MeshSettings:
     coacd_budget: float = COACD_BUDGET
     max_faces: int = MAX_FACES
     body: str | int | None = None
+    merge_layers: bool = True
 
     def __post_init__(self) -> None:
         from asmgrasp.parts.registry import FAMILIES
@@ -171,6 +175,8 @@ class MeshSettings:
             raise InputError(f"--coacd-budget must be 0.1-3600 s, got {self.coacd_budget!r}")
         if isinstance(self.max_faces, bool) or not (isinstance(self.max_faces, int) and 4 <= self.max_faces <= 50_000_000):
             raise InputError(f"--max-faces must be an integer in [4, 50000000], got {self.max_faces!r}")
+        if not isinstance(self.merge_layers, bool):
+            raise InputError(f"merge_layers must be True or False, got {self.merge_layers!r}")
         body = self.body
         if not (
             body is None or body == "largest" or (isinstance(body, int) and not isinstance(body, bool) and 1 <= body <= 1000)
@@ -207,6 +213,7 @@ def load_mesh_part(
     progress: bool = False,
     max_faces: int = MAX_FACES,
     body: str | int | None = None,
+    merge_layers: bool = True,
 ) -> tuple[Part, list[str]]:
     """The part made from the mesh at ``path`` and what was repaired, where its frame is and how
     it was decomposed. ``insertion_frame``: ``"auto"`` or x, y, z [, yaw] in the mesh file's
@@ -215,10 +222,11 @@ def load_mesh_part(
     and ``_`` kept); ``progress``: a progress line on stderr while CoACD runs; the rest: see
     :class:`MeshSettings` and the module docstring. ``max_faces``: a finer mesh is refused;
     ``body``: which of several separate bodies the part is (``"largest"`` or its number, largest
-    first; default: a file of several bodies is refused)."""
+    first; default: a file of several bodies is refused); ``merge_layers``: False slices every
+    layer apart, as before layers were merged (for comparing the two)."""
     frame_arg = insertion_frame if isinstance(insertion_frame, str) else tuple(v for v in insertion_frame)
     settings = MeshSettings(
-        family, frame_arg, units, max_layer, tolerance, bore, decompose, concavity, coacd_budget, max_faces, body
+        family, frame_arg, units, max_layer, tolerance, bore, decompose, concavity, coacd_budget, max_faces, body, merge_layers
     )
     p = Path(path)
     if p.suffix.lower() not in (".stl", ".obj", ".ply"):
@@ -522,7 +530,7 @@ def _decompose(
                 narrowed[way] = clear
 
     if settings.decompose in ("auto", "slice"):
-        sliced, layers, _ = slice_mesh(mesh, boundaries, settings.tolerance)
+        sliced, layers, _ = slice_mesh(mesh, boundaries, settings.tolerance, settings.merge_layers)
         if sliced:
             options["slice"] = (sliced, layers)
             measure("slice")
