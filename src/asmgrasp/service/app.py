@@ -27,7 +27,11 @@
 
 Models load once, when the app is made; handlers are plain functions, which FastAPI runs in its
 thread pool, and the networks run on a pool of as many threads as cores, so planning never blocks
-the event loop and concurrent requests queue for the CPUs. Bad input gets a 4xx with a message: 400 a
+the event loop. What computes takes a slot of a bounded work queue (:mod:`asmgrasp.service.queue`:
+a few computing, a few waiting, the rest 503 with ``Retry-After``, a full queue refused before its
+body is parsed) within a budget per request (:mod:`asmgrasp.service.budget`: an estimate over it is
+a 422 naming it); ``/health``, ``/cells``, ``/models``, ``/families`` and the page never wait behind
+it (``/health`` says how full it is). Bad input gets a 4xx with a message: 400 a
 mesh that cannot be a part, 404 an unknown mesh id (never uploaded, or evicted: upload it again), 408
 a request body that stops arriving, 413 an upload over the limit (or over the store's bound), 422 a
 malformed request (NaN, an unknown family or preset cell, both ``cell`` and ``cell_toml``); 400 a cell
@@ -84,7 +88,7 @@ from asmgrasp import bounds
 from asmgrasp.cell import Cell, cell_from_dict, get_cell, presets
 from asmgrasp.errors import AsmgraspError, ConfigError
 from asmgrasp.service import budget
-from asmgrasp.service.queue import Busy, ShedWhenFull, WorkQueue
+from asmgrasp.service.queue import Busy, ShedWhenFull, WorkQueue, computing_thread
 from asmgrasp.service.tasks import TaskStore
 from asmgrasp.tasks import families
 
@@ -568,9 +572,9 @@ class _Service:
         self.tasks = TaskStore()
         self.trim = _libc_trim()
         self.known_paths = {str(models.source): "the server's models"} if models.source else {}
-        # the networks run on a few threads of their own (as many as cores): requests queue there, not on
-        # the event loop, and only those threads ever hold PyTorch's per-thread memory
-        self.planning = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="plan")
+        # the networks run on a few threads of their own (one per slot of the queue): requests queue there,
+        # not on the event loop, and only those threads ever hold PyTorch's per-thread memory
+        self.planning = ThreadPoolExecutor(queue.max_in_flight, thread_name_prefix="plan", initializer=computing_thread)
 
     def parse(self, upload: Upload, *args: Any, **kwargs: Any) -> Any:
         with self.queue.slot(budget.parse_s(len(upload.data)), "reading the mesh"):

@@ -38,7 +38,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from typing import Any
 
 from asmgrasp import bounds
@@ -53,6 +53,20 @@ SLOWDOWN_WEIGHT = 0.2
 MEASURED_COST_S = 0.05
 #: ``slowdown``'s range: an estimate is not trusted to be more than 4x too high or 8x too low.
 SLOWDOWN = (0.25, 8.0)
+
+
+#: The niceness the computing threads run at (Linux: per thread), above the event loop's 0.
+COMPUTING_NICE = 10
+
+
+def computing_thread() -> None:
+    """Start of a thread that computes (the service's pool's initializer): on Linux it runs at
+    niceness :data:`COMPUTING_NICE`, so that on a busy CPU the event loop (``/health``, the
+    refusals) runs first; elsewhere, or where it may not, as it is."""
+    import os
+
+    with suppress(AttributeError, OSError):
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), COMPUTING_NICE)
 
 
 class Busy(Exception):
