@@ -72,8 +72,9 @@ function showApiError(result, fallback, fields = {}) {
 const CELL_FIELDS = { cell: "cell", cell_toml: "cell", allow_other_gripper: "cell" };
 
 // Where a plan's 400 belongs: the cell (its file, or networks of another gripper), the frame, the
-// bore, or else the part (the mesh cannot be that part).
+// bore, or else the part (the mesh cannot be that part); a 503 (the server busy) under the button.
 function planField(message) {
+  if (/^the server is busy/.test(message)) return "plan"; // a 503: under the button, with when to retry
   if (/^cell_toml\b|^the networks .* trained for /.test(message)) return "cell";
   if (/insertion.frame/i.test(message)) return "insertion_frame";
   if (/\bbore\b/i.test(message)) return "bore_mm";
