@@ -26,8 +26,8 @@
   verification, a simulation and the 3D view's gripper are the request's cell's.
 
 Models load once, when the app is made; handlers are plain functions, which FastAPI runs in its
-thread pool, and the networks run on a pool of as many threads as cores, so planning never blocks
-the event loop. What computes takes a slot of a bounded work queue (:mod:`asmgrasp.service.queue`:
+thread pool, and the networks run on a pool of one thread per slot of the work queue, so planning
+never blocks the event loop. What computes takes a slot of a bounded work queue (:mod:`asmgrasp.service.queue`:
 a few computing, a few waiting, the rest 503 with ``Retry-After``, a full queue refused before its
 body is parsed) within a budget per request (:mod:`asmgrasp.service.budget`: an estimate over it is
 a 422 naming it); ``/health``, ``/cells``, ``/models``, ``/families`` and the page never wait behind
@@ -487,7 +487,7 @@ MAX_FACES = 300_000
 COMPUTING_ROUTES = ("/plan", "/plan/upload", "/plan/view", "/simulate", "/meshes", "/meshes/generated", "/tasks")
 #: The budget of one request, wall-clock seconds (``serve --budget-s``): the largest request the
 #: fields allow, a verified plan of 16 x 16 on 20,000 candidates, of a generated part fits (about
-#: 67 s estimated: asmgrasp.service.budget).
+#: 70 s estimated for the load test's gear blank of 31 pieces: asmgrasp.service.budget).
 DEFAULT_BUDGET_S = 120.0
 #: The largest JSON (or other non-multipart) request body, bytes: a plan's request with a 16 KiB cell file is 20 KiB.
 MAX_JSON_BYTES = 1 * 2**20

@@ -23,12 +23,13 @@ that thread; 2026-12-18, the project's 2-core machine, busy with other work, shi
   0.170 s, gears of 107 and 55 pieces 0.134 and 0.178 s, shapes of 5 and 2 pieces 0.276 and 0.112 s;
   imported CAD parts (``tests/cad_meshes.py``), a hex nut of 33 pieces 0.214 s and a spur gear of
   112 pieces 0.131 s. The least-squares line has no slope in the pieces (-0.4 ms a piece): the
-  prior is the largest trial measured, 0.25 s, plus 0.5 ms a piece for the imported parts of a
-  thousand pieces (issue 26 measured those 3 to 4 times a generated gear).
+  prior is 0.25 s (above all but the largest trial measured, 0.276 s), plus 0.5 ms a piece for
+  the imported parts of a thousand pieces (issue 26 measured those 3 to 4 times a generated gear).
 
-These are several times the trial times ``benchmarks/verify_latency.py`` measured on an idle machine
-(44 ms an insertion): the estimates are high rather than low, and what the machine does now is
-the queue's ``slowdown`` (:mod:`asmgrasp.service.queue`).
+These are several times what issue 26 measured on an idle machine (``benchmarks/verify_latency.py``:
+44 ms an insertion; the same command here today, ``--parts 2``: 0.31 s wall): the estimates are high
+rather than low, and what the machine does now is the queue's ``slowdown``
+(:mod:`asmgrasp.service.queue`).
 
 A request whose estimate exceeds the budget (``asmgrasp serve --budget-s``) is refused with 422 and
 a message naming the estimate, how it adds up and what fits (:class:`OverBudget`; the field it names
