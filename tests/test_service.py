@@ -673,7 +673,8 @@ def test_a_cost_over_the_budget_names_the_estimate_and_what_fits() -> None:
     trials = int((30.0 - budget.REQUEST_BASE_S - budget.networks_s(20000) - budget.build_s(10)) / 0.25)
     assert error["msg"] == (
         "verify 16 x verify_draws 16 = 256 insertion trials of this part (about 0.25 s each: 10 pieces) and 20000"
-        f" candidates (about 1.9 s) come to about {cost.seconds:.1f} s of computing; the server's budget is 30 s a"
+        f" candidates (about {budget.networks_s(20000):.1f} s) come to about {cost.seconds:.1f} s of computing; the"
+        " server's budget is 30 s a"
         f" request (asmgrasp serve --budget-s): at most {trials} trials (verify x verify_draws) with 20000 candidates"
     )
     assert budget.plan_cost(1000, 0, 4, 10, 0.25).within(30.0) < 1.0

@@ -487,7 +487,7 @@ MAX_FACES = 300_000
 COMPUTING_ROUTES = ("/plan", "/plan/upload", "/plan/view", "/simulate", "/meshes", "/meshes/generated", "/tasks")
 #: The budget of one request, wall-clock seconds (``serve --budget-s``): the largest request the
 #: fields allow, a verified plan of 16 x 16 on 20,000 candidates, of a generated part fits (about
-#: 70 s estimated for the load test's gear blank of 31 pieces: asmgrasp.service.budget).
+#: 52 s estimated for the load test's gear blank of 31 pieces: asmgrasp.service.budget).
 DEFAULT_BUDGET_S = 120.0
 #: The largest JSON (or other non-multipart) request body, bytes: a plan's request with a 16 KiB cell file is 20 KiB.
 MAX_JSON_BYTES = 1 * 2**20

@@ -11,25 +11,26 @@ before it computes:
 A part's trial costs what this service measured it to cost (the CPU time of the thread that ran its
 last verification or simulated trial, per trial: :class:`TrialCosts`); a part not yet simulated
 here, :data:`TRIAL_BASE_S` + :data:`TRIAL_PER_PIECE_S` per convex piece. Piece count alone predicts
-a trial poorly (below: a shape of 5 pieces costs twice a gear of 107; what costs is the contacts and
-how long the insertion runs, not the pieces), so the prior sits at the upper edge of what was
+a trial poorly (below: a shape of 5 pieces costs more than a gear of 107; what costs is the contacts
+and how long the insertion runs, not the pieces), so the prior sits at the upper edge of what was
 measured and the part's own measurement replaces it after its first simulation.
 
 Calibration: ``.venv/bin/python benchmarks/serve_load.py --calibrate`` (one thread, CPU seconds of
-that thread; 2026-12-18, the project's 2-core machine, busy with other work, shipped models):
+that thread; 2026-12-18 11:00 UTC, the project's 2-core machine, busy with other work, shipped
+models, the networks on ONNX Runtime):
 
-* a plan of a generated gear: 0.116 / 0.396 / 1.94 s at 1,000 / 5,000 / 20,000 candidates;
-* one insertion trial (its best 2 grasps x 4 draws): generated brackets of 4 and 2 pieces 0.156 and
-  0.170 s, gears of 107 and 55 pieces 0.134 and 0.178 s, shapes of 5 and 2 pieces 0.276 and 0.112 s;
-  imported CAD parts (``tests/cad_meshes.py``), a hex nut of 33 pieces 0.214 s and a spur gear of
-  112 pieces 0.131 s. The least-squares line has no slope in the pieces (-0.4 ms a piece): the
-  prior is 0.25 s (above all but the largest trial measured, 0.276 s), plus 0.5 ms a piece for
-  the imported parts of a thousand pieces (issue 26 measured those 3 to 4 times a generated gear).
+* a plan of a generated gear: 0.076 / 0.397 / 1.37 s at 1,000 / 5,000 / 20,000 candidates;
+* one insertion trial (its best 2 grasps x 4 draws): generated brackets of 4 and 2 pieces 0.076 and
+  0.084 s, gears of 107 and 55 pieces 0.115 and 0.103 s, shapes of 5 and 2 pieces 0.171 and 0.052 s;
+  imported CAD parts (``tests/cad_meshes.py``), a hex nut of 33 pieces 0.171 s and a spur gear of
+  112 pieces 0.093 s. The least-squares line is nearly flat in the pieces (0.06 ms a piece): the
+  prior is 0.18 s (above every trial measured), plus 0.5 ms a piece for the imported parts of a
+  thousand pieces (issue 26 measured those 3 to 4 times a generated gear).
 
-These are several times what issue 26 measured on an idle machine (``benchmarks/verify_latency.py``:
-44 ms an insertion; the same command here today, ``--parts 2``: 0.31 s wall): the estimates are high
-rather than low, and what the machine does now is the queue's ``slowdown``
-(:mod:`asmgrasp.service.queue`).
+The same command half an hour earlier (the networks on PyTorch, the machine busier) measured 0.116
+/ 0.396 / 1.94 s and trials of 0.11 to 0.28 s; issue 26 measured 44 ms an insertion on an idle
+machine (``benchmarks/verify_latency.py``). The estimates are high rather than low, and what the
+machine does now is the queue's ``slowdown`` (:mod:`asmgrasp.service.queue`).
 
 A request whose estimate exceeds the budget (``asmgrasp serve --budget-s``) is refused with 422 and
 a message naming the estimate, how it adds up and what fits (:class:`OverBudget`; the field it names
@@ -52,11 +53,11 @@ from fastapi import HTTPException
 
 #: The networks' CPU seconds at a number of candidates (linear between, through 0 below the
 #: first): measured by ``benchmarks/serve_load.py --calibrate`` (a generated gear, the median of three).
-NETWORKS_S = ((0, 0.0), (1000, 0.116), (5000, 0.396), (20000, 1.94))
+NETWORKS_S = ((0, 0.0), (1000, 0.076), (5000, 0.397), (20000, 1.37))
 #: The depth image and the request's own work around the plan (s).
 REQUEST_BASE_S = 0.05
 #: A part's insertion trial before this service has measured it: base + per convex piece (s).
-TRIAL_BASE_S = 0.25
+TRIAL_BASE_S = 0.18
 TRIAL_PER_PIECE_S = 0.0005
 #: Building a part's insertion simulator (its MuJoCo model): base + per piece (s); a generated gear
 #: of 107 pieces took 0.2 s.
