@@ -46,7 +46,7 @@ def _viridis() -> np.ndarray:
 
 
 def png(rgb: np.ndarray) -> bytes:
-    """``rgb`` (H x W x 3 uint8) as a PNG file: 8-bit RGB, no filter, zlib level 6."""
+    """``rgb`` (H x W x 3 uint8) as a PNG file: 8-bit RGB, no filter, zlib level 1 (flat colours: small anyway)."""
     h, w, _ = rgb.shape
     raw = np.concatenate([np.zeros((h, 1), np.uint8), np.ascontiguousarray(rgb, np.uint8).reshape(h, w * 3)], axis=1)
 
@@ -54,7 +54,7 @@ def png(rgb: np.ndarray) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
     header = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw.tobytes(), 6)) + chunk(b"IEND", b"")
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw.tobytes(), 1)) + chunk(b"IEND", b"")
 
 
 def _segment(panel: np.ndarray, a: np.ndarray, b: np.ndarray, colour: tuple[int, int, int], width: int) -> None:

@@ -54,36 +54,58 @@ def _turned(d: Displacement, angle: float) -> Displacement:
     return Displacement(float(x), float(y), float(z), d.dtheta)
 
 
-def closed_half_opening(part: Part, pose: Pose, where: np.ndarray, axis_yaw: float, gripper: Gripper) -> float:
+class Footprints:
+    """A part's pieces' polygons stacked (part frame, m), for :func:`closed_half_opening` to clip
+    all pieces at once: every vertex, the next vertex of its polygon, its piece, and each piece's
+    z range (m)."""
+
+    def __init__(self, part: Part) -> None:
+        polygons = [np.asarray(p.polygon, dtype=float) for p in part.pieces]
+        counts = np.array([len(q) for q in polygons], dtype=np.intp)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
+        self.a = np.concatenate(polygons) if polygons else np.zeros((0, 2))
+        following = np.arange(len(self.a)) + 1
+        following[starts + counts - 1] = starts  # each polygon closes on its first vertex
+        self.b = self.a[following]
+        self.piece = np.repeat(np.arange(len(polygons)), counts)
+        self.z = np.array([(p.z0, p.z1) for p in part.pieces], dtype=float).reshape(-1, 2)
+
+
+def closed_half_opening(
+    part: Part, pose: Pose, where: np.ndarray, axis_yaw: float, gripper: Gripper, footprints: Footprints | None = None
+) -> float:
     """Half the opening (m) at which the pads of a grasp at ``where`` (world grasp point) with its
     closing axis at ``axis_yaw`` first touch the part lying at ``pose``: the farthest point along
     the closing axis of the pieces' footprints clipped to the pads' sweep (a clipped convex
     polygon's vertices are its vertices inside the band and its edges' crossings of the band's
-    sides), among the pieces reaching into the pads' height, within ``gripper``'s stroke; 0 when none."""
+    sides), among the pieces reaching into the pads' height, within ``gripper``'s stroke; 0 when none.
+    ``footprints``: the part's :class:`Footprints` (made here if not given), all pieces clipped at once."""
+    fp = footprints or Footprints(part)
     rot = pose.rotation_matrix()[:2, :2]
     u_dir = np.array([math.cos(axis_yaw), math.sin(axis_yaw)])
     v_dir = np.array([-u_dir[1], u_dir[0]])
     half, lo_z, hi_z = gripper.pad_width / 2, where[2] - gripper.pad_height / 2, where[2] + gripper.pad_height / 2
-    far = 0.0
-    for piece in part.pieces:
-        if piece.z1 + pose.position[2] <= lo_z or piece.z0 + pose.position[2] >= hi_z:
-            continue
-        a = piece.polygon @ rot.T + np.asarray(pose.position[:2]) - where[:2]
-        b = np.roll(a, -1, axis=0)
-        ua, va, ub, vb = a @ u_dir, a @ v_dir, b @ u_dir, b @ v_dir
-        us = [ua[np.abs(va) <= half]]
-        for line in (half, -half):
-            cross = (va - line) * (vb - line) < 0
-            us.append(ua[cross] + (line - va[cross]) / (vb[cross] - va[cross]) * (ub[cross] - ua[cross]))
-        u = np.concatenate(us)
-        if u.size:
-            lo, hi = max(float(u.min()), -gripper.stroke), min(float(u.max()), gripper.stroke)
-            if lo <= hi:
-                far = max(far, abs(lo), abs(hi))
-    return far
+    lifted = fp.z + pose.position[2]
+    on = ((lifted[:, 1] > lo_z) & (lifted[:, 0] < hi_z))[fp.piece]  # pieces reaching into the pads' height
+    shift = np.asarray(pose.position[:2]) - where[:2]
+    a, b, piece = fp.a[on] @ rot.T + shift, fp.b[on] @ rot.T + shift, fp.piece[on]
+    ua, va, ub, vb = a @ u_dir, a @ v_dir, b @ u_dir, b @ v_dir
+    inside = np.abs(va) <= half
+    us, ids = [ua[inside]], [piece[inside]]
+    for line in (half, -half):
+        cross = (va - line) * (vb - line) < 0
+        us.append(ua[cross] + (line - va[cross]) / (vb[cross] - va[cross]) * (ub[cross] - ua[cross]))
+        ids.append(piece[cross])
+    u, which = np.concatenate(us), np.concatenate(ids)
+    lo, hi = np.full(len(fp.z), np.inf), np.full(len(fp.z), -np.inf)
+    np.minimum.at(lo, which, u)
+    np.maximum.at(hi, which, u)
+    lo, hi = np.maximum(lo, -gripper.stroke), np.minimum(hi, gripper.stroke)
+    met = lo <= hi  # a piece with no point in the band: inf > -inf
+    return float(np.maximum(np.abs(lo[met]), np.abs(hi[met])).max()) if met.any() else 0.0
 
 
-def _grasp_marker(part: Part, pose: Pose, scored: Any, chosen: bool, gripper: Gripper) -> dict[str, Any]:
+def _grasp_marker(part: Part, pose: Pose, scored: Any, chosen: bool, gripper: Gripper, fp: Footprints) -> dict[str, Any]:
     """One grasp in the world: its grasp point (as the trial places it: the pads' centres at least
     the table clearance above the table), closing-axis yaw and the pads' half opening."""
     from asmgrasp.sim.trial import SimConfig
@@ -95,7 +117,7 @@ def _grasp_marker(part: Part, pose: Pose, scored: Any, chosen: bool, gripper: Gr
     return {
         "position": where.tolist(),
         "yaw": axis_yaw,
-        "half_opening": closed_half_opening(part, pose, where, axis_yaw, gripper),
+        "half_opening": closed_half_opening(part, pose, where, axis_yaw, gripper, fp),
         "chosen": chosen,
         "q_g": scored.quality,
         "expected_success": scored.expected_success,
@@ -135,6 +157,7 @@ def scene(part: Part, pose: Pose, plan: Any, cell: Cell | None = None) -> dict[s
     ghost_pos = ghost_centre + turn @ (np.asarray(pose.position) - centre)
     frame = part.insertion_frame
     mesh = part.mesh
+    fp = Footprints(part)
     return {
         "mesh": {
             "vertices": _b64(mesh.vertices, "<f4"),
@@ -146,7 +169,7 @@ def scene(part: Part, pose: Pose, plan: Any, cell: Cell | None = None) -> dict[s
         "ghost": _matrix(ghost_rot, ghost_pos),
         "lift": lift,
         "centre": centre.tolist(),
-        "grasps": [_grasp_marker(part, pose, s, k == 0, gripper) for k, s in enumerate((plan.best, *plan.runners_up))],
+        "grasps": [_grasp_marker(part, pose, s, k == 0, gripper, fp) for k, s in enumerate((plan.best, *plan.runners_up))],
         "gripper": gripper_dimensions(gripper),
         "insertion_frame": {"position": pose.apply(np.asarray(frame.position)).tolist(), "yaw": pose.yaw + frame.yaw},
         "ghost_insertion_frame": {
