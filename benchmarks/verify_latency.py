@@ -1,9 +1,14 @@
 """The verification's latency: the time ``verified_plan`` takes to check the full cascade's best K
 grasps under M draws each (K x M insertion trials), per family, on ``--parts`` novel parts of seed
-777 (each lying as trial i places it), one thread, the part's simulator built beforehand (its
-compile not counted). Prints, last, one JSON line: per family the median and the largest time (ms).
+777 (each lying as trial i places it), the part's simulators built beforehand (their compile not
+counted: a service keeps them per part). Each plan is verified twice, paired: as before issue 26
+(every draw simulated, one after another, ``prune=False, workers=1``) and as now (draws
+``--workers`` at a time on that many simulators in threads, a grasp dropped once it cannot win);
+the two must choose the same grasp with the same correction. Prints, last, one JSON line: per
+family the median and the largest time (ms) of each, the insertions simulated, and whether every
+choice agreed.
 
-    .venv/bin/python benchmarks/verify_latency.py [--parts 6] [--verify 4] [--verify-draws 4]
+    .venv/bin/python benchmarks/verify_latency.py [--parts 6] [--verify 4] [--verify-draws 4] [--workers 2]
 """
 
 from __future__ import annotations
@@ -31,20 +36,36 @@ def main() -> None:
     ap.add_argument("--parts", type=int, default=6, help="novel parts per family (default 6)")
     ap.add_argument("--verify", type=int, default=4, help="K (default 4)")
     ap.add_argument("--verify-draws", type=int, default=4, help="M (default 4)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="simulators in threads (default: the cores)")
+    ap.add_argument("--families", default="bracket,gear,shape")
     args = ap.parse_args()
     torch.set_num_threads(1)
     models = load_models()
     out: dict[str, dict[str, float]] = {}
-    for family in ("bracket", "gear", "shape"):
-        times = []
+    for family in args.families.split(","):
+        before, now, simulated, same = [], [], [], True
         for i in range(args.parts):
             part = generate_part(FAMILIES[family], EVAL_SEED_BASE + 777, i)
             sim = InsertionSimulator(part)
+            sim.replicas(args.workers)  # built beforehand, as the service keeps them
             pose, depth = sim.observe(i)
             planner = Planner(models, part, PlanConfig(runners_up=runners_up_for(args.verify)))
             plan = planner.plan(depth, pose, "full", np.random.default_rng(i))
-            times.append(verified_plan(plan, sim, i, args.verify, args.verify_draws).timings_ms["verify"])
-        out[family] = {"median_ms": round(float(np.median(times))), "max_ms": round(max(times))}
+            a = verified_plan(plan, sim, i, args.verify, args.verify_draws, prune=False, workers=1)
+            b = verified_plan(plan, sim, i, args.verify, args.verify_draws, workers=args.workers)
+            before.append(a.timings_ms["verify"])
+            now.append(b.timings_ms["verify"])
+            simulated.append(b.verification["simulated"] if b.verification else 0)
+            same = same and a.best.index == b.best.index and a.estimate == b.estimate
+        out[family] = {
+            "before_median_ms": round(float(np.median(before))),
+            "before_max_ms": round(max(before)),
+            "median_ms": round(float(np.median(now))),
+            "max_ms": round(max(now)),
+            "simulated_mean": round(float(np.mean(simulated)), 2),
+            "of": args.verify * args.verify_draws,
+            "same_choice": same,
+        }
         print(family, out[family], flush=True)
     print(json.dumps({"config": vars(args), "families": out}))
 

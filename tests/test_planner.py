@@ -17,7 +17,7 @@ from asmgrasp.cell import default_cell
 from asmgrasp.models.io import load_models
 from asmgrasp.parts import FAMILIES, generate_part, write_part
 from asmgrasp.pipeline.evaluate import EVAL_SEED_BASE, EvalConfig, available_variants, bootstrap_ci, evaluate_part
-from asmgrasp.planner.cascade import PlanConfig, Planner
+from asmgrasp.planner.cascade import PLANNED, PlanConfig, Planner
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
 
@@ -204,6 +204,18 @@ def test_onnx_export_matches_pytorch_and_plans_the_same(tmp_path: Path) -> None:
     b = onnx.plan(depth, pose, "full", grasps=grasps)
     assert a.best.index == b.best.index and abs(a.best.quality - b.best.quality) < 1e-4
     assert np.allclose(a.estimate.as_array(), b.estimate.as_array(), atol=1e-6)
+
+
+def test_variants_planned_together_are_the_variants_planned_alone() -> None:
+    planner, pose, depth, _ = _scene("shape", 2)
+    grasps = planner.candidates(np.random.default_rng(5))
+    together = planner.plan_variants(depth, pose, list(PLANNED), grasps=grasps)
+    for variant in PLANNED:
+        alone, shared = planner.plan(depth, pose, variant, grasps=grasps), together[variant]
+        a, b = [alone.best, *alone.runners_up], [shared.best, *shared.runners_up]
+        assert json.dumps([s.to_json() for s in a]) == json.dumps([s.to_json() for s in b]), variant  # NaN: random's Q_G
+        assert alone.survivors == shared.survivors
+    assert together["full"].best.index != together["random"].best.index  # the variants differ at all
 
 
 def test_the_planner_runs_the_networks_on_onnx_runtime_and_plans_as_pytorch(tmp_path: Path) -> None:

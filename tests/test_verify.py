@@ -70,6 +70,44 @@ def test_verify_takes_the_best_expected_outcome_and_corrects_by_its_draws_mean()
     assert verify(sim, [a, b, c], seed=5, draws=3).grasp == c  # 6, 3, 3 beats 3, 3, 3
 
 
+def test_verify_drops_a_grasp_once_it_cannot_win_and_chooses_as_without() -> None:
+    """A lifts to peg 6 in all four draws (graded 1); B's first draw lifts nothing, so B can reach
+    at most 3/4 < 1: dropped after one draw. C ties A at best and is simulated to the end."""
+    a, b, c = Grasp(0.001, 0, 0, 0), Grasp(0.002, 0, 0, 0), Grasp(0.003, 0, 0, 0)
+    full = [(True, 6, 0.001)] * 4
+    sim = _Scripted({0.001: full, 0.002: [(False, None, 0.0), *full[:3]], 0.003: full})
+    pruned = verify(sim, [a, b, c], seed=5, draws=4)
+    assert len(sim.redraws) == 4 + 1 + 4 and pruned.simulated == 9 and pruned.requested == 12
+    assert [o.draws for o in pruned.outcomes] == [4, 1, 4]
+    sim.redraws.clear()
+    every = verify(sim, [a, b, c], seed=5, draws=4, prune=False)
+    assert len(sim.redraws) == 12 and (every.choice, every.estimate) == (pruned.choice, pruned.estimate) == (0, pruned.estimate)
+    from asmgrasp.planner.verify import score_bounds
+
+    assert score_bounds([0.0], 4, "mean") == (0.0, 0.75) and score_bounds([1.0, 1.0, 1.0, 0.5], 4, "mean") == (0.875, 0.875)
+    low, high = score_bounds([0.0, 1.0], 4, "quantile")
+    assert low == pytest.approx(0.0) and high == pytest.approx(0.75)
+
+
+def test_verification_in_parallel_and_pruned_chooses_what_the_serial_check_of_every_draw_does() -> None:
+    models = load_models()
+    for family, index in (("gear", 0), ("shape", 1)):
+        part = generate_part(FAMILIES[family], EVAL_SEED_BASE + 5, index)
+        sim = InsertionSimulator(part)
+        planner = Planner(models, part, PlanConfig(candidates=200, runners_up=3))
+        pose, depth = sim.observe(4)
+        full = planner.plan(depth, pose, "full", np.random.default_rng(4))
+        serial = verified_plan(full, sim, 4, k=4, draws=3, prune=False)
+        fast = verified_plan(full, sim, 4, k=4, draws=3, workers=2)
+        assert fast.best.index == serial.best.index and fast.estimate == serial.estimate
+        assert fast.verification is not None and serial.verification is not None
+        assert fast.verification["simulated"] <= serial.verification["simulated"] == 12
+        complete = [o for o in fast.verification["outcomes"] if o["draws"] == 3]
+        ranks = {c["cascade_rank"] for c in complete}
+        assert complete == [o for o in serial.verification["outcomes"] if o["cascade_rank"] in ranks]
+        assert len(sim.replicas(2)) == 2 and sim.replicas(2)[1] is sim.replicas(2)[1]  # built once, kept
+
+
 def test_a_part_dropped_at_a_given_pose_settles_there() -> None:
     part = generate_part(FAMILIES["bracket"], 3, 1)
     sim = GraspSimulator(part)

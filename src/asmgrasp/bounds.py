@@ -67,6 +67,8 @@ FRAME = Bound(-0.3, 0.3, "m")
 #: How many of the cascade's best grasps a verified plan checks in simulation, and the draws per grasp.
 VERIFY = Bound(0, 64, "grasps", integer=True)
 VERIFY_DRAWS = Bound(1, 64, "draws", integer=True)
+#: Simulators a verification runs its draws on at once (threads; planner.verify.verify).
+VERIFY_WORKERS = Bound(1, 64, "threads", integer=True)
 #: The service's budget per request (16 x 16 insertions take about a minute of one core): a request
 #: beyond it is refused (use the command line for more).
 SERVICE_VERIFY = Bound(0, 16, "grasps", integer=True)

@@ -45,6 +45,13 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--verify-draws", type=integer, default=4, metavar="M", help="draws per checked grasp (default 4)")
     p.add_argument(
+        "--verify-workers",
+        type=integer,
+        default=None,
+        metavar="N",
+        help="simulate N draws at once, on N copies of the simulator in threads (default: this machine's cores)",
+    )
+    p.add_argument(
         "--verify-robust",
         default="mean",
         help="how the draws score a grasp: mean (default), quantile (their lower quartile first) or widened "
@@ -77,6 +84,8 @@ def _check_plan_options(args: argparse.Namespace) -> None:
         raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
     bounds.VERIFY.check(args.verify, "--verify")
     bounds.VERIFY_DRAWS.check(args.verify_draws, "--verify-draws")
+    if args.verify_workers is not None:
+        bounds.VERIFY_WORKERS.check(args.verify_workers, "--verify-workers")
 
 
 def _part_and_task(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
@@ -115,6 +124,7 @@ def _part_and_task(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
 @command("plan", None, "plan a grasp for a part with the cascade GQN -> GDN -> IQN", _plan_arguments)
 def plan(args: argparse.Namespace) -> None:
     import json
+    import os
 
     import numpy as np
 
@@ -149,7 +159,10 @@ def plan(args: argparse.Namespace) -> None:
         from asmgrasp.sim.insert import InsertionSimulator
 
         sim = InsertionSimulator(part, cell=cell, task=task)  # type: ignore[arg-type]
-        plan = verified_plan(plan, sim, args.seed, args.verify, args.verify_draws, at=placed, robust=args.verify_robust)
+        workers = args.verify_workers or min(os.cpu_count() or 1, args.verify_draws)
+        plan = verified_plan(
+            plan, sim, args.seed, args.verify, args.verify_draws, at=placed, robust=args.verify_robust, workers=workers
+        )
     if out is not None:
         from asmgrasp.sim.render import plan_picture
 

@@ -132,7 +132,7 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
         frame = pose.apply(frame_local)[:2]
         estimated = perception.pose_error != "exact"
         seen_pose, seen_depth = (pose, depth) if not estimated else _estimated(sim, part, pose, seed, perception)
-        plans = {v: planner.plan(seen_depth, seen_pose, v, grasps=grasps) for v in planned}
+        plans = planner.plan_variants(seen_depth, seen_pose, planned, grasps=grasps)  # the networks run once for all
         if cfg.verify:  # the part checked where the robot believes it lies, in the cell the planner assumes
             at = seen_pose if estimated else None
             plans["verified"] = verified_plan(plans["full"], assumed, seed, cfg.verify, cfg.verify_draws, cfg.noise, at)
@@ -141,9 +141,13 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
                     verified_plan(plans["full"], assumed, seed, cfg.verify, cfg.verify_draws, cfg.noise, at, cfg.verify_robust),
                     variant="verified_robust",
                 )
+        inserted: dict[bytes, Any] = {}  # variants that chose the same grasp and correction: simulated once
         for variant, plan in plans.items():
             g = _executed(part, plan.best.grasp, seen_pose, pose)
-            r = sim.insert(g, plan.estimate, seed, cfg.noise, belief=seen_pose if estimated else None)
+            key = np.concatenate([g.as_array(), plan.estimate.as_array()]).tobytes()
+            if key not in inserted:
+                inserted[key] = sim.insert(g, plan.estimate, seed, cfg.noise, belief=seen_pose if estimated else None)
+            r = inserted[key]
             row = _row(cfg.family, variant, index, t, seed, g, plan.estimate, r)
             where = pose.apply(np.asarray(part.geometric_center) + g.as_array()[:3])[:2]
             row["near_frame"] = bool(np.hypot(*(where - frame)) < 0.02)

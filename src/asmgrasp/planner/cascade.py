@@ -241,47 +241,57 @@ class Planner:
         """Plan with ``variant`` (one of :data:`PLANNED`; ``verified`` needs the simulator:
         :func:`asmgrasp.planner.verify.verified_plan`; the oracles: see evaluate). The candidates
         are ``grasps`` (:class:`Grasp`\\ s or (N, 4) rows), else drawn from ``rng``."""
+        return self.plan_variants(depth, pose, [variant], rng, grasps)[variant]
+
+    @torch.no_grad()
+    def plan_variants(
+        self,
+        depth: np.ndarray,
+        pose: Pose,
+        variants: list[str] | tuple[str, ...],
+        rng: np.random.Generator | None = None,
+        grasps: list[Grasp] | np.ndarray | None = None,
+    ) -> dict[str, Plan]:
+        """Plans of several variants from the same candidates, each network run once on each set of
+        rows the variants share (GQN on all; GDN and IQN on GQN's survivors): the plans each
+        variant's :meth:`plan` gives, at a fraction of the cost. Timings: each plan's own work."""
         import time
 
-        if variant not in PLANNED:
-            raise InputError(f"variant must be one of {', '.join(PLANNED)}, got {variant!r}")
-        cfg = self.config
+        for variant in variants:
+            if variant not in PLANNED:
+                raise InputError(f"variant must be one of {', '.join(PLANNED)}, got {variant!r}")
         t0 = time.perf_counter()
         if grasps is None:
-            rows = sample_grasp_array(self.part, cfg.candidates, rng if rng is not None else np.random.default_rng(0))
+            rows = sample_grasp_array(self.part, self.config.candidates, rng if rng is not None else np.random.default_rng(0))
         else:
             rows = grasp_rows(grasps)
+        shared = _Shared(self, depth, pose, rows, (time.perf_counter() - t0) * 1e3)
+        return {v: self._plan_one(v, shared) for v in variants}
+
+    def _plan_one(self, variant: str, shared: _Shared) -> Plan:
+        import time
+
+        cfg = self.config
+        t0 = time.perf_counter()
+        rows = shared.rows
         timings: dict[str, float] = {}
         if variant == "random":
             best = Scored(_grasp(rows[0]), float("nan"), None, None, 0)
-            return Plan(
-                variant, best, (), len(rows), len(rows), {"total": (time.perf_counter() - t0) * 1e3}, cell=self._cell_record
-            )
-        batch = self.batch(depth, pose, rows)
-        q_g = gqn_quality(self.models.gqn, batch)
-        timings["gqn"] = (time.perf_counter() - t0) * 1e3
+            timings["total"] = shared.sample_ms + (time.perf_counter() - t0) * 1e3
+            return Plan(variant, best, (), len(rows), len(rows), timings, cell=self._cell_record)
+        q_g = shared.q_g(timings)
         if variant in ("gqn_only", "gqn_gdn"):
-            order = torch.argsort(q_g, descending=True)[: cfg.runners_up + 1]
-            keep = order
+            keep = torch.argsort(q_g, descending=True)[: cfg.runners_up + 1]
         else:
             keep = self.survivors(q_g)
-        t1 = time.perf_counter()
-        gdn_world = None
-        gdn_grasp = None
-        std = None
-        logvar = None
-        survivors = batch.select(keep)
+        gdn_world = std = None
         if variant != "gqn_only":
-            gdn_grasp, gdn_world, logvar = gdn_displacement(self.models.gdn, survivors)
+            _, gdn_world, logvar = shared.gdn(keep, timings)
             std = None if logvar is None else features.predicted_std(logvar.double())
-        timings["gdn"] = (time.perf_counter() - t1) * 1e3
         q_i = grade = None
         if variant in ("full", "full_qi"):
-            t2 = time.perf_counter()
-            assert gdn_grasp is not None
-            q_all = self._iqn(survivors, pose, gdn_grasp, logvar)
+            q_all = shared.iqn(keep, timings)
             q_i, grade = q_all[:, cfg.tolerance], self._grade(q_all)
-            timings["iqn"] = (time.perf_counter() - t2) * 1e3
             score = q_i if variant == "full_qi" else q_g[keep] * grade  # expected task success
             ranking = torch.argsort(score, descending=True, stable=True)
         elif variant == "confident":
@@ -301,8 +311,53 @@ class Planner:
             q = None if q_i is None else float(q_i[r])
             mean = None if grade is None else float(grade[r])
             scored.append(Scored(_grasp(rows[i]), float(q_g[i]), disp, q, i, spread, mean))  # type: ignore[arg-type]
-        timings["total"] = (time.perf_counter() - t0) * 1e3
+        timings["total"] = shared.sample_ms + (time.perf_counter() - t0) * 1e3
         return Plan(variant, scored[0], tuple(scored[1:]), len(rows), len(keep), timings, cell=self._cell_record)
+
+
+class _Shared:
+    """One plan's candidates and the networks' answers on them, each computed once for every
+    variant that asks (GDN and IQN per set of rows)."""
+
+    def __init__(self, planner: Planner, depth: np.ndarray, pose: Pose, rows: np.ndarray, sample_ms: float) -> None:
+        self.planner, self.depth, self.pose, self.rows, self.sample_ms = planner, depth, pose, rows, sample_ms
+        self._batch: GraspBatch | None = None
+        self._q_g: torch.Tensor | None = None
+        self._gdn: dict[tuple[int, ...], tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]] = {}
+        self._iqn: dict[tuple[int, ...], torch.Tensor] = {}
+
+    def q_g(self, timings: dict[str, float]) -> torch.Tensor:
+        import time
+
+        if self._q_g is None:
+            t0 = time.perf_counter()
+            self._batch = self.planner.batch(self.depth, self.pose, self.rows)
+            self._q_g = gqn_quality(self.planner.models.gqn, self._batch)
+            timings["gqn"] = (time.perf_counter() - t0) * 1e3
+        return self._q_g
+
+    def gdn(self, keep: torch.Tensor, timings: dict[str, float]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        import time
+
+        key = tuple(keep.tolist())
+        if key not in self._gdn:
+            assert self._batch is not None
+            t0 = time.perf_counter()
+            self._gdn[key] = gdn_displacement(self.planner.models.gdn, self._batch.select(keep))
+            timings["gdn"] = (time.perf_counter() - t0) * 1e3
+        return self._gdn[key]
+
+    def iqn(self, keep: torch.Tensor, timings: dict[str, float]) -> torch.Tensor:
+        import time
+
+        key = tuple(keep.tolist())
+        if key not in self._iqn:
+            assert self._batch is not None
+            gdn_grasp, _, logvar = self.gdn(keep, timings)
+            t0 = time.perf_counter()
+            self._iqn[key] = self.planner._iqn(self._batch.select(keep), self.pose, gdn_grasp, logvar)
+            timings["iqn"] = (time.perf_counter() - t0) * 1e3
+        return self._iqn[key]
 
 
 def _grasp(row: np.ndarray) -> Grasp:

@@ -16,7 +16,9 @@ evaluation's ``oracle_model`` (which applies it to GQN's survivors, the cascade'
 from __future__ import annotations
 
 import math
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -113,12 +115,23 @@ def expected_outcome(
     """``grasp``'s insertion (with the true displacement of each draw as its estimate) under
     ``draws`` independent draws (redraws ``first_redraw`` ...) of trial ``seed``'s unknowns, the
     part where the seed places it or at the planar pose ``at``; ``robust``: see :data:`ROBUST`."""
+    task, noise = _task_and_noise(sim, noise, robust)
+    outs = [sim.insert(grasp, "true", seed, noise, redraw=first_redraw + j, at=at) for j in range(draws)]
+    return _outcome(task, outs, draws, robust)
+
+
+def _task_and_noise(sim: Any, noise: Any, robust: str) -> tuple[Any, Any]:
     if robust not in ROBUST:
         raise InputError(f"verify robust must be one of {', '.join(ROBUST)}, got {robust!r}")
     task = getattr(sim, "task_def", None) or task_for(sim.part.family)  # a user's assembly: its own
     if robust == "widened":
         noise = widened(get_noise_model(noise, sim.cell) if isinstance(noise, str) else noise)
-    outs = [sim.insert(grasp, "true", seed, noise, redraw=first_redraw + j, at=at) for j in range(draws)]
+    return task, noise
+
+
+def _outcome(task: Any, outs: list[Any], draws: int, robust: str) -> ExpectedOutcome:
+    """The expected outcome of the insertions ``outs`` (``draws`` were asked for: fewer when the
+    grasp was dropped early, :func:`verify`)."""
     lifted = [o.displacement for o in outs if o.lifted]
     measures = [task.measure(o) for o in outs if o.inserted]
     graded = [task.graded(o) for o in outs]
@@ -129,19 +142,31 @@ def expected_outcome(
         lift_rate=len(lifted) / len(outs),
         measure=float(np.mean(measures)) if measures else math.inf,
         displacement=mean_displacement(lifted) if lifted else outs[0].displacement,
-        draws=draws,
+        draws=len(outs),
     )
+
+
+def score_bounds(graded: list[float], draws: int, robust: str) -> tuple[float, float]:
+    """The least and the most a grasp's first ranking score (the mean graded success; ``quantile``:
+    its lower quartile) can reach over ``draws`` draws, given the graded successes of the first
+    ones (each draw's is in [0, 1])."""
+    rest = draws - len(graded)
+    stat = (lambda v: float(np.quantile(v, 0.25))) if robust == "quantile" else (lambda v: float(np.mean(v)))
+    return stat([*graded, *[0.0] * rest]), stat([*graded, *[1.0] * rest])
 
 
 @dataclass(frozen=True)
 class Verified:
     """The verification's choice: the position of the grasp in the list it was given, the grasp,
-    the displacement its insertion is corrected by, and every grasp's expected outcome."""
+    the displacement its insertion is corrected by, and every grasp's expected outcome (over fewer
+    draws for a grasp dropped early: ``outcomes[i].draws``)."""
 
     choice: int
     grasp: Grasp
     estimate: Displacement
     outcomes: tuple[ExpectedOutcome, ...]
+    simulated: int = 0  # insertions simulated in all
+    requested: int = 0  # grasps x draws
 
 
 def verify(
@@ -154,15 +179,62 @@ def verify(
     order: list[int] | None = None,
     at: Pose | None = None,
     robust: str = "mean",
+    workers: int = 1,
+    prune: bool = True,
 ) -> Verified:
     """The best of ``grasps`` by its expected outcome (see the module); ties go to the lowest
-    ``order`` (default: the position in ``grasps``, the cascade's order)."""
+    ``order`` (default: the position in ``grasps``, the cascade's order).
+
+    The grasps are simulated in ``order``, each grasp's draws ``workers`` at a time on that many
+    simulators (``sim`` and its replicas) in threads (MuJoCo steps without the GIL). With
+    ``prune``, a grasp is dropped as soon as its first draws show it cannot win: the most its score
+    can reach with every remaining draw a full success is below the least another grasp's can with
+    every remaining draw a failure. The choice and its correction are those of simulating every
+    draw (a dropped grasp could not have been chosen); only the dropped grasps' outcomes are over
+    fewer draws."""
     if not grasps:
         raise ValueError("verify needs at least one grasp")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"verify workers must be a positive integer, got {workers!r}")
     rank = list(range(len(grasps))) if order is None else order
-    outcomes = tuple(expected_outcome(sim, g, seed, noise, draws, first_redraw, at, robust) for g in grasps)
-    best = min(range(len(grasps)), key=lambda i: outcomes[i].key(rank[i]))
-    return Verified(best, grasps[best], outcomes[best].displacement, outcomes)
+    task, model_noise = _task_and_noise(sim, noise, robust)
+    sims = sim.replicas(min(workers, draws)) if workers > 1 else [sim]
+    runs: dict[int, list[Any]] = {}
+    best_low = -math.inf
+    for i in sorted(range(len(grasps)), key=lambda i: rank[i]):
+        outs: list[Any] = []
+        while len(outs) < draws:
+            batch = [first_redraw + j for j in range(len(outs), min(draws, len(outs) + len(sims)))]
+            outs += _insert_all(sims, grasps[i], seed, model_noise, batch, at)
+            low, high = score_bounds([task.graded(o) for o in outs], draws, robust)
+            if prune and high < best_low:
+                break
+        best_low = max(best_low, low)
+        runs[i] = outs
+    outcomes = tuple(_outcome(task, runs[i], draws, robust) for i in range(len(grasps)))
+    complete = [i for i in range(len(grasps)) if outcomes[i].draws == draws]
+    best = min(complete, key=lambda i: outcomes[i].key(rank[i]))
+    simulated = sum(o.draws for o in outcomes)
+    return Verified(best, grasps[best], outcomes[best].displacement, outcomes, simulated, draws * len(grasps))
+
+
+def _insert_all(sims: list[Any], grasp: Grasp, seed: int, noise: Any, redraws: list[int], at: Pose | None) -> list[Any]:
+    """The insertions of ``grasp`` under each of ``redraws``, the k-th on ``sims[k]`` (in threads)."""
+    if len(redraws) == 1:
+        return [sims[0].insert(grasp, "true", seed, noise, redraw=redraws[0], at=at)]
+    jobs = [_threads().submit(s.insert, grasp, "true", seed, noise, redraw=r, at=at) for s, r in zip(sims, redraws, strict=False)]
+    return [job.result() for job in jobs]
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _threads() -> ThreadPoolExecutor:
+    """The verification's worker threads (persistent; as many as the machine's cores, at least 2)."""
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max(2, os.cpu_count() or 1), thread_name_prefix="asmgrasp-verify")
+    return _POOL
 
 
 def runners_up_for(k: int, least: int = 5) -> int:
@@ -180,12 +252,15 @@ def verified_plan(
     noise: Any = "default",
     at: Pose | None = None,
     robust: str = "mean",
+    workers: int = 1,
+    prune: bool = True,
 ) -> Plan:
     """The ``verified`` variant: ``plan`` (the ``full`` cascade's, with at least ``k - 1``
     runners-up for ``k`` grasps to be checked) with its best ``k`` grasps checked in ``sim`` under
     ``draws`` draws each (trial ``seed``'s placement, or the planar pose ``at`` where the part lies):
     the best by expected outcome, corrected by its draws' mean displacement; the other checked
-    grasps follow it as runners-up, best first."""
+    grasps follow it as runners-up, best first (those dropped early last). ``workers`` and
+    ``prune``: see :func:`verify`."""
     for name, value in (("k", k), ("draws", draws)):
         if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 64:
             raise InputError(f"verify {name} must be an integer in [1, 64], got {value!r}")
@@ -198,8 +273,8 @@ def verified_plan(
             f"this one has {len(plan.runners_up)}"
         )
     t0 = time.perf_counter()
-    v = verify(sim, [s.grasp for s in ranked], seed, noise, draws, at=at, robust=robust)
-    order = sorted(range(len(ranked)), key=lambda i: v.outcomes[i].key(i))
+    v = verify(sim, [s.grasp for s in ranked], seed, noise, draws, at=at, robust=robust, workers=workers, prune=prune)
+    order = sorted(range(len(ranked)), key=lambda i: (v.outcomes[i].draws < draws, *v.outcomes[i].key(i)))
     timings = {**plan.timings_ms, "verify": (time.perf_counter() - t0) * 1e3}
     timings["total"] = plan.timings_ms.get("total", 0.0) + timings["verify"]
     checked = {
@@ -207,6 +282,7 @@ def verified_plan(
         "draws": draws,
         "robust": robust,
         "cascade_rank": v.choice,
+        "simulated": v.simulated,
         "outcomes": [{"cascade_rank": i, **v.outcomes[i].to_json()} for i in order],
     }
     return replace(

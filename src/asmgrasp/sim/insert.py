@@ -62,9 +62,19 @@ class InsertConfig:
     push_speed: float = 0.05  # m/s
     push_force: float = 10.0  # N: the most the arm pushes sideways into a corner
     push_past: float = 0.003  # the push aims this far past the corner's vertex, m
-    release: float = 0.15  # s with the fingers opening
+    release: float = 0.15  # s with the fingers opening (at most, with ``until_still``)
     retreat: float = 0.03  # the hand rises this far after releasing, m
-    settle: float = 0.2  # s after the retreat
+    retreat_speed: float = 0.3  # m/s (the fingers are open and off the part: 0.1 m/s until issue 26)
+    settle: float = 0.2  # s after the retreat (at most, with ``until_still``)
+    # With ``until_still`` the opening ends once the fingers have let go of the part (after at least
+    # ``release_min``) and the settling once the part is still (slower than ``still_speed`` and
+    # ``still_spin`` at ``still_checks`` checks in a row): the same judgement of where the part came
+    # to rest, without simulating it lying there (benchmarks/insert_settings.py measures both).
+    until_still: bool = True
+    release_min: float = 0.04  # s
+    still_speed: float = 0.001  # m/s
+    still_spin: float = 0.02  # rad/s
+    still_checks: int = 3
     seat_tolerance: float = 0.001  # a shape within this of the pocket's floor is seated, m
     seat_tilt: float = math.radians(3.0)  # ... and tilted less than this, rad (brackets: the same, on the table)
     peg_offset_tolerance: float = 0.001  # a gear's bore axis at most half the clearance plus this from the peg's, m
@@ -83,6 +93,11 @@ class InsertConfig:
         check_value(own, "release", self.release, 0.01, 2.0)
         check_value(own, "retreat", self.retreat, 0.0, 0.2)
         check_value(own, "settle", self.settle, 0.0, 2.0)
+        check_value(own, "retreat_speed", self.retreat_speed, 0.01, 1.0)
+        check_value(own, "release_min", self.release_min, 0.0, self.release)
+        check_value(own, "still_speed", self.still_speed, 1e-5, 0.05)
+        check_value(own, "still_spin", self.still_spin, 1e-4, 1.0)
+        check_value(own, "still_checks", self.still_checks, 1, 100)
 
 
 def fixture_for(part: Part) -> Fixture:
@@ -291,6 +306,10 @@ class InsertionSimulator(GraspSimulator):
         self._contact: NDArray[np.float64] | None = None  # the insertion frame at the part's first touch of the fixture
         self._belief: Pose | None = None
         self._xy_range = self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]].copy()
+
+    def replica(self) -> InsertionSimulator:
+        """A simulator of the same part, task, settings and cell (see :meth:`GraspSimulator.replica`)."""
+        return InsertionSimulator(self.part, self.config, self.insert_config, self.cell, self.task_def)
 
     # --- the trial --------------------------------------------------------------------------------
 
@@ -540,12 +559,36 @@ class InsertionSimulator(GraspSimulator):
         cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
         self.model.actuator_forcerange[ids.act_z] = self._z_range
         d.ctrl[ids.act_grip] = -self.gripper.grip_force
-        self._advance(round(icfg.release / cfg.timestep))
+        if icfg.until_still:
+            self._advance_until(lambda: not self.touching(GEOM_GRIPPER, GEOM_PART), icfg.release, icfg.release_min)
+        else:
+            self._advance(round(icfg.release / cfg.timestep))
         if icfg.retreat > 0:
-            d.ctrl[ids.act_z] = 0.1
-            self._advance(round(icfg.retreat / 0.1 / cfg.timestep))
+            d.ctrl[ids.act_z] = icfg.retreat_speed
+            self._advance(round(icfg.retreat / icfg.retreat_speed / cfg.timestep))
             d.ctrl[ids.act_z] = 0.0
-        self._advance(round(icfg.settle / cfg.timestep))
+        if icfg.until_still:
+            self._advance_until(self._part_still, icfg.settle)
+        else:
+            self._advance(round(icfg.settle / cfg.timestep))
+
+    def _advance_until(self, done: Callable[[], bool], most: float, least: float = 0.0) -> None:
+        """Advance at most ``most`` s, ending early once ``done()`` held at ``still_checks`` checks
+        in a row after at least ``least`` s."""
+        cfg, icfg = self.config, self.insert_config
+        dt = cfg.timestep * cfg.chunk
+        chunks, first = round(most / dt), round(least / dt)
+        row = 0
+        for k in range(chunks):
+            self._advance(cfg.chunk)
+            row = row + 1 if k + 1 >= first and done() else 0
+            if row >= icfg.still_checks:
+                return
+
+    def _part_still(self) -> bool:
+        dof, icfg = self.ids.part_dof, self.insert_config
+        v = self.data.qvel[dof : dof + 6]
+        return float(np.linalg.norm(v[:3])) < icfg.still_speed and float(np.linalg.norm(v[3:])) < icfg.still_spin
 
     # --- one attempt ------------------------------------------------------------------------------
 

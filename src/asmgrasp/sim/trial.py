@@ -250,6 +250,18 @@ class GraspSimulator:
         self._finger_joints = [mujoco.mj_name2id(self.model, joint, n) for n in ("finger_left", "finger_right")]
         self._vertices = np.asarray(part.mesh.vertices, dtype=np.float64)
 
+    def replica(self) -> GraspSimulator:
+        """A simulator of the same part, settings and cell (its own model and data): one more
+        worker for trials in parallel, which gives every trial the results this one would."""
+        return GraspSimulator(self.part, self.config, self.fixture, self.cell)
+
+    def replicas(self, n: int) -> list[GraspSimulator]:
+        """This simulator and ``n - 1`` replicas, built once and kept (a verification's workers)."""
+        kept: list[GraspSimulator] = self.__dict__.setdefault("_replicas", [])
+        while len(kept) < n - 1:
+            kept.append(self.replica())
+        return [self, *kept[: n - 1]]
+
     # --- for subclasses -------------------------------------------------------------------------
     # What a subclass (asmgrasp.sim.insert.InsertionSimulator) may use besides the public attributes
     # (part, config, fixture, model, data, ids, camera): moving the simulation on with its checks,

@@ -1,0 +1,107 @@
+"""Paired check of cheaper insertion settings against the settings they replace, on novel parts.
+
+For ``--parts`` novel parts per family (seed EVAL_SEED_BASE + 555, never trained on) and
+``--trials`` trials each, the shipped cascade plans the trial's grasp and the part is inserted with
+its true displacement as the estimate (the insertion's own physics, not GDN's error), under the
+default noise, once with the reference settings (``InsertConfig(until_still=False,
+retreat_speed=0.1)``: the fingers open for 0.15 s, the hand rises 3 cm at 0.1 m/s, the part settles
+for 0.2 s) and once with the candidate (the defaults: the opening ends once the fingers let go, the
+hand rises at 0.3 m/s, the settling ends once the part is still; ``--candidate`` changes more).
+The same trial seed gives both the same draw.
+Per family it prints the share of trials with the same outcome (the task's best threshold met),
+the mean paired difference of the graded success and of the task's measure with 95% bootstrap
+intervals, and the simulation steps and time per insertion of each. Prints one JSON line last.
+
+    .venv/bin/python benchmarks/insert_settings.py [--parts 10 --trials 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np
+
+
+def _paired_ci(diff: np.ndarray, seed: int = 0, n: int = 2000) -> list[float]:
+    rng = np.random.default_rng(seed)
+    if len(diff) == 0:
+        return [math.nan, math.nan]
+    means = rng.choice(diff, (n, len(diff))).mean(1)
+    return [round(float(np.percentile(means, 2.5)), 4), round(float(np.percentile(means, 97.5)), 4)]
+
+
+def _family(family: str, parts: int, trials: int, models: object, candidate: dict[str, float]) -> dict[str, object]:
+    from asmgrasp.parts import FAMILIES, generate_part
+    from asmgrasp.parts.registry import EVAL_SEED_BASE
+    from asmgrasp.planner.cascade import PlanConfig, Planner
+    from asmgrasp.sim.insert import InsertConfig, InsertionSimulator
+    from asmgrasp.tasks import task_for
+
+    task = task_for(family)
+    rows = []
+    for p in range(parts):
+        part = generate_part(FAMILIES[family], EVAL_SEED_BASE + 555, p)
+        sims = {
+            "reference": InsertionSimulator(part, insert_config=InsertConfig(until_still=False, retreat_speed=0.1)),
+            "candidate": InsertionSimulator(part, insert_config=InsertConfig(**candidate)),
+        }
+        planner = Planner(models, part, PlanConfig())  # type: ignore[arg-type]
+        for t in range(trials):
+            seed = 1000 * p + t
+            pose, depth = sims["reference"].observe(seed)
+            grasp = planner.plan(depth, pose, "full", np.random.default_rng(seed)).best.grasp
+            row: dict[str, object] = {}
+            for name, sim in sims.items():
+                t0 = time.perf_counter()
+                r = sim.insert(grasp, "true", seed)
+                row[name] = (r, time.perf_counter() - t0)
+            rows.append(row)
+    out: dict[str, object] = {"insertions": len(rows)}
+    ref = [row["reference"][0] for row in rows]  # type: ignore[index]
+    cand = [row["candidate"][0] for row in rows]  # type: ignore[index]
+    inserted = [i for i, r in enumerate(ref) if r.lifted]
+    out["lifted"] = len(inserted)
+    out["same_outcome"] = round(float(np.mean([ref[i].best == cand[i].best for i in inserted])), 4) if inserted else None
+    graded = np.array([task.graded(cand[i]) - task.graded(ref[i]) for i in inserted])
+    out["graded_diff"] = round(float(graded.mean()), 4) if len(graded) else None
+    out["graded_diff_ci"] = _paired_ci(graded)
+    out["graded_reference"] = round(float(np.mean([task.graded(ref[i]) for i in inserted])), 4) if inserted else None
+    both = [i for i in inserted if ref[i].inserted and cand[i].inserted]
+    measure = np.array([task.measure(cand[i]) - task.measure(ref[i]) for i in both])
+    out["measure_diff"] = round(float(measure.mean()), 4) if len(measure) else None
+    out["measure_diff_ci"] = _paired_ci(measure)
+    for name, results in (("reference", ref), ("candidate", cand)):
+        out[f"steps_{name}"] = round(float(np.mean([r.steps for r in results])), 1)
+        out[f"ms_{name}"] = round(1e3 * float(np.mean([row[name][1] for row in rows])), 2)  # type: ignore[index]
+    return out
+
+
+def main() -> None:
+    import torch
+
+    from asmgrasp.models.io import load_models
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--parts", type=int, default=10, help="novel parts per family (default 10)")
+    ap.add_argument("--trials", type=int, default=10, help="trials per part (default 10)")
+    ap.add_argument("--families", default="bracket,gear,shape")
+    ap.add_argument("--candidate", default="", help="InsertConfig fields of the candidate beyond the defaults: KEY=VALUE,...")
+    args = ap.parse_args()
+    candidate = {k: float(v) for k, v in (kv.split("=") for kv in args.candidate.split(",") if kv)}
+    torch.set_num_threads(1)
+    models = load_models()
+    report = {}
+    for family in args.families.split(","):
+        report[family] = _family(family, args.parts, args.trials, models, candidate)
+        print(family, report[family], flush=True)
+    print(json.dumps({"config": vars(args), "families": report}))
+
+
+if __name__ == "__main__":
+    main()
