@@ -704,8 +704,9 @@ class _Service:
             plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
             if req.verify:
                 plan, cpu_s = self.planning.submit(budget.cpu_timed, _verified, part, plan, req, pose, cell, task).result()
-                checked = plan.verification or {}
-                self.costs.observe(key, cpu_s, int(checked.get("checked", 0)) * int(checked.get("draws", 0)))
+                checked = plan.verification or {}  # the trials simulated: a grasp that cannot win is dropped early
+                trials = checked.get("simulated", int(checked.get("checked", 0)) * int(checked.get("draws", 0)))
+                self.costs.observe(key, cpu_s, int(trials))
         return part, depth, pose, plan, cell
 
     def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
