@@ -90,7 +90,7 @@ def main() -> None:
     for name, builder in (("hex_nut", "hex_nut"), ("spur_gear", "spur_gear"), ("fine_gear", "fine_gear")):
         path = getattr(cad_meshes, builder)(work / f"{name}.stl")
         env = {**os.environ, "ASMGRASP_CACHE": str(work / f"cli_cache_{name}"), "OMP_NUM_THREADS": "1"}
-        cmd = [sys.executable, "-m", "asmgrasp.cli", "plan", "--mesh", str(path), "--family", "gear", "--units", "mm", "--json"]
+        cmd = [sys.executable, "-m", "asmgrasp", "plan", "--mesh", str(path), "--family", "gear", "--units", "mm", "--json"]
         runs = []
         for _ in range(2):
             t0 = time.perf_counter()

@@ -146,6 +146,8 @@ def test_a_part_is_cached_per_file_and_settings(tmp_path: Path) -> None:
     assert again.params["bore"] == pytest.approx(first.params["bore"], abs=1e-9)
     _, other = load_mesh_part(path, "gear", "auto", units="mm", tolerance=2e-5)  # other settings: built anew
     assert not other[-1].startswith("from the cache")
+    layered, other = load_mesh_part(path, "gear", "auto", units="mm", merge_layers=False)  # the layers apart: its own entry
+    assert not other[-1].startswith("from the cache") and len(layered.pieces) > len(first.pieces)
 
 
 def test_coacd_is_stopped_at_its_budget(tmp_path: Path) -> None:
