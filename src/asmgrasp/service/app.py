@@ -89,6 +89,7 @@ from asmgrasp.cell import Cell, cell_from_dict, get_cell, presets
 from asmgrasp.errors import AsmgraspError, ConfigError
 from asmgrasp.service import budget
 from asmgrasp.service.queue import Busy, ShedWhenFull, WorkQueue, computing_thread
+from asmgrasp.service.sims import Simulators
 from asmgrasp.service.tasks import TaskStore
 from asmgrasp.tasks import families
 
@@ -560,6 +561,7 @@ class _Service:
     ) -> None:
         self.models = models
         self.queue, self.costs = queue, budget.TrialCosts()  # every computing step takes a slot of the queue
+        self.sims = Simulators()  # compiled simulators kept per part between requests
         self.max_faces = max_faces
         self.cell = cell
         self.max_upload_bytes = max_upload_bytes
@@ -703,7 +705,8 @@ class _Service:
             depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, centre)
             plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
             if req.verify:
-                plan, cpu_s = self.planning.submit(budget.cpu_timed, _verified, part, plan, req, pose, cell, task).result()
+                run = (_verified, part, plan, req, pose, cell, task, self.sims, (*key, cell.digest()))
+                plan, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
                 checked = plan.verification or {}  # the trials simulated: a grasp that cannot win is dropped early
                 trials = checked.get("simulated", int(checked.get("checked", 0)) * int(checked.get("draws", 0)))
                 self.costs.observe(key, cpu_s, int(trials))
@@ -736,7 +739,8 @@ class _Service:
         key = (req.mesh_id, *req.part_key(), req.task_id)
         cost = budget.simulate_cost(len(part.pieces), self.costs.trial_s(key, len(part.pieces)))
         with self.queue.slot(cost.within(self.queue.budget_s), "the simulation"):
-            run = (view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task)
+            sims = (self.sims, (*key, cell.digest()))
+            run = (view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task, sims)
             answer, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
         self.costs.observe(key, cpu_s, 1)  # the build too: a trial's cost is what a trial asks
         return dict(answer)
@@ -794,14 +798,24 @@ def cell_list(default: Cell) -> dict[str, Any]:
     return {"cells": listed, "default": default.name}
 
 
-def _verified(part: Any, plan: Any, req: PlanRequest, pose: Any, cell: Cell, task: Any = None) -> Any:
+def _verified(part: Any, plan: Any, req: PlanRequest, pose: Any, cell: Cell, task: Any, sims: Simulators, key: Any) -> Any:
     """The plan with its best ``req.verify`` grasps checked in simulation in ``cell``, the part at
-    ``pose``, inserted into its family's fixture or the user's assembly ``task``."""
+    ``pose``, inserted into its family's fixture or the user's assembly ``task``, on a simulator
+    kept for the part (``sims``, by ``key``) or built now. One thread: a slot of the queue is one
+    core, and its CPU time is what the budget measures."""
     from asmgrasp.planner.verify import verified_plan
-    from asmgrasp.sim.insert import InsertionSimulator
 
-    sim = InsertionSimulator(part, cell=cell, task=task)
-    return verified_plan(plan, sim, req.seed, req.verify, req.verify_draws, at=pose)
+    with sims.borrow(key, _build(part, cell, task)) as sim:
+        return verified_plan(plan, sim, req.seed, req.verify, req.verify_draws, at=pose)
+
+
+def _build(part: Any, cell: Cell, task: Any) -> Callable[[], Any]:
+    def build() -> Any:
+        from asmgrasp.sim.insert import InsertionSimulator
+
+        return InsertionSimulator(part, cell=cell, task=task)
+
+    return build
 
 
 def _answer(part: Any, plan: Any, req: PlanRequest) -> dict[str, Any]:
@@ -897,6 +911,7 @@ def _add_status_routes(app: FastAPI, svc: _Service) -> None:
             "cell": svc.cell.summary(),
             "models_cell": models.cell.summary(),
             "queue": svc.queue.status(),
+            "simulators": svc.sims.counts(),
         }
 
     @app.get("/cells")

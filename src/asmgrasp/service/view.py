@@ -198,6 +198,7 @@ def simulate(
     seed: int,
     cell: Cell | None = None,
     task: Any = None,
+    sims: tuple[Any, Any] | None = None,
 ) -> dict[str, Any]:
     """The insertion trial ``seed`` of ``grasp`` (``asmgrasp sim insert``'s), corrected by ``estimate``.
 
@@ -207,19 +208,25 @@ def simulate(
     the part by the little it turned while settling. The answer: the trial's JSON (``sim insert
     --json``), its outcome in words, and the measured displacement turned back to the plan's axes,
     beside the estimate, so that the two compare; and the cell (``cell``, default the default cell) it ran in.
-    ``task``: a user's assembly to insert into (default: the family's fixture)."""
+    ``task``: a user's assembly to insert into (default: the family's fixture). ``sims``: the
+    service's kept simulators (:class:`asmgrasp.service.sims.Simulators`) and this part's key."""
+    from contextlib import nullcontext
+
     from asmgrasp.sim.insert import InsertionSimulator
 
     planned_yaw = planned[2]
     t0 = time.perf_counter()
     cell = cell or default_cell()
-    sim = InsertionSimulator(part, cell=cell, task=task)
-    built = time.perf_counter()
+
+    def build() -> Any:
+        return InsertionSimulator(part, cell=cell, task=task)
 
     def corrected(g: Any) -> Displacement:  # the estimate for the part as the trial placed it
         return _turned(estimate, g.part_pose.yaw - planned_yaw)
 
-    result = sim.insert(grasp, corrected, seed, at=Pose.planar(*planned))
+    with sims[0].borrow(sims[1], build) if sims is not None else nullcontext(build()) as sim:
+        built = time.perf_counter()
+        result = sim.insert(grasp, corrected, seed, at=Pose.planar(*planned))
     done = time.perf_counter()
     turn = result.grasp.part_pose.yaw - planned_yaw
     return {
