@@ -39,6 +39,12 @@ from asmgrasp.parts.solid import Hull, Piece, Prism
 LEVEL = 1e-3
 #: How far (m) a face must move the cross-section's edge over its height to count as sloped (at least).
 RUN = 1e-5
+#: How far inside a layer (a share of the tolerance) a loft takes its end cross-sections when layers
+#: are merged: a chamfer of up to 60 degrees from the vertical then moves the outline there by at
+#: most ~0.4 of the tolerance.
+INSET_MERGED = 0.25
+#: The least such inset (m): the layers' marks are rounded to 1 um, a horizontal face may lie 0.5 um off.
+MIN_INSET = 2e-6
 #: (triangle, pixel) pairs per chunk of a height map (each pair holds ~20 float64 temporaries).
 _PAIRS = 200_000
 
@@ -142,7 +148,8 @@ def slice_mesh(
     pieces up that stack become one piece where their hull strays no more than ``tolerance`` from
     them (:func:`merge_column`): a chamfered tooth is one hull instead of one per layer."""
     spans = sloped_spans(mesh, max(tolerance, RUN))
-    cuts = [_layer_cuts(mesh, z0, z1, spans) for z0, z1 in itertools.pairwise(boundaries)]
+    inset = INSET_MERGED if merge else None
+    cuts = [_layer_cuts(mesh, z0, z1, spans, inset, tolerance) for z0, z1 in itertools.pairwise(boundaries)]
     groups = _stacks(cuts, tolerance) if merge else [[k] for k in range(len(cuts))]
     pieces: list[Piece] = []
     used: set[int] = set()
@@ -176,13 +183,21 @@ class _Layer:
     shadow: Any
 
 
-def _layer_cuts(mesh: Any, z0: float, z1: float, spans: list[list[float]]) -> _Layer:
+def _layer_cuts(
+    mesh: Any, z0: float, z1: float, spans: list[list[float]], inset: float | None = None, tolerance: float = 0.0
+) -> _Layer:
+    """The layer between ``z0`` and ``z1`` (m). A loft takes its end cross-sections 2% of the
+    layer's height inside it; with ``inset`` (a share of ``tolerance``) at most that far, and at
+    least :data:`MIN_INSET`: a 30 degree chamfer 2% into a 1.8 mm layer has moved the outline 0.06
+    mm, more than the tolerance, and its layer would not stack with the straight one above."""
     q0, q1 = float(g2.quantize(np.array(z0))), float(g2.quantize(np.array(z1)))
     sloped = any(lo < z1 - 1e-7 and hi > z0 + 1e-7 for lo, hi in spans)
     if not sloped:
         middle = section(mesh, (z0 + z1) / 2)
         return _Layer(q0, q1, False, (middle,), ((q0 + q1) / 2,), middle)
     eps = 0.02 * (z1 - z0)
+    if inset is not None:
+        eps = min(eps, max(MIN_INSET, inset * tolerance))
     cuts = tuple(section(mesh, z) for z in (z0 + eps, (z0 + z1) / 2, z1 - eps))
     return _Layer(q0, q1, True, cuts, (q0, (q0 + q1) / 2, q1), shapely.union_all(cuts).buffer(0))
 
