@@ -130,7 +130,7 @@ COACD_BUDGET = 60.0
 #: The angle (rad) within which a bracket's corner counts as 90 degrees for ``auto``.
 CORNER_TOLERANCE = math.radians(2.0)
 #: Bumped whenever a cached part would come out differently.
-CACHE_FORMAT = 5  # 5: slices merged up stacks of layers (MeshSettings.merge_layers)
+CACHE_FORMAT = 6  # 5: slices merged up stacks of layers (MeshSettings.merge_layers); 6: their lofts inset less
 
 
 @dataclass(frozen=True)
