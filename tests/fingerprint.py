@@ -77,14 +77,24 @@ def dataset_digest(path: Path) -> dict[str, str]:
 
 
 def fingerprint(work: Path) -> dict[str, Any]:
-    fp: dict[str, Any] = {}
+    """The digests; the two chains of commands that share nothing (the grasp data and the networks
+    trained on it; the insertion data, the plan and the evaluation, on the shipped networks) run at
+    once, one process each."""
+    from concurrent.futures import ThreadPoolExecutor
+
     _run("parts", "generate", "--family", "gear", "--count", "1", "--seed", "3", "--out", "parts", cwd=work)
+    with ThreadPoolExecutor(2) as pool:
+        trained, shipped = pool.submit(_trained, work), pool.submit(_shipped, work)
+        fp = {**trained.result(), **shipped.result()}
+    return {k: fp[k] for k in sorted(fp)}
+
+
+def _trained(work: Path) -> dict[str, Any]:
+    """Grasp data, GQN and GDN trained on it, insertions corrected by that GDN, an IQN on them."""
+    fp: dict[str, Any] = {}
     grasps = ["--generate", "bracket:2,gear:2,shape:2", "--seed", "5", "--workers", "1", "--no-progress"]
     _run("collect", "grasps", *grasps, "--trials-per-part", "4", "--out", "grasps", cwd=work)
     fp["grasp_dataset"] = dataset_digest(work / "grasps")
-    inserts = ["--generate", "bracket:1,gear:1,shape:1", "--seed", "6", "--workers", "1", "--no-progress"]
-    _run("collect", "insertions", *inserts, "--trials-per-part", "3", "--estimate", "true", "--out", "inserts", cwd=work)
-    fp["insertion_dataset"] = dataset_digest(work / "inserts")
     train = ["--epochs", "2", "--batch", "8", "--seed", "0", "--device", "cpu", "--no-progress"]
     _run("train", "gqn", "--data", "grasps", "--out", "gqn", *train, cwd=work)
     fp["gqn_metrics"] = _digest(_stable(json.loads((work / "gqn" / "metrics.json").read_text())))
@@ -97,6 +107,15 @@ def fingerprint(work: Path) -> dict[str, Any]:
     _run("train", "iqn", "--data", "corrected", "--family", "gear", "--out", "iqn", *train, cwd=work)
     fp["iqn_metrics"] = _digest(_stable(json.loads((work / "iqn" / "metrics.json").read_text())))
     fp["iqn_weights"] = hashlib.sha256((work / "iqn" / "model.safetensors").read_bytes()).hexdigest()[:16]
+    return fp
+
+
+def _shipped(work: Path) -> dict[str, Any]:
+    """Insertion data with the true displacement, a plan and a tiny evaluation (the shipped networks)."""
+    fp: dict[str, Any] = {}
+    inserts = ["--generate", "bracket:1,gear:1,shape:1", "--seed", "6", "--workers", "1", "--no-progress"]
+    _run("collect", "insertions", *inserts, "--trials-per-part", "3", "--estimate", "true", "--out", "inserts", cwd=work)
+    fp["insertion_dataset"] = dataset_digest(work / "inserts")
     part = next((work / "parts").glob("*.json"))
     plan = json.loads(_run("plan", "--part", str(part), "--family", "gear", "--seed", "2", "--json", cwd=work))
     fp["plan"] = _digest(_stable(plan))
