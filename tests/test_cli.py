@@ -284,6 +284,9 @@ def test_demo_runs_end_to_end_and_its_tiny_reproduction_resumes(tmp_path: Path) 
         timeout=300,
     )
     assert again.returncode == 0 and again.stdout.count("done already") >= 10, again.stderr[-2000:]
+    stages = json.loads((run_dir / "stage_times.json").read_text())  # each step's wall time, kept on resuming
+    assert {"collect grasps", "train GQN", "collect insertions (corrected by GDN)", "evaluate gears"} <= set(stages)
+    assert all(v["seconds"] > 0 for v in stages.values())
     gear = json.loads((run_dir / "eval" / "gear" / "metrics.json").read_text())
     assert not math.isnan(gear["variants"]["oracle"]["lift_rate"])
 

@@ -166,7 +166,7 @@ MARKER = ".asmgrasp"
 #: Per kind, the entries (glob patterns) a directory of that kind holds, and one of them it must
 #: hold: how a directory written before markers existed is recognised (it holds nothing else).
 KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "run": (("grasps", "insertions", "models", "eval", "report.md"), ("grasps", "models", "report.md")),
+    "run": (("grasps", "insertions", "models", "eval", "report.md", "stage_times.json"), ("grasps", "models", "report.md")),
     "demo": (
         ("parts", "reproduce", "fixtures.png", "*_sheet.png", "trial_*.png", "insert_*.png"),
         ("parts", "reproduce", "fixtures.png"),

@@ -76,7 +76,9 @@ def reproduce(
             log(f"[{time.perf_counter() - t0:7.1f} s] {name}: done already")
             return
         log(f"[{time.perf_counter() - t0:7.1f} s] {name} ...")
+        started = time.perf_counter()
         run()
+        record_stage(out, name, time.perf_counter() - started, workers)
 
     grasps = CollectSpec("grasps", seed, s.trials, tuple((f, s.parts) for f in FAMILIES), split=s.split, cell=the_cell)
     step(
@@ -129,6 +131,26 @@ def reproduce(
     report = _summary(out, scale, s, results, Dataset(out / "grasps"), Dataset(out / "insertions"))
     log(f"[{time.perf_counter() - t0:7.1f} s] report: {report}")
     return report
+
+
+#: Where a reproduction records each step's wall time (what sizes a run at another scale).
+STAGE_TIMES = "stage_times.json"
+
+
+def record_stage(out: Path, name: str, seconds: float, workers: int) -> None:
+    """Add step ``name``'s wall time to ``out/stage_times.json`` (kept across resumed runs: a step
+    done before keeps the time it took then)."""
+    from asmgrasp.io import write_atomic
+
+    path = out / STAGE_TIMES
+    try:
+        times = json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, ValueError):
+        times = {}
+    if not isinstance(times, dict):
+        times = {}
+    times[name] = {"seconds": round(seconds, 2), "workers": workers}
+    write_atomic(path, (json.dumps(times, indent=1) + "\n").encode())
 
 
 def _iqn_runs() -> list[tuple[str, str, str]]:
