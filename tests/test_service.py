@@ -770,13 +770,14 @@ def test_the_service_keeps_a_parts_simulator_between_requests_and_answers_as_a_f
     mesh_id = httpx.post(f"{server}/meshes", files={"file": ("ring.stl", ring)}, data={"units": "mm"}, timeout=60).json()[
         "mesh_id"
     ]
-    before = httpx.get(f"{server}/health").json()["simulators"]
     trial = {"mesh_id": mesh_id, "family": "gear", "units": "mm", "grasp": [0.02, 0, 0, 0.3], "estimate": [0, 0, 0, 0], "seed": 3}
-    first, again = (httpx.post(f"{server}/simulate", json=trial, timeout=120) for _ in range(2))
+    first = httpx.post(f"{server}/simulate", json=trial, timeout=120)  # built here (or kept from another test's)
+    kept = httpx.get(f"{server}/health").json()["simulators"]
+    again = httpx.post(f"{server}/simulate", json=trial, timeout=120)
     assert first.status_code == again.status_code == 200, first.text
     a, b = ({k: v for k, v in r.json().items() if k != "timings_ms"} for r in (first, again))
     assert a == b  # a kept simulator gives the trial a fresh one gives
     plan = httpx.post(f"{server}/plan", json={**trial, "verify": 2, "verify_draws": 2, "candidates": 200}, timeout=120)
     assert plan.status_code == 200 and plan.json()["verification"]["checked"] == 2
     after = httpx.get(f"{server}/health").json()["simulators"]
-    assert after["lent"] - before["lent"] == 3 and after["built"] - before["built"] == 1
+    assert after["lent"] - kept["lent"] == 2 and after["built"] == kept["built"] >= 1  # both borrowed the kept one
