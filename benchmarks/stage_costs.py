@@ -4,16 +4,17 @@ would take: measured before sizing a paper-scale run (issue 26).
 Runs every step of the pipeline once at a small size in a temporary directory, with ``--workers``
 processes: grasp trials (``--grasp-parts`` parts per family x 35 trials), insertions corrected by
 the shipped GDN (``--insert-parts`` per family x 10), one and three epochs of GQN, GDN and an
-ordinal IQN per family on those (an epoch's cost: the difference), and the evaluation
+ordinal IQN per family on those (after a warm-up run; an epoch's cost: the difference), and the evaluation
 (``--eval-trials`` trials of one novel part per family, every variant and the oracles). From the
 wall times it gives each step's cost per unit (grasp trial, insertion, training example-epoch,
 evaluation trial) and multiplies them out for every scale of
 :data:`asmgrasp.pipeline.reproduce.SCALES` (the comparison IQNs, curriculum and direct, counted as
-the ordinal one each; an epoch's validation charged to its training examples). Linear in the
+the ordinal one each; an epoch's validation charged to its training examples; every network
+charged the slowest rate measured, since a small run's fixed costs blur an epoch's). Linear in the
 units: the collections' fixed costs (process start, compiles) are charged to the small run, so the
 projection errs long. Prints, last, one JSON line.
 
-    .venv/bin/python benchmarks/stage_costs.py [--grasp-parts 4 --insert-parts 8 --eval-trials 2 --workers 2]
+    .venv/bin/python benchmarks/stage_costs.py [--grasp-parts 20 --insert-parts 16 --eval-trials 2 --workers 2]
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ def main() -> None:
     from asmgrasp.pipeline.reproduce import FAMILIES, SCALES
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--grasp-parts", type=int, default=4)
-    ap.add_argument("--insert-parts", type=int, default=8)
+    ap.add_argument("--grasp-parts", type=int, default=20)
+    ap.add_argument("--insert-parts", type=int, default=16)
     ap.add_argument("--eval-trials", type=int, default=2)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
@@ -62,7 +63,7 @@ def main() -> None:
         s: dict[str, float] = {}
         s["grasps"] = _timed(lambda: collect(gspec, out / "g", w, progress=False, warn=lambda _m: None))
         s["insertions"] = _timed(lambda: collect(ispec, out / "i", w, progress=False, warn=lambda _m: None, model=GdnEstimates()))
-        for epochs in (1, 3):  # an epoch's cost is the difference (a run's fixed cost: the first epoch's share)
+        for epochs in (1, 1, 3):  # the first run warms up (discarded); an epoch's cost: 3 epochs less 1
             c = TrainConfig(epochs=epochs, seed=0)
             s[f"gqn_{epochs}"] = _timed(lambda c=c: train("gqn", out / "g", out / "gqn", config=c, progress=False))
             gqn = out / "gqn"
@@ -85,11 +86,13 @@ def main() -> None:
         "iqn_example_epoch_s": (s["iqn_3"] - s["iqn_1"]) / 2 / (0.5 * n_inserts),
         "eval_trial_s": s["eval"] / (args.eval_trials * len(FAMILIES)),
     }
+    # at these sizes a run's fixed costs (validation, checkpoints, plots) blur an epoch's: the three
+    # networks are one architecture, so every one is charged the slowest rate measured
+    epoch_s = max(unit["gqn_example_epoch_s"], unit["gdn_example_epoch_s"], unit["iqn_example_epoch_s"])
     projected = {}
     for name, sc in SCALES.items():
         g, i = sc.parts * sc.trials * len(FAMILIES), sc.insertion_parts * sc.insertions * len(FAMILIES)
-        train_s = sc.epochs * sc.split[0] * (g * (unit["gqn_example_epoch_s"] + unit["gdn_example_epoch_s"]))
-        train_s += 3 * sc.epochs * sc.split[0] * i * unit["iqn_example_epoch_s"]  # ordinal, curriculum, direct
+        train_s = sc.epochs * sc.split[0] * epoch_s * (2 * g + 3 * i)  # GQN and GDN; IQN ordinal, curriculum, direct
         stages = {
             "collect_grasps_h": g * unit["grasp_trial_s"] / 3600,
             "train_gqn_gdn_iqn_h": train_s / 3600,
