@@ -70,15 +70,7 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     models = out / "models"
     t0 = time.perf_counter()
-
-    def step(name: str, done: bool, run: Any) -> None:
-        if done:
-            log(f"[{time.perf_counter() - t0:7.1f} s] {name}: done already")
-            return
-        log(f"[{time.perf_counter() - t0:7.1f} s] {name} ...")
-        started = time.perf_counter()
-        run()
-        record_stage(out, name, time.perf_counter() - started, workers)
+    step = _stepper(out, workers, log, t0)
 
     grasps = CollectSpec("grasps", seed, s.trials, tuple((f, s.parts) for f in FAMILIES), split=s.split, cell=the_cell)
     step(
@@ -131,6 +123,21 @@ def reproduce(
     report = _summary(out, scale, s, results, Dataset(out / "grasps"), Dataset(out / "insertions"))
     log(f"[{time.perf_counter() - t0:7.1f} s] report: {report}")
     return report
+
+
+def _stepper(out: Path, workers: int, log: Any, t0: float) -> Any:
+    """A reproduction's step runner: a step already done is skipped; one run is timed and recorded."""
+
+    def step(name: str, done: bool, run: Any) -> None:
+        if done:
+            log(f"[{time.perf_counter() - t0:7.1f} s] {name}: done already")
+            return
+        log(f"[{time.perf_counter() - t0:7.1f} s] {name} ...")
+        started = time.perf_counter()
+        run()
+        record_stage(out, name, time.perf_counter() - started, workers)
+
+    return step
 
 
 #: Where a reproduction records each step's wall time (what sizes a run at another scale).
