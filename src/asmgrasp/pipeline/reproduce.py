@@ -13,6 +13,7 @@ metrics, an evaluation its report), so running the same command again continues 
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -156,7 +157,7 @@ def record_stage(out: Path, name: str, seconds: float, workers: int) -> None:
         times = {}
     if not isinstance(times, dict):
         times = {}
-    times[name] = {"seconds": round(seconds, 2), "workers": workers}
+    times[name] = {"seconds": round(seconds, 2), "workers": workers or os.cpu_count() or 1}  # 0: every core
     write_atomic(path, (json.dumps(times, indent=1) + "\n").encode())
 
 
