@@ -28,12 +28,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 
-def _paired_ci(diff: np.ndarray, seed: int = 0, n: int = 2000) -> list[float]:
-    rng = np.random.default_rng(seed)
-    if len(diff) == 0:
-        return [math.nan, math.nan]
-    means = rng.choice(diff, (n, len(diff))).mean(1)
-    return [round(float(np.percentile(means, 2.5)), 4), round(float(np.percentile(means, 97.5)), 4)]
+def _paired_ci(diff: np.ndarray) -> list[float]:
+    from asmgrasp.pipeline.evaluate import bootstrap_ci
+
+    return [round(x, 4) for x in bootstrap_ci(diff, count=2000)] if len(diff) else [math.nan, math.nan]
 
 
 def _family(family: str, parts: int, trials: int, models: object, candidate: dict[str, float]) -> dict[str, object]:

@@ -21,9 +21,9 @@ from asmgrasp.cell import Cell, default_cell
 from asmgrasp.errors import InputError
 from asmgrasp.models.io import load_model
 from asmgrasp.models.nets import GraspNet, NetConfig
+from asmgrasp.models.runtime import OPSET, export_bytes
 
 NAMES = ("gqn", "gdn", "iqn_bracket", "iqn_gear", "iqn_shape")
-OPSET = 17
 
 
 def _ort() -> Any:
@@ -36,7 +36,6 @@ def _ort() -> Any:
 
 def export_onnx(models_dir: Path | str, out_dir: Path | str, samples: int = 256, seed: int = 0) -> dict[str, Any]:
     """Export and check; returns, per network, the largest absolute difference of the outputs."""
-    import warnings
 
     ort = _ort()
     models_dir, out_dir = Path(models_dir), Path(out_dir)
@@ -53,18 +52,7 @@ def export_onnx(models_dir: Path | str, out_dir: Path | str, samples: int = 256,
         patch = torch.randn(samples, c.in_channels, 32, 32, generator=g) * 0.02
         vector = torch.randn(samples, c.vector, generator=g) * 0.02
         path = out_dir / f"{name}.onnx"
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            torch.onnx.export(
-                net,
-                (patch[:2], vector[:2]),
-                str(path),
-                input_names=["patch", "vector"],
-                output_names=["out"],
-                dynamic_axes={"patch": {0: "batch"}, "vector": {0: "batch"}, "out": {0: "batch"}},
-                opset_version=OPSET,
-                dynamo=False,
-            )
+        path.write_bytes(export_bytes(net))
         onnx_bytes = path.read_bytes()
         digest = hashlib.sha256(onnx_bytes).hexdigest()
         record = {"net": c.to_json(), "cell": net.cell.record(), "opset": OPSET, ONNX_DIGEST: digest}

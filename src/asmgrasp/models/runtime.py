@@ -43,7 +43,7 @@ _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 MMAP_THRESHOLD = 32 << 20
 #: The heap's free top is handed back to the kernel only beyond this.
 TRIM_THRESHOLD = 1 << 30
-#: The ONNX opset of the sessions (as :mod:`asmgrasp.models.export`).
+#: The ONNX opset of every export (the sessions' and :mod:`asmgrasp.models.export`'s files).
 OPSET = 17
 #: A session's outputs may differ from PyTorch's by at most this (relative to the outputs' scale).
 TOLERANCE = 1e-4
@@ -128,7 +128,8 @@ class Session:
 
 
 def export_bytes(net: GraspNet) -> bytes:
-    """The network as ONNX (a dynamic batch axis; inputs ``patch`` and ``vector``, output ``out``)."""
+    """The network as ONNX (a dynamic batch axis; inputs ``patch`` and ``vector``, output ``out``):
+    the planner's sessions and ``asmgrasp export``'s files alike."""
     c = net.config
     buf = io.BytesIO()
     with warnings.catch_warnings():

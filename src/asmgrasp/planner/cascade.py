@@ -25,6 +25,7 @@ simulation: :mod:`asmgrasp.planner.verify`), and in the evaluation ``oracle_mode
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -38,7 +39,7 @@ from asmgrasp.models.batch import GraspBatch, gdn_displacement, gqn_quality, iqn
 from asmgrasp.models.io import FAMILIES, Models
 from asmgrasp.parts.part import Part
 from asmgrasp.planner.config import PlanConfig
-from asmgrasp.sim.sampling import grasp_rows, sample_grasp_array, sample_grasps
+from asmgrasp.sim.sampling import grasp_of, grasp_rows, sample_grasp_array, sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
 #: Every variant, in the order of the reports; the last three need the simulator: ``verified`` (the
@@ -255,8 +256,6 @@ class Planner:
         """Plans of several variants from the same candidates, each network run once on each set of
         rows the variants share (GQN on all; GDN and IQN on GQN's survivors): the plans each
         variant's :meth:`plan` gives, at a fraction of the cost. Timings: each plan's own work."""
-        import time
-
         for variant in variants:
             if variant not in PLANNED:
                 raise InputError(f"variant must be one of {', '.join(PLANNED)}, got {variant!r}")
@@ -269,14 +268,12 @@ class Planner:
         return {v: self._plan_one(v, shared) for v in variants}
 
     def _plan_one(self, variant: str, shared: _Shared) -> Plan:
-        import time
-
         cfg = self.config
         t0 = time.perf_counter()
         rows = shared.rows
         timings: dict[str, float] = {}
         if variant == "random":
-            best = Scored(_grasp(rows[0]), float("nan"), None, None, 0)
+            best = Scored(grasp_of(rows[0]), float("nan"), None, None, 0)
             timings["total"] = shared.sample_ms + (time.perf_counter() - t0) * 1e3
             return Plan(variant, best, (), len(rows), len(rows), timings, cell=self._cell_record)
         q_g = shared.q_g(timings)
@@ -310,7 +307,7 @@ class Planner:
             spread = None if std is None else tuple(float(x) for x in std[r])
             q = None if q_i is None else float(q_i[r])
             mean = None if grade is None else float(grade[r])
-            scored.append(Scored(_grasp(rows[i]), float(q_g[i]), disp, q, i, spread, mean))  # type: ignore[arg-type]
+            scored.append(Scored(grasp_of(rows[i]), float(q_g[i]), disp, q, i, spread, mean))  # type: ignore[arg-type]
         timings["total"] = shared.sample_ms + (time.perf_counter() - t0) * 1e3
         return Plan(variant, scored[0], tuple(scored[1:]), len(rows), len(keep), timings, cell=self._cell_record)
 
@@ -327,8 +324,6 @@ class _Shared:
         self._iqn: dict[tuple[int, ...], torch.Tensor] = {}
 
     def q_g(self, timings: dict[str, float]) -> torch.Tensor:
-        import time
-
         if self._q_g is None:
             t0 = time.perf_counter()
             self._batch = self.planner.batch(self.depth, self.pose, self.rows)
@@ -337,8 +332,6 @@ class _Shared:
         return self._q_g
 
     def gdn(self, keep: torch.Tensor, timings: dict[str, float]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        import time
-
         key = tuple(keep.tolist())
         if key not in self._gdn:
             assert self._batch is not None
@@ -348,8 +341,6 @@ class _Shared:
         return self._gdn[key]
 
     def iqn(self, keep: torch.Tensor, timings: dict[str, float]) -> torch.Tensor:
-        import time
-
         key = tuple(keep.tolist())
         if key not in self._iqn:
             assert self._batch is not None
@@ -358,10 +349,6 @@ class _Shared:
             self._iqn[key] = self.planner._iqn(self._batch.select(keep), self.pose, gdn_grasp, logvar)
             timings["iqn"] = (time.perf_counter() - t0) * 1e3
         return self._iqn[key]
-
-
-def _grasp(row: np.ndarray) -> Grasp:
-    return Grasp(float(row[0]), float(row[1]), float(row[2]), float(row[3]))
 
 
 def config_json(config: PlanConfig) -> str:

@@ -38,7 +38,12 @@ def sample_grasps(part: Part, count: int, rng: np.random.Generator) -> list[Gras
 
 def grasps_of(rows: NDArray[np.float64]) -> list[Grasp]:
     """(N, 4) grasp rows as :class:`Grasp`\\ s."""
-    return [Grasp(float(r[0]), float(r[1]), float(r[2]), float(r[3])) for r in rows]
+    return [grasp_of(r) for r in rows]
+
+
+def grasp_of(row: NDArray[np.float64]) -> Grasp:
+    """One grasp row (gx, gy, gz, gtheta) as a :class:`Grasp`."""
+    return Grasp(float(row[0]), float(row[1]), float(row[2]), float(row[3]))
 
 
 def grasp_rows(grasps: list[Grasp] | NDArray[np.float64]) -> NDArray[np.float64]:
