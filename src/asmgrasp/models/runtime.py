@@ -1,14 +1,14 @@
 """How this process runs trained networks on a CPU for planning.
 
-Two measured costs of PyTorch's eager CPU path on the planner's batches (1,000 patches of 32 x 32;
-`benchmarks/plan_latency.py`, numbers in docs/results.md):
+Two costs of PyTorch's eager CPU path on the planner's batches (1,000 patches of 32 x 32;
+measured by `benchmarks/inference_backends.py`, numbers in docs/speed.md):
 
 * **Freed memory.** A GQN pass allocates and frees activations of up to 16 MB. glibc serves blocks
   that large by ``mmap`` and hands them back on free, so every pass faulted its memory in anew.
   :func:`keep_freed_memory` keeps freed blocks in the heap (the process's resident memory stays at
   its peak); the numbers computed do not change.
-* **The kernels.** ONNX Runtime runs the same network 1.5-2.8x faster than eager PyTorch here (its
-  convolutions on one-channel inputs, fused activations and an arena allocator). :func:`compile_for_inference`
+* **The kernels.** ONNX Runtime runs the same network several times faster than eager PyTorch here
+  (its convolutions on one-channel inputs, fused activations and an arena allocator). :func:`compile_for_inference`
   gives a loaded network an ONNX Runtime session, exported once per network and cached under
   ``$ASMGRASP_CACHE/onnx`` by the digest of its weights; each new session is checked against
   PyTorch on random inputs before use. Outputs differ from PyTorch's by float rounding (about
