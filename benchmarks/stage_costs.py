@@ -8,8 +8,8 @@ ordinal IQN per family on those (after a warm-up run; an epoch's cost: the diffe
 (``--eval-trials`` trials of one novel part per family, every variant and the oracles). From the
 wall times it gives each step's cost per unit (grasp trial, insertion, training example-epoch,
 evaluation trial) and multiplies them out for every scale of
-:data:`asmgrasp.pipeline.reproduce.SCALES` (the comparison IQNs, curriculum and direct, counted as
-the ordinal one each; an epoch's validation charged to its training examples; every network
+:data:`asmgrasp.pipeline.reproduce.SCALES` (the comparison IQNs, curriculum and direct, where a
+scale trains them, counted as the ordinal one each; an epoch's validation charged to its training examples; every network
 charged the slowest rate measured, since a small run's fixed costs blur an epoch's). Linear in the
 units: the collections' fixed costs (process start, compiles) are charged to the small run, so the
 projection errs long. Prints, last, one JSON line.
@@ -92,7 +92,8 @@ def main() -> None:
     projected = {}
     for name, sc in SCALES.items():
         g, i = sc.parts * sc.trials * len(FAMILIES), sc.insertion_parts * sc.insertions * len(FAMILIES)
-        train_s = sc.epochs * sc.split[0] * epoch_s * (2 * g + 3 * i)  # GQN and GDN; IQN ordinal, curriculum, direct
+        iqns = 3 if sc.comparison_iqns else 1  # ordinal (and curriculum, direct)
+        train_s = sc.epochs * sc.split[0] * epoch_s * (2 * g + iqns * i)  # GQN and GDN; the IQNs
         stages = {
             "collect_grasps_h": g * unit["grasp_trial_s"] / 3600,
             "train_gqn_gdn_iqn_h": train_s / 3600,

@@ -291,6 +291,21 @@ def test_demo_runs_end_to_end_and_its_tiny_reproduction_resumes(tmp_path: Path) 
     assert not math.isnan(gear["variants"]["oracle"]["lift_rate"])
 
 
+def test_the_paper_scale_trains_as_many_examples_as_medium_on_the_papers_data() -> None:
+    """``reproduce --scale paper``: the paper's 525,000 grasp trials and 195,000 insertions, trained
+    for medium's number of examples (about; fewer epochs of more data), the planner's IQNs only, and
+    evaluated at 300 paired trials per family."""
+    from asmgrasp.pipeline.reproduce import SCALES, _iqn_runs
+
+    paper, medium = SCALES["paper"], SCALES["medium"]
+    assert paper.parts * paper.trials * 3 == 525_000 and paper.insertion_parts * paper.insertions * 3 == 195_000
+    grasp_examples = {s: SCALES[s].parts * SCALES[s].trials * SCALES[s].epochs for s in ("paper", "medium")}
+    assert grasp_examples["paper"] == grasp_examples["medium"]
+    assert paper.eval_parts * paper.eval_trials == 300 and not paper.comparison_iqns
+    assert [n for _, _, n in _iqn_runs(False)] == ["iqn_bracket", "iqn_gear", "iqn_shape"]
+    assert len(_iqn_runs(medium.comparison_iqns)) == 9
+
+
 def test_a_termination_turned_into_another_error_still_exits_143(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

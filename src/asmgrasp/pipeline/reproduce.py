@@ -35,6 +35,7 @@ class Scale:
     candidates: int
     oracle_candidates: int
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    comparison_iqns: bool = True  # also train the curriculum and direct IQNs (the ablation's)
 
 
 SCALES = {
@@ -44,8 +45,11 @@ SCALES = {
     "small": Scale(150, 35, 150, 10, 30, 30, 5, 1000, 30),
     # about 1.5 hours here (2 cores): 105,000 grasp trials, 30,000 insertions, 300 paired trials per family
     "medium": Scale(1000, 35, 1000, 10, 30, 100, 3, 1000, 20),
-    # the paper's sizes: 5,000 parts per family, 525,000 grasp trials, ~200,000 insertions, 500 test parts
-    "paper": Scale(5000, 35, 5000, 13, 30, 500, 200, 1000, 50),
+    # the paper's data: 5,000 parts per family, 525,000 grasp trials, 195,000 insertions. Trained for
+    # as many examples as medium (6 epochs of 5x the data: medium's 30), the planner's IQNs only (the
+    # curriculum/direct ablation is medium's), evaluated at 300 paired trials per family (100 novel
+    # parts x 3; the paper's 500 x 200 is 695 hours of evaluation here: docs/speed.md)
+    "paper": Scale(5000, 35, 5000, 13, 6, 100, 3, 1000, 20, comparison_iqns=False),
 }
 FAMILIES = families()
 
@@ -100,7 +104,7 @@ def reproduce(
         _complete(out / "insertions"),
         lambda: collect(inserts, out / "insertions", workers, progress=progress, warn=log, model=GdnEstimates()),
     )
-    for family, mode, name in _iqn_runs():
+    for family, mode, name in _iqn_runs(s.comparison_iqns):
         mcfg = TrainConfig(epochs=s.epochs, seed=seed, mode=mode)
         step(
             f"train IQN {family} ({mode})",
@@ -161,10 +165,10 @@ def record_stage(out: Path, name: str, seconds: float, workers: int) -> None:
     write_atomic(path, (json.dumps(times, indent=1) + "\n").encode())
 
 
-def _iqn_runs() -> list[tuple[str, str, str]]:
+def _iqn_runs(comparison: bool = True) -> list[tuple[str, str, str]]:
     """(family, mode, model name) of every IQN a reproduction trains: the planner's (ordinal) and,
-    for the comparison, the paper's curriculum and the final threshold alone."""
-    modes = (("ordinal", ""), ("curriculum", "_curriculum"), ("direct", "_direct"))
+    with ``comparison``, the paper's curriculum and the final threshold alone."""
+    modes = (("ordinal", ""), ("curriculum", "_curriculum"), ("direct", "_direct"))[: 3 if comparison else 1]
     return [(f, mode, f"iqn_{f}{suffix}") for f in FAMILIES for mode, suffix in modes]
 
 
