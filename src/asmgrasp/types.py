@@ -39,6 +39,12 @@ def wrap_half_turn(angle: float) -> float:
     return -math.pi / 2.0 if wrapped == math.pi / 2.0 else wrapped
 
 
+def turn_z(angle: float) -> Array:
+    """The rotation by ``angle`` (rad) about the vertical, 3 x 3."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def _finite(name: str, values: ArrayLike, shape: tuple[int, ...]) -> Array:
     try:
         arr = np.asarray(values, dtype=np.float64)

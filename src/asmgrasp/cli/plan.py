@@ -88,24 +88,21 @@ def _check_plan_options(args: argparse.Namespace) -> None:
         bounds.VERIFY_WORKERS.check(args.verify_workers, "--verify-workers")
 
 
-def _part_and_task(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
-    """The part (of --part, --mesh or --task), where --mesh's lies and its depth image (else None), and the task."""
-    import numpy as np
-
+def _part_and_task(args: argparse.Namespace) -> tuple[Any, Any, Any]:
+    """The part (of --part, --mesh or --task), where --mesh's lies (else None: where trial --seed
+    drops it), and the task."""
     from asmgrasp import bounds
     from asmgrasp.errors import InputError
     from asmgrasp.parts.files import load_part
 
-    pose = depth = None
+    pose = None
     if args.mesh:
-        from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
         from asmgrasp.types import Pose
 
         x, y, yaw = floats("--pose", args.pose or "0,0,0", (3,))
         bounds.check_vector((x, y, yaw), (bounds.TABLE, bounds.TABLE, bounds.ANGLE), "--pose", ("X", "Y", "YAW"))
         part = load_mesh(args)
         pose = Pose.planar(x, y, yaw)
-        depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, pose.apply(np.asarray(part.geometric_center))[:2])
     elif args.part:
         refuse_mesh_options(args)
         part = load_part(args.part)
@@ -118,58 +115,47 @@ def _part_and_task(args: argparse.Namespace) -> tuple[Any, Any, Any, Any]:
         raise InputError(f"--task {args.task!r} assembles {task.family}s; the part is a {part.family}")
     if args.family != part.family:
         raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
-    return part, pose, depth, task
+    return part, pose, task
 
 
 @command("plan", None, "plan a grasp for a part with the cascade GQN -> GDN -> IQN", _plan_arguments)
 def plan(args: argparse.Namespace) -> None:
     import json
-    import os
 
     import numpy as np
 
+    from asmgrasp import api
     from asmgrasp.io import check_picture_file
-    from asmgrasp.models.io import load_models
-    from asmgrasp.planner.cascade import Planner
-    from asmgrasp.sim.trial import GraspSimulator
 
     out = check_picture_file(args.out) if args.out else None
     _check_plan_options(args)
-    part, pose, depth, task = _part_and_task(args)
-    if args.onnx:
-        from asmgrasp.models.export import load_onnx_models
-
-        models = load_onnx_models(args.onnx)
-    else:
-        models = load_models(args.models, cell_of(args))  # type: ignore[arg-type]
-    if task is not None and task.directory is not None and (task.directory / "adapted").is_dir():
-        from asmgrasp.pipeline.adapt import adapted_models
-
-        models = adapted_models(models, task)  # the task's own IQN (asmgrasp adapt)
-    from asmgrasp.planner.verify import runners_up_for, verified_plan
-
+    part, pose, task = _part_and_task(args)
     cell = cell_of(args)
-    config = PlanConfig(candidates=args.candidates, runners_up=runners_up_for(args.verify))
-    planner = Planner(models, part, config, cell, args.allow_other_gripper)  # type: ignore[arg-type]
-    placed = pose
-    if pose is None or depth is None:
-        pose, depth = GraspSimulator(part, cell=cell).observe(args.seed)  # type: ignore[arg-type]
-    plan = planner.plan(depth, pose, args.variant, np.random.default_rng(np.random.SeedSequence([args.seed, 7])))
-    if args.verify:
-        from asmgrasp.sim.insert import InsertionSimulator
-
-        sim = InsertionSimulator(part, cell=cell, task=task)  # type: ignore[arg-type]
-        workers = args.verify_workers or min(os.cpu_count() or 1, args.verify_draws)
-        plan = verified_plan(
-            plan, sim, args.seed, args.verify, args.verify_draws, at=placed, robust=args.verify_robust, workers=workers
-        )
+    models = api.load_models(args.models, cell, onnx=args.onnx, task=task)  # type: ignore[arg-type]
+    planned = api.plan(
+        part,
+        models,
+        cell=cell,  # type: ignore[arg-type]
+        seed=args.seed,
+        pose=pose,
+        variant=args.variant,
+        candidates=args.candidates,
+        verify=args.verify,
+        verify_draws=args.verify_draws,
+        verify_robust=args.verify_robust,
+        workers=args.verify_workers,
+        task=task,
+        other_gripper=args.allow_other_gripper,
+    )
+    plan, planner, depth, pose = planned.plan, planned.planner, planned.depth, planned.pose
     if out is not None:
         from asmgrasp.sim.render import plan_picture
 
         plan_picture(part, depth, pose, plan, out, planner.cell.gripper)
     if args.json:
         extra = {} if task is None else {"task": task.name}
-        print(json.dumps({"part": part.name, "family": part.family, **extra, "models": planner.models.source, **plan.to_json()}))
+        named = {"part": part.name, "family": part.family, **extra, "models": planner.models.source}
+        print(json.dumps({**named, **planned.to_json()}))
         return
     g, b = plan.best.grasp, plan.best
     if plan.verification is not None:

@@ -1,0 +1,253 @@
+"""asmgrasp from Python: load a part, load the networks, plan a grasp, simulate its insertion,
+evaluate the planner on parts. What the command line, the service and the page call.
+
+    >>> from asmgrasp import api
+    >>> part = api.generate_part("gear", seed=0)          # or api.load_part("my_gear.stl", "gear", units="mm")
+    >>> planned = api.plan(part, seed=3)                  # the shipped networks, the default cell
+    >>> planned.plan.best.grasp                           # Grasp(gx, gy, gz, gtheta): m and rad, part frame
+    >>> planned.insertion_target["position"]              # where the hand brings the insertion frame (hand frame, m)
+    >>> result = api.insert(planned, seed=3)              # grasp, carry and insert it in simulation
+    >>> result.outcome, result.best                       # 'inserted', the best peg it fits
+
+Units are SI (metres, radians) everywhere. Frames: the **part frame** has its bottom face at z = 0
+and its bounding-box centre on the z axis; a :class:`Grasp` is the grasp point (gx, gy, gz) from
+the part's geometric centre in the part frame and gtheta, the closing axis's yaw in it; a
+:class:`Pose` is a world pose (the table's top at z = 0); a :class:`Displacement` is how the part
+moved in the hand between the grasp and the lift (dx, dy, dz world-aligned, dtheta about the
+vertical); the insertion target is in the **hand frame** (origin at the grasp point, x along the
+closing axis, z up).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from asmgrasp.cell import Cell, get_cell, presets
+from asmgrasp.errors import InputError
+from asmgrasp.models.io import Models
+from asmgrasp.parts.part import Part
+from asmgrasp.planner.cascade import PLANNED, Plan
+from asmgrasp.planner.run import Planned, insertion_target, plan_part
+from asmgrasp.types import Displacement, Grasp, Pose
+
+__all__ = [
+    "PLANNED",
+    "Cell",
+    "Displacement",
+    "Grasp",
+    "Models",
+    "Part",
+    "Plan",
+    "Planned",
+    "Pose",
+    "evaluate",
+    "generate_part",
+    "get_cell",
+    "insert",
+    "insertion_target",
+    "load_models",
+    "load_part",
+    "load_task",
+    "plan",
+    "presets",
+]
+
+
+def generate_part(family: str, seed: int = 0, index: int = 0) -> Part:
+    """Part ``index`` of ``family`` (bracket, gear or shape) generated under ``seed``: the same part
+    as ``asmgrasp parts generate --family FAMILY --seed SEED`` gives at that index."""
+    from asmgrasp.parts import FAMILIES
+    from asmgrasp.parts import generate_part as generate
+
+    if family not in FAMILIES:
+        raise InputError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
+    return generate(FAMILIES[family], seed, index)
+
+
+def load_part(
+    path: str | Path,
+    family: str | None = None,
+    *,
+    units: str = "m",
+    insertion_frame: tuple[float, ...] | str = "auto",
+    bore: float | None = None,
+    decompose: str = "auto",
+    body: str | int | None = None,
+) -> Part:
+    """The part in ``path``: a part file (``.json``, written by ``asmgrasp parts generate`` or
+    ``parts import``), or a CAD mesh (``.stl``, ``.obj``, ``.ply``) lying on its bottom face, made
+    into a part of ``family`` (required for a mesh): repaired, decomposed into convex pieces (cached),
+    its insertion frame found (``"auto"``) or given as x, y, z [, yaw] in the mesh's coordinates and
+    ``units`` (``"m"`` or ``"mm"``); ``bore`` a gear's bore diameter (m; default: measured); ``body``
+    which of several separate bodies is the part (``"largest"`` or its number; default: refused)."""
+    p = Path(path)
+    if p.suffix.lower() == ".json":
+        from asmgrasp.parts.files import load_part as load
+
+        part = load(p)
+        if family is not None and part.family != family:
+            raise InputError(f"{str(p)!r} holds a {part.family}, not a {family}")
+        return part
+    if family is None:
+        raise InputError(f"a mesh needs its family (bracket, gear or shape): load_part({str(p)!r}, family=...)")
+    from asmgrasp.cad import load_mesh_part
+
+    part, _ = load_mesh_part(p, family, insertion_frame, units, bore=bore, decompose=decompose, body=body)
+    return part
+
+
+def load_task(directory: str | Path) -> Any:
+    """A user's assembly (a directory written by ``asmgrasp tasks import``): its fixture, seat and
+    part, to plan and insert into instead of the family's fixture."""
+    from asmgrasp.tasks.assembly import load_task as load
+
+    return load(directory)
+
+
+def load_models(
+    path: str | Path | None = None, cell: Cell | str | None = None, *, onnx: str | Path | None = None, task: Any = None
+) -> Models:
+    """The planner's networks: those in the models directory ``path`` (default: the shipped ones for
+    ``cell``'s gripper), or an ONNX export directory ``onnx``; with ``task``, the task's own IQN where
+    ``asmgrasp adapt`` trained one."""
+    if onnx is not None:
+        from asmgrasp.models.export import load_onnx_models
+
+        models: Models = load_onnx_models(onnx)
+    else:
+        from asmgrasp.models.io import load_models as load
+
+        models = load(path, None if cell is None else get_cell(cell))
+    directory = getattr(task, "directory", None)
+    if directory is not None and (Path(directory) / "adapted").is_dir():
+        from asmgrasp.pipeline.adapt import adapted_models
+
+        models = adapted_models(models, task)
+    return models
+
+
+def _pose(pose: Pose | tuple[float, float, float] | None) -> Pose | None:
+    if pose is None or isinstance(pose, Pose):
+        return pose
+    from asmgrasp import bounds
+
+    values = tuple(float(v) for v in pose)
+    if len(values) != 3:
+        raise InputError(f"pose must be a Pose or x, y, yaw (m, m, rad), got {pose!r}")
+    bounds.check_vector(values, (bounds.TABLE, bounds.TABLE, bounds.ANGLE), "pose", ("X", "Y", "YAW"))
+    return Pose.planar(*values)
+
+
+def plan(
+    part: Part,
+    models: Models | None = None,
+    *,
+    cell: Cell | str | None = None,
+    seed: int = 0,
+    pose: Pose | tuple[float, float, float] | None = None,
+    variant: str = "full",
+    candidates: int = 1000,
+    verify: int = 0,
+    verify_draws: int = 4,
+    verify_robust: str = "mean",
+    workers: int | None = None,
+    task: Any = None,
+    other_gripper: bool = False,
+) -> Planned:
+    """Plan a grasp for ``part`` (the cascade GQN -> GDN -> IQN; ``variant`` one of :data:`PLANNED`)
+    in ``cell`` (a :class:`Cell`, a preset's name or a TOML file; default: the networks' cell) with
+    ``models`` (default: the shipped networks). The part lies on the table at ``pose`` (a world
+    :class:`Pose` or x, y, yaw), or else where trial ``seed`` drops it; the candidates come from
+    ``seed``. ``verify`` K > 0 checks the best K grasps in simulation under ``verify_draws`` draws
+    each (on ``workers`` threads; default: the machine's cores) and takes the one that inserts best,
+    into ``task``'s assembly (:func:`load_task`) or the family's fixture. The same plan as
+    ``asmgrasp plan`` with the same options."""
+    import os
+
+    from asmgrasp import bounds
+
+    bounds.VERIFY.check(verify, "verify")
+    bounds.VERIFY_DRAWS.check(verify_draws, "verify_draws")
+    if verify and variant != "full":
+        raise InputError(f"verify checks the full cascade's plan; got variant {variant!r}")
+    if task is not None and task.family != part.family:
+        raise InputError(f"the task {task.name!r} assembles {task.family}s; the part is a {part.family}")
+    models = models if models is not None else load_models(None, cell, task=task)
+    the_cell = models.cell if cell is None else get_cell(cell)
+    if workers is None:
+        workers = min(os.cpu_count() or 1, verify_draws)
+    bounds.VERIFY_WORKERS.check(workers, "workers")
+    return plan_part(
+        models,
+        part,
+        the_cell,
+        seed=seed,
+        pose=_pose(pose),
+        variant=variant,
+        candidates=candidates,
+        verify=verify,
+        verify_draws=verify_draws,
+        verify_robust=verify_robust,
+        verify_workers=workers,
+        task=task,
+        other_gripper=other_gripper,
+    )
+
+
+def insert(
+    planned: Planned,
+    seed: int = 0,
+    *,
+    cell: Cell | str | None = None,
+    task: Any = None,
+    estimate: Displacement | str | None = None,
+    noise: str = "default",
+) -> Any:
+    """Execute ``planned`` in simulation: the part placed where it was planned (its pose), grasped
+    with the plan's grasp under trial ``seed``'s draws of what the planner cannot know (density,
+    friction, execution error), carried to the fixture (``task``'s assembly, or the family's) and
+    inserted, corrected by ``estimate`` (default: the plan's; ``"zero"``: uncorrected; ``"true"``:
+    the true displacement). Returns an :class:`asmgrasp.sim.insert.InsertionResult` (``outcome``,
+    ``best`` peg or slot, ``error`` in m, ``displacement``, pictures' snapshots)."""
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    the_cell = planned.planner.cell if cell is None else get_cell(cell)
+    sim = InsertionSimulator(planned.part, cell=the_cell, task=task)
+    at = Pose.planar(*planned.pose.position[:2], planned.pose.yaw)
+    chosen = planned.plan.estimate if estimate is None else estimate
+    return sim.insert(planned.plan.best.grasp, chosen, seed, noise, at=at)
+
+
+def evaluate(
+    family: str,
+    out: str | Path,
+    *,
+    parts: int = 10,
+    trials: int = 3,
+    seed: int = 0,
+    models_dir: str | Path | None = None,
+    parts_dir: str | Path | None = None,
+    verify: int = 0,
+    workers: int = 0,
+    progress: bool = False,
+    **settings: Any,
+) -> dict[str, Any]:
+    """The paired evaluation of every planner variant on ``parts`` novel parts of ``family`` (or the
+    part files in ``parts_dir``), ``trials`` trials each, as ``asmgrasp evaluate``: writes
+    ``out/metrics.json``, ``trials.jsonl``, ``report.md`` and figures, and returns the metrics
+    (per variant: ``n``, ``lift_rate``, ``rmse_mm``, the task's measure, with 95% intervals).
+    ``settings``: any other :class:`asmgrasp.pipeline.config.EvalConfig` field."""
+    from asmgrasp.pipeline.config import EvalConfig
+    from asmgrasp.pipeline.evaluate import evaluate as run
+
+    cfg = EvalConfig(
+        family=family,
+        parts=parts,
+        trials=trials,
+        seed=seed,
+        verify=verify,
+        parts_dir=None if parts_dir is None else str(parts_dir),
+        **settings,
+    )
+    return run(cfg, None if models_dir is None else str(models_dir), Path(out), workers, progress)
