@@ -238,7 +238,8 @@ def test_store_unit() -> None:
     """The store in process: bytes counted, a part with its mesh, never more than the bound."""
     import numpy as np
 
-    from asmgrasp.service.app import UPLOAD_OVERHEAD, Store, Upload, client_name, nbytes, scrub
+    from asmgrasp.service.scrub import client_name, scrub
+    from asmgrasp.service.store import UPLOAD_OVERHEAD, Store, Upload, nbytes
 
     store = Store(3 * (1000 + UPLOAD_OVERHEAD))
     for k in "abc":
@@ -475,7 +476,7 @@ def test_hostile_bodies_meshes_and_values_get_a_4xx_never_a_500(server: str, rin
     """A JSON body over the bound (by its length, and without one, as it arrives), a mesh whose
     faces index vertices it lacks, values a lax parser would coerce, a grasp under the table, and
     /models: 4xx answers that name the value, and no server path."""
-    from asmgrasp.service.app import MAX_JSON_BYTES
+    from asmgrasp.service.middleware import MAX_JSON_BYTES
 
     big = b'{"mesh_id": "' + b"a" * (MAX_JSON_BYTES + 10) + b'", "family": "gear"}'
     r = httpx.post(f"{server}/plan", content=big, headers={"content-type": "application/json"}, timeout=60)

@@ -1,0 +1,340 @@
+"""The service's state and the steps of a request (:class:`_Service`, what the routes share): read,
+check and keep an upload, parse a part from it (in a temporary file the server names), plan (and
+verify the plan in simulation), draw the page's view, simulate an insertion and make a user's
+assembly; each computing step in a slot of the work queue, within its budget."""
+
+from __future__ import annotations
+
+import gc
+import hashlib
+import math
+import os
+import re
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fastapi import HTTPException, UploadFile
+
+from asmgrasp.cell import Cell, get_cell
+from asmgrasp.errors import AsmgraspError
+from asmgrasp.service import budget
+from asmgrasp.service.cells import cell_from_toml
+from asmgrasp.service.queue import WorkQueue, computing_thread
+from asmgrasp.service.schemas import PartRequest, PlanRequest, SimulateRequest
+from asmgrasp.service.scrub import client_name, scrub
+from asmgrasp.service.sims import Simulators
+from asmgrasp.service.store import UPLOAD_OVERHEAD, Store, Upload, _libc_trim, nbytes
+from asmgrasp.service.tasks import TaskStore
+
+SUFFIXES = (".stl", ".obj", ".ply")
+#: The most triangles an uploaded mesh may have (``serve --max-faces``): a mesh of 300,000 imports in
+#: about ten seconds of one core; one of 2 million took 81 s and 2.3 GB.
+MAX_FACES = 300_000
+
+
+class _Service:
+    """What the routes share: the models, the default cell, the store, the planning threads, and the
+    steps of a request."""
+
+    def __init__(
+        self, models: Any, max_upload_bytes: int, max_store_bytes: int, cell: Cell, max_faces: int, queue: WorkQueue
+    ) -> None:
+        self.models = models
+        self.queue, self.costs = queue, budget.TrialCosts()  # every computing step takes a slot of the queue
+        self.sims = Simulators()  # compiled simulators kept per part between requests
+        self.max_faces = max_faces
+        self.cell = cell
+        self.max_upload_bytes = max_upload_bytes
+        self.max_store_bytes = max_store_bytes
+        # what is alive now (the models, the libraries) lives as long as the process: out of the collector's
+        # sight, the full collection after each parse (below) takes milliseconds rather than a tenth of a second
+        gc.collect()
+        gc.freeze()
+        self.store = Store(max_store_bytes)
+        self.tasks = TaskStore()
+        self.trim = _libc_trim()
+        self.known_paths = {str(models.source): "the server's models"} if models.source else {}
+        # the networks run on a few threads of their own (one per slot of the queue): requests queue there,
+        # not on the event loop, and only those threads ever hold PyTorch's per-thread memory
+        self.planning = ThreadPoolExecutor(queue.max_in_flight, thread_name_prefix="plan", initializer=computing_thread)
+
+    def parse(self, upload: Upload, *args: Any, **kwargs: Any) -> Any:
+        with self.queue.slot(budget.parse_s(len(upload.data)), "reading the mesh"):
+            try:
+                return _part_from(upload.data, upload.suffix, *args, max_faces=self.max_faces, **kwargs)
+            except _Refused as exc:  # the message names the temporary file: name the upload instead
+                names = {exc.path: upload.name, Path(exc.path).name: upload.name, **self.known_paths}
+                raise HTTPException(400, scrub(exc.message, names)) from None
+            finally:
+                self.collect()
+
+    def check(self, upload: Upload, units: str) -> None:
+        # that it can be a part (closed, sane size) is all an upload is checked for: slicing is quick,
+        # CoACD (seconds) waits for a /plan that asks for it
+        self.parse(upload, "shape", [0.0, 0.0, 0.0], units, decompose="slice")
+
+    def read(self, file: UploadFile) -> Upload:
+        name = client_name(file.filename)
+        suffix = Path(name).suffix.lower()
+        if suffix not in SUFFIXES:
+            raise HTTPException(400, f"a mesh must be .stl, .obj or .ply, got {name!r}")
+        limit = max(0, min(self.max_upload_bytes, self.max_store_bytes - UPLOAD_OVERHEAD))
+        data = file.file.read(limit + 1)
+        if len(data) > self.max_upload_bytes:
+            raise HTTPException(413, f"upload over the limit of {self.max_upload_bytes} bytes")
+        if len(data) > limit:
+            raise HTTPException(
+                413,
+                f"upload bigger than the server's whole mesh store ({self.max_store_bytes} bytes, asmgrasp serve"
+                " --max-store-mb): it could not be kept",
+            )
+        if not data:
+            raise HTTPException(400, "the upload is empty")
+        return Upload(data, suffix, name)
+
+    def collect(self) -> None:
+        # a parse leaves cyclic garbage, the loader's trimesh meshes, holding arrays of about ten
+        # times the upload's size, which only a full collection frees and which Python (the models'
+        # objects long-lived) runs rarely; and what is freed, or evicted from the store, glibc keeps
+        # in its heaps, fragmented among the uploads that stay: collect, and hand it back
+        # (about 30 ms and 1 ms with the shipped models, beside a parse's hundreds)
+        gc.collect()
+        self.trim()
+
+    def mesh(self, mesh_id: str) -> Upload:
+        """The kept upload ``mesh_id``; a 404 asking for it again where it is not kept."""
+        found = self.store.mesh(mesh_id)
+        if found is None:
+            raise HTTPException(
+                404,
+                f"no mesh {mesh_id!r}: upload it to /meshes (again, if it was uploaded before: the server keeps"
+                f" the most recently used meshes, up to {self.store.max_bytes} bytes)",
+            )
+        return found
+
+    def keep(self, upload: Upload) -> str:
+        key = hashlib.sha256(upload.data).hexdigest()
+        self.store.put_mesh(key, upload)
+        return key
+
+    def part(self, upload: Upload, req: PartRequest) -> Any:
+        """The part ``req`` names, parsed from ``upload`` (or kept from an earlier request)."""
+        key = req.part_key()
+        part = self.store.part(req.mesh_id, key)
+        if part is None:
+            part = self.parse(upload, *key)
+            self.store.put_part(req.mesh_id, key, part, nbytes(part))
+        return part
+
+    def task_of(self, req: PartRequest, part: Any) -> Any:
+        """The user's assembly ``req.task_id`` names (None: the family's task); a 404 where it is not kept."""
+        if req.task_id is None:
+            return None
+        task = self.tasks.get(req.task_id)
+        if task is None:
+            raise HTTPException(
+                404, f"no task {req.task_id!r}: make it with POST /tasks (again: the server keeps the latest tasks)"
+            )
+        if task.family != part.family:
+            raise HTTPException(400, f"task {req.task_id!r} assembles {task.family}s; the part is a {part.family}")
+        if not task.made_for(part):  # its seat is that part's: the same mesh, read with the same insertion frame
+            raise HTTPException(
+                400, f"task {req.task_id!r} was made for another part or insertion frame: POST /tasks with this request's part"
+            )
+        return task
+
+    def cell_of(self, req: PartRequest) -> Cell:
+        """The cell ``req`` names: a preset, a TOML cell file's text, or (neither) the server's default."""
+        if req.cell is not None:
+            return get_cell(req.cell)
+        if req.cell_toml is not None:
+            return cell_from_toml(req.cell_toml)
+        return self.cell
+
+    def planner(self, part: Any, req: PlanRequest, cell: Cell) -> Any:
+        """The cascade for ``part`` in ``cell``. Networks trained for another gripper are refused (400,
+        the library's line naming both grippers, with the request's field for the CLI's flag) unless
+        ``req.allow_other_gripper``."""
+        from asmgrasp.planner.cascade import PlanConfig, Planner
+        from asmgrasp.planner.verify import runners_up_for
+
+        config = PlanConfig(candidates=req.candidates, runners_up=runners_up_for(req.verify))
+        try:
+            return Planner(self.models, part, config, cell, req.allow_other_gripper)
+        except AsmgraspError as exc:
+            message = str(exc).replace("--allow-other-gripper", "allow_other_gripper: true")
+            raise HTTPException(400, scrub(message, self.known_paths)) from None
+
+    def planned(self, upload: Upload, req: PlanRequest) -> tuple[Any, np.ndarray, Any, Any, Cell]:
+        """The part, its depth image, its pose, the plan and the cell it is for (the cell first: a bad
+        cell file is refused before the mesh is parsed)."""
+        from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
+        from asmgrasp.types import Pose
+
+        cell = self.cell_of(req)
+        part = self.part(upload, req)
+        key = (req.mesh_id, *req.part_key(), req.task_id)  # the trial's cost: the part's, in its fixture
+        trial_s = self.costs.trial_s(key, len(part.pieces))
+        cost = budget.plan_cost(req.candidates, req.verify, req.verify_draws, len(part.pieces), trial_s)
+        seconds = cost.within(self.queue.budget_s)  # over it: 422, before anything is built
+        pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
+        with self.queue.slot(seconds, "the plan"):
+            planner = self.planner(part, req, cell)
+            task = self.task_of(req, part) if req.verify else None
+            centre = pose.apply(np.asarray(part.geometric_center))[:2]
+            depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, centre)
+            plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
+            if req.verify:
+                run = (_verified, part, plan, req, pose, cell, task, self.sims, (*key, cell.digest()))
+                plan, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
+                checked = plan.verification or {}  # the trials simulated: a grasp that cannot win is dropped early
+                trials = checked.get("simulated", int(checked.get("checked", 0)) * int(checked.get("draws", 0)))
+                self.costs.observe(key, cpu_s, int(trials))
+        return part, depth, pose, plan, cell
+
+    def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
+        part, _, _, plan, _ = self.planned(upload, req)
+        return _answer(part, plan, req)
+
+    def view(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
+        """The plan (``plan``'s answer) with what the page draws: the scene and the picture."""
+        from asmgrasp.service import view
+
+        part, depth, pose, plan, cell = self.planned(upload, req)
+        t0 = time.perf_counter()
+        shown, legend = view.picture(part, depth, pose, plan, cell)
+        drawn = {"scene": view.scene(part, pose, plan, cell), "picture": shown, "picture_legend": legend}
+        answer = _answer(part, plan, req)
+        answer["timings_ms"] = {**answer["timings_ms"], "view": (time.perf_counter() - t0) * 1e3}
+        return {**answer, **drawn, "part": {"name": part.name, "family": part.family, "size": part.size.tolist()}}
+
+    def simulate(self, upload: Upload, req: SimulateRequest) -> dict[str, Any]:
+        from asmgrasp.service import view
+        from asmgrasp.types import Displacement, Grasp
+
+        cell = self.cell_of(req)
+        part = self.part(upload, req)
+        grasp, estimate = Grasp(*req.grasp), Displacement(*req.estimate)
+        task = self.task_of(req, part)
+        key = (req.mesh_id, *req.part_key(), req.task_id)
+        cost = budget.simulate_cost(len(part.pieces), self.costs.trial_s(key, len(part.pieces)))
+        with self.queue.slot(cost.within(self.queue.budget_s), "the simulation"):
+            sims = (self.sims, (*key, cell.digest()))
+            run = (view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task, sims)
+            answer, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
+        self.costs.observe(key, cpu_s, 1)  # the build too: a trial's cost is what a trial asks
+        return dict(answer)
+
+    def make_task(self, fixture: Upload, req: PartRequest, frame: str, fixture_units: str, hold: bool) -> dict[str, Any]:
+        """``POST /tasks``: the task of the part ``req`` names in the ``fixture`` mesh, kept; what the page draws."""
+        from asmgrasp.service import tasks
+
+        part = self.part(self.mesh(req.mesh_id), req)
+        key = tasks.task_id(fixture.data, req.part_key(), req.mesh_id, (frame, fixture_units, hold))
+        try:
+            with self.queue.slot(budget.parse_s(len(fixture.data)), "reading the fixture"):
+                task, spec = tasks.import_upload(fixture.data, fixture.suffix, part, fixture_units, frame, hold, self.max_faces)
+        except AsmgraspError as exc:  # the message names the temporary file: name the upload instead
+            names = {**self.known_paths}
+            text = re.sub(r"'?/[^ ']*asmgrasp_fixture_[^ ']*'?", repr(fixture.name), str(exc))
+            raise HTTPException(400, scrub(text, names)) from None
+        finally:
+            self.collect()
+        self.tasks.put(key, task)
+        return tasks.answer(key, task, spec, part)
+
+
+def _verified(part: Any, plan: Any, req: PlanRequest, pose: Any, cell: Cell, task: Any, sims: Simulators, key: Any) -> Any:
+    """The plan with its best ``req.verify`` grasps checked in simulation in ``cell``, the part at
+    ``pose``, inserted into its family's fixture or the user's assembly ``task``, on a simulator
+    kept for the part (``sims``, by ``key``) or built now. One thread: a slot of the queue is one
+    core, and its CPU time is what the budget measures."""
+    from asmgrasp.planner.verify import verified_plan
+
+    with sims.borrow(key, _build(part, cell, task)) as sim:
+        return verified_plan(plan, sim, req.seed, req.verify, req.verify_draws, at=pose)
+
+
+def _build(part: Any, cell: Cell, task: Any) -> Callable[[], Any]:
+    def build() -> Any:
+        from asmgrasp.sim.insert import InsertionSimulator
+
+        return InsertionSimulator(part, cell=cell, task=task)
+
+    return build
+
+
+def _answer(part: Any, plan: Any, req: PlanRequest) -> dict[str, Any]:
+    """``POST /plan``'s answer: the plan, the compensated insertion target and the insertion frame."""
+    chosen = part.insertion_frame
+    return {
+        **plan.to_json(),
+        "insertion_target": _insertion_target(part, plan, req.pose[2]),
+        "insertion_frame": {
+            "position": list(chosen.position),
+            "yaw": chosen.yaw,
+            "source": part.params.get("insertion_frame_source", "given"),
+            "frame": "part frame (m, rad): bottom face at z = 0, bounding-box centre on the z axis",
+        },
+    }
+
+
+class _Refused(Exception):
+    """The loader refused the mesh at ``path`` (a temporary file) with ``message``."""
+
+    def __init__(self, message: str, path: str) -> None:
+        super().__init__(message)
+        self.message, self.path = message, path
+
+
+def _part_from(
+    data: bytes,
+    suffix: str,
+    family: str,
+    frame: tuple[float, ...] | list[float] | str,
+    units: str,
+    decompose: str = "auto",
+    bore_mm: float | None = None,
+    *,
+    max_faces: int = MAX_FACES,
+) -> Any:
+    from asmgrasp.cad import load_mesh_part
+
+    fd, name = tempfile.mkstemp(suffix=suffix, prefix="asmgrasp_mesh_")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        bore = None if bore_mm is None else bore_mm * 1e-3
+        digest = hashlib.sha256(data).hexdigest()[:12]
+        where = frame if isinstance(frame, str) else tuple(frame)
+        try:
+            part, _ = load_mesh_part(
+                name, family, where, units, bore=bore, decompose=decompose, name=f"mesh_{digest}", max_faces=max_faces
+            )
+        except AsmgraspError as exc:
+            raise _Refused(str(exc), name) from None
+        return part
+    finally:
+        Path(name).unlink(missing_ok=True)
+
+
+def _insertion_target(part: Any, plan: Any, part_yaw: float) -> dict[str, Any]:
+    """The insertion frame in the hand's frame (origin at the grasp point, x along the closing axis,
+    z up) once the part has moved by the predicted displacement: position (m) and yaw (rad)."""
+    from asmgrasp.service.view import turn_z
+
+    g, d = plan.best.grasp, plan.estimate
+    to_frame = turn_z(part_yaw) @ (np.asarray(part.insertion_frame.position) - np.asarray(part.geometric_center))
+    to_grasp = turn_z(part_yaw) @ g.as_array()[:3]
+    moved = d.as_array()[:3] + turn_z(d.dtheta) @ to_frame - to_grasp  # world-aligned, from the grasp point
+    hand_yaw = part_yaw + g.gtheta
+    return {
+        "position": (turn_z(-hand_yaw) @ moved).tolist(),
+        "yaw": float(math.remainder(part_yaw + part.insertion_frame.yaw + d.dtheta - hand_yaw, 2 * math.pi)),
+        "frame": "hand: origin at the grasp point, x along the closing axis, z up; m, rad",
+    }

@@ -1,0 +1,166 @@
+"""The planning service's request bodies (pydantic models): what names a part and where it lies
+(:class:`PartRequest`), a plan's request, a simulated insertion's and a generated part's, with their
+bounds and validators, and ``POST /plan``'s body with its example for the docs."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Annotated, Any, Literal
+
+from fastapi import Body
+from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, WithJsonSchema, field_validator, model_validator
+
+from asmgrasp import bounds
+from asmgrasp.cell import presets
+from asmgrasp.tasks import families
+
+Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
+OnTable = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.TABLE.lo, le=bounds.TABLE.hi)]
+Yaw = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.ANGLE.lo, le=bounds.ANGLE.hi)]
+#: The largest cell file a request carries (``cell_toml``), bytes: a cell is a few hundred.
+MAX_CELL_TOML = 16 * 1024
+
+
+if TYPE_CHECKING:
+    FamilyName = str
+else:
+    FamilyName = Literal[families()]  # the families with an assembly task (tasks.registry): an enum in the schema
+
+
+def _preset(name: str) -> str:
+    """``name`` if it is a preset cell; else a 422 naming it and the presets (a Literal's message names no value)."""
+    if name not in presets():
+        raise ValueError(
+            f"unknown cell {name!r}; expected a preset ({', '.join(presets())}), or a TOML cell file's text as cell_toml"
+        )
+    return name
+
+
+PresetName = Annotated[str, AfterValidator(_preset), WithJsonSchema({"type": "string", "enum": presets()})]
+
+
+class PartRequest(BaseModel):
+    """What names a part (an upload and how to read it) and where it lies: what a plan and a
+    simulation share."""
+
+    mesh_id: str = Field(pattern=r"^[0-9a-f]{64}$")
+    family: FamilyName
+    units: Literal["m", "mm"] = "m"  # before the frame, which is in these units
+    insertion_frame: Annotated[list[Finite], Field(min_length=3, max_length=4)] | None = None  # None: found (auto)
+    pose: tuple[OnTable, OnTable, Yaw] = Field(
+        default=(0.0, 0.0, 0.0), description="x, y (m) where the part lies on the table, and its yaw (rad)"
+    )
+
+    @field_validator("insertion_frame")
+    @classmethod
+    def _near_the_part(cls, frame: list[float] | None, info: ValidationInfo) -> list[float] | None:
+        if frame is not None:  # in the mesh's units
+            limit = bounds.frame_bound(1.0 if info.data.get("units", "m") == "m" else 0.001)
+            bounds.check_vector(tuple(frame), (limit, limit, limit, bounds.ANGLE), "insertion_frame", ("x", "y", "z", "yaw"))
+        return frame
+
+    decompose: Literal["auto", "slice", "coacd"] = "auto"
+    bore_mm: float | None = Field(default=None, ge=3.8, le=100.0, allow_inf_nan=False, strict=True)
+    task_id: str | None = Field(
+        default=None,
+        pattern=r"^[0-9a-f]{64}$",
+        description="a user's assembly (POST /tasks: their fixture mesh and this part): verification and simulation "
+        "insert into it instead of the family's fixture",
+    )
+    cell: PresetName | None = Field(
+        default=None, description="a preset robot cell (GET /cells); neither this nor cell_toml: the server's default cell"
+    )
+    cell_toml: str | None = Field(
+        default=None,
+        max_length=MAX_CELL_TOML,
+        description="the text of a TOML cell file (asmgrasp cell show; at most 16 KiB), instead of a preset",
+    )
+
+    @field_validator("cell_toml")
+    @classmethod
+    def _small(cls, text: str | None) -> str | None:
+        if text is not None and len(text.encode()) > MAX_CELL_TOML:
+            raise ValueError(f"cell_toml is {len(text.encode())} bytes; a cell file is at most {MAX_CELL_TOML} (16 KiB)")
+        return text
+
+    @model_validator(mode="after")
+    def _one_cell(self) -> PartRequest:
+        if self.cell is not None and self.cell_toml is not None:
+            raise ValueError(f"give cell (a preset) or cell_toml (a cell file's text), not both; got cell {self.cell!r} too")
+        return self
+
+    def part_key(self) -> tuple[Any, ...]:
+        """The store's key of the part parsed from the mesh (with the mesh's id). No cell in it: a part
+        is its mesh's, whatever the gripper (the cell is resolved per request, nothing of it is kept)."""
+        frame: tuple[float, ...] | str = "auto" if self.insertion_frame is None else tuple(self.insertion_frame)
+        return (self.family, frame, self.units, self.decompose, self.bore_mm)
+
+
+class PlanRequest(PartRequest):
+    model_config = {
+        "json_schema_extra": {
+            "examples": [{"mesh_id": "0" * 64, "family": "gear", "units": "mm", "pose": [0.01, 0.0, 0.3]}]  # frame: auto
+        }
+    }
+
+    candidates: int = Field(default=1000, strict=True, ge=bounds.CANDIDATES.lo, le=bounds.CANDIDATES.hi)
+    seed: int = Field(default=0, strict=True, ge=bounds.SEED.lo, le=bounds.SEED.hi)
+    verify: int = Field(
+        default=0,
+        strict=True,
+        ge=bounds.SERVICE_VERIFY.lo,
+        le=bounds.SERVICE_VERIFY.hi,
+        description="check the cascade's best VERIFY grasps in simulation (the part where it lies, under verify_draws "
+        "draws of its unknown density, friction and execution error) and take the one that inserts best (0: no check)",
+    )
+    verify_draws: int = Field(
+        default=4,
+        strict=True,
+        ge=bounds.SERVICE_VERIFY_DRAWS.lo,
+        le=bounds.SERVICE_VERIFY_DRAWS.hi,
+        description="draws per checked grasp",
+    )
+    allow_other_gripper: bool = Field(
+        default=False,
+        strict=True,
+        description="plan with networks trained for another gripper geometry than the cell's (without it: a 400 "
+        "naming both grippers; with it the plan's cell names the networks' cell too)",
+    )
+
+
+Offset = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.GRASP_OFFSET.lo, le=bounds.GRASP_OFFSET.hi)]
+Moved = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.DISPLACEMENT.lo, le=bounds.DISPLACEMENT.hi)]
+
+
+class SimulateRequest(PartRequest):
+    """A simulated insertion (``asmgrasp sim insert``) of ``grasp`` on the part, corrected by
+    ``estimate``: a plan's request and what it answered (``grasp``, ``predicted_displacement``)."""
+
+    grasp: tuple[
+        Offset, Offset, Offset, Annotated[float, Field(allow_inf_nan=False, strict=True, ge=-math.pi / 2, lt=math.pi / 2)]
+    ] = Field(description="gx, gy, gz (m, from the geometric centre, part frame), gtheta (rad, [-pi/2, pi/2))")
+    estimate: tuple[Moved, Moved, Moved, Annotated[float, Field(allow_inf_nan=False, strict=True, gt=-math.pi, le=math.pi)]] = (
+        Field(
+            description="the displacement the robot corrects by: dx, dy, dz (m, world-aligned for the part at pose), dtheta (rad)"
+        )
+    )
+    seed: int = Field(
+        default=0, strict=True, ge=bounds.SEED.lo, le=bounds.SEED.hi, description="the trial's seed (placement, noise)"
+    )
+
+
+class GeneratedRequest(BaseModel):
+    family: FamilyName
+    index: int = Field(default=0, strict=True, ge=0, le=100_000)
+    seed: int = Field(default=0, strict=True, ge=bounds.SEED.lo, le=bounds.SEED.hi)
+
+
+#: ``POST /plan``'s body, with an example for the docs (and the fuzz's explicit phase).
+PlanBody = Annotated[
+    PlanRequest,
+    Body(
+        openapi_examples={
+            "a gear, its frame found": {"value": {"mesh_id": "0" * 64, "family": "gear", "units": "mm", "pose": [0.01, 0.0, 0.3]}}
+        }
+    ),
+]
