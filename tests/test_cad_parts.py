@@ -211,7 +211,7 @@ def test_a_larger_nut_merges_too(tmp_path: Path) -> None:
 def test_a_column_merges_where_its_hull_is_its_union_and_not_across_a_waist_or_a_gap() -> None:
     """merge_column: a chamfered column (convex) becomes one hull of the same volume; a waist
     deeper than the tolerance, or a layer missing between two pieces, keeps them apart."""
-    from asmgrasp.parts.sections import hull_excess, merge_column
+    from asmgrasp.parts.slicing import hull_excess, merge_column
 
     square = np.array([[0.0, 0.0], [0.01, 0.0], [0.01, 0.01], [0.0, 0.01]])
     inset = square * 0.9 + 0.0005  # 0.5 mm in on every side

@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from asmgrasp.cad.mesh import UNITS, load_mesh_part
+from asmgrasp.cad.mesh import load_mesh_part
+from asmgrasp.cad.settings import UNITS
 from asmgrasp.errors import InputError
 from asmgrasp.parts.fixtures import Fixture, write_fixture
 from asmgrasp.parts.part import Part, json_bytes
@@ -145,7 +146,7 @@ def import_task(
     the report (what was repaired, the feature, the mating frame, the clearance)."""
     p = Path(fixture_path)
     name = task_name(p, settings.name)
-    from asmgrasp.cad.mesh import MAX_FACES
+    from asmgrasp.cad.settings import MAX_FACES
 
     fx_part, report = load_mesh_part(
         p,

@@ -121,7 +121,7 @@ def mesh_option(args: argparse.Namespace, dest: str) -> Any:
 
 def mesh_part_name(mesh: str, name: str | None) -> str:
     """The name a part imported from ``mesh`` gets (``--name`` checked, or the file's stem)."""
-    from asmgrasp.cad.mesh import part_name_of
+    from asmgrasp.cad.load import part_name_of
 
     return part_name_of(mesh, name)
 

@@ -34,7 +34,7 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
 def _sha256(path: str) -> str:
     import hashlib
 
-    from asmgrasp.cad.mesh import read_mesh_bytes
+    from asmgrasp.cad.load import read_mesh_bytes
 
     return hashlib.sha256(read_mesh_bytes(Path(path))).hexdigest()
 

@@ -161,7 +161,7 @@ def compile_for_inference(net: GraspNet, cache: Path | None = None) -> GraspNet:
     """Give ``net`` an ONNX Runtime session for inference (built on first use; cached under
     ``cache``, default ``$ASMGRASP_CACHE/onnx``); returns ``net``. Its weights must not change after."""
     if cache is None:
-        from asmgrasp.cad.mesh import cache_root
+        from asmgrasp.cad.cache import cache_root
 
         cache = cache_root() / "onnx"
     net.eval()

@@ -1,4 +1,4 @@
-"""CoACD in a child process, so that the loader can stop it: ``python -m asmgrasp.parts.coacd_worker IN OUT THRESHOLD``.
+"""CoACD in a child process, so that the loader can stop it: ``python -m asmgrasp.cad.coacd_worker IN OUT THRESHOLD``.
 
 Reads ``vertices`` and ``faces`` from the .npz ``IN``, writes each hull's vertices to the .npz
 ``OUT`` (renamed into place when complete, so a stopped run leaves nothing half-written).
