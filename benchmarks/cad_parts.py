@@ -45,7 +45,7 @@ def main() -> None:
     from asmgrasp.cad import clear_bore, load_mesh_part, mesh_heights
     from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
     from asmgrasp.sim.insert import InsertionSimulator
-    from asmgrasp.sim.trial import sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
     from asmgrasp.types import Pose
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -43,7 +43,7 @@ import numpy as np
 
 from asmgrasp.parts.part import Part
 from asmgrasp.parts.solid import Hull
-from asmgrasp.sim.insert import InsertionResult
+from asmgrasp.sim.insert_results import InsertionResult
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.cad_meshes
 

@@ -60,7 +60,8 @@ def _noise(name: str, first: dict[str, float] | None) -> Any:
 def _work(job: tuple[str, int, int, int, int, int]) -> list[dict[str, Any]]:
     from asmgrasp.parts import FAMILIES as PART_FAMILIES
     from asmgrasp.parts import generate_part
-    from asmgrasp.sim.trial import GraspSimulator, sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
+    from asmgrasp.sim.trial import GraspSimulator
 
     family, seed, index, grasps, draws, tries = job
     part = generate_part(PART_FAMILIES[family], seed, index)

@@ -30,7 +30,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 def _work(job: tuple[str, int, int]) -> list[dict[str, Any]]:
     from asmgrasp.parts import FAMILIES, generate_part
     from asmgrasp.sim.insert import InsertionSimulator
-    from asmgrasp.sim.trial import sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
     from asmgrasp.types import Displacement
 
     family, index, grasps = job

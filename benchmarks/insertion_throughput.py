@@ -26,7 +26,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 def main() -> None:
     from asmgrasp.parts import FAMILIES, generate_part
     from asmgrasp.sim.insert import InsertionSimulator
-    from asmgrasp.sim.trial import GraspSimulator, sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
+    from asmgrasp.sim.trial import GraspSimulator
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--parts", type=int, default=3, help="parts per family")

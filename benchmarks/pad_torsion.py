@@ -21,8 +21,9 @@ import numpy as np
 from asmgrasp.cell import default_cell
 from asmgrasp.parts import FAMILIES, generate_part
 from asmgrasp.parts.shape import ShapeConfig
+from asmgrasp.sim.config import SimConfig
 from asmgrasp.sim.noise import NoiseModel
-from asmgrasp.sim.trial import GraspSimulator, SimConfig
+from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
 
 MU = 0.6

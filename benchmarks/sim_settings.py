@@ -18,7 +18,9 @@ import numpy as np
 
 from asmgrasp.cell import Cell, default_cell
 from asmgrasp.parts import FAMILIES, generate_part
-from asmgrasp.sim.trial import GraspResult, GraspSimulator, SimConfig
+from asmgrasp.sim.config import SimConfig
+from asmgrasp.sim.results import GraspResult
+from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
 
 

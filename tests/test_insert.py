@@ -17,8 +17,10 @@ from asmgrasp.errors import InputError
 from asmgrasp.parts import FAMILIES, generate_part, write_part
 from asmgrasp.parts.files import load_part
 from asmgrasp.parts.part import Part
-from asmgrasp.sim.insert import InsertionResult, InsertionSimulator, insertion_masks
-from asmgrasp.sim.trial import GraspSimulator, sample_grasps
+from asmgrasp.sim.insert import InsertionSimulator, insertion_masks
+from asmgrasp.sim.insert_results import InsertionResult
+from asmgrasp.sim.sampling import sample_grasps
+from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.tasks.pegs import precision_mm
 from asmgrasp.types import Displacement, Grasp
 
@@ -300,7 +302,7 @@ def test_a_release_ends_once_the_part_is_still_and_judges_it_where_the_fixed_one
     0.15 s + 0.2 s (and the 0.1 m/s retreat) the same trials end the same way, in fewer steps, and
     a bracket comes to rest within 0.05 mm of where the fixed release leaves it (the paired benchmark:
     +0.022 mm [-0.000, +0.058] on 95 brackets, benchmarks/insert_settings.py)."""
-    from asmgrasp.sim.insert import InsertConfig
+    from asmgrasp.sim.insert_config import InsertConfig
 
     for family in ("shape", "bracket"):
         part = _sim(family).part

@@ -15,8 +15,9 @@ from asmgrasp.cell import Cell, default_cell
 from asmgrasp.errors import AsmgraspError, InputError
 from asmgrasp.parts import FAMILIES, generate_part, write_part
 from asmgrasp.parts.shape import ShapeConfig
+from asmgrasp.sim.config import SimConfig
 from asmgrasp.sim.noise import NOISE_MODELS, NOISE_NAMES, NoiseModel, get_noise_model
-from asmgrasp.sim.trial import GraspSimulator, SimConfig
+from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp, Pose
 
 
@@ -282,7 +283,7 @@ def test_a_dropped_part_ends_the_lift_early() -> None:
 
 
 def test_sample_grasps_cover_the_box_and_the_half_turn() -> None:
-    from asmgrasp.sim.trial import sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
 
     part = _box()
     grasps = sample_grasps(part, 2000, np.random.default_rng(0))
@@ -344,7 +345,7 @@ def test_random_grasps_never_push_deep_into_the_part(family: str) -> None:
     """The pre-shape places the hand and moves the fingers without simulating the way there: if it
     ever misjudged the free space, pads would start inside the part (a deep contact and a flung
     part). Over random grasps, contacts stay shallow."""
-    from asmgrasp.sim.trial import sample_grasps
+    from asmgrasp.sim.sampling import sample_grasps
 
     part = generate_part(FAMILIES[family], 77, 0)
     sim = GraspSimulator(part)

@@ -13,7 +13,7 @@ from asmgrasp.models.batch import GraspBatch, gdn_displacement
 from asmgrasp.models.io import load_model
 from asmgrasp.models.nets import GraspNet
 from asmgrasp.parts.part import Part
-from asmgrasp.sim.trial import GraspResult
+from asmgrasp.sim.results import GraspResult
 from asmgrasp.types import Displacement, Grasp, wrap_angle
 
 

@@ -1,0 +1,172 @@
+"""The simulated scene of one part in one cell (:class:`SceneSimulator`): the MuJoCo model compiled
+once, stepped with a trial's checks (instability, too deep a contact), the trial's counters, contact
+queries and the hand's and part's state. The grasp trial (:mod:`asmgrasp.sim.trial`) and the
+insertion (:mod:`asmgrasp.sim.insert`) are built on it.
+
+Frames: world z up with the table top at z = 0; the hand's pose is that of its grasp point (the
+pads' centre) and its yaw; the part's that of its part frame (:mod:`asmgrasp.sim.results`). SI units.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from asmgrasp.cell import Cell, get_cell
+from asmgrasp.errors import ConfigError
+from asmgrasp.parts.fixtures import Fixture
+from asmgrasp.parts.part import Part
+from asmgrasp.sim.config import SimConfig
+from asmgrasp.sim.depth import DepthCamera, PlaneDepthCamera
+from asmgrasp.sim.results import InvalidTrial
+from asmgrasp.sim.scene import build_scene
+from asmgrasp.types import Pose
+
+#: Geom kinds (bits) for contact queries.
+GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, GEOM_LEFT, GEOM_RIGHT, GEOM_FIXTURE = 1, 2, 4, 8, 16, 32
+
+
+class SceneSimulator:
+    """The compiled scene of one part (and its fixture, if any) in one cell (default:
+    :data:`asmgrasp.cell.DEFAULT_CELL`), with the settings checked against the cell. The grasp
+    simulator's own layers (this class, :class:`asmgrasp.sim.grasp.GraspMotions` and
+    :class:`asmgrasp.sim.trial.GraspSimulator`) share its underscored attributes."""
+
+    def __init__(
+        self, part: Part, config: SimConfig | None = None, fixture: Fixture | None = None, cell: Cell | str | None = None
+    ) -> None:
+        self.part = part
+        self.config = config or SimConfig()
+        self.fixture = fixture
+        self.cell = get_cell(cell)
+        self.gripper = self.cell.gripper
+        cfg = self.config
+        if cfg.preshape_margin > self.gripper.stroke:
+            raise ConfigError(
+                f"SimConfig.preshape_margin = {cfg.preshape_margin} is out of range: expected at most the "
+                f"{self.gripper.name}'s stroke, {self.gripper.stroke} m"
+            )
+        if cfg.timestep * 2 > self.cell.material.contact_solref:
+            raise ConfigError(
+                f"SimConfig.timestep = {cfg.timestep} is too long for the cell's contact_solref "
+                f"{self.cell.material.contact_solref} s: expected at most half of it"
+            )
+        t0 = time.perf_counter()
+        self.model, self.ids = build_scene(part, self.cell, cfg.timestep, cfg.table_proxy, fixture)
+        self.data = mujoco.MjData(self.model)
+        self.compile_s = time.perf_counter() - t0
+        depth = self.config.depth
+        self.camera = PlaneDepthCamera(part.pieces, depth) if depth.method == "planes" else DepthCamera(self.model, depth)
+        self._mass = float(self.model.body_mass[self.ids.part_body])
+        self._inertia = self.model.body_inertia[self.ids.part_body].copy()
+        self._centre = np.asarray(part.geometric_center)
+        self._steps = 0
+        self._penetration = 0.0
+        self._top = float(part.bbox[1][2])
+        kind = np.zeros(self.model.ngeom, dtype=np.int64)
+        kind[self.ids.gripper_geoms] |= GEOM_GRIPPER
+        kind[self.ids.part_geoms] |= GEOM_PART
+        kind[self.ids.proxy_geom] |= GEOM_PART  # the table meets the part through it
+        kind[self.ids.table_geom] |= GEOM_TABLE
+        kind[self.ids.fixture_geoms] |= GEOM_FIXTURE
+        kind[self.ids.finger_geoms[0]] |= GEOM_LEFT
+        kind[self.ids.finger_geoms[1]] |= GEOM_RIGHT
+        self._kind = kind.tolist()
+        joint = mujoco.mjtObj.mjOBJ_JOINT
+        self._finger_joints = [mujoco.mj_name2id(self.model, joint, n) for n in ("finger_left", "finger_right")]
+        self._vertices = np.asarray(part.mesh.vertices, dtype=np.float64)
+
+    # --- for subclasses -------------------------------------------------------------------------
+    # What a subclass of the grasp simulator (asmgrasp.sim.insert_motions.InsertionMotions and
+    # asmgrasp.sim.insert.InsertionSimulator) may use besides the public attributes (part, config,
+    # fixture, cell, gripper, model, data, ids, camera): moving the simulation on with its checks,
+    # the trial's counters, contact queries and the hand's and part's state. Everything with an
+    # underscore is the grasp simulator's own (this class, GraspMotions and GraspSimulator).
+
+    def step(self, n: int) -> None:
+        """For subclasses: advance ``n`` steps, checking the state every ``chunk`` steps (counted in
+        :meth:`step_counts`; raises :class:`InvalidTrial` on an instability or a too deep contact)."""
+        chunk = self.config.chunk
+        while n > 0:
+            k = min(n, chunk)
+            mujoco.mj_step(self.model, self.data, nstep=k)
+            self._steps += k
+            n -= k
+            self._check()
+
+    def step_counts(self) -> tuple[int, float]:
+        """For subclasses: the steps taken since the trial began and the deepest contact seen at
+        the checks (m)."""
+        return self._steps, self._penetration
+
+    def restore_counts(self, steps: int, penetration: float) -> None:
+        """For subclasses: set the counters back to what :meth:`step_counts` said, together with a
+        restored simulation state (the instability check compares the step count with the clock)."""
+        self._steps, self._penetration = steps, penetration
+
+    def touching(self, kind_a: int, kind_b: int) -> bool:
+        """For subclasses: whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of
+        the ``GEOM_*`` kinds)."""
+        n = self.data.ncon
+        if n == 0:
+            return False
+        kind = self._kind
+        contact = self.data.contact
+        for g1, g2 in zip(contact.geom1[:n].tolist(), contact.geom2[:n].tolist(), strict=True):
+            k1, k2 = kind[g1], kind[g2]
+            if (k1 & kind_a and k2 & kind_b) or (k2 & kind_a and k1 & kind_b):
+                return True
+        return False
+
+    def hand_pose(self) -> NDArray[np.float64]:
+        """For subclasses: the hand now: x, y, z of the grasp point (m, world) and its yaw (rad)."""
+        h = self.ids.hand_qpos
+        x, y, z, yaw = self.data.qpos[h : h + 4]
+        return np.array([x, y, z + 0.5, yaw])
+
+    def part_pose_now(self) -> Pose:
+        """For subclasses: the part frame's pose now (world; the quaternion normalised)."""
+        pos, quat = self._part_pose()
+        return Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
+
+    def world_vertices(self, pose: Pose) -> NDArray[np.float64]:
+        """For subclasses: the part's mesh vertices (m, world) with the part frame at ``pose``."""
+        return pose.apply(self._vertices)
+
+    def snapshot(self) -> dict[str, Any]:
+        """For subclasses: the scene's state for the pictures: the part's pose, the hand
+        (:meth:`hand_pose`) and the fingers' joint positions (m)."""
+        pos, quat = self._part_pose()
+        f = self.ids.finger_qpos
+        return {
+            "part": Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))),
+            "hand": self.hand_pose(),
+            "fingers": (float(self.data.qpos[f[0]]), float(self.data.qpos[f[1]])),
+        }
+
+    # --- state helpers -------------------------------------------------------------------------
+
+    def _part_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        q = self.data.qpos[self.ids.part_qpos : self.ids.part_qpos + 7]
+        return q[:3].copy(), q[3:].copy()
+
+    def _centre_world(self) -> NDArray[np.float64]:
+        pos, quat = self._part_pose()
+        return Pose(tuple(pos), tuple(quat)).apply(self._centre)
+
+    def _check(self) -> None:
+        d = self.data
+        # On a NaN or huge qpos/qvel/qacc MuJoCo warns and resets the simulation itself (time back
+        # to 0), after which the trial would go on from a fresh state: a clock that does not
+        # show every step taken means such a reset happened.
+        if abs(d.time - self._steps * self.model.opt.timestep) > 0.5 * self.model.opt.timestep:
+            raise InvalidTrial("instability")
+        if d.ncon:
+            depth = -float(d.contact.dist[: d.ncon].min())
+            self._penetration = max(self._penetration, depth)
+            if depth > self.config.max_penetration:
+                raise InvalidTrial("penetration")

@@ -1,0 +1,270 @@
+"""The insertion's motions of the robot and the held part (:class:`InsertionMotions`, what a task's
+attempt may do: :class:`asmgrasp.tasks.base.Motions`): work out where the robot believes the part
+is, carry it, lower it, push it, release it and let it settle.
+
+The robot believes the part sits in the hand where it lay before the grasp, relative to the hand
+at the grasp pose (both known: perception and the arm's encoders), moved by an *estimate* of the
+displacement: zero (task-agnostic grasping), the true displacement (an oracle), or a given one
+(later GDN's). It places the hand so that the believed insertion frame meets the target. Carrying
+is a rigid move of hand and part together (the part keeps its contacts in the hand; horizontal
+accelerations are not simulated); then everything is physical: the part meets the fixture, the
+fingers meet the fixture's walls.
+
+Frames: world z up, the hand's pose that of its grasp point (:mod:`asmgrasp.sim.engine`). SI units.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from asmgrasp.cell import Cell
+from asmgrasp.errors import ConfigError
+from asmgrasp.parts.fixtures import FIXTURE_ORIGIN, Fixture
+from asmgrasp.parts.part import Part
+from asmgrasp.sim.config import SimConfig
+from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE
+from asmgrasp.sim.insert_config import InsertConfig
+from asmgrasp.sim.results import GraspResult, InvalidTrial
+from asmgrasp.sim.trial import GraspSimulator
+from asmgrasp.types import Displacement, Pose, wrap_angle
+
+
+class InvalidStep(Exception):
+    """An insertion step became invalid (instability or a deep contact)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class InsertionMotions(GraspSimulator):
+    """Grasp trials (:class:`GraspSimulator`) on a part whose scene holds ``fixture``, with the
+    motions of an insertion after the grasp; ``insert_config`` sets their speeds, forces and
+    tolerances. :class:`asmgrasp.sim.insert.InsertionSimulator` shares its underscored attributes."""
+
+    def __init__(
+        self,
+        part: Part,
+        config: SimConfig | None = None,
+        fixture: Fixture | None = None,
+        cell: Cell | str | None = None,
+        insert_config: InsertConfig | None = None,
+    ) -> None:
+        super().__init__(part, config, fixture, cell)
+        self.insert_config = icfg = insert_config or InsertConfig()
+        robot = self.cell.robot
+        for key, value, most in (
+            ("insert_force", icfg.insert_force, robot.push_z),
+            ("push_force", icfg.push_force, robot.push_xy),
+        ):
+            if value > most:
+                raise ConfigError(
+                    f"InsertConfig.{key} = {value} is out of range: expected at most the {robot.name}'s push, {most} N"
+                )
+        self.frame = np.asarray(part.insertion_frame.position)
+        self.frame_yaw = part.insertion_frame.yaw
+        self.fixture_origin = np.asarray(FIXTURE_ORIGIN)
+        self._z_range = self.model.actuator_forcerange[self.ids.act_z].copy()
+        self._fixture_top = float(max(p.z1 for p in self.fixture.pieces)) + FIXTURE_ORIGIN[2] if self.fixture else 0.0
+        self._hit = False
+        self._crashed = False
+        self._contact: NDArray[np.float64] | None = None  # the insertion frame at the part's first touch of the fixture
+        self._belief: Pose | None = None
+        self._xy_range = self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]].copy()
+
+    # --- state ------------------------------------------------------------------------------------
+
+    def _save(self) -> tuple[NDArray[np.float64], int, float]:
+        """The simulation's state and the trial's counters (:meth:`GraspSimulator.step_counts`)."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        steps, penetration = self.step_counts()
+        return state, steps, penetration
+
+    def _restore(self, saved: tuple[NDArray[np.float64], int, float]) -> None:
+        state, steps, penetration = saved
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self._restore_force_ranges()
+        mujoco.mj_forward(self.model, self.data)
+        self.restore_counts(steps, penetration)
+
+    def _restore_force_ranges(self) -> None:
+        """The arm's force limits as compiled (lower and push change them)."""
+        self.model.actuator_forcerange[self.ids.act_z] = self._z_range
+        self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]] = self._xy_range
+
+    def _advance(self, n: int) -> None:
+        try:
+            self.step(n)
+        except InvalidTrial as exc:  # instability or a deep contact
+            raise InvalidStep(exc.reason) from None
+        if self.touching(GEOM_GRIPPER, GEOM_FIXTURE):
+            self._hit = True
+        if self._contact is None and self.touching(GEOM_PART, GEOM_FIXTURE):
+            self._contact = self.true_frame()[0]
+
+    def first_contact(self) -> NDArray[np.float64] | None:
+        """The part's true insertion frame (world) when it first touched the fixture in this attempt (None: it did not)."""
+        return self._contact
+
+    # --- where the robot believes the part is ----------------------------------------------------
+
+    def _believed(self, g: GraspResult, est: Displacement) -> tuple[NDArray[np.float64], float]:
+        """The part's believed geometric centre relative to the hand, in the hand's frame at the
+        end of the hold, and its yaw relative to the hand: the initial pose relative to the hand at
+        the grasp pose, moved by the estimate (in world-aligned axes, as displacements are)."""
+        reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
+        initial = self._belief or g.part_pose
+        centre0 = initial.apply(np.asarray(self.part.geometric_center))
+        rel = centre0 - np.asarray(reached[:3]) + est.as_array()[:3]
+        psi = float(held[3])
+        c, s = math.cos(-psi), math.sin(-psi)
+        in_hand = np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
+        yaw = initial.yaw + (float(held[3]) - float(reached[3])) + est.dtheta
+        return in_hand, wrap_angle(yaw - psi)
+
+    def believed_part_yaw(self, g: GraspResult, est: Displacement) -> float:
+        """The part's yaw the robot believes after the grasp: its initial yaw turned with the hand, plus the estimate's."""
+        reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
+        return (self._belief or g.part_pose).yaw + float(held[3]) - float(reached[3]) + est.dtheta
+
+    def believed_relative_yaw(self, g: GraspResult, est: Displacement) -> float:
+        """The believed yaw of the part relative to the hand at the end of the hold."""
+        return self._believed(g, est)[1]
+
+    def hand_yaw(self, g: GraspResult) -> float:
+        """The hand's yaw at the end of the grasp's hold."""
+        return float(g.snapshots["held"]["hand"][3])
+
+    def hand_for(
+        self, g: GraspResult, est: Displacement, part_yaw: float, frame_goal: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], float]:
+        """The hand pose (grasp point, yaw) that puts the believed insertion frame at
+        ``frame_goal`` (world) with the part at yaw ``part_yaw``."""
+        in_hand, rel_yaw = self._believed(g, est)
+        offset = self.frame - np.asarray(self.part.geometric_center)  # insertion frame from the centre
+        c, s = math.cos(part_yaw), math.sin(part_yaw)
+        centre = frame_goal - np.array([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1], offset[2]])
+        psi = wrap_angle(part_yaw - rel_yaw)
+        c, s = math.cos(psi), math.sin(psi)
+        hand = centre - np.array([c * in_hand[0] - s * in_hand[1], s * in_hand[0] + c * in_hand[1], in_hand[2]])
+        return hand, psi
+
+    # --- moving ---------------------------------------------------------------------------------
+
+    def carry(self, hand: NDArray[np.float64], psi: float) -> None:
+        """Move hand and held part rigidly to the hand pose (grasp point ``hand``, yaw ``psi``). If
+        the part or the gripper would be inside the fixture or the table there (the belief was that
+        wrong), they are put down above the fixture instead and lowered: the crash is simulated."""
+        self._place(hand, psi)
+        if self.touching(GEOM_PART | GEOM_GRIPPER, GEOM_FIXTURE | GEOM_TABLE):
+            self._crashed = True
+            lowest = float(self.world_vertices(self.part_pose_now())[:, 2].min())
+            lowest = min(lowest, hand[2] - self.gripper.pad_height / 2)
+            up = self._fixture_top + self.insert_config.clearance - lowest
+            self._place(hand + np.array([0.0, 0.0, up]), psi)
+            self.lower(hand[2])
+        self._advance(self.config.chunk)
+
+    def _place(self, hand: NDArray[np.float64], psi: float) -> None:
+        d, ids = self.data, self.ids
+        h = ids.hand_qpos
+        now = self.hand_pose()
+        turn = wrap_angle(psi - float(now[3]))
+        c, s = math.cos(turn), math.sin(turn)
+        q = ids.part_qpos
+        rel = d.qpos[q : q + 3] - now[:3]
+        d.qpos[q : q + 3] = hand + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, np.array([math.cos(turn / 2), 0.0, 0.0, math.sin(turn / 2)]), d.qpos[q + 3 : q + 7].copy())
+        d.qpos[q + 3 : q + 7] = quat
+        d.qpos[h : h + 4] = [hand[0], hand[1], hand[2] - 0.5, float(now[3]) + turn]
+        d.qvel[:] = 0.0
+        d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw] = hand[0], hand[1], float(now[3]) + turn
+        d.ctrl[ids.act_z] = 0.0
+        mujoco.mj_forward(self.model, d)
+
+    def lower(self, stop_z: float) -> None:
+        """Lower the hand at the descent speed, pushing down at most the insertion force, until
+        the grasp point reaches ``stop_z`` or the descent stalls."""
+        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
+        self.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, self.cell.robot.push_z]  # lift any part, push gently
+        d.ctrl[ids.act_z] = -icfg.descent_speed
+        slow = 0
+        limit = int(1.5 * (self.hand_pose()[2] - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
+        for _ in range(max(limit, 20)):
+            self._advance(cfg.chunk)
+            if self.hand_pose()[2] <= stop_z:
+                break
+            slow = slow + 1 if abs(d.qvel[ids.hand_dof + 2]) < icfg.stall_speed else 0
+            if slow >= icfg.stall_checks:
+                break
+        d.ctrl[ids.act_z] = 0.0
+        self._advance(cfg.chunk)
+
+    def push(self, direction: NDArray[np.float64], distance: float) -> None:
+        """Move the hand ``distance`` along the horizontal ``direction`` at the push speed, pushing at
+        most the push force (a guarded move), then hold a moment."""
+        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
+        self.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-icfg.push_force, icfg.push_force]] * 2
+        start = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
+        chunks = max(1, round(distance / (icfg.push_speed * cfg.timestep * cfg.chunk)))
+        for k in range(1, chunks + 1):
+            goal = start + direction * distance * k / chunks
+            d.ctrl[ids.act_x], d.ctrl[ids.act_y] = goal
+            self._advance(cfg.chunk)
+        self._advance(round(0.05 / cfg.timestep))
+
+    def release(self) -> None:
+        """Open the fingers, raise the hand, let the part settle."""
+        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
+        self.model.actuator_forcerange[ids.act_z] = self._z_range
+        d.ctrl[ids.act_grip] = -self.gripper.grip_force
+        if icfg.until_still:
+            self._advance_until(lambda: not self.touching(GEOM_GRIPPER, GEOM_PART), icfg.release, icfg.release_min)
+        else:
+            self._advance(round(icfg.release / cfg.timestep))
+        if icfg.retreat > 0:
+            d.ctrl[ids.act_z] = icfg.retreat_speed
+            self._advance(round(icfg.retreat / icfg.retreat_speed / cfg.timestep))
+            d.ctrl[ids.act_z] = 0.0
+        if icfg.until_still:
+            self._advance_until(self._part_still, icfg.settle)
+        else:
+            self._advance(round(icfg.settle / cfg.timestep))
+
+    def _advance_until(self, done: Callable[[], bool], most: float, least: float = 0.0) -> None:
+        """Advance at most ``most`` s, ending early once ``done()`` held at ``still_checks`` checks
+        in a row after at least ``least`` s."""
+        cfg, icfg = self.config, self.insert_config
+        dt = cfg.timestep * cfg.chunk
+        chunks, first = round(most / dt), round(least / dt)
+        row = 0
+        for k in range(chunks):
+            self._advance(cfg.chunk)
+            row = row + 1 if k + 1 >= first and done() else 0
+            if row >= icfg.still_checks:
+                return
+
+    def _part_still(self) -> bool:
+        dof, icfg = self.ids.part_dof, self.insert_config
+        v = self.data.qvel[dof : dof + 6]
+        return float(np.linalg.norm(v[:3])) < icfg.still_speed and float(np.linalg.norm(v[3:])) < icfg.still_spin
+
+    # --- the part now ------------------------------------------------------------------------------
+
+    def true_frame(self) -> tuple[NDArray[np.float64], float]:
+        """The part's true insertion frame position (world) and the part's tilt."""
+        pose = self.part_pose()
+        tilt = math.acos(float(np.clip(pose.rotation_matrix()[2, 2], -1.0, 1.0)))
+        return pose.apply(self.frame), tilt
+
+    def part_pose(self) -> Pose:
+        """The part's true pose (world)."""
+        return self.part_pose_now()
