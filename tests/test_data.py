@@ -14,11 +14,13 @@ import numpy as np
 import pytest
 
 from asmgrasp.data import schema
-from asmgrasp.data.collect import CollectSpec, collect, plan, trial_seed
+from asmgrasp.data.collect import CollectSpec, collect
 from asmgrasp.data.store import Dataset
+from asmgrasp.data.units import plan, trial_seed
 from asmgrasp.errors import InputError
 from asmgrasp.parts import FAMILIES, generate_part, write_part
-from asmgrasp.sim.trial import GraspSimulator, sample_grasps
+from asmgrasp.sim.sampling import sample_grasps
+from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp, Pose
 
 SMALL = CollectSpec("grasps", seed=5, trials_per_part=3, generate=(("bracket", 2), ("gear", 1), ("shape", 2)))

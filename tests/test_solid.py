@@ -9,7 +9,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from asmgrasp.errors import GeometryError
-from asmgrasp.parts.solid import Prism, TriMesh, center_of_mass, union_mesh
+from asmgrasp.parts.boundary import TriMesh, union_mesh
+from asmgrasp.parts.solid import Prism, center_of_mass
 
 
 def box(x0: float, y0: float, x1: float, y1: float, z0: float, z1: float) -> Prism:

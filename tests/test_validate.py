@@ -10,10 +10,11 @@ import pytest
 
 from asmgrasp.errors import ValidationError
 from asmgrasp.parts import FAMILIES, Part, generate_part
+from asmgrasp.parts.boundary import TriMesh
 from asmgrasp.parts.bracket import BracketConfig, check_bracket
 from asmgrasp.parts.gear import GearConfig, check_gear
 from asmgrasp.parts.shape import ShapeConfig, check_shape
-from asmgrasp.parts.solid import Prism, TriMesh
+from asmgrasp.parts.solid import Prism
 from asmgrasp.parts.validate import check_mesh, check_pieces
 from asmgrasp.types import Pose
 

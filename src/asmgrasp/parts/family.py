@@ -16,8 +16,9 @@ import numpy as np
 
 from asmgrasp.errors import GeometryError, ValidationError
 from asmgrasp.parts import geometry2d as g2
+from asmgrasp.parts.boundary import union_mesh
 from asmgrasp.parts.part import Part
-from asmgrasp.parts.solid import Prism, union_mesh
+from asmgrasp.parts.solid import Prism
 from asmgrasp.parts.validate import Slab, check_solid
 from asmgrasp.types import Pose
 

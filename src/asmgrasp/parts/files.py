@@ -16,10 +16,10 @@ import numpy as np
 
 from asmgrasp.errors import InputError
 from asmgrasp.io import check_regular_file, write_atomic
+from asmgrasp.parts.boundary import TriMesh
 from asmgrasp.parts.mjcf import part_mjcf
 from asmgrasp.parts.part import Part, json_bytes, read_stl, stl_bytes
 from asmgrasp.parts.registry import FAMILIES
-from asmgrasp.parts.solid import TriMesh
 
 
 def part_from_json(data: dict[str, Any], mesh: TriMesh) -> Part:

@@ -31,9 +31,10 @@ import shapely
 from asmgrasp.errors import GeometryError, InputError
 from asmgrasp.io import write_atomic
 from asmgrasp.parts import geometry2d as g2
+from asmgrasp.parts.boundary import TriMesh, union_mesh
 from asmgrasp.parts.part import Part, _rounded, json_bytes, rounded_array, stl_bytes
 from asmgrasp.parts.shape import footprint
-from asmgrasp.parts.solid import Piece, Prism, TriMesh, extrude, union_mesh
+from asmgrasp.parts.solid import Piece, Prism, extrude
 from asmgrasp.parts.validate import Slab, check_solid
 from asmgrasp.types import Pose, wrap_angle
 

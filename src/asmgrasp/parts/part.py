@@ -25,7 +25,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.errors import GeometryError, InputError
-from asmgrasp.parts.solid import Piece, TriMesh, bounds, center_of_mass, piece_from_vertices, total_volume
+from asmgrasp.parts.boundary import TriMesh
+from asmgrasp.parts.solid import Piece, bounds, center_of_mass, piece_from_vertices, total_volume
 from asmgrasp.types import Pose
 
 Array = NDArray[np.float64]

@@ -16,9 +16,9 @@ from mpl_toolkits.mplot3d import Axes3D
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from asmgrasp.io import save_figure
+from asmgrasp.parts.boundary import TriMesh
 from asmgrasp.parts.fixtures import Fixture
 from asmgrasp.parts.part import Part
-from asmgrasp.parts.solid import TriMesh
 from asmgrasp.types import Pose
 
 _LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])

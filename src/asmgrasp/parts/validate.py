@@ -23,7 +23,8 @@ from shapely.geometry.base import BaseGeometry
 
 from asmgrasp.errors import ValidationError
 from asmgrasp.parts import geometry2d as g2
-from asmgrasp.parts.solid import Prism, TriMesh
+from asmgrasp.parts.boundary import TriMesh
+from asmgrasp.parts.solid import Prism
 
 #: Relative tolerance of mesh volume against the pieces' volume (the issue's 0.1%).
 VOLUME_TOL = 1e-3

@@ -1,0 +1,111 @@
+"""Where a cell comes from: a preset (``asmgrasp/cells/*.toml``, each citing its datasheet), a
+TOML file, a table of values, or the record a dataset, model or plan keeps; each checked, every bad
+key or value refused in one line naming it."""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from asmgrasp.cell.model import _SECTIONS, Cell, _build
+from asmgrasp.errors import ConfigError, InputError
+
+#: Where the presets lie (package data): one TOML file per preset, named after it.
+PRESETS_DIR = Path(__file__).parents[1] / "cells"
+#: The cell every command uses unless told otherwise (today's constants: results are unchanged).
+DEFAULT_CELL = "franka_hand"
+#: The largest TOML cell file read (a cell is a few hundred bytes).
+MAX_CELL_FILE = 64 * 1024
+
+
+def cell_from_dict(data: Any, source: str = "") -> Cell:
+    """A cell from the tables of a TOML file (or :meth:`Cell.to_json`'s output), checked: every
+    unknown key, missing key or bad value is refused in one line naming it."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"a cell must be a table, got {type(data).__name__}")
+    allowed = ("name", "description", *_SECTIONS)
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        raise ConfigError(f"cell has no key {unknown[0]!r}; expected one of {', '.join(allowed)}")
+    for key in ("name", *_SECTIONS):
+        if key not in data:
+            raise ConfigError(f"cell.{key} is missing")
+    sections = {k: _build(cls, data[k], f"cell.{k}") for k, cls in _SECTIONS.items()}
+    return Cell(name=data["name"], description=data.get("description", ""), source=source, **sections)
+
+
+def presets() -> list[str]:
+    """The preset cells' names."""
+    return sorted(p.stem for p in PRESETS_DIR.glob("*.toml"))
+
+
+@cache
+def _preset(name: str) -> Cell:
+    import tomllib
+
+    path = PRESETS_DIR / f"{name}.toml"
+    return cell_from_dict(tomllib.loads(path.read_text(encoding="utf-8")), name)
+
+
+def load_cell_file(path: str | Path) -> Cell:
+    """A cell from a TOML file (refused in one line naming the file and what is wrong)."""
+    import tomllib
+
+    from asmgrasp.io import check_regular_file
+
+    p = Path(path)
+    if p.exists():
+        check_regular_file(p, "cell file")
+    try:
+        if p.stat().st_size > MAX_CELL_FILE:
+            raise InputError(f"cell file {str(p)!r} is larger than {MAX_CELL_FILE // 1024} KiB; a cell is a few hundred bytes")
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"cell {str(p)!r} is neither a preset ({', '.join(presets())}) nor a file") from None
+    except IsADirectoryError:
+        raise InputError(f"cell file {str(p)!r} is a directory; expected a TOML file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"cell file {str(p)!r} is not UTF-8 text; expected a TOML file") from None
+    except OSError as exc:
+        raise InputError(f"cell file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"cell file {str(p)!r} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(f"cell file {str(p)!r} is nested too deeply; a cell file is four flat tables") from None
+    try:
+        return cell_from_dict(data, str(p))
+    except ConfigError as exc:
+        raise InputError(f"cell file {str(p)!r}: {exc}") from None
+
+
+def get_cell(spec: str | Cell | None = None) -> Cell:
+    """A cell from a preset's name or a TOML file's path (None: the default, ``franka_hand``)."""
+    if isinstance(spec, Cell):
+        return spec
+    if spec is None:
+        spec = DEFAULT_CELL
+    if not isinstance(spec, str) or not spec:
+        raise InputError(f"cell must be a preset name ({', '.join(presets())}) or a TOML file, got {spec!r}")
+    if spec in presets():
+        return _preset(spec)
+    if "/" not in spec and not spec.endswith(".toml"):
+        raise InputError(f"unknown cell {spec!r}; expected a preset ({', '.join(presets())}) or a TOML file")
+    return load_cell_file(spec)
+
+
+def default_cell() -> Cell:
+    """The default cell (the Franka Hand on a Franka Panda; today's constants)."""
+    return get_cell(DEFAULT_CELL)
+
+
+def cell_from_record(record: Any) -> Cell:
+    """The cell a dataset, model or plan recorded (:meth:`Cell.record`); a record without one is
+    from before cells existed: the default cell, whose values were the constants then."""
+    if record is None:
+        return default_cell()
+    if not isinstance(record, dict) or "values" not in record:
+        raise InputError(f"a recorded cell must hold its values, got {str(record)[:120]!r}")
+    return cell_from_dict(record["values"], str(record.get("name", "")))
