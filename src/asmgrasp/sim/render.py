@@ -17,10 +17,10 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from asmgrasp.cell import Gripper, default_cell
 from asmgrasp.io import save_figure
+from asmgrasp.parts.boundary import TriMesh
 from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.parts.part import Part
 from asmgrasp.parts.render import draw_mesh
-from asmgrasp.parts.solid import TriMesh
 from asmgrasp.sim.trial import GraspResult
 
 
