@@ -19,8 +19,8 @@ demo: $(BIN)/.stamp
 	$(BIN)/asmgrasp demo --out runs/demo
 
 lint: $(BIN)/.stamp
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/ruff format --check src tests benchmarks examples
 	$(BIN)/mypy
 
 # The page's browser test (tests/test_page.py) drives Debian's chromium through chromium-driver:

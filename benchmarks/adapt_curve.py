@@ -47,7 +47,7 @@ def main() -> None:
     from asmgrasp.cad.mesh import load_mesh_part
     from asmgrasp.models.io import load_models
     from asmgrasp.pipeline.adapt import AdaptConfig, collect, initial_net, train
-    from asmgrasp.pipeline.evaluate import bootstrap_ci
+    from asmgrasp.pipeline.summary import bootstrap_ci
     from asmgrasp.planner.cascade import Planner
     from asmgrasp.planner.config import PlanConfig
     from asmgrasp.planner.verify import runners_up_for, verified_plan

@@ -25,7 +25,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from asmgrasp.pipeline.evaluate import EvalConfig, bootstrap_ci
+from asmgrasp.pipeline.evaluate import EvalConfig
+from asmgrasp.pipeline.summary import bootstrap_ci
 from mismatch import evaluate_lean
 
 FAMILIES = ("bracket", "gear", "shape")

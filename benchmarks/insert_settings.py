@@ -29,7 +29,7 @@ import numpy as np
 
 
 def _paired_ci(diff: np.ndarray) -> list[float]:
-    from asmgrasp.pipeline.evaluate import bootstrap_ci
+    from asmgrasp.pipeline.summary import bootstrap_ci
 
     return [round(x, 4) for x in bootstrap_ci(diff, count=2000)] if len(diff) else [math.nan, math.nan]
 
@@ -38,7 +38,8 @@ def _family(family: str, parts: int, trials: int, models: object, candidate: dic
     from asmgrasp.parts import FAMILIES, generate_part
     from asmgrasp.parts.registry import EVAL_SEED_BASE
     from asmgrasp.planner.cascade import PlanConfig, Planner
-    from asmgrasp.sim.insert import InsertConfig, InsertionSimulator
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.sim.insert_config import InsertConfig
     from asmgrasp.tasks import task_for
 
     task = task_for(family)

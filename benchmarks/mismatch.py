@@ -133,7 +133,7 @@ def evaluate_lean(cfg: EvalConfig, models: str | None, out: Path, workers: int) 
     """The paired evaluation of ``cfg`` over its parts in ``workers`` processes, lean (see
     :func:`_lean_part`); writes ``out``/metrics.json and trials.jsonl (resumable: done when they are
     there with this config)."""
-    from asmgrasp.pipeline.evaluate import summarise
+    from asmgrasp.pipeline.summary import summarise
     from asmgrasp.pool import pool_context
 
     done = out / "metrics.json"

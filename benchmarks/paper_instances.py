@@ -67,7 +67,7 @@ def restricted(task: object, target: str) -> object:
 
 def run_instance(name: str, family: str, parts: list, task_of: object, target: str, trials: int, seed: int) -> dict:
     from asmgrasp.models.io import load_models
-    from asmgrasp.pipeline.evaluate import bootstrap_ci
+    from asmgrasp.pipeline.summary import bootstrap_ci
     from asmgrasp.planner.cascade import Planner
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.tasks import task_for

@@ -32,7 +32,9 @@ def _upload(url: str, name: str, data: bytes, units: str) -> str:
     parts = [
         f'--{boundary}\r\nContent-Disposition: form-data; name="units"\r\n\r\n{units}\r\n'.encode(),
         f'--{boundary}\r\nContent-Disposition: form-data; name="file"; filename="{name}"\r\n'
-        "Content-Type: application/octet-stream\r\n\r\n".encode() + data + b"\r\n",
+        "Content-Type: application/octet-stream\r\n\r\n".encode()
+        + data
+        + b"\r\n",
         f"--{boundary}--\r\n".encode(),
     ]
     return str(_post(f"{url}/meshes", b"".join(parts), f"multipart/form-data; boundary={boundary}")["mesh_id"])

@@ -43,7 +43,11 @@ def main() -> None:
     print(f"grasp: {g.gx * 1e3:.1f}, {g.gy * 1e3:.1f}, {g.gz * 1e3:.1f} mm, {g.gtheta:.3f} rad (part frame)")
     print(f"Q_G {best.quality:.3f}; predicted displacement {planned.plan.estimate.text()}")
     target = planned.insertion_target
-    print("insertion target (hand frame): " + ", ".join(f"{v * 1e3:.2f}" for v in target["position"]) + f" mm, {target['yaw']:.3f} rad")
+    print(
+        "insertion target (hand frame): "
+        + ", ".join(f"{v * 1e3:.2f}" for v in target["position"])
+        + f" mm, {target['yaw']:.3f} rad"
+    )
     result = api.insert(planned, seed=args.seed)
     print(f"simulated: {result.outcome}")
 

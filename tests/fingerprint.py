@@ -10,6 +10,12 @@ so the fingerprint outlives any reorganisation of the library.
     .venv/bin/python tests/fingerprint.py --write    # record it in tests/fingerprint.json
 
 Record it anew only when a change of behaviour is intended, and say so in the commit.
+
+The digests are exact, so they hold for one floating-point platform: the same code gives other
+last bits on a CPU whose vector units differ (PyTorch's kernels and glibc's maths functions are
+chosen at run time by the CPU's capability: AVX-512 or AVX2), which training and contact dynamics
+carry into every digest. The record keeps one fingerprint per platform (:func:`platform_key`);
+``--write`` records this platform's, from a commit whose behaviour is known good.
 """
 
 from __future__ import annotations
@@ -34,6 +40,21 @@ VOLATILE = {"timings_ms", "seconds", "elapsed_s", "time_s", "models", "source", 
 #: defaults that change nothing). Left out so that the digests stay those of the behaviour before:
 #: that the default cell's outputs name it is checked in tests/test_cell.py.
 CELL_KEYS = {"cell", "world", "allow_other_gripper", "verify_robust"}
+
+
+def platform_key() -> str:
+    """The floating-point platform a fingerprint holds on: the machine and PyTorch's CPU capability
+    (the vector instructions its kernels, and on the same CPU glibc's, use)."""
+    import platform
+
+    import torch
+
+    return f"{platform.machine()} {torch.backends.cpu.get_cpu_capability()}"
+
+
+def recorded(key: str | None = None) -> dict[str, Any] | None:
+    """The fingerprint recorded for platform ``key`` (default: this one's), or None."""
+    return json.loads(RECORD.read_text())["platforms"].get(key or platform_key())  # type: ignore[no-any-return]
 
 
 def _run(*args: str, cwd: Path) -> str:
@@ -134,10 +155,11 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         fp = fingerprint(Path(tmp))
-    text = json.dumps(fp, indent=1, sort_keys=True) + "\n"
     if args.write:
-        RECORD.write_text(text)
-    print(text, end="")
+        record = json.loads(RECORD.read_text())
+        record["platforms"][platform_key()] = fp
+        RECORD.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    print(json.dumps({"platform": platform_key(), **fp}, indent=1, sort_keys=True))
 
 
 if __name__ == "__main__":

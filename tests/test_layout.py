@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1] / "src" / "asmgrasp"
 #: The stages in pipeline order; a module may import its own stage, earlier ones and the foundation.
 STAGES = ("parts", "tasks", "cad", "sim", "data", "models", "planner", "pipeline", "api", "service", "cli")
 #: The foundation every stage uses (errors, central types, configs, bounds, files, pools).
-FOUNDATION = ("__init__", "errors", "types", "config", "bounds", "io", "pool", "cell", "__main__")
+FOUNDATION = ("__init__", "errors", "types", "config", "bounds", "io", "pool", "cell", "registry", "__main__")
 MAX_LINES = 80
 
 
@@ -134,6 +135,60 @@ def test_no_function_is_longer_than_a_screen() -> None:
                 if n > MAX_LINES:
                     long.append(f"{f.relative_to(ROOT)}:{node.lineno} {node.name} ({n} lines)")
     assert long == []
+
+
+MAX_MODULE_LINES = 400
+README_LINES = 300
+
+
+def test_no_module_holds_more_than_one_concepts_worth_of_lines() -> None:
+    """One concept per module: none over 400 lines (the anchors' files stay near 300)."""
+    big = [
+        f"{f.relative_to(ROOT)} ({n} lines)"
+        for f in sorted(ROOT.rglob("*.py"))
+        if (n := len(f.read_text().splitlines())) > MAX_MODULE_LINES
+    ]
+    assert big == []
+
+
+def test_the_readme_is_one_a_newcomer_finishes_and_points_nowhere_outside() -> None:
+    top = ROOT.parents[1]
+    readme = (top / "README.md").read_text()
+    assert len(readme.splitlines()) <= README_LINES
+    for page in [top / "README.md", *sorted((top / "docs").glob("*.md"))]:
+        assert "../shared" not in page.read_text(), f"{page.name} points outside the repository"
+
+
+#: Facts that are defined once (issue 27): each name is assigned in exactly one module.
+ONCE = ("HOLE_DIAMETER", "PIXEL_SIZE", "CONTEXT_FAMILIES", "VERIFY", "VERIFY_DRAWS", "SERVICE_VERIFY")
+
+
+def test_each_fact_is_defined_once() -> None:
+    where: dict[str, list[str]] = {name: [] for name in ONCE}
+    for f in sorted(ROOT.rglob("*.py")):
+        for node in ast.parse(f.read_text()).body:
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
+            for t in targets:
+                if isinstance(t, ast.Name) and t.id in where:
+                    where[t.id].append(str(f.relative_to(ROOT)))
+    assert {k: v for k, v in where.items() if len(v) != 1} == {}
+    # the literal values too: the gear's hole and the depth image's pixel appear where they are defined
+    for literal, home in (("0.0063", "parts/gear.py"), ("0.0025", "types.py")):
+        found = [
+            str(f.relative_to(ROOT))
+            for f in sorted(ROOT.rglob("*.py"))
+            if re.search(rf"(?<![\d.]){re.escape(literal)}(?!\d)", f.read_text())
+        ]
+        assert found == [home], (literal, found)
+
+
+def test_the_networks_context_families_are_the_registrys() -> None:
+    """The one-hot context's order is a format of the trained networks (kept apart from the registry
+    so that a new family cannot reorder it silently); today it is the registry's."""
+    from asmgrasp.models.features import CONTEXT_FAMILIES
+    from asmgrasp.parts.registry import FAMILIES
+
+    assert tuple(FAMILIES) == CONTEXT_FAMILIES
 
 
 def test_the_command_line_starts_without_the_heavy_libraries() -> None:

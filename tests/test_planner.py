@@ -16,7 +16,8 @@ import torch
 from asmgrasp.cell import default_cell
 from asmgrasp.models.io import load_models
 from asmgrasp.parts import FAMILIES, generate_part, write_part
-from asmgrasp.pipeline.evaluate import EVAL_SEED_BASE, EvalConfig, available_variants, bootstrap_ci, evaluate_part
+from asmgrasp.pipeline.evaluate import EVAL_SEED_BASE, EvalConfig, available_variants, evaluate_part
+from asmgrasp.pipeline.summary import bootstrap_ci
 from asmgrasp.planner.cascade import PLANNED, PlanConfig, Planner
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp

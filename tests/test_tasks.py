@@ -15,9 +15,10 @@ from asmgrasp.errors import InputError
 from asmgrasp.parts import FAMILIES, generate_part
 from asmgrasp.parts.fixtures import Fixture, Target, corners
 from asmgrasp.parts.part import Part
-from asmgrasp.pipeline.evaluate import EvalConfig, graded_success, summarise
+from asmgrasp.pipeline.evaluate import EvalConfig, graded_success
+from asmgrasp.pipeline.summary import summarise
 from asmgrasp.sim.insert import InsertionSimulator
-from asmgrasp.sim.trial import sample_grasps
+from asmgrasp.sim.sampling import sample_grasps
 from asmgrasp.tasks import TASKS, Approach, Metric, Motions, Task, register, task_for, unregister
 from asmgrasp.types import Displacement
 

@@ -24,6 +24,12 @@ def _finite(value: float) -> bool:
         return False
 
 
+def is_integer_in(value: object, lower: float = 1, upper: float = math.inf) -> bool:
+    """Whether ``value`` is an int (not a bool, which Python counts as one) in [lower, upper]: the
+    test every count, seed and index setting makes before its own message."""
+    return isinstance(value, int) and not isinstance(value, bool) and lower <= value <= upper
+
+
 def check_range(
     owner: str, name: str, value: object, lower: float, upper: float, *, integer: bool = False
 ) -> tuple[float, float]:

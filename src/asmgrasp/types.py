@@ -26,6 +26,10 @@ from asmgrasp.errors import InputError
 
 Array = NDArray[np.float64]
 
+#: The depth image's pixel, m (96 x 96 pixels of 2.5 mm: :class:`asmgrasp.sim.depth.DepthConfig`);
+#: the networks read patches of it at this scale.
+PIXEL_SIZE = 0.0025
+
 
 def wrap_angle(angle: float) -> float:
     """Wrap an angle in radians to (-pi, pi]."""

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from asmgrasp.cell import Cell, default_cell
-from asmgrasp.config import setting
+from asmgrasp.config import is_integer_in, setting
 from asmgrasp.data import schema
 from asmgrasp.errors import InputError, SettingError
 
@@ -34,7 +34,7 @@ class CollectSpec:
         def bad(key: str, text: str) -> SettingError:
             return SettingError("CollectSpec", key, text)
 
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+        if not is_integer_in(self.seed, 0):
             raise bad("seed", f"must be a non-negative integer, got {self.seed!r}")
         if (
             isinstance(self.trials_per_part, bool)
@@ -47,7 +47,7 @@ class CollectSpec:
         for family, count in self.generate:
             if family not in FAMILIES:
                 raise InputError(f"unknown family {family!r} in --generate; expected one of {', '.join(FAMILIES)}")
-            if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            if not is_integer_in(count, 1):
                 raise SettingError("CollectSpec", "generate", f"needs a positive count for {family!r}, got {count!r}")
         if self.kind == "insertions" and self.estimate not in ("zero", "true"):
             path = Path(self.estimate)

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import torch
 
 from asmgrasp.models import features, patches
-from asmgrasp.models.features import PIXEL_SIZE
 from asmgrasp.models.nets import GraspNet, NetConfig, gdn_outputs
 from asmgrasp.models.runtime import forward
+from asmgrasp.types import PIXEL_SIZE
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from asmgrasp.config import setting
+from asmgrasp.config import is_integer_in, setting
 from asmgrasp.errors import SettingError
 
 
@@ -31,7 +31,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         for key, lo in (("epochs", 1), ("batch", 1), ("patience", 1), ("stage_patience", 1), ("lr_patience", 1)):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+            if not is_integer_in(value, lo):
                 raise SettingError("TrainConfig", key, f"must be an integer >= {lo}, got {value!r}")
         if not (isinstance(self.lr, float) and 0 < self.lr < 1):
             raise SettingError("TrainConfig", "lr", f"must be in (0, 1), got {self.lr!r}")

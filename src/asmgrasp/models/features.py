@@ -12,8 +12,6 @@ import torch
 from asmgrasp.models import patches
 from asmgrasp.tasks import NO_GO_RADIUS
 
-PIXEL_SIZE = 0.0025  # the datasets' depth images (asmgrasp.sim.depth.DepthConfig), m per pixel
-
 #: Families in the order of their one-hot context (asmgrasp.data.schema.FAMILY_CODES).
 CONTEXT_FAMILIES = ("bracket", "gear", "shape")
 

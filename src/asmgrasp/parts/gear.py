@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-from asmgrasp.config import check_range, check_value
+from asmgrasp.config import check_range, check_value, is_integer_in
 from asmgrasp.errors import ConfigError, ValidationError
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.family import Draft, Family, recentre_offset
@@ -60,7 +60,7 @@ class GearConfig:
         check_value(own, "toothed_probability", self.toothed_probability, 0.0, 1.0)
         check_range(own, "tooth_depth", self.tooth_depth, 0.0002, 0.05)
         check_value(own, "step", self.step, 0.0001, 0.05)
-        if isinstance(self.hole_sides, bool) or not isinstance(self.hole_sides, int) or not 8 <= self.hole_sides <= 128:
+        if not is_integer_in(self.hole_sides, 8, 128):
             raise ConfigError(f"GearConfig.hole_sides must be an integer in [8, 128], got {self.hole_sides!r}")
         check_value(own, "min_ligament", self.min_ligament, 0.0005, 0.05)
         if self.base_radius[1] < self.min_radius:

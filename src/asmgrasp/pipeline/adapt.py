@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 
 
@@ -44,9 +45,9 @@ class AdaptConfig:
             ("batch", self.batch, 1, 4096),
             ("candidates", self.candidates, 1, 100_000),
         ):
-            if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            if not is_integer_in(value, lo, hi):
                 raise InputError(f"--{key} must be an integer in [{lo}, {hi}], got {value!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+        if not is_integer_in(self.seed, 0):
             raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
         if not (0.0 < self.lr <= 1.0) or not (0.05 <= self.holdout <= 0.5):
             raise InputError(f"lr must be in (0, 1] and holdout in [0.05, 0.5], got {self.lr!r} and {self.holdout!r}")

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
-from asmgrasp.config import setting
+from asmgrasp.config import is_integer_in, setting
 from asmgrasp.errors import AsmgraspError, SettingError
 from asmgrasp.planner.config import PlanConfig
 
@@ -80,13 +81,15 @@ class EvalConfig:
             raise bad("family", f"must be one of {', '.join(families())}, got {self.family!r}")
         for key in ("parts", "trials", "candidates", "oracle_candidates", "bootstrap", "oracle_draws"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            if not is_integer_in(value, 1):
                 raise bad(key, f"must be a positive integer, got {value!r}")
-        for key in ("verify", "verify_draws"):
+        from asmgrasp import bounds
+
+        for key, bound in (("verify", bounds.VERIFY), ("verify_draws", bounds.VERIFY_DRAWS)):  # the ranges: bounds.py
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or not (0 if key == "verify" else 1) <= value <= 64:
-                raise bad(key, f"must be an integer in [{0 if key == 'verify' else 1}, 64], got {value!r}")
-        if isinstance(self.floor_draws, bool) or not isinstance(self.floor_draws, int) or not 0 <= self.floor_draws <= 64:
+            if not is_integer_in(value, bound.lo, bound.hi):
+                raise bad(key, f"must be an integer in [{bound.lo:g}, {bound.hi:g}], got {value!r}")
+        if not is_integer_in(self.floor_draws, 0, 64):
             raise bad("floor_draws", f"must be an integer in [0, 64], got {self.floor_draws!r}")
         from asmgrasp.planner.verify import ROBUST
 
@@ -105,5 +108,21 @@ class EvalConfig:
                     get_cell(value)
                 except AsmgraspError as exc:
                     raise bad(key, f"is not a cell: {exc}") from None
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < EVAL_SEED_BASE:
+        if not is_integer_in(self.seed, 0, EVAL_SEED_BASE - 1):
             raise bad("seed", f"must be an integer in [0, 2^62), got {self.seed!r}")
+
+
+def eval_cells(cfg: EvalConfig) -> tuple[Any, Any]:
+    """The cell the planner assumes and the one the trials execute in (``world``, default: the same)."""
+    from asmgrasp.cell import get_cell
+
+    cell = get_cell(cfg.cell)
+    return cell, (get_cell(cfg.world) if cfg.world is not None else cell)
+
+
+def world_perception(cfg: EvalConfig, world: Any) -> Any:
+    """The pose estimate's error in the world: its cell's camera, or with ``pose_error`` the paper's
+    real-robot pipeline's (the preset franka_paper_robot's: within 5 mm and 5 deg)."""
+    from asmgrasp.cell import get_cell
+
+    return get_cell("franka_paper_robot").perception if cfg.pose_error else world.perception

@@ -37,7 +37,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -46,8 +46,9 @@ import numpy as np
 from asmgrasp.errors import SettingError
 from asmgrasp.models.io import FAMILIES, load_models
 from asmgrasp.parts.registry import EVAL_SEED_BASE
-from asmgrasp.pipeline.config import EvalConfig
-from asmgrasp.planner.cascade import PLANNED, VARIANTS, PlanConfig, Planner
+from asmgrasp.pipeline.config import EvalConfig, eval_cells, world_perception
+from asmgrasp.pipeline.summary import summarise
+from asmgrasp.planner.cascade import PLANNED, PlanConfig, Planner
 from asmgrasp.planner.verify import runners_up_for, verified_plan, verify
 from asmgrasp.tasks import task_for
 
@@ -239,22 +240,6 @@ def _floor_variance(sim: Any, row: dict[str, Any], seed: int, cfg: EvalConfig) -
     return float(x.var(axis=0, ddof=1).sum())
 
 
-def eval_cells(cfg: EvalConfig) -> tuple[Any, Any]:
-    """The cell the planner assumes and the one the trials execute in (``world``, default: the same)."""
-    from asmgrasp.cell import get_cell
-
-    cell = get_cell(cfg.cell)
-    return cell, (get_cell(cfg.world) if cfg.world is not None else cell)
-
-
-def world_perception(cfg: EvalConfig, world: Any) -> Any:
-    """The pose estimate's error in the world: its cell's camera, or with ``pose_error`` the paper's
-    real-robot pipeline's (the preset franka_paper_robot's: within 5 mm and 5 deg)."""
-    from asmgrasp.cell import get_cell
-
-    return get_cell("franka_paper_robot").perception if cfg.pose_error else world.perception
-
-
 def _estimated(sim: Any, part: Any, pose: Any, seed: int, perception: Any) -> tuple[Any, np.ndarray]:
     """A pose estimate of ``pose`` with ``perception``'s error (drawn from the trial's seed: uniform
     over the disc of radius ``pose_xy`` and within ``pose_yaw``, or Gaussian with those sigmas) and
@@ -297,107 +282,6 @@ def _executed(part: Any, grasp: Any, seen: Any, true: Any) -> Any:
     world = seen.apply(centre + grasp.as_array()[:3])
     local = true.rotation_matrix().T @ (world - np.asarray(true.position)) - centre
     return Grasp.wrapped(float(local[0]), float(local[1]), float(local[2]), seen.yaw + grasp.gtheta - true.yaw)
-
-
-def _bootstrap(values: np.ndarray, stat: Any, rng: np.random.Generator, count: int) -> list[float]:
-    if not len(values):
-        return [math.nan, math.nan]
-    idx = rng.integers(0, len(values), (count, len(values)))
-    stats = np.array([stat(values[i]) for i in idx])
-    return [float(np.nanpercentile(stats, 2.5)), float(np.nanpercentile(stats, 97.5))]
-
-
-def bootstrap_ci(values: np.ndarray, stat: Any = np.mean, count: int = 1000, seed: int = 0) -> list[float]:
-    """The 95% percentile-bootstrap interval of ``stat`` over ``values``."""
-    return _bootstrap(np.asarray(values, dtype=float), stat, np.random.default_rng(seed), count)
-
-
-def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    rng_seed = cfg.seed
-    cell, world = eval_cells(cfg)
-    out: dict[str, Any] = {
-        "family": cfg.family,
-        "config": asdict(cfg),
-        "cell": {"assumed": cell.summary(), "world": world.summary()},
-        "variants": {},
-    }
-    metric = task_for(cfg.family).metric
-    task = metric.key
-    for v in VARIANTS:
-        sel = [r for r in rows if r["variant"] == v]
-        if not sel:
-            continue
-        lifted = np.array([r["lifted"] for r in sel], float)
-        err_mm = np.array([r["err_mm"] for r in sel if r["err_mm"] is not None], float)
-        err_deg = np.array([r["err_deg"] for r in sel if r["err_deg"] is not None], float)
-        ins = [r for r in sel if r["inserted"]]
-
-        def rms(x: np.ndarray) -> float:
-            return float(np.sqrt(np.mean(x**2))) if len(x) else math.nan
-
-        res: dict[str, Any] = {
-            "n": len(sel),
-            "n_inserted": len(ins),
-            "lift_rate": float(lifted.mean()) if len(sel) else math.nan,
-            "lift_rate_ci": bootstrap_ci(lifted, np.mean, cfg.bootstrap, rng_seed),
-            "rmse_mm": rms(err_mm),
-            "rmse_mm_ci": bootstrap_ci(err_mm, rms, cfg.bootstrap, rng_seed),
-            "rmse_deg": rms(err_deg),
-            "rmse_deg_ci": bootstrap_ci(err_deg, rms, cfg.bootstrap, rng_seed),
-        }
-        floor = np.array([r["floor_var_mm2"] for r in sel if r.get("floor_var_mm2") is not None], float)
-        if len(floor):
-            res["floor_rmse_mm"] = float(np.sqrt(floor.mean()))  # no model of these grasps could do better
-            res["floor_n"] = len(floor)
-        b = np.array([r[metric.field] for r in ins], float)
-        res.update(
-            {
-                task: float(b.mean()) if len(b) else math.nan,
-                task.replace("mean", "std"): float(b.std()) if len(b) else math.nan,
-            }
-        )
-        res[f"{task}_ci"] = bootstrap_ci(b, np.mean, cfg.bootstrap, rng_seed)
-        res.update(task_for(cfg.family).summary_extra(b))
-        m = np.array([r["measure"] for r in ins], float)
-        res["measure_mean"] = float(m.mean()) if len(m) else math.nan
-        out["variants"][v] = res
-    full, base, oracle, model = (
-        out["variants"].get(k, {}).get("measure_mean", math.nan) for k in ("full", "gqn_only", "oracle", "oracle_model")
-    )
-    out["measure"] = metric.measure
-    out["relative_improvement_full_vs_gqn_only"] = (full - base) / base if base and not math.isnan(base) else math.nan
-    out["paper_relative_improvement"] = task_for(cfg.family).paper_improvement
-    out["paired_vs_full"] = _paired(cfg, rows)
-    out["gap_to_oracle"] = full - oracle
-    out["gap_to_oracle_model"] = full - model
-    out["relative_gap_to_oracle_model"] = (full - model) / model if model and not math.isnan(model) else math.nan
-    out["relative_improvement"] = {
-        v: (out["variants"][v]["measure_mean"] - base) / base if base and not math.isnan(base) else math.nan
-        for v in out["variants"]
-    }
-    return out
-
-
-def _paired(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per variant, the mean paired difference of the measure against ``full`` (variant - full, over
-    the trials where both inserted) with its 95% bootstrap interval."""
-    by = {(r["variant"], r["part"], r["trial"]): r for r in rows}
-    out = {}
-    for v in VARIANTS:
-        if v == "full" or not any(r["variant"] == v for r in rows):
-            continue
-        d = [
-            by[(v, p, t)]["measure"] - r["measure"]
-            for (w, p, t), r in by.items()
-            if w == "full" and (v, p, t) in by and r["inserted"] and by[(v, p, t)]["inserted"]
-        ]
-        x = np.array(d, float)
-        out[v] = {
-            "n": len(x),
-            "mean": float(x.mean()) if len(x) else math.nan,
-            "ci": bootstrap_ci(x, np.mean, cfg.bootstrap, cfg.seed),
-        }
-    return out
 
 
 def evaluate(cfg: EvalConfig, models_dir: str | None, out: Path, workers: int = 0, progress: bool = True) -> dict[str, Any]:

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 
 VARIANTS = ("random", "random_gdn", "random_true", "full", "verified")
@@ -46,12 +47,12 @@ class TaskEvalConfig:
         from asmgrasp import bounds
 
         for key, value, lo, hi in (("trials", self.trials, 1, 100_000), ("candidates", self.candidates, 1, 100_000)):
-            if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            if not is_integer_in(value, lo, hi):
                 raise InputError(f"--{key} must be an integer in [{lo}, {hi}], got {value!r}")
         if self.verify:
             bounds.VERIFY.check(self.verify, "--verify")
         bounds.VERIFY_DRAWS.check(self.verify_draws, "--verify-draws")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+        if not is_integer_in(self.seed, 0):
             raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
 
 
@@ -123,7 +124,7 @@ def evaluate_part(args: tuple[TaskEvalConfig, str, str | None, str | None, int, 
 
 
 def _ci(values: np.ndarray, seed: int) -> list[float]:
-    from asmgrasp.pipeline.evaluate import bootstrap_ci
+    from asmgrasp.pipeline.summary import bootstrap_ci
 
     return bootstrap_ci(values, seed=seed) if len(values) else [math.nan, math.nan]
 

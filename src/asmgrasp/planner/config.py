@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from asmgrasp.config import setting
+from asmgrasp.config import is_integer_in, setting
 from asmgrasp.errors import SettingError
 
 
@@ -22,7 +22,7 @@ class PlanConfig:
     def __post_init__(self) -> None:
         for key in ("candidates", "keep", "runners_up", "oracle_candidates"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            if not is_integer_in(value, 1):
                 raise SettingError("PlanConfig", key, f"must be a positive integer, got {value!r}")
         if not 0.0 <= self.min_quality <= 1.0:
             raise SettingError("PlanConfig", "min_quality", f"must be in [0, 1], got {self.min_quality!r}")

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
 from asmgrasp.tasks import task_for
@@ -194,7 +195,7 @@ def verify(
     fewer draws."""
     if not grasps:
         raise ValueError("verify needs at least one grasp")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+    if not is_integer_in(workers, 1):
         raise InputError(f"verify workers must be a positive integer, got {workers!r}")
     rank = list(range(len(grasps))) if order is None else order
     task, model_noise = _task_and_noise(sim, noise, robust)
@@ -261,9 +262,11 @@ def verified_plan(
     the best by expected outcome, corrected by its draws' mean displacement; the other checked
     grasps follow it as runners-up, best first (those dropped early last). ``workers`` and
     ``prune``: see :func:`verify`."""
-    for name, value in (("k", k), ("draws", draws)):
-        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 64:
-            raise InputError(f"verify {name} must be an integer in [1, 64], got {value!r}")
+    from asmgrasp import bounds
+
+    for name, value, bound in (("k", k, bounds.VERIFY), ("draws", draws, bounds.VERIFY_DRAWS)):  # the ranges: bounds.py
+        if not is_integer_in(value, max(1, bound.lo), bound.hi):
+            raise InputError(f"verify {name} must be an integer in [{max(1, bound.lo):g}, {bound.hi:g}], got {value!r}")
     if plan.variant != "full":
         raise InputError(f"verify checks the full cascade's plan, got a {plan.variant!r} plan")
     ranked = [plan.best, *plan.runners_up][:k]

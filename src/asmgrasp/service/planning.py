@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import gc
 import hashlib
-import math
 import os
 import re
 import tempfile
@@ -15,9 +14,8 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 from fastapi import HTTPException, UploadFile
 
 from asmgrasp.cell import Cell, get_cell
@@ -30,6 +28,9 @@ from asmgrasp.service.scrub import client_name, scrub
 from asmgrasp.service.sims import Simulators
 from asmgrasp.service.store import UPLOAD_OVERHEAD, Store, Upload, _libc_trim, nbytes
 from asmgrasp.service.tasks import TaskStore
+
+if TYPE_CHECKING:  # the planner (torch) is imported where a plan is made
+    from asmgrasp.planner.run import Planned
 
 SUFFIXES = (".stl", ".obj", ".ply")
 #: The most triangles an uploaded mesh may have (``serve --max-faces``): a mesh of 300,000 imports in
@@ -156,24 +157,12 @@ class _Service:
             return cell_from_toml(req.cell_toml)
         return self.cell
 
-    def planner(self, part: Any, req: PlanRequest, cell: Cell) -> Any:
-        """The cascade for ``part`` in ``cell``. Networks trained for another gripper are refused (400,
-        the library's line naming both grippers, with the request's field for the CLI's flag) unless
-        ``req.allow_other_gripper``."""
-        from asmgrasp.planner.cascade import PlanConfig, Planner
-        from asmgrasp.planner.verify import runners_up_for
-
-        config = PlanConfig(candidates=req.candidates, runners_up=runners_up_for(req.verify))
-        try:
-            return Planner(self.models, part, config, cell, req.allow_other_gripper)
-        except AsmgraspError as exc:
-            message = str(exc).replace("--allow-other-gripper", "allow_other_gripper: true")
-            raise HTTPException(400, scrub(message, self.known_paths)) from None
-
-    def planned(self, upload: Upload, req: PlanRequest) -> tuple[Any, np.ndarray, Any, Any, Cell]:
-        """The part, its depth image, its pose, the plan and the cell it is for (the cell first: a bad
-        cell file is refused before the mesh is parsed)."""
-        from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
+    def planned(self, upload: Upload, req: PlanRequest) -> Planned:
+        """The plan of ``req`` for the uploaded part, with what it was planned from (the cell first:
+        a bad cell file is refused before the mesh is parsed). The planning sequence is the
+        library's (:func:`asmgrasp.planner.run.plan_part`), run on the planning thread; networks
+        trained for another gripper are refused (400, the library's line naming both grippers, with
+        the request's field for the CLI's flag) unless ``req.allow_other_gripper``."""
         from asmgrasp.types import Pose
 
         cell = self.cell_of(req)
@@ -184,32 +173,34 @@ class _Service:
         seconds = cost.within(self.queue.budget_s)  # over it: 422, before anything is built
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
         with self.queue.slot(seconds, "the plan"):
-            planner = self.planner(part, req, cell)
             task = self.task_of(req, part) if req.verify else None
-            centre = pose.apply(np.asarray(part.geometric_center))[:2]
-            depth = PlaneDepthCamera(part.pieces, DepthConfig()).render(pose, centre)
-            plan = self.planning.submit(planner.plan, depth, pose, "full", np.random.default_rng(req.seed)).result()
+            run = (_plan, self.models, part, cell, req, pose, task, self.sims, (*key, cell.digest()))
+            try:
+                planned, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
+            except AsmgraspError as exc:
+                message = str(exc).replace("--allow-other-gripper", "allow_other_gripper: true")
+                raise HTTPException(400, scrub(message, self.known_paths)) from None
             if req.verify:
-                run = (_verified, part, plan, req, pose, cell, task, self.sims, (*key, cell.digest()))
-                plan, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
-                checked = plan.verification or {}  # the trials simulated: a grasp that cannot win is dropped early
+                checked = planned.plan.verification or {}  # the trials simulated: a grasp that cannot win is dropped early
                 trials = checked.get("simulated", int(checked.get("checked", 0)) * int(checked.get("draws", 0)))
-                self.costs.observe(key, cpu_s, int(trials))
-        return part, depth, pose, plan, cell
+                timings = planned.plan.timings_ms  # the cascade's share (one core, wall ~ CPU) is not the trials'
+                cascade_s = (timings.get("total", 0.0) - timings.get("verify", 0.0)) / 1e3
+                self.costs.observe(key, max(cpu_s - cascade_s, 0.0), int(trials))
+        return planned
 
     def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
-        part, _, _, plan, _ = self.planned(upload, req)
-        return _answer(part, plan, req)
+        return self.planned(upload, req).to_json()
 
     def view(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
         """The plan (``plan``'s answer) with what the page draws: the scene and the picture."""
         from asmgrasp.service import view
 
-        part, depth, pose, plan, cell = self.planned(upload, req)
+        planned = self.planned(upload, req)
+        part, depth, pose, plan, cell = planned.part, planned.depth, planned.pose, planned.plan, planned.planner.cell
         t0 = time.perf_counter()
         shown, legend = view.picture(part, depth, pose, plan, cell)
         drawn = {"scene": view.scene(part, pose, plan, cell), "picture": shown, "picture_legend": legend}
-        answer = _answer(part, plan, req)
+        answer = planned.to_json()
         answer["timings_ms"] = {**answer["timings_ms"], "view": (time.perf_counter() - t0) * 1e3}
         return {**answer, **drawn, "part": {"name": part.name, "family": part.family, "size": part.size.tolist()}}
 
@@ -249,15 +240,32 @@ class _Service:
         return tasks.answer(key, task, spec, part)
 
 
-def _verified(part: Any, plan: Any, req: PlanRequest, pose: Any, cell: Cell, task: Any, sims: Simulators, key: Any) -> Any:
-    """The plan with its best ``req.verify`` grasps checked in simulation in ``cell``, the part at
-    ``pose``, inserted into its family's fixture or the user's assembly ``task``, on a simulator
-    kept for the part (``sims``, by ``key``) or built now. One thread: a slot of the queue is one
-    core, and its CPU time is what the budget measures."""
-    from asmgrasp.planner.verify import verified_plan
+def _plan(models: Any, part: Any, cell: Cell, req: PlanRequest, pose: Any, task: Any, sims: Simulators, key: Any) -> Planned:
+    """``req``'s plan for ``part`` lying at ``pose`` in ``cell``; with ``req.verify`` its best grasps
+    checked in simulation, inserted into the family's fixture or the user's assembly ``task``, on a
+    simulator kept for the part (``sims``, by ``key``) or built now. One thread: a slot of the queue
+    is one core, and its CPU time is what the budget measures."""
+    from asmgrasp.planner.run import plan_part
 
+    def run(simulator: Any = None) -> Planned:
+        return plan_part(
+            models,
+            part,
+            cell,
+            seed=req.seed,
+            pose=pose,
+            candidates=req.candidates,
+            verify=req.verify,
+            verify_draws=req.verify_draws,
+            task=task,
+            other_gripper=req.allow_other_gripper,
+            simulator=simulator,
+        )
+
+    if not req.verify:
+        return run()
     with sims.borrow(key, _build(part, cell, task)) as sim:
-        return verified_plan(plan, sim, req.seed, req.verify, req.verify_draws, at=pose)
+        return run(sim)
 
 
 def _build(part: Any, cell: Cell, task: Any) -> Callable[[], Any]:
@@ -267,21 +275,6 @@ def _build(part: Any, cell: Cell, task: Any) -> Callable[[], Any]:
         return InsertionSimulator(part, cell=cell, task=task)
 
     return build
-
-
-def _answer(part: Any, plan: Any, req: PlanRequest) -> dict[str, Any]:
-    """``POST /plan``'s answer: the plan, the compensated insertion target and the insertion frame."""
-    chosen = part.insertion_frame
-    return {
-        **plan.to_json(),
-        "insertion_target": _insertion_target(part, plan, req.pose[2]),
-        "insertion_frame": {
-            "position": list(chosen.position),
-            "yaw": chosen.yaw,
-            "source": part.params.get("insertion_frame_source", "given"),
-            "frame": "part frame (m, rad): bottom face at z = 0, bounding-box centre on the z axis",
-        },
-    }
 
 
 class _Refused(Exception):
@@ -321,20 +314,3 @@ def _part_from(
         return part
     finally:
         Path(name).unlink(missing_ok=True)
-
-
-def _insertion_target(part: Any, plan: Any, part_yaw: float) -> dict[str, Any]:
-    """The insertion frame in the hand's frame (origin at the grasp point, x along the closing axis,
-    z up) once the part has moved by the predicted displacement: position (m) and yaw (rad)."""
-    from asmgrasp.service.view import turn_z
-
-    g, d = plan.best.grasp, plan.estimate
-    to_frame = turn_z(part_yaw) @ (np.asarray(part.insertion_frame.position) - np.asarray(part.geometric_center))
-    to_grasp = turn_z(part_yaw) @ g.as_array()[:3]
-    moved = d.as_array()[:3] + turn_z(d.dtheta) @ to_frame - to_grasp  # world-aligned, from the grasp point
-    hand_yaw = part_yaw + g.gtheta
-    return {
-        "position": (turn_z(-hand_yaw) @ moved).tolist(),
-        "yaw": float(math.remainder(part_yaw + part.insertion_frame.yaw + d.dtheta - hand_yaw, 2 * math.pi)),
-        "frame": "hand: origin at the grasp point, x along the closing axis, z up; m, rad",
-    }

@@ -28,7 +28,7 @@ import numpy as np
 
 from asmgrasp.cell import Cell, Gripper, default_cell
 from asmgrasp.parts.part import Part
-from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
+from asmgrasp.types import Displacement, Grasp, Pose, turn_z, wrap_angle
 
 
 def _b64(array: np.ndarray, dtype: str) -> str:
@@ -39,12 +39,6 @@ def _matrix(rot: np.ndarray, pos: np.ndarray) -> list[float]:
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = rot, pos
     return [float(v) for v in m.ravel()]
-
-
-def turn_z(angle: float) -> np.ndarray:
-    """The rotation by ``angle`` (rad) about the vertical, 3 x 3."""
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _turned(d: Displacement, angle: float) -> Displacement:
@@ -108,7 +102,7 @@ def closed_half_opening(
 def _grasp_marker(part: Part, pose: Pose, scored: Any, chosen: bool, gripper: Gripper, fp: Footprints) -> dict[str, Any]:
     """One grasp in the world: its grasp point (as the trial places it: the pads' centres at least
     the table clearance above the table), closing-axis yaw and the pads' half opening."""
-    from asmgrasp.sim.trial import SimConfig
+    from asmgrasp.sim.config import SimConfig
 
     g = scored.grasp
     where = pose.apply(np.asarray(part.geometric_center) + np.array([g.gx, g.gy, g.gz]))
@@ -144,7 +138,7 @@ def gripper_dimensions(gripper: Gripper) -> dict[str, Any]:
 def scene(part: Part, pose: Pose, plan: Any, cell: Cell | None = None) -> dict[str, Any]:
     """The 3D view's scene of ``plan`` on ``part`` lying at ``pose`` with ``cell``'s gripper
     (default: the default cell's; see the module docstring)."""
-    from asmgrasp.sim.trial import SimConfig
+    from asmgrasp.sim.config import SimConfig
 
     gripper = (cell or default_cell()).gripper
     lift = SimConfig().lift_height

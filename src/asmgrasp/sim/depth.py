@@ -24,10 +24,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from asmgrasp.config import check_value
+from asmgrasp.config import check_value, is_integer_in
 from asmgrasp.errors import InputError
 from asmgrasp.parts.solid import Piece, Prism
-from asmgrasp.types import Pose
+from asmgrasp.types import PIXEL_SIZE, Pose
 
 _HEIGHT = 50.0  # m, the rays' common origin above the table
 
@@ -39,13 +39,13 @@ class DepthConfig:
     opening plus both fingers (2 x 8 mm) with margin."""
 
     pixels: int = 96
-    pixel_size: float = 0.0025  # m
+    pixel_size: float = PIXEL_SIZE  # m
     method: str = "planes"  # or "rays"
 
     def __post_init__(self) -> None:
         if self.method not in ("planes", "rays"):
             raise InputError(f"DepthConfig.method must be 'planes' or 'rays', got {self.method!r}")
-        if isinstance(self.pixels, bool) or not isinstance(self.pixels, int) or not 8 <= self.pixels <= 512:
+        if not is_integer_in(self.pixels, 8, 512):
             raise InputError(f"DepthConfig.pixels must be an integer in [8, 512], got {self.pixels!r}")
         check_value("DepthConfig", "pixel_size", self.pixel_size, 1e-4, 0.02)
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from asmgrasp.cell import Cell, get_cell
 from asmgrasp.config import check_range, check_value
-from asmgrasp.errors import InputError
+from asmgrasp.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -101,9 +101,9 @@ class NoiseModel:
 #: The registered models. ``default``: the cell's unknowns (:meth:`asmgrasp.cell.Cell.noise`; in
 #: the default cell the paper's unknown properties and a robot with about a millimetre and a degree
 #: of execution error). ``exact``: nominal plastic, no errors (tests, oracles).
-NOISE_MODELS: dict[str, NoiseModel] = {
-    m.name: m for m in (NoiseModel.fixed("exact", density=1200.0, friction_pad=0.8, friction_table=0.5),)
-}
+NOISE_MODELS: Registry[NoiseModel] = Registry(
+    "noise model", {m.name: m for m in (NoiseModel.fixed("exact", density=1200.0, friction_pad=0.8, friction_table=0.5),)}
+)
 #: The names a noise model is asked for by.
 NOISE_NAMES = ("default", *NOISE_MODELS)
 
@@ -131,7 +131,4 @@ def get_noise_model(name: str, cell: Cell | str | None = None) -> NoiseModel:
     """The noise model ``name``: ``default`` is ``cell``'s unknowns (None: the default cell's)."""
     if name == "default":
         return cell_noise(get_cell(cell))
-    try:
-        return NOISE_MODELS[name]
-    except KeyError:
-        raise InputError(f"unknown noise model {name!r}; expected one of {', '.join(NOISE_NAMES)}") from None
+    return NOISE_MODELS.lookup(name, also=("default",))

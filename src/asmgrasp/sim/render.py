@@ -21,7 +21,8 @@ from asmgrasp.parts.boundary import TriMesh
 from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.parts.part import Part
 from asmgrasp.parts.render import draw_mesh
-from asmgrasp.sim.trial import GraspResult
+from asmgrasp.sim.results import GraspResult
+from asmgrasp.types import PIXEL_SIZE
 
 
 def _box_faces(centre: np.ndarray, half: np.ndarray, rot: np.ndarray) -> list[np.ndarray]:
@@ -69,7 +70,9 @@ def _draw_state(ax: Any, part: Part, snap: dict[str, Any], gripper: Gripper, tit
     ax.set_title(title, fontsize=8)
 
 
-def trial_picture(part: Part, result: GraspResult, out: Path, gripper: Gripper | None = None, pixel_size: float = 0.0025) -> Path:
+def trial_picture(
+    part: Part, result: GraspResult, out: Path, gripper: Gripper | None = None, pixel_size: float = PIXEL_SIZE
+) -> Path:
     """A grasp trial: the depth image with the open fingers' footprints, then the part and
     ``gripper`` (the trial's cell's; default: the default cell's) at the grasp pose, closed and held."""
     g = gripper or default_cell().gripper
@@ -121,7 +124,7 @@ def _mask_panel(ax: Any, mask: np.ndarray, half: float, title: str, colour: str)
 
 
 def insertion_picture(
-    part: Part, result: Any, fixture: Any, out: Path, gripper: Gripper | None = None, pixel_size: float = 0.0025
+    part: Part, result: Any, fixture: Any, out: Path, gripper: Gripper | None = None, pixel_size: float = PIXEL_SIZE
 ) -> Path:
     """An insertion trial: the depth image with its contact and no-go masks, then the part and
     ``gripper`` (default: the default cell's) over the fixture when placed, at the end of the
@@ -177,7 +180,7 @@ def insertion_picture(
 
 
 def plan_picture(
-    part: Part, depth: np.ndarray, pose: Any, plan: Any, out: Path, gripper: Gripper | None = None, pixel_size: float = 0.0025
+    part: Part, depth: np.ndarray, pose: Any, plan: Any, out: Path, gripper: Gripper | None = None, pixel_size: float = PIXEL_SIZE
 ) -> Path:
     """The chosen grasp (red) and the runners-up (orange) on the depth image, beside the masks;
     each line spans ``gripper``'s opening (default: the default cell's)."""

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 from asmgrasp.parts.part import Part
 from asmgrasp.types import Grasp
@@ -21,7 +22,7 @@ def sample_grasp_array(part: Part, count: int, rng: np.random.Generator) -> NDAr
     """(count, 4) random grasps: the centre uniform in the part's bounding box, gtheta uniform in
     [-pi/2, pi/2) (not antipodal, so displacement estimates stay unbiased). One row of draws per
     grasp: the first k grasps do not depend on ``count``."""
-    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+    if not is_integer_in(count, 0):
         raise InputError(f"count must be a non-negative integer, got {count!r}")
     lo, hi = part.bbox
     u = rng.random((count, 4))

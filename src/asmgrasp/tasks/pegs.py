@@ -18,11 +18,10 @@ from numpy.typing import NDArray
 
 from asmgrasp.errors import InputError
 from asmgrasp.parts.fixtures import PEG_CLEARANCES, Fixture, peg_board
+from asmgrasp.parts.gear import HOLE_DIAMETER  # precision = the hole minus the best peg's diameter
 from asmgrasp.parts.part import Part
 from asmgrasp.tasks.base import Approach, Metric, Motions, PartNeeds, Task
 
-#: The gear's hole, m (paper section 3.1): precision = hole minus the best peg's diameter.
-HOLE_DIAMETER = 0.0063
 UP = np.array([0.0, 0.0, 1.0])
 
 

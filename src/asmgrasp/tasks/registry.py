@@ -7,26 +7,26 @@ A new task is a :class:`~asmgrasp.tasks.base.Task` subclass in its own file and 
 from __future__ import annotations
 
 from asmgrasp.errors import InputError
+from asmgrasp.registry import Registry
 from asmgrasp.tasks.base import Task
 from asmgrasp.tasks.corner import Corner
 from asmgrasp.tasks.pegs import Pegs
 from asmgrasp.tasks.slots import Slots
 
 #: Tasks by name, in the reports' order of their families (bracket, gear, shape).
-TASKS: dict[str, Task] = {}
+TASKS: Registry[Task] = Registry("task")
 
 
 def register(task: Task) -> Task:
     """Add ``task`` (one per name and per family); returns it."""
     if task.name in TASKS or any(t.family == task.family for t in TASKS.values()):
         raise ValueError(f"a task named {task.name!r} or for {task.family!r}s is registered already")
-    TASKS[task.name] = task
-    return task
+    return TASKS.register(task.name, task)
 
 
 def unregister(name: str) -> None:
     """Remove a task (a test's toy task)."""
-    TASKS.pop(name, None)
+    TASKS.unregister(name)
 
 
 for _task in (Corner(), Pegs(), Slots()):
@@ -47,7 +47,5 @@ def task_for(family: str) -> Task:
 
 
 def get_task(name: str) -> Task:
-    try:
-        return TASKS[name]
-    except KeyError:
-        raise InputError(f"unknown task {name!r}; expected one of {', '.join(TASKS)}") from None
+    """The task called ``name``; InputError naming the choices otherwise."""
+    return TASKS.lookup(name)
