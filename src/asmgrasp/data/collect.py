@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from asmgrasp.cell import cell_from_record
+from asmgrasp.config import is_integer_in
 from asmgrasp.data import schema, store
 from asmgrasp.data.estimate import EstimateModel, _needed
 from asmgrasp.data.spec import CollectSpec
@@ -157,7 +158,7 @@ def collect(
     """Collect (or resume) the dataset of ``spec`` at ``out`` with ``workers`` processes (0: all
     cores); with ``append``, extend an existing dataset by the parts of ``spec`` it lacks;
     ``model``: what reads ``spec.estimate`` when it names a model directory (see :class:`EstimateModel`)."""
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+    if not is_integer_in(workers, 0):
         raise InputError(f"--workers must be a positive integer, got {workers!r}")
     workers = workers or os.cpu_count() or 1
     if backend not in ("local", "ray"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from asmgrasp.config import check_value
+from asmgrasp.config import check_value, is_integer_in
 from asmgrasp.errors import ConfigError, InputError
 from asmgrasp.sim.depth import DepthConfig
 
@@ -46,7 +46,7 @@ class SimConfig:
         check_value(own, "lift_speed", self.lift_speed, 0.01, 2.0)
         for key in ("still_checks", "drop_checks"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100:
+            if not is_integer_in(value, 1, 100):
                 raise ConfigError(f"SimConfig.{key} must be an integer in [1, 100], got {value!r}")
         if not isinstance(self.chunk, int) or not 1 <= self.chunk <= 50:
             raise InputError(f"SimConfig.chunk must be an integer in [1, 50], got {self.chunk!r}")

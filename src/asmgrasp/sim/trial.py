@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.cell import Cell
+from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 from asmgrasp.parts.part import Part
 from asmgrasp.sim.config import SimConfig as SimConfig  # where it was
@@ -162,7 +163,7 @@ class GraspSimulator(GraspMotions):
         this planar pose instead of the seed's (see :meth:`_begin`)."""
         if not isinstance(grasp, Grasp):
             raise InputError(f"grasp must be a Grasp, got {type(grasp).__name__}")
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        if not is_integer_in(seed, 0):
             raise InputError(f"seed must be a non-negative integer, got {seed!r}")
         offset = float(np.linalg.norm(grasp.as_array()[:3]))
         if offset > MAX_GRASP_OFFSET:
@@ -171,7 +172,7 @@ class GraspSimulator(GraspMotions):
         model_noise = _noise_model(noise, self.cell)
         timings: dict[str, float] = {"compile": self.compile_s}
         t0 = time.perf_counter()
-        if redraw is not None and (isinstance(redraw, bool) or not isinstance(redraw, int) or redraw < 0):
+        if redraw is not None and not is_integer_in(redraw, 0):
             raise InputError(f"redraw must be a non-negative integer or None, got {redraw!r}")
         draws, depth_seed, placement, yaw0 = self._begin(seed, model_noise, redraw, at)
         state = TrialState()
