@@ -27,7 +27,8 @@ VARIANTS = {
 def _run(job: tuple[str, str, str]) -> dict[str, Any]:
     import torch
 
-    from asmgrasp.models.train import TrainConfig, train
+    from asmgrasp.models.config import TrainConfig
+    from asmgrasp.models.train import train
 
     name, data, out = job
     torch.set_num_threads(1)

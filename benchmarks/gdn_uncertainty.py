@@ -20,9 +20,9 @@ def _ranks(x: np.ndarray) -> np.ndarray:
 
 def main() -> None:
     from asmgrasp.data.store import Dataset
+    from asmgrasp.models.examples import load_examples, predict
     from asmgrasp.models.io import load_model
     from asmgrasp.models.nets import gdn_outputs
-    from asmgrasp.models.train import load_examples, predict
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--data", required=True)

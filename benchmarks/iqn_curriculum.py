@@ -27,7 +27,9 @@ def main() -> None:
 
     from asmgrasp.data.store import Dataset
     from asmgrasp.io import save_figure
-    from asmgrasp.models.train import TrainConfig, fit, load_examples
+    from asmgrasp.models.config import TrainConfig
+    from asmgrasp.models.examples import load_examples
+    from asmgrasp.models.train import fit
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--data", required=True, help="an insertion dataset")

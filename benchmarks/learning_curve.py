@@ -31,7 +31,7 @@ FAMILIES = ("bracket", "gear", "shape")
 def _subset(ex: Any, mask: Any) -> Any:
     import torch
 
-    from asmgrasp.models.train import Examples
+    from asmgrasp.models.examples import Examples
 
     m = torch.from_numpy(mask)
     return Examples(ex.patch[m], ex.vector[m], ex.target[m], ex.yaw[m], ex.family[m])
@@ -41,7 +41,8 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
     """Every kind's examples, loaded once: the training split with each record's part index (to
     take the smaller datasets from), the full validation and test splits."""
     from asmgrasp.data.store import Dataset
-    from asmgrasp.models.train import TrainConfig, example_rows, load_examples
+    from asmgrasp.models.config import TrainConfig
+    from asmgrasp.models.examples import example_rows, load_examples
 
     context = TrainConfig().context
     grasps, inserts = Dataset(args.grasps), Dataset(args.insertions)
@@ -59,7 +60,8 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _point(args: argparse.Namespace, n: int, data: dict[str, Any]) -> dict[str, Any]:
-    from asmgrasp.models.train import TrainConfig, fit
+    from asmgrasp.models.config import TrainConfig
+    from asmgrasp.models.train import fit
 
     out = args.out / f"n{n}"
     cfg = TrainConfig(epochs=args.epochs, seed=args.seed)

@@ -40,8 +40,9 @@ def main() -> None:
     from asmgrasp.cell import default_cell
     from asmgrasp.data.collect import collect
     from asmgrasp.data.spec import CollectSpec
+    from asmgrasp.models.config import TrainConfig
     from asmgrasp.models.io import shipped_models_dir
-    from asmgrasp.models.train import TrainConfig, train
+    from asmgrasp.models.train import train
     from asmgrasp.pipeline.estimates import GdnEstimates
     from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
     from asmgrasp.pipeline.reproduce import FAMILIES, SCALES

@@ -22,8 +22,8 @@ from torch import nn
 
 def main() -> None:
     from asmgrasp.models import features, patches
+    from asmgrasp.models.metrics import loss_of
     from asmgrasp.models.nets import GraspNet, NetConfig
-    from asmgrasp.models.train import loss_of
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--batch", type=int, default=128)

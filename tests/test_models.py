@@ -16,9 +16,12 @@ from scipy import ndimage
 
 from asmgrasp.errors import InputError
 from asmgrasp.models import features, patches
+from asmgrasp.models.config import TrainConfig
+from asmgrasp.models.examples import Examples
 from asmgrasp.models.io import load_model, save_model
+from asmgrasp.models.metrics import metrics_of
 from asmgrasp.models.nets import THRESHOLDS, GraspNet, NetConfig, gdn_outputs
-from asmgrasp.models.train import Examples, TrainConfig, fit, metrics_of
+from asmgrasp.models.train import fit
 
 PIX = 0.0025
 
@@ -214,9 +217,11 @@ def test_the_uncertainty_head_is_calibrated_on_a_synthetic_problem(tmp_path: Pat
     standard deviation of 2 mm for grasps on one side of the centre and 10 mm on the other (the
     rest 1 mm), the mean a function of the same input. The head must find both spreads (within 30%),
     cover about 68% / 95% of the errors with 1 / 2 sigma, and rank the noisy grasps above the quiet."""
+    from asmgrasp.models.config import TrainConfig
+    from asmgrasp.models.examples import Examples, predict
     from asmgrasp.models.features import predicted_std
     from asmgrasp.models.nets import gdn_outputs
-    from asmgrasp.models.train import Examples, TrainConfig, fit, predict
+    from asmgrasp.models.train import fit
 
     def make(n: int, seed: int) -> Examples:
         rng = np.random.default_rng(seed)

@@ -64,7 +64,7 @@ def train_network(args: argparse.Namespace) -> None:
         raise InputError(data.describe_damage(damage))
     if args.cell is not None:
         from asmgrasp.cli.inputs import cell_of
-        from asmgrasp.models.train import dataset_cell
+        from asmgrasp.models.examples import dataset_cell
 
         want, have = cell_of(args), dataset_cell(data)
         if want.digest() != have.digest():  # type: ignore[attr-defined]

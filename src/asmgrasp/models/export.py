@@ -128,7 +128,8 @@ def _present(root: Path, name: str) -> bool:
 
 
 def _load_onnx(ort: Any, root: Path, name: str) -> OnnxNet:
-    from asmgrasp.models.io import expect_network, net_config_from, read_json_object
+    from asmgrasp.models.checks import expect_network, net_config_from
+    from asmgrasp.models.files import read_json_object
 
     cfg_file, model_file = root / f"{name}.json", root / f"{name}.onnx"
     for f in (cfg_file, model_file):

@@ -63,7 +63,8 @@ def reproduce(
     from asmgrasp.cell import get_cell
     from asmgrasp.data.collect import CollectSpec, collect
     from asmgrasp.data.store import Dataset
-    from asmgrasp.models.train import TrainConfig, train
+    from asmgrasp.models.config import TrainConfig
+    from asmgrasp.models.train import train
     from asmgrasp.pipeline.estimates import GdnEstimates
     from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
 
