@@ -14,7 +14,7 @@ import trimesh
 from asmgrasp.config import from_overrides
 from asmgrasp.errors import InputError
 from asmgrasp.parts import FAMILIES, generate_part, load_part, write_part
-from asmgrasp.parts.batch import generate_to_dir
+from asmgrasp.parts.directory import generate_to_dir
 from asmgrasp.parts.part import NOMINAL_DENSITY
 
 REQUIRED_KEYS = {"family", "seed", "index", "params", "insertion_frame", "geometric_center", "volume", "center_of_mass", "pieces"}

@@ -54,7 +54,7 @@ from hypothesis.errors import InvalidArgument
 from asmgrasp.cad.mesh import load_mesh_part
 from asmgrasp.cell import get_cell
 from asmgrasp.errors import AsmgraspError
-from asmgrasp.parts.batch import generate_to_dir
+from asmgrasp.parts.directory import generate_to_dir
 from asmgrasp.parts.files import load_part
 from asmgrasp.parts.part import Part
 from conftest import SWEEP, examples

@@ -25,14 +25,15 @@ def _demo_arguments(p: argparse.ArgumentParser) -> None:
 def demo(args: argparse.Namespace) -> None:
     from asmgrasp.io import claim_output_dir, mark_output_dir
     from asmgrasp.parts import fixtures as fx
-    from asmgrasp.parts.batch import generate_to_dir
+    from asmgrasp.parts.directory import generate_to_dir
     from asmgrasp.parts.files import load_part
     from asmgrasp.parts.part import part_name
+    from asmgrasp.parts.registry import FAMILIES
     from asmgrasp.parts.render import contact_sheet, fixtures_sheet
 
     root = claim_output_dir(args.out, "demo")
     shapes: list[Part] = []
-    for family in ("bracket", "gear", "shape"):
+    for family in FAMILIES:
         summary = generate_to_dir(family, args.count, args.seed, root / "parts" / family)
         print(summary.line())
         parts = [load_part(summary.out / f"{part_name(family, i)}.json") for i in range(args.count)]  # just these
@@ -57,11 +58,12 @@ def _demo_trials(root: Path, count: int) -> None:
 
     from asmgrasp.parts.files import load_part
     from asmgrasp.parts.part import part_name
+    from asmgrasp.parts.registry import FAMILIES
     from asmgrasp.sim.render import trial_picture
     from asmgrasp.sim.trial import GraspSimulator
     from asmgrasp.types import Grasp
 
-    for family in ("bracket", "gear", "shape"):
+    for family in FAMILIES:
         part = load_part(root / "parts" / family / f"{part_name(family, 0)}.json")
         theta = 0.0 if part.size[0] <= part.size[1] else -math.pi / 2
         result = GraspSimulator(part).run(Grasp(0.0, 0.0, 0.0, theta), seed=0)
@@ -83,11 +85,12 @@ def _demo_insertions(root: Path) -> None:
 
     from asmgrasp.parts.files import load_part
     from asmgrasp.parts.part import part_name
+    from asmgrasp.parts.registry import FAMILIES
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.render import insertion_picture
     from asmgrasp.sim.sampling import sample_grasps
 
-    for family in ("bracket", "gear", "shape"):
+    for family in FAMILIES:
         part = load_part(root / "parts" / family / f"{part_name(family, 0)}.json")
         sim = InsertionSimulator(part)
         for k, grasp in enumerate(sample_grasps(part, 60, np.random.default_rng(0))):

@@ -61,7 +61,7 @@ stage("fixtures", "the assembly fixtures")
 
 @command("parts", "generate", "generate parts of one family into a directory", _generate_arguments)
 def parts_generate(args: argparse.Namespace) -> None:
-    from asmgrasp.parts.batch import family_config, generate_to_dir
+    from asmgrasp.parts.directory import family_config, generate_to_dir
     from asmgrasp.parts.registry import get_family
 
     get_family(args.family)  # unknown family: fail before reading the config
@@ -80,7 +80,7 @@ def parts_generate(args: argparse.Namespace) -> None:
 )
 def parts_import(args: argparse.Namespace) -> None:
     from asmgrasp.io import claim_output_dir, mark_output_dir
-    from asmgrasp.parts.batch import ensure_writable_dir
+    from asmgrasp.parts.directory import ensure_writable_dir
     from asmgrasp.parts.files import check_part_target, write_part
 
     claim_output_dir(args.out, "parts")  # refused before the import; created only after it
@@ -100,7 +100,7 @@ def parts_import(args: argparse.Namespace) -> None:
 def parts_show(args: argparse.Namespace) -> None:
     from asmgrasp.errors import InputError
     from asmgrasp.io import check_picture_file
-    from asmgrasp.parts.batch import load_dir
+    from asmgrasp.parts.directory import load_dir
     from asmgrasp.parts.render import contact_sheet
 
     if args.max < 1:
@@ -125,7 +125,7 @@ def load_shapes(files: Sequence[str]) -> list[Part]:
 @command("fixtures", "generate", "write the peg board, the corners and slots for shapes", _fixtures_generate_arguments)
 def fixtures_generate(args: argparse.Namespace) -> None:
     from asmgrasp.parts import fixtures as fx
-    from asmgrasp.parts.batch import ensure_writable_dir
+    from asmgrasp.parts.directory import ensure_writable_dir
 
     shapes = load_shapes(args.shape)
     out = ensure_writable_dir(args.out, "fixtures")

@@ -1,4 +1,5 @@
-"""Generating many parts into a directory: argument checks first, then atomic writes."""
+"""A directory of parts: generating many into it (argument checks first, then atomic writes) and
+loading them back."""
 
 from __future__ import annotations
 
