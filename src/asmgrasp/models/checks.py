@@ -10,6 +10,7 @@ from typing import Any
 
 import torch
 
+from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 from asmgrasp.models.files import one_line
 from asmgrasp.models.nets import GraspNet, NetConfig
@@ -44,7 +45,7 @@ def net_config_from(data: Any, path: Path) -> NetConfig:
         raise bad(f'"net.kind" must be gqn, gdn or iqn, got {kind!r}')
     for key in _NET_INTS:
         value = data.get(key, 1)
-        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 2**16:
+        if not is_integer_in(value, 1, 2**16):
             raise bad(f'"net.{key}" must be an integer in [1, 65536], got {value!r}')
     for key in _NET_BOOLS:
         if not isinstance(data.get(key, False), bool):
