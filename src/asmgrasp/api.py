@@ -208,7 +208,7 @@ def insert(
     with the plan's grasp under trial ``seed``'s draws of what the planner cannot know (density,
     friction, execution error), carried to the fixture (``task``'s assembly, or the family's) and
     inserted, corrected by ``estimate`` (default: the plan's; ``"zero"``: uncorrected; ``"true"``:
-    the true displacement). Returns an :class:`asmgrasp.sim.insert.InsertionResult` (``outcome``,
+    the true displacement). Returns an :class:`asmgrasp.sim.insert_results.InsertionResult` (``outcome``,
     ``best`` peg or slot, ``error`` in m, ``displacement``, pictures' snapshots)."""
     from asmgrasp.sim.insert import InsertionSimulator
 

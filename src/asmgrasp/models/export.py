@@ -91,7 +91,7 @@ class OnnxNet:
 
 def load_onnx_models(path: Path | str) -> Any:
     """The planner's models from an ONNX export directory; every file is checked (the config
-    against :func:`asmgrasp.models.io.net_config_from`, the model parsed, its SHA-256 against
+    against :func:`asmgrasp.models.checks.net_config_from`, the model parsed, its SHA-256 against
     the config's, its inputs and outputs against the config's network): a damaged or missing one
     raises InputError naming it."""
     from asmgrasp.models.io import FAMILIES, Models

@@ -1,7 +1,7 @@
 """A trained GDN as the estimate that corrects collected insertions (the IQN's training data).
 
 The data stage cannot import the networks (they train on its datasets); collection takes any
-:class:`asmgrasp.data.collect.EstimateModel`, and this is the GDN's.
+:class:`asmgrasp.data.estimate.EstimateModel`, and this is the GDN's.
 """
 
 from __future__ import annotations

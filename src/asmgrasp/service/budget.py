@@ -64,7 +64,7 @@ TRIAL_PER_PIECE_S = 0.0005
 BUILD_BASE_S = 0.05
 BUILD_PER_PIECE_S = 0.0015
 #: Reading an upload into a part, per MiB of the file (s): 300,000 triangles (15 MB of binary STL)
-#: import in about ten seconds (``asmgrasp.service.app.MAX_FACES``).
+#: import in about ten seconds (``asmgrasp.service.planning.MAX_FACES``).
 PARSE_S_PER_MB = 0.7
 #: A generated part's mesh (``POST /meshes/generated``), s.
 GENERATE_S = 0.5

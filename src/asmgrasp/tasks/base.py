@@ -35,7 +35,7 @@ class Motions(Protocol):
 
     part: Part
     fixture: Fixture | None
-    insert_config: Any  # asmgrasp.sim.insert.InsertConfig: the motions' speeds, forces and tolerances
+    insert_config: Any  # asmgrasp.sim.insert_config.InsertConfig: the motions' speeds, forces and tolerances
     frame: NDArray[np.float64]  # the part's insertion frame (part frame)
     frame_yaw: float  # the insertion frame's yaw (part frame)
     fixture_origin: NDArray[np.float64]  # where the fixture stands (world)
