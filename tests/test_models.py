@@ -274,7 +274,7 @@ def test_mirror_is_the_grasp_turned_by_pi_and_the_mirrored_part() -> None:
     """Reflecting both grasp-frame axes must give exactly what the same grasp at theta + pi gives
     (patch, vector, target); reflecting one axis what the mirrored image under the mirrored grasp
     gives."""
-    from asmgrasp.models.features import PIXEL_SIZE
+    from asmgrasp.types import PIXEL_SIZE
 
     rng = np.random.default_rng(4)
     image = torch.from_numpy(ndimage.gaussian_filter(rng.random((1, 96, 96)), 3).astype(np.float32) * 0.03)
