@@ -23,6 +23,7 @@ EVAL_SETTINGS = (
     "verify",
     "verify_draws",
     "verify_robust",
+    "observe",
     "oracles",
     "pose_error",
     "cell",

@@ -66,6 +66,11 @@ class EvalConfig:
         "simulate the oracles (oracle, oracle_model: the evaluation's costliest part); --no-oracles leaves them out "
         "(the planned variants' trials are the same either way)",
     )
+    observe: bool = setting(
+        False,
+        "also evaluate the variant observed: the chosen grasp (verified's with --verify, else full's), its insertion "
+        "corrected by the in-hand view (the held part registered to the view; the prediction where a view is refused)",
+    )
     floor_draws: int = setting(
         0, "re-run each chosen grasp under this many more draws: the displacement floor on the chosen grasps (0: none)"
     )

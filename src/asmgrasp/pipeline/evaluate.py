@@ -156,9 +156,38 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
         if cfg.floor_draws:
             for row in rows[-len(plans) :]:
                 row["floor_var_mm2"] = _floor_variance(sim, row, seed, cfg)
+        if cfg.observe:  # the chosen grasp again, its insertion corrected by the in-hand view
+            chosen = plans.get("verified", plans["full"])
+            rows.append(_observed_row(cfg, part, sim, chosen, (index, t, seed), (seen_pose if estimated else None, pose)))
         if cfg.oracles:
             rows.extend(_oracle_rows(cfg, planner, sim, index, t, seed, (seen_pose, seen_depth), grasps))
     return rows
+
+
+def _observed_row(
+    cfg: EvalConfig, part: Any, sim: Any, plan: Any, trial: tuple[int, int, int], poses: tuple[Any, Any]
+) -> dict[str, Any]:
+    """Trial ``trial`` (part, trial, seed)'s row of ``observed``: ``plan``'s grasp, the insertion
+    corrected by the in-hand view (:class:`asmgrasp.planner.observe.Observer`; ``plan``'s estimate
+    where the view is refused); ``poses``: the believed pose before the grasp (None: the truth)
+    and the true one."""
+    from asmgrasp.planner.observe import Observer
+
+    index, t, seed = trial
+    belief, pose = poses
+    g = _executed(part, plan.best.grasp, belief or pose, pose)
+    observer = Observer(sim, part, plan.estimate, seed, belief)
+    r = sim.insert(g, observer, seed, cfg.noise, belief=belief)
+    row = _row(cfg.family, "observed", index, t, seed, g, r.estimate, r)
+    seen = observer.last
+    row.update(
+        {
+            "observed": "not lifted" if seen is None else seen.reason,
+            "view_inliers": None if seen is None else seen.inliers,
+            "view_s": observer.seconds,
+        }
+    )
+    return row
 
 
 def _oracle_rows(

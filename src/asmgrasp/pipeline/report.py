@@ -22,6 +22,7 @@ COLOURS = {
     "full": "#2c7bb6",
     "verified": "#253494",
     "verified_robust": "#41b6c4",
+    "observed": "#e31a1c",
     "oracle_model": "#a6d96a",
     "oracle": "#1a9641",
 }

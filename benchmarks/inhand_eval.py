@@ -1,0 +1,97 @@
+"""The variant ``observed`` (issue 28) against the cascade and GQN-only, paired, on novel parts.
+
+Runs ``asmgrasp evaluate --observe --no-oracles`` for every family (``--verify K`` also checks the
+cascade's best K in simulation, and ``observed`` then takes the verified grasp) and prints, per
+family, each variant's lift rate and task measure with their 95% intervals, the displacement
+estimate's RMSE (GDN's on ``full``, the view's on ``observed``, over the lifted trials), the share
+of views refused (the insertion then keeps GDN's prediction), the paired difference of the measure
+``observed - full`` and the in-hand view's cost (ray casting and registration, s per insertion, on
+this machine; the robot's extra motion is the camera's ``view_s``). One JSON line last.
+
+    .venv/bin/python benchmarks/inhand_eval.py --parts 100 --trials 3 --seed 2812 [--pose-error]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+FAMILIES = ("bracket", "gear", "shape")
+
+
+def _family(family: str, args: argparse.Namespace) -> dict[str, Any]:
+    from asmgrasp.pipeline.config import EvalConfig
+    from asmgrasp.pipeline.evaluate import evaluate
+    from asmgrasp.sim.inhand import InHandCamera
+    from asmgrasp.tasks import task_for
+
+    out = Path(args.out) / family
+    cfg = EvalConfig(
+        family,
+        args.parts,
+        args.trials,
+        args.seed,
+        candidates=args.candidates,
+        oracles=False,
+        observe=True,
+        verify=args.verify,
+        pose_error=args.pose_error,
+    )
+    t0 = time.perf_counter()
+    m = evaluate(cfg, None, out, args.workers, progress=False)
+    rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    key = task_for(family).metric.key
+    variants = {
+        v: {
+            "n": r["n"],
+            "lift_rate": round(r["lift_rate"], 3),
+            key: round(r[key], 3),
+            "ci": [round(x, 3) for x in r[f"{key}_ci"]],
+            "rmse_mm": round(r["rmse_mm"], 2),
+        }
+        for v, r in m["variants"].items()
+    }
+    seen = [r for r in rows if r["variant"] == "observed" and r["lifted"]]
+    refused = [r for r in seen if r["observed"] != "ok"]
+    paired = m["paired_vs_full"].get("observed", {})
+    return {
+        "variants": variants,
+        "views_refused": round(len(refused) / max(len(seen), 1), 3),
+        "observed_minus_full_measure": {
+            "mean": round(paired.get("mean", math.nan), 3),
+            "ci": [round(x, 3) for x in paired.get("ci", [])],
+        },
+        "view_s_mean": round(sum(r["view_s"] for r in seen) / max(len(seen), 1), 3),
+        "robot_view_s": InHandCamera().view_s,
+        "minutes": round((time.perf_counter() - t0) / 60, 1),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--parts", type=int, default=10)
+    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=2812)
+    ap.add_argument("--candidates", type=int, default=1000)
+    ap.add_argument("--verify", type=int, default=0)
+    ap.add_argument("--pose-error", action="store_true", help="the paper's real-robot pose estimate (5 mm / 5 deg)")
+    ap.add_argument("--families", default=",".join(FAMILIES))
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--out", default="runs/inhand_eval")
+    args = ap.parse_args()
+    result = {"config": vars(args)}
+    for family in args.families.split(","):
+        result[family] = _family(family, args)
+        print(family, json.dumps(result[family]), flush=True)
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

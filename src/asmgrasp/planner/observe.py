@@ -1,0 +1,194 @@
+"""The in-hand estimate: the part's pose in the hand from the in-hand view, and the insertion's
+correction from it (the variant ``observed``).
+
+The known part mesh is registered to the view's points (small_gicp's GICP), started where GDN's
+prediction puts the part (coarse, then fine correspondences), and the result is checked: enough of
+the view's points must lie on the registered mesh (``min_inliers`` of them within ``inlier_m``,
+at an RMS distance under ``max_rmse``), else the view is refused and the caller falls back to the
+prediction. The registered pose gives the displacement the insertion corrects by: where the part's
+centre is relative to the hand now, minus where it was (as the robot believed) at the grasp pose,
+and the yaw likewise (:mod:`asmgrasp.sim.insert_motions`); a pose error before the grasp is
+therefore corrected as well.
+
+Frames: world (z up); a part pose maps part-frame points to the world; SI units.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from asmgrasp.parts.part import Part
+from asmgrasp.sim.inhand import InHandCamera, InHandView, render_in_hand
+from asmgrasp.sim.results import GraspResult
+from asmgrasp.types import Displacement, Pose, wrap_angle
+
+
+@dataclass(frozen=True)
+class ObserveConfig:
+    """The registration and its trust check (m)."""
+
+    model_points: int = 6000  # sampled on the part's mesh, area-weighted, to register
+    check_points: int = 60000  # ... to check (dense enough that a point on the mesh is within 0.2 mm of one)
+    coarse_m: float = 0.012  # the first pass's correspondence distance (GDN's errors are mm to ~1 cm)
+    fine_m: float = 0.002
+    method: str = "ICP"  # small_gicp's registration: ICP (point to point), GICP or PLANE_ICP (ICP fit best: docs/inhand.md)
+    start_m: float = 0.003  # the other starts: the prior moved this far along x and y ...
+    start_rad: float = 0.05  # ... and turned this far either way
+    min_points: int = 80  # fewer part points in the view: refused (an empty hand, a hidden part)
+    inlier_m: float = 0.001
+    min_inliers: float = 0.85
+    max_rmse: float = 0.0007
+
+
+@dataclass(frozen=True)
+class InHandEstimate:
+    """What the view said: the part's registered world pose (None when refused, with the reason),
+    with the check's numbers."""
+
+    pose: Pose | None
+    points: int
+    inliers: float  # share of the view's points within inlier_m of the registered mesh
+    rmse: float  # their RMS distance, m
+    reason: str  # "ok" or why the view was refused
+
+
+def _surface_points(part: Part, count: int, rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``count`` points on the part's mesh (part frame), area-weighted, with their outward normals."""
+    mesh = part.mesh
+    tri = mesh.vertices[mesh.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = np.linalg.norm(cross, axis=1)
+    face = rng.choice(len(area), size=count, p=area / area.sum())
+    a, b = rng.random((2, count))
+    flip = a + b > 1
+    a[flip], b[flip] = 1 - a[flip], 1 - b[flip]
+    t = tri[face]
+    pts = t[:, 0] + a[:, None] * (t[:, 1] - t[:, 0]) + b[:, None] * (t[:, 2] - t[:, 0])
+    return pts, cross[face] / np.maximum(area[face, None], 1e-30)
+
+
+def prior_pose(part: Part, g: GraspResult, belief: Pose | None, estimate: Displacement) -> Pose:
+    """Where the robot believes the part is now (the end of the hold), from where it believed the
+    part lay (``belief``; default the true pose), the hand's motion and ``estimate``: the part's
+    pose before the grasp, moved with the hand and by the estimate (world-aligned)."""
+    reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
+    initial = belief or g.part_pose
+    centre = np.asarray(part.geometric_center)
+    centre_now = initial.apply(centre) - np.asarray(reached[:3]) + estimate.as_array()[:3] + np.asarray(held[:3])
+    turn = Pose.planar(0.0, 0.0, float(held[3]) - float(reached[3]) + estimate.dtheta).rotation_matrix()
+    rot = turn @ initial.rotation_matrix()
+    return _pose(rot, centre_now - rot @ centre)
+
+
+def _pose(rot: NDArray[np.float64], pos: NDArray[np.float64]) -> Pose:
+    from scipy.spatial.transform import Rotation
+
+    w_last = Rotation.from_matrix(rot).as_quat()  # x, y, z, w
+    return Pose(tuple(float(v) for v in pos), (float(w_last[3]), *(float(v) for v in w_last[:3])))  # type: ignore[arg-type]
+
+
+def displacement_of(part: Part, g: GraspResult, belief: Pose | None, seen: Pose) -> Displacement:
+    """The displacement that makes the robot's belief (:func:`prior_pose`) the ``seen`` pose: the
+    inverse of :func:`prior_pose` in the centre and the yaw."""
+    reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
+    initial = belief or g.part_pose
+    centre = np.asarray(part.geometric_center)
+    d = seen.apply(centre) - np.asarray(held[:3]) - (initial.apply(centre) - np.asarray(reached[:3]))
+    dtheta = wrap_angle(seen.yaw - initial.yaw - (float(held[3]) - float(reached[3])))
+    return Displacement(float(d[0]), float(d[1]), float(d[2]), dtheta)
+
+
+def register(part: Part, view: InHandView, prior: Pose, cfg: ObserveConfig, seed: int = 0) -> InHandEstimate:
+    """Register ``part``'s mesh to ``view`` from ``prior`` (a world pose) and check the result."""
+    import small_gicp
+    from scipy.spatial import cKDTree
+
+    n = len(view.points)
+    if n < cfg.min_points:
+        return InHandEstimate(None, n, 0.0, math.inf, f"{n} points of the part in view (at least {cfg.min_points})")
+    pts, normals = _surface_points(part, cfg.model_points, np.random.default_rng(seed))
+    rot0 = prior.rotation_matrix()
+    facing = ((normals @ rot0.T) * (view.camera - prior.apply(pts))).sum(1) > 0
+    source = pts[facing] if facing.sum() >= cfg.min_points else pts  # the side the camera sees, at the prior
+    dense, _ = _surface_points(part, cfg.check_points, np.random.default_rng(seed + 1))
+    tree_points = view.points
+    best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
+    for start in _starts(prior, cfg):  # GICP slides on a flat face: several starts, the best fit kept
+        transform = start
+        for reach in (cfg.coarse_m, cfg.fine_m):
+            result = small_gicp.align(
+                tree_points,
+                source,
+                init_T_target_source=transform,
+                registration_type=cfg.method,
+                downsampling_resolution=0.0005,
+                max_correspondence_distance=reach,
+                max_iterations=40,
+            )
+            transform = np.asarray(result.T_target_source)
+        dist, _ = cKDTree(dense @ transform[:3, :3].T + transform[:3, 3]).query(view.points)
+        cost = float(np.mean(np.minimum(dist, cfg.inlier_m) ** 2))  # truncated: an outlier counts once
+        if best is None or cost < best[0]:
+            best = (cost, transform, dist)
+    assert best is not None
+    _, transform, dist = best
+    near = dist < cfg.inlier_m
+    share = float(near.mean())
+    rmse = float(np.sqrt(np.mean(dist[near] ** 2))) if near.any() else math.inf
+    seen = _pose(transform[:3, :3], transform[:3, 3])
+    if share < cfg.min_inliers or rmse > cfg.max_rmse:
+        why = f"the registered mesh explains {share:.0%} of the view (RMS {rmse * 1e3:.2f} mm)"
+        return InHandEstimate(None, n, share, rmse, why)
+    return InHandEstimate(seen, n, share, rmse, "ok")
+
+
+def _starts(prior: Pose, cfg: ObserveConfig) -> list[NDArray[np.float64]]:
+    """The registration's starts: the prior, and the prior moved by ``start_m`` along x and y and
+    turned by ``start_rad`` either way (world axes, about the part's centre... the prior's origin)."""
+    out = []
+    base = np.eye(4)
+    base[:3, :3], base[:3, 3] = prior.rotation_matrix(), np.asarray(prior.position)
+    moves = [(0.0, 0.0, 0.0)]
+    moves += [(sx * cfg.start_m, sy * cfg.start_m, 0.0) for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+    moves += [(0.0, 0.0, sign * cfg.start_rad) for sign in (1, -1)]
+    for dx, dy, dyaw in moves:
+        t = base.copy()
+        t[:3, :3] = Pose.planar(0.0, 0.0, dyaw).rotation_matrix() @ t[:3, :3]
+        t[:3, 3] = t[:3, 3] + np.array([dx, dy, 0.0])
+        out.append(t)
+    return out
+
+
+@dataclass
+class Observer:
+    """The estimate an insertion asks for after the lift (``InsertionSimulator.insert``'s estimate
+    function): the in-hand view of the part held in ``sim``, registered from where ``fallback`` (the
+    plan's prediction) puts it; ``fallback`` itself when the view is refused. ``belief``: where the
+    robot believed the part lay before the grasp (default: the truth). Keeps the last estimate
+    and what the view and the registration took (s, this machine's CPU)."""
+
+    sim: Any
+    part: Part
+    fallback: Displacement
+    seed: int
+    belief: Pose | None = None
+    camera: InHandCamera = field(default_factory=InHandCamera)
+    config: ObserveConfig = field(default_factory=ObserveConfig)
+    last: InHandEstimate | None = None
+    seconds: float = 0.0
+
+    def __call__(self, g: GraspResult) -> Displacement:
+        t0 = time.perf_counter()
+        view = render_in_hand(self.sim, self.camera, np.random.default_rng([self.seed, 0x1A4D]))
+        prior = prior_pose(self.part, g, self.belief, self.fallback)
+        self.last = register(self.part, view, prior, self.config, self.seed)
+        self.seconds = time.perf_counter() - t0
+        if self.last.pose is None:
+            return self.fallback
+        return displacement_of(self.part, g, self.belief, self.last.pose)

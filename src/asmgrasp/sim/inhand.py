@@ -1,0 +1,122 @@
+"""The in-hand view: a depth camera beside the fixture that sees the held part from below.
+
+After the lift the robot holds the part over an upward-looking camera: the camera sits
+``distance`` below the hand's grasp point (the robot places the hand there at its view pose, with
+its placement repeatability), and each of its ``pixels`` x ``pixels`` rays (a pinhole of
+``fov_deg`` across) is cast into the scene against the part's pieces and the gripper. The fingers
+are in the view; the robot knows its fingers' geometry and opening, so the points on them are
+masked out (here: the rays whose geom is the gripper's). Depth noise: ``depth_std`` along each ray.
+
+Frames: world, z up (the simulator's); the view's points are world points; the hand's pose is the
+one the robot's encoders report (its grasp point and yaw).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from asmgrasp.config import check_value, is_integer_in
+from asmgrasp.errors import ConfigError
+
+#: The geom groups a ray sees: the part's pieces (1) and the gripper (2); not the table, the
+#: part's collision proxy or the fixture (:mod:`asmgrasp.sim.scene`).
+_SEEN_GROUPS = np.array([0, 1, 1, 0, 0, 0], dtype=np.uint8)
+_GRIPPER_GROUP = 2
+
+
+@dataclass(frozen=True)
+class InHandCamera:
+    """An upward-looking depth camera beside the fixture (SI units).
+
+    Attributes:
+        distance: the camera's distance below the hand's grasp point at the view pose, m.
+        pixels: rays per side of the square image.
+        fov_deg: the image's full field of view, degrees.
+        depth_std: the depth noise along each ray, m (a structured-light camera at 15 cm: ~0.2 mm).
+        view_s: the extra robot motion to the view pose and the exposure, s (the cost per insertion).
+        tilt_deg: the camera's axis from the vertical (0: straight below the grasp point; at an
+            angle it sees a side of the part too), aimed at the grasp point.
+        azimuth_deg: the side it leans to, from the hand's closing axis (90: across the fingers,
+            which then hide least).
+    """
+
+    distance: float = 0.15
+    pixels: int = 96
+    fov_deg: float = 50.0
+    depth_std: float = 0.0002
+    view_s: float = 0.5
+    tilt_deg: float = 45.0  # measured: 0.31 mm RMS against 1.0 mm straight from below (docs/inhand.md)
+    azimuth_deg: float = 45.0
+
+    def __post_init__(self) -> None:
+        own = "InHandCamera"
+        check_value(own, "distance", self.distance, 0.03, 1.0)
+        check_value(own, "fov_deg", self.fov_deg, 5.0, 150.0)
+        check_value(own, "depth_std", self.depth_std, 0.0, 0.01)
+        check_value(own, "view_s", self.view_s, 0.0, 60.0)
+        check_value(own, "tilt_deg", self.tilt_deg, 0.0, 80.0)
+        check_value(own, "azimuth_deg", self.azimuth_deg, -360.0, 360.0)
+        if not is_integer_in(self.pixels, 8, 512):
+            raise ConfigError(f"InHandCamera.pixels must be an integer in [8, 512], got {self.pixels!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class InHandView:
+    """What the in-hand camera saw: the part's points (world, m; the fingers masked out), the
+    depth image (m along each ray; inf: nothing), where the camera was and the hand's pose."""
+
+    points: NDArray[np.float64]
+    depth: NDArray[np.float32]
+    camera: NDArray[np.float64]
+    hand: NDArray[np.float64]  # x, y, z (grasp point), yaw
+    finger_rays: int  # rays that met a finger (masked)
+
+
+def _frame(camera: InHandCamera, yaw: float) -> NDArray[np.float64]:
+    """The camera's axes (columns: image x, image y, optical axis) in the world: looking up, turned
+    with the hand, leaning by ``tilt_deg`` towards ``azimuth_deg`` from the closing axis."""
+    lean = yaw + math.radians(camera.azimuth_deg)
+    t = math.radians(camera.tilt_deg)
+    axis = np.array([math.cos(lean) * math.sin(t), math.sin(lean) * math.sin(t), math.cos(t)])  # from the camera up to the part
+    side = np.array([-math.sin(lean), math.cos(lean), 0.0])
+    return np.stack([np.cross(side, axis), side, axis], axis=1)
+
+
+def _directions(camera: InHandCamera, frame: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit ray directions of the pinhole (world)."""
+    half = math.tan(math.radians(camera.fov_deg) / 2)
+    u = (np.arange(camera.pixels) + 0.5) / camera.pixels * 2 - 1
+    x, y = np.meshgrid(u * half, u * half, indexing="xy")
+    d = np.stack([x, y, np.ones_like(x)], axis=-1).reshape(-1, 3) @ frame.T
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def render_in_hand(sim: Any, camera: InHandCamera, rng: np.random.Generator) -> InHandView:
+    """The view of the part held in ``sim`` (a :class:`asmgrasp.sim.trial.GraspSimulator` after the
+    lift) from ``camera``, with depth noise and the view pose's placement error drawn from ``rng``
+    (the robot's ``place_xy_std``, ``place_z_std``: the camera is where the robot believes it is)."""
+    m, d = sim.model, sim.data
+    hand = np.asarray(sim.hand_pose(), dtype=float)
+    robot = sim.cell.robot
+    offset = rng.normal(0.0, [robot.place_xy_std, robot.place_xy_std, robot.place_z_std])
+    frame = _frame(camera, float(hand[3]))
+    believed = hand[:3] - camera.distance * frame[:, 2]  # where the robot puts the camera, aimed at the grasp point
+    origin = believed + offset  # where it is relative to the hand really
+    dirs = _directions(camera, frame)
+    n = len(dirs)
+    geomid = np.full(n, -1, dtype=np.int32)
+    dist = np.full(n, -1.0)
+    mujoco.mj_multiRay(m, d, origin, dirs.ravel(), _SEEN_GROUPS, False, -1, geomid, dist, None, n, 2.0)
+    hit = geomid >= 0
+    depth = np.where(hit, dist + rng.normal(0.0, camera.depth_std, n), np.inf)
+    finger = hit & (m.geom_group[np.maximum(geomid, 0)] == _GRIPPER_GROUP)
+    part = hit & ~finger
+    points = believed + dirs[part] * depth[part, None]  # the robot's frame: its believed camera pose
+    image = depth.reshape(camera.pixels, camera.pixels).astype(np.float32)
+    return InHandView(points, image, believed, hand, int(finger.sum()))

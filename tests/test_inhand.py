@@ -1,0 +1,80 @@
+"""The in-hand view and its estimate (issue 28): a known in-hand offset is recovered from the view,
+a view of an empty hand is refused (and the insertion falls back to the prediction), and the
+camera's settings are checked."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from asmgrasp import api
+from asmgrasp.errors import ConfigError
+from asmgrasp.planner.observe import ObserveConfig, Observer, displacement_of, prior_pose, register
+from asmgrasp.sim.inhand import InHandCamera, render_in_hand
+from asmgrasp.sim.insert import InsertionSimulator
+from asmgrasp.types import Displacement, Pose
+
+
+@pytest.fixture(scope="module")
+def held() -> tuple[InsertionSimulator, object, object]:
+    """A shape held after its lift (the planned grasp, exact noise), and the trial's result."""
+    part = api.generate_part("shape", seed=5, index=0)
+    planned = api.plan(part, seed=0)
+    sim = InsertionSimulator(part)
+    g = sim.run(planned.plan.best.grasp, 0, "exact")
+    assert g.lifted
+    return sim, part, g
+
+
+def _moved(pose: Pose, dx: float, dy: float, dyaw: float) -> Pose:
+    rot = Pose.planar(0.0, 0.0, dyaw).rotation_matrix() @ pose.rotation_matrix()
+    c = np.asarray(pose.position) + np.array([dx, dy, 0.0])
+    from asmgrasp.planner.observe import _pose  # the registration's own conversion
+
+    return _pose(rot, c)
+
+
+def test_the_view_recovers_a_known_in_hand_offset(held: tuple) -> None:
+    sim, part, g = held
+    truth = sim.part_pose_now()
+    view = render_in_hand(sim, InHandCamera(), np.random.default_rng(0))
+    assert len(view.points) > 200 and view.finger_rays > 0  # the part and the fingers in the view
+    start = _moved(truth, 0.002, -0.0015, np.radians(2.0))  # a prediction 2.5 mm and 2 deg off
+    found = register(part, view, start, ObserveConfig())
+    assert found.reason == "ok", found.reason
+    assert found.pose is not None
+    c = np.asarray(part.geometric_center)
+    assert np.linalg.norm(found.pose.apply(c) - truth.apply(c)) < 3e-4
+    assert abs(np.degrees(found.pose.yaw - truth.yaw)) < 0.5
+    # the displacement it gives is the true one (the view is of the state the trial measured)
+    d = displacement_of(part, g, None, found.pose)
+    assert np.linalg.norm(d.as_array()[:3] - g.displacement.as_array()[:3]) < 3e-4
+    # and the prior from the true displacement is the true pose
+    p = prior_pose(part, g, None, g.displacement)
+    assert np.linalg.norm(p.apply(c) - truth.apply(c)) < 2e-5  # within 20 um (the snapshot is the state now)
+
+
+def test_a_view_of_an_empty_hand_is_refused_and_the_insertion_keeps_its_prediction(held: tuple) -> None:
+    sim, part, g = held
+    saved = sim.data.qpos.copy()
+    q = sim.ids.part_qpos
+    try:
+        sim.data.qpos[q : q + 3] = [0.0, 0.4, 0.02]  # the part far away on the table: the hand is empty
+        mujoco.mj_forward(sim.model, sim.data)
+        view = render_in_hand(sim, InHandCamera(), np.random.default_rng(0))
+        refused = register(part, view, sim.part_pose_now(), ObserveConfig())
+        assert refused.pose is None and "points of the part in view" in refused.reason
+        prediction = Displacement(0.001, -0.002, 0.0, 0.01)
+        observer = Observer(sim, part, prediction, seed=3)
+        assert observer(g) == prediction and observer.last is not None and observer.last.pose is None
+    finally:
+        sim.data.qpos[:] = saved
+        mujoco.mj_forward(sim.model, sim.data)
+
+
+def test_the_in_hand_camera_refuses_settings_it_cannot_be() -> None:
+    with pytest.raises(ConfigError, match=r"InHandCamera.pixels must be an integer in \[8, 512\], got 4"):
+        InHandCamera(pixels=4)
+    with pytest.raises(ConfigError, match=r"InHandCamera\.tilt_deg"):
+        InHandCamera(tilt_deg=85.0)
