@@ -25,11 +25,11 @@ def _variants() -> dict[str, tuple[Any, Any]]:
     from asmgrasp.sim.inhand import InHandCamera
 
     return {
-        "below_icp": (InHandCamera(tilt_deg=0.0), ObserveConfig()),
+        "below_icp": (InHandCamera(tilt_deg=0.0), ObserveConfig(method="ICP")),
         "below_gicp": (InHandCamera(tilt_deg=0.0), ObserveConfig(method="GICP")),
-        "tilt45_across_icp": (InHandCamera(azimuth_deg=90.0), ObserveConfig()),
-        "tilt45_between_icp (default)": (InHandCamera(), ObserveConfig()),
-        "tilt45_between_gicp": (InHandCamera(), ObserveConfig(method="GICP")),
+        "tilt45_across_icp": (InHandCamera(azimuth_deg=90.0), ObserveConfig(method="ICP")),
+        "tilt45_between_icp": (InHandCamera(), ObserveConfig(method="ICP")),
+        "tilt45_between_gicp": (InHandCamera(), ObserveConfig(method="GICP")),  # the defaults
     }
 
 

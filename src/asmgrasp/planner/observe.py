@@ -37,7 +37,7 @@ class ObserveConfig:
     check_points: int = 60000  # ... to check (dense enough that a point on the mesh is within 0.2 mm of one)
     coarse_m: float = 0.012  # the first pass's correspondence distance (GDN's errors are mm to ~1 cm)
     fine_m: float = 0.002
-    method: str = "ICP"  # small_gicp's registration: ICP (point to point), GICP or PLANE_ICP (ICP fit best: docs/inhand.md)
+    method: str = "GICP"  # small_gicp's registration: GICP, ICP (point to point) or PLANE_ICP (GICP is best: docs/inhand.md)
     start_m: float = 0.003  # the other starts: the prior moved this far along x and y ...
     start_rad: float = 0.05  # ... and turned this far either way
     min_points: int = 80  # fewer part points in the view: refused (an empty hand, a hidden part)

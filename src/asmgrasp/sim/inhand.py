@@ -51,7 +51,7 @@ class InHandCamera:
     fov_deg: float = 50.0
     depth_std: float = 0.0002
     view_s: float = 0.5
-    tilt_deg: float = 45.0  # measured: 0.31 mm RMS against 1.0 mm straight from below (docs/inhand.md)
+    tilt_deg: float = 45.0  # leaning: 0.11 mm RMS against 2.4 mm straight from below (docs/inhand.md)
     azimuth_deg: float = 45.0
 
     def __post_init__(self) -> None:
