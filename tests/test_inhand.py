@@ -4,6 +4,8 @@ camera's settings are checked."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -78,3 +80,22 @@ def test_the_in_hand_camera_refuses_settings_it_cannot_be() -> None:
         InHandCamera(pixels=4)
     with pytest.raises(ConfigError, match=r"InHandCamera\.tilt_deg"):
         InHandCamera(tilt_deg=85.0)
+
+
+def test_plan_observe_reports_the_view_beside_the_prediction(tmp_path: Path) -> None:
+    """``plan --observe --json``: the plan, then its simulated execution corrected by the view."""
+    import json
+    import subprocess
+    import sys
+
+    from asmgrasp.parts.files import write_part
+
+    path = write_part(api.generate_part("shape", seed=9, index=0), tmp_path)
+    cmd = [sys.executable, "-m", "asmgrasp", "plan", "--part", str(path), "--family", "shape", "--seed", "1"]
+    cmd += ["--observe", "--json"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    seen = json.loads(proc.stdout)["observed"]
+    assert seen["lifted"] and seen["view"] == "ok", seen
+    error = np.subtract(seen["displacement"][:3], seen["true_displacement"][:3])
+    assert np.linalg.norm(error) < 1e-3  # the view's estimate: within a millimetre of the truth

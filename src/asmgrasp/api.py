@@ -49,6 +49,7 @@ __all__ = [
     "load_models",
     "load_part",
     "load_task",
+    "observe",
     "plan",
     "presets",
 ]
@@ -217,6 +218,23 @@ def insert(
     at = Pose.planar(*planned.pose.position[:2], planned.pose.yaw)
     chosen = planned.plan.estimate if estimate is None else estimate
     return sim.insert(planned.plan.best.grasp, chosen, seed, noise, at=at)
+
+
+def observe(planned: Planned, seed: int = 0, *, task: Any = None, noise: str = "default") -> Any:
+    """Execute ``planned`` in simulation as :func:`insert` does, the insertion corrected by the
+    in-hand view instead of the prediction (the variant ``observed``): after the lift the held part
+    is seen by the cell's in-hand camera and its mesh registered to the view; a view that cannot be
+    trusted is refused and the prediction kept. Returns ``(result, estimate)``: the
+    :class:`asmgrasp.sim.insert_results.InsertionResult` and the
+    :class:`asmgrasp.planner.observe.InHandEstimate` (its ``reason``, ``inliers``, ``rmse``)."""
+    from asmgrasp.planner.observe import Observer
+    from asmgrasp.sim.insert import InsertionSimulator
+
+    sim = InsertionSimulator(planned.part, cell=planned.planner.cell, task=task)
+    at = Pose.planar(*planned.pose.position[:2], planned.pose.yaw)
+    observer = Observer(sim, planned.part, planned.plan.estimate, seed)
+    result = sim.insert(planned.plan.best.grasp, observer, seed, noise, at=at)
+    return result, observer.last
 
 
 def evaluate(

@@ -57,6 +57,13 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
         help="how the draws score a grasp: mean (default), quantile (their lower quartile first) or widened "
         "(draws over the cell's unknowns widened: slipperier pads, a wider density range, twice the robot's errors)",
     )
+    p.add_argument(
+        "--observe",
+        action="store_true",
+        help="then execute the plan in simulation with the insertion corrected by the in-hand view (the held part "
+        "seen by the cell's in-hand camera and its mesh registered; the prediction kept where the view is refused) "
+        "and report the observed displacement beside the predicted one (variant observed)",
+    )
     p.add_argument("--onnx", help="run the networks on ONNX Runtime from this export directory instead")
     cell_arguments(p, "the cell the plan is for (its gripper, robot and camera; the verification runs in it)")
     p.add_argument(
@@ -152,10 +159,11 @@ def plan(args: argparse.Namespace) -> None:
         from asmgrasp.sim.render import plan_picture
 
         plan_picture(part, depth, pose, plan, out, planner.cell.gripper)
+    observed = _observed(planned, args.seed, task) if args.observe else None
     if args.json:
         extra = {} if task is None else {"task": task.name}
         named = {"part": part.name, "family": part.family, **extra, "models": planner.models.source}
-        print(json.dumps({**named, **planned.to_json()}))
+        print(json.dumps({**named, **planned.to_json(), **({"observed": observed} if observed else {})}))
         return
     g, b = plan.best.grasp, plan.best
     if plan.verification is not None:
@@ -174,3 +182,26 @@ def plan(args: argparse.Namespace) -> None:
         f"predicted displacement {plan.estimate.text()}{spread}; {plan.timings_ms['total']:.1f} ms"
         + (f" -> {out}" if out else "")
     )
+    if observed:
+        seen = observed["displacement"]
+        print(
+            f"observed in the hand ({observed['view']}): {seen[0] * 1e3:.1f}, {seen[1] * 1e3:.1f}, {seen[2] * 1e3:.1f} mm, "
+            f"{np.degrees(seen[3]):.1f} deg; simulated insertion: {observed['outcome']}"
+        )
+
+
+def _observed(planned: Any, seed: int, task: Any) -> dict[str, Any]:
+    """``plan --observe``: the plan executed in simulation (trial ``seed``'s draws), its insertion
+    corrected by the in-hand view; what the view gave and how the insertion went."""
+    from asmgrasp import api
+
+    result, seen = api.observe(planned, seed, task=task)
+    return {
+        "view": "not lifted" if seen is None else seen.reason,
+        "view_inliers": None if seen is None else seen.inliers,
+        "displacement": result.estimate.as_array().tolist(),
+        "true_displacement": result.displacement.as_array().tolist(),
+        "lifted": bool(result.lifted),
+        "outcome": result.outcome,
+        "units": "m, rad; the displacement the insertion corrected by (the view's, or the prediction's where refused)",
+    }
