@@ -782,3 +782,28 @@ def test_the_service_keeps_a_parts_simulator_between_requests_and_answers_as_a_f
     assert plan.status_code == 200 and plan.json()["verification"]["checked"] == 2
     after = httpx.get(f"{server}/health").json()["simulators"]
     assert after["lent"] - kept["lent"] == 2 and after["built"] == kept["built"] >= 1  # both borrowed the kept one
+
+
+def test_simulate_with_observe_answers_the_in_hand_view_beside_the_estimate(server: str, ring: bytes) -> None:
+    """``/simulate`` with ``observe``: the insertion corrected by the in-hand view; the answer adds
+    the view's verdict, the displacement it gave (in the plan's axes) and the view's picture."""
+    import base64
+
+    mesh_id = httpx.post(f"{server}/meshes", files={"file": ("ring.stl", ring)}, data={"units": "mm"}, timeout=60).json()[
+        "mesh_id"
+    ]
+    plan = httpx.post(f"{server}/plan", json={"mesh_id": mesh_id, "family": "gear", "units": "mm"}, timeout=120).json()
+    trial = {"mesh_id": mesh_id, "family": "gear", "units": "mm", "grasp": plan["grasp"], "seed": 2}
+    trial["estimate"] = plan["predicted_displacement"]
+    plain = httpx.post(f"{server}/simulate", json=trial, timeout=120)
+    seen = httpx.post(f"{server}/simulate", json={**trial, "observe": True}, timeout=120)
+    assert plain.status_code == seen.status_code == 200, seen.text
+    assert "observed" not in plain.json()
+    observed = seen.json()["observed"]
+    assert observed["view"] == "ok", observed["view"]  # this grasp lifts the ring, and the view is trusted
+    assert len(observed["displacement_in_plan_axes"]) == 4
+    assert base64.b64decode(observed["picture"].split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    view_said, measured = observed["displacement_in_plan_axes"][:3], seen.json()["measured_displacement"][:3]
+    assert max(abs(a - b) for a, b in zip(view_said, measured, strict=True)) < 1e-3  # the view's estimate: near the truth
+    r = httpx.post(f"{server}/simulate", json={**trial, "observe": "yes"}, timeout=60)
+    assert r.status_code == 422 and "observe" in r.text

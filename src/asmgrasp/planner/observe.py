@@ -181,11 +181,12 @@ class Observer:
     camera: InHandCamera = field(default_factory=InHandCamera)
     config: ObserveConfig = field(default_factory=ObserveConfig)
     last: InHandEstimate | None = None
+    view: InHandView | None = None  # the last view (its depth image: the picture)
     seconds: float = 0.0
 
     def __call__(self, g: GraspResult) -> Displacement:
         t0 = time.perf_counter()
-        view = render_in_hand(self.sim, self.camera, np.random.default_rng([self.seed, 0x1A4D]))
+        view = self.view = render_in_hand(self.sim, self.camera, np.random.default_rng([self.seed, 0x1A4D]))
         prior = prior_pose(self.part, g, self.belief, self.fallback)
         self.last = register(self.part, view, prior, self.config, self.seed)
         self.seconds = time.perf_counter() - t0

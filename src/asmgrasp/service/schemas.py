@@ -147,6 +147,12 @@ class SimulateRequest(PartRequest):
     seed: int = Field(
         default=0, strict=True, ge=bounds.SEED.lo, le=bounds.SEED.hi, description="the trial's seed (placement, noise)"
     )
+    observe: bool = Field(
+        default=False,
+        strict=True,
+        description="correct the insertion by the in-hand view instead (the held part seen after the lift and its mesh "
+        "registered; the estimate kept where the view is refused): the answer adds what the view gave and its picture",
+    )
 
 
 class GeneratedRequest(BaseModel):

@@ -193,8 +193,10 @@ def simulate(
     cell: Cell | None = None,
     task: Any = None,
     sims: tuple[Any, Any] | None = None,
+    observe: bool = False,
 ) -> dict[str, Any]:
-    """The insertion trial ``seed`` of ``grasp`` (``asmgrasp sim insert``'s), corrected by ``estimate``.
+    """The insertion trial ``seed`` of ``grasp`` (``asmgrasp sim insert``'s), corrected by ``estimate``
+    (with ``observe``, by the in-hand view: :func:`_observed`).
 
     The part is dropped where the plan has it (``planned``: x, y, yaw) and settles; the seed draws
     the rest (its density and friction, the execution and placement errors). The grasp is in the
@@ -215,16 +217,26 @@ def simulate(
     def build() -> Any:
         return InsertionSimulator(part, cell=cell, task=task)
 
+    observer: list[Any] = []
+
     def corrected(g: Any) -> Displacement:  # the estimate for the part as the trial placed it
-        return _turned(estimate, g.part_pose.yaw - planned_yaw)
+        turned = _turned(estimate, g.part_pose.yaw - planned_yaw)
+        if not observe:
+            return turned
+        from asmgrasp.planner.observe import Observer
+
+        observer.append(Observer(sim, part, turned, seed))
+        return observer[0](g)
 
     with sims[0].borrow(sims[1], build) if sims is not None else nullcontext(build()) as sim:
         built = time.perf_counter()
         result = sim.insert(grasp, corrected, seed, at=Pose.planar(*planned))
     done = time.perf_counter()
     turn = result.grasp.part_pose.yaw - planned_yaw
+    seen = _observed(observer[0], result, turn) if observer else {}
     return {
         **result.to_json(),
+        **seen,
         "outcome": result.outcome,
         "measured_displacement": _turned(result.displacement, -turn).as_array().tolist(),
         "estimate_in_plan_axes": estimate.as_array().tolist(),
@@ -232,6 +244,34 @@ def simulate(
         "cell": cell.summary(),
         "timings_ms": {"build": (built - t0) * 1e3, "trial": (done - built) * 1e3, "total": (done - t0) * 1e3},
     }
+
+
+def _observed(observer: Any, result: Any, turn: float) -> dict[str, Any]:
+    """What the in-hand view gave a simulated insertion: the check's verdict, the displacement the
+    insertion corrected by (in the plan's axes, beside ``estimate_in_plan_axes``) and the view's
+    depth image as a PNG (near is bright; nothing seen is black; 3x the camera's pixels)."""
+    from asmgrasp.service.picture import png
+
+    seen = observer.last
+    answer: dict[str, Any] = {
+        "observed": {
+            "view": "no view" if seen is None else seen.reason,
+            "inliers": None if seen is None else seen.inliers,
+            "rms_mm": None if seen is None or not math.isfinite(seen.rmse) else seen.rmse * 1e3,
+            "displacement_in_plan_axes": _turned(result.estimate, -turn).as_array().tolist(),
+            "view_ms": observer.seconds * 1e3,
+        }
+    }
+    if observer.view is not None:
+        depth = np.asarray(observer.view.depth, dtype=float)
+        hit = np.isfinite(depth)
+        grey = np.zeros(depth.shape, np.uint8)
+        if hit.any():
+            near, far = float(depth[hit].min()), float(depth[hit].max())
+            grey[hit] = (255 - 200 * (depth[hit] - near) / max(far - near, 1e-6)).astype(np.uint8)
+        rgb = np.repeat(np.repeat(np.stack([grey] * 3, axis=-1), 3, axis=0), 3, axis=1)
+        answer["observed"]["picture"] = "data:image/png;base64," + base64.b64encode(png(rgb)).decode("ascii")
+    return answer
 
 
 def generated_mesh(family: str, index: int, seed: int) -> tuple[bytes, str, list[float]]:
