@@ -211,13 +211,19 @@ def insert(
     inserted, corrected by ``estimate`` (default: the plan's; ``"zero"``: uncorrected; ``"true"``:
     the true displacement). Returns an :class:`asmgrasp.sim.insert_results.InsertionResult` (``outcome``,
     ``best`` peg or slot, ``error`` in m, ``displacement``, pictures' snapshots)."""
+    sim, at = _execution(planned, cell, task)
+    chosen = planned.plan.estimate if estimate is None else estimate
+    return sim.insert(planned.plan.best.grasp, chosen, seed, noise, at=at)
+
+
+def _execution(planned: Planned, cell: Cell | str | None, task: Any) -> tuple[Any, Pose]:
+    """Where ``planned`` is executed: a simulator of its part in ``cell`` (default: the plan's) with
+    ``task``'s assembly, and the planar pose the part is dropped at (where it was planned)."""
     from asmgrasp.sim.insert import InsertionSimulator
 
     the_cell = planned.planner.cell if cell is None else get_cell(cell)
     sim = InsertionSimulator(planned.part, cell=the_cell, task=task)
-    at = Pose.planar(*planned.pose.position[:2], planned.pose.yaw)
-    chosen = planned.plan.estimate if estimate is None else estimate
-    return sim.insert(planned.plan.best.grasp, chosen, seed, noise, at=at)
+    return sim, Pose.planar(*planned.pose.position[:2], planned.pose.yaw)
 
 
 def observe(planned: Planned, seed: int = 0, *, task: Any = None, noise: str = "default") -> Any:
@@ -228,10 +234,8 @@ def observe(planned: Planned, seed: int = 0, *, task: Any = None, noise: str = "
     :class:`asmgrasp.sim.insert_results.InsertionResult` and the
     :class:`asmgrasp.planner.observe.InHandEstimate` (its ``reason``, ``inliers``, ``rmse``)."""
     from asmgrasp.planner.observe import Observer
-    from asmgrasp.sim.insert import InsertionSimulator
 
-    sim = InsertionSimulator(planned.part, cell=planned.planner.cell, task=task)
-    at = Pose.planar(*planned.pose.position[:2], planned.pose.yaw)
+    sim, at = _execution(planned, None, task)
     observer = Observer(sim, planned.part, planned.plan.estimate, seed)
     result = sim.insert(planned.plan.best.grasp, observer, seed, noise, at=at)
     return result, observer.last

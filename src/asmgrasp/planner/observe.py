@@ -117,13 +117,12 @@ def register(part: Part, view: InHandView, prior: Pose, cfg: ObserveConfig, seed
     facing = ((normals @ rot0.T) * (view.camera - prior.apply(pts))).sum(1) > 0
     source = pts[facing] if facing.sum() >= cfg.min_points else pts  # the side the camera sees, at the prior
     dense, _ = _surface_points(part, cfg.check_points, np.random.default_rng(seed + 1))
-    tree_points = view.points
     best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
     for start in _starts(prior, cfg):  # GICP slides on a flat face: several starts, the best fit kept
         transform = start
         for reach in (cfg.coarse_m, cfg.fine_m):
             result = small_gicp.align(
-                tree_points,
+                view.points,
                 source,
                 init_T_target_source=transform,
                 registration_type=cfg.method,
@@ -149,8 +148,9 @@ def register(part: Part, view: InHandView, prior: Pose, cfg: ObserveConfig, seed
 
 
 def _starts(prior: Pose, cfg: ObserveConfig) -> list[NDArray[np.float64]]:
-    """The registration's starts: the prior, and the prior moved by ``start_m`` along x and y and
-    turned by ``start_rad`` either way (world axes, about the part's centre... the prior's origin)."""
+    """The registration's starts (4 x 4 world transforms): the prior, the prior moved by
+    ``start_m`` along world x and y, and turned by ``start_rad`` either way about the world z
+    axis through the part frame's origin."""
     out = []
     base = np.eye(4)
     base[:3, :3], base[:3, 3] = prior.rotation_matrix(), np.asarray(prior.position)

@@ -57,6 +57,19 @@ def png(rgb: np.ndarray) -> bytes:
     return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw.tobytes(), 1)) + chunk(b"IEND", b"")
 
 
+def depth_pixels(depth: np.ndarray, nothing: tuple[int, int, int] = BACKGROUND) -> np.ndarray:
+    """A depth image (m; inf where nothing was seen) as ``SCALE`` x ``SCALE`` blocks of viridis
+    from its nearest to its farthest value (H*SCALE x W*SCALE x 3 uint8); ``nothing`` where inf."""
+    seen = np.isfinite(depth)
+    lo, hi = (float(depth[seen].min()), float(depth[seen].max())) if seen.any() else (0.0, 0.0)
+    level = np.zeros(depth.shape, np.intp)
+    if hi > lo:
+        level[seen] = np.round((depth[seen] - lo) / (hi - lo) * 255).astype(np.intp)
+    rgb = _viridis()[level]
+    rgb[~seen] = nothing
+    return np.repeat(np.repeat(rgb, SCALE, axis=0), SCALE, axis=1)
+
+
 def _segment(panel: np.ndarray, a: np.ndarray, b: np.ndarray, colour: tuple[int, int, int], width: int) -> None:
     """A line from ``a`` to ``b`` (panel pixels: column, row) ``width`` pixels thick, clipped to the panel."""
     n = max(2, math.ceil(float(np.hypot(*(b - a)))) * 2)
@@ -108,9 +121,7 @@ def draw(
     def to_px(xy: np.ndarray) -> np.ndarray:  # mm -> (column, row) in a panel; row 0 at y = +half
         return np.array([(xy[0] + half) / pixel_mm * SCALE, (half - xy[1]) / pixel_mm * SCALE])
 
-    lo, hi = float(depth.min()), float(depth.max())
-    level = np.zeros(depth.shape, np.intp) if hi <= lo else np.round((depth - lo) / (hi - lo) * 255).astype(np.intp)
-    left = np.repeat(np.repeat(_viridis()[level], SCALE, axis=0), SCALE, axis=1)
+    left = depth_pixels(depth)
     right = np.full((n, n, 3), BACKGROUND, np.uint8)
     right[contact], right[nogo] = CONTACT, NOGO
     right = np.repeat(np.repeat(right, SCALE, axis=0), SCALE, axis=1)

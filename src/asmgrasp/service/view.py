@@ -249,8 +249,8 @@ def simulate(
 def _observed(observer: Any, result: Any, turn: float) -> dict[str, Any]:
     """What the in-hand view gave a simulated insertion: the check's verdict, the displacement the
     insertion corrected by (in the plan's axes, beside ``estimate_in_plan_axes``) and the view's
-    depth image as a PNG (near is bright; nothing seen is black; 3x the camera's pixels)."""
-    from asmgrasp.service.picture import png
+    depth image as a PNG (the plan picture's colours, near to far; nothing seen in its background)."""
+    from asmgrasp.service.picture import depth_pixels, png
 
     seen = observer.last
     answer: dict[str, Any] = {
@@ -263,13 +263,7 @@ def _observed(observer: Any, result: Any, turn: float) -> dict[str, Any]:
         }
     }
     if observer.view is not None:
-        depth = np.asarray(observer.view.depth, dtype=float)
-        hit = np.isfinite(depth)
-        grey = np.zeros(depth.shape, np.uint8)
-        if hit.any():
-            near, far = float(depth[hit].min()), float(depth[hit].max())
-            grey[hit] = (255 - 200 * (depth[hit] - near) / max(far - near, 1e-6)).astype(np.uint8)
-        rgb = np.repeat(np.repeat(np.stack([grey] * 3, axis=-1), 3, axis=0), 3, axis=1)
+        rgb = depth_pixels(np.asarray(observer.view.depth, dtype=float))
         answer["observed"]["picture"] = "data:image/png;base64," + base64.b64encode(png(rgb)).decode("ascii")
     return answer
 
