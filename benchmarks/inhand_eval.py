@@ -6,7 +6,9 @@ family, each variant's lift rate and task measure with their 95% intervals, the 
 estimate's RMSE (GDN's on ``full``, the view's on ``observed``, over the lifted trials), the share
 of views refused (the insertion then keeps GDN's prediction), the paired difference of the measure
 ``observed - full`` and the in-hand view's cost (ray casting and registration, s per insertion, on
-this machine; the robot's extra motion is the camera's ``view_s``). One JSON line last.
+this machine; the robot's extra motion is the camera's ``view_s``), and of the view's estimate its
+median error, how many trusted views were more than 2 mm off and the errors of the predictions
+that refused views fell back to. One JSON line last.
 
     .venv/bin/python benchmarks/inhand_eval.py --parts 100 --trials 3 --seed 2812 [--pose-error]
 """
@@ -20,6 +22,8 @@ import os
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -60,10 +64,17 @@ def _family(family: str, args: argparse.Namespace) -> dict[str, Any]:
     }
     seen = [r for r in rows if r["variant"] == "observed" and r["lifted"]]
     refused = [r for r in seen if r["observed"] != "ok"]
+    trusted = [r["err_mm"] for r in seen if r["observed"] == "ok"]
+    estimate = {  # the view's estimate against the true displacement (lifted trials; no pose error)
+        "median_mm": round(float(np.median(trusted)), 3) if trusted else None,
+        "trusted_over_2mm": sum(e > 2.0 for e in trusted),
+        "refused_fallback_err_mm": sorted(round(r["err_mm"], 1) for r in refused),
+    }
     paired = m["paired_vs_full"].get("observed", {})
     return {
         "variants": variants,
         "views_refused": round(len(refused) / max(len(seen), 1), 3),
+        "observed_estimate": estimate,
         "observed_minus_full_measure": {
             "mean": round(paired.get("mean", math.nan), 3),
             "ci": [round(x, 3) for x in paired.get("ci", [])],
