@@ -4,6 +4,7 @@ camera's settings are checked."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import mujoco
@@ -11,7 +12,8 @@ import numpy as np
 import pytest
 
 from asmgrasp import api
-from asmgrasp.errors import ConfigError
+from asmgrasp.cell import cell_from_dict, default_cell, load_cell_file
+from asmgrasp.errors import ConfigError, InputError
 from asmgrasp.planner.observe import ObserveConfig, Observer, displacement_of, prior_pose, register
 from asmgrasp.sim.inhand import InHandCamera, render_in_hand
 from asmgrasp.sim.insert import InsertionSimulator
@@ -75,11 +77,42 @@ def test_a_view_of_an_empty_hand_is_refused_and_the_insertion_keeps_its_predicti
         mujoco.mj_forward(sim.model, sim.data)
 
 
-def test_the_in_hand_camera_refuses_settings_it_cannot_be() -> None:
-    with pytest.raises(ConfigError, match=r"InHandCamera.pixels must be an integer in \[8, 512\], got 4"):
+def test_the_in_hand_camera_refuses_settings_it_cannot_be(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"cell.inhand.pixels must be an integer in \[8, 512\], got 4"):
         InHandCamera(pixels=4)
-    with pytest.raises(ConfigError, match=r"InHandCamera\.tilt_deg"):
+    with pytest.raises(ConfigError, match=r"cell\.inhand\.tilt_deg"):
         InHandCamera(tilt_deg=85.0)
+    text = default_cell().to_toml() + "\n[inhand]\nfov_deg = 200.0\n"  # a cell file's camera: refused by name
+    (tmp_path / "wide.toml").write_text(text)
+    with pytest.raises(InputError, match=r"wide.toml.*cell\.inhand\.fov_deg"):
+        load_cell_file(tmp_path / "wide.toml")
+    (tmp_path / "typo.toml").write_text(default_cell().to_toml() + "\n[inhand]\ntilt = 30.0\n")
+    with pytest.raises(InputError, match=r"cell\.inhand has no key 'tilt'; expected one of distance, pixels"):
+        load_cell_file(tmp_path / "typo.toml")
+
+
+def test_the_in_hand_camera_is_the_cells(held: tuple, tmp_path: Path) -> None:
+    """The camera is a section of the cell: a file without ``[inhand]`` (or with the default values)
+    has the default camera and the cell's old digest; another camera is another cell, read back from
+    its TOML, and the observer sees through it."""
+    cell = default_cell()
+    assert cell.inhand == InHandCamera() and "inhand" not in cell.to_json()
+    bare = cell_from_dict({k: v for k, v in cell.to_json().items()})
+    assert bare == cell and bare.digest() == cell.digest()
+    below = cell.with_values(inhand={"tilt_deg": 0.0, "pixels": 64})
+    assert below.digest() != cell.digest() and below.to_json()["inhand"]["tilt_deg"] == 0.0
+    (tmp_path / "below.toml").write_text(below.to_toml())
+    again = load_cell_file(tmp_path / "below.toml")
+    assert again == below and again.inhand.pixels == 64 and again.digest() == below.digest()
+    sim, part, g = held
+    own = dataclasses.replace(sim.cell, inhand=InHandCamera(pixels=32))
+    saved, sim.cell = sim.cell, own
+    try:
+        observer = Observer(sim, part, Displacement(0.0, 0.0, 0.0, 0.0), seed=1)
+        observer(g)
+        assert observer.view is not None and observer.view.depth.shape == (32, 32)
+    finally:
+        sim.cell = saved
 
 
 def test_plan_observe_reports_the_view_beside_the_prediction(tmp_path: Path) -> None:

@@ -1,4 +1,5 @@
-"""The robot cell: the gripper, the robot's errors, the camera and the material, described once.
+"""The robot cell: the gripper, the robot's errors, the camera, the material and the in-hand camera,
+described once.
 
 A :class:`Cell` is what every stage that simulates, collects, trains, plans or evaluates is about:
 one frozen, validated object, loaded from a TOML file or a preset (``asmgrasp/cells/*.toml``, each
@@ -9,8 +10,9 @@ Units are SI throughout (metres, radians, newtons, kilograms, seconds). Frames: 
 
 The package's modules, each one concept:
 
-* :mod:`asmgrasp.cell.sections`: the four sections (:class:`Gripper`, :class:`Robot`,
-  :class:`Perception`, :class:`Material`), each checked on creation;
+* :mod:`asmgrasp.cell.sections`: the sections (:class:`Gripper`, :class:`Robot`,
+  :class:`Perception`, :class:`Material`, and the optional :class:`InHandCamera`), each checked on
+  creation;
 * :mod:`asmgrasp.cell.model`: the :class:`Cell` of them, its digest, record and TOML text;
 * :mod:`asmgrasp.cell.presets`: where a cell comes from (a preset, a TOML file, a table, a record);
 * :mod:`asmgrasp.cell.show`: every value with its unit, for a person to read.
@@ -32,7 +34,7 @@ from asmgrasp.cell.presets import (
     load_cell_file,
     presets,
 )
-from asmgrasp.cell.sections import GEOMETRY, PATCH_MARGIN, POSE_ERRORS, Gripper, Material, Perception, Robot
+from asmgrasp.cell.sections import GEOMETRY, PATCH_MARGIN, POSE_ERRORS, Gripper, InHandCamera, Material, Perception, Robot
 from asmgrasp.cell.show import UNITS, show
 
 __all__ = [
@@ -45,6 +47,7 @@ __all__ = [
     "UNITS",
     "Cell",
     "Gripper",
+    "InHandCamera",
     "Material",
     "Perception",
     "Robot",

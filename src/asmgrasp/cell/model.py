@@ -1,9 +1,13 @@
-"""The robot cell itself: its four sections together, its digest, its record and its TOML text.
+"""The robot cell itself: its sections together, its digest, its record and its TOML text.
 
 A :class:`Cell` is what every stage that simulates, collects, trains, plans or evaluates is about:
 one frozen, validated object, recorded with its digest (:meth:`Cell.digest`, a SHA-256 of every
 value) in every dataset, model, plan and evaluation. Its sections are in
-:mod:`asmgrasp.cell.sections`.
+:mod:`asmgrasp.cell.sections`: four a cell file must give, and the in-hand camera, which it may.
+
+The in-hand camera enters the cell's values (and so its digest) only where it differs from the
+default camera: a cell file without an ``[inhand]`` table, one with the default values and the
+cells recorded before the camera existed all have the same digest.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
-from asmgrasp.cell.sections import Gripper, Material, Perception, Robot, _digest, _jsonable, _name
+from asmgrasp.cell.sections import Gripper, InHandCamera, Material, Perception, Robot, _digest, _jsonable, _name
 from asmgrasp.errors import ConfigError
 
 
@@ -29,6 +33,7 @@ class Cell:
     material: Material
     description: str = ""
     source: str = dataclasses.field(default="", compare=False)
+    inhand: InHandCamera = dataclasses.field(default_factory=InHandCamera)
 
     def __post_init__(self) -> None:
         _name("cell", "name", self.name)
@@ -36,8 +41,11 @@ class Cell:
             raise ConfigError(f"cell.description must be a string of at most 2000 characters, got {self.description!r}")
 
     def to_json(self) -> dict[str, Any]:
-        """Every value (SI units; ``units`` says which) without the source."""
+        """Every value (SI units; ``units`` says which) without the source; the in-hand camera only
+        where it is not the default (so a cell's digest is the one it had before the camera)."""
         out = {k: v for k, v in _jsonable(self).items() if k != "source"}
+        if self.inhand == InHandCamera():
+            del out["inhand"]
         return out
 
     def digest(self) -> str:
@@ -60,7 +68,7 @@ class Cell:
         """The cell as a TOML file that :func:`load_cell_file` reads back to an equal cell."""
         data = self.to_json()
         lines = [f"name = {_toml(data['name'])}", f"description = {_toml(data['description'])}"]
-        for section in _SECTIONS:
+        for section in (s for s in _SECTIONS if s in data):
             lines += ["", f"[{section}]"]
             lines += [f"{k} = {_toml(v)}" for k, v in data[section].items()]
         return "\n".join(lines) + "\n"
@@ -80,7 +88,15 @@ class Cell:
         return replace(self, **parts)
 
 
-_SECTIONS: dict[str, type] = {"gripper": Gripper, "robot": Robot, "perception": Perception, "material": Material}
+_SECTIONS: dict[str, type] = {
+    "gripper": Gripper,
+    "robot": Robot,
+    "perception": Perception,
+    "material": Material,
+    "inhand": InHandCamera,
+}
+#: The sections a cell file may leave out (their defaults apply).
+OPTIONAL_SECTIONS = ("inhand",)
 
 
 def _toml(value: Any) -> str:

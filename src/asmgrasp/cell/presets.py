@@ -8,7 +8,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from asmgrasp.cell.model import _SECTIONS, Cell, _build
+from asmgrasp.cell.model import _SECTIONS, OPTIONAL_SECTIONS, Cell, _build
 from asmgrasp.errors import ConfigError, InputError
 
 #: Where the presets lie (package data): one TOML file per preset, named after it.
@@ -29,9 +29,9 @@ def cell_from_dict(data: Any, source: str = "") -> Cell:
     if unknown:
         raise ConfigError(f"cell has no key {unknown[0]!r}; expected one of {', '.join(allowed)}")
     for key in ("name", *_SECTIONS):
-        if key not in data:
+        if key not in data and key not in OPTIONAL_SECTIONS:
             raise ConfigError(f"cell.{key} is missing")
-    sections = {k: _build(cls, data[k], f"cell.{k}") for k, cls in _SECTIONS.items()}
+    sections = {k: _build(cls, data[k], f"cell.{k}") for k, cls in _SECTIONS.items() if k in data}
     return Cell(name=data["name"], description=data.get("description", ""), source=source, **sections)
 
 

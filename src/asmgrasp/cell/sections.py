@@ -9,6 +9,9 @@
   within bounds as the paper's real-robot pipeline) and the depth image's per-pixel noise.
 * :class:`Material`: the part's density (a range, or one value for a known material), the table's
   friction, and the contact time constant of the part's surfaces (MuJoCo's solref: stiffness).
+* :class:`InHandCamera`: the depth camera beside the fixture that sees the part once it is in the
+  hand (issue 28's ``observed``): where it is, its image and its noise. Optional in a file: a cell
+  without an ``[inhand]`` table has the default camera.
 
 Units are SI throughout (metres, radians, newtons, kilograms, seconds). Frames: the gripper's as in
 :mod:`asmgrasp.sim.scene` (the grasp point between the pads' centres, y along the closing axis).
@@ -22,7 +25,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from asmgrasp.config import check_range, check_value
+from asmgrasp.config import check_range, check_value, is_integer_in
 from asmgrasp.errors import ConfigError
 
 #: What a patch spans beyond the opening and both fingers (m): the margin the networks see outside them.
@@ -222,6 +225,43 @@ class Material:
         check_range(own, "density", self.density, 100.0, 25000.0)
         check_range(own, "table_friction", self.table_friction, 0.05, 3.0)
         check_value(own, "contact_solref", self.contact_solref, 0.004, 0.1)
+
+
+@dataclass(frozen=True)
+class InHandCamera:
+    """An upward-looking depth camera beside the fixture that sees the held part after the lift
+    (m, degrees, s; :mod:`asmgrasp.sim.inhand` renders its view).
+
+    Attributes:
+        distance: the camera's distance from the hand's grasp point at the view pose, m.
+        pixels: rays per side of the square image.
+        fov_deg: the image's full field of view, degrees.
+        depth_std: the depth noise along each ray, m (a structured-light camera at 15 cm: ~0.2 mm).
+        view_s: the extra robot motion to the view pose and the exposure, s (the cost per insertion).
+        tilt_deg: the camera's axis from the vertical (0: straight below the grasp point; at an
+            angle it sees a side of the part too), aimed at the grasp point.
+        azimuth_deg: the side it leans to, from the hand's closing axis (45: between the fingers'
+            closing axis and its normal; 90: across the fingers).
+    """
+
+    distance: float = 0.15
+    pixels: int = 96
+    fov_deg: float = 50.0
+    depth_std: float = 0.0002
+    view_s: float = 0.5
+    tilt_deg: float = 45.0  # leaning: 0.11 mm RMS against 2.4 mm straight from below (docs/inhand.md)
+    azimuth_deg: float = 45.0
+
+    def __post_init__(self) -> None:
+        own = "cell.inhand"
+        check_value(own, "distance", self.distance, 0.03, 1.0)
+        check_value(own, "fov_deg", self.fov_deg, 5.0, 150.0)
+        check_value(own, "depth_std", self.depth_std, 0.0, 0.01)
+        check_value(own, "view_s", self.view_s, 0.0, 60.0)
+        check_value(own, "tilt_deg", self.tilt_deg, 0.0, 80.0)
+        check_value(own, "azimuth_deg", self.azimuth_deg, -360.0, 360.0)
+        if not is_integer_in(self.pixels, 8, 512):
+            raise ConfigError(f"{own}.pixels must be an integer in [8, 512], got {self.pixels!r}")
 
 
 #: The gripper's values that make its shape (:meth:`Gripper.geometry`).

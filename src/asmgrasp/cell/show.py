@@ -35,6 +35,15 @@ UNITS: dict[str, dict[str, str]] = {
     },
     "perception": {"pose_error": "(exact, gaussian, uniform)", "pose_xy": "m", "pose_yaw": "rad", "depth_std": "m"},
     "material": {"name": "", "density": "(min, max), kg/m^3", "table_friction": "(min, max), coefficient", "contact_solref": "s"},
+    "inhand": {
+        "distance": "m, from the grasp point",
+        "pixels": "rays per side",
+        "fov_deg": "degrees",
+        "depth_std": "m along a ray",
+        "view_s": "s of robot motion per insertion",
+        "tilt_deg": "degrees from the vertical",
+        "azimuth_deg": "degrees from the closing axis",
+    },
 }
 
 

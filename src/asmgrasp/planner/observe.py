@@ -170,15 +170,16 @@ class Observer:
     """The estimate an insertion asks for after the lift (``InsertionSimulator.insert``'s estimate
     function): the in-hand view of the part held in ``sim``, registered from where ``fallback`` (the
     plan's prediction) puts it; ``fallback`` itself when the view is refused. ``belief``: where the
-    robot believed the part lay before the grasp (default: the truth). Keeps the last estimate
-    and what the view and the registration took (s, this machine's CPU)."""
+    robot believed the part lay before the grasp (default: the truth). ``camera``: the in-hand
+    camera (default: the cell's, ``sim.cell.inhand``). Keeps the last estimate and what the view
+    and the registration took (s, this machine's CPU)."""
 
     sim: Any
     part: Part
     fallback: Displacement
     seed: int
     belief: Pose | None = None
-    camera: InHandCamera = field(default_factory=InHandCamera)
+    camera: InHandCamera | None = None
     config: ObserveConfig = field(default_factory=ObserveConfig)
     last: InHandEstimate | None = None
     view: InHandView | None = None  # the last view (its depth image: the picture)
@@ -186,7 +187,8 @@ class Observer:
 
     def __call__(self, g: GraspResult) -> Displacement:
         t0 = time.perf_counter()
-        view = self.view = render_in_hand(self.sim, self.camera, np.random.default_rng([self.seed, 0x1A4D]))
+        camera = self.camera or self.sim.cell.inhand
+        view = self.view = render_in_hand(self.sim, camera, np.random.default_rng([self.seed, 0x1A4D]))
         prior = prior_pose(self.part, g, self.belief, self.fallback)
         self.last = register(self.part, view, prior, self.config, self.seed)
         self.seconds = time.perf_counter() - t0

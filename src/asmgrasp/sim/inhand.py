@@ -7,6 +7,9 @@ its placement repeatability), and each of its ``pixels`` x ``pixels`` rays (a pi
 are in the view; the robot knows its fingers' geometry and opening, so the points on them are
 masked out (here: the rays whose geom is the gripper's). Depth noise: ``depth_std`` along each ray.
 
+The camera's settings are the cell's (:class:`asmgrasp.cell.InHandCamera`, its ``[inhand]``
+table).
+
 Frames: world, z up (the simulator's); the view's points are world points; the hand's pose is the
 one the robot's encoders report (its grasp point and yaw).
 """
@@ -21,49 +24,14 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from asmgrasp.config import check_value, is_integer_in
-from asmgrasp.errors import ConfigError
+from asmgrasp.cell import InHandCamera
+
+__all__ = ["InHandCamera", "InHandView", "render_in_hand"]
 
 #: The geom groups a ray sees: the part's pieces (1) and the gripper (2); not the table, the
 #: part's collision proxy or the fixture (:mod:`asmgrasp.sim.scene`).
 _SEEN_GROUPS = np.array([0, 1, 1, 0, 0, 0], dtype=np.uint8)
 _GRIPPER_GROUP = 2
-
-
-@dataclass(frozen=True)
-class InHandCamera:
-    """An upward-looking depth camera beside the fixture (SI units).
-
-    Attributes:
-        distance: the camera's distance below the hand's grasp point at the view pose, m.
-        pixels: rays per side of the square image.
-        fov_deg: the image's full field of view, degrees.
-        depth_std: the depth noise along each ray, m (a structured-light camera at 15 cm: ~0.2 mm).
-        view_s: the extra robot motion to the view pose and the exposure, s (the cost per insertion).
-        tilt_deg: the camera's axis from the vertical (0: straight below the grasp point; at an
-            angle it sees a side of the part too), aimed at the grasp point.
-        azimuth_deg: the side it leans to, from the hand's closing axis (90: across the fingers,
-            which then hide least).
-    """
-
-    distance: float = 0.15
-    pixels: int = 96
-    fov_deg: float = 50.0
-    depth_std: float = 0.0002
-    view_s: float = 0.5
-    tilt_deg: float = 45.0  # leaning: 0.11 mm RMS against 2.4 mm straight from below (docs/inhand.md)
-    azimuth_deg: float = 45.0
-
-    def __post_init__(self) -> None:
-        own = "InHandCamera"
-        check_value(own, "distance", self.distance, 0.03, 1.0)
-        check_value(own, "fov_deg", self.fov_deg, 5.0, 150.0)
-        check_value(own, "depth_std", self.depth_std, 0.0, 0.01)
-        check_value(own, "view_s", self.view_s, 0.0, 60.0)
-        check_value(own, "tilt_deg", self.tilt_deg, 0.0, 80.0)
-        check_value(own, "azimuth_deg", self.azimuth_deg, -360.0, 360.0)
-        if not is_integer_in(self.pixels, 8, 512):
-            raise ConfigError(f"InHandCamera.pixels must be an integer in [8, 512], got {self.pixels!r}")
 
 
 @dataclass(frozen=True, eq=False)
