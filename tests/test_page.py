@@ -1,8 +1,9 @@
 """The page at ``/`` in a real browser: headless Chromium (Debian's ``chromium`` and
 ``chromium-driver``, which ``make browser`` installs) driven by selenium against a real server on
-loopback. A mesh from disk -> Plan -> Simulate: every number shown is the JSON API's for the same
-request, the 3D view drew something, and bad input shows the API's message beside its field. The
-run leaves a screenshot of the page in docs/page.png (the README shows it).
+loopback. A mesh from disk -> Plan -> Simulate (and again with the in-hand camera: its picture, its
+verdict and what it saw): every number shown is the JSON API's for the same request, the 3D view
+drew something, and bad input shows the API's message beside its field. The run leaves a
+screenshot of the page in docs/page.png (the README shows it).
 
 Skipped, naming what is missing, only where there is no browser or driver to drive."""
 
@@ -109,7 +110,7 @@ def _check_shown(driver: Any, table: str, answers: dict[str, Any]) -> int:
     checked = 0
     for span in driver.find_elements("css selector", f"#{table} .value"):
         key = span.get_attribute("data-key")
-        if key.startswith("timings_ms") or key == "round_trip_ms":
+        if key.startswith("timings_ms") or key in ("round_trip_ms", "observed.view_ms"):
             continue  # another request's clock
         expected = _lookup(answers[span.get_attribute("data-source") or "self"], key)
         assert json.loads(span.get_attribute("data-value")) == expected, key
@@ -163,12 +164,53 @@ def test_a_mesh_from_disk_planned_and_simulated_shows_the_apis_numbers(server: s
     trial = httpx.post(f"{server}/simulate", json=body, timeout=WAIT_S)
     assert trial.status_code == 200, trial.text
     assert _check_shown(browser, "sim-numbers", {"self": trial.json(), "plan": plan.json()}) >= 10
+    assert not browser.find_element("id", "inhand").is_displayed()  # no in-hand view asked for: none shown
+
+    _check_in_hand(browser, server, body, plan.json())
 
     browser.execute_script("window.scrollTo(0, 0)")
     height = browser.execute_script("return document.documentElement.scrollHeight")
     browser.set_window_size(1500, height + 140)  # the whole page (the window's frame takes about 140 px)
     SCREENSHOT.write_bytes(browser.get_screenshot_as_png())
     browser.set_window_size(1500, 1300)
+
+
+def _check_in_hand(driver: Any, url: str, body: dict[str, Any], plan: dict[str, Any]) -> None:
+    """The observe box ticked and the trial run again: the in-hand picture, the verdict and the
+    table of the prediction, the view's displacement and the measured one are the API's answer to
+    the same request with ``"observe": true``."""
+    observe = driver.find_element("id", "observe")
+    assert not observe.is_selected()  # off by default
+    observe.click()
+    _click(driver, "simulate")
+    assert _wait(driver, {"simulated", "error"}) == "simulated", driver.find_element("id", "error-simulate").text
+    answer = httpx.post(f"{url}/simulate", json={**body, "observe": True}, timeout=WAIT_S)
+    assert answer.status_code == 200, answer.text
+    seen = answer.json()
+    observed = seen["observed"]
+    assert driver.find_element("id", "inhand").is_displayed()
+
+    picture = driver.find_element("id", "inhand-picture")
+    assert picture.is_displayed() and "in-hand depth image" in picture.get_attribute("alt")
+    src = picture.get_attribute("src")
+    assert src.startswith("data:image/png;base64,") and src == observed["picture"]  # the same trial's view
+    assert driver.execute_script("return document.getElementById('inhand-picture').naturalWidth") > 0
+
+    verdict = driver.find_element("id", "inhand-verdict")
+    if observed["view"] == "ok":
+        assert verdict.get_attribute("data-verdict") == "trusted" and verdict.text.startswith("Trusted"), verdict.text
+    else:  # refused: why, in the API's words
+        assert verdict.get_attribute("data-verdict") == "refused" and verdict.text.startswith("Refused"), verdict.text
+        assert observed["view"] in verdict.text
+    shown_ms = driver.find_element("css selector", "#inhand-check [data-key='observed.view_ms']")
+    assert float(shown_ms.text) >= 0 and "took (ms)" in driver.find_element("id", "inhand-check").text  # another run's clock
+
+    rows = driver.find_elements("css selector", "#inhand-numbers tbody tr")
+    keys = [[s.get_attribute("data-key") for s in r.find_elements("css selector", ".value")] for r in rows]
+    columns = ("estimate_in_plan_axes", "observed.displacement_in_plan_axes", "measured_displacement")
+    assert keys == [[f"{c}.{i}" for c in columns] for i in range(4)]  # per axis: predicted | the view's | measured
+    assert seen["estimate_in_plan_axes"] == plan["predicted_displacement"]
+    assert _check_shown(driver, "inhand", {"self": seen}) == 12 + 2 + (observed["view"] != "ok")  # with the check's numbers
 
 
 def test_a_generated_part_plans_without_a_file(server: str, browser: Any) -> None:

@@ -1,5 +1,6 @@
 // The page: a part (a mesh from disk or a generated one) -> POST /plan/view -> the 3D view, the
-// depth picture and the numbers; POST /simulate -> the trial's outcome beside the prediction.
+// depth picture and the numbers; POST /simulate -> the trial's outcome beside the prediction (with
+// "observe": the in-hand camera's picture of the held part, its verdict and what it saw).
 // Every number shown carries the JSON value it shows (data-key: its path in the answer,
 // data-value: the value), so that a reader (the browser test) can compare it with the API's.
 // Bad input: the API's message (its "detail") next to the field it names. The robot cell (a preset
@@ -241,12 +242,16 @@ async function simulate() {
     delete body.candidates;
     delete body.verify;
     delete body.allow_other_gripper; // a trial runs no networks
+    if ($("observe").checked) body.observe = true;
+    $("inhand").hidden = true;
     const r = await postJson("/simulate", body);
     if (!r.ok) {
-      showApiError(r, () => "simulate", { grasp: "simulate", estimate: "simulate", seed: "simulate", mesh_id: "simulate" });
+      const fields = { grasp: "simulate", estimate: "simulate", seed: "simulate", mesh_id: "simulate", observe: "simulate" };
+      showApiError(r, () => "simulate", fields);
       return;
     }
     showTable($("sim-numbers"), simRows(r.data), r.data, { plan: p });
+    if (body.observe && r.data.observed) showInHand(r.data);
     document.body.dataset.state = "simulated";
   } finally {
     busy(false);
@@ -330,6 +335,39 @@ function simRows(result) {
   return rows;
 }
 
+// The in-hand table's rows: per axis, the prediction, the view's displacement and the measured one.
+const INHAND_ROWS = [["x (mm)", 0, "mm"], ["y (mm)", 1, "mm"], ["z (mm)", 2, "mm"], ["yaw, d&theta; (deg)", 3, "deg"]].map(
+  ([label, i, scale]) => [label, ["estimate_in_plan_axes", "observed.displacement_in_plan_axes", "measured_displacement"].map(
+    (key) => [`${key}.${i}`, scale, 2])]);
+
+// What the in-hand view gave a trial (its answer's `observed`): the picture, the verdict (trusted,
+// or refused and why: the insertion then kept the prediction), the check's numbers and the table.
+function showInHand(result) {
+  const o = result.observed;
+  const img = $("inhand-picture");
+  img.hidden = !o.picture;
+  if (o.picture) img.src = o.picture;
+  else img.removeAttribute("src");
+  const trusted = o.view === "ok";
+  const verdict = $("inhand-verdict");
+  verdict.dataset.verdict = trusted ? "trusted" : "refused";
+  const word = document.createElement("strong");
+  word.textContent = trusted ? "Trusted" : "Refused";
+  if (trusted) {
+    verdict.replaceChildren(word, document.createTextNode(": the insertion was corrected by the view."));
+  } else {
+    verdict.replaceChildren(word, document.createTextNode(": "), valueSpan(result, "observed.view"),
+      document.createTextNode("; the insertion kept the prediction."));
+  }
+  $("inhand-check").replaceChildren(
+    document.createTextNode("the view's points on the registered mesh (share): "), valueSpan(result, "observed.inliers", null, 2),
+    document.createTextNode(", their RMS distance (mm): "), valueSpan(result, "observed.rms_mm", null, 2),
+    document.createTextNode("; the view and its registration took (ms): "), valueSpan(result, "observed.view_ms", null, 0));
+  $("inhand-view-head").textContent = trusted ? "in-hand view" : "in-hand view (refused: the prediction kept)";
+  showColumns($("inhand-numbers"), INHAND_ROWS, result);
+  $("inhand").hidden = false;
+}
+
 function lookup(data, path) {
   return path.split(".").reduce((v, k) => (v === null || v === undefined ? v : v[k]), data);
 }
@@ -341,27 +379,49 @@ function text(v, scale, digits) {
   return digits === undefined ? String(scaled) : scaled.toFixed(digits);
 }
 
+// A value of `data` at `path` as shown, carrying its path, the JSON value and its scale; `from`:
+// the name of the answer it is from when not the table's own (its "data-source").
+function valueSpan(data, path, scale, digits, from) {
+  const v = lookup(data, path);
+  const span = document.createElement("span");
+  span.className = from ? `value ${from}` : "value";
+  span.dataset.key = path;
+  if (from) span.dataset.source = from;
+  span.dataset.value = JSON.stringify(v === undefined ? null : v);
+  if (scale) span.dataset.scale = scale;
+  span.textContent = text(v, scale, digits);
+  return span;
+}
+
+function labelCell(tr, label) {
+  const th = document.createElement("th");
+  th.scope = "row";
+  th.innerHTML = label;
+  tr.append(th);
+}
+
 // `data`: the answer the table shows; `sources`: others a cell may name (its fourth element).
 function showTable(table, rows, data, sources = {}) {
   const body = table.tBodies[0];
   body.replaceChildren();
   for (const [label, cells] of rows) {
     const tr = body.insertRow();
-    const th = document.createElement("th");
-    th.innerHTML = label;
-    tr.append(th);
+    labelCell(tr, label);
     const td = tr.insertCell();
     for (const [path, scale, digits, from] of cells) {
-      const v = lookup(from ? sources[from] : data, path);
-      const span = document.createElement("span");
-      span.className = from ? `value ${from}` : "value";
-      span.dataset.key = path;
-      if (from) span.dataset.source = from;
-      span.dataset.value = JSON.stringify(v === undefined ? null : v);
-      if (scale) span.dataset.scale = scale;
-      span.textContent = text(v, scale, digits);
-      td.append(span);
+      td.append(valueSpan(from ? sources[from] : data, path, scale, digits, from));
     }
+  }
+}
+
+// The same rows, each cell in its own column (under the table's head).
+function showColumns(table, rows, data) {
+  const body = table.tBodies[0];
+  body.replaceChildren();
+  for (const [label, cells] of rows) {
+    const tr = body.insertRow();
+    labelCell(tr, label);
+    for (const [path, scale, digits] of cells) tr.insertCell().append(valueSpan(data, path, scale, digits));
   }
 }
 
@@ -378,6 +438,7 @@ function showPlan(p, body) {
     `Left: ${legend.left}; heights ${legend.depth_mm[0]} to ${legend.depth_mm[1]} mm. Right: ${legend.right}. ` +
     `Both span ${legend.extent_mm[0]} to ${legend.extent_mm[1]} mm (${legend.frame}).`;
   $("sim-numbers").tBodies[0].replaceChildren();
+  $("inhand").hidden = true; // another plan: its trial not run yet
   try {
     drawScene(p.scene, p.part.size);
   } catch (exc) {
