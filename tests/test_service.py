@@ -800,10 +800,16 @@ def test_simulate_with_observe_answers_the_in_hand_view_beside_the_estimate(serv
     assert plain.status_code == seen.status_code == 200, seen.text
     assert "observed" not in plain.json()
     observed = seen.json()["observed"]
-    assert observed["view"] == "ok", observed["view"]  # this grasp lifts the ring, and the view is trusted
+    assert observed["view"] == "ok" and observed["trusted"] is True, observed["view"]  # it lifts the ring; trusted
     assert len(observed["displacement_in_plan_axes"]) == 4
     assert base64.b64decode(observed["picture"].split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    legend = observed["picture_legend"]  # the depth it spans: the part near the grasp point (150 mm), the hand behind it
+    assert 100.0 < legend["near_mm"] < 150.0 < legend["far_mm"] < 400.0 and legend["pixels"] == 96, legend
     view_said, measured = observed["displacement_in_plan_axes"][:3], seen.json()["measured_displacement"][:3]
     assert max(abs(a - b) for a, b in zip(view_said, measured, strict=True)) < 1e-3  # the view's estimate: near the truth
     r = httpx.post(f"{server}/simulate", json={**trial, "observe": "yes"}, timeout=60)
     assert r.status_code == 422 and "observe" in r.text
+    off = {**trial, "grasp": [0.08, 0.0, 0.0, 0.0], "observe": True}  # beside the ring: nothing lifted, nothing to see
+    missed = httpx.post(f"{server}/simulate", json=off, timeout=120).json()
+    assert not missed["lifted"] and missed["observed"]["view"] == "not lifted", missed["observed"]
+    assert missed["observed"]["trusted"] is False and "picture" not in missed["observed"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 from asmgrasp.cli.base import command, integer, setting_arguments
@@ -198,7 +199,8 @@ def _observed(planned: Any, seed: int, task: Any) -> dict[str, Any]:
     result, seen = api.observe(planned, seed, task=task)
     return {
         "view": "not lifted" if seen is None else seen.reason,
-        "view_inliers": None if seen is None else seen.inliers,
+        "trusted": seen is not None and seen.pose is not None,
+        "view_inliers": None if seen is None or not math.isfinite(seen.inliers) else seen.inliers,
         "displacement": result.estimate.as_array().tolist(),
         "true_displacement": result.displacement.as_array().tolist(),
         "lifted": bool(result.lifted),

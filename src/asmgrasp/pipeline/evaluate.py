@@ -183,7 +183,7 @@ def _observed_row(
     row.update(
         {
             "observed": "not lifted" if seen is None else seen.reason,
-            "view_inliers": None if seen is None else seen.inliers,
+            "view_inliers": None if seen is None or not math.isfinite(seen.inliers) else seen.inliers,
             "view_s": observer.seconds,
         }
     )

@@ -53,7 +53,7 @@ class InHandEstimate:
 
     pose: Pose | None
     points: int
-    inliers: float  # share of the view's points within inlier_m of the registered mesh
+    inliers: float  # share of the view's points within inlier_m of the registered mesh (nan: no registration ran)
     rmse: float  # their RMS distance, m
     reason: str  # "ok" or why the view was refused
 
@@ -111,7 +111,7 @@ def register(part: Part, view: InHandView, prior: Pose, cfg: ObserveConfig, seed
 
     n = len(view.points)
     if n < cfg.min_points:
-        return InHandEstimate(None, n, 0.0, math.inf, f"{n} points of the part in view (at least {cfg.min_points})")
+        return InHandEstimate(None, n, math.nan, math.inf, f"{n} points of the part in view (at least {cfg.min_points})")
     pts, normals = _surface_points(part, cfg.model_points, np.random.default_rng(seed))
     rot0 = prior.rotation_matrix()
     facing = ((normals @ rot0.T) * (view.camera - prior.apply(pts))).sum(1) > 0
@@ -186,6 +186,9 @@ class Observer:
     seconds: float = 0.0
 
     def __call__(self, g: GraspResult) -> Displacement:
+        if not g.valid or not g.lifted:  # nothing in the hand to look at: no view, the prediction kept
+            self.last, self.view, self.seconds = InHandEstimate(None, 0, math.nan, math.inf, "not lifted"), None, 0.0
+            return self.fallback
         t0 = time.perf_counter()
         camera = self.camera or self.sim.cell.inhand
         view = self.view = render_in_hand(self.sim, camera, np.random.default_rng([self.seed, 0x1A4D]))

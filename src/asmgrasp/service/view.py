@@ -247,24 +247,40 @@ def simulate(
 
 
 def _observed(observer: Any, result: Any, turn: float) -> dict[str, Any]:
-    """What the in-hand view gave a simulated insertion: the check's verdict, the displacement the
-    insertion corrected by (in the plan's axes, beside ``estimate_in_plan_axes``) and the view's
-    depth image as a PNG (the plan picture's colours, near to far; nothing seen in its background)."""
+    """What the in-hand view gave a simulated insertion: the check's verdict (``view``: ``ok`` or why
+    it was refused; ``trusted``), the displacement the insertion corrected by (in the plan's axes,
+    beside ``estimate_in_plan_axes``: the view's where trusted, the prediction kept where refused)
+    and the view's depth image as a PNG with its legend (the plan picture's colours, near to far;
+    nothing seen in its background). A grasp that did not lift gets no view (``not lifted``)."""
     from asmgrasp.service.picture import depth_pixels, png
 
     seen = observer.last
     answer: dict[str, Any] = {
         "observed": {
             "view": "no view" if seen is None else seen.reason,
-            "inliers": None if seen is None else seen.inliers,
+            "trusted": seen is not None and seen.pose is not None,
+            "inliers": None if seen is None or not math.isfinite(seen.inliers) else seen.inliers,
             "rms_mm": None if seen is None or not math.isfinite(seen.rmse) else seen.rmse * 1e3,
             "displacement_in_plan_axes": _turned(result.estimate, -turn).as_array().tolist(),
             "view_ms": observer.seconds * 1e3,
         }
     }
     if observer.view is not None:
-        rgb = depth_pixels(np.asarray(observer.view.depth, dtype=float))
+        depth = np.asarray(observer.view.depth, dtype=float)
+        rgb = depth_pixels(depth)
         answer["observed"]["picture"] = "data:image/png;base64," + base64.b64encode(png(rgb)).decode("ascii")
+        seen_depth = depth[np.isfinite(depth)]
+        camera = observer.camera or observer.sim.cell.inhand
+        answer["observed"]["picture_legend"] = {
+            "colour": "depth along each ray, viridis from the nearest (dark) to the farthest (yellow); white: nothing seen",
+            "near_mm": float(seen_depth.min()) * 1e3 if seen_depth.size else None,
+            "far_mm": float(seen_depth.max()) * 1e3 if seen_depth.size else None,
+            "pixels": camera.pixels,
+            "fov_deg": camera.fov_deg,
+            "distance_mm": camera.distance * 1e3,  # the camera looks up at the grasp point from here ...
+            "tilt_deg": camera.tilt_deg,  # ... leaning this far from the vertical
+            "fingers_masked": True,
+        }
     return answer
 
 
