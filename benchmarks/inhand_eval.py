@@ -46,6 +46,8 @@ def _family(family: str, args: argparse.Namespace) -> dict[str, Any]:
         oracles=False,
         observe=True,
         verify=args.verify,
+        verify_draws=args.verify_draws,
+        verify_robust=args.verify_robust,
         pose_error=args.pose_error,
     )
     t0 = time.perf_counter()
@@ -69,6 +71,7 @@ def _family(family: str, args: argparse.Namespace) -> dict[str, Any]:
         "median_mm": round(float(np.median(trusted)), 3) if trusted else None,
         "trusted_over_2mm": sum(e > 2.0 for e in trusted),
         "refused_fallback_err_mm": sorted(round(r["err_mm"], 1) for r in refused),
+        "spread": _spread_vs_error([r for r in seen if r["observed"] == "ok"]),
     }
     paired = m["paired_vs_full"].get("observed", {})
     return {
@@ -85,6 +88,28 @@ def _family(family: str, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _spread_vs_error(trusted: list[dict[str, Any]]) -> dict[str, Any]:
+    """Whether the view's spread (how weakly it pins the pose down, known without the truth)
+    flags its errors: the rank correlation of spread and error over the trusted views, and the
+    error's median and the share over 1 mm among the tenth of views with the widest spread
+    against the rest."""
+    from scipy.stats import spearmanr
+
+    pairs = [(r["view_spread_mm"], r["err_mm"]) for r in trusted if r.get("view_spread_mm") is not None]
+    if len(pairs) < 10:
+        return {}
+    spread, err = np.array(pairs).T
+    wide = spread >= np.quantile(spread, 0.9)
+    return {
+        "spearman": round(float(spearmanr(spread, err).statistic), 3),
+        "widest_tenth_spread_mm": round(float(np.quantile(spread, 0.9)), 3),
+        "widest_tenth_median_err_mm": round(float(np.median(err[wide])), 3),
+        "rest_median_err_mm": round(float(np.median(err[~wide])), 3),
+        "widest_tenth_over_1mm": round(float((err[wide] > 1.0).mean()), 3),
+        "rest_over_1mm": round(float((err[~wide] > 1.0).mean()), 3),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--parts", type=int, default=10)
@@ -92,6 +117,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2812)
     ap.add_argument("--candidates", type=int, default=1000)
     ap.add_argument("--verify", type=int, default=0)
+    ap.add_argument("--verify-draws", type=int, default=4)
+    ap.add_argument("--verify-robust", default="mean", help="how the verification ranks: mean, quantile or widened")
     ap.add_argument("--pose-error", action="store_true", help="the paper's real-robot pose estimate (5 mm / 5 deg)")
     ap.add_argument("--families", default=",".join(FAMILIES))
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)

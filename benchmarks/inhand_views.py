@@ -1,8 +1,9 @@
 """Which in-hand view and registration recover the held part's pose best (issue 28): on novel parts'
 lifted grasps (the cascade's choice), the error of the registered pose's geometric centre against
 the simulator's truth, per camera (straight below the grasp point, or leaning 45 degrees across the
-fingers or between them) and per registration (small_gicp's ICP or GICP), each started from GDN's
-prediction; beside it GDN's own error. Prints RMSE, median and max (mm) and the share refused per
+fingers or between them) and per registration (small_gicp's ICP or GICP, the default GICP with and
+without its final refinement on the mesh), each started from GDN's prediction; beside it GDN's own
+error. Prints RMSE, median and max (mm) and the share refused per
 variant, one JSON line last.
 
     .venv/bin/python benchmarks/inhand_views.py [--parts 6 --seed 5]
@@ -29,7 +30,8 @@ def _variants() -> dict[str, tuple[Any, Any]]:
         "below_gicp": (InHandCamera(tilt_deg=0.0), ObserveConfig(method="GICP")),
         "tilt45_across_icp": (InHandCamera(azimuth_deg=90.0), ObserveConfig(method="ICP")),
         "tilt45_between_icp": (InHandCamera(), ObserveConfig(method="ICP")),
-        "tilt45_between_gicp": (InHandCamera(), ObserveConfig(method="GICP")),  # the defaults
+        "tilt45_between_gicp_unrefined": (InHandCamera(), ObserveConfig(method="GICP", refine_steps=0)),
+        "tilt45_between_gicp": (InHandCamera(), ObserveConfig(method="GICP")),  # the defaults: refined on the mesh
     }
 
 

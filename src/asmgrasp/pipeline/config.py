@@ -68,7 +68,8 @@ class EvalConfig:
     )
     observe: bool = setting(
         False,
-        "also evaluate the variant observed: the chosen grasp (verified's with --verify, else full's), its insertion "
+        "also evaluate the variant observed: the chosen grasp (verified's with --verify, verified_robust's with "
+        "--verify-robust, else full's), its insertion "
         "corrected by the in-hand view (the held part registered to the view; the prediction where a view is refused)",
     )
     floor_draws: int = setting(

@@ -157,7 +157,7 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
             for row in rows[-len(plans) :]:
                 row["floor_var_mm2"] = _floor_variance(sim, row, seed, cfg)
         if cfg.observe:  # the chosen grasp again, its insertion corrected by the in-hand view
-            chosen = plans.get("verified", plans["full"])
+            chosen = plans.get("verified_robust", plans.get("verified", plans["full"]))
             rows.append(_observed_row(cfg, part, sim, chosen, (index, t, seed), (seen_pose if estimated else None, pose)))
         if cfg.oracles:
             rows.extend(_oracle_rows(cfg, planner, sim, index, t, seed, (seen_pose, seen_depth), grasps))
@@ -184,6 +184,7 @@ def _observed_row(
         {
             "observed": "not lifted" if seen is None else seen.reason,
             "view_inliers": None if seen is None or not math.isfinite(seen.inliers) else seen.inliers,
+            "view_spread_mm": None if seen is None or not math.isfinite(seen.spread) else seen.spread * 1e3,
             "view_s": observer.seconds,
         }
     )

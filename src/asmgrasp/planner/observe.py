@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,6 +45,7 @@ class ObserveConfig:
     inlier_m: float = 0.001
     min_inliers: float = 0.85
     max_rmse: float = 0.0007
+    refine_steps: int = 15  # the final point-to-plane steps on the dense mesh (0: GICP's pose as it is)
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,7 @@ class InHandEstimate:
     inliers: float  # share of the view's points within inlier_m of the registered mesh (nan: no registration ran)
     rmse: float  # their RMS distance, m
     reason: str  # "ok" or why the view was refused
+    spread: float = math.nan  # how weakly the view pins the pose down, m (:func:`_spread`; nan: no registration ran)
 
 
 def _surface_points(part: Part, count: int, rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -104,20 +107,59 @@ def displacement_of(part: Part, g: GraspResult, belief: Pose | None, seen: Pose)
     return Displacement(float(d[0]), float(d[1]), float(d[2]), dtheta)
 
 
-def register(part: Part, view: InHandView, prior: Pose, cfg: ObserveConfig, seed: int = 0) -> InHandEstimate:
-    """Register ``part``'s mesh to ``view`` from ``prior`` (a world pose) and check the result."""
-    import small_gicp
+@dataclass(frozen=True, eq=False)
+class _Model:
+    """A part's surface as the registration uses it (part frame, m): the points it registers
+    (``points``, ``normals``) and the dense points it checks against (``dense``, ``dense_normals``,
+    their k-d tree)."""
+
+    points: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    dense: NDArray[np.float64]
+    dense_normals: NDArray[np.float64]
+    tree: Any
+
+
+#: The parts whose sampled surfaces are kept (:func:`_model`): a part's trials, and the service's parts, reuse them.
+_MODELS: OrderedDict[tuple[int, int, int], tuple[Part, _Model]] = OrderedDict()
+_KEPT_MODELS = 8
+
+
+def _model(part: Part, cfg: ObserveConfig) -> _Model:
+    """``part``'s :class:`_Model` (sampled once per part with fixed seeds, then kept)."""
     from scipy.spatial import cKDTree
+
+    key = (id(part), cfg.model_points, cfg.check_points)
+    kept = _MODELS.get(key)
+    if kept is not None and kept[0] is part:
+        _MODELS.move_to_end(key)
+        return kept[1]
+    pts, normals = _surface_points(part, cfg.model_points, np.random.default_rng(0))
+    dense, dense_normals = _surface_points(part, cfg.check_points, np.random.default_rng(1))
+    model = _Model(pts, normals, dense, dense_normals, cKDTree(dense))
+    _MODELS[key] = (part, model)
+    while len(_MODELS) > _KEPT_MODELS:
+        _MODELS.popitem(last=False)
+    return model
+
+
+def register(part: Part, view: InHandView, prior: Pose, cfg: ObserveConfig, seed: int = 0) -> InHandEstimate:
+    """Register ``part``'s mesh to ``view`` from ``prior`` (a world pose) and check the result.
+
+    GICP from the prior and the starts around it (:func:`_starts`); the best of them by a truncated
+    distance to the mesh, then refined on the mesh itself (:func:`_refine`: point to plane against
+    the dense surface, truncated), then checked. ``seed`` is kept for callers; the part's surface is
+    sampled once per part (:func:`_model`)."""
+    import small_gicp
 
     n = len(view.points)
     if n < cfg.min_points:
         return InHandEstimate(None, n, math.nan, math.inf, f"{n} points of the part in view (at least {cfg.min_points})")
-    pts, normals = _surface_points(part, cfg.model_points, np.random.default_rng(seed))
+    model = _model(part, cfg)
     rot0 = prior.rotation_matrix()
-    facing = ((normals @ rot0.T) * (view.camera - prior.apply(pts))).sum(1) > 0
-    source = pts[facing] if facing.sum() >= cfg.min_points else pts  # the side the camera sees, at the prior
-    dense, _ = _surface_points(part, cfg.check_points, np.random.default_rng(seed + 1))
-    best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
+    facing = ((model.normals @ rot0.T) * (view.camera - prior.apply(model.points))).sum(1) > 0
+    source = model.points[facing] if facing.sum() >= cfg.min_points else model.points  # the side the camera sees
+    best: tuple[float, NDArray[np.float64]] | None = None
     for start in _starts(prior, cfg):  # GICP slides on a flat face: several starts, the best fit kept
         transform = start
         for reach in (cfg.coarse_m, cfg.fine_m):
@@ -131,20 +173,95 @@ def register(part: Part, view: InHandView, prior: Pose, cfg: ObserveConfig, seed
                 max_iterations=40,
             )
             transform = np.asarray(result.T_target_source)
-        dist, _ = cKDTree(dense @ transform[:3, :3].T + transform[:3, 3]).query(view.points)
+        dist, _ = _distances(model, view.points, transform)
         cost = float(np.mean(np.minimum(dist, cfg.inlier_m) ** 2))  # truncated: an outlier counts once
         if best is None or cost < best[0]:
-            best = (cost, transform, dist)
+            best = (cost, transform)
     assert best is not None
-    _, transform, dist = best
+    transform = _refine(model, view.points, best[1], cfg) if cfg.refine_steps else best[1]
+    dist, _ = _distances(model, view.points, transform)
     near = dist < cfg.inlier_m
     share = float(near.mean())
     rmse = float(np.sqrt(np.mean(dist[near] ** 2))) if near.any() else math.inf
     seen = _pose(transform[:3, :3], transform[:3, 3])
+    spread = _spread(model, view.points, transform, cfg)
     if share < cfg.min_inliers or rmse > cfg.max_rmse:
         why = f"the registered mesh explains {share:.0%} of the view (RMS {rmse * 1e3:.2f} mm)"
-        return InHandEstimate(None, n, share, rmse, why)
-    return InHandEstimate(seen, n, share, rmse, "ok")
+        return InHandEstimate(None, n, share, rmse, why, spread)
+    return InHandEstimate(seen, n, share, rmse, "ok", spread)
+
+
+def _distances(model: _Model, points: NDArray[np.float64], transform: NDArray[np.float64]) -> tuple[NDArray[np.float64], Any]:
+    """Each world point's distance to the model at ``transform`` (part to world) and its nearest
+    dense point's index: the points taken into the part frame, against the part's one k-d tree."""
+    local = (points - transform[:3, 3]) @ transform[:3, :3]
+    dist, index = model.tree.query(local)
+    return np.asarray(dist), index
+
+
+def _linearised(
+    model: _Model, points: NDArray[np.float64], t: NDArray[np.float64], cfg: ObserveConfig
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
+    """The point-to-plane residuals of the view's points against their nearest dense mesh points
+    at ``t`` (the mesh's own normals; the points farther than ``inlier_m`` left out), their
+    Jacobian in (rotation about the centre, translation) (negated) and that centre (world, m);
+    None with fewer than 6 points."""
+    dist, index = _distances(model, points, t)
+    near = dist < cfg.inlier_m
+    if near.sum() < 6:
+        return None
+    rot = t[:3, :3]
+    p = model.dense[index[near]] @ rot.T + t[:3, 3]  # the matched mesh points, world
+    m = model.dense_normals[index[near]] @ rot.T
+    r = ((points[near] - p) * m).sum(1)
+    centre = p.mean(0)
+    return np.hstack([np.cross(p - centre, m), m]), r, centre
+
+
+def _refine(
+    model: _Model, points: NDArray[np.float64], transform: NDArray[np.float64], cfg: ObserveConfig
+) -> NDArray[np.float64]:
+    """``transform`` refined on the mesh: Gauss-Newton steps of the truncated point-to-plane
+    distance (:func:`_linearised`)."""
+    t = transform.copy()
+    for _ in range(cfg.refine_steps):
+        lin = _linearised(model, points, t, cfg)
+        if lin is None:
+            break
+        jac, r, centre = lin
+        xi = np.asarray(np.linalg.solve(jac.T @ jac + 1e-12 * np.eye(6), jac.T @ r), dtype=np.float64)
+        turn = _rotation(xi[:3])
+        t[:3, :3] = turn @ t[:3, :3]
+        t[:3, 3] = turn @ (t[:3, 3] - centre) + centre + xi[3:]
+        if np.linalg.norm(xi[:3]) < 1e-6 and np.linalg.norm(xi[3:]) < 1e-7:
+            break
+    return t
+
+
+def _spread(model: _Model, points: NDArray[np.float64], t: NDArray[np.float64], cfg: ObserveConfig) -> float:
+    """How weakly the view pins the pose down: the formal standard deviation (m) of the seen
+    points' centre along its least constrained direction, from the point-to-plane fit at ``t``
+    (its residuals' spread over the information of its points; the points' errors taken as
+    independent, so an underestimate: a number to compare views by, not an error bar)."""
+    lin = _linearised(model, points, t, cfg)
+    if lin is None:
+        return math.inf
+    jac, r, _ = lin
+    try:
+        cov = float(np.mean(r**2)) * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return math.inf
+    return float(np.sqrt(max(np.linalg.eigvalsh(cov[3:, 3:]).max(), 0.0)))
+
+
+def _rotation(w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rotation matrix of the rotation vector ``w`` (Rodrigues)."""
+    angle = float(np.linalg.norm(w))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = w / angle
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
 
 
 def _starts(prior: Pose, cfg: ObserveConfig) -> list[NDArray[np.float64]]:
