@@ -685,6 +685,25 @@ def test_a_cost_over_the_budget_names_the_estimate_and_what_fits() -> None:
     assert plain.value.detail[0]["msg"].endswith(f"at most {budget.most_candidates(1.0 - budget.REQUEST_BASE_S)} candidates")
 
 
+def test_a_simulation_with_the_in_hand_view_counts_the_view() -> None:
+    """``/simulate`` with ``observe`` costs the view and its registration too: the prior until the
+    part's own view was measured, then that; a grasp that lifted nothing measured no view."""
+    from asmgrasp.service import budget
+
+    costs, key = budget.TrialCosts(), ("mesh", "gear")
+    plain = budget.simulate_cost(10, 0.1)
+    seen = budget.simulate_cost(10, 0.1, costs.view_s(key))
+    assert seen.seconds == pytest.approx(plain.seconds + budget.VIEW_S) and "in-hand view" in seen.parts
+    assert "in-hand view" not in plain.parts and seen.field == "observe"
+    costs.observe_view(key, 0.0)  # nothing lifted: no view to measure
+    assert costs.view_s(key) == budget.VIEW_S
+    costs.observe_view(key, 0.04)
+    assert costs.view_s(key) == 0.04 and budget.simulate_cost(10, 0.1, costs.view_s(key)).field == "grasp"
+    with pytest.raises(budget.OverBudget) as over:
+        seen.within(0.3)
+    assert over.value.detail[0]["loc"] == ["body", "observe"] and "in-hand view" in over.value.detail[0]["msg"]
+
+
 class _Tiny:
     """The app served in this process (uvicorn on a thread, a real HTTP client), with its queue."""
 

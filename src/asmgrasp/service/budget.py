@@ -6,7 +6,8 @@ before it computes:
 * ``/plan`` and ``/plan/view``: the networks on ``candidates`` grasps (:data:`NETWORKS_S`,
   interpolated), and with ``verify`` K, ``verify_draws`` M the simulator's build
   (:data:`BUILD_BASE_S` + :data:`BUILD_PER_PIECE_S` per piece) and K x M insertion trials of the part;
-* ``/simulate``: the build and one insertion trial.
+* ``/simulate``: the build and one insertion trial; with ``observe``, the in-hand view and its
+  registration too (:data:`VIEW_S`, then the part's own measurement).
 
 A part's trial costs what this service measured it to cost (the CPU time of the thread that ran its
 last verification or simulated trial, per trial: :class:`TrialCosts`); a part not yet simulated
@@ -63,6 +64,9 @@ TRIAL_PER_PIECE_S = 0.0005
 #: of 107 pieces took 0.2 s.
 BUILD_BASE_S = 0.05
 BUILD_PER_PIECE_S = 0.0015
+#: The in-hand view (its rays) and its registration before this service has measured a part's (s):
+#: ``benchmarks/inhand_eval.py``'s ``view_s_mean`` on this machine, rounded up.
+VIEW_S = 0.35
 #: Reading an upload into a part, per MiB of the file (s): 300,000 triangles (15 MB of binary STL)
 #: import in about ten seconds (``asmgrasp.service.planning.MAX_FACES``).
 PARSE_S_PER_MB = 0.7
@@ -149,13 +153,15 @@ def plan_cost(candidates: int, verify: int, draws: int, pieces: int, trial_s: fl
     return Cost(REQUEST_BASE_S + nets + sim, "verify", words, fits)
 
 
-def simulate_cost(pieces: int, trial_s: float) -> Cost:
-    """``/simulate``'s cost: the build and one trial."""
+def simulate_cost(pieces: int, trial_s: float, view_s: float | None = None) -> Cost:
+    """``/simulate``'s cost: the build and one trial; with ``observe``, the in-hand view and its
+    registration too (``view_s``)."""
+    seen = f", the in-hand view and its registration (about {view_s:.2f} s)" if view_s is not None else ""
     return Cost(
-        REQUEST_BASE_S + build_s(pieces) + trial_s,
-        "grasp",
-        f"one insertion trial of this part (about {trial_s:.2f} s: {pieces} pieces) and its simulator's build",
-        lambda _budget: "run it on the command line (asmgrasp sim insert)",
+        REQUEST_BASE_S + build_s(pieces) + trial_s + (view_s or 0.0),
+        "observe" if view_s is not None and view_s > trial_s else "grasp",
+        f"one insertion trial of this part (about {trial_s:.2f} s: {pieces} pieces){seen} and its simulator's build",
+        lambda _budget: "run it on the command line (asmgrasp plan --observe, asmgrasp sim insert)",
     )
 
 
@@ -165,12 +171,32 @@ def parse_s(nbytes: int) -> float:
 
 
 class TrialCosts:
-    """A part's measured insertion trial (CPU seconds of one core), by the part's key; thread-safe,
-    at most :data:`MEASURED_PARTS` parts, least recently used out first."""
+    """A part's measured insertion trial and in-hand view (CPU seconds of one core), by the part's
+    key; thread-safe, at most :data:`MEASURED_PARTS` parts each, least recently used out first."""
 
     def __init__(self) -> None:
         self._seconds: OrderedDict[tuple[Any, ...], float] = OrderedDict()
+        self._views: OrderedDict[tuple[Any, ...], float] = OrderedDict()
         self._lock = threading.Lock()
+
+    def view_s(self, key: tuple[Any, ...]) -> float:
+        """The part's measured in-hand view and registration, or :data:`VIEW_S`."""
+        with self._lock:
+            found = self._views.get(key)
+            if found is not None:
+                self._views.move_to_end(key)
+                return found
+        return VIEW_S
+
+    def observe_view(self, key: tuple[Any, ...], seconds: float) -> None:
+        """The part's in-hand view and registration took ``seconds`` (a grasp that did not lift
+        has none: 0 is not kept)."""
+        if seconds > 0:
+            with self._lock:
+                self._views[key] = seconds
+                self._views.move_to_end(key)
+                while len(self._views) > MEASURED_PARTS:
+                    self._views.popitem(last=False)
 
     def trial_s(self, key: tuple[Any, ...], pieces: int) -> float:
         """The part's measured trial, or the prior for ``pieces``."""

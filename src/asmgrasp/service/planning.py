@@ -213,13 +213,15 @@ class _Service:
         grasp, estimate = Grasp(*req.grasp), Displacement(*req.estimate)
         task = self.task_of(req, part)
         key = (req.mesh_id, *req.part_key(), req.task_id)
-        cost = budget.simulate_cost(len(part.pieces), self.costs.trial_s(key, len(part.pieces)))
+        view_s = self.costs.view_s(key) if req.observe else None
+        cost = budget.simulate_cost(len(part.pieces), self.costs.trial_s(key, len(part.pieces)), view_s)
         with self.queue.slot(cost.within(self.queue.budget_s), "the simulation"):
             sims = (self.sims, (*key, cell.digest()))
             run = (view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task, sims, req.observe)
             answer, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
-        view_s = answer.get("observed", {}).get("view_ms", 0.0) / 1e3  # the in-hand view's, not the trial's
-        self.costs.observe(key, max(cpu_s - view_s, 0.0), 1)  # the build too: a trial's cost is what a trial asks
+        seen_s = answer.get("observed", {}).get("view_ms", 0.0) / 1e3  # the in-hand view's, not the trial's
+        self.costs.observe(key, max(cpu_s - seen_s, 0.0), 1)  # the build too: a trial's cost is what a trial asks
+        self.costs.observe_view(key, seen_s)
         return dict(answer)
 
     def make_task(self, fixture: Upload, req: PartRequest, frame: str, fixture_units: str, hold: bool) -> dict[str, Any]:
