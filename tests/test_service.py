@@ -830,5 +830,5 @@ def test_simulate_with_observe_answers_the_in_hand_view_beside_the_estimate(serv
     assert r.status_code == 422 and "observe" in r.text
     off = {**trial, "grasp": [0.08, 0.0, 0.0, 0.0], "observe": True}  # beside the ring: nothing lifted, nothing to see
     missed = httpx.post(f"{server}/simulate", json=off, timeout=120).json()
-    assert not missed["lifted"] and missed["observed"]["view"] == "not lifted", missed["observed"]
+    assert missed["outcome"] == "not lifted" and missed["observed"]["view"] == "not lifted", missed["observed"]
     assert missed["observed"]["trusted"] is False and "picture" not in missed["observed"]

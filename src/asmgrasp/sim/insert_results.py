@@ -78,7 +78,12 @@ class InsertionResult:
 
     @property
     def outcome(self) -> str:
-        """The task's result in words: best peg, best slot, or the bracket error."""
+        """The task's result in words: best peg, best slot, or the bracket error; ``not lifted``
+        for a grasp that lifted nothing, ``invalid: why`` for a trial the physics gave up on."""
+        if not self.valid:
+            return f"invalid: {self.reason}"
+        if not self.lifted:
+            return "not lifted"
         return self._task().describe(self)
 
     @property
