@@ -5,7 +5,8 @@ cascade's best K in simulation, and ``observed`` then takes the verified grasp) 
 family, each variant's lift rate and task measure with their 95% intervals, the displacement
 estimate's RMSE (GDN's on ``full``, the view's on ``observed``, over the lifted trials), the share
 of views refused (the insertion then keeps GDN's prediction), the paired difference of the measure
-``observed - full`` and the in-hand view's cost (ray casting and registration, s per insertion, on
+``observed - full`` (and with ``--verify-robust`` ``observed_robust - observed``: ``--verify-robust
+observed`` chooses the grasps for the view) and the in-hand view's cost (ray casting and registration, s per insertion, on
 this machine; the robot's extra motion is the camera's ``view_s``), and of the view's estimate its
 median error, how many trusted views were more than 2 mm off and the errors of the predictions
 that refused views fell back to. One JSON line last.
@@ -82,9 +83,37 @@ def _family(family: str, args: argparse.Namespace) -> dict[str, Any]:
             "mean": round(paired.get("mean", math.nan), 3),
             "ci": [round(x, 3) for x in paired.get("ci", [])],
         },
+        **_robust(rows, args.seed),
         "view_s_mean": round(sum(r["view_s"] for r in seen) / max(len(seen), 1), 3),
         "robot_view_s": InHandCamera().view_s,
         "minutes": round((time.perf_counter() - t0) / 60, 1),
+    }
+
+
+def _robust(rows: list[dict[str, Any]], seed: int) -> dict[str, Any]:
+    """With ``--verify-robust``: ``observed_robust`` (verified_robust's grasp, corrected by the view;
+    with ``observed``: the grasps chosen for the view) against ``observed``, paired: the measure's
+    mean difference over the trials where both inserted, its 95% bootstrap interval, and the share
+    of its views refused."""
+    from asmgrasp.pipeline.summary import bootstrap_ci
+
+    by = {(r["variant"], r["part"], r["trial"]): r for r in rows}
+    pairs = [
+        (by[("observed_robust", p, t)]["measure"], r["measure"])
+        for (v, p, t), r in by.items()
+        if v == "observed" and ("observed_robust", p, t) in by and r["inserted"] and by[("observed_robust", p, t)]["inserted"]
+    ]
+    if not pairs:
+        return {}
+    d = np.array([a - b for a, b in pairs], float)
+    seen = [r for r in rows if r["variant"] == "observed_robust" and r["lifted"]]
+    return {
+        "observed_robust_minus_observed_measure": {
+            "n": len(d),
+            "mean": round(float(d.mean()), 3),
+            "ci": [round(x, 3) for x in bootstrap_ci(d, np.mean, 1000, seed)],
+        },
+        "observed_robust_views_refused": round(sum(r["observed"] != "ok" for r in seen) / max(len(seen), 1), 3),
     }
 
 

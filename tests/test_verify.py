@@ -177,3 +177,26 @@ def test_plan_cli_verify(tmp_path: Path) -> None:
     assert bad.returncode != 0 and "--verify checks the full cascade's plan" in bad.stderr
     bad = subprocess.run([*base, "--verify", "99"], capture_output=True, text=True)
     assert bad.returncode != 0 and "--verify must be an integer in [0, 64]" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_verification_for_the_view_corrects_each_draw_by_its_in_hand_view() -> None:
+    """``robust="observed"``: each draw's insertion is corrected by that draw's in-hand view (the
+    grasps chosen for the view); the evaluation then adds ``observed_robust``, verified_robust's
+    grasp executed with the view, on the same trial as ``observed``."""
+    part = generate_part(FAMILIES["bracket"], EVAL_SEED_BASE + 3, 0)
+    sim = InsertionSimulator(part)
+    planner = Planner(load_models(), part, PlanConfig(candidates=60, runners_up=2))
+    pose, depth = sim.observe(7)
+    plan = planner.plan(depth, pose, "full", grasps=planner.candidates(np.random.default_rng(7)))
+    seen = verified_plan(plan, sim, 7, 2, 2, robust="observed")
+    assert seen.verification is not None and seen.verification["robust"] == "observed"
+    outcomes = seen.verification["outcomes"]
+    assert all(0.0 <= o["graded_success"] <= 1.0 for o in outcomes) and outcomes[0]["draws"] == 2
+    with pytest.raises(InputError, match="needs each grasp's prediction"):
+        verify(sim, [plan.best.grasp], 7, draws=1, robust="observed")
+    cfg = EvalConfig("bracket", parts=1, trials=1, seed=3, candidates=60, oracles=False, observe=True, verify=2, verify_draws=2)
+    rows = evaluate_part((replace(cfg, verify_robust="observed"), None, 0, None))
+    by = {r["variant"]: r for r in rows}
+    assert {"verified", "verified_robust", "observed", "observed_robust"} <= set(by)
+    assert by["observed_robust"]["grasp"] == by["verified_robust"]["grasp"] and by["observed"]["grasp"] == by["verified"]["grasp"]
+    assert by["observed_robust"]["seed"] == by["observed"]["seed"]

@@ -55,8 +55,9 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--verify-robust",
         default="mean",
-        help="how the draws score a grasp: mean (default), quantile (their lower quartile first) or widened "
-        "(draws over the cell's unknowns widened: slipperier pads, a wider density range, twice the robot's errors)",
+        help="how the draws score a grasp: mean (default), quantile (their lower quartile first), widened "
+        "(draws over the cell's unknowns widened: slipperier pads, a wider density range, twice the robot's errors) "
+        "or observed (each draw's insertion corrected by its in-hand view: a grasp chosen for the view; with --observe)",
     )
     p.add_argument(
         "--observe",

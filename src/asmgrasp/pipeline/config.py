@@ -58,8 +58,8 @@ class EvalConfig:
     verify_draws: int = setting(4, "independent draws of the unknowns per grasp the variant verified checks")
     verify_robust: str = setting(
         "mean",
-        "also evaluate the variant verified_robust: the same check scored by the draws' lower quartile (quantile) "
-        "or over widened unknowns (widened); mean: not evaluated",
+        "also evaluate the variant verified_robust: the same check scored by the draws' lower quartile (quantile), "
+        "over widened unknowns (widened) or with each draw corrected by its in-hand view (observed); mean: not evaluated",
     )
     oracles: bool = setting(
         True,
@@ -68,8 +68,9 @@ class EvalConfig:
     )
     observe: bool = setting(
         False,
-        "also evaluate the variant observed: the chosen grasp (verified's with --verify, verified_robust's with "
-        "--verify-robust, else full's), its insertion "
+        "also evaluate the variant observed: the chosen grasp (verified's with --verify, else full's), and with "
+        "--verify-robust observed_robust on verified_robust's grasp (--verify-robust observed: the grasps chosen for the view), "
+        "its insertion "
         "corrected by the in-hand view (the held part registered to the view; the prediction where a view is refused)",
     )
     floor_draws: int = setting(

@@ -157,15 +157,24 @@ def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[
             for row in rows[-len(plans) :]:
                 row["floor_var_mm2"] = _floor_variance(sim, row, seed, cfg)
         if cfg.observe:  # the chosen grasp again, its insertion corrected by the in-hand view
-            chosen = plans.get("verified_robust", plans.get("verified", plans["full"]))
-            rows.append(_observed_row(cfg, part, sim, chosen, (index, t, seed), (seen_pose if estimated else None, pose)))
+            chosen = plans.get("verified", plans["full"])
+            poses = (seen_pose if estimated else None, pose)
+            rows.append(_observed_row(cfg, part, sim, chosen, (index, t, seed), poses))
+            if "verified_robust" in plans:  # verified_robust's grasp (with robust "observed": chosen for the view)
+                rows.append(_observed_row(cfg, part, sim, plans["verified_robust"], (index, t, seed), poses, "observed_robust"))
         if cfg.oracles:
             rows.extend(_oracle_rows(cfg, planner, sim, index, t, seed, (seen_pose, seen_depth), grasps))
     return rows
 
 
 def _observed_row(
-    cfg: EvalConfig, part: Any, sim: Any, plan: Any, trial: tuple[int, int, int], poses: tuple[Any, Any]
+    cfg: EvalConfig,
+    part: Any,
+    sim: Any,
+    plan: Any,
+    trial: tuple[int, int, int],
+    poses: tuple[Any, Any],
+    variant: str = "observed",
 ) -> dict[str, Any]:
     """Trial ``trial`` (part, trial, seed)'s row of ``observed``: ``plan``'s grasp, the insertion
     corrected by the in-hand view (:class:`asmgrasp.planner.observe.Observer`; ``plan``'s estimate
@@ -178,7 +187,7 @@ def _observed_row(
     g = _executed(part, plan.best.grasp, belief or pose, pose)
     observer = Observer(sim, part, plan.estimate, seed, belief)
     r = sim.insert(g, observer, seed, cfg.noise, belief=belief)
-    row = _row(cfg.family, "observed", index, t, seed, g, r.estimate, r)
+    row = _row(cfg.family, variant, index, t, seed, g, r.estimate, r)
     seen = observer.last
     row.update(
         {

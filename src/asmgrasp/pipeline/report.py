@@ -23,6 +23,7 @@ COLOURS = {
     "verified": "#253494",
     "verified_robust": "#41b6c4",
     "observed": "#e31a1c",
+    "observed_robust": "#fb9a99",
     "oracle_model": "#a6d96a",
     "oracle": "#1a9641",
 }

@@ -42,10 +42,10 @@ from asmgrasp.planner.config import PlanConfig
 from asmgrasp.sim.sampling import grasp_of, grasp_rows, sample_grasp_array, sample_grasps
 from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
 
-#: Every variant, in the order of the reports; the last five need the simulator: ``verified`` and
+#: Every variant, in the order of the reports; the last six need the simulator: ``verified`` and
 #: ``verified_robust`` (the cascade's best checked in simulation, :mod:`asmgrasp.planner.verify`),
-#: ``observed`` (its grasp, the insertion corrected by the in-hand view: :mod:`asmgrasp.planner.observe`)
-#: and the evaluation's oracles.
+#: ``observed`` and ``observed_robust`` (verified's or verified_robust's grasp, the insertion
+#: corrected by the in-hand view: :mod:`asmgrasp.planner.observe`) and the evaluation's oracles.
 VARIANTS = (
     "random",
     "gqn_only",
@@ -56,11 +56,12 @@ VARIANTS = (
     "verified",
     "verified_robust",
     "observed",
+    "observed_robust",
     "oracle_model",
     "oracle",
 )
 #: The variants a planner runs without a simulator.
-PLANNED = VARIANTS[:-5]
+PLANNED = VARIANTS[:-6]
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ Frames: world (z up); a part pose maps part-frame points to the world; SI units.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -123,6 +124,7 @@ class _Model:
 #: The parts whose sampled surfaces are kept (:func:`_model`): a part's trials, and the service's parts, reuse them.
 _MODELS: OrderedDict[tuple[int, int, int], tuple[Part, _Model]] = OrderedDict()
 _KEPT_MODELS = 8
+_MODELS_LOCK = threading.Lock()
 
 
 def _model(part: Part, cfg: ObserveConfig) -> _Model:
@@ -130,16 +132,18 @@ def _model(part: Part, cfg: ObserveConfig) -> _Model:
     from scipy.spatial import cKDTree
 
     key = (id(part), cfg.model_points, cfg.check_points)
-    kept = _MODELS.get(key)
-    if kept is not None and kept[0] is part:
-        _MODELS.move_to_end(key)
-        return kept[1]
+    with _MODELS_LOCK:  # the verification's threads register at once
+        kept = _MODELS.get(key)
+        if kept is not None and kept[0] is part:
+            _MODELS.move_to_end(key)
+            return kept[1]
     pts, normals = _surface_points(part, cfg.model_points, np.random.default_rng(0))
     dense, dense_normals = _surface_points(part, cfg.check_points, np.random.default_rng(1))
     model = _Model(pts, normals, dense, dense_normals, cKDTree(dense))
-    _MODELS[key] = (part, model)
-    while len(_MODELS) > _KEPT_MODELS:
-        _MODELS.popitem(last=False)
+    with _MODELS_LOCK:
+        _MODELS[key] = (part, model)
+        while len(_MODELS) > _KEPT_MODELS:
+            _MODELS.popitem(last=False)
     return model
 
 

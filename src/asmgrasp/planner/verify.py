@@ -38,8 +38,10 @@ VERIFY_REDRAW = 2000
 
 #: How a verification scores a grasp's draws: ``mean`` (the mean graded success), ``quantile``
 #: (its lower quartile first: a grasp that fails in one draw of four loses to one that never does),
-#: ``widened`` (the mean over draws from the assumed unknowns widened: :func:`widened`).
-ROBUST = ("mean", "quantile", "widened")
+#: ``widened`` (the mean over draws from the assumed unknowns widened: :func:`widened`),
+#: ``observed`` (the mean, each draw's insertion corrected by that draw's in-hand view instead of
+#: its true displacement: the grasps chosen for the view, :mod:`asmgrasp.planner.observe`).
+ROBUST = ("mean", "quantile", "widened", "observed")
 
 
 def widened(noise: NoiseModel) -> NoiseModel:
@@ -182,6 +184,7 @@ def verify(
     robust: str = "mean",
     workers: int = 1,
     prune: bool = True,
+    predictions: list[Displacement] | None = None,
 ) -> Verified:
     """The best of ``grasps`` by its expected outcome (see the module); ties go to the lowest
     ``order`` (default: the position in ``grasps``, the cascade's order).
@@ -192,21 +195,25 @@ def verify(
     can reach with every remaining draw a full success is below the least another grasp's can with
     every remaining draw a failure. The choice and its correction are those of simulating every
     draw (a dropped grasp could not have been chosen); only the dropped grasps' outcomes are over
-    fewer draws."""
+    fewer draws. ``predictions``: each grasp's predicted displacement, which ``robust="observed"``
+    falls back to where a draw's view is refused."""
     if not grasps:
         raise ValueError("verify needs at least one grasp")
     if not is_integer_in(workers, 1):
         raise InputError(f"verify workers must be a positive integer, got {workers!r}")
     rank = list(range(len(grasps))) if order is None else order
     task, model_noise = _task_and_noise(sim, noise, robust)
+    if robust == "observed" and (predictions is None or len(predictions) != len(grasps)):
+        raise InputError("verify robust 'observed' needs each grasp's prediction (the view's fallback)")
     sims = sim.replicas(min(workers, draws)) if workers > 1 else [sim]
     runs: dict[int, list[Any]] = {}
     best_low = -math.inf
     for i in sorted(range(len(grasps)), key=lambda i: rank[i]):
         outs: list[Any] = []
+        fallback = predictions[i] if robust == "observed" and predictions is not None else None
         while len(outs) < draws:
             batch = [first_redraw + j for j in range(len(outs), min(draws, len(outs) + len(sims)))]
-            outs += _insert_all(sims, grasps[i], seed, model_noise, batch, at)
+            outs += _insert_all(sims, grasps[i], seed, model_noise, batch, at, fallback)
             low, high = score_bounds([task.graded(o) for o in outs], draws, robust)
             if prune and high < best_low:
                 break
@@ -219,11 +226,24 @@ def verify(
     return Verified(best, grasps[best], outcomes[best].displacement, outcomes, simulated, draws * len(grasps))
 
 
-def _insert_all(sims: list[Any], grasp: Grasp, seed: int, noise: Any, redraws: list[int], at: Pose | None) -> list[Any]:
-    """The insertions of ``grasp`` under each of ``redraws``, the k-th on ``sims[k]`` (in threads)."""
+def _insert_all(
+    sims: list[Any], grasp: Grasp, seed: int, noise: Any, redraws: list[int], at: Pose | None, seen: Displacement | None = None
+) -> list[Any]:
+    """The insertions of ``grasp`` under each of ``redraws``, the k-th on ``sims[k]`` (in threads),
+    each corrected by its true displacement, or with ``seen`` (the grasp's prediction) by its
+    in-hand view (``seen`` where the view is refused)."""
+
+    def one(s: Any, r: int) -> Any:
+        if seen is None:
+            return s.insert(grasp, "true", seed, noise, redraw=r, at=at)
+        from asmgrasp.planner.observe import Observer
+
+        view_seed = int(np.random.SeedSequence([seed, r, 0x0B5E]).generate_state(1)[0])
+        return s.insert(grasp, Observer(s, s.part, seen, view_seed), seed, noise, redraw=r, at=at)
+
     if len(redraws) == 1:
-        return [sims[0].insert(grasp, "true", seed, noise, redraw=redraws[0], at=at)]
-    jobs = [_threads().submit(s.insert, grasp, "true", seed, noise, redraw=r, at=at) for s, r in zip(sims, redraws, strict=False)]
+        return [one(sims[0], redraws[0])]
+    jobs = [_threads().submit(one, s, r) for s, r in zip(sims, redraws, strict=False)]
     return [job.result() for job in jobs]
 
 
@@ -276,7 +296,19 @@ def verified_plan(
             f"this one has {len(plan.runners_up)}"
         )
     t0 = time.perf_counter()
-    v = verify(sim, [s.grasp for s in ranked], seed, noise, draws, at=at, robust=robust, workers=workers, prune=prune)
+    predictions = [s.displacement or Displacement.zero() for s in ranked]
+    v = verify(
+        sim,
+        [s.grasp for s in ranked],
+        seed,
+        noise,
+        draws,
+        at=at,
+        robust=robust,
+        workers=workers,
+        prune=prune,
+        predictions=predictions,
+    )
     order = sorted(range(len(ranked)), key=lambda i: (v.outcomes[i].draws < draws, *v.outcomes[i].key(i)))
     timings = {**plan.timings_ms, "verify": (time.perf_counter() - t0) * 1e3}
     timings["total"] = plan.timings_ms.get("total", 0.0) + timings["verify"]
