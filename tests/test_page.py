@@ -210,7 +210,11 @@ def _check_in_hand(driver: Any, url: str, body: dict[str, Any], plan: dict[str, 
     columns = ("estimate_in_plan_axes", "observed.displacement_in_plan_axes", "measured_displacement")
     assert keys == [[f"{c}.{i}" for c in columns] for i in range(4)]  # per axis: predicted | the view's | measured
     assert seen["estimate_in_plan_axes"] == plan["predicted_displacement"]
-    assert _check_shown(driver, "inhand", {"self": seen}) == 12 + 2 + (observed["view"] != "ok")  # with the check's numbers
+    assert observed["trusted"] == (observed["view"] == "ok")
+    legend = driver.find_element("id", "inhand-legend")  # the picture's depth range and the camera, under it
+    assert legend.is_displayed() and "depth from the camera (mm)" in legend.text
+    refused = observed["view"] != "ok"
+    assert _check_shown(driver, "inhand", {"self": seen}) == 12 + 2 + 4 + refused  # the check's and the legend's numbers
 
 
 def test_a_generated_part_plans_without_a_file(server: str, browser: Any) -> None:

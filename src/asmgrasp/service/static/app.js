@@ -348,7 +348,7 @@ function showInHand(result) {
   img.hidden = !o.picture;
   if (o.picture) img.src = o.picture;
   else img.removeAttribute("src");
-  const trusted = o.view === "ok";
+  const trusted = o.trusted === true;
   const verdict = $("inhand-verdict");
   verdict.dataset.verdict = trusted ? "trusted" : "refused";
   const word = document.createElement("strong");
@@ -363,6 +363,17 @@ function showInHand(result) {
     document.createTextNode("the view's points on the registered mesh (share): "), valueSpan(result, "observed.inliers", null, 2),
     document.createTextNode(", their RMS distance (mm): "), valueSpan(result, "observed.rms_mm", null, 2),
     document.createTextNode("; the view and its registration took (ms): "), valueSpan(result, "observed.view_ms", null, 0));
+  const legend = $("inhand-legend");
+  legend.hidden = !o.picture_legend;
+  if (o.picture_legend) {
+    legend.replaceChildren(
+      document.createTextNode("depth from the camera (mm): "), valueSpan(result, "observed.picture_legend.near_mm", null, 0),
+      document.createTextNode(" (dark) to "), valueSpan(result, "observed.picture_legend.far_mm", null, 0),
+      document.createTextNode(" (yellow); white: nothing seen; the camera looks up from "),
+      valueSpan(result, "observed.picture_legend.distance_mm", null, 0),
+      document.createTextNode(" mm, "), valueSpan(result, "observed.picture_legend.tilt_deg", null, 0),
+      document.createTextNode(" deg from the vertical"));
+  }
   $("inhand-view-head").textContent = trusted ? "in-hand view" : "in-hand view (refused: the prediction kept)";
   showColumns($("inhand-numbers"), INHAND_ROWS, result);
   $("inhand").hidden = false;
