@@ -66,7 +66,7 @@ BUILD_BASE_S = 0.05
 BUILD_PER_PIECE_S = 0.0015
 #: The in-hand view (its rays) and its registration before this service has measured a part's (s):
 #: ``benchmarks/inhand_eval.py``'s ``view_s_mean`` on this machine, rounded up.
-VIEW_S = 0.35
+VIEW_S = 0.25
 #: Reading an upload into a part, per MiB of the file (s): 300,000 triangles (15 MB of binary STL)
 #: import in about ten seconds (``asmgrasp.service.planning.MAX_FACES``).
 PARSE_S_PER_MB = 0.7
