@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 from typing import Any
 
 from asmgrasp.cli.base import command, integer, setting_arguments
@@ -196,12 +195,14 @@ def _observed(planned: Any, seed: int, task: Any) -> dict[str, Any]:
     """``plan --observe``: the plan executed in simulation (trial ``seed``'s draws), its insertion
     corrected by the in-hand view; what the view gave and how the insertion went."""
     from asmgrasp import api
+    from asmgrasp.planner.observe import estimate_json
 
     result, seen = api.observe(planned, seed, task=task)
+    said = estimate_json(seen)
     return {
-        "view": "not lifted" if seen is None else seen.reason,
-        "trusted": seen is not None and seen.pose is not None,
-        "view_inliers": None if seen is None or not math.isfinite(seen.inliers) else seen.inliers,
+        "view": said["view"],
+        "trusted": said["trusted"],
+        "view_inliers": said["inliers"],
         "displacement": result.estimate.as_array().tolist(),
         "true_displacement": result.displacement.as_array().tolist(),
         "lifted": bool(result.lifted),

@@ -180,7 +180,7 @@ def _observed_row(
     corrected by the in-hand view (:class:`asmgrasp.planner.observe.Observer`; ``plan``'s estimate
     where the view is refused); ``poses``: the believed pose before the grasp (None: the truth)
     and the true one."""
-    from asmgrasp.planner.observe import Observer
+    from asmgrasp.planner.observe import Observer, estimate_json
 
     index, t, seed = trial
     belief, pose = poses
@@ -188,12 +188,12 @@ def _observed_row(
     observer = Observer(sim, part, plan.estimate, seed, belief)
     r = sim.insert(g, observer, seed, cfg.noise, belief=belief)
     row = _row(cfg.family, variant, index, t, seed, g, r.estimate, r)
-    seen = observer.last
+    said = estimate_json(observer.last)
     row.update(
         {
-            "observed": "not lifted" if seen is None else seen.reason,
-            "view_inliers": None if seen is None or not math.isfinite(seen.inliers) else seen.inliers,
-            "view_spread_mm": None if seen is None or not math.isfinite(seen.spread) else seen.spread * 1e3,
+            "observed": said["view"],
+            "view_inliers": said["inliers"],
+            "view_spread_mm": said["spread_mm"],
             "view_s": observer.seconds,
         }
     )

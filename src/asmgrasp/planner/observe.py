@@ -61,6 +61,28 @@ class InHandEstimate:
     reason: str  # "ok" or why the view was refused
     spread: float = math.nan  # how weakly the view pins the pose down, m (:func:`_spread`; nan: no registration ran)
 
+    def to_json(self) -> dict[str, Any]:
+        """The verdict (``view``: ``ok`` or why refused; ``trusted``) and the check's numbers (mm;
+        None where no registration ran)."""
+
+        def finite(x: float, scale: float = 1.0) -> float | None:
+            return x * scale if math.isfinite(x) else None
+
+        return {
+            "view": self.reason,
+            "trusted": self.pose is not None,
+            "inliers": finite(self.inliers),
+            "rms_mm": finite(self.rmse, 1e3),
+            "spread_mm": finite(self.spread, 1e3),
+        }
+
+
+def estimate_json(seen: InHandEstimate | None) -> dict[str, Any]:
+    """:meth:`InHandEstimate.to_json`, or what no view gives (``no view``: the estimate was never asked for)."""
+    if seen is None:
+        return {"view": "no view", "trusted": False, "inliers": None, "rms_mm": None, "spread_mm": None}
+    return seen.to_json()
+
 
 def _surface_points(part: Part, count: int, rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``count`` points on the part's mesh (part frame), area-weighted, with their outward normals."""
@@ -306,13 +328,17 @@ class Observer:
     view: InHandView | None = None  # the last view (its depth image: the picture)
     seconds: float = 0.0
 
+    @property
+    def in_use(self) -> InHandCamera:
+        """The camera the view is taken with: ``camera``, or the cell's."""
+        return self.camera or self.sim.cell.inhand
+
     def __call__(self, g: GraspResult) -> Displacement:
         if not g.valid or not g.lifted:  # nothing in the hand to look at: no view, the prediction kept
             self.last, self.view, self.seconds = InHandEstimate(None, 0, math.nan, math.inf, "not lifted"), None, 0.0
             return self.fallback
         t0 = time.perf_counter()
-        camera = self.camera or self.sim.cell.inhand
-        view = self.view = render_in_hand(self.sim, camera, np.random.default_rng([self.seed, 0x1A4D]))
+        view = self.view = render_in_hand(self.sim, self.in_use, np.random.default_rng([self.seed, 0x1A4D]))
         prior = prior_pose(self.part, g, self.belief, self.fallback)
         self.last = register(self.part, view, prior, self.config, self.seed)
         self.seconds = time.perf_counter() - t0

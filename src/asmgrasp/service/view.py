@@ -252,15 +252,13 @@ def _observed(observer: Any, result: Any, turn: float) -> dict[str, Any]:
     beside ``estimate_in_plan_axes``: the view's where trusted, the prediction kept where refused)
     and the view's depth image as a PNG with its legend (the plan picture's colours, near to far;
     nothing seen in its background). A grasp that did not lift gets no view (``not lifted``)."""
+    from asmgrasp.planner.observe import estimate_json
     from asmgrasp.service.picture import depth_pixels, png
 
-    seen = observer.last
+    said = estimate_json(observer.last)
     answer: dict[str, Any] = {
         "observed": {
-            "view": "no view" if seen is None else seen.reason,
-            "trusted": seen is not None and seen.pose is not None,
-            "inliers": None if seen is None or not math.isfinite(seen.inliers) else seen.inliers,
-            "rms_mm": None if seen is None or not math.isfinite(seen.rmse) else seen.rmse * 1e3,
+            **{k: said[k] for k in ("view", "trusted", "inliers", "rms_mm")},
             "displacement_in_plan_axes": _turned(result.estimate, -turn).as_array().tolist(),
             "view_ms": observer.seconds * 1e3,
         }
@@ -270,7 +268,7 @@ def _observed(observer: Any, result: Any, turn: float) -> dict[str, Any]:
         rgb = depth_pixels(depth)
         answer["observed"]["picture"] = "data:image/png;base64," + base64.b64encode(png(rgb)).decode("ascii")
         seen_depth = depth[np.isfinite(depth)]
-        camera = observer.camera or observer.sim.cell.inhand
+        camera = observer.in_use
         answer["observed"]["picture_legend"] = {
             "colour": "depth along each ray, viridis from the nearest (dark) to the farthest (yellow); white: nothing seen",
             "near_mm": float(seen_depth.min()) * 1e3 if seen_depth.size else None,
