@@ -27,18 +27,20 @@ from asmgrasp.cell import Cell, get_cell, presets
 from asmgrasp.errors import InputError
 from asmgrasp.models.io import Models
 from asmgrasp.parts.part import Part
-from asmgrasp.planner.cascade import PLANNED, Plan
-from asmgrasp.planner.run import Planned, insertion_target, plan_part
+from asmgrasp.planner.cascade import Plan
+from asmgrasp.planner.run import Planned, insertion_target
+from asmgrasp.planner.spec import PlanOptions, PlanSpec, register_spec
 from asmgrasp.types import Displacement, Grasp, Pose
 
 __all__ = [
-    "PLANNED",
     "Cell",
     "Displacement",
     "Grasp",
     "Models",
     "Part",
     "Plan",
+    "PlanOptions",
+    "PlanSpec",
     "Planned",
     "Pose",
     "evaluate",
@@ -51,7 +53,10 @@ __all__ = [
     "load_task",
     "observe",
     "plan",
+    "plan_options",
+    "planned_variants",
     "presets",
+    "register_spec",
 ]
 
 
@@ -140,6 +145,18 @@ def _pose(pose: Pose | tuple[float, float, float] | None) -> Pose | None:
     return Pose.planar(*values)
 
 
+def plan_options(**fields: Any) -> PlanOptions:
+    """A plan's request from :class:`PlanOptions`' fields by name (``variant``, ``candidates``,
+    ``verify``, ...), checked: an unknown name is refused naming the fields."""
+    import dataclasses
+
+    names = [f.name for f in dataclasses.fields(PlanOptions) if f.init and f.name != "limits"]
+    unknown = sorted(set(fields) - set(names))
+    if unknown:
+        raise InputError(f"unknown plan option {unknown[0]!r}; expected one of {', '.join(names)}")
+    return PlanOptions(**fields)
+
+
 def plan(
     part: Part,
     models: Models | None = None,
@@ -147,53 +164,37 @@ def plan(
     cell: Cell | str | None = None,
     seed: int = 0,
     pose: Pose | tuple[float, float, float] | None = None,
-    variant: str = "full",
-    candidates: int = 1000,
-    verify: int = 0,
-    verify_draws: int = 4,
-    verify_robust: str = "mean",
-    workers: int | None = None,
     task: Any = None,
-    other_gripper: bool = False,
+    options: PlanOptions | None = None,
+    **fields: Any,
 ) -> Planned:
-    """Plan a grasp for ``part`` (the cascade GQN -> GDN -> IQN; ``variant`` one of :data:`PLANNED`)
-    in ``cell`` (a :class:`Cell`, a preset's name or a TOML file; default: the networks' cell) with
-    ``models`` (default: the shipped networks). The part lies on the table at ``pose`` (a world
-    :class:`Pose` or x, y, yaw), or else where trial ``seed`` drops it; the candidates come from
-    ``seed``. ``verify`` K > 0 checks the best K grasps in simulation under ``verify_draws`` draws
-    each (on ``workers`` threads; default: the machine's cores) and takes the one that inserts best,
-    into ``task``'s assembly (:func:`load_task`) or the family's fixture. The same plan as
-    ``asmgrasp plan`` with the same options."""
-    import os
+    """Plan a grasp for ``part`` (the cascade GQN -> GDN -> IQN) in ``cell`` (a :class:`Cell`, a
+    preset's name or a TOML file; default: the networks' cell) with ``models`` (default: the shipped
+    networks). The part lies on the table at ``pose`` (a world :class:`Pose` or x, y, yaw), or else
+    where trial ``seed`` drops it; the candidates come from ``seed``. The rest is the request, as
+    ``options`` or as :class:`PlanOptions`' fields by name: ``variant`` (one of
+    :func:`planned_variants`), ``candidates``, ``verify`` K > 0 (check the best K grasps in
+    simulation under ``verify_draws`` draws each, on ``verify_workers`` threads, and take the one
+    that inserts best, into ``task``'s assembly (:func:`load_task`) or the family's fixture),
+    ``verify_robust``, ``allow_other_gripper``. The same plan as ``asmgrasp plan`` with the same
+    options."""
+    from asmgrasp.planner.run import plan as plan_through_the_door
 
-    from asmgrasp import bounds
-
-    bounds.VERIFY.check(verify, "verify")
-    bounds.VERIFY_DRAWS.check(verify_draws, "verify_draws")
-    if verify and variant != "full":
-        raise InputError(f"verify checks the full cascade's plan; got variant {variant!r}")
+    if options is not None and fields:
+        raise InputError(f"give options or the fields by name ({', '.join(sorted(fields))}), not both")
+    request = options if options is not None else plan_options(**fields)
     if task is not None and task.family != part.family:
         raise InputError(f"the task {task.name!r} assembles {task.family}s; the part is a {part.family}")
     models = models if models is not None else load_models(None, cell, task=task)
     the_cell = models.cell if cell is None else get_cell(cell)
-    if workers is None:
-        workers = min(os.cpu_count() or 1, verify_draws)
-    bounds.VERIFY_WORKERS.check(workers, "workers")
-    return plan_part(
-        models,
-        part,
-        the_cell,
-        seed=seed,
-        pose=_pose(pose),
-        variant=variant,
-        candidates=candidates,
-        verify=verify,
-        verify_draws=verify_draws,
-        verify_robust=verify_robust,
-        verify_workers=workers,
-        task=task,
-        other_gripper=other_gripper,
-    )
+    return plan_through_the_door(part, request, models=models, cell=the_cell, task=task, seed=seed, pose=_pose(pose))
+
+
+def planned_variants() -> tuple[str, ...]:
+    """The registered planner variants the networks alone choose by (``variant``'s choices)."""
+    from asmgrasp.planner.spec import planned_names
+
+    return planned_names()
 
 
 def insert(

@@ -86,8 +86,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"config file {str(p)!r} is not valid TOML: {exc}") from None
 
 
-def setting(default: Any = dataclasses.MISSING, help: str = "") -> Any:
+def setting(default: Any = dataclasses.MISSING, help: str = "", choices: Any = None) -> Any:
     """A config dataclass field with its help text: what the command line shows for the option
     made from it (:func:`asmgrasp.cli.base.setting_arguments`), so the default and the help are
-    written once, beside the setting."""
-    return dataclasses.field(default=default, metadata={"help": help})
+    written once, beside the setting. ``choices``: a function naming the values it takes now (a
+    registry's entries, read when the option is made, so an entry registered later is listed)."""
+    metadata = {"help": help} if choices is None else {"help": help, "choices": choices}
+    return dataclasses.field(default=default, metadata=metadata)

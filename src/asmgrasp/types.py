@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -175,6 +176,15 @@ class Displacement:
     @classmethod
     def zero(cls) -> Displacement:
         return cls(0.0, 0.0, 0.0, 0.0)
+
+    @classmethod
+    def of_row(cls, row: Any) -> Displacement:
+        """A predicted displacement from a row dx, dy, dz (m), dtheta (rad; wrapped into (-pi, pi]),
+        as a network or an estimate gives it (a sequence, an array or a tensor)."""
+        values = [float(v) for v in row]
+        if len(values) != 4:
+            raise InputError(f"a displacement row is dx, dy, dz, dtheta, got {len(values)} values")
+        return cls(values[0], values[1], values[2], wrap_angle(values[3]))
 
     def as_array(self) -> Array:
         return np.array([self.dx, self.dy, self.dz, self.dtheta])

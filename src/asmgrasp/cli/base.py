@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import types
 import typing
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -111,8 +112,12 @@ def setting_arguments(
         text = f.metadata.get("help")
         if not text:
             raise TypeError(f"{config_type.__name__}.{name} has no help text (metadata['help'])")
+        if f.metadata.get("choices") is not None:
+            text = f"{text}: {f.metadata['choices']()}"
         default = None if f.default is dataclasses.MISSING else f.default
         kind = hints[name]
+        if typing.get_origin(kind) in (typing.Union, types.UnionType):  # X | None: an X, None when not given
+            kind = next(a for a in typing.get_args(kind) if a is not type(None))
         if kind is bool:
             action: Any = argparse.BooleanOptionalAction if default else "store_true"
             parser.add_argument(flag, action=action, default=bool(default), help=text)

@@ -146,7 +146,7 @@ def export(args: argparse.Namespace) -> None:
     from asmgrasp.models.io import load_models, shipped_models_dir
     from asmgrasp.planner.cascade import cell_record
 
-    cell = cell_of(args)
+    cell = cell_of(args.cell)
     models = args.models or shipped_models_dir(cell)  # type: ignore[arg-type]
     if args.cell is not None:
         cell_record(load_models(models), cell)  # type: ignore[arg-type]  # another gripper's networks: refused

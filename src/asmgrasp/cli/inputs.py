@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass, fields
 from typing import Any
 
 from asmgrasp.cli.base import integer
@@ -100,23 +101,42 @@ def mesh_arguments(cmd: argparse.ArgumentParser, prefix: str = "with --mesh: ") 
     )
 
 
-def refuse_mesh_options(args: argparse.Namespace, given: str = "--part") -> None:
-    """Refuse the mesh options (and ``--pose``) when the part comes from a part file, which has
-    its own frame and pieces: they would be ignored."""
-    from asmgrasp.errors import InputError
+@dataclass(frozen=True)
+class MeshOptions:
+    """The options of a user's mesh as given on the command line (None: not given; its default
+    is :data:`MESH_DEFAULTS`'), and the part's ``name``."""
 
-    for dest in (*MESH_DEFAULTS, "pose"):
-        if getattr(args, dest, None) is not None:
-            flag = "--" + dest.replace("_", "-")
-            raise InputError(
-                f"{flag} is for --mesh; a part file ({given}) has its own frame and pieces, so {flag} would be ignored"
-            )
+    insertion_frame: str | None = None
+    units: str | None = None
+    bore: float | None = None
+    decompose: str | None = None
+    concavity: float | None = None
+    tolerance: float | None = None
+    coacd_budget: float | None = None
+    max_faces: int | None = None
+    body: str | None = None
+    name: str | None = None
 
+    @classmethod
+    def given(cls, values: dict[str, Any]) -> MeshOptions:
+        """The mesh options among a command's parsed ``values`` (``vars(args)``)."""
+        return cls(**{f.name: values.get(f.name) for f in fields(cls)})
 
-def mesh_option(args: argparse.Namespace, dest: str) -> Any:
-    """The mesh option ``dest`` as given, else its default (:data:`MESH_DEFAULTS`)."""
-    value = getattr(args, dest, None)
-    return MESH_DEFAULTS[dest] if value is None else value
+    def value(self, key: str) -> Any:
+        """The option ``key`` as given, else its default."""
+        value = getattr(self, key)
+        return MESH_DEFAULTS[key] if value is None else value
+
+    def refuse(self, given: str = "--part", pose: str | None = None) -> None:
+        """Refuse the mesh options (and ``--pose``) when the part comes from a part file, which
+        has its own frame and pieces: they would be ignored."""
+        named = {key: getattr(self, key) for key in MESH_DEFAULTS}
+        for dest, value in {**named, "pose": pose}.items():
+            if value is not None:
+                flag = "--" + dest.replace("_", "-")
+                raise InputError(
+                    f"{flag} is for --mesh; a part file ({given}) has its own frame and pieces, so {flag} would be ignored"
+                )
 
 
 def mesh_part_name(mesh: str, name: str | None) -> str:
@@ -126,17 +146,17 @@ def mesh_part_name(mesh: str, name: str | None) -> str:
     return part_name_of(mesh, name)
 
 
-def load_mesh(args: argparse.Namespace, mesh: str | None = None) -> Part:
-    """The part of ``--mesh``; what was repaired, its frame and how it was decomposed go to stderr."""
+def load_mesh(path: str, family: str | None, mesh: MeshOptions) -> Part:
+    """The part of the mesh at ``path`` with ``mesh``'s options; what was repaired, its frame and
+    how it was decomposed go to stderr."""
     from asmgrasp.cad import load_mesh_part
 
-    path = mesh or args.mesh
-    bore = None if getattr(args, "bore", None) is None else args.bore * 1e-3
+    bore = None if mesh.bore is None else mesh.bore * 1e-3
     frame: tuple[float, ...] | str = "auto"
-    text = str(mesh_option(args, "insertion_frame"))
+    text = str(mesh.value("insertion_frame"))
     if text.strip() != "auto":
         frame = floats("--insertion-frame", text, (3, 4), "or auto")
-    body = getattr(args, "body", None)
+    body: str | int | None = mesh.body
     if body is not None and body != "largest":
         try:
             body = int(body)
@@ -144,17 +164,17 @@ def load_mesh(args: argparse.Namespace, mesh: str | None = None) -> Part:
             raise InputError(f"--body must be largest or a body's number (1 = the largest), got {body!r}") from None
     part, repairs = load_mesh_part(
         path,
-        args.family,
+        family,
         frame,
-        mesh_option(args, "units"),
+        mesh.value("units"),
         bore=bore,
-        decompose=mesh_option(args, "decompose"),
-        concavity=mesh_option(args, "concavity"),
-        tolerance=mesh_option(args, "tolerance") * 1e-3,
-        coacd_budget=mesh_option(args, "coacd_budget"),
-        name=getattr(args, "name", None),
+        decompose=mesh.value("decompose"),
+        concavity=mesh.value("concavity"),
+        tolerance=mesh.value("tolerance") * 1e-3,
+        coacd_budget=mesh.value("coacd_budget"),
+        name=mesh.name,
         progress=True,
-        max_faces=mesh_option(args, "max_faces"),
+        max_faces=mesh.value("max_faces"),
         body=body,
     )
     print(f"{path}: " + "; ".join(repairs), file=sys.stderr)
@@ -171,11 +191,11 @@ def cell_arguments(p: argparse.ArgumentParser, what: str = "the cell the trials 
     )
 
 
-def cell_of(args: argparse.Namespace, flag: str = "cell") -> object:
-    """The :class:`asmgrasp.cell.Cell` that ``--cell`` (or ``flag``) names; the default cell without one."""
+def cell_of(name: str | None) -> Any:
+    """The :class:`asmgrasp.cell.Cell` that ``--cell`` names (a preset or a TOML file); the default cell without one."""
     from asmgrasp.cell import get_cell
 
-    return get_cell(getattr(args, flag, None))
+    return get_cell(name)
 
 
 def task_argument(cmd: argparse.ArgumentParser) -> None:
@@ -185,13 +205,13 @@ def task_argument(cmd: argparse.ArgumentParser) -> None:
     )
 
 
-def task_of(args: argparse.Namespace) -> Any:
-    """The :class:`~asmgrasp.tasks.assembly.AssemblyTask` of ``--task`` (None without it)."""
-    if getattr(args, "task", None) is None:
+def task_of(directory: str | None) -> Any:
+    """The :class:`~asmgrasp.tasks.assembly.AssemblyTask` in the ``--task`` directory (None without it)."""
+    if directory is None:
         return None
     from asmgrasp.tasks.assembly import load_task
 
-    return load_task(args.task)
+    return load_task(directory)
 
 
 def task_part(directory: str) -> Part:

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from asmgrasp.cli.base import command, integer, stage
-from asmgrasp.cli.inputs import load_mesh, mesh_arguments, mesh_part_name
+from asmgrasp.cli.inputs import MeshOptions, load_mesh, mesh_arguments, mesh_part_name
 from asmgrasp.parts.part import Part
 
 
@@ -85,7 +85,7 @@ def parts_import(args: argparse.Namespace) -> None:
 
     claim_output_dir(args.out, "parts")  # refused before the import; created only after it
     check_part_target(mesh_part_name(args.mesh, args.name), _sha256(args.mesh), Path(args.out), args.mesh, args.force)
-    part = load_mesh(args, args.mesh)
+    part = load_mesh(args.mesh, args.family, MeshOptions.given(vars(args)))
     out = ensure_writable_dir(args.out)
     path = write_part(part, out)
     mark_output_dir(out, "parts")

@@ -3,21 +3,25 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass, fields
 from typing import Any
 
 from asmgrasp.cli.base import command, integer, setting_arguments
 from asmgrasp.cli.inputs import (
+    MeshOptions,
     cell_arguments,
     cell_of,
     floats,
     load_mesh,
     mesh_arguments,
-    refuse_mesh_options,
     task_argument,
     task_of,
     task_part,
 )
-from asmgrasp.planner.config import PlanConfig
+from asmgrasp.planner.spec import PlanOptions
+
+#: The plan's request as flags: every field of :class:`asmgrasp.planner.spec.PlanOptions`.
+OPTION_FIELDS = tuple(f.name for f in fields(PlanOptions) if f.init and f.name != "limits")
 
 
 def _plan_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,73 +34,40 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--family", help="bracket, gear or shape (the task; default with --task: the task's)")
     p.add_argument("--models", help="a models directory (default: the shipped models)")
     p.add_argument("--seed", type=integer, default=0, help="where the part lies (as trial SEED places it) and the candidates")
-    p.add_argument(
-        "--variant", default="full", help="full (default: ranked by Q_G x Q_I), full_qi, confident, gqn_gdn, gqn_only or random"
-    )
-    setting_arguments(p, PlanConfig, ("candidates",))
-    p.add_argument(
-        "--verify",
-        type=integer,
-        default=0,
-        metavar="K",
-        help="check the full cascade's best K grasps in simulation (the part where it lies, under --verify-draws "
-        "draws of its unknown density, friction and execution error) and take the one that inserts best "
-        "(variant verified; 0: no check, the default)",
-    )
-    p.add_argument("--verify-draws", type=integer, default=4, metavar="M", help="draws per checked grasp (default 4)")
-    p.add_argument(
-        "--verify-workers",
-        type=integer,
-        default=None,
-        metavar="N",
-        help="simulate N draws at once, on N copies of the simulator in threads (default: this machine's cores)",
-    )
-    p.add_argument(
-        "--verify-robust",
-        default="mean",
-        help="how the draws score a grasp: mean (default), quantile (their lower quartile first), widened "
-        "(draws over the cell's unknowns widened: slipperier pads, a wider density range, twice the robot's errors) "
-        "or observed (each draw's insertion corrected by its in-hand view: a grasp chosen for the view; with --observe)",
-    )
-    p.add_argument(
-        "--observe",
-        action="store_true",
-        help="then execute the plan in simulation with the insertion corrected by the in-hand view (the held part "
-        "seen by the cell's in-hand camera and its mesh registered; the prediction kept where the view is refused) "
-        "and report the observed displacement beside the predicted one (variant observed)",
-    )
+    setting_arguments(p, PlanOptions, OPTION_FIELDS)
     p.add_argument("--onnx", help="run the networks on ONNX Runtime from this export directory instead")
     cell_arguments(p, "the cell the plan is for (its gripper, robot and camera; the verification runs in it)")
-    p.add_argument(
-        "--allow-other-gripper",
-        action="store_true",
-        help="plan with networks trained for another gripper geometry (refused without it; the plan names both)",
-    )
     p.add_argument("--json", action="store_true", help="print the plan as one JSON object")
     p.add_argument("--out", help="PNG: the plan and the runners-up on the depth image, with the masks")
 
 
-def _check_plan_options(args: argparse.Namespace) -> None:
-    """What can be refused before any work: the family, and --verify with its variant and range."""
-    from asmgrasp import bounds
+@dataclass(frozen=True)
+class PartRequest:
+    """Where the part comes from, as the command line gave it: a part file, a mesh (its options and
+    where it lies) or a task directory; its family and the cell."""
+
+    part: str | None
+    mesh: str | None
+    task: str | None
+    pose: str | None
+    family: str | None
+    mesh_options: MeshOptions
+
+
+def _check_family(given: PartRequest) -> None:
+    """What can be refused before any work: the part's source and its family."""
     from asmgrasp.errors import InputError
     from asmgrasp.parts.registry import FAMILIES
 
-    if not args.part and not args.mesh and not args.task:
+    if not given.part and not given.mesh and not given.task:
         raise InputError("plan needs --part (a part file), --mesh (a CAD mesh) or --task (a task directory and its part)")
-    if args.family is None and not args.task:
+    if given.family is None and not given.task:
         raise InputError("plan needs --family (bracket, gear or shape) unless --task gives it")
-    if args.family is not None and args.family not in FAMILIES:
-        raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {args.family!r}")
-    if args.verify and args.variant != "full":
-        raise InputError(f"--verify checks the full cascade's plan; got --variant {args.variant!r}")
-    bounds.VERIFY.check(args.verify, "--verify")
-    bounds.VERIFY_DRAWS.check(args.verify_draws, "--verify-draws")
-    if args.verify_workers is not None:
-        bounds.VERIFY_WORKERS.check(args.verify_workers, "--verify-workers")
+    if given.family is not None and given.family not in FAMILIES:
+        raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {given.family!r}")
 
 
-def _part_and_task(args: argparse.Namespace) -> tuple[Any, Any, Any]:
+def _part_and_task(given: PartRequest) -> tuple[Any, Any, Any]:
     """The part (of --part, --mesh or --task), where --mesh's lies (else None: where trial --seed
     drops it), and the task."""
     from asmgrasp import bounds
@@ -104,25 +75,26 @@ def _part_and_task(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     from asmgrasp.parts.files import load_part
 
     pose = None
-    if args.mesh:
+    if given.mesh:
         from asmgrasp.types import Pose
 
-        x, y, yaw = floats("--pose", args.pose or "0,0,0", (3,))
+        x, y, yaw = floats("--pose", given.pose or "0,0,0", (3,))
         bounds.check_vector((x, y, yaw), (bounds.TABLE, bounds.TABLE, bounds.ANGLE), "--pose", ("X", "Y", "YAW"))
-        part = load_mesh(args)
+        part = load_mesh(given.mesh, given.family, given.mesh_options)
         pose = Pose.planar(x, y, yaw)
-    elif args.part:
-        refuse_mesh_options(args)
-        part = load_part(args.part)
+    elif given.part:
+        given.mesh_options.refuse("--part", given.pose)
+        part = load_part(given.part)
     else:
-        refuse_mesh_options(args, "--task")
-        part = task_part(args.task)
-    task = task_of(args)
-    args.family = args.family or part.family
+        assert given.task is not None
+        given.mesh_options.refuse("--task", given.pose)
+        part = task_part(given.task)
+    task = task_of(given.task)
+    family = given.family or part.family
     if task is not None and task.family != part.family:
-        raise InputError(f"--task {args.task!r} assembles {task.family}s; the part is a {part.family}")
-    if args.family != part.family:
-        raise InputError(f"--family {args.family!r} does not match the part, a {part.family}")
+        raise InputError(f"--task {given.task!r} assembles {task.family}s; the part is a {part.family}")
+    if family != part.family:
+        raise InputError(f"--family {family!r} does not match the part, a {part.family}")
     return part, pose, task
 
 
@@ -136,31 +108,19 @@ def plan(args: argparse.Namespace) -> None:
     from asmgrasp.io import check_picture_file
 
     out = check_picture_file(args.out) if args.out else None
-    _check_plan_options(args)
-    part, pose, task = _part_and_task(args)
-    cell = cell_of(args)
-    models = api.load_models(args.models, cell, onnx=args.onnx, task=task)  # type: ignore[arg-type]
-    planned = api.plan(
-        part,
-        models,
-        cell=cell,  # type: ignore[arg-type]
-        seed=args.seed,
-        pose=pose,
-        variant=args.variant,
-        candidates=args.candidates,
-        verify=args.verify,
-        verify_draws=args.verify_draws,
-        verify_robust=args.verify_robust,
-        workers=args.verify_workers,
-        task=task,
-        other_gripper=args.allow_other_gripper,
-    )
+    options = PlanOptions(**{name: getattr(args, name) for name in OPTION_FIELDS})  # the request, checked once
+    given = PartRequest(args.part, args.mesh, args.task, args.pose, args.family, MeshOptions.given(vars(args)))
+    _check_family(given)
+    part, pose, task = _part_and_task(given)
+    cell = cell_of(args.cell)
+    models = api.load_models(args.models, cell, onnx=args.onnx, task=task)
+    planned = api.plan(part, models, cell=cell, seed=args.seed, pose=pose, task=task, options=options)
     plan, planner, depth, pose = planned.plan, planned.planner, planned.depth, planned.pose
     if out is not None:
         from asmgrasp.sim.render import plan_picture
 
         plan_picture(part, depth, pose, plan, out, planner.cell.gripper)
-    observed = _observed(planned, args.seed, task) if args.observe else None
+    observed = _observed(planned, args.seed, task) if options.observe else None
     if args.json:
         extra = {} if task is None else {"task": task.name}
         named = {"part": part.name, "family": part.family, **extra, "models": planner.models.source}

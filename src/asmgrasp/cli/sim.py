@@ -7,13 +7,13 @@ import functools
 
 from asmgrasp.cli.base import command, integer, stage
 from asmgrasp.cli.inputs import (
+    MeshOptions,
     cell_arguments,
     cell_of,
     load_mesh,
     mesh_arguments,
     parse_estimate,
     parse_grasp,
-    refuse_mesh_options,
     task_argument,
     task_of,
     task_part,
@@ -57,7 +57,7 @@ def sim_trial(args: argparse.Namespace) -> tuple[Part, object, object]:
     from asmgrasp.sim.trial import GraspSimulator
 
     grasp = parse_grasp(args.grasp)
-    cell = cell_of(args)
+    cell = cell_of(args.cell)
     noise = get_noise_model(args.noise, cell)  # type: ignore[arg-type]
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
@@ -92,15 +92,15 @@ def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
 
     grasp = parse_grasp(args.grasp)
     estimate = parse_estimate(args.estimate)
-    cell = cell_of(args)
+    cell = cell_of(args.cell)
     noise = get_noise_model(args.noise, cell)  # type: ignore[arg-type]
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
-    task = task_of(args)
+    task = task_of(args.task)
     if not args.part and not getattr(args, "mesh", None) and task is None:
         raise InputError("an insertion needs --part (a part file), --mesh (a CAD mesh) or --task (a task directory)")
     if task is not None and not args.part and not getattr(args, "mesh", None):
-        refuse_mesh_options(args, "--task")
+        MeshOptions.given(vars(args)).refuse("--task", getattr(args, "pose", None))
         part = task_part(args.task)
     elif getattr(args, "mesh", None):
         from asmgrasp.parts.registry import FAMILIES
@@ -109,9 +109,9 @@ def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
             raise InputError("--mesh needs --family (bracket, gear or shape)")
         if args.family not in FAMILIES:
             raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {args.family!r}")
-        part = load_mesh(args)
+        part = load_mesh(args.mesh, args.family, MeshOptions.given(vars(args)))
     else:
-        refuse_mesh_options(args)
+        MeshOptions.given(vars(args)).refuse("--part", getattr(args, "pose", None))
         part = load_part(args.part)
         if getattr(args, "family", None) is not None and args.family != part.family:
             raise InputError(f"--family {args.family!r} does not match the part {str(args.part)!r}, a {part.family}")

@@ -66,7 +66,7 @@ def train_network(args: argparse.Namespace) -> None:
         from asmgrasp.cli.inputs import cell_of
         from asmgrasp.models.examples import dataset_cell
 
-        want, have = cell_of(args), dataset_cell(data)
+        want, have = cell_of(args.cell), dataset_cell(data)
         if want.digest() != have.digest():  # type: ignore[attr-defined]
             raise InputError(
                 f"--cell {args.cell!r} (digest {want.digest()}) is not the cell {str(data.path)!r} was collected in: "  # type: ignore[attr-defined]

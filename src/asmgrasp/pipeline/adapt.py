@@ -92,7 +92,7 @@ def collect(task: Any, part: Any, planner: Any, cfg: AdaptConfig, progress: bool
         with torch.no_grad():
             gdn_grasp, gdn_world, logvar = gdn_displacement(planner.models.gdn, batch)
         d = gdn_world[0]
-        r = sim.insert(grasps[pick], Displacement(float(d[0]), float(d[1]), float(d[2]), float(d[3])), seed)
+        r = sim.insert(grasps[pick], Displacement.of_row(d), seed)
         ex.trials += 1
         if not r.lifted or not r.inserted:
             continue

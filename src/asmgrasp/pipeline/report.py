@@ -10,27 +10,13 @@ from typing import Any
 
 import numpy as np
 
-from asmgrasp.planner.cascade import VARIANTS
+from asmgrasp.planner.spec import SPECS
 from asmgrasp.tasks import task_for
 
-COLOURS = {
-    "random": "#999999",
-    "gqn_only": "#fdae61",
-    "gqn_gdn": "#abd9e9",
-    "confident": "#d7b5d8",
-    "full_qi": "#74add1",
-    "full": "#2c7bb6",
-    "verified": "#253494",
-    "verified_robust": "#41b6c4",
-    "observed": "#e31a1c",
-    "observed_robust": "#fb9a99",
-    "oracle_model": "#a6d96a",
-    "oracle": "#1a9641",
-}
 
 
 def _bars(ax: Any, metrics: dict[str, Any], key: str, label: str) -> None:
-    names = [v for v in VARIANTS if v in metrics["variants"]]
+    names = [v for v in SPECS if v in metrics["variants"]]
     vals = [metrics["variants"][v].get(key, math.nan) for v in names]
     cis = [metrics["variants"][v].get(f"{key}_ci", [math.nan, math.nan]) for v in names]
     err = np.array(
@@ -40,7 +26,7 @@ def _bars(ax: Any, metrics: dict[str, Any], key: str, label: str) -> None:
         range(len(names)),
         [0 if math.isnan(v) else v for v in vals],
         yerr=np.nan_to_num(err),
-        color=[COLOURS[v] for v in names],
+        color=[SPECS[v].colour for v in names],
         capsize=3,
     )
     ax.set_xticks(range(len(names)), names, rotation=30, fontsize=7)
@@ -162,7 +148,7 @@ def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]],
         f"| variant | n | lift rate | RMSE (mm) | floor (mm) | RMSE (deg) | {task} | inserted |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for v in (v for v in VARIANTS if v in metrics["variants"]):
+    for v in (v for v in SPECS if v in metrics["variants"]):
         m = metrics["variants"][v]
         lines.append(
             f"| {v} | {m['n']} | {_fmt(m['lift_rate'], m['lift_rate_ci'])} | {_fmt(m['rmse_mm'], m['rmse_mm_ci'], 1)} | "

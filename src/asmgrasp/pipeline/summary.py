@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from asmgrasp.pipeline.config import EvalConfig, eval_cells
-from asmgrasp.planner.cascade import VARIANTS
+from asmgrasp.planner.spec import SPECS
 from asmgrasp.tasks import task_for
 
 
@@ -39,7 +39,7 @@ def summarise(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
     metric = task_for(cfg.family).metric
     task = metric.key
-    for v in VARIANTS:
+    for v in SPECS:
         sel = [r for r in rows if r["variant"] == v]
         if not sel:
             continue
@@ -99,7 +99,7 @@ def _paired(cfg: EvalConfig, rows: list[dict[str, Any]]) -> dict[str, Any]:
     the trials where both inserted) with its 95% bootstrap interval."""
     by = {(r["variant"], r["part"], r["trial"]): r for r in rows}
     out = {}
-    for v in VARIANTS:
+    for v in SPECS:
         if v == "full" or not any(r["variant"] == v for r in rows):
             continue
         d = [

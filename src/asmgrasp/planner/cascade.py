@@ -39,29 +39,9 @@ from asmgrasp.models.batch import GraspBatch, gdn_displacement, gqn_quality, iqn
 from asmgrasp.models.io import FAMILIES, Models
 from asmgrasp.parts.part import Part
 from asmgrasp.planner.config import PlanConfig
+from asmgrasp.planner.spec import PlanSpec, get_spec, planned_names
 from asmgrasp.sim.sampling import grasp_of, grasp_rows, sample_grasp_array, sample_grasps
-from asmgrasp.types import Displacement, Grasp, Pose, wrap_angle
-
-#: Every variant, in the order of the reports; the last six need the simulator: ``verified`` and
-#: ``verified_robust`` (the cascade's best checked in simulation, :mod:`asmgrasp.planner.verify`),
-#: ``observed`` and ``observed_robust`` (verified's or verified_robust's grasp, the insertion
-#: corrected by the in-hand view: :mod:`asmgrasp.planner.observe`) and the evaluation's oracles.
-VARIANTS = (
-    "random",
-    "gqn_only",
-    "gqn_gdn",
-    "confident",
-    "full_qi",
-    "full",
-    "verified",
-    "verified_robust",
-    "observed",
-    "observed_robust",
-    "oracle_model",
-    "oracle",
-)
-#: The variants a planner runs without a simulator.
-PLANNED = VARIANTS[:-6]
+from asmgrasp.types import Displacement, Grasp, Pose
 
 
 @dataclass(frozen=True)
@@ -104,6 +84,7 @@ class Plan:
     corrected: Displacement | None = None  # verified: the mean displacement of the simulated draws
     verification: dict[str, Any] | None = None  # verified: what was simulated (Verified.to_json)
     cell: dict[str, Any] | None = None  # the cell planned for (Cell.summary), and the networks' where another
+    correction: str = "predicted"  # the spec's: "none" inserts as if the part had not moved
 
     @property
     def estimate(self) -> Displacement:
@@ -111,7 +92,7 @@ class Plan:
         ``verified`` the simulated draws' mean)."""
         if self.corrected is not None:
             return self.corrected
-        if self.variant in ("random", "gqn_only") or self.best.displacement is None:
+        if self.correction == "none" or self.best.displacement is None:
             return Displacement.zero()
         return self.best.displacement
 
@@ -187,8 +168,8 @@ class Planner:
             if logvar is not None:
                 out["gdn_std"] = features.predicted_std(logvar.double())
         if stages >= 3:
-            q_all = self._iqn(batch, pose, out["gdn_grasp"], logvar)
-            out["q_i"], out["q_i_mean"] = q_all[:, self.config.tolerance], self._grade(q_all)
+            q_all = self.iqn(batch, pose, out["gdn_grasp"], logvar)
+            out["q_i"], out["q_i_mean"] = q_all[:, self.config.tolerance], self.grade(q_all)
             out["expected_success"] = out["q_g"] * out["q_i_mean"]
         return out
 
@@ -215,7 +196,7 @@ class Planner:
             return torch.argsort(q_g, descending=True)[:1]
         return good[torch.argsort(q_g[good], descending=True)][: self.config.keep]
 
-    def _iqn(self, batch: GraspBatch, pose: Pose, gdn_grasp: torch.Tensor, logvar: torch.Tensor | None = None) -> torch.Tensor:
+    def iqn(self, batch: GraspBatch, pose: Pose, gdn_grasp: torch.Tensor, logvar: torch.Tensor | None = None) -> torch.Tensor:
         iqn = self.models.iqn.get(self.part.family)
         if iqn is None:
             raise InputError(f"the models at {self.models.source!r} have no IQN for {self.part.family}s")
@@ -228,7 +209,7 @@ class Planner:
         frame = pose.apply(np.asarray(self.part.insertion_frame.position))[:2]
         return iqn_quality(iqn, batch, torch.from_numpy((frame - centre)[None]), gdn_grasp, logvar)
 
-    def _grade(self, q_all: torch.Tensor) -> torch.Tensor:
+    def grade(self, q_all: torch.Tensor) -> torch.Tensor:
         """The mean Q_I over the tolerances up to the chosen one."""
         k = q_all.shape[1]
         last = self.config.tolerance % k
@@ -239,84 +220,125 @@ class Planner:
         self,
         depth: np.ndarray,
         pose: Pose,
-        variant: str = "full",
+        variant: str | PlanSpec = "full",
         rng: np.random.Generator | None = None,
         grasps: list[Grasp] | np.ndarray | None = None,
     ) -> Plan:
-        """Plan with ``variant`` (one of :data:`PLANNED`; ``verified`` needs the simulator:
-        :func:`asmgrasp.planner.verify.verified_plan`; the oracles: see evaluate). The candidates
-        are ``grasps`` (:class:`Grasp`\\ s or (N, 4) rows), else drawn from ``rng``."""
-        return self.plan_variants(depth, pose, [variant], rng, grasps)[variant]
+        """Plan with ``variant`` (a spec the networks alone choose by: :func:`planned_names`). The
+        candidates are ``grasps`` (:class:`Grasp`\\ s or (N, 4) rows), else drawn from ``rng``.
+        Callers outside the planner go through :func:`asmgrasp.planner.run.plan`."""
+        spec = variant if isinstance(variant, PlanSpec) else get_spec(variant)
+        return self.plan_variants(depth, pose, [spec], rng, grasps)[spec.name]
 
     @torch.no_grad()
     def plan_variants(
         self,
         depth: np.ndarray,
         pose: Pose,
-        variants: list[str] | tuple[str, ...],
+        variants: list[str | PlanSpec] | tuple[str | PlanSpec, ...],
         rng: np.random.Generator | None = None,
         grasps: list[Grasp] | np.ndarray | None = None,
     ) -> dict[str, Plan]:
         """Plans of several variants from the same candidates, each network run once on each set of
         rows the variants share (GQN on all; GDN and IQN on GQN's survivors): the plans each
         variant's :meth:`plan` gives, at a fraction of the cost. Timings: each plan's own work."""
-        for variant in variants:
-            if variant not in PLANNED:
-                raise InputError(f"variant must be one of {', '.join(PLANNED)}, got {variant!r}")
+        specs = [v if isinstance(v, PlanSpec) else get_spec(v) for v in variants]
+        for spec in specs:
+            if spec.ranking is None or not spec.planned:
+                raise InputError(f"variant must be one of {', '.join(planned_names())}, got {spec.name!r}")
         t0 = time.perf_counter()
         if grasps is None:
             rows = sample_grasp_array(self.part, self.config.candidates, rng if rng is not None else np.random.default_rng(0))
         else:
             rows = grasp_rows(grasps)
-        shared = _Shared(self, depth, pose, rows, (time.perf_counter() - t0) * 1e3)
-        return {v: self._plan_one(v, shared) for v in variants}
+        shared = SharedAnswers(self, depth, pose, rows, (time.perf_counter() - t0) * 1e3)
+        return {spec.name: self.plan_spec(spec, shared) for spec in specs}
 
-    def _plan_one(self, variant: str, shared: _Shared) -> Plan:
-        cfg = self.config
+    def answers(self, depth: np.ndarray, pose: Pose, grasps: list[Grasp] | np.ndarray) -> SharedAnswers:
+        """The networks' answers on ``grasps`` (the part's depth image, lying at ``pose``), each
+        computed once for every spec planned from them (:meth:`plan_spec`)."""
+        t0 = time.perf_counter()
+        rows = grasp_rows(grasps)
+        return SharedAnswers(self, depth, pose, rows, (time.perf_counter() - t0) * 1e3)
+
+    @torch.no_grad()
+    def plan_spec(self, spec: PlanSpec, shared: SharedAnswers) -> Plan:
+        """``spec``'s plan: its ranking's pool and order on the networks' answers, each network run
+        only where the ranking or the correction asks for it."""
+        cfg, ranking = self.config, spec.ranking
+        assert ranking is not None
         t0 = time.perf_counter()
         rows = shared.rows
         timings: dict[str, float] = {}
-        if variant == "random":
+        made = {"cell": self._cell_record, "correction": spec.correction}
+        if ranking.pool == "first":
             best = Scored(grasp_of(rows[0]), float("nan"), None, None, 0)
             timings["total"] = shared.sample_ms + (time.perf_counter() - t0) * 1e3
-            return Plan(variant, best, (), len(rows), len(rows), timings, cell=self._cell_record)
+            return Plan(spec.name, best, (), len(rows), len(rows), timings, **made)  # type: ignore[arg-type]
         q_g = shared.q_g(timings)
-        if variant in ("gqn_only", "gqn_gdn"):
-            keep = torch.argsort(q_g, descending=True)[: cfg.runners_up + 1]
-        else:
-            keep = self.survivors(q_g)
-        gdn_world = std = None
-        if variant != "gqn_only":
-            _, gdn_world, logvar = shared.gdn(keep, timings)
-            std = None if logvar is None else features.predicted_std(logvar.double())
-        q_i = grade = None
-        if variant in ("full", "full_qi"):
-            q_all = shared.iqn(keep, timings)
-            q_i, grade = q_all[:, cfg.tolerance], self._grade(q_all)
-            score = q_i if variant == "full_qi" else q_g[keep] * grade  # expected task success
-            ranking = torch.argsort(score, descending=True, stable=True)
-        elif variant == "confident":
-            if std is None:
-                raise InputError(f"variant 'confident' needs a GDN that predicts its spread; {self.models.source!r} has none")
-            ranking = torch.argsort(std[:, :3].norm(dim=1), stable=True)  # the surest first; ties by Q_G
-        else:
-            ranking = torch.arange(len(keep))  # already by Q_G
-        scored = []
-        for r in ranking[: cfg.runners_up + 1].tolist():
-            i = int(keep[r])
-            disp = None
-            if gdn_world is not None:
-                d = gdn_world[r]
-                disp = Displacement(float(d[0]), float(d[1]), float(d[2]), wrap_angle(float(d[3])))
-            spread = None if std is None else tuple(float(x) for x in std[r])
-            q = None if q_i is None else float(q_i[r])
-            mean = None if grade is None else float(grade[r])
-            scored.append(Scored(grasp_of(rows[i]), float(q_g[i]), disp, q, i, spread, mean))  # type: ignore[arg-type]
+        best_q_g = ranking.pool == "quality"
+        keep = torch.argsort(q_g, descending=True)[: cfg.runners_up + 1] if best_q_g else self.survivors(q_g)
+        pool = RankedPool(shared, keep, timings)
+        ranking_order = ranking.order(pool)
+        if spec.correction != "none":
+            pool.spread()  # the correction is GDN's prediction
+        scored = [pool.scored(int(r), rows) for r in ranking_order[: cfg.runners_up + 1].tolist()]
         timings["total"] = shared.sample_ms + (time.perf_counter() - t0) * 1e3
-        return Plan(variant, scored[0], tuple(scored[1:]), len(rows), len(keep), timings, cell=self._cell_record)
+        return Plan(spec.name, scored[0], tuple(scored[1:]), len(rows), len(keep), timings, **made)  # type: ignore[arg-type]
 
 
-class _Shared:
+class RankedPool:
+    """The candidates a ranking orders (``keep``: indices into the plan's rows, best Q_G first) and
+    the networks' answers on them, each asked of :class:`SharedAnswers` when first needed: the
+    :class:`asmgrasp.planner.spec.Pool` a :class:`~asmgrasp.planner.spec.Ranking` reads."""
+
+    def __init__(self, shared: SharedAnswers, keep: torch.Tensor, timings: dict[str, float]) -> None:
+        self.shared, self.keep, self.timings = shared, keep, timings
+        self.gdn_world: torch.Tensor | None = None
+        self.std: torch.Tensor | None = None
+        self.q_all: torch.Tensor | None = None
+
+    @property
+    def q_g(self) -> torch.Tensor:
+        return self.shared.q_g(self.timings)[self.keep]
+
+    def rows(self) -> torch.Tensor:
+        return torch.from_numpy(self.shared.rows[self.keep.numpy()])
+
+    def spread(self) -> torch.Tensor | None:
+        if self.gdn_world is None:
+            _, self.gdn_world, logvar = self.shared.gdn(self.keep, self.timings)
+            self.std = None if logvar is None else features.predicted_std(logvar.double())
+        return self.std
+
+    def _q_all(self) -> torch.Tensor:
+        if self.q_all is None:
+            self.spread()
+            self.q_all = self.shared.iqn(self.keep, self.timings)
+        return self.q_all
+
+    def q_i(self) -> torch.Tensor:
+        return self._q_all()[:, self.shared.planner.config.tolerance]
+
+    def grade(self) -> torch.Tensor:
+        return self.shared.planner.grade(self._q_all())
+
+    def scored(self, r: int, rows: np.ndarray) -> Scored:
+        """The pool's ``r``-th candidate with what was computed of it (GDN's prediction and spread
+        where GDN ran, Q_I and its mean where IQN did)."""
+        i = int(self.keep[r])
+        disp = spread = q = mean = None
+        if self.gdn_world is not None:
+            d = self.gdn_world[r]
+            disp = Displacement.of_row(d.tolist())
+            spread = None if self.std is None else tuple(float(x) for x in self.std[r])
+        if self.q_all is not None:
+            q, mean = float(self.q_i()[r]), float(self.grade()[r])
+        q_g = self.shared.q_g(self.timings)
+        return Scored(grasp_of(rows[i]), float(q_g[i]), disp, q, i, spread, mean)  # type: ignore[arg-type]
+
+
+class SharedAnswers:
     """One plan's candidates and the networks' answers on them, each computed once for every
     variant that asks (GDN and IQN per set of rows)."""
 
@@ -350,7 +372,7 @@ class _Shared:
             assert self._batch is not None
             gdn_grasp, _, logvar = self.gdn(keep, timings)
             t0 = time.perf_counter()
-            self._iqn[key] = self.planner._iqn(self._batch.select(keep), self.pose, gdn_grasp, logvar)
+            self._iqn[key] = self.planner.iqn(self._batch.select(keep), self.pose, gdn_grasp, logvar)
             timings["iqn"] = (time.perf_counter() - t0) * 1e3
         return self._iqn[key]
 

@@ -3,7 +3,8 @@
 The part is seen on the table (dropped and settled as trial ``seed`` places it, or lying at a given
 planar pose), the cascade plans from that depth image, and with ``verify`` its best grasps are
 checked in simulation (:mod:`asmgrasp.planner.verify`). The command line, the service, the public
-API (:mod:`asmgrasp.api`) and the evaluation's single plans all come through :func:`plan_part`.
+API (:mod:`asmgrasp.api`) and both evaluations plan through :func:`plan` and :class:`Planning`
+(several specs of one trial from one shared set of candidates).
 
 Frames: the part frame has its bottom face at z = 0 and its bounding-box centre on the z axis; a
 grasp is (gx, gy, gz) from the part's geometric centre in the part frame and gtheta, the closing
@@ -13,21 +14,24 @@ axis's yaw in it; poses are world poses (m, rad); the insertion target is in the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from asmgrasp.cell import Cell
+from asmgrasp.errors import InputError
 from asmgrasp.models.io import Models
 from asmgrasp.parts.part import Part
-from asmgrasp.planner.cascade import Plan, Planner
+from asmgrasp.planner.cascade import Plan, Planner, SharedAnswers
 from asmgrasp.planner.config import PlanConfig
+from asmgrasp.planner.spec import PlanOptions, PlanSpec, get_spec
 from asmgrasp.planner.verify import runners_up_for, verified_plan
 from asmgrasp.types import Pose, turn_z
 
-#: The stream a plan's candidates are drawn from, beside the trial seed (the part's placement).
-CANDIDATE_STREAM = 7
+#: The stream a plan's candidates are drawn from, beside the trial seed (the part's placement):
+#: the evaluations' stream, so that a plan for a trial's seed is that trial's plan.
+CANDIDATE_STREAM = 0xCA4D
 
 
 @dataclass(frozen=True)
@@ -74,47 +78,114 @@ def look(part: Part, cell: Cell, seed: int = 0, pose: Pose | None = None) -> tup
     return GraspSimulator(part, cell=cell).observe(seed)
 
 
-def plan_part(
-    models: Models,
-    part: Part,
-    cell: Cell,
-    *,
-    seed: int = 0,
-    pose: Pose | None = None,
-    variant: str = "full",
-    candidates: int = PlanConfig.candidates,
-    verify: int = 0,
-    verify_draws: int = 4,
-    verify_robust: str = "mean",
-    verify_workers: int = 1,
-    task: Any = None,
-    other_gripper: bool = False,
-    simulator: Any = None,
-    seen: tuple[Pose, np.ndarray] | None = None,
-) -> Planned:
-    """Plan a grasp for ``part`` in ``cell`` with ``models``' cascade (``variant``, of
-    :data:`asmgrasp.planner.cascade.PLANNED`). The part lies at the planar world ``pose`` or, without
-    one, where trial ``seed`` drops it (``seen``: a pose and depth image already taken); the
-    ``candidates`` are drawn from ``seed``. With ``verify`` K > 0, the full cascade's best K grasps
-    are checked in simulation under ``verify_draws`` draws each of what the planner cannot know
-    (density, friction, execution error; ``verify_robust``: how the draws score a grasp), on
-    ``verify_workers`` threads, inserted into ``task``'s assembly (default: the family's fixture),
-    on ``simulator`` (an :class:`asmgrasp.sim.insert.InsertionSimulator` of this part and cell,
-    e.g. one kept between plans) or one built now. Networks for another gripper are refused unless
-    ``other_gripper``."""
-    config = PlanConfig(candidates=candidates, runners_up=runners_up_for(verify))
-    planner = Planner(models, part, config, cell, other_gripper)
-    placed = pose
-    pose, depth = seen if seen is not None else look(part, cell, seed, pose)
-    rng = np.random.default_rng(np.random.SeedSequence([seed, CANDIDATE_STREAM]))
-    plan = planner.plan(depth, pose, variant, rng)
-    if verify:
-        if simulator is None:
+class Planning:
+    """One part seen once, planned by any of the registered specs from one shared set of
+    candidates: drawn once from trial ``seed`` (the stream :data:`CANDIDATE_STREAM`), the networks
+    run once on them for every spec that asks (:meth:`Planner.plan_spec`), a verification once per
+    spec, each plan kept. :func:`plan` and both evaluations plan through it, so a spec's plan for a
+    seed is the same wherever it is asked for.
+
+    The part lies at the planar world ``pose`` or, without one, where trial ``seed`` drops it
+    (``seen``: a pose and depth image already taken); the verification checks it at ``at`` (default:
+    the given ``pose``; None: where trial ``seed`` drops it) on ``simulator`` (built when first
+    needed, into ``task``'s assembly) under ``noise``."""
+
+    def __init__(
+        self,
+        planner: Planner,
+        options: PlanOptions,
+        *,
+        seed: int = 0,
+        pose: Pose | None = None,
+        seen: tuple[Pose, np.ndarray] | None = None,
+        task: Any = None,
+        simulator: Any = None,
+        noise: Any = "default",
+        at: Pose | str | None = "pose",
+    ) -> None:
+        self.planner, self.options, self.seed, self.task, self.noise = planner, options, seed, task, noise
+        self.at = pose if isinstance(at, str) else at
+        self.pose, self.depth = seen if seen is not None else look(planner.part, planner.cell, seed, pose)
+        self.grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, CANDIDATE_STREAM])))
+        self._simulator = simulator
+        self._answers: SharedAnswers | None = None
+        self._plans: dict[str, Plan] = {}
+
+    @property
+    def simulator(self) -> Any:
+        """The insertion simulator the verification runs on (of this part, cell and task)."""
+        if self._simulator is None:
             from asmgrasp.sim.insert import InsertionSimulator
 
-            simulator = InsertionSimulator(part, cell=cell, task=task)
-        plan = verified_plan(plan, simulator, seed, verify, verify_draws, at=placed, robust=verify_robust, workers=verify_workers)
-    return Planned(plan, part, pose, depth, planner)
+            self._simulator = InsertionSimulator(self.planner.part, cell=self.planner.cell, task=self.task)
+        return self._simulator
+
+    def available(self, spec: PlanSpec) -> bool:
+        """Whether this run can plan ``spec``: its ranking's networks are there, its verification is
+        asked for (``options.verify`` K > 0; a ``configured`` score other than the mean), its
+        in-hand view is asked for (``options.observe``), and a base of it is available."""
+        options = self.options
+        if spec.needs == "truth":
+            return False
+        if spec.ranking is not None and spec.ranking.needs_spread and not self.planner.models.gdn.config.uncertainty:
+            return False
+        unasked = not options.verify or (spec.verification == "configured" and options.verify_robust == "mean")
+        if spec.verification is not None and unasked:
+            return False
+        if spec.correction == "observed" and not options.observe:
+            return False
+        return not spec.base or any(self.available(get_spec(b)) for b in spec.base)
+
+    def plan(self, spec: PlanSpec | str) -> Plan:
+        """``spec``'s plan (kept: asked again, the same plan)."""
+        spec = spec if isinstance(spec, PlanSpec) else get_spec(spec)
+        if spec.name not in self._plans:
+            self._plans[spec.name] = self._make(spec)
+        return self._plans[spec.name]
+
+    def _make(self, spec: PlanSpec) -> Plan:
+        if spec.needs == "truth":
+            raise InputError(f"variant {spec.name!r} knows the trial's own draw: the evaluation's reference, not a plan")
+        if spec.ranking is not None and not spec.base:
+            if self._answers is None:
+                self._answers = self.planner.answers(self.depth, self.pose, self.grasps)
+            return self.planner.plan_spec(spec, self._answers)
+        base = next((b for b in spec.base if self.available(get_spec(b))), spec.base[-1])
+        plan = self.plan(base)
+        if spec.verification is not None:
+            o = self.options
+            robust = o.verify_robust if spec.verification == "configured" else spec.verification
+            k, draws = o.verify, o.verify_draws
+            plan = verified_plan(plan, self.simulator, self.seed, k, draws, self.noise, self.at, robust, o.workers())
+        correction = plan.correction if spec.correction == "predicted" else spec.correction
+        return replace(plan, variant=spec.name, correction=correction)
+
+
+def plan(
+    part: Part,
+    options: PlanOptions | None = None,
+    *,
+    models: Models,
+    cell: Cell,
+    task: Any = None,
+    seed: int = 0,
+    pose: Pose | None = None,
+    seen: tuple[Pose, np.ndarray] | None = None,
+    simulator: Any = None,
+) -> Planned:
+    """The door every plan comes through: ``part`` planned in ``cell`` with ``models`` as
+    ``options`` ask (:class:`asmgrasp.planner.spec.PlanOptions`: its spec, candidates and
+    verification; default: the full cascade). The part lies at the planar world ``pose`` or, without
+    one, where trial ``seed`` drops it (``seen``: a pose and depth image already taken); the
+    candidates are drawn from ``seed``. A verification inserts into ``task``'s assembly (default: the
+    family's fixture) on ``simulator`` (an :class:`asmgrasp.sim.insert.InsertionSimulator` of this
+    part and cell, e.g. one kept between plans) or one built now. Networks for another gripper are
+    refused unless ``options.allow_other_gripper``."""
+    options = options or PlanOptions()
+    config = PlanConfig(candidates=options.candidates, runners_up=runners_up_for(options.verify))
+    planner = Planner(models, part, config, cell, options.allow_other_gripper)
+    run = Planning(planner, options, seed=seed, pose=pose, seen=seen, task=task, simulator=simulator)
+    return Planned(run.plan(options.spec()), part, run.pose, run.depth, planner)
 
 
 def insertion_target(part: Part, plan: Plan, part_yaw: float) -> dict[str, Any]:
