@@ -180,8 +180,8 @@ def test_far_grasp_is_refused() -> None:
 
 def test_a_diverging_simulation_is_invalid_not_silently_reset() -> None:
     class Diverging(GraspSimulator):
-        def _settle(self) -> None:
-            super()._settle()
+        def settle(self) -> None:
+            super().settle()
             self.data.qvel[self.ids.part_dof] = 1e30  # MuJoCo warns and resets the state itself
 
     r = Diverging(_box()).run(Grasp(0.0, 0.0, 0.0, -math.pi / 2), 0, "exact")

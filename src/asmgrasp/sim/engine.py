@@ -1,7 +1,9 @@
-"""The simulated scene of one part in one cell (:class:`SceneSimulator`): the MuJoCo model compiled
-once, stepped with a trial's checks (instability, too deep a contact), the trial's counters, contact
-queries and the hand's and part's state. The grasp trial (:mod:`asmgrasp.sim.trial`) and the
-insertion (:mod:`asmgrasp.sim.insert`) are built on it.
+"""The simulated scene of one part in one cell (:class:`Scene`): the MuJoCo model compiled once,
+stepped with a trial's checks (instability, too deep a contact), the trial's counters, contact
+queries and the hand's and part's state. The grasp simulator (:mod:`asmgrasp.sim.trial`) and the
+insertion simulator (:mod:`asmgrasp.sim.insert`) each have one, and so do the parts they are made
+of: the hand's motions (:class:`asmgrasp.sim.grasp.Hand`) and the insertion's
+(:class:`asmgrasp.sim.insert_motions.InsertionMotions`).
 
 Frames: world z up with the table top at z = 0; the hand's pose is that of its grasp point (the
 pads' centre) and its yaw; the part's that of its part frame (:mod:`asmgrasp.sim.results`). SI units.
@@ -30,11 +32,16 @@ from asmgrasp.types import Pose
 GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, GEOM_LEFT, GEOM_RIGHT, GEOM_FIXTURE = 1, 2, 4, 8, 16, 32
 
 
-class SceneSimulator:
+class Scene:
     """The compiled scene of one part (and its fixture, if any) in one cell (default:
-    :data:`asmgrasp.cell.DEFAULT_CELL`), with the settings checked against the cell. The grasp
-    simulator's own layers (this class, :class:`asmgrasp.sim.grasp.GraspMotions` and
-    :class:`asmgrasp.sim.trial.GraspSimulator`) share its underscored attributes."""
+    :data:`asmgrasp.cell.DEFAULT_CELL`), with the settings checked against the cell.
+
+    What the parts built on it (the hand, the trial, the insertion's motions) share, all public:
+    ``part``, ``config``, ``fixture``, ``cell``, ``gripper``, ``model``, ``data``, ``ids``,
+    ``camera``, ``compile_s``; the part as compiled (``mass``, ``inertia``: the body's; ``centre``:
+    its geometric centre, part frame; ``vertices``: its mesh's, part frame); ``kinds``: each geom's
+    ``GEOM_*`` bits; ``finger_joints``: the fingers' joint ids; and the trial's counters ``steps``
+    (taken since the trial began) and ``penetration`` (the deepest contact seen at the checks, m)."""
 
     def __init__(
         self, part: Part, config: SimConfig | None = None, fixture: Fixture | None = None, cell: Cell | str | None = None
@@ -61,12 +68,11 @@ class SceneSimulator:
         self.compile_s = time.perf_counter() - t0
         depth = self.config.depth
         self.camera = PlaneDepthCamera(part.pieces, depth) if depth.method == "planes" else DepthCamera(self.model, depth)
-        self._mass = float(self.model.body_mass[self.ids.part_body])
-        self._inertia = self.model.body_inertia[self.ids.part_body].copy()
-        self._centre = np.asarray(part.geometric_center)
-        self._steps = 0
-        self._penetration = 0.0
-        self._top = float(part.bbox[1][2])
+        self.mass = float(self.model.body_mass[self.ids.part_body])
+        self.inertia = self.model.body_inertia[self.ids.part_body].copy()
+        self.centre = np.asarray(part.geometric_center)
+        self.steps = 0
+        self.penetration = 0.0
         kind = np.zeros(self.model.ngeom, dtype=np.int64)
         kind[self.ids.gripper_geoms] |= GEOM_GRIPPER
         kind[self.ids.part_geoms] |= GEOM_PART
@@ -75,46 +81,43 @@ class SceneSimulator:
         kind[self.ids.fixture_geoms] |= GEOM_FIXTURE
         kind[self.ids.finger_geoms[0]] |= GEOM_LEFT
         kind[self.ids.finger_geoms[1]] |= GEOM_RIGHT
-        self._kind = kind.tolist()
+        self.kinds: list[int] = kind.tolist()
         joint = mujoco.mjtObj.mjOBJ_JOINT
-        self._finger_joints = [mujoco.mj_name2id(self.model, joint, n) for n in ("finger_left", "finger_right")]
-        self._vertices = np.asarray(part.mesh.vertices, dtype=np.float64)
+        self.finger_joints = [mujoco.mj_name2id(self.model, joint, n) for n in ("finger_left", "finger_right")]
+        self.vertices = np.asarray(part.mesh.vertices, dtype=np.float64)
 
-    # --- for subclasses -------------------------------------------------------------------------
-    # What a subclass of the grasp simulator (asmgrasp.sim.insert_motions.InsertionMotions and
-    # asmgrasp.sim.insert.InsertionSimulator) may use besides the public attributes (part, config,
-    # fixture, cell, gripper, model, data, ids, camera): moving the simulation on with its checks,
-    # the trial's counters, contact queries and the hand's and part's state. Everything with an
-    # underscore is the grasp simulator's own (this class, GraspMotions and GraspSimulator).
+    # --- moving on ------------------------------------------------------------------------------
 
     def step(self, n: int) -> None:
-        """For subclasses: advance ``n`` steps, checking the state every ``chunk`` steps (counted in
-        :meth:`step_counts`; raises :class:`InvalidTrial` on an instability or a too deep contact)."""
+        """Advance ``n`` steps, checking the state every ``chunk`` steps (counted in ``steps``;
+        raises :class:`InvalidTrial` on an instability or a too deep contact)."""
         chunk = self.config.chunk
         while n > 0:
             k = min(n, chunk)
             mujoco.mj_step(self.model, self.data, nstep=k)
-            self._steps += k
+            self.steps += k
             n -= k
             self._check()
 
     def step_counts(self) -> tuple[int, float]:
-        """For subclasses: the steps taken since the trial began and the deepest contact seen at
-        the checks (m)."""
-        return self._steps, self._penetration
+        """The steps taken since the trial began and the deepest contact seen at the checks (m)."""
+        return self.steps, self.penetration
 
     def restore_counts(self, steps: int, penetration: float) -> None:
-        """For subclasses: set the counters back to what :meth:`step_counts` said, together with a
-        restored simulation state (the instability check compares the step count with the clock)."""
-        self._steps, self._penetration = steps, penetration
+        """Set the counters back to what :meth:`step_counts` said, together with a restored
+        simulation state (the instability check compares the step count with the clock); (0, 0.0)
+        at a trial's start."""
+        self.steps, self.penetration = steps, penetration
+
+    # --- the state now ----------------------------------------------------------------------------
 
     def touching(self, kind_a: int, kind_b: int) -> bool:
-        """For subclasses: whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of
-        the ``GEOM_*`` kinds)."""
+        """Whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of the ``GEOM_*``
+        kinds)."""
         n = self.data.ncon
         if n == 0:
             return False
-        kind = self._kind
+        kind = self.kinds
         contact = self.data.contact
         for g1, g2 in zip(contact.geom1[:n].tolist(), contact.geom2[:n].tolist(), strict=True):
             k1, k2 = kind[g1], kind[g2]
@@ -123,24 +126,35 @@ class SceneSimulator:
         return False
 
     def hand_pose(self) -> NDArray[np.float64]:
-        """For subclasses: the hand now: x, y, z of the grasp point (m, world) and its yaw (rad)."""
+        """The hand now: x, y, z of the grasp point (m, world) and its yaw (rad)."""
         h = self.ids.hand_qpos
         x, y, z, yaw = self.data.qpos[h : h + 4]
         return np.array([x, y, z + 0.5, yaw])
 
+    def part_qpos(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The part frame's position and quaternion now, as simulated (copies; the quaternion as
+        integrated, not normalised)."""
+        q = self.data.qpos[self.ids.part_qpos : self.ids.part_qpos + 7]
+        return q[:3].copy(), q[3:].copy()
+
     def part_pose_now(self) -> Pose:
-        """For subclasses: the part frame's pose now (world; the quaternion normalised)."""
-        pos, quat = self._part_pose()
+        """The part frame's pose now (world; the quaternion normalised)."""
+        pos, quat = self.part_qpos()
         return Pose(tuple(pos), tuple(quat / np.linalg.norm(quat)))
 
+    def centre_world(self) -> NDArray[np.float64]:
+        """The part's geometric centre now (m, world)."""
+        pos, quat = self.part_qpos()
+        return Pose(tuple(pos), tuple(quat)).apply(self.centre)
+
     def world_vertices(self, pose: Pose) -> NDArray[np.float64]:
-        """For subclasses: the part's mesh vertices (m, world) with the part frame at ``pose``."""
-        return pose.apply(self._vertices)
+        """The part's mesh vertices (m, world) with the part frame at ``pose``."""
+        return pose.apply(self.vertices)
 
     def snapshot(self) -> dict[str, Any]:
-        """For subclasses: the scene's state for the pictures: the part's pose, the hand
-        (:meth:`hand_pose`) and the fingers' joint positions (m)."""
-        pos, quat = self._part_pose()
+        """The scene's state for the pictures: the part's pose, the hand (:meth:`hand_pose`) and
+        the fingers' joint positions (m)."""
+        pos, quat = self.part_qpos()
         f = self.ids.finger_qpos
         return {
             "part": Pose(tuple(pos), tuple(quat / np.linalg.norm(quat))),
@@ -148,25 +162,15 @@ class SceneSimulator:
             "fingers": (float(self.data.qpos[f[0]]), float(self.data.qpos[f[1]])),
         }
 
-    # --- state helpers -------------------------------------------------------------------------
-
-    def _part_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        q = self.data.qpos[self.ids.part_qpos : self.ids.part_qpos + 7]
-        return q[:3].copy(), q[3:].copy()
-
-    def _centre_world(self) -> NDArray[np.float64]:
-        pos, quat = self._part_pose()
-        return Pose(tuple(pos), tuple(quat)).apply(self._centre)
-
     def _check(self) -> None:
         d = self.data
         # On a NaN or huge qpos/qvel/qacc MuJoCo warns and resets the simulation itself (time back
         # to 0), after which the trial would go on from a fresh state: a clock that does not
         # show every step taken means such a reset happened.
-        if abs(d.time - self._steps * self.model.opt.timestep) > 0.5 * self.model.opt.timestep:
+        if abs(d.time - self.steps * self.model.opt.timestep) > 0.5 * self.model.opt.timestep:
             raise InvalidTrial("instability")
         if d.ncon:
             depth = -float(d.contact.dist[: d.ncon].min())
-            self._penetration = max(self._penetration, depth)
+            self.penetration = max(self.penetration, depth)
             if depth > self.config.max_penetration:
                 raise InvalidTrial("penetration")

@@ -1,4 +1,5 @@
-"""The hand's motions of a grasp (:class:`GraspMotions`): reach the grasp pose, close, lift and hold.
+"""The hand's motions of a grasp (:class:`Hand`, on a :class:`asmgrasp.sim.engine.Scene`): reach the
+grasp pose, close, lift and hold.
 
 Reaching: with the pre-shape (a robot opens its hand to the part's width before it descends;
 Franka Hand: ``move(width)``) a hand whose pads and fingers can pass beside the part is placed at
@@ -18,11 +19,7 @@ import math
 import mujoco
 import numpy as np
 
-from asmgrasp.cell import Cell
-from asmgrasp.parts.fixtures import Fixture
-from asmgrasp.parts.part import Part
-from asmgrasp.sim.config import SimConfig
-from asmgrasp.sim.engine import GEOM_GRIPPER, GEOM_LEFT, GEOM_PART, GEOM_RIGHT, GEOM_TABLE, SceneSimulator
+from asmgrasp.sim.engine import GEOM_GRIPPER, GEOM_LEFT, GEOM_PART, GEOM_RIGHT, GEOM_TABLE, Scene
 from asmgrasp.sim.footprint import Z_TOLERANCE, Footprint
 from asmgrasp.types import Pose
 
@@ -39,37 +36,37 @@ def _trapezoid(distance: float, speed: float, accel: float, dt: float) -> list[t
     return [(v, 1) for v in ramp_speeds] + [(speed, cruise)] + [(v, 1) for v in reversed(ramp_speeds)]
 
 
-class GraspMotions(SceneSimulator):
-    """The scene (:class:`SceneSimulator`) with the hand's grasp motions; the part's footprint is
-    worked out once for the pre-shape."""
+class Hand:
+    """The hand's grasp motions in ``scene`` (what the grasp trial does with the hand: :meth:`reach`,
+    :meth:`close`, :meth:`lift_and_hold`); the part's footprint is worked out once for the
+    pre-shape."""
 
-    def __init__(
-        self, part: Part, config: SimConfig | None = None, fixture: Fixture | None = None, cell: Cell | str | None = None
-    ) -> None:
-        super().__init__(part, config, fixture, cell)
-        self._footprint = Footprint(part, self.gripper)
-        self._geom_top = np.full(self.model.ngeom, -np.inf)  # a part piece's top (part frame), by geom id
-        self._geom_top[self.ids.part_geoms] = self._footprint.piece_top
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self.footprint = Footprint(scene.part, scene.gripper)
+        self._geom_top = np.full(scene.model.ngeom, -np.inf)  # a part piece's top (part frame), by geom id
+        self._geom_top[scene.ids.part_geoms] = self.footprint.piece_top
 
     def free_opening(self, pose: Pose, x: float, y: float, pad_bottom: float, axis_yaw: float, within: float = math.inf) -> float:
         """Half an opening (m) whose pads' path is free of the part: the farthest point of the part's
         footprint within the pads' sweep (:meth:`Footprint.farthest`) plus the pre-shape's margin,
         for a grasp at (x, y) with closing axis ``axis_yaw`` on the part at ``pose``. Not clamped to
         the stroke: larger than the stroke means the pads cannot pass beside the part."""
-        return self._footprint.farthest(pose, x, y, pad_bottom, axis_yaw, within) + self.config.preshape_margin
+        return self.footprint.farthest(pose, x, y, pad_bottom, axis_yaw, within) + self.scene.config.preshape_margin
 
     def landing(self, pose: Pose, x: float, y: float, axis_yaw: float) -> float:
         """The highest the pads' bottom can be when the fully open hand, descending at (x, y), first
         touches the part (m, world; -inf when nothing is below it; :meth:`Footprint.landing`)."""
-        return self._footprint.landing(pose, x, y, axis_yaw)
+        return self.footprint.landing(pose, x, y, axis_yaw)
 
-    def _reach(self, pose: Pose, x: float, y: float, z: float, axis_yaw: float) -> None:
+    def reach(self, pose: Pose, x: float, y: float, z: float, axis_yaw: float) -> None:
         """Bring the hand to the grasp pose (grasp point x, y, z, m, world; closing axis
         ``axis_yaw``, rad) on the part at ``pose``, opened for the close (see the module docstring)."""
-        cfg, ids, d = self.config, self.ids, self.data
-        g = self.gripper
+        scene = self.scene
+        cfg, ids, d = scene.config, scene.ids, scene.data
+        g = scene.gripper
         hand_yaw = axis_yaw - math.pi / 2  # the hand's y axis is the closing axis
-        part_top = float(np.max(self.world_vertices(pose)[:, 2]))
+        part_top = float(np.max(scene.world_vertices(pose)[:, 2]))
         # Pre-shape: if the pads and fingers can pass beside the part, the hand moves to the grasp
         # pose in free space, touching nothing, so it is placed there and the close starts a margin
         # away from the part; otherwise the hand opens fully, descends at a set speed from above the
@@ -89,19 +86,20 @@ class GraspMotions(SceneSimulator):
             if cfg.preshape:
                 self._close_over_rest(axis_yaw)
         d.ctrl[ids.act_z] = 0.0
-        self.step(cfg.chunk)
+        scene.step(cfg.chunk)
 
     def _descend(self, z: float) -> None:
         """Descend at a set speed; stop at the grasp height ``z``, or at first contact (checked every
         step: a guarded move)."""
-        cfg, ids, d = self.config, self.ids, self.data
+        scene = self.scene
+        cfg, ids, d = scene.config, scene.ids, scene.data
         d.ctrl[ids.act_z] = -cfg.descent_speed
         step_drop = cfg.descent_speed * cfg.timestep
-        for _ in range(int((self.hand_pose()[2] - z) / step_drop) + 2):
-            if self.hand_pose()[2] - z <= step_drop:
+        for _ in range(int((scene.hand_pose()[2] - z) / step_drop) + 2):
+            if scene.hand_pose()[2] - z <= step_drop:
                 break
-            self.step(1)
-            if self.touching(GEOM_GRIPPER, GEOM_PART | GEOM_TABLE):
+            scene.step(1)
+            if scene.touching(GEOM_GRIPPER, GEOM_PART | GEOM_TABLE):
                 break
         d.ctrl[ids.act_z] = 0.0
 
@@ -111,14 +109,15 @@ class GraspMotions(SceneSimulator):
         top of the highest piece they touch that reaches at most ``_REST_DEPTH`` above their bottom
         (contact depth); pieces above that top (by ``Z_TOLERANCE``) are in their way. Resting on a
         top, the pads press on it with almost no force, so sliding over it moves nothing."""
-        d, ids = self.data, self.ids
-        h = self.hand_pose()
-        pose = self.part_pose_now()
-        bottom = h[2] - self.gripper.pad_height / 2
+        scene = self.scene
+        d, ids = scene.data, scene.ids
+        h = scene.hand_pose()
+        pose = scene.part_pose_now()
+        bottom = h[2] - scene.gripper.pad_height / 2
         rest = bottom
         n = d.ncon
         if n:
-            kind = np.asarray(self._kind)
+            kind = np.asarray(scene.kinds)
             g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
             pads = GEOM_LEFT | GEOM_RIGHT
             touched = np.concatenate([g2[(kind[g1] & pads) != 0], g1[(kind[g2] & pads) != 0]])
@@ -129,7 +128,7 @@ class GraspMotions(SceneSimulator):
                 if tops.size:
                     rest = max(rest, float(tops.max()))
         f = ids.finger_qpos
-        now = self.gripper.stroke - max(d.qpos[f[0]], d.qpos[f[1]])
+        now = scene.gripper.stroke - max(d.qpos[f[0]], d.qpos[f[1]])
         # what stands outside the pads cannot be in their way; a piece reaching from between them
         # to beyond them counts up to where they stand
         half = self.free_opening(pose, h[0], h[1], rest + Z_TOLERANCE, axis_yaw, within=now + Z_TOLERANCE)
@@ -139,9 +138,9 @@ class GraspMotions(SceneSimulator):
     def _open_to(self, half: float) -> None:
         """Open the fingers to ``half`` the opening: the joints' outer limit moves in, so the opening
         force holds them there as it holds them at the full stroke."""
-        m, d = self.model, self.data
-        travel = self.gripper.stroke - half
-        for j in self._finger_joints:
+        m, d = self.scene.model, self.scene.data
+        travel = self.scene.gripper.stroke - half
+        for j in self.scene.finger_joints:
             m.jnt_range[j, 0] = travel
             d.qpos[m.jnt_qposadr[j]] = travel
             d.qvel[m.jnt_dofadr[j]] = 0.0
@@ -149,44 +148,46 @@ class GraspMotions(SceneSimulator):
 
     def _set_hand(self, x: float, y: float, z: float, yaw: float) -> None:
         """Put the hand at rest with its grasp point at (x, y, z) (m, world) and yaw ``yaw`` (rad)."""
-        d, ids = self.data, self.ids
+        d, ids = self.scene.data, self.scene.ids
         h = ids.hand_qpos
         d.qpos[h : h + 4] = [x, y, z - 0.5, yaw]
         d.qvel[ids.hand_dof : ids.hand_dof + 4] = 0.0
         d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw] = x, y, yaw
         d.ctrl[ids.act_z] = 0.0
-        mujoco.mj_forward(self.model, d)
+        mujoco.mj_forward(self.scene.model, d)
 
-    def _close(self) -> None:
+    def close(self) -> None:
         """Close with the set force until the fingers stop (or ``close_max`` ran out)."""
-        cfg, ids, d = self.config, self.ids, self.data
+        scene = self.scene
+        cfg, ids, d = scene.config, scene.ids, scene.data
         # the pre-shape's end stop goes, so a part that wedges the fingers apart can open them as far
         # as the stroke (the drive is backdrivable)
-        for j in self._finger_joints:
-            self.model.jnt_range[j, 0] = 0.0
-        d.ctrl[ids.act_grip] = self.gripper.grip_force
+        for j in scene.finger_joints:
+            scene.model.jnt_range[j, 0] = 0.0
+        d.ctrl[ids.act_grip] = scene.gripper.grip_force
         f = ids.finger_dof
         still = 0
         for _ in range(int(cfg.close_max / (cfg.timestep * cfg.chunk))):
-            self.step(cfg.chunk)
+            scene.step(cfg.chunk)
             still = still + 1 if abs(d.qvel[f[0]]) + abs(d.qvel[f[1]]) < 2e-3 else 0
             if still >= cfg.still_checks:
                 break
 
-    def _lift_and_hold(self) -> None:
+    def lift_and_hold(self) -> None:
         """Lift on a trapezoidal speed profile, then hold. Skipped when the fingers closed on
         nothing (a part not held by both fingers cannot be lifted), and ended once neither finger
         has touched the part for ``drop_checks`` checks (it fell: it cannot be lifted any more, and
         the displacement of a dropped part is where it was then)."""
-        cfg, ids, d = self.config, self.ids, self.data
+        scene = self.scene
+        cfg, ids, d = scene.config, scene.ids, scene.data
         profile = _trapezoid(cfg.lift_height, cfg.lift_speed, cfg.lift_accel, cfg.timestep * cfg.chunk)
         profile.append((0.0, max(1, round(cfg.hold / (cfg.timestep * cfg.chunk)))))
         loose = 0
         for speed, chunks in profile:
             d.ctrl[ids.act_z] = speed
             for _ in range(chunks):
-                self.step(cfg.chunk)
-                loose = 0 if self.touching(GEOM_LEFT | GEOM_RIGHT, GEOM_PART) else loose + 1
+                scene.step(cfg.chunk)
+                loose = 0 if scene.touching(GEOM_LEFT | GEOM_RIGHT, GEOM_PART) else loose + 1
                 if loose >= cfg.drop_checks:
                     d.ctrl[ids.act_z] = 0.0
                     return

@@ -10,6 +10,10 @@ result: :mod:`asmgrasp.sim.insert_results`.
 
 What each task does and how it succeeds is its own file's (:mod:`asmgrasp.tasks`): the simulator
 holds the part's task and runs the task's attempt with its motions (carry, lower, push, release).
+
+The simulator is made of parts it has: a grasp simulator (``grasping``, with its ``scene`` and
+``hand``) and the insertion's motions on the same scene (``motions``, what the task's attempt is
+given: :class:`asmgrasp.tasks.Motions`). It shows their public names as its own.
 """
 
 from __future__ import annotations
@@ -32,8 +36,8 @@ from asmgrasp.sim.insert_motions import InsertionMotions, InvalidStep
 from asmgrasp.sim.insert_results import Attempt, InsertionResult
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
 from asmgrasp.sim.results import GraspResult
+from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.tasks import NO_GO_RADIUS, Approach, Task, masks, task_for
-from asmgrasp.tasks.pegs import hole_diameter
 from asmgrasp.types import Displacement, Grasp, Pose
 
 
@@ -93,7 +97,7 @@ class _Attempts:
     valid: bool = True  # no step became invalid
 
 
-class InsertionSimulator(InsertionMotions):
+class InsertionSimulator:
     """Grasp trials followed by the part's assembly task, on one part (see the module docstring).
     The scene holds the part's fixture; the grasp phase is the grasp trial's, bit for bit."""
 
@@ -111,17 +115,44 @@ class InsertionSimulator(InsertionMotions):
                 f"task {self.task_def.name!r} assembles {self.task_def.family}s; part {part.name!r} is a {part.family}"
             )
         fixture = self.task_def.fixture(part)
-        super().__init__(part, config, fixture, cell, insert_config)
+        self.grasping = grasping = GraspSimulator(part, config, fixture, cell)
+        self.scene, self.hand = grasping.scene, grasping.hand
+        self.motions = motions = InsertionMotions(grasping.scene, insert_config)
+        self._show(grasping, motions)
         self.task = self.task_def.name
-        self.hole = hole_diameter(part)
+        self.hole = self.task_def.hole_diameter(part)
         origin = self.fixture_origin
         self.targets: list[tuple[Target, Pose]] = [
             (t, Pose(tuple(np.asarray(t.pose.position) + origin), t.pose.quaternion)) for t in fixture.targets
         ]
+        self.kept: list[InsertionSimulator] = []  # the replicas built so far (:meth:`replicas`)
+
+    def _show(self, grasping: GraspSimulator, motions: InsertionMotions) -> None:
+        """The grasp simulator's and the motions' public names as this simulator's."""
+        self.part, self.config, self.fixture, self.cell = grasping.part, grasping.config, grasping.fixture, grasping.cell
+        self.gripper, self.model, self.data, self.ids = grasping.gripper, grasping.model, grasping.data, grasping.ids
+        self.camera, self.compile_s = grasping.camera, grasping.compile_s
+        self.step, self.step_counts, self.restore_counts = grasping.step, grasping.step_counts, grasping.restore_counts
+        self.touching, self.hand_pose, self.part_pose_now = grasping.touching, grasping.hand_pose, grasping.part_pose_now
+        self.world_vertices, self.snapshot = grasping.world_vertices, grasping.snapshot
+        self.free_opening, self.landing = grasping.free_opening, grasping.landing
+        self.run, self.observe, self.slip_torque = grasping.run, grasping.observe, grasping.slip_torque
+        self.insert_config, self.frame, self.frame_yaw = motions.insert_config, motions.frame, motions.frame_yaw
+        self.fixture_origin, self.first_contact = motions.fixture_origin, motions.first_contact
+        self.believed_part_yaw, self.believed_relative_yaw = motions.believed_part_yaw, motions.believed_relative_yaw
+        self.hand_yaw, self.hand_for, self.carry = motions.hand_yaw, motions.hand_for, motions.carry
+        self.lower, self.push, self.release = motions.lower, motions.push, motions.release
+        self.true_frame, self.part_pose = motions.true_frame, motions.part_pose
 
     def replica(self) -> InsertionSimulator:
         """A simulator of the same part, task, settings and cell (see :meth:`GraspSimulator.replica`)."""
         return InsertionSimulator(self.part, self.config, self.insert_config, self.cell, self.task_def)
+
+    def replicas(self, n: int) -> list[InsertionSimulator]:
+        """This simulator and ``n - 1`` replicas, built once and kept (a verification's workers)."""
+        while len(self.kept) < n - 1:
+            self.kept.append(self.replica())
+        return [self, *self.kept[: n - 1]]
 
     # --- the trial --------------------------------------------------------------------------------
 
@@ -144,7 +175,7 @@ class InsertionSimulator(InsertionMotions):
         fresh draw of the noise; ``at``: the part placed at this planar pose (:meth:`GraspSimulator.run`)."""
         model_noise = _check_insert_arguments(estimate, noise, self.cell)
         t0 = time.perf_counter()
-        self._belief = belief
+        self.motions.belief = belief
         g = self.run(grasp, seed, model_noise, redraw, at)
         timings = {"grasp": time.perf_counter() - t0}
         est, source = _resolve_estimate(estimate, g)
@@ -177,12 +208,13 @@ class InsertionSimulator(InsertionMotions):
     ) -> _Attempts:
         """The task's attempts, each from the held state with its own placement error drawn from
         ``rng``, up to the first that fails or an invalid step; their time is ``timings["insert"]``."""
-        state = self._save()
-        run = _Attempts(snapshots={"held": self.snapshot()})
+        motions = self.motions
+        state = motions.save()
+        run = _Attempts(snapshots={"held": motions.snapshot()})
         t1 = time.perf_counter()
         try:
-            for target, world in self.task_def.targets(self, self.targets, g, est):
-                self._restore(state)
+            for target, world in self.task_def.targets(motions, self.targets, g, est):
+                motions.restore(state)
                 a = self._attempt(target, world, g, est, noise.draw_place(rng), run.snapshots)
                 run.attempts.append(a)
                 if not a.success:
@@ -190,7 +222,7 @@ class InsertionSimulator(InsertionMotions):
         except InvalidStep as exc:
             run.reason, run.valid = exc.reason, False
         finally:  # the next grasp trial runs on the model as compiled
-            self._restore_force_ranges()
+            motions.restore_force_ranges()
         timings["insert"] = time.perf_counter() - t1
         return run
 
@@ -235,11 +267,11 @@ class InsertionSimulator(InsertionMotions):
     ) -> Attempt:
         """One attempt at ``target`` (its pose ``world``): carry the part there as the estimate
         says, with the placement error ``place``, and run the task's motions and success test."""
-        steps0, _ = self.step_counts()
-        self._hit = self._crashed = False
-        self._contact = None
+        motions = self.motions
+        steps0, _ = self.scene.step_counts()
+        motions.begin_attempt()
         noise = np.array([place["place_dx"], place["place_dy"], place["place_dz"]])
         approach = Approach(target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots)
-        success, error, tilt = self.task_def.attempt(self, approach)
-        steps = self.step_counts()[0] - steps0
-        return Attempt(target.name, int(target.info["id"]), success, error, tilt, place, steps, self._hit, self._crashed)
+        success, error, tilt = self.task_def.attempt(motions, approach)
+        steps = self.scene.step_counts()[0] - steps0
+        return Attempt(target.name, int(target.info["id"]), success, error, tilt, place, steps, motions.hit, motions.crashed)

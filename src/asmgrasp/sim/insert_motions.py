@@ -1,6 +1,7 @@
-"""The insertion's motions of the robot and the held part (:class:`InsertionMotions`, what a task's
-attempt may do: :class:`asmgrasp.tasks.base.Motions`): work out where the robot believes the part
-is, carry it, lower it, push it, release it and let it settle.
+"""The insertion's motions of the robot and the held part (:class:`InsertionMotions`, on a
+:class:`asmgrasp.sim.engine.Scene`; what a task's attempt may do: :class:`asmgrasp.tasks.base.Motions`):
+work out where the robot believes the part is, carry it, lower it, push it, release it and let it
+settle.
 
 The robot believes the part sits in the hand where it lay before the grasp, relative to the hand
 at the grasp pose (both known: perception and the arm's encoders), moved by an *estimate* of the
@@ -17,20 +18,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from asmgrasp.cell import Cell
 from asmgrasp.errors import ConfigError
-from asmgrasp.parts.fixtures import FIXTURE_ORIGIN, Fixture
-from asmgrasp.parts.part import Part
-from asmgrasp.sim.config import SimConfig
-from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE
+from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
+from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, Scene
 from asmgrasp.sim.insert_config import InsertConfig
 from asmgrasp.sim.results import GraspResult, InvalidTrial
-from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
 
@@ -42,22 +40,21 @@ class InvalidStep(Exception):
         self.reason = reason
 
 
-class InsertionMotions(GraspSimulator):
-    """Grasp trials (:class:`GraspSimulator`) on a part whose scene holds ``fixture``, with the
-    motions of an insertion after the grasp; ``insert_config`` sets their speeds, forces and
-    tolerances. :class:`asmgrasp.sim.insert.InsertionSimulator` shares its underscored attributes."""
+class InsertionMotions:
+    """The motions of an insertion after the grasp in ``scene`` (whose scene holds the fixture);
+    ``insert_config`` sets their speeds, forces and tolerances.
 
-    def __init__(
-        self,
-        part: Part,
-        config: SimConfig | None = None,
-        fixture: Fixture | None = None,
-        cell: Cell | str | None = None,
-        insert_config: InsertConfig | None = None,
-    ) -> None:
-        super().__init__(part, config, fixture, cell)
+    What the insertion simulator reads and sets, all public: ``belief`` (where the robot believes
+    the part lay before the grasp; None: where the grasp trial saw it), and each attempt's ``hit``
+    (the gripper touched the fixture), ``crashed`` (the carry was put down above the fixture) and
+    ``contact`` (the insertion frame at the part's first touch of the fixture), reset by
+    :meth:`begin_attempt`; :meth:`save`, :meth:`restore` and :meth:`restore_force_ranges`."""
+
+    def __init__(self, scene: Scene, insert_config: InsertConfig | None = None) -> None:
+        self.scene = scene
+        self.part, self.fixture = scene.part, scene.fixture
         self.insert_config = icfg = insert_config or InsertConfig()
-        robot = self.cell.robot
+        robot = scene.cell.robot
         for key, value, most in (
             ("insert_force", icfg.insert_force, robot.push_z),
             ("push_force", icfg.push_force, robot.push_xy),
@@ -66,52 +63,67 @@ class InsertionMotions(GraspSimulator):
                 raise ConfigError(
                     f"InsertConfig.{key} = {value} is out of range: expected at most the {robot.name}'s push, {most} N"
                 )
-        self.frame = np.asarray(part.insertion_frame.position)
-        self.frame_yaw = part.insertion_frame.yaw
+        model, ids = scene.model, scene.ids
+        self.frame = np.asarray(self.part.insertion_frame.position)
+        self.frame_yaw = self.part.insertion_frame.yaw
         self.fixture_origin = np.asarray(FIXTURE_ORIGIN)
-        self._z_range = self.model.actuator_forcerange[self.ids.act_z].copy()
+        self._z_range = model.actuator_forcerange[ids.act_z].copy()
         self._fixture_top = float(max(p.z1 for p in self.fixture.pieces)) + FIXTURE_ORIGIN[2] if self.fixture else 0.0
-        self._hit = False
-        self._crashed = False
-        self._contact: NDArray[np.float64] | None = None  # the insertion frame at the part's first touch of the fixture
-        self._belief: Pose | None = None
-        self._xy_range = self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]].copy()
+        self.hit = False
+        self.crashed = False
+        self.contact: NDArray[np.float64] | None = None
+        self.belief: Pose | None = None
+        self._xy_range = model.actuator_forcerange[[ids.act_x, ids.act_y]].copy()
 
     # --- state ------------------------------------------------------------------------------------
 
-    def _save(self) -> tuple[NDArray[np.float64], int, float]:
-        """The simulation's state and the trial's counters (:meth:`GraspSimulator.step_counts`)."""
+    def save(self) -> tuple[NDArray[np.float64], int, float]:
+        """The simulation's state and the trial's counters (:meth:`Scene.step_counts`)."""
+        scene = self.scene
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        state = np.empty(mujoco.mj_stateSize(self.model, spec))
-        mujoco.mj_getState(self.model, self.data, state, spec)
-        steps, penetration = self.step_counts()
+        state = np.empty(mujoco.mj_stateSize(scene.model, spec))
+        mujoco.mj_getState(scene.model, scene.data, state, spec)
+        steps, penetration = scene.step_counts()
         return state, steps, penetration
 
-    def _restore(self, saved: tuple[NDArray[np.float64], int, float]) -> None:
+    def restore(self, saved: tuple[NDArray[np.float64], int, float]) -> None:
+        """Back to what :meth:`save` said, with the arm's force limits as compiled."""
+        scene = self.scene
         state, steps, penetration = saved
-        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
-        self._restore_force_ranges()
-        mujoco.mj_forward(self.model, self.data)
-        self.restore_counts(steps, penetration)
+        mujoco.mj_setState(scene.model, scene.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.restore_force_ranges()
+        mujoco.mj_forward(scene.model, scene.data)
+        scene.restore_counts(steps, penetration)
 
-    def _restore_force_ranges(self) -> None:
+    def restore_force_ranges(self) -> None:
         """The arm's force limits as compiled (lower and push change them)."""
-        self.model.actuator_forcerange[self.ids.act_z] = self._z_range
-        self.model.actuator_forcerange[[self.ids.act_x, self.ids.act_y]] = self._xy_range
+        model, ids = self.scene.model, self.scene.ids
+        model.actuator_forcerange[ids.act_z] = self._z_range
+        model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
+
+    def begin_attempt(self) -> None:
+        """An attempt starts: nothing hit, crashed or touched yet."""
+        self.hit = self.crashed = False
+        self.contact = None
 
     def _advance(self, n: int) -> None:
+        scene = self.scene
         try:
-            self.step(n)
+            scene.step(n)
         except InvalidTrial as exc:  # instability or a deep contact
             raise InvalidStep(exc.reason) from None
-        if self.touching(GEOM_GRIPPER, GEOM_FIXTURE):
-            self._hit = True
-        if self._contact is None and self.touching(GEOM_PART, GEOM_FIXTURE):
-            self._contact = self.true_frame()[0]
+        if scene.touching(GEOM_GRIPPER, GEOM_FIXTURE):
+            self.hit = True
+        if self.contact is None and scene.touching(GEOM_PART, GEOM_FIXTURE):
+            self.contact = self.true_frame()[0]
+
+    def snapshot(self) -> dict[str, Any]:
+        """The scene's state for the pictures (:meth:`Scene.snapshot`)."""
+        return self.scene.snapshot()
 
     def first_contact(self) -> NDArray[np.float64] | None:
         """The part's true insertion frame (world) when it first touched the fixture in this attempt (None: it did not)."""
-        return self._contact
+        return self.contact
 
     # --- where the robot believes the part is ----------------------------------------------------
 
@@ -120,7 +132,7 @@ class InsertionMotions(GraspSimulator):
         end of the hold, and its yaw relative to the hand: the initial pose relative to the hand at
         the grasp pose, moved by the estimate (in world-aligned axes, as displacements are)."""
         reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
-        initial = self._belief or g.part_pose
+        initial = self.belief or g.part_pose
         centre0 = initial.apply(np.asarray(self.part.geometric_center))
         rel = centre0 - np.asarray(reached[:3]) + est.as_array()[:3]
         psi = float(held[3])
@@ -132,7 +144,7 @@ class InsertionMotions(GraspSimulator):
     def believed_part_yaw(self, g: GraspResult, est: Displacement) -> float:
         """The part's yaw the robot believes after the grasp: its initial yaw turned with the hand, plus the estimate's."""
         reached, held = g.snapshots["reached"]["hand"], g.snapshots["held"]["hand"]
-        return (self._belief or g.part_pose).yaw + float(held[3]) - float(reached[3]) + est.dtheta
+        return (self.belief or g.part_pose).yaw + float(held[3]) - float(reached[3]) + est.dtheta
 
     def believed_relative_yaw(self, g: GraspResult, est: Displacement) -> float:
         """The believed yaw of the part relative to the hand at the end of the hold."""
@@ -162,20 +174,21 @@ class InsertionMotions(GraspSimulator):
         """Move hand and held part rigidly to the hand pose (grasp point ``hand``, yaw ``psi``). If
         the part or the gripper would be inside the fixture or the table there (the belief was that
         wrong), they are put down above the fixture instead and lowered: the crash is simulated."""
+        scene = self.scene
         self._place(hand, psi)
-        if self.touching(GEOM_PART | GEOM_GRIPPER, GEOM_FIXTURE | GEOM_TABLE):
-            self._crashed = True
-            lowest = float(self.world_vertices(self.part_pose_now())[:, 2].min())
-            lowest = min(lowest, hand[2] - self.gripper.pad_height / 2)
+        if scene.touching(GEOM_PART | GEOM_GRIPPER, GEOM_FIXTURE | GEOM_TABLE):
+            self.crashed = True
+            lowest = float(scene.world_vertices(scene.part_pose_now())[:, 2].min())
+            lowest = min(lowest, hand[2] - scene.gripper.pad_height / 2)
             up = self._fixture_top + self.insert_config.clearance - lowest
             self._place(hand + np.array([0.0, 0.0, up]), psi)
             self.lower(hand[2])
-        self._advance(self.config.chunk)
+        self._advance(scene.config.chunk)
 
     def _place(self, hand: NDArray[np.float64], psi: float) -> None:
-        d, ids = self.data, self.ids
+        d, ids = self.scene.data, self.scene.ids
         h = ids.hand_qpos
-        now = self.hand_pose()
+        now = self.scene.hand_pose()
         turn = wrap_angle(psi - float(now[3]))
         c, s = math.cos(turn), math.sin(turn)
         q = ids.part_qpos
@@ -188,19 +201,20 @@ class InsertionMotions(GraspSimulator):
         d.qvel[:] = 0.0
         d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw] = hand[0], hand[1], float(now[3]) + turn
         d.ctrl[ids.act_z] = 0.0
-        mujoco.mj_forward(self.model, d)
+        mujoco.mj_forward(self.scene.model, d)
 
     def lower(self, stop_z: float) -> None:
         """Lower the hand at the descent speed, pushing down at most the insertion force, until
         the grasp point reaches ``stop_z`` or the descent stalls."""
-        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
-        self.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, self.cell.robot.push_z]  # lift any part, push gently
+        scene, icfg = self.scene, self.insert_config
+        cfg, d, ids = scene.config, scene.data, scene.ids
+        scene.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, scene.cell.robot.push_z]  # lift any part, push gently
         d.ctrl[ids.act_z] = -icfg.descent_speed
         slow = 0
-        limit = int(1.5 * (self.hand_pose()[2] - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
+        limit = int(1.5 * (scene.hand_pose()[2] - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
         for _ in range(max(limit, 20)):
             self._advance(cfg.chunk)
-            if self.hand_pose()[2] <= stop_z:
+            if scene.hand_pose()[2] <= stop_z:
                 break
             slow = slow + 1 if abs(d.qvel[ids.hand_dof + 2]) < icfg.stall_speed else 0
             if slow >= icfg.stall_checks:
@@ -211,8 +225,9 @@ class InsertionMotions(GraspSimulator):
     def push(self, direction: NDArray[np.float64], distance: float) -> None:
         """Move the hand ``distance`` along the horizontal ``direction`` at the push speed, pushing at
         most the push force (a guarded move), then hold a moment."""
-        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
-        self.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-icfg.push_force, icfg.push_force]] * 2
+        scene, icfg = self.scene, self.insert_config
+        cfg, d, ids = scene.config, scene.data, scene.ids
+        scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-icfg.push_force, icfg.push_force]] * 2
         start = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
         chunks = max(1, round(distance / (icfg.push_speed * cfg.timestep * cfg.chunk)))
         for k in range(1, chunks + 1):
@@ -223,11 +238,12 @@ class InsertionMotions(GraspSimulator):
 
     def release(self) -> None:
         """Open the fingers, raise the hand, let the part settle."""
-        cfg, icfg, d, ids = self.config, self.insert_config, self.data, self.ids
-        self.model.actuator_forcerange[ids.act_z] = self._z_range
-        d.ctrl[ids.act_grip] = -self.gripper.grip_force
+        scene, icfg = self.scene, self.insert_config
+        cfg, d, ids = scene.config, scene.data, scene.ids
+        scene.model.actuator_forcerange[ids.act_z] = self._z_range
+        d.ctrl[ids.act_grip] = -scene.gripper.grip_force
         if icfg.until_still:
-            self._advance_until(lambda: not self.touching(GEOM_GRIPPER, GEOM_PART), icfg.release, icfg.release_min)
+            self._advance_until(lambda: not scene.touching(GEOM_GRIPPER, GEOM_PART), icfg.release, icfg.release_min)
         else:
             self._advance(round(icfg.release / cfg.timestep))
         if icfg.retreat > 0:
@@ -242,7 +258,7 @@ class InsertionMotions(GraspSimulator):
     def _advance_until(self, done: Callable[[], bool], most: float, least: float = 0.0) -> None:
         """Advance at most ``most`` s, ending early once ``done()`` held at ``still_checks`` checks
         in a row after at least ``least`` s."""
-        cfg, icfg = self.config, self.insert_config
+        cfg, icfg = self.scene.config, self.insert_config
         dt = cfg.timestep * cfg.chunk
         chunks, first = round(most / dt), round(least / dt)
         row = 0
@@ -253,8 +269,8 @@ class InsertionMotions(GraspSimulator):
                 return
 
     def _part_still(self) -> bool:
-        dof, icfg = self.ids.part_dof, self.insert_config
-        v = self.data.qvel[dof : dof + 6]
+        dof, icfg = self.scene.ids.part_dof, self.insert_config
+        v = self.scene.data.qvel[dof : dof + 6]
         return float(np.linalg.norm(v[:3])) < icfg.still_speed and float(np.linalg.norm(v[3:])) < icfg.still_spin
 
     # --- the part now ------------------------------------------------------------------------------
@@ -267,4 +283,4 @@ class InsertionMotions(GraspSimulator):
 
     def part_pose(self) -> Pose:
         """The part's true pose (world)."""
-        return self.part_pose_now()
+        return self.scene.part_pose_now()

@@ -6,9 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from asmgrasp.parts.gear import HOLE_DIAMETER  # the paper's gear hole: what a result without its own keeps
 from asmgrasp.sim.results import GraspResult
 from asmgrasp.tasks import Task, get_task
-from asmgrasp.tasks.pegs import HOLE_DIAMETER
 from asmgrasp.types import Displacement
 
 

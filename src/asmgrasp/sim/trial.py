@@ -5,6 +5,10 @@ The trial's unknowns are drawn from its seed through a noise model; the part is 
 planar pose, settles and is imaged; the hand executes the grasp with the drawn execution error
 (:mod:`asmgrasp.sim.grasp`) and the part's displacement in the hand is measured. Frames and the
 result's quantities: :mod:`asmgrasp.sim.results`; the settings: :mod:`asmgrasp.sim.config`.
+
+The simulator is made of parts it has, not a class it extends: its :class:`~asmgrasp.sim.engine.Scene`
+(``scene``: the compiled model stepped with its checks) and its :class:`~asmgrasp.sim.grasp.Hand`
+(``hand``: the hand's motions in that scene); the insertion simulator has a grasp simulator.
 """
 
 from __future__ import annotations
@@ -19,11 +23,12 @@ from numpy.typing import NDArray
 from asmgrasp.cell import Cell
 from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
+from asmgrasp.parts.fixtures import Fixture
 from asmgrasp.parts.part import Part
 from asmgrasp.sim.config import SimConfig as SimConfig  # where it was
 from asmgrasp.sim.depth import PlaneDepthCamera
-from asmgrasp.sim.engine import GEOM_LEFT, GEOM_PART, GEOM_RIGHT
-from asmgrasp.sim.grasp import GraspMotions
+from asmgrasp.sim.engine import GEOM_LEFT, GEOM_PART, GEOM_RIGHT, Scene
+from asmgrasp.sim.grasp import Hand
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
 from asmgrasp.sim.results import GraspResult, InvalidTrial, TrialState
 from asmgrasp.sim.sampling import sample_grasps as sample_grasps  # where it was
@@ -57,11 +62,30 @@ def _noise_model(noise: NoiseModel | str, cell: Cell) -> NoiseModel:
     raise InputError(f"noise must be a noise model or its name, got {type(noise).__name__}")
 
 
-class GraspSimulator(GraspMotions):
+class GraspSimulator:
     """Runs grasp trials on one part in one cell (default: :data:`asmgrasp.cell.DEFAULT_CELL`);
     the model is compiled once and reset for every trial. The noise model ``"default"`` is the
-    cell's unknowns (:meth:`asmgrasp.cell.Cell.noise`). What a subclass may use: the section "for
-    subclasses" of :class:`asmgrasp.sim.engine.SceneSimulator`."""
+    cell's unknowns (:meth:`asmgrasp.cell.Cell.noise`).
+
+    It has a ``scene`` (:class:`~asmgrasp.sim.engine.Scene`) and a ``hand``
+    (:class:`~asmgrasp.sim.grasp.Hand`), and shows what callers read of them under the names they
+    had (``part``, ``config``, ``fixture``, ``cell``, ``gripper``, ``model``, ``data``, ``ids``,
+    ``camera``, ``compile_s``; the scene's queries and the hand's ``free_opening`` and ``landing``)."""
+
+    def __init__(
+        self, part: Part, config: SimConfig | None = None, fixture: Fixture | None = None, cell: Cell | str | None = None
+    ) -> None:
+        self.scene = scene = Scene(part, config, fixture, cell)
+        self.hand = hand = Hand(scene)
+        # the scene's and the hand's, under the names callers know
+        self.part, self.config, self.fixture, self.cell = part, scene.config, fixture, scene.cell
+        self.gripper, self.model, self.data, self.ids = scene.gripper, scene.model, scene.data, scene.ids
+        self.camera, self.compile_s = scene.camera, scene.compile_s
+        self.step, self.step_counts, self.restore_counts = scene.step, scene.step_counts, scene.restore_counts
+        self.touching, self.hand_pose, self.part_pose_now = scene.touching, scene.hand_pose, scene.part_pose_now
+        self.world_vertices, self.snapshot = scene.world_vertices, scene.snapshot
+        self.free_opening, self.landing = hand.free_opening, hand.landing
+        self.kept: list[GraspSimulator] = []  # the replicas built so far (:meth:`replicas`)
 
     def replica(self) -> GraspSimulator:
         """A simulator of the same part, settings and cell (its own model and data): one more
@@ -70,10 +94,9 @@ class GraspSimulator(GraspMotions):
 
     def replicas(self, n: int) -> list[GraspSimulator]:
         """This simulator and ``n - 1`` replicas, built once and kept (a verification's workers)."""
-        kept: list[GraspSimulator] = self.__dict__.setdefault("_replicas", [])
-        while len(kept) < n - 1:
-            kept.append(self.replica())
-        return [self, *kept[: n - 1]]
+        while len(self.kept) < n - 1:
+            self.kept.append(self.replica())
+        return [self, *self.kept[: n - 1]]
 
     # --- probes ---------------------------------------------------------------------------------
 
@@ -100,7 +123,7 @@ class GraspSimulator(GraspMotions):
                 tau = max_torque * (k + 1) / steps
                 d.xfrc_applied[body, 3:] = tau * axis
                 mujoco.mj_step(m, d)
-                self._steps += 1
+                self.scene.steps += 1
                 if abs(float(np.dot(d.cvel[body, :3], axis))) > 0.5:
                     return tau
             return None
@@ -114,7 +137,7 @@ class GraspSimulator(GraspMotions):
         and the depth image, exactly those of ``run(any grasp, seed, noise, at=at)``."""
         model_noise = _noise_model(noise, self.cell)
         _, depth_seed, _, _ = self._begin(seed, model_noise, at=at)
-        self._settle()
+        self.settle()
         return self._look(model_noise, depth_seed)
 
     def _begin(
@@ -134,16 +157,15 @@ class GraspSimulator(GraspMotions):
         yaw0 = float(rng.uniform(-math.pi, math.pi))
         depth_seed = int(rng.integers(2**63))
         if at is not None:
-            placement, yaw0 = np.asarray(at.apply(np.asarray(self._centre)))[:2], at.yaw
-        self._steps = 0
-        self._penetration = 0.0
+            placement, yaw0 = np.asarray(at.apply(np.asarray(self.scene.centre)))[:2], at.yaw
+        self.scene.restore_counts(0, 0.0)
         self._reset(draws, placement, yaw0)
         return draws, depth_seed, placement, yaw0
 
     def _look(self, noise: NoiseModel, depth_seed: int) -> tuple[Pose, NDArray[np.float32]]:
         """The settled part's pose and the depth image of it."""
         pose = self.part_pose_now()
-        centre = self._centre_world()[:2]
+        centre = self.scene.centre_world()[:2]
         if isinstance(self.camera, PlaneDepthCamera):
             return pose, self.camera.render(pose, centre, noise.depth_std, depth_seed)
         world = self.world_vertices(pose)
@@ -178,7 +200,7 @@ class GraspSimulator(GraspMotions):
         state = TrialState()
         reason, valid = "ok", True
         try:
-            self._settle()
+            self.settle()
             timings["settle"] = time.perf_counter() - t0
             t1 = time.perf_counter()
             state.pose, state.depth = self._look(model_noise, depth_seed)
@@ -207,27 +229,27 @@ class GraspSimulator(GraspMotions):
             noise_model=model_noise.name,
             noise=model_noise.to_json(),
             draws=draws,
-            steps=self._steps,
+            steps=self.scene.steps,
             timings=timings,
-            max_penetration=self._penetration,
+            max_penetration=self.scene.penetration,
             snapshots=state.snapshots,
         )
 
     def _reset(self, draws: dict[str, float], placement: NDArray[np.float64], yaw: float) -> None:
         m, d, ids = self.model, self.data, self.ids
         mujoco.mj_resetData(m, d)
-        for j in self._finger_joints:
+        for j in self.scene.finger_joints:
             m.jnt_range[j, 0] = 0.0  # fully open (a preshape moves this limit)
         scale = draws["density"] / 1200.0
-        m.body_mass[ids.part_body] = self._mass * scale
-        m.body_inertia[ids.part_body] = self._inertia * scale
+        m.body_mass[ids.part_body] = self.scene.mass * scale
+        m.body_inertia[ids.part_body] = self.scene.inertia * scale
         m.geom_friction[ids.part_geoms, 0] = draws["friction_pad"]
         m.geom_friction[ids.proxy_geom, 0] = draws["friction_table"]
         # Recompute the constants derived from mass (body_invweight0 sets the contacts' softness):
         # without this a steel part kept the plastic part's much softer contacts, sank and crept.
         mujoco.mj_setConst(m, d)
         # the part frame's origin such that the geometric centre lands at `placement`
-        c = self._centre
+        c = self.scene.centre
         cy, sy = math.cos(yaw), math.sin(yaw)
         origin = placement - np.array([cy * c[0] - sy * c[1], sy * c[0] + cy * c[1]])
         q = ids.part_qpos
@@ -239,13 +261,14 @@ class GraspSimulator(GraspMotions):
         d.ctrl[ids.act_grip] = -self.gripper.grip_force  # open
         mujoco.mj_forward(m, d)
 
-    def _settle(self) -> None:
+    def settle(self) -> None:
+        """Let the dropped part come to rest (at least ``settle_min``, at most ``settle_max`` s)."""
         cfg = self.config
         dof = self.ids.part_dof
         for _ in range(max(1, int(cfg.settle_max / (cfg.timestep * cfg.chunk)))):
             self.step(cfg.chunk)
             slow = float(np.linalg.norm(self.data.qvel[dof : dof + 3])) < cfg.settle_speed
-            if slow and self._steps * cfg.timestep >= cfg.settle_min:
+            if slow and self.scene.steps * cfg.timestep >= cfg.settle_min:
                 return
 
     def _grasp(self, grasp: Grasp, draws: dict[str, float], state: TrialState) -> None:
@@ -254,28 +277,28 @@ class GraspSimulator(GraspMotions):
         cfg = self.config
         pose = state.pose
         assert pose is not None  # the look came first
-        target = pose.apply(self._centre + np.array([grasp.gx, grasp.gy, grasp.gz]))
+        target = pose.apply(self.scene.centre + np.array([grasp.gx, grasp.gy, grasp.gz]))
         x = float(target[0] + draws["grasp_dx"])
         y = float(target[1] + draws["grasp_dy"])
         z_min = self.gripper.pad_height / 2 + cfg.table_clearance
         z = max(float(target[2] + draws["grasp_dz"]), z_min)
         axis_yaw = wrap_angle(pose.yaw + grasp.gtheta + draws["grasp_dyaw"])
-        self._reach(pose, x, y, z, axis_yaw)
+        self.hand.reach(pose, x, y, z, axis_yaw)
         state.snapshots = {"reached": self.snapshot()}
         hand0 = self.hand_pose()
         state.grasp_world = (float(hand0[0]), float(hand0[1]), float(hand0[2]), float(axis_yaw))
-        centre0 = self._centre_world()
-        _, quat0 = self._part_pose()
+        centre0 = self.scene.centre_world()
+        _, quat0 = self.scene.part_qpos()
         rel0 = centre0 - hand0[:3]
         state.rot0 = Pose((0, 0, 0), tuple(quat0 / np.linalg.norm(quat0))).rotation_matrix()
         state.hand_yaw0 = float(hand0[3])
         z_axis0 = state.rot0[:, 2]
         rest_z = float(centre0[2])
-        self._close()
+        self.hand.close()
         state.snapshots["closed"] = self.snapshot()
         grasped = self.touching(GEOM_LEFT, GEOM_PART) and self.touching(GEOM_RIGHT, GEOM_PART)
         if grasped:
-            self._lift_and_hold()
+            self.hand.lift_and_hold()
         self._measure(state, rel0, z_axis0, rest_z)
 
     def _measure(self, state: TrialState, rel0: NDArray[np.float64], z_axis0: NDArray[np.float64], rest_z: float) -> None:
@@ -283,8 +306,8 @@ class GraspSimulator(GraspMotions):
         assert state.rot0 is not None and state.hand_yaw0 is not None  # set at the grasp pose
         state.snapshots["held"] = self.snapshot()
         hand1 = self.hand_pose()
-        centre1 = self._centre_world()
-        _, quat1 = self._part_pose()
+        centre1 = self.scene.centre_world()
+        _, quat1 = self.scene.part_qpos()
         pose1 = Pose((0, 0, 0), tuple(quat1 / np.linalg.norm(quat1)))
         rel1 = centre1 - hand1[:3]
         delta = rel1 - rel0

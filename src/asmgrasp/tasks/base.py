@@ -2,7 +2,8 @@
 IQN thresholds and labels.
 
 A :class:`Task` is one of the paper's three (section 3.1; one file each beside this one) or a new
-one: a subclass and a line in :mod:`asmgrasp.tasks.registry`. Tasks sit between the parts and the
+one: a subclass registered where it is defined (``@register_task``, :mod:`asmgrasp.tasks.registry`;
+its family's record names its default task, a part may name another). Tasks sit between the parts and the
 simulator: the insertion simulator holds its part's task and runs the task's :meth:`Task.attempt`
 with its own motions (:class:`Motions`: carry, lower, push, release, look), the evaluation, the
 reports, the datasets' statistics, the CLI and the service read names and metrics from it, and the
@@ -22,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.parts.fixtures import Fixture, Target
+from asmgrasp.parts.gear import HOLE_DIAMETER
 from asmgrasp.parts.part import Part
 from asmgrasp.types import Displacement, Pose
 
@@ -158,7 +160,7 @@ class Task:
     :meth:`outcome`."""
 
     name: ClassVar[str]  # the task's name ("pegs")
-    family: ClassVar[str]  # the part family it assembles ("gear")
+    family: ClassVar[str]  # the part family it assembles ("gear"; a family may have several tasks)
     thresholds: ClassVar[tuple[float, ...]]  # IQN's (paper section 3.4): best ID >= k, or error < sigma (m)
     metric: ClassVar[Metric]
     paper_improvement: ClassVar[float] = math.nan  # the paper's full cascade vs GQN-only (section 4.1)
@@ -173,6 +175,13 @@ class Task:
         """One attempt (:class:`Approach`: the target, the grasp, the estimate, the placement
         error) with the simulator's motions: (success, error, tilt)."""
         raise NotImplementedError
+
+    def hole_diameter(self, part: Part) -> float:
+        """The part's hole (m) that a result keeps for the task's metric (the pegs' precision is the
+        hole minus the best peg): the part's bore where it has one (a user's, measured or given),
+        else the paper's gear hole. A task whose targets are sized around another hole overrides
+        this."""
+        return float(part.params.get("bore", HOLE_DIAMETER))
 
     def targets(self, sim: Motions, targets: list[tuple[Target, Pose]], g: Any, est: Displacement) -> list[tuple[Target, Pose]]:
         """The targets to attempt, in order (an ordinal task: all of them; a trial stops at the first failure)."""
