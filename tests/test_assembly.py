@@ -233,6 +233,16 @@ def test_the_task_evaluation_pairs_its_variants(tmp_path: Path) -> None:
     assert all(r["trials"] == 2 for r in v.values())
     assert v["random_true"]["lateral_mm_mean"] < v["random"]["lateral_mm_mean"]
     rows = [json.loads(x) for x in (tmp_path / "trials.jsonl").read_text().splitlines()]
+    # the plan sequence exists once: the task evaluation's full and verified plans are plan's for the trial's seed
+    from asmgrasp import api
+    from asmgrasp.pipeline.task_eval import trial_seed
+    from asmgrasp.tasks.assembly import load_task, task_part
+
+    cfg, task = TaskEvalConfig(trials=2, verify=2, verify_draws=2), load_task(d)
+    for variant, options in (("full", {}), ("verified", {"verify": 2, "verify_draws": 2, "verify_workers": 1})):
+        row = next(r for r in rows if r["variant"] == variant and r["trial"] == 1)
+        planned = api.plan(task_part(str(d)), seed=trial_seed(cfg, 0, 1), task=task, **options)  # type: ignore[arg-type]
+        assert row["grasp"] == planned.plan.best.grasp.as_array().tolist(), variant
     assert len(rows) == 10 and {r["seed"] for r in rows if r["trial"] == 0} == {rows[0]["seed"]}
 
 

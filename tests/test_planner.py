@@ -18,7 +18,8 @@ from asmgrasp.models.io import load_models
 from asmgrasp.parts import FAMILIES, generate_part, write_part
 from asmgrasp.pipeline.evaluate import EVAL_SEED_BASE, EvalConfig, available_variants, evaluate_part
 from asmgrasp.pipeline.summary import bootstrap_ci
-from asmgrasp.planner.cascade import PLANNED, PlanConfig, Planner
+from asmgrasp.planner.cascade import PlanConfig, Planner
+from asmgrasp.planner.spec import planned_names
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
 
@@ -74,7 +75,7 @@ def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
     rows = evaluate_part((cfg, None, 0, None))
     for t in range(2):
         trial = [r for r in rows if r["trial"] == t]
-        assert {r["variant"] for r in trial} == {*available_variants(load_models()), "oracle_model", "oracle"}
+        assert {r["variant"] for r in trial} == set(available_variants(cfg, load_models()))
         assert len({r["seed"] for r in trial}) == 1  # the same pose and noise draws for every variant
         rnd, orc = next(r for r in trial if r["variant"] == "random"), next(r for r in trial if r["variant"] == "oracle")
         assert (not orc["lifted"], orc["measure"]) <= (not rnd["lifted"], rnd["measure"])
@@ -82,7 +83,7 @@ def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
     assert json.dumps(rows, default=str) == json.dumps(again, default=str)  # reproducible
     # the honest oracle's estimate is the displacement of its grasp under an independent draw, not
     # the executed draw's (which the other oracle uses)
-    from asmgrasp.pipeline.evaluate import ORACLE_MODEL_REDRAW
+    from asmgrasp.pipeline.oracles import ORACLE_MODEL_REDRAW
     from asmgrasp.sim.insert import InsertionSimulator
 
     sim = InsertionSimulator(generate_part(FAMILIES["shape"], EVAL_SEED_BASE + 4, 0))
@@ -95,7 +96,8 @@ def test_evaluation_is_paired_and_the_oracle_never_loses_to_random() -> None:
 
 
 def test_the_expected_outcome_oracle_averages_draws_over_gqn_survivors_and_the_floor_is_measured() -> None:
-    from asmgrasp.pipeline.evaluate import ORACLE_MODEL_REDRAW, _oracle_pool, graded_success
+    from asmgrasp.pipeline.evaluate import graded_success
+    from asmgrasp.pipeline.oracles import ORACLE_MODEL_REDRAW, oracle_pool
     from asmgrasp.sim.insert import InsertionSimulator
 
     cfg = EvalConfig(
@@ -109,7 +111,7 @@ def test_the_expected_outcome_oracle_averages_draws_over_gqn_survivors_and_the_f
     seed = rows[0]["seed"]
     pose, depth = sim.observe(seed)
     grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
-    pool = _oracle_pool(cfg, planner, depth, pose, grasps)
+    pool = oracle_pool(cfg, planner, depth, pose, grasps)
     q = planner.score(depth, pose, grasps, stages=1)["q_g"].numpy()
     assert [k for k, _ in pool] == [int(i) for i in np.argsort(-q, kind="stable")[:4]]  # GQN's best four
     assert [k for k, _ in pool] == planner.survivors(torch.from_numpy(q))[:4].tolist()  # the cascade's pool
@@ -168,7 +170,8 @@ def test_plan_cli(tmp_path: Path) -> None:
 
 def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() -> None:
     from asmgrasp.cell import get_cell
-    from asmgrasp.pipeline.evaluate import _estimated, _executed
+    from asmgrasp.pipeline.evaluate import _estimated
+    from asmgrasp.pipeline.trials import executed_grasp
     from asmgrasp.sim.insert import InsertionSimulator
 
     part = generate_part(FAMILIES["gear"], EVAL_SEED_BASE + 5, 0)
@@ -179,16 +182,16 @@ def test_the_pose_error_mode_plans_on_an_estimate_and_executes_on_the_truth() ->
     assert 0 < shift <= 0.005 + 1e-12 and abs(math.remainder(est.yaw - pose.yaw, 2 * math.pi)) <= math.radians(5) + 1e-9
     assert not np.array_equal(depth, est_depth)
     g = Grasp(0.01, -0.005, 0.002, 0.4)
-    same = _executed(part, g, pose, pose)
+    same = executed_grasp(part, g, pose, pose)
     assert same == g
-    moved = _executed(part, g, est, pose)  # the same grasp in the world, seen from the true part
+    moved = executed_grasp(part, g, est, pose)  # the same grasp in the world, seen from the true part
     centre = np.asarray(part.geometric_center)
     a = est.apply(centre + g.as_array()[:3])
     b = pose.apply(centre + moved.as_array()[:3])
     assert np.allclose(a, b, atol=1e-9)
     cfg = EvalConfig("gear", parts=1, trials=1, seed=2, candidates=40, oracle_candidates=3, bootstrap=20, pose_error=True)
     rows = evaluate_part((cfg, None, 0, None))
-    assert {r["variant"] for r in rows} == {*available_variants(load_models()), "oracle_model", "oracle"}
+    assert {r["variant"] for r in rows} == set(available_variants(cfg, load_models()))
 
 
 def test_onnx_export_matches_pytorch_and_plans_the_same(tmp_path: Path) -> None:
@@ -210,8 +213,8 @@ def test_onnx_export_matches_pytorch_and_plans_the_same(tmp_path: Path) -> None:
 def test_variants_planned_together_are_the_variants_planned_alone() -> None:
     planner, pose, depth, _ = _scene("shape", 2)
     grasps = planner.candidates(np.random.default_rng(5))
-    together = planner.plan_variants(depth, pose, list(PLANNED), grasps=grasps)
-    for variant in PLANNED:
+    together = planner.plan_variants(depth, pose, list(planned_names()), grasps=grasps)
+    for variant in planned_names():
         alone, shared = planner.plan(depth, pose, variant, grasps=grasps), together[variant]
         a, b = [alone.best, *alone.runners_up], [shared.best, *shared.runners_up]
         assert json.dumps([s.to_json() for s in a]) == json.dumps([s.to_json() for s in b]), variant  # NaN: random's Q_G

@@ -166,6 +166,7 @@ def plan(
     pose: Pose | tuple[float, float, float] | None = None,
     task: Any = None,
     options: PlanOptions | None = None,
+    simulator: Any = None,
     **fields: Any,
 ) -> Planned:
     """Plan a grasp for ``part`` (the cascade GQN -> GDN -> IQN) in ``cell`` (a :class:`Cell`, a
@@ -176,8 +177,9 @@ def plan(
     :func:`planned_variants`), ``candidates``, ``verify`` K > 0 (check the best K grasps in
     simulation under ``verify_draws`` draws each, on ``verify_workers`` threads, and take the one
     that inserts best, into ``task``'s assembly (:func:`load_task`) or the family's fixture),
-    ``verify_robust``, ``allow_other_gripper``. The same plan as ``asmgrasp plan`` with the same
-    options."""
+    ``verify_robust``, ``allow_other_gripper``. ``simulator``: the verification's, kept between
+    plans of this part and cell (default: one built now). The same plan as ``asmgrasp plan`` with
+    the same options."""
     from asmgrasp.planner.run import plan as plan_through_the_door
 
     if options is not None and fields:
@@ -187,7 +189,9 @@ def plan(
         raise InputError(f"the task {task.name!r} assembles {task.family}s; the part is a {part.family}")
     models = models if models is not None else load_models(None, cell, task=task)
     the_cell = models.cell if cell is None else get_cell(cell)
-    return plan_through_the_door(part, request, models=models, cell=the_cell, task=task, seed=seed, pose=_pose(pose))
+    return plan_through_the_door(
+        part, request, models=models, cell=the_cell, task=task, seed=seed, pose=_pose(pose), simulator=simulator
+    )
 
 
 def planned_variants() -> tuple[str, ...]:

@@ -7,6 +7,7 @@ from typing import Any
 
 from asmgrasp.config import is_integer_in, setting
 from asmgrasp.errors import AsmgraspError, SettingError
+from asmgrasp.parts.registry import family_names_text
 from asmgrasp.planner.config import PlanConfig
 
 #: Where oracle_model takes its K candidates from.
@@ -17,7 +18,7 @@ ORACLE_POOLS = ("candidates", "survivors")
 class EvalConfig:
     """The paired evaluation's settings (defaults: the paper's 500 parts x 200 trials)."""
 
-    family: str = setting(help="bracket, gear or shape")
+    family: str = setting(help=family_names_text())
     parts: int = setting(500, "novel parts generated for the evaluation")
     trials: int = setting(200, "placements per part")
     seed: int = setting(0, "the evaluation's seed: novel part i of seed EVAL_SEED_BASE + SEED, and every trial's draws")

@@ -53,7 +53,7 @@ from asmgrasp.pipeline.summary import summarise
 from asmgrasp.pipeline.trials import Trial
 from asmgrasp.planner.cascade import PlanConfig, Planner
 from asmgrasp.planner.run import Planning
-from asmgrasp.planner.spec import SPECS, PlanOptions, PlanSpec
+from asmgrasp.planner.spec import SPECS, PlanOptions, PlanSpec, register_spec
 from asmgrasp.planner.verify import runners_up_for
 from asmgrasp.tasks import task_for
 
@@ -113,14 +113,20 @@ def available_variants(cfg: EvalConfig, models: Any) -> list[str]:
     return [s.name for s in evaluated_specs(cfg, run)]
 
 
-def evaluate_part(args: tuple[EvalConfig, str | None, int, str | None]) -> list[dict[str, Any]]:
-    """Every trial of eval part ``index`` (generated, or the part file given), every spec; rows of outcomes."""
+def evaluate_part(args: tuple[Any, ...]) -> list[dict[str, Any]]:
+    """Every trial of eval part ``index`` (generated, or the part file given), every spec; rows of
+    outcomes. ``args``: the config, the models directory, the index, the part file or None, and
+    optionally the parent's specs (a spawned worker registers those its imports did not: a variant
+    registered in the caller's script)."""
     import torch
 
     from asmgrasp.parts.files import load_part
     from asmgrasp.sim.insert import InsertionSimulator
 
-    cfg, models_dir, index, source = args
+    cfg, models_dir, index, source = args[:4]
+    for spec in args[4] if len(args) > 4 else ():
+        if spec.name not in SPECS:
+            register_spec(spec)
     torch.set_num_threads(1)
     part = load_part(source) if source else generate_part(PART_FAMILIES[cfg.family], EVAL_SEED_BASE + cfg.seed, index)
     cell, world = eval_cells(cfg)
@@ -188,12 +194,11 @@ def evaluate(cfg: EvalConfig, models_dir: str | None, out: Path, workers: int = 
     cell, _ = eval_cells(cfg)
     cell_record(load_models(models_dir, cell), cell, cfg.allow_other_gripper)  # a clear error before any work
     workers = workers or os.cpu_count() or 1
+    specs = tuple(SPECS.values())
     if cfg.parts_dir:
-        jobs: list[tuple[EvalConfig, str | None, int, str | None]] = [
-            (cfg, models_dir, i, str(f)) for i, f in enumerate(part_files(cfg))
-        ]
+        jobs: list[tuple[Any, ...]] = [(cfg, models_dir, i, str(f), specs) for i, f in enumerate(part_files(cfg))]
     else:
-        jobs = [(cfg, models_dir, i, None) for i in range(cfg.parts)]
+        jobs = [(cfg, models_dir, i, None, specs) for i in range(cfg.parts)]
     rows: list[dict[str, Any]] = []
     bar = tqdm(total=len(jobs), unit="part", disable=not progress)
     if workers == 1:

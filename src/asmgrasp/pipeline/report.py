@@ -14,7 +14,6 @@ from asmgrasp.planner.spec import SPECS
 from asmgrasp.tasks import task_for
 
 
-
 def _bars(ax: Any, metrics: dict[str, Any], key: str, label: str) -> None:
     names = [v for v in SPECS if v in metrics["variants"]]
     vals = [metrics["variants"][v].get(key, math.nan) for v in names]

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from asmgrasp.errors import InputError
+from asmgrasp.parts.registry import networks_family
 from asmgrasp.tasks import families, task_for
 
 
@@ -51,7 +52,6 @@ SCALES = {
     # parts x 3; the paper's 500 x 200 is 695 hours of evaluation here: docs/speed.md)
     "paper": Scale(5000, 35, 5000, 13, 6, 100, 3, 1000, 20, comparison_iqns=False),
 }
-FAMILIES = families()
 
 
 def reproduce(
@@ -78,7 +78,7 @@ def reproduce(
     t0 = time.perf_counter()
     step = _stepper(out, workers, log, t0)
 
-    grasps = CollectSpec("grasps", seed, s.trials, tuple((f, s.parts) for f in FAMILIES), split=s.split, cell=the_cell)
+    grasps = CollectSpec("grasps", seed, s.trials, tuple((f, s.parts) for f in families()), split=s.split, cell=the_cell)
     step(
         "collect grasps", _complete(out / "grasps"), lambda: collect(grasps, out / "grasps", workers, progress=progress, warn=log)
     )
@@ -95,7 +95,7 @@ def reproduce(
         "insertions",
         seed,
         s.insertions,
-        tuple((f, s.insertion_parts) for f in FAMILIES),
+        tuple((f, s.insertion_parts) for f in families()),
         split=s.split,
         estimate=str(models / "gdn"),
         cell=the_cell,
@@ -115,7 +115,7 @@ def reproduce(
             ),
         )
     results = {}
-    for family in FAMILIES:
+    for family in families():
         ecfg = EvalConfig(
             family, s.eval_parts, s.eval_trials, seed, s.candidates, s.oracle_candidates, cell=cell or "franka_hand"
         )
@@ -170,7 +170,8 @@ def _iqn_runs(comparison: bool = True) -> list[tuple[str, str, str]]:
     """(family, mode, model name) of every IQN a reproduction trains: the planner's (ordinal) and,
     with ``comparison``, the paper's curriculum and the final threshold alone."""
     modes = (("ordinal", ""), ("curriculum", "_curriculum"), ("direct", "_direct"))[: 3 if comparison else 1]
-    return [(f, mode, f"iqn_{f}{suffix}") for f in FAMILIES for mode, suffix in modes]
+    own = [f for f in families() if networks_family(f) == f]  # a family reading another's networks trains none
+    return [(f, mode, f"iqn_{f}{suffix}") for f in own for mode, suffix in modes]
 
 
 def _complete(path: Path) -> bool:
@@ -202,7 +203,7 @@ def _summary(out: Path, scale: str, s: Scale, results: dict[str, Any], grasps: A
         "## Networks (held-out parts)",
         "",
     ]
-    for name in ("gqn", "gdn", *[f"iqn_{f}{m}" for f in FAMILIES for m in ("", "_curriculum", "_direct")]):
+    for name in ("gqn", "gdn", *[n for _, _, n in _iqn_runs()]):
         f = models / name / "metrics.json"
         if f.is_file():
             m = json.loads(f.read_text())

@@ -74,12 +74,14 @@ def planner_for(task: Any, part: Any, models_dir: str | None, candidates: int, r
     return Planner(models, part, PlanConfig(candidates=candidates, runners_up=runners_up))
 
 
-def _row(variant: str, part: int, trial: int, seed: int, r: Any) -> dict[str, Any]:
+def _row(variant: str, part: int, trial: int, seed: int, r: Any, grasp: Any) -> dict[str, Any]:
     return {
         "variant": variant,
         "part": part,
         "trial": trial,
         "seed": seed,
+        "grasp": grasp.as_array().tolist(),
+        "estimate": r.estimate.as_array().tolist(),
         "lifted": bool(r.lifted),
         "inserted": bool(r.inserted),
         "seated": bool(r.inserted and r.best),
@@ -93,7 +95,9 @@ def evaluate_part(args: tuple[TaskEvalConfig, str, str | None, str | None, int, 
     import torch
 
     from asmgrasp.parts.files import load_part
-    from asmgrasp.planner.verify import runners_up_for, verified_plan
+    from asmgrasp.planner.run import Planning
+    from asmgrasp.planner.spec import PlanOptions
+    from asmgrasp.planner.verify import runners_up_for
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.tasks.assembly import load_task, task_part
     from asmgrasp.types import Displacement
@@ -104,22 +108,21 @@ def evaluate_part(args: tuple[TaskEvalConfig, str, str | None, str | None, int, 
     part = load_part(part_file) if part_file else task_part(task_dir)
     planner = planner_for(task, part, models_dir, cfg.candidates, runners_up_for(cfg.verify), cfg.adapted)
     sim = InsertionSimulator(part, task=task)
+    options = PlanOptions(candidates=cfg.candidates, verify=cfg.verify, verify_draws=cfg.verify_draws, verify_workers=1)
     rows = []
     for t in range(first, last):
         seed = trial_seed(cfg, index, t)
         pose, depth = sim.observe(seed, cfg.noise)
-        grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, 0xCA4D])))
+        run = Planning(planner, options, seed=seed, seen=(pose, depth), simulator=sim, noise=cfg.noise, at=None)
+        grasps = run.grasps
         pick = grasps[int(np.random.default_rng(np.random.SeedSequence([seed, 0x4A4D])).integers(len(grasps)))]
-        d = planner.score(depth, pose, [pick], stages=2)["gdn_world"][0]
-        gdn = Displacement(float(d[0]), float(d[1]), float(d[2]), float(d[3]))
+        gdn = Displacement.of_row(planner.score(depth, pose, [pick], stages=2)["gdn_world"][0])
         runs: dict[str, tuple[Any, Any]] = {"random": (pick, "zero"), "random_gdn": (pick, gdn), "random_true": (pick, "true")}
-        full = planner.plan(depth, pose, "full", grasps=grasps)
-        runs["full"] = (full.best.grasp, full.estimate)
-        if cfg.verify:
-            v = verified_plan(full, sim, seed, cfg.verify, cfg.verify_draws, cfg.noise)
-            runs["verified"] = (v.best.grasp, v.estimate)
+        for name in ("full", "verified") if cfg.verify else ("full",):
+            chosen = run.plan(name)
+            runs[name] = (chosen.best.grasp, chosen.estimate)
         for variant, (g, est) in runs.items():
-            rows.append(_row(variant, index, t, seed, sim.insert(g, est, seed, cfg.noise)))
+            rows.append(_row(variant, index, t, seed, sim.insert(g, est, seed, cfg.noise), g))
     return rows
 
 

@@ -244,31 +244,20 @@ class _Service:
 
 
 def _plan(models: Any, part: Any, cell: Cell, req: PlanRequest, pose: Any, task: Any, sims: Simulators, key: Any) -> Planned:
-    """``req``'s plan for ``part`` lying at ``pose`` in ``cell``; with ``req.verify`` its best grasps
-    checked in simulation, inserted into the family's fixture or the user's assembly ``task``, on a
-    simulator kept for the part (``sims``, by ``key``) or built now. One thread: a slot of the queue
-    is one core, and its CPU time is what the budget measures."""
-    from asmgrasp.planner.run import plan_part
+    """``req``'s plan for ``part`` lying at ``pose`` in ``cell``, through the library's one door
+    (:func:`asmgrasp.api.plan`); with ``req.verify`` its best grasps checked in simulation, inserted
+    into the family's fixture or the user's assembly ``task``, on a simulator kept for the part
+    (``sims``, by ``key``) or built now. One thread: a slot of the queue is one core, and its CPU
+    time is what the budget measures."""
+    from dataclasses import replace
 
-    def run(simulator: Any = None) -> Planned:
-        return plan_part(
-            models,
-            part,
-            cell,
-            seed=req.seed,
-            pose=pose,
-            candidates=req.candidates,
-            verify=req.verify,
-            verify_draws=req.verify_draws,
-            task=task,
-            other_gripper=req.allow_other_gripper,
-            simulator=simulator,
-        )
+    from asmgrasp import api
 
+    options = replace(req.options(), verify_workers=1)
     if not req.verify:
-        return run()
+        return api.plan(part, models, cell=cell, seed=req.seed, pose=pose, task=task, options=options)
     with sims.borrow(key, _build(part, cell, task)) as sim:
-        return run(sim)
+        return api.plan(part, models, cell=cell, seed=req.seed, pose=pose, task=task, options=options, simulator=sim)
 
 
 def _build(part: Any, cell: Cell, task: Any) -> Callable[[], Any]:

@@ -8,7 +8,17 @@ import math
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from fastapi import Body
-from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, WithJsonSchema, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    WithJsonSchema,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
 from asmgrasp import bounds
 from asmgrasp.cell import presets
@@ -96,36 +106,84 @@ class PartRequest(BaseModel):
         return (self.family, frame, self.units, self.decompose, self.bore_mm)
 
 
-class PlanRequest(PartRequest):
-    model_config = {
-        "json_schema_extra": {
+#: The plan request's fields the service takes from :class:`asmgrasp.planner.spec.PlanOptions`
+#: (the threads are the server's; the in-hand view is ``/simulate``'s), with the service's bounds.
+SERVICE_OPTIONS = ("variant", "candidates", "verify", "verify_draws", "verify_robust", "allow_other_gripper")
+SERVICE_LIMITS = {"candidates": bounds.CANDIDATES, "verify": bounds.SERVICE_VERIFY, "verify_draws": bounds.SERVICE_VERIFY_DRAWS}
+
+
+def _planned_variant(name: str) -> str:
+    from asmgrasp.planner.spec import planned_names
+
+    if name not in planned_names():
+        raise ValueError(f"unknown variant {name!r}; expected one of {', '.join(planned_names())}")
+    return name
+
+
+def _variant_enum(schema: dict[str, Any]) -> None:
+    """The registered variants, read when the schema is made (a variant registered later is in it)."""
+    from asmgrasp.planner.spec import planned_names
+
+    schema["enum"] = list(planned_names())
+
+
+def _option_fields() -> dict[str, Any]:
+    """PlanOptions' fields as the body's: their defaults and help, the service's bounds, checked
+    strictly (a float or a string is not a count)."""
+    import dataclasses
+    import typing
+
+    from asmgrasp.planner.spec import SCORES, PlanOptions
+
+    hints = typing.get_type_hints(PlanOptions)
+    made: dict[str, Any] = {}
+    for f in dataclasses.fields(PlanOptions):
+        if f.name not in SERVICE_OPTIONS:
+            continue
+        text = f.metadata["help"].replace("--verify-draws", "verify_draws").replace("--observe", "observe")
+        if f.name in SERVICE_LIMITS:
+            b = SERVICE_LIMITS[f.name]
+            made[f.name] = (int, Field(default=f.default, strict=True, ge=b.lo, le=b.hi, description=text))
+        elif f.name == "variant":
+            kind = Annotated[str, AfterValidator(_planned_variant)]
+            made[f.name] = (kind, Field(default=f.default, description=text, json_schema_extra=_variant_enum))
+        elif f.name == "verify_robust":
+            made[f.name] = (Literal[SCORES], Field(default=f.default, description=text))  # type: ignore[valid-type]
+        else:
+            made[f.name] = (hints[f.name], Field(default=f.default, strict=True, description=text))
+    return made
+
+
+_PlanFields: Any = create_model("PlanFields", __base__=PartRequest, **_option_fields())
+
+
+class PlanRequest(_PlanFields):  # type: ignore[misc,valid-type]
+    """A plan's request: the part (:class:`PartRequest`), the trial ``seed`` (the candidates; where
+    the part is dropped without a pose) and the plan's options, made from
+    :class:`asmgrasp.planner.spec.PlanOptions`' fields and checked by it once (:meth:`options`)."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
             "examples": [{"mesh_id": "0" * 64, "family": "gear", "units": "mm", "pose": [0.01, 0.0, 0.3]}]  # frame: auto
         }
-    }
+    )
 
-    candidates: int = Field(default=1000, strict=True, ge=bounds.CANDIDATES.lo, le=bounds.CANDIDATES.hi)
     seed: int = Field(default=0, strict=True, ge=bounds.SEED.lo, le=bounds.SEED.hi)
-    verify: int = Field(
-        default=0,
-        strict=True,
-        ge=bounds.SERVICE_VERIFY.lo,
-        le=bounds.SERVICE_VERIFY.hi,
-        description="check the cascade's best VERIFY grasps in simulation (the part where it lies, under verify_draws "
-        "draws of its unknown density, friction and execution error) and take the one that inserts best (0: no check)",
-    )
-    verify_draws: int = Field(
-        default=4,
-        strict=True,
-        ge=bounds.SERVICE_VERIFY_DRAWS.lo,
-        le=bounds.SERVICE_VERIFY_DRAWS.hi,
-        description="draws per checked grasp",
-    )
-    allow_other_gripper: bool = Field(
-        default=False,
-        strict=True,
-        description="plan with networks trained for another gripper geometry than the cell's (without it: a 400 "
-        "naming both grippers; with it the plan's cell names the networks' cell too)",
-    )
+
+    @model_validator(mode="after")
+    def _one_check(self) -> PlanRequest:
+        self.options()  # PlanOptions' own check (e.g. a verification of another variant): a 422 naming the field
+        return self
+
+    def options(self) -> Any:
+        """The request as :class:`asmgrasp.planner.spec.PlanOptions` (the server's threads)."""
+        from asmgrasp.errors import SettingError
+        from asmgrasp.planner.spec import PlanOptions
+
+        try:
+            return PlanOptions(**{name: getattr(self, name) for name in SERVICE_OPTIONS}, limits=SERVICE_LIMITS)
+        except SettingError as exc:
+            raise ValueError(f"{exc.setting} {exc.text}") from None
 
 
 Offset = Annotated[float, Field(allow_inf_nan=False, strict=True, ge=bounds.GRASP_OFFSET.lo, le=bounds.GRASP_OFFSET.hi)]
