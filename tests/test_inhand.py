@@ -146,7 +146,7 @@ def test_plan_observe_reports_the_view_beside_the_prediction(tmp_path: Path) -> 
     from asmgrasp.parts.files import write_part
 
     path = write_part(api.generate_part("shape", seed=9, index=0), tmp_path)
-    cmd = [sys.executable, "-m", "asmgrasp", "plan", "--part", str(path), "--family", "shape", "--seed", "1"]
+    cmd = [sys.executable, "-m", "asmgrasp", "plan", "--part", str(path), "--family", "shape", "--seed", "2"]
     cmd += ["--observe", "--json"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
