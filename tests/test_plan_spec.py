@@ -153,7 +153,7 @@ def namespace_leaks(source: str, verb: str) -> list[str]:
 
 def test_the_namespace_stops_at_the_plan_verb() -> None:
     bad = "import argparse\ndef plan(args: argparse.Namespace):\n    helper(args)\ndef helper(args: argparse.Namespace): ...\n"
-    assert namespace_leaks(bad, "plan") == ["helper takes a Namespace", "helper(args) at line 3"]
+    assert sorted(namespace_leaks(bad, "plan")) == ["helper takes a Namespace", "helper(args) at line 3"]
     source = (ROOT / "src" / "asmgrasp" / "cli" / "plan.py").read_text()
     assert namespace_leaks(source, "plan") == []
     assert "_plan_arguments takes a Namespace" not in namespace_leaks(source, "plan")

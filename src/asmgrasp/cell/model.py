@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
-from asmgrasp.cell.sections import Gripper, InHandCamera, Material, Perception, Robot, _digest, _jsonable, _name
+from asmgrasp.cell.sections import Gripper, InHandCamera, Material, Perception, Robot, check_name, digest_of, jsonable
 from asmgrasp.errors import ConfigError
 
 
@@ -36,21 +36,21 @@ class Cell:
     inhand: InHandCamera = dataclasses.field(default_factory=InHandCamera)
 
     def __post_init__(self) -> None:
-        _name("cell", "name", self.name)
+        check_name("cell", "name", self.name)
         if not isinstance(self.description, str) or len(self.description) > 2000:
             raise ConfigError(f"cell.description must be a string of at most 2000 characters, got {self.description!r}")
 
     def to_json(self) -> dict[str, Any]:
         """Every value (SI units; ``units`` says which) without the source; the in-hand camera only
         where it is not the default (so a cell's digest is the one it had before the camera)."""
-        out = {k: v for k, v in _jsonable(self).items() if k != "source"}
+        out = {k: v for k, v in jsonable(self).items() if k != "source"}
         if self.inhand == InHandCamera():
             del out["inhand"]
         return out
 
     def digest(self) -> str:
         """A short SHA-256 of every value (names and description included): what a record names."""
-        return _digest(self.to_json())
+        return digest_of(self.to_json())
 
     def record(self) -> dict[str, Any]:
         """What datasets, models, plans and evaluations store of the cell: its name, digest, the
@@ -68,7 +68,7 @@ class Cell:
         """The cell as a TOML file that :func:`load_cell_file` reads back to an equal cell."""
         data = self.to_json()
         lines = [f"name = {_toml(data['name'])}", f"description = {_toml(data['description'])}"]
-        for section in (s for s in _SECTIONS if s in data):
+        for section in (s for s in SECTIONS if s in data):
             lines += ["", f"[{section}]"]
             lines += [f"{k} = {_toml(v)}" for k, v in data[section].items()]
         return "\n".join(lines) + "\n"
@@ -82,13 +82,14 @@ class Cell:
         checked like a file."""
         parts: dict[str, Any] = {}
         for section, values in sections.items():
-            if section not in _SECTIONS:
-                raise ConfigError(f"cell has no section {section!r}; expected one of {', '.join(_SECTIONS)}")
-            parts[section] = _build(_SECTIONS[section], {**_jsonable(getattr(self, section)), **values}, f"cell.{section}")
+            if section not in SECTIONS:
+                raise ConfigError(f"cell has no section {section!r}; expected one of {', '.join(SECTIONS)}")
+            parts[section] = build_section(SECTIONS[section], {**jsonable(getattr(self, section)), **values}, f"cell.{section}")
         return replace(self, **parts)
 
 
-_SECTIONS: dict[str, type] = {
+#: A cell's sections by their key in a cell file, in order.
+SECTIONS: dict[str, type] = {
     "gripper": Gripper,
     "robot": Robot,
     "perception": Perception,
@@ -110,7 +111,7 @@ def _toml(value: Any) -> str:
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
-def _build(cls: type, values: Any, owner: str) -> Any:
+def build_section(cls: type, values: Any, owner: str) -> Any:
     """``cls`` from a table of ``values``: unknown and missing keys are refused by name."""
     if not isinstance(values, dict):
         raise ConfigError(f"{owner} must be a table of values, got {values!r}")

@@ -8,7 +8,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from asmgrasp.cell.model import _SECTIONS, OPTIONAL_SECTIONS, Cell, _build
+from asmgrasp.cell.model import OPTIONAL_SECTIONS, SECTIONS, Cell, build_section
 from asmgrasp.errors import ConfigError, InputError
 
 #: Where the presets lie (package data): one TOML file per preset, named after it.
@@ -24,14 +24,14 @@ def cell_from_dict(data: Any, source: str = "") -> Cell:
     unknown key, missing key or bad value is refused in one line naming it."""
     if not isinstance(data, dict):
         raise ConfigError(f"a cell must be a table, got {type(data).__name__}")
-    allowed = ("name", "description", *_SECTIONS)
+    allowed = ("name", "description", *SECTIONS)
     unknown = sorted(set(data) - set(allowed))
     if unknown:
         raise ConfigError(f"cell has no key {unknown[0]!r}; expected one of {', '.join(allowed)}")
-    for key in ("name", *_SECTIONS):
+    for key in ("name", *SECTIONS):
         if key not in data and key not in OPTIONAL_SECTIONS:
             raise ConfigError(f"cell.{key} is missing")
-    sections = {k: _build(cls, data[k], f"cell.{k}") for k, cls in _SECTIONS.items() if k in data}
+    sections = {k: build_section(cls, data[k], f"cell.{k}") for k, cls in SECTIONS.items() if k in data}
     return Cell(name=data["name"], description=data.get("description", ""), source=source, **sections)
 
 

@@ -34,7 +34,8 @@ PATCH_MARGIN = 0.004
 POSE_ERRORS = ("exact", "gaussian", "uniform")
 
 
-def _name(owner: str, key: str, value: object) -> str:
+def check_name(owner: str, key: str, value: object) -> str:
+    """``value`` if it is a name (a non-empty string of at most 80 characters); ConfigError naming ``owner.key`` otherwise."""
     if not isinstance(value, str) or not value.strip() or len(value) > 80:
         raise ConfigError(f"{owner}.{key} must be a non-empty string of at most 80 characters, got {value!r}")
     return value
@@ -77,7 +78,7 @@ class Gripper:
 
     def __post_init__(self) -> None:
         own = "cell.gripper"
-        _name(own, "name", self.name)
+        check_name(own, "name", self.name)
         if self.fingers != 2 or isinstance(self.fingers, bool):
             raise ConfigError(f"{own}.fingers must be 2 (a parallel-jaw gripper), got {self.fingers!r}")
         check_value(own, "max_opening", self.max_opening, 0.01, 0.30)
@@ -127,11 +128,11 @@ class Gripper:
 
     def geometry(self) -> dict[str, Any]:
         """The gripper's shape (m): what decides which grasps fit and what the networks learnt."""
-        return {k: v for k, v in _jsonable(self).items() if k in GEOMETRY}
+        return {k: v for k, v in jsonable(self).items() if k in GEOMETRY}
 
     def digest(self) -> str:
         """The digest of :meth:`geometry`: networks trained for one gripper geometry are refused for another."""
-        return _digest(self.geometry())
+        return digest_of(self.geometry())
 
 
 @dataclass(frozen=True)
@@ -161,7 +162,7 @@ class Robot:
 
     def __post_init__(self) -> None:
         own = "cell.robot"
-        _name(own, "name", self.name)
+        check_name(own, "name", self.name)
         for key in ("grasp_xy_std", "grasp_z_std", "place_xy_std", "place_z_std"):
             check_value(own, key, getattr(self, key), 0.0, 0.02)
         for key in ("grasp_yaw_std", "place_yaw_std"):
@@ -221,7 +222,7 @@ class Material:
 
     def __post_init__(self) -> None:
         own = "cell.material"
-        _name(own, "name", self.name)
+        check_name(own, "name", self.name)
         check_range(own, "density", self.density, 100.0, 25000.0)
         check_range(own, "table_friction", self.table_friction, 0.05, 3.0)
         check_value(own, "contact_solref", self.contact_solref, 0.004, 0.1)
@@ -268,9 +269,11 @@ class InHandCamera:
 GEOMETRY = ("max_opening", "finger_thickness", "finger_length", "finger_recess", "pad_width", "pad_height", "palm_half_size")
 
 
-def _jsonable(obj: Any) -> dict[str, Any]:
+def jsonable(obj: Any) -> dict[str, Any]:
+    """A section (a dataclass) as the JSON object a record holds (tuples as lists)."""
     return dict(json.loads(json.dumps(dataclasses.asdict(obj))))
 
 
-def _digest(data: Any) -> str:
+def digest_of(data: Any) -> str:
+    """The 16 hex digits of the SHA-256 of ``data``'s JSON (keys sorted): a section's or a cell's digest."""
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from asmgrasp.cell.model import _SECTIONS, Cell
-from asmgrasp.cell.sections import _jsonable
+from asmgrasp.cell.model import SECTIONS, Cell
+from asmgrasp.cell.sections import jsonable
 
 #: Each section's keys and their units, for ``cell show`` and the docs.
 UNITS: dict[str, dict[str, str]] = {
@@ -52,9 +52,9 @@ def show(cell: Cell) -> str:
     lines = [f"cell {cell.name} (digest {cell.digest()}; from {cell.source or 'a record'})"]
     if cell.description:
         lines.append(f"  {cell.description}")
-    for section in _SECTIONS:
+    for section in SECTIONS:
         lines.append(f"[{section}]")
-        for key, value in _jsonable(getattr(cell, section)).items():
+        for key, value in jsonable(getattr(cell, section)).items():
             unit = UNITS[section].get(key, "")
             lines.append(f"  {key:16s} {value!s:28s} {unit}".rstrip())
     g = cell.gripper

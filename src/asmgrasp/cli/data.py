@@ -68,7 +68,7 @@ def collect_dataset(args: argparse.Namespace) -> None:
         parts_dir=args.parts,
         noise=args.noise,
         estimate=getattr(args, "estimate", "true"),
-        cell=cell_of(args.cell),  # type: ignore[arg-type]
+        cell=cell_of(args.cell),
     )
     from asmgrasp.errors import InputError
 

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from asmgrasp.cli.base import command, integer, setting_arguments, settings_from
+from asmgrasp.parts.registry import family_names_text
 from asmgrasp.pipeline.config import EvalConfig
 
 #: The settings of :class:`EvalConfig` that ``asmgrasp evaluate`` takes as options.
@@ -75,7 +76,7 @@ def evaluate_variants(args: argparse.Namespace) -> None:
     if args.task is not None:
         return _evaluate_task(args)
     if args.family is None:
-        raise InputError("evaluate needs --family (bracket, gear or shape) or --task (a task directory)")
+        raise InputError(f"evaluate needs --family ({family_names_text()}) or --task (a task directory)")
     cfg = EvalConfig(**settings_from(args, EvalConfig, EVAL_SETTINGS))
     from asmgrasp.io import claim_output_dir, mark_output_dir
 
@@ -147,9 +148,9 @@ def export(args: argparse.Namespace) -> None:
     from asmgrasp.planner.cascade import cell_record
 
     cell = cell_of(args.cell)
-    models = args.models or shipped_models_dir(cell)  # type: ignore[arg-type]
+    models = args.models or shipped_models_dir(cell)
     if args.cell is not None:
-        cell_record(load_models(models), cell)  # type: ignore[arg-type]  # another gripper's networks: refused
+        cell_record(load_models(models), cell)  # another gripper's networks: refused
     out = claim_output_dir(args.onnx, "onnx", "--onnx")
     report = export_onnx(models, out)
     mark_output_dir(out, "onnx")

@@ -164,7 +164,7 @@ def load_mesh(path: str, family: str | None, mesh: MeshOptions) -> Part:
             raise InputError(f"--body must be largest or a body's number (1 = the largest), got {body!r}") from None
     part, repairs = load_mesh_part(
         path,
-        family,
+        family or "",
         frame,
         mesh.value("units"),
         bore=bore,

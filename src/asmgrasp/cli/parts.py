@@ -9,10 +9,11 @@ from pathlib import Path
 from asmgrasp.cli.base import command, integer, stage
 from asmgrasp.cli.inputs import MeshOptions, load_mesh, mesh_arguments, mesh_part_name
 from asmgrasp.parts.part import Part
+from asmgrasp.parts.registry import family_choices_text, family_names_text
 
 
 def _generate_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--family", required=True, help="bracket, gear or shape")
+    p.add_argument("--family", required=True, help=family_choices_text())
     p.add_argument("--count", required=True, type=integer, help="number of parts")
     p.add_argument("--seed", required=True, type=integer, help="seed of the part set")
     p.add_argument("--start", type=integer, default=0, help="index of the first part (default 0)")
@@ -24,7 +25,7 @@ def _generate_arguments(p: argparse.ArgumentParser) -> None:
 
 def _import_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mesh", help="the CAD mesh (.stl, .obj, .ply) lying on its bottom face")
-    p.add_argument("--family", required=True, help="bracket, gear or shape (the task it is for)")
+    p.add_argument("--family", required=True, help=f"{family_names_text()} (the task it is for)")
     mesh_arguments(p, prefix="")
     p.add_argument("--out", required=True, help="the parts directory to write into")
     p.add_argument("--name", help="the part's name (default: the mesh file's stem)")

@@ -19,6 +19,7 @@ from asmgrasp.cli.inputs import (
     task_part,
 )
 from asmgrasp.parts.part import Part
+from asmgrasp.parts.registry import family_names_text
 
 
 def _trial_arguments(p: argparse.ArgumentParser, name: str) -> None:
@@ -27,7 +28,7 @@ def _trial_arguments(p: argparse.ArgumentParser, name: str) -> None:
         what.add_argument("--part", help="a part file (<family>_<i>.json)")
         what.add_argument("--mesh", help="a CAD mesh (.stl, .obj, .ply) lying on its bottom face")
         task_argument(p)
-        p.add_argument("--family", help="bracket, gear or shape (with --mesh: the task; with --part: checked against it)")
+        p.add_argument("--family", help=f"{family_names_text()} (with --mesh: the task; with --part: checked against it)")
         mesh_arguments(p)
     else:
         p.add_argument("--part", required=True, help="a part file (<family>_<i>.json)")
@@ -58,13 +59,13 @@ def sim_trial(args: argparse.Namespace) -> tuple[Part, object, object]:
 
     grasp = parse_grasp(args.grasp)
     cell = cell_of(args.cell)
-    noise = get_noise_model(args.noise, cell)  # type: ignore[arg-type]
+    noise = get_noise_model(args.noise, cell)
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
     if not getattr(args, "part", None):
         raise InputError("a grasp trial needs --part (a part file); --mesh and --task go with --estimate (an insertion)")
     part = load_part(args.part)
-    sim = GraspSimulator(part, cell=cell)  # type: ignore[arg-type]
+    sim = GraspSimulator(part, cell=cell)
     return part, sim.run(grasp, args.seed, noise), sim  # type: ignore[arg-type]
 
 
@@ -93,7 +94,7 @@ def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
     grasp = parse_grasp(args.grasp)
     estimate = parse_estimate(args.estimate)
     cell = cell_of(args.cell)
-    noise = get_noise_model(args.noise, cell)  # type: ignore[arg-type]
+    noise = get_noise_model(args.noise, cell)
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
     task = task_of(args.task)
@@ -106,7 +107,7 @@ def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
         from asmgrasp.parts.registry import FAMILIES
 
         if not args.family:
-            raise InputError("--mesh needs --family (bracket, gear or shape)")
+            raise InputError(f"--mesh needs --family ({family_names_text()})")
         if args.family not in FAMILIES:
             raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {args.family!r}")
         part = load_mesh(args.mesh, args.family, MeshOptions.given(vars(args)))
@@ -115,7 +116,7 @@ def sim_insertion(args: argparse.Namespace) -> tuple[Part, object, object]:
         part = load_part(args.part)
         if getattr(args, "family", None) is not None and args.family != part.family:
             raise InputError(f"--family {args.family!r} does not match the part {str(args.part)!r}, a {part.family}")
-    sim = InsertionSimulator(part, cell=cell, task=task)  # type: ignore[arg-type]
+    sim = InsertionSimulator(part, cell=cell, task=task)
     return part, sim.insert(grasp, estimate, args.seed, noise), sim  # type: ignore[arg-type]
 
 

@@ -8,12 +8,13 @@ from pathlib import Path
 
 from asmgrasp.cli.base import command, setting_arguments, settings_from, stage
 from asmgrasp.models.config import TrainConfig
+from asmgrasp.parts.registry import family_names_text
 
 
 def _train_arguments(p: argparse.ArgumentParser, name: str) -> None:
     p.add_argument("--data", required=True, help="a dataset (grasps for GQN and GDN, insertions for IQN)")
     p.add_argument("--out", required=True, help="the model directory (run the same command again to resume)")
-    p.add_argument("--family", help="bracket, gear or shape (IQN: required; GQN/GDN: only that family)")
+    p.add_argument("--family", help=f"{family_names_text()} (IQN: required; GQN/GDN: only that family)")
     p.add_argument("--init", help="a trained GQN's directory to initialise the convolution filters from")
     setting_arguments(p, TrainConfig, _settings(name))
     p.add_argument("--device", default="cpu", help="cpu, cuda or auto")
@@ -48,7 +49,7 @@ def train_network(args: argparse.Namespace) -> None:
     from asmgrasp.errors import InputError
 
     if args.cmd == "iqn" and not args.family:
-        raise InputError("train iqn needs --family (bracket, gear or shape): one IQN per family")
+        raise InputError(f"train iqn needs --family ({family_names_text()}): one IQN per family")
     if args.init:
         from asmgrasp.models.io import load_model
 
@@ -67,9 +68,9 @@ def train_network(args: argparse.Namespace) -> None:
         from asmgrasp.models.examples import dataset_cell
 
         want, have = cell_of(args.cell), dataset_cell(data)
-        if want.digest() != have.digest():  # type: ignore[attr-defined]
+        if want.digest() != have.digest():
             raise InputError(
-                f"--cell {args.cell!r} (digest {want.digest()}) is not the cell {str(data.path)!r} was collected in: "  # type: ignore[attr-defined]
+                f"--cell {args.cell!r} (digest {want.digest()}) is not the cell {str(data.path)!r} was collected in: "
                 f"{have.name!r} (digest {have.digest()})"
             )
     metrics = train(args.cmd, args.data, args.out, args.family, args.init, cfg, args.device, not args.no_progress)

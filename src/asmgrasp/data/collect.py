@@ -27,10 +27,10 @@ import numpy as np
 from asmgrasp.cell import cell_from_record
 from asmgrasp.config import is_integer_in
 from asmgrasp.data import schema, store
-from asmgrasp.data.estimate import EstimateModel, _needed
+from asmgrasp.data.estimate import EstimateModel, needed_model
 from asmgrasp.data.spec import CollectSpec
 from asmgrasp.data.units import plan
-from asmgrasp.data.worker import _run_unit_args, run_unit
+from asmgrasp.data.worker import run_unit, run_unit_args
 from asmgrasp.errors import InputError
 from asmgrasp.pool import init_worker, pool_context
 
@@ -54,7 +54,7 @@ def spec_dict(spec: CollectSpec, model: EstimateModel | None = None) -> dict[str
     if spec.kind == "insertions":
         out["insert"] = _jsonable(dataclasses.asdict(InsertConfig()))
         if spec.estimate not in ("zero", "true"):
-            model = _needed(model, spec.estimate)
+            model = needed_model(model, spec.estimate)
             model.estimator(spec.estimate)  # a clear error for a model that is not a GDN
             out["estimate"] = str(Path(spec.estimate).resolve())
             out["estimate_model_digest"] = model.digest(spec.estimate)
@@ -200,7 +200,7 @@ def _run_local(path: str, todo: list[int], workers: int, address: str | None, mo
             yield run_unit(path, u, model)
         return
     with pool_context().Pool(min(workers, len(todo)), initializer=init_worker) as pool:
-        yield from pool.imap_unordered(_run_unit_args, [(path, u, model) for u in todo], chunksize=1)
+        yield from pool.imap_unordered(run_unit_args, [(path, u, model) for u in todo], chunksize=1)
 
 
 def _check_reachable(address: str) -> None:
@@ -232,7 +232,7 @@ def _run_ray(path: str, todo: list[int], workers: int, address: str | None, mode
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started = True
     try:
-        remote = ray.remote(num_cpus=1, max_retries=2)(_run_unit_args)
+        remote = ray.remote(num_cpus=1, max_retries=2)(run_unit_args)
         pending = [remote.remote((path, u, model)) for u in todo]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)

@@ -23,7 +23,8 @@ class EstimateModel(Protocol):
         ...
 
 
-def _needed(model: EstimateModel | None, estimate: str) -> EstimateModel:
+def needed_model(model: EstimateModel | None, estimate: str) -> EstimateModel:
+    """``model``, which reads the estimate ``estimate`` names; InputError saying where one comes from where there is none."""
     if model is None:
         raise InputError(
             f"estimate {estimate!r} names a model: collecting with a model's estimate runs through "

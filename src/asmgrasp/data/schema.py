@@ -22,7 +22,6 @@ SCHEMA_VERSION = 1
 FORMAT = "asmgrasp-dataset"
 KINDS = ("grasps", "insertions")
 
-FAMILY_CODES = {"bracket": 0, "gear": 1, "shape": 2}
 SPLIT_CODES = {"train": 0, "val": 1, "test": 2}
 #: Why a trial ended as it did (``reason``; ``insert_reason`` for insertions).
 REASONS = ("ok", "instability", "penetration", "not lifted", "not run")
@@ -48,7 +47,7 @@ GRASP_FIELDS: tuple[Field, ...] = _fields(
     [
         ("unit", "int", 1, "the unit (one part) the record belongs to"),
         ("trial", "int", 1, "the trial's slot within its unit"),
-        ("family", "int", 1, "FAMILY_CODES"),
+        ("family", "int", 1, "the part's family: its record's code (asmgrasp.parts.registry: bracket 0, gear 1, shape 2)"),
         ("part_index", "int", 1, "the part's index: in its family (generated) or in the directory's sorted files"),
         ("split", "int", 1, "SPLIT_CODES: by part, never by trial"),
         ("seed", "int", 1, "the trial's seed (GraspSimulator.run reproduces the trial from it)"),

@@ -10,9 +10,9 @@ import numpy as np
 
 from asmgrasp.data import schema
 from asmgrasp.data.store import Dataset, done_units
-from asmgrasp.tasks import task_for
+from asmgrasp.parts.registry import FAMILIES, get_family
+from asmgrasp.tasks import families, task_for
 
-FAMILIES = {v: k for k, v in schema.FAMILY_CODES.items()}
 SPLITS = {v: k for k, v in schema.SPLIT_CODES.items()}
 
 
@@ -52,7 +52,7 @@ def summary(ds: Dataset) -> dict[str, Any]:
     if ds.kind == "insertions":
         out["estimate"] = ds.spec["estimate"]
     families: dict[str, Any] = {}
-    for code, name in FAMILIES.items():
+    for code, name in ((f.code, f.name) for f in FAMILIES.values()):
         sel = used & (data["family"] == code)
         if not sel.any():
             continue
@@ -153,7 +153,7 @@ def plots(ds: Dataset, s: dict[str, Any], out: Path) -> list[Path]:
     scale = (1e3, 1e3, 1e3, 180 / math.pi)
     for j, ax in enumerate(axes):
         for n in names:
-            sel = lifted & (family == schema.FAMILY_CODES[n])
+            sel = lifted & (family == get_family(n).code)
             ax.hist(disp[sel, j] * scale[j], bins=40, alpha=0.5, label=n)
         ax.set_xlabel(labels[j], fontsize=8)
     axes[0].legend(fontsize=7)
@@ -163,10 +163,10 @@ def plots(ds: Dataset, s: dict[str, Any], out: Path) -> list[Path]:
 
     if ds.kind == "insertions":
         best, error = ds.field("best"), ds.field("error")
-        shown = ("gear", "bracket", "shape")  # the panels' order
+        shown = families()  # the panels' order: the registry's
         fig, axes = plt.subplots(1, len(shown), figsize=(4 * len(shown), 3.0), dpi=110)
         for ax, n in zip(axes, shown, strict=True):
-            sel = used & (family == schema.FAMILY_CODES[n])
+            sel = used & (family == get_family(n).code)
             metric = task_for(n).metric
             if not metric.top:
                 ax.hist(np.clip(error[sel] * 1e3, 0, 60), bins=30, color="#e6550d")

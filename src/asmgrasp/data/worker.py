@@ -18,10 +18,11 @@ import numpy as np
 
 from asmgrasp.cell import cell_from_record
 from asmgrasp.data import schema, store
-from asmgrasp.data.estimate import EstimateModel, _needed
+from asmgrasp.data.estimate import EstimateModel, needed_model
 from asmgrasp.data.units import trial_seed
 from asmgrasp.errors import InputError
 from asmgrasp.parts.part import Part
+from asmgrasp.parts.registry import get_family
 
 #: Insertion units draw at most this many grasps per record they need (most grasps do not lift).
 MAX_DRAWS_PER_RECORD = 12
@@ -68,7 +69,7 @@ def run_unit(path: str, unit: int, model: EstimateModel | None = None) -> tuple[
     ints = np.zeros((per_unit, widths["int"]), np.int64)
     base = {
         "unit": unit,
-        "family": schema.FAMILY_CODES[entry["family"]],
+        "family": get_family(entry["family"]).code,
         "part_index": entry["part_index"],
         "split": entry["split"],
     }
@@ -136,7 +137,7 @@ def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, 
     rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], unit, 1]))
     estimator = None
     if spec["estimate"] not in ("zero", "true"):
-        model = _needed(model, spec["estimate"])
+        model = needed_model(model, spec["estimate"])
         if model.digest(spec["estimate"]) != spec.get("estimate_model_digest"):
             raise InputError(f"the GDN at {spec['estimate']!r} changed since the collection started (digest mismatch)")
         estimator = model.estimator(spec["estimate"])
@@ -187,6 +188,6 @@ def _insertion_unit(part, spec, unit, per_unit, noise, depth, real, ints, cols, 
     return filled
 
 
-def _run_unit_args(args: tuple[str, int, EstimateModel | None]) -> tuple[int, int, int]:
+def run_unit_args(args: tuple[str, int, EstimateModel | None]) -> tuple[int, int, int]:
     """:func:`run_unit` of one ``(path, unit, model)`` tuple: what a pool maps and Ray runs (one argument each)."""
     return run_unit(*args)

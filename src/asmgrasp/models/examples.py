@@ -17,6 +17,7 @@ from asmgrasp.models import features
 from asmgrasp.models.batch import GraspBatch
 from asmgrasp.models.io import load_model
 from asmgrasp.models.nets import GraspNet, NetConfig, gdn_outputs
+from asmgrasp.parts.registry import get_family
 
 
 @dataclass
@@ -55,7 +56,7 @@ def _keep(ds: Dataset, kind: str, split: str, family: str | None, parts_below: i
     if kind == "gdn":
         keep &= ds.field("lifted") == 1
     if family is not None:
-        keep &= ds.field("family") == schema.FAMILY_CODES[family]
+        keep &= ds.field("family") == get_family(family).code
     if parts_below is not None:
         keep &= ds.field("part_index") < parts_below
     return keep
@@ -95,7 +96,8 @@ def _examples(
     fam = get("family").long()
     frame_xy = get("frame_xy") if kind == "iqn" else None
     span = dataset_cell(ds).gripper.patch_span  # the patches span the dataset's gripper's opening
-    batch = GraspBatch.build(depth, get("part_pose"), get("grasp"), get("centre"), fam, frame_xy, span)
+    slots = features.context_of_codes(fam)  # the one-hot's slots (the shipped families': their codes)
+    batch = GraspBatch.build(depth, get("part_pose"), get("grasp"), get("centre"), slots, frame_xy, span)
     patch, yaw = batch.patch, batch.geo["yaw"]
     if kind in ("gqn", "gdn"):
         vector = batch.vector(NetConfig.for_kind(kind, context=context))

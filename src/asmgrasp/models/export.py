@@ -23,7 +23,14 @@ from asmgrasp.models.io import load_model
 from asmgrasp.models.nets import GraspNet, NetConfig
 from asmgrasp.models.runtime import OPSET, export_bytes
 
-NAMES = ("gqn", "gdn", "iqn_bracket", "iqn_gear", "iqn_shape")
+
+def network_names() -> tuple[str, ...]:
+    """The networks a models directory may hold: GQN, GDN and the IQN of each family with a task
+    and networks of its own (:func:`asmgrasp.parts.registry.networks_family`)."""
+    from asmgrasp.models.io import FAMILIES
+    from asmgrasp.parts.registry import networks_family
+
+    return ("gqn", "gdn", *(f"iqn_{f}" for f in FAMILIES if networks_family(f) == f))
 
 
 def _ort() -> Any:
@@ -39,7 +46,7 @@ def export_onnx(models_dir: Path | str, out_dir: Path | str, samples: int = 256,
 
     ort = _ort()
     models_dir, out_dir = Path(models_dir), Path(out_dir)
-    names = [n for n in NAMES if (models_dir / n).is_dir()]
+    names = [n for n in network_names() if (models_dir / n).is_dir()]
     if "gqn" not in names or "gdn" not in names:
         raise InputError(f"{str(models_dir)!r} is not a models directory (expected gqn/, gdn/ and iqn_<family>/)")
     # every network loads (and so is checked) before anything is written
@@ -94,13 +101,13 @@ def load_onnx_models(path: Path | str) -> Any:
     against :func:`asmgrasp.models.checks.net_config_from`, the model parsed, its SHA-256 against
     the config's, its inputs and outputs against the config's network): a damaged or missing one
     raises InputError naming it."""
-    from asmgrasp.models.io import FAMILIES, Models
+    from asmgrasp.models.io import Models, family_iqns
 
     ort = _ort()
     root = Path(path)
     if not root.is_dir() or not any((root / f"{n}{s}").is_file() for n in ("gqn", "gdn") for s in (".onnx", ".json")):
         raise InputError(f"{str(root)!r} is not an ONNX export (expected gqn.onnx, gdn.onnx, iqn_<family>.onnx)")
-    iqn = {f: _load_onnx(ort, root, f"iqn_{f}") for f in FAMILIES if _present(root, f"iqn_{f}")}
+    iqn = family_iqns(lambda f: _load_onnx(ort, root, f"iqn_{f}"), lambda f: _present(root, f"iqn_{f}"))
     return Models(_load_onnx(ort, root, "gqn"), _load_onnx(ort, root, "gdn"), iqn, str(root))  # type: ignore[arg-type]
 
 

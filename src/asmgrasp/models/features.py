@@ -10,10 +10,34 @@ from typing import Any
 import torch
 
 from asmgrasp.models import patches
+from asmgrasp.parts.registry import FAMILIES, context_families, context_slot
+from asmgrasp.registry import LiveNames
 from asmgrasp.tasks import NO_GO_RADIUS
 
-#: Families in the order of their one-hot context (asmgrasp.data.schema.FAMILY_CODES).
-CONTEXT_FAMILIES = ("bracket", "gear", "shape")
+
+class ContextOrder(LiveNames):
+    """The families with a slot of their own in the networks' one-hot context, in slot order (a
+    format of the trained weights: the shipped networks' bracket, gear, shape), from the family
+    records at each use. ``index(family)`` is the slot a family's parts take: its own, or for a
+    family that reads another's networks that family's (:func:`asmgrasp.parts.registry.context_slot`)."""
+
+    def __init__(self) -> None:
+        super().__init__(context_families)
+
+    def index(self, value: Any, start: int = 0, stop: int | None = None) -> int:
+        return context_slot(value)
+
+
+#: The networks' one-hot context order (:class:`ContextOrder`).
+CONTEXT_FAMILIES = ContextOrder()
+
+
+def context_of_codes(codes: torch.Tensor) -> torch.Tensor:
+    """(N,) datasets' family codes -> their families' context slots (the same numbers for the
+    shipped families; a family that reads another's networks takes that family's slot)."""
+    table = {f.code: context_slot(f.name) for f in FAMILIES.values()}
+    lookup = torch.tensor([table.get(c, c) for c in range(max(table) + 1)], dtype=torch.long)
+    return lookup[codes.long()]
 
 
 def rotations(quaternions: torch.Tensor) -> torch.Tensor:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -23,12 +24,15 @@ from asmgrasp.models.checks import check_weights_fit, expect_network, net_config
 from asmgrasp.models.files import json_default, one_line, read_bytes, read_json_object
 from asmgrasp.models.nets import GraspNet
 from asmgrasp.models.tensors import load_tensors, safetensors_header
+from asmgrasp.parts.registry import networks_family
+from asmgrasp.registry import LiveNames
 from asmgrasp.tasks import families
 
 MODEL_FORMAT = "asmgrasp-model"
 MODEL_VERSION = 1
-#: The families a models directory holds an IQN for (one per task).
-FAMILIES = families()
+#: The families a models directory holds an IQN for (those with a task: :func:`asmgrasp.tasks.families`,
+#: read at each use); a family that reads another's networks reads that one's (:func:`family_iqns`).
+FAMILIES = LiveNames(families)
 #: The key of config.json that holds the SHA-256 of model.safetensors (models saved since it exists).
 WEIGHTS_DIGEST = "weights_sha256"
 
@@ -166,15 +170,31 @@ def load_models(path: Path | str | None = None, cell: Cell | None = None) -> Mod
     root = Path(path) if path is not None else shipped_models_dir(cell)
     if not (root / "gqn").is_dir() or not (root / "gdn").is_dir():
         raise InputError(f"{str(root)!r} is not a models directory (expected gqn/, gdn/ and iqn_<family>/)")
-    iqn = {f: load_model(root / f"iqn_{f}", "iqn", f) for f in FAMILIES if (root / f"iqn_{f}").is_dir()}
+    iqn = family_iqns(lambda f: load_model(root / f"iqn_{f}", "iqn", f), lambda f: (root / f"iqn_{f}").is_dir())
     models = Models(load_model(root / "gqn", "gqn"), load_model(root / "gdn", "gdn"), iqn, str(root))
-    for net in (models.gqn, models.gdn, *iqn.values()):
+    own = {networks_family(f): n for f, n in iqn.items()}  # each network once
+    for net in (models.gqn, models.gdn, *own.values()):
         compile_for_inference(net)  # planning runs them on ONNX Runtime (built on first use)
     gqn = models.gqn.cell.gripper
-    for name, net in (("gdn", models.gdn), *((f"iqn_{f}", n) for f, n in iqn.items())):
+    for name, net in (("gdn", models.gdn), *((f"iqn_{f}", n) for f, n in own.items())):
         if net.cell.gripper.digest() != gqn.digest():
             raise InputError(
                 f"{str(root / name)!r} was trained for the {net.cell.gripper.name} (gripper {net.cell.gripper.digest()}), "
                 f"but gqn/ for the {gqn.name} (gripper {gqn.digest()}): one models directory holds one gripper's networks"
             )
     return models
+
+
+def family_iqns(load: Callable[[str], Any], present: Callable[[str], bool]) -> dict[str, Any]:
+    """The IQN of each family of :data:`FAMILIES` that has one: ``load(name)`` of the family whose
+    networks it reads (itself, or its record's ``reads``), each loaded once; ``present(name)``:
+    whether the directory holds that one."""
+    loaded: dict[str, Any] = {}
+    out = {}
+    for f in FAMILIES:
+        own = networks_family(f)
+        if own not in loaded and present(own):
+            loaded[own] = load(own)
+        if own in loaded:
+            out[f] = loaded[own]
+    return out

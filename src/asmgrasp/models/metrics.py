@@ -10,10 +10,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from asmgrasp.data import schema
 from asmgrasp.models import features, patches
 from asmgrasp.models.examples import Examples, predict
 from asmgrasp.models.nets import GraspNet, gdn_outputs
+from asmgrasp.parts.registry import family_codes
 
 
 def loss_of(net: GraspNet, out: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
@@ -147,7 +147,7 @@ def _gdn_metrics(out: torch.Tensor, ex: Examples) -> dict[str, Any]:
     std = None if logvar is None else features.predicted_std(logvar.double())
     if std is not None:
         res["uncertainty"] = uncertainty_calibration((pred_grasp[:, :3] - truth_grasp[:, :3]).numpy(), std[:, :3].numpy())
-    for name, code in schema.FAMILY_CODES.items():
+    for name, code in family_codes().items():
         sel = (ex.family == code).numpy()
         if sel.any():
             res["per_family"][name] = _rms_errors(err_t[sel], err_r[sel], zero_t[sel], zero_r[sel])

@@ -23,15 +23,17 @@ import torch
 from torch import nn
 
 from asmgrasp.cell import Cell, default_cell
-from asmgrasp.tasks import TASKS
+from asmgrasp.parts.registry import networks_family
+from asmgrasp.tasks import families, task_for
 
 HEIGHT_SCALE = 20.0  # patch heights in m times this (5 cm -> 1)
 VECTOR_SCALE = 20.0  # vector inputs in m times this
 DISPLACEMENT_SCALE = 100.0  # GDN's translation outputs are cm
 CONTEXT_SIZE = 7  # features.part_context: the mass centre seen from the grasp (3), the part's size (1), the family (3)
 
-#: IQN's thresholds per family (paper section 3.4): bracket error (m); best peg; best slot.
-THRESHOLDS: dict[str, tuple[float, ...]] = {t.family: t.thresholds for t in TASKS.values()}
+#: IQN's thresholds per family with networks of its own (paper section 3.4): its default task's
+#: (bracket error, m; best peg; best slot).
+THRESHOLDS: dict[str, tuple[float, ...]] = {f: task_for(f).thresholds for f in families() if networks_family(f) == f}
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,6 @@ from typing import Any
 import torch
 
 from asmgrasp.cell import cell_from_record
-from asmgrasp.data import schema
 from asmgrasp.data.store import Dataset
 from asmgrasp.errors import InputError
 from asmgrasp.models.checkpoint import LoopState, start_or_resume
@@ -35,6 +34,7 @@ from asmgrasp.models.loop import Loop, run_epochs
 from asmgrasp.models.metrics import metrics_of
 from asmgrasp.models.nets import GraspNet, NetConfig
 from asmgrasp.models.plots import training_plots
+from asmgrasp.parts.registry import get_family
 
 
 def train(
@@ -55,8 +55,8 @@ def train(
         torch.distributed.init_process_group("nccl" if dev.type == "cuda" else "gloo")
     if kind == "iqn" and family is None:
         raise InputError("train iqn needs --family (one IQN per family)")
-    if family is not None and family not in schema.FAMILY_CODES:
-        raise InputError(f"unknown family {family!r}; expected one of {', '.join(schema.FAMILY_CODES)}")
+    if family is not None:
+        get_family(family)  # a registered family, or an InputError naming them
     ds = Dataset(data)
     cell = dataset_cell(ds)
     if init is not None:  # a damaged --init, or one for another gripper, fails before the examples are extracted

@@ -326,4 +326,14 @@ def check_bracket(part: Part, cfg: BracketConfig) -> None:
             raise ValidationError(f"wall on edge {wall['edge']} stands on only {standing * 1e3:.2f} mm of the plate's edge")
 
 
-BRACKET = Family(name="bracket", code=1, config_type=BracketConfig, draft=draft_bracket, check=check_bracket)
+BRACKET = Family(
+    name="bracket",
+    stream=1,
+    config_type=BracketConfig,
+    draft=draft_bracket,
+    check=check_bracket,
+    code=0,
+    task="corner",
+    help="a plate with walls, put into a corner",
+    context=0,
+)

@@ -38,26 +38,48 @@ class Draft:
 
 @dataclass(frozen=True)
 class Family:
-    """A registered part family.
+    """A registered part family: its generator, and every fact the other stages know it by (the
+    registry, :mod:`asmgrasp.parts.registry`, derives each list of families from these records).
 
     Attributes:
         name: the family's name on the command line and in files.
-        code: a fixed integer mixed into the seed, so families draw independent streams.
+        stream: a fixed integer mixed into the seed, so families draw independent streams
+            (bracket 1, gear 2, shape 3; it makes the parts: never change one).
         config_type: the family's config dataclass (defaults: the paper's ranges).
         draft: (rng, config) -> Draft; raises ValidationError for a draft to discard.
         check: (part, config) -> None; the family's own constraints, raising ValidationError.
+        code: its integer in the datasets' ``family`` field (bracket 0, gear 1, shape 2; a format
+            of every dataset: never reuse one).
+        task: the name of its default assembly task (``tasks.task_for(name)``); a family may have
+            several tasks, and a part names another with :attr:`Part.task`.
+        help: the family in a few words, for help texts.
+        context: its slot in the trained networks' one-hot family context (bracket 0, gear 1,
+            shape 2: the shipped networks' order, a format of their weights; the slots are taken in
+            order). None for a family with no networks of its own: it names ``reads``, or has
+            none to plan with yet (it is generated, simulated and collected all the same).
+        reads: the family whose trained networks a family without its own reads, as if its parts
+            were that family's: that family's context slot, and its IQN (trained for that family's
+            default task's thresholds). Honest only where its parts are that family's kind of part
+            to the networks (drawn by that family's generator, e.g. under their own ``stream``) and
+            its default task has the same thresholds, meaning the same thing (the task registry
+            refuses other thresholds); networks trained for it replace the borrowing.
     """
 
     name: str
-    code: int
+    stream: int
     config_type: type
     draft: Callable[[np.random.Generator, Any], Draft]
     check: Callable[[Part, Any], None]
+    code: int
+    task: str
+    help: str
+    context: int | None = None
+    reads: str | None = None
 
 
 def part_rng(family: Family, seed: int, index: int, attempt: int) -> np.random.Generator:
     """The random stream of one draft: a function of (family, seed, index, attempt) only."""
-    return np.random.default_rng(np.random.SeedSequence([family.code, seed, index, attempt]))
+    return np.random.default_rng(np.random.SeedSequence([family.stream, seed, index, attempt]))
 
 
 def generate_part(family: Family, seed: int, index: int, config: Any | None = None) -> Part:

@@ -32,7 +32,7 @@ from asmgrasp.errors import GeometryError, InputError
 from asmgrasp.io import write_atomic
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.boundary import TriMesh, union_mesh
-from asmgrasp.parts.part import Part, _rounded, json_bytes, rounded_array, stl_bytes
+from asmgrasp.parts.part import Part, json_bytes, rounded, rounded_array, stl_bytes
 from asmgrasp.parts.shape import footprint
 from asmgrasp.parts.solid import Piece, Prism, extrude
 from asmgrasp.parts.validate import Slab, check_solid
@@ -59,7 +59,7 @@ class Target:
     info: dict[str, Any] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
-        return {"name": self.name, "pose": _rounded(self.pose.to_json()), **_rounded(self.info)}
+        return {"name": self.name, "pose": rounded(self.pose.to_json()), **rounded(self.info)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,7 +79,7 @@ class Fixture:
             "kind": self.kind,
             "units": "SI: metres, radians",
             "frame": "fixture frame: z up, table top at z=0",
-            "params": _rounded(self.params),
+            "params": rounded(self.params),
             "targets": [t.to_json() for t in self.targets],
             "pieces": [rounded_array(p.vertices()) for p in self.pieces],
         }
@@ -166,9 +166,10 @@ def corners(
 
 
 def slots(shape: Part, margin: float = 0.015, floor: float = 0.005) -> Fixture:
-    """A block with the 4 pockets of ``shape`` (Slot #1-4), side by side along x."""
-    if shape.family != "shape":
-        raise InputError(f"slots are made for shapes, got a {shape.family!r} part ({shape.name})")
+    """A block with the 4 pockets of ``shape`` (Slot #1-4), side by side along x: any part with a
+    shape's footprint (``params["footprint"]``; a shape, or a family drawn by the shape generator)."""
+    if shape.family != "shape" and "footprint" not in shape.params:
+        raise InputError(f"slots are made for shapes, got a {shape.family!r} part ({shape.name}) without a footprint")
     fp = footprint(shape)
     grown = [fp.buffer(c / 2, join_style="mitre", mitre_limit=10.0) for c in SLOT_CLEARANCES]
     lo = np.min([g.bounds[:2] for g in grown], axis=0)

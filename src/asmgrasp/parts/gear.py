@@ -187,4 +187,14 @@ def check_gear(part: Part, cfg: GearConfig) -> None:
         raise ValidationError("gear insertion frame must sit on the hole axis at the bottom face, z up")
 
 
-GEAR = Family(name="gear", code=2, config_type=GearConfig, draft=draft_gear, check=check_gear)
+GEAR = Family(
+    name="gear",
+    stream=2,
+    config_type=GearConfig,
+    draft=draft_gear,
+    check=check_gear,
+    code=1,
+    task="pegs",
+    help="stacked layers around a shaft hole, put onto pegs",
+    context=1,
+)

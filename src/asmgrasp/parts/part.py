@@ -50,7 +50,7 @@ class Part:
     """A generated (or loaded) part.
 
     Attributes:
-        family: "bracket", "gear" or "shape".
+        family: a registered family's name (:mod:`asmgrasp.parts.registry`).
         seed, index: with the family, all that determines the part.
         params: the generator's parameters (SI units), JSON-compatible.
         pieces: non-overlapping convex pieces (prisms; CoACD hulls for some user meshes) whose union is the solid.
@@ -59,6 +59,9 @@ class Part:
         resamples: how many drafts the generator rejected before this one.
         config: the generator config (ranges) the part was drawn under; with family, seed and
             index, it reproduces the part.
+        task: the assembly task it is for, by name, where it is not its family's default (None:
+            the default, ``tasks.task_for(family)``; ``tasks.task_of(part)`` gives either). Its
+            file holds it only when set, so a part that names none is the same file as before.
     """
 
     family: str
@@ -70,11 +73,14 @@ class Part:
     insertion_frame: Pose
     resamples: int = 0
     config: dict[str, Any] = field(default_factory=dict)
+    task: str | None = None
     volume: float = field(init=False)
     center_of_mass: Array = field(init=False)
     bbox: tuple[Array, Array] = field(init=False)
 
     def __post_init__(self) -> None:
+        if self.task is not None and (not isinstance(self.task, str) or not self.task.strip() or len(self.task) > 80):
+            raise InputError(f"a part's task must be a task's name (a non-empty string of at most 80 characters): {self.task!r}")
         object.__setattr__(self, "volume", total_volume(self.pieces))
         object.__setattr__(self, "center_of_mass", center_of_mass(self.pieces))
         object.__setattr__(self, "bbox", bounds(self.pieces))
@@ -97,22 +103,24 @@ class Part:
 
     def to_json(self) -> dict[str, Any]:
         lo, hi = self.bbox
+        task = {} if self.task is None else {"task": self.task}  # only when named: a part naming none writes the same file
         return {
             "schema_version": SCHEMA_VERSION,
             "units": "SI: metres, radians, kg/m^3",
             "frame": "part frame: z up, bottom face at z=0, bounding-box centre on the z axis",
             "family": self.family,
+            **task,
             "seed": self.seed,
             "index": self.index,
             "name": self.name,
             "resamples": self.resamples,
-            "config": _rounded(self.config),
-            "params": _rounded(self.params),
-            "insertion_frame": _rounded(self.insertion_frame.to_json()),
-            "geometric_center": _rounded(self.geometric_center.tolist()),
-            "bbox": {"min": _rounded(lo.tolist()), "max": _rounded(hi.tolist())},
+            "config": rounded(self.config),
+            "params": rounded(self.params),
+            "insertion_frame": rounded(self.insertion_frame.to_json()),
+            "geometric_center": rounded(self.geometric_center.tolist()),
+            "bbox": {"min": rounded(lo.tolist()), "max": rounded(hi.tolist())},
             "volume": round(self.volume, 15),
-            "center_of_mass": _rounded(self.center_of_mass.tolist()),
+            "center_of_mass": rounded(self.center_of_mass.tolist()),
             "nominal_density": NOMINAL_DENSITY,
             "mesh": f"{self.name}.stl",
             "mjcf": f"{self.name}.xml",
@@ -137,6 +145,7 @@ class Part:
                 insertion_frame=Pose.from_json(data["insertion_frame"]),
                 resamples=int(data.get("resamples", 0)),
                 config=dict(data.get("config", {})),
+                task=data.get("task"),
             )
             _check_stored(data, part)
             return part
@@ -185,20 +194,22 @@ def _check_stored(data: dict[str, Any], part: Part) -> None:
 
 
 def rounded_array(values: NDArray[np.float64]) -> Any:
-    """Nested lists of ``values`` rounded like :func:`_rounded` (vectorized; no "-0.0")."""
+    """Nested lists of ``values`` rounded like :func:`rounded` (vectorized; no "-0.0")."""
     return (np.round(values, JSON_DECIMALS) + 0.0).tolist()
 
 
-def _rounded(value: Any) -> Any:
+def rounded(value: Any) -> Any:
+    """``value`` (a number, or lists and dicts of them) as a part's JSON holds it: floats rounded to
+    :data:`JSON_DECIMALS` places (no "-0.0"), NumPy scalars as Python numbers."""
     if isinstance(value, float):
         r = round(value, JSON_DECIMALS)
         return 0.0 if r == 0.0 else r  # no "-0.0"
     if isinstance(value, (list, tuple)):
-        return [_rounded(v) for v in value]
+        return [rounded(v) for v in value]
     if isinstance(value, dict):
-        return {k: _rounded(v) for k, v in value.items()}
+        return {k: rounded(v) for k, v in value.items()}
     if isinstance(value, np.floating):
-        return _rounded(float(value))
+        return rounded(float(value))
     if isinstance(value, np.integer):
         return int(value)
     return value

@@ -180,4 +180,14 @@ def check_shape(part: Part, cfg: ShapeConfig) -> None:
         raise ValidationError("stored footprint differs from the cuboids' union")
 
 
-SHAPE = Family(name="shape", code=3, config_type=ShapeConfig, draft=draft_shape, check=check_shape)
+SHAPE = Family(
+    name="shape",
+    stream=3,
+    config_type=ShapeConfig,
+    draft=draft_shape,
+    check=check_shape,
+    code=2,
+    task="slots",
+    help="cuboids joined face to face, put into slots",
+    context=2,
+)

@@ -150,7 +150,7 @@ def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
                 mesh_id=svc.keep(found),
                 family=family,
                 insertion_frame=frame,
-                pose=tuple(where),  # type: ignore[arg-type]  # validated: three numbers on the table
+                pose=tuple(where),  # validated: three numbers on the table
                 units=units,
                 candidates=candidates,
                 decompose=decompose,

@@ -148,7 +148,7 @@ def _option_fields() -> dict[str, Any]:
             kind = Annotated[str, AfterValidator(_planned_variant)]
             made[f.name] = (kind, Field(default=f.default, description=text, json_schema_extra=_variant_enum))
         elif f.name == "verify_robust":
-            made[f.name] = (Literal[SCORES], Field(default=f.default, description=text))  # type: ignore[valid-type]
+            made[f.name] = (Literal[SCORES], Field(default=f.default, description=text))
         else:
             made[f.name] = (hints[f.name], Field(default=f.default, strict=True, description=text))
     return made
@@ -157,7 +157,7 @@ def _option_fields() -> dict[str, Any]:
 _PlanFields: Any = create_model("PlanFields", __base__=PartRequest, **_option_fields())
 
 
-class PlanRequest(_PlanFields):  # type: ignore[misc,valid-type]
+class PlanRequest(_PlanFields):
     """A plan's request: the part (:class:`PartRequest`), the trial ``seed`` (the candidates; where
     the part is dropped without a pose) and the plan's options, made from
     :class:`asmgrasp.planner.spec.PlanOptions`' fields and checked by it once (:meth:`options`)."""

@@ -1,7 +1,22 @@
-"""Assembly tasks: what each family is assembled into, how, and how the result is measured."""
+"""Assembly tasks: what each family is assembled into, how, and how the result is measured.
 
+Each task registers itself in its own module (``@register_task``); importing the package imports
+them, the paper's three in their families' order.
+"""
+
+from asmgrasp.tasks import corner, pegs, slots  # noqa: F401  (each registers its task)
 from asmgrasp.tasks.base import NO_GO_RADIUS, Approach, Metric, Motions, PartNeeds, Task, masks
-from asmgrasp.tasks.registry import TASKS, families, get_task, register, task_for, unregister
+from asmgrasp.tasks.registry import (
+    TASKS,
+    families,
+    get_task,
+    register,
+    register_task,
+    task_for,
+    task_of,
+    tasks_for,
+    unregister,
+)
 
 __all__ = [
     "NO_GO_RADIUS",
@@ -15,6 +30,9 @@ __all__ = [
     "get_task",
     "masks",
     "register",
+    "register_task",
     "task_for",
+    "task_of",
+    "tasks_for",
     "unregister",
 ]

@@ -19,11 +19,13 @@ from numpy.typing import NDArray
 from asmgrasp.parts.fixtures import Fixture, Target, corners
 from asmgrasp.parts.part import Part
 from asmgrasp.tasks.base import Approach, Metric, Motions, PartNeeds, Task
+from asmgrasp.tasks.registry import register_task
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
 UP = np.array([0.0, 0.0, 1.0])
 
 
+@register_task
 class Corner(Task):
     name = "corner"
     family = "bracket"

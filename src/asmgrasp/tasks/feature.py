@@ -91,7 +91,7 @@ def layers(mesh: Any) -> list[Layer]:
     return out
 
 
-def _axis(region: Any) -> tuple[float, bool]:
+def long_axis(region: Any) -> tuple[float, bool]:
     """The direction of a region's long side (rad, in [0, pi)) and whether it is round."""
     rect = region.minimum_rotated_rectangle
     pts = np.asarray(rect.exterior.coords)[:4] if rect.geom_type == "Polygon" else np.zeros((4, 2))
@@ -125,7 +125,7 @@ def _holes(stack: list[Layer]) -> list[Feature]:
                         floor = below.z1
                         break
                     narrowest = narrowest.intersection(match[0]) if match[0].area < narrowest.area else narrowest
-                yaw, roundish = _axis(narrowest)
+                yaw, roundish = long_axis(narrowest)
                 c = narrowest.centroid
                 out.append(Feature("hole", (c.x, c.y), yaw, layer.z1, floor, narrowest, _width(narrowest), roundish))
     return out
@@ -171,7 +171,7 @@ def _bosses(stack: list[Layer]) -> tuple[list[Feature], list[Feature]]:
                 if free:
                     pocket = max(free, key=lambda g: g.area)
                     if _width(pocket) >= MIN_FEATURE:
-                        yaw, roundish = _axis(pocket)
+                        yaw, roundish = long_axis(pocket)
                         c = pocket.centroid
                         pockets.append(Feature("pocket", (c.x, c.y), yaw, layer.z1, floor, pocket, _width(pocket), roundish))
     groups: dict[tuple[int, int, int], list[Any]] = {}
@@ -188,7 +188,7 @@ def _bosses(stack: list[Layer]) -> tuple[list[Feature], list[Feature]]:
             d = cs[far[1]] - cs[far[0]]
             yaw, roundish = math.atan2(d[1], d[0]) % math.pi, False
         else:
-            yaw, roundish = _axis(region)
+            yaw, roundish = long_axis(region)
         width = min(_width(p) for p in polys)
         out.append(
             Feature(

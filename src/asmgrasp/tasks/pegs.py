@@ -21,6 +21,7 @@ from asmgrasp.parts.fixtures import PEG_CLEARANCES, Fixture, peg_board
 from asmgrasp.parts.gear import HOLE_DIAMETER  # precision = the hole minus the best peg's diameter
 from asmgrasp.parts.part import Part
 from asmgrasp.tasks.base import Approach, Metric, Motions, PartNeeds, Task
+from asmgrasp.tasks.registry import register_task
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -46,6 +47,7 @@ def hole_diameter(part: Part) -> float:
     return float(part.params.get("bore", HOLE_DIAMETER))
 
 
+@register_task
 class Pegs(Task):
     name = "pegs"
     family = "gear"

@@ -25,7 +25,7 @@ from shapely import affinity
 
 from asmgrasp.errors import InputError
 from asmgrasp.parts.sections import polygons
-from asmgrasp.tasks.feature import Feature, Layer, _axis, feature_from_json, feature_json, features, layers
+from asmgrasp.tasks.feature import Feature, Layer, feature_from_json, feature_json, features, layers, long_axis
 
 __all__ = [
     "OPEN_SIDE",
@@ -142,7 +142,7 @@ def _starts(part: list[Layer], feature: Feature) -> list[tuple[float, float, flo
     else:
         ref = bottom
     c = ref.centroid
-    yaw0, _ = _axis(bottom if feature.kind != "pins" or len(polygons(ref)) < 2 else ref)
+    yaw0, _ = long_axis(bottom if feature.kind != "pins" or len(polygons(ref)) < 2 else ref)
     if feature.kind == "pins" and len(polygons(ref)) >= 2:
         cs = np.array([[g.centroid.x, g.centroid.y] for g in polygons(ref)])
         far = max(itertools.combinations(range(len(cs)), 2), key=lambda ij: np.linalg.norm(cs[ij[0]] - cs[ij[1]]))

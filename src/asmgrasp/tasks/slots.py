@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from asmgrasp.parts.fixtures import Fixture, Target, slots
 from asmgrasp.parts.part import Part
 from asmgrasp.tasks.base import Approach, Metric, Motions, PartNeeds, Task
+from asmgrasp.tasks.registry import register_task
 from asmgrasp.types import Pose
 
 #: Slot clearances (mm) for a shape's precision, by best slot; no slot: one step beyond the widest.
@@ -23,6 +24,7 @@ SLOT_PRECISION_MM = (12.0, 9.0, 6.0, 4.0, 3.0)
 UP = np.array([0.0, 0.0, 1.0])
 
 
+@register_task
 class Slots(Task):
     name = "slots"
     family = "shape"
