@@ -45,7 +45,10 @@ def main() -> None:
     from asmgrasp.models.train import train
     from asmgrasp.pipeline.estimates import GdnEstimates
     from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
-    from asmgrasp.pipeline.reproduce import FAMILIES, SCALES
+    from asmgrasp.pipeline.reproduce import SCALES
+    from asmgrasp.tasks import families
+
+    FAMILIES = families()  # the families with a task
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grasp-parts", type=int, default=20)

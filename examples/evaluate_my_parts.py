@@ -15,12 +15,13 @@ import tempfile
 from pathlib import Path
 
 from asmgrasp import api
+from asmgrasp.parts import family_names_text
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--parts-dir", help="part files (*.json) of --family (default: two generated ones)")
-    ap.add_argument("--family", default="bracket", help="bracket, gear or shape")
+    ap.add_argument("--family", default="bracket", help=family_names_text())
     ap.add_argument("--trials", type=int, default=1, help="placements per part")
     ap.add_argument("--candidates", type=int, default=200, help="grasp candidates per trial")
     ap.add_argument("--out", default=None, help="where the report goes (default: a temporary directory)")

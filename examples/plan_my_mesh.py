@@ -15,12 +15,13 @@ import tempfile
 from pathlib import Path
 
 from asmgrasp import api
+from asmgrasp.parts import family_names_text
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("mesh", nargs="?", help="an .stl, .obj or .ply lying on its bottom face (default: a sample gear)")
-    ap.add_argument("--family", default="gear", help="bracket, gear or shape: the task the part is for")
+    ap.add_argument("--family", default="gear", help=f"{family_names_text()}: the task the part is for")
     ap.add_argument("--units", default="m", help="the mesh's units, m or mm")
     ap.add_argument("--verify", type=int, default=2, help="check the best K grasps in simulation (0: the networks alone)")
     ap.add_argument("--seed", type=int, default=0)

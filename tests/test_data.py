@@ -51,7 +51,7 @@ def test_a_record_reproduces_its_trial(tmp_path: Path) -> None:
     ds = _collect(SMALL, tmp_path / "ds", workers=1)
     i = 4  # unit 1 (the second bracket), trial 1
     rec = ds.record(i)
-    assert rec["unit"] == 1 and rec["trial"] == 1 and rec["family"] == schema.FAMILY_CODES["bracket"]
+    assert rec["unit"] == 1 and rec["trial"] == 1 and rec["family"] == FAMILIES["bracket"].code
     assert rec["seed"] == trial_seed(5, 1, 1)
     part = generate_part(FAMILIES["bracket"], 5, int(rec["part_index"]))
     grasps = sample_grasps(part, 3, np.random.default_rng(np.random.SeedSequence([5, 1, 1])))
@@ -183,8 +183,8 @@ def test_insertion_dataset_holds_lifted_grasps_only(tmp_path: Path) -> None:
     assert used.any()
     assert np.all(ds.field("lifted")[used] == 1) and np.all(ds.field("inserted")[used] == 1)
     family, best, error = ds.field("family"), ds.field("best"), ds.field("error")
-    gear = used & (family == schema.FAMILY_CODES["gear"])
-    bracket = used & (family == schema.FAMILY_CODES["bracket"])
+    gear = used & (family == FAMILIES["gear"].code)
+    bracket = used & (family == FAMILIES["bracket"].code)
     assert np.all((best[gear] >= 0) & (best[gear] <= 6)) and np.all(np.isnan(error[gear]))
     assert np.all(best[bracket] == -1) and np.all(error[bracket] >= 0)
     assert np.allclose(ds.field("estimate")[used], ds.field("displacement")[used])  # estimate "true"

@@ -3,6 +3,7 @@ generator's own validation (trimesh for the mesh, shapely and ray tests for the 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -14,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from asmgrasp.errors import GeometryError, ValidationError
-from asmgrasp.parts import FAMILIES, Family, Part, generate_part
+from asmgrasp.parts import FAMILIES, Part, generate_part
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.bracket import BracketConfig
 from asmgrasp.parts.family import Draft, part_rng
@@ -174,7 +175,7 @@ def test_rejected_drafts_are_resampled_and_counted(rejected: int) -> None:
             raise ValidationError("rejected on purpose")
 
     shape = FAMILIES["shape"]
-    fam = Family("shape", shape.code, shape.config_type, shape.draft, picky)
+    fam = dataclasses.replace(shape, check=picky)
     part = generate_part(fam, 3, 7)
     assert part.resamples == rejected and part.to_json()["resamples"] == rejected
     direct = shape.draft(part_rng(shape, 3, 7, rejected), ShapeConfig())
@@ -187,7 +188,7 @@ def test_generator_gives_up_with_a_clear_error() -> None:
 
     shape = FAMILIES["shape"]
     with pytest.raises(GeometryError, match=r"shape 2 \(seed 1\): no valid draft in 200 attempts; last: never good"):
-        generate_part(Family("shape", shape.code, shape.config_type, shape.draft, never), 1, 2)
+        generate_part(dataclasses.replace(shape, check=never), 1, 2)
 
 
 def test_shapes_with_min_gap_zero_still_join_cuboids() -> None:
@@ -224,5 +225,5 @@ def test_invalid_solids_are_never_returned() -> None:
     def no_family_check(part: Part, cfg: object) -> None:  # only the general checks may catch these
         return None
 
-    part = generate_part(Family("shape", shape.code, shape.config_type, faulty, no_family_check), 0, 0)
+    part = generate_part(dataclasses.replace(shape, draft=faulty, check=no_family_check), 0, 0)
     assert part.resamples == 2 and len(calls) == 3

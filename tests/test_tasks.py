@@ -1,5 +1,5 @@
-"""Every registered assembly task end to end, and a fourth task added as one class and one registry
-line (a toy: put the part down on the table beside a corner)."""
+"""Every registered assembly task end to end, and a fourth task added as one registered class (a toy:
+put the part down on the table beside a corner) for a toy family (one record)."""
 
 from __future__ import annotations
 
@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 
 from asmgrasp.errors import InputError
-from asmgrasp.parts import FAMILIES, generate_part
+from asmgrasp.parts import FAMILIES, generate_part, register_family, unregister_family
 from asmgrasp.parts.fixtures import Fixture, Target, corners
 from asmgrasp.parts.part import Part
 from asmgrasp.pipeline.evaluate import EvalConfig, graded_success
 from asmgrasp.pipeline.summary import summarise
 from asmgrasp.sim.insert import InsertionSimulator
 from asmgrasp.sim.sampling import sample_grasps
-from asmgrasp.tasks import TASKS, Approach, Metric, Motions, Task, register, task_for, unregister
+from asmgrasp.tasks import TASKS, Approach, Metric, Motions, Task, register, register_task, task_for, unregister
 from asmgrasp.types import Displacement
 
 
@@ -57,7 +57,7 @@ def test_every_task_end_to_end(name: str) -> None:
     assert not failed.inserted and task.measure(failed) == math.inf and task.graded(failed) == 0.0
 
 
-# --- a fourth task: one class and one registry line -------------------------------------------------
+# --- a fourth task: one registered class, for a toy family ------------------------------------------
 
 
 class Beside(Task):
@@ -106,11 +106,18 @@ class Beside(Task):
 
 @pytest.fixture
 def toy() -> Iterator[Task]:
-    task = register(Beside())
+    """The toy family (the shape generator under its own name and seed stream; no networks: nothing
+    plans for it here) whose default task is ``beside``, registered as a task module does."""
+    shape = FAMILIES["shape"]
+    register_family(dataclasses.replace(shape, name="toy", stream=41, code=41, task="beside", context=None))
     try:
-        yield task
+        register_task(Beside)
+        try:
+            yield TASKS["beside"]
+        finally:
+            unregister("beside")
     finally:
-        unregister(task.name)
+        unregister_family("toy")
 
 
 def test_a_fourth_task_is_one_class_and_one_registry_line(toy: Task) -> None:
@@ -138,16 +145,16 @@ def test_a_fourth_task_is_one_class_and_one_registry_line(toy: Task) -> None:
         }
         for v in ("gqn_only", "full", "oracle", "oracle_model")
     ]
-    cfg = EvalConfig.__new__(EvalConfig)  # the toy family has no generator: skip the config's checks
-    object.__setattr__(cfg, "__dict__", {**dataclasses.asdict(EvalConfig("shape", bootstrap=10)), "family": "toy"})
-    out = summarise(cfg, rows)
+    out = summarise(EvalConfig("toy", bootstrap=10), rows)
     assert out["measure"] == "placement error (mm)"
     assert out["variants"]["full"]["placement_mm_mean"] == pytest.approx(r.error * 1e3)
 
 
-def test_a_task_per_family_and_a_clear_error_for_none() -> None:
+def test_a_task_name_once_a_registered_family_and_a_clear_error_for_none() -> None:
     with pytest.raises(ValueError, match="registered already"):
         register(Beside.__new__(type("Twice", (Beside,), {"name": "pegs"})))
+    with pytest.raises(ValueError, match="assembles 'toy's, not a registered family"):
+        register(Beside())
     with pytest.raises(InputError, match="no assembly task for family 'plate'"):
         task_for("plate")
     assert [t.family for t in TASKS.values()] == ["bracket", "gear", "shape"]
