@@ -14,7 +14,6 @@ picture again from that JSON); one JSON line last.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -23,8 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))  # tests.task_meshes
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*, tests.task_meshes
+
+from benchmarks import common
+
+ROOT = common.ROOT
 
 
 def main() -> None:
@@ -33,11 +35,11 @@ def main() -> None:
         budgets = sorted(int(k) for k in summary["training"])
         plot(summary, budgets, ROOT / "docs" / "adapt_curve.png")
         return
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--assembly", default="peg_0.5")
     ap.add_argument("--budgets", type=int, nargs="+", default=[25, 50, 100, 200, 400])
     ap.add_argument("--eval-trials", type=int, default=60)
-    ap.add_argument("--seed", type=int, default=2727)
+    common.add(ap, seed=2727)
     ap.add_argument("--write", action="store_true")
     args = ap.parse_args()
 
@@ -113,7 +115,7 @@ def main() -> None:
     if args.write:
         (ROOT / "docs" / "results" / "adapt_curve.json").write_text(json.dumps(summary, indent=2) + "\n")
         plot(summary, args.budgets, ROOT / "docs" / "adapt_curve.png")
-    print(json.dumps(summary))
+    common.emit(summary)
 
 
 def plot(summary: dict, budgets: list[int], out: Path) -> None:

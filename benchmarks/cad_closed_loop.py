@@ -42,7 +42,6 @@ Run: ``.venv/bin/python benchmarks/cad_closed_loop.py [--placements 20] [--seed 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import shutil
 import sys
@@ -53,7 +52,9 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.cad_meshes
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*, tests.cad_meshes
+
+from benchmarks import common
 
 CORNER = (0.0, 0.0, 0.0, math.pi / 4)
 COM = "com"  # the insertion frame is the mesh's centre of mass
@@ -108,13 +109,12 @@ def main() -> None:
     from asmgrasp.cad import load_mesh_part
     from asmgrasp.models.io import load_models
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--placements", type=int, default=20, help="seeded placements per part")
-    ap.add_argument("--seed", type=int, default=0, help="trial seeds are 10000 * seed + k")
-    ap.add_argument("--candidates", type=int, default=1000, help="the planner's candidates per plan")
+    common.add(ap, seed=(0, "trial seeds are 10000 * seed + k"), candidates=(1000, "the planner's candidates per plan"))
     ap.add_argument("--parts", default="", help=f"comma list to restrict to (of {', '.join(PARTS)})")
     ap.add_argument("--compare-layers", action="store_true", help="also every layer sliced apart, paired on the same seeds")
-    ap.add_argument("--out", default="runs/bench/cad_closed_loop")
+    common.add(ap, out="runs/bench/cad_closed_loop")
     args = ap.parse_args()
     if args.placements < 1:
         ap.error("--placements must be at least 1")
@@ -180,17 +180,15 @@ def main() -> None:
     print(table)
     (out / "table.md").write_text(table + "\n")
     print(f"table: {out / 'table.md'}; {total_s:.0f} s")
-    print(
-        json.dumps(
-            {
-                "placements": args.placements,
-                "seed": args.seed,
-                "trial_seeds": seeds,
-                "candidates": args.candidates,
-                "seconds": round(total_s, 1),
-                "parts": results,
-            }
-        )
+    common.emit(
+        {
+            "placements": args.placements,
+            "seed": args.seed,
+            "trial_seeds": seeds,
+            "candidates": args.candidates,
+            "seconds": round(total_s, 1),
+            "parts": results,
+        }
     )
 
 

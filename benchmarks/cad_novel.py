@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.cad_meshes
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*, tests.cad_meshes
+
+from benchmarks import common
 
 PARTS = {  # name: (builder, kwargs, family, built frame in the file's mm before the move)
     "gear_31t_m1.5_bore10": ("spur_gear", {"teeth": 31, "module": 1.5, "bore": 10.0, "hub": 4.0}, (0.0, 0.0, 0.0)),
@@ -71,7 +73,7 @@ def main() -> None:
         }
         out[name] = row
         print(f"{name:26s} {json.dumps(row)}", flush=True)
-    print(json.dumps({"shift_mm": SHIFT.tolist(), "parts": out}))
+    common.emit({"shift_mm": SHIFT.tolist(), "parts": out})
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ Run: ``.venv/bin/python benchmarks/cad_parts.py [--grasps 60] [--out runs/bench/
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -27,7 +26,9 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.cad_meshes
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*, tests.cad_meshes
+
+from benchmarks import common
 
 CORNER = (0.0, 0.0, 0.0, math.pi / 4)
 PARTS = {  # name: (builder, family, insertion frame in the file's mm)
@@ -48,9 +49,9 @@ def main() -> None:
     from asmgrasp.sim.sampling import sample_grasps
     from asmgrasp.types import Pose
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--grasps", type=int, default=60, help="random grasps per part (the same for both decompositions)")
-    ap.add_argument("--out", default="runs/bench/cad_parts")
+    common.add(ap, out="runs/bench/cad_parts")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -107,7 +108,7 @@ def main() -> None:
         results[name] = row
     _figure(maps, out / "cad_parts.png")
     print(f"figure: {out / 'cad_parts.png'}")
-    print(json.dumps({"grasps": args.grasps, "parts": results}))
+    common.emit({"grasps": args.grasps, "parts": results})
 
 
 def _original(path: Path) -> Any:

@@ -30,7 +30,6 @@ Run: ``.venv/bin/python benchmarks/cad_timing.py [--plans 30] [--grasps 20] [--s
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
@@ -45,7 +44,9 @@ from asmgrasp.parts.part import Part
 from asmgrasp.parts.solid import Hull
 from asmgrasp.sim.insert_results import InsertionResult
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.cad_meshes
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*, tests.cad_meshes
+
+from benchmarks import common
 
 
 def main() -> None:
@@ -59,7 +60,7 @@ def main() -> None:
     from asmgrasp.sim.depth import DepthConfig, PlaneDepthCamera
     from asmgrasp.types import Pose
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--plans", type=int, default=30)
     ap.add_argument("--grasps", type=int, default=20, help="seeded random grasps per part for the simulation's cost")
     ap.add_argument("--sim-only", action="store_true", help="only the simulation's cost (no plan timings)")
@@ -120,7 +121,7 @@ def main() -> None:
         out[name] = row
         print(f"{name:10s} {json.dumps(row)}", flush=True)
     sim = sim_costs(args.grasps)
-    print(json.dumps({"plans": args.plans, "parts": out, "grasps": args.grasps, "sim": sim}))
+    common.emit({"plans": args.plans, "parts": out, "grasps": args.grasps, "sim": sim})
 
 
 #: The parts whose simulation cost is measured: name: builder in tests/cad_meshes.py.

@@ -17,20 +17,21 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
 
 import numpy as np
 
-from asmgrasp.pipeline.evaluate import EvalConfig
 from asmgrasp.pipeline.summary import bootstrap_ci
-from mismatch import evaluate_lean
+from benchmarks import common
+from benchmarks.common import FAMILIES
+from benchmarks.lean import evaluate_lean
 
-FAMILIES = ("bracket", "gear", "shape")
-TASK = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}
 VARIANTS = ("gqn_only", "full", "verified")
 
 
@@ -43,28 +44,10 @@ def _family(args: argparse.Namespace, family: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     runs = {"franka_networks": (None, True), "own_networks": (args.models, False)}
     for name, (models, other) in runs.items():
-        cfg = EvalConfig(
-            family,
-            args.parts,
-            args.trials,
-            args.seed,
-            verify=args.verify,
-            verify_draws=args.verify_draws,
-            oracles=False,
-            cell=args.cell,
-            allow_other_gripper=other,
-        )
+        cfg = common.eval_config(args, family, "verify", "verify_draws", oracles=False, cell=args.cell, allow_other_gripper=other)
         target = Path(args.out) / name / family
-        m = evaluate_lean(cfg, models, target, args.workers)  # gqn_only, full, verified (benchmarks/mismatch.py)
-        out[name] = {
-            v: {
-                "lift_rate": round(m["variants"][v]["lift_rate"], 3),
-                "metric": round(m["variants"][v][TASK[family]], 3),
-                "metric_ci": [round(x, 3) for x in m["variants"][v][TASK[family] + "_ci"]],
-                "n": m["variants"][v]["n"],
-            }
-            for v in VARIANTS
-        }
+        m = evaluate_lean(cfg, models, target, args.workers)  # gqn_only, full, verified (benchmarks/lean.py)
+        out[name] = {v: common.variant_row(m["variants"][v], common.TASK_METRIC[family], "n") for v in VARIANTS}
     franka, own = _rows(Path(args.out) / "franka_networks" / family), _rows(Path(args.out) / "own_networks" / family)
     out["own_minus_franka"] = {}
     for v in VARIANTS:
@@ -83,16 +66,10 @@ def _family(args: argparse.Namespace, family: str) -> dict[str, Any]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--models", required=True, help="the networks trained for --cell (a reproduction's models/)")
-    ap.add_argument("--cell", default="robotiq_2f85")
-    ap.add_argument("--parts", type=int, default=50)
-    ap.add_argument("--trials", type=int, default=3)
-    ap.add_argument("--seed", type=int, default=2424, help="an evaluation seed of its own")
-    ap.add_argument("--verify", type=int, default=4)
-    ap.add_argument("--verify-draws", type=int, default=4)
-    ap.add_argument("--workers", type=int, default=0)
-    ap.add_argument("--out", default="runs/cell_networks")
+    common.add(ap, cell="robotiq_2f85", parts=50, trials=3, seed=(2424, "an evaluation seed of its own"))
+    common.add(ap, verify=4, verify_draws=4, workers=0, out="runs/cell_networks")
     args = ap.parse_args()
     t0 = time.perf_counter()
     summary = {family: _family(args, family) for family in FAMILIES}
@@ -106,7 +83,7 @@ def main() -> None:
                 f"{b['metric']:.2f} [{b['metric_ci'][0]:.2f}, {b['metric_ci'][1]:.2f}] | {pair} |"
             )
     print("\n".join(lines))
-    print(json.dumps({"cell": args.cell, "seconds": round(time.perf_counter() - t0), "summary": summary}))
+    common.emit({"cell": args.cell, "seconds": round(time.perf_counter() - t0), "summary": summary})
 
 
 if __name__ == "__main__":

@@ -12,21 +12,23 @@ Run: ``.venv/bin/python benchmarks/collect_throughput.py [--parts 8 --trials 35]
 
 from __future__ import annotations
 
-import argparse
-import json
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def main() -> None:
     from asmgrasp.data.collect import CollectSpec, collect
     from asmgrasp.data.store import Dataset
 
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--parts", type=int, default=8, help="parts per family")
-    parser.add_argument("--trials", type=int, default=35, help="trials per part (the paper: 520,000 / 15,000 parts = 35)")
+    parser = common.parser(__doc__)
+    common.add(parser, parts=(8, "parts per family"), trials=(35, "trials per part (the paper: 520,000 / 15,000 parts = 35)"))
     args = parser.parse_args()
     families = (("bracket", args.parts), ("gear", args.parts), ("shape", args.parts))
     spec = CollectSpec("grasps", seed=77, trials_per_part=args.trials, generate=families)
@@ -54,7 +56,7 @@ def main() -> None:
             "paper_scale_hours_2": round(520_000 / rates[2] / 3600, 2),
             "identical": True,
         }
-        print(json.dumps(result))
+        common.emit(result)
     finally:
         shutil.rmtree(root, ignore_errors=True)
 

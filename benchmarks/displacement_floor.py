@@ -22,16 +22,19 @@ last. Default run (8 parts x 8 grasps x 6 draws x 3 noise models per family) und
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import math
 import multiprocessing as mp
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -124,12 +127,11 @@ def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--parts", type=int, default=8)
+    ap = common.parser(__doc__)
+    common.add(ap, parts=8)
     ap.add_argument("--grasps", type=int, default=8, help="lifted grasps per part and noise model")
     ap.add_argument("--draws", type=int, default=6)
-    ap.add_argument("--seed", type=int, default=90210, help="the parts' seed (not one the shipped models were trained on)")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    common.add(ap, seed=(90210, "the parts' seed (not one the shipped models were trained on)"), workers=common.cores())
     ap.add_argument("--out", type=Path, default=Path("runs/bench/displacement_floor"))
     args = ap.parse_args()
     from tqdm import tqdm
@@ -153,28 +155,26 @@ def main() -> None:
                 f"{st['lift_flips']:.0%} of {st['groups']} |"
             )
     _plot(result, args.out)
-    print(
-        json.dumps(
-            {
-                "benchmark": "displacement_floor",
-                "parts": args.parts,
-                "grasps": args.grasps,
-                "draws": args.draws,
-                "seed": args.seed,
-                "floor_rmse_mm": {f: round(result["default"][f]["floor_rmse_mm"], 3) for f in FAMILIES},
-                "spread_mm_p10": {f: round(result["default"][f]["spread_mm_p10"], 3) for f in FAMILIES},
-                "spread_mm_p50": {f: round(result["default"][f]["spread_mm_p50"], 3) for f in FAMILIES},
-                "no_execution_error": {
-                    "floor_rmse_mm": {f: round(result["no_execution_error"][f]["floor_rmse_mm"], 3) for f in FAMILIES},
-                    "spread_mm_p10": {f: round(result["no_execution_error"][f]["spread_mm_p10"], 3) for f in FAMILIES},
-                },
-                "properties_fixed": {
-                    "floor_rmse_mm": {f: round(result["properties_fixed"][f]["floor_rmse_mm"], 3) for f in FAMILIES},
-                    "spread_mm_p50": {f: round(result["properties_fixed"][f]["spread_mm_p50"], 3) for f in FAMILIES},
-                },
-                "lift_flips": {f: round(result["default"][f]["lift_flips"], 3) for f in FAMILIES},
-            }
-        )
+    common.emit(
+        {
+            "benchmark": "displacement_floor",
+            "parts": args.parts,
+            "grasps": args.grasps,
+            "draws": args.draws,
+            "seed": args.seed,
+            "floor_rmse_mm": {f: round(result["default"][f]["floor_rmse_mm"], 3) for f in FAMILIES},
+            "spread_mm_p10": {f: round(result["default"][f]["spread_mm_p10"], 3) for f in FAMILIES},
+            "spread_mm_p50": {f: round(result["default"][f]["spread_mm_p50"], 3) for f in FAMILIES},
+            "no_execution_error": {
+                "floor_rmse_mm": {f: round(result["no_execution_error"][f]["floor_rmse_mm"], 3) for f in FAMILIES},
+                "spread_mm_p10": {f: round(result["no_execution_error"][f]["spread_mm_p10"], 3) for f in FAMILIES},
+            },
+            "properties_fixed": {
+                "floor_rmse_mm": {f: round(result["properties_fixed"][f]["floor_rmse_mm"], 3) for f in FAMILIES},
+                "spread_mm_p50": {f: round(result["properties_fixed"][f]["spread_mm_p50"], 3) for f in FAMILIES},
+            },
+            "lift_flips": {f: round(result["default"][f]["lift_flips"], 3) for f in FAMILIES},
+        }
     )
 
 

@@ -24,6 +24,10 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
+
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = "tests/test_fuzz_files.py"
 READERS = ("mesh", "part", "cell")
@@ -80,7 +84,7 @@ def main() -> int:
         "pytest_exit": code,
         "seconds": round(seconds, 1),
     }
-    print(json.dumps(result))
+    common.emit(result)
     return 0 if code == 0 else 1
 
 

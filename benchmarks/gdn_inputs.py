@@ -10,11 +10,14 @@ correlation of its predicted spread with its error. One JSON line last (key ``va
 
 from __future__ import annotations
 
-import argparse
-import json
 import multiprocessing as mp
+import sys
 from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 VARIANTS = {
     "paper_inputs": {"context": False, "symmetry": False, "lr_decay": 1.0},
@@ -49,9 +52,9 @@ def _run(job: tuple[str, str, str]) -> dict[str, Any]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--data", required=True)
-    ap.add_argument("--out", default="runs/bench/gdn_inputs")
+    common.add(ap, out="runs/bench/gdn_inputs")
     ap.add_argument("--processes", type=int, default=2)
     args = ap.parse_args()
     jobs = [(name, args.data, args.out) for name in VARIANTS]
@@ -69,7 +72,7 @@ def main() -> None:
             + " / ".join(f"{pf[f]['rmse_mm_surest_25']:.2f}" for f in fams)
             + f" | {r['epochs']} |"
         )
-    print(json.dumps({"benchmark": "gdn_inputs", "data": args.data, "variants": rows}))
+    common.emit({"benchmark": "gdn_inputs", "data": args.data, "variants": rows})
 
 
 if __name__ == "__main__":

@@ -7,11 +7,15 @@ line last. Run: ``.venv/bin/python benchmarks/gdn_uncertainty.py --data runs/gra
 
 from __future__ import annotations
 
-import argparse
-import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def _ranks(x: np.ndarray) -> np.ndarray:
@@ -24,7 +28,7 @@ def main() -> None:
     from asmgrasp.models.io import load_model
     from asmgrasp.models.nets import gdn_outputs
 
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = common.parser(__doc__)
     parser.add_argument("--data", required=True)
     parser.add_argument("--model", required=True)
     args = parser.parse_args()
@@ -47,7 +51,7 @@ def main() -> None:
         "rmse_mm_surest_half": round(float(np.sqrt((total[sure] ** 2).mean())), 2),
         "rmse_mm_other_half": round(float(np.sqrt((total[~sure] ** 2).mean())), 2),
     }
-    print(json.dumps(result))
+    common.emit(result)
 
 
 if __name__ == "__main__":

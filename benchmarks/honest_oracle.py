@@ -15,44 +15,30 @@ Writes ``--out``/<family>/ (metrics.json, report.md, figures) and prints one JSO
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
+import sys
 import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
 
-from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
-
-FAMILIES = ("bracket", "gear", "shape")
-TASK = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}
+from asmgrasp.pipeline.evaluate import evaluate
+from benchmarks import common
+from benchmarks.common import FAMILIES, TASK_METRIC
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--parts", type=int, default=10, help="novel parts per family (default 10)")
-    ap.add_argument("--trials", type=int, default=2, help="placements per part (default 2)")
-    ap.add_argument("--seed", type=int, default=1216, help="the evaluation seed (default 1216: no model was tuned on it)")
+    ap = common.parser(__doc__)
+    common.add(ap, parts=10, trials=2, seed=(1216, "the evaluation seed (default 1216: no model was tuned on it)"))
     ap.add_argument("--k", type=int, default=25, help="GQN survivors the oracles simulate (default 25)")
     ap.add_argument("--draws", type=int, default=4, help="independent draws per candidate for oracle_model (default 4)")
-    ap.add_argument("--floor-draws", type=int, default=4, help="extra draws of each chosen grasp (default 4)")
-    ap.add_argument("--models", default=None, help="a models directory (default: the shipped models)")
-    ap.add_argument("--families", default=",".join(FAMILIES))
-    ap.add_argument("--workers", type=int, default=0)
-    ap.add_argument("--out", default="runs/honest_oracle")
+    common.add(ap, floor_draws=4, models=None, families=",".join(FAMILIES), workers=0, out="runs/honest_oracle")
     args = ap.parse_args()
     summary = {}
-    for family in args.families.split(","):
-        cfg = EvalConfig(
-            family,
-            args.parts,
-            args.trials,
-            args.seed,
-            oracle_candidates=args.k,
-            oracle_draws=args.draws,
-            oracle_pool="survivors",
-            floor_draws=args.floor_draws,
+    for family in common.families(args):
+        cfg = common.eval_config(
+            args, family, "floor_draws", oracle_candidates=args.k, oracle_draws=args.draws, oracle_pool="survivors"
         )
         t0 = time.perf_counter()
         m = evaluate(cfg, args.models, Path(args.out) / family, args.workers)
@@ -61,18 +47,8 @@ def main() -> None:
             "seconds": round(time.perf_counter() - t0, 1),
             "n": v["full"]["n"],
             "measure": m["measure"],
-            "task_metric": TASK[family],
-            **{
-                name: {
-                    "lift_rate": round(v[name]["lift_rate"], 3),
-                    "metric": round(v[name][TASK[family]], 3),
-                    "metric_ci": [round(x, 3) for x in v[name][TASK[family] + "_ci"]],
-                    "measure_mean": round(v[name]["measure_mean"], 3),
-                    "rmse_mm": round(v[name]["rmse_mm"], 2),
-                    "floor_rmse_mm": round(v[name].get("floor_rmse_mm", float("nan")), 2),
-                }
-                for name in v
-            },
+            "task_metric": TASK_METRIC[family],
+            **{name: common.variant_row(v[name], TASK_METRIC[family], "measure_mean", "rmse_mm", "floor_rmse_mm") for name in v},
             "full_vs_gqn_only": round(m["relative_improvement_full_vs_gqn_only"], 3),
             "full_vs_oracle_model": round(m["relative_gap_to_oracle_model"], 3),
             "paired_vs_full": m["paired_vs_full"],
@@ -84,7 +60,7 @@ def main() -> None:
             f"  [{s['seconds']} s]",
             flush=True,
         )
-    print(json.dumps({"config": vars(args), "families": summary}))
+    common.emit({"config": vars(args), "families": summary})
 
 
 if __name__ == "__main__":

@@ -11,12 +11,16 @@ Prints per setting the median ms, and, last, one JSON line.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def child(kept: bool, repeats: int) -> dict[str, float]:
@@ -50,7 +54,7 @@ def child(kept: bool, repeats: int) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--child", choices=("kept", "default"))
     args = ap.parse_args()
@@ -64,7 +68,7 @@ def main() -> None:
         run = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
         result[f"{mode}_allocator"] = json.loads(run.stdout.strip().splitlines()[-1])
         print(mode, result[f"{mode}_allocator"], flush=True)
-    print(json.dumps(result))
+    common.emit(result)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -27,30 +28,20 @@ from typing import Any
 import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
 
-FAMILIES = ("bracket", "gear", "shape")
+from benchmarks import common
+from benchmarks.common import FAMILIES
 
 
 def _family(family: str, args: argparse.Namespace) -> dict[str, Any]:
-    from asmgrasp.pipeline.config import EvalConfig
     from asmgrasp.pipeline.evaluate import evaluate
     from asmgrasp.sim.inhand import InHandCamera
     from asmgrasp.tasks import task_for
 
     out = Path(args.out) / family
-    cfg = EvalConfig(
-        family,
-        args.parts,
-        args.trials,
-        args.seed,
-        candidates=args.candidates,
-        oracles=False,
-        observe=True,
-        verify=args.verify,
-        verify_draws=args.verify_draws,
-        verify_robust=args.verify_robust,
-        pose_error=args.pose_error,
-    )
+    names = ("candidates", "verify", "verify_draws", "verify_robust", "pose_error")
+    cfg = common.eval_config(args, family, *names, oracles=False, observe=True)
     t0 = time.perf_counter()
     m = evaluate(cfg, None, out, args.workers, progress=False)
     rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
@@ -140,24 +131,16 @@ def _spread_vs_error(trusted: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--parts", type=int, default=10)
-    ap.add_argument("--trials", type=int, default=3)
-    ap.add_argument("--seed", type=int, default=2812)
-    ap.add_argument("--candidates", type=int, default=1000)
-    ap.add_argument("--verify", type=int, default=0)
-    ap.add_argument("--verify-draws", type=int, default=4)
-    ap.add_argument("--verify-robust", default="mean", help="how the verification ranks: mean, quantile or widened")
+    ap = common.parser(__doc__)
+    common.add(ap, parts=10, trials=3, seed=2812, candidates=1000, verify=0, verify_draws=4, verify_robust="mean")
     ap.add_argument("--pose-error", action="store_true", help="the paper's real-robot pose estimate (5 mm / 5 deg)")
-    ap.add_argument("--families", default=",".join(FAMILIES))
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--out", default="runs/inhand_eval")
+    common.add(ap, families=",".join(FAMILIES), workers=common.cores(), out="runs/inhand_eval")
     args = ap.parse_args()
     result = {"config": vars(args)}
-    for family in args.families.split(","):
+    for family in common.families(args):
         result[family] = _family(family, args)
         print(family, json.dumps(result[family]), flush=True)
-    print(json.dumps(result))
+    common.emit(result)
 
 
 if __name__ == "__main__":

@@ -11,12 +11,16 @@ variant, one JSON line last.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
+import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -58,9 +62,8 @@ def _trial(family: str, index: int, seed: int, variants: dict[str, tuple[Any, An
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--parts", type=int, default=6, help="novel parts per family")
-    ap.add_argument("--seed", type=int, default=5)
+    ap = common.parser(__doc__)
+    common.add(ap, parts=(6, "novel parts per family"), seed=5)
     args = ap.parse_args()
     variants = _variants()
     errors: dict[str, list[float]] = {"gdn": [], **{k: [] for k in variants}}
@@ -81,7 +84,7 @@ def main() -> None:
             "max_mm": round(float(ok.max()), 3),
         }
         print(k, summary[k], flush=True)
-    print(json.dumps({"config": vars(args), "centre_error": summary}))
+    common.emit({"config": vars(args), "centre_error": summary})
 
 
 if __name__ == "__main__":

@@ -17,15 +17,19 @@ intervals, and the simulation steps and time per insertion of each. Prints one J
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import os
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def _paired_ci(diff: np.ndarray) -> list[float]:
@@ -86,10 +90,13 @@ def main() -> None:
 
     from asmgrasp.models.io import load_models
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--parts", type=int, default=10, help="novel parts per family (default 10)")
-    ap.add_argument("--trials", type=int, default=10, help="trials per part (default 10)")
-    ap.add_argument("--families", default="bracket,gear,shape")
+    ap = common.parser(__doc__)
+    common.add(
+        ap,
+        parts=(10, "novel parts per family (default 10)"),
+        trials=(10, "trials per part (default 10)"),
+        families="bracket,gear,shape",
+    )
     ap.add_argument("--candidate", default="", help="InsertConfig fields of the candidate beyond the defaults: KEY=VALUE,...")
     args = ap.parse_args()
     candidate = {k: float(v) for k, v in (kv.split("=") for kv in args.candidate.split(",") if kv)}
@@ -99,7 +106,7 @@ def main() -> None:
     for family in args.families.split(","):
         report[family] = _family(family, args.parts, args.trials, models, candidate)
         print(family, report[family], flush=True)
-    print(json.dumps({"config": vars(args), "families": report}))
+    common.emit({"config": vars(args), "families": report})
 
 
 if __name__ == "__main__":

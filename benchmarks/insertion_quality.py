@@ -14,15 +14,19 @@ Run: ``.venv/bin/python benchmarks/insertion_quality.py [--parts 20 --grasps 40]
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import multiprocessing as mp
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -92,10 +96,10 @@ def _summary(family: str, values: list[float]) -> dict[str, Any]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--parts", type=int, default=20, help="parts per family")
+    parser = common.parser(__doc__)
+    common.add(parser, parts=(20, "parts per family"))
     parser.add_argument("--grasps", type=int, default=40, help="random grasps per part")
-    parser.add_argument("--out", default="runs/insertion_quality", help="directory for the picture")
+    common.add(parser, out=("runs/insertion_quality", "directory for the picture"))
     parser.add_argument("--processes", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
     jobs = [(f, i, args.grasps) for f in ("gear", "bracket", "shape") for i in range(args.parts)]
@@ -126,7 +130,7 @@ def main() -> None:
         report[family] = fam
         print(family, json.dumps(fam), flush=True)
     _picture(rows_by_family, Path(args.out))
-    print(json.dumps({"parts_per_family": args.parts, "grasps_per_part": args.grasps, "families": report}))
+    common.emit({"parts_per_family": args.parts, "grasps_per_part": args.grasps, "families": report})
 
 
 def _picture(rows_by_family: dict[str, list[dict[str, Any]]], out: Path) -> None:

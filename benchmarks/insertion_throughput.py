@@ -13,12 +13,16 @@ Run: ``.venv/bin/python benchmarks/insertion_throughput.py [--parts 3 --grasps 2
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -29,8 +33,8 @@ def main() -> None:
     from asmgrasp.sim.sampling import sample_grasps
     from asmgrasp.sim.trial import GraspSimulator
 
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--parts", type=int, default=3, help="parts per family")
+    parser = common.parser(__doc__)
+    common.add(parser, parts=(3, "parts per family"))
     parser.add_argument("--grasps", type=int, default=20, help="grasps per part")
     args = parser.parse_args()
     out: dict[str, dict[str, float]] = {
@@ -75,7 +79,7 @@ def main() -> None:
         out["insert_ms_per_attempt"][family] = round(1e3 * t_attempts / attempts, 2) if attempts else 0.0
         out["lift_rate"][family] = round(lifted / trials, 3)
         print(family, {k: v[family] for k, v in out.items()}, flush=True)
-    print(json.dumps({"trials_per_family": args.parts * args.grasps, **out}))
+    common.emit({"trials_per_family": args.parts * args.grasps, **out})
 
 
 if __name__ == "__main__":

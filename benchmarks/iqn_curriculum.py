@@ -11,10 +11,13 @@ Run: ``.venv/bin/python benchmarks/iqn_curriculum.py --data runs/insertions_m [-
 
 from __future__ import annotations
 
-import argparse
-import json
+import sys
 import tempfile
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 MODES = ("curriculum", "direct", "ordinal")
 
@@ -31,12 +34,11 @@ def main() -> None:
     from asmgrasp.models.examples import load_examples
     from asmgrasp.models.train import fit
 
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = common.parser(__doc__)
     parser.add_argument("--data", required=True, help="an insertion dataset")
     parser.add_argument("--epochs", type=int, default=30)
     parser.add_argument("--stage-patience", type=int, default=2)
-    parser.add_argument("--families", default="bracket,gear,shape")
-    parser.add_argument("--out", default="runs/iqn_curriculum")
+    common.add(parser, families="bracket,gear,shape", out="runs/iqn_curriculum")
     args = parser.parse_args()
     ds = Dataset(args.data)
     families = args.families.split(",")
@@ -71,7 +73,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"picture: {save_figure(fig, out / 'fig7.png')}", flush=True)
-    print(json.dumps({"epochs": args.epochs, "families": report}))
+    common.emit({"epochs": args.epochs, "families": report})
 
 
 if __name__ == "__main__":

@@ -7,15 +7,17 @@ pipeline only. Writes ``--out`` (default docs/results/layout.png) and prints one
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
+
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default="docs/results/layout.png")
+    ap = common.parser(__doc__)
+    common.add(ap, out="docs/results/layout.png")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     import matplotlib
@@ -64,7 +66,7 @@ def main() -> None:
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out)
     upward = [f"{a}->{b}" for (a, b) in edges if stages.index(b) > stages.index(a)]
-    print(json.dumps({"edges": {f"{a}->{b}": n for (a, b), n in edges.items()}, "upward": upward, "out": args.out}))
+    common.emit({"edges": {f"{a}->{b}": n for (a, b), n in edges.items()}, "upward": upward, "out": args.out})
 
 
 if __name__ == "__main__":

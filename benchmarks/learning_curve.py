@@ -22,8 +22,13 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 FAMILIES = ("bracket", "gear", "shape")
 
@@ -106,12 +111,12 @@ def _point(args: argparse.Namespace, n: int, data: dict[str, Any]) -> dict[str, 
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--grasps", type=Path, required=True)
     ap.add_argument("--insertions", type=Path, required=True)
     ap.add_argument("--points", default="125,250,500,1000", help="parts per family, comma-separated")
     ap.add_argument("--epochs", type=int, default=30)
-    ap.add_argument("--seed", type=int, default=0)
+    common.add(ap, seed=0)
     ap.add_argument("--eval-parts", type=int, default=0, help="novel parts per family for the cascade's measure (0: none)")
     ap.add_argument("--eval-seed", type=int, default=31337)
     ap.add_argument("--keep", action="store_true", help="keep the TensorBoard logs")
@@ -126,11 +131,7 @@ def main() -> None:
         rows.append(_point(args, n, data))
         print(json.dumps(rows[-1]), flush=True)
     _plot(rows, args.out)
-    print(
-        json.dumps(
-            {"benchmark": "learning_curve", "grasps": str(args.grasps), "insertions": str(args.insertions), "points": rows}
-        )
-    )
+    common.emit({"benchmark": "learning_curve", "grasps": str(args.grasps), "insertions": str(args.insertions), "points": rows})
 
 
 def _plot(rows: list[dict[str, Any]], out: Path) -> None:

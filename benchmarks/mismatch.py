@@ -26,18 +26,19 @@ import argparse
 import json
 import math
 import os
+import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
 
 from asmgrasp.cell import Cell, get_cell
-from asmgrasp.pipeline.evaluate import EvalConfig
+from benchmarks import common
+from benchmarks.common import FAMILIES
+from benchmarks.lean import evaluate_lean
 
-FAMILIES = ("bracket", "gear", "shape")
-TASK = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}
 VARIANTS = ("gqn_only", "full", "verified", "oracle_model")
 
 
@@ -96,82 +97,16 @@ def worlds(cell: Cell) -> dict[str, tuple[str, Cell]]:
     }
 
 
-def _variant(v: dict[str, Any], metric: str) -> dict[str, Any]:
-    return {
-        "lift_rate": round(v["lift_rate"], 3),
-        "metric": round(v[metric], 3),
-        "metric_ci": [round(x, 3) for x in v[metric + "_ci"]],
-        "n": v["n"],
-    }
-
-
-#: The variants the benchmark plans (the evaluation's others are not needed here and cost an insertion each).
-LEAN = ["gqn_only", "full"]
-
-
-def _lean_oracle(cfg: Any, planner: Any, sim: Any, index: int, t: int, seed: int, seen: Any, grasps: list[Any]) -> list[Any]:
-    """oracle_model's row alone (the evaluation's ``_oracle_rows`` without the oracle that knows the draw)."""
-    import asmgrasp.pipeline.evaluate as ev
-
-    pool = ev._oracle_pool(cfg, planner, seen[1], seen[0], grasps)
-    g, estimate = ev._oracle_model_pick(cfg, sim, pool, seed)
-    return [ev._row(cfg.family, "oracle_model", index, t, seed, g, estimate, sim.insert(g, estimate, seed, cfg.noise))]
-
-
-def _lean_part(job: tuple[Any, str | None, int]) -> list[dict[str, Any]]:
-    """One part's trials as ``asmgrasp evaluate`` runs them (the same seeds, poses, candidates, draws
-    and code), with only the variants of :data:`LEAN`, verified and oracle_model."""
-    import asmgrasp.pipeline.evaluate as ev
-
-    ev.available_variants = lambda models: list(LEAN)  # type: ignore[assignment]
-    ev._oracle_rows = _lean_oracle  # type: ignore[assignment]
-    cfg, models, index = job
-    return ev.evaluate_part((cfg, models, index, None))
-
-
-def evaluate_lean(cfg: EvalConfig, models: str | None, out: Path, workers: int) -> dict[str, Any]:
-    """The paired evaluation of ``cfg`` over its parts in ``workers`` processes, lean (see
-    :func:`_lean_part`); writes ``out``/metrics.json and trials.jsonl (resumable: done when they are
-    there with this config)."""
-    from asmgrasp.pipeline.summary import summarise
-    from asmgrasp.pool import pool_context
-
-    done = out / "metrics.json"
-    if done.is_file() and json.loads(done.read_text())["config"] == json.loads(json.dumps(asdict(cfg), default=str)):
-        return dict(json.loads(done.read_text()))
-    jobs = [(cfg, models, i) for i in range(cfg.parts)]
-    rows: list[dict[str, Any]] = []
-    with pool_context().Pool(max(1, min(workers or os.cpu_count() or 1, len(jobs)))) as pool:
-        for part_rows in pool.imap(_lean_part, jobs):
-            rows += part_rows
-    m = summarise(cfg, rows)
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "trials.jsonl", "w") as fh:
-        fh.writelines(json.dumps(r, default=str) + "\n" for r in rows)
-    done.write_text(json.dumps(m, indent=1, default=str))
-    return m
-
-
 def _one(args: argparse.Namespace, world_file: Path, family: str, out: Path) -> dict[str, Any]:
-    cfg = EvalConfig(
-        family,
-        args.parts,
-        args.trials,
-        args.seed,
-        oracle_candidates=args.oracle_candidates,
-        oracle_pool=args.oracle_pool,
-        verify=args.verify,
-        verify_draws=args.verify_draws,
-        verify_robust=args.verify_robust,
-        cell=args.cell,
-        world=str(world_file),
-    )
+    names = ("oracle_candidates", "oracle_pool", "verify", "verify_draws", "verify_robust", "cell")
+    cfg = common.eval_config(args, family, *names, world=str(world_file))
     m = evaluate_lean(cfg, args.models, out, args.workers)
     v = m["variants"]
     paired = m["paired_vs_full"]
+    metric = common.TASK_METRIC[family]
     return {
         "measure": m["measure"],
-        **{name: _variant(v[name], TASK[family]) for name in (*VARIANTS, "verified_robust") if name in v},
+        **{name: common.variant_row(v[name], metric, "n") for name in (*VARIANTS, "verified_robust") if name in v},
         **{
             f"{name}_minus_full": {"n": paired[name]["n"], "mean": paired[name]["mean"], "ci": paired[name]["ci"]}
             for name in ("verified", "verified_robust")
@@ -181,20 +116,23 @@ def _one(args: argparse.Namespace, world_file: Path, family: str, out: Path) -> 
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--cell", default="franka_hand", help="the cell the planner assumes")
-    ap.add_argument("--models", help="models directory (default: the shipped ones)")
-    ap.add_argument("--parts", type=int, default=15)
-    ap.add_argument("--trials", type=int, default=3)
-    ap.add_argument("--seed", type=int, default=2323, help="an evaluation seed of its own (not the README's)")
-    ap.add_argument("--oracle-candidates", type=int, default=8)
-    ap.add_argument("--oracle-pool", default="survivors", help="the oracles' K: GQN's first K survivors (default) or candidates")
-    ap.add_argument("--verify", type=int, default=4)
-    ap.add_argument("--verify-draws", type=int, default=4)
-    ap.add_argument("--verify-robust", default="mean", help="also the variant verified_robust scored so (quantile, widened)")
-    ap.add_argument("--workers", type=int, default=0)
+    ap = common.parser(__doc__)
+    common.add(
+        ap,
+        cell=("franka_hand", "the cell the planner assumes"),
+        models=None,
+        parts=15,
+        trials=3,
+        seed=(2323, "an evaluation seed of its own (not the README's)"),
+        oracle_candidates=8,
+        oracle_pool=("survivors", "the oracles' K: GQN's first K survivors (default) or candidates"),
+        verify=4,
+        verify_draws=4,
+        verify_robust=("mean", "also the variant verified_robust scored so (quantile, widened)"),
+        workers=0,
+    )
     ap.add_argument("--only", help="comma-separated world names (default: all)")
-    ap.add_argument("--out", default="runs/mismatch")
+    common.add(ap, out="runs/mismatch")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -212,7 +150,7 @@ def main() -> None:
             print(name, family, json.dumps(summary[name][family]), flush=True)
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(_markdown(summary))
-    print(json.dumps({"worlds": len(summary), "seconds": round(time.perf_counter() - t0), "summary": summary}))
+    common.emit({"worlds": len(summary), "seconds": round(time.perf_counter() - t0), "summary": summary})
 
 
 def _markdown(summary: dict[str, Any]) -> str:

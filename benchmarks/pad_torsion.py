@@ -13,8 +13,9 @@ Prints one JSON line last. Run: ``.venv/bin/python benchmarks/pad_torsion.py``.
 
 from __future__ import annotations
 
-import json
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -25,6 +26,10 @@ from asmgrasp.sim.config import SimConfig
 from asmgrasp.sim.noise import NoiseModel
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 MU = 0.6
 
@@ -62,7 +67,7 @@ def main() -> None:
             row[f"{offset * 1e3:g}mm"] = round(math.degrees(r.tilt), 2) if r.lifted else float("nan")
         tilt_deg[key] = row
         print(key, slip[key], row, flush=True)
-    print(json.dumps({"steel_mass_kg": round(bar.volume * 7800.0, 4), "slip": slip, "tilt_deg": tilt_deg}))
+    common.emit({"steel_mass_kg": round(bar.volume * 7800.0, 4), "slip": slip, "tilt_deg": tilt_deg})
 
 
 if __name__ == "__main__":

@@ -3,13 +3,17 @@ the same trials (one row per rule, part and trial), their statistics and the run
 
 from __future__ import annotations
 
-import argparse
-import json
+import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def ci(x: np.ndarray, seed: int = 0, n: int = 2000) -> list[float]:
@@ -44,6 +48,17 @@ def rule_stats(by: dict[tuple[Any, ...], dict[str, Any]], keys: list[tuple[int, 
     }
 
 
+def outcome(task: Any, r: Any) -> dict[str, Any]:
+    """An insertion's row: inserted, lifted, the task's value (None when not inserted: the best peg or
+    slot, or the error in mm) and the graded success."""
+    return {
+        "inserted": bool(r.inserted),
+        "lifted": bool(r.lifted),
+        "value": None if not r.inserted else float(r.best if task.metric.field == "best" else r.error * 1e3),
+        "graded": task.graded(r),
+    }
+
+
 def rmse(values: list[float | None]) -> float | None:
     x = np.array([v for v in values if v is not None], float)
     return round(float(np.sqrt(np.mean(x**2))), 2) if len(x) else None
@@ -60,16 +75,12 @@ def main(
     then ``summarise``; one JSON line last."""
     from asmgrasp.pool import init_worker, pool_context
 
-    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
-    ap.add_argument("--parts", type=int, default=parts)
-    ap.add_argument("--trials", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=4242, help="dev seed (default 4242; the README's evaluation uses others)")
-    ap.add_argument("--families", default="bracket,gear,shape")
-    ap.add_argument("--models", default=None)
-    ap.add_argument("--workers", type=int, default=2)
+    ap = common.parser(doc)
+    seed = (4242, "dev seed (default 4242; the README's evaluation uses others)")
+    common.add(ap, parts=parts, trials=2, seed=seed, families=",".join(common.FAMILIES), models=None, workers=2)
     args = ap.parse_args()
     summary: dict[str, Any] = {"config": vars(args)}
-    for family in args.families.split(","):
+    for family in common.families(args):
         t0 = time.perf_counter()
         jobs = [(family, args.seed, i, args.trials, args.models) for i in range(args.parts)]
         rows: list[dict[str, Any]] = []
@@ -81,7 +92,7 @@ def main(
         summary[family] = {"seconds": round(time.perf_counter() - t0, 1), "trials": len(rows) // len(rules), **summarise(rows)}
         for rule in rules:
             print(family, rule, summary[family][rule], flush=True)
-    print(json.dumps(summary))
+    common.emit(summary)
 
 
 def trials(

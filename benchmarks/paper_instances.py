@@ -13,7 +13,6 @@ Run: ``python benchmarks/paper_instances.py --parts 3 --trials 20`` (about 5 min
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -23,6 +22,10 @@ from pathlib import Path
 import numpy as np
 import shapely
 import trimesh
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -110,10 +113,8 @@ def run_instance(name: str, family: str, parts: list, task_of: object, target: s
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--parts", type=int, default=3)
-    ap.add_argument("--trials", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=2626)
+    ap = common.parser(__doc__)
+    common.add(ap, parts=3, trials=20, seed=2626)
     ap.add_argument("--write", action="store_true", help="write docs/results/paper_instances.json")
     args = ap.parse_args()
 
@@ -151,7 +152,7 @@ def main() -> None:
     }
     if args.write:
         (ROOT / "docs" / "results" / "paper_instances.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(json.dumps(summary))
+    common.emit(summary)
 
 
 if __name__ == "__main__":

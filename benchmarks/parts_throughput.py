@@ -9,20 +9,23 @@ Run: ``.venv/bin/python benchmarks/parts_throughput.py [--count 1000]``.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 from asmgrasp.parts import FAMILIES, generate_part, write_part
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
+
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = common.parser(__doc__)
     parser.add_argument("--count", type=int, default=1000)
-    parser.add_argument("--seed", type=int, default=0)
+    common.add(parser, seed=0)
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     result: dict[str, object] = {"count": args.count, "seed": args.seed}
@@ -47,7 +50,7 @@ def main() -> None:
                 "budget_ratio": round(seconds / 60.0 * 1000 / args.count, 4),
             }
             print(f"{name}: {seconds:.2f} s for {args.count} parts", flush=True)
-    print(json.dumps(result))
+    common.emit(result)
 
 
 if __name__ == "__main__":

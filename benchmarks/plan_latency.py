@@ -10,11 +10,15 @@ this process. Dex-Net 2.0's GQ-CNN planner takes about 0.8 s per grasp; the targ
 
 from __future__ import annotations
 
-import argparse
-import json
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def main() -> None:
@@ -24,9 +28,9 @@ def main() -> None:
     from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.sim.trial import GraspSimulator
 
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = common.parser(__doc__)
     parser.add_argument("--plans", type=int, default=60)
-    parser.add_argument("--candidates", type=int, default=1000)
+    common.add(parser, candidates=1000)
     args = parser.parse_args()
     models = load_models()
     times = []
@@ -52,7 +56,7 @@ def main() -> None:
         "mean_ms": round(float(t.mean()), 2),
         "vs_dexnet": round(float(np.percentile(t, 50)) / 800.0, 4),
     }
-    print(json.dumps(result))
+    common.emit(result)
 
 
 if __name__ == "__main__":

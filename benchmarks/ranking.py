@@ -21,13 +21,17 @@ difference of graded success to ``full`` with a 95% bootstrap interval.
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from paired_rules import ci, main, paired, rmse, rule_stats, trials
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks.paired_rules import ci, main, outcome, paired, rmse, rule_stats, trials
 
 PARTS = 6
 RULES = ("full", "pen1", "pen2", "pen4", "pen8", "sure10", "sure25", "sure50", "confident")
@@ -69,10 +73,7 @@ def run_part(args: tuple[str, int, int, int, str | None]) -> list[dict[str, Any]
                 est = Displacement(float(d[0]), float(d[1]), float(d[2]), wrap_angle(float(d[3])))
                 r = sim.insert(grasps[int(keep[j])], est, ts)
                 done[j] = {
-                    "inserted": bool(r.inserted),
-                    "lifted": bool(r.lifted),
-                    "value": None if not r.inserted else float(r.best if task.metric.field == "best" else r.error * 1e3),
-                    "graded": task.graded(r),
+                    **outcome(task, r),
                     "s_mm": float(s_mm[j]),
                     "err_mm": float(np.linalg.norm(np.asarray(est.as_array()[:3]) - r.displacement.as_array()[:3]) * 1e3)
                     if r.lifted

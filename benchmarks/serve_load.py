@@ -32,17 +32,19 @@ process, one thread: see :func:`calibrate`. Run: ``.venv/bin/python benchmarks/s
 
 from __future__ import annotations
 
-import argparse
-import json
-import multiprocessing
+import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
 
 import httpx
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
+from benchmarks.serve_flood import flood
 
 
 def _rss_mb(pid: int, field: str = "VmRSS") -> float:
@@ -102,24 +104,22 @@ def soak(uploads: int, store_mb: float, plan_every: int) -> None:
         proc.terminate()
         proc.wait(timeout=10)
         cache.cleanup()
-    print(
-        json.dumps(
-            {
-                "uploads": uploads,
-                "plans": len(range(0, uploads, plan_every)) if plan_every else 0,
-                "lost": lost,
-                "uploaded_mb": round(uploaded / 2**20, 1),
-                "store_mb": store_mb,
-                "store_used_mb": round(health["store_bytes"] / 2**20, 1) if "store_bytes" in health else None,
-                "meshes_kept": health["meshes"],
-                "parts_kept": health.get("parts"),
-                "rss_before_mb": round(before, 1),
-                "rss_after_mb": round(after, 1),
-                "rss_peak_mb": round(peak, 1),
-                "rss_every_50_mb": trace,
-                "seconds": round(time.perf_counter() - t0, 1),
-            }
-        )
+    common.emit(
+        {
+            "uploads": uploads,
+            "plans": len(range(0, uploads, plan_every)) if plan_every else 0,
+            "lost": lost,
+            "uploaded_mb": round(uploaded / 2**20, 1),
+            "store_mb": store_mb,
+            "store_used_mb": round(health["store_bytes"] / 2**20, 1) if "store_bytes" in health else None,
+            "meshes_kept": health["meshes"],
+            "parts_kept": health.get("parts"),
+            "rss_before_mb": round(before, 1),
+            "rss_after_mb": round(after, 1),
+            "rss_peak_mb": round(peak, 1),
+            "rss_every_50_mb": trace,
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
     )
 
 
@@ -184,138 +184,13 @@ def calibrate(draws: int) -> None:
     t_slope, t_base = np.polyfit([t["pieces"] for t in trials.values()], [t["trial_s"] for t in trials.values()], 1)
     fit = {"plan_base_s": round(float(base), 4), "plan_per_candidate_s": float(f"{slope:.3g}")}
     fit |= {"trial_base_s": round(float(t_base), 4), "trial_per_piece_s": float(f"{t_slope:.3g}")}
-    print(json.dumps({"plan_s": {str(k): round(v, 4) for k, v in plans.items()}, "trials": trials, "fit": fit}))
-
-
-def _ring_upload() -> bytes:
-    """The load test's part: a 50 mm gear blank (an annulus of 48 sections, 10 mm high), binary STL in mm."""
-    import trimesh
-
-    mesh = trimesh.creation.annulus(r_min=3.15, r_max=25, height=10, sections=48)
-    mesh.apply_translation([0, 0, 5])
-    return bytes(mesh.export(file_type="stl"))
-
-
-def _pct(values: list[float], q: float) -> float | None:
-    return round(float(np.percentile(values, q)), 1) if values else None
-
-
-#: The flood's two kinds of request (beside the ring's mesh id and frame): a cheap plan and the most
-#: expensive one the service's fields allow.
-FLOOD_KINDS = {"cheap": {"candidates": 1000, "verify": 0}, "expensive": {"candidates": 20000, "verify": 16, "verify_draws": 16}}
-
-
-def _flood_client(url: str, body: dict[str, object], k: int, args: argparse.Namespace, out: list[dict[str, object]]) -> None:
-    """One client: until the flood's end, a request (expensive with ``--expensive-share``, seeded by
-    ``k``) after another, pausing ``--pause-s`` after a 503; each answer's kind, status, latency and Retry-After."""
-    rng = np.random.default_rng(k)
-    stop = time.monotonic() + args.seconds
-    with httpx.Client(base_url=url, timeout=args.budget_s + 60) as c:
-        n = 0
-        while time.monotonic() < stop:
-            kind = "expensive" if rng.random() < args.expensive_share else "cheap"
-            t0 = time.perf_counter()
-            try:
-                r = c.post("/plan", json={**body, **FLOOD_KINDS[kind], "seed": k * 100_000 + n})
-                status, retry = r.status_code, r.headers.get("retry-after")
-            except httpx.HTTPError:
-                status, retry = 0, None
-            out.append({"kind": kind, "status": status, "s": time.perf_counter() - t0, "retry_after": retry})
-            n += 1
-            if status == 503:
-                time.sleep(args.pause_s)
-
-
-def _flood_summary(answers: list[dict[str, object]], health: list[float], budget_s: float) -> dict[str, object]:
-    """The flood's JSON line: health latency, the answers by status, each answer's latency beside
-    the budget, and whether every one was a 200 or a 503 with a Retry-After, within the budget."""
-
-    def ok(a: dict[str, object]) -> bool:
-        retry = str(a["retry_after"] or "")
-        good = a["status"] == 200 or (a["status"] == 503 and retry.isdigit() and int(retry) >= 1)
-        return good and float(a["s"]) <= budget_s  # type: ignore[arg-type]
-
-    by = {kind: [a for a in answers if a["kind"] == kind] for kind in FLOOD_KINDS}
-    ms = {k: [float(a["s"]) * 1e3 for a in v if a["status"] == 200] for k, v in by.items()}  # type: ignore[arg-type]
-    refused = [float(a["s"]) * 1e3 for a in answers if a["status"] == 503]  # type: ignore[arg-type]
-    retries = [int(str(a["retry_after"])) for a in answers if a["status"] == 503 and str(a["retry_after"]).isdigit()]
-    return {
-        "health_p50_ms": _pct(health, 50),
-        "health_p99_ms": _pct(health, 99),
-        "health_max_ms": round(max(health), 1) if health else None,
-        "health_polls": len(health),
-        "requests": len(answers),
-        "status_200": sum(a["status"] == 200 for a in answers),
-        "status_503": len(refused),
-        "status_other": sum(a["status"] not in (200, 503) for a in answers),
-        "by_kind": {k: {"sent": len(v), "200": sum(a["status"] == 200 for a in v)} for k, v in by.items()},
-        "ok_ms": {k: {"p50": _pct(v, 50), "p99": _pct(v, 99), "max": _pct(v, 100)} for k, v in ms.items()},
-        "refused_ms": {"p50": _pct(refused, 50), "p99": _pct(refused, 99), "max": _pct(refused, 100)},
-        "retry_after_s": [min(retries), max(retries)] if retries else None,
-        "budget_s": budget_s,
-        "worst_latency_over_budget": round(max(float(a["s"]) for a in answers) / budget_s, 3) if answers else None,  # type: ignore[arg-type]
-        "every_request_answered_within_budget": all(ok(a) for a in answers),
-        "answers_200": sorted([a["kind"][0], round(float(a["s"]), 2)] for a in answers if a["status"] == 200),  # type: ignore[arg-type, index]
-    }
-
-
-def _poll_health(url: str, every_s: float, stop: Any, out: Any) -> None:
-    """``GET /health`` every ``every_s`` until ``stop``, in a process of its own (the clients' threads
-    would otherwise share its interpreter); its latencies (ms) sent down ``out``."""
-    times: list[float] = []
-    with httpx.Client(base_url=url, timeout=60) as c:
-        while not stop.is_set():
-            t0 = time.perf_counter()
-            c.get("/health").raise_for_status()
-            times.append((time.perf_counter() - t0) * 1e3)
-            time.sleep(every_s)
-    out.send(times)
-
-
-def flood(args: argparse.Namespace) -> None:
-    """``--flood``: ``--clients`` clients send cheap and expensive plans (:data:`FLOOD_KINDS`) for
-    ``--seconds`` at a server started with ``--budget-s`` (and ``--max-in-flight`` / ``--max-waiting``
-    where given), while one more polls ``/health`` every ``--health-every-s``."""
-    from asmgrasp.service.launch import start_server
-
-    extra = ["--budget-s", str(args.budget_s)]
-    for flag, value in (("--max-in-flight", args.max_in_flight), ("--max-waiting", args.max_waiting)):
-        extra += [flag, str(value)] if value is not None else []
-    proc, url = start_server(*extra)
-    answers: list[dict[str, object]] = []
-    try:
-        with httpx.Client(base_url=url, timeout=120) as c:
-            mesh_id = c.post("/meshes", files={"file": ("ring.stl", _ring_upload())}, data={"units": "mm"}).json()["mesh_id"]
-            body = {"mesh_id": mesh_id, "family": "gear", "insertion_frame": [0, 0, 0], "pose": [0.0, 0.0, 0.3], "units": "mm"}
-            c.post("/plan", json=body).raise_for_status()  # warm-up: the part parsed and kept
-        ctx = multiprocessing.get_context("fork")  # before the clients' threads
-        stop, (mine, theirs) = ctx.Event(), ctx.Pipe()
-        poller = ctx.Process(target=_poll_health, args=(url, args.health_every_s, stop, theirs))
-        poller.start()
-        clients = [threading.Thread(target=_flood_client, args=(url, body, k, args, answers)) for k in range(args.clients)]
-        for t in clients:
-            t.start()
-        for t in clients:
-            t.join()
-        stop.set()
-        health = mine.recv()
-        poller.join()
-        queue = httpx.get(f"{url}/health", timeout=60).json()["queue"]
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-    summary = _flood_summary(answers, health, args.budget_s)
-    print(
-        json.dumps(
-            {"clients": args.clients, "seconds": args.seconds, "expensive_share": args.expensive_share, **summary, "queue": queue}
-        )
-    )
+    common.emit({"plan_s": {str(k): round(v, 4) for k, v in plans.items()}, "trials": trials, "fit": fit})
 
 
 def main() -> None:
     import trimesh
 
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = common.parser(__doc__)
     parser.add_argument("--clients", type=int, default=20)
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--soak", type=int, metavar="N", help="a memory soak of N distinct uploads instead")
@@ -387,19 +262,17 @@ def main() -> None:
         proc.terminate()
         proc.wait(timeout=10)
     t = np.array(times)
-    print(
-        json.dumps(
-            {
-                "clients": args.clients,
-                "seconds": args.seconds,
-                "requests": len(t) + lost[0],
-                "lost": lost[0],
-                "p50_ms": round(float(np.percentile(t, 50)), 1) if len(t) else None,
-                "p95_ms": round(float(np.percentile(t, 95)), 1) if len(t) else None,
-                "rss_mb_before": round(before, 1),
-                "rss_mb_after": round(after, 1),
-            }
-        )
+    common.emit(
+        {
+            "clients": args.clients,
+            "seconds": args.seconds,
+            "requests": len(t) + lost[0],
+            "lost": lost[0],
+            "p50_ms": round(float(np.percentile(t, 50)), 1) if len(t) else None,
+            "p95_ms": round(float(np.percentile(t, 95)), 1) if len(t) else None,
+            "rss_mb_before": round(before, 1),
+            "rss_mb_after": round(after, 1),
+        }
     )
 
 

@@ -9,10 +9,10 @@ Run: ``.venv/bin/python benchmarks/sim_settings.py [--grasps 50]``.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +22,10 @@ from asmgrasp.sim.config import SimConfig
 from asmgrasp.sim.results import GraspResult
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def _solref(value: float) -> Cell:
@@ -58,7 +62,7 @@ def _trials(setting: tuple[SimConfig, Cell], grasps: int) -> tuple[list[GraspRes
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = common.parser(__doc__)
     parser.add_argument("--grasps", type=int, default=50, help="grasps per family")
     args = parser.parse_args()
     runs = {name: _trials(cfg, args.grasps) for name, cfg in VARIANTS.items()}
@@ -78,7 +82,7 @@ def main() -> None:
             "ms_per_trial": round(1e3 * ms, 2),
         }
         print(name, report[name], flush=True)
-    print(json.dumps({"grasps": 3 * args.grasps, "variants": report}))
+    common.emit({"grasps": 3 * args.grasps, "variants": report})
 
 
 if __name__ == "__main__":

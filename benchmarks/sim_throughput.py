@@ -11,15 +11,19 @@ Run: ``.venv/bin/python benchmarks/sim_throughput.py [--parts 4 --grasps 25]``.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import multiprocessing as mp
 import os
+import sys
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -67,8 +71,8 @@ def _run(jobs: list[tuple[str, int, int]], processes: int) -> tuple[float, dict[
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--parts", type=int, default=4, help="parts per family")
+    parser = common.parser(__doc__)
+    common.add(parser, parts=(4, "parts per family"))
     parser.add_argument("--grasps", type=int, default=25, help="grasps per part")
     args = parser.parse_args()
     jobs = [(f, i, args.grasps) for f in ("bracket", "gear", "shape") for i in range(args.parts)]
@@ -89,7 +93,7 @@ def main() -> None:
         "scaling": round(wall1 / wall2, 3),
         "step_share": {k.lower(): round(m[f"timer_{k}"] / m["timer_STEP"], 3) for k in _TIMERS[1:]},
     }
-    print(json.dumps(result))
+    common.emit(result)
 
 
 if __name__ == "__main__":

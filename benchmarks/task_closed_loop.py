@@ -16,7 +16,6 @@ Prints a table, writes ``docs/results/task_closed_loop.json`` with ``--write``, 
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import subprocess
@@ -27,8 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))  # tests.task_meshes
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*, tests.task_meshes
+
+from benchmarks import common
+
+ROOT = common.ROOT
 
 
 def frame_error(a: object, part: object, seat: dict) -> tuple[float, float]:
@@ -57,10 +59,8 @@ def plan_time(task_dir: Path) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=40)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=2525)
+    ap = common.parser(__doc__)
+    common.add(ap, trials=40, workers=2, seed=2525)
     ap.add_argument("--only", nargs="*", help="assemblies to run (default all)")
     ap.add_argument("--write", action="store_true", help="write docs/results/task_closed_loop.json")
     args = ap.parse_args()
@@ -112,7 +112,7 @@ def main() -> None:
     if args.write:
         out = ROOT / "docs" / "results" / "task_closed_loop.json"
         out.write_text(json.dumps(summary, indent=2) + "\n")
-    print(json.dumps(summary))
+    common.emit(summary)
 
 
 if __name__ == "__main__":

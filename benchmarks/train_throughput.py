@@ -11,13 +11,17 @@ Run: ``.venv/bin/python benchmarks/train_throughput.py``.
 
 from __future__ import annotations
 
-import argparse
-import json
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def main() -> None:
@@ -25,7 +29,7 @@ def main() -> None:
     from asmgrasp.models.metrics import loss_of
     from asmgrasp.models.nets import GraspNet, NetConfig
 
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = common.parser(__doc__)
     parser.add_argument("--batch", type=int, default=128)
     parser.add_argument("--steps", type=int, default=30)
     parser.add_argument("--repeats", type=int, default=15)
@@ -100,18 +104,16 @@ def main() -> None:
         f"1000 candidates: {infer:.1f} ms (extraction {extract:.1f} ms); trunk {ours_ms:.1f} ms vs full-res {base_ms:.1f} ms",
         flush=True,
     )
-    print(
-        json.dumps(
-            {
-                "train_samples_per_s": rates,
-                "infer_ms_1000": round(infer, 2),
-                "extract_ms_1000": round(extract, 2),
-                "trunk_ms_1000": round(ours_ms, 2),
-                "full_res_trunk_ms_1000": round(base_ms, 2),
-                "infer_ratio_vs_full_res_trunk": round(ours_ms / base_ms, 3),
-                "threads": torch.get_num_threads(),
-            }
-        )
+    common.emit(
+        {
+            "train_samples_per_s": rates,
+            "infer_ms_1000": round(infer, 2),
+            "extract_ms_1000": round(extract, 2),
+            "trunk_ms_1000": round(ours_ms, 2),
+            "full_res_trunk_ms_1000": round(base_ms, 2),
+            "infer_ratio_vs_full_res_trunk": round(ours_ms / base_ms, 3),
+            "threads": torch.get_num_threads(),
+        }
     )
 
 

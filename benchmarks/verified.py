@@ -16,13 +16,17 @@ estimate's RMSE, and the simulations per trial.
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from paired_rules import main, paired, rmse, rule_stats, trials
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks.paired_rules import main, outcome, paired, rmse, rule_stats, trials
 
 PARTS = 4
 KS = (1, 2, 4, 8, 16)
@@ -68,10 +72,7 @@ def run_part(args: tuple[str, int, int, int, str | None]) -> list[dict[str, Any]
             if key not in done:
                 r = sim.insert(ranked[j].grasp, est, ts)
                 done[key] = {
-                    "inserted": bool(r.inserted),
-                    "lifted": bool(r.lifted),
-                    "value": None if not r.inserted else float(r.best if task.metric.field == "best" else r.error * 1e3),
-                    "graded": task.graded(r),
+                    **outcome(task, r),
                     "err_mm": float(np.linalg.norm(est.as_array()[:3] - r.displacement.as_array()[:3]) * 1e3)
                     if r.lifted
                     else None,

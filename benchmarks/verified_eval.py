@@ -17,46 +17,29 @@ import argparse
 import json
 import math
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
 
-from asmgrasp.pipeline.evaluate import EvalConfig, evaluate
+from asmgrasp.pipeline.evaluate import evaluate
+from benchmarks import common
+from benchmarks.common import FAMILIES
 
-FAMILIES = ("bracket", "gear", "shape")
-TASK = {"bracket": "error_mm_mean", "gear": "best_peg_mean", "shape": "best_slot_mean"}
 SHARED = ("gqn_only", "full")  # planned variants whose numbers must equal the oracles' run
 
 
-def _variant(v: dict[str, Any], metric: str) -> dict[str, Any]:
-    return {
-        "lift_rate": round(v["lift_rate"], 3),
-        "metric": round(v[metric], 3),
-        "metric_ci": [round(x, 3) for x in v[metric + "_ci"]],
-        "measure_mean": round(v["measure_mean"], 3),
-        "rmse_mm": round(v["rmse_mm"], 2),
-        "floor_rmse_mm": round(v.get("floor_rmse_mm", math.nan), 2),
-    }
-
-
 def _family(args: argparse.Namespace, family: str, oracles: dict[str, Any]) -> dict[str, Any]:
-    cfg = EvalConfig(
-        family,
-        args.parts,
-        args.trials,
-        args.seed,
-        floor_draws=args.floor_draws,
-        verify=args.verify,
-        verify_draws=args.verify_draws,
-        oracles=False,
-    )
+    cfg = common.eval_config(args, family, "floor_draws", "verify", "verify_draws", oracles=False)
     t0 = time.perf_counter()
     m = evaluate(cfg, args.models, Path(args.out) / family, args.workers)
     v = m["variants"]
     s: dict[str, Any] = {"seconds": round(time.perf_counter() - t0, 1), "n": v["full"]["n"], "measure": m["measure"]}
-    s.update({name: _variant(v[name], TASK[family]) for name in v})
+    metric = common.TASK_METRIC[family]
+    s.update({name: common.variant_row(v[name], metric, "measure_mean", "rmse_mm", "floor_rmse_mm") for name in v})
     theirs = oracles.get(family)
     if theirs is not None:
         for name in SHARED:
@@ -74,18 +57,11 @@ def _family(args: argparse.Namespace, family: str, oracles: dict[str, Any]) -> d
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--parts", type=int, default=10, help="novel parts per family (default 10)")
-    ap.add_argument("--trials", type=int, default=2, help="placements per part (default 2)")
-    ap.add_argument("--seed", type=int, default=1216, help="the evaluation seed (default 1216: no choice was tuned on it)")
-    ap.add_argument("--verify", type=int, default=4, help="K: the cascade's best grasps checked (default 4)")
-    ap.add_argument("--verify-draws", type=int, default=4, help="M: draws per checked grasp (default 4)")
-    ap.add_argument("--floor-draws", type=int, default=4, help="extra draws of each chosen grasp (default 4)")
+    ap = common.parser(__doc__)
+    seed = (1216, "the evaluation seed (default 1216: no choice was tuned on it)")
+    common.add(ap, parts=10, trials=2, seed=seed, verify=4, verify_draws=4, floor_draws=4)
     ap.add_argument("--oracles-from", default="docs/results/honest_oracle.json", help="honest_oracle.py's summary")
-    ap.add_argument("--models", default=None, help="a models directory (default: the shipped models)")
-    ap.add_argument("--families", default=",".join(FAMILIES))
-    ap.add_argument("--workers", type=int, default=0)
-    ap.add_argument("--out", default="runs/verified_eval")
+    common.add(ap, models=None, families=",".join(FAMILIES), workers=0, out="runs/verified_eval")
     args = ap.parse_args()
     oracles: dict[str, Any] = {}
     source = Path(args.oracles_from)
@@ -95,14 +71,14 @@ def main() -> None:
         if (c["parts"], c["trials"], c["seed"]) == (args.parts, args.trials, args.seed):
             oracles = run["families"]
     summary = {}
-    for family in args.families.split(","):
+    for family in common.families(args):
         summary[family] = s = _family(args, family, oracles)
         print(
             f"{family}: verified {s['verified']['metric']} {s['verified']['metric_ci']}, full {s['full']['metric']}, "
             f"gqn_only {s['gqn_only']['metric']}, oracle_model {s.get('oracle_model', {}).get('metric')}  [{s['seconds']} s]",
             flush=True,
         )
-    print(json.dumps({"config": vars(args), "oracles_from": str(source) if oracles else None, "families": summary}))
+    common.emit({"config": vars(args), "oracles_from": str(source) if oracles else None, "families": summary})
 
 
 if __name__ == "__main__":

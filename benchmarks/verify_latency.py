@@ -13,13 +13,17 @@ choice agreed.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
+import sys
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def main() -> None:
@@ -32,12 +36,15 @@ def main() -> None:
     from asmgrasp.planner.verify import runners_up_for, verified_plan
     from asmgrasp.sim.insert import InsertionSimulator
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--parts", type=int, default=6, help="novel parts per family (default 6)")
-    ap.add_argument("--verify", type=int, default=4, help="K (default 4)")
-    ap.add_argument("--verify-draws", type=int, default=4, help="M (default 4)")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="simulators in threads (default: the cores)")
-    ap.add_argument("--families", default="bracket,gear,shape")
+    ap = common.parser(__doc__)
+    common.add(
+        ap,
+        parts=(6, "novel parts per family (default 6)"),
+        verify=(4, "K (default 4)"),
+        verify_draws=(4, "M (default 4)"),
+        workers=(common.cores(), "simulators in threads (default: the cores)"),
+        families="bracket,gear,shape",
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
     models = load_models()
@@ -67,7 +74,7 @@ def main() -> None:
             "same_choice": same,
         }
         print(family, out[family], flush=True)
-    print(json.dumps({"config": vars(args), "families": out}))
+    common.emit({"config": vars(args), "families": out})
 
 
 if __name__ == "__main__":

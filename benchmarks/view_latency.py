@@ -12,12 +12,16 @@ picture) and the same for ``/plan`` (the plan alone), and the answer's size (byt
 
 from __future__ import annotations
 
-import argparse
-import json
+import sys
 import time
+from pathlib import Path
 
 import httpx
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -27,9 +31,9 @@ def _pct(values: list[float], q: float) -> float:
 def main() -> None:
     from asmgrasp.service.launch import start_server
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = common.parser(__doc__)
     parser.add_argument("--requests", type=int, default=20, help="requests per family and route (default 20)")
-    parser.add_argument("--families", default="bracket,gear,shape", help="comma-separated (default bracket,gear,shape)")
+    common.add(parser, families=("bracket,gear,shape", "comma-separated (default bracket,gear,shape)"))
     args = parser.parse_args()
     proc, url = start_server()
     out: dict[str, dict[str, float]] = {}
@@ -63,9 +67,7 @@ def main() -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=10)
-    print(
-        json.dumps({"requests": args.requests, "view_p50_ms": _pct(trips, 50), "view_p95_ms": _pct(trips, 95), "families": out})
-    )
+    common.emit({"requests": args.requests, "view_p50_ms": _pct(trips, 50), "view_p95_ms": _pct(trips, 95), "families": out})
 
 
 if __name__ == "__main__":
