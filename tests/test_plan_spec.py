@@ -101,10 +101,10 @@ def test_the_evaluation_plans_what_plan_plans_for_the_same_seed() -> None:
 
 
 def _calls_outside_the_planner() -> list[str]:
-    """Calls of the cascade's own plan, plan_variants, plan_spec or verified_plan outside
-    ``src/asmgrasp/planner`` (src and benchmarks)."""
+    """Calls of the cascade's own plan, plan_variants, plan_spec or verified_plan in the package
+    outside ``src/asmgrasp/planner`` (the benchmarks that time the cascade alone still call it)."""
     found = []
-    files = [*sorted((ROOT / "src" / "asmgrasp").rglob("*.py")), *sorted((ROOT / "benchmarks").rglob("*.py"))]
+    files = sorted((ROOT / "src" / "asmgrasp").rglob("*.py"))
     for f in files:
         if "planner" in f.relative_to(ROOT).parts:
             continue

@@ -61,7 +61,7 @@ __all__ = [
 
 
 def generate_part(family: str, seed: int = 0, index: int = 0) -> Part:
-    """Part ``index`` of ``family`` (bracket, gear or shape) generated under ``seed``: the same part
+    """Part ``index`` of ``family`` (a registered family: bracket, gear, shape, ...) generated under ``seed``: the same part
     as ``asmgrasp parts generate --family FAMILY --seed SEED`` gives at that index."""
     from asmgrasp.parts import FAMILIES
     from asmgrasp.parts import generate_part as generate
@@ -96,7 +96,9 @@ def load_part(
             raise InputError(f"{str(p)!r} holds a {part.family}, not a {family}")
         return part
     if family is None:
-        raise InputError(f"a mesh needs its family (bracket, gear or shape): load_part({str(p)!r}, family=...)")
+        from asmgrasp.parts.registry import family_names_text
+
+        raise InputError(f"a mesh needs its family ({family_names_text()}): load_part({str(p)!r}, family=...)")
     from asmgrasp.cad import load_mesh_part
 
     part, _ = load_mesh_part(p, family, insertion_frame, units, bore=bore, decompose=decompose, body=body)

@@ -18,6 +18,7 @@ from asmgrasp.cli.inputs import (
     task_of,
     task_part,
 )
+from asmgrasp.parts.registry import family_names_text
 from asmgrasp.planner.spec import PlanOptions
 
 #: The plan's request as flags: every field of :class:`asmgrasp.planner.spec.PlanOptions`.
@@ -31,7 +32,7 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
     mesh_arguments(p)
     task_argument(p)
     p.add_argument("--pose", help="with --mesh: X,Y,YAW where the part lies on the table (m, rad; default 0,0,0)")
-    p.add_argument("--family", help="bracket, gear or shape (the task; default with --task: the task's)")
+    p.add_argument("--family", help=f"{family_names_text()} (the task; default with --task: the task's)")
     p.add_argument("--models", help="a models directory (default: the shipped models)")
     p.add_argument("--seed", type=integer, default=0, help="where the part lies (as trial SEED places it) and the candidates")
     setting_arguments(p, PlanOptions, OPTION_FIELDS)
@@ -62,7 +63,7 @@ def _check_family(given: PartRequest) -> None:
     if not given.part and not given.mesh and not given.task:
         raise InputError("plan needs --part (a part file), --mesh (a CAD mesh) or --task (a task directory and its part)")
     if given.family is None and not given.task:
-        raise InputError("plan needs --family (bracket, gear or shape) unless --task gives it")
+        raise InputError(f"plan needs --family ({family_names_text()}) unless --task gives it")
     if given.family is not None and given.family not in FAMILIES:
         raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {given.family!r}")
 
