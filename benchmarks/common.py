@@ -67,6 +67,16 @@ def add(ap: argparse.ArgumentParser, **defaults: Any) -> argparse.ArgumentParser
     return ap
 
 
+def eval_part(family: str, seed: int, index: int) -> Any:
+    """Novel part ``index`` of ``family`` as the evaluation of seed ``seed`` generates it (generator
+    seed ``EVAL_SEED_BASE + seed``: never one the shipped networks were trained on)."""
+    from asmgrasp.parts import FAMILIES as PART_FAMILIES
+    from asmgrasp.parts import generate_part
+    from asmgrasp.parts.registry import EVAL_SEED_BASE
+
+    return generate_part(PART_FAMILIES[family], EVAL_SEED_BASE + seed, index)
+
+
 def families(args: argparse.Namespace) -> list[str]:
     """The families ``--families`` names."""
     return str(args.families).split(",")

@@ -39,8 +39,6 @@ def _paired_ci(diff: np.ndarray) -> list[float]:
 
 
 def _family(family: str, parts: int, trials: int, models: object, candidate: dict[str, float]) -> dict[str, object]:
-    from asmgrasp.parts import FAMILIES, generate_part
-    from asmgrasp.parts.registry import EVAL_SEED_BASE
     from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.insert_config import InsertConfig
@@ -49,7 +47,7 @@ def _family(family: str, parts: int, trials: int, models: object, candidate: dic
     task = task_for(family)
     rows = []
     for p in range(parts):
-        part = generate_part(FAMILIES[family], EVAL_SEED_BASE + 555, p)
+        part = common.eval_part(family, 555, p)
         sims = {
             "reference": InsertionSimulator(part, insert_config=InsertConfig(until_still=False, retreat_speed=0.1)),
             "candidate": InsertionSimulator(part, insert_config=InsertConfig(**candidate)),

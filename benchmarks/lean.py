@@ -40,6 +40,7 @@ def evaluate_lean(cfg: Any, models: str | None, out: Path, workers: int) -> dict
     """The paired evaluation of ``cfg`` (an ``EvalConfig``) over its parts in ``workers`` processes,
     lean (see :func:`_lean_part`); writes ``out``/metrics.json and trials.jsonl (resumable: done when
     they are there with this config)."""
+    import asmgrasp.pipeline.evaluate  # noqa: F401  (registers the evaluation's specs, the oracles too: summarise reports those)
     from asmgrasp.pipeline.summary import summarise
     from asmgrasp.pool import pool_context
 

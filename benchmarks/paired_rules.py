@@ -59,6 +59,14 @@ def outcome(task: Any, r: Any) -> dict[str, Any]:
     }
 
 
+def error_mm(estimate: Any, r: Any) -> float | None:
+    """How far ``estimate`` (a Displacement) put the part's centre from the insertion's true
+    displacement (mm; None when the part was not lifted)."""
+    if not r.lifted:
+        return None
+    return float(np.linalg.norm(np.asarray(estimate.as_array()[:3]) - r.displacement.as_array()[:3]) * 1e3)
+
+
 def rmse(values: list[float | None]) -> float | None:
     x = np.array([v for v in values if v is not None], float)
     return round(float(np.sqrt(np.mean(x**2))), 2) if len(x) else None
@@ -104,9 +112,6 @@ def trials(
     import torch
 
     from asmgrasp.models.io import load_models
-    from asmgrasp.parts import FAMILIES as PART_FAMILIES
-    from asmgrasp.parts import generate_part
-    from asmgrasp.parts.registry import EVAL_SEED_BASE
     from asmgrasp.pipeline.config import EvalConfig
     from asmgrasp.pipeline.evaluate import trial_seed
     from asmgrasp.planner.cascade import PlanConfig, Planner
@@ -115,7 +120,7 @@ def trials(
     family, seed, index, count, models_dir = args
     torch.set_num_threads(1)
     cfg = EvalConfig(family, 1, count, seed)
-    part = generate_part(PART_FAMILIES[family], EVAL_SEED_BASE + seed, index)
+    part = common.eval_part(family, seed, index)
     planner = Planner(load_models(models_dir), part, PlanConfig(runners_up=runners_up))
     sim = InsertionSimulator(part)
     for t in range(count):

@@ -23,8 +23,6 @@ from benchmarks import common
 
 def main() -> None:
     from asmgrasp.models.io import load_models
-    from asmgrasp.parts import FAMILIES, generate_part
-    from asmgrasp.pipeline.evaluate import EVAL_SEED_BASE
     from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.sim.trial import GraspSimulator
 
@@ -37,7 +35,7 @@ def main() -> None:
     scenes = []
     for k in range(6):
         family = ("bracket", "gear", "shape")[k % 3]
-        part = generate_part(FAMILIES[family], EVAL_SEED_BASE + 99, k)
+        part = common.eval_part(family, 99, k)
         pose, depth = GraspSimulator(part).observe(k)
         scenes.append((Planner(models, part, PlanConfig(candidates=args.candidates)), pose, depth))
     for planner, pose, depth in scenes:  # warm-up

@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
 
-from benchmarks.paired_rules import ci, main, outcome, paired, rmse, rule_stats, trials
+from benchmarks.paired_rules import ci, error_mm, main, outcome, paired, rmse, rule_stats, trials
 
 PARTS = 6
 RULES = ("full", "pen1", "pen2", "pen4", "pen8", "sure10", "sure25", "sure50", "confident")
@@ -75,9 +75,7 @@ def run_part(args: tuple[str, int, int, int, str | None]) -> list[dict[str, Any]
                 done[j] = {
                     **outcome(task, r),
                     "s_mm": float(s_mm[j]),
-                    "err_mm": float(np.linalg.norm(np.asarray(est.as_array()[:3]) - r.displacement.as_array()[:3]) * 1e3)
-                    if r.lifted
-                    else None,
+                    "err_mm": error_mm(est, r),
                 }
             rows.append({"rule": rule, "part": index, "trial": t, **done[j]})
     return rows

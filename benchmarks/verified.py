@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
 
-from benchmarks.paired_rules import main, outcome, paired, rmse, rule_stats, trials
+from benchmarks.paired_rules import error_mm, main, outcome, paired, rmse, rule_stats, trials
 
 PARTS = 4
 KS = (1, 2, 4, 8, 16)
@@ -73,9 +73,7 @@ def run_part(args: tuple[str, int, int, int, str | None]) -> list[dict[str, Any]
                 r = sim.insert(ranked[j].grasp, est, ts)
                 done[key] = {
                     **outcome(task, r),
-                    "err_mm": float(np.linalg.norm(est.as_array()[:3] - r.displacement.as_array()[:3]) * 1e3)
-                    if r.lifted
-                    else None,
+                    "err_mm": error_mm(est, r),
                 }
             rows.append({"rule": rule, "part": index, "trial": t, "rank": j, **done[key]})
     return rows

@@ -30,8 +30,6 @@ def main() -> None:
     import torch
 
     from asmgrasp.models.io import load_models
-    from asmgrasp.parts import FAMILIES, generate_part
-    from asmgrasp.parts.registry import EVAL_SEED_BASE
     from asmgrasp.planner.cascade import PlanConfig, Planner
     from asmgrasp.planner.verify import runners_up_for, verified_plan
     from asmgrasp.sim.insert import InsertionSimulator
@@ -52,7 +50,7 @@ def main() -> None:
     for family in args.families.split(","):
         before, now, simulated, same = [], [], [], True
         for i in range(args.parts):
-            part = generate_part(FAMILIES[family], EVAL_SEED_BASE + 777, i)
+            part = common.eval_part(family, 777, i)
             sim = InsertionSimulator(part)
             sim.replicas(args.workers)  # built beforehand, as the service keeps them
             pose, depth = sim.observe(i)

@@ -45,7 +45,7 @@ def test_the_hostile_cases_load_from_their_data_files_and_name_what_exists() -> 
     assert {c["file"] for c in raw} == {p.name for p in files}  # every file holds cases
     assert hostile.problems(raw) == []
     steps = [s[0] for c in raw for s in c.get("setup") or []]
-    builders = [name for c in raw for table, name in hostile._names(c) if table == "builder"]
+    builders = [name for c in raw for table, name in hostile.names_of(c) if table == "builder"]
     assert {"put", "edit_json", "edit_text", "imported_ring"} <= set(steps)
     assert {"ring", "ring_defect", "cube_ply", "multipart"} <= set(builders)
 

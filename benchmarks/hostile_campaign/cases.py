@@ -85,7 +85,7 @@ def _kind(c: dict[str, Any]) -> str:
     return str(c.get("id", "")).split(".", 1)[0]
 
 
-def _names(c: dict[str, Any]) -> list[tuple[str, str]]:
+def names_of(c: dict[str, Any]) -> list[tuple[str, str]]:
     """Every (table, name) the case refers to."""
     found = list(names_used({k: v for k, v in c.items() if k != "setup"}))
     for s in c.get("setup") or []:
@@ -125,7 +125,7 @@ def problems(raw: list[dict[str, Any]]) -> list[str]:
             out.append(f"{where}: unknown fields {sorted(unknown)}")
         if c.get("expect") not in EXPECT:
             out.append(f"{where}: expect is one of {', '.join(EXPECT)}")
-        for table, name in _names(c):
+        for table, name in names_of(c):
             if table == "tag":
                 out.append(f"{where}: unknown tag {name}")
             elif name not in TABLES[table]:

@@ -9,7 +9,6 @@ import contextlib
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
 import time
@@ -19,7 +18,7 @@ from typing import Any
 from .cases import CliCase
 from .paths import ASMGRASP
 from .report import CLASSES, KEEP
-from .steps import run_setup
+from .steps import copy_path, run_setup
 from .workspace import changes, rmtree, snapshot, workspace_name
 
 
@@ -37,12 +36,7 @@ def run_cli(case: CliCase, base: Path, keep: bool) -> dict[str, Any]:
     rmtree(ws)
     ws.mkdir(parents=True)
     for u in case.uses:
-        src, dst = base / u, ws / u
-        if src.is_dir():
-            shutil.copytree(src, dst, symlinks=True)
-        else:
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(src, dst)
+        copy_path(base / u, ws / u)
     rec: dict[str, Any] = {"id": case.id, "kind": "cli", "expect": case.expect}
     try:
         if case.setup is not None:

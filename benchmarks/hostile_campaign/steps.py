@@ -110,14 +110,18 @@ def append(ws: Path, rel: str, data: bytes) -> None:
         fh.write(data)
 
 
-@step("copy")
-def copy(ws: Path, src: str, dst: str) -> None:
-    s, d = ws / src, ws / dst
+def copy_path(s: Path, d: Path) -> None:
+    """``s`` (a file, or a tree with its links kept) copied to ``d``."""
     if s.is_dir():
         shutil.copytree(s, d, symlinks=True)
     else:
         d.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(s, d)
+
+
+@step("copy")
+def copy(ws: Path, src: str, dst: str) -> None:
+    copy_path(ws / src, ws / dst)
 
 
 @step("merge")
