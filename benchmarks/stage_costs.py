@@ -19,15 +19,17 @@ projection errs long. Prints, last, one JSON line.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: benchmarks.*
+
+from benchmarks import common
 
 
 def _timed(run: object) -> float:
@@ -50,11 +52,11 @@ def main() -> None:
 
     FAMILIES = families()  # the families with a task
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = common.parser(__doc__)
     ap.add_argument("--grasp-parts", type=int, default=20)
     ap.add_argument("--insert-parts", type=int, default=16)
     ap.add_argument("--eval-trials", type=int, default=2)
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    common.add(ap, workers=common.cores())
     args = ap.parse_args()
     cell, w = default_cell(), args.workers
     with tempfile.TemporaryDirectory() as tmp:
@@ -112,7 +114,7 @@ def main() -> None:
         "unit": {k: float(f"{v:.4g}") for k, v in unit.items()},
         "projected": projected,
     }
-    print(json.dumps(result))
+    common.emit(result)
 
 
 if __name__ == "__main__":
