@@ -67,7 +67,7 @@ from fastapi import FastAPI
 
 from asmgrasp.cell import Cell, get_cell
 from asmgrasp.service.middleware import MAX_JSON_BYTES, BodyLimit, BodyTimeout
-from asmgrasp.service.planning import MAX_FACES, _Service
+from asmgrasp.service.planning import MAX_FACES, PlanningService
 from asmgrasp.service.queue import ShedWhenFull, WorkQueue
 from asmgrasp.service.routes import COMPUTING_ROUTES, add_routes
 
@@ -99,7 +99,7 @@ def create_app(
         raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")
     default = get_cell(cell)  # before the models load: a bad cell is refused at once
     queue = queue or WorkQueue(os.cpu_count() or 1, os.cpu_count() or 1, DEFAULT_BUDGET_S)
-    svc = _Service(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default, max_faces, queue)
+    svc = PlanningService(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default, max_faces, queue)
     app = FastAPI(title="asmgrasp planning service", version="1")
     app.state.queue = queue
     app.add_middleware(ShedWhenFull, queue=queue, paths=COMPUTING_ROUTES)  # innermost: inside the body's bounds

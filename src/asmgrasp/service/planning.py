@@ -1,4 +1,4 @@
-"""The service's state and the steps of a request (:class:`_Service`, what the routes share): read,
+"""The service's state and the steps of a request (:class:`PlanningService`, what the routes share): read,
 check and keep an upload, parse a part from it (in a temporary file the server names), plan (and
 verify the plan in simulation), draw the page's view, simulate an insertion and make a user's
 assembly; each computing step in a slot of the work queue, within its budget."""
@@ -26,7 +26,7 @@ from asmgrasp.service.queue import WorkQueue, computing_thread
 from asmgrasp.service.schemas import PartRequest, PlanRequest, SimulateRequest
 from asmgrasp.service.scrub import client_name, scrub
 from asmgrasp.service.sims import Simulators
-from asmgrasp.service.store import UPLOAD_OVERHEAD, Store, Upload, _libc_trim, nbytes
+from asmgrasp.service.store import UPLOAD_OVERHEAD, Store, Upload, libc_trim, nbytes
 from asmgrasp.service.tasks import TaskStore
 
 if TYPE_CHECKING:  # the planner (torch) is imported where a plan is made
@@ -38,7 +38,7 @@ SUFFIXES = (".stl", ".obj", ".ply")
 MAX_FACES = 300_000
 
 
-class _Service:
+class PlanningService:
     """What the routes share: the models, the default cell, the store, the planning threads, and the
     steps of a request."""
 
@@ -58,7 +58,7 @@ class _Service:
         gc.freeze()
         self.store = Store(max_store_bytes)
         self.tasks = TaskStore()
-        self.trim = _libc_trim()
+        self.trim = libc_trim()
         self.known_paths = {str(models.source): "the server's models"} if models.source else {}
         # the networks run on a few threads of their own (one per slot of the queue): requests queue there,
         # not on the event loop, and only those threads ever hold PyTorch's per-thread memory

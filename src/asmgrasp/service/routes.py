@@ -14,7 +14,7 @@ from fastapi.responses import JSONResponse
 from asmgrasp.errors import AsmgraspError
 from asmgrasp.service import budget
 from asmgrasp.service.cells import cell_list
-from asmgrasp.service.planning import _Service
+from asmgrasp.service.planning import PlanningService
 from asmgrasp.service.queue import Busy
 from asmgrasp.service.schemas import FamilyName, GeneratedRequest, PartRequest, PlanBody, PlanRequest, SimulateRequest
 from asmgrasp.service.scrub import scrub
@@ -27,7 +27,7 @@ STATIC = Path(__file__).with_name("static")
 COMPUTING_ROUTES = ("/plan", "/plan/upload", "/plan/view", "/simulate", "/meshes", "/meshes/generated", "/tasks")
 
 
-def add_routes(app: FastAPI, svc: _Service) -> None:
+def add_routes(app: FastAPI, svc: PlanningService) -> None:
     """The error handlers, then the routes in the order the OpenAPI schema lists them, each a call into ``svc``."""
     _add_error_handlers(app, svc)
     _add_status_routes(app, svc)
@@ -36,7 +36,7 @@ def add_routes(app: FastAPI, svc: _Service) -> None:
     _add_page_routes(app, svc)
 
 
-def _add_error_handlers(app: FastAPI, svc: _Service) -> None:
+def _add_error_handlers(app: FastAPI, svc: PlanningService) -> None:
     """Bad input as 400 (no server path in the message) and malformed requests as 422."""
     known_paths = svc.known_paths
 
@@ -58,7 +58,7 @@ def _add_error_handlers(app: FastAPI, svc: _Service) -> None:
         return JSONResponse(status_code=422, content={"detail": errors})
 
 
-def _add_status_routes(app: FastAPI, svc: _Service) -> None:
+def _add_status_routes(app: FastAPI, svc: PlanningService) -> None:
     """``GET /health`` (with the store's size, the default cell and the networks'), ``GET /models``
     and ``GET /cells``."""
     store, models = svc.store, svc.models
@@ -103,7 +103,7 @@ def _models_name(source: str) -> str:
     return "the server's models directory"
 
 
-def _add_mesh_routes(app: FastAPI, svc: _Service) -> None:
+def _add_mesh_routes(app: FastAPI, svc: PlanningService) -> None:
     """``POST /meshes``: read, check and keep an upload; its id."""
 
     @app.post("/meshes")
@@ -113,7 +113,7 @@ def _add_mesh_routes(app: FastAPI, svc: _Service) -> None:
         return {"mesh_id": svc.keep(found)}
 
 
-def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
+def _add_plan_routes(app: FastAPI, svc: PlanningService) -> None:
     """``POST /plan`` (a kept mesh, by id) and ``POST /plan/upload`` (the mesh and the request's
     fields as form data, in one request)."""
 
@@ -166,7 +166,7 @@ def _add_plan_routes(app: FastAPI, svc: _Service) -> None:
         return svc.plan(found, req)
 
 
-def _add_page_routes(app: FastAPI, svc: _Service) -> None:
+def _add_page_routes(app: FastAPI, svc: PlanningService) -> None:
     """The page (``GET /`` and its files under ``/static``: not in the schema) and what it asks
     besides: ``GET /families``, ``POST /meshes/generated`` (a generated part's mesh, kept as an
     upload), ``POST /plan/view`` (a plan with its scene and picture) and ``POST /simulate``."""

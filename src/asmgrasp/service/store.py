@@ -1,6 +1,6 @@
 """The service's memory of uploads and of the parts parsed from them: one store bounded by bytes,
 least recently used out first (:class:`Store`), what a part holds, measured (:func:`nbytes`), and
-glibc's ``malloc_trim``, which hands freed pages back to the system (:func:`_libc_trim`). The
+glibc's ``malloc_trim``, which hands freed pages back to the system (:func:`libc_trim`). The
 "Memory" paragraph of :mod:`asmgrasp.service.app` says how the service uses them."""
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ class Store:
         self.evicted += before - self.bytes
 
 
-def _libc_trim() -> Callable[[], None]:
+def libc_trim() -> Callable[[], None]:
     """glibc's ``malloc_trim(0)``, or nothing (another C library): hands the free pages inside the
     allocator's heaps (one per thread that allocated) back to the system."""
     import ctypes
