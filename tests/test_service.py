@@ -330,7 +330,8 @@ def test_schemathesis_fuzz_of_the_whole_openapi_schema_finds_no_500(server: str,
                 if "Unsupported type: 'Binary'" not in str(exc):
                     raise
                 unbroken.append(f"{op.method.upper()} {op.path}")
-    assert set(unbroken) <= {"POST /plan/upload", "POST /locate", "POST /plan/located"}, unbroken  # broken by hand elsewhere
+    unbreakable = {"POST /plan/upload", "POST /locate", "POST /plan/located", "POST /observe"}
+    assert set(unbroken) <= unbreakable, unbroken  # broken by hand elsewhere
     assert seen.keys() == {f"{op.method.upper()} {op.path}" for op in operations}
     assert 200 in seen["GET /health"] and any(400 <= s < 500 for s in seen["POST /meshes"])
     assert 200 in seen["POST /plan"] and seen["POST /plan"] & {400, 404, 422}, seen  # planned, and refused

@@ -4,7 +4,9 @@
 (:meth:`PlanForm.request`), which checks it once, as ``POST /plan`` checks its JSON body.
 ``POST /locate``: :class:`LocateForm` (a depth image, its camera, the part's mesh, where in the
 image it is); ``POST /plan/located``: :class:`LocatedPlanForm`, the plan's form (without ``pose``:
-the camera says where the part lies) with the scene's fields and the camera's pose.
+the camera says where the part lies) with the scene's fields and the camera's pose; ``POST /observe``:
+:class:`ObserveForm`, the part's mesh with the fields that name the part, the plan's JSON, the
+in-hand camera's depth image, its camera and its pose, and the hand's.
 
 A form carries text; each field is spelled as its value's text: a text field as it is, a number or a
 switch as its text (``100``, ``0.5``, ``true``), a list as comma-separated numbers (``pose``:
@@ -225,3 +227,44 @@ class LocatedPlanForm(_LocatedFields, _AsRequest):
     where the camera sees it) with the scene's fields and ``camera_pose``."""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra=_located_required)
+
+
+#: The plan's request's fields that name its part (and its cell and assembly): ``/observe`` reads
+#: the part again from its mesh with them, as the plan read it.
+PART_FIELDS = ("family", "units", "insertion_frame", "decompose", "bore_mm", "task_id", "cell", "cell_toml")
+_ObserveFields: Any = create_model(
+    "ObserveFormFields",
+    __base__=Upload,
+    **{k: v for k, v in FORM_FIELDS.items() if k in PART_FIELDS},
+    plan=(
+        UploadFile | str,
+        Field(
+            description="the plan's JSON: what POST /plan (/plan/upload, /plan/located) answered for this part, or what "
+            "asmgrasp plan --json printed (its robot.view: where the hand holds the part over the in-hand camera); "
+            "an upload or the text"
+        ),
+    ),
+    **{k: v for k, v in SCENE_FIELDS.items() if k in ("depth", "camera", "depth_scale", "topic")},
+    camera_pose=CAMERA_POSE,
+    hand_pose=(
+        str | None,
+        Field(
+            default=None,
+            max_length=2000,
+            description="where the hand was when the image was taken: the TCP's pose in the robot base frame (the "
+            "flange's where the plan was made with tcp), as camera_pose; left out: the plan's robot.view.pose",
+        ),
+    ),
+)
+
+
+def _observe_required(schema: dict[str, Any]) -> None:
+    _require(schema, ("plan", "depth", "camera_pose"))
+
+
+class ObserveForm(_ObserveFields, _AsRequest):
+    """``POST /observe``'s form: the part's mesh (``file``) with the fields the plan read it with
+    (``family``, ``units``, ``insertion_frame``, ...), the plan's JSON, the in-hand camera's depth
+    image and camera (the scene's fields, as ``/locate``'s), ``camera_pose`` and ``hand_pose``."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra=_observe_required)

@@ -38,6 +38,7 @@ MESH_SUFFIXES = (".stl", ".obj", ".ply")
 FLAGS = {
     "--depth-scale": "depth_scale",
     "--camera-pose": "camera_pose",
+    "--hand-pose": "hand_pose",
     "--depth": "depth",
     "--camera": "camera",
     "--roi": "roi",
@@ -107,17 +108,9 @@ class SceneUploads:
 def scene_uploads(form: Any, mesh: Given, units: str, limit: int) -> SceneUploads:
     """The uploads of a form holding the scene's fields (:data:`asmgrasp.service.forms.SCENE_FIELDS`),
     each read within ``limit`` bytes; the camera's text checked to be numbers (never a file's name)."""
-    camera: Given | str | None = None
-    if isinstance(form.camera, str):
-        if not _INLINE.fullmatch(form.camera):
-            text = f"camera {form.camera[:80]!r} is neither a camera file (upload it) nor fx,fy,cx,cy in pixels (numbers)"
-            raise FieldError(400, "camera", said(text, {}))
-        camera = form.camera
-    elif form.camera is not None:
-        camera = upload(form.camera, "camera", limit)
     return SceneUploads(
         depth=upload(form.depth, "depth", limit),
-        camera=camera,
+        camera=camera_given(form.camera, limit),
         mesh=mesh,
         units=units,
         roi=form.roi,
@@ -127,9 +120,21 @@ def scene_uploads(form: Any, mesh: Given, units: str, limit: int) -> SceneUpload
     )
 
 
-def camera_pose(text: str) -> Any:
-    """The camera's pose in the robot base frame as a form spells it: ``x,y,z,qx,qy,qz,qw`` (m, a
-    unit quaternion) or its 4 x 4 matrix as JSON rows (or ``{"matrix": rows}``), checked a rotation."""
+def camera_given(camera: UploadFile | str | None, limit: int) -> Given | str | None:
+    """A form's ``camera``: its upload (within ``limit`` bytes), its text checked to be numbers
+    (``fx,fy,cx,cy``: never a file's name on the server), or None."""
+    if isinstance(camera, str):
+        if not _INLINE.fullmatch(camera):
+            text = f"camera {camera[:80]!r} is neither a camera file (upload it) nor fx,fy,cx,cy in pixels (numbers)"
+            raise FieldError(400, "camera", said(text, {}))
+        return camera
+    return None if camera is None else upload(camera, "camera", limit)
+
+
+def camera_pose(text: str, field: str = "camera_pose") -> Any:
+    """A pose in the robot base frame as a form's ``field`` spells it (the camera's; ``/observe``'s
+    hand's): ``x,y,z,qx,qy,qz,qw`` (m, a unit quaternion) or its 4 x 4 matrix as JSON rows (or
+    ``{"matrix": rows}``), checked a rotation."""
     from asmgrasp.planner.robot import pose_from_values
 
     t = text.strip()
@@ -138,15 +143,15 @@ def camera_pose(text: str) -> Any:
     except (ValueError, RecursionError):
         raise FieldError(
             400,
-            "camera_pose",
-            f"camera_pose must be x,y,z,qx,qy,qz,qw (m, a unit quaternion) or a 4 x 4 matrix as JSON rows, got {t[:80]!r}",
+            field,
+            f"{field} must be x,y,z,qx,qy,qz,qw (m, a unit quaternion) or a 4 x 4 matrix as JSON rows, got {t[:80]!r}",
         ) from None
     if isinstance(values, dict):
         values = values.get("matrix", values)
     try:
-        return pose_from_values(values, "camera_pose")
+        return pose_from_values(values, field)
     except InputError as exc:
-        raise FieldError(400, "camera_pose", str(exc)) from None
+        raise FieldError(400, field, str(exc)) from None
 
 
 @dataclass(frozen=True, eq=False)

@@ -23,7 +23,7 @@ from asmgrasp.errors import AsmgraspError
 from asmgrasp.registry import Registry
 from asmgrasp.service import budget
 from asmgrasp.service.cells import cell_list
-from asmgrasp.service.forms import LocatedPlanForm, LocateForm, PlanForm
+from asmgrasp.service.forms import LocatedPlanForm, LocateForm, ObserveForm, PlanForm
 from asmgrasp.service.locating import FieldError
 from asmgrasp.service.planning import PlanningService
 from asmgrasp.service.queue import Busy
@@ -213,6 +213,18 @@ def _add_locate_routes(app: FastAPI, svc: PlanningService) -> None:
         mesh = locating.upload(form.mesh, "mesh", limit, locating.MESH_SUFFIXES)
         seen = svc.locate(locating.scene_uploads(form, mesh, form.units, limit))
         return locating.answer(seen)
+
+
+@register_routes("observe", computing=("/observe",))
+def _add_observe_routes(app: FastAPI, svc: PlanningService) -> None:
+    """``POST /observe``: the in-hand view from an uploaded depth image of the held part, and the
+    plan's insertion corrected by it (``asmgrasp observe``'s answer: :mod:`asmgrasp.service.observing`)."""
+
+    @app.post("/observe")
+    def observe(form: Annotated[ObserveForm, Form(media_type="multipart/form-data")]) -> dict[str, Any]:
+        from asmgrasp.service import observing
+
+        return observing.observe(svc, form)
 
 
 @register_routes("page", computing=("/meshes/generated", "/plan/view", "/simulate", "/tasks"))
