@@ -233,7 +233,7 @@ def _execution(planned: Planned, cell: Cell | str | None, task: Any) -> tuple[An
     from asmgrasp.sim.insert import InsertionSimulator
 
     the_cell = planned.planner.cell if cell is None else get_cell(cell)
-    sim = InsertionSimulator(planned.part, cell=the_cell, task=task)
+    sim = InsertionSimulator(planned.part, cell=the_cell, task=task if task is not None else planned.task)
     return sim, Pose.planar(*planned.pose.position[:2], planned.pose.yaw)
 
 
@@ -337,30 +337,29 @@ def locate(
 
 
 def plan_located(
-    part: Part,
-    located: Any,
-    camera_pose: Any,
-    models: Models | None = None,
-    *,
-    cell: Cell | str | None = None,
-    mesh_offset: Any = (0.0, 0.0, 0.0),
-    **plan_fields: Any,
-) -> Planned:
-    """Plan for ``part`` where a camera located it: ``located`` (:func:`locate`'s answer, or its
-    4 x 4 pose), ``camera_pose`` the camera's pose in the robot base frame (a :class:`Pose`, x, y,
-    z, qx, qy, qz, qw, or a 4 x 4), ``mesh_offset`` the mesh file's coordinates to the part frame
-    (:func:`asmgrasp.planner.located.part_offset` of the file's mesh; zero for the part's own
-    mesh). The part must lie on its bottom face (refused with its tilt otherwise); the networks'
-    depth image is rendered from the located pose (the paper's route). The rest as :func:`plan`."""
-    from asmgrasp.planner.located import table_pose_of
-    from asmgrasp.planner.robot import pose_from_values
+    part: Part, located: Any, camera_pose: Any, models: Models | None = None, *, cell: Cell | str | None = None,
+    mesh_offset: Any = (0.0, 0.0, 0.0), networks_see: str = "rendered", depth: Any = None, camera: Any = None,
+    options: PlanOptions | None = None, **plan_fields: Any,
+) -> Planned:  # fmt: skip
+    """Plan for ``part`` where a camera located it (:mod:`asmgrasp.planner.located`): ``located``
+    (:func:`locate`'s answer, or its 4 x 4 pose), ``camera_pose`` the camera's in the robot base
+    frame (a :class:`Pose`, x, y, z, qx, qy, qz, qw, or a 4 x 4), ``mesh_offset`` the mesh file's
+    coordinates to the part frame (zero for the part's own mesh). A part not on its bottom face is
+    refused with its tilt, unless a symmetric equivalent of it is (taken; its JSON's
+    ``located_on_table`` says so). The networks see the height image rendered from the located pose
+    (``networks_see="rendered"``, the paper's route) or the camera's ``depth`` image (m; ``camera``
+    its intrinsics) resampled to it (``"measured"``). ``task``, ``seed``, ``simulator``, ``options``
+    and the rest as :func:`plan`."""
+    from asmgrasp.planner.located import plan_seen
 
-    pose = getattr(located, "pose", located)
-    if pose is None or (hasattr(located, "trusted") and not located.trusted):
-        raise InputError(f"the part was not located where it can be trusted: {getattr(located, 'reason', 'no pose')}")
-    the_cell = get_cell(cell) if cell is not None else (models.cell if models is not None else get_cell(None))
-    at = table_pose_of(pose, pose_from_values(camera_pose, "the camera pose"), the_cell.frames, mesh_offset)
-    return plan(part, models, cell=cell, pose=at, **plan_fields)
+    if options is not None and set(plan_fields) - {"task", "seed", "simulator"}:
+        raise InputError(f"give options or the fields by name ({', '.join(sorted(plan_fields))}), not both")
+    fixed = {k: plan_fields.pop(k) for k in ("task", "seed", "simulator") if k in plan_fields}
+    request = options if options is not None else plan_options(**plan_fields)
+    models = models if models is not None else load_models(None, cell, task=fixed.get("task"))
+    the_cell = models.cell if cell is None else get_cell(cell)
+    where = {"mesh_offset": mesh_offset, "networks_see": networks_see, "depth": depth, "camera": camera}
+    return plan_seen(part, located, camera_pose, models, the_cell, request, **where, **fixed)
 
 
 def evaluate(

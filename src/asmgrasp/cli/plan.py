@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, fields
+from dataclasses import astuple, dataclass, fields
 from typing import Any
 
 from asmgrasp.cli.base import command, integer, setting_arguments
@@ -59,6 +59,12 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
         "--depth-scale", type=float, help="metres per unit of a 16-bit PNG (default: the camera file's, else 0.001)"
     )
     seen.add_argument("--topic", help="the bag's image topic (when it has several)")
+    seen.add_argument(
+        "--networks-see",
+        choices=("rendered", "measured"),
+        help="what the networks see: the height image rendered from the located pose (default: the paper's route, "
+        "better in docs/sensors.md) or the camera's depth image resampled onto it",
+    )
     region = seen.add_mutually_exclusive_group()
     region.add_argument("--roi", help="the part's region in the image, X,Y,W,H pixels")
     region.add_argument("--mask", help="the part's mask (PNG or .npy, nonzero = the part)")
@@ -142,35 +148,29 @@ def plan(args: argparse.Namespace) -> None:
     _check_family(given)
     part, pose, task = _part_and_task(given)
     cell = cell_of(args.cell)
-    located = None
-    seen = CameraRequest(args.depth, args.camera, args.camera_pose, args.depth_scale, args.topic, args.roi, args.mask)
-    if seen.depth is not None:
-        if args.pose is not None:
-            from asmgrasp.errors import InputError
-
-            raise InputError("--pose and --depth both say where the part lies: give one (--depth locates it)")
-        units = MeshOptions.given(vars(args)).value("units")
-        pose, located = _located(seen, args.mesh, units, part, cell)
-    elif any(v is not None for v in (seen.camera, seen.camera_pose, seen.depth_scale, seen.topic, seen.roi, seen.mask)):
-        from asmgrasp.errors import InputError
-
-        raise InputError(
-            "--camera, --camera-pose, --depth-scale, --topic, --roi and --mask locate the part in --depth: give --depth"
-        )
+    seen = CameraRequest(
+        args.depth, args.camera, args.camera_pose, args.depth_scale, args.topic, args.roi, args.mask, args.networks_see
+    )
+    located, said = _seen(seen, args.pose, args.mesh, given.mesh_options.value("units"), part, cell), None
     models = api.load_models(args.models, cell, onnx=args.onnx, task=task)
-    planned = api.plan(part, models, cell=cell, seed=args.seed, pose=pose, task=task, options=options)
+    if located is None:
+        planned = api.plan(part, models, cell=cell, seed=args.seed, pose=pose, task=task, options=options)
+    else:
+        planned = api.plan_located(part, models=models, cell=cell, seed=args.seed, task=task, options=options, **located.request)
+        said = located.said
     plan, planner, depth, pose = planned.plan, planned.planner, planned.depth, planned.pose
     if out is not None:
         from asmgrasp.sim.render import plan_picture
 
         plan_picture(part, depth, pose, plan, out, planner.cell.gripper)
+    task = planned.task if planned.task is not None else task  # with the request's --search
     observed = _observed(planned, args.seed, task) if options.observe else None
     robot = api.robot_poses(planned, cell=cell, tcp=tcp, task=task) if args.json or tcp is not None else None
     if args.json:
         extra = {} if task is None else {"task": task.name}
         named = {"part": part.name, "family": part.family, **extra, "models": planner.models.source}
-        if located is not None:
-            named["located"] = located
+        if said is not None:
+            named["located"] = said
         named["inputs"] = plan_inputs(given, args.cell, part)
         print(json.dumps({**named, **planned.to_json(), **({"observed": observed} if observed else {}), "robot": robot}))
         return
@@ -240,7 +240,8 @@ def plan_inputs(given: PartRequest, cell: str | None, part: Any) -> dict[str, An
 
 @dataclass(frozen=True)
 class CameraRequest:
-    """Where a camera saw the part, as the command line gave it (``plan --depth``)."""
+    """Where a camera saw the part, as the command line gave it (``plan --depth``), and what the
+    networks see of it (``networks_see``: None, the default, rendered)."""
 
     depth: str | None
     camera: str | None
@@ -249,12 +250,41 @@ class CameraRequest:
     topic: str | None
     roi: str | None
     mask: str | None
+    networks_see: str | None = None
 
 
-def _located(seen: CameraRequest, mesh_path: str | None, units: str, part: Any, cell: Any) -> tuple[Any, dict[str, Any]]:
+@dataclass(frozen=True)
+class Located:
+    """``plan --depth``'s part, located: what :func:`asmgrasp.api.plan_located` takes (``request``:
+    the locator's answer, the camera's pose, the mesh's offset, the image and what the networks
+    see) and what the plan's JSON says of the location (``said``)."""
+
+    request: dict[str, Any]
+    said: dict[str, Any]
+
+
+def _seen(seen: CameraRequest, pose: str | None, mesh: str | None, units: str, part: Any, cell: Any) -> Located | None:
+    """The part located as ``seen`` asks (:func:`_located`), None without --depth (refused where
+    another of the camera's flags, or --pose as well, is given)."""
+    from asmgrasp.errors import InputError
+
+    if seen.depth is None:
+        if any(v is not None for v in astuple(seen)[1:]):
+            raise InputError(
+                "--camera, --camera-pose, --depth-scale, --topic, --roi, --mask and --networks-see locate the part in --depth: "
+                "give --depth"
+            )
+        return None
+    if pose is not None:
+        raise InputError("--pose and --depth both say where the part lies: give one (--depth locates it)")
+    return _located(seen, mesh, units, part, cell)
+
+
+def _located(seen: CameraRequest, mesh_path: str | None, units: str, part: Any, cell: Any) -> Located:
     """``plan --depth``: the part located in the camera's image (the mesh file's coordinates where
     ``mesh_path`` is given, else the part's own mesh), its pose on the table (refused where it is
-    not trusted or does not lie on its bottom face), and what the locator said."""
+    not trusted or no pose of it modulo its symmetry lies on its bottom face), and what the locator
+    said."""
     import sys
 
     import numpy as np
@@ -264,7 +294,7 @@ def _located(seen: CameraRequest, mesh_path: str | None, units: str, part: Any, 
     from asmgrasp.errors import InputError
     from asmgrasp.perception.locate import mesh_model
     from asmgrasp.perception.request import locate_scene, read_mesh_file, read_scene
-    from asmgrasp.planner.located import part_offset, table_pose_of
+    from asmgrasp.planner.located import on_table, part_offset
     from asmgrasp.planner.robot import pose_from_values
 
     if seen.camera_pose is None:
@@ -285,14 +315,19 @@ def _located(seen: CameraRequest, mesh_path: str | None, units: str, part: Any, 
     found = locate_scene(scene, model=mesh_model(mesh))
     if not found.trusted or found.pose is None:
         raise InputError(f"the part was not located where it can be trusted in {seen.depth!r}: {found.reason}")
-    frames = get_cell(cell).frames
-    pose = table_pose_of(found.pose, camera_pose, frames, offset)
+    where = on_table(found.pose, camera_pose, get_cell(cell).frames, offset, found.symmetry)
+    pose = where.pose
+    flipped = "" if where.equivalent is None else f"; upside down, taken as its symmetric equivalent #{where.equivalent}"
     print(
         f"located: x {pose.position[0] * 1e3:.1f} mm, y {pose.position[1] * 1e3:.1f} mm, yaw {pose.yaw:.3f} rad on the table "
-        f"({found.inliers:.0%} of its points on the mesh, {found.rmse * 1e3:.2f} mm RMS; {found.seconds:.2f} s)",
+        f"({found.inliers:.0%} of its points on the mesh, {found.rmse * 1e3:.2f} mm RMS; {found.seconds:.2f} s{flipped})",
         file=sys.stderr,
     )
-    return pose, {**found.to_json(), "table_pose": {"x": pose.position[0], "y": pose.position[1], "yaw": pose.yaw}}
+    networks_see = seen.networks_see or "rendered"
+    request = {"located": found, "camera_pose": camera_pose, "mesh_offset": offset, "networks_see": networks_see}
+    request.update(depth=scene.depth, camera=scene.camera)
+    # the plan's JSON says the rest in located_on_table: how the part lies, what the networks saw
+    return Located(request, {**found.to_json(), "table_pose": where.to_json()["table_pose"]})
 
 
 def _observed(planned: Any, seed: int, task: Any) -> dict[str, Any]:
