@@ -22,7 +22,7 @@ moved so that the bounding box's centre is over the origin and its bottom at z =
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -192,4 +192,4 @@ def plan_seen(
     seen = (where.pose, image)
     planned = plan(part, options, models=models, cell=cell, task=task, seed=seed, pose=where.pose, seen=seen, simulator=simulator)
     said = {**where.to_json(), "networks_see": networks_see}
-    return LocatedPlanned(planned.plan, planned.part, planned.pose, planned.depth, planned.planner, located=said)
+    return LocatedPlanned(**{f.name: getattr(planned, f.name) for f in fields(planned)}, located=said)
