@@ -26,8 +26,13 @@ chosen (the same candidate, and the executed grasps within 2 mm / 2 deg, modulo 
 symmetry), and the paired outcomes (lifted, inserted, the graded success the cascade estimates
 and the task's measure: bracket error mm, best peg, best slot) with the 95% bootstrap interval of
 the paired difference located - true. ``modulo_symmetry`` repeats it with a located pose that
-``table_pose_of`` refuses as tilted replaced by the symmetric equivalent that lies on its bottom
-face (a flipped gear), where the part has one. Every draw comes from ``--seed``; each scene's row
+``table_pose_of`` refuses as tilted taken as the symmetric equivalent that lies on its bottom face
+(a flipped gear: ``planner.located.on_table``, as ``plan --depth`` takes it), where the part has
+one. Each arm is planned twice through ``api.plan_located``, as ``plan --depth --networks-see``
+does: the networks see the height image rendered from the located pose (``rendered``, the arm's
+own numbers) or the camera's depth image resampled onto it (``measured``: the same scene, seed,
+candidates and draw of the unknowns; ``measured_minus_rendered`` pairs the two, and ``image_mm``
+says how far the two images are apart). Every draw comes from ``--seed``; each scene's row
 goes to ``--out``/scenes.jsonl as it is done, and a rerun with the same settings takes the rows
 there (resumable; a row of another commit's code is not taken back). One JSON line last;
 ``--json-out`` writes it.
@@ -94,23 +99,17 @@ def _camera_pose(rng: np.random.Generator, sensor: Any, world: np.ndarray, centr
     raise RuntimeError("no camera pose sees the whole part")
 
 
-def upright_equivalent(pose: np.ndarray, symmetry: Any, camera_pose: Any, frames: Any) -> tuple[np.ndarray | None, str]:
-    """Of the located pose's symmetric equivalents (``pose`` times each of the part's symmetry
-    elements), one that lies on its bottom face (``table_pose_of`` accepts it), or None and why
-    the most nearly upright one was refused."""
-    from asmgrasp.errors import InputError
-    from asmgrasp.planner.located import table_pose_of
-
-    why = "the part has no symmetry"
-    for e in symmetry.elements[1:]:
-        other = pose @ e
-        try:
-            table_pose_of(other, camera_pose, frames)
-        except InputError as exc:
-            why = str(exc).split(":")[0]
-            continue
-        return other, "ok"
-    return None, why
+def _image_difference(measured: np.ndarray, rendered: np.ndarray) -> dict[str, float]:
+    """How far the measured height image is from the rendered one (mm): the median absolute
+    difference over the part's pixels (rendered above the table), the mean over all, and the share
+    of pixels more than 5 mm apart."""
+    d = np.abs(np.asarray(measured, float) - np.asarray(rendered, float)) * 1e3
+    on_part = np.asarray(rendered) > 0
+    return {
+        "part_median": round(float(np.median(d[on_part])), 3) if on_part.any() else 0.0,
+        "mean": round(float(d.mean()), 3),
+        "over_5mm_share": round(float(np.mean(d > 5.0)), 4),
+    }
 
 
 def _grasp_distance(part: Any, a: Any, b: Any, symmetry: Any) -> tuple[float, float]:
@@ -156,7 +155,7 @@ def _scene(job: tuple[str, int, int, tuple[str, ...], int]) -> dict[str, Any]:
     from asmgrasp.perception.locate import locate, mesh_model
     from asmgrasp.perception.model import Located
     from asmgrasp.pipeline.trials import executed_grasp
-    from asmgrasp.planner.located import table_pose_of
+    from asmgrasp.planner.located import NETWORKS_SEE, on_table, table_pose_of
     from asmgrasp.sim.camera_scene import DEFAULT_CAMERA, CameraScene
     from asmgrasp.sim.insert import InsertionSimulator
     from asmgrasp.sim.sensors import get_sensor
@@ -205,6 +204,27 @@ def _scene(job: tuple[str, int, int, tuple[str, ...], int]) -> dict[str, Any]:
         "plan_s": round(plan_s, 3),
         "sensors": {},
     }
+
+    def executed(seen: Any, located: Any) -> dict[str, Any]:
+        """The located plan's grasp executed on the true part, the robot believing it at ``seen``."""
+        g_seen = located.plan.best.grasp
+        grasp = executed_grasp(part, g_seen, seen, truth)
+        r = sim.insert(grasp, located.plan.estimate, trial, "default", belief=seen, at=at)
+        dist, angle = _grasp_distance(part, grasp, g_true, model.symmetry)
+        _, yaw_mod = model.symmetry.error(seen.matrix(), truth.matrix())
+        return {
+            "table_pose": [*seen.position[:2], seen.yaw],
+            "xy_mm": round(math.dist(seen.position[:2], truth.position[:2]) * 1e3, 3),
+            "yaw_deg": round(abs(math.degrees(math.remainder(seen.yaw - truth.yaw, 2 * math.pi))), 3),
+            "rotation_mod_symmetry_deg": round(math.degrees(yaw_mod), 3),
+            "same_candidate": bool(np.allclose(g_seen.as_array(), g_true.as_array())),
+            "grasp_mm": round(dist * 1e3, 3),
+            "grasp_deg": round(angle, 3),
+            "same_grasp": bool(dist <= SAME_M and angle <= SAME_DEG),
+            "grasp": grasp.as_array().tolist(),
+            **outcome(r),
+        }
+
     scene = CameraScene(mesh, truth)
     world = truth.apply(np.asarray(mesh.vertices))
     centre = truth.apply(np.asarray(part.geometric_center))
@@ -224,36 +244,33 @@ def _scene(job: tuple[str, int, int, tuple[str, ...], int]) -> dict[str, Any]:
         if found.pose is not None:
             moved, angle = model.symmetry.error(found.pose, scene.in_camera(image.true_camera_pose))
             out["camera_frame"] = {"centre_mm": round(moved * 1e3, 3), "rotation_deg": round(math.degrees(angle), 3)}
-        poses: dict[str, np.ndarray] = {}
+        arms: dict[str, Any] = {}
         if found.trusted and found.pose is not None:
             try:
                 table_pose_of(found.pose, image.camera_pose, cell.frames)
-                poses["as_is"] = found.pose
+                arms["as_is"] = None
             except InputError as exc:
                 out["not_upright"] = str(exc).split(":")[0]
-                other, out["equivalent"] = upright_equivalent(found.pose, model.symmetry, image.camera_pose, cell.frames)
-                if other is not None:
-                    poses["modulo_symmetry"] = other
-        for arm, pose in poses.items():
-            seen = table_pose_of(pose, image.camera_pose, cell.frames)
-            located = api.plan(part, _models, seed=trial, pose=seen, candidates=candidates)
-            g_seen = located.plan.best.grasp
-            executed = executed_grasp(part, g_seen, seen, truth)
-            r = sim.insert(executed, located.plan.estimate, trial, "default", belief=seen, at=at)
-            dist, angle = _grasp_distance(part, executed, g_true, model.symmetry)
-            _, yaw_mod = model.symmetry.error(seen.matrix(), truth.matrix())
-            out[arm] = {
-                "table_pose": [*seen.position[:2], seen.yaw],
-                "xy_mm": round(math.dist(seen.position[:2], truth.position[:2]) * 1e3, 3),
-                "yaw_deg": round(abs(math.degrees(math.remainder(seen.yaw - truth.yaw, 2 * math.pi))), 3),
-                "rotation_mod_symmetry_deg": round(math.degrees(yaw_mod), 3),
-                "same_candidate": bool(np.allclose(g_seen.as_array(), g_true.as_array())),
-                "grasp_mm": round(dist * 1e3, 3),
-                "grasp_deg": round(angle, 3),
-                "same_grasp": bool(dist <= SAME_M and angle <= SAME_DEG),
-                "grasp": executed.as_array().tolist(),
-                **outcome(r),
-            }
+                try:  # the planner's own: a symmetric equivalent lying on its bottom face (planner.located.on_table)
+                    out["equivalent"] = on_table(found.pose, image.camera_pose, cell.frames, symmetry=model.symmetry).to_json()[
+                        "lying"
+                    ]
+                    arms["modulo_symmetry"] = None
+                except InputError as why:
+                    out["equivalent"] = str(why).split(":")[0]
+        for arm in arms:
+            for see in NETWORKS_SEE:
+                located = api.plan_located(
+                    part, found, image.camera_pose, _models, cell=cell, networks_see=see, depth=image.depth,
+                    camera=image.camera, seed=trial, candidates=candidates,
+                )  # fmt: skip
+                seen = located.pose
+                if see == "rendered":
+                    out[arm] = executed(seen, located)
+                    rendered = located.depth
+                else:
+                    out[arm]["measured"] = executed(seen, located)
+                    out[arm]["measured"]["image_mm"] = _image_difference(located.depth, rendered)
         row["sensors"][name] = out
     return row
 

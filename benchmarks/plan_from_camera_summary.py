@@ -120,7 +120,40 @@ def summarise(rows: list[dict[str, Any]], family: str, sensor: str, seed: int) -
         res["outcomes"] = arms
         g = arms["graded"]["located_minus_true"]
         res["graded_difference_interval_holds_0"] = bool(g.get("n") and g["ci"][0] <= 0.0 <= g["ci"][1])
+        res["measured"] = _measured(rows, seen, arm, seed)
         out[arm] = res
+    return out
+
+
+def _measured(rows: list[dict[str, Any]], seen: list[dict[str, Any]], arm: str, seed: int) -> dict[str, Any]:
+    """The networks on the measured image beside the rendered one, on the scenes ``arm`` executes:
+    each outcome's mean on the true pose, rendered and measured, and the paired differences
+    measured - rendered and measured - true (95% bootstrap); the same grasp as the rendered image's;
+    how far the two images are apart (mm)."""
+    trios = []
+    for r, s in zip(rows, seen, strict=True):
+        rendered = _executed(s, arm)
+        if rendered is not None and "measured" in rendered:
+            trios.append((r["true"], rendered, rendered["measured"]))
+    if not trios:
+        return {"n": 0}
+    out: dict[str, Any] = {"n": len(trios)}
+    for key in ("lifted", "inserted", "graded"):
+        t, a, m = ([float(x[i][key]) for x in trios] for i in range(3))
+        out[key] = {
+            "true": round(float(np.mean(t)), 4),
+            "rendered": round(float(np.mean(a)), 4),
+            "measured": round(float(np.mean(m)), 4),
+            "measured_minus_rendered": bootstrap([y - x for x, y in zip(a, m, strict=True)], seed),
+            "measured_minus_true": bootstrap([y - x for x, y in zip(t, m, strict=True)], seed),
+        }
+    both = [(a["value"], m["value"]) for _, a, m in trios if a["inserted"] and m["inserted"]]
+    out["value_measured_minus_rendered"] = bootstrap([m - a for a, m in both], seed)
+    out["same_candidate_as_rendered"] = round(float(np.mean([np.allclose(a["grasp"], m["grasp"]) for _, a, m in trios])), 3)
+    out["same_grasp_as_true_2mm_2deg"] = round(float(np.mean([m["same_grasp"] for _, _, m in trios])), 3)
+    out["image_mm"] = {k: quantiles([m["image_mm"][k] for _, _, m in trios]) for k in ("part_median", "mean", "over_5mm_share")}
+    g = out["graded"]["measured_minus_rendered"]
+    out["graded_difference_interval_holds_0"] = bool(g.get("n") and g["ci"][0] <= 0.0 <= g["ci"][1])
     return out
 
 
@@ -152,5 +185,32 @@ def markdown(result: dict[str, Any], sensors: tuple[str, ...]) -> str:
                 f"| {family} | {sensor} | {m['refused_not_trusted']} / {m['refused_not_on_bottom_face']} of {m['scenes']} "
                 f"| {err} | {a['same_grasp_2mm_2deg']:.2f} ({a['accepted']}) | {graded} "
                 f"| {_ci(o['graded']['located_minus_true'])} | {_ci(o['value']['located_minus_true'])} |"
+            )
+    lines += ["", measured_markdown(result, sensors)]
+    return "\n".join(lines)
+
+
+def measured_markdown(result: dict[str, Any], sensors: tuple[str, ...], arm: str = "modulo_symmetry") -> str:
+    """The networks on the measured image beside the rendered one (``arm``: the scenes it executes;
+    modulo_symmetry, the planner's own, falls back to as_is where they are the same scenes)."""
+    head = (
+        "| family | sensor | scenes | graded: true / rendered / measured | measured - rendered (paired) "
+        "| inserted: measured - rendered | task measure: measured - rendered | image: part's median mm (p95) |"
+    )
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    for family in FAMILIES:
+        for sensor in sensors:
+            m = result.get(family, {}).get(sensor)
+            if m is None:
+                continue
+            a = m[arm] if isinstance(m.get(arm), dict) else m["as_is"]
+            x = a.get("measured", {"n": 0})
+            if not x["n"]:
+                continue
+            g, im = x["graded"], x["image_mm"]["part_median"]
+            lines.append(
+                f"| {family} | {sensor} | {x['n']} | {g['true']:.2f} / {g['rendered']:.2f} / {g['measured']:.2f} "
+                f"| {_ci(g['measured_minus_rendered'])} | {_ci(x['inserted']['measured_minus_rendered'])} "
+                f"| {_ci(x['value_measured_minus_rendered'])} | {im['median']:.2f} ({im['p95']:.2f}) |"
             )
     return "\n".join(lines)
