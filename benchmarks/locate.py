@@ -16,7 +16,10 @@ The error is measured against the part's pose in the space the depth was measure
 true camera frame fits the view, and no locator can see that error in one image; the error
 against the truth itself, which adds the camera's, is reported beside it (``*_of_truth``). The
 camera's pose error (its extrinsics) does not enter: the pose is the part's in the camera frame
-the rays left from. Each sensor's summary says which of the issue's targets it meets
+the rays left from. A pose trusted up to a turn the view leaves free
+(``Located.free_turn``: a gear whose teeth and layers look about the same turned about its axis)
+is judged modulo that turn (its axis and centre); ``*_turn_included`` counts the turn as an error
+too. Each sensor's summary says which of the issue's targets it meets
 (``targets``: at least 99% of trusted poses within 5 mm / 5 deg, median within 1 mm / 1 deg, a
 trusted pose more than 5 mm or 5 deg off in at most 0.5% of scenes, at most 3% refused, a median
 locate under 1 s of CPU).
@@ -107,10 +110,13 @@ def scene_row(family: str, k: int, sensor: str, seed: int, occlusion: bool) -> d
     if found.pose is not None:
         truth = view.target_in_camera
         seen = measured_pose(truth, model.symmetry.centre, sensor, scene_seed, view)
-        moved, angle = model.symmetry.error(found.pose, seen)
-        true_moved, true_angle = model.symmetry.error(found.pose, truth)
+        judged = model.symmetry if found.free_turn is None else model.symmetry.about(found.free_turn)
+        moved, angle = judged.error(found.pose, seen)
+        true_moved, true_angle = judged.error(found.pose, truth)
+        strict_moved, strict_angle = model.symmetry.error(found.pose, seen)
         row.update(t_mm=moved * 1e3, r_deg=math.degrees(angle), adds_mm=add_s(model, found.pose, seen) * 1e3)
         row.update(t_true_mm=true_moved * 1e3, r_true_deg=math.degrees(true_angle))
+        row.update(free_turn=found.free_turn is not None, t_strict_mm=strict_moved * 1e3, r_strict_deg=math.degrees(strict_angle))
     return row
 
 
@@ -123,6 +129,7 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     within = [r for r in trusted if r["t_mm"] <= 5 and r["r_deg"] <= 5]
     wrong = [r for r in trusted if r["t_mm"] > 5 or r["r_deg"] > 5]
     within_true = [r for r in trusted if r["t_true_mm"] <= 5 and r["r_true_deg"] <= 5]
+    strict = [r for r in trusted if r.get("t_strict_mm", r["t_mm"]) <= 5 and r.get("r_strict_deg", r["r_deg"]) <= 5]
 
     def median(key: str, among: list[dict[str, Any]]) -> float | None:
         vals = [r[key] for r in among if key in r]
@@ -139,6 +146,8 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "median_r_deg": median("r_deg", trusted),
         "median_adds_mm": median("adds_mm", trusted),
         "trusted_within_5mm_5deg_of_truth": len(within_true) / len(trusted) if trusted else None,
+        "trusted_up_to_a_free_turn": sum(1 for r in trusted if r.get("free_turn")) / len(trusted) if trusted else None,
+        "trusted_within_5mm_5deg_turn_included": len(strict) / len(trusted) if trusted else None,
         "median_t_mm_of_truth": median("t_true_mm", trusted),
         "median_locate_s": median("locate_s", rows),
         "p95_locate_s": round(float(np.percentile([r["locate_s"] for r in rows], 95)), 3) if rows else None,

@@ -126,3 +126,64 @@ def test_the_checks_numbers_are_in_the_answers_json(bracket: trimesh.Trimesh) ->
     assert check["points"] >= 100 and check["inliers"] > 0.9 and check["free_space"] < 0.06
     assert data["symmetry"]["kind"] == "none" and data["hypothesis"].startswith("resting")
     assert data["seconds"] > 0
+
+
+def _prism(sides: int, phase: float) -> trimesh.Trimesh:
+    """A regular ``sides``-gon prism (40 mm across, 10 mm high) turned ``phase`` about its axis,
+    resting at z = 0: round second moments about its axis, so its principal axes across it are any."""
+    prism = trimesh.creation.cylinder(radius=0.02, height=0.01, sections=sides)
+    prism.apply_transform(trimesh.transformations.rotation_matrix(phase, [0.0, 0.0, 1.0]))
+    prism.apply_translation([0.0, 0.0, 0.005])
+    return prism
+
+
+@pytest.mark.parametrize("phase", [0.0, 0.3, 1.0])
+def test_a_prisms_half_turns_across_its_axis_are_found_whatever_its_principal_axes_across_it(phase: float) -> None:
+    model = mesh_model(_prism(6, phase))
+    assert model.symmetry.label == "6-fold with 1 flip(s)"
+    assert len(model.symmetry.elements) == 12
+    flipped = np.eye(4)
+    flipped[:3, :3] = np.diag([1.0, -1.0, -1.0])  # upside down, a half turn about x (a corner's line before the turn)
+    flipped[:3, 3] = [0.0, 0.0, 0.01]
+    turn = trimesh.transformations.rotation_matrix(phase, [0.0, 0.0, 1.0])
+    upside_down = turn @ flipped @ np.linalg.inv(turn)  # a half turn about one of its mirror lines
+    # the mirror line is found by a search, to a tenth of a degree or so: mm, degrees
+    assert _error(model, upside_down, np.eye(4)) == pytest.approx((0.0, 0.0), abs=0.2)
+
+
+def _bumped_prism() -> trimesh.Trimesh:
+    """A hexagonal prism with a 10 x 6 x 4 mm bump on its top face off the axis: no symmetry, but a turn of
+    60 degrees about its axis (or a flip) moves only the bump."""
+    bump = trimesh.creation.box((0.01, 0.006, 0.004))
+    bump.apply_translation([0.009, 0.0, 0.012])
+    return trimesh.util.concatenate([_prism(6, 0.0), bump])
+
+
+def _turned(pose: np.ndarray, axis: list[float], degrees: float, centre: np.ndarray) -> np.ndarray:
+    """``pose`` with the part turned about ``axis`` (its own frame) through ``centre`` (its own frame)."""
+    return pose @ trimesh.transformations.rotation_matrix(math.radians(degrees), axis, centre)
+
+
+def test_rivals_that_turn_the_part_about_one_near_round_axis_leave_that_turn_free_and_no_other() -> None:
+    from asmgrasp.perception.check import free_turn, near_turn
+
+    model = mesh_model(_bumped_prism())
+    assert model.symmetry.label == "none"
+    centre = model.symmetry.centre
+    pose = Pose.planar(0.01, 0.02, 0.4).matrix()
+    pose[2, 3] = 0.45
+    about_axis = [_turned(pose, [0.0, 0.0, 1.0], a, centre) for a in (60.0, 180.0)]
+    axis = free_turn(pose, about_axis, model)
+    assert axis is not None and abs(float(axis[2])) > math.cos(math.radians(5))  # the principal axis: the bump tilts it
+    flip = _turned(pose, [1.0, 0.0, 0.0], 180.0, centre)
+    assert near_turn(pose, flip, model) is not None  # a flip keeps it too, about another axis ...
+    assert free_turn(pose, [*about_axis, flip], model) is None  # ... so two turns are open: ambiguous
+    shifted = pose.copy()
+    shifted[:3, 3] += [0.01, 0.0, 0.0]
+    assert near_turn(pose, shifted, model) is None  # a shift is no turn
+    assert near_turn(pose, _turned(pose, [0.0, 0.0, 1.0], 2.0, centre), model) is None  # too small a turn for an axis
+    assert free_turn(pose, [], model) is None
+    half = model.symmetry.about(axis)  # judged up to the turn: its axis and centre
+    moved, angle = half.error(about_axis[1], pose)  # within twice the principal axis's tilt by the bump (2.6 degrees)
+    assert moved == pytest.approx(0.0, abs=1e-6) and math.degrees(angle) < 6.0
+    assert math.degrees(half.error(flip, pose)[1]) > 170.0  # a flip is still an error: the axis upside down

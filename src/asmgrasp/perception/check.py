@@ -254,6 +254,53 @@ def runner_up(own: tuple[Array, float], rival: tuple[Array, float], least: float
     return min(z, sigmas * total / least)
 
 
+def near_turn(a: Array, b: Array, model: MeshModel, share: float = 0.03) -> Array | None:
+    """The axis (unit, mesh frame) of the turn that takes pose ``a`` to pose ``b``, where that turn is
+    one of the part's near symmetries: the surface at ``b`` lies on average within ``share`` of the
+    part's size of the surface at ``a`` (their ADD-S; :attr:`Symmetry.near`'s measure) and the part's
+    centre moved less than that (the axis runs through it); the turn taken modulo the part's
+    symmetry (its smallest equivalent) and its axis the principal axis of the surface within 10
+    degrees of it (a near symmetry's axis is one; a fitted rival's tilt is noise). None where it is
+    not (or the turn is under 5 degrees: no axis to speak of)."""
+    from scipy.spatial import cKDTree
+    from scipy.spatial.transform import Rotation
+
+    bound = share * model.size
+    rel = np.linalg.inv(a) @ b
+    centre = model.symmetry.centre
+    if np.linalg.norm(rel[:3, :3] @ centre + rel[:3, 3] - centre) > bound:
+        return None
+    turns = [Rotation.from_matrix(rel[:3, :3] @ e[:3, :3]).as_rotvec() for e in model.symmetry.elements]
+    turn = min(turns, key=lambda w: float(np.linalg.norm(w)))  # the turn itself, not its composition with a symmetry
+    if np.linalg.norm(turn) < math.radians(5):
+        return None
+    axis = turn / np.linalg.norm(turn)
+    if model.symmetry.principal:  # a near symmetry turns about a principal axis: the one within 10 degrees, else none
+        nearest = max(model.symmetry.principal, key=lambda p: abs(float(p @ axis)))
+        if abs(float(nearest @ axis)) < math.cos(math.radians(10)):
+            return None
+        axis = nearest
+    pts = model.surface.points[::4]
+    gap, _ = cKDTree(pts @ b[:3, :3].T + b[:3, 3]).query(pts @ a[:3, :3].T + a[:3, 3])
+    return axis if float(np.mean(gap)) < bound else None
+
+
+def free_turn(chosen: Array, rivals: list[Array], model: MeshModel) -> Array | None:
+    """The axis (unit, mesh frame) about which every one of ``rivals`` (the poses fitting the view
+    about as well as ``chosen``) is ``chosen`` turned by a near symmetry of the part
+    (:func:`near_turn`; their axes within 10 degrees): the view pins the pose down but for that
+    turn. None where there are no rivals or one is not such a turn (a flip onto another face, a
+    shift): then the view is ambiguous."""
+    axes = [near_turn(chosen, r, model) for r in rivals]
+    if not axes or any(x is None for x in axes):
+        return None
+    first = axes[0]
+    assert first is not None
+    if any(abs(float(x @ first)) < math.cos(math.radians(10)) for x in axes if x is not None):
+        return None
+    return first
+
+
 def score(points: Array, view: View, t: Array, model: MeshModel, cfg: LocateConfig) -> float:
     """How well the pose explains the view: the share of the points on the mesh less the share of
     the model's visible surface the camera saw behind, half the share it saw something in front of
@@ -274,6 +321,7 @@ def check(
     source: str,
     runner_up: float = math.nan,
     axis: Array | None = None,
+    free: Array | None = None,
 ) -> Located:
     """The verdict on pose ``t`` of the part's ``points``: trusted, or refused with the first reason
     that holds. ``runner_up``: how much worse the best other pose tried, not equal to ``t`` under
@@ -281,13 +329,14 @@ def check(
     ``ambiguity`` the view is ambiguous. ``axis``: the table's normal where the part rests on it
     (its tilt and height are the table's, not the view's; the spread may then be ten times
     ``max_spread``, as the part's outline, which the spread does not count, pins it across the
-    table too)."""
+    table too). ``free``: the axis of a turn the view does not pin down (:func:`free_turn`),
+    reported with the answer."""
     cut, most_rms, _ = view.thresholds(cfg)
     dist, _ = distances(model.surface, points, t, cut) if len(points) else (np.zeros(0), None)
     near = dist < cut
     share = float(near.mean()) if len(points) else 0.0
     rmse = float(np.sqrt(np.mean(dist[near] ** 2))) if near.any() else math.inf
-    free, hidden = coverage(view, t, model, cfg)
+    seen_through, hidden = coverage(view, t, model, cfg)
     beyond = continued(view, t, model, cfg)
     spread = _spread(points, t, model, cut, axis) if len(points) >= 6 else math.inf
     reason = "ok"
@@ -303,8 +352,8 @@ def check(
         )
     elif hidden > cfg.max_hidden:
         reason = f"{hidden:.0%} of the located mesh's visible surface is behind other objects (at most {cfg.max_hidden:.0%})"
-    elif free > cfg.max_free:
-        reason = f"the camera saw through {free:.0%} of the located mesh's visible surface (at most {cfg.max_free:.0%})"
+    elif seen_through > cfg.max_free:
+        reason = f"the camera saw through {seen_through:.0%} of the located mesh's visible surface (at most {cfg.max_free:.0%})"
     elif beyond > cfg.max_continued:
         reason = (
             f"the measured surface goes on past {beyond:.0%} of the located mesh's outline "
@@ -317,7 +366,9 @@ def check(
             f"another pose fits the view about as well ({runner_up:.1f} standard deviations worse; at least {cfg.ambiguity:g}): "
             "ambiguous"
         )
-    return Located(t, reason == "ok", reason, len(points), share, rmse, free, spread, runner_up, beyond, source, model.symmetry)
+    return Located(
+        t, reason == "ok", reason, len(points), share, rmse, seen_through, spread, runner_up, beyond, source, free, model.symmetry
+    )
 
 
 def _spread(points: Array, t: Array, model: MeshModel, cut: float, axis: Array | None) -> float:

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.errors import InputError
-from asmgrasp.perception.check import View, check, costs, part_points, runner_up, score, seen_depth
+from asmgrasp.perception.check import View, check, costs, free_turn, part_points, runner_up, score, seen_depth
 from asmgrasp.perception.model import LocateConfig, Located, MeshModel, mesh_model
 from asmgrasp.perception.points import Objects, object_points, sites_of, smoothing, table_plane
 from asmgrasp.perception.registration import along_rays, point_costs, robust_fit, rotation_of_vector
@@ -136,7 +136,9 @@ def _verdict(fits: list[Fit], view: View, model: MeshModel, cfg: LocateConfig, n
     the part's points at the best's pose (its site's inside the model's outline, occluders left
     out), against its rivals: the other fits and the chosen one turned where else it could be on
     the table (``normal``: its normal; :func:`_turns`), those not equal to it under the part's
-    symmetry; a rival that explains the points better takes its place."""
+    symmetry; a rival that explains the points better takes its place. Where every rival fitting
+    about as well is the chosen turned by a near symmetry of the part about one axis
+    (:func:`asmgrasp.perception.check.free_turn`), the pose is judged up to that turn."""
     best = fits[0]
     own = part_points(view, best.site.points, best.site.pixels, best.pose, model)
     points, sigma = best.site.points[own], best.site.sigma[own]
@@ -163,8 +165,12 @@ def _verdict(fits: list[Fit], view: View, model: MeshModel, cfg: LocateConfig, n
             for c, f in weighed
             if not model.symmetry.equivalent(chosen.pose, f.pose)
         ]
+    ambiguous = [f.pose for z, _, f in rivals if z < cfg.ambiguity]
+    free = free_turn(chosen.pose, ambiguous, model)
+    if free is not None:  # the view leaves a turn about the part's near-round axis free: trusted up to it
+        rivals = [r for r in rivals if r[0] >= cfg.ambiguity]
     runner = min((r[0] for r in rivals), default=math.nan)
-    return check(points, view, chosen.pose, model, cfg, chosen.origin, runner, chosen.axis)
+    return check(points, view, chosen.pose, model, cfg, chosen.origin, runner, chosen.axis, free)
 
 
 def _polish(fit: Fit, site: Site, view: View, model: MeshModel, normal: Array | None) -> Fit:

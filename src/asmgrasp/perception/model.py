@@ -92,6 +92,9 @@ class Located:
     runner_up: float = math.nan  # how much worse the best other pose explains the points (standard deviations; nan: none)
     continued: float = math.nan  # share of the pixels round the outline where the measured surface goes on
     hypothesis: str = ""  # "resting" or "global": where the chosen pose came from
+    free_turn: Array | None = None  # unit, mesh frame: a turn about this axis through the part's centre the view does not
+    # pin down (every pose fitting about as well is the chosen turned about it, the part's surface kept within its near
+    # symmetries' 3%): the pose is trusted up to that turn (its axis and centre are); None: pinned down
     symmetry: Symmetry | None = None
     table: Array | None = None  # the table plane (n, d: n . p + d = 0, n to the camera)
     noise: float = math.nan  # the depth noise measured on the table at the part's depth, m (its thresholds grow with it)
@@ -118,6 +121,13 @@ class Located:
                 "noise_mm": finite(self.noise, 1e3, 3),
             },
             "hypothesis": self.hypothesis,
+            "free_turn": None
+            if self.free_turn is None or self.pose is None
+            else {
+                "axis_mesh": [round(float(v), 6) for v in self.free_turn],
+                "axis_camera": [round(float(v), 6) for v in self.pose[:3, :3] @ self.free_turn],
+                "through": "the part's centre (symmetry.centre)",
+            },
             "symmetry": None if self.symmetry is None else self.symmetry.to_json(),
             "table": None if self.table is None else [float(v) for v in self.table],
             "seconds": round(self.seconds, 3),

@@ -38,6 +38,7 @@ class Symmetry:
     order: int = 1  # the discrete order about the main axis (1: none)
     flips: int = 0  # half turns about perpendicular axes
     near: tuple[Array, ...] = ()  # turns that almost keep the part (a feature or two tells them apart): a view may not
+    principal: tuple[Array, ...] = ()  # the surface's principal axes (unit, mesh frame): where a near symmetry's axis lies
 
     @property
     def label(self) -> str:
@@ -66,14 +67,20 @@ class Symmetry:
         (rad) of the nearest equivalent of ``estimate`` to ``truth`` (a body of revolution: the
         angle between its axes)."""
         moved = float(np.linalg.norm((estimate[:3, :3] - truth[:3, :3]) @ self.centre + estimate[:3, 3] - truth[:3, 3]))
-        if self.axis is not None:
-            a, b = estimate[:3, :3] @ self.axis, truth[:3, :3] @ self.axis
-            angles = [math.acos(float(np.clip(a @ b, -1.0, 1.0)))]
+        if self.axis is not None:  # each element's turn of the axis (a flip reverses it)
+            b = truth[:3, :3] @ self.axis
+            dots = [float((estimate[:3, :3] @ e[:3, :3] @ self.axis) @ b) for e in self.elements]
             if self.flips:
-                angles.append(math.acos(float(np.clip(-a @ b, -1.0, 1.0))))
-            return moved, min(angles)
+                dots += [-d for d in dots]
+            return moved, min(math.acos(float(np.clip(d, -1.0, 1.0))) for d in dots)
         angle = min(_angle(estimate[:3, :3] @ s[:3, :3], truth[:3, :3]) for s in self.elements)
         return moved, angle
+
+    def about(self, axis: Array) -> Symmetry:
+        """The symmetry with a turn about ``axis`` (mesh frame, through ``centre``) left free as well:
+        what a pose trusted up to that turn (:attr:`Located.free_turn`) is judged modulo (its
+        axis and centre; reversed where the part has a flip)."""
+        return Symmetry(self.elements, self.centre, axis / np.linalg.norm(axis), 0, self.flips, (), self.principal)
 
     def same_direction(self, a: Array, b: Array, radians: float = math.radians(2)) -> bool:
         """Whether a turn of the symmetry takes direction ``a`` (unit, mesh frame) to ``b``: two
@@ -150,7 +157,7 @@ def find_symmetry(
             perpendicular = [axes[j] for j in range(3) if j != k]
             flips = int(any(keeps(_turn(p, math.pi, centre)) for p in perpendicular))
             elements = [np.eye(4)] + ([_turn(perpendicular[0], math.pi, centre)] if flips else [])
-            return Symmetry(tuple(elements), centre, axis / np.linalg.norm(axis), 0, flips)  # near turns: none matter
+            return Symmetry(tuple(elements), centre, axis / np.linalg.norm(axis), 0, flips, (), tuple(axes))  # no near turns
         for n in _ORDERS:
             if n <= best[0]:
                 break
@@ -169,6 +176,8 @@ def find_symmetry(
         elements = [_turn(main, 2 * math.pi * i / order, centre) for i in range(order)]
     flips = 0
     others = [axes[j] for j in range(3) if j != which] if main is not None else axes
+    if main is not None and order >= 3:  # the moments are round about the main axis: its perpendicular axes are any two
+        others = [_mirror_axis(surface, pts, main, others[0], order, centre)]
     for p in others:
         flip = _turn(p, math.pi, centre)
         if keeps(flip) and not any(_angle(flip[:3, :3], e[:3, :3]) < 1e-3 for e in elements):
@@ -177,7 +186,39 @@ def find_symmetry(
             if main is not None:
                 break  # a cyclic group with one flip is dihedral: the rest follow
     near = tuple(t for t in near if not any(_angle(t[:3, :3], e[:3, :3]) < 0.05 for e in elements))
-    return Symmetry(tuple(elements[:256]), centre, None, order, flips, near)
+    return Symmetry(tuple(elements[:256]), centre, None, order, flips, near, tuple(axes))
+
+
+def _mirror_axis(surface: SurfaceModel, pts: Array, main: Array, first: Array, order: int, centre: Array) -> Array:
+    """The axis square to ``main`` whose half turn best keeps the surface: of an order-``order``
+    part, the second moments are the same about every axis square to ``main``, so the principal
+    axes there say nothing; a half turn about the axis at angle a, composed with the part's turns,
+    covers every axis a + k pi / order, so the angles in [0, pi / order) are scanned (64 of them,
+    by the samples' mean distance to the surface's tangent planes), the best refined by a golden-section search."""
+    second = np.cross(main, first)
+    few = pts[:200]
+
+    def axis_at(angle: float) -> Array:
+        return math.cos(angle) * first + math.sin(angle) * second
+
+    def off(angle: float) -> float:
+        t = _turn(axis_at(angle), math.pi, centre)
+        moved = few @ t[:3, :3].T + t[:3, 3]
+        _, near = surface.tree.query(moved, k=3)  # to the tangent planes, as :func:`find_symmetry` measures
+        return float(np.abs(((moved[:, None, :] - surface.dense[near]) * surface.dense_normals[near]).sum(2)).min(1).mean())
+
+    step = math.pi / order / 64
+    angles = step * np.arange(64)
+    best = float(angles[int(np.argmin([off(float(a)) for a in angles]))])
+    lo, hi = best - step, best + step
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(16):
+        a, b = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+        if off(a) < off(b):
+            hi = b
+        else:
+            lo = a
+    return axis_at((lo + hi) / 2)
 
 
 def _loosely(surface: SurfaceModel, pts: Array, t: Array, tol: float) -> bool:
