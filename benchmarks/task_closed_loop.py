@@ -8,7 +8,8 @@ fixture with ``--frame auto``), then:
 * the automatic mating frame against the construction's truth (mm, degrees; a round fit's yaw is free);
 * a verified plan (``--verify 4``) timed on one core (the planner's own total);
 * ``evaluate --task``'s paired closed loop, ``--trials`` per assembly: random, random corrected by GDN,
-  by the true displacement, the cascade's plan and the verified plan.
+  by the true displacement, the cascade's plan and the verified plan, and (unless ``--no-observe``)
+  full's and verified's grasps corrected by the in-hand view (``full_observed``, ``observed``).
 
 Run: ``python benchmarks/task_closed_loop.py --trials 40 --workers 2`` (about 15 minutes on 2 cores).
 Prints a table, writes ``docs/results/task_closed_loop.json`` with ``--write``, and one JSON line last.
@@ -58,11 +59,28 @@ def plan_time(task_dir: Path) -> float:
     return float(np.median(times))
 
 
+def targets(results: dict) -> dict:
+    """The issue's targets per assembly: ``observed`` (verified + the view) within 10 points of
+    random grasps corrected by the true displacement, at least 90% where that reference is at least
+    90%, the dowel pins at least 80%."""
+    out = {}
+    for name, r in results.items():
+        v = r["variants"]
+        if "observed" not in v:
+            continue
+        got, ref = v["observed"]["seated_rate"], v["random_true"]["seated_rate"]
+        ok = got >= ref - 0.10 and (ref < 0.9 or got >= 0.9) and (name != "dowel_pins" or got >= 0.8)
+        out[name] = {"observed": got, "random_true": ref, "met": bool(ok)}
+    return out
+
+
 def main() -> None:
     ap = common.parser(__doc__)
     common.add(ap, trials=40, workers=2, seed=2525)
     ap.add_argument("--only", nargs="*", help="assemblies to run (default all)")
     ap.add_argument("--write", action="store_true", help="write docs/results/task_closed_loop.json")
+    ap.add_argument("--no-observe", action="store_true", help="leave out the in-hand view's variants")
+    ap.add_argument("--no-timing", action="store_true", help="leave out the verified plan's timing")
     args = ap.parse_args()
 
     from tests.task_meshes import ASSEMBLIES
@@ -87,8 +105,8 @@ def main() -> None:
             task_dir = work / f"task_{name}"
             write_task(task, spec, part, task_dir)
             dist, dyaw = frame_error(a, part, spec["seat"])
-            ms = plan_time(task_dir)
-            cfg = TaskEvalConfig(trials=args.trials, seed=args.seed, verify=4, verify_draws=4)
+            ms = math.nan if args.no_timing else plan_time(task_dir)
+            cfg = TaskEvalConfig(trials=args.trials, seed=args.seed, verify=4, verify_draws=4, observe=not args.no_observe)
             m = evaluate_task(task_dir, None, None, cfg, None, args.workers, progress=False)
             results[name] = {
                 "family": a.family,
@@ -100,6 +118,7 @@ def main() -> None:
                 "verified_plan_ms_one_core": ms,
                 "fixture_pieces": len(task.fixture(part).pieces),
                 "variants": m["variants"],
+                "observed_views": m["observed_views"],
             }
             v = m["variants"]
             print(
@@ -109,6 +128,7 @@ def main() -> None:
                 flush=True,
             )
     summary = {"benchmark": "task_closed_loop", "trials": args.trials, "seed": args.seed, "assemblies": results}
+    summary["targets"] = targets(results)
     if args.write:
         out = ROOT / "docs" / "results" / "task_closed_loop.json"
         out.write_text(json.dumps(summary, indent=2) + "\n")

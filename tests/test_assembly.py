@@ -86,9 +86,10 @@ def test_the_automatic_mating_frame_is_the_true_seat(tmp_path_factory: pytest.Te
     assert loaded.made_for(own) and loaded.fixture(own) is loaded._fixture  # its part as written: the seat as imported, no refit
 
 
-def _plan_and_insert(part: object, task: object, estimate: str = "true") -> object:
-    """The cascade's best grasp on the part where seed 5 places it, inserted with ``estimate``."""
-    sim = InsertionSimulator(part, task=task)  # type: ignore[arg-type]
+def _plan_and_insert(part: object, task: object, estimate: str = "true", search: object = None) -> object:
+    """The cascade's best grasp on the part where seed 5 places it, inserted with ``estimate``
+    (``search``: the search where the part stops above the seat; default the task's own)."""
+    sim = InsertionSimulator(part, task=task, search=search)  # type: ignore[arg-type]
     pose, depth = sim.table_view(5)
     plan = Planner(load_models(), part).plan(depth, pose, "full", np.random.default_rng(5))  # type: ignore[arg-type]
     return sim.insert(plan.best.grasp, estimate, 5)
@@ -118,6 +119,11 @@ def test_a_part_seats_where_it_belongs_and_not_beside_it(tmp_path_factory: pytes
     assert data["seated"] is True and data["lateral_error_mm"] < spec["seat"]["capture"] * 1e3
     wrong = _plan_and_insert(part, _moved(task, 0.004)).to_json()  # type: ignore[attr-defined]
     assert wrong["inserted"] and wrong["seated"] is False
+    # a spiral search (issue 38) looks around where it was aimed: it never turns the miss into a seat
+    from asmgrasp.tasks import Search
+
+    searched = _plan_and_insert(part, _moved(task, 0.004), search=Search("spiral", radius=0.005)).to_json()  # type: ignore[attr-defined]
+    assert searched["inserted"] and searched["seated"] is False
 
 
 def test_a_fixture_without_a_feature_and_a_part_that_cannot_fit_are_refused_with_numbers(tmp_path: Path) -> None:
@@ -227,9 +233,11 @@ def test_the_task_evaluation_pairs_its_variants(tmp_path: Path) -> None:
     from asmgrasp.pipeline.task_eval import TaskEvalConfig, evaluate_task
 
     d = _task_dir(tmp_path)
-    m = evaluate_task(d, None, None, TaskEvalConfig(trials=2, verify=2, verify_draws=2), tmp_path, workers=1, progress=False)
+    cfg = TaskEvalConfig(trials=2, verify=2, verify_draws=2, observe=True)
+    m = evaluate_task(d, None, None, cfg, tmp_path, workers=1, progress=False)
     v = m["variants"]
-    assert set(v) == {"random", "random_gdn", "random_true", "full", "verified"}
+    assert set(v) == {"random", "random_gdn", "random_true", "full", "verified", "full_observed", "observed"}
+    assert sum(m["observed_views"]["observed"].values()) == 2 and m["search"]["kind"] == "none"
     assert all(r["trials"] == 2 for r in v.values())
     assert v["random_true"]["lateral_mm_mean"] < v["random"]["lateral_mm_mean"]
     rows = [json.loads(x) for x in (tmp_path / "trials.jsonl").read_text().splitlines()]
@@ -243,7 +251,12 @@ def test_the_task_evaluation_pairs_its_variants(tmp_path: Path) -> None:
         row = next(r for r in rows if r["variant"] == variant and r["trial"] == 1)
         planned = api.plan(task_part(str(d)), seed=trial_seed(cfg, 0, 1), task=task, **options)  # type: ignore[arg-type]
         assert row["grasp"] == planned.plan.best.grasp.as_array().tolist(), variant
-    assert len(rows) == 10 and {r["seed"] for r in rows if r["trial"] == 0} == {rows[0]["seed"]}
+    assert len(rows) == 14 and {r["seed"] for r in rows if r["trial"] == 0} == {rows[0]["seed"]}
+    # observed executes verified's grasp, full_observed full's, each corrected by the in-hand view
+    for trial in (0, 1):
+        by = {r["variant"]: r for r in rows if r["trial"] == trial}
+        assert by["observed"]["grasp"] == by["verified"]["grasp"] and by["full_observed"]["grasp"] == by["full"]["grasp"]
+        assert by["observed"]["observed"] and by["observed"]["view_s"] > 0
 
 
 def test_another_part_is_fitted_to_the_tasks_fixture(tmp_path: Path) -> None:

@@ -251,6 +251,9 @@ class InHandCamera:
             closing axis and its normal; 90: across the fingers).
         sensor: its depth sensor, a preset's name (``ideal``, today's: ``depth_std`` alone; another's
             noise model takes the place of ``depth_std``, and ``distance`` must lie in its range).
+        fit: the robot presents a small part closer, so that it fills the view as a large one does
+            (:func:`asmgrasp.sim.inhand.presented`: at most ``distance``, never nearer than the
+            sensor's range); false: always at ``distance``.
     """
 
     distance: float = 0.15
@@ -261,10 +264,13 @@ class InHandCamera:
     tilt_deg: float = 45.0  # leaning: 0.11 mm RMS against 2.4 mm straight from below (docs/inhand.md)
     azimuth_deg: float = 45.0
     sensor: str = IDEAL
+    fit: bool = True
 
     def __post_init__(self) -> None:
         own = "cell.inhand"
         check_sensor(own, self.sensor)
+        if not isinstance(self.fit, bool):
+            raise ConfigError(f"{own}.fit must be true or false, got {self.fit!r}")
         check_value(own, "distance", self.distance, 0.03, 1.0)
         check_value(own, "fov_deg", self.fov_deg, 5.0, 150.0)
         check_value(own, "depth_std", self.depth_std, 0.0, 0.01)

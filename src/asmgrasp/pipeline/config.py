@@ -77,6 +77,12 @@ class EvalConfig:
     floor_draws: int = setting(
         0, "re-run each chosen grasp under this many more draws: the displacement floor on the chosen grasps (0: none)"
     )
+    search: str | None = setting(
+        None,
+        "what the robot does where the part stops on the fixture above its target, in every trial and the "
+        "verification: none, or spiral[:radius=..,pitch=..,force=..,speed=..,time=..] (m, N, m/s, s; a compliant "
+        "spiral search until the part drops in) (default: the task's own; none)",
+    )
 
     def __post_init__(self) -> None:
         from asmgrasp.parts.registry import EVAL_SEED_BASE
@@ -116,6 +122,12 @@ class EvalConfig:
                     get_cell(value)
                 except AsmgraspError as exc:
                     raise bad(key, f"is not a cell: {exc}") from None
+        if self.search is not None:
+            from asmgrasp.tasks import Search
+
+            if not isinstance(self.search, str):
+                raise bad("search", f"must be none, spiral or spiral:key=value,..., got {self.search!r}")
+            Search.parse(self.search)
         if not is_integer_in(self.seed, 0, EVAL_SEED_BASE - 1):
             raise bad("seed", f"must be an integer in [0, 2^62), got {self.seed!r}")
 

@@ -95,6 +95,7 @@ def plan_options(cfg: EvalConfig) -> PlanOptions:
         verify_robust=cfg.verify_robust,
         verify_workers=1,
         observe=cfg.observe,
+        search=cfg.search,
         allow_other_gripper=cfg.allow_other_gripper,
     )
 
@@ -126,6 +127,7 @@ def evaluate_part(args: tuple[Any, ...]) -> list[dict[str, Any]]:
 
     from asmgrasp.parts.files import load_part
     from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.tasks import task_of, with_search
 
     cfg, models_dir, index, source = args[:4]
     names = args[5] if len(args) > 5 else None
@@ -138,9 +140,10 @@ def evaluate_part(args: tuple[Any, ...]) -> list[dict[str, Any]]:
     options = plan_options(cfg)
     plan_config = PlanConfig(candidates=cfg.candidates, runners_up=runners_up_for(cfg.verify))
     planner = Planner(load_models(models_dir, cell), part, plan_config, cell, cfg.allow_other_gripper)
-    sim = InsertionSimulator(part, cell=world)  # where the trials execute
+    task = with_search(task_of(part), cfg.search)  # the search (--search) every trial and verification makes
+    sim = InsertionSimulator(part, cell=world, task=task)  # where the trials execute
     # what the planner's verification simulates: the cell it assumes (the same simulator when the world is it)
-    assumed = sim if world.digest() == cell.digest() else InsertionSimulator(part, cell=cell)
+    assumed = sim if world.digest() == cell.digest() else InsertionSimulator(part, cell=cell, task=task)
     perception = world_perception(cfg, world)
     rows = []
     for t in range(cfg.trials):

@@ -8,7 +8,10 @@ paired on that trial's draws (the same part pose, density, friction and executio
 * ``random_true``: the same grasp corrected by its true displacement (a perfect GDN);
 * ``full``: the cascade's plan (GQN -> GDN -> IQN), corrected by GDN;
 * ``verified``: the cascade's best ``verify`` grasps checked in this fixture's simulation
-  (``verify_draws`` draws each) and the best taken (:func:`asmgrasp.planner.verify.verified_plan`).
+  (``verify_draws`` draws each) and the best taken (:func:`asmgrasp.planner.verify.verified_plan`);
+* with ``observe``: ``full_observed`` (full's grasp) and ``observed`` (verified's grasp, else full's),
+  the insertion corrected by the in-hand view of the held part (:class:`asmgrasp.planner.observe.Observer`:
+  the centre and the yaw; GDN's prediction where the view is refused).
 
 Per variant: the seated rate and the lateral error at first contact (mm), with 95% bootstrap
 intervals; paired differences against ``random``. Parts: the task's own, or every part of the
@@ -28,7 +31,7 @@ import numpy as np
 from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 
-VARIANTS = ("random", "random_gdn", "random_true", "full", "verified")
+VARIANTS = ("random", "random_gdn", "random_true", "full", "verified", "full_observed", "observed")
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,8 @@ class TaskEvalConfig:
     verify_draws: int = 4
     noise: str = "default"
     adapted: bool = True  # plan with the task's adapted IQN where ``asmgrasp adapt`` wrote one
+    observe: bool = False  # the in-hand view's variants (full_observed, observed)
+    search: str | None = None  # the search where the part stops above the seat (None: the task's own; tasks.Search.parse)
 
     def __post_init__(self) -> None:
         from asmgrasp import bounds
@@ -54,6 +59,12 @@ class TaskEvalConfig:
         bounds.VERIFY_DRAWS.check(self.verify_draws, "--verify-draws")
         if not is_integer_in(self.seed, 0):
             raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
+        if self.search is not None:
+            from asmgrasp.tasks import Search
+
+            Search.parse(str(self.search))
+        if not isinstance(self.observe, bool):
+            raise InputError(f"--observe must be true or false, got {self.observe!r}")
 
 
 def trial_seed(cfg: TaskEvalConfig, part: int, trial: int) -> int:
@@ -75,6 +86,7 @@ def planner_for(task: Any, part: Any, models_dir: str | None, candidates: int, r
 
 
 def _row(variant: str, part: int, trial: int, seed: int, r: Any, grasp: Any) -> dict[str, Any]:
+    """One trial's row of one variant: the grasp, the estimate it corrected by and the outcome."""
     return {
         "variant": variant,
         "part": part,
@@ -86,6 +98,7 @@ def _row(variant: str, part: int, trial: int, seed: int, r: Any, grasp: Any) -> 
         "inserted": bool(r.inserted),
         "seated": bool(r.inserted and r.best),
         "lateral_mm": None if r.error is None else float(r.error) * 1e3,
+        "search_s": r.search_s if r.attempts else 0.0,
         "err_mm": float(np.linalg.norm((r.estimate.as_array() - r.displacement.as_array())[:3]) * 1e3) if r.lifted else None,
     }
 
@@ -99,12 +112,13 @@ def evaluate_part(args: tuple[TaskEvalConfig, str, str | None, str | None, int, 
     from asmgrasp.planner.spec import PlanOptions
     from asmgrasp.planner.verify import runners_up_for
     from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.tasks import with_search
     from asmgrasp.tasks.assembly import load_task, task_part
     from asmgrasp.types import Displacement
 
     cfg, task_dir, part_file, models_dir, index, first, last = args
     torch.set_num_threads(1)
-    task = load_task(task_dir)
+    task = with_search(load_task(task_dir), cfg.search)
     part = load_part(part_file) if part_file else task_part(task_dir)
     planner = planner_for(task, part, models_dir, cfg.candidates, runners_up_for(cfg.verify), cfg.adapted)
     sim = InsertionSimulator(part, task=task)
@@ -123,7 +137,37 @@ def evaluate_part(args: tuple[TaskEvalConfig, str, str | None, str | None, int, 
             runs[name] = (chosen.best.grasp, chosen.estimate)
         for variant, (g, est) in runs.items():
             rows.append(_row(variant, index, t, seed, sim.insert(g, est, seed, cfg.noise), g))
+        if cfg.observe:
+            rows += observed_rows(run, sim, part, index, t, seed, cfg)
     return rows
+
+
+def observed_rows(run: Any, sim: Any, part: Any, index: int, t: int, seed: int, cfg: TaskEvalConfig) -> list[dict[str, Any]]:
+    """Trial ``t``'s rows of the in-hand view's variants: ``full_observed`` (full's grasp) and
+    ``observed`` (verified's grasp where the run verifies, else full's), each inserted with the
+    correction the view of the held part gives (the plan's prediction where the view is refused)."""
+    from asmgrasp.planner.observe import Observer, estimate_json
+
+    bases = {"full_observed": "full", "observed": "verified" if cfg.verify else "full"}
+    rows = []
+    for variant, base in bases.items():
+        plan = run.plan(base)
+        observer = Observer(sim, part, plan.estimate, seed)
+        r = sim.insert(plan.best.grasp, observer, seed, cfg.noise)
+        row = _row(variant, index, t, seed, r, plan.best.grasp)
+        row.update({"observed": estimate_json(observer.last)["view"], "view_s": observer.seconds})
+        rows.append(row)
+    return rows
+
+
+def _views(rows: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
+    """Per observed variant: how often the view was trusted (``ok``) and each reason it was refused."""
+    out: dict[str, dict[str, int]] = {}
+    for r in rows:
+        if "observed" in r:
+            said = out.setdefault(r["variant"], {})
+            said[r["observed"]] = said.get(r["observed"], 0) + 1
+    return out
 
 
 def _ci(values: np.ndarray, seed: int) -> list[float]:
@@ -174,6 +218,7 @@ def evaluate_task(
     from tqdm import tqdm
 
     from asmgrasp.io import write_atomic
+    from asmgrasp.tasks import with_search
     from asmgrasp.tasks.assembly import load_task
 
     task = load_task(task_dir)
@@ -214,7 +259,10 @@ def evaluate_task(
         "config": asdict(cfg),
         "clearance_mm": task.clearance * 1e3,
         "thresholds_mm": [t * 1e3 for t in task.thresholds],
+        "search": with_search(task, cfg.search).search.to_json(),
+        "search_s_mean": {v: float(np.mean([r["search_s"] for r in rows if r["variant"] == v])) for v in VARIANTS if any(r["variant"] == v for r in rows)},
         "variants": summarize(rows, cfg),
+        "observed_views": _views(rows),
         "units": "lateral error: mm at the part's first contact with the fixture",
     }
     if out is not None:

@@ -48,8 +48,9 @@ MAX_LIFT = 0.01
 
 @dataclass(frozen=True)
 class Move:
-    """One commanded motion of an insertion: ``kind`` (carry, lower, push, release), the hand pose it
-    goes to (world; for a release, the retreat pose the hand rises to once open) and the most the arm
+    """One commanded motion of an insertion: ``kind`` (carry, lower, search, push, release), the hand
+    pose it goes to (world; for a release, the retreat pose the hand rises to once open; for a
+    search, where the spiral left the hand, the descent going on from there) and the most the arm
     pushes on the way (N; None for a free move)."""
 
     kind: str
@@ -99,6 +100,7 @@ class Execution:
     estimate: Displacement | None = None  # what the insertion was corrected by
     view_opening: float = math.nan  # the opening at the end of the hold: the fingers as the in-hand view sees them
     view_part: Pose | None = None  # where the robot believes the part is then (world; None: nothing lifted)
+    view_camera: Any = None  # the in-hand camera as it is presented this part (:func:`asmgrasp.sim.inhand.presented`)
 
 
 class _RecordedHand:
@@ -146,10 +148,15 @@ class _RecordedMotions:
         self.attempts[-1].append(Move("carry", Pose.planar(float(hand[0]), float(hand[1]), float(psi), float(hand[2]))))
         self.inner.carry(hand, psi)
 
-    def lower(self, stop_z: float) -> None:
+    def lower(self, stop_z: float, search_above: float | None = None) -> None:
         x, y, yaw = self._commanded()
         self.attempts[-1].append(Move("lower", Pose.planar(x, y, yaw, float(stop_z)), self.inner.insert_config.insert_force))
-        self.inner.lower(stop_z)
+        before = self.inner.searched
+        self.inner.lower(stop_z, search_above)
+        if self.inner.searched > before:  # a spiral ran: where it left the hand, then the descent on from there
+            search = self.inner.search
+            x, y, yaw = self._commanded()
+            self.attempts[-1].append(Move("search", Pose.planar(x, y, yaw, float(self.inner.scene.hand_pose()[2])), search.force))
 
     def push(self, direction: np.ndarray, distance: float) -> None:
         x, y, yaw = self._commanded()
@@ -202,6 +209,7 @@ def execute(
     in ``cell``, the insertion corrected by ``estimate``, into ``task``'s assembly (default: the
     part's task's fixture), as :func:`asmgrasp.api.insert` does with noise ``exact``; every
     commanded motion kept (see the module docstring)."""
+    from asmgrasp.sim.inhand import presented
     from asmgrasp.sim.insert import InsertionSimulator
 
     at = check_lying(part_pose)
@@ -240,6 +248,7 @@ def execute(
         estimate=estimate,
         view_opening=_opening(held, gripper.stroke),
         view_part=_believed_at_view(part, g, estimate),
+        view_camera=presented(sim.cell.inhand, part),
     )
 
 

@@ -19,7 +19,7 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from asmgrasp.parts.part import Part
 from asmgrasp.perception.registration import SurfaceModel, distances, gicp, model_of, pose_of, refine_on_mesh
 from asmgrasp.perception.registration import spread as view_spread
-from asmgrasp.sim.inhand import InHandCamera, InHandView, render_in_hand
+from asmgrasp.sim.inhand import InHandCamera, InHandView, presented, render_in_hand
 from asmgrasp.sim.results import GraspResult
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
@@ -143,6 +143,46 @@ def surface_model(part: Part, cfg: ObserveConfig) -> SurfaceModel:
     return model
 
 
+#: The parts' axes of revolution about their own z (None: not round), by part (see :func:`nearest_turn`).
+_ROUND: OrderedDict[int, tuple[Part, NDArray[np.float64] | None]] = OrderedDict()
+
+
+def revolution_centre(part: Part, cfg: ObserveConfig) -> NDArray[np.float64] | None:
+    """Where the axis of a part that is a body of revolution about its own vertical axis passes
+    (part frame; :func:`asmgrasp.perception.symmetry.find_symmetry` to a depth camera's
+    resolution), or None for a part that is not round (a view tells its yaw)."""
+    from asmgrasp.perception.symmetry import find_symmetry, surface_moments
+
+    with _MODELS_LOCK:
+        kept = _ROUND.get(id(part))
+        if kept is not None and kept[0] is part:
+            return kept[1]
+    vertices, faces = np.asarray(part.mesh.vertices), np.asarray(part.mesh.faces)
+    size = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
+    sym = find_symmetry(surface_model(part, cfg), size, moments=surface_moments(vertices, faces))
+    centre = None if sym.axis is None or abs(float(sym.axis[2])) < 0.99 else np.asarray(sym.centre, dtype=np.float64)
+    with _MODELS_LOCK:
+        _ROUND[id(part)] = (part, centre)
+        while len(_ROUND) > _KEPT_MODELS:
+            _ROUND.popitem(last=False)
+    return centre
+
+
+def nearest_turn(part: Part, seen: Pose, prior: Pose, cfg: ObserveConfig) -> Pose:
+    """``seen`` turned about a round part's own axis to the yaw ``prior`` says (the view cannot
+    tell a body of revolution's turn about its axis, and the correction should not turn the wrist
+    by what it cannot see); any other part's ``seen`` as it is."""
+    centre = revolution_centre(part, cfg)
+    if centre is None:
+        return seen
+    turn = wrap_angle(seen.yaw - prior.yaw)
+    c, s = math.cos(-turn), math.sin(-turn)
+    spin = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # about the part's z, through its axis
+    rot = seen.rotation_matrix() @ spin
+    shift = seen.apply(centre) - rot @ centre
+    return pose_of(rot, shift)
+
+
 class SeenPoints(Protocol):
     """What a registration needs of a view: the part's points (world, m; the gripper's taken out)
     and where the camera that measured them was (world, m). The simulated view
@@ -239,8 +279,9 @@ class Observer:
 
     @property
     def in_use(self) -> InHandCamera:
-        """The camera the view is taken with: ``camera``, or the cell's."""
-        return self.camera or self.sim.cell.inhand
+        """The camera the view is taken with: ``camera``, or the cell's, as it is presented the
+        part (:func:`asmgrasp.sim.inhand.presented`: a small part nearer)."""
+        return presented(self.camera or self.sim.cell.inhand, self.part)
 
     def __call__(self, g: GraspResult) -> Displacement:
         if not g.valid or not g.lifted:  # nothing in the hand to look at: no view, the prediction kept
@@ -253,4 +294,5 @@ class Observer:
         self.seconds = time.perf_counter() - t0
         if self.last.pose is None:
             return self.fallback
+        self.last = replace(self.last, pose=nearest_turn(self.part, self.last.pose, prior, self.config))
         return displacement_of(self.part, g, self.belief, self.last.pose)

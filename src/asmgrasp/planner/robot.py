@@ -165,8 +165,8 @@ def view_json(done: Execution, cell: Cell, table: Pose, tool: Pose, tcp: Pose | 
     from asmgrasp.sim.inhand import pinhole
 
     at = to_base(done.lift, table, tool, tcp)
-    camera = table.compose(done.lift).compose(camera_in_hand(cell.inhand))
-    inhand = cell.inhand
+    inhand = done.view_camera or cell.inhand  # as it is presented this part (a small part nearer)
+    camera = table.compose(done.lift).compose(camera_in_hand(inhand))
     return {
         "pose": pose_json(at),
         "camera": pose_json(camera),

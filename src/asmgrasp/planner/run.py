@@ -44,6 +44,7 @@ class Planned:
     pose: Pose
     depth: np.ndarray
     planner: Planner
+    task: Any = None  # the assembly it was planned for (with the request's search); None: the family's
 
     @property
     def insertion_target(self) -> dict[str, Any]:
@@ -184,8 +185,14 @@ def plan(
     options = options or PlanOptions()
     config = PlanConfig(candidates=options.candidates, runners_up=runners_up_for(options.verify))
     planner = Planner(models, part, config, cell, options.allow_other_gripper)
+    if options.search is not None:
+        from asmgrasp.tasks import task_of, with_search
+
+        task = with_search(task if task is not None else task_of(part), options.search)
+        if simulator is not None and simulator.search != task.search:
+            simulator = None  # a kept simulator searches as its task did: one of this request's search is built
     run = Planning(planner, options, seed=seed, pose=pose, seen=seen, task=task, simulator=simulator)
-    return Planned(run.plan(options.spec()), part, run.pose, run.depth, planner)
+    return Planned(run.plan(options.spec()), part, run.pose, run.depth, planner, task)
 
 
 def insertion_target(part: Part, plan: Plan, part_yaw: float) -> dict[str, Any]:

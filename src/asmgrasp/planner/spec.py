@@ -231,6 +231,12 @@ class PlanOptions:
         "seen by the cell's in-hand camera and its mesh registered; the prediction kept where the view is refused) "
         "and report the observed displacement beside the predicted one (variant observed)",
     )
+    search: str | None = setting(
+        None,
+        "what the robot does where the part stops on the fixture above its seat, in the verification and the "
+        "execution: none, or spiral (a compliant spiral search under a force limit until the part drops in; "
+        "spiral:radius=0.003,pitch=0.0005,force=1,speed=0.01,time=4 in m, N, m/s, s) (default: the task's own; none)",
+    )
     allow_other_gripper: bool = setting(
         False, "plan with networks trained for another gripper geometry (refused without it; the plan names both)"
     )
@@ -256,6 +262,12 @@ class PlanOptions:
             raise bad("verify", f"checks the full cascade's plan; got variant {self.variant!r}")
         if self.verify_robust not in SCORES:
             raise bad("verify_robust", f"must be one of {', '.join(SCORES)}, got {self.verify_robust!r}")
+        if self.search is not None:
+            from asmgrasp.tasks import Search
+
+            if not isinstance(self.search, str):
+                raise bad("search", f"must be none, spiral or spiral:key=value,..., got {self.search!r}")
+            Search.parse(self.search)
         for key in ("observe", "allow_other_gripper"):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"must be true or false, got {getattr(self, key)!r}")

@@ -61,6 +61,29 @@ def camera_frame(camera: InHandCamera, yaw: float) -> NDArray[np.float64]:
     return np.stack([np.cross(side, axis), side, axis], axis=1)
 
 
+#: A presented part's bounding box's diagonal spans this share of the view's width.
+FILL = 0.8
+
+
+def presented(camera: InHandCamera, part: Any) -> InHandCamera:
+    """The camera as the robot uses it for ``part``: with ``fit``, at the distance where the part's
+    bounding box's diagonal spans :data:`FILL` of the field of view (whatever the grasp point, the
+    whole part stays in view), but never farther than ``distance`` nor nearer than the sensor's
+    range: a small part (a 10 mm peg) is seen with as many points as a gear."""
+    if not camera.fit:
+        return camera
+    from dataclasses import replace
+
+    from asmgrasp.cell.sensors import sensor_range
+
+    lo, hi = np.asarray(part.mesh.vertices).min(0), np.asarray(part.mesh.vertices).max(0)
+    diagonal = float(np.linalg.norm(hi - lo))
+    fitted = diagonal / FILL / (2 * math.tan(math.radians(camera.fov_deg) / 2))
+    near, _ = sensor_range(camera.sensor)
+    distance = min(camera.distance, max(fitted, near, 0.03))
+    return camera if distance == camera.distance else replace(camera, distance=distance)
+
+
 def ray_directions(camera: InHandCamera, frame: NDArray[np.float64]) -> NDArray[np.float64]:
     """Unit ray directions of the pinhole (world)."""
     half = math.tan(math.radians(camera.fov_deg) / 2)

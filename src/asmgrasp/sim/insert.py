@@ -37,7 +37,7 @@ from asmgrasp.sim.insert_results import Attempt, InsertionResult
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
 from asmgrasp.sim.results import GraspResult
 from asmgrasp.sim.trial import GraspSimulator
-from asmgrasp.tasks import NO_GO_RADIUS, Approach, Task, masks, task_of
+from asmgrasp.tasks import NO_GO_RADIUS, Approach, Search, Task, masks, task_of
 from asmgrasp.types import Displacement, Grasp, Pose
 
 
@@ -108,6 +108,7 @@ class InsertionSimulator:
         insert_config: InsertConfig | None = None,
         cell: Cell | str | None = None,
         task: Task | None = None,
+        search: Search | None = None,
     ) -> None:
         self.task_def: Task = task if task is not None else task_of(part)
         if self.task_def.family != part.family:
@@ -118,6 +119,9 @@ class InsertionSimulator:
         self.grasping = grasping = GraspSimulator(part, config, fixture, cell)
         self.scene, self.hand = grasping.scene, grasping.hand
         self.motions = motions = InsertionMotions(grasping.scene, insert_config)
+        if search is not None and not isinstance(search, Search):
+            raise InputError(f"search must be a Search, got {type(search).__name__}")
+        self.search = motions.search = search if search is not None else self.task_def.search
         self._show(grasping, motions)
         self.task = self.task_def.name
         self.hole = self.task_def.hole_diameter(part)
@@ -146,7 +150,7 @@ class InsertionSimulator:
 
     def replica(self) -> InsertionSimulator:
         """A simulator of the same part, task, settings and cell (see :meth:`GraspSimulator.replica`)."""
-        return InsertionSimulator(self.part, self.config, self.insert_config, self.cell, self.task_def)
+        return InsertionSimulator(self.part, self.config, self.insert_config, self.cell, self.task_def, self.search)
 
     def replicas(self, n: int) -> list[InsertionSimulator]:
         """This simulator and ``n - 1`` replicas, built once and kept (a verification's workers)."""
@@ -274,4 +278,16 @@ class InsertionSimulator:
         approach = Approach(target, np.asarray(world.position), world.yaw, g, est, noise, place["place_dyaw"], snapshots)
         success, error, tilt = self.task_def.attempt(motions, approach)
         steps = self.scene.step_counts()[0] - steps0
-        return Attempt(target.name, int(target.info["id"]), success, error, tilt, place, steps, motions.hit, motions.crashed)
+        return Attempt(
+            target.name,
+            int(target.info["id"]),
+            success,
+            error,
+            tilt,
+            place,
+            steps,
+            motions.hit,
+            motions.crashed,
+            motions.searched,
+            motions.search_found,
+        )

@@ -29,6 +29,7 @@ from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, Scene
 from asmgrasp.sim.insert_config import InsertConfig
 from asmgrasp.sim.results import GraspResult, InvalidTrial
+from asmgrasp.tasks.base import Search
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
 
@@ -73,6 +74,9 @@ class InsertionMotions:
         self.crashed = False
         self.contact: NDArray[np.float64] | None = None
         self.belief: Pose | None = None
+        self.search = Search()  # what a stalled descent does (set by the insertion simulator)
+        self.searched = 0.0  # the attempt's search time, simulated s
+        self.search_found = False  # ... and whether the part dropped during it
         self._xy_range = model.actuator_forcerange[[ids.act_x, ids.act_y]].copy()
 
     # --- state ------------------------------------------------------------------------------------
@@ -105,6 +109,7 @@ class InsertionMotions:
         """An attempt starts: nothing hit, crashed or touched yet."""
         self.hit = self.crashed = False
         self.contact = None
+        self.searched, self.search_found = 0.0, False
 
     def _advance(self, n: int) -> None:
         scene = self.scene
@@ -203,9 +208,66 @@ class InsertionMotions:
         d.ctrl[ids.act_z] = 0.0
         mujoco.mj_forward(self.scene.model, d)
 
-    def lower(self, stop_z: float) -> None:
+    def lower(self, stop_z: float, search_above: float | None = None) -> None:
         """Lower the hand at the descent speed, pushing down at most the insertion force, until
-        the grasp point reaches ``stop_z`` or the descent stalls."""
+        the grasp point reaches ``stop_z`` or the descent stalls. ``search_above``: the hand's
+        height with the part in its seat; where the descent stalls more than the search's drop
+        above it, :attr:`search` (a spiral) looks for the opening, and where the part drops the
+        descent goes on. The search starts only where the part itself stopped on the fixture (the
+        contact a wrist's force sensor tells): fingers that touched first have nothing to search."""
+        self._descend(stop_z)
+        scene = self.scene
+        # the part itself stopped on the fixture (a wrist's force sensor's contact), the fingers clear of it
+        stopped_on_it = scene.touching(GEOM_PART, GEOM_FIXTURE) and not scene.touching(GEOM_GRIPPER, GEOM_FIXTURE)
+        if search_above is not None and self.search.on and stopped_on_it and scene.hand_pose()[2] > search_above + self.search.drop:
+            if self._spiral(self.search):
+                ids = scene.ids
+                lateral = self.search.compliance  # the descent on, compliant sideways: the opening centres the part
+                scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-lateral, lateral]] * 2
+                self._descend(stop_z)
+                scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
+
+    def _spiral(self, search: Search) -> bool:
+        """The spiral search from where the descent stalled (:class:`asmgrasp.tasks.base.Search`):
+        whether the part dropped into an opening. Its simulated time is :attr:`searched`."""
+        scene, icfg = self.scene, self.insert_config
+        cfg, d, ids = scene.config, scene.data, scene.ids
+        model = scene.model
+        model.actuator_forcerange[ids.act_z] = [-search.force, scene.cell.robot.push_z]
+        model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-icfg.push_force, icfg.push_force]] * 2
+        d.ctrl[ids.act_z] = -icfg.descent_speed  # pressing: the velocity loop saturates at the force limit
+        dt = cfg.timestep * cfg.chunk
+        centre = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
+        z0 = float(scene.hand_pose()[2])
+        b = search.pitch / (2 * math.pi)  # r = b theta
+        theta, t, found = 0.0, 0.0, False
+        while t < search.time:
+            r = b * theta
+            if r > search.radius:
+                break
+            theta += search.speed * dt / max(math.hypot(r, b), 1e-9)  # ds = sqrt(r^2 + b^2) dtheta
+            r = min(b * theta, search.radius)
+            d.ctrl[ids.act_x], d.ctrl[ids.act_y] = centre + r * np.array([math.cos(theta), math.sin(theta)])
+            self._advance(cfg.chunk)
+            t += dt
+            if scene.hand_pose()[2] < z0 - search.drop:
+                found = True
+                break
+        if not found:  # nothing found within the budget: back to where the search began, the best guess
+            back = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
+            steps = max(1, math.ceil(float(np.linalg.norm(back - centre)) / (search.speed * dt)))
+            for k in range(1, steps + 1):
+                d.ctrl[ids.act_x], d.ctrl[ids.act_y] = back + (centre - back) * k / steps
+                self._advance(cfg.chunk)
+                t += dt
+        self.searched += t
+        self.search_found = self.search_found or found
+        d.ctrl[ids.act_z] = 0.0
+        model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
+        return found
+
+    def _descend(self, stop_z: float) -> None:
+        """:meth:`lower` without the search."""
         scene, icfg = self.scene, self.insert_config
         cfg, d, ids = scene.config, scene.data, scene.ids
         scene.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, scene.cell.robot.push_z]  # lift any part, push gently

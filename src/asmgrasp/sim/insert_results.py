@@ -26,6 +26,8 @@ class Attempt:
     steps: int
     gripper_hit: bool  # the gripper touched the fixture
     crashed: bool  # the part or gripper would have started inside the fixture: the robot came down from above
+    search_s: float = 0.0  # the search's time where the part stopped above its seat (simulated s; 0: none ran)
+    search_found: bool = False  # the part dropped during the search
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "success", bool(self.success))
@@ -43,6 +45,8 @@ class Attempt:
             "steps": self.steps,
             "gripper_hit": self.gripper_hit,
             "crashed": self.crashed,
+            "search_s": self.search_s,
+            "search_found": self.search_found,
         }
 
 
@@ -87,6 +91,11 @@ class InsertionResult:
         return self._task().describe(self)
 
     @property
+    def search_s(self) -> float:
+        """The searches' time over the attempts (simulated s): the robot's cycle time they add."""
+        return float(sum(a.search_s for a in self.attempts))
+
+    @property
     def inserted(self) -> bool:
         """Whether the insertion was run (the grasp lifted and every step was valid)."""
         return bool(self.attempts) and self.valid
@@ -107,6 +116,7 @@ class InsertionResult:
                 "valid": self.valid,
                 "reason": self.reason,
                 "steps": self.steps,
+                "search_s": self.search_s,
                 "grasp": self.grasp.to_json(),
                 "units": "SI: metres, radians",
             }

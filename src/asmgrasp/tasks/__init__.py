@@ -5,7 +5,7 @@ them, the paper's three in their families' order.
 """
 
 from asmgrasp.tasks import corner, pegs, slots  # noqa: F401  (each registers its task)
-from asmgrasp.tasks.base import NO_GO_RADIUS, Approach, Metric, Motions, PartNeeds, Task, masks
+from asmgrasp.tasks.base import NO_GO_RADIUS, SEARCHES, Approach, Metric, Motions, PartNeeds, Search, Task, masks
 from asmgrasp.tasks.registry import (
     TASKS,
     families,
@@ -16,6 +16,7 @@ from asmgrasp.tasks.registry import (
     task_of,
     tasks_for,
     unregister,
+    with_search,
 )
 
 __all__ = [
@@ -25,6 +26,8 @@ __all__ = [
     "Metric",
     "Motions",
     "PartNeeds",
+    "SEARCHES",
+    "Search",
     "Task",
     "families",
     "get_task",
@@ -35,4 +38,5 @@ __all__ = [
     "task_of",
     "tasks_for",
     "unregister",
+    "with_search",
 ]

@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +40,7 @@ from asmgrasp.errors import InputError
 from asmgrasp.io import check_regular_file
 from asmgrasp.parts.fixtures import Fixture, Target
 from asmgrasp.parts.part import Part
-from asmgrasp.tasks.base import Approach, Metric, Motions, Task
+from asmgrasp.tasks.base import Approach, Metric, Motions, Search, Task
 from asmgrasp.types import Pose
 
 #: The task directory's format.
@@ -61,12 +61,15 @@ class Success:
         axis_tolerance: the part's axis within this of vertical.
         lateral_tolerance: the insertion frame within the clearance plus this of the mating axis.
         release: open the fingers and let the part settle before it is judged (else it is judged held).
+        search: what the robot does where the part stops above the seat (:class:`Search`; a JSON
+            object in ``task.json``).
     """
 
     depth_tolerance: float = 0.001
     axis_tolerance: float = math.radians(3.0)
     lateral_tolerance: float = 0.001
     release: bool = True
+    search: Search = field(default_factory=Search)
 
     def __post_init__(self) -> None:
         for key, value, lo, hi in (
@@ -78,6 +81,8 @@ class Success:
                 raise InputError(f"the task's {key} must be a number in [{lo:g}, {hi:g}], got {value!r}")
         if not isinstance(self.release, bool):
             raise InputError(f"the task's release must be true or false, got {self.release!r}")
+        if not isinstance(self.search, Search):
+            object.__setattr__(self, "search", Search.from_json(self.search, "the task's search"))
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -85,6 +90,7 @@ class Success:
             "axis_tolerance": self.axis_tolerance,
             "lateral_tolerance": self.lateral_tolerance,
             "release": self.release,
+            "search": self.search.to_json(),
         }
 
 
@@ -126,6 +132,7 @@ class AssemblyTask(Task):
         setattr(self, "thresholds", tuple(float(v) for v in spec["thresholds"]))  # noqa: B010
         self.spec = spec
         self.success = Success(**spec["success"])
+        self.search = self.success.search
         self.clearance = float(spec["seat"]["clearance"])
         self.capture = float(spec["seat"].get("capture", self.clearance))
         self._fixture = fixture
@@ -155,7 +162,7 @@ class AssemblyTask(Task):
         hand, psi = sim.hand_for(a.g, a.est, part_yaw, above)
         sim.carry(hand + a.noise, psi + a.noise_yaw)
         a.snapshots["placed"] = sim.snapshot()
-        sim.lower(hand[2] - travel - icfg.clearance - 0.001)
+        sim.lower(hand[2] - travel - icfg.clearance - 0.001, search_above=hand[2] - travel - icfg.clearance)
         a.snapshots["inserted"] = sim.snapshot()
         if ok.release:
             sim.release()

@@ -29,6 +29,104 @@ from asmgrasp.types import Displacement, Pose
 
 #: The radius around the insertion frame of the no-go area (paper section 3.3.2), m.
 NO_GO_RADIUS = 0.02
+#: The searches an insertion may make where the part stops on the fixture's surface.
+SEARCHES = ("none", "spiral")
+
+
+@dataclass(frozen=True)
+class Search:
+    """What the robot does where the lowered part stops on the fixture above its seat: nothing
+    (``none``), or what industrial controllers do when a part does not drop in, a compliant
+    ``spiral`` search: pressing down with at most ``force`` (N), the hand moves along an
+    Archimedean spiral about where it stopped (``pitch`` m between turns, out to ``radius`` m, at
+    ``speed`` m/s along the path; the hand's sideways force limited to the insertion's push force)
+    until the part drops ``drop`` m deeper (it found the opening: the descent goes on from there,
+    the hand pushing sideways with at most ``compliance`` N so that the opening centres the part)
+    or ``time`` s have passed (then the hand goes back to where the search began) (simulated seconds: the robot's cycle time, counted in the trial).
+
+    Its success test is the task's own: a part the spiral moves into some other opening is judged
+    where it went, so a search never turns a miss into a seat. Defaults: a pitch within the test
+    assemblies' capture (0.5-1.0 mm, so that no opening is stepped over) and a radius of about a
+    corrected grasp's error (GDN's 1-4 mm; the in-hand view's 0.1 mm)."""
+
+    kind: str = "none"
+    radius: float = 0.003  # m
+    pitch: float = 0.0005  # m between turns
+    force: float = 1.0  # N: the most the arm presses down while searching (lightly: a harder press tilts the part in the hand)
+    speed: float = 0.01  # m/s along the spiral
+    time: float = 4.0  # s: the search's budget
+    drop: float = 0.0005  # m: a fall this deep ends the search
+    compliance: float = 1.0  # N: the most the hand pushes sideways in the descent after the drop (the opening centres it)
+
+    def __post_init__(self) -> None:
+        from asmgrasp.errors import InputError
+
+        if self.kind not in SEARCHES:
+            raise InputError(f"the search must be one of {', '.join(SEARCHES)}, got {self.kind!r}")
+        for key, lo, hi in (
+            ("radius", 1e-4, 0.05),
+            ("pitch", 5e-5, 0.01),
+            ("force", 0.1, 500.0),
+            ("speed", 1e-4, 0.5),
+            ("time", 0.01, 60.0),
+            ("drop", 1e-5, 0.01),
+            ("compliance", 0.0, 500.0),
+        ):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, float | int) or not math.isfinite(value) or not lo <= value <= hi:
+                unit = {"force": "N", "time": "s", "speed": "m/s"}.get(key, "m")
+                raise InputError(f"the search's {key} must be a number in [{lo:g}, {hi:g}] {unit}, got {value!r}")
+        if self.pitch > self.radius:
+            raise InputError(f"the search's pitch ({self.pitch:g} m) must be at most its radius ({self.radius:g} m)")
+
+    @property
+    def on(self) -> bool:
+        """Whether the robot searches at all."""
+        return self.kind != "none"
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "radius": self.radius,
+            "pitch": self.pitch,
+            "force": self.force,
+            "speed": self.speed,
+            "time": self.time,
+            "drop": self.drop,
+            "compliance": self.compliance,
+        }
+
+    @classmethod
+    def from_json(cls, data: Any, what: str = "the search") -> Search:
+        """The search a JSON object describes (its keys those of :meth:`to_json`; missing: defaults)."""
+        from asmgrasp.errors import InputError
+
+        if not isinstance(data, dict):
+            raise InputError(f"{what} must be an object of {', '.join(cls().to_json())}, got {data!r}")
+        unknown = sorted(set(data) - set(cls().to_json()))
+        if unknown:
+            raise InputError(f"{what} has unknown key(s) {', '.join(map(repr, unknown))} (expected {', '.join(cls().to_json())})")
+        return cls(**data)
+
+    @classmethod
+    def parse(cls, text: str) -> Search:
+        """A search from the command line: ``none``, ``spiral`` or ``spiral:radius=0.004,force=3``."""
+        from asmgrasp.errors import InputError
+
+        kind, _, rest = text.strip().partition(":")
+        values: dict[str, Any] = {"kind": kind}
+        for item in filter(None, (s.strip() for s in rest.split(","))):
+            key, eq, value = item.partition("=")
+            if not eq or key not in cls().to_json() or key == "kind":
+                raise InputError(
+                    f"--search {text!r}: expected none or spiral[:key=value,...] with keys "
+                    "radius, pitch, force, speed, time, drop, compliance"
+                )
+            try:
+                values[key] = float(value)
+            except ValueError:
+                raise InputError(f"--search {text!r}: {key} must be a number, got {value!r}") from None
+        return cls(**values)
 
 
 class Motions(Protocol):
@@ -60,8 +158,10 @@ class Motions(Protocol):
         """Move hand and part rigidly there (a crash into the fixture is simulated)."""
         ...
 
-    def lower(self, stop_z: float) -> None:
-        """A guarded descent of the hand to ``stop_z`` or until it stalls."""
+    def lower(self, stop_z: float, search_above: float | None = None) -> None:
+        """A guarded descent of the hand to ``stop_z`` or until it stalls; ``search_above``: the
+        hand's height with the part in its seat: where the descent stalls above it, the
+        simulator's :class:`Search` (if any) looks for the opening."""
         ...
 
     def push(self, direction: NDArray[np.float64], distance: float) -> None:
@@ -166,6 +266,7 @@ class Task:
     paper_improvement: ClassVar[float] = math.nan  # the paper's full cascade vs GQN-only (section 4.1)
     target_word: ClassVar[str] = "target"  # one attempt's target in words ("peg")
     part_needs: ClassVar[PartNeeds] = PartNeeds("mass")  # what it needs of a user's CAD part
+    search: Search = Search()  # what the robot does where the part stops above its seat (the task's default)
 
     def fixture(self, part: Part) -> Fixture:
         """The fixture the part is assembled into."""

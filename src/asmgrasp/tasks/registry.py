@@ -87,3 +87,21 @@ def task_of(part: Part) -> Task:
 def get_task(name: str) -> Task:
     """The task called ``name``; InputError naming the choices otherwise."""
     return TASKS.lookup(name)
+
+
+def with_search(task: Task, search: Any) -> Task:
+    """``task`` with ``search`` (a :class:`asmgrasp.tasks.base.Search`, or its command-line text:
+    ``none``, ``spiral``, ``spiral:radius=0.004``; None: the task's own), a copy where it differs:
+    the registered task is never changed."""
+    import copy
+
+    from asmgrasp.tasks.base import Search
+
+    if search is None:
+        return task
+    chosen = search if isinstance(search, Search) else Search.parse(str(search))
+    if chosen == task.search:
+        return task
+    out = copy.copy(task)
+    out.search = chosen
+    return out

@@ -44,7 +44,7 @@ class Slots(Task):
         hand, psi = sim.hand_for(a.g, a.est, a.goal_yaw - sim.frame_yaw, a.goal + (top - floor + icfg.clearance) * UP)
         sim.carry(hand + a.noise, psi + a.noise_yaw)
         a.snapshots["placed"] = sim.snapshot()
-        sim.lower(hand[2] - (top - floor + icfg.clearance) - 0.001)
+        sim.lower(hand[2] - (top - floor + icfg.clearance) - 0.001, search_above=hand[2] - (top - floor + icfg.clearance))
         a.snapshots["inserted"] = sim.snapshot()
         sim.release()
         a.snapshots["released"] = sim.snapshot()
