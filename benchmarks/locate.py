@@ -74,11 +74,11 @@ def measured_pose(truth: np.ndarray, centre: np.ndarray, sensor: str, scene_seed
     return out
 
 
-def scene_row(family: str, k: int, sensor: str, seed: int, occlusion: bool) -> dict[str, Any]:
+def scene_row(family: str, k: int, sensor: str, seed: int, occlusion: bool, free_turns: bool = False) -> dict[str, Any]:
     """One scene's row: the locator's verdict and time, its errors (the measured frame's and the truth's)."""
     import trimesh
 
-    from asmgrasp.perception.locate import locate, mesh_model
+    from asmgrasp.perception.locate import LocateConfig, locate, mesh_model
     from asmgrasp.sim.camera_scene import random_scene
 
     def mesh_of(fam: str, index: int) -> Any:
@@ -92,7 +92,7 @@ def scene_row(family: str, k: int, sensor: str, seed: int, occlusion: bool) -> d
     t0 = time.process_time()
     model = mesh_model(target)
     t1 = time.process_time()
-    found = locate(view.depth, view.camera, target, model=model)
+    found = locate(view.depth, view.camera, target, cfg=LocateConfig(free_turns=free_turns), model=model)
     t2 = time.process_time()
     row: dict[str, Any] = {
         "family": family,
@@ -120,7 +120,7 @@ def scene_row(family: str, k: int, sensor: str, seed: int, occlusion: bool) -> d
     return row
 
 
-def _run(job: tuple[str, int, str, int, bool]) -> dict[str, Any]:
+def _run(job: tuple[str, int, str, int, bool, bool]) -> dict[str, Any]:
     return scene_row(*job)
 
 
@@ -206,11 +206,12 @@ def main() -> None:
     ap.add_argument("--sensors", default="ideal,realsense_d405,phoxi_m", help="comma-separated sensor presets")
     ap.add_argument("--occluded", type=float, default=0.3, help="share of the scenes with a part in front of the target")
     ap.add_argument("--plan-baseline", action="store_true", help="time one plan beside it (the speed ratio)")
+    ap.add_argument("--free-turns", action="store_true", help="trust a pose up to a turn the view leaves free (LocateConfig)")
     args = ap.parse_args()
     sensors = [s for s in args.sensors.split(",") if s]
     seeds = [int(v) for v in args.seeds.split(",") if v] or [args.seed]
     jobs = [
-        (f, k, s, seed, k < round(args.occluded * args.scenes))
+        (f, k, s, seed, k < round(args.occluded * args.scenes), args.free_turns)
         for seed in seeds
         for f in common.families(args)
         for s in sensors
@@ -221,6 +222,7 @@ def main() -> None:
     for row, job in zip(rows, jobs, strict=True):
         row["seed"] = job[3]
     result: dict[str, Any] = {"benchmark": "locate", "seeds": seeds, "scenes_per_case": args.scenes}
+    result["free_turns"] = args.free_turns
     result["by_case"] = {
         f"{f}/{s}": summary([r for r in rows if r["family"] == f and r["sensor"] == s])
         for f in common.families(args)

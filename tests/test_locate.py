@@ -18,7 +18,7 @@ import pytest
 import trimesh
 
 from asmgrasp import api
-from asmgrasp.perception.locate import MeshModel, locate, mesh_model
+from asmgrasp.perception.locate import LocateConfig, MeshModel, locate, mesh_model
 from asmgrasp.sim.camera_scene import DEFAULT_CAMERA, CameraImage, CameraScene
 from asmgrasp.sim.placement import look_at
 from asmgrasp.sim.sensors import Calibration
@@ -166,6 +166,8 @@ def _turned(pose: np.ndarray, axis: list[float], degrees: float, centre: np.ndar
 
 def test_rivals_that_turn_the_part_about_one_near_round_axis_leave_that_turn_free_and_no_other() -> None:
     from asmgrasp.perception.check import free_turn, near_turn
+
+    assert not LocateConfig().free_turns  # off by default: it trusted two more wrong poses in 270 scenes
 
     model = mesh_model(_bumped_prism())
     assert model.symmetry.label == "none"

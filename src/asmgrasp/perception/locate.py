@@ -166,7 +166,7 @@ def _verdict(fits: list[Fit], view: View, model: MeshModel, cfg: LocateConfig, n
             if not model.symmetry.equivalent(chosen.pose, f.pose)
         ]
     ambiguous = [f.pose for z, _, f in rivals if z < cfg.ambiguity]
-    free = free_turn(chosen.pose, ambiguous, model)
+    free = free_turn(chosen.pose, ambiguous, model) if cfg.free_turns else None
     if free is not None:  # the view leaves a turn about the part's near-round axis free: trusted up to it
         rivals = [r for r in rivals if r[0] >= cfg.ambiguity]
     runner = min((r[0] for r in rivals), default=math.nan)

@@ -60,6 +60,8 @@ class LocateConfig:
     close_score: float = 0.1  # fits scoring within this of the best are weighed by their misfit
     ambiguity: float = 6.5  # another pose explains the points less than this many standard deviations worse: ambiguous
     # (the points' errors go together over neighbouring pixels: a paired test over them is over-confident about twice)
+    free_turns: bool = False  # trust a pose up to a turn the view leaves free (check.free_turn); off: measured on 270
+    # scenes it halved the refusals (30% -> 16%) but trusted 2 more wrong (a gear on another gear, a 5.4 deg tilt)
     free_fit: float = 25.0  # a fit of all six degrees of freedom replaces the resting one when it lowers the cost this much
     global_registration: bool = True  # FPFH + RANSAC where the resting hypotheses do not fit
     global_below: float = 0.3  # ... where no resting fit scores this (its points' share on the mesh less its free-space share)
