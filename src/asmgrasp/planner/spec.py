@@ -235,7 +235,7 @@ class PlanOptions:
         None,
         "what the robot does where the part stops on the fixture above its seat, in the verification and the "
         "execution: none, or spiral (a compliant spiral search under a force limit until the part drops in; "
-        "spiral:radius=0.003,pitch=0.0005,force=1,speed=0.01,time=4 in m, N, m/s, s) (default: the task's own; none)",
+        "spiral:radius=0.002,pitch=0.00025,force=1,speed=0.01,time=4 in m, N, m/s, s) (default: the task's own; none)",
     )
     allow_other_gripper: bool = setting(
         False, "plan with networks trained for another gripper geometry (refused without it; the plan names both)"

@@ -213,23 +213,36 @@ class InsertionMotions:
         the grasp point reaches ``stop_z`` or the descent stalls. ``search_above``: the hand's
         height with the part in its seat; where the descent stalls more than the search's drop
         above it, :attr:`search` (a spiral) looks for the opening, and where the part drops the
-        descent goes on. The search starts only where the part itself stopped on the fixture (the
-        contact a wrist's force sensor tells): fingers that touched first have nothing to search."""
+        descent goes on (compliant sideways); where that descent stalls above the seat again (the
+        part tipped rather than dropped in), the spiral goes on where it was, within its budget.
+        The search starts only where the part itself stopped on the fixture (the contact a wrist's
+        force sensor tells): fingers that touched first have nothing to search."""
         self._descend(stop_z)
-        scene = self.scene
-        # the part itself stopped on the fixture (a wrist's force sensor's contact), the fingers clear of it
-        stopped_on_it = scene.touching(GEOM_PART, GEOM_FIXTURE) and not scene.touching(GEOM_GRIPPER, GEOM_FIXTURE)
-        if search_above is not None and self.search.on and stopped_on_it and scene.hand_pose()[2] > search_above + self.search.drop:
-            if self._spiral(self.search):
-                ids = scene.ids
-                lateral = self.search.compliance  # the descent on, compliant sideways: the opening centres the part
-                scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-lateral, lateral]] * 2
-                self._descend(stop_z)
-                scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
+        if search_above is None or not self.search.on:
+            return
+        scene, search = self.scene, self.search
+        ids = scene.ids
+        spiral: list[float] = []  # the search's centre (x, y), its angle and time so far: kept between its rounds
+        while self._stopped_above(search_above + search.drop):
+            if not self._spiral(search, spiral):
+                return
+            lateral = search.compliance  # the descent on, compliant sideways: the opening centres the part
+            scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-lateral, lateral]] * 2
+            self._descend(stop_z)
+            scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
 
-    def _spiral(self, search: Search) -> bool:
-        """The spiral search from where the descent stalled (:class:`asmgrasp.tasks.base.Search`):
-        whether the part dropped into an opening. Its simulated time is :attr:`searched`."""
+    def _stopped_above(self, z: float) -> bool:
+        """Whether the descent stopped with the hand above ``z`` and the part itself on the fixture
+        (a wrist's force sensor's contact), the fingers clear of it."""
+        scene = self.scene
+        on_it = scene.touching(GEOM_PART, GEOM_FIXTURE) and not scene.touching(GEOM_GRIPPER, GEOM_FIXTURE)
+        return bool(on_it and scene.hand_pose()[2] > z)
+
+    def _spiral(self, search: Search, state: list[float]) -> bool:
+        """The spiral search (:class:`asmgrasp.tasks.base.Search`) about where the descent first
+        stalled, from where its last round stopped (``state``: centre x, y, angle, time; empty at
+        the first round, filled here): whether the part dropped into an opening within the budget
+        (else the hand goes back to the centre). Its simulated time adds to :attr:`searched`."""
         scene, icfg = self.scene, self.insert_config
         cfg, d, ids = scene.config, scene.data, scene.ids
         model = scene.model
@@ -237,14 +250,14 @@ class InsertionMotions:
         model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-icfg.push_force, icfg.push_force]] * 2
         d.ctrl[ids.act_z] = -icfg.descent_speed  # pressing: the velocity loop saturates at the force limit
         dt = cfg.timestep * cfg.chunk
-        centre = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
-        z0 = float(scene.hand_pose()[2])
+        if not state:
+            state[:] = [float(d.ctrl[ids.act_x]), float(d.ctrl[ids.act_y]), 0.0, 0.0]
+        centre, (theta, t) = np.array(state[:2]), state[2:]
+        start_t, z0 = t, float(scene.hand_pose()[2])
         b = search.pitch / (2 * math.pi)  # r = b theta
-        theta, t, found = 0.0, 0.0, False
-        while t < search.time:
+        found = False
+        while t < search.time and b * theta <= search.radius:
             r = b * theta
-            if r > search.radius:
-                break
             theta += search.speed * dt / max(math.hypot(r, b), 1e-9)  # ds = sqrt(r^2 + b^2) dtheta
             r = min(b * theta, search.radius)
             d.ctrl[ids.act_x], d.ctrl[ids.act_y] = centre + r * np.array([math.cos(theta), math.sin(theta)])
@@ -260,7 +273,8 @@ class InsertionMotions:
                 d.ctrl[ids.act_x], d.ctrl[ids.act_y] = back + (centre - back) * k / steps
                 self._advance(cfg.chunk)
                 t += dt
-        self.searched += t
+        state[2:] = [theta, t]
+        self.searched += t - start_t
         self.search_found = self.search_found or found
         d.ctrl[ids.act_z] = 0.0
         model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range

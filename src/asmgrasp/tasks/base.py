@@ -45,13 +45,14 @@ class Search:
     or ``time`` s have passed (then the hand goes back to where the search began) (simulated seconds: the robot's cycle time, counted in the trial).
 
     Its success test is the task's own: a part the spiral moves into some other opening is judged
-    where it went, so a search never turns a miss into a seat. Defaults: a pitch within the test
-    assemblies' capture (0.5-1.0 mm, so that no opening is stepped over) and a radius of about a
-    corrected grasp's error (GDN's 1-4 mm; the in-hand view's 0.1 mm)."""
+    where it went, so a search never turns a miss into a seat. Defaults (measured on gears in a
+    world of 0.5 mm placement error, docs/assembly.md): a light press (a harder one tips the part
+    in the hand), a pitch within the tightest opening's capture, so that none is stepped over, and
+    a radius of four standard deviations of that error."""
 
     kind: str = "none"
-    radius: float = 0.003  # m
-    pitch: float = 0.0005  # m between turns
+    radius: float = 0.002  # m: four standard deviations of a 0.5 mm placement error
+    pitch: float = 0.00025  # m between turns: within the tightest peg's capture (0.15 mm a side and its chamfer)
     force: float = 1.0  # N: the most the arm presses down while searching (lightly: a harder press tilts the part in the hand)
     speed: float = 0.01  # m/s along the spiral
     time: float = 4.0  # s: the search's budget
