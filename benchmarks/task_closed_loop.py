@@ -81,6 +81,10 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="write docs/results/task_closed_loop.json")
     ap.add_argument("--no-observe", action="store_true", help="leave out the in-hand view's variants")
     ap.add_argument("--no-timing", action="store_true", help="leave out the verified plan's timing")
+    ap.add_argument("--search", help="the search where the part stops above its seat (none, spiral[:...]; default the task's own)")
+    ap.add_argument("--world", help="the cell the trials execute in (a preset or TOML file; default the default cell)")
+    ap.add_argument("--rows", help="keep each assembly's metrics.json and trials.jsonl under this directory (for pairing)")
+    ap.add_argument("--json-out", help="write the JSON line to this file too")
     args = ap.parse_args()
 
     from tests.task_meshes import ASSEMBLIES
@@ -106,8 +110,12 @@ def main() -> None:
             write_task(task, spec, part, task_dir)
             dist, dyaw = frame_error(a, part, spec["seat"])
             ms = math.nan if args.no_timing else plan_time(task_dir)
-            cfg = TaskEvalConfig(trials=args.trials, seed=args.seed, verify=4, verify_draws=4, observe=not args.no_observe)
-            m = evaluate_task(task_dir, None, None, cfg, None, args.workers, progress=False)
+            cfg = TaskEvalConfig(
+                trials=args.trials, seed=args.seed, verify=4, verify_draws=4, observe=not args.no_observe, search=args.search,
+                world=args.world,
+            )  # fmt: skip
+            rows_dir = Path(args.rows) / name if args.rows else None
+            m = evaluate_task(task_dir, None, None, cfg, rows_dir, args.workers, progress=False)
             results[name] = {
                 "family": a.family,
                 "frame_error_mm": dist,
@@ -127,11 +135,20 @@ def main() -> None:
                 + f"; full-random {v['full']['seated_minus_random']:+.2f} {v['full']['seated_minus_random_ci']}",
                 flush=True,
             )
-    summary = {"benchmark": "task_closed_loop", "trials": args.trials, "seed": args.seed, "assemblies": results}
+    summary = {
+        "benchmark": "task_closed_loop",
+        "trials": args.trials,
+        "seed": args.seed,
+        "search": args.search,
+        "world": args.world,
+        "assemblies": results,
+    }
     summary["targets"] = targets(results)
     if args.write:
         out = ROOT / "docs" / "results" / "task_closed_loop.json"
         out.write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json_out:
+        Path(args.json_out).write_text(json.dumps(summary, indent=2) + "\n")
     common.emit(summary)
 
 

@@ -553,6 +553,13 @@ def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
     sim = httpx.post(f"{server}/simulate", json=trial, timeout=120)
     assert sim.status_code == 200, sim.text
     assert sim.json()["task"] == "fixture" and isinstance(sim.json()["seated"], bool) and "lateral error" in sim.json()["outcome"]
+    seen = httpx.post(f"{server}/simulate", json={**trial, "observe": True}, timeout=120)  # the in-hand view in the user's fixture
+    assert seen.status_code == 200, seen.text
+    assert seen.json()["task"] == "fixture" and seen.json()["observed"]["view"] == "ok", seen.json().get("observed")
+    searched = httpx.post(f"{server}/simulate", json={**trial, "search": "spiral"}, timeout=120)  # issue 38's search
+    assert searched.status_code == 200 and searched.json()["search_s"] >= 0.0, searched.text
+    r = httpx.post(f"{server}/simulate", json={**trial, "search": "spiral:force=-1"}, timeout=60)
+    assert r.status_code == 422 and "force" in r.text, r.text
     # a fixture that is a plain block has nothing to mate with; a task id not kept is a 404; a part of another family a 400
     block = trimesh.creation.box([40.0, 40.0, 20.0])
     block.apply_translation([0, 0, 10])
@@ -835,8 +842,10 @@ def test_simulate_with_observe_answers_the_in_hand_view_beside_the_estimate(serv
     assert observed["view"] == "ok" and observed["trusted"] is True, observed["view"]  # it lifts the ring; trusted
     assert len(observed["displacement_in_plan_axes"]) == 4
     assert base64.b64decode(observed["picture"].split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
-    legend = observed["picture_legend"]  # the depth it spans: the part near the grasp point (150 mm), the hand behind it
-    assert 100.0 < legend["near_mm"] < 150.0 < legend["far_mm"] < 400.0 and legend["pixels"] == 96, legend
+    legend = observed["picture_legend"]  # the depth it spans: the part near the grasp point, the hand behind it
+    near = legend["distance_mm"]  # the cell's 150 mm, nearer for a part as small as this ring ([inhand] fit)
+    assert 30.0 <= near < 150.0 and legend["pixels"] == 96, legend
+    assert 0.5 * near < legend["near_mm"] < near < legend["far_mm"] < near + 250.0, legend
     view_said, measured = observed["displacement_in_plan_axes"][:3], seen.json()["measured_displacement"][:3]
     assert max(abs(a - b) for a, b in zip(view_said, measured, strict=True)) < 1e-3  # the view's estimate: near the truth
     r = httpx.post(f"{server}/simulate", json={**trial, "observe": "yes"}, timeout=60)

@@ -107,7 +107,7 @@ def _evaluate_task(args: argparse.Namespace) -> None:
     task_part(args.task)  # a task without its part is refused before any work
     if args.family is not None and args.family != task.family:
         raise InputError(f"--family {args.family!r} does not match --task {args.task!r}, which assembles {task.family}s")
-    cfg = TaskEvalConfig(args.trials, args.seed, args.candidates, args.verify, args.verify_draws, observe=bool(args.observe), search=args.search)
+    cfg = TaskEvalConfig(args.trials, args.seed, args.candidates, args.verify, args.verify_draws, observe=bool(args.observe), search=args.search, world=args.world)
     out = claim_output_dir(args.out, "report")
     m = evaluate_task(args.task, args.parts_dir, args.models, cfg, out, args.workers or os.cpu_count() or 1, not args.no_progress)
     mark_output_dir(out, "report")

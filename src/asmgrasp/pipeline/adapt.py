@@ -1,8 +1,8 @@
 """Adapting the planner to a user's assembly in minutes (``asmgrasp adapt --task TASK_DIR --trials N``).
 
 Collection: ``N`` trials on the task's own part and fixture, each a random grasp of those GQN
-expects to lift (Q_G at least the planner's ``min_quality``), corrected by GDN's prediction, then
-inserted; a grasp that did not lift is no insertion example. Each example keeps IQN's inputs (the
+expects to lift (Q_G at least the planner's ``min_quality``), corrected by GDN's prediction (with
+``observe``: by the in-hand view of the held part, as ``plan --observe`` executes), then inserted; a grasp that did not lift is no insertion example. Each example keeps IQN's inputs (the
 masked patch and the vector with GDN's estimate and spread) and the task's labels (the lateral
 error under each threshold and seated: :meth:`asmgrasp.tasks.assembly.AssemblyTask.labels`).
 
@@ -37,6 +37,7 @@ class AdaptConfig:
     batch: int = 64
     holdout: float = 0.2
     candidates: int = 200  # sampled per trial, of which one that GQN expects to lift is taken at random
+    observe: bool = False  # each insertion corrected by the in-hand view (GDN's prediction where a view is refused)
 
     def __post_init__(self) -> None:
         for key, value, lo, hi in (
@@ -49,6 +50,8 @@ class AdaptConfig:
                 raise InputError(f"--{key} must be an integer in [{lo}, {hi}], got {value!r}")
         if not is_integer_in(self.seed, 0):
             raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
+        if not isinstance(self.observe, bool):
+            raise InputError(f"--observe must be true or false, got {self.observe!r}")
         if not (0.0 < self.lr <= 1.0) or not (0.05 <= self.holdout <= 0.5):
             raise InputError(f"lr must be in (0, 1] and holdout in [0.05, 0.5], got {self.lr!r} and {self.holdout!r}")
 
@@ -64,6 +67,7 @@ class Examples:
     lateral_mm: list[float]
     lifted: int = 0
     trials: int = 0
+    views: dict[str, int] | None = None  # with the in-hand view: each verdict's count ("ok" or why refused)
 
 
 def collect(task: Any, part: Any, planner: Any, cfg: AdaptConfig, progress: bool = True, first: int = 0) -> Examples:
@@ -91,8 +95,17 @@ def collect(task: Any, part: Any, planner: Any, cfg: AdaptConfig, progress: bool
 
         with torch.no_grad():
             gdn_grasp, gdn_world, logvar = gdn_displacement(planner.models.gdn, batch)
-        d = gdn_world[0]
-        r = sim.insert(grasps[pick], Displacement.of_row(d), seed)
+        predicted = Displacement.of_row(gdn_world[0])
+        if cfg.observe:  # the insertion the planner's --observe makes: corrected by the view of the held part
+            from asmgrasp.planner.observe import Observer, estimate_json
+
+            observer = Observer(sim, part, predicted, seed)
+            r = sim.insert(grasps[pick], observer, seed)
+            said = estimate_json(observer.last)["view"]
+            ex.views = ex.views or {}
+            ex.views[said] = ex.views.get(said, 0) + 1
+        else:
+            r = sim.insert(grasps[pick], predicted, seed)
         ex.trials += 1
         if not r.lifted or not r.inserted:
             continue
@@ -187,6 +200,7 @@ def adapt(task_dir: str | Path, cfg: AdaptConfig, models_dir: str | None = None,
             "seated_rate": float(np.mean(ex.seated)) if ex.seated else math.nan,
             "lateral_mm_mean": float(np.mean(ex.lateral_mm)) if ex.lateral_mm else math.nan,
             "config": asdict(cfg),
+            "views": ex.views,
             "from": f"{models.source}/iqn_{part.family}",
             "task": task.name,
         }

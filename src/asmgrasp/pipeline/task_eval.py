@@ -47,6 +47,7 @@ class TaskEvalConfig:
     adapted: bool = True  # plan with the task's adapted IQN where ``asmgrasp adapt`` wrote one
     observe: bool = False  # the in-hand view's variants (full_observed, observed)
     search: str | None = None  # the search where the part stops above the seat (None: the task's own; tasks.Search.parse)
+    world: str | None = None  # the cell the trials execute in (a preset or a TOML file; None: the default cell)
 
     def __post_init__(self) -> None:
         from asmgrasp import bounds
@@ -63,6 +64,10 @@ class TaskEvalConfig:
             from asmgrasp.tasks import Search
 
             Search.parse(str(self.search))
+        if self.world is not None:
+            from asmgrasp.cell import get_cell
+
+            get_cell(self.world)
         if not isinstance(self.observe, bool):
             raise InputError(f"--observe must be true or false, got {self.observe!r}")
 
@@ -121,13 +126,14 @@ def evaluate_part(args: tuple[TaskEvalConfig, str, str | None, str | None, int, 
     task = with_search(load_task(task_dir), cfg.search)
     part = load_part(part_file) if part_file else task_part(task_dir)
     planner = planner_for(task, part, models_dir, cfg.candidates, runners_up_for(cfg.verify), cfg.adapted)
-    sim = InsertionSimulator(part, task=task)
+    sim = InsertionSimulator(part, task=task, cell=cfg.world)  # where the trials execute (the planner assumes the default cell)
+    assumed = sim if cfg.world is None else InsertionSimulator(part, task=task)  # what its verification simulates
     options = PlanOptions(candidates=cfg.candidates, verify=cfg.verify, verify_draws=cfg.verify_draws, verify_workers=1)
     rows = []
     for t in range(first, last):
         seed = trial_seed(cfg, index, t)
         pose, depth = sim.table_view(seed, cfg.noise)
-        run = Planning(planner, options, seed=seed, seen=(pose, depth), simulator=sim, noise=cfg.noise, at=None)
+        run = Planning(planner, options, seed=seed, seen=(pose, depth), simulator=assumed, noise=cfg.noise, at=None)
         grasps = run.grasps
         pick = grasps[int(np.random.default_rng(np.random.SeedSequence([seed, 0x4A4D])).integers(len(grasps)))]
         gdn = Displacement.of_row(planner.score(depth, pose, [pick], stages=2)["gdn_world"][0])

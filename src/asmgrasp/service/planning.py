@@ -261,11 +261,15 @@ class PlanningService:
         part = self.part(upload, req)
         grasp, estimate = Grasp(*req.grasp), Displacement(*req.estimate)
         task = self.task_of(req, part)
+        if req.search is not None:  # the request's search: a copy of the task that makes it
+            from asmgrasp.tasks import task_of, with_search
+
+            task = with_search(task if task is not None else task_of(part), req.search)
         key = (req.mesh_id, *req.part_key(), req.task_id)
         view_s = self.costs.view_s(key) if req.observe else None
         cost = budget.simulate_cost(len(part.pieces), self.costs.trial_s(key, len(part.pieces)), view_s)
         with self.queue.slot(cost.within(self.queue.budget_s), "the simulation"):
-            sims = (self.sims, (*key, cell.digest()))
+            sims = (self.sims, (*key, cell.digest(), req.search))
             run = (view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task, sims, req.observe)
             answer, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
         seen_s = answer.get("observed", {}).get("view_ms", 0.0) / 1e3  # the in-hand view's, not the trial's

@@ -242,6 +242,26 @@ class SimulateRequest(PartRequest):
         description="correct the insertion by the in-hand view instead (the held part seen after the lift and its mesh "
         "registered; the estimate kept where the view is refused): the answer adds what the view gave and its picture",
     )
+    search: str | None = Field(
+        default=None,
+        max_length=200,
+        description="what the robot does where the part stops on the fixture above its target: none, or spiral "
+        "(a compliant spiral search under a force limit; spiral:radius=0.002,pitch=0.00025,force=1,speed=0.01,time=4 "
+        "in m, N, m/s, s) (default: the task's own; none)",
+    )
+
+    @field_validator("search")
+    @classmethod
+    def _a_search(cls, search: str | None) -> str | None:
+        if search is not None:
+            from asmgrasp.errors import InputError
+            from asmgrasp.tasks import Search
+
+            try:
+                Search.parse(search)
+            except InputError as exc:  # a 422 naming the field
+                raise ValueError(str(exc)) from None
+        return search
 
 
 class GeneratedRequest(BaseModel):
