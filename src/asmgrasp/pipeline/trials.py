@@ -41,6 +41,7 @@ def trial_row(family: str, variant: str, part: int, trial: int, seed: int, grasp
         "near_frame": None,
         "estimate": pred.tolist(),
         "displacement": true.tolist(),
+        "search_s": float(getattr(r, "search_s", 0.0)),  # the search's simulated time (--search; 0: none ran)
     }
 
 
