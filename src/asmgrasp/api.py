@@ -27,6 +27,7 @@ from asmgrasp.cell import Cell, get_cell, presets
 from asmgrasp.errors import InputError
 from asmgrasp.models.io import Models
 from asmgrasp.parts.part import Part
+from asmgrasp.planner import arguments as check
 from asmgrasp.planner.cascade import Plan
 from asmgrasp.planner.run import Planned, insertion_target
 from asmgrasp.planner.spec import PlanOptions, PlanSpec, register_spec
@@ -70,6 +71,7 @@ def generate_part(family: str, seed: int = 0, index: int = 0) -> Part:
     from asmgrasp.parts import FAMILIES
     from asmgrasp.parts import generate_part as generate
 
+    seed, index = check.check_generate(family, seed, index)
     if family not in FAMILIES:
         raise InputError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
     return generate(FAMILIES[family], seed, index)
@@ -91,6 +93,7 @@ def load_part(
     its insertion frame found (``"auto"``) or given as x, y, z [, yaw] in the mesh's coordinates and
     ``units`` (``"m"`` or ``"mm"``); ``bore`` a gear's bore diameter (m; default: measured); ``body``
     which of several separate bodies is the part (``"largest"`` or its number; default: refused)."""
+    check.check_load_part(path, family)
     p = Path(path)
     if p.suffix.lower() == ".json":
         from asmgrasp.parts.files import load_part as load
@@ -114,6 +117,7 @@ def load_task(directory: str | Path) -> Any:
     part, to plan and insert into instead of the family's fixture."""
     from asmgrasp.tasks.assembly import load_task as load
 
+    check.check_path(directory, "directory")
     return load(directory)
 
 
@@ -123,6 +127,7 @@ def load_models(
     """The planner's networks: those in the models directory ``path`` (default: the shipped ones for
     ``cell``'s gripper), or an ONNX export directory ``onnx``; with ``task``, the task's own IQN where
     ``asmgrasp adapt`` trained one."""
+    check.check_load_models(path, onnx, task)
     if onnx is not None:
         from asmgrasp.models.export import load_onnx_models
 
@@ -139,28 +144,18 @@ def load_models(
     return models
 
 
-def _pose(pose: Pose | tuple[float, float, float] | None) -> Pose | None:
-    if pose is None or isinstance(pose, Pose):
-        return pose
-    from asmgrasp import bounds
-
-    values = tuple(float(v) for v in pose)
-    if len(values) != 3:
-        raise InputError(f"pose must be a Pose or x, y, yaw (m, m, rad), got {pose!r}")
-    bounds.check_vector(values, (bounds.TABLE, bounds.TABLE, bounds.ANGLE), "pose", ("X", "Y", "YAW"))
-    return Pose.planar(*values)
-
-
 def plan_options(**fields: Any) -> PlanOptions:
     """A plan's request from :class:`PlanOptions`' fields by name (``variant``, ``candidates``,
     ``verify``, ...), checked: an unknown name is refused naming the fields."""
     import dataclasses
 
+    from asmgrasp.planner.spec import check_given
+
     names = [f.name for f in dataclasses.fields(PlanOptions) if f.init and f.name != "limits"]
     unknown = sorted(set(fields) - set(names))
     if unknown:
         raise InputError(f"unknown plan option {unknown[0]!r}; expected one of {', '.join(names)}")
-    return PlanOptions(**fields)
+    return check_given(PlanOptions(**fields), fields)  # the verification's draws with no verification: refused
 
 
 def plan(
@@ -188,15 +183,17 @@ def plan(
     the same options."""
     from asmgrasp.planner.run import plan as plan_through_the_door
 
+    seed = check.check_plan_arguments(part, models, seed, task, simulator)
     if options is not None and fields:
         raise InputError(f"give options or the fields by name ({', '.join(sorted(fields))}), not both")
+    check.check_options(options)
     request = options if options is not None else plan_options(**fields)
     if task is not None and task.family != part.family:
         raise InputError(f"the task {task.name!r} assembles {task.family}s; the part is a {part.family}")
     models = models if models is not None else load_models(None, cell, task=task)
     the_cell = models.cell if cell is None else get_cell(cell)
     return plan_through_the_door(
-        part, request, models=models, cell=the_cell, task=task, seed=seed, pose=_pose(pose), simulator=simulator
+        part, request, models=models, cell=the_cell, task=task, seed=seed, pose=check.planar_pose(pose), simulator=simulator
     )
 
 
@@ -222,6 +219,7 @@ def insert(
     inserted, corrected by ``estimate`` (default: the plan's; ``"zero"``: uncorrected; ``"true"``:
     the true displacement). Returns an :class:`asmgrasp.sim.insert_results.InsertionResult` (``outcome``,
     ``best`` peg or slot, ``error`` in m, ``displacement``, pictures' snapshots)."""
+    seed = check.check_execution(planned, seed)
     sim, at = _execution(planned, cell, task)
     chosen = planned.plan.estimate if estimate is None else estimate
     return sim.insert(planned.plan.best.grasp, chosen, seed, noise, at=at)
@@ -232,6 +230,7 @@ def _execution(planned: Planned, cell: Cell | str | None, task: Any) -> tuple[An
     ``task``'s assembly, and the planar pose the part is dropped at (where it was planned)."""
     from asmgrasp.sim.insert import InsertionSimulator
 
+    check.check_task(task)
     the_cell = planned.planner.cell if cell is None else get_cell(cell)
     sim = InsertionSimulator(planned.part, cell=the_cell, task=task if task is not None else planned.task)
     return sim, Pose.planar(*planned.pose.position[:2], planned.pose.yaw)
@@ -246,6 +245,7 @@ def observe(planned: Planned, seed: int = 0, *, task: Any = None, noise: str = "
     :class:`asmgrasp.planner.observe.InHandEstimate` (its ``reason``, ``inliers``, ``rmse``)."""
     from asmgrasp.planner.observe import Observer
 
+    seed = check.check_execution(planned, seed)
     sim, at = _execution(planned, None, task)
     observer = Observer(sim, planned.part, planned.plan.estimate, seed)
     result = sim.insert(planned.plan.best.grasp, observer, seed, noise, at=at)
@@ -304,6 +304,7 @@ def robot_poses(
     into ``task``'s assembly (default: the family's fixture). See docs/robot.md."""
     from asmgrasp.planner.robot import robot_poses as poses
 
+    check.check_execution(planned, 0, task)
     return poses(planned, cell=cell, tcp=tcp, part_pose=part_pose, task=task)
 
 
@@ -355,6 +356,7 @@ def plan_located(
     if options is not None and set(plan_fields) - {"task", "seed", "simulator"}:
         raise InputError(f"give options or the fields by name ({', '.join(sorted(plan_fields))}), not both")
     fixed = {k: plan_fields.pop(k) for k in ("task", "seed", "simulator") if k in plan_fields}
+    fixed["seed"] = check.check_plan_arguments(part, models, fixed.get("seed", 0), fixed.get("task"), fixed.get("simulator"))
     request = options if options is not None else plan_options(**plan_fields)
     models = models if models is not None else load_models(None, cell, task=fixed.get("task"))
     the_cell = models.cell if cell is None else get_cell(cell)
@@ -384,6 +386,7 @@ def evaluate(
     from asmgrasp.pipeline.config import EvalConfig
     from asmgrasp.pipeline.evaluate import evaluate as run
 
+    workers, progress = check.check_evaluate(out, models_dir, parts_dir, workers, progress)
     cfg = EvalConfig(
         family=family,
         parts=parts,

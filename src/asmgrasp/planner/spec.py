@@ -21,8 +21,9 @@ arguments and the HTTP body are made from, checked once here.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from asmgrasp import bounds
 from asmgrasp.config import setting
@@ -198,6 +199,11 @@ def variants_help() -> str:
     return "; ".join(f"{name}: {SPECS[name].help}" for name in planned_names())
 
 
+class OptionTypeError(SettingError, TypeError):
+    """A request's field of the wrong type (a count given as a string, a switch as ``"true"``): a
+    ``TypeError`` for a Python caller, a :class:`SettingError` naming the field for the rest."""
+
+
 @dataclass(frozen=True)
 class PlanOptions:
     """One plan's request: the spec (``variant``; with ``verify`` K > 0 the full cascade's best K
@@ -248,14 +254,17 @@ class PlanOptions:
 
         limits = {"candidates": bounds.CANDIDATES, "verify": bounds.VERIFY, "verify_draws": bounds.VERIFY_DRAWS}
         limits.update(self.limits)
-        for key, bound in limits.items():
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or not bound.lo <= value <= bound.hi:
-                raise bad(key, f"must be an integer in [{bound.lo:g}, {bound.hi:g}], got {value!r}")
         if self.verify_workers is not None:
-            w, bound = self.verify_workers, bounds.VERIFY_WORKERS
-            if isinstance(w, bool) or not isinstance(w, int) or not bound.lo <= w <= bound.hi:
-                raise bad("verify_workers", f"must be an integer in [{bound.lo:g}, {bound.hi:g}], got {w!r}")
+            limits["verify_workers"] = bounds.VERIFY_WORKERS
+        for key, bound in limits.items():
+            value, text = getattr(self, key), f"must be an integer in [{bound.lo:g}, {bound.hi:g}]"
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise OptionTypeError("PlanOptions", key, f"{text}, got the {type(value).__name__} {value!r}")
+            if not bound.lo <= value <= bound.hi:
+                raise bad(key, f"{text}, got {value!r}")
+        for key in ("variant", "verify_robust"):
+            if not isinstance(getattr(self, key), str):
+                raise OptionTypeError("PlanOptions", key, f"must be a name (a str), got {getattr(self, key)!r}")
         if self.variant not in planned_names():
             raise bad("variant", f"must be one of {', '.join(planned_names())}, got {self.variant!r}")
         if self.verify and self.variant != "full":
@@ -270,7 +279,7 @@ class PlanOptions:
             Search.parse(self.search)
         for key in ("observe", "allow_other_gripper"):
             if not isinstance(getattr(self, key), bool):
-                raise bad(key, f"must be true or false, got {getattr(self, key)!r}")
+                raise OptionTypeError("PlanOptions", key, f"must be true or false, got {getattr(self, key)!r}")
 
     def spec(self) -> PlanSpec:
         """The spec this request plans with: ``verified`` where it checks grasps, else its variant."""
@@ -281,3 +290,25 @@ class PlanOptions:
         import os
 
         return self.verify_workers if self.verify_workers is not None else min(os.cpu_count() or 1, self.verify_draws)
+
+
+#: The request's fields that only shape the verification, each with the field that turns it on: given
+#: while that is off (``verify`` 0) they would do nothing, and are refused, by the CLI (the flags
+#: typed), the API (the fields given by name) and HTTP (the body's fields) alike.
+PARENTS = {"verify_draws": "verify", "verify_robust": "verify", "verify_workers": "verify"}
+
+
+def orphans(values: Any, given: Iterable[str], parents: dict[str, str] | None = None) -> list[tuple[str, str]]:
+    """(child, parent) for each name in ``given`` (what a caller set, not a default) whose parent
+    in ``parents`` (default :data:`PARENTS`) is off (false, 0 or None) in ``values`` (an object of
+    those fields: a :class:`PlanOptions`, an ``EvalConfig``); in ``given``'s order."""
+    table = PARENTS if parents is None else parents
+    return [(n, table[n]) for n in given if n in table and not getattr(values, table[n])]
+
+
+def check_given(options: PlanOptions, given: Iterable[str]) -> PlanOptions:
+    """``options`` unless one of the ``given`` fields is an orphan (:func:`orphans`): a
+    :class:`SettingError` naming it and its parent ("verify_draws needs verify K > 0")."""
+    for child, parent in orphans(options, given):
+        raise SettingError("PlanOptions", child, f"needs {parent} K > 0: without it nothing is verified for it to shape")
+    return options
