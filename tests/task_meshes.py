@@ -258,3 +258,116 @@ def check_assembly(a: Assembly) -> dict[str, float]:
     for key in ("down", "side_x", "side_y"):
         assert result[key] > 1e-3, f"{a.name}: moved {key}, the part still clears the fixture"
     return result
+
+
+# --- fixtures as CAD exports them (issue 38) ----------------------------------------------------------
+
+#: The three shafts' x (mm) on the gear-assembly base plate (y = 0), as the issue gives them.
+SHAFTS_X = (-30.25, 20.25, 50.75)
+
+
+def _gear_outline(tip: float, root: float, teeth: int, bore: float) -> Any:
+    """A spur gear's outline (mm): ``teeth`` trapezoidal teeth between the ``root`` and ``tip``
+    diameters, a round ``bore`` (polygons phased as the shafts', so the clearance survives them)."""
+    points = []
+    for k in range(teeth):
+        a = 2 * math.pi * k / teeth
+        for da, r in ((-0.30, root), (-0.16, tip), (0.16, tip), (0.30, root)):
+            t = a + da * 2 * math.pi / teeth
+            points.append((r / 2 * math.cos(t), r / 2 * math.sin(t)))
+    ring = [
+        (bore / 2 * math.cos(2 * math.pi * k / SECTIONS), bore / 2 * math.sin(2 * math.pi * k / SECTIONS))
+        for k in range(SECTIONS)
+    ]
+    return shapely.Polygon(points, [ring[::-1]])
+
+
+def three_shafts(dir: Path) -> Assembly:
+    """The public gear-assembly case of issue 38: a base plate 150 x 75 x 5 mm with three 9.0 mm shafts
+    standing 20 mm at x = -30.25, 20.25 and 50.75 mm (y = 0), and a small spur gear (16 trapezoidal teeth,
+    22 mm across the tips, 19 mm at the roots), 20 mm tall, with a 10.0 mm bore: 0.5 mm of clearance a
+    side (a gear). Seated on the middle shaft (the others: :data:`SHAFTS_X`): its bottom on the plate."""
+    name, plate_h, shaft, height = "three_shafts", 5.0, 9.0, 20.0
+    gear = _extrude(_gear_outline(22.0, 19.0, 16, 10.0), height)
+    base = _box((150.0, 75.0, plate_h))
+    for x in SHAFTS_X:
+        post = _revolve([(0.0, 0.0), (shaft / 2, 0.0), (shaft / 2, plate_h + height), (0.0, plate_h + height)])
+        post.apply_translation([x, 0.0, 0.0])
+        base = base.union(post)
+    return Assembly(
+        name=name,
+        family="gear",
+        part=_write(gear, dir / f"{name}_part.stl"),
+        fixture=_write(base, dir / f"{name}_fixture.stl"),
+        seated=(SHAFTS_X[1], 0.0, plate_h, 0.0),
+        clearance=(10.0 - shaft) / 2,
+        symmetric=True,
+    )
+
+
+def counterbore(dir: Path) -> Assembly:
+    """A round puck 16 mm across, 10 mm tall, its bottom edge chamfered 0.5 mm x 45 degrees (a shape),
+    into a counterbored through hole at (5, -3) in a block 40 x 40 x 20 mm: a 16.4 mm counterbore 6 mm
+    deep over an 8 mm hole. Seated: on the counterbore's step, 14 mm up (a shoulder above the
+    hole's floor, the table), not on a floor."""
+    name, r, height, c = "counterbore", 8.0, 10.0, 0.5
+    puck = _revolve([(0.0, 0.0), (r - c, 0.0), (r, c), (r, height), (0.0, height)])
+    at, top, step = (5.0, -3.0), 20.0, 14.0
+    cutter = _revolve([(0.0, -1.0), (4.0, -1.0), (4.0, step), (8.2, step), (8.2, top + 1.0), (0.0, top + 1.0)])
+    cutter.apply_translation([at[0], at[1], 0.0])
+    block = _box((40.0, 40.0, top)).difference(cutter)
+    return Assembly(
+        name=name,
+        family="shape",
+        part=_write(puck, dir / f"{name}_part.stl"),
+        fixture=_write(block, dir / f"{name}_fixture.stl"),
+        seated=(at[0], at[1], step, 0.0),
+        clearance=0.2,
+        symmetric=True,
+    )
+
+
+def stepped_shaft(dir: Path) -> Assembly:
+    """A ring 24 mm across, 8 mm tall, with a 10.2 mm bore (a gear), onto a stepped shaft at (-6, 4) on
+    a base 50 x 50 x 8 mm: 14 mm across up to 18 mm, then 10 mm across up to 35 mm, its top chamfered
+    1 mm x 45 degrees. Seated: on the shaft's shoulder at 18 mm, not on the base."""
+    name, bore = "stepped_shaft", 10.2
+    ring = _revolve([(bore / 2, 0.0), (12.0, 0.0), (12.0, 8.0), (bore / 2, 8.0)], closed=True)
+    at, base_h, shoulder, top = (-6.0, 4.0), 8.0, 18.0, 35.0
+    shaft = _revolve([(0.0, 0.0), (7.0, 0.0), (7.0, shoulder), (5.0, shoulder), (5.0, top - 1.0), (4.0, top), (0.0, top)])
+    shaft.apply_translation([at[0], at[1], 0.0])
+    base = _box((50.0, 50.0, base_h)).union(shaft)
+    return Assembly(
+        name=name,
+        family="gear",
+        part=_write(ring, dir / f"{name}_part.stl"),
+        fixture=_write(base, dir / f"{name}_fixture.stl"),
+        seated=(at[0], at[1], shoulder, 0.0),
+        clearance=(bore - 10.0) / 2,
+        symmetric=True,
+    )
+
+
+#: The assemblies of "Fixtures as CAD exports them" (the six above stay as they are).
+NEW_ASSEMBLIES: dict[str, Callable[[Path], Assembly]] = {
+    "three_shafts": three_shafts,
+    "counterbore": counterbore,
+    "stepped_shaft": stepped_shaft,
+}
+
+
+def exploded(path: Path, out: Path, split: float = 0.0, seed: int = 0) -> tuple[Path, int]:
+    """The mesh at ``path`` as CAD exports of loose triangles write it: every triangle its own three
+    vertices (no two faces share one), ``split`` of them (drawn with ``seed``) cut into four at their
+    edges' midpoints (their neighbours keep the whole edge: T-junctions), in a shuffled order. Returns
+    the file (binary STL, mm) and how many unwelded patches (triangles) it holds."""
+    mesh: Any = trimesh.load(path, force="mesh")
+    rng = np.random.default_rng(seed)
+    tris = np.asarray(mesh.triangles, dtype=float)
+    cut = rng.random(len(tris)) < split
+    a, b, c = tris[cut, 0], tris[cut, 1], tris[cut, 2]
+    ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+    quarters = np.concatenate([np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+    loose = np.concatenate([tris[~cut], quarters])[rng.permutation(int((~cut).sum()) + 4 * int(cut.sum()))]
+    flat = trimesh.Trimesh(loose.reshape(-1, 3), np.arange(3 * len(loose)).reshape(-1, 3), process=False)
+    return _write(flat, out), len(loose)

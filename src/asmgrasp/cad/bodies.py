@@ -80,26 +80,29 @@ def winding_number(mesh: Any, point: np.ndarray) -> float:
 
 
 def drop_duplicate_shells(mesh: Any) -> tuple[Any, int]:
-    """The mesh without shells whose vertices (to 1 um) repeat an earlier shell's."""
+    """The mesh without shells whose vertices (to 1 um) repeat an earlier shell's.
+
+    Vectorised over the shells: a CAD export of loose triangles is one shell per triangle (10^5
+    of them), which a loop over the shells took half a minute for."""
     import trimesh
 
     labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(mesh.faces))
     if labels.max(initial=0) == 0:
         return mesh, 0
+    faces = np.asarray(mesh.faces)
+    _, point = np.unique(np.round(np.asarray(mesh.vertices) / 1e-6).astype(np.int64), axis=0, return_inverse=True)
+    point = point.reshape(-1)
+    members = np.unique(np.column_stack([np.repeat(labels, 3), point[faces].reshape(-1)]), axis=0)  # (shell, point), sorted
+    starts = np.flatnonzero(np.r_[True, members[1:, 0] != members[:-1, 0]])
     seen: set[bytes] = set()
-    keep = np.zeros(len(mesh.faces), dtype=bool)
-    dropped = 0
-    for label in np.unique(labels):
-        faces = np.flatnonzero(labels == label)
-        verts = np.round(np.asarray(mesh.vertices)[np.unique(mesh.faces[faces])] / 1e-6).astype(np.int64)
-        key = np.unique(verts, axis=0).tobytes()
-        if key in seen:
-            dropped += 1
-            continue
+    repeated = np.zeros(int(labels.max()) + 1, dtype=bool)
+    for label, points in zip(members[starts, 0], np.split(members[:, 1], starts[1:]), strict=True):
+        key = points.tobytes()
+        repeated[label] = key in seen
         seen.add(key)
-        keep[faces] = True
+    dropped = int(repeated.sum())
     if not dropped:
         return mesh, 0
-    out = trimesh.Trimesh(mesh.vertices.copy(), mesh.faces[keep], process=False)
+    out = trimesh.Trimesh(mesh.vertices.copy(), faces[~repeated[labels]], process=False)
     out.remove_unreferenced_vertices()
     return out, dropped

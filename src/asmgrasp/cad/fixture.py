@@ -1,13 +1,18 @@
 """A user's fixture mesh and part made into an assembly task (``asmgrasp tasks import``).
 
 The fixture mesh is read, repaired, checked and decomposed as a part's (:func:`asmgrasp.cad.mesh.load_mesh_part`:
-one solid, convex pieces by slicing or CoACD), placed with its bounding box centred and its bottom
+one solid, convex pieces by slicing or CoACD; a CAD export of loose triangles or of faces written
+apart is welded there), placed with its bounding box centred and its bottom
 on the table (the *fixture frame*; it stands static at the cell's fixture origin). The mating
 frame is where the part's insertion frame goes when the part is seated:
 
-* ``--frame auto``: the feature nearest the fixture's centre that the part fits (a hole, a shaft or
-  pins, a pocket between walls: :mod:`asmgrasp.tasks.seat`) and the part's seat in it, the pose of
-  largest clearance with the part's bottom on the feature's floor;
+* ``--frame auto``: the feature the part fits (a hole, a slot, a shaft, a pattern of pins, a pocket
+  between walls: :mod:`asmgrasp.tasks.seat`) and the part's seat in it, the pose of largest
+  clearance with the part's bottom on the feature's floor (or on its lowest shoulder the part
+  rests on: a counterbore's step, a stepped shaft's). Of several features it fits, the tightest
+  fit; several that fit it equally (to :data:`EQUAL_FIT`) in different places are refused, listed,
+  for ``--feature N`` (the feature's number in :func:`feature_rows`, ``asmgrasp tasks features``)
+  or ``--near X,Y`` (the feature nearest that point of the fixture file) to choose;
 * ``--frame X,Y,Z[,YAW]`` in the fixture file's coordinates and units: the mating frame given (the
   part seated with its insertion frame there; its clearance measured against the nearest feature).
 
@@ -53,6 +58,8 @@ class FixtureSettings:
     success: Success = field(default_factory=Success)
     decompose: str = "auto"
     max_faces: int | None = None
+    feature: int | None = None
+    near: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.units not in UNITS:
@@ -64,6 +71,14 @@ class FixtureSettings:
             raise InputError(f"--frame must be auto or X,Y,Z[,YAW] finite numbers, got {self.frame!r}")
         if self.depth is not None and not (isinstance(self.depth, float | int) and 0.0005 <= self.depth <= 0.2):
             raise InputError(f"--depth must be 0.5-200 mm, got {self.depth!r} m")
+        if self.feature is not None and (isinstance(self.feature, bool) or not isinstance(self.feature, int) or self.feature < 1):
+            raise InputError(f"--feature must be a feature's number (1, 2, ...: asmgrasp tasks features), got {self.feature!r}")
+        if self.near is not None and (len(self.near) != 2 or not all(math.isfinite(v) for v in self.near)):
+            raise InputError(f"--near must be X,Y finite numbers, got {self.near!r}")
+        if self.feature is not None and self.near is not None:
+            raise InputError("--feature and --near both choose the feature: give one")
+        if (self.feature is not None or self.near is not None) and not isinstance(self.frame, str):
+            raise InputError("--feature and --near choose the feature of --frame auto; a given --frame needs neither")
 
 
 def task_name(path: Path, name: str | None) -> str:
@@ -95,43 +110,61 @@ def _given_seat(part: Part, frame: tuple[float, ...], stack: list[seats.Layer], 
     return seats.Seat(feature, (x, y, z, yaw % (2 * math.pi)), gap, gap)
 
 
-def _auto_seat(source: str, stack: list[seats.Layer], part_stack: list[seats.Layer], depth: float | None) -> seats.Seat:
-    """The seat in the feature nearest the centre that the part fits; refused with the numbers if none."""
-    found = seats.features(stack)
-    if not found:
-        raise InputError(
-            f"found no mating feature in {source!r} (no hole open at the top, no shaft or pins, no pocket between walls); "
-            "give --frame X,Y,Z[,YAW]"
-        )
-    tried = []
-    for f in found[:6]:
-        if depth is not None:
-            f = seats.Feature(f.kind, f.centre, f.yaw, f.top, f.top - depth, f.region, f.width, f.round)
-        s = seats.seat(part_stack, stack, f)
-        if s.clearance >= 0:
-            if f.kind == "pocket":
-                _check_walled(source, part_stack, stack, s)
-            return s
-        tried.append((f, s))
-    f, s = tried[0]
-    over = seats.overlap_depth(part_stack, stack, s)
-    raise InputError(
-        f"the part cannot fit {source!r}: in {f.describe()} it overlaps the fixture by {over * 1e3:.2f} mm at best "
-        f"(clearance {-over * 1e3:.2f} mm; {len(tried)} feature(s) tried)"
+def load_fixture(p: Path, settings: FixtureSettings) -> tuple[Part, list[str], list[seats.Layer]]:
+    """The fixture mesh as a part (repaired, one solid, in the fixture frame: its insertion frame the
+    file's origin), what its import reported, and its layers."""
+    from asmgrasp.cad.settings import MAX_FACES
+
+    fx_part, report = load_mesh_part(
+        p,
+        "shape",
+        insertion_frame=(0.0, 0.0, 0.0),
+        units=settings.units,
+        decompose=settings.decompose,
+        name="fixture",
+        max_faces=MAX_FACES if settings.max_faces is None else settings.max_faces,
     )
+    return fx_part, list(report), seats.layers(_trimesh(fx_part))
 
 
-def _check_walled(source: str, part_stack: list[seats.Layer], stack: list[seats.Layer], s: seats.Seat) -> None:
-    """A pocket must hold the part between walls on opposite sides: two walls meeting in a corner
-    leave it free away from them (a part is pushed into a corner, the corner task's motion)."""
-    px, nx, py, ny = seats.held(part_stack, stack, s)
-    if not ((px and nx) or (py and ny)):
-        sides = sum((px, nx, py, ny))
-        raise InputError(
-            f"{source!r}: {s.feature.describe()} holds the part on {sides} side(s), none opposite another: a corner "
-            "between walls, where a part is pushed in, not lowered in; asmgrasp imports holes, shafts or pins, and "
-            "pockets walled on opposite sides (a jig); give --frame to lower it into a place you choose"
-        )
+def feature_rows(
+    fixture_path: str | Path, settings: FixtureSettings, part: Part | None = None
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """Every mating feature of the fixture mesh (``asmgrasp tasks features``), numbered as
+    ``--feature`` takes them, in the fixture file's coordinates (mm): its kind, centre, axis, size,
+    depth (a hole, a pocket) or height (a boss), its shoulders, and with ``part``, whether and
+    with what clearance the part fits it; and the fixture's import report."""
+    p = Path(fixture_path)
+    fx_part, report, stack = load_fixture(p, settings)
+    shift = np.asarray(fx_part.insertion_frame.position)
+    found = list(enumerate(seats.features(stack), start=1))
+    seated = dict(seats.seat_each(stack, seats.layers(_trimesh(part)), found, settings.depth)) if part is not None else {}
+    rows = []
+    for k, f in found:
+        length, _ = seats.extent(f.region)
+        row: dict[str, Any] = {
+            "index": k,
+            "kind": f.label,
+            "centre_mm": [round(float(v), 4) for v in (np.asarray(f.centre) - shift[:2]) * 1e3],
+            "axis_deg": None if f.round else round(math.degrees(f.yaw), 3),
+            "size": seats.size_text(f),
+            "width_mm": round(f.width * 1e3, 4),
+            "length_mm": None if f.round or f.bosses > 1 else round(length * 1e3, 4),
+            "bosses": f.bosses,
+            "entrance_mm": round(float(f.top - shift[2]) * 1e3, 4),
+            "floor_mm": round(float(f.floor - shift[2]) * 1e3, 4),
+            ("height_mm" if f.kind == "pins" else "depth_mm"): round((f.top - f.floor) * 1e3, 4),
+            "shoulders": [{"z_mm": round(float(z - shift[2]) * 1e3, 4), "width_mm": round(w * 1e3, 4)} for z, _, w in f.steps],
+            "description": seats.short_text(k, f, shift),
+        }
+        if k in seated:
+            s = seated[k]
+            row["fits"] = bool(s.clearance >= 0)
+            row["clearance_mm"] = round(s.clearance * 1e3, 4) if math.isfinite(s.clearance) else None
+            row["rests_on"] = "shoulder" if s.feature.shoulder else "floor"
+            row["rests_at_mm"] = round(float(s.pose[2] - shift[2]) * 1e3, 4)
+        rows.append(row)
+    return rows, report
 
 
 def _part_record(part: Part, source: str) -> dict[str, Any]:
@@ -146,23 +179,13 @@ def import_task(
     the report (what was repaired, the feature, the mating frame, the clearance)."""
     p = Path(fixture_path)
     name = task_name(p, settings.name)
-    from asmgrasp.cad.settings import MAX_FACES
-
-    fx_part, report = load_mesh_part(
-        p,
-        "shape",
-        insertion_frame=(0.0, 0.0, 0.0),
-        units=settings.units,
-        decompose=settings.decompose,
-        name="fixture",
-        max_faces=MAX_FACES if settings.max_faces is None else settings.max_faces,
-    )
+    fx_part, report, stack = load_fixture(p, settings)
     scale = UNITS[settings.units]
     shift = np.asarray(fx_part.insertion_frame.position)  # the file's origin in the fixture frame
-    stack, part_stack = seats.layers(_trimesh(fx_part)), seats.layers(_trimesh(part))
+    part_stack = seats.layers(_trimesh(part))
     if isinstance(settings.frame, str):
-        s = _auto_seat(str(p), stack, part_stack, settings.depth)
-        how = "auto"
+        near = None if settings.near is None else (settings.near[0] * scale + shift[0], settings.near[1] * scale + shift[1])
+        s, how = seats.choose(str(p), stack, part_stack, shift, settings.feature, near, settings.depth)
     else:
         v = tuple(float(x) for x in settings.frame)
         given = (*(np.asarray(v[:3]) * scale + shift), *v[3:])

@@ -109,8 +109,9 @@ def repair(mesh: Any, source: str, body: str | int | None = None) -> tuple[Any, 
     rep.volume_before = _signed_volume(mesh)
     if rep.open_edges_before:
         mesh = _close(mesh, rep)
+    gap = _widest_gap(mesh) if open_edges(mesh) else None
     _orient(mesh, rep)
-    _judge(mesh, rep, source)
+    _judge(mesh, rep, source, gap)
     mesh = one_body(mesh, source, body, rep.notes)
     return mesh, rep
 
@@ -148,11 +149,23 @@ def _close(mesh: Any, rep: RepairReport) -> Any:
     if welded:
         mesh = welded[0]
         rep.notes.append(f"welded {welded[1]} vertices of open seams (within {WELD * 1e6:g} um)")
-    if open_edges(mesh):
-        split = split_t_junctions(mesh, WELD)
-        if split:
-            mesh = split[0]
-            rep.notes.append(f"split {split[1]} faces at T-junctions (a vertex on another face's edge)")
+    split_faces = 0
+    for _ in range(4):  # a split fan's new edges may meet a vertex of a finer neighbour's in turn
+        split = split_t_junctions(mesh, WELD) if open_edges(mesh) else None
+        if split and _overfull(split[0]) > _overfull(mesh):
+            # a vertex only near an edge (CAD's fans of thin triangles) split it too: stacked faces; only the
+            # splits along which the other side's open edges run (or exactly on the line) this time
+            split = split_t_junctions(mesh, WELD, strict=True)
+        if not split:
+            break
+        mesh, split_faces = split[0], split_faces + split[1]
+    if split_faces:
+        rep.notes.append(f"split {split_faces} faces at T-junctions (a vertex on another face's edge)")
+    if welded or split_faces:
+        # the volume the fills are judged against: that of the surface joined so far (an export of loose
+        # triangles has no volume to speak of before its seams are welded, and their windings may disagree)
+        trimesh.repair.fix_winding(mesh)
+        rep.volume_before = _signed_volume(mesh)
     if open_edges(mesh):
         before = open_edges(mesh)
         trimesh.repair.fill_holes(mesh)
@@ -181,16 +194,33 @@ def _orient(mesh: Any, rep: RepairReport) -> None:
         rep.notes.append("turned the normals outwards (they pointed in)")
 
 
-def _judge(mesh: Any, rep: RepairReport, source: str) -> None:
-    """Refuse what is still open, or was closed only by making up surface or volume."""
+def _judge(mesh: Any, rep: RepairReport, source: str, gap: tuple[float, np.ndarray] | None = None) -> None:
+    """Refuse what is still open, or was closed only by making up surface or volume; ``gap``: the
+    widest gap left before the fills (:func:`_widest_gap`), named in the refusal of an open mesh."""
     rep.open_edges_after = open_edges(mesh)
     rep.faces_after = len(mesh.faces)
     if rep.open_edges_after or not mesh.is_watertight:
+        where = ""
+        if gap is not None:
+            size, at = gap
+            where = (
+                f"; its longest opening runs {1e3 * size:.3g} mm round ({', '.join(f'{1e3 * v:.2f}' for v in at)}) mm "
+                f"(seams further apart than {1e3 * WELD:g} mm are not welded)"
+            )
         raise InputError(
             f"{source} is not a closed solid even after repair ({rep.open_edges_before} open edges before, "
-            f"{rep.open_edges_after} after); expected a closed surface: export it closed"
+            f"{rep.open_edges_after} after){where}; expected a closed surface: export it closed"
         )
     rep.volume_after = float(mesh.volume)
+    box = float(np.prod(mesh.extents))
+    if not rep.volume_after > 1e-6 * box:  # e.g. loose triangles whose corners missed the weld, each filled shut alone
+        shells = len(mesh.split(only_watertight=False))
+        raise InputError(
+            f"{source}: closed, its surface encloses no volume ({1e9 * rep.volume_after:.3g} mm^3 in a "
+            f"{' x '.join(f'{1e3 * e:.1f}' for e in mesh.extents)} mm box, {shells} separate shells): its triangles' "
+            f"corners do not meet within the {1e3 * WELD:g} mm weld, or its faces bound no solid; expected a closed "
+            "solid: export it closed"
+        )
     if rep.area_added > MAX_AREA_ADDED:
         raise InputError(
             f"{source}: closing its {rep.open_edges_before} open edges needs {100 * rep.area_added:.2f}% of its surface made up; "
@@ -209,6 +239,27 @@ def _judge(mesh: Any, rep: RepairReport, source: str) -> None:
             f"closing it changed the volume by {100 * rep.volume_change:.3f}% "
             f"and made up {100 * rep.area_added:.3f}% of the surface"
         )
+
+
+def _overfull(mesh: Any) -> int:
+    """Edges that more than two faces share."""
+    import trimesh
+
+    _, inverse = trimesh.grouping.unique_rows(mesh.edges_sorted)
+    return int((np.bincount(inverse) > 2).sum())
+
+
+def _widest_gap(mesh: Any) -> tuple[float, np.ndarray]:
+    """The longest chain of open edges (m; an outline of the surface no weld within :data:`WELD`
+    closed) and its middle: where the mesh is open."""
+    outline = mesh.outline()
+    best, at = 0.0, np.zeros(3)
+    for entity in outline.entities:
+        points = np.asarray(outline.vertices)[entity.points]
+        length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+        if length > best:
+            best, at = length, points.mean(axis=0)
+    return best, at
 
 
 def _signed_volume(mesh: Any) -> float:

@@ -23,6 +23,16 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--units", default="m", help="the fixture mesh's units, m or mm (default m)")
     p.add_argument(
+        "--feature",
+        type=integer,
+        help="the mating feature to seat the part in: its number in `asmgrasp tasks features FIXTURE` (default: the one "
+        "the part fits; several that fit it equally are refused, listed)",
+    )
+    p.add_argument(
+        "--near",
+        help="X,Y in the fixture file's coordinates and units: the mating feature nearest that point (instead of --feature)",
+    )
+    p.add_argument(
         "--depth",
         type=float,
         help="how far (mm) the part's bottom goes below the entrance to be seated (default: to the feature's floor)",
@@ -70,8 +80,17 @@ def tasks_import(args: argparse.Namespace) -> None:
     success = Success(
         args.depth_tolerance * 1e-3, math.radians(args.axis_tolerance), args.lateral_tolerance * 1e-3, not args.hold
     )
+    near = None if args.near is None else floats("--near", args.near, (2,))
     settings = FixtureSettings(
-        frame, args.units, None if args.depth is None else args.depth * 1e-3, args.name, success, args.decompose, args.max_faces
+        frame,
+        args.units,
+        None if args.depth is None else args.depth * 1e-3,
+        args.name,
+        success,
+        args.decompose,
+        args.max_faces,
+        args.feature,
+        None if near is None else (near[0], near[1]),
     )
     task, spec, report = import_task(args.fixture, part, settings, str(Path(args.part).name))
     for line in report:
@@ -84,6 +103,67 @@ def tasks_import(args: argparse.Namespace) -> None:
         f"{', '.join(f'{1e3 * v:.3f}' for v in s['frame'][:3])} mm (fixture frame), clearance {1e3 * s['clearance']:.3f} mm "
         f"-> {path} (and frames.png)"
     )
+
+
+def _features_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("fixture", help="the fixture's mesh (.stl, .obj, .ply) standing on its bottom face")
+    p.add_argument("--units", default="m", help="the fixture mesh's units, m or mm (default m)")
+    p.add_argument("--part", help="a part file (asmgrasp parts import): whether it fits each feature, with what clearance")
+    p.add_argument(
+        "--depth", type=float, help="with --part: seat it this far (mm) below each entrance (default: on the floor or a shoulder)"
+    )
+    p.add_argument("--decompose", default="slice", help="the fixture's pieces: slice, coacd or auto (default slice)")
+    p.add_argument("--max-faces", type=integer, help="refuse a fixture mesh of more triangles (default 1000000)")
+    p.add_argument("--json", action="store_true", help="the features as one JSON object")
+
+
+@command(
+    "tasks",
+    "features",
+    "list a fixture mesh's mating features (holes, slots, shafts, pins, pockets), numbered for tasks import --feature",
+    _features_arguments,
+)
+def tasks_features(args: argparse.Namespace) -> None:
+    import json
+
+    from asmgrasp.cad.fixture import FixtureSettings, feature_rows
+    from asmgrasp.io import check_regular_file
+    from asmgrasp.parts.files import load_part
+
+    part = None
+    if args.part is not None:
+        check_regular_file(args.part, "part file")
+        part = load_part(args.part)
+    settings = FixtureSettings(
+        units=args.units,
+        depth=None if args.depth is None else args.depth * 1e-3,
+        decompose=args.decompose,
+        max_faces=args.max_faces,
+    )
+    rows, report = feature_rows(args.fixture, part=part, settings=settings)
+    if args.json:
+        print(json.dumps({"fixture": args.fixture, "units": "mm, in the fixture file's coordinates", "features": rows}))
+        return
+    for line in report:
+        print(f"  {line}", file=sys.stderr)
+    print(f"{len(rows)} mating feature(s) of {args.fixture} (mm, in the file's coordinates; choose one with --feature N):")
+    for r in rows:
+        axis = "round" if r["axis_deg"] is None else f"axis {r['axis_deg']:.1f} deg"
+        deep = f"height {r['height_mm']:.2f}" if "height_mm" in r else f"depth {r['depth_mm']:.2f}"
+        line = (
+            f"  {r['index']:>2}  {r['kind']:<6} at ({r['centre_mm'][0]:.2f}, {r['centre_mm'][1]:.2f}), {axis}, {r['size']}, "
+            f"{deep} (entrance {r['entrance_mm']:.2f}, floor {r['floor_mm']:.2f})"
+        )
+        if r["shoulders"]:
+            line += ", shoulders " + ", ".join(f"{s['width_mm']:.2f} wide at {s['z_mm']:.2f}" for s in r["shoulders"])
+        if "fits" in r:
+            clearance = "n/a" if r["clearance_mm"] is None else f"{r['clearance_mm']:.3f} mm"
+            line += (
+                f"; the part: fits, clearance {clearance} on its {r['rests_on']}"
+                if r["fits"]
+                else f"; the part: no ({clearance})"
+            )
+        print(line)
 
 
 def _adapt_arguments(p: argparse.ArgumentParser) -> None:

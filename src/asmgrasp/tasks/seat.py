@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -25,22 +25,43 @@ from shapely import affinity
 
 from asmgrasp.errors import InputError
 from asmgrasp.parts.sections import polygons
-from asmgrasp.tasks.feature import Feature, Layer, feature_from_json, feature_json, features, layers, long_axis
+from asmgrasp.tasks.feature import (
+    Feature,
+    Layer,
+    extent,
+    feature_from_json,
+    feature_json,
+    features,
+    layers,
+    long_axis,
+    short_text,
+    size_text,
+)
 
 __all__ = [
+    "EQUAL_FIT",
     "OPEN_SIDE",
+    "SAME_SEAT",
     "Feature",
     "Layer",
     "Seat",
+    "check_walled",
+    "choose",
     "clearance_at",
+    "extent",
     "feature_from_json",
     "feature_json",
     "features",
     "held",
+    "holes_for",
     "layers",
     "overlap_depth",
     "pairs",
+    "refuse_overlap",
     "seat",
+    "seat_each",
+    "short_text",
+    "size_text",
 ]
 
 
@@ -175,7 +196,26 @@ def _holes_centre(region: Any) -> Any:
 
 
 def seat(part: list[Layer], fixture: list[Layer], feature: Feature) -> Seat:
-    """The part's seat in ``feature`` (see the module docstring)."""
+    """The part's seat in ``feature`` (see the module docstring): on its floor where it fits there,
+    else on the lowest of its shoulders where it fits (a part wider than a counterbore's hole on the
+    step, a ring too narrow for a stepped shaft's foot on its shoulder); where it fits nowhere, the
+    least bad of those."""
+    seats = []
+    for at in feature.floors():
+        try:
+            s = _seat_at(part, fixture, at)
+        except InputError:
+            continue  # the part seated there does not reach into the feature (a floor deep below its entrance)
+        if s.clearance >= 0:
+            return s
+        seats.append(s)
+    if not seats:
+        raise InputError(f"the part does not reach into {feature.describe()}")
+    return max(seats, key=lambda s: s.clearance)
+
+
+def _seat_at(part: list[Layer], fixture: list[Layer], feature: Feature) -> Seat:
+    """The part's seat on ``feature``'s floor."""
     from scipy.optimize import minimize
 
     shared = pairs(part, fixture, feature)
@@ -212,6 +252,14 @@ def seat(part: list[Layer], fixture: list[Layer], feature: Feature) -> Seat:
     return Seat(feature, (float(x), float(y), feature.floor, float(yaw) % (2 * math.pi)), gap, max(capture, gap))
 
 
+def holes_for(part: list[Layer], feature: Feature) -> int:
+    """How many holes of the part's bottom are as wide as the feature's bosses at least (a gear's bore,
+    not the lightening holes of its web): a pattern of pins goes through as many, a shaft through one."""
+    narrowest = min([feature.width, *(w for _, _, w in feature.steps)])  # a stepped shaft's top goes through first
+    holes = [shapely.Polygon(r) for g in polygons(part[0].region) for r in g.interiors]
+    return sum(1 for h in holes if 2.0 * float(shapely.maximum_inscribed_circle(h, 1e-6).length) >= narrowest - 1e-6)
+
+
 def overlap_depth(part: list[Layer], fixture: list[Layer], s: Seat) -> float:
     """How far (m) the part overlaps the fixture at the seat: the least shrinking of the part
     (grown negatively, bisected to 10 um) that clears it."""
@@ -239,3 +287,114 @@ def held(part: list[Layer], fixture: list[Layer], s: Seat) -> tuple[bool, bool, 
         moved = (x + step * math.cos(a), y + step * math.sin(a), yaw)
         out.append(min(_gap(_placed(p, *moved), f) for p, f, _ in shared) < 0)
     return out[0], out[1], out[2], out[3]
+
+
+#: Clearances (m) within which two features fit a part equally: the import will not choose between them.
+EQUAL_FIT = 1e-5
+#: Seats nearer than this (m) are one (a plate over two pins is seated alike by the pattern and by either pin).
+SAME_SEAT = 1e-4
+
+
+def seat_each(
+    stack: list[Layer], part_stack: list[Layer], found: list[tuple[int, Feature]], depth: float | None
+) -> list[tuple[int, Seat]]:
+    """The part's seat in each of ``found`` (numbered; the floor ``depth`` below the entrance where given)."""
+    out = []
+    for k, f in found:
+        if depth is not None:
+            f = replace(f, floor=f.top - depth, steps=())
+        if f.kind == "pins" and holes_for(part_stack, f) != f.bosses:  # a plate's two holes over one pin of two
+            out.append((k, Seat(f, (f.centre[0], f.centre[1], f.floor, 0.0), -math.inf, -math.inf)))
+            continue
+        try:
+            out.append((k, seat(part_stack, stack, f)))
+        except InputError:  # the part does not reach into it (a floor far below the part's height)
+            out.append((k, Seat(f, (f.centre[0], f.centre[1], f.floor, 0.0), -math.inf, -math.inf)))
+    return out
+
+
+def refuse_overlap(source: str, part_stack: list[Layer], stack: list[Layer], s: Seat, tried: int) -> None:
+    if not math.isfinite(s.clearance):
+        raise InputError(
+            f"the part cannot fit {source!r}: {s.feature.describe()} does not take it (its holes do not match those "
+            f"bosses, or it does not reach in; {tried} feature(s) tried)"
+        )
+    over = overlap_depth(part_stack, stack, s)
+    raise InputError(
+        f"the part cannot fit {source!r}: in {s.feature.describe()} it overlaps the fixture by {over * 1e3:.2f} mm at best "
+        f"(clearance {-over * 1e3:.2f} mm; {tried} feature(s) tried)"
+    )
+
+
+def choose(
+    source: str,
+    stack: list[Layer],
+    part_stack: list[Layer],
+    shift: np.ndarray,
+    feature: int | None = None,
+    near: tuple[float, float] | None = None,
+    depth: float | None = None,
+) -> tuple[Seat, str]:
+    """The part's seat in the fixture of layers ``stack`` and how it was chosen: in its ``feature``
+    (numbered from 1 as :func:`features` orders them), in the feature nearest ``near`` (x, y in the
+    fixture frame, m), or the tightest fit of those it fits (refused, listed, where several fit it
+    equally in different places); ``depth``: the floor that far below each entrance; ``shift``: the
+    file's origin in the fixture frame (where the refusals say where a feature is); ``source`` the
+    fixture file the refusals name."""
+    found = list(enumerate(features(stack), start=1))
+    if not found:
+        raise InputError(
+            f"found no mating feature in {source!r} (no hole open at the top, no shaft or pins, no pocket between walls); "
+            "give --frame X,Y,Z[,YAW]"
+        )
+    if feature is not None:
+        if feature > len(found):
+            raise InputError(
+                f"--feature {feature}: {source!r} has {len(found)} mating feature(s), 1-{len(found)} "
+                "(asmgrasp tasks features lists them)"
+            )
+        picked, how = [found[feature - 1]], f"--feature {feature}"
+    elif near is not None:
+        point = np.asarray(near, dtype=float)
+        gaps = [float(np.hypot(*(np.asarray(f.centre) - point))) for _, f in found]
+        picked = [kf for kf, g in zip(found, gaps, strict=True) if g <= min(gaps) + SAME_SEAT]  # a shaft, the pattern it centres
+        how = "--near"
+    else:
+        picked, how = found, "auto"
+    tried = seat_each(stack, part_stack, picked, depth)
+    fits = [(k, s) for k, s in tried if s.clearance >= 0]
+    if not fits:
+        refuse_overlap(source, part_stack, stack, max((s for _, s in tried), key=lambda s: s.clearance), len(tried))
+    distinct: list[tuple[int, Seat]] = []  # one per place: the first (nearest the centre) of features seating it alike
+    for k, s in fits:
+        if not any(np.max(np.abs(np.subtract(s.pose[:3], o.pose[:3]))) < SAME_SEAT for _, o in distinct):
+            distinct.append((k, s))
+    tightest = min(s.clearance for _, s in distinct)
+    equal = [(k, s) for k, s in distinct if s.clearance <= tightest + EQUAL_FIT]
+    if len(equal) > 1:
+        listed = "; ".join(short_text(k, s.feature, shift) for k, s in equal)
+        raise InputError(
+            f"the part fits {len(equal)} features of {source!r} equally (clearance {tightest * 1e3:.3f} mm): {listed}; "
+            "choose one with --feature N or --near X,Y (asmgrasp tasks features lists them)"
+        )
+    k, chosen = equal[0]
+    if chosen.feature.kind == "pocket":
+        check_walled(source, part_stack, stack, chosen)
+    if how == "auto" and len(distinct) > 1:
+        how = f"auto: #{k}, the tightest of {len(distinct)} it fits"
+    elif how == "auto":
+        how = f"auto: #{k}"
+    return chosen, how
+
+
+def check_walled(source: str, part_stack: list[Layer], stack: list[Layer], s: Seat) -> None:
+    """A pocket must hold the part between walls on opposite sides: two walls meeting in a corner
+    leave it free away from them (a part is pushed into a corner, the corner task's motion)."""
+    px, nx, py, ny = held(part_stack, stack, s)
+    if not ((px and nx) or (py and ny)):
+        sides = sum((px, nx, py, ny))
+        raise InputError(
+            f"{source!r}: {s.feature.describe()} holds the part on {sides} side(s), none opposite another: a corner "
+            "between walls, where a part is pushed in, not lowered in; asmgrasp imports holes, shafts or pins, and "
+            "pockets walled on opposite sides (a jig); give --frame to lower it into a place you choose"
+        )
