@@ -595,6 +595,10 @@ VALUE_CASES = {  # arguments ({w}: the workspace), what the one line must say
     "pose-before-import": ("plan --mesh {w}/ring.stl --family gear --units mm --pose 9,0,0", "--pose X"),
     "verify-over-range": ("plan --part {w}/parts/gear_00000.json --family gear --verify 65", "--verify must be"),
     "max-faces": ("parts import {w}/ring.stl --family gear --units mm --max-faces 10 --out {w}/p", "--max-faces"),
+    "feature-not-there": (  # the ring as a fixture has one feature, its bore
+        "tasks import {w}/ring.stl --units mm --part {w}/parts/gear_00000.json --decompose slice --feature 7 --out {w}/p",
+        "--feature 7: ",
+    ),
     "body-word": ("parts import {w}/ring.stl --family gear --units mm --body smallest --out {w}/p", "--body must be"),
     "body-of-one": ("parts import {w}/ring.stl --family gear --units mm --body 3 --out {w}/p", "holds one body"),
     "bore-on-a-shape": ("parts import {w}/ring.stl --family shape --units mm --bore 8 --out {w}/p", "--bore is for"),
