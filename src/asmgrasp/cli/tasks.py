@@ -157,7 +157,7 @@ def tasks_features(args: argparse.Namespace) -> None:
         if r["shoulders"]:
             line += ", shoulders " + ", ".join(f"{s['width_mm']:.2f} wide at {s['z_mm']:.2f}" for s in r["shoulders"])
         if "fits" in r:
-            clearance = "n/a" if r["clearance_mm"] is None else f"{r['clearance_mm']:.3f} mm"
+            clearance = "does not take it" if r["clearance_mm"] is None else f"{r['clearance_mm']:.3f} mm"
             line += (
                 f"; the part: fits, clearance {clearance} on its {r['rests_on']}"
                 if r["fits"]
