@@ -19,7 +19,8 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
         "--frame",
         default="auto",
         help="the mating frame (where the part's insertion frame goes when seated): auto (the hole, shaft, pins or pocket "
-        "nearest the centre that the part fits) or X,Y,Z[,YAW] in the fixture file's coordinates and units (default auto)",
+        "the part fits, the tightest of several; equal fits are refused, listed: choose with --feature or --near) "
+        "or X,Y,Z[,YAW] in the fixture file's coordinates and units (default auto)",
     )
     p.add_argument("--units", default="m", help="the fixture mesh's units, m or mm (default m)")
     p.add_argument(
