@@ -96,6 +96,81 @@ def build(parser: argparse.ArgumentParser) -> None:
 
 # --- options from settings -----------------------------------------------------------------------
 
+#: The parsed namespace's list of the settings' options the user typed (:func:`typed`), in order.
+TYPED = "typed_settings"
+
+
+def _record(namespace: argparse.Namespace, dest: str) -> None:
+    seen = getattr(namespace, TYPED, None)
+    if seen is None:
+        seen = []
+        setattr(namespace, TYPED, seen)
+    if dest not in seen:
+        seen.append(dest)
+
+
+class TypedValue(argparse.Action):
+    """A setting's option with a value: stored, and recorded as typed (not its default)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option: Any = None) -> None:
+        setattr(namespace, self.dest, values)
+        _record(namespace, self.dest)
+
+
+class TypedSwitch(argparse.Action):
+    """A setting's switch that defaults to false (``store_true``), recorded as typed."""
+
+    def __init__(self, option_strings: list[str], dest: str, default: Any = False, help: str | None = None) -> None:
+        super().__init__(option_strings, dest, nargs=0, const=True, default=default, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option: Any = None) -> None:
+        setattr(namespace, self.dest, True)
+        _record(namespace, self.dest)
+
+
+class TypedToggle(argparse.BooleanOptionalAction):
+    """A setting's ``--x/--no-x`` switch (it defaults to true), recorded as typed."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option: Any = None) -> None:
+        super().__call__(parser, namespace, values, option)
+        _record(namespace, self.dest)
+
+
+def typed(args: argparse.Namespace) -> list[str]:
+    """The settings (their ``dest``) whose options were typed on the command line, whatever their
+    value (``--verify-draws 4`` too, the default's value): what an option given without its parent
+    is found by (:func:`asmgrasp.planner.spec.orphans`)."""
+    return list(getattr(args, TYPED, ()))
+
+
+def flag_of(name: str) -> str:
+    """The option of the setting ``name`` (``verify_draws`` -> ``--verify-draws``)."""
+    return "--" + name.replace("_", "-")
+
+
+#: How a refusal names what an option needs: its parent's option, as it must be given.
+NEEDS = {"verify": "--verify K > 0", "oracles": "the oracles (it was given with --no-oracles)"}
+
+
+def refuse_orphans(values: Any, args: argparse.Namespace, parents: dict[str, str] | None = None) -> None:
+    """An :class:`asmgrasp.errors.InputError` naming the first option typed whose parent is off in
+    ``values`` (:func:`asmgrasp.planner.spec.orphans`: ``--verify-draws`` without ``--verify``)."""
+    from asmgrasp.errors import InputError
+    from asmgrasp.planner.spec import orphans
+
+    for child, parent in orphans(values, typed(args), parents):
+        raise InputError(f"{flag_of(child)} needs {NEEDS.get(parent, flag_of(parent))}: without it, it does nothing")
+
+
+def refuse_ignored(args: argparse.Namespace, ignored: Iterable[str], where: str) -> None:
+    """An :class:`asmgrasp.errors.InputError` naming every option typed among ``ignored`` (settings
+    that ``where``, e.g. ``evaluate --task``, does not take): refused rather than dropped."""
+    from asmgrasp.errors import InputError
+
+    named = [flag_of(n) for n in typed(args) if n in set(ignored)]
+    if named:
+        raise InputError(f"{where} does not take {', '.join(named)}: leave {'it' if len(named) == 1 else 'them'} out")
+
 
 def setting_arguments(
     parser: argparse.ArgumentParser, config_type: type, names: Iterable[str], required: Iterable[str] = ()
@@ -107,7 +182,7 @@ def setting_arguments(
     needed = set(required)
     for name in names:
         f = fields[name]
-        flag = "--" + name.replace("_", "-")
+        flag = flag_of(name)
         FLAGS[(config_type.__name__, name)] = flag
         text = f.metadata.get("help")
         if not text:
@@ -119,14 +194,13 @@ def setting_arguments(
         if typing.get_origin(kind) in (typing.Union, types.UnionType):  # X | None: an X, None when not given
             kind = next(a for a in typing.get_args(kind) if a is not type(None))
         if kind is bool:
-            action: Any = argparse.BooleanOptionalAction if default else "store_true"
+            action: Any = TypedToggle if default else TypedSwitch
             parser.add_argument(flag, action=action, default=bool(default), help=text)
             continue
         convert: Any = integer if kind is int else float if kind is float else None
         shown = "" if default is None or name in needed or "default" in text else f" (default {default})"
-        parser.add_argument(
-            flag, type=convert, default=None if name in needed else default, required=name in needed, help=text + shown
-        )
+        default = None if name in needed else default
+        parser.add_argument(flag, action=TypedValue, type=convert, default=default, required=name in needed, help=text + shown)
 
 
 def settings_from(args: argparse.Namespace, config_type: type, names: Iterable[str]) -> dict[str, Any]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from asmgrasp.cli.base import command, integer, setting_arguments, settings_from
+from asmgrasp.cli.base import command, integer, refuse_ignored, refuse_orphans, setting_arguments, settings_from
 from asmgrasp.parts.registry import family_names_text
 from asmgrasp.pipeline.config import EvalConfig
 
@@ -30,6 +30,28 @@ EVAL_SETTINGS = (
     "pose_error",
     "cell",
     "world",
+    "allow_other_gripper",
+)
+#: The settings whose options only shape another's: the verification's and the oracles'.
+EVAL_PARENTS = {
+    "verify_draws": "verify",
+    "verify_robust": "verify",
+    "oracle_candidates": "oracles",
+    "oracle_draws": "oracles",
+    "oracle_pool": "oracles",
+}
+#: What ``evaluate --task`` does not take (its trials, verification and view are the task's
+#: :class:`asmgrasp.pipeline.task_eval.TaskEvalConfig`): refused where given, never dropped.
+TASK_IGNORES = (
+    "parts",
+    "oracle_candidates",
+    "oracle_draws",
+    "oracle_pool",
+    "floor_draws",
+    "verify_robust",
+    "oracles",
+    "pose_error",
+    "cell",
     "allow_other_gripper",
 )
 
@@ -79,6 +101,7 @@ def evaluate_variants(args: argparse.Namespace) -> None:
     if args.family is None:
         raise InputError(f"evaluate needs --family ({family_names_text()}) or --task (a task directory)")
     cfg = EvalConfig(**settings_from(args, EvalConfig, EVAL_SETTINGS))
+    refuse_orphans(cfg, args, EVAL_PARENTS)
     from asmgrasp.io import claim_output_dir, mark_output_dir
 
     out = claim_output_dir(args.out, "report")
@@ -107,7 +130,20 @@ def _evaluate_task(args: argparse.Namespace) -> None:
     task_part(args.task)  # a task without its part is refused before any work
     if args.family is not None and args.family != task.family:
         raise InputError(f"--family {args.family!r} does not match --task {args.task!r}, which assembles {task.family}s")
-    cfg = TaskEvalConfig(args.trials, args.seed, args.candidates, args.verify, args.verify_draws, observe=bool(args.observe), search=args.search, world=args.world)
+    # each value checked as evaluate checks it (--verify-robust bogus refused as plan refuses it), then what --task ignores
+    given = EvalConfig(**{**settings_from(args, EvalConfig, EVAL_SETTINGS), "family": task.family})
+    refuse_ignored(args, TASK_IGNORES, "evaluate --task")
+    refuse_orphans(given, args, EVAL_PARENTS)
+    cfg = TaskEvalConfig(
+        args.trials,
+        args.seed,
+        args.candidates,
+        args.verify,
+        args.verify_draws,
+        observe=bool(args.observe),
+        search=args.search,
+        world=args.world,
+    )
     out = claim_output_dir(args.out, "report")
     m = evaluate_task(args.task, args.parts_dir, args.models, cfg, out, args.workers or os.cpu_count() or 1, not args.no_progress)
     mark_output_dir(out, "report")

@@ -27,7 +27,7 @@ from fastapi import UploadFile
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model
 
-from asmgrasp.service.schemas import PlanRequest
+from asmgrasp.service.schemas import FamilyName, PlanRequest
 
 #: The request's fields the upload itself gives (the kept mesh's id), not the form.
 FROM_UPLOAD = ("mesh_id",)
@@ -268,3 +268,42 @@ class ObserveForm(_ObserveFields, _AsRequest):
     image and camera (the scene's fields, as ``/locate``'s), ``camera_pose`` and ``hand_pose``."""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra=_observe_required)
+
+
+def refuse_orphans(req: PlanRequest) -> None:
+    """A 422 (``/plan``'s, naming the field) for a verification's field the request gave without
+    ``verify`` (it would do nothing): :func:`asmgrasp.planner.spec.orphans` on the fields given, as
+    the command line refuses ``--verify-draws`` without ``--verify``."""
+    from asmgrasp.planner.spec import orphans
+
+    found = orphans(req, sorted(req.model_fields_set))
+    if found:
+        child, parent = found[0]
+        text = f"{child} needs {parent} K > 0: without it nothing is verified for it to shape"
+        raise RequestValidationError([{"loc": ("body", child), "msg": text, "type": "value_error"}])
+
+
+class MeshForm(BaseModel):
+    """``POST /meshes``' form: the mesh and its units; a field it does not know is refused (422)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    file: UploadFile = Field(description="the mesh: .stl, .obj or .ply")
+    units: Literal["m", "mm"] = Field(default="m", description="the mesh's units")
+
+
+class TaskForm(BaseModel):
+    """``POST /tasks``' form: the fixture's mesh (``file``, in ``fixture_units``) and the part a
+    kept mesh names (``mesh_id``, read as ``/plan`` reads it); a field it does not know is refused (422)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    file: UploadFile = Field(description="the fixture's mesh: .stl, .obj or .ply")
+    mesh_id: str = Field(description="the part: a kept mesh (POST /meshes)")
+    family: FamilyName = Field(description="the part's family")
+    units: Literal["m", "mm"] = Field(default="m", description="the part mesh's units")
+    insertion_frame: str = Field(default="auto", description="the part's insertion frame: x,y,z[,yaw] or auto")
+    decompose: Literal["auto", "slice", "coacd"] = Field(default="auto", description="how the part is decomposed")
+    fixture_units: Literal["m", "mm"] = Field(default="m", description="the fixture mesh's units")
+    frame: str = Field(default="auto", description="the mating frame in the fixture file: x,y,z[,yaw] or auto (found)")
+    hold: bool = Field(default=False, description="judge the part held in the hand (default: released and settled)")

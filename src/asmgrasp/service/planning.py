@@ -22,6 +22,7 @@ from asmgrasp.cell import Cell, get_cell
 from asmgrasp.errors import AsmgraspError, InputError
 from asmgrasp.service import budget
 from asmgrasp.service.cells import cell_from_toml
+from asmgrasp.service.forms import refuse_orphans
 from asmgrasp.service.queue import WorkQueue, computing_thread
 from asmgrasp.service.schemas import PartRequest, PlanRequest, SimulateRequest
 from asmgrasp.service.scrub import client_name, scrub
@@ -173,6 +174,7 @@ class PlanningService:
         ``req.allow_other_gripper``."""
         from asmgrasp.types import Pose
 
+        refuse_orphans(req)  # verify_draws without verify: a 422 naming it
         cell = self.cell_of(req)
         tcp = _tcp(req.tcp)
         part = self.part(upload, req)

@@ -13,9 +13,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
-from fastapi import FastAPI, File, Form, HTTPException, UploadFile
+from fastapi import FastAPI, Form, HTTPException
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
@@ -23,11 +23,11 @@ from asmgrasp.errors import AsmgraspError
 from asmgrasp.registry import Registry
 from asmgrasp.service import budget
 from asmgrasp.service.cells import cell_list
-from asmgrasp.service.forms import LocatedPlanForm, LocateForm, ObserveForm, PlanForm
+from asmgrasp.service.forms import LocatedPlanForm, LocateForm, MeshForm, ObserveForm, PlanForm, TaskForm
 from asmgrasp.service.locating import FieldError
 from asmgrasp.service.planning import PlanningService
 from asmgrasp.service.queue import Busy
-from asmgrasp.service.schemas import FamilyName, GeneratedRequest, PartRequest, PlanBody, SimulateRequest
+from asmgrasp.service.schemas import GeneratedRequest, PartRequest, PlanBody, SimulateRequest
 from asmgrasp.service.scrub import scrub
 from asmgrasp.service.store import Upload
 from asmgrasp.tasks import families
@@ -167,9 +167,9 @@ def _add_mesh_routes(app: FastAPI, svc: PlanningService) -> None:
     """``POST /meshes``: read, check and keep an upload; its id."""
 
     @app.post("/meshes")
-    def upload(file: UploadFile = File(...), units: Literal["m", "mm"] = Form("m")) -> dict[str, Any]:  # noqa: B008
-        found = svc.read(file)
-        svc.check(found, units)
+    def upload(form: Annotated[MeshForm, Form(media_type="multipart/form-data")]) -> dict[str, Any]:
+        found = svc.read(form.file)
+        svc.check(found, form.units)
         return {"mesh_id": svc.keep(found)}
 
 
@@ -265,23 +265,16 @@ def _add_page_routes(app: FastAPI, svc: PlanningService) -> None:
         return svc.simulate(svc.mesh(req.mesh_id), req)
 
     @app.post("/tasks")
-    def make_task(
-        file: UploadFile = File(...),  # noqa: B008
-        mesh_id: str = Form(...),
-        family: FamilyName = Form(...),  # noqa: B008
-        units: Literal["m", "mm"] = Form("m"),
-        insertion_frame: str = Form("auto"),
-        decompose: Literal["auto", "slice", "coacd"] = Form("auto"),
-        fixture_units: Literal["m", "mm"] = Form("m"),
-        frame: str = Form("auto"),
-        hold: bool = Form(False),
-    ) -> dict[str, Any]:
+    def make_task(form: Annotated[TaskForm, Form(media_type="multipart/form-data")]) -> dict[str, Any]:
         """A user's assembly: the fixture mesh uploaded here, the part a kept mesh (``mesh_id``, read as
         ``/plan`` reads it); its ``task_id`` goes into ``/plan``, ``/plan/view`` and ``/simulate``."""
-        fixture = svc.read(file)
+        fixture = svc.read(form.file)
+        frame = form.insertion_frame
         try:
-            part_frame = None if insertion_frame.strip() == "auto" else [float(v) for v in insertion_frame.split(",")]
-            req = PartRequest(mesh_id=mesh_id, family=family, units=units, insertion_frame=part_frame, decompose=decompose)
+            part_frame = None if frame.strip() == "auto" else [float(v) for v in frame.split(",")]
+            req = PartRequest(
+                mesh_id=form.mesh_id, family=form.family, units=form.units, insertion_frame=part_frame, decompose=form.decompose
+            )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
-        return svc.make_task(fixture, req, frame, fixture_units, hold)
+        return svc.make_task(fixture, req, form.frame, form.fixture_units, form.hold)

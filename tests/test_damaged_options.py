@@ -1,0 +1,183 @@
+"""Options that would do nothing, refused: an option given without the one it shapes
+(``--verify-draws`` without ``--verify``; ``--oracle-draws`` with ``--no-oracles``), ``evaluate --task``
+given what it does not take, and the same for the service's bodies and forms (a verification's field
+without ``verify``, a field no route knows). Each case on the command line exits 2 with one line naming
+the option and writes nothing; over HTTP it is a 422 naming the field. The service's ``task_id`` is
+checked on every plan, verified or not (a 404 for one never made, a 400 for a task made for another
+insertion frame)."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import trimesh
+
+from asmgrasp.cli import main
+
+
+@pytest.fixture(scope="module")
+def w(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A shape's part file and a task directory of a key in its slot (sliced: quick)."""
+    from tests.task_meshes import ASSEMBLIES
+
+    root = tmp_path_factory.mktemp("options")
+    a = ASSEMBLIES["key_slot"](root)
+    args = ["parts", "import", str(a.part), "--family", "shape", "--units", "mm", "--decompose", "slice"]
+    assert main([*args, "--out", str(root / "parts")]) == 0
+    part = next((root / "parts").glob("*.json"))
+    part.rename(root / "part.json")
+    (root / "parts" / part.with_suffix(".stl").name).rename(root / part.with_suffix(".stl").name)
+    args = ["tasks", "import", str(a.fixture), "--units", "mm", "--part", str(root / "part.json"), "--decompose", "slice"]
+    assert main([*args, "--out", str(root / "task")]) == 0
+    return root
+
+
+#: The command (``{w}``: the workspace, ``{out}``: an output that must not appear) and a word of its refusal.
+REFUSED = {
+    "plan-draws-without-verify": ("plan --part {w}/part.json --verify-draws 8", "--verify-draws needs --verify K > 0"),
+    "plan-draws-at-default-without-verify": ("plan --part {w}/part.json --verify-draws 4", "--verify-draws needs --verify"),
+    "plan-draws-with-verify-0": ("plan --part {w}/part.json --verify 0 --verify-draws 2", "--verify-draws needs --verify"),
+    "plan-robust-without-verify": ("plan --part {w}/part.json --verify-robust quantile", "--verify-robust needs --verify"),
+    "plan-workers-without-verify": ("plan --part {w}/part.json --verify-workers 2", "--verify-workers needs --verify"),
+    "plan-robust-bogus": ("plan --part {w}/part.json --verify 2 --verify-robust bogus", "--verify-robust must be one of"),
+    "evaluate-draws-without-verify": ("evaluate --family shape --verify-draws 8 --out {out}", "--verify-draws needs --verify"),
+    "evaluate-robust-mean-without-verify": (
+        "evaluate --family shape --verify-robust mean --out {out}",
+        "--verify-robust needs --verify",
+    ),
+    "evaluate-oracle-draws-without-oracles": (
+        "evaluate --family shape --no-oracles --oracle-draws 8 --out {out}",
+        "--oracle-draws needs the oracles",
+    ),
+    "evaluate-oracle-pool-without-oracles": (
+        "evaluate --family shape --no-oracles --oracle-pool survivors --out {out}",
+        "--oracle-pool needs the oracles",
+    ),
+    "task-robust-bogus": (
+        "evaluate --task {w}/task --verify 2 --verify-robust bogus --out {out}",
+        "--verify-robust must be one of",
+    ),
+    "task-robust": ("evaluate --task {w}/task --verify 2 --verify-robust quantile --out {out}", "does not take --verify-robust"),
+    "task-cell": ("evaluate --task {w}/task --cell robotiq_2f85 --out {out}", "evaluate --task does not take --cell"),
+    "task-pose-error": ("evaluate --task {w}/task --pose-error --out {out}", "does not take --pose-error"),
+    "task-no-oracles": ("evaluate --task {w}/task --no-oracles --out {out}", "does not take --oracles"),
+    "task-oracle-draws": ("evaluate --task {w}/task --oracle-draws 2 --out {out}", "does not take --oracle-draws"),
+    "task-parts": ("evaluate --task {w}/task --parts 3 --out {out}", "does not take --parts"),
+    "task-floor-draws": ("evaluate --task {w}/task --floor-draws 2 --out {out}", "does not take --floor-draws"),
+    "task-other-gripper": ("evaluate --task {w}/task --allow-other-gripper --out {out}", "does not take --allow-other-gripper"),
+    "task-several": (
+        "evaluate --task {w}/task --cell franka_hand --parts 2 --out {out}",
+        "does not take --cell, --parts: leave them out",
+    ),
+    "task-draws-without-verify": ("evaluate --task {w}/task --verify-draws 2 --out {out}", "--verify-draws needs --verify"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSED))
+def test_an_option_that_would_do_nothing_is_refused_in_one_line(
+    case: str, w: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    command, word = REFUSED[case]
+    out = tmp_path / "out"
+    capsys.readouterr()
+    code = main(command.format(w=w, out=out).split())
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, (code, captured.err)
+    assert word in lines[0] and "Traceback" not in captured.err, lines[0]
+    assert captured.out == "" and not out.exists()  # nothing done, nothing written
+
+
+def test_the_parents_given_the_options_are_taken(w: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """What the refusals spare: the defaults untyped, and a child with its parent on (checked, not run)."""
+    from asmgrasp.cli import build_parser
+    from asmgrasp.cli.base import typed
+    from asmgrasp.planner.spec import PlanOptions, orphans
+
+    args = build_parser().parse_args(["plan", "--part", "p.json", "--verify", "2", "--verify-draws", "3", "--observe"])
+    assert typed(args) == ["verify", "verify_draws", "observe"]
+    assert orphans(PlanOptions(verify=2, verify_draws=3), typed(args)) == []
+    assert typed(build_parser().parse_args(["evaluate", "--family", "gear", "--out", "o", "--no-oracles"])) == [
+        "family",
+        "oracles",
+    ]
+    assert main(["plan", "--part", str(w / "part.json"), "--candidates", "50"]) == 0
+
+
+# --- the service ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def client(w: Path) -> Iterator[Any]:
+    from fastapi.testclient import TestClient
+
+    from asmgrasp.service.app import create_app
+
+    with TestClient(create_app()) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def ring() -> bytes:
+    mesh = trimesh.creation.annulus(r_min=3.15, r_max=25, height=10, sections=48)
+    mesh.apply_translation([0, 0, 5])
+    buf = io.BytesIO()
+    mesh.export(buf, file_type="stl")
+    return buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def body(client: Any, ring: bytes) -> dict[str, Any]:
+    r = client.post("/meshes", files={"file": ("ring.stl", ring)}, data={"units": "mm"})
+    assert r.status_code == 200, r.text
+    return {"mesh_id": r.json()["mesh_id"], "family": "gear", "insertion_frame": [0, 0, 0], "units": "mm", "candidates": 50}
+
+
+def _field_refused(r: Any, field: str, word: str) -> None:
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert any(e["loc"][-1] == field and word in e["msg"] for e in detail), detail
+
+
+@pytest.mark.parametrize("path", ["/plan", "/plan/view"])
+@pytest.mark.parametrize("field", ["verify_draws", "verify_robust"])
+def test_a_verification_field_without_verify_is_a_422_naming_it(client: Any, body: dict[str, Any], path: str, field: str) -> None:
+    value = {"verify_draws": 2, "verify_robust": "quantile"}[field]
+    _field_refused(client.post(path, json={**body, field: value}), field, "needs verify K > 0")
+    _field_refused(client.post(path, json={**body, field: value, "verify": 0}), field, "needs verify")
+
+
+def test_the_upload_forms_refuse_an_orphan_and_an_unknown_field(client: Any, ring: bytes) -> None:
+    form = {"family": "gear", "units": "mm", "insertion_frame": "0,0,0", "candidates": "50"}
+    r = client.post("/plan/upload", files={"file": ("ring.stl", ring)}, data={**form, "verify_draws": "2"})
+    _field_refused(r, "verify_draws", "needs verify")
+    r = client.post("/plan/upload", files={"file": ("ring.stl", ring)}, data={**form, "turbo": "1"})
+    _field_refused(r, "turbo", "unknown field 'turbo'")
+
+
+@pytest.mark.parametrize("route", ["/meshes", "/tasks"])
+def test_a_form_field_no_route_knows_is_a_422_naming_it(client: Any, body: dict[str, Any], ring: bytes, route: str) -> None:
+    data = {"units": "mm", "turbo": "1"} if route == "/meshes" else {"mesh_id": body["mesh_id"], "family": "gear", "turbo": "1"}
+    _field_refused(client.post(route, files={"file": ("ring.stl", ring)}, data=data), "turbo", "unknown field 'turbo'")
+
+
+def test_a_plan_without_verify_checks_its_task_id(client: Any, w: Path) -> None:
+    """A task never made is a 404 and a task made for another insertion frame a 400, verified or not."""
+    from tests.task_meshes import ASSEMBLIES
+
+    a = ASSEMBLIES["key_slot"](w)
+    r = client.post("/meshes", files={"file": ("key.stl", a.part.read_bytes())}, data={"units": "mm"})
+    part = {"mesh_id": r.json()["mesh_id"], "family": "shape", "units": "mm", "decompose": "slice"}
+    r = client.post("/tasks", files={"file": ("slot.stl", a.fixture.read_bytes())}, data={**part, "fixture_units": "mm"})
+    assert r.status_code == 200, r.text
+    task_id = r.json()["task_id"]
+    for path in ("/plan", "/plan/view"):
+        r = client.post(path, json={**part, "candidates": 50, "task_id": "f" * 64})
+        assert r.status_code == 404 and "POST /tasks" in r.json()["detail"], r.text
+        r = client.post(path, json={**part, "candidates": 50, "task_id": task_id, "insertion_frame": [1.0, 0.0, 0.0]})
+        assert r.status_code == 400 and "made for another part or insertion frame" in r.json()["detail"], r.text
+    assert client.post("/plan", json={**part, "candidates": 50, "task_id": task_id}).status_code == 200
