@@ -81,7 +81,9 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="write docs/results/task_closed_loop.json")
     ap.add_argument("--no-observe", action="store_true", help="leave out the in-hand view's variants")
     ap.add_argument("--no-timing", action="store_true", help="leave out the verified plan's timing")
-    ap.add_argument("--search", help="the search where the part stops above its seat (none, spiral[:...]; default the task's own)")
+    ap.add_argument(
+        "--search", help="the search where the part stops above its seat (none, spiral[:...]; default the task's own)"
+    )
     ap.add_argument("--world", help="the cell the trials execute in (a preset or TOML file; default the default cell)")
     ap.add_argument("--rows", help="keep each assembly's metrics.json and trials.jsonl under this directory (for pairing)")
     ap.add_argument("--json-out", help="write the JSON line to this file too")

@@ -39,7 +39,14 @@ VOLATILE = {"timings_ms", "seconds", "elapsed_s", "time_s", "models", "source", 
 #: evaluation's settings naming the cells and the verification's optional robust score (all at
 #: defaults that change nothing). Left out so that the digests stay those of the behaviour before:
 #: that the default cell's outputs name it is checked in tests/test_cell.py.
-CELL_KEYS = {"cell", "world", "allow_other_gripper", "verify_robust", "observe", "search"}  # observe: issue 28's, off; search: 38's, off
+CELL_KEYS = {
+    "cell",
+    "world",
+    "allow_other_gripper",
+    "verify_robust",
+    "observe",
+    "search",
+}  # observe: issue 28's, off; search: 38's, off
 
 
 def platform_key() -> str:

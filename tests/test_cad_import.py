@@ -85,7 +85,9 @@ def test_nan_vertices_are_refused(tmp_path: Path, binary: bool) -> None:
 def test_what_cannot_be_closed_honestly_is_refused_with_numbers(tmp_path: Path) -> None:
     gear = _mesh(cad_meshes.spur_gear(tmp_path / "g.stl"))
     damaged_meshes.open_seam(gear, gap=0.1).export(tmp_path / "wide.stl")  # 0.1 mm apart: no weld, no T-junction
-    with pytest.raises(InputError, match=r"not a closed solid even after repair \(174 open edges before, \d+ after\)"):
+    # refused either way, with its numbers: left open after repair, or closable only by making up surface
+    closed = r"not a closed solid even after repair \(174 open edges before, \d+ after\)"
+    with pytest.raises(InputError, match=rf"{closed}|closing its 174 open edges needs \d+\.\d\d% of its surface made up"):
         load_mesh_part(tmp_path / "wide.stl", "gear", "auto", units="mm")
     nut = _mesh(cad_meshes.hex_nut(tmp_path / "n.stl"))
     damaged_meshes.open_seam(nut, gap=0.1).export(tmp_path / "nut.stl")  # closable, but only by making up surface

@@ -22,7 +22,12 @@ def test_a_search_is_read_from_its_text_and_a_bad_one_is_refused_naming_the_valu
     s = Search.parse("spiral:radius=0.004,force=2")
     assert (s.kind, s.radius, s.force, s.pitch) == ("spiral", 0.004, 2.0, Search().pitch) and s.on
     assert not Search.parse("none").on and Search.from_json(s.to_json()) == s
-    for text, word in (("spiral:force=-1", "force"), ("zigzag", "zigzag"), ("spiral:radius=x", "radius"), ("spiral:spin=1", "spin")):
+    for text, word in (
+        ("spiral:force=-1", "force"),
+        ("zigzag", "zigzag"),
+        ("spiral:radius=x", "radius"),
+        ("spiral:spin=1", "spin"),
+    ):
         with pytest.raises(InputError, match=word):
             Search.parse(text)
     with pytest.raises(InputError, match="pitch"):

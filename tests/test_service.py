@@ -543,7 +543,7 @@ def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
     r = httpx.post(f"{server}/tasks", files={"file": ("slot.stl", a.fixture.read_bytes())}, data=form, timeout=120)
     assert r.status_code == 200, r.text
     task = r.json()
-    assert task["clearance_mm"] == pytest.approx(0.2, abs=0.01) and "a hole" in task["feature"]
+    assert task["clearance_mm"] == pytest.approx(0.2, abs=0.01) and "a slot" in task["feature"]
     assert np.allclose(task["mating_frame"]["in_file"][:2], a.seated[:2], atol=0.2)  # the key's seat in its slot
     assert len(task["fixture_mesh"]["faces"]) % 3 == 0 and len(task["seated_part_mesh"]["vertices"]) % 3 == 0
     plan = httpx.post(f"{server}/plan", json={**part, "task_id": task["task_id"], "verify": 2, "verify_draws": 2}, timeout=120)
@@ -553,7 +553,9 @@ def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
     sim = httpx.post(f"{server}/simulate", json=trial, timeout=120)
     assert sim.status_code == 200, sim.text
     assert sim.json()["task"] == "fixture" and isinstance(sim.json()["seated"], bool) and "lateral error" in sim.json()["outcome"]
-    seen = httpx.post(f"{server}/simulate", json={**trial, "observe": True}, timeout=120)  # the in-hand view in the user's fixture
+    seen = httpx.post(
+        f"{server}/simulate", json={**trial, "observe": True}, timeout=120
+    )  # the in-hand view in the user's fixture
     assert seen.status_code == 200, seen.text
     assert seen.json()["task"] == "fixture" and seen.json()["observed"]["view"] == "ok", seen.json().get("observed")
     searched = httpx.post(f"{server}/simulate", json={**trial, "search": "spiral"}, timeout=120)  # issue 38's search

@@ -2,7 +2,8 @@
 
 Collection: ``N`` trials on the task's own part and fixture, each a random grasp of those GQN
 expects to lift (Q_G at least the planner's ``min_quality``), corrected by GDN's prediction (with
-``observe``: by the in-hand view of the held part, as ``plan --observe`` executes), then inserted; a grasp that did not lift is no insertion example. Each example keeps IQN's inputs (the
+``observe``: by the in-hand view of the held part, as ``plan --observe`` executes), then
+inserted; a grasp that did not lift is no insertion example. Each example keeps IQN's inputs (the
 masked patch and the vector with GDN's estimate and spread) and the task's labels (the lateral
 error under each threshold and seated: :meth:`asmgrasp.tasks.assembly.AssemblyTask.labels`).
 

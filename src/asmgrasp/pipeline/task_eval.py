@@ -266,7 +266,11 @@ def evaluate_task(
         "clearance_mm": task.clearance * 1e3,
         "thresholds_mm": [t * 1e3 for t in task.thresholds],
         "search": with_search(task, cfg.search).search.to_json(),
-        "search_s_mean": {v: float(np.mean([r["search_s"] for r in rows if r["variant"] == v])) for v in VARIANTS if any(r["variant"] == v for r in rows)},
+        "search_s_mean": {
+            v: float(np.mean([r["search_s"] for r in rows if r["variant"] == v]))
+            for v in VARIANTS
+            if any(r["variant"] == v for r in rows)
+        },
         "variants": summarize(rows, cfg),
         "observed_views": _views(rows),
         "units": "lateral error: mm at the part's first contact with the fixture",

@@ -294,5 +294,6 @@ class Observer:
         self.seconds = time.perf_counter() - t0
         if self.last.pose is None:
             return self.fallback
-        self.last = replace(self.last, pose=nearest_turn(self.part, self.last.pose, prior, self.config))
-        return displacement_of(self.part, g, self.belief, self.last.pose)
+        seen = nearest_turn(self.part, self.last.pose, prior, self.config)
+        self.last = replace(self.last, pose=seen)
+        return displacement_of(self.part, g, self.belief, seen)

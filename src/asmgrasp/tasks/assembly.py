@@ -50,6 +50,32 @@ MIN_THRESHOLD = 0.0005
 #: IQN's thresholds as multiples of the fit's capture.
 THRESHOLD_STEPS = (4.0, 2.0, 1.0, 0.5)
 UP = np.array([0.0, 0.0, 1.0])
+#: The default mating axis (world): the part goes in downwards.
+DOWN = (0.0, 0.0, -1.0)
+#: Within this of level (rad), a mating axis is horizontal: the simulated hand moves along x, y
+#: and z and turns about z, so it enters a seat from above or from the side, nothing between.
+LEVEL = math.radians(1.0)
+
+
+def check_axis(axis: Any, what: str = "the seat's axis") -> tuple[float, float, float]:
+    """A mating axis (the way the part goes in, world): a unit vector straight down or level; an
+    InputError, with the reason, for one the simulated hand cannot follow."""
+    try:
+        v = np.asarray(axis, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be three numbers (a direction), got {axis!r}") from None
+    n = float(np.linalg.norm(v))
+    if not math.isfinite(n) or n < 1e-9:
+        raise InputError(f"{what} must be a direction (three finite numbers, not all zero), got {axis!r}")
+    v = v / n
+    down, level = v[2] < -math.cos(LEVEL), abs(v[2]) < math.sin(LEVEL)
+    if not (down or level):
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, -float(v[2])))))
+        raise InputError(
+            f"{what} is {tilt:.0f} deg from straight down: the simulated hand moves along x, y and z and turns only about "
+            "the vertical, so it enters a seat from above or level from the side (within 1 deg), not at an angle"
+        )
+    return (0.0, 0.0, -1.0) if down else (float(v[0]), float(v[1]), 0.0)
 
 
 @dataclass(frozen=True)
@@ -155,6 +181,9 @@ class AssemblyTask(Task):
         return self._refits[key]
 
     def attempt(self, sim: Motions, a: Approach) -> tuple[bool, float, float]:
+        axis = np.asarray(a.target.info.get("axis", DOWN), dtype=np.float64)
+        if axis[2] > -0.999:  # a socket in a wall, a shaft lying flat: the part goes in sideways
+            return self._sideways(sim, a, axis)
         icfg, ok = sim.insert_config, self.success
         travel = float(a.target.info["depth"])  # from the entrance down to the seat
         part_yaw = a.goal_yaw - sim.frame_yaw
@@ -178,6 +207,42 @@ class AssemblyTask(Task):
             and end <= max(self.clearance, 0.0) + ok.lateral_tolerance
         )
         return seated, lateral, tilt
+
+    def _sideways(self, sim: Motions, a: Approach, axis: NDArray[np.float64]) -> tuple[bool, float, float]:
+        """An attempt along a horizontal mating ``axis`` (world, unit: the way the part goes in): the
+        part, turned about the vertical to the seat's yaw as the hand can turn it, is carried level
+        with the seat, ``travel`` plus the clearance out along the axis, and pushed in with a
+        guarded move (the arm's push force); then released (or judged held). Seated: the insertion
+        frame within ``depth_tolerance`` of the mating frame along the axis, within the clearance
+        plus ``lateral_tolerance`` of it across, the part's axis within ``axis_tolerance`` of level
+        as it lay. The lateral error: across the axis at the first contact."""
+        icfg, ok = sim.insert_config, self.success
+        travel = float(a.target.info["depth"])
+        part_yaw = a.goal_yaw - sim.frame_yaw
+        start = a.goal - (travel + icfg.clearance) * axis
+        hand, psi = sim.hand_for(a.g, a.est, part_yaw, start)
+        sim.carry(hand + a.noise, psi + a.noise_yaw)
+        a.snapshots["placed"] = sim.snapshot()
+        sim.push(axis[:2], travel + icfg.clearance + 0.001)
+        a.snapshots["inserted"] = sim.snapshot()
+        if ok.release:
+            sim.release()
+            a.snapshots["released"] = sim.snapshot()
+        frame, tilt = sim.true_frame()
+        first = sim.first_contact()
+        at = frame if first is None else first
+
+        def across(p: NDArray[np.float64]) -> float:
+            d = p - a.goal
+            return float(np.linalg.norm(d - float(d @ axis) * axis))
+
+        along = float((a.goal - frame) @ axis)  # how far short of the seat it stopped
+        seated = (
+            along <= ok.depth_tolerance
+            and tilt <= ok.axis_tolerance
+            and across(frame) <= max(self.clearance, 0.0) + ok.lateral_tolerance
+        )
+        return seated, across(at), tilt
 
     def outcome(self, attempts: list[Any]) -> tuple[int | None, float | None]:
         return (1 if attempts[0].success else 0), attempts[0].error
@@ -213,11 +278,10 @@ class AssemblyTask(Task):
 def seat_target(seat_json: dict[str, Any]) -> Target:
     """The fixture's one target: the mating frame (where the part's insertion frame goes)."""
     m = seat_json["frame"]
-    return Target(
-        "seat",
-        Pose.planar(float(m[0]), float(m[1]), float(m[3]), float(m[2])),
-        {"id": 1, "depth": float(seat_json["depth"]), "clearance": float(seat_json["clearance"])},
-    )
+    info: dict[str, Any] = {"id": 1, "depth": float(seat_json["depth"]), "clearance": float(seat_json["clearance"])}
+    if seat_json.get("axis") is not None:  # a side socket: the way the part goes in (world), checked
+        info["axis"] = check_axis(seat_json["axis"])
+    return Target("seat", Pose.planar(float(m[0]), float(m[1]), float(m[3]), float(m[2])), info)
 
 
 def _read_json(path: Path, what: str) -> dict[str, Any]:

@@ -42,7 +42,8 @@ class Search:
     ``speed`` m/s along the path; the hand's sideways force limited to the insertion's push force)
     until the part drops ``drop`` m deeper (it found the opening: the descent goes on from there,
     the hand pushing sideways with at most ``compliance`` N so that the opening centres the part)
-    or ``time`` s have passed (then the hand goes back to where the search began) (simulated seconds: the robot's cycle time, counted in the trial).
+    or ``time`` s have passed (then the hand goes back to where the search began; simulated
+    seconds: the robot's cycle time, counted in the trial).
 
     Its success test is the task's own: a part the spiral moves into some other opening is judged
     where it went, so a search never turns a miss into a seat. Defaults (measured on gears in a

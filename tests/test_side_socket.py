@@ -1,0 +1,125 @@
+"""A seat entered from the side (issue 38): a square bar lying on the table pushed level into a
+socket in a wall, the hand turned only about the vertical; a seat at an angle refused with the
+reason; the verification and the in-hand view run through the same attempt."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from asmgrasp.cad.mesh import load_mesh_part
+from asmgrasp.errors import InputError
+from asmgrasp.parts.boundary import TriMesh
+from asmgrasp.parts.fixtures import Fixture
+from asmgrasp.parts.solid import Prism
+from asmgrasp.sim.insert import InsertionSimulator
+from asmgrasp.tasks.assembly import AssemblyTask, check_axis, part_key, seat_target, thresholds_for
+from asmgrasp.types import Displacement, Grasp
+
+#: The bar (mm): 40 long along x, 10 x 10 across; the socket 10.6 x 10.6 (0.3 mm a side), 15 deep.
+BAR, SIDE, GAP, DEPTH = 40.0, 10.0, 0.3, 15.0
+#: The wall's face at x = -20 mm (the socket opens towards -x), 60 mm wide, 45 tall; the socket's
+#: floor 15 mm above the table (the fingers holding the bar reach below its bottom: they stay above the table).
+FACE, WIDTH, TALL, FLOOR = -20.0, 60.0, 45.0, 15.0
+
+
+def _box(x0: float, x1: float, y0: float, y1: float, z0: float, z1: float) -> Prism:
+    return Prism(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) * 1e-3, z0 * 1e-3, z1 * 1e-3)
+
+
+def wall() -> tuple[tuple[Prism, ...], trimesh.Trimesh]:
+    """A wall with a square socket level, :data:`FLOOR` above the table (the bar slides in on its
+    floor lying as it lay on the table): the pieces (m) and the mesh."""
+    h, back = SIDE + 2 * GAP, FACE + DEPTH
+    y0, y1 = -h / 2, h / 2
+    z0, z1 = FLOOR, FLOOR + SIDE + GAP
+    pieces = (
+        _box(FACE, back + 10, -WIDTH / 2, y0, 0.0, TALL),  # beside the socket
+        _box(FACE, back + 10, y1, WIDTH / 2, 0.0, TALL),
+        _box(FACE, back + 10, y0, y1, z1, TALL),  # above it
+        _box(FACE, back + 10, y0, y1, 0.0, z0),  # below it
+        _box(back, back + 10, y0, y1, z0, z1),  # its end
+    )
+    meshes = []
+    for p in pieces:
+        (xa, ya), (xb, yb) = p.polygon.min(0), p.polygon.max(0)
+        box = trimesh.creation.box([xb - xa, yb - ya, p.z1 - p.z0])
+        box.apply_translation([(xa + xb) / 2, (ya + yb) / 2, (p.z0 + p.z1) / 2])
+        meshes.append(box)
+    return pieces, trimesh.util.concatenate(meshes)
+
+
+def side_task(part: object) -> AssemblyTask:
+    """The task: the bar's insertion frame (its +x end's centre) at the socket's end, going in along +x."""
+    pieces, mesh = wall()
+    f = part.insertion_frame  # type: ignore[attr-defined]
+    seat = {
+        "frame": [(FACE + DEPTH) * 1e-3, 0.0, FLOOR * 1e-3 + float(f.position[2]), 0.0],
+        "depth": DEPTH * 1e-3,
+        "clearance": GAP * 1e-3,
+        "capture": GAP * 1e-3,
+        "axis": [1.0, 0.0, 0.0],
+    }
+    fixture = Fixture(
+        "wall", "assembly", {}, pieces, TriMesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), (seat_target(seat),)
+    )
+    spec = {"name": "wall_socket", "family": "shape", "thresholds": list(thresholds_for(GAP * 1e-3)), "success": {}, "seat": seat}
+    return AssemblyTask(spec, fixture, part_key(part))  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def bar(tmp_path_factory: pytest.TempPathFactory) -> object:
+    path = tmp_path_factory.mktemp("bar") / "bar.stl"
+    trimesh.creation.box([BAR, SIDE, SIDE]).export(path)
+    part, _ = load_mesh_part(path, "shape", insertion_frame=(BAR / 2, 0.0, 0.0, 0.0), units="mm", decompose="slice")
+    return part
+
+
+def test_a_bar_pushed_level_into_a_wall_socket_seats_and_one_aimed_beside_it_does_not(bar: object) -> None:
+    task = side_task(bar)
+    sim = InsertionSimulator(bar, task=task)  # type: ignore[arg-type]
+    grasp = Grasp(-0.012, 0.0, 0.0, -math.pi / 2)  # across the bar, 12 mm behind its middle: the fingers stay out of the socket
+    right = sim.insert(grasp, "true", 3)
+    assert right.lifted and right.inserted, right.reason
+    data = right.to_json()
+    assert data["seated"] is True and data["lateral_error_mm"] < GAP, data
+    assert not right.attempts[0].gripper_hit and not right.attempts[0].crashed
+    beside = sim.insert(grasp, _beside(right, 0.004), 3)  # aimed 4 mm beside the socket: stopped on the wall's face
+    assert beside.inserted and beside.to_json()["seated"] is False
+    held_in_front = sim.insert(Grasp(0.0, 0.0, 0.0, -math.pi / 2), "true", 3)  # fingers 10 mm from the end: they meet the wall
+    assert held_in_front.attempts[0].gripper_hit and held_in_front.to_json()["seated"] is False
+
+
+def _beside(result: object, dy: float) -> Displacement:
+    d = result.displacement.as_array()  # type: ignore[attr-defined]
+    return Displacement(d[0], d[1] + dy, d[2], d[3])
+
+
+def test_a_seat_at_an_angle_or_upwards_is_refused_with_the_reason() -> None:
+    assert check_axis([0, 0, -2]) == (0.0, 0.0, -1.0) and check_axis([0, 3, 0]) == (0.0, 1.0, 0.0)
+    for axis, word in (([1, 0, -1], "45 deg"), ([0, 0, 1], "180 deg"), ([0, 0, 0], "not all zero"), ([math.nan, 0, 1], "finite")):
+        with pytest.raises(InputError, match=word):
+            check_axis(axis)
+    with pytest.raises(InputError, match="enters a seat from above or level"):
+        seat_target({"frame": [0, 0, 0, 0], "depth": 0.01, "clearance": 0.0001, "axis": [1, 0, -1]})
+
+
+def test_the_in_hand_view_and_the_verification_go_in_sideways_too(bar: object) -> None:
+    from asmgrasp import api
+    from asmgrasp.planner.observe import Observer
+
+    task = side_task(bar)
+    sim = InsertionSimulator(bar, task=task)  # type: ignore[arg-type]
+    grasp = Grasp(-0.012, 0.0, 0.0, -math.pi / 2)
+    truth = sim.insert(grasp, "true", 3).displacement
+    observer = Observer(sim, bar, Displacement(truth.dx + 0.002, truth.dy - 0.002, truth.dz, truth.dtheta), 3)  # a 2.8 mm prior
+    seen = sim.insert(grasp, observer, 3)
+    assert observer.last is not None and observer.last.reason == "ok"
+    error = seen.estimate.as_array()[:3] - seen.displacement.as_array()[:3]
+    assert float(np.linalg.norm(error)) < 0.0003  # the view corrected the 2.8 mm the prior was off, to 0.3 mm
+    assert seen.to_json()["lateral_error_mm"] < 0.5
+    planned = api.plan(bar, task=task, seed=3, verify=2, verify_draws=2, verify_workers=1)  # type: ignore[arg-type]
+    assert planned.plan.verification is not None and planned.plan.verification["checked"] == 2
