@@ -21,12 +21,12 @@ from asmgrasp.tasks.registry import (
 
 __all__ = [
     "NO_GO_RADIUS",
+    "SEARCHES",
     "TASKS",
     "Approach",
     "Metric",
     "Motions",
     "PartNeeds",
-    "SEARCHES",
     "Search",
     "Task",
     "families",
