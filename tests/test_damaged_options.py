@@ -181,3 +181,36 @@ def test_a_plan_without_verify_checks_its_task_id(client: Any, w: Path) -> None:
         r = client.post(path, json={**part, "candidates": 50, "task_id": task_id, "insertion_frame": [1.0, 0.0, 0.0]})
         assert r.status_code == 400 and "made for another part or insertion frame" in r.json()["detail"], r.text
     assert client.post("/plan", json={**part, "candidates": 50, "task_id": task_id}).status_code == 200
+
+
+# --- the planner's own grasps are not user input ---------------------------------------------------
+
+
+def test_an_evaluation_of_a_users_tall_part_draws_its_examples_of_that_part(tmp_path: Path) -> None:
+    """A 12 x 8 x 50 mm box standing on its end, evaluated from --parts-dir: the examples are drawn
+    on that part (they were drawn on a generated one, whose bottom the box's grasps lie below: the
+    run ended with a refusal meant for a user's grasp, exit 2, after its trials)."""
+    box = trimesh.creation.box([12.0, 8.0, 50.0])
+    box.apply_translation([0, 0, 25.0])
+    box.export(tmp_path / "box.stl")
+    assert (
+        main(["parts", "import", str(tmp_path / "box.stl"), "--family", "shape", "--units", "mm", "--out", str(tmp_path / "p")])
+        == 0
+    )
+    args = ["evaluate", "--family", "shape", "--parts-dir", str(tmp_path / "p"), "--trials", "4", "--candidates", "200"]
+    assert main([*args, "--no-oracles", "--workers", "1", "--no-progress", "--out", str(tmp_path / "out")]) == 0
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "1 part file(s) of" in report and "left out" not in report
+    assert len(list((tmp_path / "out").glob("example_*.png"))) >= 1
+
+
+def test_an_example_the_simulator_refuses_is_left_out_and_said(tmp_path: Path) -> None:
+    from asmgrasp.pipeline.report import gallery
+
+    config = {"family": "shape", "seed": 0, "noise": "default", "cell": None, "world": None, "search": None}
+    row = {"variant": "full", "inserted": True, "lifted": True, "err_mm": 1.0, "measure": 1.0, "near_frame": False}
+    row.update(part=0, trial=0, seed=0, grasp=[0.0, 0.0, -0.2, 0.0], estimate=[0.0, 0.0, 0.0, 0.0])  # below the part
+    drawn, left_out = gallery(tmp_path, {"config": config}, [row])
+    assert drawn == [] and len(left_out) == 2, left_out  # the good grasp and the misprediction: the same row
+    assert all("not drawn" in why and "below the part's bottom" in why for why in left_out)
+    assert not list(tmp_path.glob("*.png"))

@@ -239,5 +239,5 @@ def evaluate(
             fh.write(json.dumps(r, default=str) + "\n")
     from asmgrasp.pipeline.report import write_report
 
-    write_report(out, metrics, rows, models_dir)
+    write_report(out, metrics, rows, models_dir, [str(j[3]) for j in jobs] if cfg.parts_dir else None)
     return metrics

@@ -73,16 +73,17 @@ def figures(out: Path, metrics: dict[str, Any], models_dir: str | None) -> list[
     return paths
 
 
-def gallery(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]]) -> list[tuple[str, Path]]:
+def gallery(
+    out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]], sources: list[str] | None = None
+) -> tuple[list[tuple[str, Path]], list[str]]:
     """Fig. 8's kinds of example: a good grasp, a displacement misprediction, a grasp too close to
-    the insertion frame; each re-simulated from its row for the pictures."""
-    from asmgrasp.parts import FAMILIES, generate_part
-    from asmgrasp.parts.registry import EVAL_SEED_BASE
-    from asmgrasp.sim.insert import InsertionSimulator
-    from asmgrasp.sim.render import insertion_picture
-    from asmgrasp.types import Displacement, Grasp, wrap_angle
+    the insertion frame; each re-simulated from its row for the pictures, on the part the row was
+    evaluated on (``sources[i]``: part ``i``'s file, ``evaluate --parts-dir``; else generated) in
+    the cell its trials ran in. An example whose re-simulation is refused (its grasp is the
+    planner's own, never a user's: the run stands) is left out and said why; returns the pictures
+    and those reasons."""
+    from asmgrasp.errors import AsmgraspError
 
-    cfg = metrics["config"]
     full = [r for r in rows if r["variant"] == "full" and r["inserted"]]
     lifted = [r for r in rows if r["variant"] == "full" and r["lifted"] and r["err_mm"] is not None]
     near = [r for r in rows if r["near_frame"] and r["inserted"] and r["variant"] in ("gqn_only", "gqn_gdn", "random")]
@@ -93,20 +94,34 @@ def gallery(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]]) -> l
         picks.append(("a displacement misprediction (full cascade)", max(lifted, key=lambda r: r["err_mm"])))
     if near:
         picks.append(("a grasp within 2 cm of the insertion frame", max(near, key=lambda r: r["measure"])))
-    out_paths = []
+    out_paths, left_out = [], []
     for k, (title, r) in enumerate(picks):
-        part = generate_part(FAMILIES[cfg["family"]], EVAL_SEED_BASE + cfg["seed"], r["part"])
-        sim = InsertionSimulator(part)
-        e = r["estimate"]
-        est = Displacement(e[0], e[1], e[2], wrap_angle(e[3]))
-        res = sim.insert(Grasp.wrapped(*r["grasp"]), est, r["seed"], cfg["noise"])
-        out_paths.append(
-            (
-                f"{title}: {r['variant']}, part {r['part']}, trial {r['trial']}",
-                insertion_picture(part, res, sim.fixture, out / f"example_{k}.png"),
-            )
-        )
-    return out_paths
+        named = f"{title}: {r['variant']}, part {r['part']}, trial {r['trial']}"
+        try:
+            out_paths.append((named, _example(out / f"example_{k}.png", metrics["config"], r, sources)))
+        except AsmgraspError as exc:
+            left_out.append(f"{named}: not drawn ({exc})")
+    return out_paths, left_out
+
+
+def _example(path: Path, cfg: dict[str, Any], r: dict[str, Any], sources: list[str] | None) -> Path:
+    """Row ``r``'s trial simulated again and drawn to ``path``: its part, cell, search and draws."""
+    from asmgrasp.cell import get_cell
+    from asmgrasp.parts import FAMILIES, generate_part
+    from asmgrasp.parts.files import load_part
+    from asmgrasp.parts.registry import EVAL_SEED_BASE
+    from asmgrasp.sim.insert import InsertionSimulator
+    from asmgrasp.sim.render import insertion_picture
+    from asmgrasp.tasks import task_of, with_search
+    from asmgrasp.types import Displacement, Grasp, wrap_angle
+
+    source = sources[r["part"]] if sources else None
+    part = load_part(source) if source else generate_part(FAMILIES[cfg["family"]], EVAL_SEED_BASE + cfg["seed"], r["part"])
+    world = get_cell(cfg.get("world") or cfg.get("cell"))
+    sim = InsertionSimulator(part, cell=world, task=with_search(task_of(part), cfg.get("search")))
+    e = r["estimate"]
+    res = sim.insert(Grasp.wrapped(*r["grasp"]), Displacement(e[0], e[1], e[2], wrap_angle(e[3])), r["seed"], cfg["noise"])
+    return insertion_picture(part, res, sim.fixture, path)
 
 
 def _fmt(v: Any, ci: Any = None, digits: int = 3) -> str:
@@ -124,16 +139,20 @@ def _pool_words(c: dict[str, Any]) -> str:
     return pool + ("" if draws == 1 else f"; oracle_model averages {draws} independent draws")
 
 
-def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]], models_dir: str | None) -> Path:
+def write_report(
+    out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]], models_dir: str | None, sources: list[str] | None = None
+) -> Path:
+    """``out/report.md`` with its figures and examples (``sources``: the part files evaluated, by index)."""
     family = metrics["family"]
     task = task_for(family).metric.key
     figs = figures(out, metrics, models_dir)
-    examples = gallery(out, metrics, rows)
+    examples, left_out = gallery(out, metrics, rows, sources)
     c = metrics["config"]
+    parts = f"{len(sources)} part file(s) of `{c['parts_dir']}`" if sources else f"{c['parts']} novel parts"
     lines = [
         f"# Evaluation: {family}s",
         "",
-        f"{c['parts']} novel parts x {c['trials']} trials, seed {c['seed']}, noise `{c['noise']}`, {c['candidates']} candidates "
+        f"{parts} x {c['trials']} trials, seed {c['seed']}, noise `{c['noise']}`, {c['candidates']} candidates "
         + (f"(oracles: the first {c['oracle_candidates']} {_pool_words(c)})" if c.get("oracles", True) else "(no oracles)")
         + (
             f"; verified: the cascade's best {c['verify']} checked under {c['verify_draws']} simulated draws each"
@@ -185,6 +204,7 @@ def write_report(out: Path, metrics: dict[str, Any], rows: list[dict[str, Any]],
     lines += ["", "## Examples (as in the paper's Fig. 8)", ""]
     for title, p in examples:
         lines += [f"{title}", "", f"![{p.stem}]({p.name})", ""]
+    lines += [f"{len(left_out)} example(s) left out:", ""] + [f"- {why}" for why in left_out] if left_out else []
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
