@@ -66,3 +66,31 @@ def test_the_spiral_finds_the_peg_a_misplaced_gear_stops_on() -> None:
     data = found.to_json()
     assert data["search_s"] == pytest.approx(sum(a["search_s"] for a in data["attempts"]))
     assert spiral.replica().search == spiral.search  # a verification's copies search as it does
+
+
+def test_a_task_carries_its_search_and_adapt_collects_with_the_view(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]
+    """``tasks import --search`` writes the search into the task's success test (loaded back, used
+    by every verb unless ``--search`` overrides it); a bad one is refused before anything is
+    written; ``adapt --observe`` collects with the in-hand view and records its verdicts."""
+    import json
+
+    from tests.task_meshes import ASSEMBLIES
+
+    from asmgrasp.pipeline.adapt import AdaptConfig, adapt
+    from asmgrasp.tasks.assembly import load_task
+
+    a = ASSEMBLIES["peg_0.5"](tmp_path)
+    assert main(["parts", "import", str(a.part), "--family", "shape", "--units", "mm", "--out", str(tmp_path / "p")]) == 0
+    part = str(next((tmp_path / "p").glob("*.json")))
+    base = ["tasks", "import", str(a.fixture), "--units", "mm", "--part", part]
+    assert main([*base, "--out", str(tmp_path / "bad"), "--search", "spiral:force=-1"]) == 2
+    assert "force" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+    assert main([*base, "--out", str(tmp_path / "t"), "--search", "spiral:force=2"]) == 0
+    written = json.loads((tmp_path / "t" / "task.json").read_text())["success"]["search"]
+    assert written["kind"] == "spiral" and written["force"] == 2.0
+    task = load_task(tmp_path / "t")
+    assert task.search.on and task.search.force == 2.0
+    assert not with_search(task, "none").search.on and task.search.on  # an override is a copy
+    record = adapt(tmp_path / "t", AdaptConfig(trials=10, epochs=2, observe=True), progress=False)
+    assert record["config"]["observe"] is True and sum(record["views"].values()) == record["trials"] == 10
+    assert "ok" in record["views"]

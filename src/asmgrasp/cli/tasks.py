@@ -54,6 +54,13 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
         help="seated: within the clearance plus this (mm) of the mating axis (default 1)",
     )
     p.add_argument("--hold", action="store_true", help="judge the part held in the hand (default: released and settled)")
+    p.add_argument(
+        "--search",
+        default="none",
+        help="what the robot does where the part stops on the fixture above its seat, written into the task's success "
+        "test: none (default) or spiral[:radius=0.002,pitch=0.00025,force=1,speed=0.01,time=4] (m, N, m/s, s; a "
+        "compliant spiral search under that force until the part drops in); plan/evaluate --search override it",
+    )
     p.add_argument("--decompose", default="auto", help="the fixture's pieces: slice, coacd or auto (default auto)")
     p.add_argument("--max-faces", type=integer, help="refuse a fixture mesh of more triangles (default 1000000)")
     p.add_argument("--name", help="the task's name (default: the fixture file's stem)")
@@ -78,8 +85,14 @@ def tasks_import(args: argparse.Namespace) -> None:
     check_regular_file(args.part, "part file")
     part = load_part(args.part)
     frame: str | tuple[float, ...] = "auto" if args.frame.strip() == "auto" else floats("--frame", args.frame, (3, 4), "or auto")
+    from asmgrasp.tasks import Search
+
     success = Success(
-        args.depth_tolerance * 1e-3, math.radians(args.axis_tolerance), args.lateral_tolerance * 1e-3, not args.hold
+        args.depth_tolerance * 1e-3,
+        math.radians(args.axis_tolerance),
+        args.lateral_tolerance * 1e-3,
+        not args.hold,
+        Search.parse(args.search),
     )
     near = None if args.near is None else floats("--near", args.near, (2,))
     settings = FixtureSettings(
@@ -177,6 +190,12 @@ def _adapt_arguments(p: argparse.ArgumentParser) -> None:
         "--epochs", type=integer, default=60, help="training epochs (default 60; the best on held-out examples is kept)"
     )
     p.add_argument("--models", help="the models to adapt from (default: the shipped ones)")
+    p.add_argument(
+        "--observe",
+        action="store_true",
+        help="collect with each insertion corrected by the in-hand view (as plan --observe executes; GDN's prediction "
+        "where a view is refused): the adapted IQN judges grasps for the view",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -185,7 +204,7 @@ def adapt_task(args: argparse.Namespace) -> None:
     from asmgrasp.pipeline.adapt import AdaptConfig, adapt
     from asmgrasp.tasks.assembly import load_task
 
-    cfg = AdaptConfig(trials=args.trials, seed=args.seed, epochs=args.epochs)
+    cfg = AdaptConfig(trials=args.trials, seed=args.seed, epochs=args.epochs, observe=args.observe)
     task = load_task(args.task)  # a bad directory is refused before any work
     r = adapt(args.task, cfg, args.models, not args.quiet)
     print(
