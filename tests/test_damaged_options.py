@@ -214,3 +214,32 @@ def test_an_example_the_simulator_refuses_is_left_out_and_said(tmp_path: Path) -
     assert drawn == [] and len(left_out) == 2, left_out  # the good grasp and the misprediction: the same row
     assert all("not drawn" in why and "below the part's bottom" in why for why in left_out)
     assert not list(tmp_path.glob("*.png"))
+
+
+# --- small ones: a cell file's byte-order mark and its integers, a typed yaw beyond two turns ------
+
+
+def test_a_cell_file_behind_a_byte_order_mark_reads_and_a_count_is_an_integer(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from asmgrasp.cell import get_cell
+
+    text = get_cell("robotiq_2f85").to_toml()
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + text.encode())  # as Windows' Notepad saves it
+    assert get_cell(str(tmp_path / "bom.toml")).digest() == get_cell("robotiq_2f85").digest()
+    assert "fingers = 2\n" in text
+    for key, bad in (("fingers = 2\n", "fingers = 2.0\n"), ("pixels = 96\n", "pixels = 96.5\n")):
+        if key not in text:
+            continue
+        (tmp_path / "bad.toml").write_text(text.replace(key, bad))
+        capsys.readouterr()
+        assert main(["cell", "show", str(tmp_path / "bad.toml")]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and bad.split(" =")[0] in lines[0] and "bad.toml" in lines[0], lines
+
+
+def test_a_tasks_frame_yaw_beyond_two_turns_is_a_422(client: Any, body: dict[str, Any], ring: bytes) -> None:
+    data = {"mesh_id": body["mesh_id"], "family": "gear", "units": "mm", "frame": "0,0,0,1e9"}
+    _field_refused(client.post("/tasks", files={"file": ("ring.stl", ring)}, data=data), "frame", "frame yaw must be a number")
+    data["frame"] = "0,0"
+    _field_refused(client.post("/tasks", files={"file": ("ring.stl", ring)}, data=data), "frame", "3 or 4 finite numbers")

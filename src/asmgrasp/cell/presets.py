@@ -98,7 +98,7 @@ def load_cell_file(path: str | Path) -> Cell:
     try:
         if p.stat().st_size > MAX_CELL_FILE:
             raise InputError(f"cell file {str(p)!r} is larger than {MAX_CELL_FILE // 1024} KiB; a cell is a few hundred bytes")
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")  # a byte-order mark (Windows editors write one) is not TOML's: dropped
     except FileNotFoundError:
         raise InputError(f"cell {str(p)!r} is neither a preset ({', '.join(presets())}) nor a file") from None
     except IsADirectoryError:

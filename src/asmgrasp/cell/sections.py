@@ -80,7 +80,7 @@ class Gripper:
     def __post_init__(self) -> None:
         own = "cell.gripper"
         check_name(own, "name", self.name)
-        if self.fingers != 2 or isinstance(self.fingers, bool):
+        if not is_integer_in(self.fingers, 2, 2):  # 2.0 is refused as pixels = 96.5 is: a count is an integer
             raise ConfigError(f"{own}.fingers must be 2 (a parallel-jaw gripper), got {self.fingers!r}")
         check_value(own, "max_opening", self.max_opening, 0.01, 0.30)
         check_value(own, "finger_thickness", self.finger_thickness, 0.002, 0.05)

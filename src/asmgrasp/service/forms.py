@@ -25,7 +25,7 @@ from typing import Any, Literal
 
 from fastapi import UploadFile
 from fastapi.exceptions import RequestValidationError
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model, field_validator
 
 from asmgrasp.service.schemas import FamilyName, PlanRequest
 
@@ -307,3 +307,23 @@ class TaskForm(BaseModel):
     fixture_units: Literal["m", "mm"] = Field(default="m", description="the fixture mesh's units")
     frame: str = Field(default="auto", description="the mating frame in the fixture file: x,y,z[,yaw] or auto (found)")
     hold: bool = Field(default=False, description="judge the part held in the hand (default: released and settled)")
+
+    @field_validator("frame")
+    @classmethod
+    def _a_frame(cls, frame: str) -> str:
+        """3 or 4 finite numbers (a yaw within two turns: 1e9 is a typo, not a turn to wrap) or auto."""
+        import math
+
+        from asmgrasp import bounds
+
+        if frame.strip() == AUTO:
+            return frame
+        try:
+            values = [float(v) for v in frame.split(",")]
+        except ValueError:
+            raise ValueError(f"frame must be x,y,z[,yaw] (numbers) or auto, got {frame[:80]!r}") from None
+        if len(values) not in (3, 4) or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"frame must be 3 or 4 finite numbers x,y,z[,yaw] or auto, got {frame[:80]!r}")
+        if len(values) == 4:
+            bounds.ANGLE.check(values[3], "frame yaw")
+        return frame
