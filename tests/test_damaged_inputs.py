@@ -599,6 +599,15 @@ VALUE_CASES = {  # arguments ({w}: the workspace), what the one line must say
         "tasks import {w}/ring.stl --units mm --part {w}/parts/gear_00000.json --decompose slice --feature 7 --out {w}/p",
         "--feature 7: ",
     ),
+    "search-negative-force": ("plan --part {w}/parts/gear_00000.json --search spiral:force=-1", "the search's force"),
+    "search-unknown-key": (
+        "evaluate --family gear --parts 1 --trials 1 --search spiral:spin=1 --out {w}/p",
+        "--search 'spiral:spin=1'",
+    ),
+    "search-pitch-over-radius": (
+        "tasks import {w}/ring.stl --units mm --part {w}/parts/gear_00000.json --search spiral:pitch=0.005 --out {w}/p",
+        "the search's pitch",
+    ),
     "body-word": ("parts import {w}/ring.stl --family gear --units mm --body smallest --out {w}/p", "--body must be"),
     "body-of-one": ("parts import {w}/ring.stl --family gear --units mm --body 3 --out {w}/p", "holds one body"),
     "bore-on-a-shape": ("parts import {w}/ring.stl --family shape --units mm --bore 8 --out {w}/p", "--bore is for"),

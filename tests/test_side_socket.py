@@ -5,6 +5,7 @@ reason; the verification and the in-hand view run through the same attempt."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -123,3 +124,26 @@ def test_the_in_hand_view_and_the_verification_go_in_sideways_too(bar: object) -
     assert seen.to_json()["lateral_error_mm"] < 0.5
     planned = api.plan(bar, task=task, seed=3, verify=2, verify_draws=2, verify_workers=1)  # type: ignore[arg-type]
     assert planned.plan.verification is not None and planned.plan.verification["checked"] == 2
+
+
+def test_a_task_whose_seat_the_hand_cannot_enter_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A task directory whose seat goes in at 45 deg: every verb refuses it in one line, with the reason."""
+    import json
+
+    from tests.task_meshes import ASSEMBLIES
+
+    from asmgrasp.cli import main
+
+    a = ASSEMBLIES["peg_0.5"](tmp_path)
+    assert main(["parts", "import", str(a.part), "--family", "shape", "--units", "mm", "--out", str(tmp_path / "p")]) == 0
+    part = str(next((tmp_path / "p").glob("*.json")))
+    assert main(["tasks", "import", str(a.fixture), "--units", "mm", "--part", part, "--out", str(tmp_path / "t")]) == 0
+    spec = json.loads((tmp_path / "t" / "task.json").read_text())
+    spec["seat"]["axis"] = [1.0, 0.0, -1.0]
+    (tmp_path / "t" / "task.json").write_text(json.dumps(spec))
+    capsys.readouterr()
+    assert main(["plan", "--task", str(tmp_path / "t"), "--out", str(tmp_path / "plan.png")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "45 deg from straight down" in err[0] and not (tmp_path / "plan.png").exists()
