@@ -103,6 +103,15 @@ CASES: dict[str, tuple[Callable[[Any], Any], type[Exception], str]] = {
     "evaluate-family-none": (lambda p: api.evaluate(None, OUT), ValueError, "family"),
     "evaluate-seed-string": (lambda p: api.evaluate("shape", OUT, seed="0"), ValueError, "seed"),
     "evaluate-draws-without-verify": (lambda p: api.evaluate("shape", OUT, verify_robust="quantile"), ValueError, "verify"),
+    "evaluate-oracles-string": (
+        lambda p: api.evaluate("shape", OUT, oracles="false"),
+        TypeError,
+        "oracles must be True or False",
+    ),
+    "evaluate-pose-error-string": (lambda p: api.evaluate("shape", OUT, pose_error="yes"), TypeError, "pose_error"),
+    "evaluate-noise-number": (lambda p: api.evaluate("shape", OUT, noise=3), TypeError, "noise must be a str"),
+    "evaluate-search-number": (lambda p: api.evaluate("shape", OUT, search=1), TypeError, "search must be a str or None"),
+    "evaluate-unknown-setting": (lambda p: api.evaluate("shape", OUT, turbo=True), ValueError, "unknown evaluation setting"),
     "locate-no-mesh": (lambda p: api.locate(None), ValueError, "mesh"),
 }
 

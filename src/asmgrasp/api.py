@@ -386,7 +386,7 @@ def evaluate(
     from asmgrasp.pipeline.config import EvalConfig
     from asmgrasp.pipeline.evaluate import evaluate as run
 
-    workers, progress = check.check_evaluate(out, models_dir, parts_dir, workers, progress)
+    workers, progress = check.check_evaluate(out, models_dir, parts_dir, workers, progress, EvalConfig, settings)
     cfg = EvalConfig(
         family=family,
         parts=parts,

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numbers
 from pathlib import Path
+from typing import Any
 
 from asmgrasp import bounds
 from asmgrasp.errors import InputError
@@ -182,9 +183,25 @@ def check_execution(planned: object, seed: object, task: object = None) -> int:
     return check_integer(seed, "seed")
 
 
-def check_evaluate(out: object, models_dir: object, parts_dir: object, workers: object, progress: object) -> tuple[int, bool]:
-    """``evaluate``'s paths, its processes (0: all cores) and its progress switch."""
+def check_evaluate(
+    out: object, models_dir: object, parts_dir: object, workers: object, progress: object, config: type, settings: dict[str, Any]
+) -> tuple[int, bool]:
+    """``evaluate``'s paths, its processes (0: all cores), its progress switch and the other
+    ``settings`` by name: each a field of ``config`` (its ``EvalConfig``), a switch ``True`` or
+    ``False`` and a name a str (the config checks the numbers; a truthy ``"false"`` is no switch)."""
+    import dataclasses
+    import typing
+
     check_path(out, "out")
     check_path(models_dir, "models_dir", optional=True)
     check_path(parts_dir, "parts_dir", optional=True)
+    names = [f.name for f in dataclasses.fields(config) if f.init]
+    hints = typing.get_type_hints(config)
+    for name, value in settings.items():
+        if name not in names:
+            raise InputError(f"unknown evaluation setting {name!r}; expected one of {', '.join(names)}")
+        if hints[name] is bool:
+            check_flag(value, name)
+        elif hints[name] in (str, str | None):
+            check_name(value, name, optional=hints[name] is not str)
     return check_integer(workers, "workers", WORKERS), check_flag(progress, "progress")
