@@ -99,9 +99,9 @@ def test_the_parents_given_the_options_are_taken(w: Path, capsys: pytest.Capture
     from asmgrasp.planner.spec import PlanOptions, orphans
 
     args = build_parser().parse_args(["plan", "--part", "p.json", "--verify", "2", "--verify-draws", "3", "--observe"])
-    assert typed(args) == ["verify", "verify_draws", "observe"]
-    assert orphans(PlanOptions(verify=2, verify_draws=3), typed(args)) == []
-    assert typed(build_parser().parse_args(["evaluate", "--family", "gear", "--out", "o", "--no-oracles"])) == [
+    assert typed(vars(args)) == ["verify", "verify_draws", "observe"]
+    assert orphans(PlanOptions(verify=2, verify_draws=3), typed(vars(args))) == []
+    assert typed(vars(build_parser().parse_args(["evaluate", "--family", "gear", "--out", "o", "--no-oracles"]))) == [
         "family",
         "oracles",
     ]

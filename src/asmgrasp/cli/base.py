@@ -136,11 +136,11 @@ class TypedToggle(argparse.BooleanOptionalAction):
         _record(namespace, self.dest)
 
 
-def typed(args: argparse.Namespace) -> list[str]:
-    """The settings (their ``dest``) whose options were typed on the command line, whatever their
-    value (``--verify-draws 4`` too, the default's value): what an option given without its parent
-    is found by (:func:`asmgrasp.planner.spec.orphans`)."""
-    return list(getattr(args, TYPED, ()))
+def typed(values: dict[str, Any]) -> list[str]:
+    """The settings (their ``dest``) whose options were typed on the command line, among the parsed
+    ``values`` (``vars(args)``), whatever their value (``--verify-draws 4`` too, the default's):
+    what an option given without its parent is found by (:func:`asmgrasp.planner.spec.orphans`)."""
+    return list(values.get(TYPED, ()))
 
 
 def flag_of(name: str) -> str:
@@ -152,22 +152,24 @@ def flag_of(name: str) -> str:
 NEEDS = {"verify": "--verify K > 0", "oracles": "the oracles (it was given with --no-oracles)"}
 
 
-def refuse_orphans(values: Any, args: argparse.Namespace, parents: dict[str, str] | None = None) -> None:
-    """An :class:`asmgrasp.errors.InputError` naming the first option typed whose parent is off in
-    ``values`` (:func:`asmgrasp.planner.spec.orphans`: ``--verify-draws`` without ``--verify``)."""
+def refuse_orphans(values: Any, given: Iterable[str], parents: dict[str, str] | None = None) -> None:
+    """An :class:`asmgrasp.errors.InputError` naming the first option typed (``given``: :func:`typed`)
+    whose parent is off in ``values`` (:func:`asmgrasp.planner.spec.orphans`: ``--verify-draws``
+    without ``--verify``)."""
     from asmgrasp.errors import InputError
     from asmgrasp.planner.spec import orphans
 
-    for child, parent in orphans(values, typed(args), parents):
+    for child, parent in orphans(values, given, parents):
         raise InputError(f"{flag_of(child)} needs {NEEDS.get(parent, flag_of(parent))}: without it, it does nothing")
 
 
-def refuse_ignored(args: argparse.Namespace, ignored: Iterable[str], where: str) -> None:
-    """An :class:`asmgrasp.errors.InputError` naming every option typed among ``ignored`` (settings
-    that ``where``, e.g. ``evaluate --task``, does not take): refused rather than dropped."""
+def refuse_ignored(given: Iterable[str], ignored: Iterable[str], where: str) -> None:
+    """An :class:`asmgrasp.errors.InputError` naming every option typed (``given``: :func:`typed`)
+    among ``ignored`` (settings that ``where``, e.g. ``evaluate --task``, does not take): refused
+    rather than dropped."""
     from asmgrasp.errors import InputError
 
-    named = [flag_of(n) for n in typed(args) if n in set(ignored)]
+    named = [flag_of(n) for n in given if n in set(ignored)]
     if named:
         raise InputError(f"{where} does not take {', '.join(named)}: leave {'it' if len(named) == 1 else 'them'} out")
 

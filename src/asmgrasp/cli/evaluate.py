@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from asmgrasp.cli.base import command, integer, refuse_ignored, refuse_orphans, setting_arguments, settings_from
+from asmgrasp.cli.base import command, integer, refuse_ignored, refuse_orphans, setting_arguments, settings_from, typed
 from asmgrasp.parts.registry import family_names_text
 from asmgrasp.pipeline.config import EvalConfig
 
@@ -101,7 +101,7 @@ def evaluate_variants(args: argparse.Namespace) -> None:
     if args.family is None:
         raise InputError(f"evaluate needs --family ({family_names_text()}) or --task (a task directory)")
     cfg = EvalConfig(**settings_from(args, EvalConfig, EVAL_SETTINGS))
-    refuse_orphans(cfg, args, EVAL_PARENTS)
+    refuse_orphans(cfg, typed(vars(args)), EVAL_PARENTS)
     from asmgrasp.io import claim_output_dir, mark_output_dir
 
     out = claim_output_dir(args.out, "report")
@@ -132,8 +132,8 @@ def _evaluate_task(args: argparse.Namespace) -> None:
         raise InputError(f"--family {args.family!r} does not match --task {args.task!r}, which assembles {task.family}s")
     # each value checked as evaluate checks it (--verify-robust bogus refused as plan refuses it), then what --task ignores
     given = EvalConfig(**{**settings_from(args, EvalConfig, EVAL_SETTINGS), "family": task.family})
-    refuse_ignored(args, TASK_IGNORES, "evaluate --task")
-    refuse_orphans(given, args, EVAL_PARENTS)
+    refuse_ignored(typed(vars(args)), TASK_IGNORES, "evaluate --task")
+    refuse_orphans(given, typed(vars(args)), EVAL_PARENTS)
     cfg = TaskEvalConfig(
         args.trials,
         args.seed,

@@ -6,7 +6,7 @@ import argparse
 from dataclasses import astuple, dataclass, fields
 from typing import Any
 
-from asmgrasp.cli.base import command, integer, refuse_orphans, setting_arguments
+from asmgrasp.cli.base import command, integer, refuse_orphans, setting_arguments, typed
 from asmgrasp.cli.inputs import (
     MeshOptions,
     cell_arguments,
@@ -144,7 +144,7 @@ def plan(args: argparse.Namespace) -> None:
 
         tcp = check_tcp(parse_transform("--tcp", args.tcp), "--tcp")
     options = PlanOptions(**{name: getattr(args, name) for name in OPTION_FIELDS})  # the request, checked once
-    refuse_orphans(options, args)  # --verify-draws without --verify: refused
+    refuse_orphans(options, typed(vars(args)))  # --verify-draws without --verify: refused
     given = PartRequest(args.part, args.mesh, args.task, args.pose, args.family, MeshOptions.given(vars(args)))
     _check_family(given)
     part, pose, task = _part_and_task(given)
