@@ -37,7 +37,8 @@ def main() -> None:
         args.family, args.units = "gear", "m"
 
     part = api.load_part(mesh, args.family, units=args.units)  # repaired, framed, decomposed (cached)
-    planned = api.plan(part, pose=(0.0, 0.0, 0.0), seed=args.seed, verify=args.verify, verify_draws=2)
+    checked = {"verify": args.verify, "verify_draws": 2} if args.verify else {}  # draws only where grasps are checked
+    planned = api.plan(part, pose=(0.0, 0.0, 0.0), seed=args.seed, **checked)
     best = planned.plan.best
     g = best.grasp
     print(f"{part.name} ({part.family}, {len(part.pieces)} convex pieces)")

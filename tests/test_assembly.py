@@ -176,7 +176,34 @@ DAMAGES = {
     "fixture.json garbled": lambda d: (d / "fixture.json").write_text('{"pieces": [[1, 2]], "name": "f", "kind": "a"}'),
     "fixture.stl truncated": lambda d: (d / "fixture.stl").write_bytes((d / "fixture.stl").read_bytes()[:200]),
     "part file deleted": lambda d: next(d.glob("peg*.json")).unlink(),
+    # issue 39: a task directory is verified as a dataset is (every file's digest, task.json's own)
+    "seat moved 0.5 m": lambda d: _edit(
+        d, lambda t: t["seat"].update(frame=[t["seat"]["frame"][0] + 0.5, *t["seat"]["frame"][1:]])
+    ),
+    "negative clearance": lambda d: _edit(d, lambda t: t["seat"].update(clearance=-0.0001), digest=True),
+    "thresholds negative": lambda d: _edit(d, lambda t: t.update(thresholds=[-1, -2, -3, -4]), digest=True),
+    "feature a banana": lambda d: _edit(d, lambda t: t["feature"].update(kind="banana"), digest=True),
+    "seat below the table": lambda d: _edit(
+        d, lambda t: t["seat"].update(frame=[*t["seat"]["frame"][:2], -0.05, 0.0]), digest=True
+    ),
+    "seat far away": lambda d: _edit(d, lambda t: t["seat"].update(frame=[0.5, 0.0, 0.01, 0.0]), digest=True),
+    "wrong part digest": lambda d: _edit(d, lambda t: t["part"].update(sha256="0" * 64)),
+    "fixture.stl swapped": lambda d: (d / "fixture.stl").write_bytes(next(d.glob("peg*.stl")).read_bytes()),
+    "part stl swapped": lambda d: next(d.glob("peg*.stl")).write_bytes((d / "fixture.stl").read_bytes()),
+    "a listed file escapes": lambda d: _edit(d, lambda t: t["files"].update({"../x.json": "0" * 64}), digest=True),
 }
+
+
+def _edit(d: Path, change: object, digest: bool = False) -> None:
+    """``task.json`` changed by ``change`` (a function of its dict); ``digest``: its digest made
+    anew, as a script writing a bad task on purpose would (the content checks must refuse it)."""
+    from asmgrasp.tasks.directory import task_digest
+
+    spec = json.loads((d / "task.json").read_text())
+    change(spec)  # type: ignore[operator]
+    if digest:
+        spec["digest"] = task_digest(spec)
+    (d / "task.json").write_text(json.dumps(spec))
 
 
 def test_the_verbs_take_a_task_and_a_damaged_task_directory_is_refused_in_one_line(
@@ -286,3 +313,27 @@ def test_a_corner_of_two_walls_is_refused_a_jig_is_not(tmp_path: Path) -> None:
     base.union(walls).export(tmp_path / "corner.stl")
     with pytest.raises(InputError, match=r"holds the part on 2 side\(s\), none opposite another: a corner"):
         import_task(tmp_path / "corner.stl", part, FixtureSettings(units="mm", decompose="slice"))
+
+
+def test_a_task_is_replaced_only_with_force_and_whole(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """tasks import over a task of another part: refused without --force, the old task untouched;
+    with it, the directory holds the new task and none of the old part's files (nor its adapted/)."""
+    key, peg = ASSEMBLIES["key_slot"](tmp_path), ASSEMBLIES["peg_0.5"](tmp_path)
+    parts = {}
+    for name, a in (("key", key), ("peg", peg)):
+        assert main(["parts", "import", str(a.part), "--family", "shape", "--units", "mm", "--out", str(tmp_path / name)]) == 0
+        parts[name] = str(next((tmp_path / name).glob("*.json")))
+    out = tmp_path / "task"
+    base = ["tasks", "import", "--units", "mm", "--decompose", "slice", "--out", str(out)]
+    assert main([*base, str(key.fixture), "--part", parts["key"]]) == 0
+    (out / "adapted").mkdir()
+    before = sorted(p.name for p in out.iterdir())
+    capsys.readouterr()
+    assert main([*base, str(peg.fixture), "--part", parts["peg"]]) == 2
+    assert "--force" in capsys.readouterr().err and sorted(p.name for p in out.iterdir()) == before
+    assert main([*base, str(key.fixture), "--part", parts["key"]]) == 0  # the same import again: written again
+    assert main([*base, str(peg.fixture), "--part", parts["peg"], "--force"]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert not any(n.startswith("key") for n in names) and "adapted" not in names, names
+    assert load_task(out).made_for(task_part(out))  # every file's digest checked on load
+    assert not list(tmp_path.glob(".task.*"))  # no half-written directory left beside it

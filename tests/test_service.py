@@ -895,7 +895,7 @@ def test_the_upload_form_is_the_plan_request_spelled_as_text(server: str, ring: 
     assert form["properties"]["candidates"]["default"] == 1000 and form["properties"]["pose"]["default"] == "0,0,0"
     assert form["properties"]["variant"]["enum"] == schema["PlanRequest"]["properties"]["variant"]["enum"]
     mesh_id = _mesh_id(server, ring)
-    asked = {"variant": "gqn_only", "seed": 7, "candidates": 100, "verify_robust": "quantile"}
+    asked = {"variant": "gqn_only", "seed": 7, "candidates": 100}
     planned = httpx.post(f"{server}/plan", json={**_ring_body(mesh_id), **asked}, timeout=60)
     assert planned.status_code == 200, planned.text
     text = {"family": "gear", "units": "mm", "insertion_frame": "0,0,0", **{k: str(v) for k, v in asked.items()}}

@@ -142,6 +142,9 @@ def test_a_task_whose_seat_the_hand_cannot_enter_is_refused_in_one_line(
     assert main(["tasks", "import", str(a.fixture), "--units", "mm", "--part", part, "--out", str(tmp_path / "t")]) == 0
     spec = json.loads((tmp_path / "t" / "task.json").read_text())
     spec["seat"]["axis"] = [1.0, 0.0, -1.0]
+    from asmgrasp.tasks.directory import task_digest
+
+    spec["digest"] = task_digest(spec)  # a task written so on purpose (by a script), not one damaged since
     (tmp_path / "t" / "task.json").write_text(json.dumps(spec))
     capsys.readouterr()
     assert main(["plan", "--task", str(tmp_path / "t"), "--out", str(tmp_path / "plan.png")]) == 2

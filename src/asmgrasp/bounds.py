@@ -83,6 +83,9 @@ SERVICE_BUDGET = Bound(0.1, 3600, "s")
 MEGABYTES = Bound(0.001, 65_536, "MB")
 PORT = Bound(1, 65_535, integer=True)
 
+#: ``adapt --trials``: fewer than 10 trials leave too few insertions to hold a fifth out.
+ADAPT_TRIALS = Bound(10, 100_000, "trials", integer=True)
+
 #: The CLI's numeric options (argparse ``dest``) and their ranges.
 CLI = {
     "seed": SEED,
@@ -122,3 +125,7 @@ def check_vector(values: tuple[float, ...], bounds: tuple[Bound, ...], name: str
     """Each component of ``values`` against its bound, named ``name``'s ``parts[k]``."""
     for v, b, p in zip(values, bounds, parts, strict=False):
         b.check(v, f"{name} {p}")
+
+
+#: A verb's own range of an option (its ``(stage, command)``), in place of :data:`CLI`'s.
+VERB_CLI: dict[tuple[str | None, str | None], dict[str, Bound]] = {("adapt", None): {"trials": ADAPT_TRIALS}}

@@ -243,17 +243,40 @@ def import_task(
 
 
 def write_task(task: AssemblyTask, spec: dict[str, Any], part: Part, out: Path) -> Path:
-    """Write the task directory (``task.json`` last: its presence marks a complete task)."""
+    """Write the task directory: every file into a new directory beside ``out``, their digests into
+    ``task.json`` (written last, with its own digest: :func:`asmgrasp.tasks.assembly.task_digest`),
+    then that directory put in ``out``'s place whole, so that a failure leaves no partial task and a
+    task written over another leaves none of the other's files (its part's, its ``adapted/``)."""
+    import os
+    import shutil
+
     from asmgrasp.io import write_atomic
     from asmgrasp.parts.files import write_part
+    from asmgrasp.tasks.directory import file_digest, task_digest
 
-    out.mkdir(parents=True, exist_ok=True)
-    write_fixture(task.fixture(part), out)
-    write_part(part, out)
-    draw_seat(task, part, out / "frames.png")
-    path = out / "task.json"
-    write_atomic(path, json_bytes(spec))
-    return path
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    new = out.parent / f".{out.name}.writing-{os.getpid()}"
+    shutil.rmtree(new, ignore_errors=True)
+    new.mkdir()
+    try:
+        write_fixture(task.fixture(part), new)
+        write_part(part, new)
+        draw_seat(task, part, new / "frames.png")
+        written = {**spec, "files": {f.name: file_digest(f) for f in sorted(new.iterdir()) if f.is_file()}}
+        written["digest"] = task_digest(written)
+        write_atomic(new / "task.json", json_bytes(written))
+        if out.exists():
+            old = out.parent / f".{out.name}.replaced-{os.getpid()}"
+            shutil.rmtree(old, ignore_errors=True)
+            out.rename(old)
+            new.rename(out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            new.rename(out)
+    finally:
+        shutil.rmtree(new, ignore_errors=True)
+    return out / "task.json"
 
 
 def draw_seat(task: AssemblyTask, part: Part, out: Path) -> Path:

@@ -90,9 +90,10 @@ def _negative_values(argv: list[str], parser: argparse.ArgumentParser) -> list[s
 
 def _check_numbers(args: argparse.Namespace) -> None:
     """Every numeric option against its range (:data:`asmgrasp.bounds.CLI`), before any work."""
-    from asmgrasp.bounds import CLI
+    from asmgrasp.bounds import CLI, VERB_CLI
 
-    for dest, bound in CLI.items():
+    ranges = {**CLI, **VERB_CLI.get((getattr(args, "stage", None), getattr(args, "cmd", None)), {})}
+    for dest, bound in ranges.items():
         value = getattr(args, dest, None)
         if isinstance(value, int | float) and not isinstance(value, bool):  # collect --parts is a directory
             bound.check(value, "--" + dest.replace("_", "-"))

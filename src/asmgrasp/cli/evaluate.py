@@ -134,8 +134,9 @@ def _evaluate_task(args: argparse.Namespace) -> None:
     given = EvalConfig(**{**settings_from(args, EvalConfig, EVAL_SETTINGS), "family": task.family})
     refuse_ignored(typed(vars(args)), TASK_IGNORES, "evaluate --task")
     refuse_orphans(given, typed(vars(args)), EVAL_PARENTS)
+    trials = args.trials if "trials" in typed(vars(args)) else TaskEvalConfig.trials  # a task's default, not evaluate's 200
     cfg = TaskEvalConfig(
-        args.trials,
+        trials,
         args.seed,
         args.candidates,
         args.verify,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import Any
 
 from asmgrasp.cli.base import command, integer, stage
 
@@ -64,6 +65,9 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--decompose", default="auto", help="the fixture's pieces: slice, coacd or auto (default auto)")
     p.add_argument("--max-faces", type=integer, help="refuse a fixture mesh of more triangles (default 1000000)")
     p.add_argument("--name", help="the task's name (default: the fixture file's stem)")
+    p.add_argument(
+        "--force", action="store_true", help="replace the task --out holds when it was made of another fixture or part"
+    )
 
 
 stage("tasks", "a user's own assembly: their part into their fixture")
@@ -77,6 +81,7 @@ def tasks_import(args: argparse.Namespace) -> None:
 
     from asmgrasp.cad.fixture import FixtureSettings, import_task, write_task
     from asmgrasp.cli.inputs import floats
+    from asmgrasp.errors import InputError
     from asmgrasp.io import check_regular_file, claim_output_dir, mark_output_dir
     from asmgrasp.parts.files import load_part
     from asmgrasp.tasks.assembly import Success
@@ -85,6 +90,8 @@ def tasks_import(args: argparse.Namespace) -> None:
     check_regular_file(args.part, "part file")
     part = load_part(args.part)
     frame: str | tuple[float, ...] = "auto" if args.frame.strip() == "auto" else floats("--frame", args.frame, (3, 4), "or auto")
+    if not isinstance(frame, str) and len(frame) == 4 and not abs(frame[3]) <= 2 * math.pi:
+        raise InputError(f"--frame's yaw must be a turn within [-6.2832, 6.2832] rad (one turn either way), got {frame[3]:g}")
     from asmgrasp.tasks import Search
 
     success = Success(
@@ -107,6 +114,7 @@ def tasks_import(args: argparse.Namespace) -> None:
         None if near is None else (near[0], near[1]),
     )
     task, spec, report = import_task(args.fixture, part, settings, str(Path(args.part).name))
+    _may_replace(out, spec, args.force)
     for line in report:
         print(f"  {line}", file=sys.stderr)
     path = write_task(task, spec, part, out)
@@ -178,6 +186,29 @@ def tasks_features(args: argparse.Namespace) -> None:
                 else f"; the part: no ({clearance})"
             )
         print(line)
+
+
+def _may_replace(out: Any, spec: dict[str, Any], force: bool) -> None:
+    """Refuse, without ``--force``, to write over a task made of another fixture or part (a rerun
+    of the same import writes it again); the task is replaced whole (``write_task``)."""
+    import json
+
+    from asmgrasp.errors import InputError
+
+    old = out / "task.json"
+    if force or not old.is_file():
+        return
+    try:
+        was = json.loads(old.read_bytes())
+        same = was["fixture"]["sha256"] == spec["fixture"]["sha256"] and was["part"]["key"] == spec["part"]["key"]
+        name = str(was.get("name"))
+    except (ValueError, KeyError, TypeError):
+        same, name = False, "a damaged task"
+    if not same:
+        raise InputError(
+            f"--out {str(out)!r} holds task {name!r}, made of another fixture or part; give --force to replace it, "
+            "or another directory"
+        )
 
 
 def _adapt_arguments(p: argparse.ArgumentParser) -> None:

@@ -265,6 +265,7 @@ def evaluate_task(
         "config": asdict(cfg),
         "clearance_mm": task.clearance * 1e3,
         "thresholds_mm": [t * 1e3 for t in task.thresholds],
+        "adapted_iqn": bool(cfg.adapted and task.directory is not None and (Path(task.directory) / "adapted").is_dir()),
         "search": with_search(task, cfg.search).search.to_json(),
         "search_s_mean": {
             v: float(np.mean([r["search_s"] for r in rows if r["variant"] == v]))

@@ -317,7 +317,11 @@ def load_task(directory: str | Path) -> AssemblyTask:
         raise InputError(f"{str(d / 'task.json')!r} is damaged: {type(exc).__name__} {exc}") from None
     if not all(checks):
         raise InputError(f"{str(d / 'task.json')!r} is damaged: its seat, family, name or thresholds are not what a task holds")
+    from asmgrasp.tasks.directory import check_files, check_seat
+
+    check_files(d, spec)
     fixture = fixture_from_json(_read_json(d / "fixture.json", "fixture file"), (seat_target(seat),), read_stl(d / "fixture.stl"))
+    check_seat(d, spec, fixture)
     return AssemblyTask(spec, fixture, sha, d)
 
 
