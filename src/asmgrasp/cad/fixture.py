@@ -94,6 +94,30 @@ def _trimesh(part: Part) -> Any:
     return trimesh.Trimesh(part.mesh.vertices, part.mesh.faces, process=False)
 
 
+def _check_given(s: seats.Seat, given: tuple[float, ...], part: Part, scale: float, shift: Any) -> None:
+    """A given ``--frame`` that no seat can be: the part below the table, above the feature's
+    entrance, away from every feature, or where no clearance can be measured; refused naming it."""
+    f = s.feature
+    in_file = [f"{(v - o) / scale:g}" for v, o in zip(given[:3], shift, strict=True)]
+    where = f"--frame {','.join(in_file)}"
+    bottom = float(s.pose[2])
+    if bottom < -1e-4:
+        raise InputError(f"{where} puts the part's bottom {-bottom * 1e3:.2f} mm below the table (the fixture stands on it)")
+    if bottom > f.top + 1e-4:
+        raise InputError(
+            f"{where} puts the part's bottom {(bottom - f.top) * 1e3:.2f} mm above the entrance of the nearest feature "
+            f"({f.describe()}): a seat is in a feature, not above it"
+        )
+    size = float(np.linalg.norm(np.ptp(np.asarray(part.mesh.vertices)[:, :2], axis=0)))
+    off = math.hypot(given[0] - f.centre[0], given[1] - f.centre[1])
+    if off > f.width + size:
+        raise InputError(
+            f"{where} is {off * 1e3:.1f} mm from the nearest mating feature ({f.describe()}): the part must sit in one"
+        )
+    if not math.isfinite(s.clearance):
+        raise InputError(f"{where}: the part there does not meet the nearest feature ({f.describe()}), so no fit can be measured")
+
+
 def _given_seat(part: Part, frame: tuple[float, ...], stack: list[seats.Layer], part_stack: list[seats.Layer]) -> seats.Seat:
     """The seat that puts the part's insertion frame at ``frame`` (fixture frame, m; yaw rad)."""
     yaw = (frame[3] if len(frame) == 4 else part.insertion_frame.yaw) - part.insertion_frame.yaw
@@ -191,6 +215,7 @@ def import_task(
         given = (*(np.asarray(v[:3]) * scale + shift), *v[3:])
         s = _given_seat(part, given, stack, part_stack)
         how = "given"
+        _check_given(s, given, part, scale, shift)
         if s.clearance < 0:
             over = seats.overlap_depth(part_stack, stack, s)
             raise InputError(f"the part cannot sit at the given --frame: it overlaps the fixture there by {over * 1e3:.2f} mm")
