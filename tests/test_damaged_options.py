@@ -243,3 +243,11 @@ def test_a_tasks_frame_yaw_beyond_two_turns_is_a_422(client: Any, body: dict[str
     _field_refused(client.post("/tasks", files={"file": ("ring.stl", ring)}, data=data), "frame", "frame yaw must be a number")
     data["frame"] = "0,0"
     _field_refused(client.post("/tasks", files={"file": ("ring.stl", ring)}, data=data), "frame", "3 or 4 finite numbers")
+
+
+def test_the_services_cell_text_behind_a_byte_order_mark_reads_as_the_file_does() -> None:
+    from asmgrasp.cell import get_cell
+    from asmgrasp.service.cells import cell_from_toml
+
+    text = (Path(__file__).resolve().parents[1] / "src" / "asmgrasp" / "cells" / "franka_hand.toml").read_text()
+    assert cell_from_toml("\ufeff" + text).digest() == get_cell("franka_hand").digest()

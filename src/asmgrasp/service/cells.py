@@ -17,7 +17,7 @@ def cell_from_toml(text: str) -> Cell:
     import tomllib
 
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(text.removeprefix("\ufeff"))  # a byte-order mark (Windows editors write one) is not TOML's
     except tomllib.TOMLDecodeError as exc:
         raise HTTPException(400, f"cell_toml is not valid TOML: {exc}") from None
     except RecursionError:
