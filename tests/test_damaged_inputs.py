@@ -607,6 +607,11 @@ VALUE_CASES = {  # arguments ({w}: the workspace), what the one line must say
         "tasks import {w}/ring.stl --units mm --part {w}/parts/gear_00000.json --decompose slice --frame 1000,0,5 --out {w}/p",
         "from the nearest mating feature",
     ),
+    "depth-beside-frame": (
+        "tasks import {w}/ring.stl --units mm --part {w}/parts/gear_00000.json --decompose slice --frame 0,0,5 --depth 3 "
+        "--out {w}/p",
+        "--depth is for --frame auto",
+    ),
     "search-negative-force": ("plan --part {w}/parts/gear_00000.json --search spiral:force=-1", "the search's force"),
     "search-unknown-key": (
         "evaluate --family gear --parts 1 --trials 1 --search spiral:spin=1 --out {w}/p",

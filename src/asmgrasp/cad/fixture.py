@@ -79,6 +79,8 @@ class FixtureSettings:
             raise InputError("--feature and --near both choose the feature: give one")
         if (self.feature is not None or self.near is not None) and not isinstance(self.frame, str):
             raise InputError("--feature and --near choose the feature of --frame auto; a given --frame needs neither")
+        if self.depth is not None and not isinstance(self.frame, str):
+            raise InputError("--depth is for --frame auto (how far into the feature the part sits); a given --frame's z sets it")
 
 
 def task_name(path: Path, name: str | None) -> str:
