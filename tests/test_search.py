@@ -22,6 +22,7 @@ def test_a_search_is_read_from_its_text_and_a_bad_one_is_refused_naming_the_valu
     s = Search.parse("spiral:radius=0.004,force=2")
     assert (s.kind, s.radius, s.force, s.pitch) == ("spiral", 0.004, 2.0, Search().pitch) and s.on
     assert not Search.parse("none").on and Search.from_json(s.to_json()) == s
+    assert Search.parse("spiral:wiggle=0.02").wiggle == 0.02 and Search().wiggle == 0.0
     for text, word in (
         ("spiral:force=-1", "force"),
         ("zigzag", "zigzag"),

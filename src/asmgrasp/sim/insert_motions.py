@@ -33,6 +33,10 @@ from asmgrasp.tasks.base import Search
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
 
+#: How often a search's wiggle turns the hand either way (Hz).
+WIGGLE_HZ = 2.0
+
+
 class InvalidStep(Exception):
     """An insertion step became invalid (instability or a deep contact)."""
 
@@ -251,8 +255,8 @@ class InsertionMotions:
         d.ctrl[ids.act_z] = -icfg.descent_speed  # pressing: the velocity loop saturates at the force limit
         dt = cfg.timestep * cfg.chunk
         if not state:
-            state[:] = [float(d.ctrl[ids.act_x]), float(d.ctrl[ids.act_y]), 0.0, 0.0]
-        centre, (theta, t) = np.array(state[:2]), state[2:]
+            state[:] = [float(d.ctrl[ids.act_x]), float(d.ctrl[ids.act_y]), 0.0, 0.0, float(d.ctrl[ids.act_yaw])]
+        centre, (theta, t), yaw0 = np.array(state[:2]), state[2:4], state[4]
         start_t, z0 = t, float(scene.hand_pose()[2])
         b = search.pitch / (2 * math.pi)  # r = b theta
         found = False
@@ -261,19 +265,22 @@ class InsertionMotions:
             theta += search.speed * dt / max(math.hypot(r, b), 1e-9)  # ds = sqrt(r^2 + b^2) dtheta
             r = min(b * theta, search.radius)
             d.ctrl[ids.act_x], d.ctrl[ids.act_y] = centre + r * np.array([math.cos(theta), math.sin(theta)])
+            if search.wiggle:
+                d.ctrl[ids.act_yaw] = yaw0 + search.wiggle * math.sin(2 * math.pi * WIGGLE_HZ * t)
             self._advance(cfg.chunk)
             t += dt
             if scene.hand_pose()[2] < z0 - search.drop:
                 found = True
                 break
         if not found:  # nothing found within the budget: back to where the search began, the best guess
+            d.ctrl[ids.act_yaw] = yaw0
             back = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
             steps = max(1, math.ceil(float(np.linalg.norm(back - centre)) / (search.speed * dt)))
             for k in range(1, steps + 1):
                 d.ctrl[ids.act_x], d.ctrl[ids.act_y] = back + (centre - back) * k / steps
                 self._advance(cfg.chunk)
                 t += dt
-        state[2:] = [theta, t]
+        state[2:4] = [theta, t]
         self.searched += t - start_t
         self.search_found = self.search_found or found
         d.ctrl[ids.act_z] = 0.0

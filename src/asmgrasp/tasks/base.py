@@ -59,6 +59,7 @@ class Search:
     time: float = 4.0  # s: the search's budget
     drop: float = 0.0005  # m: a fall this deep ends the search
     compliance: float = 1.0  # N: the most the hand pushes sideways in the descent after the drop (the opening centres it)
+    wiggle: float = 0.0  # rad: the hand turns this far either way about the vertical as it goes (2 Hz; 0: no wiggle)
 
     def __post_init__(self) -> None:
         from asmgrasp.errors import InputError
@@ -73,10 +74,11 @@ class Search:
             ("time", 0.01, 60.0),
             ("drop", 1e-5, 0.01),
             ("compliance", 0.0, 500.0),
+            ("wiggle", 0.0, 0.2),
         ):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, float | int) or not math.isfinite(value) or not lo <= value <= hi:
-                unit = {"force": "N", "time": "s", "speed": "m/s"}.get(key, "m")
+                unit = {"force": "N", "time": "s", "speed": "m/s", "compliance": "N", "wiggle": "rad"}.get(key, "m")
                 raise InputError(f"the search's {key} must be a number in [{lo:g}, {hi:g}] {unit}, got {value!r}")
         if self.pitch > self.radius:
             raise InputError(f"the search's pitch ({self.pitch:g} m) must be at most its radius ({self.radius:g} m)")
@@ -96,6 +98,7 @@ class Search:
             "time": self.time,
             "drop": self.drop,
             "compliance": self.compliance,
+            "wiggle": self.wiggle,
         }
 
     @classmethod
@@ -122,7 +125,7 @@ class Search:
             if not eq or key not in cls().to_json() or key == "kind":
                 raise InputError(
                     f"--search {text!r}: expected none or spiral[:key=value,...] with keys "
-                    "radius, pitch, force, speed, time, drop, compliance"
+                    "radius, pitch, force, speed, time, drop, compliance, wiggle"
                 )
             try:
                 values[key] = float(value)
