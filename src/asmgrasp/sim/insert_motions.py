@@ -32,7 +32,6 @@ from asmgrasp.sim.results import GraspResult, InvalidTrial
 from asmgrasp.tasks.base import Search
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
-
 #: How often a search's wiggle turns the hand either way (Hz).
 WIGGLE_HZ = 2.0
 
