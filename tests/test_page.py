@@ -342,7 +342,7 @@ def test_a_fixture_beside_the_part_is_drawn_seated_and_the_simulation_inserts_in
     assert shown["clearance_mm"] == pytest.approx(0.2, abs=0.01)
     request = json.loads(browser.find_element("id", "request-json").get_attribute("textContent"))
     assert request["task_id"] == shown["task_id"]
-    assert "a hole" in browser.find_element("id", "task-summary").text
+    assert "a slot" in browser.find_element("id", "task-summary").text
     url = browser.execute_script("return document.getElementById('view-task').toDataURL('image/png')")
     from PIL import Image
 

@@ -271,7 +271,8 @@ class PlanningService:
         view_s = self.costs.view_s(key) if req.observe else None
         cost = budget.simulate_cost(len(part.pieces), self.costs.trial_s(key, len(part.pieces)), view_s)
         with self.queue.slot(cost.within(self.queue.budget_s), "the simulation"):
-            sims = (self.sims, (*key, cell.digest(), req.search))
+            # a search makes another simulator; without one, the plans' own (their verification borrows it)
+            sims = (self.sims, (*key, cell.digest()) if req.search is None else (*key, cell.digest(), req.search))
             run = (view.simulate, part, grasp, estimate, req.pose, req.seed, cell, task, sims, req.observe)
             answer, cpu_s = self.planning.submit(budget.cpu_timed, *run).result()
         seen_s = answer.get("observed", {}).get("view_ms", 0.0) / 1e3  # the in-hand view's, not the trial's
