@@ -578,6 +578,26 @@ def test_a_users_fixture_becomes_a_task_that_plan_and_simulate_insert_into(
     assert r.status_code == 400 and "assembles shapes" in r.json()["detail"], r.text
 
 
+def test_a_fixture_of_several_features_takes_the_one_chosen(server: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+    """POST /tasks: a base with three shafts fits the gear on each alike: refused naming them (400),
+    seated on the one ``feature`` or ``near`` chooses, as ``tasks import`` does."""
+    from tests.task_meshes import NEW_ASSEMBLIES, SHAFTS_X
+
+    a = NEW_ASSEMBLIES["three_shafts"](tmp_path_factory.mktemp("three_shafts"))
+    r = httpx.post(f"{server}/meshes", files={"file": ("gear.stl", a.part.read_bytes())}, data={"units": "mm"}, timeout=60)
+    part = {"mesh_id": r.json()["mesh_id"], "family": "gear", "units": "mm", "decompose": "slice", "fixture_units": "mm"}
+    files = {"file": ("base.stl", a.fixture.read_bytes())}
+    r = httpx.post(f"{server}/tasks", files=files, data=part, timeout=120)
+    assert r.status_code == 400 and "fits 3 features" in r.json()["detail"], r.text
+    for chosen in ({"near": f"{SHAFTS_X[2]},0"}, {"feature": "2"}):
+        r = httpx.post(f"{server}/tasks", files=files, data={**part, **chosen}, timeout=120)
+        assert r.status_code == 200, r.text
+        x = r.json()["mating_frame"]["in_file"][0]
+        assert x == pytest.approx(SHAFTS_X[2] if "near" in chosen else SHAFTS_X[1], abs=0.05), (chosen, x)
+    r = httpx.post(f"{server}/tasks", files=files, data={**part, "near": "1,2,3"}, timeout=60)
+    assert r.status_code == 422 and "near" in r.text
+
+
 class _Clock:
     """A test's clock: seconds that move only when told."""
 

@@ -307,6 +307,28 @@ class TaskForm(BaseModel):
     fixture_units: Literal["m", "mm"] = Field(default="m", description="the fixture mesh's units")
     frame: str = Field(default="auto", description="the mating frame in the fixture file: x,y,z[,yaw] or auto (found)")
     hold: bool = Field(default=False, description="judge the part held in the hand (default: released and settled)")
+    feature: int | None = Field(
+        default=None, ge=1, le=100_000, description="with frame auto: the mating feature's number (asmgrasp tasks features)"
+    )
+    near: str | None = Field(
+        default=None, max_length=100, description="with frame auto: the feature nearest x,y (the fixture file's units)"
+    )
+
+    @field_validator("near")
+    @classmethod
+    def _a_point(cls, near: str | None) -> str | None:
+        """Two finite numbers, x,y."""
+        import math
+
+        if near is None:
+            return near
+        try:
+            values = [float(v) for v in near.split(",")]
+        except ValueError:
+            raise ValueError(f"near must be x,y (numbers), got {near[:80]!r}") from None
+        if len(values) != 2 or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"near must be x,y (two finite numbers), got {near[:80]!r}")
+        return near
 
     @field_validator("frame")
     @classmethod

@@ -280,15 +280,27 @@ class PlanningService:
         self.costs.record_view(key, seen_s)
         return dict(answer)
 
-    def make_task(self, fixture: Upload, req: PartRequest, frame: str, fixture_units: str, hold: bool) -> dict[str, Any]:
-        """``POST /tasks``: the task of the part ``req`` names in the ``fixture`` mesh, kept; what the page draws."""
+    def make_task(
+        self,
+        fixture: Upload,
+        req: PartRequest,
+        frame: str,
+        fixture_units: str,
+        hold: bool,
+        feature: int | None = None,
+        near: str | None = None,
+    ) -> dict[str, Any]:
+        """``POST /tasks``: the task of the part ``req`` names in the ``fixture`` mesh (``feature`` or
+        ``near`` choosing the mating feature, as ``tasks import`` does), kept; what the page draws."""
         from asmgrasp.service import tasks
 
         part = self.part(self.mesh(req.mesh_id), req)
-        key = tasks.task_id(fixture.data, req.part_key(), req.mesh_id, (frame, fixture_units, hold))
+        key = tasks.task_id(fixture.data, req.part_key(), req.mesh_id, (frame, fixture_units, hold, feature, near))
         try:
             with self.queue.slot(budget.parse_s(len(fixture.data)), "reading the fixture"):
-                task, spec = tasks.import_upload(fixture.data, fixture.suffix, part, fixture_units, frame, hold, self.max_faces)
+                task, spec = tasks.import_upload(
+                    fixture.data, fixture.suffix, part, fixture_units, frame, hold, self.max_faces, feature, near
+                )
         except AsmgraspError as exc:  # the message names the temporary file: name the upload instead
             names = {**self.known_paths}
             text = re.sub(r"'?/[^ ']*asmgrasp_fixture_[^ ']*'?", repr(fixture.name), str(exc))

@@ -277,4 +277,4 @@ def _add_page_routes(app: FastAPI, svc: PlanningService) -> None:
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
-        return svc.make_task(fixture, req, form.frame, form.fixture_units, form.hold)
+        return svc.make_task(fixture, req, form.frame, form.fixture_units, form.hold, form.feature, form.near)

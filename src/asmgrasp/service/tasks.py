@@ -50,7 +50,15 @@ def task_id(fixture: bytes, part_key: tuple[Any, ...], mesh_id: str, settings: t
 
 
 def import_upload(
-    data: bytes, suffix: str, part: Any, units: str, frame: str, hold: bool, max_faces: int
+    data: bytes,
+    suffix: str,
+    part: Any,
+    units: str,
+    frame: str,
+    hold: bool,
+    max_faces: int,
+    feature: int | None = None,
+    near: str | None = None,
 ) -> tuple[Any, dict[str, Any]]:
     """The task of ``part`` in the fixture mesh ``data``; an :class:`AsmgraspError` (with the temporary
     file's path in its message, for the caller to scrub) where it is refused."""
@@ -70,7 +78,16 @@ def import_upload(
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        settings = FixtureSettings(given, units, success=Success(release=not hold), name="fixture", max_faces=max_faces)
+        point = None if near is None else tuple(float(v) for v in near.split(","))
+        settings = FixtureSettings(
+            given,
+            units,
+            success=Success(release=not hold),
+            name="fixture",
+            max_faces=max_faces,
+            feature=feature,
+            near=point,  # type: ignore[arg-type]
+        )
         task, spec, _ = import_task(name, part, settings)
     finally:
         Path(name).unlink(missing_ok=True)
