@@ -247,6 +247,12 @@ def test_the_planner_runs_the_networks_on_onnx_runtime_and_plans_as_pytorch(tmp_
         again = compile_for_inference(load_models().gqn, cache=tmp_path).inference(patch, vector)
         assert torch.equal(first, again) and torch.allclose(first, net(patch, vector), atol=1e-5)
     assert entry.stat().st_size > 100_000  # rewritten whole
+    # prepare builds a session now (asmgrasp serve's start), from the cache: no first plan waits for it
+    from asmgrasp.models.runtime import prepare
+
+    ready = compile_for_inference(load_models().gdn, cache=tmp_path / "ready")
+    prepare([ready, torch.nn.Linear(1, 1)])  # a network without a session is left alone
+    assert ready.inference.built and len(list((tmp_path / "ready").glob("*.onnx"))) == 1
 
 
 class _Table(torch.nn.Module):

@@ -77,11 +77,20 @@ class Session:
     def __getstate__(self) -> dict[str, Any]:  # a copy (or a worker's) builds its own session
         return {**self.__dict__, "_session": None}
 
-    def __call__(self, patch: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
+    @property
+    def built(self) -> bool:
+        """Whether the session is there (or was found unavailable: PyTorch runs the network)."""
+        return self._session is not None
+
+    def build(self) -> None:
+        """Build the session now (once; what the first call would do): a service pays it at its start."""
         if self._session is None:
             with _lock:
                 if self._session is None:
                     self._session = self._build()
+
+    def __call__(self, patch: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
+        self.build()
         if self._session is False:  # no ONNX Runtime here: PyTorch's own kernels
             return self.net(patch, vector)
         feeds = {"patch": patch.float().contiguous().numpy(), "vector": vector.float().contiguous().numpy()}
@@ -167,6 +176,16 @@ def compile_for_inference(net: GraspNet, cache: Path | None = None) -> GraspNet:
     net.eval()
     net.inference = Session(net, cache)
     return net
+
+
+def prepare(nets: Any) -> None:
+    """Build the ONNX Runtime sessions of ``nets`` (networks compiled by :func:`compile_for_inference`)
+    now, exported or read from the cache, so that no first plan waits for them (``asmgrasp serve``
+    does this before it answers)."""
+    for net in nets:
+        session = getattr(net, "inference", None)
+        if isinstance(session, Session):
+            session.build()
 
 
 def forward(net: Any, patch: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:

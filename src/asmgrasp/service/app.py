@@ -105,7 +105,11 @@ def create_app(
         raise ValueError("max_upload_bytes, max_store_bytes and request_timeout_s must be positive")
     default = get_cell(cell)  # before the models load: a bad cell is refused at once
     queue = queue or WorkQueue(os.cpu_count() or 1, os.cpu_count() or 1, DEFAULT_BUDGET_S)
-    svc = PlanningService(load_models(models_dir, default), max_upload_bytes, max_store_bytes, default, max_faces, queue)
+    models = load_models(models_dir, default)
+    from asmgrasp.models.runtime import prepare
+
+    prepare([models.gqn, models.gdn, *models.iqn.values()])  # the networks' sessions now, not on the first plan
+    svc = PlanningService(models, max_upload_bytes, max_store_bytes, default, max_faces, queue)
     app = FastAPI(title="asmgrasp planning service", version="1")
     app.state.queue = queue
     app.add_middleware(ShedWhenFull, queue=queue, paths=computing_paths())  # innermost: inside the body's bounds
