@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from . import bodies, meshes, steps  # noqa: F401  (their builders register themselves)
+from . import bodies, meshes, scene_files, steps  # noqa: F401  (their builders register themselves)
 from .builders import BUILDERS, JSON_EDITS, ON_REQUEST, STEPS, TEXT_EDITS, Resolver, names_used
 from .paths import CASES, PERM
 
@@ -59,13 +59,37 @@ class HttpCase:
     raw: bytes | Callable[[Callable[[Any], Any]], bytes] | None = None  # a callable: given the placeholder filler
     drop_ok: bool = False  # a raw case the server may answer by closing the connection
     half_close: bool = False  # a raw case: close our side once the bytes are sent
+    concurrent: int = 1  # the request sent this many times at once (a 503 with Retry-After among them: the queue's refusal)
     timeout: float = 120.0
     note: str = ""
     kind: str = "service"
 
 
-Case = CliCase | HttpCase
-_FIELDS = {"cli": {f.name for f in fields(CliCase)} - {"kind"}, "http": {f.name for f in fields(HttpCase)} - {"kind"}}
+@dataclass
+class ApiCase:
+    """Python run in a fresh interpreter (``api_harness.py``) in a workspace holding ``uses`` and
+    what the ``setup`` steps make: ``prep`` first (what the case needs: a part, a plan; its failure
+    skips the case), then ``code``, the hostile call, judged by what it raised (names in scope:
+    ``api``, ``np``, ``W`` the workspace, ``Path``, ``gear()``, ``peg()``, ``task()``)."""
+
+    id: str
+    code: str
+    expect: str
+    prep: str = ""
+    uses: tuple[str, ...] = ()
+    setup: list[list[Any]] | None = None
+    timeout: float = 120.0
+    may_change: tuple[str, ...] = ()
+    note: str = ""
+    kind: str = "api"
+
+
+Case = CliCase | HttpCase | ApiCase
+_FIELDS = {
+    "cli": {f.name for f in fields(CliCase)} - {"kind"},
+    "http": {f.name for f in fields(HttpCase)} - {"kind"},
+    "api": {f.name for f in fields(ApiCase)} - {"kind"},
+}
 
 
 def case_files(folder: Path = CASES) -> list[Path]:
@@ -118,7 +142,7 @@ def problems(raw: list[dict[str, Any]]) -> list[str]:
         seen.add(cid)
         kind = _kind(c)
         if kind not in _FIELDS:
-            out.append(f"{where}: an id starts cli. or http.")
+            out.append(f"{where}: an id starts cli., http. or api.")
             continue
         unknown = set(c) - _FIELDS[kind] - {"file"}
         if unknown:
@@ -141,11 +165,11 @@ def build(raw: list[dict[str, Any]], seed: int) -> list[Case]:
         kw = {k: resolve(v) for k, v in c.items() if k != "file"}
         if kw["expect"] == "refuse-unless-root":
             kw["expect"] = PERM
-        if _kind(c) == "cli":
+        if _kind(c) in ("cli", "api"):
             for k in ("uses", "may_change"):
                 if k in kw:
                     kw[k] = tuple(kw[k])
-            out.append(CliCase(**kw))
+            out.append(CliCase(**kw) if _kind(c) == "cli" else ApiCase(**kw))
         else:
             if kw.get("files") is not None:
                 kw["files"] = [(name, tuple(f)) for name, f in kw["files"]]

@@ -14,7 +14,7 @@ CLASSES = ("hang", "traceback", "5xx", "destructive", "contract", "accepted", "r
 def counts(records: list[dict[str, Any]]) -> dict[str, int]:
     out = {"cases": len(records), "cli": 0, "service": 0, **{k: 0 for k in CLASSES}}
     for r in records:
-        out[r["kind"]] += 1
+        out[r["kind"]] = out.get(r["kind"], 0) + 1
         out[r["classification"]] += 1
     return out
 

@@ -25,8 +25,9 @@ class Server:
     """The live ``asmgrasp serve`` (``--max-upload-mb 1``) and the ids of the meshes the cases name;
     started again (and the meshes uploaded again) if a case kills it."""
 
-    def __init__(self, base: Path) -> None:
+    def __init__(self, base: Path, extra: bool = False) -> None:
         self.base = base
+        self.extra = extra  # the second campaign's: {PEG} (the peg part, mm) and {TASK} (its task, POST /tasks)
         self.lock = threading.Lock()
         self.proc: subprocess.Popen[bytes] | None = None
         self.url = ""
@@ -47,6 +48,16 @@ class Server:
                 r = c.post("/meshes", files={"file": (name, data, "model/stl")}, data={"units": units})
                 r.raise_for_status()
                 self.ids[key] = r.json()["mesh_id"]
+            if self.extra:
+                from .scene_files import peg_fixture, peg_part
+
+                r = c.post("/meshes", files={"file": ("peg.stl", peg_part(), "model/stl")}, data={"units": "mm"})
+                r.raise_for_status()
+                self.ids["{PEG}"] = r.json()["mesh_id"]
+                form = {"mesh_id": self.ids["{PEG}"], "family": "shape", "units": "mm", "fixture_units": "mm"}
+                r = c.post("/tasks", files={"file": ("fixture.stl", peg_fixture(), "model/stl")}, data=form)
+                r.raise_for_status()
+                self.ids["{TASK}"] = r.json()["task_id"]
 
     def ensure(self) -> bool:
         """Whether the server had to be started again."""
@@ -131,6 +142,44 @@ def _first_body(head: str, rest: str) -> str:
     return rest[: int(m.group(1))] if m else rest
 
 
+def _at_once(server: Server, case: HttpCase, kw: dict[str, Any]) -> tuple[int, str, str, str]:
+    """``case.concurrent`` copies of the request sent at once: the worst answer's status, body and
+    content type (a 5xx or none first, then a 4xx, then a 503 with Retry-After, then a 2xx), and
+    the statuses counted."""
+    import collections
+    import concurrent.futures
+
+    import httpx
+
+    def one(_: int) -> tuple[int, str, str, bool]:
+        try:
+            with httpx.Client(base_url=server.url, timeout=case.timeout) as c:
+                r = c.request(case.method, server.fill(case.path), **kw)
+            return r.status_code, r.text, r.headers.get("content-type", ""), "retry-after" in r.headers
+        except Exception as exc:
+            return 0, f"{type(exc).__name__}: {exc}", "", False
+
+    with concurrent.futures.ThreadPoolExecutor(case.concurrent) as pool:
+        got = list(pool.map(one, range(case.concurrent)))
+
+    def rank(g: tuple[int, str, str, bool]) -> int:
+        s, _, _, retry = g
+        if s == 0 or (s >= 500 and not (s == 503 and retry)):
+            return 0
+        if 400 <= s < 500:
+            return 1
+        if s == 503:
+            return 3
+        return 2
+
+    worst = min(got, key=rank)
+    tally = collections.Counter(f"{s}{'+Retry-After' if s == 503 and r else ''}" for s, _, _, r in got)
+    status = worst[0]
+    if status == 503 and worst[3]:
+        status = 429  # the queue's refusal, Retry-After given: judged as a clean 4xx
+    return status, worst[1], worst[2], ", ".join(f"{n} x {k}" for k, n in sorted(tally.items()))
+
+
 def run_http(case: HttpCase, server: Server) -> dict[str, Any]:
     import httpx
 
@@ -140,6 +189,7 @@ def run_http(case: HttpCase, server: Server) -> dict[str, Any]:
     t0 = time.monotonic()
     status, body, error = 0, "", ""
     ctype = ""
+    notes_pre: list[str] = []
     try:
         if case.raw is not None:
             raw = case.raw(server.fill) if callable(case.raw) else server.fill(case.raw)
@@ -156,7 +206,8 @@ def run_http(case: HttpCase, server: Server) -> dict[str, Any]:
                 kw["headers"] = {"content-type": "application/json", **kw["headers"]}
                 desc += " " + json.dumps(server.fill(case.body), allow_nan=True)[:300]
             elif case.content is not None:
-                kw["content"] = server.fill(case.content)
+                given = server.fill(case.content)
+                kw["content"] = given.encode() if isinstance(given, str) else given
                 desc += " " + json.dumps(kw["content"][:300].decode(errors="replace"))
             if case.files is not None:
                 kw["files"] = [(n, (server.fill(f), d, t)) for n, (f, d, t) in case.files]
@@ -164,15 +215,19 @@ def run_http(case: HttpCase, server: Server) -> dict[str, Any]:
             if case.data is not None:
                 kw["data"] = server.fill(case.data)
                 desc += " data=" + json.dumps(server.fill(case.data))[:300]
-            with httpx.Client(base_url=server.url, timeout=case.timeout) as c:
-                r = c.request(case.method, server.fill(case.path), **kw)
-            status, body, ctype = r.status_code, r.text, r.headers.get("content-type", "")
+            if case.concurrent > 1:
+                status, body, ctype, busy = _at_once(server, case, kw)
+                notes_pre.append(f"{case.concurrent} at once: {busy}")
+            else:
+                with httpx.Client(base_url=server.url, timeout=case.timeout) as c:
+                    r = c.request(case.method, server.fill(case.path), **kw)
+                status, body, ctype = r.status_code, r.text, r.headers.get("content-type", "")
     except Exception as exc:  # a dropped connection, a timeout: no answer
         error = f"{type(exc).__name__}: {exc}"
     secs = time.monotonic() - t0
     dead = server.proc is not None and server.proc.poll() is not None
     flags: list[str] = []
-    notes: list[str] = []
+    notes: list[str] = list(notes_pre)
     if restarted:
         notes.append("the server had died before this case: started again")
     if dead:
