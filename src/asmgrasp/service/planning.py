@@ -262,11 +262,7 @@ class PlanningService:
         cell = self.cell_of(req)
         part = self.part(upload, req)
         grasp, estimate = Grasp(*req.grasp), Displacement(*req.estimate)
-        task = self.task_of(req, part)
-        if req.search is not None:  # the request's search: a copy of the task that makes it
-            from asmgrasp.tasks import task_of, with_search
-
-            task = with_search(task if task is not None else task_of(part), req.search)
+        task = view.searched(self.task_of(req, part), part, req.search)
         key = (req.mesh_id, *req.part_key(), req.task_id)
         view_s = self.costs.view_s(key) if req.observe else None
         cost = budget.simulate_cost(len(part.pieces), self.costs.trial_s(key, len(part.pieces)), view_s)
@@ -280,31 +276,19 @@ class PlanningService:
         self.costs.record_view(key, seen_s)
         return dict(answer)
 
-    def make_task(
-        self,
-        fixture: Upload,
-        req: PartRequest,
-        frame: str,
-        fixture_units: str,
-        hold: bool,
-        feature: int | None = None,
-        near: str | None = None,
-    ) -> dict[str, Any]:
-        """``POST /tasks``: the task of the part ``req`` names in the ``fixture`` mesh (``feature`` or
-        ``near`` choosing the mating feature, as ``tasks import`` does), kept; what the page draws."""
+    def make_task(self, fixture: Upload, req: PartRequest, how: dict[str, Any]) -> dict[str, Any]:
+        """``POST /tasks``: the task of the part ``req`` names in the ``fixture`` mesh, as the form's
+        ``how`` asks (``frame``, ``fixture_units``, ``hold``, ``feature``, ``near``: ``tasks import``'s), kept."""
         from asmgrasp.service import tasks
 
         part = self.part(self.mesh(req.mesh_id), req)
-        key = tasks.task_id(fixture.data, req.part_key(), req.mesh_id, (frame, fixture_units, hold, feature, near))
+        key = tasks.task_id(fixture.data, req.part_key(), req.mesh_id, tuple(how[k] for k in sorted(how)))
         try:
             with self.queue.slot(budget.parse_s(len(fixture.data)), "reading the fixture"):
-                task, spec = tasks.import_upload(
-                    fixture.data, fixture.suffix, part, fixture_units, frame, hold, self.max_faces, feature, near
-                )
+                task, spec = tasks.import_upload(fixture.data, fixture.suffix, part, self.max_faces, **how)
         except AsmgraspError as exc:  # the message names the temporary file: name the upload instead
-            names = {**self.known_paths}
             text = re.sub(r"'?/[^ ']*asmgrasp_fixture_[^ ']*'?", repr(fixture.name), str(exc))
-            raise HTTPException(400, scrub(text, names)) from None
+            raise HTTPException(400, scrub(text, {**self.known_paths})) from None
         finally:
             self.collect()
         self.tasks.put(key, task)

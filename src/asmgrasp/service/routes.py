@@ -277,4 +277,5 @@ def _add_page_routes(app: FastAPI, svc: PlanningService) -> None:
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
-        return svc.make_task(fixture, req, form.frame, form.fixture_units, form.hold, form.feature, form.near)
+        how = {k: getattr(form, k) for k in ("frame", "fixture_units", "hold", "feature", "near")}
+        return svc.make_task(fixture, req, how)

@@ -53,10 +53,11 @@ def import_upload(
     data: bytes,
     suffix: str,
     part: Any,
-    units: str,
+    max_faces: int,
+    *,
+    fixture_units: str,
     frame: str,
     hold: bool,
-    max_faces: int,
     feature: int | None = None,
     near: str | None = None,
 ) -> tuple[Any, dict[str, Any]]:
@@ -81,7 +82,7 @@ def import_upload(
         point = None if near is None else tuple(float(v) for v in near.split(","))
         settings = FixtureSettings(
             given,
-            units,
+            fixture_units,
             success=Success(release=not hold),
             name="fixture",
             max_faces=max_faces,

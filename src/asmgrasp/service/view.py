@@ -184,6 +184,15 @@ def picture(part: Part, depth: np.ndarray, pose: Pose, plan: Any, cell: Cell | N
     return drawn(part, depth, pose, plan, (cell or default_cell()).gripper.stroke, DepthConfig().pixel_size)
 
 
+def searched(task: Any, part: Part, search: str | None) -> Any:
+    """``task`` (None: the part's family's) with a request's ``search`` (a copy that makes it), or as it is."""
+    if search is None:
+        return task
+    from asmgrasp.tasks import task_of, with_search
+
+    return with_search(task if task is not None else task_of(part), search)
+
+
 def simulate(
     part: Part,
     grasp: Grasp,
