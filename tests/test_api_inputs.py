@@ -83,6 +83,7 @@ CASES: dict[str, tuple[Callable[[Any], Any], type[Exception], str]] = {
     "planned-insert-estimate": (lambda q: api.insert(q, estimate="guess"), ValueError, "estimate"),
     "planned-observe-seed-float": (lambda q: api.observe(q, seed=2.5), TypeError, "seed"),
     "planned-robot-task-dir": (lambda q: api.robot_poses(q, task="dir"), TypeError, "load_task"),
+    "planned-robot-part-pose-tuple": (lambda q: api.robot_poses(q, part_pose=(0, 0, 0)), TypeError, "part_pose"),
     "generate-family-none": (lambda p: api.generate_part(None), TypeError, "family must be a str"),
     "generate-family-unknown": (lambda p: api.generate_part("cog"), ValueError, "family must be one of"),
     "generate-seed-negative": (lambda p: api.generate_part("shape", seed=-1), ValueError, "seed"),
@@ -132,3 +133,14 @@ def test_numpy_kinds_and_the_documented_forms_are_taken(planned: api.Planned) ->
     assert abs(planned.pose.yaw - 0.5) < 1e-9  # an array pose, a numpy seed
     result = api.insert(planned, seed=np.int64(2), estimate="zero")
     assert result.outcome
+
+
+def test_the_second_campaigns_api_cases_are_refused_as_type_errors() -> None:
+    """What the second hostile campaign found: each a TypeError naming the argument, not an AttributeError."""
+    from asmgrasp.perception.request import locate_scene
+    from asmgrasp.planner.spec import register_spec
+
+    with pytest.raises(TypeError, match="must be a PlanSpec"):
+        register_spec("not a spec")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="config must be a LocateConfig"):
+        locate_scene(None, "fast")  # type: ignore[arg-type]

@@ -251,3 +251,30 @@ def test_the_services_cell_text_behind_a_byte_order_mark_reads_as_the_file_does(
 
     text = (Path(__file__).resolve().parents[1] / "src" / "asmgrasp" / "cells" / "franka_hand.toml").read_text()
     assert cell_from_toml("\ufeff" + text).digest() == get_cell("franka_hand").digest()
+
+
+@pytest.mark.parametrize(
+    ("args", "word"),
+    [
+        (["plan", "--part", "{part}", "--search", "spiral:radius=0.001,radius=0.002"], "radius is given twice"),
+        (["plan", "--part", "{part}", "--verify", "2", "--verify-robust", "observed"], "give observe (--observe) too"),
+        (
+            ["sim", "show", "--part", "{part}", "--task", "{w}", "--grasp", "0,0,0.01,0", "--seed", "0", "--out", "{w}/s.png"],
+            "--task goes with --estimate",
+        ),
+    ],
+)
+def test_what_the_second_campaign_found_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], word: str
+) -> None:
+    """The second hostile campaign's silent acceptances: each now one line, exit 2, nothing written."""
+    from asmgrasp.cli import main
+    from asmgrasp.parts import generate_part
+    from asmgrasp.parts.files import write_part
+    from asmgrasp.parts.registry import FAMILIES
+
+    part = write_part(generate_part(FAMILIES["shape"], 0, 0), tmp_path)
+    code = main([a.format(part=part, w=tmp_path) for a in args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and word in err[0], err
+    assert not (tmp_path / "s.png").exists()

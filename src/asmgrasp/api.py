@@ -304,7 +304,7 @@ def robot_poses(
     into ``task``'s assembly (default: the family's fixture). See docs/robot.md."""
     from asmgrasp.planner.robot import robot_poses as poses
 
-    check.check_execution(planned, 0, task)
+    check.check_execution(planned, 0, task, part_pose)
     return poses(planned, cell=cell, tcp=tcp, part_pose=part_pose, task=task)
 
 

@@ -64,6 +64,8 @@ def sim_trial(args: argparse.Namespace) -> tuple[Part, object, object]:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
     if not getattr(args, "part", None):
         raise InputError("a grasp trial needs --part (a part file); --mesh and --task go with --estimate (an insertion)")
+    if getattr(args, "task", None):
+        raise InputError("--task goes with --estimate (an insertion into the task's fixture); a grasp trial has no fixture")
     part = load_part(args.part)
     sim = GraspSimulator(part, cell=cell)
     return part, sim.run(grasp, args.seed, noise), sim  # type: ignore[arg-type]

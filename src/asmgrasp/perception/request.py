@@ -126,8 +126,14 @@ def read_scene(
     return Scene(image, cam, part, region, sources)
 
 
+class LocateConfigTypeError(InputError, TypeError):
+    """A locate request's ``config`` that is not a :class:`LocateConfig` (a ``TypeError`` and an ``InputError``)."""
+
+
 def locate_scene(scene: Scene, cfg: LocateConfig | None = None, model: MeshModel | None = None) -> Located:
-    """:func:`asmgrasp.perception.locate.locate` on a read scene."""
+    """:func:`asmgrasp.perception.locate.locate` on a read scene; ``cfg`` a :class:`LocateConfig` (or None)."""
+    if cfg is not None and not isinstance(cfg, LocateConfig):
+        raise LocateConfigTypeError(f"config must be a LocateConfig (perception.model) or None, got {type(cfg).__name__}")
     return locate(scene.depth, scene.camera, scene.mesh, scene.region, cfg, model=model or mesh_model(scene.mesh, cfg))
 
 

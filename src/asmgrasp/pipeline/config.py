@@ -111,6 +111,8 @@ class EvalConfig:
             raise bad("verify_robust", f"must be one of {', '.join(ROBUST)}, got {self.verify_robust!r}")
         if self.verify_robust != "mean" and not self.verify:
             raise bad("verify_robust", f"{self.verify_robust!r} needs --verify K > 0")
+        if self.verify_robust == "observed" and self.observe is False:
+            raise bad("verify_robust", "'observed' chooses grasps for the in-hand view: give --observe too")
         if self.oracle_pool not in ORACLE_POOLS:
             raise bad("oracle_pool", f"must be one of {', '.join(ORACLE_POOLS)}, got {self.oracle_pool!r}")
         from asmgrasp.cell import get_cell

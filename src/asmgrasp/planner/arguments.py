@@ -176,10 +176,13 @@ def check_load_models(path: object, onnx: object, task: object) -> None:
     check_task(task)
 
 
-def check_execution(planned: object, seed: object, task: object = None) -> int:
-    """``insert``'s, ``observe``'s and ``robot_poses``' plan, seed and task; returns the seed."""
+def check_execution(planned: object, seed: object, task: object = None, part_pose: object = None) -> int:
+    """``insert``'s, ``observe``'s and ``robot_poses``' plan, seed, task (and ``robot_poses``'
+    ``part_pose``: a :class:`Pose` or None); returns the seed."""
     check_planned(planned)
     check_task(task)
+    if part_pose is not None and not isinstance(part_pose, Pose):
+        raise refuse("part_pose", "a Pose (asmgrasp.types.Pose: the part's world pose) or None", part_pose)
     return check_integer(seed, "seed")
 
 

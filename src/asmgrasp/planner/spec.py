@@ -176,6 +176,8 @@ SPECS: Registry[PlanSpec] = Registry("planner variant")
 
 def register_spec(spec: PlanSpec) -> PlanSpec:
     """Add ``spec`` (one per name); returns it."""
+    if not isinstance(spec, PlanSpec):
+        raise OptionTypeError("register_spec", "spec", f"must be a PlanSpec, got {type(spec).__name__}")
     return SPECS.register(spec.name, spec)
 
 
@@ -271,6 +273,8 @@ class PlanOptions:
             raise bad("verify", f"checks the full cascade's plan; got variant {self.variant!r}")
         if self.verify_robust not in SCORES:
             raise bad("verify_robust", f"must be one of {', '.join(SCORES)}, got {self.verify_robust!r}")
+        if self.verify_robust == "observed" and self.observe is False:
+            raise bad("verify_robust", "'observed' chooses grasps for the in-hand view: give observe (--observe) too")
         if self.search is not None:
             from asmgrasp.tasks import Search
 

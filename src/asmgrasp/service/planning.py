@@ -248,7 +248,7 @@ class PlanningService:
             raise FieldError(400, "depth", why, told)
         offset = part_offset(seen.scene.mesh.vertices)
         try:
-            at = table_pose_of(found.pose, camera_pose, cell.frames, offset)
+            at = table_pose_of(found.pose, camera_pose, cell.frames, offset, symmetry=found.symmetry)  # as plan --depth
         except InputError as exc:
             raise FieldError(400, "camera_pose", said(str(exc), self.known_paths), told) from None
         planned, robot = self.planned(upload, req, (found, camera_pose, offset))

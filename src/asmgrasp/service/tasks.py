@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from asmgrasp.service.scrub import scrub
+
 #: Tasks the service keeps (least recently used first out).
 MAX_TASKS = 16
 
@@ -117,7 +119,7 @@ def answer(key: str, task: Any, spec: dict[str, Any], part: Any) -> dict[str, An
         "capture_mm": seat["capture"] * 1e3,
         "depth_mm": seat["depth"] * 1e3,
         "thresholds_mm": [t * 1e3 for t in spec["thresholds"]],
-        "report": spec["report"],
+        "report": [scrub(str(line)) for line in spec["report"]],  # no server path (the import cache's)
         "fixture_pieces": len(fixture.pieces),
         "fixture_mesh": _mesh_json(np.asarray(fixture.mesh.vertices), np.asarray(fixture.mesh.faces)),
         "seated_part_mesh": _mesh_json(placed, np.asarray(part.mesh.faces)),

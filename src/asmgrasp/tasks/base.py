@@ -122,6 +122,8 @@ class Search:
         values: dict[str, Any] = {"kind": kind}
         for item in filter(None, (s.strip() for s in rest.split(","))):
             key, eq, value = item.partition("=")
+            if key in values:
+                raise InputError(f"--search {text!r}: {key} is given twice")
             if not eq or key not in cls().to_json() or key == "kind":
                 raise InputError(
                     f"--search {text!r}: expected none or spiral[:key=value,...] with keys "
