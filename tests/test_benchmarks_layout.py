@@ -175,7 +175,7 @@ def test_the_checks_catch_a_case_that_names_nothing(tmp_path: Path) -> None:
         "cli.x.good: the id stands twice",
         "expect is one of",
         "unknown fields ['colour']",
-        "tcp.kind: an id starts cli. or http.",
+        "tcp.kind: an id starts cli., http. or api.",
     ):
         assert any(needle in p for p in found), (needle, found)
     assert not any("01_good.json" in p for p in found)

@@ -20,7 +20,7 @@ from typing import Any
 from .cases import ApiCase
 from .paths import PYTHON
 from .report import CLASSES, KEEP
-from .run_cli import _kill_group, _warning_lines
+from .run_cli import kill_group, warning_lines
 from .steps import copy_path, run_setup
 from .workspace import changes, rmtree, snapshot, workspace_name
 
@@ -59,9 +59,9 @@ def run_api(case: ApiCase, base: Path, keep: bool) -> dict[str, Any]:
         _, err = proc.communicate(timeout=case.timeout)
     except subprocess.TimeoutExpired:
         hung = True
-        _kill_group(proc.pid)
+        kill_group(proc.pid)
         _, err = proc.communicate()
-    _kill_group(proc.pid)
+    kill_group(proc.pid)
     secs = time.monotonic() - t0
     stderr = err.decode(errors="replace")
     lost = changes(before, snapshot(ws), case.may_change)
@@ -102,7 +102,7 @@ def run_api(case: ApiCase, base: Path, keep: bool) -> dict[str, Any]:
     if lost:
         flags.append("destructive")
         notes += lost[:10]
-    if _warning_lines(stderr):
+    if warning_lines(stderr):
         flags.append("contract")
         notes.append("a Python warning on stderr")
     if not hung and got and not raised and case.expect == "refuse":

@@ -22,12 +22,12 @@ from .steps import copy_path, run_setup
 from .workspace import changes, rmtree, snapshot, workspace_name
 
 
-def _kill_group(pid: int) -> None:
+def kill_group(pid: int) -> None:
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(pid, signal.SIGKILL)
 
 
-def _warning_lines(stderr: str) -> list[str]:
+def warning_lines(stderr: str) -> list[str]:
     return [ln for ln in stderr.splitlines() if "Warning:" in ln and "site-packages" in ln]
 
 
@@ -64,9 +64,9 @@ def run_cli(case: CliCase, base: Path, keep: bool) -> dict[str, Any]:
         out, err = proc.communicate(timeout=case.timeout)
     except subprocess.TimeoutExpired:
         hung = True
-        _kill_group(proc.pid)
+        kill_group(proc.pid)
         out, err = proc.communicate()
-    _kill_group(proc.pid)  # what it left running (workers)
+    kill_group(proc.pid)  # what it left running (workers)
     secs = time.monotonic() - t0
     stdout, stderr = out.decode(errors="replace"), err.decode(errors="replace")
     after = snapshot(ws)
@@ -98,7 +98,7 @@ def run_cli(case: CliCase, base: Path, keep: bool) -> dict[str, Any]:
         if rc != 2:
             flags.append("contract")
             notes.append(f"exit code {rc}")
-    if _warning_lines(stderr):
+    if warning_lines(stderr):
         flags.append("contract")
         notes.append("a Python warning on stderr")
     if not hung and rc == 0 and case.expect == "refuse":
