@@ -144,3 +144,9 @@ def test_the_second_campaigns_api_cases_are_refused_as_type_errors() -> None:
         register_spec("not a spec")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="config must be a LocateConfig"):
         locate_scene(None, "fast")  # type: ignore[arg-type]
+    import numpy as np
+
+    from asmgrasp.errors import InputError
+
+    with pytest.raises(InputError, match="a depth array must be floats in metres, got int32"):
+        api.locate(np.ones((48, 64), dtype=np.int32), "61,61,31.5,23.5", "unused.stl")

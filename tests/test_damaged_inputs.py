@@ -612,6 +612,7 @@ VALUE_CASES = {  # arguments ({w}: the workspace), what the one line must say
         "--out {w}/p",
         "--depth is for --frame auto",
     ),
+    "features-depth-without-part": ("tasks features {w}/ring.stl --units mm --depth 5", "give --part too"),
     "search-negative-force": ("plan --part {w}/parts/gear_00000.json --search spiral:force=-1", "the search's force"),
     "search-unknown-key": (
         "evaluate --family gear --parts 1 --trials 1 --search spiral:spin=1 --out {w}/p",

@@ -153,6 +153,10 @@ def tasks_features(args: argparse.Namespace) -> None:
     from asmgrasp.parts.files import load_part
 
     part = None
+    if args.depth is not None and args.part is None:
+        from asmgrasp.errors import InputError
+
+        raise InputError("--depth is how far the part sits in a feature: give --part too (the fit is the part's)")
     if args.part is not None:
         check_regular_file(args.part, "part file")
         part = load_part(args.part)

@@ -86,6 +86,11 @@ def read_scene(
             size = (int(first.depth.shape[1]), int(first.depth.shape[0]))
         cam_file = read_camera(camera, image_size=size)
     if isinstance(depth, np.ndarray):
+        if not np.issubdtype(depth.dtype, np.floating):  # a 16-bit PNG's counts are not metres
+            raise InputError(
+                f"a depth array must be floats in metres, got {depth.dtype}: a sensor's integer image is counts; "
+                "give its file (with its depth scale), or divide by the scale"
+            )
         image = check_depth(np.asarray(depth, dtype=np.float32), cam_file)
         sources["depth"] = "an array (m)"
         cam = cam_file.camera if cam_file is not None else None
