@@ -186,19 +186,12 @@ class AssemblyTask(Task):
             return self._sideways(sim, a, axis)
         icfg, ok = sim.insert_config, self.success
         travel = float(a.target.info["depth"])  # from the entrance down to the seat
-        part_yaw = a.goal_yaw - sim.frame_yaw
         above = a.goal + (travel + icfg.clearance) * UP
-        hand, psi = sim.hand_for(a.g, a.est, part_yaw, above)
-        sim.carry(hand + a.noise, psi + a.noise_yaw)
-        a.snapshots["placed"] = sim.snapshot()
-        sim.lower(hand[2] - travel - icfg.clearance - 0.001, search_above=hand[2] - travel - icfg.clearance)
-        a.snapshots["inserted"] = sim.snapshot()
-        if ok.release:
-            sim.release()
-            a.snapshots["released"] = sim.snapshot()
-        frame, tilt = sim.true_frame()
-        first = sim.first_contact()
-        at = frame if first is None else first
+
+        def down(hand: NDArray[np.float64]) -> None:
+            sim.lower(hand[2] - travel - icfg.clearance - 0.001, search_above=hand[2] - travel - icfg.clearance)
+
+        frame, tilt, at = self._carried_in(sim, a, above, down)
         lateral = float(np.hypot(at[0] - a.goal[0], at[1] - a.goal[1]))
         end = float(np.hypot(frame[0] - a.goal[0], frame[1] - a.goal[1]))
         seated = (
@@ -207,6 +200,25 @@ class AssemblyTask(Task):
             and end <= max(self.clearance, 0.0) + ok.lateral_tolerance
         )
         return seated, lateral, tilt
+
+    def _carried_in(
+        self, sim: Motions, a: Approach, start: NDArray[np.float64], move: Any
+    ) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
+        """Carry the believed insertion frame to ``start`` (the placement error added), ``move`` it in
+        (a function of the hand's position there), release it unless the task holds it, the pictures
+        kept: the true insertion frame and tilt at the end, and the frame at the first contact (the
+        end's where nothing touched)."""
+        hand, psi = sim.hand_for(a.g, a.est, a.goal_yaw - sim.frame_yaw, start)
+        sim.carry(hand + a.noise, psi + a.noise_yaw)
+        a.snapshots["placed"] = sim.snapshot()
+        move(hand)
+        a.snapshots["inserted"] = sim.snapshot()
+        if self.success.release:
+            sim.release()
+            a.snapshots["released"] = sim.snapshot()
+        frame, tilt = sim.true_frame()
+        first = sim.first_contact()
+        return frame, tilt, (frame if first is None else first)
 
     def _sideways(self, sim: Motions, a: Approach, axis: NDArray[np.float64]) -> tuple[bool, float, float]:
         """An attempt along a horizontal mating ``axis`` (world, unit: the way the part goes in): the
@@ -218,19 +230,8 @@ class AssemblyTask(Task):
         as it lay. The lateral error: across the axis at the first contact."""
         icfg, ok = sim.insert_config, self.success
         travel = float(a.target.info["depth"])
-        part_yaw = a.goal_yaw - sim.frame_yaw
         start = a.goal - (travel + icfg.clearance) * axis
-        hand, psi = sim.hand_for(a.g, a.est, part_yaw, start)
-        sim.carry(hand + a.noise, psi + a.noise_yaw)
-        a.snapshots["placed"] = sim.snapshot()
-        sim.push(axis[:2], travel + icfg.clearance + 0.001)
-        a.snapshots["inserted"] = sim.snapshot()
-        if ok.release:
-            sim.release()
-            a.snapshots["released"] = sim.snapshot()
-        frame, tilt = sim.true_frame()
-        first = sim.first_contact()
-        at = frame if first is None else first
+        frame, tilt, at = self._carried_in(sim, a, start, lambda _hand: sim.push(axis[:2], travel + icfg.clearance + 0.001))
 
         def across(p: NDArray[np.float64]) -> float:
             d = p - a.goal
