@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -20,8 +18,7 @@ from typing import Any
 from .cases import ApiCase
 from .paths import PYTHON
 from .report import CLASSES, KEEP
-from .run_cli import kill_group, warning_lines
-from .steps import copy_path, run_setup
+from .run_cli import bounded, warning_lines, workspace
 from .workspace import changes, rmtree, snapshot, workspace_name
 
 HARNESS = str(Path(__file__).with_name("api_harness.py"))
@@ -30,18 +27,8 @@ CLEAN = ("input_error", "value_or_type", "os_error")
 
 
 def run_api(case: ApiCase, base: Path, keep: bool) -> dict[str, Any]:
-    ws = base / "cases" / workspace_name(case.id)
-    rmtree(ws)
-    ws.mkdir(parents=True)
-    for u in case.uses:
-        copy_path(base / u, ws / u)
-    rec: dict[str, Any] = {"id": case.id, "kind": "api", "expect": case.expect}
-    try:
-        if case.setup is not None:
-            run_setup(ws, case.setup)
-    except Exception as exc:
-        rec.update(classification="ok", flags=[], command=case.code, note=f"setup failed: {exc!r}", skipped=True)
-        rmtree(ws)
+    ws, rec, skipped = workspace(case, base, "api", case.code)
+    if skipped:
         return rec
     spec = base / "cases" / (workspace_name(case.id) + ".case.json")
     result = base / "cases" / (workspace_name(case.id) + ".result.json")
@@ -49,20 +36,7 @@ def run_api(case: ApiCase, base: Path, keep: bool) -> dict[str, Any]:
     result.unlink(missing_ok=True)
     before = snapshot(ws)
     env = dict(os.environ, ASMGRASP_CACHE=str(base / "cache"), PYTHONUNBUFFERED="1")
-    t0 = time.monotonic()
-    proc = subprocess.Popen(
-        [PYTHON, HARNESS, str(spec), str(result)], cwd=ws, env=env, stdin=subprocess.DEVNULL,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-    )  # fmt: skip
-    hung = False
-    try:
-        _, err = proc.communicate(timeout=case.timeout)
-    except subprocess.TimeoutExpired:
-        hung = True
-        kill_group(proc.pid)
-        _, err = proc.communicate()
-    kill_group(proc.pid)
-    secs = time.monotonic() - t0
+    _, err, hung, secs, rc = bounded([PYTHON, HARNESS, str(spec), str(result)], ws, env, case.timeout)
     stderr = err.decode(errors="replace")
     lost = changes(before, snapshot(ws), case.may_change)
     got: dict[str, Any] = {}
@@ -83,7 +57,7 @@ def run_api(case: ApiCase, base: Path, keep: bool) -> dict[str, Any]:
         notes.append(f"killed after {case.timeout:.0f} s")
     elif not got:
         flags.append("traceback")
-        notes.append(f"the interpreter ended without an answer (exit {proc.returncode})")
+        notes.append(f"the interpreter ended without an answer (exit {rc})")
     raised = got.get("raised")
     message = str(got.get("message", ""))
     if raised:

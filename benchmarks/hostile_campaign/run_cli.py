@@ -31,19 +31,46 @@ def warning_lines(stderr: str) -> list[str]:
     return [ln for ln in stderr.splitlines() if "Warning:" in ln and "site-packages" in ln]
 
 
-def run_cli(case: CliCase, base: Path, keep: bool) -> dict[str, Any]:
+def workspace(case: Any, base: Path, kind: str, command: str) -> tuple[Path, dict[str, Any], bool]:
+    """A case's fresh workspace (the inputs it uses copied, its setup run) and its record; whether
+    the setup failed (a setup this platform cannot make, a long name, a FIFO: recorded, skipped)."""
     ws = base / "cases" / workspace_name(case.id)
     rmtree(ws)
     ws.mkdir(parents=True)
     for u in case.uses:
         copy_path(base / u, ws / u)
-    rec: dict[str, Any] = {"id": case.id, "kind": "cli", "expect": case.expect}
+    rec: dict[str, Any] = {"id": case.id, "kind": kind, "expect": case.expect}
     try:
         if case.setup is not None:
             run_setup(ws, case.setup)
-    except Exception as exc:  # a setup this platform cannot make (a long name, a FIFO): recorded
-        rec.update(classification="ok", flags=[], command="", note=f"setup failed: {exc!r}", skipped=True)
+    except Exception as exc:
+        rec.update(classification="ok", flags=[], command=command, note=f"setup failed: {exc!r}", skipped=True)
         rmtree(ws)
+        return ws, rec, True
+    return ws, rec, False
+
+
+def bounded(argv: list[str], ws: Path, env: dict[str, str], timeout: float) -> tuple[bytes, bytes, bool, float, int]:
+    """Run ``argv`` in ``ws`` within ``timeout`` s (its process group killed after, and on a hang):
+    stdout, stderr, whether it hung, the seconds, the exit status."""
+    t0 = time.monotonic()
+    proc = subprocess.Popen(
+        argv, cwd=ws, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    hung = False
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        hung = True
+        kill_group(proc.pid)
+        out, err = proc.communicate()
+    kill_group(proc.pid)  # what it left running (workers)
+    return out, err, hung, time.monotonic() - t0, proc.returncode
+
+
+def run_cli(case: CliCase, base: Path, keep: bool) -> dict[str, Any]:
+    ws, rec, skipped = workspace(case, base, "cli", "")
+    if skipped:
         return rec
     before = snapshot(ws)
     argv = [ASMGRASP, *(a.replace("{W}", str(ws)) for a in case.args)]
@@ -55,23 +82,10 @@ def run_cli(case: CliCase, base: Path, keep: bool) -> dict[str, Any]:
             env.pop(k, None)
         else:
             env[k] = v.replace("{W}", str(ws))
-    t0 = time.monotonic()
-    proc = subprocess.Popen(
-        argv, cwd=ws, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
-    )
-    hung = False
-    try:
-        out, err = proc.communicate(timeout=case.timeout)
-    except subprocess.TimeoutExpired:
-        hung = True
-        kill_group(proc.pid)
-        out, err = proc.communicate()
-    kill_group(proc.pid)  # what it left running (workers)
-    secs = time.monotonic() - t0
+    out, err, hung, secs, rc = bounded(argv, ws, env, case.timeout)
     stdout, stderr = out.decode(errors="replace"), err.decode(errors="replace")
     after = snapshot(ws)
     lost = changes(before, after, case.may_change)
-    rc = proc.returncode
     flags: list[str] = []
     notes: list[str] = []
     running = hung and case.long_ok  # a server that served, a long run under way: it took the input
