@@ -104,6 +104,12 @@ CASES: dict[str, tuple[Callable[[Any], Any], type[Exception], str]] = {
     "evaluate-family-none": (lambda p: api.evaluate(None, OUT), ValueError, "family"),
     "evaluate-seed-string": (lambda p: api.evaluate("shape", OUT, seed="0"), ValueError, "seed"),
     "evaluate-draws-without-verify": (lambda p: api.evaluate("shape", OUT, verify_robust="quantile"), ValueError, "verify"),
+    "evaluate-verify-draws-alone": (
+        lambda p: api.evaluate("shape", OUT, verify_draws=8),
+        ValueError,
+        "verify_draws needs verify",
+    ),
+    "load-models-and-onnx": (lambda p: api.load_models("m", onnx="o"), ValueError, "not both"),
     "evaluate-oracles-string": (
         lambda p: api.evaluate("shape", OUT, oracles="false"),
         TypeError,

@@ -316,8 +316,9 @@ def test_a_corner_of_two_walls_is_refused_a_jig_is_not(tmp_path: Path) -> None:
 
 
 def test_a_task_is_replaced_only_with_force_and_whole(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """tasks import over a task of another part: refused without --force, the old task untouched;
-    with it, the directory holds the new task and none of the old part's files (nor its adapted/)."""
+    """tasks import over a task of another part, of other settings or with an adapted/ a rerun would
+    lose: refused without --force, the old task untouched; the very same import again is written;
+    with --force, the directory holds the new task and none of the old part's files (nor its adapted/)."""
     key, peg = ASSEMBLIES["key_slot"](tmp_path), ASSEMBLIES["peg_0.5"](tmp_path)
     parts = {}
     for name, a in (("key", key), ("peg", peg)):
@@ -331,7 +332,13 @@ def test_a_task_is_replaced_only_with_force_and_whole(tmp_path: Path, capsys: py
     capsys.readouterr()
     assert main([*base, str(peg.fixture), "--part", parts["peg"]]) == 2
     assert "--force" in capsys.readouterr().err and sorted(p.name for p in out.iterdir()) == before
+    assert main([*base, str(key.fixture), "--part", parts["key"]]) == 2  # again, but it would lose adapted/
+    assert "adapted" in capsys.readouterr().err and sorted(p.name for p in out.iterdir()) == before
+    (out / "adapted").rmdir()
     assert main([*base, str(key.fixture), "--part", parts["key"]]) == 0  # the same import again: written again
+    assert main([*base, str(key.fixture), "--part", parts["key"], "--depth", "4"]) == 2  # the same inputs, another seat
+    assert "other settings" in capsys.readouterr().err
+    (out / "adapted").mkdir()
     assert main([*base, str(peg.fixture), "--part", parts["peg"], "--force"]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert not any(n.startswith("key") for n in names) and "adapted" not in names, names

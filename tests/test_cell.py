@@ -13,7 +13,7 @@ import pytest
 from asmgrasp.cell import Cell, cell_from_dict, default_cell, get_cell, load_cell_file, presets, show
 from asmgrasp.cli import main
 from asmgrasp.errors import ConfigError, InputError
-from asmgrasp.models.io import load_models
+from asmgrasp.models.io import load_models, shipped_models_dir
 from asmgrasp.parts import FAMILIES, generate_part
 from asmgrasp.planner.cascade import Planner
 from asmgrasp.sim.insert import InsertionSimulator
@@ -182,6 +182,19 @@ def test_the_outputs_name_their_cell(tmp_path: Path, capsys: pytest.CaptureFixtu
         ["train", "gqn", "--data", str(tmp_path / "ds"), "--out", str(tmp_path / "m"), "--epochs", "1", "--cell", "franka_hand"]
     )
     assert code == 2 and "is not the cell" in capsys.readouterr().err
+    # a preset without shipped networks of its own plans with the Franka's, verified in its cell, and says so
+    robotiq = ["plan", "--part", str(part), "--candidates", "40", "--json", "--cell", "robotiq_2f85"]
+    assert main(robotiq) == 0
+    said = capsys.readouterr()
+    plan = json.loads(said.out)
+    assert plan["cell"]["name"] == "robotiq_2f85" and plan["cell"]["networks"]["name"] == "franka_hand"
+    assert plan["verification"]["checked"] == 4 and "no shipped networks for the Robotiq 2F-85" in said.err
+    assert len(said.err.strip().splitlines()) == 1 and "--verify 4" in said.err
+    assert main([*robotiq, "--verify", "0"]) == 0  # --verify 0 typed: as asked, unverified, still said
+    said = capsys.readouterr()
+    assert "verification" not in json.loads(said.out) and "--verify" not in said.err
+    assert main([*robotiq, "--models", str(shipped_models_dir())]) == 2  # networks named: the check as before
+    assert "--allow-other-gripper" in capsys.readouterr().err
 
 
 def test_cell_show_prints_every_value_with_its_unit(capsys: pytest.CaptureFixture[str]) -> None:

@@ -139,6 +139,7 @@ READ_DAMAGES: dict[str, Callable[[Path], None]] = {
     "part-mesh-traversal": _edit_json(PART, "mesh", "../../../etc/passwd"),
     "part-unknown-family": _edit_json(PART, "family", "sprocket"),
     "part-negative-volume": _edit_json(PART, "volume", -1),
+    "part-com-moved": _edit_json(PART, "center_of_mass", [1.0, 1.0, 1.0]),  # not its pieces': the sim would not use it
     "part-huge-density": _edit_json(PART, "nominal_density", 1e30),
     "part-pieces-not-a-list": _edit_json(PART, "pieces", "none"),
     "mesh-truncated": _truncate(MESH, 0.3),

@@ -45,6 +45,11 @@ REFUSED = {
     "plan-workers-without-verify": ("plan --part {w}/part.json --verify-workers 2", "--verify-workers needs --verify"),
     "plan-robust-bogus": ("plan --part {w}/part.json --verify 2 --verify-robust bogus", "--verify-robust must be one of"),
     "evaluate-draws-without-verify": ("evaluate --family shape --verify-draws 8 --out {out}", "--verify-draws needs --verify"),
+    "evaluate-parts-with-parts-dir": (
+        "evaluate --family shape --parts 3 --parts-dir {w} --out {out}",
+        "--parts does nothing with --parts-dir",
+    ),
+    "plan-models-and-onnx": ("plan --part {w}/part.json --models {w} --onnx {w}", "not both"),
     "evaluate-robust-mean-without-verify": (
         "evaluate --family shape --verify-robust mean --out {out}",
         "--verify-robust needs --verify",

@@ -160,6 +160,21 @@ def test_curriculum_advances_and_ends_on_the_final_threshold(tmp_path: Path) -> 
     assert {r["stage"] for r in direct["history"]} == {0}
 
 
+def test_training_into_a_model_that_is_not_its_run_is_refused(tmp_path: Path) -> None:
+    """A directory holding a trained model without this run's checkpoint (a shipped model's copy)
+    is not written over; the finished run's own directory reruns as before."""
+    tr, va, te = (_synthetic("gqn", n, s) for n, s in ((200, 0), (60, 1), (60, 2)))
+    cfg = TrainConfig(epochs=2, batch=64)
+    fit("gqn", None, tr, va, te, tmp_path / "m", cfg)
+    fit("gqn", None, tr, va, te, tmp_path / "m", cfg)  # the same command again: resumes its own, finished run
+    for name in ("checkpoint.json", "checkpoint.safetensors"):
+        (tmp_path / "m" / name).unlink()
+    before = (tmp_path / "m" / "model.safetensors").read_bytes()
+    with pytest.raises(InputError, match=r"holds a trained model \(model.safetensors, config.json\).*use a new --out"):
+        fit("gqn", None, tr, va, te, tmp_path / "m", cfg)
+    assert (tmp_path / "m" / "model.safetensors").read_bytes() == before
+
+
 def test_a_killed_training_resumes_to_the_same_weights(tmp_path: Path) -> None:
     tr, va, te = (_synthetic("gqn", n, s) for n, s in ((400, 0), (100, 1), (100, 2)))
     cfg = TrainConfig(epochs=5, batch=64, patience=10)

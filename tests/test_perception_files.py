@@ -215,6 +215,10 @@ def test_fisheye_and_unknown_distortion_models_refused(tmp_path: Path) -> None:
     refused(r"unknown distortion model 'kb8'", read_camera, p)
     p.write_text(echoed_info(lower=True, d=[0.1, 0.2]))
     refused(r"plumb_bob takes 5 coefficients, got 2", read_camera, p)
+    p.write_text(echoed_info(lower=True, d=[1e9, 1e9, 0.0, 0.0, 0.0]))  # no lens: every pixel would undistort to NaN
+    refused(r"camera distortion \[1000000000.0, .*cannot be undone over the .* image: pixel \(0, 0\)", read_camera, p)
+    real = PinholeCamera(600.0, 600.0, 320.0, 240.0, 640, 480, (-0.28, 0.09, 0.001, -0.0005, -0.015))  # a wide lens
+    assert np.allclose(real.project(real.rays([0.0, 639.0], [0.0, 479.0])), [[0.0, 0.0], [639.0, 479.0]], atol=0.01)
 
 
 def test_inline_camera() -> None:

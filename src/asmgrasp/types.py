@@ -283,6 +283,25 @@ class PinholeCamera:
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
         object.__setattr__(self, "distortion", tuple(float(v) for v in dist))
+        if any(self.distortion):
+            self._check_invertible()
+
+    def _check_invertible(self) -> None:
+        """Every pixel must undistort to a ray that distorts back onto it (a real lens's model does;
+        coefficients of 1e9 do not, and would turn the image into NaNs)."""
+        u, v = np.meshgrid(np.linspace(0, self.width - 1, 9), np.linspace(0, self.height - 1, 9))
+        with np.errstate(all="ignore"):
+            rays = self.rays(u.ravel(), v.ravel())
+            back = self.project(rays)
+        miss = np.hypot(back[:, 0] - u.ravel(), back[:, 1] - v.ravel())
+        bad = ~np.isfinite(miss) | (miss > 0.5)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InputError(
+                f"camera distortion {list(self.distortion)} cannot be undone over the {self.width} x {self.height} image: "
+                f"pixel ({u.ravel()[i]:.0f}, {v.ravel()[i]:.0f}) does not map back onto itself; expected a lens's "
+                "plumb-bob coefficients (OpenCV's k1, k2, p1, p2[, k3]; a real lens's are well under 10)"
+            )
 
     @property
     def matrix(self) -> Array:

@@ -102,6 +102,8 @@ def evaluate_variants(args: argparse.Namespace) -> None:
         raise InputError(f"evaluate needs --family ({family_names_text()}) or --task (a task directory)")
     cfg = EvalConfig(**settings_from(args, EvalConfig, EVAL_SETTINGS))
     refuse_orphans(cfg, typed(vars(args)), EVAL_PARENTS)
+    if cfg.parts_dir is not None and "parts" in typed(vars(args)):
+        raise InputError("--parts does nothing with --parts-dir (every --family part file in it is evaluated): give one")
     from asmgrasp.io import claim_output_dir, mark_output_dir
 
     out = claim_output_dir(args.out, "report")

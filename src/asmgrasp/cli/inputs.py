@@ -184,9 +184,10 @@ def mesh_part_name(mesh: str, name: str | None) -> str:
     return part_name_of(mesh, name)
 
 
-def load_mesh(path: str, family: str | None, mesh: MeshOptions) -> Part:
+def load_mesh(path: str, family: str | None, mesh: MeshOptions, said: list[str] | None = None) -> Part:
     """The part of the mesh at ``path`` with ``mesh``'s options; what was repaired, its frame and
-    how it was decomposed go to stderr."""
+    how it was decomposed go to stderr (or into ``said``, for a verb that says it once its work has
+    been done: a refusal after the import is then its one line)."""
     from asmgrasp.cad import load_mesh_part
 
     bore = None if mesh.bore is None else mesh.bore * 1e-3
@@ -215,7 +216,11 @@ def load_mesh(path: str, family: str | None, mesh: MeshOptions) -> Part:
         max_faces=mesh.value("max_faces"),
         body=body,
     )
-    print(f"{path}: " + "; ".join(repairs), file=sys.stderr)
+    line = f"{path}: " + "; ".join(repairs)
+    if said is None:
+        print(line, file=sys.stderr)
+    else:
+        said.append(line)
     return part
 
 

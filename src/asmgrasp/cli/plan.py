@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import astuple, dataclass, fields
 from typing import Any
 
@@ -96,9 +97,9 @@ def _check_family(given: PartRequest) -> None:
         raise InputError(f"--family must be one of {', '.join(FAMILIES)}, got {given.family!r}")
 
 
-def _part_and_task(given: PartRequest) -> tuple[Any, Any, Any]:
+def _part_and_task(given: PartRequest, said: list[str] | None = None) -> tuple[Any, Any, Any]:
     """The part (of --part, --mesh or --task), where --mesh's lies (else None: where trial --seed
-    drops it), and the task."""
+    drops it), and the task; the mesh's import report into ``said`` (:func:`load_mesh`)."""
     from asmgrasp import bounds
     from asmgrasp.errors import InputError
     from asmgrasp.parts.files import load_part
@@ -109,7 +110,7 @@ def _part_and_task(given: PartRequest) -> tuple[Any, Any, Any]:
 
         x, y, yaw = floats("--pose", given.pose or "0,0,0", (3,))
         bounds.check_vector((x, y, yaw), (bounds.TABLE, bounds.TABLE, bounds.ANGLE), "--pose", ("X", "Y", "YAW"))
-        part = load_mesh(given.mesh, given.family, given.mesh_options)
+        part = load_mesh(given.mesh, given.family, given.mesh_options, said)
         pose = Pose.planar(x, y, yaw)
     elif given.part:
         given.mesh_options.refuse("--part", given.pose)
@@ -125,6 +126,29 @@ def _part_and_task(given: PartRequest) -> tuple[Any, Any, Any]:
     if family != part.family:
         raise InputError(f"--family {family!r} does not match the part, a {part.family}")
     return part, pose, task
+
+
+def _shipped_for_another_gripper(options: PlanOptions, models: Any, cell: Any, args: argparse.Namespace) -> PlanOptions:
+    """A preset's cell whose gripper has no shipped networks of its own (the Robotiq 2F-85) plans
+    with the shipped ones, its full plan verified in that cell's simulation (``--verify 4`` unless
+    a --verify was given), and says so in one line; networks the user named are refused for
+    another gripper unless --allow-other-gripper, as before."""
+    import dataclasses
+
+    if args.models is not None or args.onnx is not None or options.allow_other_gripper:
+        return options
+    if models.cell.gripper.digest() == cell.gripper.digest():
+        return options
+    verify = options.verify
+    if "verify" not in typed(vars(args)) and options.variant == "full":
+        verify = 4
+    checked = f", each plan's best candidates checked in this cell's simulation (--verify {verify})" if verify else ""
+    print(
+        f"asmgrasp: no shipped networks for the {cell.gripper.name}: planning with the {models.cell.gripper.name}'s"
+        f"{checked} (asmgrasp reproduce --cell {cell.source or 'CELL'} trains its own)",
+        file=sys.stderr,
+    )
+    return dataclasses.replace(options, allow_other_gripper=True, verify=verify)
 
 
 @command("plan", None, "plan a grasp for a part with the cascade GQN -> GDN -> IQN", _plan_arguments)
@@ -147,19 +171,23 @@ def plan(args: argparse.Namespace) -> None:
     refuse_orphans(options, typed(vars(args)))  # --verify-draws without --verify: refused
     given = PartRequest(args.part, args.mesh, args.task, args.pose, args.family, MeshOptions.given(vars(args)))
     _check_family(given)
-    part, pose, task = _part_and_task(given)
+    imported: list[str] = []  # the mesh's import report: said once the plan is made (a refusal is one line)
+    part, pose, task = _part_and_task(given, imported)
     cell = cell_of(args.cell)
     seen = CameraRequest(
         args.depth, args.camera, args.camera_pose, args.depth_scale, args.topic, args.roi, args.mask, args.networks_see
     )
     located, said = _seen(seen, args.pose, args.mesh, given.mesh_options.value("units"), part, cell), None
     models = api.load_models(args.models, cell, onnx=args.onnx, task=task)
+    options = _shipped_for_another_gripper(options, models, cell, args)
     if located is None:
         planned = api.plan(part, models, cell=cell, seed=args.seed, pose=pose, task=task, options=options)
     else:
         planned = api.plan_located(part, models=models, cell=cell, seed=args.seed, task=task, options=options, **located.request)
         said = located.said
     plan, planner, depth, pose = planned.plan, planned.planner, planned.depth, planned.pose
+    for line in imported:
+        print(line, file=sys.stderr)
     if out is not None:
         from asmgrasp.sim.render import plan_picture
 
@@ -286,7 +314,6 @@ def _located(seen: CameraRequest, mesh_path: str | None, units: str, part: Any, 
     ``mesh_path`` is given, else the part's own mesh), its pose on the table (refused where it is
     not trusted or no pose of it modulo its symmetry lies on its bottom face), and what the locator
     said."""
-    import sys
 
     import numpy as np
     import trimesh

@@ -193,26 +193,49 @@ def tasks_features(args: argparse.Namespace) -> None:
 
 
 def _may_replace(out: Any, spec: dict[str, Any], force: bool) -> None:
-    """Refuse, without ``--force``, to write over a task made of another fixture or part (a rerun
-    of the same import writes it again); the task is replaced whole (``write_task``)."""
+    """Refuse, without ``--force``, to write over a task that is not this import's own: one made of
+    another fixture or part, or with another seat, success test or name, or one holding what a rerun
+    would lose (its ``adapted/``, files of the user's). A rerun of the very same import writes it
+    again; the task is replaced whole (``write_task``)."""
     import json
 
     from asmgrasp.errors import InputError
+    from asmgrasp.io import MARKER
+    from asmgrasp.parts.part import json_bytes
 
     old = out / "task.json"
     if force or not old.is_file():
         return
     try:
         was = json.loads(old.read_bytes())
-        same = was["fixture"]["sha256"] == spec["fixture"]["sha256"] and was["part"]["key"] == spec["part"]["key"]
+        now = json.loads(json_bytes(spec))
+        listed = set(was["files"]) | {"task.json", MARKER}
+        skip = ("files", "digest", "report")  # the report: the import's log, its times
+        same = {k: v for k, v in was.items() if k not in skip} == {k: v for k, v in now.items() if k not in skip}
+        extra = sorted(p.name for p in out.iterdir() if p.name not in listed)
         name = str(was.get("name"))
-    except (ValueError, KeyError, TypeError):
-        same, name = False, "a damaged task"
+    except (ValueError, KeyError, TypeError, AttributeError, OSError):
+        same, extra, name = False, [], "a damaged task"
     if not same:
-        raise InputError(
-            f"--out {str(out)!r} holds task {name!r}, made of another fixture or part; give --force to replace it, "
-            "or another directory"
+        what = (
+            "made of another fixture or part"
+            if not _same_inputs(was if name != "a damaged task" else {}, spec)
+            else ("imported with other settings")
         )
+        raise InputError(f"--out {str(out)!r} holds task {name!r}, {what}; give --force to replace it, or another directory")
+    if extra:
+        raise InputError(
+            f"--out {str(out)!r} holds task {name!r} with {', '.join(extra)} beside it, which a new import would "
+            "remove; give --force to replace it, or another directory"
+        )
+
+
+def _same_inputs(was: dict[str, Any], spec: dict[str, Any]) -> bool:
+    """Whether a task's ``task.json`` was made of the same fixture and part as ``spec``."""
+    try:
+        return bool(was["fixture"]["sha256"] == spec["fixture"]["sha256"] and was["part"]["key"] == spec["part"]["key"])
+    except (KeyError, TypeError):
+        return False
 
 
 def _adapt_arguments(p: argparse.ArgumentParser) -> None:

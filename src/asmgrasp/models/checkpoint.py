@@ -113,6 +113,12 @@ def start_or_resume(net: GraspNet, opt: torch.optim.Optimizer, out: Path, run: d
     this ``run``."""
     resumed = load_checkpoint(net, opt, out)
     if resumed is None:
+        held = [n for n in ("model.safetensors", "config.json") if (out / n).is_file()]
+        if held:  # a trained model (a shipped one, a copy) without the checkpoint that would make this its run
+            raise InputError(
+                f"{str(out)!r} holds a trained model ({', '.join(held)}) that is not this training run's checkpoint; "
+                "training would overwrite it: use a new --out"
+            )
         return LoopState(run)
     if resumed.get("run") != run:
         raise InputError(f"{str(out)!r} holds a checkpoint of another training run; use a new --out or the same command")

@@ -179,6 +179,7 @@ def _check_stored(data: dict[str, Any], part: Part) -> None:
         ("geometric_center", data.get("geometric_center", part.geometric_center.tolist()), np.asarray(part.geometric_center)),
         ("bbox min", box.get("min") if isinstance(box, dict) else None, np.asarray(box_lo)),
         ("bbox max", box.get("max") if isinstance(box, dict) else None, np.asarray(box_hi)),
+        ("center_of_mass", data.get("center_of_mass", part.center_of_mass.tolist()), np.asarray(part.center_of_mass)),
     ]
     for key, value, want in stated:
         try:

@@ -173,6 +173,11 @@ def check_load_models(path: object, onnx: object, task: object) -> None:
     """``load_models``' directories paths or None; the task a task or None."""
     check_path(path, "path", optional=True)
     check_path(onnx, "onnx", optional=True)
+    if path is not None and onnx is not None:
+        raise InputError(
+            "give path (a models directory) or onnx (an ONNX export of one), not both: the export holds the networks "
+            "it was exported from (the command line's --models and --onnx)"
+        )
     check_task(task)
 
 

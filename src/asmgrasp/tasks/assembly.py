@@ -43,8 +43,11 @@ from asmgrasp.parts.part import Part
 from asmgrasp.tasks.base import Approach, Metric, Motions, Search, Task
 from asmgrasp.types import Pose
 
-#: The task directory's format.
-FORMAT = 1
+#: The task directory's format: 2 lists every file's digest and its own (``tasks import`` writes
+#: it); a task of format 1 (written before digests) still loads, its files unverified.
+FORMAT = 2
+#: The formats a task directory is read in.
+FORMATS = (1, 2)
 #: The least IQN threshold, m: below it no grasp is told apart by the arm's own placement error.
 MIN_THRESHOLD = 0.0005
 #: IQN's thresholds as multiples of the fit's capture.
@@ -306,8 +309,8 @@ def load_task(directory: str | Path) -> AssemblyTask:
     if not d.is_dir():
         raise InputError(f"--task {str(d)!r} is not a directory (expected one written by `asmgrasp tasks import`)")
     spec = _read_json(d / "task.json", "task file")
-    if spec.get("format") != FORMAT or spec.get("kind") != "assembly":
-        raise InputError(f"{str(d / 'task.json')!r} is not an asmgrasp task of format {FORMAT}")
+    if spec.get("format") not in FORMATS or spec.get("kind") != "assembly":
+        raise InputError(f"{str(d / 'task.json')!r} is not an asmgrasp task of format {' or '.join(map(str, FORMATS))}")
     try:
         seat = spec["seat"]
         frame = [float(v) for v in seat["frame"]]

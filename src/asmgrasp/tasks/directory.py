@@ -37,11 +37,17 @@ FEATURE_KINDS = ("hole", "slot", "pocket", "bosses", "shaft", "boss", "pins", "c
 
 
 def check_files(d: Path, spec: dict[str, Any]) -> None:
-    """The digests ``tasks import`` wrote (a task written before them has none: not checked)."""
+    """The digests ``tasks import`` wrote (a task of format 1, written before them, has none: not
+    checked; one of format 2 must have them)."""
     files = spec.get("files")
-    if files is None:
-        return
     where = str(d / "task.json")
+    if spec.get("format") == 1 and files is None and "digest" not in spec:
+        return
+    if files is None or "digest" not in spec:
+        raise InputError(
+            f"{where!r} is damaged: a task of format {spec.get('format')} lists its files and its own digest, and this one "
+            f"lacks {'its files' if files is None else 'its digest'}: import the task again"
+        )
     if spec.get("digest") != task_digest(spec):
         raise InputError(
             f"{where!r} was changed since `asmgrasp tasks import` wrote it (its digest differs): import the task again"
