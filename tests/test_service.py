@@ -989,3 +989,25 @@ def test_a_family_registered_after_import_is_the_services_too(toy_family: str, r
         assert one.status_code == 200, one.text  # the form takes it too
         refused = client.post("/plan", json={**body, "family": "widget"})
         assert refused.status_code == 422 and toy_family in refused.json()["detail"][0]["msg"]
+
+
+def test_the_warm_up_plans_before_the_first_user_and_keeps_nothing(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``create_app(warm_up=True)`` (``asmgrasp serve``'s default) plans a generated gear as the page
+    would, then holds no mesh or part of it; the first user's plan is answered as any other."""
+    from fastapi.testclient import TestClient
+
+    from asmgrasp.service import app as app_module
+
+    monkeypatch.setenv("ASMGRASP_CACHE", str(tmp_path / "cache"))
+    seen: list[Any] = []
+    original = app_module.warm
+    monkeypatch.setattr(app_module, "warm", lambda svc: (seen.append(svc), original(svc)))
+    with TestClient(app_module.create_app(warm_up=True)) as c:
+        assert len(seen) == 1
+        health = c.get("/health").json()
+        assert (health["meshes"], health["parts"], health["store_bytes"], health["evicted_bytes"]) == (0, 0, 0, 0)
+        made = c.post("/meshes/generated", json={"family": "gear", "index": 0, "seed": 0}).json()
+        body = {"mesh_id": made["mesh_id"], "family": "gear", "units": "m", "insertion_frame": made["insertion_frame"]}
+        r = c.post("/plan/view", json=body)
+        assert r.status_code == 200 and r.json()["part"]["family"] == "gear"
+    assert (tmp_path / "cache").is_dir()  # the warm-up's part was decomposed into the server's cache, not the user's

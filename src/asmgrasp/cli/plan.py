@@ -128,19 +128,19 @@ def _part_and_task(given: PartRequest, said: list[str] | None = None) -> tuple[A
     return part, pose, task
 
 
-def _shipped_for_another_gripper(options: PlanOptions, models: Any, cell: Any, args: argparse.Namespace) -> PlanOptions:
+def _shipped_for_another_gripper(options: PlanOptions, models: Any, cell: Any, named: bool, verify_given: bool) -> PlanOptions:
     """A preset's cell whose gripper has no shipped networks of its own (the Robotiq 2F-85) plans
     with the shipped ones, its full plan verified in that cell's simulation (``--verify 4`` unless
-    a --verify was given), and says so in one line; networks the user named are refused for
-    another gripper unless --allow-other-gripper, as before."""
+    a --verify was given: ``verify_given``), and says so in one line; networks the user ``named``
+    (--models, --onnx) are refused for another gripper unless --allow-other-gripper, as before."""
     import dataclasses
 
-    if args.models is not None or args.onnx is not None or options.allow_other_gripper:
+    if named or options.allow_other_gripper:
         return options
     if models.cell.gripper.digest() == cell.gripper.digest():
         return options
     verify = options.verify
-    if "verify" not in typed(vars(args)) and options.variant == "full":
+    if not verify_given and options.variant == "full":
         verify = 4
     checked = f", each plan's best candidates checked in this cell's simulation (--verify {verify})" if verify else ""
     print(
@@ -179,7 +179,8 @@ def plan(args: argparse.Namespace) -> None:
     )
     located, said = _seen(seen, args.pose, args.mesh, given.mesh_options.value("units"), part, cell), None
     models = api.load_models(args.models, cell, onnx=args.onnx, task=task)
-    options = _shipped_for_another_gripper(options, models, cell, args)
+    named = args.models is not None or args.onnx is not None
+    options = _shipped_for_another_gripper(options, models, cell, named, "verify" in typed(vars(args)))
     if located is None:
         planned = api.plan(part, models, cell=cell, seed=args.seed, pose=pose, task=task, options=options)
     else:

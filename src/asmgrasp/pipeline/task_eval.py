@@ -133,7 +133,7 @@ def evaluate_part(args: tuple[TaskEvalConfig, str, str | None, str | None, int, 
     for t in range(first, last):
         seed = trial_seed(cfg, index, t)
         pose, depth = sim.table_view(seed, cfg.noise)
-        run = Planning(planner, options, seed=seed, seen=(pose, depth), simulator=assumed, noise=cfg.noise, at=None)
+        run = Planning(planner, options, seed=seed, seen=(pose, depth), task=task, simulator=assumed, noise=cfg.noise, at=None)
         grasps = run.grasps
         pick = grasps[int(np.random.default_rng(np.random.SeedSequence([seed, 0x4A4D])).integers(len(grasps)))]
         gdn = Displacement.of_row(planner.score(depth, pose, [pick], stages=2)["gdn_world"][0])

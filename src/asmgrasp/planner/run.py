@@ -27,7 +27,8 @@ from asmgrasp.planner.cascade import Plan, Planner, SharedAnswers
 from asmgrasp.planner.config import PlanConfig
 from asmgrasp.planner.spec import PlanOptions, PlanSpec, get_spec
 from asmgrasp.planner.verify import runners_up_for, verified_plan
-from asmgrasp.types import Pose, turn_z
+from asmgrasp.sim.sampling import grasp_rows
+from asmgrasp.types import Grasp, Pose, turn_z
 
 #: The stream a plan's candidates are drawn from, beside the trial seed (the part's placement):
 #: the evaluations' stream, so that a plan for a trial's seed is that trial's plan.
@@ -108,8 +109,9 @@ class Planning:
         self.at = pose if isinstance(at, str) else at
         self.pose, self.depth = seen if seen is not None else look(planner.part, planner.cell, seed, pose)
         self.grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, CANDIDATE_STREAM])))
+        self.reachable = reachable(self.grasps, task, planner)
         self._simulator = simulator
-        self._answers: SharedAnswers | None = None
+        self._answers: dict[bool, SharedAnswers] = {}
         self._plans: dict[str, Plan] = {}
 
     @property
@@ -148,9 +150,11 @@ class Planning:
         if spec.needs == "truth":
             raise InputError(f"variant {spec.name!r} knows the trial's own draw: the evaluation's reference, not a plan")
         if spec.ranking is not None and not spec.base:
-            if self._answers is None:
-                self._answers = self.planner.answers(self.depth, self.pose, self.grasps)
-            return self.planner.plan_spec(spec, self._answers)
+            ranked = spec.ranking.pool != "first"  # the networks rank the reachable grasps; random draws from all
+            if ranked not in self._answers:
+                grasps = self.reachable if ranked else self.grasps
+                self._answers[ranked] = self.planner.answers(self.depth, self.pose, grasps)
+            return self.planner.plan_spec(spec, self._answers[ranked])
         base = next((b for b in spec.base if self.available(get_spec(b))), spec.base[-1])
         plan = self.plan(base)
         if spec.verification is not None:
@@ -160,6 +164,18 @@ class Planning:
             plan = verified_plan(plan, self.simulator, self.seed, k, draws, self.noise, self.at, robust, o.workers())
         correction = plan.correction if spec.correction == "predicted" else spec.correction
         return replace(plan, variant=spec.name, correction=correction)
+
+
+def reachable(grasps: list[Grasp], task: Any, planner: Planner) -> list[Grasp]:
+    """The candidates whose fingers and palm clear the fixture of ``task`` with the part seated
+    (:class:`asmgrasp.tasks.reach.FingerRoom`; a user's assembly entered from above): a grasp that
+    would land the fingers on the fixture cannot push the part home. All of them where the task
+    says nothing of it (the built-in fixtures, a side seat) or none would clear."""
+    room = task.finger_room(planner.part, planner.cell.gripper) if hasattr(task, "finger_room") else None
+    if room is None or not grasps:
+        return grasps
+    keep = room.clear(grasp_rows(grasps))
+    return [g for g, k in zip(grasps, keep, strict=True) if k] if keep.any() else grasps
 
 
 def plan(

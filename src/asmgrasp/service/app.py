@@ -67,6 +67,7 @@ closes (uvicorn's own HTTP/1.1 implementation waits for a body forever).
 
 from __future__ import annotations
 
+import hashlib
 import os
 
 from fastapi import FastAPI
@@ -91,6 +92,7 @@ def create_app(
     cell: Cell | str | None = None,
     max_faces: int = MAX_FACES,
     queue: WorkQueue | None = None,
+    warm_up: bool = False,
 ) -> FastAPI:
     """The service. ``max_upload_bytes``: the largest upload (413 over it); ``max_store_bytes``: the
     bound of the uploads and parsed parts kept between requests (least recently used out first; an
@@ -98,7 +100,8 @@ def create_app(
     ``cell``: the cell of a request that names none (a preset, a TOML file, or None: franka_hand);
     ``max_faces``: an uploaded mesh of more triangles is refused (400, with the count); ``queue``: the
     work queue and the budget (default: as many computing as cores, as many waiting, 120 s; it is
-    ``app.state.queue``)."""
+    ``app.state.queue``); ``warm_up``: plan one generated gear before returning (:func:`warm`; ``asmgrasp
+    serve`` does, unless ``--no-warm-up``)."""
     from asmgrasp.models.io import load_models
 
     if max_store_bytes <= 0 or max_upload_bytes <= 0 or not request_timeout_s > 0:
@@ -110,6 +113,8 @@ def create_app(
 
     prepare([models.gqn, models.gdn, *models.iqn.values()])  # the networks' sessions now, not on the first plan
     svc = PlanningService(models, max_upload_bytes, max_store_bytes, default, max_faces, queue)
+    if warm_up:
+        warm(svc)
     app = FastAPI(title="asmgrasp planning service", version="1")
     app.state.queue = queue
     app.add_middleware(ShedWhenFull, queue=queue, paths=computing_paths())  # innermost: inside the body's bounds
@@ -117,3 +122,21 @@ def create_app(
     app.add_middleware(BodyLimit, json_bytes=MAX_JSON_BYTES, upload_bytes=max_upload_bytes)  # outermost: checked first
     add_routes(app, svc)
     return app
+
+
+def warm(svc: PlanningService) -> None:
+    """One plan as the page asks it (``/meshes/generated`` then ``/plan/view``) of a generated gear,
+    in process and kept out of the store: what a first plan loads and builds once (the libraries, the
+    networks' first inference, the renderer, the simulator's first model) is paid here, at the
+    server's start, not by its first user."""
+    from asmgrasp.service import view
+    from asmgrasp.service.schemas import PlanRequest
+    from asmgrasp.service.store import Upload
+
+    data, name, frame = view.generated_mesh("gear", 0, 0)
+    upload = Upload(data, ".stl", f"{name}.stl")
+    req = PlanRequest(  # in the server's default cell, whichever gripper's networks it holds: only the loading counts
+        mesh_id=hashlib.sha256(data).hexdigest(), family="gear", units="m", insertion_frame=frame, allow_other_gripper=True
+    )
+    svc.view(upload, req)
+    svc.store.clear()

@@ -74,6 +74,12 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
         help="the most one request may take, wall-clock seconds (default 120): a request estimated to cost more is "
         "refused (422), one that the load would make later is refused for now (503 with Retry-After)",
     )
+    parser.add_argument(
+        "--no-warm-up",
+        action="store_true",
+        help="start without planning one generated gear first (by default the server plans one before it answers, "
+        "so that no user's first plan waits for what a first plan loads: the networks' sessions, the libraries)",
+    )
     parser.add_argument(  # as asmgrasp.cli.inputs.cell_arguments (the service does not import the command line)
         "--cell",
         default=None,
@@ -196,6 +202,7 @@ def serve(args: argparse.Namespace) -> None:
         cell=cell,
         max_faces=args.max_faces,
         queue=queue,
+        warm_up=not args.no_warm_up,
     )
     uvicorn.run(
         app,

@@ -90,6 +90,13 @@ class Store:
             self._evict(keep={("mesh", mesh_id), full})
             return True
 
+    def clear(self) -> None:
+        """Nothing kept (not counted as evicted): the server's warm-up leaves no part of its own."""
+        with self._lock:
+            self._items.clear()
+            self._parts.clear()
+            self.bytes = 0
+
     def _evict(self, keep: set[tuple[Any, ...]]) -> None:
         while self.bytes > self.max_bytes:
             key = next((k for k in self._items if k not in keep), None)
