@@ -36,6 +36,8 @@ def w(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
+#: ``tasks import`` of the workspace's slot and key (the options follow).
+IMPORT = "tasks import {w}/key_slot_fixture.stl --units mm --part {w}/part.json --decompose slice"
 #: The command (``{w}``: the workspace, ``{out}``: an output that must not appear) and a word of its refusal.
 REFUSED = {
     "plan-draws-without-verify": ("plan --part {w}/part.json --verify-draws 8", "--verify-draws needs --verify K > 0"),
@@ -79,6 +81,13 @@ REFUSED = {
         "does not take --cell, --parts: leave them out",
     ),
     "task-draws-without-verify": ("evaluate --task {w}/task --verify-draws 2 --out {out}", "--verify-draws needs --verify"),
+    # tasks import --axis (a seat entered from the side): tests/test_side_socket.py has the wall's own
+    "import-axis-unknown": (f"{IMPORT} --axis up --out {{out}}", "--axis must be +x, -x, +y, -y, down or three numbers"),
+    "import-axis-angled": (f"{IMPORT} --axis 1,0,-1 --out {{out}}", "45 deg from straight down"),
+    "import-axis-feature": (f"{IMPORT} --axis +x --feature 1 --out {{out}}", "--feature and --near choose a feature found"),
+    "import-axis-near": (f"{IMPORT} --axis +y --near 0,0 --out {{out}}", "a seat entered along --axis +y is found along it"),
+    "import-axis-yaw": (f"{IMPORT} --axis +x --frame 0,0,20,0 --out {{out}}", "--frame's YAW is set by --axis +x"),
+    "import-axis-off-fixture": (f"{IMPORT} --axis +x --frame 500,0,20 --out {{out}}", "meets no fixture"),
 }
 
 

@@ -1,4 +1,4 @@
-"""Where the hand may hold a part that goes into a user's fixture (asmgrasp.tasks.reach): a grasp
+"""Where the hand may hold a part that goes into a user's fixture (asmgrasp.planner.reach): a grasp
 whose fingers would land on the fixture before the part is seated is not planned; the random
 baseline still draws from every candidate; a side seat and an assembly no grasp clears keep all."""
 
@@ -16,10 +16,10 @@ from asmgrasp.cell import default_cell
 from asmgrasp.models.io import load_models
 from asmgrasp.planner.cascade import Planner
 from asmgrasp.planner.config import PlanConfig
+from asmgrasp.planner.reach import MARGIN, finger_room
 from asmgrasp.planner.run import Planning, reachable
 from asmgrasp.planner.spec import PlanOptions
 from asmgrasp.sim.sampling import grasp_rows
-from asmgrasp.tasks.reach import MARGIN
 
 GRIPPER = default_cell().gripper
 
@@ -40,7 +40,8 @@ def test_fingers_that_would_land_on_the_block_are_told_apart(tmp_path: Path) -> 
     """The 30 mm peg goes 15 mm into a 20 mm block: held at its middle the pads (their bottom 9 mm
     below the grasp point) meet the block's top with the peg half in; held 11 mm higher they clear."""
     part, task = _task("peg_0.5", tmp_path)
-    room = task.finger_room(part, GRIPPER)  # type: ignore[attr-defined]
+    room = finger_room(task, part, GRIPPER)
+    assert room is not None
     centre_z = float(np.asarray(part.geometric_center)[2])  # type: ignore[attr-defined]
     # the block's top stands 15 mm above the seated peg's bottom: the pads' bottom must be 1 mm higher
     needed = 0.015 + MARGIN - centre_z + GRIPPER.pad_height / 2
@@ -56,11 +57,17 @@ def test_the_planner_ranks_only_grasps_that_clear_and_random_draws_from_all(tmp_
     part, task = _task("peg_0.5", tmp_path)
     planner = Planner(load_models(), part, PlanConfig(candidates=300))  # type: ignore[arg-type]
     run = Planning(planner, PlanOptions(candidates=300), seed=3, task=task)
-    room = task.finger_room(part, GRIPPER)  # type: ignore[attr-defined]
+    room = finger_room(task, part, GRIPPER)
+    assert room is not None
     assert 0 < len(run.reachable) < len(run.grasps) == 300
-    full, rand = run.plan("full"), run.plan("random")
+    full, rand = run.plan("full", observed=True), run.plan("random", observed=True)
     assert room.clear(grasp_rows([full.best.grasp]))[0]
     assert rand.best.grasp == run.grasps[0]  # the random baseline: the first of all candidates, as without a task
+    # without the view the plan ranks every candidate (a part dropped from above the entrance may fall in)
+    unviewed = run.plan("full")
+    assert unviewed.candidates == 300 and full.candidates == len(run.reachable)
+    observing = Planning(planner, PlanOptions(candidates=300, observe=True), seed=3, task=task)
+    assert observing.plan("full").best.grasp == full.best.grasp  # plan --observe: the reachable ones
     assert Planning(planner, PlanOptions(candidates=300), seed=3).reachable is not None  # the family's fixture: all
     assert len(Planning(planner, PlanOptions(candidates=300), seed=3).reachable) == 300
 
@@ -72,6 +79,7 @@ def test_an_assembly_no_grasp_clears_keeps_every_candidate(tmp_path: Path) -> No
     planner = Planner(load_models(), part)  # type: ignore[arg-type]
     grasps = planner.candidates(np.random.default_rng(0), 200)
     kept = reachable(grasps, task, planner)
-    room = task.finger_room(part, GRIPPER)  # type: ignore[attr-defined]
+    room = finger_room(task, part, GRIPPER)
+    assert room is not None
     clear = room.clear(grasp_rows(grasps))
     assert kept is grasps if not clear.any() else len(kept) == int(clear.sum())

@@ -150,3 +150,137 @@ def test_a_task_whose_seat_the_hand_cannot_enter_is_refused_in_one_line(
     assert main(["plan", "--task", str(tmp_path / "t"), "--out", str(tmp_path / "plan.png")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "45 deg from straight down" in err[0] and not (tmp_path / "plan.png").exists()
+
+
+# --- the same socket imported from its mesh: tasks import --axis ---------------------------------------
+
+
+def wall_stl(path: Path) -> Path:
+    """The wall of :func:`wall` as one solid in an STL file, in mm (its pieces are in m)."""
+    pieces, _ = wall()
+    boxes = []
+    for p in pieces:
+        (xa, ya), (xb, yb) = p.polygon.min(0) * 1e3, p.polygon.max(0) * 1e3
+        box = trimesh.creation.box([xb - xa, yb - ya, (p.z1 - p.z0) * 1e3])
+        box.apply_translation([(xa + xb) / 2, (ya + yb) / 2, (p.z0 + p.z1) * 1e3 / 2])
+        boxes.append(box)
+    trimesh.boolean.union(boxes, engine="manifold").export(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def files(bar: object, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The wall's STL and the bar's part file."""
+    from asmgrasp.parts.files import write_part
+
+    root = tmp_path_factory.mktemp("imported")
+    wall_stl(root / "wall.stl")
+    write_part(bar, root).rename(root / "bar_part.json")  # type: ignore[arg-type]
+    return root
+
+
+def _import(files: Path, out: Path, *extra: str) -> int:
+    from asmgrasp.cli import main
+
+    part = str(files / "bar_part.json")
+    args = ["tasks", "import", str(files / "wall.stl"), "--units", "mm", "--part", part, "--decompose", "slice"]
+    return main([*args, "--out", str(out), *extra])
+
+
+#: The seat's end and the bar's middle height in the wall's file (mm): the frame side_task builds.
+GIVEN = f"{FACE + DEPTH:g},0,{FLOOR + SIDE / 2:g}"
+
+
+@pytest.mark.parametrize("how", ["given", "found"])
+def test_tasks_import_along_an_axis_makes_the_hand_built_side_seat(bar: object, files: Path, tmp_path: Path, how: str) -> None:
+    """``tasks import --axis +x``, at ``--frame`` or found along the axis: the seat side_task builds
+    by hand (its frame, its axis, the fit), in a task directory every verb's loader accepts."""
+    import json
+
+    from asmgrasp.tasks.assembly import load_task
+
+    extra = ["--frame", GIVEN] if how == "given" else []
+    assert _import(files, tmp_path / "t", "--axis", "+x", *extra) == 0
+    spec = json.loads((tmp_path / "t" / "task.json").read_text())
+    seat, want = spec["seat"], side_task(bar).spec["seat"]
+    origin = np.asarray(spec["fixture"]["origin_in_frame"])
+    for frame in (np.asarray(seat["frame_in_file"][:3]) * 1e-3, np.asarray(seat["frame"][:3]) - origin):
+        assert np.allclose(frame, want["frame"][:3], atol=1e-5), (frame, want["frame"])
+    assert abs(math.degrees(math.remainder(seat["frame"][3] - want["frame"][3], 2 * math.pi))) < 0.01
+    assert seat["axis"] == [1.0, 0.0, 0.0] and seat["how"] == ("given" if how == "given" else "auto: along the axis")
+    assert abs(seat["clearance"] * 1e3 - GAP) < 0.02 and abs(seat["depth"] * 1e3 - DEPTH) < 0.05
+    task = load_task(tmp_path / "t")  # the digests and the seat's checks pass
+    assert task.fixture(bar).targets[0].info["axis"] == (1.0, 0.0, 0.0)  # type: ignore[arg-type]
+
+
+def test_the_imported_side_task_seats_the_bar_and_not_one_aimed_beside_it(files: Path, tmp_path: Path) -> None:
+    from asmgrasp.tasks.assembly import load_task, task_part
+
+    assert _import(files, tmp_path / "t", "--axis", "+x", "--frame", GIVEN) == 0
+    task, part = load_task(tmp_path / "t"), task_part(tmp_path / "t")
+    sim = InsertionSimulator(part, task=task)
+    grasp = Grasp(-0.012, 0.0, 0.0, -math.pi / 2)  # as the hand-built task's test holds it
+    right = sim.insert(grasp, "true", 3)
+    assert right.inserted and right.to_json()["seated"] is True, right.reason
+    beside = sim.insert(grasp, _beside(right, 0.003), 3)  # 3 mm across the socket: stopped on the wall's face
+    assert beside.inserted and beside.to_json()["seated"] is False
+
+
+@pytest.mark.parametrize(
+    ("extra", "word"),
+    [
+        (["--axis", "+x", "--frame", f"{FACE + DEPTH:g},0,{FLOOR + SIDE / 2 + 0.2:g}"], "frame at Z = 20: give that Z"),
+        (["--axis", "+x", "--frame", f"{FACE + DEPTH:g},3,{FLOOR + SIDE / 2:g}"], "overlaps the fixture there by"),
+        (["--axis", "+x", "--frame", f"{FACE + DEPTH:g},0,-1"], "below the table"),
+        (["--axis", "+x", "--frame", f"{FACE - 30:g},0,{FLOOR + SIDE / 2:g}"], "meets no fixture"),
+        (["--axis", "+x", "--frame", f"0,{WIDTH / 2 + 10:g},{SIDE / 2:g}"], "not beside the fixture"),
+        (["--axis=-x"], "found no socket along --axis -x"),  # a value with a dash joined by = (argparse)
+        (["--axis", "+x", "--depth", "16"], "found no socket along --axis +x"),
+        (["--axis", "0,0,1"], "180 deg from straight down"),
+    ],
+)
+def test_a_side_seat_the_hand_cannot_take_is_refused_in_one_line(
+    files: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], word: str
+) -> None:
+    """A frame hanging above the socket's floor, in its wall, below the table, in front of the wall or
+    beside it; a socket looked for the wrong way or deeper than it is; an upward axis: exit 2, one line."""
+    capsys.readouterr()
+    assert _import(files, tmp_path / "t", *extra) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and word in err[0], err
+    assert not (tmp_path / "t").exists()
+
+
+def test_a_round_shaft_lying_flat_is_found_in_its_bore_and_simulated_in_pieces_cut_across_the_axis(tmp_path: Path) -> None:
+    """A 10 mm shaft 40 long lying along y, its insertion frame at its -y end turned to face -y, into
+    a 10.6 mm bore 20 deep entered along -y: found, resting on the bore's floor, 0.3 mm a side; the
+    fixture's pieces cut across the axis keep the bore round (cut down the vertical they step it)."""
+    import json
+
+    from asmgrasp.parts.files import write_part
+    from asmgrasp.tasks.assembly import load_task
+    from asmgrasp.tasks.side import simulated_clearance
+
+    turn = trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0])
+    shaft = trimesh.creation.cylinder(radius=5.0, height=40.0, sections=64, transform=turn)
+    shaft.export(tmp_path / "shaft.stl")
+    part, _ = load_mesh_part(
+        tmp_path / "shaft.stl", "shape", insertion_frame=(0.0, -20.0, 0.0, -math.pi / 2), units="mm", decompose="slice"
+    )
+    block = trimesh.creation.box([50.0, 30.0, 40.0])
+    block.apply_translation([0.0, -15.0, 20.0])  # its face at y = 0
+    bore = trimesh.creation.cylinder(radius=5.3, height=22.0, sections=64, transform=turn)
+    bore.apply_translation([3.0, -9.0, 17.3])  # 20 deep, its floor 12 mm above the table
+    block.difference(bore).export(tmp_path / "block.stl")
+    from asmgrasp.cli import main
+
+    args = ["tasks", "import", str(tmp_path / "block.stl"), "--units", "mm", "--part", str(write_part(part, tmp_path))]
+    assert main([*args, "--axis=-y", "--out", str(tmp_path / "t")]) == 0
+    seat = json.loads((tmp_path / "t" / "task.json").read_text())["seat"]
+    assert np.allclose(seat["frame_in_file"][:3], [3.0, -20.0, 17.0], atol=0.01) and seat["axis"] == [0.0, -1.0, 0.0]
+    assert abs(seat["frame"][3] - 3 * math.pi / 2) < 1e-6 and abs(seat["part_pose"][3]) < 1e-6  # the shaft as it lay
+    assert abs(seat["clearance"] * 1e3 - 0.3) < 0.02 and abs(seat["depth"] * 1e3 - 20.0) < 0.05
+    task = load_task(tmp_path / "t")
+    assert simulated_clearance(list(task.fixture(part).pieces), part, task.spec) > 0.00028
+    top_down = load_mesh_part(tmp_path / "block.stl", "shape", insertion_frame=(0.0, 0.0, 0.0), units="mm", decompose="slice")[0]
+    assert simulated_clearance(list(top_down.pieces), part, task.spec) < 0  # stepped: the shaft would catch on them

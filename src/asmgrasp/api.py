@@ -396,9 +396,5 @@ def evaluate(
         parts_dir=None if parts_dir is None else str(parts_dir),
         **settings,
     )
-    from asmgrasp.errors import SettingError
-    from asmgrasp.planner.spec import orphans
-
-    for child, parent in orphans(cfg, settings):  # verify_draws without verify: nothing to shape
-        raise SettingError("EvalConfig", child, f"needs {parent} K > 0: without it nothing is verified for it to shape")
+    check.check_orphans(cfg, settings)  # verify_draws without verify: refused
     return run(cfg, None if models_dir is None else str(models_dir), Path(out), workers, progress)

@@ -16,6 +16,9 @@ frame is where the part's insertion frame goes when the part is seated:
 * ``--frame X,Y,Z[,YAW]`` in the fixture file's coordinates and units: the mating frame given (the
   part seated with its insertion frame there; its clearance measured against the nearest feature).
 
+With a level ``--axis`` (a socket in a wall, a shaft lying flat) the socket is found along the axis
+or given, and the part pushed in level: :mod:`asmgrasp.cad.side`.
+
 Refused in one line with the numbers: a fixture with no feature, and a part that overlaps the
 fixture wherever it sits (negative clearance). The task directory holds ``task.json`` (the seat,
 the success test, IQN's thresholds, the report), the fixture's ``fixture.{json,stl,xml}``, a copy of
@@ -26,7 +29,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,11 +37,12 @@ import numpy as np
 
 from asmgrasp.cad.mesh import load_mesh_part
 from asmgrasp.cad.settings import UNITS
+from asmgrasp.cad.side import Seated, check_level, from_the_side
 from asmgrasp.errors import InputError
 from asmgrasp.parts.fixtures import Fixture, write_fixture
 from asmgrasp.parts.part import Part, json_bytes
 from asmgrasp.tasks import seat as seats
-from asmgrasp.tasks.assembly import FORMAT, AssemblyTask, Success, part_key, seat_target, thresholds_for
+from asmgrasp.tasks.assembly import DOWN, FORMAT, AssemblyTask, Success, check_axis, part_key, seat_target, thresholds_for
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,8 @@ class FixtureSettings:
         frame: "auto" or (x, y, z[, yaw]) of the mating frame in the fixture file.
         depth: how far (m) the part's bottom goes below the feature's entrance to be seated (default the feature's depth).
         name: the task's name (default: the fixture file's stem).
+        axis: the way the part goes in (the fixture file's axes, which the import does not turn):
+            straight down (a feature found from above) or level (a socket found along it).
     """
 
     frame: str | tuple[float, ...] = "auto"
@@ -60,8 +66,15 @@ class FixtureSettings:
     max_faces: int | None = None
     feature: int | None = None
     near: tuple[float, float] | None = None
+    axis: tuple[float, float, float] = DOWN
+
+    @property
+    def level(self) -> bool:
+        """Whether the part goes in from the side (a level axis)."""
+        return self.axis[2] > -0.5
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "axis", check_axis(self.axis, "--axis"))
         if self.units not in UNITS:
             raise InputError(f"--units must be mm or m, got {self.units!r}")
         if isinstance(self.frame, str):
@@ -81,6 +94,8 @@ class FixtureSettings:
             raise InputError("--feature and --near choose the feature of --frame auto; a given --frame needs neither")
         if self.depth is not None and not isinstance(self.frame, str):
             raise InputError("--depth is for --frame auto (how far into the feature the part sits); a given --frame's z sets it")
+        if self.level:
+            check_level(self.axis, self.frame, self.feature, self.near)
 
 
 def task_name(path: Path, name: str | None) -> str:
@@ -198,16 +213,8 @@ def _part_record(part: Part, source: str) -> dict[str, Any]:
     return {"name": part.name, "sha256": str(part.params.get("sha256", part.name)), "key": part_key(part), "source": source}
 
 
-def import_task(
-    fixture_path: str | Path, part: Part, settings: FixtureSettings, part_source: str = ""
-) -> tuple[AssemblyTask, dict[str, Any], list[str]]:
-    """The task of ``part`` in the fixture mesh at ``fixture_path``, its ``task.json`` object and
-    the report (what was repaired, the feature, the mating frame, the clearance)."""
-    p = Path(fixture_path)
-    name = task_name(p, settings.name)
-    fx_part, report, stack = load_fixture(p, settings)
-    scale = UNITS[settings.units]
-    shift = np.asarray(fx_part.insertion_frame.position)  # the file's origin in the fixture frame
+def _from_above(p: Path, stack: list[seats.Layer], part: Part, settings: FixtureSettings, scale: float, shift: Any) -> Seated:
+    """The seat in a feature found from above (the part lowered in): found, chosen or given."""
     part_stack = seats.layers(_trimesh(part))
     if isinstance(settings.frame, str):
         near = None if settings.near is None else (settings.near[0] * scale + shift[0], settings.near[1] * scale + shift[1])
@@ -221,28 +228,58 @@ def import_task(
         if s.clearance < 0:
             over = seats.overlap_depth(part_stack, stack, s)
             raise InputError(f"the part cannot sit at the given --frame: it overlaps the fixture there by {over * 1e3:.2f} mm")
-    frame = s.place(part.insertion_frame.position)
-    yaw = (s.pose[3] + part.insertion_frame.yaw) % (2 * math.pi)
     travel = s.feature.top - s.pose[2]
-    in_file = (frame - shift) / scale
-    report += [
+    return Seated(
+        s.pose,
+        travel,
+        s.clearance,
+        s.capture,
+        how,
+        seats.feature_json(s.feature),
         f"feature ({how}): {s.feature.describe()} (fixture frame)",
-        f"mating frame: {', '.join(f'{v:.6g}' for v in in_file)} {settings.units} in the fixture file, yaw {yaw:.4f} rad "
-        f"(fixture frame: {', '.join(f'{1e3 * v:.3f}' for v in frame)} mm)",
         f"seated: the part's bottom {travel * 1e3:.2f} mm below the entrance; clearance {s.clearance * 1e3:.3f} mm per side, "
         f"capture {s.capture * 1e3:.3f} mm (with the chamfers)",
+    )
+
+
+def import_task(
+    fixture_path: str | Path, part: Part, settings: FixtureSettings, part_source: str = ""
+) -> tuple[AssemblyTask, dict[str, Any], list[str]]:
+    """The task of ``part`` in the fixture mesh at ``fixture_path``, its ``task.json`` object and
+    the report (what was repaired, the feature, the mating frame, the clearance)."""
+    p = Path(fixture_path)
+    name = task_name(p, settings.name)
+    # from the side, the pieces are cut across the axis (sliced_along): the top-down ones are not kept
+    loading = replace(settings, decompose="slice") if settings.level and settings.decompose == "auto" else settings
+    fx_part, report, stack = load_fixture(p, loading)
+    scale = UNITS[settings.units]
+    shift = np.asarray(fx_part.insertion_frame.position)  # the file's origin in the fixture frame
+    if settings.level:
+        s = from_the_side(str(p), fx_part, part, settings.axis, settings.frame, settings.depth, settings.decompose, scale, shift)
+    else:
+        s = _from_above(p, stack, part, settings, scale, shift)
+    frame = s.place(part.insertion_frame.position)
+    yaw = (s.pose[3] + part.insertion_frame.yaw) % (2 * math.pi)
+    in_file = (frame - shift) / scale
+    report += [
+        s.found,
+        f"mating frame: {', '.join(f'{v:.6g}' for v in in_file)} {settings.units} in the fixture file, yaw {yaw:.4f} rad "
+        f"(fixture frame: {', '.join(f'{1e3 * v:.3f}' for v in frame)} mm)",
+        s.seated,
     ]
     thresholds = thresholds_for(s.capture)
     report.append("IQN thresholds (lateral error): " + ", ".join(f"{1e3 * t:.2f}" for t in thresholds) + " mm")
-    seat_json = {
+    seat_json: dict[str, Any] = {
         "frame": [*(float(v) for v in frame), float(yaw)],
         "frame_in_file": [*(float(v) for v in in_file), float(yaw)],
         "part_pose": list(s.pose),
-        "depth": float(travel),
+        "depth": float(s.depth),
         "clearance": float(s.clearance),
         "capture": float(s.capture),
-        "how": how,
+        "how": s.how,
     }
+    if settings.level:  # a seat from above records no axis: its task.json is as before axes were
+        seat_json["axis"] = list(settings.axis)
     spec = {
         "format": FORMAT,
         "kind": "assembly",
@@ -257,14 +294,19 @@ def import_task(
             "units": settings.units,
             "origin_in_frame": shift.tolist(),
         },
-        "feature": seats.feature_json(s.feature),
+        "feature": s.feature,
         "seat": seat_json,
         "success": settings.success.to_json(),
         "thresholds": list(thresholds),
         "report": report,
     }
     fixture = Fixture(
-        "fixture", "assembly", {"task": name, "source": p.name}, fx_part.pieces, fx_part.mesh, (seat_target(seat_json),)
+        "fixture",
+        "assembly",
+        {"task": name, "source": p.name},
+        s.pieces or fx_part.pieces,
+        fx_part.mesh,
+        (seat_target(seat_json),),
     )
     return AssemblyTask(spec, fixture, part_key(part)), spec, report
 
@@ -324,7 +366,9 @@ def draw_seat(task: AssemblyTask, part: Part, out: Path) -> Path:
     fv = np.asarray(fx.mesh.vertices)
     m = np.asarray(s["frame"])
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
-    for ax, (i, j), title in ((axes[0], (0, 1), "from above"), (axes[1], (0, 2), "from the side (x-z)")):
+    axis = s.get("axis")
+    k = 1 if axis is not None and abs(axis[1]) > abs(axis[0]) else 0  # the section along a side seat's axis
+    for ax, (i, j), title in ((axes[0], (0, 1), "from above"), (axes[1], (k, 2), f"from the side ({'xy'[k]}-z)")):
         for verts, faces, colour in ((fv, fx.mesh.faces, "0.55"), (placed, part.mesh.faces, "tab:orange")):
             tri = verts[np.asarray(faces)]
             flat = list(1e3 * tri[:, :, [i, j]])
@@ -335,7 +379,7 @@ def draw_seat(task: AssemblyTask, part: Part, out: Path) -> Path:
         ax.autoscale_view()
         ax.set_aspect("equal")
         ax.set_title(title)
-        ax.set_xlabel("x (mm)")
+        ax.set_xlabel(f"{'xy'[i]} (mm)")
         ax.set_ylabel("y (mm)" if j == 1 else "z (mm)")
     fig.suptitle(
         f"task {task.name}: {task.spec['feature']['description']}\n"

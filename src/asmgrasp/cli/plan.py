@@ -179,8 +179,8 @@ def plan(args: argparse.Namespace) -> None:
     )
     located, said = _seen(seen, args.pose, args.mesh, given.mesh_options.value("units"), part, cell), None
     models = api.load_models(args.models, cell, onnx=args.onnx, task=task)
-    named = args.models is not None or args.onnx is not None
-    options = _shipped_for_another_gripper(options, models, cell, named, "verify" in typed(vars(args)))
+    own_networks = args.models is not None or args.onnx is not None
+    options = _shipped_for_another_gripper(options, models, cell, own_networks, "verify" in typed(vars(args)))
     if located is None:
         planned = api.plan(part, models, cell=cell, seed=args.seed, pose=pose, task=task, options=options)
     else:

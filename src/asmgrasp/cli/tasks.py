@@ -12,7 +12,9 @@ from asmgrasp.cli.base import command, integer, stage
 
 def _import_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "fixture", help="the fixture's mesh (.stl, .obj, .ply) standing on its bottom face, the part's mating feature on top"
+        "fixture",
+        help="the fixture's mesh (.stl, .obj, .ply) standing on its bottom face, the part's mating feature on top "
+        "(or in a side: --axis)",
     )
     p.add_argument("--part", required=True, help="the part file (asmgrasp parts import or generate) that goes into it")
     p.add_argument("--out", required=True, help="the task directory to write")
@@ -24,6 +26,13 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
         "or X,Y,Z[,YAW] in the fixture file's coordinates and units (default auto)",
     )
     p.add_argument("--units", default="m", help="the fixture mesh's units, m or mm (default m)")
+    p.add_argument(
+        "--axis",
+        default="down",
+        help="the way the part goes in, in the fixture file's axes: down (default: a feature found from above) or level, "
+        "+x, -x, +y, -y or X,Y,0 (a socket in a wall, found along the axis, or at --frame X,Y,Z: the part, lying as it "
+        "lay, is pushed in with its insertion frame's x along the axis)",
+    )
     p.add_argument(
         "--feature",
         type=integer,
@@ -37,7 +46,8 @@ def _import_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--depth",
         type=float,
-        help="how far (mm) the part's bottom goes below the entrance to be seated (default: to the feature's floor)",
+        help="how far (mm) the part's bottom goes below the entrance to be seated (default: to the feature's floor; "
+        "with a level --axis: how far its leading end goes in past the socket's entrance, default to its end)",
     )
     p.add_argument(
         "--depth-tolerance",
@@ -85,6 +95,7 @@ def tasks_import(args: argparse.Namespace) -> None:
     from asmgrasp.io import check_regular_file, claim_output_dir, mark_output_dir
     from asmgrasp.parts.files import load_part
     from asmgrasp.tasks.assembly import Success
+    from asmgrasp.tasks.side import parse_axis
 
     out = claim_output_dir(args.out, "task")  # refused before the import; created only after it
     check_regular_file(args.part, "part file")
@@ -112,6 +123,7 @@ def tasks_import(args: argparse.Namespace) -> None:
         args.max_faces,
         args.feature,
         None if near is None else (near[0], near[1]),
+        parse_axis(args.axis),
     )
     task, spec, report = import_task(args.fixture, part, settings, str(Path(args.part).name))
     _may_replace(out, spec, args.force)

@@ -157,7 +157,7 @@ def observed_rows(run: Any, sim: Any, part: Any, index: int, t: int, seed: int, 
     bases = {"full_observed": "full", "observed": "verified" if cfg.verify else "full"}
     rows = []
     for variant, base in bases.items():
-        plan = run.plan(base)
+        plan = run.plan(base, observed=True)  # from the grasps whose fingers clear the fixture (planner/reach.py)
         observer = Observer(sim, part, plan.estimate, seed)
         r = sim.insert(plan.best.grasp, observer, seed, cfg.noise)
         row = _row(variant, index, t, seed, r, plan.best.grasp)

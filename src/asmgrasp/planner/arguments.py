@@ -181,6 +181,16 @@ def check_load_models(path: object, onnx: object, task: object) -> None:
     check_task(task)
 
 
+def check_orphans(config: Any, given: Any) -> None:
+    """A :class:`SettingError` naming the first of the ``given`` settings of ``config`` (an
+    ``EvalConfig``) whose parent is off (``verify_draws`` without ``verify``): it would do nothing."""
+    from asmgrasp.errors import SettingError
+    from asmgrasp.planner.spec import orphans
+
+    for child, parent in orphans(config, given):
+        raise SettingError(type(config).__name__, child, f"needs {parent} K > 0: without it nothing is verified for it to shape")
+
+
 def check_execution(planned: object, seed: object, task: object = None, part_pose: object = None) -> int:
     """``insert``'s, ``observe``'s and ``robot_poses``' plan, seed, task (and ``robot_poses``'
     ``part_pose``: a :class:`Pose` or None); returns the seed."""

@@ -109,10 +109,17 @@ class Planning:
         self.at = pose if isinstance(at, str) else at
         self.pose, self.depth = seen if seen is not None else look(planner.part, planner.cell, seed, pose)
         self.grasps = planner.candidates(np.random.default_rng(np.random.SeedSequence([seed, CANDIDATE_STREAM])))
-        self.reachable = reachable(self.grasps, task, planner)
+        self._reachable: list[Grasp] | None = None
         self._simulator = simulator
         self._answers: dict[bool, SharedAnswers] = {}
-        self._plans: dict[str, Plan] = {}
+        self._plans: dict[tuple[str, bool], Plan] = {}
+
+    @property
+    def reachable(self) -> list[Grasp]:
+        """The candidates a plan executed with the in-hand view ranks (:func:`reachable`)."""
+        if self._reachable is None:
+            self._reachable = reachable(self.grasps, self.task, self.planner)
+        return self._reachable
 
     @property
     def simulator(self) -> Any:
@@ -139,24 +146,38 @@ class Planning:
             return False
         return not spec.base or any(self.available(get_spec(b)) for b in spec.base)
 
-    def plan(self, spec: PlanSpec | str) -> Plan:
-        """``spec``'s plan (kept: asked again, the same plan)."""
+    def plan(self, spec: PlanSpec | str, observed: bool | None = None) -> Plan:
+        """``spec``'s plan (kept: asked again, the same plan). It plans from the :attr:`reachable`
+        candidates where the hand must push the part home: its insertion corrected by the in-hand
+        view (``observed``; default: the spec's correction, or the request's ``observe``) or the
+        task searching where the part stops (a search cannot start with the fingers on the
+        fixture). Otherwise from all: a part released from above its entrance may fall in (the
+        0.5 mm peg planned without the view: 0.42 seated from all candidates, 0.15 from those)."""
         spec = spec if isinstance(spec, PlanSpec) else get_spec(spec)
-        if spec.name not in self._plans:
-            self._plans[spec.name] = self._make(spec)
-        return self._plans[spec.name]
+        if observed is None:
+            observed = spec.correction == "observed" or self.options.observe
+        searching = getattr(getattr(self.task, "search", None), "kind", "none") != "none"
+        return self._plan(spec, observed or searching)
 
-    def _make(self, spec: PlanSpec) -> Plan:
+    def _plan(self, spec: PlanSpec, reach: bool) -> Plan:
+        """``spec``'s plan, from the reachable candidates where ``reach`` (the insertion will be
+        corrected by the in-hand view: the hand must push the part home, its fingers clear of the
+        fixture), else from all; each kept."""
+        if (spec.name, reach) not in self._plans:
+            self._plans[spec.name, reach] = self._make(spec, reach)
+        return self._plans[spec.name, reach]
+
+    def _make(self, spec: PlanSpec, reach: bool) -> Plan:
         if spec.needs == "truth":
             raise InputError(f"variant {spec.name!r} knows the trial's own draw: the evaluation's reference, not a plan")
         if spec.ranking is not None and not spec.base:
-            ranked = spec.ranking.pool != "first"  # the networks rank the reachable grasps; random draws from all
+            ranked = reach and spec.ranking.pool != "first"  # the networks rank the reachable grasps; random: all
             if ranked not in self._answers:
                 grasps = self.reachable if ranked else self.grasps
                 self._answers[ranked] = self.planner.answers(self.depth, self.pose, grasps)
             return self.planner.plan_spec(spec, self._answers[ranked])
         base = next((b for b in spec.base if self.available(get_spec(b))), spec.base[-1])
-        plan = self.plan(base)
+        plan = self._plan(get_spec(base), reach)
         if spec.verification is not None:
             o = self.options
             robust = o.verify_robust if spec.verification == "configured" else spec.verification
@@ -168,10 +189,12 @@ class Planning:
 
 def reachable(grasps: list[Grasp], task: Any, planner: Planner) -> list[Grasp]:
     """The candidates whose fingers and palm clear the fixture of ``task`` with the part seated
-    (:class:`asmgrasp.tasks.reach.FingerRoom`; a user's assembly entered from above): a grasp that
+    (:class:`asmgrasp.planner.reach.FingerRoom`; a user's assembly entered from above): a grasp that
     would land the fingers on the fixture cannot push the part home. All of them where the task
     says nothing of it (the built-in fixtures, a side seat) or none would clear."""
-    room = task.finger_room(planner.part, planner.cell.gripper) if hasattr(task, "finger_room") else None
+    from asmgrasp.planner.reach import finger_room
+
+    room = None if task is None else finger_room(task, planner.part, planner.cell.gripper)
     if room is None or not grasps:
         return grasps
     keep = room.clear(grasp_rows(grasps))

@@ -168,7 +168,6 @@ class AssemblyTask(Task):
         self._part = part  # part_key() of the part the task was made for
         self.directory = directory
         self._refits: dict[str, Fixture] = {}
-        self._rooms: dict[tuple[str, str], Any] = {}
 
     def made_for(self, part: Part) -> bool:
         """Whether ``part`` is the one the task was made for (the same mesh and insertion frame)."""
@@ -184,19 +183,14 @@ class AssemblyTask(Task):
             self._refits[key] = refit(self, part)
         return self._refits[key]
 
-    def finger_room(self, part: Part, gripper: Any) -> Any:
-        """Where ``gripper`` may hold ``part`` for this seat (:class:`asmgrasp.tasks.reach.FingerRoom`,
-        kept per part and gripper); None for a seat entered from the side."""
-        from asmgrasp.tasks.reach import FingerRoom
-
+    def seat_from_above(self, part: Part) -> tuple[Fixture, Target] | None:
+        """The fixture and the seat of ``part`` where the part goes in from above (None for a seat
+        entered from the side): what :mod:`asmgrasp.planner.reach` keeps the fingers clear of."""
         fixture = self.fixture(part)
         target = fixture.targets[0]
         if target.info.get("axis") is not None and np.asarray(target.info["axis"])[2] > -0.999:
             return None
-        key = (repr(part_key(part)), gripper.digest())
-        if key not in self._rooms:
-            self._rooms[key] = FingerRoom(fixture, target, part, gripper)
-        return self._rooms[key]
+        return fixture, target
 
     def attempt(self, sim: Motions, a: Approach) -> tuple[bool, float, float]:
         axis = np.asarray(a.target.info.get("axis", DOWN), dtype=np.float64)

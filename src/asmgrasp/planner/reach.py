@@ -5,7 +5,8 @@ the descent stops on the fixture's top, and the part is dropped from there and m
 own, which a fit of a few hundredths of a millimetre a side does not allow (measured: on the
 0.1 mm peg, 34 of 40 planned grasps held the peg so low that the pads landed on the block with the
 peg 1 mm into its hole; the same trials held 11 mm higher seated 35 of 40). :class:`FingerRoom`
-says, for grasps in the part frame, whether the hand clears the fixture with the part seated.
+says, for grasps in the part frame, whether the hand clears the fixture with the part seated;
+:func:`finger_room` keeps one per task, part and gripper.
 
 Pure geometry, no simulation, in the fixture frame: the part as it sits seated (its insertion frame
 on the seat, turned to the seat's yaw), the fixture's pieces as a height map (the top of the
@@ -19,7 +20,8 @@ the fixture under the palm. SI units.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+import weakref
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -148,6 +150,25 @@ class FingerRoom:
         tall = ((fp.piece_top + seated.position[2])[None] > pad_bottom[:, None]) & (lo <= hi)
         reach = np.where(tall, np.maximum(np.abs(np.where(tall, lo, 0.0)), np.abs(np.where(tall, hi, 0.0))), 0.0)
         return np.asarray(reach.max(axis=1))
+
+
+_ROOMS: weakref.WeakKeyDictionary[Any, dict[tuple[str, str], FingerRoom | None]] = weakref.WeakKeyDictionary()
+
+
+def finger_room(task: Any, part: Part, gripper: Gripper) -> FingerRoom | None:
+    """The :class:`FingerRoom` of ``part`` in ``task``'s seat (kept per task, part and gripper);
+    None where the task does not say where it is seated from above (the built-in fixtures, a
+    seat entered from the side)."""
+    if not hasattr(task, "seat_from_above"):
+        return None
+    from asmgrasp.tasks.assembly import part_key
+
+    kept = _ROOMS.setdefault(task, {})
+    key = (repr(part_key(part)), gripper.digest())
+    if key not in kept:
+        seat = task.seat_from_above(part)
+        kept[key] = None if seat is None else FingerRoom(seat[0], seat[1], part, gripper)
+    return kept[key]
 
 
 def _hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
