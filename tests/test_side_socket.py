@@ -224,6 +224,11 @@ def test_the_imported_side_task_seats_the_bar_and_not_one_aimed_beside_it(files:
     assert right.inserted and right.to_json()["seated"] is True, right.reason
     beside = sim.insert(grasp, _beside(right, 0.003), 3)  # 3 mm across the socket: stopped on the wall's face
     assert beside.inserted and beside.to_json()["seated"] is False
+    # another part (evaluate --parts-dir) is not fitted to a side seat: refused naming why
+    from asmgrasp.parts import FAMILIES, generate_part
+
+    with pytest.raises(InputError, match=r"is entered from the side: only the part it was imported for fits it"):
+        task.fixture(generate_part(FAMILIES["shape"], 0, 0))
 
 
 @pytest.mark.parametrize(

@@ -356,6 +356,11 @@ def refit(task: AssemblyTask, part: Part) -> Fixture:
     from asmgrasp.tasks import seat as seats
 
     assert task.directory is not None
+    if task.spec["seat"].get("axis") is not None and float(task.spec["seat"]["axis"][2]) > -0.999:
+        raise InputError(
+            f"task {task.name!r} is entered from the side: only the part it was imported for fits it (part "
+            f"{part.name!r} is another; import a task for it with `asmgrasp tasks import --axis`)"
+        )
     mesh = trimesh.load(task.directory / "fixture.stl", force="mesh")
     stack = seats.layers(mesh)
     feature = seats.feature_from_json(task.spec["feature"], stack)
