@@ -279,11 +279,13 @@ def test_the_task_evaluation_pairs_its_variants(tmp_path: Path) -> None:
         planned = api.plan(task_part(str(d)), seed=trial_seed(cfg, 0, 1), task=task, **options)  # type: ignore[arg-type]
         assert row["grasp"] == planned.plan.best.grasp.as_array().tolist(), variant
     assert len(rows) == 14 and {r["seed"] for r in rows if r["trial"] == 0} == {rows[0]["seed"]}
-    # observed executes verified's grasp, full_observed full's, each corrected by the in-hand view
-    for trial in (0, 1):
-        by = {r["variant"]: r for r in rows if r["trial"] == trial}
-        assert by["observed"]["grasp"] == by["verified"]["grasp"] and by["full_observed"]["grasp"] == by["full"]["grasp"]
-        assert by["observed"]["observed"] and by["observed"]["view_s"] > 0
+    # observed executes verified's grasp, full_observed full's, each planned as plan --observe plans them (from the
+    # grasps whose fingers clear the fixture: planner/reach.py) and corrected by the in-hand view
+    for variant, options in (("full_observed", {}), ("observed", {"verify": 2, "verify_draws": 2, "verify_workers": 1})):
+        row = next(r for r in rows if r["variant"] == variant and r["trial"] == 1)
+        planned = api.plan(task_part(str(d)), seed=trial_seed(cfg, 0, 1), task=task, observe=True, **options)  # type: ignore[arg-type]
+        assert row["grasp"] == planned.plan.best.grasp.as_array().tolist(), variant
+        assert row["observed"] and row["view_s"] > 0
 
 
 def test_another_part_is_fitted_to_the_tasks_fixture(tmp_path: Path) -> None:
