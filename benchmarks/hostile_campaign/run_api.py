@@ -17,8 +17,8 @@ from typing import Any
 
 from .cases import ApiCase
 from .paths import PYTHON
-from .report import CLASSES, KEEP
-from .run_cli import bounded, warning_lines, workspace
+from .report import KEEP
+from .run_cli import bounded, settle, warning_lines, workspace
 from .workspace import changes, rmtree, snapshot, workspace_name
 
 HARNESS = str(Path(__file__).with_name("api_harness.py"))
@@ -92,13 +92,8 @@ def run_api(case: ApiCase, base: Path, keep: bool) -> dict[str, Any]:
         seconds=round(secs, 2),
         stderr=stderr[-KEEP:].replace(str(ws), "$W"),
         trace=str(got.get("trace", ""))[-KEEP:].replace(str(ws), "$W"),
-        flags=sorted(set(flags), key=CLASSES.index),
-        notes=notes,
-        note=case.note,
     )
-    rec["classification"] = rec["flags"][0] if rec["flags"] else "ok"
     if not keep:
-        rmtree(ws)
         spec.unlink(missing_ok=True)
         result.unlink(missing_ok=True)
-    return rec
+    return settle(rec, flags, notes, case.note, ws, keep)

@@ -127,10 +127,14 @@ def run_cli(case: CliCase, base: Path, keep: bool) -> dict[str, Any]:
         seconds=round(secs, 2),
         stderr=stderr[-KEEP:].replace(str(ws), "$W"),
         stdout=stdout[-KEEP // 2 :].replace(str(ws), "$W"),
-        flags=sorted(set(flags), key=CLASSES.index),
-        notes=notes,
-        note=case.note,
     )
+    return settle(rec, flags, notes, case.note, ws, keep)
+
+
+def settle(rec: dict[str, Any], flags: list[str], notes: list[str], note: str, ws: Path, keep: bool) -> dict[str, Any]:
+    """A case's record finished: its flags (worst first), notes and classification (its worst flag,
+    or ok); its workspace removed unless ``keep``."""
+    rec.update(flags=sorted(set(flags), key=CLASSES.index), notes=notes, note=note)
     rec["classification"] = rec["flags"][0] if rec["flags"] else "ok"
     if not keep:
         rmtree(ws)
