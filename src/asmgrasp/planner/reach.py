@@ -72,9 +72,10 @@ class FingerRoom:
         px, py = np.meshgrid(xs, ys, indexing="ij")
         heights = np.zeros((n, n))
         for piece in fixture.pieces:
-            v = np.asarray(piece.vertices(), dtype=np.float64)
-            top = float(v[:, 2].max())
-            hull = _hull(v[:, :2])
+            top = float(piece.z1)
+            hull = np.asarray(piece.polygon, dtype=np.float64)  # the piece's x-y outline, convex
+            if (np.roll(hull[:, 0], -1) - hull[:, 0]) @ (np.roll(hull[:, 1], -1) + hull[:, 1]) > 0:
+                hull = hull[::-1]  # clockwise: turned, so that inside is on the left of every edge
             lo, hi = hull.min(0), hull.max(0)
             i0, i1 = np.searchsorted(xs, lo[0]), np.searchsorted(xs, hi[0], side="right")
             j0, j1 = np.searchsorted(ys, lo[1]), np.searchsorted(ys, hi[1], side="right")
@@ -169,24 +170,3 @@ def finger_room(task: Any, part: Part, gripper: Gripper) -> FingerRoom | None:
         seat = task.seat_from_above(part)
         kept[key] = None if seat is None else FingerRoom(seat[0], seat[1], part, gripper)
     return kept[key]
-
-
-def _hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The convex hull of 2-D ``points``, counter-clockwise (Andrew's monotone chain)."""
-    pts = np.unique(np.round(points, 9), axis=0)
-    if len(pts) < 3:
-        return pts
-
-    def half(seq: NDArray[np.float64]) -> list[NDArray[np.float64]]:
-        out: list[NDArray[np.float64]] = []
-        for p in seq:
-            while (
-                len(out) >= 2
-                and (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1]) - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0]) <= 0
-            ):
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
