@@ -615,6 +615,10 @@ VALUE_CASES = {  # arguments ({w}: the workspace), what the one line must say
     ),
     "features-depth-without-part": ("tasks features {w}/ring.stl --units mm --depth 5", "give --part too"),
     "search-negative-force": ("plan --part {w}/parts/gear_00000.json --search spiral:force=-1", "the search's force"),
+    "search-negative-twist": (
+        "evaluate --family gear --parts 1 --trials 1 --search spiral:twist=-0.5 --out {w}/p",
+        "the search's twist",
+    ),
     "search-unknown-key": (
         "evaluate --family gear --parts 1 --trials 1 --search spiral:spin=1 --out {w}/p",
         "--search 'spiral:spin=1'",

@@ -1,6 +1,6 @@
 """Where the hand may hold a part that goes into a user's fixture (asmgrasp.planner.reach): a grasp
 whose fingers would land on the fixture before the part is seated is not planned; the random
-baseline still draws from every candidate; a side seat and an assembly no grasp clears keep all."""
+baseline still draws from every candidate; where no grasp clears, those that take the part deepest."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from asmgrasp.cell import default_cell
 from asmgrasp.models.io import load_models
 from asmgrasp.planner.cascade import Planner
 from asmgrasp.planner.config import PlanConfig
-from asmgrasp.planner.reach import MARGIN, finger_room
+from asmgrasp.planner.reach import DEEPEST, MARGIN, finger_room
 from asmgrasp.planner.run import Planning, reachable
 from asmgrasp.planner.spec import PlanOptions
 from asmgrasp.sim.sampling import grasp_rows
@@ -72,14 +72,33 @@ def test_the_planner_ranks_only_grasps_that_clear_and_random_draws_from_all(tmp_
     assert len(Planning(planner, PlanOptions(candidates=300), seed=3).reachable) == 300
 
 
-def test_an_assembly_no_grasp_clears_keeps_every_candidate(tmp_path: Path) -> None:
-    """The ring sits on the shaft's base: pads taller than the ring cannot stand clear of the base,
-    so nothing is filtered (the part is released above its seat as before)."""
-    part, task = _task("ring_shaft", tmp_path)
+def test_where_no_grasp_clears_the_deepest_are_kept(tmp_path: Path) -> None:
+    """The key (15 mm tall) goes 10 mm into its slot: pads 20 mm tall cannot stand clear of the
+    block, so the planner keeps the grasps that take the key deepest before the pads land (held
+    high: let go already in the slot) and drops those that let it go at the slot's mouth."""
+    part, task = _task("key_slot", tmp_path)
     planner = Planner(load_models(), part)  # type: ignore[arg-type]
-    grasps = planner.candidates(np.random.default_rng(0), 200)
-    kept = reachable(grasps, task, planner)
+    grasps = planner.candidates(np.random.default_rng(0), 300)
     room = finger_room(task, part, GRIPPER)
     assert room is not None
-    clear = room.clear(grasp_rows(grasps))
-    assert kept is grasps if not clear.any() else len(kept) == int(clear.sum())
+    rows = grasp_rows(grasps)
+    depth = room.room(rows)
+    assert np.array_equal(room.clear(rows), depth >= 0.0)
+    assert not room.clear(rows).any()
+    kept = reachable(grasps, task, planner)
+    assert 0 < len(kept) < len(grasps)
+    kept_depth = room.room(grasp_rows(kept))
+    assert kept_depth.min() >= depth.max() - DEEPEST - 1e-12
+    assert set(map(tuple, grasp_rows(kept))) == {tuple(r) for r, d in zip(rows, depth, strict=True) if d >= depth.max() - DEEPEST}
+    # held higher, the pads land later: the room grows with the grasp's height, a millimetre a millimetre
+    low, high = np.array([[0.0, 0.0, -0.002, 0.3]]), np.array([[0.0, 0.0, 0.003, 0.3]])
+    assert room.room(high)[0] - room.room(low)[0] == pytest.approx(0.005, abs=1e-9)
+
+
+def test_room_is_the_margin_where_the_pads_just_clear(tmp_path: Path) -> None:
+    part, task = _task("peg_0.5", tmp_path)
+    room = finger_room(task, part, GRIPPER)
+    assert room is not None
+    centre_z = float(np.asarray(part.geometric_center)[2])  # type: ignore[attr-defined]
+    needed = 0.015 + MARGIN - centre_z + GRIPPER.pad_height / 2
+    assert room.room(np.array([[0.0, 0.0, needed + 0.001, 0.0]]))[0] == pytest.approx(0.001, abs=5e-4)

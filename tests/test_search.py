@@ -23,11 +23,13 @@ def test_a_search_is_read_from_its_text_and_a_bad_one_is_refused_naming_the_valu
     assert (s.kind, s.radius, s.force, s.pitch) == ("spiral", 0.004, 2.0, Search().pitch) and s.on
     assert not Search.parse("none").on and Search.from_json(s.to_json()) == s
     assert Search.parse("spiral:wiggle=0.02").wiggle == 0.02 and Search().wiggle == 0.0
+    assert Search.parse("spiral:twist=0.02").twist == 0.02 and Search().twist == 0.0
     for text, word in (
         ("spiral:force=-1", "force"),
         ("zigzag", "zigzag"),
         ("spiral:radius=x", "radius"),
         ("spiral:spin=1", "spin"),
+        ("spiral:twist=-0.1", "twist"),
     ):
         with pytest.raises(InputError, match=word):
             Search.parse(text)
@@ -67,6 +69,34 @@ def test_the_spiral_finds_the_peg_a_misplaced_gear_stops_on() -> None:
     data = found.to_json()
     assert data["search_s"] == pytest.approx(sum(a["search_s"] for a in data["attempts"]))
     assert spiral.replica().search == spiral.search  # a verification's copies search as it does
+
+
+def test_a_compliant_wrist_yields_in_yaw_while_lowering_and_is_stiff_again_after() -> None:
+    """``twist``: the wrist holds its yaw with at most that torque all the way down (the descent
+    and the spiral), and as compiled again once the part is down (the next grasp trial's model)."""
+    part = generate_part(FAMILIES["gear"], 7, 0)
+    sim = InsertionSimulator(part, search=Search("spiral", twist=0.01))
+    motions, ids, model = sim.motions, sim.scene.ids, sim.scene.model
+    compiled = (int(model.actuator_forcelimited[ids.act_yaw]), model.actuator_forcerange[ids.act_yaw].tolist())
+    seen: list[tuple[int, list[float], float]] = []
+    lower = motions._lower
+
+    def watched(stop_z: float, search_above: float | None) -> None:
+        lower(stop_z, search_above)
+        seen.append(
+            (
+                int(model.actuator_forcelimited[ids.act_yaw]),
+                model.actuator_forcerange[ids.act_yaw].tolist(),
+                float(abs(sim.scene.data.actuator_force[ids.act_yaw])),
+            )
+        )
+
+    motions._lower = watched  # type: ignore[method-assign]
+    grasp, est = _misplaced(InsertionSimulator(part), Planner(load_models(), part), 1)
+    sim.insert(grasp, est, 1)  # type: ignore[arg-type]
+    assert seen and all(limited == 1 and rng == [-0.01, 0.01] and force <= 0.01 + 1e-12 for limited, rng, force in seen)
+    assert (int(model.actuator_forcelimited[ids.act_yaw]), model.actuator_forcerange[ids.act_yaw].tolist()) == compiled
+    assert compiled[0] == 0 or compiled[1] != [-0.01, 0.01]
 
 
 def test_a_task_carries_its_search_and_adapt_collects_with_the_view(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]

@@ -37,6 +37,11 @@ if TYPE_CHECKING:
 #: How far above the fixture the pads' bottom must stand with the part seated, m: the descent runs
 #: on past the seat by about this much before it is judged (a seat without a floor).
 MARGIN = 0.001
+#: Where no grasp clears the fixture, the planner keeps those whose fingers land within this much
+#: of the deepest (m): the part is let go lower, already in its opening. Measured (40 paired
+#: trials, observed): the key 0.93 -> 1.00 in the default cell, 0.38 -> 1.00 in a world of 0.5 mm
+#: placement error; the ring 1.00 -> 1.00 and 0.93 -> 0.90 (docs/assembly.md).
+DEEPEST = 0.001
 #: The height map's cell, m.
 CELL = 0.0005
 #: Points sampled along and across each finger's column, and across the palm.
@@ -99,6 +104,12 @@ class FingerRoom:
     def clear(self, rows: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Per grasp row (gx, gy, gz, gtheta; part frame, from the geometric centre): whether the
         fingers and the palm stay :data:`MARGIN` clear of the fixture with the part seated."""
+        return self.room(rows) >= 0.0
+
+    def room(self, rows: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Per grasp row: how far (m) the fingers and the palm stand above :data:`MARGIN` over the
+        fixture with the part seated; negative: the hand lands on the fixture that far short of the
+        seat (the part is let go there)."""
         g, seated = self.gripper, self.seated
         rows = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
         grasp = seated.apply(rows[:, :3] + self.centre)  # the grasp points, fixture frame
@@ -118,7 +129,7 @@ class FingerRoom:
         pu = np.linspace(-g.palm_half_size[1], g.palm_half_size[1], PALM_SAMPLES[0])[None, :, None, None]
         pv = np.linspace(-g.palm_half_size[0], g.palm_half_size[0], PALM_SAMPLES[1])[None, None, :, None]
         palm_floor = self.floor_under(at + pu * u + pv * v).reshape(len(rows), -1).max(axis=1)
-        return np.asarray((pad_bottom >= floor + MARGIN) & (grasp[:, 2] + g.palm_bottom >= palm_floor + MARGIN))
+        return np.minimum(pad_bottom - floor, grasp[:, 2] + g.palm_bottom - palm_floor) - MARGIN
 
     def farthest(
         self, xy: NDArray[np.float64], pad_bottom: NDArray[np.float64], axis: NDArray[np.float64]

@@ -190,15 +190,19 @@ class Planning:
 def reachable(grasps: list[Grasp], task: Any, planner: Planner) -> list[Grasp]:
     """The candidates whose fingers and palm clear the fixture of ``task`` with the part seated
     (:class:`asmgrasp.planner.reach.FingerRoom`; a user's assembly entered from above): a grasp that
-    would land the fingers on the fixture cannot push the part home. All of them where the task
-    says nothing of it (the built-in fixtures, a side seat) or none would clear."""
-    from asmgrasp.planner.reach import finger_room
+    would land the fingers on the fixture cannot push the part home. Where none would clear (pads
+    taller than the part's insertion: the key, the ring), those that take the part deepest before
+    the fingers land (within :data:`asmgrasp.planner.reach.DEEPEST` of the deepest): the part is let
+    go lower, already in the opening. All of them where the task says nothing of it (the built-in
+    fixtures, a side seat)."""
+    from asmgrasp.planner.reach import DEEPEST, finger_room
 
     room = None if task is None else finger_room(task, planner.part, planner.cell.gripper)
     if room is None or not grasps:
         return grasps
-    keep = room.clear(grasp_rows(grasps))
-    return [g for g, k in zip(grasps, keep, strict=True) if k] if keep.any() else grasps
+    room_m = room.room(grasp_rows(grasps))
+    keep = room_m >= 0.0 if (room_m >= 0.0).any() else room_m >= room_m.max() - DEEPEST
+    return [g for g, k in zip(grasps, keep, strict=True) if k]
 
 
 def plan(

@@ -81,6 +81,7 @@ class InsertionMotions:
         self.searched = 0.0  # the attempt's search time, simulated s
         self.search_found = False  # ... and whether the part dropped during it
         self._xy_range = model.actuator_forcerange[[ids.act_x, ids.act_y]].copy()
+        self._yaw_limit = (int(model.actuator_forcelimited[ids.act_yaw]), model.actuator_forcerange[ids.act_yaw].copy())
 
     # --- state ------------------------------------------------------------------------------------
 
@@ -107,6 +108,7 @@ class InsertionMotions:
         model, ids = self.scene.model, self.scene.ids
         model.actuator_forcerange[ids.act_z] = self._z_range
         model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
+        model.actuator_forcelimited[ids.act_yaw], model.actuator_forcerange[ids.act_yaw] = self._yaw_limit
 
     def begin_attempt(self) -> None:
         """An attempt starts: nothing hit, crashed or touched yet."""
@@ -219,7 +221,20 @@ class InsertionMotions:
         descent goes on (compliant sideways); where that descent stalls above the seat again (the
         part tipped rather than dropped in), the spiral goes on where it was, within its budget.
         The search starts only where the part itself stopped on the fixture (the contact a wrist's
-        force sensor tells): fingers that touched first have nothing to search."""
+        force sensor tells): fingers that touched first have nothing to search. With the search's
+        ``twist``, the hand holds its yaw with at most that torque all the way down (a compliant
+        wrist: a chamfer or a pin turns the part)."""
+        model, ids, search = self.scene.model, self.scene.ids, self.search
+        if search.twist > 0:
+            model.actuator_forcelimited[ids.act_yaw] = 1
+            model.actuator_forcerange[ids.act_yaw] = [-search.twist, search.twist]
+        try:
+            self._lower(stop_z, search_above)
+        finally:
+            model.actuator_forcelimited[ids.act_yaw], model.actuator_forcerange[ids.act_yaw] = self._yaw_limit
+
+    def _lower(self, stop_z: float, search_above: float | None) -> None:
+        """:meth:`lower` with the wrist's yaw as it is."""
         self._descend(stop_z)
         if search_above is None or not self.search.on:
             return

@@ -60,6 +60,7 @@ class Search:
     drop: float = 0.0005  # m: a fall this deep ends the search
     compliance: float = 1.0  # N: the most the hand pushes sideways in the descent after the drop (the opening centres it)
     wiggle: float = 0.0  # rad: the hand turns this far either way about the vertical as it goes (2 Hz; 0: no wiggle)
+    twist: float = 0.0  # N m: the most torque the wrist holds its yaw with all the way down (0: stiff)
 
     def __post_init__(self) -> None:
         from asmgrasp.errors import InputError
@@ -75,10 +76,12 @@ class Search:
             ("drop", 1e-5, 0.01),
             ("compliance", 0.0, 500.0),
             ("wiggle", 0.0, 0.2),
+            ("twist", 0.0, 10.0),
         ):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, float | int) or not math.isfinite(value) or not lo <= value <= hi:
-                unit = {"force": "N", "time": "s", "speed": "m/s", "compliance": "N", "wiggle": "rad"}.get(key, "m")
+                units = {"force": "N", "time": "s", "speed": "m/s", "compliance": "N", "wiggle": "rad", "twist": "N m"}
+                unit = units.get(key, "m")
                 raise InputError(f"the search's {key} must be a number in [{lo:g}, {hi:g}] {unit}, got {value!r}")
         if self.pitch > self.radius:
             raise InputError(f"the search's pitch ({self.pitch:g} m) must be at most its radius ({self.radius:g} m)")
@@ -99,6 +102,7 @@ class Search:
             "drop": self.drop,
             "compliance": self.compliance,
             "wiggle": self.wiggle,
+            "twist": self.twist,
         }
 
     @classmethod
@@ -127,7 +131,7 @@ class Search:
             if not eq or key not in cls().to_json() or key == "kind":
                 raise InputError(
                     f"--search {text!r}: expected none or spiral[:key=value,...] with keys "
-                    "radius, pitch, force, speed, time, drop, compliance, wiggle"
+                    "radius, pitch, force, speed, time, drop, compliance, wiggle, twist"
                 )
             try:
                 values[key] = float(value)
