@@ -46,7 +46,9 @@ CELL_KEYS = {
     "verify_robust",
     "observe",
     "search",
-}  # observe: issue 28's, off; search: 38's, off
+    "verify_schedule",
+    "schedule",
+}  # observe: issue 28's, off; search: 38's, off; the verification's schedule: issue 40's, "all" as before
 
 
 def platform_key() -> str:

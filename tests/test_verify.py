@@ -89,6 +89,36 @@ def test_verify_drops_a_grasp_once_it_cannot_win_and_chooses_as_without() -> Non
     assert low == pytest.approx(0.0) and high == pytest.approx(0.75)
 
 
+def test_halving_checks_every_grasp_once_then_the_better_half_to_the_end() -> None:
+    """Four grasps, four draws. A fails its first draw and lifts to peg 6 after (graded 0.75: what
+    every draw chooses); B peg 3 throughout (0.5); C peg 6 first, then nothing (0.25); D peg 4
+    throughout (0.67). Halving keeps the better half of the first draws, C and D, runs them to the
+    end and chooses D: 10 insertions for 16, the kept grasps' outcomes those of every draw."""
+    grasps = [Grasp(x, 0, 0, 0) for x in (0.001, 0.002, 0.003, 0.004)]
+    none = (False, None, 0.0)
+    sim = _Scripted(
+        {
+            0.001: [none, *[(True, 6, 0.001)] * 3],
+            0.002: [(True, 3, 0.0)] * 4,
+            0.003: [(True, 6, 0.0), none, none, none],
+            0.004: [(True, 4, 0.002)] * 4,
+        }
+    )
+    every = verify(sim, grasps, seed=5, draws=4, prune=False)
+    sim.redraws.clear()
+    halved = verify(sim, grasps, seed=5, draws=4, schedule="halving")
+    assert every.choice == 0 and halved.choice == 3 and halved.grasp == grasps[3]
+    assert halved.simulated == len(sim.redraws) == 10 and halved.requested == 16
+    assert [o.draws for o in halved.outcomes] == [1, 1, 4, 4]
+    assert halved.outcomes[2:] == every.outcomes[2:] and halved.estimate == every.outcomes[3].displacement
+    assert sorted(sim.redraws[:4]) == [VERIFY_REDRAW] * 4  # one draw of each first, the same draw
+    with pytest.raises(InputError, match="schedule must be one of all, halving, got 'thirds'"):
+        verify(sim, grasps, seed=5, draws=4, schedule="thirds")
+    # two grasps or one draw: nothing to halve, every draw as before
+    sim.redraws.clear()
+    assert verify(sim, grasps[:2], seed=5, draws=4, schedule="halving") == verify(sim, grasps[:2], seed=5, draws=4)
+
+
 def test_verification_in_parallel_and_pruned_chooses_what_the_serial_check_of_every_draw_does() -> None:
     models = load_models()
     for family, index in (("gear", 0), ("shape", 1)):
@@ -177,6 +207,18 @@ def test_plan_cli_verify(tmp_path: Path) -> None:
     assert bad.returncode != 0 and "--verify checks the full cascade's plan" in bad.stderr
     bad = subprocess.run([*base, "--verify", "99"], capture_output=True, text=True)
     assert bad.returncode != 0 and "--verify must be an integer in [0, 64]" in bad.stderr and "Traceback" not in bad.stderr
+    out = subprocess.run(
+        [*base, "--verify", "3", "--verify-draws", "2", "--verify-schedule", "halving", "--json"], capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    checked = json.loads(out.stdout)["verification"]
+    assert checked["schedule"] == "halving" and checked["simulated"] <= 3 + 2 * 1
+    for args, word in (
+        (["--verify", "3", "--verify-schedule", "thirds"], "thirds"),
+        (["--verify-schedule", "halving"], "--verify"),
+    ):
+        bad = subprocess.run([*base, *args], capture_output=True, text=True)
+        assert bad.returncode == 2 and word in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
 
 
 def test_a_verification_for_the_view_corrects_each_draw_by_its_in_hand_view() -> None:

@@ -182,7 +182,9 @@ class Planning:
             o = self.options
             robust = o.verify_robust if spec.verification == "configured" else spec.verification
             k, draws = o.verify, o.verify_draws
-            plan = verified_plan(plan, self.simulator, self.seed, k, draws, self.noise, self.at, robust, o.workers())
+            plan = verified_plan(
+                plan, self.simulator, self.seed, k, draws, self.noise, self.at, robust, o.workers(), schedule=o.verify_schedule
+            )
         correction = plan.correction if spec.correction == "predicted" else spec.correction
         return replace(plan, variant=spec.name, correction=correction)
 

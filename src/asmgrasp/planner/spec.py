@@ -233,6 +233,12 @@ class PlanOptions:
     verify_workers: int | None = setting(
         None, "simulate N draws at once, on N copies of the simulator in threads (default: this machine's cores)"
     )
+    verify_schedule: str = setting(
+        "all",
+        "how the check spends its draws: all (every checked grasp's draws, a grasp dropped once it cannot win; "
+        "the default) or halving (one draw of each checked grasp first, then every draw of the better half only: "
+        "fewer insertions, a choice that may differ)",
+    )
     observe: bool = setting(
         False,
         "then execute the plan in simulation with the insertion corrected by the in-hand view (the held part "
@@ -264,7 +270,7 @@ class PlanOptions:
                 raise OptionTypeError("PlanOptions", key, f"{text}, got the {type(value).__name__} {value!r}")
             if not bound.lo <= value <= bound.hi:
                 raise bad(key, f"{text}, got {value!r}")
-        for key in ("variant", "verify_robust"):
+        for key in ("variant", "verify_robust", "verify_schedule"):
             if not isinstance(getattr(self, key), str):
                 raise OptionTypeError("PlanOptions", key, f"must be a name (a str), got {getattr(self, key)!r}")
         if self.variant not in planned_names():
@@ -275,6 +281,10 @@ class PlanOptions:
             raise bad("verify_robust", f"must be one of {', '.join(SCORES)}, got {self.verify_robust!r}")
         if self.verify_robust == "observed" and self.observe is False:
             raise bad("verify_robust", "'observed' chooses grasps for the in-hand view: give observe (--observe) too")
+        from asmgrasp.planner.verify import SCHEDULES
+
+        if self.verify_schedule not in SCHEDULES:
+            raise bad("verify_schedule", f"must be one of {', '.join(SCHEDULES)}, got {self.verify_schedule!r}")
         if self.search is not None:
             from asmgrasp.tasks import Search
 
@@ -299,7 +309,7 @@ class PlanOptions:
 #: The request's fields that only shape the verification, each with the field that turns it on: given
 #: while that is off (``verify`` 0) they would do nothing, and are refused, by the CLI (the flags
 #: typed), the API (the fields given by name) and HTTP (the body's fields) alike.
-PARENTS = {"verify_draws": "verify", "verify_robust": "verify", "verify_workers": "verify"}
+PARENTS = {"verify_draws": "verify", "verify_robust": "verify", "verify_workers": "verify", "verify_schedule": "verify"}
 
 
 def orphans(values: Any, given: Iterable[str], parents: dict[str, str] | None = None) -> list[tuple[str, str]]:

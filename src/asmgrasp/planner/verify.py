@@ -43,6 +43,12 @@ VERIFY_REDRAW = 2000
 #: its true displacement: the grasps chosen for the view, :mod:`asmgrasp.planner.observe`).
 ROBUST = ("mean", "quantile", "widened", "observed")
 
+#: How a verification spends its draws: ``all`` (every checked grasp's draws, a grasp dropped once
+#: its bounds show it cannot win: the same choice as simulating every draw) or ``halving`` (one
+#: draw of every checked grasp first, then the draws of the better half only, by that first draw's
+#: score, ties to the cascade's order: fewer insertions, a choice that may differ).
+SCHEDULES = ("all", "halving")
+
 
 def widened(noise: NoiseModel) -> NoiseModel:
     """``noise`` with its unknowns widened, for a verification that should hold in a world that
@@ -185,6 +191,7 @@ def verify(
     workers: int = 1,
     prune: bool = True,
     predictions: list[Displacement] | None = None,
+    schedule: str = "all",
 ) -> Verified:
     """The best of ``grasps`` by its expected outcome (see the module); ties go to the lowest
     ``order`` (default: the position in ``grasps``, the cascade's order).
@@ -196,21 +203,35 @@ def verify(
     every remaining draw a failure. The choice and its correction are those of simulating every
     draw (a dropped grasp could not have been chosen); only the dropped grasps' outcomes are over
     fewer draws. ``predictions``: each grasp's predicted displacement, which ``robust="observed"``
-    falls back to where a draw's view is refused."""
+    falls back to where a draw's view is refused. ``schedule``: see :data:`SCHEDULES`."""
     if not grasps:
         raise ValueError("verify needs at least one grasp")
+    if schedule not in SCHEDULES:
+        raise InputError(f"verify schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
     if not is_integer_in(workers, 1):
         raise InputError(f"verify workers must be a positive integer, got {workers!r}")
     rank = list(range(len(grasps))) if order is None else order
     task, model_noise = _task_and_noise(sim, noise, robust)
     if robust == "observed" and (predictions is None or len(predictions) != len(grasps)):
         raise InputError("verify robust 'observed' needs each grasp's prediction (the view's fallback)")
-    sims = sim.replicas(min(workers, draws)) if workers > 1 else [sim]
+    sims = sim.replicas(min(workers, max(draws, len(grasps) if schedule == "halving" else 1))) if workers > 1 else [sim]
     runs: dict[int, list[Any]] = {}
     best_low = -math.inf
-    for i in sorted(range(len(grasps)), key=lambda i: rank[i]):
-        outs: list[Any] = []
-        fallback = predictions[i] if robust == "observed" and predictions is not None else None
+    order_checked = sorted(range(len(grasps)), key=lambda i: rank[i])
+
+    def fallback_of(i: int) -> Displacement | None:
+        return predictions[i] if robust == "observed" and predictions is not None else None
+
+    if schedule == "halving" and draws > 1 and len(grasps) > 2:
+        firsts = _insert_each(sims, [(grasps[i], fallback_of(i)) for i in order_checked], seed, model_noise, first_redraw, at)
+        for i, out in zip(order_checked, firsts, strict=True):
+            runs[i] = [out]
+        first_score = {i: _outcome(task, runs[i], draws, robust).key(rank[i]) for i in order_checked}
+        order_checked = sorted(order_checked, key=lambda i: first_score[i])[: math.ceil(len(grasps) / 2)]
+        order_checked.sort(key=lambda i: rank[i])
+    for i in order_checked:
+        outs = runs.get(i, [])
+        fallback = fallback_of(i)
         while len(outs) < draws:
             batch = [first_redraw + j for j in range(len(outs), min(draws, len(outs) + len(sims)))]
             outs += _insert_all(sims, grasps[i], seed, model_noise, batch, at, fallback)
@@ -224,6 +245,20 @@ def verify(
     best = min(complete, key=lambda i: outcomes[i].key(rank[i]))
     simulated = sum(o.draws for o in outcomes)
     return Verified(best, grasps[best], outcomes[best].displacement, outcomes, simulated, draws * len(grasps))
+
+
+def _insert_each(
+    sims: list[Any], pairs: list[tuple[Grasp, Displacement | None]], seed: int, noise: Any, redraw: int, at: Pose | None
+) -> list[Any]:
+    """The insertion of each grasp of ``pairs`` (with its view's fallback, as :func:`_insert_all`)
+    under the one draw ``redraw``, ``len(sims)`` at a time."""
+    out: list[Any] = []
+    for start in range(0, len(pairs), len(sims)):
+        chunk = pairs[start : start + len(sims)]
+        pool = _threads()
+        jobs = [pool.submit(_insert_all, [s], g, seed, noise, [redraw], at, fb) for s, (g, fb) in zip(sims, chunk, strict=False)]
+        out += [job.result()[0] for job in jobs]
+    return out
 
 
 def _insert_all(
@@ -275,13 +310,14 @@ def verified_plan(
     robust: str = "mean",
     workers: int = 1,
     prune: bool = True,
+    schedule: str = "all",
 ) -> Plan:
     """The ``verified`` variant: ``plan`` (the ``full`` cascade's, with at least ``k - 1``
     runners-up for ``k`` grasps to be checked) with its best ``k`` grasps checked in ``sim`` under
     ``draws`` draws each (trial ``seed``'s placement, or the planar pose ``at`` where the part lies):
     the best by expected outcome, corrected by its draws' mean displacement; the other checked
     grasps follow it as runners-up, best first (those dropped early last). ``workers`` and
-    ``prune``: see :func:`verify`."""
+    ``prune``, ``schedule``: see :func:`verify`."""
     from asmgrasp import bounds
 
     for name, value, bound in (("k", k, bounds.VERIFY), ("draws", draws, bounds.VERIFY_DRAWS)):  # the ranges: bounds.py
@@ -308,6 +344,7 @@ def verified_plan(
         workers=workers,
         prune=prune,
         predictions=predictions,
+        schedule=schedule,
     )
     order = sorted(range(len(ranked)), key=lambda i: (v.outcomes[i].draws < draws, *v.outcomes[i].key(i)))
     timings = {**plan.timings_ms, "verify": (time.perf_counter() - t0) * 1e3}
@@ -316,6 +353,7 @@ def verified_plan(
         "checked": len(ranked),
         "draws": draws,
         "robust": robust,
+        "schedule": schedule,
         "cascade_rank": v.choice,
         "simulated": v.simulated,
         "outcomes": [{"cascade_rank": i, **v.outcomes[i].to_json()} for i in order],

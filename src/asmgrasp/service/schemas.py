@@ -140,7 +140,7 @@ class PartRequest(BaseModel):
 
 #: The plan request's fields the service takes from :class:`asmgrasp.planner.spec.PlanOptions`
 #: (the threads are the server's; the in-hand view is ``/simulate``'s), with the service's bounds.
-SERVICE_OPTIONS = ("variant", "candidates", "verify", "verify_draws", "verify_robust", "allow_other_gripper")
+SERVICE_OPTIONS = ("variant", "candidates", "verify", "verify_draws", "verify_robust", "verify_schedule", "allow_other_gripper")
 SERVICE_LIMITS = {"candidates": bounds.CANDIDATES, "verify": bounds.SERVICE_VERIFY, "verify_draws": bounds.SERVICE_VERIFY_DRAWS}
 
 
@@ -151,6 +151,7 @@ def _option_fields() -> dict[str, Any]:
     import typing
 
     from asmgrasp.planner.spec import SCORES, PlanOptions
+    from asmgrasp.planner.verify import SCHEDULES
 
     hints = typing.get_type_hints(PlanOptions)
     made: dict[str, Any] = {}
@@ -165,6 +166,8 @@ def _option_fields() -> dict[str, Any]:
             made[f.name] = (VariantName, Field(default=f.default, description=text))
         elif f.name == "verify_robust":
             made[f.name] = (Literal[SCORES], Field(default=f.default, description=text))
+        elif f.name == "verify_schedule":
+            made[f.name] = (Literal[SCHEDULES], Field(default=f.default, description=text))
         else:
             made[f.name] = (hints[f.name], Field(default=f.default, strict=True, description=text))
     return made
