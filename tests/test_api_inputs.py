@@ -66,6 +66,12 @@ CASES: dict[str, tuple[Callable[[Any], Any], type[Exception], str]] = {
     "plan-unknown-option": (lambda p: api.plan(p, turbo=True), ValueError, "unknown plan option 'turbo'"),
     "plan-draws-without-verify": (lambda p: api.plan(p, verify_draws=8), ValueError, "verify_draws needs verify"),
     "plan-robust-without-verify": (lambda p: api.plan(p, verify=0, verify_robust="quantile"), ValueError, "verify_robust needs"),
+    "plan-schedule-without-verify": (lambda p: api.plan(p, verify_schedule="halving"), ValueError, "verify_schedule needs"),
+    "plan-schedule-unknown": (
+        lambda p: api.plan(p, verify=2, verify_schedule="thirds"),
+        ValueError,
+        "verify_schedule must be one of",
+    ),
     "plan-workers-without-verify": (lambda p: api.plan(p, verify_workers=2), ValueError, "verify_workers needs verify"),
     "plan-cell-number": (lambda p: api.plan(p, cell=3), ValueError, "cell must be a preset name"),
     "plan-options-and-fields": (lambda p: api.plan(p, options=api.PlanOptions(), verify=1), ValueError, "not both"),
