@@ -598,6 +598,34 @@ def test_a_fixture_of_several_features_takes_the_one_chosen(server: str, tmp_pat
     assert r.status_code == 422 and "near" in r.text
 
 
+def test_a_socket_in_a_wall_is_a_task_with_its_axis(server: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+    """POST /tasks with ``axis``, as ``tasks import --axis``: the bar's socket in the wall found
+    along +x with its clearance; an axis that is not one refused (422) naming it."""
+    import trimesh
+    from tests.test_side_socket import BAR, DEPTH, GAP, SIDE, wall_stl
+
+    root = tmp_path_factory.mktemp("side")
+    trimesh.creation.box([BAR, SIDE, SIDE]).export(root / "bar.stl")
+    r = httpx.post(
+        f"{server}/meshes", files={"file": ("bar.stl", (root / "bar.stl").read_bytes())}, data={"units": "mm"}, timeout=60
+    )
+    part = {
+        "mesh_id": r.json()["mesh_id"],
+        "family": "shape",
+        "units": "mm",
+        "insertion_frame": f"{BAR / 2:g},0,0",
+        "decompose": "slice",
+        "fixture_units": "mm",
+    }
+    files = {"file": ("wall.stl", wall_stl(root / "wall.stl").read_bytes())}
+    r = httpx.post(f"{server}/tasks", files=files, data={**part, "axis": "+x"}, timeout=120)
+    assert r.status_code == 200, r.text
+    got = r.json()
+    assert got["axis"] == [1.0, 0.0, 0.0] and abs(got["clearance_mm"] - GAP) < 0.02 and abs(got["depth_mm"] - DEPTH) < 0.05
+    r = httpx.post(f"{server}/tasks", files=files, data={**part, "axis": "sideways"}, timeout=60)
+    assert r.status_code == 422 and "axis must be" in r.text and "sideways" in r.text, r.text
+
+
 class _Clock:
     """A test's clock: seconds that move only when told."""
 

@@ -313,6 +313,25 @@ class TaskForm(BaseModel):
     near: str | None = Field(
         default=None, max_length=100, description="with frame auto: the feature nearest x,y (the fixture file's units)"
     )
+    axis: str = Field(
+        default="down",
+        max_length=100,
+        description="the way the part goes in: down (from above, the default), +x, -x, +y, -y or X,Y,0 (a socket in a wall; "
+        "tasks import --axis)",
+    )
+
+    @field_validator("axis")
+    @classmethod
+    def _an_axis(cls, axis: str) -> str:
+        """What ``tasks import --axis`` takes (:func:`asmgrasp.tasks.side.parse_axis`)."""
+        from asmgrasp.errors import InputError
+        from asmgrasp.tasks.side import parse_axis
+
+        try:
+            parse_axis(axis)
+        except InputError as exc:
+            raise ValueError(str(exc).replace("--axis", "axis")) from None
+        return axis
 
     @field_validator("near")
     @classmethod

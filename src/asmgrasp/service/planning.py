@@ -278,7 +278,7 @@ class PlanningService:
 
     def make_task(self, fixture: Upload, req: PartRequest, how: dict[str, Any]) -> dict[str, Any]:
         """``POST /tasks``: the task of the part ``req`` names in the ``fixture`` mesh, as the form's
-        ``how`` asks (``frame``, ``fixture_units``, ``hold``, ``feature``, ``near``: ``tasks import``'s), kept."""
+        ``how`` asks (``frame``, ``fixture_units``, ``hold``, ``feature``, ``near``, ``axis``: ``tasks import``'s), kept."""
         from asmgrasp.service import tasks
 
         part = self.part(self.mesh(req.mesh_id), req)

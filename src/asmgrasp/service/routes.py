@@ -277,5 +277,5 @@ def _add_page_routes(app: FastAPI, svc: PlanningService) -> None:
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
-        how = {k: getattr(form, k) for k in ("frame", "fixture_units", "hold", "feature", "near")}
+        how = {k: getattr(form, k) for k in ("frame", "fixture_units", "hold", "feature", "near", "axis")}
         return svc.make_task(fixture, req, how)

@@ -62,12 +62,14 @@ def import_upload(
     hold: bool,
     feature: int | None = None,
     near: str | None = None,
+    axis: str = "down",
 ) -> tuple[Any, dict[str, Any]]:
     """The task of ``part`` in the fixture mesh ``data``; an :class:`AsmgraspError` (with the temporary
     file's path in its message, for the caller to scrub) where it is refused."""
     from asmgrasp.cad.fixture import FixtureSettings, import_task
     from asmgrasp.errors import InputError
     from asmgrasp.tasks.assembly import Success
+    from asmgrasp.tasks.side import parse_axis
 
     given: str | tuple[float, ...] = "auto"
     if frame.strip() != "auto":
@@ -90,6 +92,7 @@ def import_upload(
             max_faces=max_faces,
             feature=feature,
             near=point,  # type: ignore[arg-type]
+            axis=parse_axis(axis),
         )
         task, spec, _ = import_task(name, part, settings)
     finally:
@@ -118,6 +121,7 @@ def answer(key: str, task: Any, spec: dict[str, Any], part: Any) -> dict[str, An
         "clearance_mm": seat["clearance"] * 1e3,
         "capture_mm": seat["capture"] * 1e3,
         "depth_mm": seat["depth"] * 1e3,
+        "axis": list(seat.get("axis", (0.0, 0.0, -1.0))),  # the way the part goes in (fixture frame)
         "thresholds_mm": [t * 1e3 for t in spec["thresholds"]],
         "report": [scrub(str(line)) for line in spec["report"]],  # no server path (the import cache's)
         "fixture_pieces": len(fixture.pieces),
