@@ -9,8 +9,9 @@ cascade's plan, then its best K grasps checked under M draws each, three ways on
 * now: through the door every caller plans by (the variant ``verified`` of
   :class:`asmgrasp.planner.run.Planning`: draws ``--workers`` at a time on that many simulators in
   threads, a grasp dropped once it cannot win); it must choose as before;
-* halving: the same door with ``verify_schedule="halving"`` (one draw of every checked grasp, then
-  every draw of the better half): fewer insertions, a choice that may differ.
+* halving: the same door with ``verify_schedule="halving"`` (successive halving: one draw of every
+  checked grasp, then the better half with twice the draws, until one is left): fewer insertions,
+  a choice that may differ.
 
 Each plan's total time (the cascade's and the check's) over the cascade plan's, per family: the
 p50 ratio. Where halving chooses another grasp than now, both choices are executed in the trial's

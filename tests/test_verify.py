@@ -89,11 +89,11 @@ def test_verify_drops_a_grasp_once_it_cannot_win_and_chooses_as_without() -> Non
     assert low == pytest.approx(0.0) and high == pytest.approx(0.75)
 
 
-def test_halving_checks_every_grasp_once_then_the_better_half_to_the_end() -> None:
+def test_successive_halving_doubles_the_draws_as_it_halves_the_grasps() -> None:
     """Four grasps, four draws. A fails its first draw and lifts to peg 6 after (graded 0.75: what
     every draw chooses); B peg 3 throughout (0.5); C peg 6 first, then nothing (0.25); D peg 4
-    throughout (0.67). Halving keeps the better half of the first draws, C and D, runs them to the
-    end and chooses D: 10 insertions for 16, the kept grasps' outcomes those of every draw."""
+    throughout (0.67). Halving keeps the better half of the first draws, C and D, gives them a
+    second, keeps D and runs it to the end: 8 insertions for 16, D's outcome that of every draw."""
     grasps = [Grasp(x, 0, 0, 0) for x in (0.001, 0.002, 0.003, 0.004)]
     none = (False, None, 0.0)
     sim = _Scripted(
@@ -108,15 +108,19 @@ def test_halving_checks_every_grasp_once_then_the_better_half_to_the_end() -> No
     sim.redraws.clear()
     halved = verify(sim, grasps, seed=5, draws=4, schedule="halving")
     assert every.choice == 0 and halved.choice == 3 and halved.grasp == grasps[3]
-    assert halved.simulated == len(sim.redraws) == 10 and halved.requested == 16
-    assert [o.draws for o in halved.outcomes] == [1, 1, 4, 4]
-    assert halved.outcomes[2:] == every.outcomes[2:] and halved.estimate == every.outcomes[3].displacement
+    assert halved.simulated == len(sim.redraws) == 8 and halved.requested == 16
+    assert [o.draws for o in halved.outcomes] == [1, 1, 2, 4]
+    assert halved.outcomes[3] == every.outcomes[3] and halved.estimate == every.outcomes[3].displacement
     assert sorted(sim.redraws[:4]) == [VERIFY_REDRAW] * 4  # one draw of each first, the same draw
     with pytest.raises(InputError, match="schedule must be one of all, halving, got 'thirds'"):
         verify(sim, grasps, seed=5, draws=4, schedule="thirds")
-    # two grasps or one draw: nothing to halve, every draw as before
+    # two grasps: one draw each, then the better one's other three
     sim.redraws.clear()
-    assert verify(sim, grasps[:2], seed=5, draws=4, schedule="halving") == verify(sim, grasps[:2], seed=5, draws=4)
+    two = verify(sim, grasps[2:], seed=5, draws=4, schedule="halving")
+    assert two.simulated == 5 and [o.draws for o in two.outcomes] == [4, 1] and two.choice == 0
+    # draws exhausted with two left (three grasps, two draws): both complete, the better chosen
+    three = verify(sim, grasps[1:], seed=5, draws=2, schedule="halving")
+    assert [o.draws for o in three.outcomes] == [1, 2, 2] and three.grasp == grasps[3]
 
 
 def test_verification_in_parallel_and_pruned_chooses_what_the_serial_check_of_every_draw_does() -> None:

@@ -236,8 +236,8 @@ class PlanOptions:
     verify_schedule: str = setting(
         "all",
         "how the check spends its draws: all (every checked grasp's draws, a grasp dropped once it cannot win; "
-        "the default) or halving (one draw of each checked grasp first, then every draw of the better half only: "
-        "fewer insertions, a choice that may differ)",
+        "the default) or halving (successive halving: one draw of each checked grasp, then the better half with "
+        "twice the draws, until one is left: 8 insertions for K = M = 4, a choice that may differ)",
     )
     observe: bool = setting(
         False,

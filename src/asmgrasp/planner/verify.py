@@ -44,9 +44,10 @@ VERIFY_REDRAW = 2000
 ROBUST = ("mean", "quantile", "widened", "observed")
 
 #: How a verification spends its draws: ``all`` (every checked grasp's draws, a grasp dropped once
-#: its bounds show it cannot win: the same choice as simulating every draw) or ``halving`` (one
-#: draw of every checked grasp first, then the draws of the better half only, by that first draw's
-#: score, ties to the cascade's order: fewer insertions, a choice that may differ).
+#: its bounds show it cannot win: the same choice as simulating every draw) or ``halving``
+#: (successive halving: one draw of every checked grasp, then the better half by its draws so far,
+#: ties to the cascade's order, with twice the draws, until one grasp is left, which gets the rest:
+#: 8 insertions for K = M = 4 instead of 16, a choice that may differ).
 SCHEDULES = ("all", "halving")
 
 
@@ -222,16 +223,25 @@ def verify(
     def fallback_of(i: int) -> Displacement | None:
         return predictions[i] if robust == "observed" and predictions is not None else None
 
-    if schedule == "halving" and draws > 1 and len(grasps) > 2:
-        firsts = _insert_each(sims, [(grasps[i], fallback_of(i)) for i in order_checked], seed, model_noise, first_redraw, at)
-        for i, out in zip(order_checked, firsts, strict=True):
-            runs[i] = [out]
-        first_score = {i: _outcome(task, runs[i], draws, robust).key(rank[i]) for i in order_checked}
-        order_checked = sorted(order_checked, key=lambda i: first_score[i])[: math.ceil(len(grasps) / 2)]
-        order_checked.sort(key=lambda i: rank[i])
+    if schedule == "halving":  # successive halving: the draws double as the grasps halve, to one
+        alive, have = order_checked, 0
+        for i in alive:
+            runs[i] = []
+        while len(alive) > 1 and have < draws:
+            want = min(draws, max(1, 2 * have))
+            for j in range(have, want):
+                outs_j = _insert_each(sims, [(grasps[i], fallback_of(i)) for i in alive], seed, model_noise, first_redraw + j, at)
+                for i, out in zip(alive, outs_j, strict=True):
+                    runs[i].append(out)
+            have = want
+            if have < draws:
+                best_first = sorted(alive, key=lambda i: _outcome(task, runs[i], draws, robust).key(rank[i]))
+                alive = sorted(best_first[: math.ceil(len(alive) / 2)], key=lambda i: rank[i])
+        order_checked = alive
     for i in order_checked:
         outs = runs.get(i, [])
         fallback = fallback_of(i)
+        low = score_bounds([task.graded(o) for o in outs], draws, robust)[0]
         while len(outs) < draws:
             batch = [first_redraw + j for j in range(len(outs), min(draws, len(outs) + len(sims)))]
             outs += _insert_all(sims, grasps[i], seed, model_noise, batch, at, fallback)
