@@ -39,8 +39,9 @@ if TYPE_CHECKING:
 MARGIN = 0.001
 #: Where no grasp clears the fixture, the planner keeps those whose fingers land within this much
 #: of the deepest (m): the part is let go lower, already in its opening. Measured (40 paired
-#: trials, observed): the key 0.93 -> 1.00 in the default cell, 0.38 -> 1.00 in a world of 0.5 mm
-#: placement error; the ring 1.00 -> 1.00 and 0.93 -> 0.90 (docs/assembly.md).
+#: trials, observed, default cell / a world of 0.5 mm placement error with the spiral): the key
+#: 0.93 -> 1.00 / 0.38 -> 1.00, the ring 1.00 -> 1.00 / 0.93 -> 0.90, the pins 0.95 -> 0.93 /
+#: 0.68 -> 0.57, the jig 1.00 -> 1.00 / 0.90 -> 0.70 (docs/assembly.md).
 DEEPEST = 0.001
 #: The height map's cell, m.
 CELL = 0.0005
