@@ -598,6 +598,19 @@ def test_a_fixture_of_several_features_takes_the_one_chosen(server: str, tmp_pat
     assert r.status_code == 422 and "near" in r.text
 
 
+def test_a_plan_verifies_by_successive_halving_where_asked(server: str, ring: bytes) -> None:
+    """``verify_schedule``: halving checks K grasps in fewer insertions and says so; without
+    ``verify`` it is refused beside the field (422), as an unknown schedule is."""
+    mesh_id = _mesh_id(server, ring)
+    r = httpx.post(f"{server}/plan", json=_ring_body(mesh_id, verify=3, verify_draws=2, verify_schedule="halving"), timeout=120)
+    assert r.status_code == 200, r.text
+    checked = r.json()["verification"]
+    assert checked["schedule"] == "halving" and checked["simulated"] <= 3 + 2 * 1
+    for more in ({"verify_schedule": "halving"}, {"verify": 2, "verify_schedule": "thirds"}):
+        r = httpx.post(f"{server}/plan", json=_ring_body(mesh_id, **more), timeout=60)
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "verify_schedule"], r.text
+
+
 def test_a_socket_in_a_wall_is_a_task_with_its_axis(server: str, tmp_path_factory: pytest.TempPathFactory) -> None:
     """POST /tasks with ``axis``, as ``tasks import --axis``: the bar's socket in the wall found
     along +x with its clearance; an axis that is not one refused (422) naming it."""
