@@ -42,6 +42,9 @@ NEEDS = ("networks", "simulator", "truth")
 #: How a verification scores a grasp's draws (:mod:`asmgrasp.planner.verify`): ``configured``
 #: takes the request's score (``PlanOptions.verify_robust``, ``EvalConfig.verify_robust``).
 SCORES = ("mean", "quantile", "widened", "observed")
+#: How a verification spends its draws (:func:`asmgrasp.planner.verify.verify`): ``all`` (every
+#: checked grasp's, a grasp dropped once it cannot win) or ``halving`` (successive halving).
+SCHEDULES = ("all", "halving")
 
 
 class Pool(Protocol):
@@ -281,8 +284,6 @@ class PlanOptions:
             raise bad("verify_robust", f"must be one of {', '.join(SCORES)}, got {self.verify_robust!r}")
         if self.verify_robust == "observed" and self.observe is False:
             raise bad("verify_robust", "'observed' chooses grasps for the in-hand view: give observe (--observe) too")
-        from asmgrasp.planner.verify import SCHEDULES
-
         if self.verify_schedule not in SCHEDULES:
             raise bad("verify_schedule", f"must be one of {', '.join(SCHEDULES)}, got {self.verify_schedule!r}")
         if self.search is not None:

@@ -26,6 +26,7 @@ import numpy as np
 
 from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
+from asmgrasp.planner.spec import SCHEDULES
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
 from asmgrasp.tasks import task_of
 from asmgrasp.types import Displacement, Grasp, Pose
@@ -43,12 +44,12 @@ VERIFY_REDRAW = 2000
 #: its true displacement: the grasps chosen for the view, :mod:`asmgrasp.planner.observe`).
 ROBUST = ("mean", "quantile", "widened", "observed")
 
-#: How a verification spends its draws: ``all`` (every checked grasp's draws, a grasp dropped once
-#: its bounds show it cannot win: the same choice as simulating every draw) or ``halving``
-#: (successive halving: one draw of every checked grasp, then the better half by its draws so far,
-#: ties to the cascade's order, with twice the draws, until one grasp is left, which gets the rest:
-#: 8 insertions for K = M = 4 instead of 16, a choice that may differ).
-SCHEDULES = ("all", "halving")
+# How a verification spends its draws (SCHEDULES, from asmgrasp.planner.spec): ``all`` (every
+# checked grasp's draws, a grasp dropped once its bounds show it cannot win: the same choice as
+# simulating every draw) or ``halving`` (successive halving: one draw of every checked grasp, then
+# the better half by its draws so far, ties to the cascade's order, with twice the draws, until one
+# grasp is left, which gets the rest: 8 insertions for K = M = 4 instead of 16, a choice that may
+# differ).
 
 
 def widened(noise: NoiseModel) -> NoiseModel:

@@ -150,8 +150,7 @@ def _option_fields() -> dict[str, Any]:
     import dataclasses
     import typing
 
-    from asmgrasp.planner.spec import SCORES, PlanOptions
-    from asmgrasp.planner.verify import SCHEDULES
+    from asmgrasp.planner.spec import SCHEDULES, SCORES, PlanOptions
 
     hints = typing.get_type_hints(PlanOptions)
     made: dict[str, Any] = {}
