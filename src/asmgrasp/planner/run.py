@@ -202,8 +202,10 @@ def reachable(grasps: list[Grasp], task: Any, planner: Planner) -> list[Grasp]:
     room = None if task is None else finger_room(task, planner.part, planner.cell.gripper)
     if room is None or not grasps:
         return grasps
-    room_m = room.room(grasp_rows(grasps))
-    keep = room_m >= 0.0 if (room_m >= 0.0).any() else room_m >= room_m.max() - DEEPEST
+    stands = room.room(grasp_rows(grasps))  # m above the fixture with the part seated
+    keep = stands >= 0.0
+    if not keep.any():
+        keep = stands >= stands.max() - DEEPEST
     return [g for g, k in zip(grasps, keep, strict=True) if k]
 
 

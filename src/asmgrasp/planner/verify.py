@@ -216,7 +216,8 @@ def verify(
     task, model_noise = _task_and_noise(sim, noise, robust)
     if robust == "observed" and (predictions is None or len(predictions) != len(grasps)):
         raise InputError("verify robust 'observed' needs each grasp's prediction (the view's fallback)")
-    sims = sim.replicas(min(workers, max(draws, len(grasps) if schedule == "halving" else 1))) if workers > 1 else [sim]
+    at_once = max(draws, len(grasps)) if schedule == "halving" else draws  # halving's first round: one draw of each grasp
+    sims = sim.replicas(min(workers, at_once)) if workers > 1 else [sim]
     runs: dict[int, list[Any]] = {}
     best_low = -math.inf
     order_checked = sorted(range(len(grasps)), key=lambda i: rank[i])

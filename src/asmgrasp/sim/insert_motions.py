@@ -224,10 +224,13 @@ class InsertionMotions:
         force sensor tells): fingers that touched first have nothing to search. With the search's
         ``twist``, the hand holds its yaw with at most that torque all the way down (a compliant
         wrist: a chamfer or a pin turns the part)."""
-        model, ids, search = self.scene.model, self.scene.ids, self.search
-        if search.twist > 0:
-            model.actuator_forcelimited[ids.act_yaw] = 1
-            model.actuator_forcerange[ids.act_yaw] = [-search.twist, search.twist]
+        twist = self.search.twist
+        if twist <= 0:
+            self._lower(stop_z, search_above)
+            return
+        model, ids = self.scene.model, self.scene.ids
+        model.actuator_forcelimited[ids.act_yaw] = 1
+        model.actuator_forcerange[ids.act_yaw] = [-twist, twist]
         try:
             self._lower(stop_z, search_above)
         finally:
