@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.parts.part import Part
+from asmgrasp.perception.hand import HandFit, fit_hand
 from asmgrasp.perception.registration import SurfaceModel, distances, gicp, model_of, pose_of, refine_on_mesh
 from asmgrasp.perception.registration import spread as view_spread
 from asmgrasp.sim.inhand import InHandCamera, InHandView, presented, render_in_hand
@@ -49,6 +50,7 @@ class ObserveConfig:
     min_inliers: float = 0.85
     max_rmse: float = 0.0007
     refine_steps: int = 15  # the final point-to-plane steps on the dense mesh (0: GICP's pose as it is)
+    hand: bool = True  # read the part against the fingers seen in the view (perception.hand), not the commanded hand
 
 
 @dataclass(frozen=True)
@@ -257,6 +259,15 @@ def _starts(prior: Pose, cfg: ObserveConfig) -> list[NDArray[np.float64]]:
     return out
 
 
+def against_hand(view: InHandView) -> HandFit:
+    """Where the fingers in ``view`` say the hand is relative to the camera (:func:`fit_hand` on the
+    gripper's boxes): the shift that moves the view's points off the view pose's placement error.
+    A view without its fingers' points (none in view, or a view made without them) gives no fit."""
+    if view.finger_points is None or view.boxes is None:
+        return HandFit(np.zeros(3), 0, 0, math.nan)
+    return fit_hand(view.finger_points, view.boxes)
+
+
 @dataclass
 class Observer:
     """The estimate an insertion asks for after the lift (``InsertionSimulator.insert``'s estimate
@@ -275,6 +286,7 @@ class Observer:
     config: ObserveConfig = field(default_factory=ObserveConfig)
     last: InHandEstimate | None = None
     view: InHandView | None = None  # the last view (its depth image: the picture)
+    hand: HandFit | None = None  # the last view's fingers registered (None: not asked, or not lifted)
     seconds: float = 0.0
 
     @property
@@ -285,12 +297,15 @@ class Observer:
 
     def __call__(self, g: GraspResult) -> Displacement:
         if not g.valid or not g.lifted:  # nothing in the hand to look at: no view, the prediction kept
-            self.last, self.view, self.seconds = InHandEstimate(None, 0, math.nan, math.inf, "not lifted"), None, 0.0
+            self.last, self.view, self.hand = InHandEstimate(None, 0, math.nan, math.inf, "not lifted"), None, None
+            self.seconds = 0.0
             return self.fallback
         t0 = time.perf_counter()
         view = self.view = render_in_hand(self.sim, self.in_use, np.random.default_rng([self.seed, 0x1A4D]))
         prior = prior_pose(self.part, g, self.belief, self.fallback)
-        self.last = register(self.part, view, prior, self.config, self.seed)
+        self.hand = against_hand(view) if self.config.hand else None
+        seen_points = view if self.hand is None else ViewPoints(view.points + self.hand.shift, view.camera + self.hand.shift)
+        self.last = register(self.part, seen_points, prior, self.config, self.seed)
         self.seconds = time.perf_counter() - t0
         if self.last.pose is None:
             return self.fallback

@@ -31,12 +31,25 @@ from asmgrasp.cell.sensors import IDEAL
 from asmgrasp.sim.sensors import get_sensor
 from asmgrasp.types import PinholeCamera
 
-__all__ = ["InHandCamera", "InHandView", "camera_frame", "ray_directions", "render_in_hand"]
+__all__ = ["Boxes", "InHandCamera", "InHandView", "camera_frame", "ray_directions", "render_in_hand"]
 
 #: The geom groups a ray sees: the part's pieces (1) and the gripper (2); not the table, the
 #: part's collision proxy or the fixture (:mod:`asmgrasp.sim.scene`).
 _SEEN_GROUPS = np.array([0, 1, 1, 0, 0, 0], dtype=np.uint8)
 _GRIPPER_GROUP = 2
+
+
+@dataclass(frozen=True, eq=False)
+class Boxes:
+    """The gripper's boxes where the robot believes they are: centres (B, 3), rotations (B, 3, 3:
+    columns the box's axes in the world) and half sizes (B, 3), m."""
+
+    centres: NDArray[np.float64]
+    rotations: NDArray[np.float64]
+    halves: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.centres)
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +62,8 @@ class InHandView:
     camera: NDArray[np.float64]
     hand: NDArray[np.float64]  # x, y, z (grasp point), yaw
     finger_rays: int  # rays that met a finger (masked)
+    finger_points: NDArray[np.float64] | None = None  # those rays' points (world, placed as ``points``)
+    boxes: Boxes | None = None  # the gripper's boxes where the robot believes them (its model and encoders)
 
 
 def camera_frame(camera: InHandCamera, yaw: float) -> NDArray[np.float64]:
@@ -117,7 +132,21 @@ def render_in_hand(sim: Any, camera: InHandCamera, rng: np.random.Generator) -> 
     part = hit & ~finger
     points = believed + dirs[part] * depth[part, None]  # the robot's frame: its believed camera pose
     image = depth.reshape(camera.pixels, camera.pixels).astype(np.float32)
-    return InHandView(points, image, believed, hand, int(finger.sum()))
+    fingers = believed + dirs[finger] * depth[finger, None]
+    return InHandView(points, image, believed, hand, int(finger.sum()), fingers, gripper_boxes(sim))
+
+
+def gripper_boxes(sim: Any) -> Boxes:
+    """The gripper's box geoms (palm, pads, fingers) as the robot's model and encoders place them:
+    in the simulator the hand is where the robot believes it (the view pose's error is the camera's
+    offset, :func:`render_in_hand`), so its geoms' poses are the belief."""
+    m, d = sim.model, sim.data
+    ids = [i for i in range(m.ngeom) if m.geom_group[i] == _GRIPPER_GROUP and m.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX]
+    return Boxes(
+        np.array(d.geom_xpos[ids], dtype=np.float64).reshape(-1, 3),
+        np.array(d.geom_xmat[ids], dtype=np.float64).reshape(-1, 3, 3),
+        np.array(m.geom_size[ids], dtype=np.float64).reshape(-1, 3),
+    )
 
 
 def pinhole(camera: InHandCamera) -> PinholeCamera:
@@ -164,4 +193,6 @@ def _sensed_view(
     part = hit & ~finger & np.isfinite(depth)
     points = believed + dirs[part] * depth[part, None]
     image = depth.reshape(shape).astype(np.float32)
-    return InHandView(points, image, believed, hand, int(finger.sum()))
+    seen = finger & np.isfinite(depth)
+    fingers = believed + dirs[seen] * depth[seen, None]
+    return InHandView(points, image, believed, hand, int(finger.sum()), fingers, gripper_boxes(sim))
