@@ -21,7 +21,8 @@ from asmgrasp.parts.files import part_from_json
 from asmgrasp.parts.part import Part
 
 #: Bumped whenever a cached part would come out differently.
-CACHE_FORMAT = 6  # 5: slices merged up stacks of layers (MeshSettings.merge_layers); 6: their lofts inset less
+CACHE_FORMAT = 7  # 5: slices merged up stacks of layers (MeshSettings.merge_layers); 6: their lofts inset less;
+# 7: round bores in the fewest sides, gears' root arcs kept in the core, a bore measured at its narrowest (issue 40)
 
 
 def cache_root(cache_dir: Path | str | None = None) -> Path:

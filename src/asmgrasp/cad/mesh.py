@@ -20,8 +20,10 @@ The simulator, the depth renderer and the planner work on parts made of convex p
      cells; prisms where the layer's faces are vertical, lofted hulls where they slope (a chamfer
      keeps its slope); consecutive layers whose outlines agree within ``tolerance`` share one cut
      into cells, and each cell's pieces up them become one hull where that strays no more than
-     ``tolerance`` (a chamfered tooth is one hull, not three). A 24-tooth gear with a bore and a hub
-     is ~110 pieces, the same gear chamfered at both faces ~80, a chamfered nut ~35.
+     ``tolerance`` (a chamfered tooth is one hull, not three); a round bore the regular polygon of
+     the fewest sides within ``tolerance``. A 24-tooth gear with a bore and a hub is ~90 pieces, the
+     same gear chamfered at both faces ~80, a chamfered nut ~35, a 32-tooth CAD gear with root
+     fillets, a hub and chamfers ~140 (issue 40).
    * ``coacd`` (:mod:`asmgrasp.cad.coacd`): CoACD's approximate convex decomposition (Wei et al.,
      SIGGRAPH 2022), for meshes with curved or sloped faces that slices follow badly. It runs on a
      copy simplified to at most :data:`~asmgrasp.cad.coacd.COACD_FACES` faces (PyPI
@@ -138,6 +140,15 @@ def _build_guarded(
         raise InputError(f"cannot make a part of mesh {str(p)!r}: {type(exc).__name__}: {_one_line(exc)}") from None
 
 
+def _narrowest(shadow: Any, bottom: Any, frame_xy: np.ndarray) -> Any:
+    """Where to measure a gear's bore: the shadow (all layers' cross-sections together) where its
+    hole holds the insertion frame: a bore through, at its narrowest (a chamfered bore's bottom
+    layer is the chamfer's width, wider than the bore; issue 40); else the bottom layer's."""
+    point = shapely.Point(float(frame_xy[0]), float(frame_xy[1]))
+    through = any(shapely.Polygon(h).contains(point) for poly in polygons(shadow) for h in poly.interiors)
+    return shadow if through else bottom
+
+
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return text[:200] + ("..." if len(text) > 200 else "")
@@ -176,7 +187,7 @@ def _build(
         f"insertion frame ({how}): {', '.join(f'{v:.6g}' for v in in_file)} {settings.units} in the file, yaw {yaw:.4f} rad"
     )
     bottom = section(mesh, (boundaries[0] + boundaries[1]) / 2)  # the lowest layer's cross-section
-    hole = measure_bore(bottom, frame_xyz[:2], settings.bore, given) if needs.bore else None
+    hole = measure_bore(_narrowest(shadow, bottom, frame_xyz[:2]), frame_xyz[:2], settings.bore, given) if needs.bore else None
     pieces, chosen, layers, errors = choose_decomposition(
         mesh, boundaries, settings, hole, frame_xyz, report, cache_dir, progress
     )

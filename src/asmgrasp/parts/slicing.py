@@ -15,6 +15,10 @@ cells, and each cell's pieces up the stack are joined (:func:`merge_column`) whe
 strays no more than ``tolerance`` from them at any height: prisms of one cell into one prism, a
 chamfered tooth's lofts and the prism between them into one hull.
 
+Where layers are merged, a round hole (a bore) becomes the regular polygon of the fewest sides
+within ``tolerance`` (:func:`round_holes`: a convex piece borders one side of a hole), and a gear's
+cells keep its root arcs in the core (:func:`_rooted_core`; issue 40).
+
 The pieces cannot overlap: each lies inside its cell's column and its stack.
 """
 
@@ -58,19 +62,128 @@ def slice_mesh(
     pieces: list[Piece] = []
     used: set[int] = set()
     for group in groups:
-        shadow = simplify_region(shapely.union_all([cuts[k].shadow for k in group]).buffer(0), tolerance)
+        raw = shapely.union_all([cuts[k].shadow for k in group]).buffer(0)
+        shadow = simplify_region(raw, tolerance)
+        if merge:  # merge=False: every layer sliced apart as before layers were merged, bores and all
+            shadow = round_holes(shadow, raw, tolerance)
         for poly in polygons(shadow):
             if poly.area < 1e-9:
                 continue
             outer = g2.ccw(g2.quantize(np.asarray(poly.exterior.coords)[:-1]))
             holes = [g2.quantize(np.asarray(h.coords)[:-1])[::-1] for h in poly.interiors]
-            for cell in convex_cells(outer, holes):
+            for cell in _cells(outer, holes) if merge else convex_cells(outer, holes):
                 column = [(k, _cell_piece(cell, cuts[k], tolerance)) for k in group]
                 found = [(k, pc) for k, pc in column if pc is not None]
                 used.update(k for k, _ in found)
                 pieces += merge_column([pc for _, pc in found], tolerance) if merge else [pc for _, pc in found]
     layers = [(cuts[k].q0, cuts[k].q1) for k in sorted(used)]
     return pieces, layers, [cuts[k].sloped for k in sorted(used)]
+
+
+def round_holes(shadow: Any, raw: Any, tolerance: float) -> Any:
+    """``shadow`` (``raw`` simplified within ``tolerance``, m) with each round hole (a bore: its
+    ring in ``raw`` within ``tolerance`` of a circle) the regular polygon of the fewest sides that
+    holds it and strays no more than ``tolerance`` from it. A bore's sides are its pieces around it
+    (a convex piece borders one side of a hole); Douglas-Peucker keeps ~1.6 times as many: a
+    4 mm bore within 0.05 mm is 20 sides, not 32 (issue 40)."""
+    rounds = []
+    for poly in polygons(raw):
+        for ring in poly.interiors:
+            xy = np.asarray(ring.coords)[:-1]
+            centre = xy.mean(axis=0)
+            radii = np.linalg.norm(xy - centre, axis=1)
+            lo, hi = float(radii.min()), float(radii.max())
+            if len(xy) < 8 or hi - lo > tolerance / 2 or hi >= lo + tolerance:
+                continue
+            sides = max(3, math.ceil(math.pi / math.acos(hi / (lo + tolerance))))
+            if sides >= len(xy):
+                continue
+            angles = 2 * math.pi * (np.arange(sides) + 0.5) / sides
+            apothem = hi * (1 + 1e-9) + 1e-9  # its sides just outside the ring's farthest corner
+            corners = centre + (apothem / math.cos(math.pi / sides)) * np.column_stack([np.cos(angles), np.sin(angles)])
+            rounds.append((shapely.Polygon(ring), shapely.Polygon(corners)))
+    if not rounds:
+        return shadow
+    out = []
+    for poly in polygons(shadow):
+        outline, holes = shapely.Polygon(poly.exterior), []
+        for ring in poly.interiors:
+            hole = shapely.Polygon(ring)
+            match = [new for old, new in rounds if hole.contains(old.representative_point())]
+            fits = len(match) == 1 and outline.contains(match[0])
+            holes.append(np.asarray((match[0].exterior if fits else ring).coords))
+        out.append(shapely.Polygon(poly.exterior, holes))
+    return shapely.union_all(out)
+
+
+def _cells(outer: np.ndarray, holes: list[np.ndarray]) -> list[np.ndarray]:
+    """The convex cells of the polygon ``outer`` with ``holes``: :func:`convex_cells`', or, around
+    one hole, those of a core that keeps the roots (:func:`_rooted_core`) where they are fewer."""
+    cells = convex_cells(outer, holes)
+    if len(holes) == 1:
+        rooted = _rooted_core(outer, holes[0])
+        if rooted is not None and len(rooted) < len(cells):
+            return rooted
+    return cells
+
+
+def _rooted_core(outer: np.ndarray, hole: np.ndarray) -> list[np.ndarray] | None:
+    """A gear's cells with its root circle kept whole: the core the convex hull of the outline's
+    corners nearest the hole (the farthest dropped until it lies inside the outline: the root
+    circle's arcs and the fillets' feet), cut into sectors about the hole, and each lobe outside
+    it (a tooth and its fillets) in its own convex pieces. :func:`convex_cells`' core is the hull
+    of the reflex corners only, and leaves each root arc a sliver of its own (issue 40). None
+    where that is not possible."""
+    outline = g2.ccw(np.asarray(outer, dtype=np.float64))
+    region = shapely.Polygon(outline, [hole])
+    solid = shapely.Polygon(outline).buffer(1e-9)
+    distance = np.linalg.norm(outline - np.asarray(hole, dtype=np.float64).mean(axis=0), axis=1)
+    kept, core = outline, None
+    for limit in np.unique(distance)[::-1]:
+        kept = outline[distance <= limit]
+        if len(kept) < 3:
+            return None
+        hull = shapely.convex_hull(shapely.MultiPoint(kept))
+        if hull.geom_type == "Polygon" and hull.difference(solid).area <= 1e-12:
+            core = hull
+            break
+    if core is None or not shapely.Polygon(hole).buffer(-1e-9).within(core):
+        return None
+    corner = g2.ccw(g2.quantize(np.asarray(core.exterior.coords)[:-1]))
+    cells = convex_cells(corner, [hole])
+    for lobe in polygons(region.difference(shapely.Polygon(corner))):
+        if lobe.area < 1e-12:
+            continue
+        if lobe.interiors:
+            return None
+        cells += _fewest_cells(g2.ccw(g2.quantize(np.asarray(lobe.exterior.coords)[:-1])))
+    if abs(sum(shapely.Polygon(c).area for c in cells) - region.area) > 1e-7 * region.area:
+        return None  # the pieces must tile the region
+    return cells
+
+
+def _fewest_cells(ring: np.ndarray) -> list[np.ndarray]:
+    """A simple polygon's convex pieces: Hertel-Mehlhorn's, or, where fewer, those of the polygon
+    first cut along a diagonal between two of its reflex corners (that resolves both; a tooth's
+    base between its two fillets is such a cut, which Hertel-Mehlhorn's triangulation may miss)."""
+    best = g2.convex_decomposition(ring)
+    reflex = np.flatnonzero(g2.turn_cross(ring) < 0).tolist()
+    if len(best) <= 2 or len(reflex) < 2:
+        return best
+    inside = shapely.Polygon(ring)
+    n = len(ring)
+    for i, j in itertools.combinations(reflex, 2):
+        if (j - i) % n in (1, n - 1):
+            continue
+        a, b = ring[i], ring[j]
+        inner = shapely.LineString([a + 1e-6 * (b - a), b - 1e-6 * (b - a)])
+        if not inside.contains(inner):
+            continue
+        halves = [ring[i : j + 1], np.concatenate([ring[j:], ring[: i + 1]])]
+        cells = [c for half in halves for c in g2.convex_decomposition(half)]
+        if len(cells) < len(best):
+            best = cells
+    return best
 
 
 @dataclass(frozen=True)
