@@ -236,6 +236,27 @@ def test_a_moved_base_frame_and_a_hand_held_elsewhere_give_the_same_estimate(whe
     assert np.linalg.norm(np.asarray(observed_part.position) - np.asarray(view.position)) > 0.25  # seen where the hand was
 
 
+def test_a_camera_placed_off_is_read_against_the_fingers_it_sees(where: Path, tmp_path: Path) -> None:
+    """The camera's pose given 0.8 mm off where it was (a hand placed at the view pose with that
+    error, or a calibration so far off): every point of the image moves with it, the fingers seen
+    are registered to the gripper's boxes, and the estimate is the one from the true pose."""
+    case = _case("gear", where)
+    first = _observe(case)
+    off = np.array([0.0005, -0.0004, 0.0005])
+    matrix = np.asarray(json.loads(case["camera_pose"].read_text())["matrix"])
+    matrix[:3, 3] += off
+    moved = tmp_path / "camera_pose_off.json"
+    moved.write_text(json.dumps({"matrix": matrix.tolist()}))
+    seen = _observe(dict(case, camera_pose=moved))
+    assert seen["view"] == "ok", seen["view"]
+    assert seen["fingers"]["pinned"] == 3, seen["fingers"]
+    np.testing.assert_allclose(
+        np.asarray(seen["fingers"]["shift_mm"]) * 1e-3, -off + np.asarray(first["fingers"]["shift_mm"]) * 1e-3, atol=5e-5
+    )
+    mm, deg = _apart(seen["displacement"]["observed"], first["displacement"]["observed"])
+    assert mm < 0.05 and deg < 0.05, (mm, deg)
+
+
 def test_a_view_that_cannot_be_trusted_is_refused_and_says_why(where: Path, tmp_path: Path) -> None:
     case = _case("bracket", where)
     seeing, cell = case["seeing"], case["planned"].planner.cell

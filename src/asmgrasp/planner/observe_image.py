@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from asmgrasp.cell import Cell
 from asmgrasp.errors import InputError
+from asmgrasp.perception.hand import HandFit, fit_hand
 from asmgrasp.planner.observe import (
     InHandEstimate,
     ObserveConfig,
@@ -40,6 +41,7 @@ from asmgrasp.planner.observe import (
 )
 from asmgrasp.planner.plan_record import PlanRecord
 from asmgrasp.planner.robot import pose_from_values, pose_json
+from asmgrasp.sim.inhand import Boxes
 from asmgrasp.types import Displacement, PinholeCamera, Pose
 
 __all__ = ["ImageConfig", "ImageObservation", "observe_record", "part_points", "read_image"]
@@ -76,16 +78,55 @@ def part_points(
     """The part's points among an image's ``world`` points: the hand at ``hand`` (world), the part
     predicted at ``predicted``; the others counted (elsewhere: beyond the part's reach from its
     predicted centre; the gripper's: within it, in the gripper's boxes or above the palm's underside)."""
+    points, _, counts = _split(world, hand, record, predicted, cfg)
+    return points, counts
+
+
+def _split(
+    world: NDArray[np.float64], hand: Pose, record: PlanRecord, predicted: Pose, cfg: ImageConfig
+) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, int]]:
+    """:func:`part_points`, with the points in the gripper's boxes (the fingers and the palm seen:
+    what :func:`hand_fit` registers)."""
     part = record.part
     centre = predicted.apply(np.asarray(part.geometric_center))
     near = np.linalg.norm(world - centre, axis=1) <= float(np.linalg.norm(part.size)) / 2 + cfg.reach
     local = hand.inverse().apply(world[near])
     m = cfg.finger_margin
-    gripper = local[:, 2] > record.cell.gripper.palm_bottom - m  # the palm and whatever holds it
+    above = local[:, 2] > record.cell.gripper.palm_bottom - m  # the palm and whatever holds it
+    boxed = np.zeros(len(local), dtype=bool)
     for box, half in gripper_boxes(record.cell, record.opening):
-        gripper |= np.all(np.abs(local - box) <= half + m, axis=1)
+        boxed |= np.all(np.abs(local - box) <= half + m, axis=1)
+    gripper = above | boxed
     counts = {"part": int((~gripper).sum()), "gripper": int(gripper.sum()), "elsewhere": int((~near).sum())}
-    return world[near][~gripper], counts
+    return world[near][~gripper], world[near][boxed], counts
+
+
+def world_boxes(record: PlanRecord, hand: Pose) -> Boxes:
+    """The gripper's boxes (:func:`gripper_boxes`) with the hand at ``hand`` (world)."""
+    boxes = gripper_boxes(record.cell, record.opening)
+    rot = hand.rotation_matrix()
+    return Boxes(
+        np.array([hand.apply(c) for c, _ in boxes], dtype=np.float64),
+        np.repeat(rot[None], len(boxes), axis=0),
+        np.array([h for _, h in boxes], dtype=np.float64),
+    )
+
+
+def hand_fit(
+    world: NDArray[np.float64], hand: Pose, record: PlanRecord, predicted: Pose, cfg: ImageConfig
+) -> tuple[NDArray[np.float64], dict[str, int], HandFit | None]:
+    """The part's points, read against the fingers the image sees (as the simulated view,
+    :func:`asmgrasp.planner.observe.against_hand`): the gripper's points registered to its boxes
+    at ``hand``, the image's points moved by the fit, and split again there. Without
+    ``cfg.observe.hand``: :func:`part_points` as they are, no fit."""
+    points, fingers, counts = _split(world, hand, record, predicted, cfg)
+    if not cfg.observe.hand:
+        return points, counts, None
+    fit = fit_hand(fingers, world_boxes(record, hand))
+    if not fit.used:
+        return points, counts, fit
+    points, _, counts = _split(world + fit.shift, hand, record, predicted, cfg)
+    return points, counts, fit
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +146,7 @@ class ImageObservation:
     planned: dict[str, Any]
     robot: dict[str, Any] = field(repr=False)
     seconds: dict[str, float] = field(default_factory=dict)
+    fingers: HandFit | None = None  # the gripper seen in the image, registered (None: not asked)
 
     @property
     def displacement(self) -> Displacement:
@@ -121,6 +163,7 @@ class ImageObservation:
                 "corrected_by": "view" if self.observed is not None else "prediction (the view was refused)",
             },
             "hand_pose": self.hand,
+            "fingers": None if self.fingers is None else self.fingers.to_json(),
             "part_pose": {
                 "predicted": pose_json(self.predicted_part),
                 "observed": None if self.observed_part is None else pose_json(self.observed_part),
@@ -131,7 +174,8 @@ class ImageObservation:
             "seconds": self.seconds,
             "units": (
                 "m, rad; displacement: dx, dy, dz (world-aligned), dtheta; poses: the base frame (matrix: 4 x 4 rows, "
-                "xyz_quat_xyzw); hand_pose and insertion: the TCP's or, with the plan's --tcp, the flange's"
+                "xyz_quat_xyzw); hand_pose and insertion: the TCP's or, with the plan's --tcp, the flange's; fingers: "
+                "shift_mm the image's points moved by (the table's frame, z up) to put the seen fingers on the gripper's boxes"
             ),
         }
 
@@ -229,10 +273,11 @@ def observe_record(
     prior = prior_at(record.part, record.settled, record.reached, record.held, record.estimate)
     moved = None if hand_pose is None else hand_given.compose(view_hand.inverse())  # the plan's view pose to the hand's
     prior_here = prior if moved is None else moved.compose(prior)
-    points, counts = part_points(_world_points(depth, camera, cam_world), hand_given, record, prior_here, cfg)
+    points, counts, fit = hand_fit(_world_points(depth, camera, cam_world), hand_given, record, prior_here, cfg)
     if counts["part"] == 0:
         raise InputError(_not_in_view(counts, depth, camera, cam_world, prior_here.apply(record.part.geometric_center)))
-    seen = register(record.part, ViewPoints(points, np.asarray(cam_world.position)), prior_here, cfg.observe)
+    shift = np.zeros(3) if fit is None else fit.shift
+    seen = register(record.part, ViewPoints(points, np.asarray(cam_world.position) + shift), prior_here, cfg.observe)
     t1 = time.perf_counter()
     observed = None
     if seen.pose is not None:
@@ -252,4 +297,5 @@ def observe_record(
         planned,
         record.robot,
         {"registration": t1 - t0, "execution": time.perf_counter() - t1},
+        fit,
     )
