@@ -4,69 +4,18 @@ import's tolerance, its bore open and its hub kept, and it lifts in a grasp tria
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
-import shapely
 import trimesh
 from scipy.spatial import ConvexHull
-from tests import cad_meshes
+from tests.cad_meshes import BORE, HUB_HEIGHT, MODULE, RIM, TEETH, hub_gear
 
 from asmgrasp.cad import load_mesh_part
 from asmgrasp.parts.solid import Hull, Prism
 from asmgrasp.sim.trial import GraspSimulator
 from asmgrasp.types import Grasp
-
-#: The gear's shape (mm): 32 teeth of this module (tip diameter 17 modules = 39.95 mm), the rim and
-#: web this wide, a hub of this diameter standing this far above them, the bore, the chamfers.
-TEETH, MODULE, RIM, HUB, HUB_HEIGHT, BORE, CHAMFER = 32, 1.175, 10.0, 20.0, 8.0, 8.0, 0.5
-
-
-def tooth_ring(flank_points: int = 40) -> shapely.Polygon:
-    """The teeth's outline as CAD draws it (mm): 20 degree involute flanks of ``flank_points``
-    points, the root circle's arcs between them, root fillets of 0.3 modules and tip edges rounded
-    0.1 mm, each arc of many points."""
-    ra, rf = TEETH * MODULE / 2 + MODULE, TEETH * MODULE / 2 - 1.25 * MODULE
-    flanks = cad_meshes._gear_outline(TEETH, MODULE, flank_points)
-    root = shapely.Point(0, 0).buffer(rf, 4 * TEETH)  # the root circle, 16 points per tooth
-    tips = shapely.Point(0, 0).buffer(ra, 4 * TEETH)
-    ring = shapely.union_all([flanks, root]).intersection(tips)
-    fillet = 0.3 * MODULE
-    ring = ring.buffer(fillet, 6).buffer(-fillet, 6)  # concave corners rounded: the root fillets
-    return ring.buffer(-0.1, 3).buffer(0.1, 3)  # convex ones: the tips' edges
-
-
-def hub_gear(path: Path, flank_points: int = 40, chamfer: float = CHAMFER) -> Path:
-    """A spur gear as an industrial CAD export: 32 involute teeth (``flank_points`` points per
-    flank), a 10 mm rim and web, a 20 mm hub standing 8 mm above them on one side, an 8 mm bore
-    through; the teeth chamfered at 45 degrees at both faces (0.5 mm), the hub's top edge and the
-    bore's two ends chamfered 0.5 mm. Written as STL, each triangle its own three vertices (as CAD
-    exports do), with its bottom face at z = 0; 20,000+ faces. Insertion frame: (0, 0, 0)."""
-    ra = TEETH * MODULE / 2 + MODULE
-    ring = tooth_ring(flank_points)
-    n = TEETH * 8 * 4  # the round parts' sides: as fine as the teeth
-    gear = trimesh.creation.extrude_polygon(ring, RIM)
-    big = RIM + ra + 5.0  # the tooth chamfers' cones (45 degrees: as tall as wide)
-    top = trimesh.creation.cone(radius=big, height=big, sections=n)
-    top.apply_translation([0.0, 0.0, RIM + ra - chamfer - big])
-    bottom = trimesh.creation.cone(radius=big, height=big, sections=n)
-    bottom.apply_transform(trimesh.transformations.rotation_matrix(math.pi, [1, 0, 0]))
-    bottom.apply_translation([0.0, 0.0, big - (ra - chamfer)])
-    if chamfer > 0:
-        gear = gear.intersection(top).intersection(bottom)
-    # the hub and the bore, solids of revolution of their (radius, height) profiles: the hub from
-    # inside the rim up, its top edge chamfered; the bore through, both its ends chamfered
-    top_z, c = RIM + HUB_HEIGHT, max(chamfer, 1e-3)
-    hub = [(0.0, RIM - 1.0), (HUB / 2, RIM - 1.0), (HUB / 2, top_z - c), (HUB / 2 - c, top_z), (0.0, top_z)]
-    gear = gear.union(trimesh.creation.revolve(hub, sections=n))
-    r = BORE / 2
-    bore = [(0.0, -1.0), (r + c + 1.0, -1.0), (r, c), (r, top_z - c), (r + c + 1.0, top_z + 1.0), (0.0, top_z + 1.0)]
-    gear = gear.difference(trimesh.creation.revolve(bore, sections=n // 2))
-    gear.unmerge_vertices()  # unwelded: each triangle its own vertices
-    gear.export(path)
-    return path
 
 
 @pytest.fixture(autouse=True)
