@@ -5,9 +5,10 @@ world ten times sloppier in placement (docs/results/cells/franka_hand_sloppy.tom
 ``commanded`` (ObserveConfig(hand=False): the part read against where the hand was commanded) and
 ``fingers`` (the default: the fingers in the same view registered first, perception.hand). Paired:
 the same grasp, the same view, the same noise. Prints median / p90 / max (mm, deg) per cell and
-variant, one JSON line last.
+variant, one JSON line last. ``--sensor``: the in-hand camera's sensor model in both cells (its
+noise, holes, flying pixels and calibration error, docs/inhand.md) in place of the ideal one.
 
-    .venv/bin/python benchmarks/hand_reference.py [--parts 6 --seed 11]
+    .venv/bin/python benchmarks/hand_reference.py [--parts 6 --seed 11 --sensor realsense_d405]
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -77,8 +79,10 @@ def main() -> None:
 
     ap = common.parser(__doc__)
     common.add(ap, parts=(6, "novel parts per family"), seed=11)
+    ap.add_argument("--sensor", default="ideal", help="the in-hand camera's sensor model (ideal, realsense_d405, phoxi_m)")
     args = ap.parse_args()
     cells = {"franka_hand": get_cell("franka_hand"), "sloppy": load_cell_file(SLOPPY)}
+    cells = {k: replace(c, inhand=replace(c.inhand, sensor=args.sensor)) for k, c in cells.items()}
     result: dict[str, Any] = {}
     for cname, cell in cells.items():
         rows: dict[str, list[tuple[float, float, int]]] = {"commanded": [], "fingers": []}
