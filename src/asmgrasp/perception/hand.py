@@ -3,8 +3,9 @@
 An in-hand view from a camera beside the fixture measures the part relative to the camera. The
 robot places its hand at the view pose with its placement error (repeatability), so a part pose
 read against the commanded hand carries that error, drawn anew at every view, and the insertion
-adds its own: in a cell whose placement error is 0.5 mm, the view's correction is off by 0.81 mm
-(median; docs/inhand.md). The fingers are in the same image and the robot knows their geometry and
+adds its own: in a cell whose placement error is 0.5 mm, the part read against the commanded hand
+is 0.61 mm off (median; ``benchmarks/hand_reference.py``, docs/inhand.md), and 0.01 mm read against
+the fingers. The fingers are in the same image and the robot knows their geometry and
 opening (its model and encoders): registering them gives where the hand really is relative to the
 camera, and the part read relative to the fingers no longer carries the view pose's error.
 

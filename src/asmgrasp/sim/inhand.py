@@ -5,7 +5,9 @@ After the lift the robot holds the part over an upward-looking camera: the camer
 its placement repeatability), and each of its ``pixels`` x ``pixels`` rays (a pinhole of
 ``fov_deg`` across) is cast into the scene against the part's pieces and the gripper. The fingers
 are in the view; the robot knows its fingers' geometry and opening, so the points on them are
-masked out (here: the rays whose geom is the gripper's). Depth noise: ``depth_std`` along each ray
+masked out (here: the rays whose geom is the gripper's) and kept apart, with the gripper's boxes
+where the robot believes them, for the estimate to read the part against the fingers it sees
+(:mod:`asmgrasp.perception.hand`). Depth noise: ``depth_std`` along each ray
 (the ideal sensor), or the camera's ``sensor``'s model (:mod:`asmgrasp.sim.sensors`: its axial
 noise, holes, flying pixels, rounding and calibration error) in its place.
 
