@@ -274,6 +274,16 @@ def overlap_depth(part: list[Layer], fixture: list[Layer], s: Seat) -> float:
     return hi
 
 
+def least_overlap(part: list[Layer], fixture: list[Layer], s: Seat) -> float:
+    """:func:`overlap_depth` at the fit's pose and with the part centred on the feature (as
+    :func:`_starts_at_yaw` puts it, at the fit's yaw), the less of the two: where nothing fits, the
+    fit minimises an overlap's area, whose least is not always where the least shrinking clears (a
+    round peg in a hole of uneven sides: 0.43 mm at the fit's pose, 0.25 centred)."""
+    x, y, yaw = _starts_at_yaw(part, s.feature, s.pose[3])[0]
+    centred = Seat(s.feature, (x, y, s.pose[2], yaw), s.clearance, s.capture)
+    return min(overlap_depth(part, fixture, s), overlap_depth(part, fixture, centred))
+
+
 def held(part: list[Layer], fixture: list[Layer], s: Seat) -> tuple[bool, bool, bool, bool]:
     """Whether the fixture's material stops the seated part moved its clearance and half a
     millimetre more along +x, -x, +y and -y of the feature's axes: a hole or a jig holds it on two
@@ -319,7 +329,7 @@ def refuse_overlap(source: str, part_stack: list[Layer], stack: list[Layer], s: 
             f"the part cannot fit {source!r}: {s.feature.describe()} does not take it (its holes do not match those "
             f"bosses, or it does not reach in; {tried} feature(s) tried)"
         )
-    over = overlap_depth(part_stack, stack, s)
+    over = least_overlap(part_stack, stack, s)
     raise InputError(
         f"the part cannot fit {source!r}: in {s.feature.describe()} it overlaps the fixture by {over * 1e3:.2f} mm at best "
         f"(clearance {-over * 1e3:.2f} mm; {tried} feature(s) tried)"
