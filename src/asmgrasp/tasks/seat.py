@@ -278,7 +278,7 @@ def least_overlap(part: list[Layer], fixture: list[Layer], s: Seat) -> float:
     """:func:`overlap_depth` at the fit's pose and with the part centred on the feature (as
     :func:`_starts_at_yaw` puts it, at the fit's yaw), the less of the two: where nothing fits, the
     fit minimises an overlap's area, whose least is not always where the least shrinking clears (a
-    round peg in a hole of uneven sides: 0.43 mm at the fit's pose, 0.25 centred)."""
+    10 mm peg in a 9.5 mm hole sliced into a polygon of few sides: 0.43 mm at the fit's pose, 0.25 centred)."""
     x, y, yaw = _starts_at_yaw(part, s.feature, s.pose[3])[0]
     centred = Seat(s.feature, (x, y, s.pose[2], yaw), s.clearance, s.capture)
     return min(overlap_depth(part, fixture, s), overlap_depth(part, fixture, centred))
