@@ -274,16 +274,6 @@ def overlap_depth(part: list[Layer], fixture: list[Layer], s: Seat) -> float:
     return hi
 
 
-def least_overlap(part: list[Layer], fixture: list[Layer], s: Seat) -> float:
-    """:func:`overlap_depth` at the fit's pose and with the part centred on the feature (as
-    :func:`_starts_at_yaw` puts it, at the fit's yaw), the less of the two: where nothing fits, the
-    fit minimises an overlap's area, whose least is not always where the least shrinking clears (a
-    10 mm peg in a 9.5 mm hole sliced into a polygon of few sides: 0.43 mm at the fit's pose, 0.25 centred)."""
-    x, y, yaw = _starts_at_yaw(part, s.feature, s.pose[3])[0]
-    centred = Seat(s.feature, (x, y, s.pose[2], yaw), s.clearance, s.capture)
-    return min(overlap_depth(part, fixture, s), overlap_depth(part, fixture, centred))
-
-
 def held(part: list[Layer], fixture: list[Layer], s: Seat) -> tuple[bool, bool, bool, bool]:
     """Whether the fixture's material stops the seated part moved its clearance and half a
     millimetre more along +x, -x, +y and -y of the feature's axes: a hole or a jig holds it on two
@@ -329,7 +319,9 @@ def refuse_overlap(source: str, part_stack: list[Layer], stack: list[Layer], s: 
             f"the part cannot fit {source!r}: {s.feature.describe()} does not take it (its holes do not match those "
             f"bosses, or it does not reach in; {tried} feature(s) tried)"
         )
-    over = least_overlap(part_stack, stack, s)
+    x, y, yaw = _starts_at_yaw(part_stack, s.feature, s.pose[3])[0]  # the fit's least area may lie off-centre: centred too
+    centred = Seat(s.feature, (x, y, s.pose[2], yaw), s.clearance, s.capture)  # (a peg in a hole of few sides: 0.43 -> 0.25 mm)
+    over = min(overlap_depth(part_stack, stack, s), overlap_depth(part_stack, stack, centred))
     raise InputError(
         f"the part cannot fit {source!r}: in {s.feature.describe()} it overlaps the fixture by {over * 1e3:.2f} mm at best "
         f"(clearance {-over * 1e3:.2f} mm; {tried} feature(s) tried)"
@@ -390,10 +382,8 @@ def choose(
     k, chosen = equal[0]
     if chosen.feature.kind == "pocket":
         check_walled(source, part_stack, stack, chosen)
-    if how == "auto" and len(distinct) > 1:
-        how = f"auto: #{k}, the tightest of {len(distinct)} it fits"
-    elif how == "auto":
-        how = f"auto: #{k}"
+    if how == "auto":
+        how = f"auto: #{k}" + (f", the tightest of {len(distinct)} it fits" if len(distinct) > 1 else "")
     return chosen, how
 
 
