@@ -7,6 +7,9 @@ polygon) in sectors with each lobe (a tooth) apart (:func:`convex_cells`). Coord
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 import shapely
 
@@ -48,20 +51,31 @@ def _core_and_lobes(outer: np.ndarray, hole: np.ndarray, plain: list[np.ndarray]
             break
         keep = distance < distance.max() - 1e-6
         reflex, distance = reflex[keep], distance[keep]
+    cells = core_cells(core, hole, region, g2.convex_decomposition, len(plain))
+    return plain if cells is None else cells
+
+
+def core_cells(
+    core: Any, hole: np.ndarray, region: Any, lobe_cells: Callable[[np.ndarray], list[np.ndarray]], most: float
+) -> list[np.ndarray] | None:
+    """``region`` (a polygon with the one ``hole``) cut as a ``core`` (shapely, convex; None: no
+    core) in sectors about the hole (:func:`convex_cells`) and each lobe outside it in
+    ``lobe_cells``' convex pieces; None where the core does not hold the hole, a lobe has a hole, the
+    cells reach ``most`` or do not tile the region."""
     if core is None or not shapely.Polygon(hole).buffer(-1e-9).within(core):
-        return plain
+        return None
     corner = g2.ccw(g2.quantize(np.asarray(core.exterior.coords)[:-1]))
     cells = convex_cells(corner, [hole])
     for lobe in polygons(region.difference(shapely.Polygon(corner))):
         if lobe.area < 1e-12:
             continue
         if lobe.interiors:
-            return plain
-        cells += g2.convex_decomposition(g2.ccw(g2.quantize(np.asarray(lobe.exterior.coords)[:-1])))
-        if len(cells) >= len(plain):
-            return plain
+            return None
+        cells += lobe_cells(g2.ccw(g2.quantize(np.asarray(lobe.exterior.coords)[:-1])))
+        if len(cells) >= most:
+            return None
     if abs(sum(shapely.Polygon(c).area for c in cells) - region.area) > 1e-7 * region.area:
-        return plain  # the pieces must tile the region
+        return None  # the pieces must tile the region
     return cells
 
 

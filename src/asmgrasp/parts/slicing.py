@@ -34,7 +34,7 @@ import shapely
 
 from asmgrasp.errors import GeometryError
 from asmgrasp.parts import geometry2d as g2
-from asmgrasp.parts.cells import convex_cells
+from asmgrasp.parts.cells import convex_cells, core_cells
 from asmgrasp.parts.sections import RUN, polygons, section, simplify_region, sloped_spans
 from asmgrasp.parts.solid import Hull, Piece, Prism
 
@@ -147,19 +147,7 @@ def _rooted_core(outer: np.ndarray, hole: np.ndarray) -> list[np.ndarray] | None
         if hull.geom_type == "Polygon" and hull.difference(solid).area <= 1e-12:
             core = hull
             break
-    if core is None or not shapely.Polygon(hole).buffer(-1e-9).within(core):
-        return None
-    corner = g2.ccw(g2.quantize(np.asarray(core.exterior.coords)[:-1]))
-    cells = convex_cells(corner, [hole])
-    for lobe in polygons(region.difference(shapely.Polygon(corner))):
-        if lobe.area < 1e-12:
-            continue
-        if lobe.interiors:
-            return None
-        cells += _fewest_cells(g2.ccw(g2.quantize(np.asarray(lobe.exterior.coords)[:-1])))
-    if abs(sum(shapely.Polygon(c).area for c in cells) - region.area) > 1e-7 * region.area:
-        return None  # the pieces must tile the region
-    return cells
+    return core_cells(core, hole, region, _fewest_cells, math.inf)  # no bound: the caller compares
 
 
 def _fewest_cells(ring: np.ndarray) -> list[np.ndarray]:
