@@ -4,16 +4,16 @@ For ``--parts`` novel parts per family (seed EVAL_SEED_BASE + 555, never trained
 ``--trials`` trials each, the shipped cascade plans the trial's grasp (through
 :func:`asmgrasp.planner.run.plan`) and the part is inserted with its true displacement as the
 estimate (the insertion's own physics, not GDN's error), under the default noise, once with the
-reference settings (``InsertConfig(until_still=False, retreat_speed=0.1)``: the fingers open for
-0.15 s, the hand rises 3 cm at 0.1 m/s, the part settles for 0.2 s) and once with the candidate
-(the defaults: the opening ends once the fingers let go, the hand rises at 0.3 m/s, the settling
-ends once the part is still; ``--candidate`` changes more).
+reference settings (by default ``InsertConfig(until_still=False, retreat_speed=0.1)``: the fingers
+open for 0.15 s, the hand rises 3 cm at 0.1 m/s, the part settles for 0.2 s; ``--reference ''``:
+the defaults) and once with the candidate (the defaults: the opening ends once the fingers let go,
+the hand rises at 0.3 m/s, the settling ends once the part is still; ``--candidate`` changes more).
 The same trial seed gives both the same draw.
 Per family it prints the share of trials with the same outcome (the task's best threshold met),
 the mean paired difference of the graded success and of the task's measure with 95% bootstrap
 intervals, and the simulation steps and time per insertion of each. Prints one JSON line last.
 
-    .venv/bin/python benchmarks/insert_settings.py [--parts 10 --trials 10]
+    .venv/bin/python benchmarks/insert_settings.py [--parts 10 --trials 10] [--reference '' --candidate clearance=0.0015]
 """
 
 from __future__ import annotations
@@ -40,7 +40,23 @@ def _paired_ci(diff: np.ndarray) -> list[float]:
     return [round(x, 4) for x in bootstrap_ci(diff, count=2000)] if len(diff) else [math.nan, math.nan]
 
 
-def _family(family: str, parts: int, trials: int, models: Any, candidate: dict[str, float]) -> dict[str, object]:
+def _settings(text: str) -> dict[str, Any]:
+    """InsertConfig fields from ``KEY=VALUE,...`` (each value of its field's type)."""
+    from dataclasses import fields
+
+    from asmgrasp.sim.insert_config import InsertConfig
+
+    kinds = {f.name: f.type for f in fields(InsertConfig)}
+    out: dict[str, Any] = {}
+    for key, value in (kv.split("=") for kv in text.split(",") if kv):
+        kind = kinds[key]
+        out[key] = bool(float(value)) if kind in ("bool", bool) else int(value) if kind in ("int", int) else float(value)
+    return out
+
+
+def _family(
+    family: str, parts: int, trials: int, models: Any, candidate: dict[str, Any], reference: dict[str, Any]
+) -> dict[str, object]:
     from asmgrasp.planner.run import plan
     from asmgrasp.planner.spec import PlanOptions
     from asmgrasp.sim.insert import InsertionSimulator
@@ -52,7 +68,7 @@ def _family(family: str, parts: int, trials: int, models: Any, candidate: dict[s
     for p in range(parts):
         part = common.eval_part(family, 555, p)
         sims = {
-            "reference": InsertionSimulator(part, insert_config=InsertConfig(until_still=False, retreat_speed=0.1)),
+            "reference": InsertionSimulator(part, insert_config=InsertConfig(**reference)),
             "candidate": InsertionSimulator(part, insert_config=InsertConfig(**candidate)),
         }
         for t in range(trials):
@@ -98,13 +114,18 @@ def main() -> None:
         families="bracket,gear,shape",
     )
     ap.add_argument("--candidate", default="", help="InsertConfig fields of the candidate beyond the defaults: KEY=VALUE,...")
+    ap.add_argument(
+        "--reference",
+        default="until_still=0,retreat_speed=0.1",
+        help="InsertConfig fields of the reference beyond the defaults (default: the settings before issue 26; '' the defaults)",
+    )
     args = ap.parse_args()
-    candidate = {k: float(v) for k, v in (kv.split("=") for kv in args.candidate.split(",") if kv)}
+    candidate, reference = _settings(args.candidate), _settings(args.reference)
     torch.set_num_threads(1)
     models = load_models()
     report = {}
     for family in args.families.split(","):
-        report[family] = _family(family, args.parts, args.trials, models, candidate)
+        report[family] = _family(family, args.parts, args.trials, models, candidate, reference)
         print(family, report[family], flush=True)
     common.emit({"config": vars(args), "families": report})
 
