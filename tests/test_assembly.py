@@ -87,12 +87,17 @@ def test_the_automatic_mating_frame_is_the_true_seat(tmp_path_factory: pytest.Te
 
 
 def _plan_and_insert(part: object, task: object, estimate: str = "true", search: object = None) -> object:
-    """The cascade's best grasp on the part where seed 5 places it, inserted with ``estimate``
-    (``search``: the search where the part stops above the seat; default the task's own)."""
+    """The cascade's best grasp on the part where seed 5 places it, of those whose fingers clear the
+    fixture with the part seated (the pool the task's planner ranks where the hand pushes the part
+    home), inserted with ``estimate`` (``search``: the search where the part stops above the seat;
+    default the task's own)."""
+    from asmgrasp.planner.run import Planning
+    from asmgrasp.planner.spec import PlanOptions
+
     sim = InsertionSimulator(part, task=task, search=search)  # type: ignore[arg-type]
-    pose, depth = sim.table_view(5)
-    plan = Planner(load_models(), part).plan(depth, pose, "full", np.random.default_rng(5))  # type: ignore[arg-type]
-    return sim.insert(plan.best.grasp, estimate, 5)
+    seen = sim.table_view(5)
+    run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=seen, task=task, simulator=sim)  # type: ignore[arg-type]
+    return sim.insert(run.plan("full", observed=True).best.grasp, estimate, 5)
 
 
 def _moved(task: object, dx: float) -> object:
