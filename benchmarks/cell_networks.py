@@ -15,7 +15,6 @@ JSON line last.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -35,11 +34,6 @@ from benchmarks.lean import evaluate_lean
 VARIANTS = ("gqn_only", "full", "verified")
 
 
-def _rows(path: Path) -> dict[tuple[str, int, int], dict[str, Any]]:
-    rows = [json.loads(line) for line in (path / "trials.jsonl").read_text().splitlines()]
-    return {(r["variant"], r["part"], r["trial"]): r for r in rows}
-
-
 def _family(args: argparse.Namespace, family: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     runs = {"franka_networks": (None, True), "own_networks": (args.models, False)}
@@ -48,7 +42,8 @@ def _family(args: argparse.Namespace, family: str) -> dict[str, Any]:
         target = Path(args.out) / name / family
         m = evaluate_lean(cfg, models, target, args.workers)  # gqn_only, full, verified (benchmarks/lean.py)
         out[name] = {v: common.variant_row(m["variants"][v], common.TASK_METRIC[family], "n") for v in VARIANTS}
-    franka, own = _rows(Path(args.out) / "franka_networks" / family), _rows(Path(args.out) / "own_networks" / family)
+    franka = common.read_rows(Path(args.out) / "franka_networks" / family / "trials.jsonl")
+    own = common.read_rows(Path(args.out) / "own_networks" / family / "trials.jsonl")
     out["own_minus_franka"] = {}
     for v in VARIANTS:
         d = [

@@ -111,6 +111,15 @@ def variant_row(v: dict[str, Any], metric: str, *more: str) -> dict[str, Any]:
     return row
 
 
+def read_rows(path: Path) -> dict[tuple[Any, ...], dict[str, Any]]:
+    """An evaluation's ``trials.jsonl`` (``path``: the file) by (variant, part, trial), for pairing."""
+    out = {}
+    for line in path.read_text().splitlines():
+        r = json.loads(line)
+        out[(r["variant"], r["part"], r["trial"])] = r
+    return out
+
+
 def emit(result: Any) -> None:
     """The benchmark's result: one JSON line, the last it prints."""
     print(json.dumps(result), flush=True)

@@ -26,19 +26,10 @@ from benchmarks import common
 VARIANTS = ("gqn_only", "gqn_gdn", "confident", "full_qi", "full")
 
 
-def _rows(path: Path) -> dict[tuple[str, int, int], dict[str, Any]]:
-    out = {}
-    with path.open() as f:
-        for line in f:
-            r = json.loads(line)
-            out[(r["variant"], r["part"], r["trial"])] = r
-    return out
-
-
 def compare(new: Path, old: Path, family: str, seed: int = 0) -> dict[str, Any]:
     from asmgrasp.pipeline.summary import bootstrap_ci
 
-    a, b = _rows(new / family / "trials.jsonl"), _rows(old / family / "trials.jsonl")
+    a, b = common.read_rows(new / family / "trials.jsonl"), common.read_rows(old / family / "trials.jsonl")
     out: dict[str, Any] = {}
     for v in VARIANTS:
         keys = sorted(k for k in a if k[0] == v and k in b)

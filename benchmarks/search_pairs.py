@@ -35,15 +35,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # as a script: ben
 from benchmarks import common
 
 
-def read_rows(path: Path) -> dict[tuple[Any, ...], dict[str, Any]]:
-    """A ``trials.jsonl``'s rows by (variant, part, trial)."""
-    out = {}
-    for line in path.read_text().splitlines():
-        r = json.loads(line)
-        out[(r["variant"], r["part"], r["trial"])] = r
-    return out
-
-
 def interval(d: np.ndarray, seed: int = 0) -> list[float]:
     """The 95% bootstrap interval of the mean of ``d``."""
     rng = np.random.default_rng(seed)
@@ -94,7 +85,7 @@ def family_arms(args: Any) -> dict[str, Any]:
             return float("nan") if lower_is_better else 0.0
         return float(got)
 
-    a, b = read_rows(out / "none" / "trials.jsonl"), read_rows(out / "spiral" / "trials.jsonl")
+    a, b = common.read_rows(out / "none" / "trials.jsonl"), common.read_rows(out / "spiral" / "trials.jsonl")
     metrics = {arm: json.loads((out / arm / "metrics.json").read_text())["variants"] for arm in ("none", "spiral")}
     key = task_for(args.family).metric.key
     reported = {v: {arm: metrics[arm][v].get(key) for arm in metrics} for v in metrics["none"] if v in metrics["spiral"]}
@@ -106,7 +97,7 @@ def task_arms(a_dir: Path, b_dir: Path) -> dict[str, Any]:
     out = {}
     for sub in sorted(p for p in a_dir.iterdir() if (p / "trials.jsonl").exists()):
         if (b_dir / sub.name / "trials.jsonl").exists():
-            a, b = read_rows(sub / "trials.jsonl"), read_rows(b_dir / sub.name / "trials.jsonl")
+            a, b = common.read_rows(sub / "trials.jsonl"), common.read_rows(b_dir / sub.name / "trials.jsonl")
             out[sub.name] = pair(a, b, lambda r: float(bool(r["seated"])))
     return {"measure": "seated", "assemblies": out}
 

@@ -23,6 +23,8 @@ from asmgrasp.parts import generate_part
 from asmgrasp.parts.files import write_part
 from asmgrasp.parts.registry import FAMILIES
 from asmgrasp.planner.cascade import Planner
+from asmgrasp.planner.run import Planning
+from asmgrasp.planner.spec import PlanOptions
 from asmgrasp.sim.insert import InsertionSimulator
 from asmgrasp.tasks.assembly import load_task, seat_target, task_part
 
@@ -91,9 +93,6 @@ def _plan_and_insert(part: object, task: object, estimate: str = "true", search:
     fixture with the part seated (the pool the task's planner ranks where the hand pushes the part
     home), inserted with ``estimate`` (``search``: the search where the part stops above the seat;
     default the task's own)."""
-    from asmgrasp.planner.run import Planning
-    from asmgrasp.planner.spec import PlanOptions
-
     sim = InsertionSimulator(part, task=task, search=search)  # type: ignore[arg-type]
     seen = sim.table_view(5)
     run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=seen, task=task, simulator=sim)  # type: ignore[arg-type]
