@@ -350,3 +350,25 @@ def test_a_task_is_replaced_only_with_force_and_whole(tmp_path: Path, capsys: py
     assert not any(n.startswith("key") for n in names) and "adapted" not in names, names
     assert load_task(out).made_for(task_part(out))  # every file's digest checked on load
     assert not list(tmp_path.glob(".task.*"))  # no half-written directory left beside it
+
+
+def test_a_wrist_compliant_about_the_plate_turns_it_onto_both_pins(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The search's ``turn`` (sim/wrist.py): a plate carried 0.8 deg off in yaw (beyond the pins' fit,
+    0.1 mm a side 20 mm out: 0.3 deg) is turned onto both pins by their chamfers and seats without a
+    search; with the wrist stiff in yaw it stops on them and spirals its whole budget."""
+    from asmgrasp.tasks import Search
+    from asmgrasp.types import Displacement
+
+    _, part, _, task, _ = _assembly("dowel_pins", tmp_path_factory)
+    sim = InsertionSimulator(part, task=task)  # type: ignore[arg-type]
+    run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=sim.table_view(5), task=task, simulator=sim)  # type: ignore[arg-type]
+    grasp = run.plan("full", observed=True).best.grasp
+    d = sim.insert(grasp, "true", 5).displacement.as_array()
+    turned = Displacement(d[0], d[1], d[2], d[3] + math.radians(0.8))
+    results = {}
+    for turn in (0.0, Search().turn):
+        searching = InsertionSimulator(part, task=task, search=Search("spiral", turn=turn))  # type: ignore[arg-type]
+        results[turn] = searching.insert(grasp, turned, 5).to_json()
+    stiff, compliant = results[0.0], results[Search().turn]
+    assert compliant["seated"] is True and compliant["search_s"] == 0.0
+    assert stiff["search_s"] >= Search().time

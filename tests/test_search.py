@@ -24,12 +24,14 @@ def test_a_search_is_read_from_its_text_and_a_bad_one_is_refused_naming_the_valu
     assert not Search.parse("none").on and Search.from_json(s.to_json()) == s
     assert Search.parse("spiral:wiggle=0.02").wiggle == 0.02 and Search().wiggle == 0.0
     assert Search.parse("spiral:twist=0.02").twist == 0.02 and Search().twist == 0.0
+    assert Search.parse("spiral:turn=0").turn == 0.0 and Search().turn == 0.2
     for text, word in (
         ("spiral:force=-1", "force"),
         ("zigzag", "zigzag"),
         ("spiral:radius=x", "radius"),
         ("spiral:spin=1", "spin"),
         ("spiral:twist=-0.1", "twist"),
+        ("spiral:turn=-0.2", "turn"),
     ):
         with pytest.raises(InputError, match=word):
             Search.parse(text)

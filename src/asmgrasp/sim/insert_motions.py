@@ -29,6 +29,7 @@ from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, Scene
 from asmgrasp.sim.insert_config import InsertConfig
 from asmgrasp.sim.results import GraspResult, InvalidTrial
+from asmgrasp.sim.wrist import YawCompliance
 from asmgrasp.tasks.base import Search
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
@@ -79,6 +80,8 @@ class InsertionMotions:
         self.belief: Pose | None = None
         self.search = Search()  # what a stalled descent does (set by the insertion simulator)
         self.searched = 0.0  # the attempt's search time, simulated s
+        self.wrist: YawCompliance | None = None  # the wrist's yaw compliance while it searches (Search.turn)
+        self._frame_in_hand = np.zeros(2)  # the believed mating axis in the hand's frame (x, y m), set by hand_for
         self.search_found = False  # ... and whether the part dropped during it
         self._xy_range = model.actuator_forcerange[[ids.act_x, ids.act_y]].copy()
         self._yaw_limit = (int(model.actuator_forcelimited[ids.act_yaw]), model.actuator_forcerange[ids.act_yaw].copy())
@@ -126,6 +129,8 @@ class InsertionMotions:
             self.hit = True
         if self.contact is None and scene.touching(GEOM_PART, GEOM_FIXTURE):
             self.contact = self.true_frame()[0]
+        if self.wrist is not None:
+            self.wrist.step(scene, scene.config.timestep * n)
 
     def snapshot(self) -> dict[str, Any]:
         """The scene's state for the pictures (:meth:`Scene.snapshot`)."""
@@ -176,6 +181,8 @@ class InsertionMotions:
         psi = wrap_angle(part_yaw - rel_yaw)
         c, s = math.cos(psi), math.sin(psi)
         hand = centre - np.array([c * in_hand[0] - s * in_hand[1], s * in_hand[0] + c * in_hand[1], in_hand[2]])
+        rel = frame_goal[:2] - hand[:2]
+        self._frame_in_hand = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]])
         return hand, psi
 
     # --- moving ---------------------------------------------------------------------------------
@@ -223,17 +230,18 @@ class InsertionMotions:
         The search starts only where the part itself stopped on the fixture (the contact a wrist's
         force sensor tells): fingers that touched first have nothing to search. With the search's
         ``twist``, the hand holds its yaw with at most that torque all the way down (a compliant
-        wrist: a chamfer or a pin turns the part)."""
-        twist = self.search.twist
-        if twist <= 0:
-            self._lower(stop_z, search_above)
-            return
-        model, ids = self.scene.model, self.scene.ids
-        model.actuator_forcelimited[ids.act_yaw] = 1
-        model.actuator_forcerange[ids.act_yaw] = [-twist, twist]
+        wrist: a chamfer or a pin turns the part). With a search and its ``turn``, the wrist is compliant
+        in yaw about the part's own mating axis all the way down (:mod:`asmgrasp.sim.wrist`)."""
+        search, model, ids = self.search, self.scene.model, self.scene.ids
+        if search.on and search.turn > 0 and search_above is not None:
+            self.wrist = YawCompliance(search.turn, self._frame_in_hand.copy())
+        if search.twist > 0:
+            model.actuator_forcelimited[ids.act_yaw] = 1
+            model.actuator_forcerange[ids.act_yaw] = [-search.twist, search.twist]
         try:
             self._lower(stop_z, search_above)
         finally:
+            self.wrist = None
             model.actuator_forcelimited[ids.act_yaw], model.actuator_forcerange[ids.act_yaw] = self._yaw_limit
 
     def _lower(self, stop_z: float, search_above: float | None) -> None:
@@ -281,16 +289,18 @@ class InsertionMotions:
             r = b * theta
             theta += search.speed * dt / max(math.hypot(r, b), 1e-9)  # ds = sqrt(r^2 + b^2) dtheta
             r = min(b * theta, search.radius)
-            d.ctrl[ids.act_x], d.ctrl[ids.act_y] = centre + r * np.array([math.cos(theta), math.sin(theta)])
+            shift, turned = (self.wrist.shift, self.wrist.turned) if self.wrist else (0.0, 0.0)  # the wrist's turn so far
+            d.ctrl[ids.act_x], d.ctrl[ids.act_y] = centre + shift + r * np.array([math.cos(theta), math.sin(theta)])
             if search.wiggle:
-                d.ctrl[ids.act_yaw] = yaw0 + search.wiggle * math.sin(2 * math.pi * WIGGLE_HZ * t)
+                d.ctrl[ids.act_yaw] = yaw0 + turned + search.wiggle * math.sin(2 * math.pi * WIGGLE_HZ * t)
             self._advance(cfg.chunk)
             t += dt
             if scene.hand_pose()[2] < z0 - search.drop:
                 found = True
                 break
         if not found:  # nothing found within the budget: back to where the search began, the best guess
-            d.ctrl[ids.act_yaw] = yaw0
+            d.ctrl[ids.act_yaw] = yaw0 + (self.wrist.turned if self.wrist else 0.0)
+            centre = centre + (self.wrist.shift if self.wrist else 0.0)  # ... as the wrist has turned it
             back = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
             steps = max(1, math.ceil(float(np.linalg.norm(back - centre)) / (search.speed * dt)))
             for k in range(1, steps + 1):

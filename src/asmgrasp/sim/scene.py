@@ -29,6 +29,11 @@ from asmgrasp.parts.fixtures import FIXTURE_ORIGIN, Fixture
 from asmgrasp.parts.part import Part
 
 TABLE, GRIPPER, PIECES, PROXY, FIXTURE = 1, 2, 4, 8, 16  # contype bits
+#: The part's sliding friction on the fixture: dry metal or plastic on a machined fixture. The
+#: fixture's geoms outrank the part's (MuJoCo's geom priority), whose friction is the pads' draw
+#: (0.6-1.0, rubber): with MuJoCo's default, the larger of the two, a peg held 0.3 mm off a 45 degree
+#: chamfer sat inside its friction cone and stalled (docs/assembly.md).
+FIXTURE_FRICTION = 0.5
 
 
 @dataclass(frozen=True)
@@ -160,7 +165,8 @@ def _add_fixture(spec: mujoco.MjSpec, fixture: Fixture, solref: float) -> tuple[
             name=f"fixture_{k:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"fixture_{k:03d}", pos=list(FIXTURE_ORIGIN)
         )
         fg.contype, fg.conaffinity, fg.group = FIXTURE, PIECES | GRIPPER, 4
-        fg.friction = [0.5, 0.005, 0.0001]
+        fg.friction = [FIXTURE_FRICTION, 0.005, 0.0001]
+        fg.priority = 1  # the part slides on the fixture with the fixture's friction, not the pads' (the part's geoms carry those)
         fg.rgba = [0.35, 0.45, 0.35, 1.0]
         _geom_defaults(fg, solref)
         names.append(fg.name)

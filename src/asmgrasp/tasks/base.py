@@ -43,7 +43,9 @@ class Search:
     until the part drops ``drop`` m deeper (it found the opening: the descent goes on from there,
     the hand pushing sideways with at most ``compliance`` N so that the opening centres the part)
     or ``time`` s have passed (then the hand goes back to where the search began; simulated
-    seconds: the robot's cycle time, counted in the trial).
+    seconds: the robot's cycle time, counted in the trial). All the way down the wrist is compliant
+    in yaw about the part's own mating axis, ``turn`` rad per N m (:mod:`asmgrasp.sim.wrist`: two
+    pins' chamfers turn a plate onto both pins, where the arm's yaw error is beyond their fit).
 
     Its success test is the task's own: a part the spiral moves into some other opening is judged
     where it went, so a search never turns a miss into a seat. Defaults (measured on gears in a
@@ -61,6 +63,7 @@ class Search:
     compliance: float = 1.0  # N: the most the hand pushes sideways in the descent after the drop (the opening centres it)
     wiggle: float = 0.0  # rad: the hand turns this far either way about the vertical as it goes (2 Hz; 0: no wiggle)
     twist: float = 0.0  # N m: the most torque the wrist holds its yaw with all the way down (0: stiff)
+    turn: float = 0.2  # rad per N m: the wrist's yaw compliance about the part's own mating axis all the way down (0: stiff)
 
     def __post_init__(self) -> None:
         from asmgrasp.errors import InputError
@@ -77,10 +80,11 @@ class Search:
             ("compliance", 0.0, 500.0),
             ("wiggle", 0.0, 0.2),
             ("twist", 0.0, 10.0),
+            ("turn", 0.0, 10.0),
         ):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, float | int) or not math.isfinite(value) or not lo <= value <= hi:
-                units = {"force": "N", "time": "s", "speed": "m/s", "compliance": "N", "wiggle": "rad", "twist": "N m"}
+                units = {"force": "N", "time": "s", "speed": "m/s", "compliance": "N", "wiggle": "rad", "twist": "N m", "turn": "rad/(N m)"}
                 unit = units.get(key, "m")
                 raise InputError(f"the search's {key} must be a number in [{lo:g}, {hi:g}] {unit}, got {value!r}")
         if self.pitch > self.radius:
@@ -103,6 +107,7 @@ class Search:
             "compliance": self.compliance,
             "wiggle": self.wiggle,
             "twist": self.twist,
+            "turn": self.turn,
         }
 
     @classmethod
@@ -131,7 +136,7 @@ class Search:
             if not eq or key not in cls().to_json() or key == "kind":
                 raise InputError(
                     f"--search {text!r}: expected none or spiral[:key=value,...] with keys "
-                    "radius, pitch, force, speed, time, drop, compliance, wiggle, twist"
+                    "radius, pitch, force, speed, time, drop, compliance, wiggle, twist, turn"
                 )
             try:
                 values[key] = float(value)
