@@ -372,3 +372,20 @@ def test_a_wrist_compliant_about_the_plate_turns_it_onto_both_pins(tmp_path_fact
     stiff, compliant = results[0.0], results[Search().turn]
     assert compliant["seated"] is True and compliant["search_s"] == 0.0
     assert stiff["search_s"] >= Search().time
+
+
+def test_a_chamfer_guides_a_peg_aimed_beside_its_hole(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The part slides on the fixture with the fixture's friction (sim/scene.py, FIXTURE_FRICTION): the
+    0.1 mm peg aimed 0.3 mm beside its hole is guided in by the entrance's 1 mm chamfer (with the
+    pads' rubber, 0.6-1.0, against the block it stalled on the chamfer at 0.2 mm), and one aimed
+    0.6 mm beside it, past what the chamfer's slope and the stiff arm allow, is not seated."""
+    from asmgrasp.types import Displacement
+
+    _, part, _, task, _ = _assembly("peg_0.1", tmp_path_factory)
+    sim = InsertionSimulator(part, task=task)  # type: ignore[arg-type]
+    run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=sim.table_view(5), task=task, simulator=sim)  # type: ignore[arg-type]
+    grasp = run.plan("full", observed=True).best.grasp
+    d = sim.insert(grasp, "true", 5).displacement.as_array()
+    for off, seated in ((0.0003, True), (0.0006, False)):
+        r = sim.insert(grasp, Displacement(d[0] + off, d[1], d[2], d[3]), 5).to_json()
+        assert r["seated"] is seated, (off, r["lateral_error_mm"])
