@@ -378,7 +378,10 @@ def test_a_chamfer_guides_a_peg_aimed_beside_its_hole(tmp_path_factory: pytest.T
     """The part slides on the fixture with the fixture's friction (sim/scene.py, FIXTURE_FRICTION): the
     0.1 mm peg aimed 0.3 mm beside its hole is guided in by the entrance's 1 mm chamfer (with the
     pads' rubber, 0.6-1.0, against the block it stalled on the chamfer at 0.2 mm), and one aimed
-    0.6 mm beside it, past what the chamfer's slope and the stiff arm allow, is not seated."""
+    0.6 mm beside it, past what the chamfer's slope and the stiff arm allow, is not seated. With a
+    search the descent is compliant sideways from the first touch (the search's ``compliance``): that
+    one, and one 1.2 mm beside the hole, are centred by the chamfer with no spiral at all."""
+    from asmgrasp.tasks import Search
     from asmgrasp.types import Displacement
 
     _, part, _, task, _ = _assembly("peg_0.1", tmp_path_factory)
@@ -389,3 +392,7 @@ def test_a_chamfer_guides_a_peg_aimed_beside_its_hole(tmp_path_factory: pytest.T
     for off, seated in ((0.0003, True), (0.0006, False)):
         r = sim.insert(grasp, Displacement(d[0] + off, d[1], d[2], d[3]), 5).to_json()
         assert r["seated"] is seated, (off, r["lateral_error_mm"])
+    searching = InsertionSimulator(part, task=task, search=Search("spiral"))  # type: ignore[arg-type]
+    for off in (0.0006, 0.0012):
+        r = searching.insert(grasp, Displacement(d[0] + off, d[1], d[2], d[3]), 5).to_json()
+        assert r["seated"] is True and r["search_s"] == 0.0, (off, r["lateral_error_mm"], r["search_s"])

@@ -245,20 +245,22 @@ class InsertionMotions:
             model.actuator_forcelimited[ids.act_yaw], model.actuator_forcerange[ids.act_yaw] = self._yaw_limit
 
     def _lower(self, stop_z: float, search_above: float | None) -> None:
-        """:meth:`lower` with the wrist's yaw as it is."""
-        self._descend(stop_z)
-        if search_above is None or not self.search.on:
-            return
+        """:meth:`lower` with the wrist's yaw as it is; with a search the descent is compliant
+        sideways (at most the search's ``compliance``), the first as well: a chamfer centres the part."""
         scene, search = self.scene, self.search
         ids = scene.ids
+        searching = search_above is not None and search.on
         spiral: list[float] = []  # the search's centre (x, y), its angle and time so far: kept between its rounds
-        while self._stopped_above(search_above + search.drop):
-            if not self._spiral(search, spiral):
-                return
-            lateral = search.compliance  # the descent on, compliant sideways: the opening centres the part
-            scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-lateral, lateral]] * 2
+        while True:
+            if searching:
+                lateral = search.compliance
+                scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-lateral, lateral]] * 2
             self._descend(stop_z)
             scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
+            if not searching or not self._stopped_above(search_above + search.drop):  # type: ignore[operator]
+                return
+            if not self._spiral(search, spiral):
+                return
 
     def _stopped_above(self, z: float) -> bool:
         """Whether the descent stopped with the hand above ``z`` and the part itself on the fixture

@@ -166,7 +166,7 @@ def _add_fixture(spec: mujoco.MjSpec, fixture: Fixture, solref: float) -> tuple[
         )
         fg.contype, fg.conaffinity, fg.group = FIXTURE, PIECES | GRIPPER, 4
         fg.friction = [FIXTURE_FRICTION, 0.005, 0.0001]
-        fg.priority = 1  # the part slides on the fixture with the fixture's friction, not the pads' (the part's geoms carry those)
+        fg.priority = 1  # the part slides on it with the fixture's friction, not the pads' (the part's geoms carry those)
         fg.rgba = [0.35, 0.45, 0.35, 1.0]
         _geom_defaults(fg, solref)
         names.append(fg.name)

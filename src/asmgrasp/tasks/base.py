@@ -40,12 +40,13 @@ class Search:
     ``spiral`` search: pressing down with at most ``force`` (N), the hand moves along an
     Archimedean spiral about where it stopped (``pitch`` m between turns, out to ``radius`` m, at
     ``speed`` m/s along the path; the hand's sideways force limited to the insertion's push force)
-    until the part drops ``drop`` m deeper (it found the opening: the descent goes on from there,
-    the hand pushing sideways with at most ``compliance`` N so that the opening centres the part)
+    until the part drops ``drop`` m deeper (it found the opening: the descent goes on from there)
     or ``time`` s have passed (then the hand goes back to where the search began; simulated
-    seconds: the robot's cycle time, counted in the trial). All the way down the wrist is compliant
-    in yaw about the part's own mating axis, ``turn`` rad per N m (:mod:`asmgrasp.sim.wrist`: two
-    pins' chamfers turn a plate onto both pins, where the arm's yaw error is beyond their fit).
+    seconds: the robot's cycle time, counted in the trial). All the way down, the first descent
+    included, the wrist is compliant as a remote-centre-compliance device is: sideways, the hand
+    pushing with at most ``compliance`` N (a chamfer or the opening centres the part), and in yaw
+    about the part's own mating axis, ``turn`` rad per N m (:mod:`asmgrasp.sim.wrist`: two pins'
+    chamfers turn a plate onto both pins, where the arm's yaw error is beyond their fit).
 
     Its success test is the task's own: a part the spiral moves into some other opening is judged
     where it went, so a search never turns a miss into a seat. Defaults (measured on gears in a
@@ -60,7 +61,7 @@ class Search:
     speed: float = 0.01  # m/s along the spiral
     time: float = 4.0  # s: the search's budget
     drop: float = 0.0005  # m: a fall this deep ends the search
-    compliance: float = 1.0  # N: the most the hand pushes sideways in the descent after the drop (the opening centres it)
+    compliance: float = 1.0  # N: the most the hand pushes sideways in the descents (a chamfer or the opening centres the part)
     wiggle: float = 0.0  # rad: the hand turns this far either way about the vertical as it goes (2 Hz; 0: no wiggle)
     twist: float = 0.0  # N m: the most torque the wrist holds its yaw with all the way down (0: stiff)
     turn: float = 0.2  # rad per N m: the wrist's yaw compliance about the part's own mating axis all the way down (0: stiff)
@@ -84,7 +85,8 @@ class Search:
         ):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, float | int) or not math.isfinite(value) or not lo <= value <= hi:
-                units = {"force": "N", "time": "s", "speed": "m/s", "compliance": "N", "wiggle": "rad", "twist": "N m", "turn": "rad/(N m)"}
+                units = {"force": "N", "time": "s", "speed": "m/s", "compliance": "N", "wiggle": "rad"}
+                units |= {"twist": "N m", "turn": "rad/(N m)"}
                 unit = units.get(key, "m")
                 raise InputError(f"the search's {key} must be a number in [{lo:g}, {hi:g}] {unit}, got {value!r}")
         if self.pitch > self.radius:
