@@ -7,6 +7,8 @@ difference of the measure (new - old, over the trials where both inserted; mm, l
 every family) with its 95% bootstrap interval. Prints one JSON line last.
 
     .venv/bin/python benchmarks/paired_models.py --new runs/paper/eval --old runs/paper_vs_shipped
+
+Two versions of the code on the same trials pair the same way (``--variants full,observed``).
 """
 
 from __future__ import annotations
@@ -26,12 +28,12 @@ from benchmarks import common
 VARIANTS = ("gqn_only", "gqn_gdn", "confident", "full_qi", "full")
 
 
-def compare(new: Path, old: Path, family: str, seed: int = 0) -> dict[str, Any]:
+def compare(new: Path, old: Path, family: str, seed: int = 0, variants: tuple[str, ...] = VARIANTS) -> dict[str, Any]:
     from asmgrasp.pipeline.summary import bootstrap_ci
 
     a, b = common.read_rows(new / family / "trials.jsonl"), common.read_rows(old / family / "trials.jsonl")
     out: dict[str, Any] = {}
-    for v in VARIANTS:
+    for v in variants:
         keys = sorted(k for k in a if k[0] == v and k in b)
         if not keys:
             continue
@@ -58,9 +60,11 @@ def main() -> None:
     ap.add_argument("--new", type=Path, required=True, help="the new networks' evaluation (FAMILY/trials.jsonl under it)")
     ap.add_argument("--old", type=Path, required=True, help="the shipped networks' evaluation of the same trials")
     ap.add_argument("--families", default="bracket,gear,shape")
+    ap.add_argument("--variants", default=",".join(VARIANTS), help="the variants to pair (observed too, with --observe on both)")
     ap.add_argument("--json-out", type=Path)
     args = ap.parse_args()
-    report = {f: compare(args.new, args.old, f) for f in args.families.split(",")}
+    variants = tuple(args.variants.split(","))
+    report = {f: compare(args.new, args.old, f, variants=variants) for f in args.families.split(",")}
     for f, r in report.items():
         for v, x in r.items():
             print(
