@@ -225,7 +225,9 @@ def register(part: Part, view: SeenPoints, prior: Pose, cfg: ObserveConfig, seed
         # the view's points registered onto the mesh (each seen point to its nearest surface): the mesh's
         # surface the fingers hide has nothing to be pulled to (the other way round a peg's hidden end
         # was drawn onto its lowest seen points: 4-6 mm along its axis)
-        transform = np.linalg.inv(gicp(surface, view.points, np.linalg.inv(start), (cfg.coarse_m, cfg.fine_m), cfg.method))
+        seen_to_mesh = np.asarray(np.linalg.inv(start), dtype=np.float64)
+        found = gicp(surface, view.points, seen_to_mesh, (cfg.coarse_m, cfg.fine_m), cfg.method)
+        transform = np.asarray(np.linalg.inv(np.asarray(found, dtype=np.float64)), dtype=np.float64)
         dist, _ = distances(model, view.points, transform)
         cost = float(np.mean(np.minimum(dist, cfg.inlier_m) ** 2))  # truncated: an outlier counts once
         if best is None or cost < best[0]:
