@@ -130,9 +130,8 @@ def spread(model: SurfaceModel, points: Array, t: Array, inlier_m: float) -> flo
 def gicp(
     target: Array, source: Array, start: Array, reaches: tuple[float, ...], method: str = "GICP", iterations: int = 40
 ) -> Array:
-    """small_gicp's registration of the points ``source`` onto ``target`` from ``start`` (the
-    transform from the source's frame to the target's), one pass per correspondence distance in
-    ``reaches`` (coarse to fine): each source point is matched to its nearest target point."""
+    """small_gicp's registration of ``source`` (mesh frame) to ``target`` (the points' frame) from
+    ``start``, one pass per correspondence distance in ``reaches`` (coarse to fine)."""
     import small_gicp
 
     transform = start

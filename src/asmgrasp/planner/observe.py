@@ -219,15 +219,10 @@ def register(part: Part, view: SeenPoints, prior: Pose, cfg: ObserveConfig, seed
     model = surface_model(part, cfg)
     rot0 = prior.rotation_matrix()
     facing = ((model.normals @ rot0.T) * (view.camera - prior.apply(model.points))).sum(1) > 0
-    surface = model.points[facing] if facing.sum() >= cfg.min_points else model.points  # the side the camera sees
+    source = model.points[facing] if facing.sum() >= cfg.min_points else model.points  # the side the camera sees
     best: tuple[float, NDArray[np.float64]] | None = None
     for start in _starts(prior, cfg):  # GICP slides on a flat face: several starts, the best fit kept
-        # the view's points registered onto the mesh (each seen point to its nearest surface): the mesh's
-        # surface the fingers hide has nothing to be pulled to (the other way round a peg's hidden end
-        # was drawn onto its lowest seen points: 4-6 mm along its axis)
-        seen_to_mesh = np.asarray(np.linalg.inv(start), dtype=np.float64)
-        found = gicp(surface, view.points, seen_to_mesh, (cfg.coarse_m, cfg.fine_m), cfg.method)
-        transform = np.asarray(np.linalg.inv(np.asarray(found, dtype=np.float64)), dtype=np.float64)
+        transform = gicp(view.points, source, start, (cfg.coarse_m, cfg.fine_m), cfg.method)
         dist, _ = distances(model, view.points, transform)
         cost = float(np.mean(np.minimum(dist, cfg.inlier_m) ** 2))  # truncated: an outlier counts once
         if best is None or cost < best[0]:
