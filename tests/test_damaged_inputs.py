@@ -619,6 +619,10 @@ VALUE_CASES = {  # arguments ({w}: the workspace), what the one line must say
         "evaluate --family gear --parts 1 --trials 1 --search spiral:twist=-0.5 --out {w}/p",
         "the search's twist",
     ),
+    "search-negative-turn": (
+        "plan --task {w}/nowhere --search spiral:turn=-0.2 --out {w}/p.png",
+        "the search's turn",
+    ),
     "search-unknown-key": (
         "evaluate --family gear --parts 1 --trials 1 --search spiral:spin=1 --out {w}/p",
         "--search 'spiral:spin=1'",
