@@ -352,6 +352,14 @@ def test_a_task_is_replaced_only_with_force_and_whole(tmp_path: Path, capsys: py
     assert not list(tmp_path.glob(".task.*"))  # no half-written directory left beside it
 
 
+def _planned_with_truth(part: object, task: object) -> tuple[object, np.ndarray]:
+    """The grasp :func:`_plan_and_insert` plans (seed 5) and its true displacement there (dx, dy, dz, dtheta)."""
+    sim = InsertionSimulator(part, task=task)  # type: ignore[arg-type]
+    run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=sim.table_view(5), task=task, simulator=sim)  # type: ignore[arg-type]
+    grasp = run.plan("full", observed=True).best.grasp
+    return grasp, sim.insert(grasp, "true", 5).displacement.as_array()
+
+
 def test_a_wrist_compliant_about_the_plate_turns_it_onto_both_pins(tmp_path_factory: pytest.TempPathFactory) -> None:
     """The search's ``turn`` (sim/wrist.py): a plate carried 0.8 deg off in yaw (beyond the pins' fit,
     0.1 mm a side 20 mm out: 0.3 deg) is turned onto both pins by their chamfers and seats without a
@@ -360,10 +368,7 @@ def test_a_wrist_compliant_about_the_plate_turns_it_onto_both_pins(tmp_path_fact
     from asmgrasp.types import Displacement
 
     _, part, _, task, _ = _assembly("dowel_pins", tmp_path_factory)
-    sim = InsertionSimulator(part, task=task)  # type: ignore[arg-type]
-    run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=sim.table_view(5), task=task, simulator=sim)  # type: ignore[arg-type]
-    grasp = run.plan("full", observed=True).best.grasp
-    d = sim.insert(grasp, "true", 5).displacement.as_array()
+    grasp, d = _planned_with_truth(part, task)
     turned = Displacement(d[0], d[1], d[2], d[3] + math.radians(0.8))
     results = {}
     for turn in (0.0, Search().turn):
@@ -385,10 +390,8 @@ def test_a_chamfer_guides_a_peg_aimed_beside_its_hole(tmp_path_factory: pytest.T
     from asmgrasp.types import Displacement
 
     _, part, _, task, _ = _assembly("peg_0.1", tmp_path_factory)
+    grasp, d = _planned_with_truth(part, task)
     sim = InsertionSimulator(part, task=task)  # type: ignore[arg-type]
-    run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=sim.table_view(5), task=task, simulator=sim)  # type: ignore[arg-type]
-    grasp = run.plan("full", observed=True).best.grasp
-    d = sim.insert(grasp, "true", 5).displacement.as_array()
     for off, seated in ((0.0003, True), (0.0006, False)):
         r = sim.insert(grasp, Displacement(d[0] + off, d[1], d[2], d[3]), 5).to_json()
         assert r["seated"] is seated, (off, r["lateral_error_mm"])
