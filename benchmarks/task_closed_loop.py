@@ -77,7 +77,9 @@ def targets(results: dict) -> dict:
 def main() -> None:
     ap = common.parser(__doc__)
     common.add(ap, trials=40, workers=2, seed=2525)
-    ap.add_argument("--only", nargs="*", help="assemblies to run (default all)")
+    ap.add_argument(
+        "--only", nargs="*", help="assemblies to run (default the six; also a variant of tests.task_meshes.VARIANT_ASSEMBLIES)"
+    )
     ap.add_argument("--write", action="store_true", help="write docs/results/task_closed_loop.json")
     ap.add_argument("--no-observe", action="store_true", help="leave out the in-hand view's variants")
     ap.add_argument("--no-timing", action="store_true", help="leave out the verified plan's timing")
@@ -89,7 +91,7 @@ def main() -> None:
     ap.add_argument("--json-out", help="write the JSON line to this file too")
     args = ap.parse_args()
 
-    from tests.task_meshes import ASSEMBLIES
+    from tests.task_meshes import ASSEMBLIES, VARIANT_ASSEMBLIES
 
     from asmgrasp.cad.fixture import FixtureSettings, import_task, write_task
     from asmgrasp.cad.mesh import load_mesh_part
@@ -99,8 +101,12 @@ def main() -> None:
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        for name, build in ASSEMBLIES.items():
-            if args.only and name not in args.only:
+        known = {**ASSEMBLIES, **VARIANT_ASSEMBLIES}
+        unknown = sorted(set(args.only or ()) - set(known))
+        if unknown:
+            raise SystemExit(f"--only: no assembly {', '.join(unknown)}; expected some of {', '.join(known)}")
+        for name, build in known.items():
+            if (args.only and name not in args.only) or (not args.only and name in VARIANT_ASSEMBLIES):
                 continue
             a = build(work)
             part, _ = load_mesh_part(a.part, a.family, units="mm", name=name.replace(".", "_"))

@@ -186,13 +186,14 @@ def ring_shaft(dir: Path) -> Assembly:
     )
 
 
-def bracket_jig(dir: Path) -> Assembly:
+def bracket_jig(dir: Path, lead_in: float = 0.0) -> Assembly:
     """A flat bracket plate 40 x 30 x 4 mm, its corners rounded 2 mm but the one at (+x, +y) (sharp, 90
     degrees: the bracket family's corner frame), a 5 mm hole at (-8, -4) (a bracket), into a jig: a base
     70 x 60 x 5 mm with walls 5 mm thick and 10 mm high round three sides of a pocket 41 x 31 mm (its -x
     side open), the pocket centred at (4, -3) and turned 10 degrees. Seated: the bracket's bottom on the
-    base's top, centred in the pocket (0.5 mm from each wall)."""
-    name, hx, hy = "bracket_jig", 20.0, 15.0
+    base's top, centred in the pocket (0.5 mm from each wall). ``lead_in`` (mm): the walls' inner top
+    edges chamfered that far at 45 degrees (``bracket_jig_lead_in``: 1 mm; the plain jig has none)."""
+    name, hx, hy = "bracket_jig" + ("_lead_in" if lead_in else ""), 20.0, 15.0
     plate = shapely.box(-hx, -hy, hx, hy).buffer(-2.0, join_style="mitre").buffer(2.0, quad_segs=16)
     plate = plate.union(shapely.box(hx - 4.0, hy - 4.0, hx, hy))  # the sharp corner
     plate = plate.difference(shapely.Point(-8.0, -4.0).buffer(2.5, SECTIONS // 4))
@@ -202,6 +203,12 @@ def bracket_jig(dir: Path) -> Assembly:
     walls = shapely.affinity.rotate(walls, yaw, origin=(0.0, 0.0), use_radians=True)
     walls = shapely.affinity.translate(walls, *centre)
     jig = _box((70.0, 60.0, base_h)).union(_extrude(walls, base_h + 10.0))  # the walls from z = 0: no coplanar union
+    if lead_in:  # a flared mouth over the pocket, open past its open side as the pocket is
+        top, reach = base_h + 10.0, 2 * wall + 1.0
+        mouth = _rect_stack((px + reach / 2, py), [(top - lead_in - 0.2, 0.2), (top + lead_in, -2 * lead_in)])  # 45 deg; its foot inside the pocket
+        mouth.apply_translation([-reach / 2, 0.0, 0.0])
+        mouth.apply_transform(_pose(centre[0], centre[1], 0.0, yaw))
+        jig = jig.difference(mouth)
     return Assembly(
         name=name,
         family="bracket",
@@ -221,6 +228,13 @@ ASSEMBLIES: dict[str, Callable[[Path], Assembly]] = {
     "key_slot": key_slot,
     "ring_shaft": ring_shaft,
     "bracket_jig": bracket_jig,
+}
+
+#: Variants outside the six (the benchmarks' ``--only`` takes them; the main tables leave them out):
+#: the jig with a 1 mm x 45 degree lead-in on its walls' inner top edges (docs/assembly.md: what the
+#: plain jig's failures in a sloppy world are).
+VARIANT_ASSEMBLIES: dict[str, Callable[[Path], Assembly]] = {
+    "bracket_jig_lead_in": functools.partial(bracket_jig, lead_in=1.0),
 }
 
 
