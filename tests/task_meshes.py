@@ -205,7 +205,8 @@ def bracket_jig(dir: Path, lead_in: float = 0.0) -> Assembly:
     jig = _box((70.0, 60.0, base_h)).union(_extrude(walls, base_h + 10.0))  # the walls from z = 0: no coplanar union
     if lead_in:  # a flared mouth over the pocket, open past its open side as the pocket is
         top, reach = base_h + 10.0, 2 * wall + 1.0
-        mouth = _rect_stack((px + reach / 2, py), [(top - lead_in - 0.2, 0.2), (top + lead_in, -2 * lead_in)])  # 45 deg; its foot inside the pocket
+        levels = [(top - lead_in - 0.2, 0.2), (top + lead_in, -2 * lead_in)]  # 45 deg, its foot inside the pocket
+        mouth = _rect_stack((px + reach / 2, py), levels)
         mouth.apply_translation([-reach / 2, 0.0, 0.0])
         mouth.apply_transform(_pose(centre[0], centre[1], 0.0, yaw))
         jig = jig.difference(mouth)
