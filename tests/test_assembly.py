@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from tests.task_meshes import ASSEMBLIES, Assembly
+from tests.task_meshes import ASSEMBLIES, VARIANT_ASSEMBLIES, Assembly
 
 from asmgrasp.cad.fixture import FixtureSettings, import_task, write_task
 from asmgrasp.cad.mesh import load_mesh_part
@@ -64,12 +64,12 @@ def _assembly(name: str, tmp_path_factory: pytest.TempPathFactory) -> tuple[Asse
     """Each assembly imported once for the tests of this module."""
     if name not in _IMPORTED:
         out = tmp_path_factory.mktemp(name.replace(".", "_"))
-        a = ASSEMBLIES[name](out)
+        a = {**ASSEMBLIES, **VARIANT_ASSEMBLIES}[name](out)
         _IMPORTED[name] = (a, *_imported(a, out))
     return _IMPORTED[name]
 
 
-@pytest.mark.parametrize("name", sorted(ASSEMBLIES))
+@pytest.mark.parametrize("name", sorted({**ASSEMBLIES, **VARIANT_ASSEMBLIES}))
 def test_the_automatic_mating_frame_is_the_true_seat(tmp_path_factory: pytest.TempPathFactory, name: str) -> None:
     a, part, spec, _, task_dir = _assembly(name, tmp_path_factory)
     truth, yaw = _truth(a, part)

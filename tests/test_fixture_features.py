@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from tests.task_meshes import ASSEMBLIES, NEW_ASSEMBLIES, SHAFTS_X, Assembly, check_assembly, exploded
+from tests.task_meshes import ASSEMBLIES, NEW_ASSEMBLIES, SHAFTS_X, VARIANT_ASSEMBLIES, Assembly, check_assembly, exploded
 
 from asmgrasp.cad.fixture import FixtureSettings, feature_rows, import_task
 from asmgrasp.cad.mesh import load_mesh_part
@@ -47,9 +47,9 @@ def _frame(fixture: Path, part: object, **settings: object) -> tuple[np.ndarray,
     return np.asarray(spec["seat"]["frame_in_file"][:3]), spec
 
 
-@pytest.mark.parametrize("name", sorted(NEW_ASSEMBLIES))
+@pytest.mark.parametrize("name", sorted({**NEW_ASSEMBLIES, **VARIANT_ASSEMBLIES}))
 def test_the_new_assemblies_are_what_they_say(tmp_path: Path, name: str) -> None:
-    volumes = check_assembly(NEW_ASSEMBLIES[name](tmp_path))
+    volumes = check_assembly({**NEW_ASSEMBLIES, **VARIANT_ASSEMBLIES}[name](tmp_path))
     assert volumes["seated"] < 1e-3 and min(volumes["down"], volumes["side_x"], volumes["side_y"]) > 1e-3
 
 
