@@ -6,7 +6,8 @@ assembly with its ``trials.jsonl``) and prints the table's Markdown rows: per as
 variant the seated rate and the mean lateral error at first contact (mm), then *observed* minus
 *random +true* paired with its 95% bootstrap interval. With ``--against ROWS`` (another run's rows
 on the same trials: the same seed and trials), per assembly and variant the seated rate of each
-and the paired difference (this run - that one). Prints one JSON line last.
+and the paired difference (this run - that one); with ``--against-as NAME`` against that
+assembly's rows (a variant of tests.task_meshes against its original). Prints one JSON line last.
 
     .venv/bin/python benchmarks/task_tables.py --json docs/results/task_closed_loop.json --rows runs/t38p/default-none \\
         --against runs/t38h/default-none
@@ -32,6 +33,7 @@ NAMES = {
     "key_slot": "key into slot (0.2)",
     "ring_shaft": "ring onto shaft (0.1)",
     "bracket_jig": "bracket into jig (0.5)",
+    "bracket_jig_lead_in": "bracket into jig with a 1 mm lead-in (0.5)",
 }
 COLUMNS = ("random", "random_gdn", "random_true", "full", "verified", "full_observed", "observed")
 PAIRED = ("random_true", "full", "verified", "full_observed", "observed")
@@ -52,6 +54,9 @@ def main() -> None:
     ap.add_argument("--json", type=Path, required=True, help="the run's JSON line (task_closed_loop.py --json-out)")
     ap.add_argument("--rows", type=Path, required=True, help="the run's rows (task_closed_loop.py --rows)")
     ap.add_argument("--against", type=Path, help="another run's rows on the same trials, to pair with")
+    ap.add_argument(
+        "--against-as", help="pair each assembly with this assembly's rows in --against (a variant with its original)"
+    )
     args = ap.parse_args()
     run = json.loads(args.json.read_text())["assemblies"]
     table, paired = {}, {}
@@ -67,7 +72,7 @@ def main() -> None:
         cells = " | ".join(f"{v[c]['seated_rate']:.2f}, {v[c]['lateral_mm_mean']:.2f}" for c in COLUMNS)
         print(f"| {label} | {cells} | {d.mean():+.2f} [{lo:+.2f}, {hi:+.2f}] |")
         if args.against is not None:
-            other = common.read_rows(args.against / name / "trials.jsonl")
+            other = common.read_rows(args.against / (args.against_as or name) / "trials.jsonl")
             paired[name] = {}
             for c in PAIRED:
                 x, y = _seated(other, c, keys), _seated(rows, c, keys)
