@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from importlib import resources
 from pathlib import Path
 
 import mujoco
@@ -182,18 +183,29 @@ def test_the_outputs_name_their_cell(tmp_path: Path, capsys: pytest.CaptureFixtu
         ["train", "gqn", "--data", str(tmp_path / "ds"), "--out", str(tmp_path / "m"), "--epochs", "1", "--cell", "franka_hand"]
     )
     assert code == 2 and "is not the cell" in capsys.readouterr().err
-    # a preset without shipped networks of its own plans with the Franka's, verified in its cell, and says so
+    # the 2F-85 preset plans with the networks shipped for it (shipped_models/robotiq_2f85), unverified, saying nothing
     robotiq = ["plan", "--part", str(part), "--candidates", "40", "--json", "--cell", "robotiq_2f85"]
     assert main(robotiq) == 0
     said = capsys.readouterr()
     plan = json.loads(said.out)
-    assert plan["cell"]["name"] == "robotiq_2f85" and plan["cell"]["networks"]["name"] == "franka_hand"
+    assert plan["cell"]["name"] == "robotiq_2f85" and "networks" not in plan["cell"]  # the networks are the cell's own
+    assert "verification" not in plan and "no shipped networks" not in said.err
+    # a cell whose gripper has no shipped networks (the 2F-85 with wider pads) plans with the Franka's,
+    # verified in its cell, and says so in one line
+    text = (resources.files("asmgrasp") / "cells" / "robotiq_2f85.toml").read_text()
+    wide = tmp_path / "wide_pads.toml"
+    wide.write_text(text.replace('name = "robotiq_2f85"', 'name = "wide_pads"').replace("pad_width = 0.022", "pad_width = 0.024"))
+    other = ["plan", "--part", str(part), "--candidates", "40", "--json", "--cell", str(wide)]
+    assert main(other) == 0
+    said = capsys.readouterr()
+    plan = json.loads(said.out)
+    assert plan["cell"]["networks"]["name"] == "franka_hand"
     assert plan["verification"]["checked"] == 4 and "no shipped networks for the Robotiq 2F-85" in said.err
     assert len(said.err.strip().splitlines()) == 1 and "--verify 4" in said.err
-    assert main([*robotiq, "--verify", "0"]) == 0  # --verify 0 typed: as asked, unverified, still said
+    assert main([*other, "--verify", "0"]) == 0  # --verify 0 typed: as asked, unverified, still said
     said = capsys.readouterr()
     assert "verification" not in json.loads(said.out) and "--verify" not in said.err
-    assert main([*robotiq, "--models", str(shipped_models_dir())]) == 2  # networks named: the check as before
+    assert main([*robotiq, "--models", str(shipped_models_dir())]) == 2  # another gripper's networks named: refused as before
     assert "--allow-other-gripper" in capsys.readouterr().err
 
 
