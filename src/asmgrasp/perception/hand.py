@@ -121,3 +121,33 @@ def fit_hand(finger_points: Array, boxes: Boxes, cfg: HandConfig = HandConfig())
         return zero
     d, _ = nearest_faces(pts + shift, boxes)
     return HandFit(shift, basis.shape[1], len(pts), float(np.mean(np.abs(d) < cfg.inlier_m)))
+
+
+def hidden_by(points: Array, camera: Array, boxes: Boxes, lift: float = 0.0005) -> NDArray[np.bool_]:
+    """Which of ``points`` (world, m) a box of ``boxes`` (the gripper's, where the robot believes
+    it) stands between and ``camera``: the segment from each point, ``lift`` m towards the camera
+    (off a face the point touches), to the camera crosses a box (the slab test in each box's frame)."""
+    out = np.zeros(len(points), dtype=bool)
+    ray = camera - points
+    length = np.linalg.norm(ray, axis=1, keepdims=True)
+    start = points + ray / np.maximum(length, 1e-12) * lift
+    for centre, rotation, half in zip(boxes.centres, boxes.rotations, boxes.halves, strict=True):
+        a = (start - centre) @ rotation  # the segment's ends in the box's frame
+        b = (camera - centre) @ rotation
+        d = b - a
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (-half - a) / d, (half - a) / d
+        near = np.where(np.abs(d) < 1e-12, np.where(np.abs(a) <= half, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=1)
+        far = np.where(np.abs(d) < 1e-12, np.where(np.abs(a) <= half, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=1)
+        out |= (near <= far) & (far >= 0.0) & (near <= 1.0)
+    return out
+
+
+def in_frustum(points: Array, camera: Array, frame: Array, half_tan: float) -> NDArray[np.bool_]:
+    """Which of ``points`` (world, m) lie in the field of view of a pinhole camera at ``camera``
+    whose axes are ``frame``'s columns (image x, image y, the optical axis; world) and whose image
+    spans ``half_tan`` (the tangent of half its field of view) either way of the axis."""
+    local = (points - camera) @ frame
+    z = local[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (z > 0) & (np.abs(local[:, 0]) <= half_tan * z) & (np.abs(local[:, 1]) <= half_tan * z)

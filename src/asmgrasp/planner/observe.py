@@ -26,10 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.parts.part import Part
-from asmgrasp.perception.hand import HandFit, fit_hand
+from asmgrasp.perception.hand import HandFit, fit_hand, hidden_by, in_frustum
 from asmgrasp.perception.registration import SurfaceModel, distances, gicp, model_of, pose_of, refine_on_mesh
 from asmgrasp.perception.registration import spread as view_spread
-from asmgrasp.sim.inhand import InHandCamera, InHandView, presented, render_in_hand
+from asmgrasp.sim.inhand import Boxes, InHandCamera, InHandView, camera_frame, presented, render_in_hand
 from asmgrasp.sim.results import GraspResult
 from asmgrasp.types import Displacement, Pose, wrap_angle
 
@@ -205,10 +205,27 @@ class ViewPoints:
     camera: NDArray[np.float64]
 
 
-def register(part: Part, view: SeenPoints, prior: Pose, cfg: ObserveConfig, seed: int = 0) -> InHandEstimate:
+@dataclass(frozen=True, eq=False)
+class Sight:
+    """What the camera could have seen, for :func:`register`: its axes (columns: image x, image y,
+    the optical axis; world, in the view's frame), the tangent of half its field of view, and the
+    gripper's boxes that may stand in its way (None: none known)."""
+
+    frame: NDArray[np.float64]
+    half_tan: float
+    fingers: Boxes | None = None
+
+
+def register(
+    part: Part, view: SeenPoints, prior: Pose, cfg: ObserveConfig, seed: int = 0, sight: Sight | None = None
+) -> InHandEstimate:
     """Register ``part``'s mesh to ``view``'s points (the simulated in-hand view, or a real camera's
     :class:`ViewPoints`) from ``prior`` (a world pose) and check the result.
 
+    The mesh's points registered are those the camera faces at the prior and, with ``sight``, could
+    see: inside its field of view and not behind the fingers. A face the camera cannot see has no
+    points in the view, and left in, GICP draws it onto the nearest seen ones (a 30 mm peg's end out
+    of the image pulled onto its lowest seen points: 2-7 mm along its axis).
     GICP from the prior and the starts around it (:func:`_starts`); the best of them by a truncated
     distance to the mesh, then refined on the mesh itself (:func:`refine_on_mesh`: point to plane against
     the dense surface, truncated), then checked. ``seed`` is kept for callers; the part's surface is
@@ -218,7 +235,12 @@ def register(part: Part, view: SeenPoints, prior: Pose, cfg: ObserveConfig, seed
         return InHandEstimate(None, n, math.nan, math.inf, f"{n} points of the part in view (at least {cfg.min_points})")
     model = surface_model(part, cfg)
     rot0 = prior.rotation_matrix()
-    facing = ((model.normals @ rot0.T) * (view.camera - prior.apply(model.points))).sum(1) > 0
+    at_prior = prior.apply(model.points)
+    facing = ((model.normals @ rot0.T) * (view.camera - at_prior)).sum(1) > 0
+    if sight is not None:
+        facing &= in_frustum(at_prior, view.camera, sight.frame, sight.half_tan)
+        if sight.fingers is not None and len(sight.fingers):
+            facing &= ~hidden_by(at_prior, view.camera, sight.fingers)
     source = model.points[facing] if facing.sum() >= cfg.min_points else model.points  # the side the camera sees
     best: tuple[float, NDArray[np.float64]] | None = None
     for start in _starts(prior, cfg):  # GICP slides on a flat face: several starts, the best fit kept
@@ -305,7 +327,9 @@ class Observer:
         prior = prior_pose(self.part, g, self.belief, self.fallback)
         self.hand = against_hand(view) if self.config.hand else None
         seen_points = view if self.hand is None else ViewPoints(view.points + self.hand.shift, view.camera + self.hand.shift)
-        self.last = register(self.part, seen_points, prior, self.config, self.seed)
+        camera = self.in_use
+        sight = Sight(camera_frame(camera, float(view.hand[3])), math.tan(math.radians(camera.fov_deg) / 2), view.boxes)
+        self.last = register(self.part, seen_points, prior, self.config, self.seed, sight)
         self.seconds = time.perf_counter() - t0
         if self.last.pose is None:
             return self.fallback
