@@ -99,6 +99,44 @@ def test_a_view_of_an_empty_hand_is_refused_and_the_insertion_keeps_its_predicti
         mujoco.mj_forward(sim.model, sim.data)
 
 
+def test_the_view_registers_only_what_the_camera_could_see(tmp_path: Path) -> None:
+    """A 30 mm peg held 8 mm above its centre: its lower end is out of the in-hand image. Registered
+    with every facing point of the mesh, GICP drew that end onto the lowest seen points (mm along the
+    axis); with only the points in the camera's field of view and clear of the fingers, the view
+    reads the peg within 0.3 mm."""
+    from tests.task_meshes import ASSEMBLIES
+
+    from asmgrasp.cad.mesh import load_mesh_part
+    from asmgrasp.perception.hand import hidden_by, in_frustum
+    from asmgrasp.planner.observe import ViewPoints
+    from asmgrasp.sim.inhand import Boxes
+    from asmgrasp.types import Grasp
+
+    a = ASSEMBLIES["peg_0.1"](tmp_path)
+    part, _ = load_mesh_part(a.part, a.family, units="mm", name="peg")
+    sim = InsertionSimulator(part)
+    g = sim.run(Grasp(0.0, 0.0, 0.008, 0.3), 0, "exact")
+    assert g.lifted
+    observer = Observer(sim, part, g.displacement, 1)
+    seen = observer(g)
+    assert observer.last is not None and observer.last.reason == "ok"
+    assert float(np.linalg.norm(seen.as_array()[:3] - g.displacement.as_array()[:3])) < 3e-4
+    view, hand = observer.view, observer.hand
+    assert view is not None and hand is not None
+    points = ViewPoints(view.points + hand.shift, view.camera + hand.shift)
+    blind = register(part, points, prior_pose(part, g, None, g.displacement), ObserveConfig())  # no sight given
+    assert blind.pose is not None
+    wrong = displacement_of(part, g, None, blind.pose)
+    assert abs(wrong.dz - g.displacement.dz) > 1e-3  # the old way: the hidden end pulled mm along the axis
+    # the two tests themselves: a point behind a box, and one outside the image
+    box = Boxes(np.zeros((1, 3)), np.eye(3)[None], np.full((1, 3), 0.01))
+    camera = np.array([0.0, 0.0, 0.1])
+    behind, beside = np.array([[0.0, 0.0, -0.05]]), np.array([[0.03, 0.0, -0.05]])
+    assert hidden_by(behind, camera, box)[0] and not hidden_by(beside, camera, box)[0]
+    down = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # looking down the -z axis
+    assert in_frustum(behind, camera, down, 0.1)[0] and not in_frustum(beside, camera, down, 0.1)[0]
+
+
 def test_the_in_hand_camera_refuses_settings_it_cannot_be(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"cell.inhand.pixels must be an integer in \[8, 512\], got 4"):
         InHandCamera(pixels=4)
