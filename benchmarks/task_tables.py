@@ -6,8 +6,9 @@ assembly with its ``trials.jsonl``) and prints the table's Markdown rows: per as
 variant the seated rate and the mean lateral error at first contact (mm), then *observed* minus
 *random +true* paired with its 95% bootstrap interval. With ``--against ROWS`` (another run's rows
 on the same trials: the same seed and trials), per assembly and variant the seated rate of each
-and the paired difference (this run - that one); with ``--against-as NAME`` against that
-assembly's rows (a variant of tests.task_meshes against its original). Prints one JSON line last.
+and the paired difference (this run - that one), and the search's mean simulated time of each;
+with ``--against-as NAME`` against that assembly's rows (a variant of tests.task_meshes against
+its original). Prints one JSON line last.
 
     .venv/bin/python benchmarks/task_tables.py --json docs/results/task_closed_loop.json --rows runs/t38p/default-none \\
         --against runs/t38h/default-none
@@ -41,6 +42,10 @@ PAIRED = ("random_true", "full", "verified", "full_observed", "observed")
 
 def _seated(rows: dict[tuple[Any, ...], dict[str, Any]], variant: str, keys: list[tuple[int, int]]) -> np.ndarray:
     return np.array([float(rows[(variant, *k)]["seated"]) for k in keys])
+
+
+def _search_s(rows: dict[tuple[Any, ...], dict[str, Any]], variant: str, keys: list[tuple[int, int]]) -> np.ndarray:
+    return np.array([float(rows[(variant, *k)].get("search_s") or 0.0) for k in keys])
 
 
 def _ci(d: np.ndarray) -> list[float]:
@@ -78,10 +83,13 @@ def main() -> None:
                 x, y = _seated(other, c, keys), _seated(rows, c, keys)
                 paired[name][c] = {"that": float(x.mean()), "this": float(y.mean()), "difference": float((y - x).mean())}
                 paired[name][c]["ci"] = _ci(y - x)
+                ts, tt = _search_s(other, c, keys), _search_s(rows, c, keys)  # the search's simulated time, s per trial
+                paired[name][c]["search_s"] = {"that": float(ts.mean()), "this": float(tt.mean()), "ci": _ci(tt - ts)}
             print(
                 name,
                 "; ".join(
                     f"{c} {p['that']:.2f}->{p['this']:.2f} {p['difference']:+.2f} [{p['ci'][0]:+.2f}, {p['ci'][1]:+.2f}]"
+                    f" (search {p['search_s']['that']:.2f}->{p['search_s']['this']:.2f} s)"
                     for c, p in paired[name].items()
                 ),
             )
