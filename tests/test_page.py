@@ -276,17 +276,14 @@ def _generated_with_cell(driver: Any, url: str, cell: str, allow: bool) -> str:
     return _wait(driver, {"planned", "error"})
 
 
-def test_a_robotiq_cell_is_refused_then_allowed_planned_and_drawn(server: str, browser: Any, tmp_path: Path) -> None:
+def test_a_robotiq_cell_is_planned_with_its_networks_and_drawn(server: str, browser: Any, tmp_path: Path) -> None:
+    """The 2F-85 preset plans with its own shipped networks, with or without another gripper's
+    allowed (a cell file of a gripper without networks is refused unless allowed: tests/test_service.py)."""
     _open(browser, server)
     default = browser.find_element("id", "cell").get_attribute("value")
     assert default == "franka_hand" and "Franka Hand" in browser.find_element("id", "cell-gripper").text
 
-    assert _generated_with_cell(browser, server, "robotiq_2f85", allow=False) == "error"
-    mesh_id = httpx.post(f"{server}/meshes/generated", json={"family": "bracket", "index": 0, "seed": 0}).json()["mesh_id"]
-    body = {"mesh_id": mesh_id, "family": "bracket", "candidates": int(CANDIDATES), "cell": "robotiq_2f85"}
-    refused = httpx.post(f"{server}/plan/view", json=body, timeout=WAIT_S)
-    assert refused.status_code == 400 and browser.find_element("id", "error-cell").text == refused.json()["detail"]
-
+    assert _generated_with_cell(browser, server, "robotiq_2f85", allow=False) == "planned"
     assert _generated_with_cell(browser, server, "robotiq_2f85", allow=True) == "planned"
     request = json.loads(browser.find_element("id", "request-json").get_attribute("textContent"))
     assert request["cell"] == "robotiq_2f85" and request["allow_other_gripper"] is True and "cell_toml" not in request
@@ -297,6 +294,21 @@ def test_a_robotiq_cell_is_refused_then_allowed_planned_and_drawn(server: str, b
     assert "Robotiq 2F-85 (cell robotiq_2f85)" in shown and "pads 22 x 37.5 mm, palm 75 x 149 mm" in shown, shown
     drawn = json.loads(browser.find_element("id", "view3d").get_attribute("data-hand"))  # the chosen grasp's hand, as drawn
     assert np.allclose(drawn["pad"], [0.008, 0.022, 0.0375]) and np.allclose(drawn["palm"], [0.149, 0.075, 0.08]), drawn
+
+    mesh_id = httpx.post(f"{server}/meshes/generated", json={"family": "bracket", "index": 0, "seed": 0}).json()["mesh_id"]
+    from asmgrasp.cell import PRESETS_DIR
+
+    wide = tmp_path / "wide_pads.toml"  # a gripper without networks of its own: refused unless allowed, beside the picker
+    text = (PRESETS_DIR / "robotiq_2f85.toml").read_text(encoding="utf-8").replace("pad_width = 0.022", "pad_width = 0.024")
+    wide.write_text(text.replace('name = "robotiq_2f85"', 'name = "wide_pads"'), encoding="utf-8")
+    _open(browser, server)
+    browser.find_element("id", "cell-file").send_keys(str(wide))
+    browser.find_element("css selector", "input[name=source][value=generated]").click()
+    browser.find_element("id", "plan").click()
+    assert _wait(browser, {"planned", "error"}) == "error"
+    body = {"mesh_id": mesh_id, "family": "bracket", "candidates": 100, "cell_toml": wide.read_text()}
+    refused = httpx.post(f"{server}/plan/view", json=body, timeout=WAIT_S)
+    assert refused.status_code == 400 and browser.find_element("id", "error-cell").text == refused.json()["detail"]
 
     bad = tmp_path / "mine.toml"  # a cell file the server refuses: its message beside the picker
     bad.write_text('name = "mine"\n[gripper]\nname = "x"\n', encoding="utf-8")

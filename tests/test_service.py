@@ -367,20 +367,28 @@ def test_health_and_cells_name_the_default_cell_and_the_networks(server: str) ->
 
 
 def test_a_cell_of_another_gripper_is_refused_unless_allowed_and_drawn_and_simulated(server: str, ring: bytes) -> None:
+    """The 2F-85 preset plans with its own shipped networks (the server serves the shipped ones); a
+    cell whose gripper has none (a 2F-85 with wider pads) is refused unless allowed, then planned
+    with the Franka Hand's."""
     from asmgrasp.cell import get_cell
 
-    body = _ring_body(_mesh_id(server, ring), cell="robotiq_2f85")
-    refused = httpx.post(f"{server}/plan", json=body, timeout=60)
+    mesh_id = _mesh_id(server, ring)
+    body = _ring_body(mesh_id, cell="robotiq_2f85")
+    own = httpx.post(f"{server}/plan", json=body, timeout=60)
+    assert own.status_code == 200, own.text
+    assert own.json()["cell"]["name"] == "robotiq_2f85" and "networks" not in own.json()["cell"]  # its own networks
+    wide = _ring_body(mesh_id, cell_toml=_wide_pads_text())
+    refused = httpx.post(f"{server}/plan", json=wide, timeout=60)
     assert refused.status_code == 400, refused.text
     detail = refused.json()["detail"]
     assert "Franka Hand" in detail and "Robotiq 2F-85" in detail and "allow_other_gripper" in detail and "\n" not in detail
     assert "shipped_models" not in detail and "the server's models" in detail  # the models' directory not named
-    allowed = httpx.post(f"{server}/plan", json={**body, "allow_other_gripper": True, "verify": 2}, timeout=60)
+    allowed = httpx.post(f"{server}/plan", json={**wide, "allow_other_gripper": True, "verify": 2}, timeout=60)
     assert allowed.status_code == 200, allowed.text
     plan = allowed.json()
-    assert plan["variant"] == "verified" and plan["cell"]["name"] == "robotiq_2f85"
-    assert plan["cell"]["digest"] == get_cell("robotiq_2f85").digest() and plan["cell"]["networks"]["gripper"] == "Franka Hand"
-    drawn = httpx.post(f"{server}/plan/view", json={**body, "allow_other_gripper": True}, timeout=60)
+    assert plan["variant"] == "verified" and plan["cell"]["name"] == "wide_pads"
+    assert plan["cell"]["networks"]["gripper"] == "Franka Hand"
+    drawn = httpx.post(f"{server}/plan/view", json=body, timeout=60)
     assert drawn.status_code == 200, drawn.text
     gripper = drawn.json()["scene"]["gripper"]
     assert gripper["name"] == "Robotiq 2F-85" and (gripper["stroke"], gripper["pad_height"]) == (0.0425, 0.0375)
@@ -388,14 +396,13 @@ def test_a_cell_of_another_gripper_is_refused_unless_allowed_and_drawn_and_simul
     default = httpx.post(f"{server}/plan/view", json={k: v for k, v in body.items() if k != "cell"}, timeout=60).json()
     assert default["cell"]["name"] == "franka_hand" and default["scene"]["gripper"]["stroke"] == 0.04  # as before
     trial = {k: v for k, v in body.items() if k != "candidates"}
-    trial.update(grasp=plan["grasp"], estimate=plan["predicted_displacement"])
+    trial.update(grasp=own.json()["grasp"], estimate=own.json()["predicted_displacement"])
     simulated = httpx.post(f"{server}/simulate", json=trial, timeout=60)
     assert simulated.status_code == 200, simulated.text
     assert simulated.json()["cell"]["name"] == "robotiq_2f85" and simulated.json()["outcome"]
+    assert simulated.json()["cell"]["digest"] == get_cell("robotiq_2f85").digest()
     form = {"family": "gear", "insertion_frame": "0,0,0", "units": "mm", "candidates": "100", "cell": "robotiq_2f85"}
-    files = {"file": ("ring.stl", ring)}
-    assert httpx.post(f"{server}/plan/upload", files=files, data=form, timeout=60).status_code == 400
-    one = httpx.post(f"{server}/plan/upload", files=files, data={**form, "allow_other_gripper": "true"}, timeout=60)
+    one = httpx.post(f"{server}/plan/upload", files={"file": ("ring.stl", ring)}, data=form, timeout=60)
     assert one.status_code == 200 and one.json()["cell"]["name"] == "robotiq_2f85"
 
 
@@ -403,6 +410,11 @@ def _cell_text(name: str = "robotiq_2f85") -> str:
     from asmgrasp.cell import PRESETS_DIR
 
     return (PRESETS_DIR / f"{name}.toml").read_text(encoding="utf-8")
+
+
+def _wide_pads_text() -> str:
+    """The 2F-85 with 24 mm pads: a gripper no shipped networks were trained for."""
+    return _cell_text().replace('name = "robotiq_2f85"', 'name = "wide_pads"').replace("pad_width = 0.022", "pad_width = 0.024")
 
 
 def test_a_cell_file_in_the_request_is_checked_key_by_key(server: str, ring: bytes) -> None:
@@ -414,7 +426,9 @@ def test_a_cell_file_in_the_request_is_checked_key_by_key(server: str, ring: byt
     assert planned.status_code == 200, planned.text
     cell = planned.json()["cell"]
     assert cell["name"] == "my_robotiq" and cell["gripper_digest"] == get_cell("robotiq_2f85").gripper.digest()
-    refused = httpx.post(f"{server}/plan", json={**body, "cell_toml": text}, timeout=60)
+    own = httpx.post(f"{server}/plan", json={**body, "cell_toml": text}, timeout=60)  # the 2F-85's gripper: its networks
+    assert own.status_code == 200 and "networks" not in own.json()["cell"], own.text
+    refused = httpx.post(f"{server}/plan", json={**body, "cell_toml": _wide_pads_text()}, timeout=60)
     assert refused.status_code == 400 and "Robotiq 2F-85" in refused.json()["detail"]
     for bad, named in (
         (text.replace("hand_mass", "hand_weight"), "'hand_weight'"),
@@ -450,11 +464,12 @@ def test_an_unknown_preset_or_two_cells_is_a_4xx_naming_them(server: str, ring: 
 
 def test_serve_cell_sets_the_default_cell(tmp_path_factory: pytest.TempPathFactory, ring: bytes) -> None:
     """``asmgrasp serve --cell FILE``: a request that names no cell is planned for that file's cell
-    (here the Robotiq's geometry: refused with the Franka networks), which /health and /cells name."""
+    (here a 2F-85 with wider pads, a gripper without networks of its own: refused with the Franka
+    networks), which /health and /cells name."""
     from asmgrasp.service.launch import start_server
 
     path = tmp_path_factory.mktemp("cell") / "mine.toml"
-    path.write_text(_cell_text().replace('name = "robotiq_2f85"', 'name = "mine"'), encoding="utf-8")
+    path.write_text(_wide_pads_text().replace('name = "wide_pads"', 'name = "mine"'), encoding="utf-8")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("ASMGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
         proc, url = start_server("--cell", str(path))

@@ -7,8 +7,9 @@
   units (left out: found as ``--insertion-frame auto`` finds it; the answer says which frame),
   units, ``pose`` [x, y, yaw] in m and rad, ``units``, ``candidates``, ``decompose`` auto | slice |
   coacd, a gear's ``bore_mm``; the robot cell: ``cell``, a preset, or ``cell_toml``, a TOML cell file's text,
-  neither: the server's default, ``asmgrasp serve --cell``; ``allow_other_gripper``: plan with networks
-  trained for another gripper, refused without it): the plan (naming its cell), the predicted
+  neither: the server's default, ``asmgrasp serve --cell``; a cell whose gripper has shipped networks of
+  its own plans with them, the 2F-85's, when the server serves the shipped ones; ``allow_other_gripper``:
+  plan with networks trained for another gripper, refused without it): the plan (naming its cell), the predicted
   displacement, the scores, and the compensated insertion target: the insertion frame's pose in
   the hand's frame once the part has moved as predicted (where a robot must bring the hand so that
   the frame meets its fixture).
@@ -112,7 +113,7 @@ def create_app(
     from asmgrasp.models.runtime import prepare
 
     prepare([models.gqn, models.gdn, *models.iqn.values()])  # the networks' sessions now, not on the first plan
-    svc = PlanningService(models, max_upload_bytes, max_store_bytes, default, max_faces, queue)
+    svc = PlanningService(models, max_upload_bytes, max_store_bytes, default, max_faces, queue, shipped=models_dir is None)
     if warm_up:
         warm(svc)
     app = FastAPI(title="asmgrasp planning service", version="1")
