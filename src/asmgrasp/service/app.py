@@ -113,7 +113,7 @@ def create_app(
     from asmgrasp.models.runtime import prepare
 
     prepare([models.gqn, models.gdn, *models.iqn.values()])  # the networks' sessions now, not on the first plan
-    svc = PlanningService(models, max_upload_bytes, max_store_bytes, default, max_faces, queue, shipped=models_dir is None)
+    svc = PlanningService(models, max_upload_bytes, max_store_bytes, default, max_faces, queue)
     if warm_up:
         warm(svc)
     app = FastAPI(title="asmgrasp planning service", version="1")

@@ -10,7 +10,6 @@ import hashlib
 import os
 import re
 import tempfile
-import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -24,6 +23,7 @@ from asmgrasp.errors import AsmgraspError, InputError
 from asmgrasp.service import budget
 from asmgrasp.service.cells import cell_from_toml
 from asmgrasp.service.forms import refuse_orphans
+from asmgrasp.service.networks import Networks
 from asmgrasp.service.queue import WorkQueue, computing_thread
 from asmgrasp.service.schemas import PartRequest, PlanRequest, SimulateRequest
 from asmgrasp.service.scrub import client_name, scrub
@@ -50,21 +50,10 @@ class PlanningService:
     steps of a request."""
 
     def __init__(
-        self,
-        models: Any,
-        max_upload_bytes: int,
-        max_store_bytes: int,
-        cell: Cell,
-        max_faces: int,
-        queue: WorkQueue,
-        shipped: bool = False,
+        self, models: Any, max_upload_bytes: int, max_store_bytes: int, cell: Cell, max_faces: int, queue: WorkQueue
     ) -> None:
         self.models = models
-        # ``shipped``: the server's networks are the shipped ones, so a request whose cell's gripper has
-        # shipped networks of its own (the Robotiq 2F-85's) plans with those, loaded on its first request
-        self.shipped = shipped
-        self._by_gripper = {models.cell.gripper.digest(): models}
-        self._loading = threading.Lock()
+        self.networks = Networks(models)  # a request's cell's own shipped networks, where it has them
         self.queue, self.costs = queue, budget.TrialCosts()  # every computing step takes a slot of the queue
         self.sims = Simulators()  # compiled simulators kept per part between requests
         self.max_faces = max_faces
@@ -82,24 +71,6 @@ class PlanningService:
         # the networks run on a few threads of their own (one per slot of the queue): requests queue there,
         # not on the event loop, and only those threads ever hold PyTorch's per-thread memory
         self.planning = ThreadPoolExecutor(queue.max_in_flight, thread_name_prefix="plan", initializer=computing_thread)
-
-    def models_for(self, cell: Cell) -> Any:
-        """The networks a request in ``cell`` plans with: those trained for its gripper where the server
-        has them (its own, or, serving the shipped ones, the shipped networks of that gripper), else the
-        server's (then refused for another gripper unless the request allows it)."""
-        digest = cell.gripper.digest()
-        with self._loading:
-            if digest not in self._by_gripper and self.shipped:
-                from asmgrasp.models.io import load_models, shipped_models_dir
-                from asmgrasp.models.runtime import prepare
-
-                root = shipped_models_dir(cell)
-                if root != shipped_models_dir():
-                    own = load_models(root)
-                    prepare([own.gqn, own.gdn, *own.iqn.values()])
-                    self._by_gripper[digest] = own
-                    self.known_paths[str(own.source)] = "the server's models"
-            return self._by_gripper.get(digest, self.models)
 
     def parse(self, upload: Upload, *args: Any, **kwargs: Any) -> Any:
         with self.queue.slot(budget.parse_s(len(upload.data)), "reading the mesh"):
@@ -217,7 +188,8 @@ class PlanningService:
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
         with self.queue.slot(seconds, "the plan"):
             task = self.task_of(req, part)
-            models = self.models_for(cell)
+            models = self.networks.for_cell(cell)
+            self.known_paths.setdefault(str(models.source), "the server's models")
             run = (_plan, models, part, cell, req, pose, task if req.verify else None, self.sims, (*key, cell.digest()))
             try:
                 planned, cpu_s = self.planning.submit(budget.cpu_timed, *run, located).result()
