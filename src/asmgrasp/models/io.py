@@ -161,6 +161,15 @@ def shipped_models_dir(cell: Cell | None = None) -> Path:
     return root
 
 
+def is_shipped(source: str | Path | None) -> bool:
+    """Whether networks loaded from ``source`` are shipped ones (the default cell's or another
+    gripper's folder under :func:`shipped_models_dir`)."""
+    if not source:
+        return False
+    root, where = shipped_models_dir(), Path(source)
+    return where == root or root in where.parents
+
+
 def load_models(path: Path | str | None = None, cell: Cell | None = None) -> Models:
     """Models from a directory holding ``gqn/``, ``gdn/`` and ``iqn_<family>/`` (default: the shipped
     ones, those for ``cell``'s gripper where there are any: :func:`shipped_models_dir`)."""

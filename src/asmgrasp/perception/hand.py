@@ -134,11 +134,9 @@ def hidden_by(points: Array, camera: Array, boxes: Boxes, lift: float = 0.0005) 
     for centre, rotation, half in zip(boxes.centres, boxes.rotations, boxes.halves, strict=True):
         a = (start - centre) @ rotation  # the segment's ends in the box's frame
         b = (camera - centre) @ rotation
-        d = b - a
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t1, t2 = (-half - a) / d, (half - a) / d
-        near = np.where(np.abs(d) < 1e-12, np.where(np.abs(a) <= half, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=1)
-        far = np.where(np.abs(d) < 1e-12, np.where(np.abs(a) <= half, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):  # along an axis the segment does not move: +-inf
+            t1, t2 = (-half - a) / (b - a), (half - a) / (b - a)
+        near, far = np.fmin(t1, t2).max(axis=1), np.fmax(t1, t2).min(axis=1)
         out |= (near <= far) & (far >= 0.0) & (near <= 1.0)
     return out
 

@@ -5,7 +5,6 @@ Robotiq 2F-85's, ``shipped_models/robotiq_2f85``), those, loaded on its first su
 from __future__ import annotations
 
 import threading
-from pathlib import Path
 from typing import Any
 
 from asmgrasp.cell import Cell
@@ -16,10 +15,9 @@ class Networks:
     of other grippers as requests ask for them, kept by the gripper's digest."""
 
     def __init__(self, models: Any) -> None:
-        from asmgrasp.models.io import shipped_models_dir
+        from asmgrasp.models.io import is_shipped
 
-        root, source = shipped_models_dir(), Path(str(models.source or ""))
-        self.models, self.shipped = models, bool(models.source) and (source == root or root in source.parents)
+        self.models, self.shipped = models, is_shipped(models.source)
         self._by_gripper = {models.cell.gripper.digest(): models}
         self._loading = threading.Lock()
 

@@ -151,14 +151,12 @@ def _add_status_routes(app: FastAPI, svc: PlanningService) -> None:
 
 def _models_name(source: str) -> str:
     """What ``/models`` says of where the networks came from: never the server's path."""
-    from asmgrasp.models.io import shipped_models_dir
+    from asmgrasp.models.io import is_shipped, shipped_models_dir
 
     if not source:
         return ""
-    root = shipped_models_dir()
-    where = Path(source)
-    if where == root or root in where.parents:
-        return "shipped" + ("" if where == root else f" ({where.name})")
+    if is_shipped(source):
+        return "shipped" + ("" if Path(source) == shipped_models_dir() else f" ({Path(source).name})")
     return "the server's models directory"
 
 
