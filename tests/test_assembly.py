@@ -130,6 +130,50 @@ def test_a_part_seats_where_it_belongs_and_not_beside_it(tmp_path_factory: pytes
     assert searched["inserted"] and searched["seated"] is False
 
 
+def test_in_the_jig_the_search_ends_where_the_fingers_land_on_its_walls(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The pads (20 mm) cannot follow the bracket (4 mm) into its jig: they land on the walls' tops
+    with the bracket only half a millimetre into the pocket. Aimed 0.8 mm across a side wall (the
+    gap is 0.5 mm) the bracket lands on the wall's top; the spiral's fall to where the fingers land,
+    less than its 0.5 mm drop, is the pocket found, well within its budget, and the bracket seats.
+    Where the fingers stand on the walls the hand is where :func:`finger_floor` says it lands."""
+    from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER
+    from asmgrasp.sim.finger_floor import finger_floor, top_under
+    from asmgrasp.tasks import Search
+    from asmgrasp.types import Displacement
+
+    _, part, spec, task, _ = _assembly("bracket_jig", tmp_path_factory)
+    fixture = task.fixture(part)  # type: ignore[attr-defined]
+    shift = (
+        np.asarray(fixture.targets[0].pose.position[:2]) - np.asarray(spec["seat"]["frame_in_file"][:2]) * 1e-3
+    )  # file -> fixture frame
+    c, s = math.cos(math.radians(10.0)), math.sin(math.radians(10.0))  # the pocket centred at (4, -3) mm, turned 10 degrees
+    wall, pocket = (
+        np.array([4.0 - 18.0 * s, -3.0 + 18.0 * c]) * 1e-3,
+        np.array([4.0, -3.0]) * 1e-3,
+    )  # a side wall's middle, the pocket's
+    points = np.array([wall, pocket, [0.1, 0.1]]) + shift  # ... and a point off the base
+    assert top_under(fixture.pieces, points) == pytest.approx([0.015, 0.005, -math.inf], abs=1e-4)
+    sim, plain = InsertionSimulator(part, task=task, search=Search("spiral")), InsertionSimulator(part, task=task)  # type: ignore[arg-type]
+    seen = sim.table_view(5)
+    run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=seen, task=task, simulator=plain)  # type: ignore[arg-type]
+    grasp = run.plan("full", observed=True).best.grasp
+    d = plain.insert(grasp, "true", 5, "exact").displacement.as_array()
+    across = 0.0008 * np.array([-s, c])
+    landed: list[tuple[bool, float, float]] = []
+    lower = sim.motions.lower
+
+    def watched(stop_z: float, search_above: float | None = None, entrance: float | None = None) -> None:
+        lower(stop_z, search_above, entrance)
+        scene = sim.motions.scene
+        landed.append((scene.touching(GEOM_GRIPPER, GEOM_FIXTURE), float(scene.hand_pose()[2]), finger_floor(scene)))
+
+    sim.motions.lower = watched  # type: ignore[method-assign]
+    r = sim.insert(grasp, Displacement(d[0] + across[0], d[1] + across[1], d[2], d[3]), 5, "exact")
+    assert r.to_json()["seated"] and any(a.search_found for a in r.attempts)
+    assert 0.0 < r.search_s < Search().time / 2  # the old rule (a 0.5 mm fall) spiralled its whole budget here
+    assert landed and all(abs(z - floor) < 1e-4 for _, z, floor in landed)  # down to where the fingers meet the walls
+
+
 def test_a_fixture_without_a_feature_and_a_part_that_cannot_fit_are_refused_with_numbers(tmp_path: Path) -> None:
     a = ASSEMBLIES["peg_0.5"](tmp_path)
     part, _ = load_mesh_part(a.part, a.family, units="mm")

@@ -83,8 +83,8 @@ def test_a_compliant_wrist_yields_in_yaw_while_lowering_and_is_stiff_again_after
     seen: list[tuple[int, list[float], float]] = []
     lower = motions._lower
 
-    def watched(stop_z: float, search_above: float | None) -> None:
-        lower(stop_z, search_above)
+    def watched(stop_z: float, search_above: float | None, entrance: float | None = None) -> None:
+        lower(stop_z, search_above, entrance)
         seen.append(
             (
                 int(model.actuator_forcelimited[ids.act_yaw]),

@@ -148,11 +148,11 @@ class _RecordedMotions:
         self.attempts[-1].append(Move("carry", Pose.planar(float(hand[0]), float(hand[1]), float(psi), float(hand[2]))))
         self.inner.carry(hand, psi)
 
-    def lower(self, stop_z: float, search_above: float | None = None) -> None:
+    def lower(self, stop_z: float, search_above: float | None = None, entrance: float | None = None) -> None:
         x, y, yaw = self._commanded()
         self.attempts[-1].append(Move("lower", Pose.planar(x, y, yaw, float(stop_z)), self.inner.insert_config.insert_force))
         before = self.inner.searched
-        self.inner.lower(stop_z, search_above)
+        self.inner.lower(stop_z, search_above, entrance)
         if self.inner.searched > before:  # a spiral ran: where it left the hand, then the descent on from there
             search = self.inner.search
             x, y, yaw = self._commanded()

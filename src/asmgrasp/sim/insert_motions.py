@@ -27,14 +27,13 @@ from numpy.typing import NDArray
 from asmgrasp.errors import ConfigError
 from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, Scene
+from asmgrasp.sim.finger_floor import FLOOR_TOLERANCE, finger_floor
 from asmgrasp.sim.insert_config import InsertConfig
 from asmgrasp.sim.results import GraspResult, InvalidTrial
+from asmgrasp.sim.spiral import spiral_round
 from asmgrasp.sim.wrist import YawCompliance
 from asmgrasp.tasks.base import Search
 from asmgrasp.types import Displacement, Pose, wrap_angle
-
-#: How often a search's wiggle turns the hand either way (Hz).
-WIGGLE_HZ = 2.0
 
 
 class InvalidStep(Exception):
@@ -82,8 +81,10 @@ class InsertionMotions:
         self.searched = 0.0  # the attempt's search time, simulated s
         self.wrist: YawCompliance | None = None  # the wrist's yaw compliance while it searches (Search.turn)
         self._frame_in_hand = np.zeros(2)  # the believed mating axis in the hand's frame (x, y m), set by hand_for
+        self._believed_hand = (np.zeros(3), 0.0)  # the hand pose hand_for gave (grasp point, yaw): the robot's belief
+        self._carried_ctrl = np.zeros(3)  # the servos' x, y, yaw set points the carry left (the placement error in them)
         self.search_found = False  # ... and whether the part dropped during it
-        self._xy_range = model.actuator_forcerange[[ids.act_x, ids.act_y]].copy()
+        self.xy_range = model.actuator_forcerange[[ids.act_x, ids.act_y]].copy()
         self._yaw_limit = (int(model.actuator_forcelimited[ids.act_yaw]), model.actuator_forcerange[ids.act_yaw].copy())
 
     # --- state ------------------------------------------------------------------------------------
@@ -110,7 +111,7 @@ class InsertionMotions:
         """The arm's force limits as compiled (lower and push change them)."""
         model, ids = self.scene.model, self.scene.ids
         model.actuator_forcerange[ids.act_z] = self._z_range
-        model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
+        model.actuator_forcerange[[ids.act_x, ids.act_y]] = self.xy_range
         model.actuator_forcelimited[ids.act_yaw], model.actuator_forcerange[ids.act_yaw] = self._yaw_limit
 
     def begin_attempt(self) -> None:
@@ -119,7 +120,8 @@ class InsertionMotions:
         self.contact = None
         self.searched, self.search_found = 0.0, False
 
-    def _advance(self, n: int) -> None:
+    def advance(self, n: int) -> None:
+        """Step the scene ``n`` steps, keeping what touched (an unstable step: :class:`InvalidStep`)."""
         scene = self.scene
         try:
             scene.step(n)
@@ -183,6 +185,7 @@ class InsertionMotions:
         hand = centre - np.array([c * in_hand[0] - s * in_hand[1], s * in_hand[0] + c * in_hand[1], in_hand[2]])
         rel = frame_goal[:2] - hand[:2]
         self._frame_in_hand = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]])
+        self._believed_hand = (hand.copy(), psi)
         return hand, psi
 
     # --- moving ---------------------------------------------------------------------------------
@@ -200,7 +203,7 @@ class InsertionMotions:
             up = self._fixture_top + self.insert_config.clearance - lowest
             self._place(hand + np.array([0.0, 0.0, up]), psi)
             self.lower(hand[2])
-        self._advance(scene.config.chunk)
+        self.advance(scene.config.chunk)
 
     def _place(self, hand: NDArray[np.float64], psi: float) -> None:
         d, ids = self.scene.data, self.scene.ids
@@ -218,9 +221,10 @@ class InsertionMotions:
         d.qvel[:] = 0.0
         d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw] = hand[0], hand[1], float(now[3]) + turn
         d.ctrl[ids.act_z] = 0.0
+        self._carried_ctrl = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw]])
         mujoco.mj_forward(self.scene.model, d)
 
-    def lower(self, stop_z: float, search_above: float | None = None) -> None:
+    def lower(self, stop_z: float, search_above: float | None = None, entrance: float | None = None) -> None:
         """Lower the hand at the descent speed, pushing down at most the insertion force, until
         the grasp point reaches ``stop_z`` or the descent stalls. ``search_above``: the hand's
         height with the part in its seat; where the descent stalls more than the search's drop
@@ -231,7 +235,14 @@ class InsertionMotions:
         force sensor tells): fingers that touched first have nothing to search. With the search's
         ``twist``, the hand holds its yaw with at most that torque all the way down (a compliant
         wrist: a chamfer or a pin turns the part). With a search and its ``turn``, the wrist is compliant
-        in yaw about the part's own mating axis all the way down (:mod:`asmgrasp.sim.wrist`)."""
+        in yaw about the part's own mating axis all the way down (:mod:`asmgrasp.sim.wrist`).
+        ``entrance``: the hand's height with the part at its opening's top. Where the fingers land
+        on the fixture above the seat (the part is let go there: a bracket in a walled jig), a
+        search's descent presses at most the search's force until the part is the search's
+        ``touch`` below it (a touch, as a guarded approach is: pressed harder, a part that lands on
+        the fixture's top tips in the fingers), and the search ends where the hand comes down to
+        where its fingers land (:mod:`asmgrasp.sim.finger_floor`): the part is then as deep as the
+        hand can take it. Where they clear it, the hand presses the insertion force all the way."""
         search, model, ids = self.search, self.scene.model, self.scene.ids
         if search.on and search.turn > 0 and search_above is not None:
             self.wrist = YawCompliance(search.turn, self._frame_in_hand.copy())
@@ -239,27 +250,32 @@ class InsertionMotions:
             model.actuator_forcelimited[ids.act_yaw] = 1
             model.actuator_forcerange[ids.act_yaw] = [-search.twist, search.twist]
         try:
-            self._lower(stop_z, search_above)
+            self._lower(stop_z, search_above, entrance)
         finally:
             self.wrist = None
             model.actuator_forcelimited[ids.act_yaw], model.actuator_forcerange[ids.act_yaw] = self._yaw_limit
 
-    def _lower(self, stop_z: float, search_above: float | None) -> None:
+    def _lower(self, stop_z: float, search_above: float | None, entrance: float | None = None) -> None:
         """:meth:`lower` with the wrist's yaw as it is; with a search the descent is compliant
         sideways (at most the search's ``compliance``), the first as well: a chamfer centres the part."""
         scene, search = self.scene, self.search
         ids = scene.ids
         searching = search_above is not None and search.on
         spiral: list[float] = []  # the search's centre (x, y), its angle and time so far: kept between its rounds
+        # a light touch where the fingers land on the fixture above the seat: the part is let go there, and must not tip
+        touching = searching and entrance is not None and search.touch > 0 and self.finger_floor() > search_above + search.drop  # type: ignore[operator]
         while True:
             if searching:
                 lateral = search.compliance
                 scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-lateral, lateral]] * 2
-            self._descend(stop_z)
-            scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
-            if not searching or not self._stopped_above(search_above + search.drop):  # type: ignore[operator]
+            self._descend(stop_z, entrance - search.touch if touching else None)  # type: ignore[operator]
+            scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = self.xy_range
+            if not searching:
                 return
-            if not self._spiral(search, spiral):
+            floor = self.finger_floor()
+            if not self._stopped_above(max(search_above + search.drop, floor + 2 * FLOOR_TOLERANCE)):  # type: ignore[operator]
+                return
+            if not spiral_round(self, search, spiral, floor):
                 return
 
     def _stopped_above(self, z: float) -> bool:
@@ -267,72 +283,42 @@ class InsertionMotions:
         (a wrist's force sensor's contact), the fingers clear of it."""
         scene = self.scene
         on_it = scene.touching(GEOM_PART, GEOM_FIXTURE) and not scene.touching(GEOM_GRIPPER, GEOM_FIXTURE)
-        return bool(on_it and scene.hand_pose()[2] > z)
+        return bool(on_it and self.hand_z() > z)
 
-    def _spiral(self, search: Search, state: list[float]) -> bool:
-        """The spiral search (:class:`asmgrasp.tasks.base.Search`) about where the descent first
-        stalled, from where its last round stopped (``state``: centre x, y, angle, time; empty at
-        the first round, filled here): whether the part dropped into an opening within the budget
-        (else the hand goes back to the centre). Its simulated time adds to :attr:`searched`."""
+    def hand_z(self) -> float:
+        """The hand's height (m, world): the robot reads it, registered to the fixture (the carry's
+        height error moves where a descent starts, not what the robot reads)."""
+        return float(self.scene.hand_pose()[2])
+
+    def finger_floor(self) -> float:
+        """Where the hand's fingers land on the fixture (:func:`asmgrasp.sim.finger_floor.finger_floor`)
+        at the pose the robot believes it commanded: ``hand_for``'s, moved as the servos have been since the carry."""
+        d, ids = self.scene.data, self.scene.ids
+        moved = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw]]) - self._carried_ctrl
+        hand, psi = self._believed_hand
+        return finger_floor(self.scene, (hand[:2] + moved[:2], psi + float(moved[2])))
+
+    def _descend(self, stop_z: float, light_above: float | None = None) -> None:
+        """:meth:`lower` without the search; above ``light_above`` (None: nowhere) pressing at most the search's force."""
         scene, icfg = self.scene, self.insert_config
         cfg, d, ids = scene.config, scene.data, scene.ids
-        model = scene.model
-        model.actuator_forcerange[ids.act_z] = [-search.force, scene.cell.robot.push_z]
-        model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-icfg.push_force, icfg.push_force]] * 2
-        d.ctrl[ids.act_z] = -icfg.descent_speed  # pressing: the velocity loop saturates at the force limit
-        dt = cfg.timestep * cfg.chunk
-        if not state:
-            state[:] = [float(d.ctrl[ids.act_x]), float(d.ctrl[ids.act_y]), 0.0, 0.0, float(d.ctrl[ids.act_yaw])]
-        centre, (theta, t), yaw0 = np.array(state[:2]), state[2:4], state[4]
-        start_t, z0 = t, float(scene.hand_pose()[2])
-        b = search.pitch / (2 * math.pi)  # r = b theta
-        found = False
-        while t < search.time and b * theta <= search.radius:
-            r = b * theta
-            theta += search.speed * dt / max(math.hypot(r, b), 1e-9)  # ds = sqrt(r^2 + b^2) dtheta
-            r = min(b * theta, search.radius)
-            shift, turned = (self.wrist.shift, self.wrist.turned) if self.wrist else (0.0, 0.0)  # the wrist's turn so far
-            d.ctrl[ids.act_x], d.ctrl[ids.act_y] = centre + shift + r * np.array([math.cos(theta), math.sin(theta)])
-            if search.wiggle:
-                d.ctrl[ids.act_yaw] = yaw0 + turned + search.wiggle * math.sin(2 * math.pi * WIGGLE_HZ * t)
-            self._advance(cfg.chunk)
-            t += dt
-            if scene.hand_pose()[2] < z0 - search.drop:
-                found = True
-                break
-        if not found:  # nothing found within the budget: back to where the search began, the best guess
-            d.ctrl[ids.act_yaw] = yaw0 + (self.wrist.turned if self.wrist else 0.0)
-            centre = centre + (self.wrist.shift if self.wrist else 0.0)  # ... as the wrist has turned it
-            back = np.array([d.ctrl[ids.act_x], d.ctrl[ids.act_y]])
-            steps = max(1, math.ceil(float(np.linalg.norm(back - centre)) / (search.speed * dt)))
-            for k in range(1, steps + 1):
-                d.ctrl[ids.act_x], d.ctrl[ids.act_y] = back + (centre - back) * k / steps
-                self._advance(cfg.chunk)
-                t += dt
-        state[2:4] = [theta, t]
-        self.searched += t - start_t
-        self.search_found = self.search_found or found
-        d.ctrl[ids.act_z] = 0.0
-        model.actuator_forcerange[[ids.act_x, ids.act_y]] = self._xy_range
-        return found
-
-    def _descend(self, stop_z: float) -> None:
-        """:meth:`lower` without the search."""
-        scene, icfg = self.scene, self.insert_config
-        cfg, d, ids = scene.config, scene.data, scene.ids
-        scene.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, scene.cell.robot.push_z]  # lift any part, push gently
+        push = scene.cell.robot.push_z
+        scene.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, push]  # lift any part, push gently
         d.ctrl[ids.act_z] = -icfg.descent_speed
         slow = 0
         limit = int(1.5 * (scene.hand_pose()[2] - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
         for _ in range(max(limit, 20)):
-            self._advance(cfg.chunk)
+            if light_above is not None:
+                light = self.hand_z() > light_above
+                scene.model.actuator_forcerange[ids.act_z] = [-(self.search.force if light else icfg.insert_force), push]
+            self.advance(cfg.chunk)
             if scene.hand_pose()[2] <= stop_z:
                 break
             slow = slow + 1 if abs(d.qvel[ids.hand_dof + 2]) < icfg.stall_speed else 0
             if slow >= icfg.stall_checks:
                 break
         d.ctrl[ids.act_z] = 0.0
-        self._advance(cfg.chunk)
+        self.advance(cfg.chunk)
 
     def push(self, direction: NDArray[np.float64], distance: float) -> None:
         """Move the hand ``distance`` along the horizontal ``direction`` at the push speed, pushing at
@@ -345,8 +331,8 @@ class InsertionMotions:
         for k in range(1, chunks + 1):
             goal = start + direction * distance * k / chunks
             d.ctrl[ids.act_x], d.ctrl[ids.act_y] = goal
-            self._advance(cfg.chunk)
-        self._advance(round(0.05 / cfg.timestep))
+            self.advance(cfg.chunk)
+        self.advance(round(0.05 / cfg.timestep))
 
     def release(self) -> None:
         """Open the fingers, raise the hand, let the part settle."""
@@ -357,15 +343,15 @@ class InsertionMotions:
         if icfg.until_still:
             self._advance_until(lambda: not scene.touching(GEOM_GRIPPER, GEOM_PART), icfg.release, icfg.release_min)
         else:
-            self._advance(round(icfg.release / cfg.timestep))
+            self.advance(round(icfg.release / cfg.timestep))
         if icfg.retreat > 0:
             d.ctrl[ids.act_z] = icfg.retreat_speed
-            self._advance(round(icfg.retreat / icfg.retreat_speed / cfg.timestep))
+            self.advance(round(icfg.retreat / icfg.retreat_speed / cfg.timestep))
             d.ctrl[ids.act_z] = 0.0
         if icfg.until_still:
             self._advance_until(self._part_still, icfg.settle)
         else:
-            self._advance(round(icfg.settle / cfg.timestep))
+            self.advance(round(icfg.settle / cfg.timestep))
 
     def _advance_until(self, done: Callable[[], bool], most: float, least: float = 0.0) -> None:
         """Advance at most ``most`` s, ending early once ``done()`` held at ``still_checks`` checks
@@ -375,7 +361,7 @@ class InsertionMotions:
         chunks, first = round(most / dt), round(least / dt)
         row = 0
         for k in range(chunks):
-            self._advance(cfg.chunk)
+            self.advance(cfg.chunk)
             row = row + 1 if k + 1 >= first and done() else 0
             if row >= icfg.still_checks:
                 return

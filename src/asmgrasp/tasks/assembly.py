@@ -201,7 +201,8 @@ class AssemblyTask(Task):
         above = a.goal + (travel + icfg.clearance) * UP
 
         def down(hand: NDArray[np.float64]) -> None:
-            sim.lower(hand[2] - travel - icfg.clearance - 0.001, search_above=hand[2] - travel - icfg.clearance)
+            seat = hand[2] - travel - icfg.clearance
+            sim.lower(seat - 0.001, search_above=seat, entrance=hand[2] - icfg.clearance)
 
         frame, tilt, at = self._carried_in(sim, a, above, down)
         lateral = float(np.hypot(at[0] - a.goal[0], at[1] - a.goal[1]))

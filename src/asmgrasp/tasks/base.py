@@ -46,7 +46,12 @@ class Search:
     included, the wrist is compliant as a remote-centre-compliance device is: sideways, the hand
     pushing with at most ``compliance`` N (a chamfer or the opening centres the part), and in yaw
     about the part's own mating axis, ``turn`` rad per N m (:mod:`asmgrasp.sim.wrist`: two pins'
-    chamfers turn a plate onto both pins, where the arm's yaw error is beyond their fit).
+    chamfers turn a plate onto both pins, where the arm's yaw error is beyond their fit). Where
+    the fingers land on the fixture before the part is seated (a bracket in a walled jig: the part
+    is let go above its seat), the descent only touches (at most ``force``) until the part is
+    ``touch`` m below where the robot believes its opening's top is, so that a part landing on
+    the fixture's top beside its opening is not pressed into a tilt in the fingers, and a fall as
+    deep as the fingers let it is the opening found.
 
     Its success test is the task's own: a part the spiral moves into some other opening is judged
     where it went, so a search never turns a miss into a seat. Defaults (measured on gears in a
@@ -65,6 +70,7 @@ class Search:
     wiggle: float = 0.0  # rad: the hand turns this far either way about the vertical as it goes (2 Hz; 0: no wiggle)
     twist: float = 0.0  # N m: the most torque the wrist holds its yaw with all the way down (0: stiff)
     turn: float = 0.2  # rad per N m: the wrist's yaw compliance about the part's own mating axis all the way down (0: stiff)
+    touch: float = 0.002  # m: to this far below the opening's believed top the descent presses at most ``force`` (0: never)
 
     def __post_init__(self) -> None:
         from asmgrasp.errors import InputError
@@ -82,6 +88,7 @@ class Search:
             ("wiggle", 0.0, 0.2),
             ("twist", 0.0, 10.0),
             ("turn", 0.0, 10.0),
+            ("touch", 0.0, 0.05),
         ):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, float | int) or not math.isfinite(value) or not lo <= value <= hi:
@@ -110,6 +117,7 @@ class Search:
             "wiggle": self.wiggle,
             "twist": self.twist,
             "turn": self.turn,
+            "touch": self.touch,
         }
 
     @classmethod
@@ -138,7 +146,7 @@ class Search:
             if not eq or key not in cls().to_json() or key == "kind":
                 raise InputError(
                     f"--search {text!r}: expected none or spiral[:key=value,...] with keys "
-                    "radius, pitch, force, speed, time, drop, compliance, wiggle, twist, turn"
+                    "radius, pitch, force, speed, time, drop, compliance, wiggle, twist, turn, touch"
                 )
             try:
                 values[key] = float(value)
@@ -176,10 +184,11 @@ class Motions(Protocol):
         """Move hand and part rigidly there (a crash into the fixture is simulated)."""
         ...
 
-    def lower(self, stop_z: float, search_above: float | None = None) -> None:
+    def lower(self, stop_z: float, search_above: float | None = None, entrance: float | None = None) -> None:
         """A guarded descent of the hand to ``stop_z`` or until it stalls; ``search_above``: the
         hand's height with the part in its seat: where the descent stalls above it, the
-        simulator's :class:`Search` (if any) looks for the opening."""
+        simulator's :class:`Search` (if any) looks for the opening; ``entrance``: the hand's height
+        with the part at the opening's top, above which a search's descent only touches."""
         ...
 
     def push(self, direction: NDArray[np.float64], distance: float) -> None:

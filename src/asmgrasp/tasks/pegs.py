@@ -71,7 +71,8 @@ class Pegs(Task):
         hand, psi = sim.hand_for(a.g, a.est, part_yaw, at + icfg.clearance * UP)
         sim.carry(hand + a.noise, psi + a.noise_yaw)
         a.snapshots["placed"] = sim.snapshot()
-        sim.lower(hand[2] - icfg.clearance - icfg.slide_depth - 0.001, search_above=hand[2] - icfg.clearance - icfg.slide_depth)
+        seat = hand[2] - icfg.clearance - icfg.slide_depth
+        sim.lower(seat - 0.001, search_above=seat, entrance=hand[2] - icfg.clearance)
         a.snapshots["inserted"] = sim.snapshot()
         frame, tilt = sim.true_frame()
         depth = top - frame[2]
