@@ -25,6 +25,7 @@ def test_a_search_is_read_from_its_text_and_a_bad_one_is_refused_naming_the_valu
     assert Search.parse("spiral:wiggle=0.02").wiggle == 0.02 and Search().wiggle == 0.0
     assert Search.parse("spiral:twist=0.02").twist == 0.02 and Search().twist == 0.0
     assert Search.parse("spiral:turn=0").turn == 0.0 and Search().turn == 0.2
+    assert Search.parse("spiral:touch=0").touch == 0.0 and Search().touch == 0.002
     for text, word in (
         ("spiral:force=-1", "force"),
         ("zigzag", "zigzag"),
@@ -32,6 +33,8 @@ def test_a_search_is_read_from_its_text_and_a_bad_one_is_refused_naming_the_valu
         ("spiral:spin=1", "spin"),
         ("spiral:twist=-0.1", "twist"),
         ("spiral:turn=-0.2", "turn"),
+        ("spiral:touch=-0.001", "touch"),
+        ("spiral:touch=0.2", "touch"),
     ):
         with pytest.raises(InputError, match=word):
             Search.parse(text)

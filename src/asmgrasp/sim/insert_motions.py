@@ -263,12 +263,12 @@ class InsertionMotions:
         searching = search_above is not None and search.on
         spiral: list[float] = []  # the search's centre (x, y), its angle and time so far: kept between its rounds
         # a light touch where the fingers land on the fixture above the seat: the part is let go there, and must not tip
-        touching = searching and entrance is not None and search.touch > 0 and self.finger_floor() > search_above + search.drop  # type: ignore[operator]
+        gentle = searching and entrance is not None and search.touch > 0 and self.finger_floor() > search_above + search.drop  # type: ignore[operator]
         while True:
             if searching:
                 lateral = search.compliance
                 scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = [[-lateral, lateral]] * 2
-            self._descend(stop_z, entrance - search.touch if touching else None)  # type: ignore[operator]
+            self._descend(stop_z, entrance - search.touch if gentle else None)  # type: ignore[operator]
             scene.model.actuator_forcerange[[ids.act_x, ids.act_y]] = self.xy_range
             if not searching:
                 return
