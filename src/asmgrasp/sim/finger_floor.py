@@ -67,19 +67,19 @@ def finger_floor(scene: Any, believed: tuple[NDArray[np.float64], float] | None 
     model, data, ids = scene.model, scene.data, scene.ids
     hand = scene.hand_pose()
     x, y, yaw = (hand[0], hand[1], hand[3]) if believed is None else (believed[0][0], believed[0][1], believed[1])
-    c0, s0 = math.cos(-hand[3]), math.sin(-hand[3])
-    c1, s1 = math.cos(yaw), math.sin(yaw)
+    c, s = math.cos(yaw - hand[3]), math.sin(yaw - hand[3])  # the boxes turned from the hand's true yaw to the believed one
     u = np.linspace(-1.0, 1.0, SAMPLES[0])
     v = np.linspace(-1.0, 1.0, SAMPLES[1])
     grid = np.stack(np.meshgrid(u, v, indexing="ij"), axis=-1).reshape(-1, 2)
-    floor = -math.inf
-    for g in ids.gripper_geoms:
-        size, centre, rot = model.geom_size[g], data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3)
-        corners = centre + (grid[:, :1] * size[0]) * rot[:, 0] + (grid[:, 1:] * size[1]) * rot[:, 1]
-        bottom = float(centre[2] - np.abs(rot[2]) @ size)  # the box's lowest point, world z
-        rel = corners[:, :2] - hand[:2]  # from the hand's true grasp point, turned into the hand's frame
-        local = np.stack([c0 * rel[:, 0] - s0 * rel[:, 1], s0 * rel[:, 0] + c0 * rel[:, 1]], axis=1)
-        world = np.array([x, y]) + np.stack([c1 * local[:, 0] - s1 * local[:, 1], s1 * local[:, 0] + c1 * local[:, 1]], axis=1)
-        top = float(top_under(fixture.pieces, world - np.asarray(FIXTURE_ORIGIN[:2])).max()) + FIXTURE_ORIGIN[2]
-        floor = max(floor, top + (float(hand[2]) - bottom))
-    return floor
+    geoms = ids.gripper_geoms
+    size, centre, rot = model.geom_size[geoms], data.geom_xpos[geoms], data.geom_xmat[geoms].reshape(-1, 3, 3)
+    corners = (
+        centre[:, None]
+        + (grid[None, :, :1] * size[:, None, :1]) * rot[:, None, :, 0]
+        + (grid[None, :, 1:] * size[:, None, 1:2]) * rot[:, None, :, 1]
+    )  # (boxes, samples, 3)
+    bottom = centre[:, 2] - np.einsum("bi,bi->b", np.abs(rot[:, 2]), size)  # each box's lowest point, world z
+    rel = corners[..., :2] - hand[:2]  # from the hand's true grasp point
+    world = np.array([x, y]) + np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1]], axis=-1)
+    top = top_under(fixture.pieces, world.reshape(-1, 2) - np.asarray(FIXTURE_ORIGIN[:2])).reshape(len(geoms), -1).max(axis=1)
+    return float(np.max(top + FIXTURE_ORIGIN[2] + (float(hand[2]) - bottom)))
