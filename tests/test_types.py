@@ -73,3 +73,27 @@ def test_displacement_range() -> None:
     assert Displacement(0, 0, 0, math.pi).dtheta == math.pi
     with pytest.raises(InputError, match=r"dtheta must be in \(-pi, pi\]"):
         Displacement(0, 0, 0, -math.pi)
+
+
+def test_a_pose_is_built_to_the_bit_as_numpy_would_and_refuses_the_same_inputs() -> None:
+    """The pose's fast checks (plain floats, no NumPy round trip) give the position and the
+    normalised quaternion exactly as ``q / np.linalg.norm(q)`` does, and refuse what it refused."""
+    rng = np.random.default_rng(40)
+    for _ in range(2000):
+        q = rng.normal(size=4)
+        q = q / np.linalg.norm(q) * (1 + rng.uniform(-9e-7, 9e-7))
+        p = rng.normal(size=3)
+        for position, quaternion in ((tuple(p), tuple(q)), (p, q), (list(p), list(q))):
+            pose = Pose(position, quaternion)
+            assert pose.position == tuple(float(v) for v in p)
+            assert pose.quaternion == tuple(float(v) for v in q / np.linalg.norm(q))
+    for position, quaternion, says in (
+        ((0, 0, float("nan")), (1, 0, 0, 0), "finite"),
+        ((0, 0), (1, 0, 0, 0), "shape"),
+        (("a", 0, 0), (1, 0, 0, 0), "finite numbers"),
+        ((0, 0, 0), (1e200, 0, 0, 0), "norm inf"),
+        ((0, 0, 0), (2, 0, 0, 0), "norm 2"),
+        ([[0, 0, 0]], (1, 0, 0, 0), "shape"),
+    ):
+        with pytest.raises(InputError, match=says):
+            Pose(position, quaternion)

@@ -62,6 +62,20 @@ def _finite(name: str, values: ArrayLike, shape: tuple[int, ...]) -> Array:
     return arr
 
 
+def _floats(name: str, values: ArrayLike, n: int) -> tuple[float, ...]:
+    """``values`` as ``n`` finite floats; :func:`_finite`'s checks and messages, without NumPy for
+    what a pose is mostly built from (a tuple, a list or a 1-D float array of n numbers)."""
+    if isinstance(values, np.ndarray) and values.shape == (n,) and values.dtype == np.float64:
+        out = tuple(values.tolist())
+    elif isinstance(values, (tuple, list)) and len(values) == n and all(type(v) in (float, int) or isinstance(v, np.floating) for v in values):
+        out = tuple(float(v) for v in values)
+    else:
+        return tuple(_finite(name, values, (n,)).tolist())
+    if not all(math.isfinite(v) for v in out):
+        raise InputError(f"{name} must be finite, got {list(out)}")
+    return out
+
+
 @dataclass(frozen=True)
 class Pose:
     """A rigid transform: position in metres and a unit quaternion (w, x, y, z).
@@ -75,14 +89,15 @@ class Pose:
     quaternion: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        pos = _finite("pose position", self.position, (3,))
-        quat = _finite("pose quaternion", self.quaternion, (4,))
-        with np.errstate(all="ignore"):  # a huge component: refused below, not warned of
-            norm = float(np.linalg.norm(quat))
+        pos = _floats("pose position", self.position, 3)
+        quat = _floats("pose quaternion", self.quaternion, 4)
+        q = np.array(quat)
+        # np.linalg.norm's own sum (a dot); a component so huge that it overflows has norm inf
+        norm = math.sqrt(float(q.dot(q))) if max(map(abs, quat)) < 1e150 else math.inf
         if abs(norm - 1.0) > 1e-6:
             raise InputError(f"pose quaternion must have unit norm, got norm {norm:.6g}")
-        object.__setattr__(self, "position", tuple(float(v) for v in pos))
-        object.__setattr__(self, "quaternion", tuple(float(v) for v in quat / norm))
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "quaternion", tuple(v / norm for v in quat))
 
     @classmethod
     def planar(cls, x: float, y: float, yaw: float, z: float = 0.0) -> Pose:
