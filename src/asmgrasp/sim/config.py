@@ -24,6 +24,7 @@ class SimConfig:
     preshape: bool = True  # open the fingers only to the part's width under the pads plus a margin
     preshape_margin: float = 0.005  # m per finger (covers the execution noise; the close starts this far out)
     close_max: float = 0.6  # s
+    skip_free_close: bool = True  # the fingers' travel through free space before the close is not simulated
     still_checks: int = 2  # the close ends when the fingers moved slower than 2 mm/s at this many checks in a row
     drop_checks: int = 3  # the lift ends when neither finger touched the part at this many checks in a row
     lift_height: float = 0.10  # m

@@ -26,6 +26,14 @@ from asmgrasp.types import Pose
 #: The deepest a pad sinks into a top it lands on (at the descent speed and the arm's force), m.
 _REST_DEPTH = 0.002
 
+#: How far short of the part the fingers are moved in over free space before a close (m), and how
+#: far from the vertical the part's z axis may be for its footprint to tell (rad).
+FREE_CLOSE_MARGIN = 0.0015
+FLAT_TILT_FREE = math.radians(2.0)
+#: The fastest any point of the part may move for it to count as at rest there (m/s): a settled
+#: part rocks on the table's soft contact at a few hundredths of a radian per second.
+FREE_CLOSE_SPEED = 0.005
+
 
 def _trapezoid(distance: float, speed: float, accel: float, dt: float) -> list[tuple[float, int]]:
     """(speed, intervals of dt) segments that cover ``distance``: ramp up, cruise, ramp down."""
@@ -46,6 +54,8 @@ class Hand:
         self.footprint = Footprint(scene.part, scene.gripper)
         self._geom_top = np.full(scene.model.ngeom, -np.inf)  # a part piece's top (part frame), by geom id
         self._geom_top[scene.ids.part_geoms] = self.footprint.piece_top
+        self.skipped = 0  # closes whose free travel was skipped (:meth:`_skip_free_travel`)
+        self._reach = float(np.linalg.norm(scene.vertices, axis=1).max())  # the part's farthest point from its frame, m
 
     def free_opening(self, pose: Pose, x: float, y: float, pad_bottom: float, axis_yaw: float, within: float = math.inf) -> float:
         """Half an opening (m) whose pads' path is free of the part: the farthest point of the part's
@@ -164,6 +174,8 @@ class Hand:
         # as the stroke (the drive is backdrivable)
         for j in scene.finger_joints:
             scene.model.jnt_range[j, 0] = 0.0
+        if cfg.skip_free_close:
+            self._skip_free_travel()
         d.ctrl[ids.act_grip] = scene.gripper.grip_force
         f = ids.finger_dof
         still = 0
@@ -172,6 +184,43 @@ class Hand:
             still = still + 1 if abs(d.qvel[f[0]]) + abs(d.qvel[f[1]]) < 2e-3 else 0
             if still >= cfg.still_checks:
                 break
+
+    def _skip_free_travel(self) -> None:
+        """Fingers about to close through free space are moved in to ``FREE_CLOSE_MARGIN`` short of
+        where they first touch the part (the footprint's farthest point between them), as the
+        pre-shape places them: when nothing of the hand touches the part, the part is at rest and
+        lies flat (its z axis within ``FLAT_TILT_FREE`` of the vertical), simulating that travel
+        changes nothing but the clock (the part's points moving slower than ``FREE_CLOSE_SPEED``). The fingers reach their closing speed within a millimetre
+        (their drive's time constant is about a millisecond), so they meet the part as fast as
+        they would have. Where the moved fingers would touch anything, they stay where they were."""
+        scene = self.scene
+        d, ids, g = scene.data, scene.ids, scene.gripper
+        dof = ids.part_dof
+        speed = float(np.linalg.norm(d.qvel[dof : dof + 3])) + float(np.linalg.norm(d.qvel[dof + 3 : dof + 6])) * self._reach
+        if speed > FREE_CLOSE_SPEED or scene.touching(GEOM_GRIPPER, GEOM_PART):
+            return
+        pose = scene.part_pose_now()
+        if pose.rotation_matrix()[2, 2] < math.cos(FLAT_TILT_FREE):
+            return
+        h = scene.hand_pose()
+        f = ids.finger_qpos
+        now = g.stroke - max(d.qpos[f[0]], d.qpos[f[1]])
+        pad_bottom = h[2] - g.pad_height / 2 - Z_TOLERANCE
+        first = self.footprint.farthest(pose, h[0], h[1], pad_bottom, h[3] + math.pi / 2, within=now + Z_TOLERANCE)
+        half = first + FREE_CLOSE_MARGIN
+        if half >= now - FREE_CLOSE_MARGIN:
+            return
+        m = scene.model
+        before = d.qpos[[f[0], f[1]]].copy()
+        for j in scene.finger_joints:
+            d.qpos[m.jnt_qposadr[j]] = g.stroke - half
+            d.qvel[m.jnt_dofadr[j]] = 0.0
+        mujoco.mj_forward(m, d)
+        if scene.touching(GEOM_GRIPPER, GEOM_PART):
+            d.qpos[[f[0], f[1]]] = before
+            mujoco.mj_forward(m, d)
+        else:
+            self.skipped += 1
 
     def lift_and_hold(self) -> None:
         """Lift on a trapezoidal speed profile, then hold. Skipped when the fingers closed on
