@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
@@ -263,13 +264,26 @@ def _insert_each(
     sims: list[Any], pairs: list[tuple[Grasp, Displacement | None]], seed: int, noise: Any, redraw: int, at: Pose | None
 ) -> list[Any]:
     """The insertion of each grasp of ``pairs`` (with its view's fallback, as :func:`_insert_all`)
-    under the one draw ``redraw``, ``len(sims)`` at a time."""
-    out: list[Any] = []
-    for start in range(0, len(pairs), len(sims)):
-        chunk = pairs[start : start + len(sims)]
-        pool = _threads()
-        jobs = [pool.submit(_insert_all, [s], g, seed, noise, [redraw], at, fb) for s, (g, fb) in zip(sims, chunk, strict=False)]
-        out += [job.result()[0] for job in jobs]
+    under the one draw ``redraw``, on ``len(sims)`` simulators in threads, each taking the next
+    grasp as soon as it is free (an insertion that seats takes ten times one that drops the part:
+    waiting for a batch's slowest left the other simulators idle). The simulators are replicas, so
+    which one runs a grasp does not change its outcome."""
+    out: list[Any] = [None] * len(pairs)
+    pending = iter(range(len(pairs)))
+    lock = threading.Lock()
+
+    def work(s: Any) -> None:
+        while True:
+            with lock:
+                k = next(pending, None)
+            if k is None:
+                return
+            g, fb = pairs[k]
+            out[k] = _insert_all([s], g, seed, noise, [redraw], at, fb)[0]
+
+    pool = _threads()
+    for job in [pool.submit(work, s) for s in sims[: len(pairs)]]:
+        job.result()
     return out
 
 

@@ -118,8 +118,7 @@ class Scene:
         if n == 0:
             return False
         kind = self.kinds
-        contact = self.data.contact
-        for g1, g2 in zip(contact.geom1[:n].tolist(), contact.geom2[:n].tolist(), strict=True):
+        for g1, g2 in self.data.contact.geom[:n].tolist():
             k1, k2 = kind[g1], kind[g2]
             if (k1 & kind_a and k2 & kind_b) or (k2 & kind_a and k1 & kind_b):
                 return True
@@ -170,7 +169,7 @@ class Scene:
         if abs(d.time - self.steps * self.model.opt.timestep) > 0.5 * self.model.opt.timestep:
             raise InvalidTrial("instability")
         if d.ncon:
-            depth = -float(d.contact.dist[: d.ncon].min())
+            depth = -min(d.contact.dist[: d.ncon].tolist())
             self.penetration = max(self.penetration, depth)
             if depth > self.config.max_penetration:
                 raise InvalidTrial("penetration")

@@ -32,6 +32,9 @@ class InsertConfig:
     # ``still_spin`` at ``still_checks`` checks in a row): the same judgement of where the part came
     # to rest, without simulating it lying there (benchmarks/insert_settings.py measures both).
     until_still: bool = True
+    # With ``until_still``, a hand whose fingers have let go and touch nothing is raised at once
+    # (its rise touches nothing; the part settles on for the time it would have taken)
+    lift_off: bool = True
     release_min: float = 0.04  # s
     still_speed: float = 0.001  # m/s
     still_spin: float = 0.02  # rad/s
