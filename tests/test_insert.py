@@ -323,3 +323,28 @@ def test_a_release_ends_once_the_part_is_still_and_judges_it_where_the_fixed_one
         assert same >= 7, (family, same)
     with pytest.raises(Exception, match="release_min"):
         InsertConfig(release_min=0.5)  # longer than the release itself
+
+
+def test_the_open_hands_rise_is_not_simulated_and_the_part_ends_where_it_did() -> None:
+    """After a release whose fingers touch neither the part nor the fixture, the hand is raised at
+    once (``InsertConfig.lift_off``) and the part settles on for the time the rise took: shapes
+    end in the same slots and brackets within 0.05 mm of where the simulated rise leaves them,
+    all but one of six per family, most in fewer steps."""
+    from asmgrasp.sim.insert_config import InsertConfig
+
+    for family in ("shape", "bracket"):
+        rising = InsertionSimulator(_sim(family).part, insert_config=InsertConfig(lift_off=False))
+        same, fewer = 0, 0
+        for k, g, _ in _far_lifted(family, 6):
+            a, b = rising.insert(g, "true", k, "exact"), _sim(family).insert(g, "true", k, "exact")
+            if family == "bracket":
+                agree = a.error is not None and b.error is not None and abs(a.error - b.error) < 5e-5
+            else:
+                agree = a.best == b.best and [x.success for x in a.attempts] == [x.success for x in b.attempts]
+            same += agree
+            if agree:  # the same steps where the fingers still touched the fixture: the hand rose as before
+                assert b.steps <= a.steps, (family, k, a.steps, b.steps)
+                fewer += b.steps < a.steps
+        assert same >= 5 and fewer >= 4, (family, same, fewer)
+    with pytest.raises(Exception, match="lift_off"):
+        InsertConfig(lift_off="yes")  # type: ignore[arg-type]

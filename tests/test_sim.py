@@ -384,3 +384,27 @@ def test_a_redraw_keeps_the_pose_and_image_and_draws_the_unknowns_afresh() -> No
     assert r1.displacement == r1b.displacement
     with pytest.raises(InputError, match="redraw"):
         sim.run(g, 21, redraw=-1)
+
+
+def test_the_fingers_travel_through_free_space_is_not_simulated_and_changes_no_outcome() -> None:
+    """Before a close, fingers with nothing between them and the part are moved in to
+    ``FREE_CLOSE_MARGIN`` short of it (``SimConfig.skip_free_close``): a centred grasp, an
+    off-centre one that pushes the part and one beside it that closes on nothing end as they do
+    when the fingers close all the way, in fewer steps. Pads that landed on the part skip nothing."""
+    part = _box(2)
+    half = part.size / 2
+    for grasp in (Grasp(0.0, 0.0, 0.0, -math.pi / 2), Grasp(0.0, 0.006, 0.0, -math.pi / 2), Grasp(half[0] + 0.03, 0.0, 0.0, 0.0)):
+        skipping = GraspSimulator(part)
+        a = skipping.run(grasp, 4, "exact")
+        b = GraspSimulator(part, SimConfig(skip_free_close=False)).run(grasp, 4, "exact")
+        assert skipping.hand.skipped == 1
+        assert a.lifted == b.lifted == (abs(grasp.gx) < half[0])
+        moved = slice(0, 4) if a.lifted else [0, 1, 3]  # unlifted, dz is the idle hand's sag, not the part's
+        assert np.abs(a.displacement.as_array()[moved] - b.displacement.as_array()[moved]).max() < 3e-4
+        assert a.steps < b.steps
+    wide = generate_part(FAMILIES["shape"], 0, 0, ShapeConfig(cuboids=(1, 1), length=(0.1, 0.1), width=(0.03, 0.03), height=(0.02, 0.02)))
+    landed = GraspSimulator(wide)
+    landed.run(Grasp(0.0, 0.0, 0.0, 0.0), 0, "exact")  # the pads rest on its top: they touch it
+    assert landed.hand.skipped == 0
+    with pytest.raises(AsmgraspError, match="skip_free_close"):
+        SimConfig(skip_free_close=1)  # type: ignore[arg-type]

@@ -49,5 +49,7 @@ class SimConfig:
             value = getattr(self, key)
             if not is_integer_in(value, 1, 100):
                 raise ConfigError(f"SimConfig.{key} must be an integer in [1, 100], got {value!r}")
+        if not isinstance(self.skip_free_close, bool):
+            raise ConfigError(f"SimConfig.skip_free_close must be true or false, got {self.skip_free_close!r}")
         if not isinstance(self.chunk, int) or not 1 <= self.chunk <= 50:
             raise InputError(f"SimConfig.chunk must be an integer in [1, 50], got {self.chunk!r}")

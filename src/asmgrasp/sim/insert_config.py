@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 
 from asmgrasp.config import check_value
+from asmgrasp.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,8 @@ class InsertConfig:
         check_value(own, "release", self.release, 0.01, 2.0)
         check_value(own, "retreat", self.retreat, 0.0, 0.2)
         check_value(own, "settle", self.settle, 0.0, 2.0)
+        if not isinstance(self.lift_off, bool):
+            raise ConfigError(f"InsertConfig.lift_off must be true or false, got {self.lift_off!r}")
         check_value(own, "retreat_speed", self.retreat_speed, 0.01, 1.0)
         check_value(own, "release_min", self.release_min, 0.0, self.release)
         check_value(own, "still_speed", self.still_speed, 1e-5, 0.05)
