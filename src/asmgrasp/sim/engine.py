@@ -124,6 +124,20 @@ class Scene:
                 return True
         return False
 
+    def touching_each(self, queries: tuple[tuple[int, int], ...]) -> list[bool]:
+        """:meth:`touching` for each (``kind_a``, ``kind_b``) of ``queries``, in one pass over the contacts."""
+        found = [False] * len(queries)
+        n = self.data.ncon
+        if n == 0:
+            return found
+        kind = self.kinds
+        for g1, g2 in self.data.contact.geom[:n].tolist():
+            k1, k2 = kind[g1], kind[g2]
+            for q, (a, b) in enumerate(queries):
+                if (k1 & a and k2 & b) or (k2 & a and k1 & b):
+                    found[q] = True
+        return found
+
     def hand_pose(self) -> NDArray[np.float64]:
         """The hand now: x, y, z of the grasp point (m, world) and its yaw (rad)."""
         h = self.ids.hand_qpos

@@ -127,9 +127,10 @@ class InsertionMotions:
             scene.step(n)
         except InvalidTrial as exc:  # instability or a deep contact
             raise InvalidStep(exc.reason) from None
-        if scene.touching(GEOM_GRIPPER, GEOM_FIXTURE):
+        hit, placed = scene.touching_each(((GEOM_GRIPPER, GEOM_FIXTURE), (GEOM_PART, GEOM_FIXTURE)))
+        if hit:
             self.hit = True
-        if self.contact is None and scene.touching(GEOM_PART, GEOM_FIXTURE):
+        if self.contact is None and placed:
             self.contact = self.true_frame()[0]
         if self.wrist is not None:
             self.wrist.step(scene, scene.config.timestep * n)
@@ -312,7 +313,7 @@ class InsertionMotions:
                 light = self.hand_z() > light_above
                 scene.model.actuator_forcerange[ids.act_z] = [-(self.search.force if light else icfg.insert_force), push]
             self.advance(cfg.chunk)
-            if scene.hand_pose()[2] <= stop_z:
+            if d.qpos[ids.hand_qpos + 2] + 0.5 <= stop_z:  # the grasp point's height (Scene.hand_pose)
                 break
             slow = slow + 1 if abs(d.qvel[ids.hand_dof + 2]) < icfg.stall_speed else 0
             if slow >= icfg.stall_checks:
