@@ -11,6 +11,7 @@ pads' centre) and its yaw; the part's that of its part frame (:mod:`asmgrasp.sim
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -98,6 +99,26 @@ class Scene:
             self.steps += k
             n -= k
             self._check()
+
+    def lift_hand_if_clear(self, height: float) -> bool:
+        """Raise the hand ``height`` (m) at once, at rest, if it touches neither the part nor the
+        fixture anywhere on the way (an open hand's rise: simulating it would change nothing but
+        the clock): checked at heights closer together than the pads are tall, so the checks'
+        boxes cover the whole path. Otherwise the hand stays where it is. Whether it rose."""
+        d, ids, model = self.data, self.ids, self.model
+        z = ids.hand_qpos + 2
+        start = float(d.qpos[z])
+        checks = math.ceil(height / (self.gripper.pad_height / 2))
+        for k in range(checks + 1):
+            d.qpos[z] = start + height * k / checks
+            mujoco.mj_forward(model, d)
+            if self.touching(GEOM_GRIPPER, GEOM_PART | GEOM_FIXTURE):
+                d.qpos[z] = start
+                mujoco.mj_forward(model, d)
+                return False
+        d.qvel[ids.hand_dof : ids.hand_dof + 4] = 0.0
+        mujoco.mj_forward(model, d)
+        return True
 
     def step_counts(self) -> tuple[int, float]:
         """The steps taken since the trial began and the deepest contact seen at the checks (m)."""

@@ -348,9 +348,8 @@ class InsertionMotions:
         settle = icfg.settle
         if icfg.retreat > 0:
             retreat_s = icfg.retreat / icfg.retreat_speed
-            if icfg.until_still and icfg.lift_off and not scene.touching(GEOM_GRIPPER, GEOM_PART | GEOM_FIXTURE):
-                self._lift_off(icfg.retreat)  # the fingers are clear: the rise is not simulated, the part settles on
-                settle += retreat_s
+            if icfg.until_still and icfg.lift_off and scene.lift_hand_if_clear(icfg.retreat):
+                settle += retreat_s  # the rise touched nothing and was not simulated: the part settles on
             else:
                 d.ctrl[ids.act_z] = icfg.retreat_speed
                 self.advance(round(retreat_s / cfg.timestep))
@@ -359,15 +358,6 @@ class InsertionMotions:
             self._advance_until(self._part_still, settle)
         else:
             self.advance(round(icfg.settle / cfg.timestep))
-
-    def _lift_off(self, height: float) -> None:
-        """Raise the open hand ``height`` at once (at rest there): once its fingers have let go and
-        touch neither the part nor the fixture, its rise away from them touches nothing, so the
-        part is left to settle with the time the rise would have taken added to its settling."""
-        d, ids = self.scene.data, self.scene.ids
-        d.qpos[ids.hand_qpos + 2] += height
-        d.qvel[ids.hand_dof : ids.hand_dof + 4] = 0.0
-        mujoco.mj_forward(self.scene.model, d)
 
     def _advance_until(self, done: Callable[[], bool], most: float, least: float = 0.0) -> None:
         """Advance at most ``most`` s, ending early once ``done()`` held at ``still_checks`` checks
