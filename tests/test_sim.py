@@ -402,7 +402,9 @@ def test_the_fingers_travel_through_free_space_is_not_simulated_and_changes_no_o
         moved = slice(0, 4) if a.lifted else [0, 1, 3]  # unlifted, dz is the idle hand's sag, not the part's
         assert np.abs(a.displacement.as_array()[moved] - b.displacement.as_array()[moved]).max() < 3e-4
         assert a.steps < b.steps
-    wide = generate_part(FAMILIES["shape"], 0, 0, ShapeConfig(cuboids=(1, 1), length=(0.1, 0.1), width=(0.03, 0.03), height=(0.02, 0.02)))
+    wide = generate_part(
+        FAMILIES["shape"], 0, 0, ShapeConfig(cuboids=(1, 1), length=(0.1, 0.1), width=(0.03, 0.03), height=(0.02, 0.02))
+    )
     landed = GraspSimulator(wide)
     landed.run(Grasp(0.0, 0.0, 0.0, 0.0), 0, "exact")  # the pads rest on its top: they touch it
     assert landed.hand.skipped == 0

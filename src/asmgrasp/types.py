@@ -67,7 +67,11 @@ def _floats(name: str, values: ArrayLike, n: int) -> tuple[float, ...]:
     what a pose is mostly built from (a tuple, a list or a 1-D float array of n numbers)."""
     if isinstance(values, np.ndarray) and values.shape == (n,) and values.dtype == np.float64:
         out = tuple(values.tolist())
-    elif isinstance(values, (tuple, list)) and len(values) == n and all(type(v) in (float, int) or isinstance(v, np.floating) for v in values):
+    elif (
+        isinstance(values, (tuple, list))
+        and len(values) == n
+        and all(type(v) in (float, int) or isinstance(v, np.floating) for v in values)
+    ):
         out = tuple(float(v) for v in values)
     else:
         return tuple(_finite(name, values, (n,)).tolist())

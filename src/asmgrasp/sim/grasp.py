@@ -188,10 +188,11 @@ class Hand:
     def _skip_free_travel(self) -> None:
         """Fingers about to close through free space are moved in to ``FREE_CLOSE_MARGIN`` short of
         where they first touch the part (the footprint's farthest point between them), as the
-        pre-shape places them: when nothing of the hand touches the part, the part is at rest and
-        lies flat (its z axis within ``FLAT_TILT_FREE`` of the vertical), simulating that travel
-        changes nothing but the clock (the part's points moving slower than ``FREE_CLOSE_SPEED``). The fingers reach their closing speed within a millimetre
-        (their drive's time constant is about a millisecond), so they meet the part as fast as
+        pre-shape places them: when nothing of the hand touches the part, the part is at rest (its
+        points slower than ``FREE_CLOSE_SPEED``) and lies flat (its z axis within ``FLAT_TILT_FREE``
+        of the vertical), simulating that travel changes nothing but the clock. The fingers reach
+        their closing speed within a millimetre (their drive's time constant is about a
+        millisecond), so they meet the part as fast as
         they would have. Where the moved fingers would touch anything, they stay where they were."""
         scene = self.scene
         d, ids, g = scene.data, scene.ids, scene.gripper
