@@ -88,15 +88,17 @@ def test_the_automatic_mating_frame_is_the_true_seat(tmp_path_factory: pytest.Te
     assert loaded.made_for(own) and loaded.fixture(own) is loaded._fixture  # its part as written: the seat as imported, no refit
 
 
-def _plan_and_insert(part: object, task: object, estimate: str = "true", search: object = None) -> object:
+def _plan_and_insert(part: object, task: object, estimate: str = "true", search: object = None, grasp: object = None) -> object:
     """The cascade's best grasp on the part where seed 5 places it, of those whose fingers clear the
     fixture with the part seated (the pool the task's planner ranks where the hand pushes the part
     home), inserted with ``estimate`` (``search``: the search where the part stops above the seat;
-    default the task's own)."""
+    default the task's own; ``grasp``: this grasp instead of planning one)."""
     sim = InsertionSimulator(part, task=task, search=search)  # type: ignore[arg-type]
-    seen = sim.table_view(5)
-    run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=seen, task=task, simulator=sim)  # type: ignore[arg-type]
-    return sim.insert(run.plan("full", observed=True).best.grasp, estimate, 5)
+    if grasp is None:
+        seen = sim.table_view(5)
+        run = Planning(Planner(load_models(), part), PlanOptions(), seed=5, seen=seen, task=task, simulator=sim)  # type: ignore[arg-type]
+        grasp = run.plan("full", observed=True).best.grasp
+    return sim.insert(grasp, estimate, 5)  # type: ignore[arg-type]
 
 
 def _moved(task: object, dx: float) -> object:
@@ -121,12 +123,13 @@ def test_a_part_seats_where_it_belongs_and_not_beside_it(tmp_path_factory: pytes
     assert right.lifted and right.inserted  # type: ignore[attr-defined]
     data = right.to_json()  # type: ignore[attr-defined]
     assert data["seated"] is True and data["lateral_error_mm"] < spec["seat"]["capture"] * 1e3
-    wrong = _plan_and_insert(part, _moved(task, 0.004)).to_json()  # type: ignore[attr-defined]
+    grasp = _planned_with_truth(part, task)[0]  # the same insertion: the grasp planned for the seat
+    wrong = _plan_and_insert(part, _moved(task, 0.004), grasp=grasp).to_json()  # type: ignore[attr-defined]
     assert wrong["inserted"] and wrong["seated"] is False
     # a spiral search (issue 38) looks around where it was aimed: it never turns the miss into a seat
     from asmgrasp.tasks import Search
 
-    searched = _plan_and_insert(part, _moved(task, 0.004), search=Search("spiral", radius=0.005)).to_json()  # type: ignore[attr-defined]
+    searched = _plan_and_insert(part, _moved(task, 0.004), search=Search("spiral", radius=0.005), grasp=grasp).to_json()  # type: ignore[attr-defined]
     assert searched["inserted"] and searched["seated"] is False
 
 
@@ -427,19 +430,21 @@ def test_a_chamfer_guides_a_peg_aimed_beside_its_hole(tmp_path_factory: pytest.T
     """The part slides on the fixture with the fixture's friction (sim/scene.py, FIXTURE_FRICTION): the
     0.1 mm peg aimed 0.3 mm beside its hole is guided in by the entrance's 1 mm chamfer (with the
     pads' rubber, 0.6-1.0, against the block it stalled on the chamfer at 0.2 mm), and one aimed
-    0.6 mm beside it, past what the chamfer's slope and the stiff arm allow, is not seated. With a
-    search the descent is compliant sideways from the first touch (the search's ``compliance``): that
-    one, and one 1.2 mm beside the hole, are centred by the chamfer with no spiral at all."""
+    1 mm beside it, past what the chamfer's slope and the stiff arm allow, is not seated (the limit
+    lies between 0.6 and 0.8 mm, and moves within that with the grasp's chaos: 0.6 mm stalled
+    before the fingers' free travel was skipped and seats since). With a search the descent is
+    compliant sideways from the first touch (the search's ``compliance``): that one, and one 1.2 mm
+    beside the hole, are centred by the chamfer with no spiral at all."""
     from asmgrasp.tasks import Search
     from asmgrasp.types import Displacement
 
     _, part, _, task, _ = _assembly("peg_0.1", tmp_path_factory)
     grasp, d = _planned_with_truth(part, task)
     sim = InsertionSimulator(part, task=task)  # type: ignore[arg-type]
-    for off, seated in ((0.0003, True), (0.0006, False)):
+    for off, seated in ((0.0003, True), (0.001, False)):
         r = sim.insert(grasp, Displacement(d[0] + off, d[1], d[2], d[3]), 5).to_json()
         assert r["seated"] is seated, (off, r["lateral_error_mm"])
     searching = InsertionSimulator(part, task=task, search=Search("spiral"))  # type: ignore[arg-type]
-    for off in (0.0006, 0.0012):
+    for off in (0.001, 0.0012):
         r = searching.insert(grasp, Displacement(d[0] + off, d[1], d[2], d[3]), 5).to_json()
         assert r["seated"] is True and r["search_s"] == 0.0, (off, r["lateral_error_mm"], r["search_s"])
