@@ -192,8 +192,8 @@ class Hand:
         points slower than ``FREE_CLOSE_SPEED``) and lies flat (its z axis within ``FLAT_TILT_FREE``
         of the vertical), simulating that travel changes nothing but the clock. The fingers reach
         their closing speed within a millimetre (their drive's time constant is about a
-        millisecond), so they meet the part as fast as
-        they would have. Where the moved fingers would touch anything, they stay where they were."""
+        millisecond), so they meet the part as fast as they would have. Where the moved fingers
+        would touch the part, they stay where they were."""
         scene = self.scene
         d, ids, g = scene.data, scene.ids, scene.gripper
         dof = ids.part_dof
