@@ -46,6 +46,12 @@ class _Scripted:
             displacement=Displacement(dx, 0.0, 0.0, 0.0),
         )
 
+    def run(self, grasp: Grasp, seed: int, noise: Any = "default", redraw: Any = None, at: Any = None) -> Any:
+        """The grasp trial its insertion under ``redraw`` begins with (recorded as ``-redraw``)."""
+        self.redraws.append(-redraw)
+        lifted, _, dx = self.outcomes[grasp.gx][redraw - self.first]
+        return SimpleNamespace(lifted=lifted, displacement=Displacement(dx, 0.0, 0.0, 0.0))
+
 
 def test_verify_takes_the_best_expected_outcome_and_corrects_by_its_draws_mean() -> None:
     """Three grasps, three draws each. A: best peg 6 once, then nothing lifted twice (graded 1/3);
@@ -93,7 +99,9 @@ def test_successive_halving_doubles_the_draws_as_it_halves_the_grasps() -> None:
     """Four grasps, four draws. A fails its first draw and lifts to peg 6 after (graded 0.75: what
     every draw chooses); B peg 3 throughout (0.5); C peg 6 first, then nothing (0.25); D peg 4
     throughout (0.67). Halving keeps the better half of the first draws, C and D, gives them a
-    second, keeps D and runs it to the end: 8 insertions for 16, D's outcome that of every draw."""
+    second, keeps D, which is chosen: its last two draws are grasp trials only, which make its
+    correction: 6 insertions and 2 grasp trials for 16 insertions, D's correction and lift rate
+    those of every draw, its graded success over its two insertions."""
     grasps = [Grasp(x, 0, 0, 0) for x in (0.001, 0.002, 0.003, 0.004)]
     none = (False, None, 0.0)
     sim = _Scripted(
@@ -108,16 +116,19 @@ def test_successive_halving_doubles_the_draws_as_it_halves_the_grasps() -> None:
     sim.redraws.clear()
     halved = verify(sim, grasps, seed=5, draws=4, schedule="halving")
     assert every.choice == 0 and halved.choice == 3 and halved.grasp == grasps[3]
-    assert halved.simulated == len(sim.redraws) == 8 and halved.requested == 16
-    assert [o.draws for o in halved.outcomes] == [1, 1, 2, 4]
-    assert halved.outcomes[3] == every.outcomes[3] and halved.estimate == every.outcomes[3].displacement
+    assert halved.simulated == 6 and halved.grasp_only == 2 and len(sim.redraws) == 8 and halved.requested == 16
+    assert sorted(sim.redraws[-2:]) == [-(VERIFY_REDRAW + 3), -(VERIFY_REDRAW + 2)]  # its last two: grasp trials
+    assert [o.draws for o in halved.outcomes] == [1, 1, 2, 4] and halved.outcomes[3].insertions == 2
+    d, e = halved.outcomes[3], every.outcomes[3]
+    assert (d.displacement, d.lift_rate, d.graded) == (e.displacement, e.lift_rate, e.graded)
+    assert halved.estimate == every.outcomes[3].displacement
     assert sorted(sim.redraws[:4]) == [VERIFY_REDRAW] * 4  # one draw of each first, the same draw
     with pytest.raises(InputError, match="schedule must be one of all, halving, got 'thirds'"):
         verify(sim, grasps, seed=5, draws=4, schedule="thirds")
     # two grasps: one draw each, then the better one's other three
     sim.redraws.clear()
     two = verify(sim, grasps[2:], seed=5, draws=4, schedule="halving")
-    assert two.simulated == 5 and [o.draws for o in two.outcomes] == [4, 1] and two.choice == 0
+    assert (two.simulated, two.grasp_only) == (2, 3) and [o.draws for o in two.outcomes] == [4, 1] and two.choice == 0
     # draws exhausted with two left (three grasps, two draws): both complete, the better chosen
     three = verify(sim, grasps[1:], seed=5, draws=2, schedule="halving")
     assert [o.draws for o in three.outcomes] == [1, 2, 2] and three.grasp == grasps[3]
@@ -246,3 +257,22 @@ def test_a_verification_for_the_view_corrects_each_draw_by_its_in_hand_view() ->
     assert {"verified", "verified_robust", "observed", "observed_robust"} <= set(by)
     assert by["observed_robust"]["grasp"] == by["verified_robust"]["grasp"] and by["observed"]["grasp"] == by["verified"]["grasp"]
     assert by["observed_robust"]["seed"] == by["observed"]["seed"]
+
+
+def test_halvings_chosen_grasp_is_corrected_by_its_grasp_trials_as_by_its_insertions() -> None:
+    """Halving's last grasp gets its last draws as grasp trials only: on a real simulator they are
+    the trials its insertions would begin with, so its correction is, to the bit, the mean
+    displacement of the lifted draws of every insertion of it."""
+    from asmgrasp.planner.verify import mean_displacement
+
+    part = generate_part(FAMILIES["gear"], EVAL_SEED_BASE + 5, 0)
+    sim = InsertionSimulator(part)
+    planner = Planner(load_models(), part, PlanConfig(candidates=200, runners_up=3))
+    pose, depth = sim.table_view(4)
+    full = planner.plan(depth, pose, "full", np.random.default_rng(4))
+    v = verify(sim, [s.grasp for s in (full.best, *full.runners_up)][:4], 4, draws=4, schedule="halving", workers=2)
+    assert v.grasp_only == 2 and v.outcomes[v.choice].insertions == 2 and v.simulated == 6
+    inserted = [sim.insert(v.grasp, "true", 4, redraw=VERIFY_REDRAW + j) for j in range(4)]
+    lifted = [r.displacement for r in inserted if r.lifted]
+    assert lifted and v.estimate == mean_displacement(lifted)
+    assert v.outcomes[v.choice].lift_rate == len(lifted) / 4

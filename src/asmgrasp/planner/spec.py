@@ -240,7 +240,8 @@ class PlanOptions:
         "all",
         "how the check spends its draws: all (every checked grasp's draws, a grasp dropped once it cannot win; "
         "the default) or halving (successive halving: one draw of each checked grasp, then the better half with "
-        "twice the draws, until one is left: 8 insertions for K = M = 4, a choice that may differ)",
+        "twice the draws, until one is left, whose other draws are grasp trials only, for its correction: 6 "
+        "insertions and 2 grasp trials for K = M = 4, a choice that may differ)",
     )
     observe: bool = setting(
         False,

@@ -49,8 +49,10 @@ ROBUST = ("mean", "quantile", "widened", "observed")
 # checked grasp's draws, a grasp dropped once its bounds show it cannot win: the same choice as
 # simulating every draw) or ``halving`` (successive halving: one draw of every checked grasp, then
 # the better half by its draws so far, ties to the cascade's order, with twice the draws, until one
-# grasp is left, which gets the rest: 8 insertions for K = M = 4 instead of 16, a choice that may
-# differ).
+# grasp is left, which is chosen: the rest of its draws are simulated as grasp trials only, since
+# they make its correction (the mean displacement) and could change no choice. For K = M = 4: 6
+# insertions and 2 grasp trials instead of 16 insertions, a choice that may differ; the chosen
+# grasp's graded success and measure are over the draws it was inserted in (``insertions``).
 
 
 def widened(noise: NoiseModel) -> NoiseModel:
@@ -88,6 +90,7 @@ class ExpectedOutcome:
     draws: int
     low: float = 0.0  # the lower quartile of the graded success over the draws
     robust: str = "mean"  # how :meth:`key` ranks (ROBUST)
+    insertions: int | None = None  # the draws inserted, where fewer than ``draws`` (halving's last grasp)
 
     def key(self, order: int) -> tuple[float, ...]:
         """Sort key, best first: graded success (``quantile``: its lower quartile, then its mean),
@@ -102,6 +105,7 @@ class ExpectedOutcome:
             "measure": None if math.isinf(self.measure) else self.measure,
             "displacement": self.displacement.as_array().tolist(),
             "draws": self.draws,
+            "insertions": self.draws if self.insertions is None else self.insertions,
             "graded_success_lower_quartile": self.low,
         }
 
@@ -141,20 +145,23 @@ def _task_and_noise(sim: Any, noise: Any, robust: str) -> tuple[Any, Any]:
     return task, noise
 
 
-def _outcome(task: Any, outs: list[Any], draws: int, robust: str) -> ExpectedOutcome:
+def _outcome(task: Any, outs: list[Any], draws: int, robust: str, held: tuple[Any, ...] = ()) -> ExpectedOutcome:
     """The expected outcome of the insertions ``outs`` (``draws`` were asked for: fewer when the
-    grasp was dropped early, :func:`verify`)."""
-    lifted = [o.displacement for o in outs if o.lifted]
+    grasp was dropped early, :func:`verify`), and of ``held``, draws simulated as grasp trials only
+    (halving's last grasp): their lifts and displacements count, the graded success and the measure
+    are the insertions'."""
+    lifted = [o.displacement for o in (*outs, *held) if o.lifted]
     measures = [task.measure(o) for o in outs if o.inserted]
     graded = [task.graded(o) for o in outs]
     return ExpectedOutcome(
         low=float(np.quantile(graded, 0.25)),
         robust=robust,
         graded=float(np.mean(graded)),
-        lift_rate=len(lifted) / len(outs),
+        lift_rate=len(lifted) / (len(outs) + len(held)),
         measure=float(np.mean(measures)) if measures else math.inf,
         displacement=mean_displacement(lifted) if lifted else outs[0].displacement,
-        draws=len(outs),
+        draws=len(outs) + len(held),
+        insertions=len(outs) if held else None,
     )
 
 
@@ -179,6 +186,7 @@ class Verified:
     outcomes: tuple[ExpectedOutcome, ...]
     simulated: int = 0  # insertions simulated in all
     requested: int = 0  # grasps x draws
+    grasp_only: int = 0  # draws simulated as grasp trials only (halving's last grasp: its correction)
 
 
 def verify(
@@ -220,6 +228,7 @@ def verify(
     at_once = max(draws, len(grasps)) if schedule == "halving" else draws  # halving's first round: one draw of each grasp
     sims = sim.replicas(min(workers, at_once)) if workers > 1 else [sim]
     runs: dict[int, list[Any]] = {}
+    held: dict[int, tuple[Any, ...]] = {}  # draws simulated as grasp trials only (halving's last grasp)
     best_low = -math.inf
     order_checked = sorted(range(len(grasps)), key=lambda i: rank[i])
 
@@ -241,6 +250,13 @@ def verify(
                 best_first = sorted(alive, key=lambda i: _outcome(task, runs[i], draws, robust).key(rank[i]))
                 alive = sorted(best_first[: math.ceil(len(alive) / 2)], key=lambda i: rank[i])
         order_checked = alive
+        if len(alive) == 1 and runs[alive[0]] and len(runs[alive[0]]) < draws:
+            # the last grasp left is chosen: the rest of its draws only make its correction (the mean
+            # displacement), which is their grasp trials'; the insertions after them could change nothing
+            (last,) = alive
+            rest = [first_redraw + j for j in range(len(runs[last]), draws)]
+            held[last] = tuple(_grasp_all(sims, grasps[last], seed, model_noise, rest, at))
+            order_checked = []
     for i in order_checked:
         outs = runs.get(i, [])
         fallback = fallback_of(i)
@@ -253,11 +269,12 @@ def verify(
                 break
         best_low = max(best_low, low)
         runs[i] = outs
-    outcomes = tuple(_outcome(task, runs[i], draws, robust) for i in range(len(grasps)))
+    outcomes = tuple(_outcome(task, runs[i], draws, robust, held.get(i, ())) for i in range(len(grasps)))
     complete = [i for i in range(len(grasps)) if outcomes[i].draws == draws]
     best = min(complete, key=lambda i: outcomes[i].key(rank[i]))
-    simulated = sum(o.draws for o in outcomes)
-    return Verified(best, grasps[best], outcomes[best].displacement, outcomes, simulated, draws * len(grasps))
+    simulated = sum(o.draws if o.insertions is None else o.insertions for o in outcomes)
+    grasp_only = sum(len(h) for h in held.values())
+    return Verified(best, grasps[best], outcomes[best].displacement, outcomes, simulated, draws * len(grasps), grasp_only)
 
 
 def _insert_each(
@@ -306,6 +323,17 @@ def _insert_all(
         return [one(sims[0], redraws[0])]
     jobs = [_threads().submit(one, s, r) for s, r in zip(sims, redraws, strict=False)]
     return [job.result() for job in jobs]
+
+
+def _grasp_all(sims: list[Any], grasp: Grasp, seed: int, noise: Any, redraws: list[int], at: Pose | None) -> list[Any]:
+    """The grasp trials of ``grasp`` under each of ``redraws``, ``len(sims)`` at a time in threads:
+    each the one its insertion would begin with (the insertion simulator's own trial)."""
+    out: list[Any] = []
+    for start in range(0, len(redraws), len(sims)):
+        batch = redraws[start : start + len(sims)]
+        jobs = [_threads().submit(s.run, grasp, seed, noise, r, at) for s, r in zip(sims, batch, strict=False)]
+        out += [job.result() for job in jobs]
+    return out
 
 
 _POOL: ThreadPoolExecutor | None = None
@@ -382,6 +410,7 @@ def verified_plan(
         "schedule": schedule,
         "cascade_rank": v.choice,
         "simulated": v.simulated,
+        "grasp_only": v.grasp_only,
         "outcomes": [{"cascade_rank": i, **v.outcomes[i].to_json()} for i in order],
     }
     return replace(
