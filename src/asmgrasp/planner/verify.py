@@ -16,10 +16,7 @@ evaluation's ``oracle_model`` (which applies it to GQN's survivors, the cascade'
 from __future__ import annotations
 
 import math
-import os
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -28,6 +25,7 @@ import numpy as np
 from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 from asmgrasp.planner.spec import SCHEDULES
+from asmgrasp.planner.verify_runs import grasp_all, insert_all, insert_each
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
 from asmgrasp.tasks import task_of
 from asmgrasp.types import Displacement, Grasp, Pose
@@ -236,34 +234,16 @@ def verify(
         return predictions[i] if robust == "observed" and predictions is not None else None
 
     if schedule == "halving":  # successive halving: the draws double as the grasps halve, to one
-        alive, have = order_checked, 0
-        for i in alive:
-            runs[i] = []
-        while len(alive) > 1 and have < draws:
-            want = min(draws, max(1, 2 * have))
-            for j in range(have, want):
-                outs_j = _insert_each(sims, [(grasps[i], fallback_of(i)) for i in alive], seed, model_noise, first_redraw + j, at)
-                for i, out in zip(alive, outs_j, strict=True):
-                    runs[i].append(out)
-            have = want
-            if have < draws:
-                best_first = sorted(alive, key=lambda i: _outcome(task, runs[i], draws, robust).key(rank[i]))
-                alive = sorted(best_first[: math.ceil(len(alive) / 2)], key=lambda i: rank[i])
-        order_checked = alive
-        if len(alive) == 1 and runs[alive[0]] and len(runs[alive[0]]) < draws:
-            # the last grasp left is chosen: the rest of its draws only make its correction (the mean
-            # displacement), which is their grasp trials'; the insertions after them could change nothing
-            (last,) = alive
-            rest = [first_redraw + j for j in range(len(runs[last]), draws)]
-            held[last] = tuple(_grasp_all(sims, grasps[last], seed, model_noise, rest, at))
-            order_checked = []
+        order_checked = _halve(
+            sims, grasps, order_checked, rank, runs, held, (task, seed, model_noise, draws, first_redraw, at, robust), fallback_of
+        )
     for i in order_checked:
         outs = runs.get(i, [])
         fallback = fallback_of(i)
         low = score_bounds([task.graded(o) for o in outs], draws, robust)[0]
         while len(outs) < draws:
             batch = [first_redraw + j for j in range(len(outs), min(draws, len(outs) + len(sims)))]
-            outs += _insert_all(sims, grasps[i], seed, model_noise, batch, at, fallback)
+            outs += insert_all(sims, grasps[i], seed, model_noise, batch, at, fallback)
             low, high = score_bounds([task.graded(o) for o in outs], draws, robust)
             if prune and high < best_low:
                 break
@@ -277,74 +257,42 @@ def verify(
     return Verified(best, grasps[best], outcomes[best].displacement, outcomes, simulated, draws * len(grasps), grasp_only)
 
 
-def _insert_each(
-    sims: list[Any], pairs: list[tuple[Grasp, Displacement | None]], seed: int, noise: Any, redraw: int, at: Pose | None
-) -> list[Any]:
-    """The insertion of each grasp of ``pairs`` (with its view's fallback, as :func:`_insert_all`)
-    under the one draw ``redraw``, on ``len(sims)`` simulators in threads, each taking the next
-    grasp as soon as it is free (an insertion that seats takes ten times one that drops the part:
-    waiting for a batch's slowest left the other simulators idle). The simulators are replicas, so
-    which one runs a grasp does not change its outcome."""
-    out: list[Any] = [None] * len(pairs)
-    pending = iter(range(len(pairs)))
-    lock = threading.Lock()
-
-    def work(s: Any) -> None:
-        while True:
-            with lock:
-                k = next(pending, None)
-            if k is None:
-                return
-            g, fb = pairs[k]
-            out[k] = _insert_all([s], g, seed, noise, [redraw], at, fb)[0]
-
-    pool = _threads()
-    for job in [pool.submit(work, s) for s in sims[: len(pairs)]]:
-        job.result()
-    return out
-
-
-def _insert_all(
-    sims: list[Any], grasp: Grasp, seed: int, noise: Any, redraws: list[int], at: Pose | None, seen: Displacement | None = None
-) -> list[Any]:
-    """The insertions of ``grasp`` under each of ``redraws``, the k-th on ``sims[k]`` (in threads),
-    each corrected by its true displacement, or with ``seen`` (the grasp's prediction) by its
-    in-hand view (``seen`` where the view is refused)."""
-
-    def one(s: Any, r: int) -> Any:
-        if seen is None:
-            return s.insert(grasp, "true", seed, noise, redraw=r, at=at)
-        from asmgrasp.planner.observe import Observer
-
-        view_seed = int(np.random.SeedSequence([seed, r, 0x0B5E]).generate_state(1)[0])
-        return s.insert(grasp, Observer(s, s.part, seen, view_seed), seed, noise, redraw=r, at=at)
-
-    if len(redraws) == 1:
-        return [one(sims[0], redraws[0])]
-    jobs = [_threads().submit(one, s, r) for s, r in zip(sims, redraws, strict=False)]
-    return [job.result() for job in jobs]
-
-
-def _grasp_all(sims: list[Any], grasp: Grasp, seed: int, noise: Any, redraws: list[int], at: Pose | None) -> list[Any]:
-    """The grasp trials of ``grasp`` under each of ``redraws``, ``len(sims)`` at a time in threads:
-    each the one its insertion would begin with (the insertion simulator's own trial)."""
-    out: list[Any] = []
-    for start in range(0, len(redraws), len(sims)):
-        batch = redraws[start : start + len(sims)]
-        jobs = [_threads().submit(s.run, grasp, seed, noise, r, at) for s, r in zip(sims, batch, strict=False)]
-        out += [job.result() for job in jobs]
-    return out
-
-
-_POOL: ThreadPoolExecutor | None = None
-
-
-def _threads() -> ThreadPoolExecutor:
-    """The verification's worker threads (persistent; as many as the machine's cores, at least 2)."""
-    global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max(2, os.cpu_count() or 1), thread_name_prefix="asmgrasp-verify")
-    return _POOL
+def _halve(
+    sims: list[Any],
+    grasps: list[Grasp],
+    alive: list[int],
+    rank: list[int],
+    runs: dict[int, list[Any]],
+    held: dict[int, tuple[Any, ...]],
+    trial: tuple[Any, int, Any, int, int, Pose | None, str],
+    fallback_of: Any,
+) -> list[int]:
+    """Successive halving (:data:`SCHEDULES`) of the grasps ``alive`` (in ``order``), filling
+    ``runs`` with each grasp's insertions and ``held`` with the grasp trials of the last one's
+    remaining draws (the last grasp left is chosen: those draws only make its correction, the mean
+    displacement, which is their grasp trials'; an insertion after them could change nothing).
+    ``trial``: the task, seed, noise, draws, first redraw, placement and ranking score. The grasps
+    still to be simulated to the end (none once one is left)."""
+    task, seed, noise, draws, first_redraw, at, robust = trial
+    have = 0
+    for i in alive:
+        runs[i] = []
+    while len(alive) > 1 and have < draws:
+        want = min(draws, max(1, 2 * have))
+        for j in range(have, want):
+            outs_j = insert_each(sims, [(grasps[i], fallback_of(i)) for i in alive], seed, noise, first_redraw + j, at)
+            for i, out in zip(alive, outs_j, strict=True):
+                runs[i].append(out)
+        have = want
+        if have < draws:
+            best_first = sorted(alive, key=lambda i: _outcome(task, runs[i], draws, robust).key(rank[i]))
+            alive = sorted(best_first[: math.ceil(len(alive) / 2)], key=lambda i: rank[i])
+    if len(alive) == 1 and runs[alive[0]] and len(runs[alive[0]]) < draws:
+        (last,) = alive
+        rest = [first_redraw + j for j in range(len(runs[last]), draws)]
+        held[last] = tuple(grasp_all(sims, grasps[last], seed, noise, rest, at))
+        return []
+    return alive
 
 
 def runners_up_for(k: int, least: int = 5) -> int:
