@@ -135,29 +135,28 @@ class Scene:
     def touching(self, kind_a: int, kind_b: int) -> bool:
         """Whether a geom of kind ``kind_a`` touches one of ``kind_b`` (bit masks of the ``GEOM_*``
         kinds)."""
-        n = self.data.ncon
-        if n == 0:
-            return False
-        kind = self.kinds
-        for g1, g2 in self.data.contact.geom[:n].tolist():
-            k1, k2 = kind[g1], kind[g2]
-            if (k1 & kind_a and k2 & kind_b) or (k2 & kind_a and k1 & kind_b):
-                return True
-        return False
+        return self.touching_each(((kind_a, kind_b),))[0]
 
     def touching_each(self, queries: tuple[tuple[int, int], ...]) -> list[bool]:
-        """:meth:`touching` for each (``kind_a``, ``kind_b``) of ``queries``, in one pass over the contacts."""
+        """:meth:`touching` for each (``kind_a``, ``kind_b``) of ``queries``, in one pass over the
+        contacts (ended once every query has its answer)."""
         found = [False] * len(queries)
         n = self.data.ncon
         if n == 0:
             return found
-        kind = self.kinds
+        kind, left = self.kinds, len(queries)
         for g1, g2 in self.data.contact.geom[:n].tolist():
             k1, k2 = kind[g1], kind[g2]
             for q, (a, b) in enumerate(queries):
-                if (k1 & a and k2 & b) or (k2 & a and k1 & b):
-                    found[q] = True
+                if not found[q] and ((k1 & a and k2 & b) or (k2 & a and k1 & b)):
+                    found[q], left = True, left - 1
+            if not left:
+                break
         return found
+
+    def hand_height(self) -> float:
+        """The hand's grasp point's height now (m, world): :meth:`hand_pose`'s z, without building it."""
+        return float(self.data.qpos[self.ids.hand_qpos + 2]) + 0.5
 
     def hand_pose(self) -> NDArray[np.float64]:
         """The hand now: x, y, z of the grasp point (m, world) and its yaw (rad)."""

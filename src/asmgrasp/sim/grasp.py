@@ -105,8 +105,8 @@ class Hand:
         cfg, ids, d = scene.config, scene.ids, scene.data
         d.ctrl[ids.act_z] = -cfg.descent_speed
         step_drop = cfg.descent_speed * cfg.timestep
-        for _ in range(int((scene.hand_pose()[2] - z) / step_drop) + 2):
-            if scene.hand_pose()[2] - z <= step_drop:
+        for _ in range(int((scene.hand_height() - z) / step_drop) + 2):
+            if scene.hand_height() - z <= step_drop:
                 break
             scene.step(1)
             if scene.touching(GEOM_GRIPPER, GEOM_PART | GEOM_TABLE):
@@ -172,10 +172,10 @@ class Hand:
         cfg, ids, d = scene.config, scene.ids, scene.data
         # the pre-shape's end stop goes, so a part that wedges the fingers apart can open them as far
         # as the stroke (the drive is backdrivable)
-        for j in scene.finger_joints:
-            scene.model.jnt_range[j, 0] = 0.0
         if cfg.skip_free_close:
             self._skip_free_travel()
+        for j in scene.finger_joints:
+            scene.model.jnt_range[j, 0] = 0.0
         d.ctrl[ids.act_grip] = scene.gripper.grip_force
         f = ids.finger_dof
         still = 0
@@ -211,15 +211,11 @@ class Hand:
         half = first + FREE_CLOSE_MARGIN
         if half >= now - FREE_CLOSE_MARGIN:
             return
-        m = scene.model
         before = d.qpos[[f[0], f[1]]].copy()
-        for j in scene.finger_joints:
-            d.qpos[m.jnt_qposadr[j]] = g.stroke - half
-            d.qvel[m.jnt_dofadr[j]] = 0.0
-        mujoco.mj_forward(m, d)
+        self._open_to(half)  # its end stop goes with the close
         if scene.touching(GEOM_GRIPPER, GEOM_PART):
             d.qpos[[f[0], f[1]]] = before
-            mujoco.mj_forward(m, d)
+            mujoco.mj_forward(scene.model, d)
         else:
             self.skipped += 1
 

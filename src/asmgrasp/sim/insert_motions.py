@@ -289,7 +289,7 @@ class InsertionMotions:
     def hand_z(self) -> float:
         """The hand's height (m, world): the robot reads it, registered to the fixture (the carry's
         height error moves where a descent starts, not what the robot reads)."""
-        return float(self.scene.hand_pose()[2])
+        return self.scene.hand_height()
 
     def finger_floor(self) -> float:
         """Where the hand's fingers land on the fixture (:func:`asmgrasp.sim.finger_floor.finger_floor`)
@@ -307,13 +307,13 @@ class InsertionMotions:
         scene.model.actuator_forcerange[ids.act_z] = [-icfg.insert_force, push]  # lift any part, push gently
         d.ctrl[ids.act_z] = -icfg.descent_speed
         slow = 0
-        limit = int(1.5 * (scene.hand_pose()[2] - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
+        limit = int(1.5 * (scene.hand_height() - stop_z) / (icfg.descent_speed * cfg.timestep * cfg.chunk)) + 20
         for _ in range(max(limit, 20)):
             if light_above is not None:
                 light = self.hand_z() > light_above
                 scene.model.actuator_forcerange[ids.act_z] = [-(self.search.force if light else icfg.insert_force), push]
             self.advance(cfg.chunk)
-            if d.qpos[ids.hand_qpos + 2] + 0.5 <= stop_z:  # the grasp point's height (Scene.hand_pose)
+            if self.hand_z() <= stop_z:
                 break
             slow = slow + 1 if abs(d.qvel[ids.hand_dof + 2]) < icfg.stall_speed else 0
             if slow >= icfg.stall_checks:
