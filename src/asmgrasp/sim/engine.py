@@ -31,6 +31,7 @@ from asmgrasp.types import Pose
 
 #: Geom kinds (bits) for contact queries.
 GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, GEOM_LEFT, GEOM_RIGHT, GEOM_FIXTURE = 1, 2, 4, 8, 16, 32
+HAND = GEOM_GRIPPER | GEOM_LEFT | GEOM_RIGHT
 
 
 class Scene:
@@ -74,6 +75,10 @@ class Scene:
         self.centre = np.asarray(part.geometric_center)
         self.steps = 0
         self.penetration = 0.0
+        self.trials = 0  # trials begun on this scene (:meth:`begin_trial`)
+        # the contacts now leave out the hand's on the part (a free way's check, asmgrasp.sim.free_path):
+        # :meth:`touching_each` completes them when it is asked about those
+        self.partial_contacts = False
         kind = np.zeros(self.model.ngeom, dtype=np.int64)
         kind[self.ids.gripper_geoms] |= GEOM_GRIPPER
         kind[self.ids.part_geoms] |= GEOM_PART
@@ -96,6 +101,7 @@ class Scene:
         while n > 0:
             k = min(n, chunk)
             mujoco.mj_step(self.model, self.data, nstep=k)
+            self.partial_contacts = False
             self.steps += k
             n -= k
             self._check()
@@ -124,6 +130,11 @@ class Scene:
         """The steps taken since the trial began and the deepest contact seen at the checks (m)."""
         return self.steps, self.penetration
 
+    def begin_trial(self) -> None:
+        """A new trial begins: the counters start from zero and ``trials`` counts it."""
+        self.restore_counts(0, 0.0)
+        self.trials += 1
+
     def restore_counts(self, steps: int, penetration: float) -> None:
         """Set the counters back to what :meth:`step_counts` said, together with a restored
         simulation state (the instability check compares the step count with the clock); (0, 0.0)
@@ -141,6 +152,9 @@ class Scene:
         """:meth:`touching` for each (``kind_a``, ``kind_b``) of ``queries``, in one pass over the
         contacts (ended once every query has its answer)."""
         found = [False] * len(queries)
+        if self.partial_contacts and any((a & HAND and b & GEOM_PART) or (b & HAND and a & GEOM_PART) for a, b in queries):
+            mujoco.mj_collision(self.model, self.data)
+            self.partial_contacts = False
         n = self.data.ncon
         if n == 0:
             return found

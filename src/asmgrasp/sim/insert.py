@@ -217,7 +217,9 @@ class InsertionSimulator:
         run = _Attempts(snapshots={"held": motions.snapshot()})
         t1 = time.perf_counter()
         try:
-            for target, world in self.task_def.targets(motions, self.targets, g, est):
+            targets = list(self.task_def.targets(motions, self.targets, g, est))
+            motions.path.wanted = len(targets) > 1  # a free way is replayed in the later attempts only
+            for target, world in targets:
                 motions.restore(state)
                 a = self._attempt(target, world, g, est, noise.draw_place(rng), run.snapshots)
                 run.attempts.append(a)

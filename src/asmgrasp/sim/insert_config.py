@@ -36,6 +36,10 @@ class InsertConfig:
     # With ``until_still``, a hand whose fingers have let go and touch nothing is raised at once
     # (its rise touches nothing; the part settles on for the time it would have taken)
     lift_off: bool = True
+    # The held part's way through free space after the carry is simulated in an insertion's first
+    # attempt and replayed, moved and turned, in the later ones up to where they touch something
+    # (asmgrasp.sim.free_path: the same motion in the placed hand's frame)
+    replay_free: bool = True
     release_min: float = 0.04  # s
     still_speed: float = 0.001  # m/s
     still_spin: float = 0.02  # rad/s
@@ -58,8 +62,9 @@ class InsertConfig:
         check_value(own, "release", self.release, 0.01, 2.0)
         check_value(own, "retreat", self.retreat, 0.0, 0.2)
         check_value(own, "settle", self.settle, 0.0, 2.0)
-        if not isinstance(self.lift_off, bool):
-            raise ConfigError(f"InsertConfig.lift_off must be true or false, got {self.lift_off!r}")
+        for key in ("lift_off", "replay_free"):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(f"InsertConfig.{key} must be true or false, got {getattr(self, key)!r}")
         check_value(own, "retreat_speed", self.retreat_speed, 0.01, 1.0)
         check_value(own, "release_min", self.release_min, 0.0, self.release)
         check_value(own, "still_speed", self.still_speed, 1e-5, 0.05)

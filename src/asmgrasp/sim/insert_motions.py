@@ -28,6 +28,7 @@ from asmgrasp.errors import ConfigError
 from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, Scene
 from asmgrasp.sim.finger_floor import FLOOR_TOLERANCE, finger_floor
+from asmgrasp.sim.free_path import FreePath
 from asmgrasp.sim.insert_config import InsertConfig
 from asmgrasp.sim.results import GraspResult, InvalidTrial
 from asmgrasp.sim.spiral import spiral_round
@@ -86,6 +87,7 @@ class InsertionMotions:
         self.search_found = False  # ... and whether the part dropped during it
         self.xy_range = model.actuator_forcerange[[ids.act_x, ids.act_y]].copy()
         self._yaw_limit = (int(model.actuator_forcelimited[ids.act_yaw]), model.actuator_forcerange[ids.act_yaw].copy())
+        self.path = FreePath(scene, icfg.replay_free)  # the held part's free way, replayed in later attempts
 
     # --- state ------------------------------------------------------------------------------------
 
@@ -103,6 +105,7 @@ class InsertionMotions:
         scene = self.scene
         state, steps, penetration = saved
         mujoco.mj_setState(scene.model, scene.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.path.leave()
         self.restore_force_ranges()
         mujoco.mj_forward(scene.model, scene.data)
         scene.restore_counts(steps, penetration)
@@ -121,8 +124,11 @@ class InsertionMotions:
         self.searched, self.search_found = 0.0, False
 
     def advance(self, n: int) -> None:
-        """Step the scene ``n`` steps, keeping what touched (an unstable step: :class:`InvalidStep`)."""
+        """Step the scene ``n`` steps, keeping what touched (an unstable step: :class:`InvalidStep`);
+        on the held part's free way, its recorded chunk (:mod:`asmgrasp.sim.free_path`)."""
         scene = self.scene
+        if self.path.replay(n, self.wrist is not None):
+            return  # it touched nothing but the pads
         try:
             scene.step(n)
         except InvalidTrial as exc:  # instability or a deep contact
@@ -134,6 +140,7 @@ class InsertionMotions:
             self.contact = self.true_frame()[0]
         if self.wrist is not None:
             self.wrist.step(scene, scene.config.timestep * n)
+        self.path.record(n, hit or placed)
 
     def snapshot(self) -> dict[str, Any]:
         """The scene's state for the pictures (:meth:`Scene.snapshot`)."""
@@ -197,7 +204,9 @@ class InsertionMotions:
         wrong), they are put down above the fixture instead and lowered: the crash is simulated."""
         scene = self.scene
         self._place(hand, psi)
-        if scene.touching(GEOM_PART | GEOM_GRIPPER, GEOM_FIXTURE | GEOM_TABLE):
+        crashed = scene.touching(GEOM_PART | GEOM_GRIPPER, GEOM_FIXTURE | GEOM_TABLE)
+        self.path.begin(on=not crashed)
+        if crashed:
             self.crashed = True
             lowest = float(scene.world_vertices(scene.part_pose_now())[:, 2].min())
             lowest = min(lowest, hand[2] - scene.gripper.pad_height / 2)
@@ -339,6 +348,7 @@ class InsertionMotions:
         """Open the fingers, raise the hand, let the part settle."""
         scene, icfg = self.scene, self.insert_config
         cfg, d, ids = scene.config, scene.data, scene.ids
+        self.path.leave()  # the hand's rise may be set, not simulated
         scene.model.actuator_forcerange[ids.act_z] = self._z_range
         d.ctrl[ids.act_grip] = -scene.gripper.grip_force
         if icfg.until_still:

@@ -161,7 +161,7 @@ class GraspSimulator:
         depth_seed = int(rng.integers(2**63))
         if at is not None:
             placement, yaw0 = np.asarray(at.apply(np.asarray(self.scene.centre)))[:2], at.yaw
-        self.scene.restore_counts(0, 0.0)
+        self.scene.begin_trial()
         self._reset(draws, placement, yaw0)
         return draws, depth_seed, placement, yaw0
 
