@@ -4,6 +4,7 @@ for a request that stops arriving."""
 
 from __future__ import annotations
 
+import os
 import select
 import socket
 import tempfile
@@ -617,10 +618,15 @@ def test_a_plan_verifies_by_successive_halving_where_asked(server: str, ring: by
     """``verify_schedule``: halving checks K grasps in fewer insertions and says so; without
     ``verify`` it is refused beside the field (422), as an unknown schedule is."""
     mesh_id = _mesh_id(server, ring)
+    lent = httpx.get(f"{server}/health").json()["queue"]["lent"]
     r = httpx.post(f"{server}/plan", json=_ring_body(mesh_id, verify=3, verify_draws=2, verify_schedule="halving"), timeout=120)
     assert r.status_code == 200, r.text
     checked = r.json()["verification"]
     assert checked["schedule"] == "halving" and checked["simulated"] <= 3 + 2 * 1
+    queue = httpx.get(f"{server}/health").json()["queue"]
+    if queue["max_in_flight"] > 1 and (os.cpu_count() or 1) > 1:  # an idle server's free slots verify beside it
+        assert queue["lent"] > lent and queue["in_flight"] == 0, queue
+    assert r.json()["timings_ms"]["verify_cpu"] > 0  # the trials' CPU time, on every thread that ran them
     for more in ({"verify_schedule": "halving"}, {"verify": 2, "verify_schedule": "thirds"}):
         r = httpx.post(f"{server}/plan", json=_ring_body(mesh_id, **more), timeout=60)
         assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "verify_schedule"], r.text
@@ -693,7 +699,45 @@ def test_a_full_queue_refuses_at_once_with_retry_after() -> None:
         "slowdown": None,
         "served": 2,
         "refused": 1,
+        "lent": 0,
     }
+
+
+def test_a_request_borrows_the_slots_nobody_holds_or_waits_for_and_gives_them_back() -> None:
+    """``WorkQueue.spare``: of three slots, a computing request is lent the two free ones (held:
+    a newcomer is predicted to wait as long as the lender), none while every slot is held; they
+    come back at the block's end, and the lender's wall time leaves ``slowdown`` alone."""
+    import threading
+
+    from asmgrasp.service.queue import WorkQueue
+
+    now = [0.0]
+    queue = WorkQueue(3, 2, 30.0, clock=lambda: now[0])
+    with queue.slot(4.0, "the plan") as job:
+        with queue.spare(job, 5) as extra:
+            assert extra == 2 and queue.status()["in_flight"] == 3
+            free, _ = queue._schedule(now[0])
+            assert min(free) == pytest.approx(4.0)  # every slot busy about as long as the lender
+        assert queue.status()["in_flight"] == 1 and queue.status()["lent"] == 2
+        now[0] += 40.0  # ten times its estimate: a lender's wall time is not one core's
+    assert queue.status()["slowdown"] == 1.0
+    gate, ran = threading.Event(), threading.Event()
+    with queue.slot(1.0, "the plan") as job:
+        with queue.slot(1.0, "a second plan"):
+
+            def third() -> None:
+                with queue.slot(1.0, "a third plan"):
+                    ran.set()
+                    gate.wait(5)
+
+            t = threading.Thread(target=third)
+            t.start()
+            assert ran.wait(5)
+            with queue.spare(job, 5) as extra:
+                assert extra == 0  # all three computing
+        gate.set()
+        t.join(5)
+    assert queue.status()["lent"] == 2
 
 
 def test_a_request_the_load_would_make_late_is_refused_and_one_that_fits_waits_its_turn() -> None:

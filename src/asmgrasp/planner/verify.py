@@ -25,7 +25,7 @@ import numpy as np
 from asmgrasp.config import is_integer_in
 from asmgrasp.errors import InputError
 from asmgrasp.planner.spec import SCHEDULES
-from asmgrasp.planner.verify_runs import grasp_all, insert_all, insert_each
+from asmgrasp.planner.verify_runs import grasp_all, insert_all, insert_each, metered
 from asmgrasp.sim.noise import NoiseModel, get_noise_model
 from asmgrasp.tasks import task_of
 from asmgrasp.types import Displacement, Grasp, Pose
@@ -335,21 +335,22 @@ def verified_plan(
         )
     t0 = time.perf_counter()
     predictions = [s.displacement or Displacement.zero() for s in ranked]
-    v = verify(
-        sim,
-        [s.grasp for s in ranked],
-        seed,
-        noise,
-        draws,
-        at=at,
-        robust=robust,
-        workers=workers,
-        prune=prune,
-        predictions=predictions,
-        schedule=schedule,
-    )
+    with metered() as meter:  # the trials' CPU time, on whichever threads ran them (a service's cost model)
+        v = verify(
+            sim,
+            [s.grasp for s in ranked],
+            seed,
+            noise,
+            draws,
+            at=at,
+            robust=robust,
+            workers=workers,
+            prune=prune,
+            predictions=predictions,
+            schedule=schedule,
+        )
     order = sorted(range(len(ranked)), key=lambda i: (v.outcomes[i].draws < draws, *v.outcomes[i].key(i)))
-    timings = {**plan.timings_ms, "verify": (time.perf_counter() - t0) * 1e3}
+    timings = {**plan.timings_ms, "verify": (time.perf_counter() - t0) * 1e3, "verify_cpu": meter.cpu_s * 1e3}
     timings["total"] = plan.timings_ms.get("total", 0.0) + timings["verify"]
     checked = {
         "checked": len(ranked),

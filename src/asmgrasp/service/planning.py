@@ -11,8 +11,8 @@ import os
 import re
 import tempfile
 import time
-from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -20,10 +20,12 @@ from fastapi import HTTPException, UploadFile
 
 from asmgrasp.cell import Cell, get_cell
 from asmgrasp.errors import AsmgraspError, InputError
+from asmgrasp.planner import verify_runs
 from asmgrasp.service import budget
 from asmgrasp.service.cells import cell_from_toml
 from asmgrasp.service.forms import refuse_orphans
 from asmgrasp.service.networks import Networks
+from asmgrasp.service.plan_thread import plan_on_thread, robot_poses, tcp_of
 from asmgrasp.service.queue import WorkQueue, computing_thread
 from asmgrasp.service.schemas import PartRequest, PlanRequest, SimulateRequest
 from asmgrasp.service.scrub import client_name, scrub
@@ -71,6 +73,7 @@ class PlanningService:
         # the networks run on a few threads of their own (one per slot of the queue): requests queue there,
         # not on the event loop, and only those threads ever hold PyTorch's per-thread memory
         self.planning = ThreadPoolExecutor(queue.max_in_flight, thread_name_prefix="plan", initializer=computing_thread)
+        verify_runs.threads(initializer=computing_thread)  # the verification's simulators: as nice as the planning
 
     def parse(self, upload: Upload, *args: Any, **kwargs: Any) -> Any:
         with self.queue.slot(budget.parse_s(len(upload.data)), "reading the mesh"):
@@ -178,7 +181,7 @@ class PlanningService:
 
         refuse_orphans(req)  # verify_draws without verify: a 422 naming it
         cell = self.cell_of(req)
-        tcp = _tcp(req.tcp)
+        tcp = tcp_of(req.tcp)
         part = self.part(upload, req)
         key = (req.mesh_id, *req.part_key(), req.task_id)  # the trial's cost: the part's, in its fixture
         trial_s = self.costs.trial_s(key, len(part.pieces))
@@ -186,23 +189,25 @@ class PlanningService:
         cost = budget.plan_cost(req.candidates, req.verify, req.verify_draws, len(part.pieces), trial_s, robot_s)
         seconds = cost.within(self.queue.budget_s)  # over it: 422, before anything is built
         pose = Pose.planar(req.pose[0], req.pose[1], req.pose[2])
-        with self.queue.slot(seconds, "the plan"):
+        with self.queue.slot(seconds, "the plan") as job:
             task = self.task_of(req, part)
             models = self.networks.for_cell(cell)
             self.known_paths.setdefault(str(models.source), "the server's models")
-            run = (_plan, models, part, cell, req, pose, task if req.verify else None, self.sims, (*key, cell.digest()))
+            run = (plan_on_thread, models, part, cell, req, pose, task if req.verify else None, self.sims, (*key, cell.digest()))
+            lend = partial(self.queue.spare, job)
             try:
-                planned, cpu_s = self.planning.submit(budget.cpu_timed, *run, located).result()
+                planned, cpu_s = self.planning.submit(budget.cpu_timed, *run, located, lend).result()
             except AsmgraspError as exc:
                 message = str(exc).replace("--allow-other-gripper", "allow_other_gripper: true")
                 raise HTTPException(400, scrub(message, self.known_paths)) from None
             if req.verify:
                 checked = planned.plan.verification or {}  # the trials simulated: a grasp that cannot win is dropped early
                 trials = checked.get("simulated", int(checked.get("checked", 0)) * int(checked.get("draws", 0)))
-                timings = planned.plan.timings_ms  # the cascade's share (one core, wall ~ CPU) is not the trials'
+                timings = planned.plan.timings_ms  # the trials' CPU time, on whichever threads ran them
                 cascade_s = (timings.get("total", 0.0) - timings.get("verify", 0.0)) / 1e3
-                self.costs.record(key, max(cpu_s - cascade_s, 0.0), int(trials))
-            robot = self.planning.submit(_robot, planned, cell, tcp, task).result()
+                trials_s = timings["verify_cpu"] / 1e3 if "verify_cpu" in timings else max(cpu_s - cascade_s, 0.0)
+                self.costs.record(key, trials_s, int(trials))
+            robot = self.planning.submit(robot_poses, planned, cell, tcp, task).result()
         return planned, robot
 
     def plan(self, upload: Upload, req: PlanRequest) -> dict[str, Any]:
@@ -243,7 +248,7 @@ class PlanningService:
         from asmgrasp.service.locating import FieldError, said
 
         cell = self.cell_of(req)
-        _tcp(req.tcp)  # refused before the locating
+        tcp_of(req.tcp)  # refused before the locating
         seen = self.locate(given)
         found = seen.found
         told = {"located": found.to_json()}
@@ -297,68 +302,6 @@ class PlanningService:
             self.collect()
         self.tasks.put(key, task)
         return tasks.answer(key, task, spec, part)
-
-
-def _plan(
-    models: Any, part: Any, cell: Cell, req: PlanRequest, pose: Any, task: Any, sims: Simulators, key: Any, located: Any = None
-) -> Planned:
-    """``req``'s plan for ``part`` lying at ``pose`` in ``cell`` (or, ``located``, where a camera saw
-    it: :func:`asmgrasp.api.plan_located`), through the library's one door (:func:`asmgrasp.api.plan`);
-    with ``req.verify`` its best grasps checked in simulation, inserted into the family's fixture or
-    the user's assembly ``task``, on a simulator kept for the part (``sims``, by ``key``) or built
-    now. One thread: a slot of the queue is one core, and its CPU time is what the budget measures."""
-    from dataclasses import replace
-
-    from asmgrasp import api
-
-    options = replace(req.options(), verify_workers=1)
-
-    def planned(**more: Any) -> Planned:
-        fields = {"cell": cell, "seed": req.seed, "task": task, "options": options, **more}
-        if located is None:
-            return api.plan(part, models, pose=pose, **fields)
-        found, camera_pose, offset = located
-        return api.plan_located(part, found, camera_pose, models, mesh_offset=offset, **fields)
-
-    if not req.verify:
-        return planned()
-    with sims.borrow(key, _build(part, cell, task)) as sim:
-        return planned(simulator=sim)
-
-
-def _tcp(tcp: Any) -> Any:
-    """The request's flange-to-TCP transform checked (:func:`asmgrasp.planner.robot.check_tcp`): a
-    400 naming ``tcp`` where it is not a rotation or puts the TCP over a metre away."""
-    if tcp is None:
-        return None
-    from asmgrasp.planner.robot import check_tcp
-    from asmgrasp.service.locating import FieldError
-
-    try:
-        return check_tcp(tcp, "tcp")
-    except InputError as exc:
-        raise FieldError(400, "tcp", str(exc)) from None
-
-
-def _robot(planned: Planned, cell: Cell, tcp: Any, task: Any) -> dict[str, Any]:
-    """``robot``: the plan's poses in the robot's base frame (:func:`asmgrasp.api.robot_poses`, as
-    ``plan --json`` gives them); where its execution in simulation refuses, ``robot`` is null and
-    ``robot_refused`` says why (the plan stands)."""
-    from asmgrasp import api
-
-    try:
-        return {"robot": api.robot_poses(planned, cell=cell, tcp=tcp, task=task)}
-    except AsmgraspError as exc:
-        return {"robot": None, "robot_refused": scrub(str(exc))}
-
-
-def _build(part: Any, cell: Cell, task: Any) -> Callable[[], Any]:
-    def build() -> Any:
-        from asmgrasp.sim.insert import InsertionSimulator
-
-        return InsertionSimulator(part, cell=cell, task=task)
-
-    return build
 
 
 class _Refused(Exception):

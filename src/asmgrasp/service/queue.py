@@ -84,11 +84,14 @@ def whole_seconds(seconds: float) -> int:
 
 
 class _Job:
-    __slots__ = ("admitted", "cost_s", "heavy", "started")
+    """A request's place in the queue (what :meth:`WorkQueue.slot` yields, for :meth:`WorkQueue.spare`)."""
+
+    __slots__ = ("admitted", "borrowed", "cost_s", "heavy", "started")
 
     def __init__(self, cost_s: float, admitted: float, heavy: bool) -> None:
         self.cost_s, self.admitted, self.heavy = cost_s, admitted, heavy
         self.started: float | None = None
+        self.borrowed = False  # it computed on lent slots too: its wall time says nothing of one core's
 
 
 class WorkQueue:
@@ -107,6 +110,7 @@ class WorkQueue:
         self.slowdown = 1.0
         self.refused = 0
         self.served = 0
+        self.lent = 0  # slots lent to requests that held one (:meth:`spare`)
         self._running: list[_Job] = []
         self._waiting: deque[_Job] = deque()
         self._cond = threading.Condition()
@@ -124,16 +128,42 @@ class WorkQueue:
                 "slowdown": round(self.slowdown, 3),
                 "served": self.served,
                 "refused": self.refused,
+                "lent": self.lent,
             }
 
     @contextmanager
-    def slot(self, cost_s: float, what: str) -> Iterator[None]:
+    def spare(self, job: _Job, most: int) -> Iterator[int]:
+        """Up to ``most`` more slots for ``job``, a request computing in its slot (a verification's
+        simulators in threads): those no request holds or waits for now, held until the block ends;
+        how many. None are lent while anything waits (the waiting come first). Each lent slot is
+        predicted busy as long as ``job`` (what a newcomer's wait is laid on), and ``job``'s wall
+        time no longer moves ``slowdown``."""
+        with self._cond:
+            now = self.clock()
+            free = 0 if self._waiting or job.started is None else self.max_in_flight - len(self._running)
+            lent = [_Job(job.cost_s, now, False) for _ in range(max(0, min(most, free)))]
+            for extra in lent:
+                extra.started = now
+                self._running.append(extra)
+            self.lent += len(lent)
+            job.borrowed = job.borrowed or bool(lent)
+        try:
+            yield len(lent)
+        finally:
+            with self._cond:
+                for extra in lent:
+                    self._running.remove(extra)
+                self._cond.notify_all()
+
+    @contextmanager
+    def slot(self, cost_s: float, what: str) -> Iterator[_Job]:
         """Compute within a slot (``cost_s``: the estimate, seconds of one core; ``what``: the work, as
-        a message names it), waiting for it if need be; :class:`Busy` where it cannot be had in time."""
+        a message names it), waiting for it if need be; :class:`Busy` where it cannot be had in time.
+        Yields the request's place (:meth:`spare` lends more slots to it)."""
         job = self._admit(max(0.0, cost_s), what)
         try:
             self._wait_turn(job, what)
-            yield
+            yield job
         finally:
             self._leave(job)
 
@@ -238,7 +268,7 @@ class WorkQueue:
             else:
                 self._running.remove(job)
                 self.served += 1
-                if job.cost_s >= MEASURED_COST_S:
+                if job.cost_s >= MEASURED_COST_S and not job.borrowed:
                     ratio = (self.clock() - job.started) / job.cost_s
                     mixed = (1 - SLOWDOWN_WEIGHT) * self.slowdown + SLOWDOWN_WEIGHT * ratio
                     self.slowdown = min(SLOWDOWN[1], max(SLOWDOWN[0], mixed))
