@@ -7,7 +7,7 @@ model's name and the values drawn.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -101,7 +101,7 @@ class NoiseModel:
 
     def to_json(self) -> dict[str, Any]:
         """Every value; the sensor only where it is not the ideal one (a record as before sensors)."""
-        out = asdict(self)
+        out = {f.name: getattr(self, f.name) for f in fields(self)}  # asdict's, without its deep copies: every value is immutable
         if self.sensor == IDEAL:
             del out["sensor"]
         return out
