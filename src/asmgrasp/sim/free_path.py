@@ -129,8 +129,7 @@ class FreePath:
         mujoco.mj_collision(m, d)
         m.geom_conaffinity[:] = self._affinity
         if d.ncon:  # the part or the hand would touch the fixture or the table: simulated from the chunk before
-            mujoco.mj_setState(m, d, self._saved, spec)
-            mujoco.mj_forward(m, d)
+            mujoco.mj_setState(m, d, self._saved, spec)  # the step that follows computes the rest
             self._index = None
             return False
         scene.partial_contacts = True
@@ -170,7 +169,7 @@ class FreePath:
         relative to the placement; z velocity; grip force), their force limits and the chunk's length."""
         d, model = self.scene.data, self.scene.model
         ctrl = d.ctrl[self._acts].copy()
-        ctrl[:2] = _turn(ctrl[:2] - self._origin[:2], -self._origin[3])
+        ctrl[:2] = turn_xy(ctrl[:2] - self._origin[:2], -self._origin[3])
         ctrl[3] -= self._origin[3]
         limits = np.concatenate([model.actuator_forcerange[self._acts].ravel(), model.actuator_forcelimited[self._acts]])
         return np.concatenate([ctrl, limits, [float(n)]])
@@ -183,12 +182,12 @@ class FreePath:
     def _canonical_qpos(self, qpos: NDArray[np.float64]) -> NDArray[np.float64]:
         q = qpos.copy()
         o, h, p = self._origin, self._hand, self._part
-        q[h : h + 2] = _turn(q[h : h + 2] - o[:2], -o[3])
+        q[h : h + 2] = turn_xy(q[h : h + 2] - o[:2], -o[3])
         q[h + 2] -= o[2]
         q[h + 3] -= o[3]
-        q[p : p + 2] = _turn(q[p : p + 2] - o[:2], -o[3])
+        q[p : p + 2] = turn_xy(q[p : p + 2] - o[:2], -o[3])
         q[p + 2] -= o[2]
-        q[p + 3 : p + 7] = _yaw_quat(-o[3], q[p + 3 : p + 7])
+        q[p + 3 : p + 7] = turn_quat(-o[3], q[p + 3 : p + 7])
         return q
 
     def _canonical_velocity(self, v: NDArray[np.float64], sign: float = -1.0) -> NDArray[np.float64]:
@@ -197,32 +196,33 @@ class FreePath:
         the part's own frame, and z and the yaw rate do not turn."""
         out = v.copy()
         a = sign * self._origin[3]
-        out[self._hand_dof : self._hand_dof + 2] = _turn(v[self._hand_dof : self._hand_dof + 2], a)
-        out[self._part_dof : self._part_dof + 2] = _turn(v[self._part_dof : self._part_dof + 2], a)
+        out[self._hand_dof : self._hand_dof + 2] = turn_xy(v[self._hand_dof : self._hand_dof + 2], a)
+        out[self._part_dof : self._part_dof + 2] = turn_xy(v[self._part_dof : self._part_dof + 2], a)
         return out
 
     def _place(self, chunk: _Chunk) -> None:
         """Set the scene to ``chunk``'s end state, moved and turned to this attempt's placement."""
         d, o, h, p = self.scene.data, self._origin, self._hand, self._part
         q = chunk.qpos.copy()
-        q[h : h + 2] = _turn(q[h : h + 2], o[3]) + o[:2]
+        q[h : h + 2] = turn_xy(q[h : h + 2], o[3]) + o[:2]
         q[h + 2] += o[2]
         q[h + 3] += o[3]
-        q[p : p + 2] = _turn(q[p : p + 2], o[3]) + o[:2]
+        q[p : p + 2] = turn_xy(q[p : p + 2], o[3]) + o[:2]
         q[p + 2] += o[2]
-        q[p + 3 : p + 7] = _yaw_quat(o[3], q[p + 3 : p + 7])
+        q[p + 3 : p + 7] = turn_quat(o[3], q[p + 3 : p + 7])
         d.qpos[:] = q
         d.qvel[:] = self._canonical_velocity(chunk.qvel, 1.0)
         d.qacc_warmstart[:] = self._canonical_velocity(chunk.warm, 1.0)
         d.time = self._time0 + chunk.elapsed
 
 
-def _turn(xy: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
+def turn_xy(xy: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
+    """The horizontal vector ``xy`` turned by ``angle`` (rad) about the vertical."""
     c, s = math.cos(angle), math.sin(angle)
     return np.array([c * xy[0] - s * xy[1], s * xy[0] + c * xy[1]])
 
 
-def _yaw_quat(angle: float, quat: NDArray[np.float64]) -> NDArray[np.float64]:
+def turn_quat(angle: float, quat: NDArray[np.float64]) -> NDArray[np.float64]:
     """``quat`` turned by ``angle`` about the world's vertical (the turn applied first in the world)."""
     out = np.empty(4)
     mujoco.mju_mulQuat(out, np.array([math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)]), np.asarray(quat, dtype=np.float64))

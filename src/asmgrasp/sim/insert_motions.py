@@ -28,7 +28,7 @@ from asmgrasp.errors import ConfigError
 from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, Scene
 from asmgrasp.sim.finger_floor import FLOOR_TOLERANCE, finger_floor
-from asmgrasp.sim.free_path import FreePath
+from asmgrasp.sim.free_path import FreePath, turn_quat, turn_xy
 from asmgrasp.sim.insert_config import InsertConfig
 from asmgrasp.sim.results import GraspResult, InvalidTrial
 from asmgrasp.sim.spiral import spiral_round
@@ -220,13 +220,10 @@ class InsertionMotions:
         h = ids.hand_qpos
         now = self.scene.hand_pose()
         turn = wrap_angle(psi - float(now[3]))
-        c, s = math.cos(turn), math.sin(turn)
         q = ids.part_qpos
         rel = d.qpos[q : q + 3] - now[:3]
-        d.qpos[q : q + 3] = hand + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
-        quat = np.empty(4)
-        mujoco.mju_mulQuat(quat, np.array([math.cos(turn / 2), 0.0, 0.0, math.sin(turn / 2)]), d.qpos[q + 3 : q + 7].copy())
-        d.qpos[q + 3 : q + 7] = quat
+        d.qpos[q : q + 3] = hand + np.array([*turn_xy(rel[:2], turn), rel[2]])
+        d.qpos[q + 3 : q + 7] = turn_quat(turn, d.qpos[q + 3 : q + 7].copy())
         d.qpos[h : h + 4] = [hand[0], hand[1], hand[2] - 0.5, float(now[3]) + turn]
         d.qvel[:] = 0.0
         d.ctrl[ids.act_x], d.ctrl[ids.act_y], d.ctrl[ids.act_yaw] = hand[0], hand[1], float(now[3]) + turn
