@@ -46,8 +46,8 @@ def _descend_high(sim: InsertionSimulator, hand: np.ndarray, psi: float, chunks:
 
 def test_a_held_parts_free_motion_is_the_same_in_the_placed_hands_frame_wherever_it_is_placed() -> None:
     """The premise of the replay: from the same held state, the motion through free space after a
-    carry to two poses 12 cm and 100 degrees apart is the same in the placed hand's frame (to a
-    micrometre and a micrometre per second), while the part goes down by millimetres."""
+    carry to two poses 12 cm and 100 degrees apart is the same in the placed hand's frame (within
+    1e-9 m, rad and their rates: the last bits of a turn), while the part goes down by millimetres."""
     sim, g, k = _held()
     plain = InsertionSimulator(sim.part, insert_config=InsertConfig(replay_free=False))
     assert plain.run(g, k, "exact").lifted
@@ -57,7 +57,7 @@ def test_a_held_parts_free_motion_is_the_same_in_the_placed_hands_frame_wherever
     b = _descend_high(plain, np.array([0.62, -0.07, 0.21]), 0.3 + math.radians(100), 20)
     gap = max(float(np.abs(x - y).max()) for x, y in zip(a, b, strict=True))
     moved = float(np.abs(a[-1][:7] - a[0][:7]).max())  # the part's pose in the placed hand's frame
-    assert gap < 1e-6, gap
+    assert gap < 1e-9, gap
     assert moved > 0.003, moved
 
 
