@@ -9,7 +9,10 @@ processes. Prints, last, one JSON line with ``trials_per_s_per_core`` (one proce
 median), ``ms_per_trial`` (compile, settle, render, grasp; compile is amortised over the part's
 trials), ``us_per_step``, ``steps_per_trial``, ``lift_rate``, ``invalid_rate``,
 ``trials_per_s_2proc``, ``scaling`` (2-process over 1-process throughput), ``step_share`` (the share
-of MuJoCo's step time in the constraint solver, collision and integration), ``reference`` (for
+of MuJoCo's step time in the constraint solver, collision and integration), ``steps_only_ms_per_trial`` (MuJoCo's own
+time in ``mj_step`` per trial, its profiler's), ``ceiling_vs_pybullet`` and ``ceiling_vs_mujoco``
+(the ratios the project's trial would reach if it cost only those steps: no Python, no rendering,
+no model building; a floor of the trial's time for its steps and settings), ``reference`` (for
 ``pybullet_480hz`` and ``mujoco_plain``: their
 ``trials_per_s``, ``lift_rate``, ``ms_per_trial``, ``build_ms_per_trial``, ``steps_per_trial`` and
 ``us_per_step``, the trials' time over their steps; the rounds' medians), and ``ratio_vs_pybullet`` and ``ratio_vs_mujoco``: the
@@ -178,6 +181,12 @@ def main() -> None:
     for key, engine in (("ratio_vs_pybullet", "pybullet_480hz"), ("ratio_vs_mujoco", "mujoco_plain")):
         runs = references.get(engine)  # the same trials: the ratio of the times is that of the trials/s
         result[key] = round(statistics.median(r["busy"] for r in runs) / wall1, 2) if runs else None
+    # the ceiling: the project's trials costing only MuJoCo's own step time (the rounds' median)
+    steps_only = statistics.median(r["timer_STEP"] for r in project)
+    result["steps_only_ms_per_trial"] = round(1e3 * steps_only / n, 3)
+    for key, engine in (("ceiling_vs_pybullet", "pybullet_480hz"), ("ceiling_vs_mujoco", "mujoco_plain")):
+        runs = references.get(engine)
+        result[key] = round(statistics.median(r["busy"] for r in runs) / steps_only, 2) if runs else None
     common.emit(result)
 
 
