@@ -53,7 +53,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 _TIMERS = ("STEP", "CONSTRAINT", "POS_COLLISION", "ADVANCE")
 
 
-def _grasps(family: str, index: int, grasps: int) -> tuple[Any, list[Any]]:
+def part_and_grasps(family: str, index: int, grasps: int) -> tuple[Any, list[Any]]:
     """Part ``index`` of ``family`` and its seeded random grasps (not timed: stage 1's cost)."""
     from asmgrasp.parts import FAMILIES, generate_part
     from asmgrasp.types import Grasp
@@ -72,7 +72,7 @@ def _work(job: tuple[str, int, int]) -> dict[str, float]:
     from asmgrasp.sim.trial import GraspSimulator
 
     family, index, grasps = job
-    part, chosen = _grasps(family, index, grasps)
+    part, chosen = part_and_grasps(family, index, grasps)
     t0 = time.perf_counter()
     sim = GraspSimulator(part)
     totals = {"compile": sim.compile_s, "settle": 0.0, "render": 0.0, "grasp": 0.0, "steps": 0.0, "lifted": 0.0, "invalid": 0.0}
@@ -129,7 +129,7 @@ def _round(jobs: list[tuple[str, int, int]], engines: list[str], flip: bool) -> 
             if name == "project":
                 runs[name].append(_work(job))
             else:
-                part, chosen = _grasps(*job)
+                part, chosen = part_and_grasps(*job)
                 runs[name].append(_reference_part(name, part, chosen, 1000 * job[1] + len(job[0])))
     return {name: {key: sum(r[key] for r in rs) for key in rs[0]} for name, rs in runs.items()}
 
