@@ -57,7 +57,8 @@ class _Phases:
     ``scene.step`` wrapped)."""
 
     def __init__(self, sim: Any) -> None:
-        self.sim, self.record = sim, {}
+        self.sim = sim
+        self.record: dict[str, tuple[int, float, float]] = {}
         self.start: np.ndarray | None = None
         self.chunks: list[tuple[np.ndarray, int]] = []
         self.recording = False
@@ -183,7 +184,7 @@ def main() -> None:
     bar.close()
     n = counts["all"]
 
-    def rows(group: str) -> dict[str, dict[str, float]]:
+    def rows(group: str) -> dict[str, dict[str, float | None]]:
         c = counts[group]
         out = {}
         for name in PHASES:
