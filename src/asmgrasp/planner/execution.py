@@ -36,6 +36,7 @@ from typing import Any, cast
 import numpy as np
 
 from asmgrasp.errors import InputError
+from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.parts.part import Part
 from asmgrasp.types import Displacement, Grasp, Pose
 
@@ -101,6 +102,7 @@ class Execution:
     view_opening: float = math.nan  # the opening at the end of the hold: the fingers as the in-hand view sees them
     view_part: Pose | None = None  # where the robot believes the part is then (world; None: nothing lifted)
     view_camera: Any = None  # the in-hand camera as it is presented this part (:func:`asmgrasp.sim.inhand.presented`)
+    fixture_origin: tuple[float, float, float] = FIXTURE_ORIGIN  # where the simulator stood the fixture's frame (world)
 
 
 class _RecordedHand:
@@ -229,6 +231,7 @@ def execute(
     clear = top + gripper.pad_height / 2 + sim.config.approach_clearance
     pre = Pose.planar(grasp_pose.position[0], grasp_pose.position[1], grasp_pose.yaw, max(grasp_pose.position[2], clear))
     attempts = motions.attempts
+    origin = sim.scene.fixture_origin
     targets = tuple(
         TargetMoves(a.target, a.id, tuple(moves), bool(a.success)) for a, moves in zip(result.attempts, attempts, strict=False)
     )
@@ -249,6 +252,7 @@ def execute(
         view_opening=_opening(held, gripper.stroke),
         view_part=_believed_at_view(part, g, estimate),
         view_camera=presented(sim.cell.inhand, part),
+        fixture_origin=(float(origin[0]), float(origin[1]), float(origin[2])),
     )
 
 

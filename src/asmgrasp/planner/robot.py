@@ -7,8 +7,10 @@ targets), each mapped to the robot's base frame through the cell's frames
 
 * the grasp, its approach and the lift happen on the table: ``base_T_hand = table o world_T_hand``;
 * the insertion happens at the fixture: ``base_T_hand = fixture o sim_fixture^-1 o world_T_hand``,
-  ``sim_fixture`` being where the simulator puts it (``FIXTURE_ORIGIN`` in the world), so the real
-  fixture may stand anywhere (the defaults: where the simulator puts it, through the table);
+  ``sim_fixture`` being where the simulator puts it (``FIXTURE_ORIGIN`` in the world, or farther
+  along x for a fixture long enough to reach the grasp area otherwise: then the JSON's
+  ``sim_fixture`` says where), so the real fixture may stand anywhere (the defaults: where the
+  simulator puts it, through the table);
 * the hand's frame (the simulator's: origin between the pads' centres, y the closing axis, z up)
   becomes the cell's TCP (:func:`tcp_in_hand`), and with a flange-to-TCP transform ``tcp`` (the
   user's ``--tcp``) the flange pose that puts the TCP there: ``base_T_flange = base_T_tcp o tcp^-1``.
@@ -88,10 +90,11 @@ def table_pose(frames: Frames) -> Pose:
     return pose_from_values(frames.table, "cell.frames.table")
 
 
-def fixture_pose(frames: Frames) -> Pose:
-    """The fixture's frame in the robot base frame (default: where the simulator puts it, through the table)."""
+def fixture_pose(frames: Frames, sim_fixture: Pose = SIM_FIXTURE) -> Pose:
+    """The fixture's frame in the robot base frame (default: where the simulator puts it,
+    ``sim_fixture`` in the world, through the table)."""
     if frames.fixture is None:
-        return table_pose(frames).compose(SIM_FIXTURE)
+        return table_pose(frames).compose(sim_fixture)
     return pose_from_values(frames.fixture, "cell.frames.fixture")
 
 
@@ -187,8 +190,9 @@ def robot_json(done: Execution, cell: Cell, tcp: Pose | None = None) -> dict[str
     """The JSON of an executed plan's poses in ``cell``'s base frame (see the module docstring)."""
     frames = cell.frames
     tool = tcp_in_hand(frames, cell.gripper)
-    table, fixture = table_pose(frames), fixture_pose(frames)
-    at_fixture = fixture.compose(SIM_FIXTURE.inverse())
+    sim_fixture = Pose(done.fixture_origin)
+    table, fixture = table_pose(frames), fixture_pose(frames, sim_fixture)
+    at_fixture = fixture.compose(sim_fixture.inverse())
 
     def on_table(hand: Pose) -> Pose:
         return to_base(hand, table, tool, tcp)
@@ -204,7 +208,10 @@ def robot_json(done: Execution, cell: Cell, tcp: Pose | None = None) -> dict[str
         "pre_insertion": None if first is None else pose_json(at_target(first.pre_insertion)),
         "insertion": None if first is None else pose_json(at_target(first.insertion)),
     }
+    where = {**pose_json(sim_fixture), "frame": "the simulated fixture in the world"}
+    moved = {} if sim_fixture == SIM_FIXTURE else {"sim_fixture": where}  # said only where it is not FIXTURE_ORIGIN
     return {
+        **moved,
         "frame": frames.base_frame,
         "of": "flange" if tcp is not None else "tcp",
         "tcp_offset": None if tcp is None else {**pose_json(tcp), "frame": "flange to TCP"},
@@ -271,5 +278,7 @@ def hand_of(robot: dict[str, Any], given: dict[str, Any], cell: Cell, *, at_fixt
     frames = cell.frames
     offset = robot.get("tcp_offset")
     tcp = None if offset is None else Pose.from_matrix(offset["matrix"], "tcp_offset")
-    through = fixture_pose(frames).compose(SIM_FIXTURE.inverse()) if at_fixture else table_pose(frames)
+    moved = robot.get("sim_fixture")
+    sim_fixture = SIM_FIXTURE if moved is None else Pose.from_matrix(moved["matrix"], "sim_fixture")
+    through = fixture_pose(frames, sim_fixture).compose(sim_fixture.inverse()) if at_fixture else table_pose(frames)
     return to_hand(Pose.from_matrix(given["matrix"], "pose"), through, tcp_in_hand(frames, cell.gripper), tcp)

@@ -26,7 +26,7 @@ from asmgrasp.parts.part import Part
 from asmgrasp.sim.config import SimConfig
 from asmgrasp.sim.depth import DepthCamera, PlaneDepthCamera
 from asmgrasp.sim.results import InvalidTrial
-from asmgrasp.sim.scene import build_scene
+from asmgrasp.sim.scene import build_scene, fixture_origin
 from asmgrasp.types import Pose
 
 #: Geom kinds (bits) for contact queries.
@@ -41,7 +41,8 @@ class Scene:
     What the parts built on it (the hand, the trial, the insertion's motions) share, all public:
     ``part``, ``config``, ``fixture``, ``cell``, ``gripper``, ``model``, ``data``, ``ids``,
     ``camera``, ``compile_s``; the part as compiled (``mass``, ``inertia``: the body's; ``centre``:
-    its geometric centre, part frame; ``vertices``: its mesh's, part frame); ``kinds``: each geom's
+    its geometric centre, part frame; ``vertices``: its mesh's, part frame); ``fixture_origin``:
+    where the fixture's frame stands (world, :func:`asmgrasp.sim.scene.fixture_origin`); ``kinds``: each geom's
     ``GEOM_*`` bits; ``finger_joints``: the fingers' joint ids; and the trial's counters ``steps``
     (taken since the trial began) and ``penetration`` (the deepest contact seen at the checks, m)."""
 
@@ -65,7 +66,8 @@ class Scene:
                 f"{self.cell.material.contact_solref} s: expected at most half of it"
             )
         t0 = time.perf_counter()
-        self.model, self.ids = build_scene(part, self.cell, cfg.timestep, cfg.table_proxy, fixture)
+        self.fixture_origin = fixture_origin(part, fixture, self.gripper, cfg.placement_range)
+        self.model, self.ids = build_scene(part, self.cell, cfg.timestep, cfg.table_proxy, fixture, self.fixture_origin)
         self.data = mujoco.MjData(self.model)
         self.compile_s = time.perf_counter() - t0
         depth = self.config.depth

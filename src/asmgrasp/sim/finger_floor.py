@@ -10,7 +10,7 @@ under each of the gripper's boxes gives the height at which the first of them la
 whose hand comes down to it has found the opening.
 
 Pure geometry on the fixture's pieces (their outlines and tops, the fixture frame at
-:data:`asmgrasp.parts.fixtures.FIXTURE_ORIGIN` in the world), the gripper's boxes as the scene
+the scene's ``fixture_origin`` in the world), the gripper's boxes as the scene
 holds them, moved from the hand's true pose to the one the robot believes it commanded. A piece's
 top is its highest point over its whole outline (a chamfer counts at its top), as the planner's
 :mod:`asmgrasp.planner.reach` takes it. World z up, SI units.
@@ -23,8 +23,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 
 #: Points sampled along and across each box's bottom face.
 SAMPLES = (5, 3)
@@ -81,5 +79,6 @@ def finger_floor(scene: Any, believed: tuple[NDArray[np.float64], float] | None 
     bottom = centre[:, 2] - np.einsum("bi,bi->b", np.abs(rot[:, 2]), size)  # each box's lowest point, world z
     rel = corners[..., :2] - hand[:2]  # from the hand's true grasp point
     world = np.array([x, y]) + np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1]], axis=-1)
-    top = top_under(fixture.pieces, world.reshape(-1, 2) - np.asarray(FIXTURE_ORIGIN[:2])).reshape(len(geoms), -1).max(axis=1)
-    return float(np.max(top + FIXTURE_ORIGIN[2] + (float(hand[2]) - bottom)))
+    origin = scene.fixture_origin
+    top = top_under(fixture.pieces, world.reshape(-1, 2) - np.asarray(origin[:2])).reshape(len(geoms), -1).max(axis=1)
+    return float(np.max(top + origin[2] + (float(hand[2]) - bottom)))

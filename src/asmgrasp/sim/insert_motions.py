@@ -25,7 +25,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from asmgrasp.errors import ConfigError
-from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.sim.engine import GEOM_FIXTURE, GEOM_GRIPPER, GEOM_PART, GEOM_TABLE, Scene
 from asmgrasp.sim.finger_floor import FLOOR_TOLERANCE, finger_floor
 from asmgrasp.sim.free_path import FreePath, turn_quat, turn_xy
@@ -71,9 +70,9 @@ class InsertionMotions:
         model, ids = scene.model, scene.ids
         self.frame = np.asarray(self.part.insertion_frame.position)
         self.frame_yaw = self.part.insertion_frame.yaw
-        self.fixture_origin = np.asarray(FIXTURE_ORIGIN)
+        self.fixture_origin = np.asarray(scene.fixture_origin)
         self._z_range = model.actuator_forcerange[ids.act_z].copy()
-        self._fixture_top = float(max(p.z1 for p in self.fixture.pieces)) + FIXTURE_ORIGIN[2] if self.fixture else 0.0
+        self._fixture_top = float(max(p.z1 for p in self.fixture.pieces)) + scene.fixture_origin[2] if self.fixture else 0.0
         self.hit = False
         self.crashed = False
         self.contact: NDArray[np.float64] | None = None

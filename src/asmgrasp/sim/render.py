@@ -18,7 +18,6 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from asmgrasp.cell import Gripper, default_cell
 from asmgrasp.io import save_figure
 from asmgrasp.parts.boundary import TriMesh
-from asmgrasp.parts.fixtures import FIXTURE_ORIGIN
 from asmgrasp.parts.part import Part
 from asmgrasp.parts.render import draw_mesh
 from asmgrasp.sim.results import GraspResult
@@ -124,14 +123,24 @@ def _mask_panel(ax: Any, mask: np.ndarray, half: float, title: str, colour: str)
 
 
 def insertion_picture(
-    part: Part, result: Any, fixture: Any, out: Path, gripper: Gripper | None = None, pixel_size: float = PIXEL_SIZE
+    part: Part,
+    result: Any,
+    fixture: Any,
+    out: Path,
+    gripper: Gripper | None = None,
+    pixel_size: float = PIXEL_SIZE,
+    origin: Any = None,
 ) -> Path:
     """An insertion trial: the depth image with its contact and no-go masks, then the part and
-    ``gripper`` (default: the default cell's) over the fixture when placed, at the end of the
+    ``gripper`` (default: the default cell's) over the fixture (its frame at ``origin``, world;
+    default: where a simulator of the default settings puts it) when placed, at the end of the
     insertion, and after release."""
+    from asmgrasp.sim.config import SimConfig
     from asmgrasp.sim.insert import insertion_masks
+    from asmgrasp.sim.scene import fixture_origin
 
     g = gripper or default_cell().gripper
+    origin = fixture_origin(part, fixture, g, SimConfig().placement_range) if origin is None else origin
     grasp: GraspResult = result.grasp
     fig = plt.figure(figsize=(12, 7.6), dpi=110)
     n = grasp.depth.shape[0]
@@ -152,8 +161,7 @@ def insertion_picture(
     contact, nogo = insertion_masks(part, grasp, pixel_size)
     _mask_panel(fig.add_subplot(2, 3, 2), contact, half, "contact mask (>= 2 cm from the insertion frame)", "#2c7fb8")
     _mask_panel(fig.add_subplot(2, 3, 3), nogo, half, "no-go mask (< 2 cm)", "#d7301f")
-    origin = np.asarray(FIXTURE_ORIGIN)
-    fixture_mesh = TriMesh(fixture.mesh.vertices + origin, fixture.mesh.faces)
+    fixture_mesh = TriMesh(fixture.mesh.vertices + np.asarray(origin), fixture.mesh.faces)
     snaps = result.snapshots
     for k, (key, title) in enumerate(
         (("placed", "placed over the fixture"), ("inserted", "end of the insertion"), ("released", "after release"))

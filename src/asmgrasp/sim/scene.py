@@ -14,17 +14,21 @@ part's convex pieces meet the gripper only. A gear of tens of pieces otherwise m
 contacts; the proxy gives the same outcomes at 2-3x the speed (notes). The proxy has no mass.
 Geom groups: 0 table, 1 part pieces, 2 gripper, 3 proxy, 4 fixture (the ray-cast depth image
 sees groups 0 and 1). An assembly fixture, when given, is static, stands on the table at
-``asmgrasp.parts.fixtures.FIXTURE_ORIGIN`` (far from where the part is grasped) and meets the part's pieces and the gripper.
+``asmgrasp.parts.fixtures.FIXTURE_ORIGIN`` (far from where the part is grasped), or farther along x
+where a fixture that long would reach into the grasp area (:func:`fixture_origin`), and meets the
+part's pieces and the gripper.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from asmgrasp.cell import Cell, Gripper
+from asmgrasp.errors import InputError
 from asmgrasp.parts.fixtures import FIXTURE_ORIGIN, Fixture
 from asmgrasp.parts.part import Part
 
@@ -34,6 +38,40 @@ TABLE, GRIPPER, PIECES, PROXY, FIXTURE = 1, 2, 4, 8, 16  # contype bits
 #: (0.6-1.0, rubber): with MuJoCo's default, the larger of the two, a peg held 0.3 mm off a 45 degree
 #: chamfer sat inside its friction cone and stalled (docs/assembly.md).
 FIXTURE_FRICTION = 0.5
+#: The table's box: half its size and its centre (world, m); its top is z = 0.
+TABLE_HALF, TABLE_CENTRE = (1.2, 0.6, 0.02), (0.5, 0.0, -0.02)
+#: How far a fixture keeps from the grasp area (m): from the farthest the part and the open hand
+#: around it can reach where the part is dropped.
+FIXTURE_GAP = 0.03
+
+
+def fixture_origin(part: Part, fixture: Fixture | None, gripper: Gripper, placement_range: float) -> tuple[float, float, float]:
+    """Where ``fixture``'s frame stands in the world (m): ``FIXTURE_ORIGIN``, or farther along x
+    where its pieces would otherwise come within ``FIXTURE_GAP`` of the grasp area: the part
+    dropped anywhere in its placement range (``placement_range`` in x and y from the table's
+    centre; its farthest point from its geometric centre, in any yaw) and the open hand around it
+    (its fingers at full stroke, its palm). A long part's row of slots, pegs or jigs moves away;
+    every other fixture stands where it always stood. A fixture the table cannot then hold is
+    refused."""
+    if fixture is None:
+        return FIXTURE_ORIGIN
+    verts = np.asarray(part.mesh.vertices, dtype=np.float64) - np.asarray(part.geometric_center)
+    radius = float(np.max(np.hypot(verts[:, 0], verts[:, 1])))
+    palm = float(np.hypot(*gripper.palm_half_size[:2]))
+    hand = max(gripper.stroke + gripper.finger_recess + gripper.finger_thickness, palm)
+    reach = math.sqrt(2.0) * placement_range + radius + hand + FIXTURE_GAP
+    corners = np.concatenate([piece.vertices() for piece in fixture.pieces])
+    x0, y0, z0 = FIXTURE_ORIGIN
+    x = max(x0, reach - float(corners[:, 0].min()))
+    far = x + float(corners[:, 0].max())
+    if far > TABLE_CENTRE[0] + TABLE_HALF[0]:
+        raise InputError(
+            f"fixture {fixture.name!r} is {1e3 * float(np.ptp(corners[:, 0])):.0f} mm long and must stand at least "
+            f"{1e3 * reach:.0f} mm from where part {part.name!r} is grasped: its far end, x = {far:.3f} m, is off the "
+            f"table, which ends at x = {TABLE_CENTRE[0] + TABLE_HALF[0]:.3f} m; expected a fixture at most "
+            f"{1e3 * (TABLE_CENTRE[0] + TABLE_HALF[0] - reach):.0f} mm long"
+        )
+    return (x, y0, z0)
 
 
 @dataclass(frozen=True)
@@ -81,19 +119,21 @@ def build_scene(
     timestep: float = 0.002,
     proxy: bool = True,
     fixture: Fixture | None = None,
+    origin: tuple[float, float, float] = FIXTURE_ORIGIN,
 ) -> tuple[mujoco.MjModel, SceneIds]:
     """Compile the grasp scene for ``part`` (the part frame's origin at the free body's origin) in
     ``cell``: its gripper, its robot's pushes and its material's contact time constant (s).
 
     ``proxy=False`` collides every piece with the table instead of the hull proxy (for checking
-    that the proxy changes nothing); ``fixture`` adds an assembly fixture at ``FIXTURE_ORIGIN``.
+    that the proxy changes nothing); ``fixture`` adds an assembly fixture with its frame at
+    ``origin`` (world; :func:`fixture_origin`).
     """
     solref = cell.material.contact_solref
     # the steps in the order the elements enter the spec (the compiled model's order)
     spec = _new_spec(part, timestep)
     _add_table(spec, solref, proxy)
     pieces = _add_part(spec, part, solref, proxy)
-    fixture_geoms = _add_fixture(spec, fixture, solref) if fixture is not None else ()
+    fixture_geoms = _add_fixture(spec, fixture, solref, origin) if fixture is not None else ()
     uppers = _add_hand(spec, cell.gripper, solref)
     _add_grip_coupling(spec)
     _add_actuators(spec, cell)
@@ -120,7 +160,7 @@ def _new_spec(part: Part, timestep: float) -> mujoco.MjSpec:
 
 def _add_table(spec: mujoco.MjSpec, solref: float, proxy: bool) -> None:
     """The table: meets the gripper and the part's proxy (its pieces with ``proxy=False``)."""
-    table = spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.2, 0.6, 0.02], pos=[0.5, 0, -0.02])
+    table = spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF), pos=list(TABLE_CENTRE))
     table.contype, table.conaffinity, table.group = TABLE, GRIPPER | PROXY, 0
     table.friction = [0.1, 0.005, 0.0001]
     if not proxy:
@@ -156,13 +196,13 @@ def _add_part(spec: mujoco.MjSpec, part: Part, solref: float, proxy: bool) -> tu
     return tuple(names)
 
 
-def _add_fixture(spec: mujoco.MjSpec, fixture: Fixture, solref: float) -> tuple[str, ...]:
-    """The fixture's pieces, static geoms of the world at ``FIXTURE_ORIGIN``; their names."""
+def _add_fixture(spec: mujoco.MjSpec, fixture: Fixture, solref: float, origin: tuple[float, float, float]) -> tuple[str, ...]:
+    """The fixture's pieces, static geoms of the world with their frame at ``origin``; their names."""
     names: list[str] = []
     for k, piece in enumerate(fixture.pieces):
         spec.add_mesh(name=f"fixture_{k:03d}", uservert=piece.vertices().ravel().tolist())
         fg = spec.worldbody.add_geom(
-            name=f"fixture_{k:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"fixture_{k:03d}", pos=list(FIXTURE_ORIGIN)
+            name=f"fixture_{k:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"fixture_{k:03d}", pos=list(origin)
         )
         fg.contype, fg.conaffinity, fg.group = FIXTURE, PIECES | GRIPPER, 4
         fg.friction = [FIXTURE_FRICTION, 0.005, 0.0001]
