@@ -48,7 +48,7 @@ class _Chunk:
     """One recorded chunk: the commands it ran under and the state at its end, both in the placed
     hand's frame, and its time since the placement (s)."""
 
-    commands: NDArray[np.float64]
+    commands: tuple[float, ...]
     qpos: NDArray[np.float64]
     qvel: NDArray[np.float64]
     warm: NDArray[np.float64]
@@ -73,6 +73,7 @@ class FreePath:
         self._trial = -1
         self._index: int | None = None  # this attempt's place on the path; None: off it
         self._origin = np.zeros(4)  # the placed hand's x, y, z joint and yaw (world)
+        self._set_turns()
         self._time0 = 0.0
         self._saved = np.empty(mujoco.mj_stateSize(scene.model, mujoco.mjtState.mjSTATE_INTEGRATION))
         # the collision masks of the check: the part's pieces and the hand meet the fixture and the
@@ -94,6 +95,7 @@ class FreePath:
         self._index = None
         d, h = self.scene.data, self._hand
         self._origin = d.qpos[h : h + 4].copy()
+        self._set_turns()
         self._time0 = float(d.time)
         if not on or not self.enabled or not self.wanted:
             return
@@ -116,7 +118,7 @@ class FreePath:
         if k is None or k >= len(self._chunks):
             return False
         chunk = self._chunks[k]
-        if wrist or not np.array_equal(chunk.commands, self._commands(n)):
+        if wrist or chunk.commands != self._commands(n):
             self._index = None
             return False
         scene = self.scene
@@ -163,16 +165,30 @@ class FreePath:
         self._index = k + 1
 
     # --- frames -------------------------------------------------------------------------------
+    # The turns into and out of the placed hand's frame are :func:`turn_xy`'s and :func:`turn_quat`'s,
+    # written out on the few coordinates they move with the placement's cosines and sines worked
+    # out once (:meth:`_set_turns`): the same numbers, in a tenth of the time.
 
-    def _commands(self, n: int) -> NDArray[np.float64]:
+    def _set_turns(self) -> None:
+        """The cosines and sines (and the quaternions) of the turns by the placed hand's yaw (out of
+        its frame) and by minus it (into it)."""
+        yaw = float(self._origin[3])
+        self._out, self._in = (math.cos(yaw), math.sin(yaw)), (math.cos(-yaw), math.sin(-yaw))
+        self._quat_out = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+        self._quat_in = np.array([math.cos(-yaw / 2), 0.0, 0.0, math.sin(-yaw / 2)])
+
+    def _commands(self, n: int) -> tuple[float, ...]:
         """The chunk's commands in the placed hand's frame: the servos' set points (x, y, yaw
         relative to the placement; z velocity; grip force), their force limits and the chunk's length."""
-        d, model = self.scene.data, self.scene.model
-        ctrl = d.ctrl[self._acts].copy()
-        ctrl[:2] = turn_xy(ctrl[:2] - self._origin[:2], -self._origin[3])
-        ctrl[3] -= self._origin[3]
-        limits = np.concatenate([model.actuator_forcerange[self._acts].ravel(), model.actuator_forcelimited[self._acts]])
-        return np.concatenate([ctrl, limits, [float(n)]])
+        d, model, o = self.scene.data, self.scene.model, self._origin
+        ctrl = d.ctrl[self._acts].tolist()
+        c, s = self._in
+        x, y = ctrl[0] - o[0], ctrl[1] - o[1]
+        ctrl[0], ctrl[1] = float(c * x - s * y), float(s * x + c * y)
+        ctrl[3] = float(ctrl[3] - o[3])
+        limits = model.actuator_forcerange[self._acts].ravel().tolist()
+        limited = [float(v) for v in model.actuator_forcelimited[self._acts].tolist()]
+        return (*ctrl, *limits, *limited, float(n))
 
     def _model_state(self) -> NDArray[np.float64]:
         """What of the model the trial draws (the part's mass, the pads' and the table's friction)."""
@@ -181,13 +197,16 @@ class FreePath:
 
     def _canonical_qpos(self, qpos: NDArray[np.float64]) -> NDArray[np.float64]:
         q = qpos.copy()
-        o, h, p = self._origin, self._hand, self._part
-        q[h : h + 2] = turn_xy(q[h : h + 2] - o[:2], -o[3])
-        q[h + 2] -= o[2]
-        q[h + 3] -= o[3]
-        q[p : p + 2] = turn_xy(q[p : p + 2] - o[:2], -o[3])
-        q[p + 2] -= o[2]
-        q[p + 3 : p + 7] = turn_quat(-o[3], q[p + 3 : p + 7])
+        o, c, s = self._origin, *self._in
+        for i in (self._hand, self._part):
+            x, y = q[i] - o[0], q[i + 1] - o[1]
+            q[i], q[i + 1] = c * x - s * y, s * x + c * y
+            q[i + 2] -= o[2]
+        q[self._hand + 3] -= o[3]
+        p = self._part
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, self._quat_in, q[p + 3 : p + 7].copy())
+        q[p + 3 : p + 7] = quat
         return q
 
     def _canonical_velocity(self, v: NDArray[np.float64], sign: float = -1.0) -> NDArray[np.float64]:
@@ -195,24 +214,34 @@ class FreePath:
         frame: the hand's and the part's linear x, y (world); the free joint's angular part is in
         the part's own frame, and z and the yaw rate do not turn."""
         out = v.copy()
-        a = sign * self._origin[3]
-        out[self._hand_dof : self._hand_dof + 2] = turn_xy(v[self._hand_dof : self._hand_dof + 2], a)
-        out[self._part_dof : self._part_dof + 2] = turn_xy(v[self._part_dof : self._part_dof + 2], a)
+        self._turn_velocity(out, self._in if sign < 0 else self._out)
         return out
+
+    def _turn_velocity(self, v: NDArray[np.float64], turn: tuple[float, float]) -> None:
+        """Turn ``v``'s hand and part linear x, y in place by (cos, sin) ``turn``."""
+        c, s = turn
+        for i in (self._hand_dof, self._part_dof):
+            x, y = v[i], v[i + 1]
+            v[i], v[i + 1] = c * x - s * y, s * x + c * y
 
     def _place(self, chunk: _Chunk) -> None:
         """Set the scene to ``chunk``'s end state, moved and turned to this attempt's placement."""
-        d, o, h, p = self.scene.data, self._origin, self._hand, self._part
-        q = chunk.qpos.copy()
-        q[h : h + 2] = turn_xy(q[h : h + 2], o[3]) + o[:2]
-        q[h + 2] += o[2]
-        q[h + 3] += o[3]
-        q[p : p + 2] = turn_xy(q[p : p + 2], o[3]) + o[:2]
-        q[p + 2] += o[2]
-        q[p + 3 : p + 7] = turn_quat(o[3], q[p + 3 : p + 7])
-        d.qpos[:] = q
-        d.qvel[:] = self._canonical_velocity(chunk.qvel, 1.0)
-        d.qacc_warmstart[:] = self._canonical_velocity(chunk.warm, 1.0)
+        d, o, p = self.scene.data, self._origin, self._part
+        c, s = self._out
+        q = d.qpos
+        q[:] = chunk.qpos
+        for i in (self._hand, p):
+            x, y = q[i], q[i + 1]
+            q[i], q[i + 1] = c * x - s * y + o[0], s * x + c * y + o[1]
+            q[i + 2] += o[2]
+        q[self._hand + 3] += o[3]
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, self._quat_out, chunk.qpos[p + 3 : p + 7].copy())
+        q[p + 3 : p + 7] = quat
+        d.qvel[:] = chunk.qvel
+        self._turn_velocity(d.qvel, self._out)
+        d.qacc_warmstart[:] = chunk.warm
+        self._turn_velocity(d.qacc_warmstart, self._out)
         d.time = self._time0 + chunk.elapsed
 
 
