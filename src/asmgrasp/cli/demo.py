@@ -103,7 +103,7 @@ def _demo_insertions(root: Path) -> None:
         zero = sim.insert(grasp, "zero", k)
         print(
             f"insertion on {part.name} (random grasp {k}): true estimate {true.outcome}, zero estimate {zero.outcome} "
-            f"-> {insertion_picture(part, true, sim.fixture, root / f'insert_{family}.png', origin=sim.fixture_origin)}"
+            f"-> {insertion_picture(part, true, sim.fixture, root / f'insert_{family}.png', sim.scene.fixture_origin)}"
         )
 
 

@@ -156,7 +156,7 @@ def sim_show(args: argparse.Namespace) -> None:
     out = check_picture_file(args.out)
     if args.estimate is not None:
         part, result, sim = sim_insertion(args)
-        drawn = insertion_picture(part, result, sim.fixture, out, sim.gripper, origin=sim.scene.fixture_origin)  # type: ignore[attr-defined]
+        drawn = insertion_picture(part, result, sim.fixture, out, sim.scene.fixture_origin, sim.gripper)  # type: ignore[attr-defined]
         print(f"drew insertion to {drawn}")
         return
     part, result, sim = sim_trial(args)

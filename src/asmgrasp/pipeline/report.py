@@ -121,7 +121,7 @@ def _example(path: Path, cfg: dict[str, Any], r: dict[str, Any], sources: list[s
     sim = InsertionSimulator(part, cell=world, task=with_search(task_of(part), cfg.get("search")))
     e = r["estimate"]
     res = sim.insert(Grasp.wrapped(*r["grasp"]), Displacement(e[0], e[1], e[2], wrap_angle(e[3])), r["seed"], cfg["noise"])
-    return insertion_picture(part, res, sim.fixture, path, origin=sim.fixture_origin)
+    return insertion_picture(part, res, sim.fixture, path, sim.scene.fixture_origin)
 
 
 def _fmt(v: Any, ci: Any = None, digits: int = 3) -> str:

@@ -127,20 +127,16 @@ def insertion_picture(
     result: Any,
     fixture: Any,
     out: Path,
+    origin: Any,
     gripper: Gripper | None = None,
     pixel_size: float = PIXEL_SIZE,
-    origin: Any = None,
 ) -> Path:
     """An insertion trial: the depth image with its contact and no-go masks, then the part and
-    ``gripper`` (default: the default cell's) over the fixture (its frame at ``origin``, world;
-    default: where a simulator of the default settings puts it) when placed, at the end of the
-    insertion, and after release."""
-    from asmgrasp.sim.config import SimConfig
+    ``gripper`` (default: the default cell's) over the fixture (its frame at ``origin``, world: the
+    simulator's ``scene.fixture_origin``) when placed, at the end of the insertion, and after release."""
     from asmgrasp.sim.insert import insertion_masks
-    from asmgrasp.sim.scene import fixture_origin
 
     g = gripper or default_cell().gripper
-    origin = fixture_origin(part, fixture, g, SimConfig().placement_range) if origin is None else origin
     grasp: GraspResult = result.grasp
     fig = plt.figure(figsize=(12, 7.6), dpi=110)
     n = grasp.depth.shape[0]
