@@ -12,6 +12,10 @@ at most 150), the generated gears' pieces, ``ms_per_trial`` of each (the rounds'
 ``ratio`` (CAD over generated; the target is at most 1.5x), ``steps_per_trial`` and the per-step
 ratio, the lift rates, and ``ratio_lifted``: the same over lifted trials only (a lifted trial runs
 its lift and hold, a failed one ends early, so a part that lifts more often costs more per trial).
+Then one more pass of the same trials, not timed (the same trials to the bit): ``finger_contacts``,
+the fingers' contacts with the part's pieces per checked chunk of steps, and ``finger_pieces``, the
+distinct pieces they touch, both means over the chunks; a step's collision and constraint work
+grows with them.
 
     .venv/bin/python benchmarks/cad_gear_trial.py [--grasps 16 --rounds 3 --parts 6]
 """
@@ -63,6 +67,33 @@ def _timed(sim: Any, grasps: list[Any], seed: int) -> tuple[float, float, float,
     return sum(times) * 1e3 / n, steps / n, sum(lifted) / n, (sum(up) * 1e3 / len(up)) if up else math.nan
 
 
+def _contacts(sim: Any, grasps: list[Any], seed: int) -> tuple[float, float]:
+    """Every grasp on ``sim`` again, untimed, with its steps wrapped: the fingers' contacts with the
+    part's pieces and the distinct pieces they touch, means per checked chunk."""
+    ids, step = sim.ids, sim.scene.step
+    fingers, pieces = set(ids.finger_geoms), {int(g) for g in ids.part_geoms}
+    seen: list[tuple[int, int]] = []
+
+    def counted(n: int) -> None:
+        step(n)
+        d = sim.data
+        touching = [
+            (c.geom1, c.geom2)
+            for c in d.contact[: d.ncon]
+            if (c.geom1 in fingers and c.geom2 in pieces) or (c.geom2 in fingers and c.geom1 in pieces)
+        ]
+        seen.append((len(touching), len({g for pair in touching for g in pair} & pieces)))
+
+    sim.scene.step = counted
+    try:
+        for k, g in enumerate(grasps):
+            sim.run(g, seed + k)
+    finally:
+        sim.scene.step = step
+    counts = np.array(seen, dtype=np.float64)
+    return float(counts[:, 0].mean()), float(counts[:, 1].mean())
+
+
 def main() -> None:
     from tests.cad_meshes import hub_gear
 
@@ -88,6 +119,7 @@ def main() -> None:
         order = list(sims) if r % 2 == 0 else list(reversed(sims))
         for k in order:
             rows[k].append(_timed(sims[k], grasps[k], 1000 * r))
+    touch = {k: _contacts(sims[k], grasps[k], 0) for k in sims}
     ms = {k: statistics.median(x[0] for x in v) for k, v in rows.items()}
     steps = {k: statistics.median(x[1] for x in v) for k, v in rows.items()}
     lift = {k: float(np.mean([x[2] for x in v])) for k, v in rows.items()}
@@ -108,6 +140,8 @@ def main() -> None:
         "ratio_per_step": round((ms["cad"] / steps["cad"]) / (gen_ms / gen_steps), 3),
         "ms_per_lifted_trial": {k: round(v, 2) for k, v in lifted_ms.items()},
         "ratio_lifted": round(lifted_ms["cad"] / gen_lifted, 3),
+        "finger_contacts": {k: round(v[0], 2) for k, v in touch.items()},
+        "finger_pieces": {k: round(v[1], 2) for k, v in touch.items()},
     }
     print(
         f"pieces {out['pieces']} (generated {out['generated_pieces']}); ms per trial {out['ms_per_trial']}; ratio {out['ratio']}"
