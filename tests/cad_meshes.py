@@ -231,29 +231,30 @@ def rect_peg(path: Path, size: tuple[float, float] = (16.0, 10.0), height: float
 TEETH, MODULE, RIM, HUB, HUB_HEIGHT, BORE, CHAMFER = 32, 1.175, 10.0, 20.0, 8.0, 8.0, 0.5
 
 
-def tooth_ring(flank_points: int = 40) -> shapely.Polygon:
+def tooth_ring(flank_points: int = 40, teeth: int = TEETH, module: float = MODULE) -> shapely.Polygon:
     """The teeth's outline as CAD draws it (mm): 20 degree involute flanks of ``flank_points``
     points, the root circle's arcs between them, root fillets of 0.3 modules and tip edges rounded
     0.1 mm, each arc of many points."""
-    ra, rf = TEETH * MODULE / 2 + MODULE, TEETH * MODULE / 2 - 1.25 * MODULE
-    flanks = _gear_outline(TEETH, MODULE, flank_points)
-    root = shapely.Point(0, 0).buffer(rf, 4 * TEETH)  # the root circle, 16 points per tooth
-    tips = shapely.Point(0, 0).buffer(ra, 4 * TEETH)
+    ra, rf = teeth * module / 2 + module, teeth * module / 2 - 1.25 * module
+    flanks = _gear_outline(teeth, module, flank_points)
+    root = shapely.Point(0, 0).buffer(rf, 4 * teeth)  # the root circle, 16 points per tooth
+    tips = shapely.Point(0, 0).buffer(ra, 4 * teeth)
     ring = shapely.union_all([flanks, root]).intersection(tips)
-    fillet = 0.3 * MODULE
+    fillet = 0.3 * module
     ring = ring.buffer(fillet, 6).buffer(-fillet, 6)  # concave corners rounded: the root fillets
     return ring.buffer(-0.1, 3).buffer(0.1, 3)  # convex ones: the tips' edges
 
 
-def hub_gear(path: Path, flank_points: int = 40, chamfer: float = CHAMFER) -> Path:
-    """A spur gear as an industrial CAD export: 32 involute teeth (``flank_points`` points per
-    flank), a 10 mm rim and web, a 20 mm hub standing 8 mm above them on one side, an 8 mm bore
-    through; the teeth chamfered at 45 degrees at both faces (0.5 mm), the hub's top edge and the
-    bore's two ends chamfered 0.5 mm. Written as STL, each triangle its own three vertices (as CAD
-    exports do), with its bottom face at z = 0; 20,000+ faces. Insertion frame: (0, 0, 0)."""
-    ra = TEETH * MODULE / 2 + MODULE
-    ring = tooth_ring(flank_points)
-    n = TEETH * 8 * 4  # the round parts' sides: as fine as the teeth
+def hub_gear(path: Path, flank_points: int = 40, chamfer: float = CHAMFER, teeth: int = TEETH, module: float = MODULE) -> Path:
+    """A spur gear as an industrial CAD export: 32 involute teeth (``teeth`` of ``module``;
+    ``flank_points`` points per flank), a 10 mm rim and web, a 20 mm hub standing 8 mm above them
+    on one side, an 8 mm bore through; the teeth chamfered at 45 degrees at both faces (0.5 mm),
+    the hub's top edge and the bore's two ends chamfered 0.5 mm. Written as STL, each triangle its
+    own three vertices (as CAD exports do), with its bottom face at z = 0; 20,000+ faces.
+    Insertion frame: (0, 0, 0)."""
+    ra = teeth * module / 2 + module
+    ring = tooth_ring(flank_points, teeth, module)
+    n = teeth * 8 * 4  # the round parts' sides: as fine as the teeth
     gear = trimesh.creation.extrude_polygon(ring, RIM)
     big = RIM + ra + 5.0  # the tooth chamfers' cones (45 degrees: as tall as wide)
     top = trimesh.creation.cone(radius=big, height=big, sections=n)

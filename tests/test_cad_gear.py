@@ -39,12 +39,13 @@ def test_the_builder_makes_a_cad_gear_with_a_hub(gear_file: Path) -> None:
 
 
 def test_a_cad_gear_with_a_hub_is_few_faithful_pieces_that_keep_its_bore_and_hub(tmp_path: Path, gear_file: Path) -> None:
-    """At most 150 pieces (171 before issue 40: a 32-sided bore and a sliver per root arc), the
+    """At most 150 pieces (171 before issue 40: a 32-sided bore and a sliver per root arc; 139
+    with each tooth three cells, its root fillets two sides each; 108 with a side each), the
     volume within the import's 0.5%, the bore measured at its narrowest (not at its chamfer) and
     left open, the hub standing, and a centred grasp across the rim lifts it."""
     part, report = load_mesh_part(gear_file, "gear", "auto", units="mm", cache_dir=tmp_path / "cache")
     assert part.params["decomposition"] == "slice", report
-    assert len(part.pieces) <= 150, len(part.pieces)
+    assert len(part.pieces) <= 120, len(part.pieces)
     assert part.params["volume_error"] < 0.005
     assert {type(p) for p in part.pieces} <= {Hull, Prism}
     assert part.params["bore"] == pytest.approx(BORE * 1e-3, abs=1e-4)  # the bore, not its 9 mm chamfer
@@ -59,6 +60,18 @@ def test_a_cad_gear_with_a_hub_is_few_faithful_pieces_that_keep_its_bore_and_hub
     assert part.size[2] == pytest.approx((RIM + HUB_HEIGHT) * 1e-3, abs=1e-5)
     result = GraspSimulator(part).run(Grasp(0.0, 0.0, 0.0, 0.0), 1, "default")
     assert result.valid and result.lifted, result.reason
+
+
+def test_a_finer_cad_gear_of_40_teeth_is_within_150_pieces(tmp_path: Path) -> None:
+    """The same gear with 40 teeth of module 1 (42 mm across the tips): 164 pieces while each root
+    fillet kept two sides (three cells a tooth), within 150 now, its volume and bore kept."""
+    mesh = hub_gear(tmp_path / "hub_gear_40.stl", teeth=40, module=1.0)
+    part, report = load_mesh_part(mesh, "gear", "auto", units="mm", cache_dir=tmp_path / "cache")
+    assert part.params["decomposition"] == "slice", report
+    assert len(part.pieces) <= 150, len(part.pieces)
+    assert part.params["volume_error"] < 0.005
+    assert part.params["bore"] == pytest.approx(BORE * 1e-3, abs=1e-4)
+    assert not any(r.startswith("warning") for r in report), report
 
 
 def _inside(piece: Hull | Prism, point: np.ndarray) -> bool:

@@ -93,7 +93,7 @@ def simplify_region(region: Any, tolerance: float) -> Any:
     for poly in polygons(region):
         if poly.area < 1e-12:
             continue
-        outer = shapely.Polygon(poly.exterior).simplify(tolerance)
+        outer = straighten_coves(shapely.Polygon(poly.exterior).simplify(tolerance), poly.exterior, tolerance)
         holes = []
         for ring in poly.interiors:
             original = shapely.Polygon(ring)
@@ -109,3 +109,89 @@ def simplify_region(region: Any, tolerance: float) -> Any:
             holes.append(simple)
         out.append(outer.difference(shapely.union_all(holes)) if holes else outer)
     return shapely.union_all(out) if out else shapely.Polygon()
+
+
+def straighten_coves(outer: Any, raw: Any, tolerance: float) -> Any:
+    """The simplified outline ``outer`` with each cove (three reflex corners in a row: a root
+    fillet) drawn with one side fewer where that strays no more than ``tolerance`` (m) from the
+    mesh's outline ``raw``. Douglas-Peucker keeps its corners on the outline, so a cove deeper than
+    the tolerance keeps two sides, and each reflex corner costs a convex cell. Here the middle
+    corner is dropped and the cove drawn as the chord between its neighbours moved half the cove's
+    depth into it, each end sliding along its neighbouring side: that strays half as far, on both
+    sides (a root fillet of 0.3 modules turning 80 degrees is about 0.07 modules deep). A gear's
+    tooth then needs two convex cells, not three (issue 40)."""
+    if outer.geom_type != "Polygon" or outer.is_empty:
+        return outer
+    ring = np.asarray(outer.exterior.coords)[:-1]
+    if len(ring) < 6:
+        return outer
+    if shapely.Polygon(ring).exterior.is_ccw is False:
+        ring = ring[::-1]
+    line = shapely.LinearRing(raw)
+    points = np.asarray(line.coords)
+    k, kept, changed = 0, set(), False  # kept: the coves that stay as they are (their middle corner)
+    while k < len(ring) and len(ring) >= 6:
+        n = len(ring)
+        a0, a, m, b, b1 = (ring[(k + d) % n] for d in (-2, -1, 0, 1, 2))
+        if max(_cross(a0, a, m), _cross(a, m, b), _cross(m, b, b1)) < 0 and tuple(m) not in kept:
+            ends = _chord_ends(a0, a, m, b, b1, tolerance)
+            if ends is not None:
+                new = np.array([*(ring[(k + 2 + j) % n] for j in range(n - 3)), *ends])  # b1 .. a0, then a', b'
+                if _within(new, np.array([a0, *ends, b1]), np.array([a0, a, m, b, b1]), line, points, tolerance):
+                    ring, k, changed = new, 0, True
+                    continue
+            kept.add(tuple(m))
+        k += 1
+    return shapely.Polygon(ring) if changed else outer
+
+
+def _cross(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> float:
+    """The turn at ``q`` of p -> q -> r: positive to the left (convex in a counter-clockwise ring)."""
+    return float((q[0] - p[0]) * (r[1] - q[1]) - (q[1] - p[1]) * (r[0] - q[0]))
+
+
+def _chord_ends(
+    a0: np.ndarray, a: np.ndarray, m: np.ndarray, b: np.ndarray, b1: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Where the chord a-b moved half of m's depth towards m meets the lines a0-a and b-b1 (None
+    where it meets them far off: sides nearly parallel to it)."""
+    d = b - a
+    normal = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-15)
+    depth = float(normal @ (m - a))
+    if depth < 0:
+        normal, depth = -normal, -depth
+    offset = float(normal @ a) + depth / 2
+    out = []
+    for p, q in ((a0, a), (b1, b)):
+        u = q - p
+        along = float(normal @ u)
+        if abs(along) < 1e-12:
+            return None
+        t = (offset - float(normal @ p)) / along
+        x = p + t * u
+        if np.hypot(*(x - q)) > 20 * tolerance:
+            return None
+        out.append(x)
+    return out[0], out[1]
+
+
+def _within(ring: np.ndarray, path: np.ndarray, old: np.ndarray, line: Any, points: np.ndarray, tolerance: float) -> bool:
+    """Whether the outline ``ring``, its changed ``path`` in place of ``old``, stays within
+    ``tolerance`` of the mesh's outline ``line`` (its vertices ``points``) both ways there."""
+    polygon = shapely.Polygon(ring)
+    if not polygon.is_valid:
+        return False
+    step = tolerance / 4
+    dense = [
+        p + f * (q - p)
+        for p, q in itertools.pairwise(path)
+        for f in np.linspace(0.0, 1.0, max(2, int(np.hypot(*(q - p)) / step) + 1))
+    ]
+    zone = shapely.union_all([shapely.LineString(path), shapely.LineString(old)]).buffer(2 * tolerance)
+    nearby = shapely.clip_by_rect(line, *zone.bounds)  # a point of the path farther than that is out anyway
+    if nearby.is_empty or float(shapely.distance(shapely.points(np.array(dense)), nearby).max()) > tolerance:
+        return False
+    x0, y0, x1, y1 = zone.bounds
+    box = points[(points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)]
+    local = box[shapely.contains_xy(zone, box[:, 0], box[:, 1])]
+    return len(local) == 0 or float(shapely.distance(shapely.points(local), polygon.exterior).max()) <= tolerance

@@ -1,0 +1,57 @@
+"""The simplified cross-section's coves (issue 40): a cove that Douglas-Peucker leaves as three or
+more reflex corners in a row (a root fillet deeper than the tolerance) is drawn with one corner
+fewer where that stays within the tolerance of the mesh's outline both ways, and left as it is
+where it would not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+import shapely.affinity
+
+from asmgrasp.parts import geometry2d as g2
+from asmgrasp.parts.sections import simplify_region, straighten_coves
+
+TOLERANCE = 5e-5  # m: the import's default (asmgrasp.cad.settings.SECTION_TOLERANCE)
+
+
+def _filleted_l(radius_mm: float) -> shapely.Polygon:
+    """An L of 10 mm legs 4 mm wide (m) with its inner corner rounded to ``radius_mm``, finely
+    tessellated, as a CAD export draws it."""
+    l_shape = shapely.Polygon([(0, 0), (10, 0), (10, 4), (4, 4), (4, 10), (0, 10)])
+    return shapely.affinity.scale(l_shape.buffer(radius_mm, 32).buffer(-radius_mm, 32), 1e-3, 1e-3, origin=(0, 0))
+
+
+def _reflex(polygon: shapely.Polygon) -> int:
+    ring = g2.ccw(np.asarray(polygon.exterior.coords)[:-1])
+    return int((g2.turn_cross(ring) < 0).sum())
+
+
+@pytest.mark.parametrize("radius_mm", [0.5, 0.6, 0.8])
+def test_a_cove_deeper_than_the_tolerance_loses_a_reflex_corner_and_stays_within_it(radius_mm: float) -> None:
+    raw = _filleted_l(radius_mm)
+    plain = shapely.Polygon(raw.exterior).simplify(TOLERANCE)
+    straight = simplify_region(raw, TOLERANCE)
+    assert _reflex(plain) >= 3 and _reflex(straight) == _reflex(plain) - 1
+    ring = g2.ccw(np.asarray(straight.exterior.coords)[:-1])
+    plain_ring = g2.ccw(np.asarray(plain.exterior.coords)[:-1])
+    assert len(g2.convex_decomposition(ring)) < len(g2.convex_decomposition(plain_ring))
+    assert straight.is_valid
+    assert shapely.hausdorff_distance(straight.exterior, raw.exterior, densify=0.01) <= TOLERANCE * (1 + 1e-6)
+    assert abs(straight.area - raw.area) < TOLERANCE * raw.length
+
+
+def test_a_cove_whose_chord_would_stray_beyond_the_tolerance_is_left_as_it_was() -> None:
+    """A 0.4 mm fillet turning 90 degrees: Douglas-Peucker's three reflex corners; one chord, moved
+    half its depth, would stray about 0.06 mm: kept."""
+    raw = _filleted_l(0.4)
+    plain = shapely.Polygon(raw.exterior).simplify(TOLERANCE)
+    assert _reflex(plain) == 3
+    assert straighten_coves(plain, raw.exterior, TOLERANCE).equals_exact(plain, 0.0)
+
+
+def test_an_outline_without_coves_is_unchanged() -> None:
+    square = shapely.Polygon([(0, 0), (0.01, 0), (0.01, 0.01), (0, 0.01)]).buffer(0.001, 16)
+    plain = square.simplify(TOLERANCE)
+    assert straighten_coves(plain, square.exterior, TOLERANCE).equals_exact(plain, 0.0)
