@@ -65,9 +65,7 @@ def main() -> None:
     ref, cand = rows["reference"], rows["candidate"]
     lifted = {k: np.array([r.lifted for r in v], dtype=float) for k, v in rows.items()}
     both = [i for i in range(len(grasps)) if ref[i].lifted and cand[i].lifted]
-    apart = [
-        1e3 * float(np.linalg.norm(ref[i].displacement.as_array()[:3] - cand[i].displacement.as_array()[:3])) for i in both
-    ]
+    apart = [1e3 * float(np.linalg.norm(ref[i].displacement.as_array()[:3] - cand[i].displacement.as_array()[:3])) for i in both]
     outcome = {k: np.array([_outcome(r, family) for r in v]) for k, v in rows.items()}
     paired = outcome["candidate"] - outcome["reference"]
     paired = paired[~np.isnan(paired)]
