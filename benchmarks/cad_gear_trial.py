@@ -17,7 +17,7 @@ the fingers' contacts with the part's pieces per checked chunk of steps, and ``f
 distinct pieces they touch, both means over the chunks; a step's collision and constraint work
 grows with them.
 
-    .venv/bin/python benchmarks/cad_gear_trial.py [--grasps 16 --rounds 3 --parts 6]
+    .venv/bin/python benchmarks/cad_gear_trial.py [--grasps 16 --rounds 3 --parts 6] [--teeth 32 --module 1.175]
 """
 
 from __future__ import annotations
@@ -95,6 +95,7 @@ def _contacts(sim: Any, grasps: list[Any], seed: int) -> tuple[float, float]:
 
 
 def main() -> None:
+    import trimesh
     from tests.cad_meshes import hub_gear
 
     from asmgrasp.cad import load_mesh_part
@@ -104,9 +105,12 @@ def main() -> None:
     common.add(ap, parts=(6, "generated gears (novel seeds)"), seed=40)
     ap.add_argument("--grasps", type=int, default=16, help="random grasps per part and round")
     ap.add_argument("--rounds", type=int, default=3, help="rounds, the parts alternated")
+    ap.add_argument("--teeth", type=int, default=32, help="the CAD gear's teeth (default 32: tests/test_cad_gear.py's)")
+    ap.add_argument("--module", type=float, default=1.175, help="their module, mm (default 1.175)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        mesh = hub_gear(Path(tmp) / "hub_gear.stl")
+        mesh = hub_gear(Path(tmp) / "hub_gear.stl", teeth=args.teeth, module=args.module)
+        faces = len(trimesh.load(mesh, process=False).faces)
         t0 = time.perf_counter()
         cad, _ = load_mesh_part(mesh, "gear", "auto", units="mm", cache_dir=Path(tmp) / "cache")
         import_s = time.perf_counter() - t0
@@ -129,7 +133,7 @@ def main() -> None:
     gen_lifted = float(np.nanmean([lifted_ms[k] for k in lifted_ms if k != "cad"]))
     out = {
         "config": vars(args),
-        "faces": 47220,
+        "faces": faces,
         "pieces": len(cad.pieces),
         "import_s": round(import_s, 2),
         "generated_pieces": [len(p.pieces) for p in generated],
