@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 import trimesh
 from scipy.spatial import ConvexHull
-from tests.cad_meshes import BORE, HUB_HEIGHT, MODULE, RIM, TEETH, hub_gear
+from tests.cad_meshes import BORE, HUB, HUB_HEIGHT, MODULE, RIM, TEETH, hub_gear, tooth_ring
 
 from asmgrasp.cad import load_mesh_part
 from asmgrasp.parts.solid import Hull, Prism
@@ -62,9 +63,12 @@ def test_a_cad_gear_with_a_hub_is_few_faithful_pieces_that_keep_its_bore_and_hub
     assert result.valid and result.lifted, result.reason
 
 
-def test_a_finer_cad_gear_of_40_teeth_is_within_150_pieces(tmp_path: Path) -> None:
+def test_a_finer_cad_gear_of_40_teeth_is_within_150_pieces_that_tile_it(tmp_path: Path) -> None:
     """The same gear with 40 teeth of module 1 (42 mm across the tips): 164 pieces while each root
-    fillet kept two sides (three cells a tooth), within 150 now, its volume and bore kept."""
+    fillet kept two sides (three cells a tooth) and the bore cost a ring of pieces in the rim and
+    another in the hub. Within 150 now: the bore's pieces run up through both (a sleeve,
+    asmgrasp.parts.sleeves), a piece or so per side of the bore. The pieces tile the gear: no point of the
+    rim or the hub in two pieces, none farther than 0.1 mm inside its outline in none."""
     mesh = hub_gear(tmp_path / "hub_gear_40.stl", teeth=40, module=1.0)
     part, report = load_mesh_part(mesh, "gear", "auto", units="mm", cache_dir=tmp_path / "cache")
     assert part.params["decomposition"] == "slice", report
@@ -72,6 +76,20 @@ def test_a_finer_cad_gear_of_40_teeth_is_within_150_pieces(tmp_path: Path) -> No
     assert part.params["volume_error"] < 0.005
     assert part.params["bore"] == pytest.approx(BORE * 1e-3, abs=1e-4)
     assert not any(r.startswith("warning") for r in report), report
+    tall = [p for p in part.pieces if p.z0 == 0.0 and p.z1 == pytest.approx((RIM + HUB_HEIGHT) * 1e-3)]
+    assert 20 <= len(tall) <= 24, len(tall)  # the 8 mm bore within 0.05 mm: 20 sides, the sleeve's cells
+    bore = shapely.Point(0, 0).buffer(BORE / 2, 256)
+    rim = tooth_ring(40, 40, 1.0).difference(bore)
+    hub = shapely.Point(0, 0).buffer(HUB / 2, 256).difference(bore)
+    planes = [ConvexHull(p.vertices()).equations for p in part.pieces]
+    rng = np.random.default_rng(40)
+    for shape, z in ((rim, 5.0), (hub, 14.0)):
+        xy = rng.uniform(-21.0, 21.0, (20_000, 2))  # mm, about the bore's axis
+        inside = shapely.contains_xy(shape, xy[:, 0], xy[:, 1])
+        deep = inside & (shapely.distance(shape.boundary, shapely.points(xy)) > 0.1)
+        at = np.column_stack([xy * 1e-3 + part.geometric_center[:2], np.full(len(xy), z * 1e-3)])
+        count = sum(np.all(at @ e[:, :3].T + e[:, 3] <= 1e-9, axis=1).astype(int) for e in planes)
+        assert not np.any(count > 1) and np.all(count[deep] == 1), (z, int((count > 1).sum()), int((count[deep] == 0).sum()))
 
 
 def _inside(piece: Hull | Prism, point: np.ndarray) -> bool:

@@ -243,4 +243,7 @@ def test_a_chamfered_gear_is_one_hull_per_tooth_column_with_its_bore_kept(tmp_pa
     error, before = part.params["height_error"]["slice"][0], layered.params["height_error"]["slice"][0]
     assert before < 1.5e-5 and error < 2.5e-5  # both within half of what auto allows before it tries CoACD
     assert part.params["volume_error"] <= layered.params["volume_error"] + 1e-3
-    assert all(p.z0 == 0.0 and p.z1 == pytest.approx(0.008) for p in part.pieces)  # each up the whole width
+    # each up the whole width, but where a straightened cove (sections.straighten_coves) moved a
+    # cell's corner off the chamfer layers' outline so far that the hull would stray: 2 of 72 cells
+    whole = [p for p in part.pieces if p.z0 == 0.0 and p.z1 == pytest.approx(0.008)]
+    assert len(part.pieces) - len(whole) <= 4, len(part.pieces) - len(whole)

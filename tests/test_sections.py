@@ -12,6 +12,7 @@ import shapely.affinity
 
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.sections import simplify_region, straighten_coves
+from asmgrasp.parts.sleeves import sleeves, with_sleeve
 
 TOLERANCE = 5e-5  # m: the import's default (asmgrasp.cad.settings.SECTION_TOLERANCE)
 
@@ -55,3 +56,27 @@ def test_an_outline_without_coves_is_unchanged() -> None:
     square = shapely.Polygon([(0, 0), (0.01, 0), (0.01, 0.01), (0, 0.01)]).buffer(0.001, 16)
     plain = square.simplify(TOLERANCE)
     assert straighten_coves(plain, square.exterior, TOLERANCE).equals_exact(plain, 0.0)
+
+
+def _bored(outline: shapely.Polygon, sides: int = 20, radius: float = 0.004) -> shapely.Polygon:
+    angles = 2 * np.pi * (np.arange(sides) + 0.5) / sides
+    return shapely.Polygon(outline.exterior, [radius * np.column_stack([np.cos(angles), np.sin(angles)])])
+
+
+def test_a_bore_through_two_stacks_gets_a_sleeve_of_the_fewest_sides_that_fits() -> None:
+    """A rim and a hub (two stacks: their shadows differ) with the same bore: one sleeve through both,
+    a triangle where the hub holds one, each stack's hole the sleeve's; none for a hub too narrow
+    for a hexagon, or where the bores differ."""
+    rim, hub = shapely.Point(0, 0).buffer(0.02, 64), shapely.Point(0, 0).buffer(0.01, 64)
+    shadows = [_bored(rim), _bored(hub)]
+    (sleeve,) = sleeves(shadows, TOLERANCE)
+    assert sleeve.stacks == (0, 1) and len(sleeve.outline) == 3
+    outline = shapely.Polygon(sleeve.outline)
+    assert all(shapely.Polygon(disc.exterior).buffer(-TOLERANCE).contains(outline) for disc in (rim, hub))
+    assert outline.contains(shapely.Polygon(sleeve.hole))
+    for shadow in shadows:
+        (hole,) = with_sleeve(shadow, sleeve).interiors
+        assert shapely.Polygon(hole).equals(outline)
+    narrow = shapely.Point(0, 0).buffer(0.0045, 64)  # a hexagon about the bore reaches 4.68 mm
+    assert sleeves([_bored(rim), _bored(narrow)], TOLERANCE) == []
+    assert sleeves([_bored(rim), _bored(hub, radius=0.0035)], TOLERANCE) == []

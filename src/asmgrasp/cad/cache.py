@@ -23,7 +23,8 @@ from asmgrasp.parts.part import Part
 #: Bumped whenever a cached part would come out differently.
 CACHE_FORMAT = 8  # 5: slices merged up stacks of layers (MeshSettings.merge_layers); 6: their lofts inset less;
 # 7: round bores in the fewest sides, gears' root arcs kept in the core, a bore measured at its narrowest (issue 40);
-# 8: an outline's coves drawn with a corner fewer where that stays within the tolerance (sections.straighten_coves)
+# 8: an outline's coves drawn with a corner fewer where that stays within the tolerance (sections.straighten_coves),
+# a bore through several stacks in one sleeve of pieces (parts.sleeves), a round hole's centre its area's centroid
 
 
 def cache_root(cache_dir: Path | str | None = None) -> Path:

@@ -16,8 +16,10 @@ strays no more than ``tolerance`` from them at any height: prisms of one cell in
 chamfered tooth's lofts and the prism between them into one hull.
 
 Where layers are merged, a round hole (a bore) becomes the regular polygon of the fewest sides
-within ``tolerance`` (:func:`round_holes`: a convex piece borders one side of a hole), and a gear's
-cells keep its root arcs in the core (:func:`_rooted_core`; issue 40).
+within ``tolerance`` (:func:`round_holes`: a convex piece borders one side of a hole), a bore that
+runs through several stacks is held by one sleeve of pieces up through all of them
+(:mod:`asmgrasp.parts.sleeves`), and a gear's cells keep its root arcs in the core
+(:func:`_rooted_core`; issue 40).
 
 The pieces cannot overlap: each lies inside its cell's column and its stack.
 """
@@ -36,6 +38,8 @@ from asmgrasp.errors import GeometryError
 from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.cells import convex_cells, core_cells
 from asmgrasp.parts.sections import RUN, polygons, section, simplify_region, sloped_spans
+from asmgrasp.parts.sleeves import region as sleeve_region
+from asmgrasp.parts.sleeves import sleeves, with_sleeve
 from asmgrasp.parts.solid import Hull, Piece, Prism
 
 #: How far inside a layer (a share of the tolerance) a loft takes its end cross-sections when layers
@@ -59,13 +63,22 @@ def slice_mesh(
     inset = INSET_MERGED if merge else None
     cuts = [_layer_cuts(mesh, z0, z1, spans, inset, tolerance) for z0, z1 in itertools.pairwise(boundaries)]
     groups = _stacks(cuts, tolerance) if merge else [[k] for k in range(len(cuts))]
-    pieces: list[Piece] = []
-    used: set[int] = set()
+    shadows = []
     for group in groups:
         raw = shapely.union_all([cuts[k].shadow for k in group]).buffer(0)
         shadow = simplify_region(raw, tolerance)
         if merge:  # merge=False: every layer sliced apart as before layers were merged, bores and all
             shadow = round_holes(shadow, raw, tolerance)
+        shadows.append(shadow)
+    # a bore through several stacks: its pieces run up through all of them (asmgrasp.parts.sleeves)
+    regions = [(shadow, group) for shadow, group in zip(shadows, groups, strict=True)]
+    for sleeve in sleeves(shadows, tolerance) if merge else []:
+        for k in sleeve.stacks:
+            regions[k] = (with_sleeve(regions[k][0], sleeve), regions[k][1])
+        regions.append((sleeve_region(sleeve), [k for i in sleeve.stacks for k in groups[i]]))
+    pieces: list[Piece] = []
+    used: set[int] = set()
+    for shadow, group in regions:
         for poly in polygons(shadow):
             if poly.area < 1e-9:
                 continue
@@ -90,7 +103,7 @@ def round_holes(shadow: Any, raw: Any, tolerance: float) -> Any:
     for poly in polygons(raw):
         for ring in poly.interiors:
             xy = np.asarray(ring.coords)[:-1]
-            centre = xy.mean(axis=0)
+            centre = np.asarray(shapely.Polygon(ring).centroid.coords[0])  # not the corners' mean: they bunch
             radii = np.linalg.norm(xy - centre, axis=1)
             lo, hi = float(radii.min()), float(radii.max())
             if len(xy) < 8 or hi - lo > tolerance / 2 or hi >= lo + tolerance:
