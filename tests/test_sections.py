@@ -80,3 +80,20 @@ def test_a_bore_through_two_stacks_gets_a_sleeve_of_the_fewest_sides_that_fits()
     narrow = shapely.Point(0, 0).buffer(0.0045, 64)  # a hexagon about the bore reaches 4.68 mm
     assert sleeves([_bored(rim), _bored(narrow)], TOLERANCE) == []
     assert sleeves([_bored(rim), _bored(hub, radius=0.0035)], TOLERANCE) == []
+
+
+def test_two_bores_side_by_side_never_get_overlapping_sleeves() -> None:
+    """Two 8 mm bores through a plate and a boss above it, 8.4 to 20 mm apart: each gets a sleeve
+    or keeps its rings of pieces, and no two sleeves overlap (nor hold the other's bore)."""
+    plate, boss = shapely.box(-0.03, -0.02, 0.03, 0.02), shapely.box(-0.025, -0.014, 0.025, 0.014)
+    angles = 2 * np.pi * (np.arange(20) + 0.5) / 20
+    ring = 0.004 * np.column_stack([np.cos(angles), np.sin(angles)])
+    for apart in np.linspace(0.0084, 0.02, 30):
+        bores = [ring + np.array([-apart / 2, 0.0]), ring + np.array([apart / 2, 0.0])]
+        found = sleeves([shapely.Polygon(outline.exterior, bores) for outline in (plate, boss)], TOLERANCE)
+        outlines = [shapely.Polygon(s.outline) for s in found]
+        assert all(not a.intersects(b) for i, a in enumerate(outlines) for b in outlines[i + 1 :]), apart
+        for outline, sleeve in zip(outlines, found, strict=True):
+            others = [b for b in bores if not np.allclose(b, sleeve.hole)]
+            assert not any(outline.intersects(shapely.Polygon(b)) for b in others), apart
+    assert len(found) == 2  # 20 mm apart: a sleeve each

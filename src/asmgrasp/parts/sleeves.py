@@ -56,8 +56,12 @@ def sleeves(shadows: list[Any], tolerance: float) -> list[Sleeve]:
             if len(run) < 2:
                 continue
             outline = _outline(hole, [shadows[k] for k in run], tolerance)
-            if outline is not None:
-                out.append(Sleeve(tuple(run), hole, outline))
+            if outline is None:
+                continue
+            clear = shapely.Polygon(outline).buffer(tolerance)
+            if any(set(run) & set(o.stacks) and clear.intersects(shapely.Polygon(o.outline)) for o in out):
+                continue  # two bores close together: the sleeves would overlap, the second keeps its ring
+            out.append(Sleeve(tuple(run), hole, outline))
     return out
 
 
