@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 import shapely
 
+from asmgrasp.parts import geometry2d as g2
+
 #: A face is horizontal (vertical) when the vertical part of its unit normal is above 1 - this (below it).
 LEVEL = 1e-3
 #: How far (m) a face must move the cross-section's edge over its height to count as sloped (at least).
@@ -125,7 +127,7 @@ def straighten_coves(outer: Any, raw: Any, tolerance: float) -> Any:
     ring = np.asarray(outer.exterior.coords)[:-1]
     if len(ring) < 6:
         return outer
-    if shapely.Polygon(ring).exterior.is_ccw is False:
+    if not outer.exterior.is_ccw:
         ring = ring[::-1]
     line = shapely.LinearRing(raw)
     points = np.asarray(line.coords)
@@ -133,7 +135,7 @@ def straighten_coves(outer: Any, raw: Any, tolerance: float) -> Any:
     while k < len(ring) and len(ring) >= 6:
         n = len(ring)
         a0, a, m, b, b1 = (ring[(k + d) % n] for d in (-2, -1, 0, 1, 2))
-        if max(_cross(a0, a, m), _cross(a, m, b), _cross(m, b, b1)) < 0 and tuple(m) not in kept:
+        if g2.turn_cross(np.array([a0, a, m, b, b1]))[1:4].max() < 0 and tuple(m) not in kept:  # a, m, b reflex
             ends = _chord_ends(a0, a, m, b, b1, tolerance)
             if ends is not None:
                 new = np.array([*(ring[(k + 2 + j) % n] for j in range(n - 3)), *ends])  # b1 .. a0, then a', b'
@@ -143,11 +145,6 @@ def straighten_coves(outer: Any, raw: Any, tolerance: float) -> Any:
             kept.add(tuple(m))
         k += 1
     return shapely.Polygon(ring) if changed else outer
-
-
-def _cross(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> float:
-    """The turn at ``q`` of p -> q -> r: positive to the left (convex in a counter-clockwise ring)."""
-    return float((q[0] - p[0]) * (r[1] - q[1]) - (q[1] - p[1]) * (r[0] - q[0]))
 
 
 def _chord_ends(

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import shapely
 
+from asmgrasp.parts import geometry2d as g2
 from asmgrasp.parts.sections import polygons
 
 #: The most sides a sleeve may have: more cost as many pieces in each stack as they save.
@@ -102,8 +103,7 @@ def _outline(hole: np.ndarray, shadows: list[Any], tolerance: float) -> np.ndarr
         others = [h for h in poly.interiors if not _same(np.asarray(h.coords)[:-1], hole)]
         filled.append(shapely.Polygon(poly.exterior, others).buffer(-tolerance))
     for sides in range(3, MOST_SIDES + 1):
-        angles = 2 * math.pi * (np.arange(sides) + 0.5) / sides
-        ring = centre + (reach / math.cos(math.pi / sides)) * np.column_stack([np.cos(angles), np.sin(angles)])
+        ring = g2.regular_polygon(sides, reach / math.cos(math.pi / sides), math.pi / sides, centre)
         candidate = shapely.Polygon(ring)
         if all(f.contains(candidate) for f in filled):
             return ring
